@@ -1,0 +1,71 @@
+//! Command-line interface: clap-derive arguments per command, each validated and run by its
+//! own module. Nothing below `cli` knows about clap.
+
+pub mod check;
+pub mod checkpoints;
+pub mod convert;
+pub mod dem;
+pub mod experiment;
+pub mod flight;
+pub mod link;
+pub mod plan;
+
+use clap::{Parser, Subcommand};
+
+use crate::error::CmdResult;
+
+/// terraplan: plan terrain-safe UAV survey missions from real DEM tiles, check and convert
+/// mission files, and upload them over MAVLink with verification.
+#[derive(Debug, Parser)]
+#[command(name = "terraplan", version, about, long_about = None)]
+pub struct Cli {
+    /// The command to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Top-level commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Inspect and sample DEM tiles (SRTM .hgt, GeoTIFF, USGS ASCII DEM).
+    Dem(dem::DemCmd),
+    /// Generate checkpoint sets.
+    Checkpoints(checkpoints::CheckpointsCmd),
+    /// Plan a closed survey path through checkpoints and write mission files.
+    Plan(Box<plan::PlanArgs>),
+    /// Check any .plan/.waypoints mission against a DEM, leg by leg.
+    Check(check::CheckArgs),
+    /// Convert between mission formats (.plan, .waypoints/.txt, .geojson, .kml) by extension.
+    Convert(convert::ConvertArgs),
+    /// Upload a mission over MAVLink and verify it by downloading it back.
+    Upload(link::UploadArgs),
+    /// Download the mission a vehicle holds.
+    Download(link::DownloadArgs),
+    /// Clear the mission on a vehicle.
+    Clear(link::ClearArgs),
+    /// Reproduce the paper's experiment (GA_1..GA_5 convergence study).
+    Experiment(experiment::ExperimentArgs),
+}
+
+/// Run a parsed command line.
+pub fn run(cli: Cli) -> CmdResult {
+    match cli.command {
+        Command::Dem(c) => dem::run(c),
+        Command::Checkpoints(c) => checkpoints::run(c),
+        Command::Plan(a) => plan::run(*a),
+        Command::Check(a) => check::run(a),
+        Command::Convert(a) => convert::run(a),
+        Command::Upload(a) => link::run_upload(a),
+        Command::Download(a) => link::run_download(a),
+        Command::Clear(a) => link::run_clear(a),
+        Command::Experiment(a) => experiment::run(a),
+    }
+}
+
+/// The failure every not-yet-built command returns (no panics on the command line).
+pub(crate) fn not_built(what: &str) -> crate::error::Failure {
+    crate::error::Failure::new(
+        crate::error::Exit::Internal,
+        anyhow::anyhow!("{what} is not built yet"),
+    )
+}

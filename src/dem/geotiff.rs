@@ -1,0 +1,1 @@
+//! geotiff reader (DEM work, issue 2).

@@ -1,0 +1,1 @@
+//! srtm reader (DEM work, issue 2).

@@ -1,0 +1,1 @@
+//! usgs reader (DEM work, issue 2).

@@ -1,0 +1,1 @@
+//! Sans-IO mission protocol state machines (no tokio, no `Instant::now()` in here).

@@ -1,0 +1,1 @@
+//! Spline to altitude-safe waypoints (issue 4). STATUS: skeleton; the flyable-mission work fills it in.

@@ -1,0 +1,1 @@
+//! Leg-by-leg terrain check of any mission (issue 4). STATUS: skeleton; the flyable-mission work fills it in.

@@ -1,0 +1,1 @@
+//! Pictures: the mission map and the altitude profile (issue 4).

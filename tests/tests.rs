@@ -1,0 +1,11 @@
+//! One integration-test binary, grouped by theme (ripgrep style). Each module owns its theme.
+
+mod support;
+
+mod cli_basics;
+mod dem_readers;
+mod experiment;
+mod link_transfer;
+mod mission_check;
+mod mission_files;
+mod planner;
