@@ -1,8 +1,20 @@
 //! Checkpoint sets: CSV `lat,lon[,name]` and GeoJSON Points; validation; random generation.
 //!
-//! STATUS: interface skeleton; the DEM work fills it in (issue 2).
+//! # Formats
+//! * CSV with a header line naming the columns `lat`, `lon` (or `latitude`, `longitude`) and
+//!   optionally `name`, in any order. Degrees WGS84.
+//! * GeoJSON `FeatureCollection` of `Point` features (`[lon, lat]`), the name from the
+//!   `name` property when present.
+//!
+//! Missing names become `cp1`, `cp2`, ... (1-based input order).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+use rand::{Rng, SeedableRng};
+
+use crate::dem::{LocalDem, TileSet};
+use crate::geodesy::LocalFrame;
+use crate::terrain::Terrain;
 
 /// A checkpoint the UAV must pass within the camera radius.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -22,9 +34,410 @@ pub enum CheckpointError {
     /// Any problem, with its message.
     #[error("{0}")]
     Invalid(String),
+    /// Reading or writing the file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is malformed.
+    #[error("{path}: {reason}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong (with the line or feature number).
+        reason: String,
+    },
+    /// One checkpoint is unusable.
+    #[error("{file}: checkpoint {name:?} (#{number}, {lat}, {lon}): {reason}")]
+    Checkpoint {
+        /// The checkpoint file (or `checkpoints` when not from a file).
+        file: String,
+        /// The checkpoint's name.
+        name: String,
+        /// 1-based position in the file.
+        number: usize,
+        /// Latitude as given.
+        lat: f64,
+        /// Longitude as given.
+        lon: f64,
+        /// Why.
+        reason: String,
+    },
+    /// Two checkpoints coincide.
+    #[error("{file}: checkpoints {a:?} and {b:?} are duplicates ({dist:.3} m apart)")]
+    Duplicate {
+        /// The checkpoint file.
+        file: String,
+        /// First name.
+        a: String,
+        /// Second name.
+        b: String,
+        /// Their distance in metres.
+        dist: f64,
+    },
+    /// Fewer than three checkpoints.
+    #[error("{file}: {count} checkpoint(s); a closed survey path needs at least 3")]
+    TooFew {
+        /// The checkpoint file.
+        file: String,
+        /// How many there are.
+        count: usize,
+    },
 }
 
+/// Checkpoints closer than this (metres) are duplicates.
+pub const DUPLICATE_M: f64 = 1.0;
+
 /// Read a checkpoint file (`.csv` or `.geojson`/`.json`).
-pub fn load(_path: &Path) -> Result<Vec<Checkpoint>, CheckpointError> {
-    todo!("dem work")
+pub fn load(path: &Path) -> Result<Vec<Checkpoint>, CheckpointError> {
+    let text = std::fs::read_to_string(path).map_err(|source| CheckpointError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    match ext.as_str() {
+        "geojson" | "json" => parse_geojson(path, &text),
+        _ => parse_csv(path, &text),
+    }
+}
+
+fn perr(path: &Path, reason: impl Into<String>) -> CheckpointError {
+    CheckpointError::Parse {
+        path: path.to_path_buf(),
+        reason: reason.into(),
+    }
+}
+
+/// Parse CSV text (`path` only names the source in errors).
+pub fn parse_csv(path: &Path, text: &str) -> Result<Vec<Checkpoint>, CheckpointError> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes());
+    let headers = rdr
+        .headers()
+        .map_err(|e| perr(path, format!("cannot read the header: {e}")))?
+        .clone();
+    let find = |names: &[&str]| {
+        headers
+            .iter()
+            .position(|h| names.contains(&h.to_ascii_lowercase().as_str()))
+    };
+    let (Some(ilat), Some(ilon)) = (find(&["lat", "latitude"]), find(&["lon", "lng", "longitude"]))
+    else {
+        return Err(perr(
+            path,
+            format!(
+                "header line must name the columns lat,lon[,name]; found {:?}",
+                headers.iter().collect::<Vec<_>>()
+            ),
+        ));
+    };
+    let iname = find(&["name"]);
+    let mut out = Vec::new();
+    for (k, rec) in rdr.records().enumerate() {
+        let line = k + 2;
+        let rec = rec.map_err(|e| perr(path, format!("line {line}: {e}")))?;
+        if rec.iter().all(|f| f.is_empty()) {
+            continue;
+        }
+        let num = |i: usize, what: &str| -> Result<f64, CheckpointError> {
+            let f = rec.get(i).unwrap_or("");
+            f.parse::<f64>()
+                .map_err(|_| perr(path, format!("line {line}: {what} {f:?} is not a number")))
+        };
+        let lat = num(ilat, "lat")?;
+        let lon = num(ilon, "lon")?;
+        let name = iname
+            .and_then(|i| rec.get(i))
+            .filter(|s| !s.is_empty())
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("cp{}", out.len() + 1));
+        out.push(Checkpoint { name, lat, lon });
+    }
+    Ok(out)
+}
+
+/// Parse GeoJSON text (`path` only names the source in errors).
+pub fn parse_geojson(path: &Path, text: &str) -> Result<Vec<Checkpoint>, CheckpointError> {
+    let v: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| perr(path, format!("not JSON: {e}")))?;
+    if v.get("type").and_then(|t| t.as_str()) != Some("FeatureCollection") {
+        return Err(perr(path, "not a GeoJSON FeatureCollection"));
+    }
+    let feats = v
+        .get("features")
+        .and_then(|f| f.as_array())
+        .ok_or_else(|| perr(path, "FeatureCollection without a features array"))?;
+    let mut out = Vec::new();
+    for (i, f) in feats.iter().enumerate() {
+        let g = f.get("geometry");
+        if g.and_then(|g| g.get("type")).and_then(|t| t.as_str()) != Some("Point") {
+            return Err(perr(path, format!("feature {}: geometry is not a Point", i + 1)));
+        }
+        let c = g
+            .and_then(|g| g.get("coordinates"))
+            .and_then(|c| c.as_array())
+            .filter(|c| c.len() >= 2)
+            .ok_or_else(|| perr(path, format!("feature {}: Point without [lon, lat]", i + 1)))?;
+        let num = |x: &serde_json::Value| {
+            x.as_f64()
+                .ok_or_else(|| perr(path, format!("feature {}: coordinate {x} is not a number", i + 1)))
+        };
+        let lon = num(&c[0])?;
+        let lat = num(&c[1])?;
+        let name = f
+            .get("properties")
+            .and_then(|p| p.get("name"))
+            .and_then(|n| n.as_str())
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("cp{}", i + 1));
+        out.push(Checkpoint { name, lat, lon });
+    }
+    Ok(out)
+}
+
+/// Write text via a temporary file in the same directory and a rename.
+fn write_atomic(path: &Path, text: &str) -> Result<(), CheckpointError> {
+    let io = |source| CheckpointError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io(e)
+    })
+}
+
+/// CSV text `lat,lon,name` (7 decimals, about 1 cm).
+pub fn to_csv(cps: &[Checkpoint]) -> String {
+    let mut s = String::from("lat,lon,name\n");
+    for c in cps {
+        s.push_str(&format!("{:.7},{:.7},{}\n", c.lat, c.lon, c.name));
+    }
+    s
+}
+
+/// GeoJSON FeatureCollection text.
+pub fn to_geojson(cps: &[Checkpoint]) -> String {
+    let feats: Vec<serde_json::Value> = cps
+        .iter()
+        .map(|c| {
+            serde_json::json!({
+                "type": "Feature",
+                "properties": {"name": c.name},
+                "geometry": {"type": "Point", "coordinates": [round7(c.lon), round7(c.lat)]},
+            })
+        })
+        .collect();
+    let v = serde_json::json!({"type": "FeatureCollection", "features": feats});
+    serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
+}
+
+fn round7(v: f64) -> f64 {
+    (v * 1e7).round() / 1e7
+}
+
+/// Write checkpoints as CSV, or GeoJSON when the extension is `.geojson`/`.json`
+/// (temporary file + rename, so an existing file is never left half-written).
+pub fn save(path: &Path, cps: &[Checkpoint]) -> Result<(), CheckpointError> {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let text = match ext.as_str() {
+        "geojson" | "json" => to_geojson(cps),
+        _ => to_csv(cps),
+    };
+    write_atomic(path, &text)
+}
+
+/// Validate checkpoints for planning over `tiles` at `ceiling` (metres AMSL) with
+/// `clearance` (metres): finite coordinates, inside the DEM, not on a void, terrain at most
+/// `ceiling - clearance`, no duplicates (closer than [`DUPLICATE_M`]), at least 3.
+pub fn validate(
+    cps: &[Checkpoint],
+    tiles: &TileSet,
+    ceiling: f64,
+    clearance: f64,
+) -> Result<(), CheckpointError> {
+    validate_named("checkpoints", cps, tiles, ceiling, clearance)
+}
+
+/// [`validate`] with the checkpoint file's name for the messages.
+pub fn validate_file(
+    file: &Path,
+    cps: &[Checkpoint],
+    tiles: &TileSet,
+    ceiling: f64,
+    clearance: f64,
+) -> Result<(), CheckpointError> {
+    validate_named(&file.display().to_string(), cps, tiles, ceiling, clearance)
+}
+
+fn validate_named(
+    file: &str,
+    cps: &[Checkpoint],
+    tiles: &TileSet,
+    ceiling: f64,
+    clearance: f64,
+) -> Result<(), CheckpointError> {
+    let ext = tiles.extent();
+    let bad = |i: usize, c: &Checkpoint, reason: String| CheckpointError::Checkpoint {
+        file: file.to_string(),
+        name: c.name.clone(),
+        number: i + 1,
+        lat: c.lat,
+        lon: c.lon,
+        reason,
+    };
+    let dem = tiles
+        .tiles()
+        .iter()
+        .map(|t| t.path.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
+    for (i, c) in cps.iter().enumerate() {
+        if !c.lat.is_finite() || !c.lon.is_finite() || c.lat.abs() > 90.0 || c.lon.abs() > 180.0 {
+            return Err(bad(i, c, "coordinates are not finite WGS84 degrees (NaN or out of range)".into()));
+        }
+        if !ext.contains(c.lat, c.lon) {
+            return Err(bad(
+                i,
+                c,
+                format!(
+                    "outside the DEM {dem} (extent lat {:.5}..{:.5}, lon {:.5}..{:.5})",
+                    ext.south, ext.north, ext.west, ext.east
+                ),
+            ));
+        }
+        let Some(h) = tiles.elevation(c.lat, c.lon) else {
+            return Err(bad(i, c, format!("on a void (no elevation) in the DEM {dem}")));
+        };
+        if h > ceiling - clearance {
+            return Err(bad(
+                i,
+                c,
+                format!(
+                    "terrain {h:.1} m AMSL breaks the ceiling: flying at {ceiling} m leaves {:.1} m, less than the clearance {clearance} m",
+                    ceiling - h
+                ),
+            ));
+        }
+    }
+    if let Some(first) = cps.first() {
+        let frame = LocalFrame::new(first.lat, first.lon);
+        let xy: Vec<[f64; 2]> = cps.iter().map(|c| frame.to_local(c.lat, c.lon)).collect();
+        for i in 0..cps.len() {
+            for j in i + 1..cps.len() {
+                let d = ((xy[i][0] - xy[j][0]).powi(2) + (xy[i][1] - xy[j][1]).powi(2)).sqrt();
+                if d < DUPLICATE_M {
+                    return Err(CheckpointError::Duplicate {
+                        file: file.to_string(),
+                        a: cps[i].name.clone(),
+                        b: cps[j].name.clone(),
+                        dist: d,
+                    });
+                }
+            }
+        }
+    }
+    if cps.len() < 3 {
+        return Err(CheckpointError::TooFew {
+            file: file.to_string(),
+            count: cps.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Options for [`random`].
+#[derive(Debug, Clone, Copy)]
+pub struct RandomOptions {
+    /// How many checkpoints.
+    pub count: usize,
+    /// Flight altitude / ceiling (metres AMSL).
+    pub ceiling: f64,
+    /// Clearance (metres).
+    pub clearance: f64,
+    /// RNG seed (`rand_pcg::Pcg64::seed_from_u64`).
+    pub seed: u64,
+    /// Minimum distance between checkpoints (metres); `None` = `0.3 * sqrt(area / count)`.
+    pub min_separation: Option<f64>,
+    /// Distance kept from the DEM's edge (metres).
+    pub margin: f64,
+}
+
+/// Random checkpoints inside the DEM (its local bounds shrunk by `margin`), on valid terrain
+/// at most `ceiling - clearance`, at least `min_separation` apart; deterministic in `seed`.
+pub fn random(tiles: &TileSet, opts: &RandomOptions) -> Result<Vec<Checkpoint>, CheckpointError> {
+    let dem = LocalDem::centred(tiles.clone());
+    let b = dem.bounds();
+    let (x0, x1) = (b.x_min + opts.margin, b.x_max - opts.margin);
+    let (y0, y1) = (b.y_min + opts.margin, b.y_max - opts.margin);
+    if !(x0 < x1 && y0 < y1) {
+        return Err(CheckpointError::Invalid(format!(
+            "the DEM is too small for a {} m margin",
+            opts.margin
+        )));
+    }
+    let sep = opts
+        .min_separation
+        .unwrap_or(0.3 * ((x1 - x0) * (y1 - y0) / opts.count.max(1) as f64).sqrt());
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(opts.seed);
+    let mut xy: Vec<[f64; 2]> = Vec::new();
+    let mut out = Vec::new();
+    let max_tries = 20_000 * opts.count.max(1);
+    let mut tries = 0;
+    while out.len() < opts.count {
+        tries += 1;
+        if tries > max_tries {
+            return Err(CheckpointError::Invalid(format!(
+                "could place only {} of {} checkpoints where terrain <= {} m (ceiling {} - clearance {}), {sep:.0} m apart",
+                out.len(),
+                opts.count,
+                opts.ceiling - opts.clearance,
+                opts.ceiling,
+                opts.clearance
+            )));
+        }
+        let p = [rng.random_range(x0..x1), rng.random_range(y0..y1)];
+        if xy
+            .iter()
+            .any(|q: &[f64; 2]| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() < sep)
+        {
+            continue;
+        }
+        let (lat, lon) = dem.frame().to_geo(p);
+        let (lat, lon) = (round7(lat), round7(lon));
+        match tiles.elevation(lat, lon) {
+            Some(h) if h <= opts.ceiling - opts.clearance => {}
+            _ => continue,
+        }
+        xy.push(p);
+        out.push(Checkpoint {
+            name: format!("cp{:02}", out.len() + 1),
+            lat,
+            lon,
+        });
+    }
+    Ok(out)
 }

@@ -2,7 +2,9 @@
 
 use clap::{Args, Subcommand};
 
-use crate::error::CmdResult;
+use crate::checkpoints::{self as cps, RandomOptions};
+use crate::dem::TileSet;
+use crate::error::{CmdResult, Exit, Failure, WithExit};
 
 /// `terraplan checkpoints ...`
 #[derive(Debug, Args)]
@@ -37,12 +39,56 @@ pub struct RandomArgs {
     /// RNG seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Output CSV file.
+    /// Output file: CSV, or GeoJSON when it ends in .geojson/.json.
     #[arg(long)]
     pub out: std::path::PathBuf,
+    /// Minimum distance between checkpoints, metres (default 0.3 * sqrt(area / count)).
+    #[arg(long)]
+    pub min_separation: Option<f64>,
+    /// Distance kept from the DEM's edge, metres.
+    #[arg(long, default_value_t = 500.0)]
+    pub margin: f64,
 }
 
 /// Run `checkpoints`.
-pub fn run(_cmd: CheckpointsCmd) -> CmdResult {
-    Err(super::not_built("checkpoints"))
+pub fn run(cmd: CheckpointsCmd) -> CmdResult {
+    match cmd.command {
+        CheckpointsSub::Random(a) => random(a),
+    }
+}
+
+fn random(a: RandomArgs) -> CmdResult {
+    let bad = |m: String| Failure::new(Exit::BadInput, anyhow::anyhow!(m));
+    if !(a.ceiling.is_finite() && a.clearance.is_finite() && a.clearance >= 0.0) {
+        return Err(bad(format!("--ceiling {} / --clearance {}: need finite numbers, clearance >= 0", a.ceiling, a.clearance)));
+    }
+    if a.count == 0 {
+        return Err(bad("--count must be at least 1".into()));
+    }
+    if !(a.margin.is_finite() && a.margin >= 0.0) || a.min_separation.is_some_and(|s| !(s.is_finite() && s >= 0.0)) {
+        return Err(bad("--margin / --min-separation must be finite and >= 0".into()));
+    }
+    let tiles = TileSet::open_path(&a.dem).exit(Exit::BadInput)?;
+    let opts = RandomOptions {
+        count: a.count,
+        ceiling: a.ceiling,
+        clearance: a.clearance,
+        seed: a.seed,
+        min_separation: a.min_separation,
+        margin: a.margin,
+    };
+    let list = cps::random(&tiles, &opts)
+        .map_err(|e| bad(format!("{}: {e}", a.dem.display())))?;
+    if list.len() >= 3 {
+        cps::validate_file(&a.out, &list, &tiles, a.ceiling, a.clearance).exit(Exit::Internal)?;
+    }
+    cps::save(&a.out, &list).exit(Exit::Output)?;
+    eprintln!(
+        "wrote {} checkpoints to {} (seed {}, terrain <= {} m AMSL)",
+        list.len(),
+        a.out.display(),
+        a.seed,
+        a.ceiling - a.clearance
+    );
+    Ok(Exit::Ok)
 }

@@ -2,7 +2,8 @@
 
 use clap::{Args, Subcommand};
 
-use crate::error::CmdResult;
+use crate::dem::{Crs, TileSet};
+use crate::error::{CmdResult, Exit, Failure, WithExit};
 
 /// `terraplan dem ...`
 #[derive(Debug, Args)]
@@ -46,6 +47,133 @@ pub struct SampleArgs {
 }
 
 /// Run `dem`.
-pub fn run(_cmd: DemCmd) -> CmdResult {
-    Err(super::not_built("dem"))
+pub fn run(cmd: DemCmd) -> CmdResult {
+    match cmd.command {
+        DemSub::Info(a) => info(a),
+        DemSub::Sample(a) => sample(a),
+    }
+}
+
+fn print(text: &str) -> CmdResult {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|_| out.flush())
+        .exit(Exit::Output)?;
+    Ok(Exit::Ok)
+}
+
+fn info(a: InfoArgs) -> CmdResult {
+    let set = TileSet::open(&a.paths).exit(Exit::BadInput)?;
+    let mut tiles = Vec::new();
+    let mut text = String::new();
+    for t in set.tiles() {
+        let e = t.extent();
+        let (sx, sy) = t.spacing_m();
+        let datum = t.crs.datum();
+        let (step_x, step_y) = (t.step[0], t.step[1]);
+        let units = if matches!(t.crs, Crs::Geographic(_)) { "deg" } else { "m" };
+        tiles.push(serde_json::json!({
+            "path": t.path.display().to_string(),
+            "format": t.format.name(),
+            "detail": t.detail,
+            "crs": t.crs.name(),
+            "datum": datum.name(),
+            "rows": t.grid.rows,
+            "cols": t.grid.cols,
+            "extent": e,
+            "step": [step_x, step_y],
+            "step_units": units,
+            "resolution_m": [sx, sy],
+            "height_unit": t.unit,
+            "min_native": t.stats.min,
+            "max_native": t.stats.max,
+            "min_m": t.stats.min * t.unit_to_m,
+            "max_m": t.stats.max * t.unit_to_m,
+            "voids": t.voids(),
+            "memory_bytes": t.grid.bytes(),
+        }));
+        text.push_str(&format!(
+            "{}\n  format:     {}{}\n  crs:        {}\n  datum:      {}\n  grid:       {} rows x {} cols, step {step_x} x {step_y} {units} (~{sx:.1} x {sy:.1} m)\n  extent:     lat {:.6} .. {:.6}, lon {:.6} .. {:.6} (post centres, WGS84)\n  elevation:  {:.1} .. {:.1} m{}\n  voids:      {}\n",
+            t.path.display(),
+            t.format.name(),
+            if t.detail.is_empty() { String::new() } else { format!(" ({})", t.detail) },
+            t.crs.name(),
+            datum.name(),
+            t.grid.rows,
+            t.grid.cols,
+            e.south,
+            e.north,
+            e.west,
+            e.east,
+            t.stats.min * t.unit_to_m,
+            t.stats.max * t.unit_to_m,
+            if t.unit == "m" { String::new() } else { format!(" ({} .. {} {} in the file)", t.stats.min, t.stats.max, t.unit) },
+            t.voids(),
+        ));
+    }
+    let e = set.extent();
+    let (lo, hi) = set.height_range();
+    if a.json {
+        let v = serde_json::json!({
+            "tiles": tiles,
+            "extent": e,
+            "resolution_deg": set.resolution_deg(),
+            "resolution_m": set.resolution_m(),
+            "min_m": lo,
+            "max_m": hi,
+            "voids": set.void_count(),
+            "memory_bytes": set.memory_bytes(),
+        });
+        let s = serde_json::to_string_pretty(&v)
+            .map_err(|e| Failure::new(Exit::Internal, e))?;
+        return print(&(s + "\n"));
+    }
+    text.push_str(&format!(
+        "tile set: {} tile(s), lat {:.6} .. {:.6}, lon {:.6} .. {:.6}, finest step {:.3e} deg (~{:.1} m), {:.1} .. {:.1} m, {} voids, {} bytes of posts\n",
+        set.tiles().len(), e.south, e.north, e.west, e.east, set.resolution_deg(), set.resolution_m(), lo, hi, set.void_count(), set.memory_bytes()
+    ));
+    print(&text)
+}
+
+/// Parse `LAT,LON`.
+pub fn parse_latlon(s: &str) -> Result<(f64, f64), String> {
+    let mut it = s.split(',').map(str::trim);
+    let (Some(a), Some(b), None) = (it.next(), it.next(), it.next()) else {
+        return Err(format!("--at {s:?}: expected LAT,LON"));
+    };
+    let lat: f64 = a.parse().map_err(|_| format!("--at {s:?}: latitude {a:?} is not a number"))?;
+    let lon: f64 = b.parse().map_err(|_| format!("--at {s:?}: longitude {b:?} is not a number"))?;
+    if !(lat.is_finite() && lon.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+        return Err(format!("--at {s:?}: not a latitude/longitude in degrees"));
+    }
+    Ok((lat, lon))
+}
+
+fn sample(a: SampleArgs) -> CmdResult {
+    let pts = a
+        .at
+        .iter()
+        .map(|s| parse_latlon(s))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| Failure::new(Exit::BadInput, anyhow::anyhow!(e)))?;
+    let set = TileSet::open_path(&a.path).exit(Exit::BadInput)?;
+    let vals: Vec<Option<f64>> = pts.iter().map(|&(la, lo)| set.elevation(la, lo)).collect();
+    if a.json {
+        let v: Vec<serde_json::Value> = pts
+            .iter()
+            .zip(&vals)
+            .map(|(&(lat, lon), e)| serde_json::json!({"lat": lat, "lon": lon, "elevation": e}))
+            .collect();
+        let s = serde_json::to_string(&v).map_err(|e| Failure::new(Exit::Internal, e))?;
+        return print(&(s + "\n"));
+    }
+    let mut text = String::new();
+    for (&(lat, lon), e) in pts.iter().zip(&vals) {
+        match e {
+            Some(h) => text.push_str(&format!("{lat} {lon} {h:.3}\n")),
+            None => text.push_str(&format!("{lat} {lon} none (void or outside the DEM)\n")),
+        }
+    }
+    print(&text)
 }

@@ -2,18 +2,26 @@
 //!
 //! Readers: [`srtm`] (`.hgt`), [`geotiff`] (GeoTIFF), [`usgs`] (USGS ASCII DEM). A [`TileSet`]
 //! holds one or more tiles and samples them seamlessly by latitude/longitude; [`LocalDem`]
-//! adapts a tile set to the planner's [`Terrain`] trait in local metres.
+//! adapts a tile set to the planner's [`crate::terrain::Terrain`] trait in local metres.
+//! [`GridTerrain`] exposes a projected tile's native grid (UTM metres, heights optionally in the
+//! file's own unit) for the paper's rural-4 experiment.
 //!
-//! STATUS: interface skeleton; the DEM work fills it in (issue 2).
+//! # Units
+//! Latitude/longitude are WGS84 degrees; elevations are metres above the EGM96 geoid (what
+//! autopilots call AMSL) unless a type says otherwise. Tiles on another datum (NAD27 USGS
+//! DEMs) are converted on the fly (see [`crate::geodesy::Datum`] for the accuracy).
 
 pub mod geotiff;
+pub mod grid;
+mod local;
 pub mod srtm;
+mod tileset;
 pub mod usgs;
 
 use std::path::{Path, PathBuf};
 
-use crate::geodesy::LocalFrame;
-use crate::terrain::{Rect, Terrain};
+pub use local::{GridTerrain, HeightUnit, LocalDem};
+pub use tileset::{Crs, Format, Tile, TileSet};
 
 /// Errors from reading or querying elevation tiles. Each names the file.
 #[derive(Debug, thiserror::Error)]
@@ -35,6 +43,23 @@ pub enum DemError {
         /// What is wrong.
         reason: String,
     },
+}
+
+impl DemError {
+    /// A format error naming `path`.
+    pub fn format(path: &Path, reason: impl Into<String>) -> Self {
+        DemError::Format {
+            path: path.to_path_buf(),
+            reason: reason.into(),
+        }
+    }
+    /// An I/O error naming `path`.
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
+        DemError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
 }
 
 /// A geographic extent in degrees (WGS84).
@@ -64,84 +89,3 @@ impl GeoExtent {
     }
 }
 
-/// One or more tiles sampled seamlessly by latitude/longitude.
-#[derive(Debug)]
-pub struct TileSet {
-    _private: (),
-}
-
-impl TileSet {
-    /// Open files and/or directories of tiles (format by extension and content).
-    pub fn open(_paths: &[PathBuf]) -> Result<TileSet, DemError> {
-        todo!("dem work")
-    }
-
-    /// Open a single path (file or directory).
-    pub fn open_path(path: &Path) -> Result<TileSet, DemError> {
-        Self::open(&[path.to_path_buf()])
-    }
-
-    /// Bilinear ground elevation in metres AMSL; `None` over voids and outside coverage.
-    pub fn elevation(&self, _lat: f64, _lon: f64) -> Option<f64> {
-        todo!("dem work")
-    }
-
-    /// Conservative maximum elevation along the great-circle-ish straight segment `a -> b`
-    /// (`(lat, lon)` pairs); `None` when any part is void or outside coverage.
-    pub fn max_along(&self, _a: (f64, f64), _b: (f64, f64)) -> Option<f64> {
-        todo!("dem work")
-    }
-
-    /// The union extent of the tiles.
-    pub fn extent(&self) -> GeoExtent {
-        todo!("dem work")
-    }
-
-    /// Finest post spacing in degrees (latitude direction).
-    pub fn resolution_deg(&self) -> f64 {
-        todo!("dem work")
-    }
-
-    /// Lowest and highest valid elevation (metres).
-    pub fn height_range(&self) -> (f64, f64) {
-        todo!("dem work")
-    }
-}
-
-/// A tile set seen through a local east/north metric frame, as the planner's [`Terrain`].
-#[derive(Debug)]
-pub struct LocalDem {
-    tiles: TileSet,
-    frame: LocalFrame,
-}
-
-impl LocalDem {
-    /// Adapt `tiles` to `frame`.
-    pub fn new(tiles: TileSet, frame: LocalFrame) -> Self {
-        LocalDem { tiles, frame }
-    }
-    /// The underlying tiles.
-    pub fn tiles(&self) -> &TileSet {
-        &self.tiles
-    }
-    /// The local frame.
-    pub fn frame(&self) -> &LocalFrame {
-        &self.frame
-    }
-}
-
-impl Terrain for LocalDem {
-    fn bounds(&self) -> Rect {
-        todo!("dem work")
-    }
-    fn height(&self, x: f64, y: f64) -> Option<f64> {
-        let (lat, lon) = self.frame.to_geo([x, y]);
-        self.tiles.elevation(lat, lon)
-    }
-    fn cell_size(&self) -> f64 {
-        todo!("dem work")
-    }
-    fn height_range(&self) -> (f64, f64) {
-        self.tiles.height_range()
-    }
-}

@@ -1,0 +1,604 @@
+//! Tiles (one file each) and the seamless [`TileSet`].
+
+use std::path::{Path, PathBuf};
+
+use super::grid::{Grid, GridStats};
+use super::{DemError, GeoExtent};
+use crate::geodesy::{Datum, TransverseMercator};
+
+/// The file format a tile was read from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum Format {
+    /// SRTM 1 arc-second `.hgt` (3601 x 3601).
+    Srtm1,
+    /// SRTM 3 arc-second `.hgt` (1201 x 1201).
+    Srtm3,
+    /// GeoTIFF.
+    GeoTiff,
+    /// USGS ASCII DEM.
+    UsgsDem,
+}
+
+impl Format {
+    /// Display name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Format::Srtm1 => "SRTM1 .hgt",
+            Format::Srtm3 => "SRTM3 .hgt",
+            Format::GeoTiff => "GeoTIFF",
+            Format::UsgsDem => "USGS ASCII DEM",
+        }
+    }
+}
+
+/// A tile's horizontal coordinate system.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Crs {
+    /// Latitude/longitude degrees on a datum (x = longitude, y = latitude).
+    Geographic(Datum),
+    /// UTM easting/northing metres.
+    Utm {
+        /// Zone 1..=60.
+        zone: u8,
+        /// Northern hemisphere.
+        north: bool,
+        /// Datum.
+        datum: Datum,
+        /// The projection.
+        tm: TransverseMercator,
+    },
+}
+
+impl Crs {
+    /// UTM on a datum.
+    pub fn utm(zone: u8, north: bool, datum: Datum) -> Self {
+        Crs::Utm {
+            zone,
+            north,
+            datum,
+            tm: TransverseMercator::utm(datum.ellipsoid(), zone, north),
+        }
+    }
+    /// The datum.
+    pub fn datum(&self) -> Datum {
+        match self {
+            Crs::Geographic(d) => *d,
+            Crs::Utm { datum, .. } => *datum,
+        }
+    }
+    /// Display name.
+    pub fn name(&self) -> String {
+        match self {
+            Crs::Geographic(d) => format!("geographic lat/lon, {}", d.name()),
+            Crs::Utm {
+                zone, north, datum, ..
+            } => format!(
+                "UTM zone {zone}{}, {}",
+                if *north { "N" } else { "S" },
+                datum.name()
+            ),
+        }
+    }
+}
+
+/// One tile: a grid of posts and where they are.
+#[derive(Debug, Clone)]
+pub struct Tile {
+    /// The file.
+    pub path: PathBuf,
+    /// Its format.
+    pub format: Format,
+    /// The posts (native units).
+    pub grid: Grid,
+    /// Horizontal coordinate system of `origin`/`step`.
+    pub crs: Crs,
+    /// Native coordinates `(x, y)` of post (row 0, col 0), the north-west post.
+    pub origin: [f64; 2],
+    /// Post spacing `(dx, dy)`, both positive (rows go south).
+    pub step: [f64; 2],
+    /// Factor from native height units to metres (0.3048 for feet).
+    pub unit_to_m: f64,
+    /// Native height unit name (`"m"` or `"ft"`).
+    pub unit: &'static str,
+    /// Index rectangle `[row0, row1, col0, col1]` (inclusive) where every post is inside the
+    /// file's coverage (voids aside). The whole grid except for USGS quads.
+    pub inner: [usize; 4],
+    /// Grid posts that are outside the file's coverage (USGS quads), counted as voids in `stats`.
+    pub padding: usize,
+    /// Format details for `dem info`.
+    pub detail: String,
+    /// Min/max/voids over the posts, native units.
+    pub stats: GridStats,
+    inv_step: [f64; 2],
+}
+
+impl Tile {
+    /// Assemble a tile and compute its statistics.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        path: &Path,
+        format: Format,
+        grid: Grid,
+        crs: Crs,
+        origin: [f64; 2],
+        step: [f64; 2],
+        unit_to_m: f64,
+        unit: &'static str,
+    ) -> Tile {
+        let stats = grid.stats();
+        Tile {
+            path: path.to_path_buf(),
+            format,
+            inner: [0, grid.rows - 1, 0, grid.cols - 1],
+            grid,
+            crs,
+            origin,
+            step,
+            unit_to_m,
+            unit,
+            padding: 0,
+            detail: String::new(),
+            stats,
+            inv_step: [1.0 / step[0], 1.0 / step[1]],
+        }
+    }
+
+    /// Real void posts (not counting padding outside a USGS quad).
+    pub fn voids(&self) -> usize {
+        self.stats.voids - self.padding
+    }
+
+    /// Fractional `[col, row]` index of native coordinates.
+    #[inline]
+    pub fn index_of_native(&self, x: f64, y: f64) -> [f64; 2] {
+        [
+            (x - self.origin[0]) * self.inv_step[0],
+            (self.origin[1] - y) * self.inv_step[1],
+        ]
+    }
+
+    /// Native coordinates of a fractional `[col, row]` index.
+    pub fn native_of_index(&self, ix: [f64; 2]) -> [f64; 2] {
+        [
+            self.origin[0] + ix[0] * self.step[0],
+            self.origin[1] - ix[1] * self.step[1],
+        ]
+    }
+
+    /// Fractional `[col, row]` index of a WGS84 position.
+    #[inline]
+    pub fn index_of_geo(&self, lat: f64, lon: f64) -> [f64; 2] {
+        match &self.crs {
+            Crs::Geographic(Datum::Wgs84) => self.index_of_native(lon, lat),
+            Crs::Geographic(d) => {
+                let (la, lo) = d.from_wgs84(lat, lon);
+                self.index_of_native(lo, la)
+            }
+            Crs::Utm { datum, tm, .. } => {
+                let (la, lo) = datum.from_wgs84(lat, lon);
+                let (e, n) = tm.forward(la, lo);
+                self.index_of_native(e, n)
+            }
+        }
+    }
+
+    /// WGS84 `(lat, lon)` of a fractional `[col, row]` index.
+    pub fn geo_of_index(&self, ix: [f64; 2]) -> (f64, f64) {
+        let [x, y] = self.native_of_index(ix);
+        match &self.crs {
+            Crs::Geographic(d) => d.to_wgs84(y, x),
+            Crs::Utm { datum, tm, .. } => {
+                let (la, lo) = tm.inverse(x, y);
+                datum.to_wgs84(la, lo)
+            }
+        }
+    }
+
+    /// Bilinear elevation in metres at a WGS84 position; `None` outside or over a void.
+    #[inline]
+    pub fn elevation(&self, lat: f64, lon: f64) -> Option<f64> {
+        let [x, y] = self.index_of_geo(lat, lon);
+        self.grid.bilinear(x, y).map(|v| v * self.unit_to_m)
+    }
+
+    /// The post at `(row, col)` in native units.
+    pub fn post(&self, row: usize, col: usize) -> Option<f64> {
+        self.grid.post(row, col)
+    }
+
+    /// WGS84 bounding box of the post hull.
+    pub fn extent(&self) -> GeoExtent {
+        let (r, c) = ((self.grid.rows - 1) as f64, (self.grid.cols - 1) as f64);
+        let mut e = GeoExtent {
+            south: f64::INFINITY,
+            north: f64::NEG_INFINITY,
+            west: f64::INFINITY,
+            east: f64::NEG_INFINITY,
+        };
+        let n = if matches!(self.crs, Crs::Geographic(Datum::Wgs84)) {
+            1
+        } else {
+            32
+        };
+        for i in 0..=n {
+            let t = i as f64 / n as f64;
+            for ix in [[t * c, 0.0], [t * c, r], [0.0, t * r], [c, t * r]] {
+                let (la, lo) = self.geo_of_index(ix);
+                e.south = e.south.min(la);
+                e.north = e.north.max(la);
+                e.west = e.west.min(lo);
+                e.east = e.east.max(lo);
+            }
+        }
+        e
+    }
+
+    /// Post spacing in metres `(dx, dy)` (geographic tiles: at the tile's centre latitude).
+    pub fn spacing_m(&self) -> (f64, f64) {
+        match self.crs {
+            Crs::Geographic(_) => {
+                let lat = self.origin[1] - 0.5 * (self.grid.rows - 1) as f64 * self.step[1];
+                let m = 111_132.954 - 559.822 * (2.0 * lat.to_radians()).cos();
+                let p = 111_412.84 * lat.to_radians().cos();
+                (self.step[0] * p, self.step[1] * m)
+            }
+            Crs::Utm { .. } => (self.step[0], self.step[1]),
+        }
+    }
+}
+
+/// Common post lattice of aligned geographic WGS84 tiles (same spacing, origins a whole number
+/// of posts apart), used to sample across the gap between `PixelIsArea` tiles.
+#[derive(Debug, Clone)]
+struct Lattice {
+    left: f64,
+    top: f64,
+    dx: f64,
+    dy: f64,
+    /// Per tile: (column offset, row offset) of its post (0, 0) in the lattice.
+    offsets: Vec<(i64, i64)>,
+}
+
+/// One or more tiles sampled seamlessly by latitude/longitude.
+///
+/// Memory: the tiles' posts in their file's sample type (2 bytes per SRTM/int16 post), plus a
+/// few hundred bytes per tile.
+#[derive(Debug, Clone)]
+pub struct TileSet {
+    tiles: Vec<Tile>,
+    lattice: Option<Lattice>,
+}
+
+/// Extensions recognised in directories.
+const EXTS: [&str; 4] = ["hgt", "tif", "tiff", "dem"];
+
+fn open_file(path: &Path) -> Result<Tile, DemError> {
+    let meta = std::fs::metadata(path).map_err(|e| DemError::io(path, e))?;
+    if !meta.is_file() {
+        return Err(DemError::format(path, "not a regular file"));
+    }
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    match ext.as_str() {
+        "hgt" => super::srtm::read(path),
+        "tif" | "tiff" => super::geotiff::read(path),
+        "dem" => super::usgs::read(path),
+        _ => {
+            let mut head = [0u8; 4];
+            use std::io::Read;
+            let n = std::fs::File::open(path)
+                .and_then(|mut f| f.read(&mut head))
+                .map_err(|e| DemError::io(path, e))?;
+            if n == 4 && (&head == b"II*\0" || &head == b"MM\0*") {
+                super::geotiff::read(path)
+            } else {
+                Err(DemError::format(
+                    path,
+                    "unknown tile format (expected .hgt, .tif/.tiff or .dem)",
+                ))
+            }
+        }
+    }
+}
+
+impl TileSet {
+    /// Open files and/or directories of tiles (format by extension, TIFF also by content).
+    /// A directory contributes its files with extensions `.hgt`, `.tif`, `.tiff`, `.dem`
+    /// (not recursively); a directory without any is an error.
+    pub fn open(paths: &[PathBuf]) -> Result<TileSet, DemError> {
+        let mut tiles = Vec::new();
+        if paths.is_empty() {
+            return Err(DemError::format(Path::new("(none)"), "no DEM path given"));
+        }
+        for p in paths {
+            if p.is_dir() {
+                let rd = std::fs::read_dir(p).map_err(|e| DemError::io(p, e))?;
+                let mut files: Vec<PathBuf> = rd
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|f| {
+                        f.is_file()
+                            && f.extension().is_some_and(|e| {
+                                EXTS.contains(&e.to_string_lossy().to_ascii_lowercase().as_str())
+                            })
+                    })
+                    .collect();
+                files.sort();
+                if files.is_empty() {
+                    return Err(DemError::format(
+                        p,
+                        "directory contains no DEM tiles (.hgt, .tif, .tiff, .dem)",
+                    ));
+                }
+                for f in files {
+                    tiles.push(open_file(&f)?);
+                }
+            } else {
+                tiles.push(open_file(p)?);
+            }
+        }
+        Ok(Self::from_tiles(tiles))
+    }
+
+    /// Open a single path (file or directory).
+    pub fn open_path(path: &Path) -> Result<TileSet, DemError> {
+        Self::open(&[path.to_path_buf()])
+    }
+
+    /// A tile set from tiles already read.
+    pub fn from_tiles(tiles: Vec<Tile>) -> TileSet {
+        let lattice = Self::lattice_of(&tiles);
+        TileSet { tiles, lattice }
+    }
+
+    fn lattice_of(tiles: &[Tile]) -> Option<Lattice> {
+        let first = tiles.first()?;
+        if tiles.len() < 2 {
+            return None;
+        }
+        let (dx, dy) = (first.step[0], first.step[1]);
+        let mut offsets = Vec::new();
+        for t in tiles {
+            if !matches!(t.crs, Crs::Geographic(Datum::Wgs84))
+                || (t.step[0] - dx).abs() > 1e-9 * dx
+                || (t.step[1] - dy).abs() > 1e-9 * dy
+            {
+                return None;
+            }
+            let oc = (t.origin[0] - first.origin[0]) / dx;
+            let or = (first.origin[1] - t.origin[1]) / dy;
+            if (oc - oc.round()).abs() > 1e-4 || (or - or.round()).abs() > 1e-4 {
+                return None;
+            }
+            offsets.push((oc.round() as i64, or.round() as i64));
+        }
+        Some(Lattice {
+            left: first.origin[0],
+            top: first.origin[1],
+            dx,
+            dy,
+            offsets,
+        })
+    }
+
+    /// The tiles.
+    pub fn tiles(&self) -> &[Tile] {
+        &self.tiles
+    }
+
+    /// A post of the common lattice, from whichever tile holds it (metres).
+    fn lattice_post(&self, lat: &Lattice, col: i64, row: i64) -> Option<f64> {
+        for (t, &(oc, or)) in self.tiles.iter().zip(&lat.offsets) {
+            let (c, r) = (col - oc, row - or);
+            if c >= 0 && r >= 0 && (c as usize) < t.grid.cols && (r as usize) < t.grid.rows {
+                if let Some(v) = t.grid.post(r as usize, c as usize) {
+                    return Some(v * t.unit_to_m);
+                }
+            }
+        }
+        None
+    }
+
+    /// Bilinear on the common lattice across tiles; also returns the max of the 4 posts.
+    fn lattice_sample(&self, lat: f64, lon: f64) -> Option<(f64, f64)> {
+        let l = self.lattice.as_ref()?;
+        let x = (lon - l.left) / l.dx;
+        let y = (l.top - lat) / l.dy;
+        if !(x.is_finite() && y.is_finite()) {
+            return None;
+        }
+        let (c, r) = (x.floor(), y.floor());
+        let (tx, ty) = (x - c, y - r);
+        let (c, r) = (c as i64, r as i64);
+        let v00 = self.lattice_post(l, c, r)?;
+        let v01 = self.lattice_post(l, c + 1, r)?;
+        let v10 = self.lattice_post(l, c, r + 1)?;
+        let v11 = self.lattice_post(l, c + 1, r + 1)?;
+        let top = v00 + tx * (v01 - v00);
+        let bot = v10 + tx * (v11 - v10);
+        Some((top + ty * (bot - top), v00.max(v01).max(v10).max(v11)))
+    }
+
+    /// Bilinear ground elevation in metres AMSL at WGS84 `(lat, lon)`; `None` over voids and
+    /// outside coverage (never 0 or -32768). Adjacent tiles are seamless: SRTM tiles share edge
+    /// posts, and aligned GeoTIFF tiles are interpolated across the gap between their posts.
+    #[inline]
+    pub fn elevation(&self, lat: f64, lon: f64) -> Option<f64> {
+        if let [t] = self.tiles.as_slice() {
+            return t.elevation(lat, lon);
+        }
+        let mut in_hull = false;
+        for t in &self.tiles {
+            let [x, y] = t.index_of_geo(lat, lon);
+            if t.grid.in_hull(x, y) {
+                in_hull = true;
+                if let Some(v) = t.grid.bilinear(x, y) {
+                    return Some(v * t.unit_to_m);
+                }
+            }
+        }
+        if in_hull {
+            return None;
+        }
+        self.lattice_sample(lat, lon).map(|(v, _)| v)
+    }
+
+    /// Conservative maximum elevation (metres) along the straight segment `a -> b` in
+    /// latitude/longitude (`(lat, lon)` pairs): the maximum over all posts of every cell the
+    /// segment crosses; `None` when any part is void or outside coverage.
+    pub fn max_along(&self, a: (f64, f64), b: (f64, f64)) -> Option<f64> {
+        self.max_along_margin(a, b, 1e-9)
+    }
+
+    /// [`TileSet::max_along`] with the segment widened by `margin` cells on each side.
+    pub fn max_along_margin(&self, a: (f64, f64), b: (f64, f64), margin: f64) -> Option<f64> {
+        let mut best = f64::NEG_INFINITY;
+        let mut covered: Vec<(f64, f64)> = Vec::new();
+        for t in &self.tiles {
+            let geographic = matches!(t.crs, Crs::Geographic(Datum::Wgs84));
+            // Geographic tiles map the segment affinely; projected ones in short pieces.
+            let pieces = if geographic {
+                1
+            } else {
+                let pa = t.index_of_geo(a.0, a.1);
+                let pb = t.index_of_geo(b.0, b.1);
+                let len = ((pb[0] - pa[0]).powi(2) + (pb[1] - pa[1]).powi(2)).sqrt();
+                ((len / 20.0).ceil() as usize).clamp(1, 100_000)
+            };
+            let m = if geographic { margin } else { margin.max(0.01) };
+            for k in 0..pieces {
+                let t0 = k as f64 / pieces as f64;
+                let t1 = (k + 1) as f64 / pieces as f64;
+                let g0 = (a.0 + t0 * (b.0 - a.0), a.1 + t0 * (b.1 - a.1));
+                let g1 = (a.0 + t1 * (b.0 - a.0), a.1 + t1 * (b.1 - a.1));
+                let pa = t.index_of_geo(g0.0, g0.1);
+                let pb = t.index_of_geo(g1.0, g1.1);
+                let hull = [(t.grid.cols - 1) as f64, (t.grid.rows - 1) as f64];
+                if let Some((s0, s1)) = clip(pa, pb, hull) {
+                    let ca = lerp2(pa, pb, s0);
+                    let cb = lerp2(pa, pb, s1);
+                    let v = t.grid.max_on_chord(ca, cb, m)?;
+                    best = best.max(v * t.unit_to_m);
+                    covered.push((t0 + s0 * (t1 - t0), t0 + s1 * (t1 - t0)));
+                }
+            }
+        }
+        // Parts of the segment in no tile's post hull: the gap between aligned PixelIsArea
+        // tiles (sampled densely on the common lattice, corner posts included) or outside.
+        covered.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut gaps = Vec::new();
+        let mut reach = 0.0;
+        for (s, e) in covered {
+            if s > reach + 1e-9 {
+                gaps.push((reach, s));
+            }
+            reach = f64::max(reach, e);
+        }
+        if reach < 1.0 - 1e-9 {
+            gaps.push((reach, 1.0));
+        }
+        if !gaps.is_empty() {
+            let l = self.lattice.as_ref()?;
+            for (s, e) in gaps {
+                let dlat = (b.0 - a.0) * (e - s) / l.dy;
+                let dlon = (b.1 - a.1) * (e - s) / l.dx;
+                let n = ((dlat.abs().max(dlon.abs()) * 8.0).ceil() as usize).max(1);
+                for i in 0..=n {
+                    let t = s + (e - s) * i as f64 / n as f64;
+                    let (_, mx) =
+                        self.lattice_sample(a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1))?;
+                    best = best.max(mx);
+                }
+            }
+        }
+        best.is_finite().then_some(best)
+    }
+
+    /// The union (bounding box) of the tiles' post hulls, WGS84 degrees.
+    pub fn extent(&self) -> GeoExtent {
+        let mut it = self.tiles.iter().map(Tile::extent);
+        let first = it.next().expect("a tile set has at least one tile");
+        it.fold(first, |a, e| GeoExtent {
+            south: a.south.min(e.south),
+            north: a.north.max(e.north),
+            west: a.west.min(e.west),
+            east: a.east.max(e.east),
+        })
+    }
+
+    /// Finest post spacing in degrees (latitude direction; projected tiles converted).
+    pub fn resolution_deg(&self) -> f64 {
+        self.tiles
+            .iter()
+            .map(|t| match t.crs {
+                Crs::Geographic(_) => t.step[1],
+                Crs::Utm { .. } => t.step[1] / 111_000.0,
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Finest post spacing in metres.
+    pub fn resolution_m(&self) -> f64 {
+        self.tiles
+            .iter()
+            .map(|t| {
+                let (x, y) = t.spacing_m();
+                x.min(y)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Lowest and highest valid elevation (metres).
+    pub fn height_range(&self) -> (f64, f64) {
+        self.tiles.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, t| {
+            (
+                a.0.min(t.stats.min * t.unit_to_m),
+                a.1.max(t.stats.max * t.unit_to_m),
+            )
+        })
+    }
+
+    /// Number of void posts (inside the files' coverage).
+    pub fn void_count(&self) -> usize {
+        self.tiles.iter().map(Tile::voids).sum()
+    }
+
+    /// Bytes held by the posts of all tiles.
+    pub fn memory_bytes(&self) -> usize {
+        self.tiles.iter().map(|t| t.grid.bytes()).sum::<usize>()
+            + self.tiles.len() * std::mem::size_of::<Tile>()
+    }
+}
+
+fn lerp2(a: [f64; 2], b: [f64; 2], t: f64) -> [f64; 2] {
+    [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
+}
+
+/// Liang-Barsky: the parameter interval of `a -> b` inside `[0, hx] x [0, hy]`.
+fn clip(a: [f64; 2], b: [f64; 2], hull: [f64; 2]) -> Option<(f64, f64)> {
+    let eps = super::grid::SNAP * 0.5;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for k in 0..2 {
+        let d = b[k] - a[k];
+        let (lo, hi) = (-eps, hull[k] + eps);
+        if d.abs() < 1e-15 {
+            if a[k] < lo || a[k] > hi {
+                return None;
+            }
+        } else {
+            let mut u0 = (lo - a[k]) / d;
+            let mut u1 = (hi - a[k]) / d;
+            if u0 > u1 {
+                std::mem::swap(&mut u0, &mut u1);
+            }
+            t0 = t0.max(u0);
+            t1 = t1.min(u1);
+        }
+    }
+    if t0 <= t1 && t0.is_finite() && t1.is_finite() {
+        Some((t0, t1))
+    } else {
+        None
+    }
+}
