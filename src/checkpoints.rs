@@ -131,8 +131,10 @@ pub fn parse_csv(path: &Path, text: &str) -> Result<Vec<Checkpoint>, CheckpointE
             .iter()
             .position(|h| names.contains(&h.to_ascii_lowercase().as_str()))
     };
-    let (Some(ilat), Some(ilon)) = (find(&["lat", "latitude"]), find(&["lon", "lng", "longitude"]))
-    else {
+    let (Some(ilat), Some(ilon)) = (
+        find(&["lat", "latitude"]),
+        find(&["lon", "lng", "longitude"]),
+    ) else {
         return Err(perr(
             path,
             format!(
@@ -181,7 +183,10 @@ pub fn parse_geojson(path: &Path, text: &str) -> Result<Vec<Checkpoint>, Checkpo
     for (i, f) in feats.iter().enumerate() {
         let g = f.get("geometry");
         if g.and_then(|g| g.get("type")).and_then(|t| t.as_str()) != Some("Point") {
-            return Err(perr(path, format!("feature {}: geometry is not a Point", i + 1)));
+            return Err(perr(
+                path,
+                format!("feature {}: geometry is not a Point", i + 1),
+            ));
         }
         let c = g
             .and_then(|g| g.get("coordinates"))
@@ -189,8 +194,12 @@ pub fn parse_geojson(path: &Path, text: &str) -> Result<Vec<Checkpoint>, Checkpo
             .filter(|c| c.len() >= 2)
             .ok_or_else(|| perr(path, format!("feature {}: Point without [lon, lat]", i + 1)))?;
         let num = |x: &serde_json::Value| {
-            x.as_f64()
-                .ok_or_else(|| perr(path, format!("feature {}: coordinate {x} is not a number", i + 1)))
+            x.as_f64().ok_or_else(|| {
+                perr(
+                    path,
+                    format!("feature {}: coordinate {x} is not a number", i + 1),
+                )
+            })
         };
         let lon = num(&c[0])?;
         let lat = num(&c[1])?;
@@ -317,7 +326,11 @@ fn validate_named(
         .join(", ");
     for (i, c) in cps.iter().enumerate() {
         if !c.lat.is_finite() || !c.lon.is_finite() || c.lat.abs() > 90.0 || c.lon.abs() > 180.0 {
-            return Err(bad(i, c, "coordinates are not finite WGS84 degrees (NaN or out of range)".into()));
+            return Err(bad(
+                i,
+                c,
+                "coordinates are not finite WGS84 degrees (NaN or out of range)".into(),
+            ));
         }
         if !ext.contains(c.lat, c.lon) {
             return Err(bad(
@@ -330,7 +343,11 @@ fn validate_named(
             ));
         }
         let Some(h) = tiles.elevation(c.lat, c.lon) else {
-            return Err(bad(i, c, format!("on a void (no elevation) in the DEM {dem}")));
+            return Err(bad(
+                i,
+                c,
+                format!("on a void (no elevation) in the DEM {dem}"),
+            ));
         };
         if h > ceiling - clearance {
             return Err(bad(

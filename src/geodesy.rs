@@ -147,7 +147,11 @@ impl Ellipsoid {
         let (sl, cl) = lat.to_radians().sin_cos();
         let (so, co) = lon.to_radians().sin_cos();
         let n = self.a / (1.0 - e2 * sl * sl).sqrt();
-        [(n + h) * cl * co, (n + h) * cl * so, (n * (1.0 - e2) + h) * sl]
+        [
+            (n + h) * cl * co,
+            (n + h) * cl * so,
+            (n * (1.0 - e2) + h) * sl,
+        ]
     }
 
     /// ECEF metres to geodetic (degrees, degrees, metres above this ellipsoid).
@@ -358,13 +362,24 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let mut r = rand_pcg::Pcg64::seed_from_u64(seed);
         (0..n)
-            .map(|_| (r.random_range(-50_000.0..50_000.0), r.random_range(-50_000.0..50_000.0)))
+            .map(|_| {
+                (
+                    r.random_range(-50_000.0..50_000.0),
+                    r.random_range(-50_000.0..50_000.0),
+                )
+            })
             .collect()
     }
 
     #[test]
     fn enu_round_trip_within_1mm_over_50km() {
-        for &(lat0, lon0) in &[(40.4, -105.6), (44.5, -71.5), (-15.5, 166.5), (0.0, 0.0), (69.0, 20.0)] {
+        for &(lat0, lon0) in &[
+            (40.4, -105.6),
+            (44.5, -71.5),
+            (-15.5, 166.5),
+            (0.0, 0.0),
+            (69.0, 20.0),
+        ] {
             let f = LocalFrame::new(lat0, lon0);
             for (x, y) in rng_points(7, 300) {
                 let (lat, lon) = f.to_geo([x, y]);
@@ -415,10 +430,18 @@ mod tests {
     fn utm_round_trip_and_scale() {
         use geo::{Distance, Geodesic, Point};
         let tm = TransverseMercator::utm(Ellipsoid::WGS84, 10, true);
-        for &(lat, lon) in &[(37.7, -122.45), (37.0, -120.1), (48.0, -125.9), (33.0, -121.0)] {
+        for &(lat, lon) in &[
+            (37.7, -122.45),
+            (37.0, -120.1),
+            (48.0, -125.9),
+            (33.0, -121.0),
+        ] {
             let (e, n) = tm.forward(lat, lon);
             let (la, lo) = tm.inverse(e, n);
-            assert!((la - lat).abs() < 1e-8 && (lo - lon).abs() < 1e-8, "{la} {lo}");
+            assert!(
+                (la - lat).abs() < 1e-8 && (lo - lon).abs() < 1e-8,
+                "{la} {lo}"
+            );
             // Grid distance over 100 m / geodesic distance = point scale factor k, which for TM is
             // k0 * (1 + (E - E0)^2 / (2 R^2)) to first order.
             let (la2, lo2) = tm.inverse(e + 100.0, n);

@@ -62,11 +62,16 @@ fn every_gdal_sample_is_read_exactly_by_every_reader() {
         let tile = &set.tiles()[0];
         let void = (s.value + 32768.0).abs() < 1e-9;
         if s.kind == "native" {
-            // USGS DEM: easting/northing in UTM metres, value in feet.
+            // USGS DEM: easting/northing in UTM metres, value in feet; GDAL's -32767 = void.
             let g = GridTerrain::open(&path, HeightUnit::Native).unwrap();
             let got = g.post_at(s.x, s.y);
             let h = g.height(s.x, s.y);
             assert_eq!(got, h, "{} at {},{}", s.file, s.x, s.y);
+            if (s.value + 32767.0).abs() < 1e-9 {
+                assert_eq!(got, None, "{} native void at {},{}", s.file, s.x, s.y);
+                *checked.entry(s.file.clone()).or_default() += 1;
+                continue;
+            }
             assert!(
                 got.is_some_and(|v| same(v, s.value)),
                 "{} native {},{}: {got:?} vs {}",
@@ -166,10 +171,32 @@ fn usgs_dem_lat_lon_agrees_with_gdal_wgs84_warp() {
     diffs.sort_by(f64::total_cmp);
     let median = diffs[diffs.len() / 2];
     let p90 = diffs[diffs.len() * 9 / 10];
-    eprintln!("usgs vs warp: n={} median {median:.3} m p90 {p90:.3} m", diffs.len());
+    eprintln!(
+        "usgs vs warp: n={} median {median:.3} m p90 {p90:.3} m",
+        diffs.len()
+    );
     assert!(diffs.len() > 3000);
     // A datum or projection error of tens of metres would show as several metres here.
     assert!(median < 0.6 && p90 < 2.5, "median {median} p90 {p90}");
+    // Ignoring the NAD27 -> WGS84 shift (~100 m here) is clearly worse: the shift is applied
+    // and in the right direction.
+    let mut t = a.tiles()[0].clone();
+    t.crs = terraplan::dem::Crs::utm(10, true, terraplan::geodesy::Datum::Wgs84);
+    let wrong = TileSet::from_tiles(vec![t]);
+    let mut d2 = Vec::new();
+    for i in 0..60 {
+        for j in 0..60 {
+            let lat = 37.635 + 0.1 * i as f64 / 60.0;
+            let lon = -122.49 + 0.1 * j as f64 / 60.0;
+            if let (Some(x), Some(y)) = (wrong.elevation(lat, lon), b.elevation(lat, lon)) {
+                d2.push((x - y).abs());
+            }
+        }
+    }
+    d2.sort_by(f64::total_cmp);
+    let median2 = d2[d2.len() / 2];
+    eprintln!("usgs without datum shift: median {median2:.3} m");
+    assert!(median2 > 3.0 * median, "{median2} vs {median}");
 }
 
 /// Posts of a real tile as i16.
@@ -190,7 +217,9 @@ fn adjacent_srtm_tiles_are_seamless() {
     let n = 1201;
     // East neighbour N44W071 made of the real posts mirrored east-west, so its western edge
     // column equals N44W072's eastern edge column (SRTM tiles share edge posts).
-    let mirrored: Vec<i16> = (0..n * n).map(|i| posts[(i / n) * n + (n - 1 - i % n)]).collect();
+    let mirrored: Vec<i16> = (0..n * n)
+        .map(|i| posts[(i / n) * n + (n - 1 - i % n)])
+        .collect();
     let dir = support::tempdir();
     std::fs::copy(&src, dir.path().join("N44W072.hgt")).unwrap();
     terraplan::dem::srtm::write(&dir.path().join("N44W071.hgt"), &mirrored).unwrap();
@@ -256,7 +285,24 @@ fn write_geotiff_i16(
 }
 
 fn keys(raster_type: u16, geog: u16) -> Vec<u16> {
-    vec![1, 1, 0, 3, 1024, 0, 1, 2, 1025, 0, 1, raster_type, 2048, 0, 1, geog]
+    vec![
+        1,
+        1,
+        0,
+        3,
+        1024,
+        0,
+        1,
+        2,
+        1025,
+        0,
+        1,
+        raster_type,
+        2048,
+        0,
+        1,
+        geog,
+    ]
 }
 
 fn sub_grid(posts: &[i16], n: usize, c0: usize, c1: usize) -> Vec<i16> {
@@ -284,7 +330,14 @@ fn split_geotiff_tiles_are_seamless_with_and_without_shared_posts() {
         let (rt, off) = if shared { (2, 0.0) } else { (1, 0.5) };
         for (name, c0, c1) in [("w.tif", 0, w_end), ("e.tif", e_start, n)] {
             let data = sub_grid(&posts, n, c0, c1);
-            let tie = [0.0, 0.0, 0.0, -72.0 + (c0 as f64 - off) * d, 45.0 + off * d, 0.0];
+            let tie = [
+                0.0,
+                0.0,
+                0.0,
+                -72.0 + (c0 as f64 - off) * d,
+                45.0 + off * d,
+                0.0,
+            ];
             write_geotiff_i16(
                 &dir.path().join(name),
                 (c1 - c0) as u32,
@@ -303,7 +356,10 @@ fn split_geotiff_tiles_are_seamless_with_and_without_shared_posts() {
             let lon = -72.0 + 599.0 * d + (k % 23) as f64 * d / 11.0;
             let a = set.elevation(lat, lon).unwrap();
             let b = whole.elevation(lat, lon).unwrap();
-            assert!((a - b).abs() < 1e-6, "shared={shared} {lat},{lon}: {a} vs {b}");
+            assert!(
+                (a - b).abs() < 1e-6,
+                "shared={shared} {lat},{lon}: {a} vs {b}"
+            );
         }
         for k in 0..50 {
             let lat = 44.1 + k as f64 * 0.015;
@@ -331,11 +387,19 @@ fn geotiff_encodings_and_pixel_types_decode_identically() {
     }
     let dx = t.step[0];
     let dy = t.step[1];
-    let tie = [0.0, 0.0, 0.0, t.origin[0] - 0.5 * dx, t.origin[1] + 0.5 * dy, 0.0];
+    let tie = [
+        0.0,
+        0.0,
+        0.0,
+        t.origin[0] - 0.5 * dx,
+        t.origin[1] + 0.5 * dy,
+        0.0,
+    ];
     let k = keys(1, 4326);
     let dir = support::tempdir();
     let tag_all = |d: &mut tiff::encoder::DirectoryEncoder<'_, std::fs::File, _>| {
-        d.write_tag(Tag::ModelPixelScaleTag, &[dx, dy, 0.0][..]).unwrap();
+        d.write_tag(Tag::ModelPixelScaleTag, &[dx, dy, 0.0][..])
+            .unwrap();
         d.write_tag(Tag::ModelTiepointTag, &tie[..]).unwrap();
         d.write_tag(Tag::GeoKeyDirectoryTag, &k[..]).unwrap();
     };
@@ -344,7 +408,11 @@ fn geotiff_encodings_and_pixel_types_decode_identically() {
     {
         let mut enc = TiffEncoder::new(std::fs::File::create(&p1).unwrap()).unwrap();
         let mut img = enc
-            .new_image_with_compression::<colortype::Gray16, _>(w, h, compression::Deflate::default())
+            .new_image_with_compression::<colortype::Gray16, _>(
+                w,
+                h,
+                compression::Deflate::default(),
+            )
             .unwrap();
         tag_all(img.encoder());
         img.write_data(&u16s).unwrap();
@@ -377,7 +445,8 @@ fn geotiff_encodings_and_pixel_types_decode_identically() {
         let mut enc = TiffEncoder::new(std::fs::File::create(&p3).unwrap()).unwrap();
         let mut img = enc.new_image::<colortype::Gray32Float>(w, h).unwrap();
         let d = img.encoder();
-        d.write_tag(Tag::ModelPixelScaleTag, &[dx, dy, 0.0][..]).unwrap();
+        d.write_tag(Tag::ModelPixelScaleTag, &[dx, dy, 0.0][..])
+            .unwrap();
         d.write_tag(Tag::ModelTiepointTag, &tie_p[..]).unwrap();
         d.write_tag(Tag::GeoKeyDirectoryTag, &kp[..]).unwrap();
         d.write_tag(Tag::GdalNodata, "-9999").unwrap();
@@ -386,7 +455,16 @@ fn geotiff_encodings_and_pixel_types_decode_identically() {
     // int16 LZW
     let p4 = dir.path().join("i16-lzw.tif");
     let i16s: Vec<i16> = u16s.iter().map(|&v| v as i16).collect();
-    write_geotiff_i16(&p4, w, h, &i16s, tie, [dx, dy, 0.0], Some(&k), Some("-32768"));
+    write_geotiff_i16(
+        &p4,
+        w,
+        h,
+        &i16s,
+        tie,
+        [dx, dy, 0.0],
+        Some(&k),
+        Some("-32768"),
+    );
     let e = orig.extent();
     for p in [&p1, &p2, &p3, &p4] {
         let s = TileSet::open_path(p).unwrap();
@@ -402,7 +480,11 @@ fn geotiff_encodings_and_pixel_types_decode_identically() {
         }
     }
     let s3 = TileSet::open_path(&p3).unwrap();
-    assert_eq!(s3.elevation(e.north, e.west), None, "nodata corner is a void");
+    assert_eq!(
+        s3.elevation(e.north, e.west),
+        None,
+        "nodata corner is a void"
+    );
     assert_eq!(s3.void_count(), 1);
     // The float copy of the SF tile (deflate + floating-point predictor) is the real one.
 }
@@ -443,7 +525,10 @@ fn voids_give_none_never_a_fake_height() {
     }
     assert!(seen > 5000);
     let (lo, hi) = set.height_range();
-    assert!(lo > -100.0 && hi < 2000.0, "void sentinel leaked into the range: {lo} {hi}");
+    assert!(
+        lo > -100.0 && hi < 2000.0,
+        "void sentinel leaked into the range: {lo} {hi}"
+    );
 }
 
 #[test]
@@ -493,13 +578,23 @@ fn local_dem_fast_mapping_is_within_a_centimetre_and_walk_is_conservative() {
                 (b.x_min, b.y_min + s * b.height()),
                 (b.x_max, b.y_min + s * b.height()),
             ] {
-                assert!(dem.height(x, y).is_some(), "{}: border {x},{y}", path.display());
+                assert!(
+                    dem.height(x, y).is_some(),
+                    "{}: border {x},{y}",
+                    path.display()
+                );
             }
         }
         // The segment walk is never below densely sampled heights.
         for _ in 0..200 {
-            let a = [rng.random_range(b.x_min..b.x_max), rng.random_range(b.y_min..b.y_max)];
-            let c = [rng.random_range(b.x_min..b.x_max), rng.random_range(b.y_min..b.y_max)];
+            let a = [
+                rng.random_range(b.x_min..b.x_max),
+                rng.random_range(b.y_min..b.y_max),
+            ];
+            let c = [
+                rng.random_range(b.x_min..b.x_max),
+                rng.random_range(b.y_min..b.y_max),
+            ];
             let m = dem.max_height_on_segment(a, c).unwrap();
             let len = ((c[0] - a[0]).powi(2) + (c[1] - a[1]).powi(2)).sqrt();
             let n = (len / (dem.cell_size() / 16.0)).ceil() as usize;
@@ -547,7 +642,11 @@ fn grid_terrain_uses_native_metres_and_the_chosen_height_unit() {
     let mx = ft.max_height_on_segment(a, c).unwrap();
     for k in 0..=2000 {
         let t = k as f64 / 2000.0;
-        assert!(ft.height(a[0] + t * (c[0] - a[0]), a[1] + t * (c[1] - a[1])).unwrap() <= mx);
+        assert!(
+            ft.height(a[0] + t * (c[0] - a[0]), a[1] + t * (c[1] - a[1]))
+                .unwrap()
+                <= mx
+        );
     }
     // A geographic tile has no metric native grid.
     assert!(GridTerrain::open(&support::bundled_tile(), HeightUnit::Metres).is_err());
@@ -580,14 +679,23 @@ fn bad_tiles_fail_with_one_line_naming_the_file() {
     assert_bad_input(&["dem", "info", &s(&big)], &s(&big), "neither SRTM3");
     let noname = d.join("tile.hgt");
     std::fs::write(&noname, vec![0u8; 2_884_802]).unwrap();
-    assert_bad_input(&["dem", "info", &s(&noname)], &s(&noname), "south-west corner");
+    assert_bad_input(
+        &["dem", "info", &s(&noname)],
+        &s(&noname),
+        "south-west corner",
+    );
     // A plain TIFF without georeferencing.
     let plain = d.join("plain.tif");
     {
         let mut enc = TiffEncoder::new(std::fs::File::create(&plain).unwrap()).unwrap();
-        enc.write_image::<colortype::Gray16>(4, 4, &[1u16; 16]).unwrap();
+        enc.write_image::<colortype::Gray16>(4, 4, &[1u16; 16])
+            .unwrap();
     }
-    assert_bad_input(&["dem", "info", &s(&plain)], &s(&plain), "without georeferencing");
+    assert_bad_input(
+        &["dem", "info", &s(&plain)],
+        &s(&plain),
+        "without georeferencing",
+    );
     // GeoKeys that name no CRS (only the raster type).
     let nocrs = d.join("nocrs.tif");
     write_geotiff_i16(
@@ -603,7 +711,16 @@ fn bad_tiles_fail_with_one_line_naming_the_file() {
     assert_bad_input(&["dem", "info", &s(&nocrs)], &s(&nocrs), "no CRS");
     // No GeoKeyDirectory at all.
     let nokeys = d.join("nokeys.tif");
-    write_geotiff_i16(&nokeys, 4, 4, &[1; 16], [0.0, 0.0, 0.0, 10.0, 50.0, 0.0], [0.1, 0.1, 0.0], None, None);
+    write_geotiff_i16(
+        &nokeys,
+        4,
+        4,
+        &[1; 16],
+        [0.0, 0.0, 0.0, 10.0, 50.0, 0.0],
+        [0.1, 0.1, 0.0],
+        None,
+        None,
+    );
     assert_bad_input(&["dem", "info", &s(&nokeys)], &s(&nokeys), "CRS is unknown");
     // Unknown CRS: Web Mercator.
     let merc = d.join("merc.tif");
@@ -619,7 +736,16 @@ fn bad_tiles_fail_with_one_line_naming_the_file() {
     );
     assert_bad_input(&["dem", "info", &s(&merc)], &s(&merc), "EPSG:3857");
     let nad83geo = d.join("geo4269.tif");
-    write_geotiff_i16(&nad83geo, 4, 4, &[1; 16], [0.0, 0.0, 0.0, 10.0, 50.0, 0.0], [0.1, 0.1, 0.0], Some(&keys(1, 4269)), None);
+    write_geotiff_i16(
+        &nad83geo,
+        4,
+        4,
+        &[1; 16],
+        [0.0, 0.0, 0.0, 10.0, 50.0, 0.0],
+        [0.1, 0.1, 0.0],
+        Some(&keys(1, 4269)),
+        None,
+    );
     assert_bad_input(&["dem", "info", &s(&nad83geo)], &s(&nad83geo), "EPSG:4269");
     // Not a TIFF at all, with a .tif name.
     let junk = d.join("junk.tif");
@@ -645,8 +771,16 @@ fn bad_tiles_fail_with_one_line_naming_the_file() {
     );
     // A bad --at.
     let tile = support::bundled_tile();
-    assert_bad_input(&["dem", "sample", &s(&tile), "--at", "40.3;-105.7"], "40.3;-105.7", "LAT,LON");
-    assert_bad_input(&["dem", "sample", &s(&tile), "--at", "NaN,-105.7"], "NaN", "not");
+    assert_bad_input(
+        &["dem", "sample", &s(&tile), "--at", "40.3;-105.7"],
+        "40.3;-105.7",
+        "LAT,LON",
+    );
+    assert_bad_input(
+        &["dem", "sample", &s(&tile), "--at", "NaN,-105.7"],
+        "NaN",
+        "not",
+    );
 }
 
 #[test]
@@ -690,20 +824,35 @@ fn checkpoint_validation_names_the_checkpoint_and_reason() {
     let mut v = ok.clone();
     v[1] = cp("far", 41.0, -105.75);
     let m = msg(checkpoints::validate(&v, &tiles, ceiling, 50.0));
-    assert!(m.contains("\"far\"") && m.contains("outside the DEM"), "{m}");
+    assert!(
+        m.contains("\"far\"") && m.contains("outside the DEM"),
+        "{m}"
+    );
     let mut v = ok.clone();
     v[2].lat = f64::NAN;
     let m = msg(checkpoints::validate(&v, &tiles, ceiling, 50.0));
     assert!(m.contains("\"c\"") && m.contains("NaN"), "{m}");
     let m = msg(checkpoints::validate(&ok, &tiles, lo + 10.0, 50.0));
-    assert!(m.contains("\"a\"") && m.contains("breaks the ceiling"), "{m}");
+    assert!(
+        m.contains("\"a\"") && m.contains("breaks the ceiling"),
+        "{m}"
+    );
     let mut v = ok.clone();
     v.push(cp("d", 40.30, -105.80));
     let m = msg(checkpoints::validate(&v, &tiles, ceiling, 50.0));
-    assert!(m.contains("\"a\"") && m.contains("\"d\"") && m.contains("duplicates"), "{m}");
+    assert!(
+        m.contains("\"a\"") && m.contains("\"d\"") && m.contains("duplicates"),
+        "{m}"
+    );
     let m = msg(checkpoints::validate(&ok[..2], &tiles, ceiling, 50.0));
     assert!(m.contains("at least 3"), "{m}");
-    let m = msg(checkpoints::validate_file(Path::new("x.csv"), &ok[..2], &tiles, ceiling, 50.0));
+    let m = msg(checkpoints::validate_file(
+        Path::new("x.csv"),
+        &ok[..2],
+        &tiles,
+        ceiling,
+        50.0,
+    ));
     assert!(m.starts_with("x.csv"), "{m}");
     if let Some(p) = support::shared_or_skip("cp_void", "dem/S16E166.hgt") {
         let s = TileSet::open_path(&p).unwrap();
@@ -721,7 +870,11 @@ fn checkpoint_validation_names_the_checkpoint_and_reason() {
 #[test]
 fn checkpoint_files_csv_and_geojson_round_trip() {
     let dir = support::tempdir();
-    let list = vec![cp("a", 40.3, -105.8), cp("b", 40.35, -105.75), cp("c", 40.25, -105.7)];
+    let list = vec![
+        cp("a", 40.3, -105.8),
+        cp("b", 40.35, -105.75),
+        cp("c", 40.25, -105.7),
+    ];
     for name in ["x.csv", "x.geojson"] {
         let p = dir.path().join(name);
         checkpoints::save(&p, &list).unwrap();
@@ -767,7 +920,15 @@ fn random_checkpoints_are_deterministic_and_valid() {
         assert!(tiles.elevation(p.lat, p.lon).unwrap() <= 3650.0);
     }
     // Impossible: a ceiling below all terrain.
-    let e = checkpoints::random(&tiles, &RandomOptions { ceiling: 2000.0, count: 3, ..o }).unwrap_err();
+    let e = checkpoints::random(
+        &tiles,
+        &RandomOptions {
+            ceiling: 2000.0,
+            count: 3,
+            ..o
+        },
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("could place only 0 of 3"), "{e}");
     // Through the binary, twice: byte-identical files.
     let dir = support::tempdir();
@@ -775,8 +936,20 @@ fn random_checkpoints_are_deterministic_and_valid() {
     for k in 0..2 {
         let p = dir.path().join(format!("r{k}.csv"));
         let out = support::run(&[
-            "checkpoints", "random", "--dem", "dem/rmnp-dem.tif", "--count", "40", "--ceiling", "3700",
-            "--clearance", "50", "--seed", "1", "--out", &p.display().to_string(),
+            "checkpoints",
+            "random",
+            "--dem",
+            "dem/rmnp-dem.tif",
+            "--count",
+            "40",
+            "--ceiling",
+            "3700",
+            "--clearance",
+            "50",
+            "--seed",
+            "1",
+            "--out",
+            &p.display().to_string(),
         ]);
         assert!(out.status.success(), "{}", support::stderr(&out));
         outs.push(std::fs::read_to_string(&p).unwrap());
@@ -790,7 +963,15 @@ fn random_checkpoints_are_deterministic_and_valid() {
     checkpoints::validate(&l, &tiles, 3700.0, 50.0).unwrap();
     // Bad DEM path for random: exit 3 naming it.
     let out = support::run(&[
-        "checkpoints", "random", "--dem", "nope.tif", "--ceiling", "3700", "--clearance", "50", "--out",
+        "checkpoints",
+        "random",
+        "--dem",
+        "nope.tif",
+        "--ceiling",
+        "3700",
+        "--clearance",
+        "50",
+        "--out",
         &dir.path().join("z.csv").display().to_string(),
     ]);
     assert_eq!(out.status.code(), Some(3));

@@ -60,13 +60,21 @@ pub fn run(cmd: CheckpointsCmd) -> CmdResult {
 fn random(a: RandomArgs) -> CmdResult {
     let bad = |m: String| Failure::new(Exit::BadInput, anyhow::anyhow!(m));
     if !(a.ceiling.is_finite() && a.clearance.is_finite() && a.clearance >= 0.0) {
-        return Err(bad(format!("--ceiling {} / --clearance {}: need finite numbers, clearance >= 0", a.ceiling, a.clearance)));
+        return Err(bad(format!(
+            "--ceiling {} / --clearance {}: need finite numbers, clearance >= 0",
+            a.ceiling, a.clearance
+        )));
     }
     if a.count == 0 {
         return Err(bad("--count must be at least 1".into()));
     }
-    if !(a.margin.is_finite() && a.margin >= 0.0) || a.min_separation.is_some_and(|s| !(s.is_finite() && s >= 0.0)) {
-        return Err(bad("--margin / --min-separation must be finite and >= 0".into()));
+    if !(a.margin.is_finite() && a.margin >= 0.0)
+        || a.min_separation
+            .is_some_and(|s| !(s.is_finite() && s >= 0.0))
+    {
+        return Err(bad(
+            "--margin / --min-separation must be finite and >= 0".into()
+        ));
     }
     let tiles = TileSet::open_path(&a.dem).exit(Exit::BadInput)?;
     let opts = RandomOptions {
@@ -77,8 +85,7 @@ fn random(a: RandomArgs) -> CmdResult {
         min_separation: a.min_separation,
         margin: a.margin,
     };
-    let list = cps::random(&tiles, &opts)
-        .map_err(|e| bad(format!("{}: {e}", a.dem.display())))?;
+    let list = cps::random(&tiles, &opts).map_err(|e| bad(format!("{}: {e}", a.dem.display())))?;
     if list.len() >= 3 {
         cps::validate_file(&a.out, &list, &tiles, a.ceiling, a.clearance).exit(Exit::Internal)?;
     }

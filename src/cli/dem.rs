@@ -72,7 +72,11 @@ fn info(a: InfoArgs) -> CmdResult {
         let (sx, sy) = t.spacing_m();
         let datum = t.crs.datum();
         let (step_x, step_y) = (t.step[0], t.step[1]);
-        let units = if matches!(t.crs, Crs::Geographic(_)) { "deg" } else { "m" };
+        let units = if matches!(t.crs, Crs::Geographic(_)) {
+            "deg"
+        } else {
+            "m"
+        };
         tiles.push(serde_json::json!({
             "path": t.path.display().to_string(),
             "format": t.format.name(),
@@ -125,8 +129,7 @@ fn info(a: InfoArgs) -> CmdResult {
             "voids": set.void_count(),
             "memory_bytes": set.memory_bytes(),
         });
-        let s = serde_json::to_string_pretty(&v)
-            .map_err(|e| Failure::new(Exit::Internal, e))?;
+        let s = serde_json::to_string_pretty(&v).map_err(|e| Failure::new(Exit::Internal, e))?;
         return print(&(s + "\n"));
     }
     text.push_str(&format!(
@@ -142,8 +145,12 @@ pub fn parse_latlon(s: &str) -> Result<(f64, f64), String> {
     let (Some(a), Some(b), None) = (it.next(), it.next(), it.next()) else {
         return Err(format!("--at {s:?}: expected LAT,LON"));
     };
-    let lat: f64 = a.parse().map_err(|_| format!("--at {s:?}: latitude {a:?} is not a number"))?;
-    let lon: f64 = b.parse().map_err(|_| format!("--at {s:?}: longitude {b:?} is not a number"))?;
+    let lat: f64 = a
+        .parse()
+        .map_err(|_| format!("--at {s:?}: latitude {a:?} is not a number"))?;
+    let lon: f64 = b
+        .parse()
+        .map_err(|_| format!("--at {s:?}: longitude {b:?} is not a number"))?;
     if !(lat.is_finite() && lon.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
         return Err(format!("--at {s:?}: not a latitude/longitude in degrees"));
     }
@@ -151,12 +158,11 @@ pub fn parse_latlon(s: &str) -> Result<(f64, f64), String> {
 }
 
 fn sample(a: SampleArgs) -> CmdResult {
-    let pts = a
-        .at
-        .iter()
-        .map(|s| parse_latlon(s))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| Failure::new(Exit::BadInput, anyhow::anyhow!(e)))?;
+    let pts =
+        a.at.iter()
+            .map(|s| parse_latlon(s))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| Failure::new(Exit::BadInput, anyhow::anyhow!(e)))?;
     let set = TileSet::open_path(&a.path).exit(Exit::BadInput)?;
     let vals: Vec<Option<f64>> = pts.iter().map(|&(la, lo)| set.elevation(la, lo)).collect();
     if a.json {

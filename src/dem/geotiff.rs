@@ -41,7 +41,10 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
     let (width, height) = dec.dimensions().map_err(tiff_err)?;
     let (cols, rows) = (width as usize, height as usize);
     if cols < 2 || rows < 2 {
-        return Err(DemError::format(path, format!("raster {cols}x{rows} is too small (need at least 2x2 posts)")));
+        return Err(DemError::format(
+            path,
+            format!("raster {cols}x{rows} is too small (need at least 2x2 posts)"),
+        ));
     }
 
     let scale = dec.find_tag(Tag::ModelPixelScaleTag).ok().flatten();
@@ -77,8 +80,17 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
             ))
         }
     };
-    if !(dx.is_finite() && dy.is_finite() && dx > 0.0 && dy > 0.0 && x0.is_finite() && y0.is_finite()) {
-        return Err(DemError::format(path, format!("invalid pixel scale {dx} x {dy}")));
+    if !(dx.is_finite()
+        && dy.is_finite()
+        && dx > 0.0
+        && dy > 0.0
+        && x0.is_finite()
+        && y0.is_finite())
+    {
+        return Err(DemError::format(
+            path,
+            format!("invalid pixel scale {dx} x {dy}"),
+        ));
     }
 
     let keys = match dec.find_tag(Tag::GeoKeyDirectoryTag).ok().flatten() {
@@ -115,9 +127,14 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
         .flatten()
         .unwrap_or(1);
     if spp != 1 {
-        return Err(DemError::format(path, format!("{spp} samples per pixel; an elevation GeoTIFF has one band")));
+        return Err(DemError::format(
+            path,
+            format!("{spp} samples per pixel; an elevation GeoTIFF has one band"),
+        ));
     }
-    let image = dec.read_image().map_err(|e| DemError::format(path, format!("cannot decode raster: {e}")))?;
+    let image = dec
+        .read_image()
+        .map_err(|e| DemError::format(path, format!("cannot decode raster: {e}")))?;
     let int_void = |lo: f64, hi: f64| nodata.filter(|v| v.fract() == 0.0 && *v >= lo && *v <= hi);
     let floats = |v: Vec<f32>| {
         let nd = nodata.map(|n| n as f32);
@@ -147,7 +164,12 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
         DecodingResult::U8(d) => (floats(d.into_iter().map(f32::from).collect()), "uint8"),
         DecodingResult::I32(d) => (floats(d.into_iter().map(|x| x as f32).collect()), "int32"),
         DecodingResult::F64(d) => (floats(d.into_iter().map(|x| x as f32).collect()), "float64"),
-        _ => return Err(DemError::format(path, "unsupported sample type (need int16, uint16 or float32)")),
+        _ => {
+            return Err(DemError::format(
+                path,
+                "unsupported sample type (need int16, uint16 or float32)",
+            ))
+        }
     };
     let len = match &samples {
         Samples::I16 { data, .. } => data.len(),
@@ -155,12 +177,19 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
         Samples::F32 { data } => data.len(),
     };
     if len != rows * cols {
-        return Err(DemError::format(path, format!("decoded {len} samples for a {cols}x{rows} raster")));
+        return Err(DemError::format(
+            path,
+            format!("decoded {len} samples for a {cols}x{rows} raster"),
+        ));
     }
     let mut tile = Tile::new(
         path,
         Format::GeoTiff,
-        Grid { rows, cols, samples },
+        Grid {
+            rows,
+            cols,
+            samples,
+        },
         crs,
         [left, top],
         [dx, dy],
@@ -169,12 +198,19 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
     );
     tile.detail = format!(
         "{type_name}, {}, {crs_name}",
-        if pixel_is_point { "PixelIsPoint" } else { "PixelIsArea" }
+        if pixel_is_point {
+            "PixelIsPoint"
+        } else {
+            "PixelIsArea"
+        }
     );
     Ok(tile)
 }
 
-fn crs_from_keys(path: &Path, geokey: &dyn Fn(u16) -> Option<u16>) -> Result<(Crs, String), DemError> {
+fn crs_from_keys(
+    path: &Path,
+    geokey: &dyn Fn(u16) -> Option<u16>,
+) -> Result<(Crs, String), DemError> {
     let model = geokey(key::MODEL_TYPE);
     let geog = geokey(key::GEOGRAPHIC_TYPE);
     let proj = geokey(key::PROJECTED_CS_TYPE);
@@ -184,36 +220,70 @@ fn crs_from_keys(path: &Path, geokey: &dyn Fn(u16) -> Option<u16>) -> Result<(Cr
             "GeoKeys name no CRS (no GTModelTypeGeoKey, GeographicTypeGeoKey or ProjectedCSTypeGeoKey)",
         ));
     }
-    let supported = "supported: EPSG:4326 WGS84 lat/lon, WGS84 UTM EPSG:326zz/327zz, NAD27 UTM EPSG:267zz";
+    let supported =
+        "supported: EPSG:4326 WGS84 lat/lon, WGS84 UTM EPSG:326zz/327zz, NAD27 UTM EPSG:267zz";
     if model == Some(1) || (model.is_none() && proj.is_some()) {
         let code = match proj {
             Some(c) => c,
-            None => return Err(DemError::format(path, "projected GeoTIFF whose GeoKeys name no ProjectedCSTypeGeoKey (no CRS)")),
+            None => {
+                return Err(DemError::format(
+                    path,
+                    "projected GeoTIFF whose GeoKeys name no ProjectedCSTypeGeoKey (no CRS)",
+                ))
+            }
         };
         return match code {
-            32601..=32660 => Ok((Crs::utm((code - 32600) as u8, true, Datum::Wgs84), format!("EPSG:{code} WGS84 / UTM zone {}N", code - 32600))),
-            32701..=32760 => Ok((Crs::utm((code - 32700) as u8, false, Datum::Wgs84), format!("EPSG:{code} WGS84 / UTM zone {}S", code - 32700))),
-            26703..=26722 => Ok((Crs::utm((code - 26700) as u8, true, Datum::Nad27), format!("EPSG:{code} NAD27 / UTM zone {}N", code - 26700))),
-            32767 => Err(DemError::format(path, format!("unsupported CRS: user-defined projection ({supported})"))),
-            c => Err(DemError::format(path, format!("unsupported CRS EPSG:{c} ({supported})"))),
+            32601..=32660 => Ok((
+                Crs::utm((code - 32600) as u8, true, Datum::Wgs84),
+                format!("EPSG:{code} WGS84 / UTM zone {}N", code - 32600),
+            )),
+            32701..=32760 => Ok((
+                Crs::utm((code - 32700) as u8, false, Datum::Wgs84),
+                format!("EPSG:{code} WGS84 / UTM zone {}S", code - 32700),
+            )),
+            26703..=26722 => Ok((
+                Crs::utm((code - 26700) as u8, true, Datum::Nad27),
+                format!("EPSG:{code} NAD27 / UTM zone {}N", code - 26700),
+            )),
+            32767 => Err(DemError::format(
+                path,
+                format!("unsupported CRS: user-defined projection ({supported})"),
+            )),
+            c => Err(DemError::format(
+                path,
+                format!("unsupported CRS EPSG:{c} ({supported})"),
+            )),
         };
     }
     if model == Some(2) || (model.is_none() && geog.is_some()) {
         return match geog {
             Some(4326) => Ok((Crs::Geographic(Datum::Wgs84), "EPSG:4326 WGS84".to_string())),
-            Some(32767) if geokey(key::GEOG_DATUM) == Some(6326) => {
-                Ok((Crs::Geographic(Datum::Wgs84), "user-defined geographic on WGS84 datum".to_string()))
-            }
+            Some(32767) if geokey(key::GEOG_DATUM) == Some(6326) => Ok((
+                Crs::Geographic(Datum::Wgs84),
+                "user-defined geographic on WGS84 datum".to_string(),
+            )),
             Some(32767) => Err(DemError::format(
                 path,
-                format!("unsupported CRS: user-defined geographic CRS with datum {:?} ({supported})", geokey(key::GEOG_DATUM)),
+                format!(
+                    "unsupported CRS: user-defined geographic CRS with datum {:?} ({supported})",
+                    geokey(key::GEOG_DATUM)
+                ),
             )),
-            Some(c) => Err(DemError::format(path, format!("unsupported CRS EPSG:{c} ({supported})"))),
-            None => Err(DemError::format(path, "geographic GeoTIFF whose GeoKeys name no GeographicTypeGeoKey (no CRS)")),
+            Some(c) => Err(DemError::format(
+                path,
+                format!("unsupported CRS EPSG:{c} ({supported})"),
+            )),
+            None => Err(DemError::format(
+                path,
+                "geographic GeoTIFF whose GeoKeys name no GeographicTypeGeoKey (no CRS)",
+            )),
         };
     }
     Err(DemError::format(
         path,
-        format!("unsupported CRS: GTModelTypeGeoKey = {} ({supported})", model.unwrap_or(0)),
+        format!(
+            "unsupported CRS: GTModelTypeGeoKey = {} ({supported})",
+            model.unwrap_or(0)
+        ),
     ))
 }

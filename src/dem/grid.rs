@@ -276,7 +276,12 @@ mod tests {
 
     #[test]
     fn voids_only_matter_with_weight() {
-        let g = grid(2, 2, |r, c| if r == 1 && c == 1 { -32768 } else { 5 }, Some(-32768));
+        let g = grid(
+            2,
+            2,
+            |r, c| if r == 1 && c == 1 { -32768 } else { 5 },
+            Some(-32768),
+        );
         assert_eq!(g.bilinear(0.0, 0.0), Some(5.0));
         assert_eq!(g.bilinear(1.0 - 1e-7, 0.0), Some(5.0));
         assert_eq!(g.bilinear(1.0, 1.0), None);

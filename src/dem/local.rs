@@ -244,7 +244,11 @@ fn inner_rect(tiles: &TileSet, frame: &LocalFrame) -> Rect {
     let nn = local(&edges[3]);
     let fold = |v: &[[f64; 2]], k: usize, max: bool| {
         v.iter().map(|p| p[k]).fold(
-            if max { f64::NEG_INFINITY } else { f64::INFINITY },
+            if max {
+                f64::NEG_INFINITY
+            } else {
+                f64::INFINITY
+            },
             |a, b| if max { a.max(b) } else { a.min(b) },
         )
     };
@@ -285,7 +289,10 @@ impl Terrain for LocalDem {
         // Parameters where the segment crosses coarse grid lines.
         let mut ts = vec![0.0, 1.0];
         for k in 0..2 {
-            let (p, q) = ((a[k] - [m.x0, m.y0][k]) * m.inv_h, (b[k] - [m.x0, m.y0][k]) * m.inv_h);
+            let (p, q) = (
+                (a[k] - [m.x0, m.y0][k]) * m.inv_h,
+                (b[k] - [m.x0, m.y0][k]) * m.inv_h,
+            );
             if (q - p).abs() > 1e-12 {
                 let (lo, hi) = (p.min(q).ceil() as i64, p.max(q).floor() as i64);
                 for g in lo..=hi.min(lo + 1_000_000) {
@@ -417,7 +424,11 @@ impl GridTerrain {
     /// Read a projected tile (e.g. a USGS DEM or a UTM GeoTIFF).
     pub fn open(path: &Path, unit: HeightUnit) -> Result<Self, DemError> {
         let ts = TileSet::open_path(path)?;
-        let tile = ts.tiles().first().cloned().ok_or_else(|| DemError::format(path, "no tile"))?;
+        let tile = ts
+            .tiles()
+            .first()
+            .cloned()
+            .ok_or_else(|| DemError::format(path, "no tile"))?;
         Self::from_tile(tile, unit)
     }
 
@@ -496,7 +507,10 @@ impl Terrain for GridTerrain {
         self.tile.step[0].min(self.tile.step[1])
     }
     fn height_range(&self) -> (f64, f64) {
-        (self.tile.stats.min * self.scale, self.tile.stats.max * self.scale)
+        (
+            self.tile.stats.min * self.scale,
+            self.tile.stats.max * self.scale,
+        )
     }
     fn grid_points(&self, max_points: usize) -> Vec<[f64; 3]> {
         let [r0, r1, c0, c1] = self.tile.inner;

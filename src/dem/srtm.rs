@@ -71,7 +71,11 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
     let step = 1.0 / (n - 1) as f64;
     Ok(Tile::new(
         path,
-        if n == 1201 { Format::Srtm3 } else { Format::Srtm1 },
+        if n == 1201 {
+            Format::Srtm3
+        } else {
+            Format::Srtm1
+        },
         Grid {
             rows: n,
             cols: n,
@@ -103,8 +107,14 @@ mod tests {
 
     #[test]
     fn corners_from_names() {
-        assert_eq!(corner_from_name(Path::new("a/N44W072.hgt")).unwrap(), (44, -72));
-        assert_eq!(corner_from_name(Path::new("s16e166.hgt")).unwrap(), (-16, 166));
+        assert_eq!(
+            corner_from_name(Path::new("a/N44W072.hgt")).unwrap(),
+            (44, -72)
+        );
+        assert_eq!(
+            corner_from_name(Path::new("s16e166.hgt")).unwrap(),
+            (-16, 166)
+        );
         assert_eq!(
             corner_from_name(Path::new("N22W160.SRTMGL1.hgt")).unwrap(),
             (22, -160)

@@ -551,12 +551,14 @@ impl TileSet {
 
     /// Lowest and highest valid elevation (metres).
     pub fn height_range(&self) -> (f64, f64) {
-        self.tiles.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, t| {
-            (
-                a.0.min(t.stats.min * t.unit_to_m),
-                a.1.max(t.stats.max * t.unit_to_m),
-            )
-        })
+        self.tiles
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |a, t| {
+                (
+                    a.0.min(t.stats.min * t.unit_to_m),
+                    a.1.max(t.stats.max * t.unit_to_m),
+                )
+            })
     }
 
     /// Number of void posts (inside the files' coverage).

@@ -49,11 +49,23 @@ impl Fields<'_> {
 /// Read one USGS ASCII DEM.
 pub fn read(path: &Path) -> Result<Tile, DemError> {
     let raw = std::fs::read(path).map_err(|e| DemError::io(path, e))?;
-    let bytes: Vec<u8> = raw.into_iter().filter(|&c| c != b'\n' && c != b'\r').collect();
+    let bytes: Vec<u8> = raw
+        .into_iter()
+        .filter(|&c| c != b'\n' && c != b'\r')
+        .collect();
     if bytes.len() < 2048 {
-        return Err(DemError::format(path, format!("{} bytes: too short for a USGS DEM (an A record and B records of 1024 bytes)", bytes.len())));
+        return Err(DemError::format(
+            path,
+            format!(
+                "{} bytes: too short for a USGS DEM (an A record and B records of 1024 bytes)",
+                bytes.len()
+            ),
+        ));
     }
-    let a = Fields { b: &bytes[..1024], path };
+    let a = Fields {
+        b: &bytes[..1024],
+        path,
+    };
     let name = a.text(0, 40).to_string();
     let system = a.int(156, 162, "planimetric reference system")?;
     let zone = a.int(162, 168, "zone")?;
@@ -64,29 +76,53 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
     let dz = a.real(840, 852, "z resolution")?;
     let nprof = a.int(858, 864, "number of profiles")?;
     if system != 1 {
-        return Err(DemError::format(path, format!("planimetric reference system {system} is not supported (only 1 = UTM)")));
+        return Err(DemError::format(
+            path,
+            format!("planimetric reference system {system} is not supported (only 1 = UTM)"),
+        ));
     }
     if !(1..=60).contains(&zone.abs()) {
-        return Err(DemError::format(path, format!("UTM zone {zone} out of range")));
+        return Err(DemError::format(
+            path,
+            format!("UTM zone {zone} out of range"),
+        ));
     }
     let gscale = match ground_unit {
         2 => 1.0,
         1 => 0.3048,
-        u => return Err(DemError::format(path, format!("ground unit code {u} is not supported for UTM (need 1 feet or 2 metres)"))),
+        u => {
+            return Err(DemError::format(
+                path,
+                format!("ground unit code {u} is not supported for UTM (need 1 feet or 2 metres)"),
+            ))
+        }
     };
     let (unit_to_m, unit) = match elev_unit {
         1 => (0.3048, "ft"),
         2 => (1.0, "m"),
-        u => return Err(DemError::format(path, format!("elevation unit code {u} unknown (1 feet, 2 metres)"))),
+        u => {
+            return Err(DemError::format(
+                path,
+                format!("elevation unit code {u} unknown (1 feet, 2 metres)"),
+            ))
+        }
     };
     let datum = match a.text(890, 892) {
         "" | "0" | "1" => Datum::Nad27,
         "3" | "4" => Datum::Wgs84,
-        d => return Err(DemError::format(path, format!("horizontal datum code {d} is not supported (1 NAD27, 3 WGS84, 4 NAD83)"))),
+        d => {
+            return Err(DemError::format(
+                path,
+                format!("horizontal datum code {d} is not supported (1 NAD27, 3 WGS84, 4 NAD83)"),
+            ))
+        }
     };
     let (dx, dy) = (dx * gscale, dy * gscale);
     if !(dx > 0.0 && dy > 0.0 && dz > 0.0) || nprof < 2 {
-        return Err(DemError::format(path, format!("bad spacing {dx} x {dy} x {dz} or {nprof} profiles")));
+        return Err(DemError::format(
+            path,
+            format!("bad spacing {dx} x {dy} x {dz} or {nprof} profiles"),
+        ));
     }
 
     // B records.
@@ -99,15 +135,24 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
     let mut off = 1024;
     for p in 0..nprof {
         if off + 144 > bytes.len() {
-            return Err(DemError::format(path, format!("truncated: profile {} of {nprof} missing", p + 1)));
+            return Err(DemError::format(
+                path,
+                format!("truncated: profile {} of {nprof} missing", p + 1),
+            ));
         }
-        let b = Fields { b: &bytes[off..], path };
+        let b = Fields {
+            b: &bytes[off..],
+            path,
+        };
         let m = b.int(12, 18, "profile rows")?;
         let x = b.real(24, 48, "profile easting")? * gscale;
         let y = b.real(48, 72, "profile northing")? * gscale;
         let datum_z = b.real(72, 96, "local datum elevation")?;
         if !(1..=100_000).contains(&m) {
-            return Err(DemError::format(path, format!("profile {}: {m} posts", p + 1)));
+            return Err(DemError::format(
+                path,
+                format!("profile {}: {m} posts", p + 1),
+            ));
         }
         let m = m as usize;
         let mut z = Vec::with_capacity(m);
@@ -123,11 +168,21 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
             }
             let start = block + pos;
             if start + 6 > bytes.len() {
-                return Err(DemError::format(path, format!("truncated in profile {}", p + 1)));
+                return Err(DemError::format(
+                    path,
+                    format!("truncated in profile {}", p + 1),
+                ));
             }
-            let f = Fields { b: &bytes[start..start + 6], path };
+            let f = Fields {
+                b: &bytes[start..start + 6],
+                path,
+            };
             let v = f.int(0, 6, "elevation")?;
-            z.push(if v <= -32000 { f32::NAN } else { (datum_z + dz * v as f64) as f32 });
+            z.push(if v <= -32000 {
+                f32::NAN
+            } else {
+                (datum_z + dz * v as f64) as f32
+            });
             pos += 6;
             in_block -= 1;
         }
@@ -139,7 +194,14 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
     for (i, p) in profiles.iter().enumerate() {
         let want = x0 + i as f64 * dx;
         if (p.x - want).abs() > 1e-3 * dx {
-            return Err(DemError::format(path, format!("profile {} easting {} is not on the {dx} m grid from {x0}", i + 1, p.x)));
+            return Err(DemError::format(
+                path,
+                format!(
+                    "profile {} easting {} is not on the {dx} m grid from {x0}",
+                    i + 1,
+                    p.x
+                ),
+            ));
         }
     }
     let y_min = profiles.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
@@ -150,17 +212,19 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
     let rows = ((y_max - y_min) / dy).round() as usize + 1;
     let cols = profiles.len();
     let mut data = vec![f32::NAN; rows * cols];
-    let mut inner_r0 = 0usize;
-    let mut inner_r1 = rows - 1;
     for (c, p) in profiles.iter().enumerate() {
         let k = (p.y - y_min) / dy;
         if (k - k.round()).abs() > 1e-3 {
-            return Err(DemError::format(path, format!("profile {} northing {} is not on the {dy} m grid", c + 1, p.y)));
+            return Err(DemError::format(
+                path,
+                format!(
+                    "profile {} northing {} is not on the {dy} m grid",
+                    c + 1,
+                    p.y
+                ),
+            ));
         }
         let r_south = rows - 1 - k.round() as usize;
-        let r_north = r_south + 1 - p.z.len();
-        inner_r0 = inner_r0.max(r_north);
-        inner_r1 = inner_r1.min(r_south);
         for (i, &v) in p.z.iter().enumerate() {
             data[(r_south - i) * cols + c] = v;
         }
@@ -169,17 +233,54 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
     let mut tile = Tile::new(
         path,
         Format::UsgsDem,
-        Grid { rows, cols, samples: Samples::F32 { data } },
+        Grid {
+            rows,
+            cols,
+            samples: Samples::F32 { data },
+        },
         Crs::utm(zone.unsigned_abs() as u8, zone > 0, datum),
         [x0, y_max],
         [dx, dy],
         unit_to_m,
         unit,
     );
-    if inner_r0 < inner_r1 {
-        tile.inner = [inner_r0, inner_r1, 0, cols - 1];
+    if let Some(inner) = largest_covered_rect(&tile.grid) {
+        tile.inner = inner;
     }
     tile.padding = padding;
-    tile.detail = format!("{name:?}, UTM zone {}{}, heights in {unit}", zone.abs(), if zone > 0 { "N" } else { "S" });
+    tile.detail = format!(
+        "{name:?}, UTM zone {}{}, heights in {unit}",
+        zone.abs(),
+        if zone > 0 { "N" } else { "S" }
+    );
     Ok(tile)
+}
+
+/// The largest index rectangle `[r0, r1, c0, c1]` in which every column's valid posts span
+/// the rows `r0..=r1` (per column: first to last valid post).
+fn largest_covered_rect(g: &Grid) -> Option<[usize; 4]> {
+    let spans: Vec<Option<(usize, usize)>> = (0..g.cols)
+        .map(|c| {
+            let first = (0..g.rows).find(|&r| g.post(r, c).is_some())?;
+            let last = (0..g.rows).rev().find(|&r| g.post(r, c).is_some())?;
+            Some((first, last))
+        })
+        .collect();
+    let mut best: Option<([usize; 4], usize)> = None;
+    for c0 in 0..g.cols {
+        let (mut top, mut bot) = (0usize, usize::MAX);
+        for (c1, span) in spans.iter().enumerate().skip(c0) {
+            let Some((f, l)) = *span else { break };
+            top = top.max(f);
+            bot = bot.min(l);
+            if bot <= top {
+                break;
+            }
+            let area = (c1 - c0 + 1) * (bot - top + 1);
+            if c1 > c0 && best.is_none_or(|(_, a)| area > a) {
+                best = Some(([top, bot, c0, c1], area));
+            }
+        }
+    }
+    best.map(|(r, _)| r)
 }
