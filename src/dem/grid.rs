@@ -149,23 +149,24 @@ impl Grid {
         }
         let (c, tx) = split(x, self.cols);
         let (r, ty) = split(y, self.rows);
-        let v00 = self.post(r, c)?;
-        if tx == 0.0 && ty == 0.0 {
-            return Some(v00);
+        let i = r * self.cols + c;
+        match &self.samples {
+            Samples::I16 { data, void } => {
+                let void = *void;
+                interp(data, i, self.cols, tx, ty, |v: i16| {
+                    (Some(v) != void).then_some(f64::from(v))
+                })
+            }
+            Samples::U16 { data, void } => {
+                let void = *void;
+                interp(data, i, self.cols, tx, ty, |v: u16| {
+                    (Some(v) != void).then_some(f64::from(v))
+                })
+            }
+            Samples::F32 { data } => interp(data, i, self.cols, tx, ty, |v: f32| {
+                (!v.is_nan()).then_some(f64::from(v))
+            }),
         }
-        if ty == 0.0 {
-            let v01 = self.post(r, c + 1)?;
-            return Some(v00 + tx * (v01 - v00));
-        }
-        let v10 = self.post(r + 1, c)?;
-        if tx == 0.0 {
-            return Some(v00 + ty * (v10 - v00));
-        }
-        let v01 = self.post(r, c + 1)?;
-        let v11 = self.post(r + 1, c + 1)?;
-        let top = v00 + tx * (v01 - v00);
-        let bot = v10 + tx * (v11 - v10);
-        Some(top + ty * (bot - top))
     }
 
     /// Conservative maximum of the bilinear surface along the chord `a -> b` (fractional
@@ -219,6 +220,36 @@ impl Grid {
         }
         Some(best)
     }
+}
+
+/// Bilinear interpolation of the cell whose north-west post is `data[i]`; posts with zero
+/// weight are not read (so a void there does not matter, and the last row/column works).
+#[inline(always)]
+fn interp<T: Copy>(
+    data: &[T],
+    i: usize,
+    cols: usize,
+    tx: f64,
+    ty: f64,
+    val: impl Fn(T) -> Option<f64>,
+) -> Option<f64> {
+    let v00 = val(data[i])?;
+    if ty == 0.0 {
+        if tx == 0.0 {
+            return Some(v00);
+        }
+        let v01 = val(data[i + 1])?;
+        return Some(v00 + tx * (v01 - v00));
+    }
+    let v10 = val(data[i + cols])?;
+    if tx == 0.0 {
+        return Some(v00 + ty * (v10 - v00));
+    }
+    let v01 = val(data[i + 1])?;
+    let v11 = val(data[i + cols + 1])?;
+    let top = v00 + tx * (v01 - v00);
+    let bot = v10 + tx * (v11 - v10);
+    Some(top + ty * (bot - top))
 }
 
 /// Split a fractional index into (cell, fraction) with snapping; the cell is at most `n - 2`,
