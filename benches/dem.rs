@@ -6,7 +6,6 @@ use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Instant;
 
-
 use terraplan::dem::{LocalDem, TileSet};
 use terraplan::terrain::Terrain;
 
@@ -44,7 +43,10 @@ impl Clock {
 struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
 }
@@ -144,7 +146,12 @@ fn bench_tile(name: &str, path: &PathBuf) {
     println!("LocalDem::new: {:.2} ms", t0.secs() * 1e3);
     let b = dem.bounds();
     let xy: Vec<(f64, f64)> = (0..n)
-        .map(|_| (b.x_min + b.width() * rng.next(), b.y_min + b.height() * rng.next()))
+        .map(|_| {
+            (
+                b.x_min + b.width() * rng.next(),
+                b.y_min + b.height() * rng.next(),
+            )
+        })
         .collect();
     let mut best_ns = f64::INFINITY;
     for _ in 0..5 {
@@ -162,7 +169,10 @@ fn bench_tile(name: &str, path: &PathBuf) {
     let mut acc = 0.0;
     for i in 0..m {
         let (x, y) = xy[i];
-        let a = [x.clamp(b.x_min, b.x_max - 1000.0), y.clamp(b.y_min, b.y_max - 1000.0)];
+        let a = [
+            x.clamp(b.x_min, b.x_max - 1000.0),
+            y.clamp(b.y_min, b.y_max - 1000.0),
+        ];
         acc += dem
             .max_height_on_segment(a, [a[0] + 800.0, a[1] + 600.0])
             .unwrap_or(0.0);

@@ -245,20 +245,43 @@ pub fn to_csv(cps: &[Checkpoint]) -> String {
     s
 }
 
-/// GeoJSON FeatureCollection text.
+/// GeoJSON FeatureCollection text (`type` first in every object, 7 decimals).
 pub fn to_geojson(cps: &[Checkpoint]) -> String {
-    let feats: Vec<serde_json::Value> = cps
-        .iter()
-        .map(|c| {
-            serde_json::json!({
-                "type": "Feature",
-                "properties": {"name": c.name},
-                "geometry": {"type": "Point", "coordinates": [round7(c.lon), round7(c.lat)]},
+    #[derive(serde::Serialize)]
+    struct Props<'a> {
+        name: &'a str,
+    }
+    #[derive(serde::Serialize)]
+    struct Geometry {
+        r#type: &'static str,
+        coordinates: [f64; 2],
+    }
+    #[derive(serde::Serialize)]
+    struct Feature<'a> {
+        r#type: &'static str,
+        properties: Props<'a>,
+        geometry: Geometry,
+    }
+    #[derive(serde::Serialize)]
+    struct Collection<'a> {
+        r#type: &'static str,
+        features: Vec<Feature<'a>>,
+    }
+    let fc = Collection {
+        r#type: "FeatureCollection",
+        features: cps
+            .iter()
+            .map(|c| Feature {
+                r#type: "Feature",
+                properties: Props { name: &c.name },
+                geometry: Geometry {
+                    r#type: "Point",
+                    coordinates: [round7(c.lon), round7(c.lat)],
+                },
             })
-        })
-        .collect();
-    let v = serde_json::json!({"type": "FeatureCollection", "features": feats});
-    serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
+            .collect(),
+    };
+    serde_json::to_string_pretty(&fc).unwrap_or_default() + "\n"
 }
 
 fn round7(v: f64) -> f64 {

@@ -248,6 +248,25 @@ fn adjacent_srtm_tiles_are_seamless() {
     let m = set.max_along(a, b).unwrap();
     let mw = west.max_along(a, (44.5, -71.0)).unwrap();
     assert!((m - mw).abs() < 1e-9, "{m} vs {mw}");
+    // The planner's view across the seam: a LocalDem on both tiles (lat/lon mapping space).
+    let dem = LocalDem::new(set.clone(), LocalFrame::new(44.5, -71.0));
+    let bd = dem.bounds();
+    assert!(bd.x_min < -70_000.0 && bd.x_max > 70_000.0, "{bd:?}");
+    for k in 0..100 {
+        let y = -40_000.0 + 800.0 * k as f64;
+        let a = [-3000.0, y];
+        let c = [2500.0, y + 700.0];
+        let m = dem.max_height_on_segment(a, c).unwrap();
+        for i in 0..=2000 {
+            let t = i as f64 / 2000.0;
+            let (x, yy) = (a[0] + t * (c[0] - a[0]), a[1] + t * (c[1] - a[1]));
+            let h = dem.height(x, yy).unwrap();
+            assert!(h <= m + 1e-9);
+            if i % 100 == 0 {
+                assert!((h - dem.height_exact(x, yy).unwrap()).abs() < 0.05);
+            }
+        }
+    }
     // Outside both tiles.
     assert_eq!(set.elevation(44.5, -69.9), None);
     assert_eq!(set.max_along((44.5, -70.5), (44.5, -69.9)), None);
