@@ -3,7 +3,7 @@
 //! raw grid. Uses `../shared/dem/N44W072.hgt` when present, else the bundled tile only.
 
 use std::hint::black_box;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use terraplan::dem::{LocalDem, TileSet};
@@ -56,7 +56,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-fn bench_tile(name: &str, path: &PathBuf) {
+fn bench_tile(name: &str, path: &Path) {
     println!("== {name}: {}", path.display());
     // Load (wall-clock: includes the file read; min and median of 15).
     let rss0 = rss_kib();
@@ -167,8 +167,7 @@ fn bench_tile(name: &str, path: &PathBuf) {
     let m = 20_000;
     let t0 = Clock::start();
     let mut acc = 0.0;
-    for i in 0..m {
-        let (x, y) = xy[i];
+    for &(x, y) in xy.iter().take(m) {
         let a = [
             x.clamp(b.x_min, b.x_max - 1000.0),
             y.clamp(b.y_min, b.y_max - 1000.0),
