@@ -1009,3 +1009,92 @@ fn local_frame_round_trip_over_50_km() {
         }
     }
 }
+
+#[test]
+fn projected_utm_geotiff_matches_the_usgs_dem_it_was_made_from() {
+    let Some(p) = support::shared_or_skip("utm_geotiff", "dem/sanfranciscos.dem") else {
+        return;
+    };
+    let usgs = TileSet::open_path(&p).unwrap();
+    let t = &usgs.tiles()[0];
+    let (w, h) = (t.grid.cols, t.grid.rows);
+    let mut data = Vec::with_capacity(w * h);
+    for r in 0..h {
+        for c in 0..w {
+            data.push(t.post(r, c).map_or(-32767.0, |v| (v * 0.3048) as f32));
+        }
+    }
+    let dir = support::tempdir();
+    let out = dir.path().join("sf-nad27-utm10.tif");
+    {
+        let mut enc = TiffEncoder::new(std::fs::File::create(&out).unwrap()).unwrap();
+        let mut img = enc
+            .new_image_with_compression::<colortype::Gray32Float, _>(
+                w as u32,
+                h as u32,
+                compression::Deflate::default(),
+            )
+            .unwrap();
+        let d = img.encoder();
+        d.write_tag(Tag::ModelPixelScaleTag, &[30.0, 30.0, 0.0][..])
+            .unwrap();
+        let tie = [0.0, 0.0, 0.0, t.origin[0], t.origin[1], 0.0];
+        d.write_tag(Tag::ModelTiepointTag, &tie[..]).unwrap();
+        // Projected, PixelIsPoint, EPSG:26710 (NAD27 / UTM zone 10N).
+        let k: [u16; 16] = [1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 2, 3072, 0, 1, 26710];
+        d.write_tag(Tag::GeoKeyDirectoryTag, &k[..]).unwrap();
+        d.write_tag(Tag::GdalNodata, "-32767").unwrap();
+        img.write_data(&data).unwrap();
+    }
+    let g = TileSet::open_path(&out).unwrap();
+    assert!(
+        g.tiles()[0].detail.contains("EPSG:26710"),
+        "{}",
+        g.tiles()[0].detail
+    );
+    let e = usgs.extent();
+    let mut n = 0;
+    for i in 0..30 {
+        for j in 0..30 {
+            let lat = e.south + (e.north - e.south) * (i as f64 + 0.5) / 30.0;
+            let lon = e.west + (e.east - e.west) * (j as f64 + 0.5) / 30.0;
+            let (a, b) = (usgs.elevation(lat, lon), g.elevation(lat, lon));
+            assert_eq!(a.is_some(), b.is_some(), "{lat},{lon}");
+            if let (Some(a), Some(b)) = (a, b) {
+                assert!((a - b).abs() < 1e-3, "{lat},{lon}: {a} vs {b}");
+                n += 1;
+            }
+        }
+    }
+    assert!(n > 800);
+    let gt = GridTerrain::open(&out, HeightUnit::Metres).unwrap();
+    assert!((gt.cell_size() - 30.0).abs() < 1e-12);
+}
+
+#[test]
+fn srtm1_tiles_are_read_with_one_arc_second_posts() {
+    let dir = support::tempdir();
+    let p = dir.path().join("S01E010.hgt");
+    let n = 3601usize;
+    let posts: Vec<i16> = (0..n * n)
+        .map(|i| ((i / n) as i16) - (i % n) as i16 / 2)
+        .collect();
+    terraplan::dem::srtm::write(&p, &posts).unwrap();
+    let s = TileSet::open_path(&p).unwrap();
+    assert_eq!(s.tiles()[0].format, terraplan::dem::Format::Srtm1);
+    let e = s.extent();
+    assert!(
+        (e.south + 1.0).abs() < 1e-12 && (e.north).abs() < 1e-12 && (e.west - 10.0).abs() < 1e-12
+    );
+    assert!((s.resolution_deg() - 1.0 / 3600.0).abs() < 1e-15);
+    // Post (r, c) at lat 0 - r/3600, lon 10 + c/3600.
+    for &(r, c) in &[(0usize, 0usize), (1800, 7), (3600, 3600), (123, 2999)] {
+        let v = s
+            .elevation(-(r as f64) / 3600.0, 10.0 + c as f64 / 3600.0)
+            .unwrap();
+        assert!(
+            (v - f64::from(posts[r * n + c])).abs() < 1e-9,
+            "({r},{c}) {v}"
+        );
+    }
+}
