@@ -65,8 +65,8 @@ fn random(a: RandomArgs) -> CmdResult {
             a.ceiling, a.clearance
         )));
     }
-    if a.count == 0 {
-        return Err(bad("--count must be at least 1".into()));
+    if a.count == 0 || a.count > 100_000 {
+        return Err(bad(format!("--count {}: must be 1..=100000", a.count)));
     }
     if !(a.margin.is_finite() && a.margin >= 0.0)
         || a.min_separation

@@ -35,9 +35,13 @@ mod key {
 pub fn read(path: &Path) -> Result<Tile, DemError> {
     let file = std::fs::File::open(path).map_err(|e| DemError::io(path, e))?;
     let tiff_err = |e: tiff::TiffError| DemError::format(path, format!("not a readable TIFF: {e}"));
+    // Default limits except a 1 GiB decoded raster (a 16k x 16k float tile), so a corrupt
+    // header claiming a gigantic raster is an error, not an out-of-memory abort.
+    let mut limits = Limits::default();
+    limits.decoding_buffer_size = 1 << 30;
     let mut dec = Decoder::new(std::io::BufReader::new(file))
         .map_err(tiff_err)?
-        .with_limits(Limits::unlimited());
+        .with_limits(limits);
     let (width, height) = dec.dimensions().map_err(tiff_err)?;
     let (cols, rows) = (width as usize, height as usize);
     if cols < 2 || rows < 2 {

@@ -27,7 +27,7 @@ pub fn corner_from_name(path: &Path) -> Result<(i32, i32), DemError> {
         )
     };
     let b = name.as_bytes();
-    if b.len() < 7 {
+    if b.len() < 7 || !b[1..3].iter().chain(&b[4..7]).all(u8::is_ascii_digit) {
         return Err(bad());
     }
     let ns = match b[0] {
@@ -40,8 +40,8 @@ pub fn corner_from_name(path: &Path) -> Result<(i32, i32), DemError> {
         b'W' => -1,
         _ => return Err(bad()),
     };
-    let lat: i32 = name[1..3].parse().map_err(|_| bad())?;
-    let lon: i32 = name[4..7].parse().map_err(|_| bad())?;
+    let lat: i32 = name.get(1..3).ok_or_else(bad)?.parse().map_err(|_| bad())?;
+    let lon: i32 = name.get(4..7).ok_or_else(bad)?.parse().map_err(|_| bad())?;
     if lat > 89 || lon > 180 {
         return Err(bad());
     }
@@ -121,5 +121,8 @@ mod tests {
         );
         assert!(corner_from_name(Path::new("tile.hgt")).is_err());
         assert!(corner_from_name(Path::new("X44W072.hgt")).is_err());
+        assert!(corner_from_name(Path::new("Né4W072.hgt")).is_err());
+        assert!(corner_from_name(Path::new("N4éW072.hgt")).is_err());
+        assert!(corner_from_name(Path::new("N+4W072.hgt")).is_err());
     }
 }

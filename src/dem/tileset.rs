@@ -405,7 +405,7 @@ impl TileSet {
         let l = self.lattice.as_ref()?;
         let x = (lon - l.left) / l.dx;
         let y = (l.top - lat) / l.dy;
-        if !(x.is_finite() && y.is_finite()) {
+        if !(x.abs() < 1e9 && y.abs() < 1e9) {
             return None;
         }
         let (c, r) = (x.floor(), y.floor());

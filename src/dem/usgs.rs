@@ -118,7 +118,7 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
         }
     };
     let (dx, dy) = (dx * gscale, dy * gscale);
-    if !(dx > 0.0 && dy > 0.0 && dz > 0.0) || nprof < 2 {
+    if !(dx > 0.0 && dy > 0.0 && dz > 0.0) || !(2..=100_000).contains(&nprof) {
         return Err(DemError::format(
             path,
             format!("bad spacing {dx} x {dy} x {dz} or {nprof} profiles"),
@@ -209,8 +209,15 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
         .iter()
         .map(|p| p.y + (p.z.len() - 1) as f64 * dy)
         .fold(f64::NEG_INFINITY, f64::max);
-    let rows = ((y_max - y_min) / dy).round() as usize + 1;
+    let rows_f = ((y_max - y_min) / dy).round() + 1.0;
     let cols = profiles.len();
+    if !(2.0..=1e6).contains(&rows_f) || rows_f * cols as f64 > 4e8 {
+        return Err(DemError::format(
+            path,
+            format!("profiles span {rows_f} rows x {cols} columns: not a plausible DEM grid"),
+        ));
+    }
+    let rows = rows_f as usize;
     let mut data = vec![f32::NAN; rows * cols];
     for (c, p) in profiles.iter().enumerate() {
         let k = (p.y - y_min) / dy;
