@@ -225,6 +225,33 @@ fn adjacent_srtm_tiles_are_seamless() {
     terraplan::dem::srtm::write(&dir.path().join("N44W071.hgt"), &mirrored).unwrap();
     let set = TileSet::open_path(dir.path()).unwrap();
     assert_eq!(set.tiles().len(), 2);
+    // The same two tiles given as files.
+    let files = [
+        dir.path().join("N44W071.hgt"),
+        dir.path().join("N44W072.hgt"),
+    ];
+    let set2 = TileSet::open(&files).unwrap();
+    assert_eq!(set2.tiles().len(), 2);
+    assert_eq!(set2.void_count(), 0);
+    let f: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
+    let out = support::run(&["dem", "info", &f[0], &f[1], "--json"]);
+    assert!(out.status.success(), "{}", support::stderr(&out));
+    let v: serde_json::Value = serde_json::from_str(&support::stdout(&out)).unwrap();
+    assert_eq!(v["tiles"].as_array().unwrap().len(), 2);
+    assert!((v["extent"]["west"].as_f64().unwrap() + 72.0).abs() < 1e-12);
+    assert!((v["extent"]["east"].as_f64().unwrap() + 70.0).abs() < 1e-12);
+    let out = support::run(&[
+        "dem",
+        "sample",
+        &dir.path().display().to_string(),
+        "--at",
+        "44.5,-71.0",
+        "--at",
+        "44.5,-70.5",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&support::stdout(&out)).unwrap();
+    assert!(v[0]["elevation"].is_number() && v[1]["elevation"].is_number());
     let e = set.extent();
     assert!((e.west + 72.0).abs() < 1e-12 && (e.east + 70.0).abs() < 1e-12);
     let west = TileSet::open_path(&src).unwrap();
@@ -1097,4 +1124,47 @@ fn srtm1_tiles_are_read_with_one_arc_second_posts() {
             "({r},{c}) {v}"
         );
     }
+}
+
+#[test]
+fn corrupted_real_files_give_errors_not_panics() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    let dir = support::tempdir();
+    let mut sources = vec![support::bundled_tile()];
+    if let Some(p) = support::shared_or_skip("corrupted", "dem/sanfranciscos.dem") {
+        sources.push(p);
+    }
+    if let Some(p) = support::shared_or_skip("corrupted", "dem/sanfranciscos_south_wgs84_m.tif") {
+        sources.push(p);
+    }
+    let mut errors = 0;
+    for src in &sources {
+        let bytes = std::fs::read(src).unwrap();
+        let ext = src.extension().unwrap().to_string_lossy().into_owned();
+        for k in 0..40 {
+            let mut b = bytes.clone();
+            if k % 2 == 0 {
+                b.truncate(rng.random_range(0..bytes.len()));
+            } else {
+                for _ in 0..rng.random_range(1..20) {
+                    let i = rng.random_range(0..b.len().min(4096));
+                    b[i] = rng.random();
+                }
+            }
+            let p = dir.path().join(format!("c{k}.{ext}"));
+            std::fs::write(&p, &b).unwrap();
+            match TileSet::open_path(&p) {
+                Ok(s) => {
+                    let e = s.extent();
+                    let _ = s.elevation(e.centre().0, e.centre().1);
+                }
+                Err(e) => {
+                    assert!(e.to_string().contains(&p.display().to_string()), "{e}");
+                    errors += 1;
+                }
+            }
+        }
+    }
+    assert!(errors > 20, "{errors}");
 }
