@@ -118,7 +118,7 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
         }
     };
     let (dx, dy) = (dx * gscale, dy * gscale);
-    if !(dx > 0.0 && dy > 0.0 && dz > 0.0) || !(2..=100_000).contains(&nprof) {
+    if !(dx > 0.0 && dy > 0.0 && dz > 0.0 && (2..=100_000).contains(&nprof)) {
         return Err(DemError::format(
             path,
             format!("bad spacing {dx} x {dy} x {dz} or {nprof} profiles"),
