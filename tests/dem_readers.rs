@@ -1007,6 +1007,28 @@ fn random_checkpoints_are_deterministic_and_valid() {
     let l = checkpoints::load(&support::root().join("missions/rmnp-8.geojson")).unwrap();
     assert_eq!(l.len(), 8);
     checkpoints::validate(&l, &tiles, 3700.0, 50.0).unwrap();
+    // `checkpoints check` on the shipped files, and on a file with a bad checkpoint.
+    for f in ["missions/rmnp-40.csv", "missions/rmnp-8.geojson"] {
+        let out = support::run(&["checkpoints", "check", f, "--dem", "dem/rmnp-dem.tif"]);
+        assert!(out.status.success(), "{f}: {}", support::stderr(&out));
+    }
+    let badf = dir.path().join("bad.csv");
+    std::fs::write(
+        &badf,
+        "lat,lon,name\n40.3,-105.8,a\n40.35,-105.75,b\n45.0,-105.7,far\n",
+    )
+    .unwrap();
+    assert_bad_input(
+        &[
+            "checkpoints",
+            "check",
+            &badf.display().to_string(),
+            "--dem",
+            "dem/rmnp-dem.tif",
+        ],
+        "\"far\"",
+        "outside the DEM",
+    );
     // Bad DEM path for random: exit 3 naming it.
     let out = support::run(&[
         "checkpoints",

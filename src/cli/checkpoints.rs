@@ -19,6 +19,24 @@ pub struct CheckpointsCmd {
 pub enum CheckpointsSub {
     /// Random checkpoints where flight at the ceiling keeps the clearance.
     Random(RandomArgs),
+    /// Validate a checkpoint file (CSV or GeoJSON) against a DEM, ceiling and clearance.
+    Check(CheckArgs),
+}
+
+/// `checkpoints check`
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// Checkpoint file (.csv or .geojson).
+    pub file: std::path::PathBuf,
+    /// DEM tile file or directory.
+    #[arg(long)]
+    pub dem: std::path::PathBuf,
+    /// Flight altitude / ceiling AL, metres AMSL.
+    #[arg(long, default_value_t = 3700.0)]
+    pub ceiling: f64,
+    /// Clearance SD, metres.
+    #[arg(long, default_value_t = 50.0)]
+    pub clearance: f64,
 }
 
 /// `checkpoints random`
@@ -54,7 +72,22 @@ pub struct RandomArgs {
 pub fn run(cmd: CheckpointsCmd) -> CmdResult {
     match cmd.command {
         CheckpointsSub::Random(a) => random(a),
+        CheckpointsSub::Check(a) => check(a),
     }
+}
+
+fn check(a: CheckArgs) -> CmdResult {
+    let list = cps::load(&a.file).exit(Exit::BadInput)?;
+    let tiles = TileSet::open_path(&a.dem).exit(Exit::BadInput)?;
+    cps::validate_file(&a.file, &list, &tiles, a.ceiling, a.clearance).exit(Exit::BadInput)?;
+    println!(
+        "{}: {} checkpoints valid over {} (terrain <= {} m AMSL)",
+        a.file.display(),
+        list.len(),
+        a.dem.display(),
+        a.ceiling - a.clearance
+    );
+    Ok(Exit::Ok)
 }
 
 fn random(a: RandomArgs) -> CmdResult {

@@ -348,4 +348,18 @@ mod tests {
         }
         assert_eq!(g.max_on_chord([0.0, 0.0], [30.0, 0.0], 0.0), None);
     }
+
+    proptest::proptest! {
+        /// Bilinear values stay between the min and max of the four surrounding posts.
+        #[test]
+        fn bilinear_is_bounded_by_its_cell(x in 0.0f64..29.0, y in 0.0f64..19.0) {
+            let g = grid(20, 30, |r, c| ((r * 7919 + c * 104729) % 1000) as i16 - 300, None);
+            let v = g.bilinear(x, y).unwrap();
+            let (c, r) = (x.floor() as usize, y.floor() as usize);
+            let p = [g.post(r, c), g.post(r + 1, c), g.post(r, c + 1), g.post(r + 1, c + 1)];
+            let lo = p.iter().flatten().cloned().fold(f64::INFINITY, f64::min);
+            let hi = p.iter().flatten().cloned().fold(f64::NEG_INFINITY, f64::max);
+            proptest::prop_assert!(v >= lo - 1e-9 && v <= hi + 1e-9);
+        }
+    }
 }

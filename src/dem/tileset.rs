@@ -604,3 +604,46 @@ fn clip(a: [f64; 2], b: [f64; 2], hull: [f64; 2]) -> Option<(f64, f64)> {
         None
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::grid::Samples;
+
+    fn utm_tile() -> Tile {
+        Tile::new(
+            Path::new("t.dem"),
+            Format::UsgsDem,
+            Grid {
+                rows: 100,
+                cols: 100,
+                samples: Samples::F32 {
+                    data: vec![1.0; 10_000],
+                },
+            },
+            Crs::utm(10, true, Datum::Nad27),
+            [544_050.0, 4_178_040.0],
+            [30.0, 30.0],
+            0.3048,
+            "ft",
+        )
+    }
+
+    proptest::proptest! {
+        /// Index -> lat/lon -> index round-trips far within half a cell (NAD27 UTM tile).
+        #[test]
+        fn geo_index_round_trip(c in 0.0f64..99.0, r in 0.0f64..99.0) {
+            let t = utm_tile();
+            let (lat, lon) = t.geo_of_index([c, r]);
+            let [c2, r2] = t.index_of_geo(lat, lon);
+            proptest::prop_assert!((c - c2).abs() < 1e-4 && (r - r2).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn clip_finds_the_inside_part() {
+        let (a, b) = clip([-1.0, 0.5], [3.0, 0.5], [2.0, 1.0]).unwrap();
+        assert!((a - 0.25).abs() < 1e-5 && (b - 0.75).abs() < 1e-5);
+        assert!(clip([-1.0, 5.0], [3.0, 5.0], [2.0, 1.0]).is_none());
+    }
+}
