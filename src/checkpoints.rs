@@ -35,12 +35,13 @@ pub enum CheckpointError {
     #[error("{0}")]
     Invalid(String),
     /// Reading or writing the file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error (in the message, deliberately not a `source()`, so a `{:#}`
+        /// chain prints it once).
+        error: std::io::Error,
     },
     /// The file is malformed.
     #[error("{path}: {reason}")]
@@ -93,9 +94,9 @@ pub const DUPLICATE_M: f64 = 1.0;
 
 /// Read a checkpoint file (`.csv` or `.geojson`/`.json`).
 pub fn load(path: &Path) -> Result<Vec<Checkpoint>, CheckpointError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CheckpointError::Io {
+    let text = std::fs::read_to_string(path).map_err(|error| CheckpointError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     let ext = path
         .extension()
@@ -216,9 +217,9 @@ pub fn parse_geojson(path: &Path, text: &str) -> Result<Vec<Checkpoint>, Checkpo
 
 /// Write text via a temporary file in the same directory and a rename.
 fn write_atomic(path: &Path, text: &str) -> Result<(), CheckpointError> {
-    let io = |source| CheckpointError::Io {
+    let io = |error| CheckpointError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     };
     let dir = path
         .parent()

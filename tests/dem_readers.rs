@@ -807,6 +807,8 @@ fn bad_tiles_fail_with_one_line_naming_the_file() {
     // Missing file, empty directory.
     let missing = d.join("missing.hgt");
     assert_bad_input(&["dem", "info", &s(&missing)], &s(&missing), "no such file");
+    let err = support::stderr(&support::run(&["dem", "info", &s(&missing)]));
+    assert_eq!(err.matches("No such file").count(), 1, "said once: {err}");
     let empty = d.join("empty");
     std::fs::create_dir(&empty).unwrap();
     assert_bad_input(&["dem", "info", &s(&empty)], &s(&empty), "no DEM tiles");

@@ -166,10 +166,21 @@ fn sample(a: SampleArgs) -> CmdResult {
     let set = TileSet::open_path(&a.path).exit(Exit::BadInput)?;
     let vals: Vec<Option<f64>> = pts.iter().map(|&(la, lo)| set.elevation(la, lo)).collect();
     if a.json {
-        let v: Vec<serde_json::Value> = pts
+        /// One sampled point, fields in the documented order.
+        #[derive(serde::Serialize)]
+        struct Point {
+            lat: f64,
+            lon: f64,
+            elevation: Option<f64>,
+        }
+        let v: Vec<Point> = pts
             .iter()
             .zip(&vals)
-            .map(|(&(lat, lon), e)| serde_json::json!({"lat": lat, "lon": lon, "elevation": e}))
+            .map(|(&(lat, lon), &elevation)| Point {
+                lat,
+                lon,
+                elevation,
+            })
             .collect();
         let s = serde_json::to_string(&v).map_err(|e| Failure::new(Exit::Internal, e))?;
         return print(&(s + "\n"));

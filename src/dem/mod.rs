@@ -28,12 +28,13 @@ pub use tileset::{Crs, Format, Tile, TileSet};
 #[non_exhaustive]
 pub enum DemError {
     /// Reading the file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error (in the message, deliberately not a `source()`, so a `{:#}`
+        /// chain prints it once).
+        error: std::io::Error,
     },
     /// The file is not a valid tile of its format.
     #[error("{path}: {reason}")]
@@ -54,10 +55,10 @@ impl DemError {
         }
     }
     /// An I/O error naming `path`.
-    pub fn io(path: &Path, source: std::io::Error) -> Self {
+    pub fn io(path: &Path, error: std::io::Error) -> Self {
         DemError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         }
     }
 }
