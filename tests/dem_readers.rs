@@ -511,8 +511,21 @@ fn geotiff_encodings_and_pixel_types_decode_identically() {
         Some(&k),
         Some("-32768"),
     );
+    // uint16 uncompressed with a ModelTransformationTag instead of tie point + scale.
+    let p5 = dir.path().join("u16-transform.tif");
+    {
+        let m = [
+            dx, 0.0, 0.0, tie[3], 0.0, -dy, 0.0, tie[4], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        ];
+        let mut enc = TiffEncoder::new(std::fs::File::create(&p5).unwrap()).unwrap();
+        let mut img = enc.new_image::<colortype::Gray16>(w, h).unwrap();
+        let d = img.encoder();
+        d.write_tag(Tag::ModelTransformationTag, &m[..]).unwrap();
+        d.write_tag(Tag::GeoKeyDirectoryTag, &k[..]).unwrap();
+        img.write_data(&u16s).unwrap();
+    }
     let e = orig.extent();
-    for p in [&p1, &p2, &p3, &p4] {
+    for p in [&p1, &p2, &p3, &p4, &p5] {
         let s = TileSet::open_path(p).unwrap();
         assert_eq!(s.tiles()[0].grid.rows, t.grid.rows);
         for i in 0..40 {
