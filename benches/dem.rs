@@ -163,7 +163,30 @@ fn bench_tile(name: &str, path: &Path) {
         black_box(acc);
         best_ns = best_ns.min(t0.secs() * 1e9 / n as f64);
     }
-    println!("LocalDem::height: {best_ns:.1} ns/call (best of 5, random points in bounds)");
+    println!("LocalDem::height, random points in bounds: {best_ns:.1} ns/call (best of 5)");
+    // Coherent: 1000 heights along each of 4000 random 2 km lines (a path evaluation).
+    let segs: Vec<(f64, f64, f64, f64)> = (0..4000)
+        .map(|_| {
+            let x = b.x_min + 2000.0 + (b.width() - 4000.0) * rng.next();
+            let y = b.y_min + 2000.0 + (b.height() - 4000.0) * rng.next();
+            let ang = std::f64::consts::TAU * rng.next();
+            (x, y, 2000.0 * ang.cos(), 2000.0 * ang.sin())
+        })
+        .collect();
+    let mut best_c = f64::INFINITY;
+    for _ in 0..5 {
+        let t0 = Clock::start();
+        let mut acc = 0.0;
+        for &(x, y, dx, dy) in &segs {
+            for k in 0..1000 {
+                let f = k as f64 * 1e-3;
+                acc += dem.height(x + f * dx, y + f * dy).unwrap_or(0.0);
+            }
+        }
+        black_box(acc);
+        best_c = best_c.min(t0.secs() * 1e9 / 4e6);
+    }
+    println!("LocalDem::height, along lines: {best_c:.1} ns/call (best of 5)");
     let m = 20_000;
     let t0 = Clock::start();
     let mut acc = 0.0;

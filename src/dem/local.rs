@@ -95,13 +95,15 @@ pub struct LocalDem {
     frame: LocalFrame,
     bounds: Rect,
     cell: f64,
+    min_step_deg: f64,
     map: CoarseMap,
 }
 
 impl LocalDem {
     /// Adapt `tiles` to `frame`. The bounds are the largest local rectangle inside the
-    /// coverage (the union of the tiles' extents, or a single tile's covered region); they are
-    /// empty (`x_min > x_max`) when the frame's origin is far from the data.
+    /// coverage: a single tile's covered region, or for several tiles the bounding box of their
+    /// extents (which is only all covered when the tiles are adjacent; holes give `None`
+    /// heights). They are empty (`x_min > x_max`) when the frame's origin is far from the data.
     pub fn new(tiles: TileSet, frame: LocalFrame) -> Self {
         let bounds = inner_rect(&tiles, &frame);
         let cell = tiles.resolution_m();
@@ -139,11 +141,20 @@ impl LocalDem {
             uv,
             space,
         };
+        let min_step_deg = tiles
+            .tiles()
+            .iter()
+            .map(|t| match t.crs {
+                Crs::Geographic(_) => t.step[0].min(t.step[1]),
+                Crs::Utm { .. } => t.step[0].min(t.step[1]) / 111_000.0,
+            })
+            .fold(f64::INFINITY, f64::min);
         LocalDem {
             tiles,
             frame,
             bounds,
             cell,
+            min_step_deg,
             map,
         }
     }
@@ -340,8 +351,8 @@ impl Terrain for LocalDem {
                     let dev = cross[0].abs().max(cross[1].abs()) * d;
                     let dev_idx = match m.space {
                         Space::TileIndex => dev,
-                        // degrees -> cells of the finest tile
-                        Space::LatLon => dev / self.tiles.resolution_deg(),
+                        // degrees -> cells of the finest tile (either axis)
+                        Space::LatLon => dev / self.min_step_deg,
                     };
                     (
                         bilerp(c, fa.0, fa.1),
