@@ -197,6 +197,35 @@ fn usgs_dem_lat_lon_agrees_with_gdal_wgs84_warp() {
     let median2 = d2[d2.len() / 2];
     eprintln!("usgs without datum shift: median {median2:.3} m");
     assert!(median2 > 3.0 * median, "{median2} vs {median}");
+    // Horizontal position: the best-fitting offset of the USGS surface against GDAL's warp is
+    // within a few metres of zero (the 3-parameter NAD27 shift is good to about 5 m).
+    let f = LocalFrame::new(37.69, -122.44);
+    let mut best = (f64::INFINITY, 0.0, 0.0);
+    for de in (-4..=4).map(|k| k as f64 * 2.5) {
+        for dn in (-4..=4).map(|k| k as f64 * 2.5) {
+            let (mut s, mut n) = (0.0, 0);
+            for i in 0..25 {
+                for j in 0..25 {
+                    let (x, y) = (-4000.0 + 320.0 * i as f64, -4500.0 + 360.0 * j as f64);
+                    let (la, lo) = f.to_geo([x, y]);
+                    let (la2, lo2) = f.to_geo([x + de, y + dn]);
+                    if let (Some(p), Some(q)) = (a.elevation(la2, lo2), b.elevation(la, lo)) {
+                        s += (p - q).powi(2);
+                        n += 1;
+                    }
+                }
+            }
+            let rms = (s / n as f64).sqrt();
+            if rms < best.0 {
+                best = (rms, de, dn);
+            }
+        }
+    }
+    eprintln!(
+        "usgs vs warp best offset: dE {} dN {} m (rms {:.3} m)",
+        best.1, best.2, best.0
+    );
+    assert!(best.1.abs() <= 5.0 && best.2.abs() <= 5.0, "{best:?}");
 }
 
 /// Posts of a real tile as i16.
