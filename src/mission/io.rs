@@ -1,7 +1,15 @@
 //! Mission files by extension: `.plan`, `.waypoints`/`.txt`, `.geojson`, `.kml` (issue 4).
 //!
-//! STATUS: interface skeleton; the mission-files work fills it in.
+//! * `.plan`: QGroundControl plan ([`super::qgc_plan`]), read and written.
+//! * `.waypoints` and `.txt`: QGC WPL 110 ([`super::wpl`]), read and written.
+//! * `.geojson`: GeoJSON export ([`super::geojson`]), write only.
+//! * `.kml`: KML export for Google Earth ([`super::kml`]), write only.
+//!
+//! Every writer is deterministic (same mission, same bytes) and writes atomically: the text goes
+//! to a temporary file next to the target, which is then renamed over it, so an existing file is
+//! either replaced whole or left untouched.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::Mission;
@@ -26,14 +34,268 @@ pub enum MissionFileError {
         /// What is wrong (with the line number where known).
         reason: String,
     },
+    /// The file name's extension is not a mission format terraplan knows.
+    #[error(
+        "{path}: unknown mission file extension (use .plan, .waypoints, .txt, .geojson or .kml)"
+    )]
+    UnknownFormat {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The format can be written but not read (GeoJSON and KML are export formats).
+    #[error("{path}: {format} is an export format; terraplan reads missions from .plan, .waypoints or .txt")]
+    WriteOnly {
+        /// The file.
+        path: PathBuf,
+        /// The format's name.
+        format: &'static str,
+    },
+    /// The mission holds something the target format cannot represent.
+    #[error("{path}: {reason}")]
+    Unrepresentable {
+        /// The file that was to be written.
+        path: PathBuf,
+        /// What cannot be written and what to do instead.
+        reason: String,
+    },
+}
+
+/// A mission file format, chosen by extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// QGroundControl `.plan` (JSON).
+    QgcPlan,
+    /// QGC WPL 110 text (`.waypoints`, `.txt`), as Mission Planner and MAVProxy use.
+    Wpl,
+    /// GeoJSON export (`.geojson`).
+    GeoJson,
+    /// KML export for Google Earth (`.kml`).
+    Kml,
+}
+
+impl Format {
+    /// The format for a path's extension (case-insensitive), or `None` when unknown.
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        match ext.as_str() {
+            "plan" => Some(Format::QgcPlan),
+            "waypoints" | "txt" => Some(Format::Wpl),
+            "geojson" => Some(Format::GeoJson),
+            "kml" => Some(Format::Kml),
+            _ => None,
+        }
+    }
+
+    /// True when terraplan can read this format back into a [`Mission`].
+    pub fn is_readable(self) -> bool {
+        matches!(self, Format::QgcPlan | Format::Wpl)
+    }
+
+    /// A short human-readable name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::QgcPlan => "QGroundControl .plan",
+            Format::Wpl => "QGC WPL 110 .waypoints",
+            Format::GeoJson => "GeoJSON",
+            Format::Kml => "KML",
+        }
+    }
+
+    /// The format for `path`, or [`MissionFileError::UnknownFormat`].
+    pub fn for_path(path: &Path) -> Result<Format, MissionFileError> {
+        Format::from_path(path).ok_or_else(|| MissionFileError::UnknownFormat {
+            path: path.to_path_buf(),
+        })
+    }
+}
+
+/// A checkpoint drawn in the GeoJSON and KML exports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExportCheckpoint {
+    /// Label (e.g. `"C3"`).
+    pub name: String,
+    /// Latitude, degrees.
+    pub lat: f64,
+    /// Longitude, degrees.
+    pub lon: f64,
+}
+
+/// What the planner knows beyond the mission itself, drawn by the GeoJSON and KML exports
+/// (ignored by `.plan` and `.waypoints`). `ExportExtras::default()` adds nothing.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ExportExtras {
+    /// The planned spline as `[lat, lon, alt AMSL]` samples (degrees, degrees, metres); empty
+    /// when there is none. Drawn as a separate line from the straight legs actually flown.
+    pub path: Vec<[f64; 3]>,
+    /// Checkpoints, in input order.
+    pub checkpoints: Vec<ExportCheckpoint>,
+    /// The camera radius Rc around each checkpoint, metres.
+    pub radius: Option<f64>,
+    /// A title for the document (KML `<name>`, GeoJSON `name`); defaults to the file stem.
+    pub title: Option<String>,
 }
 
 /// Read a mission file; the format is chosen by extension (and content where ambiguous).
-pub fn read_mission(_path: &Path) -> Result<Mission, MissionFileError> {
-    todo!("mission files work")
+///
+/// `.plan` and `.waypoints`/`.txt` are read; GeoJSON and KML are export-only and refused with
+/// [`MissionFileError::WriteOnly`].
+pub fn read_mission(path: &Path) -> Result<Mission, MissionFileError> {
+    let format = Format::for_path(path)?;
+    if !format.is_readable() {
+        return Err(MissionFileError::WriteOnly {
+            path: path.to_path_buf(),
+            format: format.name(),
+        });
+    }
+    let bytes = std::fs::read(path).map_err(|source| MissionFileError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let text = String::from_utf8(bytes).map_err(|e| MissionFileError::Invalid {
+        path: path.to_path_buf(),
+        reason: format!(
+            "not UTF-8 text (invalid byte at offset {})",
+            e.utf8_error().valid_up_to()
+        ),
+    })?;
+    let invalid = |reason: String| MissionFileError::Invalid {
+        path: path.to_path_buf(),
+        reason,
+    };
+    match format {
+        Format::QgcPlan => super::qgc_plan::parse(&text).map_err(invalid),
+        Format::Wpl => super::wpl::parse(&text).map_err(invalid),
+        Format::GeoJson | Format::Kml => unreachable!("checked by is_readable above"),
+    }
 }
 
 /// Write a mission file atomically (temporary file + rename); the format is chosen by extension.
-pub fn write_mission(_path: &Path, _mission: &Mission) -> Result<(), MissionFileError> {
-    todo!("mission files work")
+pub fn write_mission(path: &Path, mission: &Mission) -> Result<(), MissionFileError> {
+    write_mission_with(path, mission, &ExportExtras::default())
+}
+
+/// Like [`write_mission`], with the planner's extras (spline, checkpoints, radius) for the
+/// GeoJSON and KML exports. `.plan` and `.waypoints` ignore `extras`.
+pub fn write_mission_with(
+    path: &Path,
+    mission: &Mission,
+    extras: &ExportExtras,
+) -> Result<(), MissionFileError> {
+    let text = render_mission(path, mission, extras)?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// The text [`write_mission_with`] would write to `path` (format by extension), without writing.
+pub fn render_mission(
+    path: &Path,
+    mission: &Mission,
+    extras: &ExportExtras,
+) -> Result<String, MissionFileError> {
+    let format = Format::for_path(path)?;
+    let unrepresentable = |reason: String| MissionFileError::Unrepresentable {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let title = extras.title.clone().unwrap_or_else(|| {
+        path.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "terraplan mission".to_string())
+    });
+    match format {
+        Format::QgcPlan => super::qgc_plan::to_string(mission).map_err(unrepresentable),
+        Format::Wpl => super::wpl::to_string(mission).map_err(unrepresentable),
+        Format::GeoJson => Ok(super::geojson::to_string(mission, extras, &title)),
+        Format::Kml => Ok(super::kml::to_string(mission, extras, &title)),
+    }
+}
+
+/// Write `bytes` to `path` via a temporary file in the same directory and a rename, so that
+/// readers never see a half-written file and an existing file survives a failed write.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MissionFileError> {
+    let io = |source: std::io::Error| MissionFileError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "mission".to_string());
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(e));
+    }
+    Ok(())
+}
+
+/// Altitude AMSL of a positional item when it follows from the item alone (frames 0/5) or from
+/// the mission's home (frames 3/6); `None` for terrain frames, unknown frames or a NaN altitude.
+pub(crate) fn amsl_of(item: &super::MissionItem, home: Option<&super::GeoPoint>) -> Option<f64> {
+    use super::frame;
+    let alt = item.alt();
+    if !alt.is_finite() {
+        return None;
+    }
+    match frame::normalise(item.frame) {
+        frame::GLOBAL => Some(alt),
+        frame::GLOBAL_RELATIVE_ALT => home.filter(|h| h.alt.is_finite()).map(|h| h.alt + alt),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn format_by_extension_is_case_insensitive() {
+        assert_eq!(
+            Format::from_path(Path::new("a/B.PLAN")),
+            Some(Format::QgcPlan)
+        );
+        assert_eq!(Format::from_path(Path::new("x.txt")), Some(Format::Wpl));
+        assert_eq!(
+            Format::from_path(Path::new("x.waypoints")),
+            Some(Format::Wpl)
+        );
+        assert_eq!(Format::from_path(Path::new("x.kml")), Some(Format::Kml));
+        assert_eq!(
+            Format::from_path(Path::new("x.geojson")),
+            Some(Format::GeoJson)
+        );
+        assert_eq!(Format::from_path(Path::new("x.json")), None);
+        assert_eq!(Format::from_path(Path::new("plan")), None);
+    }
+
+    #[test]
+    fn atomic_write_replaces_whole_file_and_leaves_no_temporary() {
+        let dir = std::env::temp_dir().join(format!("terraplan-io-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("m.txt");
+        std::fs::write(&p, "old contents that are longer").unwrap();
+        write_atomic(&p, b"new").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+        assert_eq!(left.len(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn reading_an_export_format_is_refused_by_name() {
+        let e = read_mission(Path::new("does-not-matter.kml")).unwrap_err();
+        assert!(matches!(e, MissionFileError::WriteOnly { .. }), "{e}");
+        let e = read_mission(Path::new("x.json")).unwrap_err();
+        assert!(matches!(e, MissionFileError::UnknownFormat { .. }), "{e}");
+    }
 }

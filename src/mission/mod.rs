@@ -15,7 +15,11 @@
 
 pub mod build;
 pub mod check;
+pub mod geojson;
 pub mod io;
+pub mod kml;
+pub mod qgc_plan;
+pub mod wpl;
 
 /// MAV_CMD numbers used by terraplan.
 pub mod cmd {
