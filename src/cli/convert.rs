@@ -50,13 +50,15 @@ pub fn run(args: ConvertArgs) -> CmdResult {
             ),
         ));
     }
-    let mission = io::read_mission(&args.input).map_err(|e| Failure::new(Exit::BadInput, e))?;
+    // The errors' Display already includes their I/O cause; print it once (not as a chain).
+    let mission = io::read_mission(&args.input)
+        .map_err(|e| Failure::new(Exit::BadInput, anyhow!(e.to_string())))?;
     io::write_mission(&args.output, &mission).map_err(|e| {
         let exit = match e {
             MissionFileError::Io { .. } => Exit::Output,
             _ => Exit::BadInput,
         };
-        Failure::new(exit, e)
+        Failure::new(exit, anyhow!(e.to_string()))
     })?;
     println!(
         "{} -> {} ({}): {} mission items, {} geofence items, {} rally points{}",

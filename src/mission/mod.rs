@@ -11,7 +11,9 @@
 //! those to and from [`Mission::home`].
 //!
 //! Submodules: [`io`] (read/write by extension), [`build`] (spline to altitude-safe waypoints),
-//! [`check`] (leg-by-leg terrain check of any mission).
+//! [`check`] (leg-by-leg terrain check of any mission); the formats behind [`io`]:
+//! [`qgc_plan`] (QGroundControl `.plan`), [`wpl`] (QGC WPL 110 `.waypoints`), [`geojson`] and
+//! [`kml`] (export only).
 
 pub mod build;
 pub mod check;

@@ -20,7 +20,8 @@
 //!   `param1`..`param4`, `plannedHomePosition` as an item object).
 //! * `geoFence` polygons and circles become fence items (MAV_CMD 5001/5002 vertices with the
 //!   vertex count in param1, 5003/5004 circles with the radius in param1); `rallyPoints` become
-//!   rally items (MAV_CMD 5100, frame 3). QGC's optional `breachReturn` point is not kept.
+//!   rally items (MAV_CMD 5100, frame 3); both with `autocontinue` false, as MAVSDK's importer
+//!   makes them. QGC's optional `breachReturn` point is not kept.
 //! * `params` are authoritative: for QGC's "calculated above terrain" mode (AltitudeMode 3) the
 //!   AMSL altitude in param7 is what QGC sends (`null` until QGC computed it).
 //! * A `DO_JUMP`'s param1 names a `doJumpId`; it is renumbered to the target's index + 1.
@@ -381,15 +382,26 @@ struct RawItem {
     // Older QGC `.mission` items.
     id: Option<i64>,
     coordinate: Option<Vec<Option<f64>>>,
-    param1: Option<Option<f64>>,
-    param2: Option<Option<f64>>,
-    param3: Option<Option<f64>>,
-    param4: Option<Option<f64>>,
+    #[serde(default, deserialize_with = "keep_null")]
+    param1: Option<serde_json::Value>,
+    #[serde(default, deserialize_with = "keep_null")]
+    param2: Option<serde_json::Value>,
+    #[serde(default, deserialize_with = "keep_null")]
+    param3: Option<serde_json::Value>,
+    #[serde(default, deserialize_with = "keep_null")]
+    param4: Option<serde_json::Value>,
     // Complex items.
     #[serde(rename = "complexItemType")]
     complex_type: Option<String>,
     #[serde(rename = "TransectStyleComplexItem")]
     transect: Option<RawTransect>,
+}
+
+/// A present key, `null` included, is `Some` (a missing key is `None` through `default`).
+fn keep_null<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<serde_json::Value>, D::Error> {
+    serde_json::Value::deserialize(d).map(Some)
 }
 
 #[derive(Deserialize)]
@@ -476,12 +488,19 @@ impl RawItem {
                         c.len()
                     ));
                 }
-                let p = |v: Option<Option<f64>>| nan_if_null(v.unwrap_or(Some(0.0)));
+                // Missing params are 0, `null` is NaN.
+                let p = |v: Option<serde_json::Value>, k: usize| match v {
+                    None => Ok(0.0),
+                    Some(serde_json::Value::Null) => Ok(f64::NAN),
+                    Some(x) => x
+                        .as_f64()
+                        .ok_or_else(|| format!("item ({what}): \"param{k}\" is {x}, not a number")),
+                };
                 [
-                    p(self.param1),
-                    p(self.param2),
-                    p(self.param3),
-                    p(self.param4),
+                    p(self.param1, 1)?,
+                    p(self.param2, 2)?,
+                    p(self.param3, 3)?,
+                    p(self.param4, 4)?,
                     nan_if_null(c[0]),
                     nan_if_null(c[1]),
                     nan_if_null(c[2]),
@@ -722,7 +741,7 @@ pub fn parse(text: &str) -> Result<Mission, String> {
                     command,
                     frame: frame::GLOBAL,
                     params: [n, 0.0, 0.0, 0.0, lat, lon, 0.0],
-                    autocontinue: true,
+                    autocontinue: false,
                 });
             }
         }
@@ -737,7 +756,7 @@ pub fn parse(text: &str) -> Result<Mission, String> {
                 command,
                 frame: frame::GLOBAL,
                 params: [c.circle.radius, 0.0, 0.0, 0.0, lat, lon, 0.0],
-                autocontinue: true,
+                autocontinue: false,
             });
         }
     }
@@ -756,7 +775,7 @@ pub fn parse(text: &str) -> Result<Mission, String> {
                 command: cmd::NAV_RALLY_POINT,
                 frame: frame::GLOBAL_RELATIVE_ALT,
                 params: [0.0, 0.0, 0.0, 0.0, lat, lon, alt],
-                autocontinue: true,
+                autocontinue: false,
             });
         }
     }
@@ -875,14 +894,14 @@ mod tests {
                 command: FENCE_POLYGON_INCLUSION,
                 frame: 0,
                 params: [3.0, 0.0, 0.0, 0.0, lat, lon, 0.0],
-                autocontinue: true,
+                autocontinue: false,
             });
         }
         m.fence.push(MissionItem {
             command: FENCE_CIRCLE_EXCLUSION,
             frame: 0,
             params: [25.5, 0.0, 0.0, 0.0, 47.05, 8.05, 0.0],
-            autocontinue: true,
+            autocontinue: false,
         });
         m.rally
             .push(MissionItem::nav(cmd::NAV_RALLY_POINT, 3, 47.02, 8.02, 30.0));
