@@ -1058,3 +1058,97 @@ fn a_mission_with_fence_is_refused_for_waypoints_and_the_old_file_survives() {
         true,
     );
 }
+
+// ----------------------------------------------------------------------------------------------
+// Property: write -> read is the identity within each format's precision
+
+mod roundtrip_props {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn param() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            4 => -10_000.0f64..10_000.0,
+            1 => Just(0.0),
+            1 => Just(f64::NAN),
+        ]
+    }
+
+    fn mission_item() -> impl Strategy<Value = MissionItem> {
+        (
+            prop::sample::select(vec![16u16, 17, 19, 20, 21, 22, 82, 177, 178, 201, 2000]),
+            prop::sample::select(vec![0u8, 2, 3, 5, 6, 10, 11]),
+            [param(), param(), param(), param()],
+            -90.0f64..90.0,
+            -180.0f64..180.0,
+            prop_oneof![4 => -500.0f64..9000.0, 1 => Just(f64::NAN)],
+            any::<bool>(),
+        )
+            .prop_map(|(command, frame, p, lat, lon, alt, autocontinue)| {
+                // A DO_JUMP must name an existing item in .plan; keep its target at item 1.
+                let p0 = if command == cmd::DO_JUMP { 1.0 } else { p[0] };
+                MissionItem {
+                    command,
+                    frame,
+                    params: [p0, p[1], p[2], p[3], lat, lon, alt],
+                    autocontinue,
+                }
+            })
+    }
+
+    fn mission() -> impl Strategy<Value = Mission> {
+        (
+            prop::collection::vec(mission_item(), 1..40),
+            (-89.0f64..89.0, -179.0f64..179.0, -400.0f64..8000.0),
+            prop::sample::select(vec![Firmware::Generic, Firmware::ArduPilot, Firmware::Px4]),
+            prop::sample::select(vec![Vehicle::Copter, Vehicle::Plane, Vehicle::Other(19)]),
+            1.0f64..40.0,
+        )
+            .prop_map(
+                |(items, (lat, lon, alt), firmware, vehicle, speed)| Mission {
+                    firmware,
+                    vehicle,
+                    home: Some(GeoPoint { lat, lon, alt }),
+                    cruise_speed: Some(speed),
+                    hover_speed: Some(speed / 2.0),
+                    items,
+                    fence: vec![],
+                    rally: vec![],
+                },
+            )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        #[test]
+        fn plan_write_read_is_exact(m in mission()) {
+            let text = render_mission(Path::new("p.plan"), &m, &ExportExtras::default()).unwrap();
+            let back = terraplan::mission::qgc_plan::parse(&text).unwrap();
+            assert_missions_eq("plan", &m, &back, PLAN_TOL, true);
+        }
+
+        #[test]
+        fn waypoints_write_read_is_within_precision(m in mission()) {
+            let text =
+                render_mission(Path::new("p.waypoints"), &m, &ExportExtras::default()).unwrap();
+            let back = terraplan::mission::wpl::parse(&text).unwrap();
+            assert_missions_eq("waypoints", &m, &back, WPL_TOL, false);
+        }
+
+        #[test]
+        fn readers_never_panic_on_mangled_files(
+            m in mission(),
+            cut in 0usize..4000,
+            junk in "[ \t\r\n0-9a-z{}\\[\\],.:\"-]{0,12}",
+        ) {
+            for name in ["p.plan", "p.waypoints"] {
+                let text = render_mission(Path::new(name), &m, &ExportExtras::default()).unwrap();
+                let at = text.char_indices().map(|(i, _)| i).nth(cut % text.len().max(1)).unwrap_or(0);
+                let mangled = format!("{}{junk}{}", &text[..at], &text[(at + 3).min(text.len())..]);
+                let _ = terraplan::mission::qgc_plan::parse(&mangled);
+                let _ = terraplan::mission::wpl::parse(&mangled);
+            }
+        }
+    }
+}

@@ -410,10 +410,15 @@ struct RawTransect {
     items: Option<Vec<ParsedItem>>,
 }
 
+/// Marks errors raised after a whole item was read: serde_json then reports the position just
+/// past the item, which [`parse`] rewords as "in the item ending at line N".
+const ITEM_ERROR: &str = "\u{1}item:";
+
 impl<'de> Deserialize<'de> for ParsedItem {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let raw = RawItem::deserialize(d)?;
-        raw.convert().map_err(D::Error::custom)
+        raw.convert()
+            .map_err(|m| D::Error::custom(format!("{ITEM_ERROR}{m}")))
     }
 }
 
@@ -632,7 +637,16 @@ pub fn parse(text: &str) -> Result<Mission, String> {
         serde_json::error::Category::Syntax | serde_json::error::Category::Eof => {
             format!("malformed JSON: {e}")
         }
-        _ => e.to_string(),
+        _ => {
+            let msg = e.to_string();
+            match msg.strip_prefix(ITEM_ERROR) {
+                Some(rest) => {
+                    let rest = rest.rsplit_once(" at line ").map_or(rest, |(m, _)| m);
+                    format!("{rest} (in the item ending at line {})", e.line())
+                }
+                None => msg,
+            }
+        }
     })?;
     let (m, legacy) = match root.file_type.as_deref() {
         Some("Plan") => {
