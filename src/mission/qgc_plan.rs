@@ -917,8 +917,10 @@ mod tests {
             params: [25.5, 0.0, 0.0, 0.0, 47.05, 8.05, 0.0],
             autocontinue: false,
         });
-        m.rally
-            .push(MissionItem::nav(cmd::NAV_RALLY_POINT, 3, 47.02, 8.02, 30.0));
+        m.rally.push(MissionItem {
+            autocontinue: false,
+            ..MissionItem::nav(cmd::NAV_RALLY_POINT, 3, 47.02, 8.02, 30.0)
+        });
         let back = parse(&to_string(&m).unwrap()).unwrap();
         assert_eq!(back.fence, m.fence);
         assert_eq!(back.rally, m.rally);
