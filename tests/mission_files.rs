@@ -768,6 +768,93 @@ fn pymavlink_loads_every_waypoints_file_terraplan_writes() {
     }
 }
 
+/// Python's own XML parser (xml.etree) reads every KML terraplan writes; the mission line's
+/// altitude mode and coordinates, and the placemark count, are compared with the mission.
+#[test]
+fn kml_exports_parse_with_an_independent_xml_parser() {
+    let Some(python) = support::python_or_skip("kml_exports_parse_with_an_independent_xml_parser")
+    else {
+        return;
+    };
+    const SCRIPT: &str = r#"
+import json, sys
+import xml.etree.ElementTree as ET
+ns = {"k": "http://www.opengis.net/kml/2.2"}
+for path in sys.argv[1:]:
+    root = ET.parse(path).getroot()
+    assert root.tag == "{http://www.opengis.net/kml/2.2}kml", root.tag
+    marks = root.findall(".//k:Placemark", ns)
+    line = None
+    for m in marks:
+        if m.findtext("k:name", namespaces=ns) == "Mission (straight legs as flown)":
+            ls = m.find("k:LineString", ns)
+            pts = [[float(v) for v in c.split(",")] for c in ls.findtext("k:coordinates", namespaces=ns).split()]
+            line = {"mode": ls.findtext("k:altitudeMode", namespaces=ns), "coords": pts}
+    print(json.dumps({"file": path, "placemarks": len(marks), "line": line}))
+"#;
+    let tmp = support::tempdir();
+    let mut cases = Vec::new();
+    for (name, mission, extras) in golden_cases() {
+        if name.ends_with(".kml") {
+            let p = tmp.path().join(name);
+            write_mission_with(&p, &mission, &extras).unwrap();
+            cases.push((p, mission, extras));
+        }
+    }
+    let out = Command::new(&python)
+        .arg("-c")
+        .arg(SCRIPT)
+        .args(cases.iter().map(|(p, _, _)| p))
+        .output()
+        .expect("run python");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), cases.len());
+    for ((p, m, extras), row) in cases.iter().zip(&rows) {
+        let what = p.file_name().unwrap().to_string_lossy().into_owned();
+        let flown: Vec<&MissionItem> = m.items.iter().filter(|i| i.is_positional()).collect();
+        let n_fence_shapes = m
+            .fence
+            .iter()
+            .filter(|i| i.command != FENCE_POLYGON_INCLUSION)
+            .count()
+            + usize::from(m.fence.iter().any(|i| i.command == FENCE_POLYGON_INCLUSION));
+        let expected = 1
+            + flown.len()
+            + usize::from(!extras.path.is_empty())
+            + extras.checkpoints.len()
+            + n_fence_shapes
+            + m.rally.len()
+            + usize::from(m.home.is_some());
+        assert_eq!(
+            row["placemarks"].as_u64().unwrap() as usize,
+            expected,
+            "{what}"
+        );
+        let line = &row["line"];
+        let coords = line["coords"].as_array().unwrap();
+        assert_eq!(coords.len(), flown.len(), "{what}");
+        let all_amsl = flown.iter().all(|i| i.frame == frame::GLOBAL);
+        if all_amsl {
+            assert_eq!(line["mode"], "absolute", "{what}");
+        }
+        for (c, it) in coords.iter().zip(&flown) {
+            assert!((f(&c[0]) - it.lon()).abs() < 1e-8, "{what}: lon");
+            assert!((f(&c[1]) - it.lat()).abs() < 1e-8, "{what}: lat");
+            if all_amsl {
+                assert!((f(&c[2]) - it.alt()).abs() < 0.006, "{what}: alt");
+            }
+        }
+    }
+}
+
 // ----------------------------------------------------------------------------------------------
 // Other QGC forms
 
@@ -879,7 +966,7 @@ fn bad_input_gives_exit_3_and_an_error_naming_file_and_line() {
         (
             "notjson.plan",
             "QGC WPL 110\n".to_string(),
-            vec!["malformed JSON", "line 1"],
+            vec!["line 1", "rename it to .waypoints"],
         ),
         (
             "version.plan",
@@ -940,6 +1027,16 @@ fn bad_input_gives_exit_3_and_an_error_naming_file_and_line() {
         ),
         ("empty.plan", String::new(), vec!["malformed JSON"]),
         (
+            "json.waypoints",
+            good_plan.clone(),
+            vec!["line 1", "rename it to .plan"],
+        ),
+        (
+            "garbage.plan",
+            "<html>not a plan</html>".to_string(),
+            vec!["malformed JSON", "line 1 column 1"],
+        ),
+        (
             "binary.waypoints",
             "\u{0}\u{1}garbage".to_string(),
             vec!["line 1", "header"],
@@ -991,6 +1088,17 @@ fn convert_works_by_extension_refuses_unknown_ones_and_never_overwrites_input() 
         );
     }
     assert_eq!(read_mission(&d.join("a.txt")).unwrap().items.len(), 7);
+    // QGC can save a plan as .txt: read by content.
+    std::fs::copy(d.join("in.plan"), d.join("plan-as.txt")).unwrap();
+    let o = convert(d, "plan-as.txt", "d.waypoints");
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    assert_missions_eq(
+        "plan as txt",
+        &copter_amsl(),
+        &read_mission(&d.join("d.waypoints")).unwrap(),
+        WPL_TOL,
+        false,
+    );
     // .waypoints -> .plan keeps items and home.
     let o = convert(d, "a.waypoints", "c.plan");
     assert!(o.status.success());

@@ -137,8 +137,9 @@ pub struct ExportExtras {
 
 /// Read a mission file; the format is chosen by extension (and content where ambiguous).
 ///
-/// `.plan` and `.waypoints`/`.txt` are read; GeoJSON and KML are export-only and refused with
-/// [`MissionFileError::WriteOnly`].
+/// `.plan` and `.waypoints`/`.txt` are read (a `.txt` holding JSON is read as a `.plan`; a
+/// `.plan` holding QGC WPL text, or a `.waypoints` holding JSON, is refused with a hint to
+/// rename it); GeoJSON and KML are export-only and refused with [`MissionFileError::WriteOnly`].
 pub fn read_mission(path: &Path) -> Result<Mission, MissionFileError> {
     let format = Format::for_path(path)?;
     if !format.is_readable() {
@@ -162,8 +163,24 @@ pub fn read_mission(path: &Path) -> Result<Mission, MissionFileError> {
         path: path.to_path_buf(),
         reason,
     };
+    let body = text.trim_start_matches(['\u{feff}', ' ', '\t', '\r', '\n']);
+    let looks_json = body.starts_with('{');
+    let looks_wpl = body.starts_with("QGC WPL");
+    let is_txt = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("txt"));
     match format {
+        Format::QgcPlan if looks_wpl => Err(invalid(
+            "line 1: this is a QGC WPL text mission, not a .plan (JSON); rename it to .waypoints"
+                .into(),
+        )),
         Format::QgcPlan => super::qgc_plan::parse(&text).map_err(invalid),
+        // `.txt` is ambiguous: QGC also saves plans as text; read by content.
+        Format::Wpl if looks_json && is_txt => super::qgc_plan::parse(&text).map_err(invalid),
+        Format::Wpl if looks_json => Err(invalid(
+            "line 1: this is a JSON (QGroundControl .plan) file, not QGC WPL 110; rename it to .plan"
+                .into(),
+        )),
         Format::Wpl => super::wpl::parse(&text).map_err(invalid),
         Format::GeoJson | Format::Kml => unreachable!("checked by is_readable above"),
     }
