@@ -148,10 +148,20 @@ pub fn read_mission(path: &Path) -> Result<Mission, MissionFileError> {
             format: format.name(),
         });
     }
-    let bytes = std::fs::read(path).map_err(|source| MissionFileError::Io {
+    let io = |source| MissionFileError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let len = std::fs::metadata(path).map_err(io)?.len();
+    if len > MAX_FILE_BYTES {
+        return Err(MissionFileError::Invalid {
+            path: path.to_path_buf(),
+            reason: format!(
+                "{len} bytes is larger than any mission file ({MAX_FILE_BYTES} bytes at most)"
+            ),
+        });
+    }
+    let bytes = std::fs::read(path).map_err(io)?;
     let text = String::from_utf8(bytes).map_err(|e| MissionFileError::Invalid {
         path: path.to_path_buf(),
         reason: format!(
@@ -218,6 +228,9 @@ pub fn render_mission(
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "terraplan mission".to_string())
     });
+    if matches!(format, Format::QgcPlan | Format::Wpl) {
+        no_infinities(mission).map_err(unrepresentable)?;
+    }
     match format {
         Format::QgcPlan => super::qgc_plan::to_string(mission).map_err(unrepresentable),
         Format::Wpl => super::wpl::to_string(mission).map_err(unrepresentable),
@@ -225,6 +238,32 @@ pub fn render_mission(
         Format::Kml => Ok(super::kml::to_string(mission, extras, &title)),
     }
 }
+
+/// Refuse infinite params and a non-finite home: neither format can hold them (`NaN` params are
+/// fine: they mean "unset").
+fn no_infinities(mission: &Mission) -> Result<(), String> {
+    let lists = [
+        ("mission item", &mission.items),
+        ("geofence item", &mission.fence),
+        ("rally item", &mission.rally),
+    ];
+    for (what, items) in lists {
+        for (i, it) in items.iter().enumerate() {
+            if let Some(k) = it.params.iter().position(|p| p.is_infinite()) {
+                return Err(format!("{what} {i}: param{} is infinite", k + 1));
+            }
+        }
+    }
+    if let Some(h) = mission.home {
+        if !(h.lat.is_finite() && h.lon.is_finite() && h.alt.is_finite()) {
+            return Err(format!("home position {h:?} is not finite"));
+        }
+    }
+    Ok(())
+}
+
+/// Largest mission file terraplan reads (a mission of 65535 items is about 13 MB as `.plan`).
+pub const MAX_FILE_BYTES: u64 = 64 * 1024 * 1024;
 
 /// Write `bytes` to `path` via a temporary file in the same directory and a rename, so that
 /// readers never see a half-written file and an existing file survives a failed write.
@@ -306,6 +345,24 @@ mod tests {
         let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
         assert_eq!(left.len(), 1);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn infinite_params_are_refused_for_plan_and_waypoints() {
+        let m = Mission {
+            items: vec![super::super::MissionItem::nav(
+                16,
+                0,
+                1.0,
+                2.0,
+                f64::INFINITY,
+            )],
+            ..Mission::default()
+        };
+        for name in ["a.plan", "a.waypoints"] {
+            let e = render_mission(Path::new(name), &m, &ExportExtras::default()).unwrap_err();
+            assert!(e.to_string().contains("param7 is infinite"), "{e}");
+        }
     }
 
     #[test]
