@@ -11,7 +11,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use terraplan::mission::io::{
-    read_mission, render_mission, write_mission, write_mission_with, ExportCheckpoint, ExportExtras,
+    read_mission, read_mission_with_notes, render_mission, write_mission, write_mission_with,
+    ExportCheckpoint, ExportExtras,
 };
 use terraplan::mission::qgc_plan::{
     FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_POLYGON_INCLUSION,
@@ -374,9 +375,15 @@ fn reference_content_is_read_as_qgc_and_ardupilot_mean_it() {
     assert_eq!(m.items[1].frame, frame::GLOBAL_TERRAIN_ALT);
     assert!((m.items[1].lat() - 36.319240).abs() < 1e-12);
 
-    // No trailing newline, frame 5.
-    let m = read_mission(&dir.join("mavsdk_mission_planner_sample.txt")).unwrap();
+    // No trailing newline, frame 5; line 0 is a takeoff, read as home with a note saying so.
+    let (m, notes) =
+        read_mission_with_notes(&dir.join("mavsdk_mission_planner_sample.txt")).unwrap();
     assert_eq!(m.items.len(), 3);
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    assert!(notes[0].contains("MAV_CMD 22") && notes[0].contains("home"));
+    let (_, notes) = read_mission_with_notes(&dir.join("qgc_TerrainTest-ArduCopter.plan")).unwrap();
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    assert!(notes[0].contains("doJumpId 6") && notes[0].contains("calculated above terrain"));
     assert_eq!(m.items[2].command, cmd::NAV_RETURN_TO_LAUNCH);
 
     // Re-writing QGC's own file reproduces it byte for byte except the ground station name.
@@ -890,8 +897,14 @@ fn survey_complex_items_expand_and_other_complex_items_are_refused_by_name() {
     let tmp = support::tempdir();
     let p = tmp.path().join("survey.plan");
     std::fs::write(&p, plan(&format!("{}, {survey}, {jump}", simple(1, 47.05)))).unwrap();
-    let m = read_mission(&p).unwrap();
+    let (m, notes) = read_mission_with_notes(&p).unwrap();
     assert_eq!(m.items.len(), 5);
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.contains("\"survey\"") && n.contains("3 simple items")),
+        "{notes:?}"
+    );
     assert!((m.items[3].lat() - 47.2).abs() < 1e-12);
     assert_eq!(m.items[4].command, cmd::DO_JUMP);
     assert!(

@@ -51,8 +51,11 @@ pub fn run(args: ConvertArgs) -> CmdResult {
         ));
     }
     // The errors' Display already includes their I/O cause; print it once (not as a chain).
-    let mission = io::read_mission(&args.input)
+    let (mission, notes) = io::read_mission_with_notes(&args.input)
         .map_err(|e| Failure::new(Exit::BadInput, anyhow!(e.to_string())))?;
+    for n in &notes {
+        eprintln!("terraplan: note: {}: {n}", args.input.display());
+    }
     io::write_mission(&args.output, &mission).map_err(|e| {
         let exit = match e {
             MissionFileError::Io { .. } => Exit::Output,

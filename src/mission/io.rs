@@ -141,6 +141,12 @@ pub struct ExportExtras {
 /// `.plan` holding QGC WPL text, or a `.waypoints` holding JSON, is refused with a hint to
 /// rename it); GeoJSON and KML are export-only and refused with [`MissionFileError::WriteOnly`].
 pub fn read_mission(path: &Path) -> Result<Mission, MissionFileError> {
+    read_mission_with_notes(path).map(|(m, _)| m)
+}
+
+/// Like [`read_mission`], also returning notes on what was read differently from the file
+/// (e.g. a survey expanded into simple items, a line 0 taken as home), for the user to see.
+pub fn read_mission_with_notes(path: &Path) -> Result<(Mission, Vec<String>), MissionFileError> {
     let format = Format::for_path(path)?;
     if !format.is_readable() {
         return Err(MissionFileError::WriteOnly {
@@ -184,14 +190,14 @@ pub fn read_mission(path: &Path) -> Result<Mission, MissionFileError> {
             "line 1: this is a QGC WPL text mission, not a .plan (JSON); rename it to .waypoints"
                 .into(),
         )),
-        Format::QgcPlan => super::qgc_plan::parse(&text).map_err(invalid),
+        Format::QgcPlan => super::qgc_plan::parse_with_notes(&text).map_err(invalid),
         // `.txt` is ambiguous: QGC also saves plans as text; read by content.
-        Format::Wpl if looks_json && is_txt => super::qgc_plan::parse(&text).map_err(invalid),
+        Format::Wpl if looks_json && is_txt => super::qgc_plan::parse_with_notes(&text).map_err(invalid),
         Format::Wpl if looks_json => Err(invalid(
             "line 1: this is a JSON (QGroundControl .plan) file, not QGC WPL 110; rename it to .plan"
                 .into(),
         )),
-        Format::Wpl => super::wpl::parse(&text).map_err(invalid),
+        Format::Wpl => super::wpl::parse_with_notes(&text).map_err(invalid),
         Format::GeoJson | Format::Kml => unreachable!("checked by is_readable above"),
     }
 }

@@ -366,6 +366,7 @@ pub fn to_string(mission: &Mission) -> Result<String, String> {
 /// conversion runs inside `Deserialize` so that serde_json appends the line of the item.
 struct ParsedItem {
     items: Vec<(MissionItem, Option<i64>)>,
+    notes: Vec<String>,
 }
 
 #[derive(Deserialize)]
@@ -379,6 +380,8 @@ struct RawItem {
     auto_continue: Option<bool>,
     #[serde(rename = "doJumpId")]
     do_jump_id: Option<i64>,
+    #[serde(rename = "AltitudeMode")]
+    altitude_mode: Option<u8>,
     // Older QGC `.mission` items.
     id: Option<i64>,
     coordinate: Option<Vec<Option<f64>>>,
@@ -443,9 +446,14 @@ impl RawItem {
                 let ty = self.complex_type.clone().unwrap_or_default();
                 match (ty.as_str(), self.transect) {
                     ("survey" | "CorridorScan", Some(RawTransect { items: Some(items) })) => {
-                        Ok(ParsedItem {
-                            items: items.into_iter().flat_map(|p| p.items).collect(),
-                        })
+                        let mut notes: Vec<String> =
+                            items.iter().flat_map(|p| p.notes.clone()).collect();
+                        let items: Vec<_> = items.into_iter().flat_map(|p| p.items).collect();
+                        notes.push(format!(
+                            "ComplexItem \"{ty}\" ({what}) was expanded into its {} simple items; the survey's own settings (polygon, camera) are not kept",
+                            items.len()
+                        ));
+                        Ok(ParsedItem { items, notes })
                     }
                     ("survey" | "CorridorScan", _) => Err(format!(
                         "ComplexItem \"{ty}\" ({what}) has no TransectStyleComplexItem.Items (an older QGC form terraplan cannot expand); open and save it in QGroundControl 4"
@@ -513,6 +521,12 @@ impl RawItem {
             }
             (None, None) => return Err(format!("SimpleItem ({what}) is missing \"params\"")),
         };
+        let mut notes = Vec::new();
+        if self.altitude_mode == Some(3) && params[6].is_nan() {
+            notes.push(format!(
+                "{what}: QGC \"calculated above terrain\" altitude that QGC has not computed yet (param7 null); it cannot be flown as is"
+            ));
+        }
         Ok(ParsedItem {
             items: vec![(
                 MissionItem {
@@ -523,6 +537,7 @@ impl RawItem {
                 },
                 self.do_jump_id.or(self.id),
             )],
+            notes,
         })
     }
 }
@@ -561,6 +576,8 @@ struct RawMission {
 #[derive(Deserialize)]
 struct RawFence {
     version: Option<i64>,
+    #[serde(rename = "breachReturn")]
+    breach_return: Option<serde_json::Value>,
     polygons: Option<Vec<RawPolygon>>,
     circles: Option<Vec<RawCircle>>,
 }
@@ -632,6 +649,12 @@ fn check_lat_lon(items: &[MissionItem], what: &str) -> Result<(), String> {
 /// Parse `.plan` (or older `.mission`) text. Errors name the key, the item and, for malformed
 /// JSON and item problems, the line and column.
 pub fn parse(text: &str) -> Result<Mission, String> {
+    parse_with_notes(text).map(|(m, _)| m)
+}
+
+/// Like [`parse`], also returning notes on what was read differently from the file (expanded
+/// complex items, uncomputed terrain altitudes, a dropped geofence breach-return point).
+pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let root: RawRoot = serde_json::from_str(text).map_err(|e| match e.classify() {
         serde_json::error::Category::Syntax | serde_json::error::Category::Eof => {
@@ -699,6 +722,7 @@ pub fn parse(text: &str) -> Result<Mission, String> {
         .vehicle_type
         .ok_or_else(|| format!("missing \"{prefix}vehicleType\""))?;
 
+    let mut notes: Vec<String> = parsed.iter().flat_map(|p| p.notes.clone()).collect();
     let flat: Vec<(MissionItem, Option<i64>)> = parsed.into_iter().flat_map(|p| p.items).collect();
     let mut items: Vec<MissionItem> = flat.iter().map(|(i, _)| *i).collect();
     // DO_JUMP param1 names a doJumpId; renumber it to the target's index + 1.
@@ -729,6 +753,12 @@ pub fn parse(text: &str) -> Result<Mission, String> {
 
     let mut fence = Vec::new();
     if let Some(f) = root.geo_fence {
+        if f.breach_return.as_ref().is_some_and(|v| !v.is_null()) {
+            notes.push(
+                "geoFence.breachReturn is not kept (terraplan's mission model has no breach-return point)"
+                    .to_string(),
+            );
+        }
         match f.version {
             Some(1 | 2) | None => {}
             Some(v) => {
@@ -796,7 +826,7 @@ pub fn parse(text: &str) -> Result<Mission, String> {
     check_lat_lon(&fence, "geofence item")?;
     check_lat_lon(&rally, "rally point")?;
 
-    Ok(Mission {
+    let mission = Mission {
         firmware: Firmware::from_mav_autopilot(firmware_type),
         vehicle: Vehicle::from_mav_type(vehicle_type),
         home,
@@ -805,7 +835,8 @@ pub fn parse(text: &str) -> Result<Mission, String> {
         items,
         fence,
         rally,
-    })
+    };
+    Ok((mission, notes))
 }
 
 #[cfg(test)]

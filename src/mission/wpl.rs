@@ -133,6 +133,13 @@ fn parse_flag(s: &str, field: usize, lineno: usize) -> Result<bool, String> {
 
 /// Parse QGC WPL 110 text. Errors start with `line N:` (1-based, the header is line 1).
 pub fn parse(text: &str) -> Result<Mission, String> {
+    parse_with_notes(text).map(|(m, _)| m)
+}
+
+/// Like [`parse`], also returning notes on what was read differently from the file (a line 0
+/// that is not a plain home waypoint, which QGC and ArduPilot treat as home but PX4 would fly).
+pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
+    let mut notes = Vec::new();
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text.split('\n').map(|l| l.strip_suffix('\r').unwrap_or(l));
     let header = lines.next().unwrap_or("").trim();
@@ -194,6 +201,11 @@ pub fn parse(text: &str) -> Result<Mission, String> {
             ));
         }
         if seq == 0 {
+            if command != super::cmd::NAV_WAYPOINT {
+                notes.push(format!(
+                    "line {lineno}: line 0 is MAV_CMD {command} (frame {frame}), read as the home position as QGroundControl and ArduPilot do; a PX4 vehicle would have flown it as the first item"
+                ));
+            }
             if !(lat == 0.0 && lon == 0.0) && lat.is_finite() && lon.is_finite() {
                 home = Some(GeoPoint {
                     lat,
@@ -210,11 +222,12 @@ pub fn parse(text: &str) -> Result<Mission, String> {
             autocontinue,
         });
     }
-    Ok(Mission {
+    let mission = Mission {
         home,
         items,
         ..Mission::default()
-    })
+    };
+    Ok((mission, notes))
 }
 
 #[cfg(test)]
