@@ -912,6 +912,21 @@ fn survey_complex_items_expand_and_other_complex_items_are_refused_by_name() {
         "jump to doJumpId 3 = item index 2 + 1"
     );
 
+    // A survey without its generated items is refused, not read as nothing.
+    let empty = r#"{"type": "ComplexItem", "complexItemType": "survey", "version": 5,
+        "TransectStyleComplexItem": {"Items": [], "VisualTransectPoints": []}}"#;
+    std::fs::write(&p, plan(&format!("{}, {empty}", simple(1, 47.05)))).unwrap();
+    let e = read_mission(&p).unwrap_err().to_string();
+    assert!(e.contains("\"survey\"") && e.contains("empty"), "{e}");
+
+    // QGC's first plan form: four params and a coordinate.
+    let old_form = r#"{"autoContinue": true, "command": 16, "doJumpId": 1, "frame": 3,
+        "coordinate": [47.3, 8.4, 55], "params": [0, 0, 0, null], "type": "SimpleItem"}"#;
+    std::fs::write(&p, plan(old_form)).unwrap();
+    let m = read_mission(&p).unwrap();
+    assert!((m.items[0].lat() - 47.3).abs() < 1e-12 && (m.items[0].alt() - 55.0).abs() < 1e-12);
+    assert!(m.items[0].params[3].is_nan());
+
     let structure = r#"{"type": "ComplexItem", "complexItemType": "StructureScan", "version": 3}"#;
     std::fs::write(&p, plan(&format!("{}, {structure}", simple(1, 47.05)))).unwrap();
     let e = read_mission(&p).unwrap_err().to_string();

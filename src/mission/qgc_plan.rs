@@ -16,8 +16,10 @@
 //! * Plan files of QGC 3.x/4.x (`mission.version` 1 or 2): `SimpleItem`s; `ComplexItem`s of type
 //!   `survey` and `CorridorScan` through the `TransectStyleComplexItem`'s embedded `Items` (the
 //!   simple items QGC would send); other complex items are refused, naming the item.
-//! * Older QGC `.mission` files (`fileType "Mission"`, items with `coordinate` and
-//!   `param1`..`param4`, `plannedHomePosition` as an item object).
+//! * Older QGC forms: items with `coordinate` plus four `params` (or `param1`..`param4`), and
+//!   `.mission` files (`fileType "Mission"`, `plannedHomePosition` as an item object).
+//! * A survey whose `Items` are empty (QGC regenerates them from the polygon) is refused: terraplan
+//!   does not generate survey patterns.
 //! * `geoFence` polygons and circles become fence items (MAV_CMD 5001/5002 vertices with the
 //!   vertex count in param1, 5003/5004 circles with the radius in param1); `rallyPoints` become
 //!   rally items (MAV_CMD 5100, frame 3); both with `autocontinue` false, as MAVSDK's importer
@@ -445,7 +447,9 @@ impl RawItem {
             Some("ComplexItem") => {
                 let ty = self.complex_type.clone().unwrap_or_default();
                 match (ty.as_str(), self.transect) {
-                    ("survey" | "CorridorScan", Some(RawTransect { items: Some(items) })) => {
+                    ("survey" | "CorridorScan", Some(RawTransect { items: Some(items) }))
+                        if !items.is_empty() =>
+                    {
                         let mut notes: Vec<String> =
                             items.iter().flat_map(|p| p.notes.clone()).collect();
                         let items: Vec<_> = items.into_iter().flat_map(|p| p.items).collect();
@@ -456,7 +460,7 @@ impl RawItem {
                         Ok(ParsedItem { items, notes })
                     }
                     ("survey" | "CorridorScan", _) => Err(format!(
-                        "ComplexItem \"{ty}\" ({what}) has no TransectStyleComplexItem.Items (an older QGC form terraplan cannot expand); open and save it in QGroundControl 4"
+                        "ComplexItem \"{ty}\" ({what}) has no (or empty) TransectStyleComplexItem.Items, so its waypoints exist only as QGC's survey settings; open and save it in QGroundControl 4 so it writes them"
                     )),
                     _ => Err(format!(
                         "ComplexItem \"{ty}\" ({what}) cannot be read: terraplan expands only \"survey\" and \"CorridorScan\" items; convert it to simple waypoints in QGroundControl first"
@@ -481,6 +485,16 @@ impl RawItem {
             .auto_continue
             .ok_or_else(|| format!("SimpleItem ({what}) is missing \"autoContinue\""))?;
         let params: [f64; 7] = match (self.params, self.coordinate) {
+            // QGC's first plan form: four params plus a coordinate.
+            (Some(p), Some(c)) if p.len() == 4 && c.len() == 3 => [
+                nan_if_null(p[0]),
+                nan_if_null(p[1]),
+                nan_if_null(p[2]),
+                nan_if_null(p[3]),
+                nan_if_null(c[0]),
+                nan_if_null(c[1]),
+                nan_if_null(c[2]),
+            ],
             (Some(p), _) => {
                 if p.len() != 7 {
                     return Err(format!(
