@@ -308,9 +308,19 @@ fn home_for_file(mission: &Mission) -> [f64; 3] {
         .unwrap_or([0.0, 0.0, 0.0])
 }
 
-/// The `.plan` text for a mission. Fails only when the fence or rally items cannot be written
-/// as QGC geofence polygons/circles or rally points.
+/// The `.plan` text for a mission. Fails when a `DO_JUMP` names no item (its param1 is the
+/// target's index + 1, which becomes the target's `doJumpId`), or when the fence or rally items
+/// cannot be written as QGC geofence polygons/circles or rally points.
 pub fn to_string(mission: &Mission) -> Result<String, String> {
+    let n = mission.items.len();
+    for (i, it) in mission.items.iter().enumerate() {
+        let t = it.params[0];
+        if it.command == cmd::DO_JUMP && !(t.fract() == 0.0 && t >= 1.0 && t <= n as f64) {
+            return Err(format!(
+                "mission item {i}: DO_JUMP to {t}, but a jump target is an item number 1..={n} (item index + 1, the doJumpId)"
+            ));
+        }
+    }
     let items: Vec<Json> = mission
         .items
         .iter()
@@ -943,6 +953,21 @@ mod tests {
         assert!(e.contains("\"version\" is 7"), "{e}");
         let e = parse("{\"fileType\": \"Plan\", \"version\": 1}").unwrap_err();
         assert!(e.contains("missing \"mission\""), "{e}");
+    }
+
+    #[test]
+    fn do_jump_to_no_item_is_refused_on_write() {
+        let mut m = sample();
+        m.items.push(MissionItem {
+            command: cmd::DO_JUMP,
+            frame: 2,
+            params: [9.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            autocontinue: true,
+        });
+        assert!(to_string(&m).unwrap_err().contains("DO_JUMP to 9"));
+        m.items[3].params[0] = 2.0;
+        let back = parse(&to_string(&m).unwrap()).unwrap();
+        assert!((back.items[3].params[0] - 2.0).abs() < 1e-12);
     }
 
     #[test]
