@@ -218,6 +218,29 @@ pub fn write_mission_with(
     write_atomic(path, text.as_bytes())
 }
 
+/// Write `<dir>/<stem>.plan`, `.waypoints`, `.geojson` and `.kml` (what `terraplan plan` puts in
+/// `--out`), each atomically; returns the paths written. Every text is rendered before the first
+/// file is written, so a mission one format cannot hold leaves no partial set behind.
+pub fn write_mission_set(
+    dir: &Path,
+    stem: &str,
+    mission: &Mission,
+    extras: &ExportExtras,
+) -> Result<Vec<PathBuf>, MissionFileError> {
+    let mut rendered = Vec::new();
+    for ext in ["plan", "waypoints", "geojson", "kml"] {
+        let path = dir.join(format!("{stem}.{ext}"));
+        let text = render_mission(&path, mission, extras)?;
+        rendered.push((path, text));
+    }
+    let mut written = Vec::new();
+    for (path, text) in rendered {
+        write_atomic(&path, text.as_bytes())?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
 /// The text [`write_mission_with`] would write to `path` (format by extension), without writing.
 pub fn render_mission(
     path: &Path,
@@ -353,6 +376,30 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
         let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
         assert_eq!(left.len(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn mission_set_writes_four_files_that_read_back() {
+        let dir = std::env::temp_dir().join(format!("terraplan-set-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let m = Mission {
+            home: Some(super::super::GeoPoint {
+                lat: 40.0,
+                lon: -105.0,
+                alt: 2500.0,
+            }),
+            items: vec![super::super::MissionItem::nav(
+                16, 0, 40.001, -105.0, 2600.0,
+            )],
+            ..Mission::default()
+        };
+        let written = write_mission_set(&dir, "mission", &m, &ExportExtras::default()).unwrap();
+        assert_eq!(written.len(), 4);
+        for p in &written[..2] {
+            assert_eq!(read_mission(p).unwrap().items, m.items);
+        }
+        assert!(written[3].ends_with("mission.kml") && written[3].exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
