@@ -386,6 +386,29 @@ fn reference_content_is_read_as_qgc_and_ardupilot_mean_it() {
     assert!(notes[0].contains("doJumpId 6") && notes[0].contains("calculated above terrain"));
     assert_eq!(m.items[2].command, cmd::NAV_RETURN_TO_LAUNCH);
 
+    // A byte order mark and CRLF line ends (files saved on Windows) read the same.
+    let tmp = support::tempdir();
+    for name in [
+        "mavsdk_qgroundcontrol_sample.plan",
+        "qgc_MissionPlanner.waypoints",
+    ] {
+        let text = std::fs::read_to_string(dir.join(name)).unwrap();
+        let p = tmp.path().join(name);
+        std::fs::write(&p, format!("\u{feff}{}", text.replace('\n', "\r\n"))).unwrap();
+        let tol = if name.ends_with(".plan") {
+            PLAN_TOL
+        } else {
+            WPL_TOL
+        };
+        assert_missions_eq(
+            name,
+            &read_mission(&dir.join(name)).unwrap(),
+            &read_mission(&p).unwrap(),
+            tol,
+            true,
+        );
+    }
+
     // Re-writing QGC's own file reproduces it byte for byte except the ground station name.
     let orig = std::fs::read_to_string(dir.join("mavsdk_qgroundcontrol_sample.plan")).unwrap();
     let m = read_mission(&dir.join("mavsdk_qgroundcontrol_sample.plan")).unwrap();
