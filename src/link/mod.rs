@@ -1,3 +1,483 @@
-//! MAVLink mission transfer: a sans-IO protocol core ([`proto`]) and a tokio driver (issue 5).
+//! MAVLink mission transfer (issue 5): a sans-IO protocol core ([`proto`]), a tokio driver
+//! ([`driver`]), connection addresses ([`url`]) and read-back verification ([`verify`]).
+//!
+//! The operations here combine them: [`upload_and_verify`] (upload every list the mission has,
+//! then download and compare; never reports success for a mission the vehicle does not hold),
+//! [`download`] and [`clear`].
 
+pub mod driver;
 pub mod proto;
+pub mod url;
+pub mod verify;
+
+use std::time::Duration;
+
+use driver::{Link, VehicleInfo};
+use proto::clear::Clear;
+use proto::download::Download;
+use proto::upload::{Upload, UploadStats};
+use proto::{wire, MissionKind, Step, TransferError};
+use verify::Difference;
+
+use crate::error::Exit;
+use crate::mission::{Firmware, Mission};
+
+/// Which operation failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Op {
+    /// Upload.
+    Upload,
+    /// The download of the verification step.
+    Verify,
+    /// Download.
+    Download,
+    /// Clear.
+    Clear,
+}
+
+impl std::fmt::Display for Op {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Op::Upload => "upload",
+            Op::Verify => "read-back for verification",
+            Op::Download => "download",
+            Op::Clear => "clear",
+        })
+    }
+}
+
+/// Errors of the link operations; each names the connection and, for vehicle failures, what the
+/// vehicle may now hold and how to recover.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LinkError {
+    /// The connection address is malformed.
+    #[error(transparent)]
+    Url(#[from] url::UrlError),
+    /// Opening the connection failed.
+    #[error("{url}: cannot open connection: {source}")]
+    Connect {
+        /// The address.
+        url: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// No autopilot heartbeat arrived.
+    #[error("{url}: no autopilot heartbeat within {waited:?} (is the vehicle on this address? for udpin the vehicle must send to us)")]
+    NoHeartbeat {
+        /// The address.
+        url: String,
+        /// How long we waited.
+        waited: Duration,
+    },
+    /// The connection closed (TCP peer went away).
+    #[error("{url}: connection closed")]
+    Closed {
+        /// The address.
+        url: String,
+    },
+    /// Sending failed.
+    #[error("{url}: send failed: {reason}")]
+    Send {
+        /// The address.
+        url: String,
+        /// Why.
+        reason: String,
+    },
+    /// A transfer failed.
+    #[error("{op} of the {} list on system {system} failed: {error}. {holds}", kind.name())]
+    Transfer {
+        /// Which operation.
+        op: Op,
+        /// Which list.
+        kind: MissionKind,
+        /// The target system.
+        system: u8,
+        /// What went wrong.
+        error: TransferError,
+        /// What the vehicle may now hold and how to recover.
+        holds: String,
+    },
+    /// The mission read back differs from the one sent.
+    #[error("verification failed: the vehicle holds a different {} than sent ({} differences; first: {}). {holds}", diffs.first().map(|d| d.kind.name()).unwrap_or("mission"), diffs.len(), diffs.first().map(|d| d.to_string()).unwrap_or_default())]
+    Verify {
+        /// The differences.
+        diffs: Vec<Difference>,
+        /// What the vehicle may now hold and how to recover.
+        holds: String,
+    },
+    /// A bug.
+    #[error("internal error: {reason}")]
+    Internal {
+        /// What broke.
+        reason: String,
+    },
+}
+
+impl LinkError {
+    /// The documented exit code for this error.
+    pub fn exit(&self) -> Exit {
+        match self {
+            LinkError::Url(_) => Exit::Usage,
+            LinkError::Connect { .. }
+            | LinkError::NoHeartbeat { .. }
+            | LinkError::Closed { .. }
+            | LinkError::Send { .. } => Exit::Timeout,
+            LinkError::Transfer { error, .. } => match error {
+                TransferError::Timeout { .. } => Exit::Timeout,
+                TransferError::InvalidMission { .. } => Exit::BadInput,
+                _ => Exit::VehicleRejected,
+            },
+            LinkError::Verify { .. } => Exit::VerifyFailed,
+            LinkError::Internal { .. } => Exit::Internal,
+        }
+    }
+}
+
+/// Retry policy around the protocol machines.
+#[derive(Debug, Clone, Copy)]
+pub struct TransferOptions {
+    /// Whole-transfer restarts after the vehicle gave up mid-way (bounded).
+    pub restarts: u32,
+    /// Retries of an upload refused with `MAV_MISSION_NO_SPACE` before any item was requested
+    /// (ArduPilot refuses for ~2 s after boot).
+    pub no_space_retries: u32,
+    /// First back-off after `NO_SPACE`; doubled each time.
+    pub no_space_backoff: Duration,
+}
+
+impl Default for TransferOptions {
+    fn default() -> Self {
+        TransferOptions {
+            restarts: 2,
+            no_space_retries: 3,
+            no_space_backoff: Duration::from_millis(500),
+        }
+    }
+}
+
+/// What an upload achieved.
+#[derive(Debug, Clone)]
+pub struct UploadReport {
+    /// The vehicle.
+    pub vehicle: VehicleInfo,
+    /// Lists uploaded and verified, with their item counts (home excluded).
+    pub verified: Vec<(MissionKind, usize)>,
+    /// Non-fatal oddities (restarts, lost acks, firmware mismatch).
+    pub warnings: Vec<String>,
+    /// Upload counters summed over lists and attempts.
+    pub stats: UploadStats,
+    /// Whole-transfer restarts made.
+    pub restarts: u32,
+}
+
+impl UploadReport {
+    /// One line saying what was verified.
+    pub fn summary(&self) -> String {
+        let lists: Vec<String> = self
+            .verified
+            .iter()
+            .map(|(k, n)| format!("{n} {} item{}", k.name(), if *n == 1 { "" } else { "s" }))
+            .collect();
+        format!(
+            "verified: {} on system {} ({}) read back and match the file",
+            lists.join(", "),
+            self.vehicle.address.system,
+            firmware_name(self.vehicle.firmware)
+        )
+    }
+}
+
+/// A display name for a firmware.
+pub fn firmware_name(f: Firmware) -> &'static str {
+    match f {
+        Firmware::ArduPilot => "ArduPilot",
+        Firmware::Px4 => "PX4",
+        Firmware::Generic => "generic MAVLink autopilot",
+    }
+}
+
+/// Progress callback: (phase, done, total).
+pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize);
+
+fn holds_after_upload_failure(firmware: Firmware, kind: MissionKind, items_sent: usize) -> String {
+    let k = kind.name();
+    let state = if items_sent == 0 {
+        format!("No {k} item was transferred, so the vehicle should still hold its previous {k}.")
+    } else {
+        match firmware {
+            Firmware::ArduPilot => format!(
+                "ArduPilot writes items as they arrive, so the vehicle may now hold a mix of new \
+                 and old {k} items."
+            ),
+            _ => format!(
+                "PX4 and MAVSDK-based autopilots replace the {k} only when an upload completes, \
+                 so the vehicle most likely still holds its previous {k}, but this is not verified."
+            ),
+        }
+    };
+    format!(
+        "{state} Do not fly it: re-run the upload, or `terraplan clear` then upload, and check \
+         with `terraplan download`."
+    )
+}
+
+fn sum(a: &mut UploadStats, b: UploadStats) {
+    a.items_sent += b.items_sent;
+    a.resends += b.resends;
+    a.counts_sent += b.counts_sent;
+    a.timeouts += b.timeouts;
+    a.ignored += b.ignored;
+}
+
+fn restartable(e: &TransferError) -> bool {
+    matches!(
+        e,
+        TransferError::Timeout { .. }
+            | TransferError::Protocol { .. }
+            | TransferError::Cancelled
+            | TransferError::InvalidSequence
+    )
+}
+
+/// The lists a mission uploads: always the mission, plus fence and rally when present.
+pub fn lists_of(mission: &Mission) -> Vec<MissionKind> {
+    let mut v = vec![MissionKind::Mission];
+    if !mission.fence.is_empty() {
+        v.push(MissionKind::Fence);
+    }
+    if !mission.rally.is_empty() {
+        v.push(MissionKind::Rally);
+    }
+    v
+}
+
+/// Upload every list of `mission` and verify each by downloading it back.
+pub async fn upload_and_verify(
+    link: &mut Link,
+    mission: &Mission,
+    opts: &TransferOptions,
+    cfg: proto::Config,
+    progress: Progress<'_>,
+) -> Result<UploadReport, LinkError> {
+    let vehicle = link.vehicle();
+    let target = vehicle.address;
+    let fw = vehicle.firmware;
+    let mut report = UploadReport {
+        vehicle,
+        verified: Vec::new(),
+        warnings: Vec::new(),
+        stats: UploadStats::default(),
+        restarts: 0,
+    };
+    if mission.firmware != fw && mission.firmware != Firmware::Generic {
+        report.warnings.push(format!(
+            "the file is for {} but the vehicle reports {}",
+            firmware_name(mission.firmware),
+            firmware_name(fw)
+        ));
+    }
+    let fail = |kind, error, items_sent| LinkError::Transfer {
+        op: Op::Upload,
+        kind,
+        system: target.system,
+        holds: holds_after_upload_failure(fw, kind, items_sent),
+        error,
+    };
+    for kind in lists_of(mission) {
+        let items =
+            wire::mission_to_wire(mission, kind, fw, target).map_err(|e| fail(kind, e, 0))?;
+        let mut restarts = 0;
+        let mut no_space = 0;
+        loop {
+            link.drain();
+            let mut up = Upload::new(link.now(), target, kind, items.clone(), cfg);
+            let phase = format!("upload {}", kind.name());
+            let r = link
+                .run(&mut up, &mut |d, t| progress(&phase, d, t))
+                .await?;
+            sum(&mut report.stats, up.stats());
+            report.warnings.extend(up.warnings().iter().cloned());
+            let acked = match r {
+                Ok(()) => true,
+                Err(TransferError::Timeout {
+                    step: Step::Ack, ..
+                }) => {
+                    report.warnings.push(format!(
+                        "no MISSION_ACK for the {} upload; relying on the read-back",
+                        kind.name()
+                    ));
+                    false
+                }
+                Err(TransferError::NoSpace)
+                    if up.stats().items_sent == 0 && no_space < opts.no_space_retries =>
+                {
+                    let wait = opts.no_space_backoff * 2u32.pow(no_space);
+                    no_space += 1;
+                    report.warnings.push(format!(
+                        "vehicle answered NO_SPACE (ArduPilot does so just after boot); retrying in {wait:?}"
+                    ));
+                    tokio::time::sleep(wait).await;
+                    continue;
+                }
+                Err(e) if restartable(&e) && restarts < opts.restarts => {
+                    restarts += 1;
+                    report.restarts += 1;
+                    report
+                        .warnings
+                        .push(format!("{} upload restarted after: {e}", kind.name()));
+                    continue;
+                }
+                Err(e) => return Err(fail(kind, e, up.stats().items_sent)),
+            };
+            // Verify by reading back.
+            let got = match read_back(link, kind, cfg, opts, progress).await {
+                Ok(g) => g,
+                Err(LinkError::Transfer { error, .. }) => {
+                    return Err(LinkError::Transfer {
+                        op: Op::Verify,
+                        kind,
+                        system: target.system,
+                        error,
+                        holds: format!(
+                            "The upload was {}acknowledged but could not be read back, so it is \
+                             not verified. Check with `terraplan download` before flying.",
+                            if acked { "" } else { "not " }
+                        ),
+                    })
+                }
+                Err(e) => return Err(e),
+            };
+            let mut held = Mission::default();
+            wire::wire_into_mission(&mut held, kind, fw, &got);
+            let diffs = verify::compare(
+                kind,
+                fw,
+                wire::list_of(mission, kind),
+                wire::list_of(&held, kind),
+            );
+            if diffs.is_empty() {
+                report
+                    .verified
+                    .push((kind, wire::list_of(mission, kind).len()));
+                break;
+            }
+            if !acked {
+                // The vehicle gave up before completing: treat as the timeout it was.
+                if restarts < opts.restarts {
+                    restarts += 1;
+                    report.restarts += 1;
+                    continue;
+                }
+                return Err(fail(
+                    kind,
+                    TransferError::Timeout {
+                        step: Step::Ack,
+                        retries: cfg.retries,
+                    },
+                    up.stats().items_sent,
+                ));
+            }
+            return Err(LinkError::Verify {
+                diffs,
+                holds: format!(
+                    "The vehicle accepted the upload but holds something else. Do not fly it: \
+                     re-run the upload or `terraplan clear`, then check with `terraplan download`."
+                ),
+            });
+        }
+    }
+    Ok(report)
+}
+
+async fn read_back(
+    link: &mut Link,
+    kind: MissionKind,
+    cfg: proto::Config,
+    opts: &TransferOptions,
+    progress: Progress<'_>,
+) -> Result<Vec<mavlink::dialects::common::MISSION_ITEM_INT_DATA>, LinkError> {
+    let mut attempts = 0;
+    loop {
+        link.drain();
+        let target = link.vehicle().address;
+        let mut d = Download::new(link.now(), target, kind, cfg);
+        let phase = format!("verify {}", kind.name());
+        match link.run(&mut d, &mut |a, t| progress(&phase, a, t)).await? {
+            Ok(items) => return Ok(items),
+            Err(e) if restartable(&e) && attempts < opts.restarts => attempts += 1,
+            Err(error) => {
+                return Err(LinkError::Transfer {
+                    op: Op::Download,
+                    kind,
+                    system: target.system,
+                    error,
+                    holds: String::new(),
+                })
+            }
+        }
+    }
+}
+
+/// Download the given lists into a mission (ArduPilot's seq 0 becomes [`Mission::home`]).
+pub async fn download(
+    link: &mut Link,
+    kinds: &[MissionKind],
+    cfg: proto::Config,
+    opts: &TransferOptions,
+    progress: Progress<'_>,
+) -> Result<Mission, LinkError> {
+    let fw = link.vehicle().firmware;
+    let mut m = Mission {
+        firmware: fw,
+        ..Mission::default()
+    };
+    for &kind in kinds {
+        let items = read_back(link, kind, cfg, opts, progress)
+            .await
+            .map_err(|e| match e {
+                LinkError::Transfer {
+                    op,
+                    kind,
+                    system,
+                    error,
+                    ..
+                } => LinkError::Transfer {
+                    op,
+                    kind,
+                    system,
+                    error,
+                    holds: "Nothing on the vehicle was changed.".into(),
+                },
+                e => e,
+            })?;
+        wire::wire_into_mission(&mut m, kind, fw, &items);
+    }
+    Ok(m)
+}
+
+/// Clear the given lists (`MISSION_CLEAR_ALL` per list).
+pub async fn clear(
+    link: &mut Link,
+    kinds: &[MissionKind],
+    cfg: proto::Config,
+) -> Result<(), LinkError> {
+    for &kind in kinds {
+        link.drain();
+        let target = link.vehicle().address;
+        let mut c = Clear::new(link.now(), target, kind, cfg);
+        if let Err(error) = link.run(&mut c, &mut |_, _| {}).await? {
+            return Err(LinkError::Transfer {
+                op: Op::Clear,
+                kind,
+                system: target.system,
+                error,
+                holds: format!(
+                    "The {} may or may not have been cleared; check with `terraplan download`.",
+                    kind.name()
+                ),
+            });
+        }
+    }
+    Ok(())
+}

@@ -1,1 +1,271 @@
-//! Sans-IO mission protocol state machines (no tokio, no `Instant::now()` in here).
+//! Sans-IO mission protocol state machines (quinn-proto style).
+//!
+//! Nothing in this module does I/O or reads a clock: every input carries an explicit `now`
+//! ([`Time`], a monotonic offset from an epoch the driver chooses), and every output is a message
+//! to send ([`Transfer::poll_transmit`]), a deadline ([`Transfer::poll_timeout`]) or a final
+//! result ([`Transfer::poll_result`]). The driver in [`crate::link::driver`] moves the bytes and
+//! sleeps; the unit tests drive the same machines with a virtual clock.
+//!
+//! Protocol: <https://mavlink.io/en/services/mission.html>. Constants follow its "Timeouts and
+//! Retries" section: [`DEFAULT_TIMEOUT`], [`ITEM_TIMEOUT`], [`MAX_RETRIES`].
+//!
+//! Machines: [`upload::Upload`], [`download::Download`], [`clear::Clear`]. Wire conversions
+//! between the mission model and `MISSION_ITEM_INT` are in [`wire`].
+
+pub mod clear;
+pub mod download;
+pub mod upload;
+pub mod wire;
+
+#[cfg(test)]
+mod tests;
+
+use std::time::Duration;
+
+use mavlink::dialects::common::{MavMessage, MavMissionResult, MavMissionType};
+
+/// Monotonic time as an offset from the driver's epoch (the core never reads a clock).
+pub type Time = Duration;
+
+/// Default protocol timeout (mission protocol spec, "Timeouts and Retries": 1500 ms).
+pub const DEFAULT_TIMEOUT: Duration = Duration::from_millis(1500);
+/// Timeout while items are being transferred (spec: 250 ms per item).
+pub const ITEM_TIMEOUT: Duration = Duration::from_millis(250);
+/// Retries before a transfer gives up (spec: 5).
+pub const MAX_RETRIES: u32 = 5;
+/// Largest mission a download accepts by default (a peer must not make us allocate 65535 items).
+pub const DEFAULT_MAX_DOWNLOAD: u16 = 5000;
+
+/// Timeouts and retry limits of one transfer (defaults from the spec).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Config {
+    /// Timeout for the first exchange (count, request list, clear).
+    pub timeout: Duration,
+    /// Timeout between items.
+    pub item_timeout: Duration,
+    /// How many times a step is retried before [`TransferError::Timeout`].
+    pub retries: u32,
+    /// Largest `MISSION_COUNT` a download accepts ([`TransferError::TooManyItems`] above).
+    pub max_download: u16,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            timeout: DEFAULT_TIMEOUT,
+            item_timeout: ITEM_TIMEOUT,
+            retries: MAX_RETRIES,
+            max_download: DEFAULT_MAX_DOWNLOAD,
+        }
+    }
+}
+
+/// A MAVLink system/component address.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Address {
+    /// System id.
+    pub system: u8,
+    /// Component id.
+    pub component: u8,
+}
+
+/// Which of the three mission lists a transfer is about (MAV_MISSION_TYPE).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MissionKind {
+    /// MAV_MISSION_TYPE_MISSION (0).
+    Mission,
+    /// MAV_MISSION_TYPE_FENCE (1).
+    Fence,
+    /// MAV_MISSION_TYPE_RALLY (2).
+    Rally,
+}
+
+impl MissionKind {
+    /// The wire value.
+    pub fn mav(self) -> MavMissionType {
+        match self {
+            MissionKind::Mission => MavMissionType::MAV_MISSION_TYPE_MISSION,
+            MissionKind::Fence => MavMissionType::MAV_MISSION_TYPE_FENCE,
+            MissionKind::Rally => MavMissionType::MAV_MISSION_TYPE_RALLY,
+        }
+    }
+    /// A lower-case name for messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            MissionKind::Mission => "mission",
+            MissionKind::Fence => "fence",
+            MissionKind::Rally => "rally",
+        }
+    }
+}
+
+/// The protocol step a timeout happened in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Step {
+    /// Waiting for the first request after `MISSION_COUNT` (upload).
+    Count,
+    /// Waiting for the request following item `seq` (upload) or for item `seq` (download).
+    Item {
+        /// The item.
+        seq: u16,
+    },
+    /// All items sent, waiting for `MISSION_ACK` (upload).
+    Ack,
+    /// Waiting for `MISSION_COUNT` after `MISSION_REQUEST_LIST` (download).
+    RequestList,
+    /// Waiting for the `MISSION_ACK` of `MISSION_CLEAR_ALL`.
+    Clear,
+}
+
+impl std::fmt::Display for Step {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Step::Count => write!(f, "waiting for the first item request after MISSION_COUNT"),
+            Step::Item { seq } => write!(f, "at item {seq}"),
+            Step::Ack => write!(f, "waiting for MISSION_ACK after the last item"),
+            Step::RequestList => write!(f, "waiting for MISSION_COUNT after MISSION_REQUEST_LIST"),
+            Step::Clear => write!(f, "waiting for MISSION_ACK after MISSION_CLEAR_ALL"),
+        }
+    }
+}
+
+/// Why a transfer failed. One variant per non-accepted `MAV_MISSION_RESULT` the vehicle can send,
+/// plus the client-side outcomes (timeout, protocol violation, refused size, invalid input).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum TransferError {
+    /// MAV_MISSION_ERROR (1): generic error.
+    #[error("vehicle answered MAV_MISSION_ERROR (generic error)")]
+    Error,
+    /// MAV_MISSION_UNSUPPORTED_FRAME (2).
+    #[error(
+        "vehicle answered MAV_MISSION_UNSUPPORTED_FRAME (a coordinate frame is not supported)"
+    )]
+    UnsupportedFrame,
+    /// MAV_MISSION_UNSUPPORTED (3).
+    #[error(
+        "vehicle answered MAV_MISSION_UNSUPPORTED (a command or mission type is not supported)"
+    )]
+    Unsupported,
+    /// MAV_MISSION_NO_SPACE (4).
+    #[error("vehicle answered MAV_MISSION_NO_SPACE (mission too long, or vehicle not ready)")]
+    NoSpace,
+    /// MAV_MISSION_INVALID (5).
+    #[error("vehicle answered MAV_MISSION_INVALID (a parameter is invalid)")]
+    Invalid,
+    /// MAV_MISSION_INVALID_PARAM1 (6).
+    #[error("vehicle answered MAV_MISSION_INVALID_PARAM1")]
+    InvalidParam1,
+    /// MAV_MISSION_INVALID_PARAM2 (7).
+    #[error("vehicle answered MAV_MISSION_INVALID_PARAM2")]
+    InvalidParam2,
+    /// MAV_MISSION_INVALID_PARAM3 (8).
+    #[error("vehicle answered MAV_MISSION_INVALID_PARAM3")]
+    InvalidParam3,
+    /// MAV_MISSION_INVALID_PARAM4 (9).
+    #[error("vehicle answered MAV_MISSION_INVALID_PARAM4")]
+    InvalidParam4,
+    /// MAV_MISSION_INVALID_PARAM5_X (10).
+    #[error("vehicle answered MAV_MISSION_INVALID_PARAM5_X (latitude / x)")]
+    InvalidParam5X,
+    /// MAV_MISSION_INVALID_PARAM6_Y (11).
+    #[error("vehicle answered MAV_MISSION_INVALID_PARAM6_Y (longitude / y)")]
+    InvalidParam6Y,
+    /// MAV_MISSION_INVALID_PARAM7 (12).
+    #[error("vehicle answered MAV_MISSION_INVALID_PARAM7 (altitude / z)")]
+    InvalidParam7,
+    /// MAV_MISSION_INVALID_SEQUENCE (13).
+    #[error("vehicle answered MAV_MISSION_INVALID_SEQUENCE")]
+    InvalidSequence,
+    /// MAV_MISSION_DENIED (14).
+    #[error("vehicle answered MAV_MISSION_DENIED (not accepting missions now)")]
+    Denied,
+    /// MAV_MISSION_OPERATION_CANCELLED (15).
+    #[error("vehicle answered MAV_MISSION_OPERATION_CANCELLED")]
+    Cancelled,
+    /// The vehicle stopped answering: `retries` retries at `step` went unanswered.
+    #[error("timeout {step} after {retries} retries")]
+    Timeout {
+        /// Where the transfer stopped.
+        step: Step,
+        /// Retries made.
+        retries: u32,
+    },
+    /// The vehicle broke the protocol (e.g. accepted before all items were sent).
+    #[error("protocol error: {reason}")]
+    Protocol {
+        /// What happened.
+        reason: String,
+    },
+    /// A download announced more items than we accept.
+    #[error("vehicle announced {count} items, more than the limit of {limit}")]
+    TooManyItems {
+        /// Announced count.
+        count: u16,
+        /// Our limit.
+        limit: u16,
+    },
+    /// The mission cannot be sent as it is (checked before any byte is sent).
+    #[error("invalid mission: {reason}")]
+    InvalidMission {
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+impl TransferError {
+    /// The error for a non-accepted `MAV_MISSION_RESULT`; `None` for `MAV_MISSION_ACCEPTED`.
+    pub fn from_result(r: MavMissionResult) -> Option<TransferError> {
+        use MavMissionResult::*;
+        Some(match r {
+            MAV_MISSION_ACCEPTED => return None,
+            MAV_MISSION_ERROR => TransferError::Error,
+            MAV_MISSION_UNSUPPORTED_FRAME => TransferError::UnsupportedFrame,
+            MAV_MISSION_UNSUPPORTED => TransferError::Unsupported,
+            MAV_MISSION_NO_SPACE => TransferError::NoSpace,
+            MAV_MISSION_INVALID => TransferError::Invalid,
+            MAV_MISSION_INVALID_PARAM1 => TransferError::InvalidParam1,
+            MAV_MISSION_INVALID_PARAM2 => TransferError::InvalidParam2,
+            MAV_MISSION_INVALID_PARAM3 => TransferError::InvalidParam3,
+            MAV_MISSION_INVALID_PARAM4 => TransferError::InvalidParam4,
+            MAV_MISSION_INVALID_PARAM5_X => TransferError::InvalidParam5X,
+            MAV_MISSION_INVALID_PARAM6_Y => TransferError::InvalidParam6Y,
+            MAV_MISSION_INVALID_PARAM7 => TransferError::InvalidParam7,
+            MAV_MISSION_INVALID_SEQUENCE => TransferError::InvalidSequence,
+            MAV_MISSION_DENIED => TransferError::Denied,
+            MAV_MISSION_OPERATION_CANCELLED => TransferError::Cancelled,
+        })
+    }
+
+    /// True when the vehicle said no (as opposed to not answering or a client-side refusal).
+    pub fn is_rejection(&self) -> bool {
+        !matches!(
+            self,
+            TransferError::Timeout { .. }
+                | TransferError::TooManyItems { .. }
+                | TransferError::InvalidMission { .. }
+        )
+    }
+}
+
+/// The common interface of the transfer state machines, driven by [`crate::link::driver`].
+///
+/// Call order per event: `handle_message`/`handle_timeout`, then drain `poll_transmit`, then
+/// check `poll_result`, then sleep until `poll_timeout`. A spurious `handle_timeout` (before the
+/// deadline) is a no-op.
+pub trait Transfer {
+    /// What a successful transfer yields.
+    type Output;
+    /// A message from `from` arrived at `now`. Messages from other systems are ignored.
+    fn handle_message(&mut self, now: Time, from: Address, msg: &MavMessage);
+    /// The clock reached `now`; acts only if the deadline has passed.
+    fn handle_timeout(&mut self, now: Time);
+    /// The next message to send to the target, if any.
+    fn poll_transmit(&mut self) -> Option<MavMessage>;
+    /// When [`Transfer::handle_timeout`] must be called next (`None` once finished).
+    fn poll_timeout(&self) -> Option<Time>;
+    /// The result, once (then `None`).
+    fn poll_result(&mut self) -> Option<Result<Self::Output, TransferError>>;
+    /// Progress as (done, total) steps, for a progress bar.
+    fn progress(&self) -> (usize, usize);
+}

@@ -1,0 +1,320 @@
+//! The tokio driver: owns the MAVLink connection, sends our GCS heartbeat at 1 Hz, discovers the
+//! target from its HEARTBEAT and pumps a [`Transfer`] (messages in, messages out, sleeping until
+//! its deadline), like quinn's `ConnectionDriver`. All protocol decisions live in
+//! [`crate::link::proto`].
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::{
+    MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
+};
+use mavlink::{AsyncMavConnection, MavHeader};
+use num_traits::ToPrimitive;
+use tokio::sync::mpsc;
+use tokio::task::JoinHandle;
+
+use super::proto::{Address, Config, Time, Transfer, TransferError};
+use super::url::LinkUrl;
+use super::LinkError;
+use crate::mission::Firmware;
+
+/// The connection type we use.
+type Conn = mavlink::AsyncConnection<MavMessage>;
+
+/// Our own address: system 255, MAV_COMP_ID_MISSIONPLANNER (190), the usual GCS ids.
+pub const GCS: Address = Address {
+    system: 255,
+    component: 190,
+};
+
+/// How to open a link.
+#[derive(Debug, Clone)]
+pub struct LinkOptions {
+    /// Fixed target (`--target-system/--target-component`); `None` = first autopilot heard.
+    pub target: Option<Address>,
+    /// Our system/component id.
+    pub own: Address,
+    /// How long to wait for the vehicle's heartbeat.
+    pub heartbeat_timeout: Duration,
+    /// MAVLink 2 signing key (32 bytes); outgoing messages are signed and unsigned ones refused.
+    pub signing_key: Option<[u8; 32]>,
+    /// Signing link id.
+    pub signing_link_id: u8,
+    /// Protocol timeouts and retries.
+    pub config: Config,
+}
+
+impl Default for LinkOptions {
+    fn default() -> Self {
+        LinkOptions {
+            target: None,
+            own: GCS,
+            heartbeat_timeout: Duration::from_secs(5),
+            signing_key: None,
+            signing_link_id: 0,
+            config: Config::default(),
+        }
+    }
+}
+
+/// The vehicle on the other end, as learnt from its heartbeat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VehicleInfo {
+    /// Its address.
+    pub address: Address,
+    /// Firmware from MAV_AUTOPILOT (3 ArduPilot, 12 PX4, else generic).
+    pub firmware: Firmware,
+    /// The raw MAV_AUTOPILOT number (`None` when no heartbeat was heard and ids were given).
+    pub autopilot: Option<u8>,
+}
+
+/// Message counters of a link.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// Messages sent by transfers (heartbeats excluded).
+    pub sent: usize,
+    /// Messages received from the target during transfers.
+    pub received: usize,
+}
+
+/// An open link to one vehicle.
+pub struct Link {
+    conn: Arc<Conn>,
+    rx: mpsc::Receiver<(MavHeader, MavMessage)>,
+    epoch: Instant,
+    own: Address,
+    vehicle: VehicleInfo,
+    url: LinkUrl,
+    tasks: Vec<JoinHandle<()>>,
+    /// Counters.
+    pub stats: LinkStats,
+}
+
+impl Drop for Link {
+    fn drop(&mut self) {
+        for t in &self.tasks {
+            t.abort();
+        }
+    }
+}
+
+/// The firmware an autopilot number stands for, or `None` for non-autopilots (GCS, etc.).
+pub fn autopilot_firmware(autopilot: u8, mav_type: u8) -> Option<Firmware> {
+    const MAV_TYPE_GCS: u8 = 6;
+    if mav_type == MAV_TYPE_GCS {
+        return None;
+    }
+    match autopilot {
+        0 | 3 | 12 => Some(Firmware::from_mav_autopilot(autopilot)),
+        _ => None,
+    }
+}
+
+impl Link {
+    /// Connect to `url` and wait for the target's heartbeat.
+    pub async fn connect(url: &LinkUrl, opts: &LinkOptions) -> Result<Link, LinkError> {
+        let addr = url.to_mavlink();
+        let mut conn: Conn = tokio::time::timeout(
+            opts.heartbeat_timeout,
+            mavlink::connect_async::<MavMessage>(&addr),
+        )
+        .await
+        .map_err(|_| LinkError::NoHeartbeat {
+            url: url.to_string(),
+            waited: opts.heartbeat_timeout,
+        })?
+        .map_err(|source| LinkError::Connect {
+            url: url.to_string(),
+            source,
+        })?;
+        conn.set_allow_recv_any_version(true);
+        if let Some(key) = opts.signing_key {
+            conn.setup_signing(Some(mavlink::SigningConfig::new(
+                key,
+                opts.signing_link_id,
+                true,
+                false,
+            )));
+        }
+        let conn = Arc::new(conn);
+        let (tx, rx) = mpsc::channel(4096);
+        let reader = {
+            let conn = conn.clone();
+            tokio::spawn(async move {
+                while let Ok(m) = conn.recv().await {
+                    if tx.send(m).await.is_err() {
+                        break;
+                    }
+                }
+            })
+        };
+        let own = opts.own;
+        let beat = {
+            let conn = conn.clone();
+            tokio::spawn(async move {
+                let header = MavHeader {
+                    system_id: own.system as u32,
+                    component_id: own.component,
+                    sequence: 0,
+                };
+                let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                    custom_mode: 0,
+                    mavtype: MavType::MAV_TYPE_GCS,
+                    autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                    base_mode: MavModeFlag::empty(),
+                    system_status: MavState::MAV_STATE_ACTIVE,
+                    mavlink_version: 3,
+                });
+                let mut tick = tokio::time::interval(Duration::from_secs(1));
+                loop {
+                    tick.tick().await;
+                    let _ = conn.send(&header, &hb).await;
+                }
+            })
+        };
+        let mut link = Link {
+            conn,
+            rx,
+            epoch: Instant::now(),
+            own,
+            vehicle: VehicleInfo {
+                address: opts.target.unwrap_or(Address {
+                    system: 1,
+                    component: 1,
+                }),
+                firmware: Firmware::Generic,
+                autopilot: None,
+            },
+            url: url.clone(),
+            tasks: vec![reader, beat],
+            stats: LinkStats::default(),
+        };
+        link.vehicle = link.discover(opts).await?;
+        Ok(link)
+    }
+
+    async fn discover(&mut self, opts: &LinkOptions) -> Result<VehicleInfo, LinkError> {
+        let deadline = tokio::time::Instant::now() + opts.heartbeat_timeout;
+        loop {
+            let next = tokio::time::timeout_at(deadline, self.rx.recv()).await;
+            let (h, msg) = match next {
+                Err(_) => {
+                    return Err(LinkError::NoHeartbeat {
+                        url: self.url.to_string(),
+                        waited: opts.heartbeat_timeout,
+                    })
+                }
+                Ok(None) => {
+                    return Err(LinkError::Closed {
+                        url: self.url.to_string(),
+                    })
+                }
+                Ok(Some(m)) => m,
+            };
+            let MavMessage::HEARTBEAT(hb) = msg else {
+                continue;
+            };
+            let from = Address {
+                system: h.system_id.min(255) as u8,
+                component: h.component_id,
+            };
+            let autopilot = hb.autopilot.to_u8().unwrap_or(u8::MAX);
+            let mav_type = hb.mavtype.to_u8().unwrap_or(u8::MAX);
+            let Some(firmware) = autopilot_firmware(autopilot, mav_type) else {
+                continue;
+            };
+            if let Some(t) = opts.target {
+                if t != from {
+                    continue;
+                }
+            }
+            return Ok(VehicleInfo {
+                address: from,
+                firmware,
+                autopilot: Some(autopilot),
+            });
+        }
+    }
+
+    /// The vehicle this link talks to.
+    pub fn vehicle(&self) -> VehicleInfo {
+        self.vehicle
+    }
+
+    /// Our own address.
+    pub fn own(&self) -> Address {
+        self.own
+    }
+
+    /// The address this link was opened with.
+    pub fn url(&self) -> &LinkUrl {
+        &self.url
+    }
+
+    /// Protocol time now (offset from the link's epoch), for starting a transfer.
+    pub fn now(&self) -> Time {
+        self.epoch.elapsed()
+    }
+
+    /// Drive `t` to completion. `progress(done, total)` is called after every event.
+    /// Returns the transfer's own result; `Err` only when the link itself failed.
+    pub async fn run<T: Transfer>(
+        &mut self,
+        t: &mut T,
+        progress: &mut dyn FnMut(usize, usize),
+    ) -> Result<Result<T::Output, TransferError>, LinkError> {
+        let header = MavHeader {
+            system_id: self.own.system as u32,
+            component_id: self.own.component,
+            sequence: 0,
+        };
+        loop {
+            while let Some(m) = t.poll_transmit() {
+                self.conn
+                    .send(&header, &m)
+                    .await
+                    .map_err(|e| LinkError::Send {
+                        url: self.url.to_string(),
+                        reason: e.to_string(),
+                    })?;
+                self.stats.sent += 1;
+            }
+            let (done, total) = t.progress();
+            progress(done, total);
+            if let Some(r) = t.poll_result() {
+                return Ok(r);
+            }
+            let Some(deadline) = t.poll_timeout() else {
+                return Err(LinkError::Internal {
+                    reason: "transfer has neither a result nor a deadline".into(),
+                });
+            };
+            let sleep = tokio::time::sleep_until((self.epoch + deadline).into());
+            tokio::select! {
+                m = self.rx.recv() => match m {
+                    Some((h, msg)) => {
+                        let from = Address {
+                            system: h.system_id.min(255) as u8,
+                            component: h.component_id,
+                        };
+                        if from == self.vehicle.address {
+                            self.stats.received += 1;
+                        }
+                        t.handle_message(self.epoch.elapsed(), from, &msg);
+                    }
+                    None => return Err(LinkError::Closed { url: self.url.to_string() }),
+                },
+                _ = sleep => {}
+            }
+            // Compare with the clock rather than trusting which branch fired (quinn's
+            // `drive_timer`): a spurious call is a no-op in the core.
+            t.handle_timeout(self.epoch.elapsed());
+        }
+    }
+
+    /// Forget messages that arrived while no transfer was running (stale requests and acks).
+    pub fn drain(&mut self) {
+        while self.rx.try_recv().is_ok() {}
+    }
+}

@@ -1,0 +1,287 @@
+//! Upload one mission list: `MISSION_COUNT` → answer each `MISSION_REQUEST_INT` (or legacy
+//! `MISSION_REQUEST`, which ArduPilot and older PX4 send) with `MISSION_ITEM_INT` → `MISSION_ACK`.
+//!
+//! Behaviour (after MAVSDK's `UploadWorkItem` and the spec):
+//! * The count is re-sent on each [`Config::timeout`] until the first request, at most
+//!   [`Config::retries`] times.
+//! * A request for the next new item sends it and resets the retry counter; a request for an
+//!   item already sent is answered again (the item was lost) and counts as a retry; a request
+//!   beyond the next item, for another mission type, or from another system is ignored.
+//! * While items flow we never send unprompted (a duplicate item makes ArduPilot answer
+//!   `MAV_MISSION_INVALID_SEQUENCE`); a silent [`Config::item_timeout`] counts as a retry and
+//!   the vehicle is expected to re-request.
+//! * `MAV_MISSION_INVALID_SEQUENCE` during the transfer is a warning (ArduPilot keeps going);
+//!   any other non-accepted `MISSION_ACK` ends the upload with its own error; an accepted ack
+//!   before the last item was sent is a protocol error.
+//! * When the final ack never arrives the result is `Timeout { step: Ack }`: the vehicle may or
+//!   may not hold the mission, which the caller settles by downloading it.
+
+use mavlink::dialects::common::{
+    MavMessage, MavMissionResult, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
+};
+
+use super::{Address, Config, MissionKind, Step, Time, Transfer, TransferError};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum State {
+    SendCount,
+    SendItems,
+    WaitAck,
+    Done,
+}
+
+/// Counters a driver or test can inspect after the transfer.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct UploadStats {
+    /// Item messages sent, including re-sends.
+    pub items_sent: usize,
+    /// Item re-sends after a repeated request.
+    pub resends: usize,
+    /// `MISSION_COUNT` messages sent.
+    pub counts_sent: usize,
+    /// Timeouts that fired.
+    pub timeouts: usize,
+    /// Messages ignored (other systems, stale or out-of-range requests).
+    pub ignored: usize,
+}
+
+/// The upload state machine for one mission list.
+#[derive(Debug)]
+pub struct Upload {
+    target: Address,
+    kind: MissionKind,
+    items: Vec<MISSION_ITEM_INT_DATA>,
+    config: Config,
+    state: State,
+    /// Number of distinct items sent so far (the next new request is `next`).
+    next: usize,
+    retries: u32,
+    deadline: Option<Time>,
+    outbox: std::collections::VecDeque<MavMessage>,
+    result: Option<Result<(), TransferError>>,
+    stats: UploadStats,
+    warnings: Vec<String>,
+}
+
+impl Upload {
+    /// Start uploading `items` (already numbered 0..n, see [`super::wire::mission_to_wire`]) to
+    /// `target` at `now`; the first `MISSION_COUNT` is queued immediately.
+    pub fn new(
+        now: Time,
+        target: Address,
+        kind: MissionKind,
+        items: Vec<MISSION_ITEM_INT_DATA>,
+        config: Config,
+    ) -> Upload {
+        let mut u = Upload {
+            target,
+            kind,
+            items,
+            config,
+            state: State::SendCount,
+            next: 0,
+            retries: 0,
+            deadline: None,
+            outbox: Default::default(),
+            result: None,
+            stats: UploadStats::default(),
+            warnings: Vec::new(),
+        };
+        if let Some(reason) = u.validate() {
+            u.finish(Err(TransferError::InvalidMission { reason }));
+        } else {
+            u.send_count(now);
+        }
+        u
+    }
+
+    fn validate(&self) -> Option<String> {
+        if self.items.len() > u16::MAX as usize {
+            return Some(format!(
+                "{} items do not fit MISSION_COUNT",
+                self.items.len()
+            ));
+        }
+        for (i, it) in self.items.iter().enumerate() {
+            if it.seq as usize != i {
+                return Some(format!("item {i} has seq {}", it.seq));
+            }
+            if it.mission_type != self.kind.mav() {
+                return Some(format!("item {i} has another mission type"));
+            }
+        }
+        None
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> UploadStats {
+        self.stats
+    }
+
+    /// Non-fatal oddities seen (e.g. INVALID_SEQUENCE acks mid-transfer).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    fn send_count(&mut self, now: Time) {
+        self.outbox
+            .push_back(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                count: self.items.len() as u16,
+                target_system: self.target.system,
+                target_component: self.target.component,
+                mission_type: self.kind.mav(),
+                opaque_id: 0,
+            }));
+        self.stats.counts_sent += 1;
+        self.deadline = Some(now + self.config.timeout);
+    }
+
+    fn send_item(&mut self, seq: usize) {
+        self.outbox
+            .push_back(MavMessage::MISSION_ITEM_INT(self.items[seq].clone()));
+        self.stats.items_sent += 1;
+    }
+
+    fn finish(&mut self, r: Result<(), TransferError>) {
+        self.state = State::Done;
+        self.deadline = None;
+        self.result = Some(r);
+    }
+
+    fn on_request(&mut self, now: Time, seq: u16) {
+        let seq = seq as usize;
+        if seq >= self.items.len() || seq > self.next {
+            self.stats.ignored += 1;
+            return;
+        }
+        if seq == self.next {
+            self.send_item(seq);
+            self.next += 1;
+            self.retries = 0;
+        } else {
+            // A repeated request: our item (or their earlier request) was lost.
+            if self.retries >= self.config.retries {
+                self.finish(Err(TransferError::Timeout {
+                    step: Step::Item { seq: seq as u16 },
+                    retries: self.retries,
+                }));
+                return;
+            }
+            self.retries += 1;
+            self.stats.resends += 1;
+            self.send_item(seq);
+        }
+        if self.next == self.items.len() {
+            self.state = State::WaitAck;
+            self.deadline = Some(now + self.config.timeout);
+        } else {
+            self.state = State::SendItems;
+            self.deadline = Some(now + self.config.item_timeout);
+        }
+    }
+
+    fn on_ack(&mut self, result: MavMissionResult) {
+        match TransferError::from_result(result) {
+            None => {
+                if self.next == self.items.len() {
+                    self.finish(Ok(()));
+                } else if self.state == State::SendCount && self.next == 0 && self.retries > 0 {
+                    // An accepted ack right after a re-sent count of a non-empty mission is
+                    // most likely the ack of an earlier transfer: ignore it.
+                    self.stats.ignored += 1;
+                } else {
+                    self.finish(Err(TransferError::Protocol {
+                        reason: format!(
+                            "vehicle accepted the {} after {} of {} items",
+                            self.kind.name(),
+                            self.next,
+                            self.items.len()
+                        ),
+                    }));
+                }
+            }
+            Some(TransferError::InvalidSequence) if self.state != State::SendCount => {
+                self.warnings.push(format!(
+                    "vehicle answered MAV_MISSION_INVALID_SEQUENCE after item {}",
+                    self.next.saturating_sub(1)
+                ));
+            }
+            Some(e) => self.finish(Err(e)),
+        }
+    }
+}
+
+impl Transfer for Upload {
+    type Output = ();
+
+    fn handle_message(&mut self, now: Time, from: Address, msg: &MavMessage) {
+        if self.state == State::Done {
+            return;
+        }
+        if from != self.target {
+            self.stats.ignored += 1;
+            return;
+        }
+        let kind = self.kind.mav();
+        match msg {
+            MavMessage::MISSION_REQUEST_INT(r) if r.mission_type == kind => {
+                self.on_request(now, r.seq)
+            }
+            // Legacy request (ArduPilot, older PX4): answered with MISSION_ITEM_INT all the same.
+            #[allow(deprecated)]
+            MavMessage::MISSION_REQUEST(r) if r.mission_type == kind => self.on_request(now, r.seq),
+            MavMessage::MISSION_ACK(a) if a.mission_type == self.kind.mav() => {
+                self.on_ack(a.mavtype)
+            }
+            _ => self.stats.ignored += 1,
+        }
+    }
+
+    fn handle_timeout(&mut self, now: Time) {
+        let Some(deadline) = self.deadline else {
+            return;
+        };
+        if now < deadline || self.state == State::Done {
+            return;
+        }
+        self.stats.timeouts += 1;
+        let step = match self.state {
+            State::SendCount => Step::Count,
+            State::SendItems => Step::Item {
+                seq: (self.next - 1) as u16,
+            },
+            State::WaitAck => Step::Ack,
+            State::Done => return,
+        };
+        if self.retries >= self.config.retries {
+            self.finish(Err(TransferError::Timeout {
+                step,
+                retries: self.retries,
+            }));
+            return;
+        }
+        self.retries += 1;
+        match self.state {
+            State::SendCount => self.send_count(now),
+            State::SendItems => self.deadline = Some(now + self.config.item_timeout),
+            _ => self.deadline = Some(now + self.config.timeout),
+        }
+    }
+
+    fn poll_transmit(&mut self) -> Option<MavMessage> {
+        self.outbox.pop_front()
+    }
+
+    fn poll_timeout(&self) -> Option<Time> {
+        self.deadline
+    }
+
+    fn poll_result(&mut self) -> Option<Result<(), TransferError>> {
+        self.result.take()
+    }
+
+    fn progress(&self) -> (usize, usize) {
+        let done = self.next + usize::from(self.state == State::Done);
+        (done, self.items.len() + 1)
+    }
+}

@@ -1,0 +1,241 @@
+//! Conversions between the mission model ([`crate::mission`]) and `MISSION_ITEM_INT`.
+//!
+//! * Global frames (0, 3, 5, 6, 10, 11): `x`/`y` are degrees × 10⁷, **rounded** (not truncated)
+//!   to the nearest integer, so a round trip is exact to 0.5e-7°.
+//! * Local frames (1, 4, 7, 8, 9, 20, 21): `x`/`y` are metres × 10⁴.
+//! * Other frames (e.g. MAV_FRAME_MISSION, 2): `x`/`y` are param5/param6 rounded to integers.
+//! * Unset values: a `NaN` param5/param6 is sent as `INT32_MAX` and `INT32_MAX` is read back as
+//!   `NaN` (MISSION_ITEM_INT: "NaN or INT32_MAX may be used in float/integer params
+//!   (respectively) to indicate optional/default values"). Float params keep their `NaN`.
+
+use mavlink::dialects::common::{MavCmd, MavFrame, MavMissionType, MISSION_ITEM_INT_DATA};
+use num_traits::{FromPrimitive, ToPrimitive};
+
+use super::{Address, MissionKind, TransferError};
+use crate::mission::{cmd, frame, Firmware, GeoPoint, Mission, MissionItem};
+
+/// True for frames whose `x`/`y` are latitude/longitude.
+pub fn is_global(f: u8) -> bool {
+    matches!(
+        f,
+        frame::GLOBAL
+            | frame::GLOBAL_RELATIVE_ALT
+            | frame::GLOBAL_INT
+            | frame::GLOBAL_RELATIVE_ALT_INT
+            | frame::GLOBAL_TERRAIN_ALT
+            | frame::GLOBAL_TERRAIN_ALT_INT
+    )
+}
+
+/// True for local (metric) frames, whose `x`/`y` are metres × 10⁴.
+pub fn is_local(f: u8) -> bool {
+    matches!(f, 1 | 4 | 7 | 8 | 9 | 20 | 21)
+}
+
+/// The scale of `x`/`y` for a frame.
+fn scale(f: u8) -> f64 {
+    if is_global(f) {
+        1e7
+    } else if is_local(f) {
+        1e4
+    } else {
+        1.0
+    }
+}
+
+/// Degrees (or a param) to the wire integer: `round(v × scale)`; `NaN` → `INT32_MAX`;
+/// `None` when the value does not fit an `i32`.
+pub fn to_int(v: f64, scale: f64) -> Option<i32> {
+    if v.is_nan() {
+        return Some(i32::MAX);
+    }
+    let r = (v * scale).round();
+    if r.is_finite() && r >= i32::MIN as f64 && r < i32::MAX as f64 {
+        Some(r as i32)
+    } else {
+        None
+    }
+}
+
+/// The wire integer back to degrees (or a param); `INT32_MAX` → `NaN`.
+pub fn from_int(v: i32, scale: f64) -> f64 {
+    if v == i32::MAX {
+        f64::NAN
+    } else {
+        v as f64 / scale
+    }
+}
+
+/// Latitude/longitude in degrees to `deg × 10⁷` (rounded).
+pub fn deg_to_e7(deg: f64) -> Option<i32> {
+    to_int(deg, 1e7)
+}
+
+/// `deg × 10⁷` back to degrees.
+pub fn e7_to_deg(v: i32) -> f64 {
+    from_int(v, 1e7)
+}
+
+/// One mission item as `MISSION_ITEM_INT` with sequence number `seq`.
+pub fn to_wire(
+    item: &MissionItem,
+    seq: u16,
+    kind: MissionKind,
+    target: Address,
+) -> Result<MISSION_ITEM_INT_DATA, TransferError> {
+    let bad = |reason: String| TransferError::InvalidMission {
+        reason: format!("{} item {seq}: {reason}", kind.name()),
+    };
+    let command = MavCmd::from_u16(item.command).ok_or_else(|| {
+        bad(format!(
+            "command {} is not in the MAVLink common dialect",
+            item.command
+        ))
+    })?;
+    let mav_frame = MavFrame::from_u8(item.frame)
+        .ok_or_else(|| bad(format!("frame {} is not a MAV_FRAME", item.frame)))?;
+    let s = scale(item.frame);
+    if is_global(item.frame) && cmd::has_position(item.command) {
+        let (lat, lon) = (item.lat(), item.lon());
+        if !(lat.is_nan() || (-90.0..=90.0).contains(&lat)) {
+            return Err(bad(format!("latitude {lat} outside -90..90")));
+        }
+        if !(lon.is_nan() || (-180.0..=180.0).contains(&lon)) {
+            return Err(bad(format!("longitude {lon} outside -180..180")));
+        }
+    }
+    let x = to_int(item.params[4], s)
+        .ok_or_else(|| bad(format!("param5 {} does not fit the wire", item.params[4])))?;
+    let y = to_int(item.params[5], s)
+        .ok_or_else(|| bad(format!("param6 {} does not fit the wire", item.params[5])))?;
+    for (i, p) in item.params.iter().enumerate() {
+        if p.is_infinite() {
+            return Err(bad(format!("param{} is infinite", i + 1)));
+        }
+    }
+    Ok(MISSION_ITEM_INT_DATA {
+        param1: item.params[0] as f32,
+        param2: item.params[1] as f32,
+        param3: item.params[2] as f32,
+        param4: item.params[3] as f32,
+        x,
+        y,
+        z: item.params[6] as f32,
+        seq,
+        command,
+        target_system: target.system,
+        target_component: target.component,
+        frame: mav_frame,
+        current: u8::from(seq == 0),
+        autocontinue: u8::from(item.autocontinue),
+        mission_type: kind.mav(),
+    })
+}
+
+/// A received `MISSION_ITEM_INT` as a mission item.
+pub fn from_wire(w: &MISSION_ITEM_INT_DATA) -> MissionItem {
+    let f = w.frame.to_u8().unwrap_or(u8::MAX);
+    let s = scale(f);
+    MissionItem {
+        command: w.command.to_u16().unwrap_or(u16::MAX),
+        frame: f,
+        params: [
+            w.param1 as f64,
+            w.param2 as f64,
+            w.param3 as f64,
+            w.param4 as f64,
+            from_int(w.x, s),
+            from_int(w.y, s),
+            w.z as f64,
+        ],
+        autocontinue: w.autocontinue != 0,
+    }
+}
+
+/// The mission item ArduPilot keeps at seq 0: the home position (zeros when unknown; ArduPilot
+/// overwrites it with its own home anyway).
+pub fn home_item(home: Option<GeoPoint>) -> MissionItem {
+    let h = home.unwrap_or(GeoPoint {
+        lat: 0.0,
+        lon: 0.0,
+        alt: 0.0,
+    });
+    MissionItem::nav(cmd::NAV_WAYPOINT, frame::GLOBAL, h.lat, h.lon, h.alt)
+}
+
+/// True when seq 0 of the MISSION list is the home position on this firmware.
+pub fn home_at_seq0(firmware: Firmware, kind: MissionKind) -> bool {
+    firmware == Firmware::ArduPilot && kind == MissionKind::Mission
+}
+
+/// The items of one list of `mission` as they go on the wire (with ArduPilot's home at seq 0).
+pub fn mission_to_wire(
+    mission: &Mission,
+    kind: MissionKind,
+    firmware: Firmware,
+    target: Address,
+) -> Result<Vec<MISSION_ITEM_INT_DATA>, TransferError> {
+    let list = list_of(mission, kind);
+    let mut all: Vec<MissionItem> = Vec::with_capacity(list.len() + 1);
+    if home_at_seq0(firmware, kind) {
+        all.push(home_item(mission.home));
+    }
+    all.extend_from_slice(list);
+    if all.len() > u16::MAX as usize {
+        return Err(TransferError::InvalidMission {
+            reason: format!(
+                "{} has {} items, more than MAVLink can count",
+                kind.name(),
+                all.len()
+            ),
+        });
+    }
+    all.iter()
+        .enumerate()
+        .map(|(i, it)| to_wire(it, i as u16, kind, target))
+        .collect()
+}
+
+/// The list of `mission` a kind refers to.
+pub fn list_of(mission: &Mission, kind: MissionKind) -> &[MissionItem] {
+    match kind {
+        MissionKind::Mission => &mission.items,
+        MissionKind::Fence => &mission.fence,
+        MissionKind::Rally => &mission.rally,
+    }
+}
+
+/// Put downloaded items into `mission` (seq 0 becomes [`Mission::home`] on ArduPilot).
+pub fn wire_into_mission(
+    mission: &mut Mission,
+    kind: MissionKind,
+    firmware: Firmware,
+    items: &[MISSION_ITEM_INT_DATA],
+) {
+    let mut items: Vec<MissionItem> = items.iter().map(from_wire).collect();
+    if home_at_seq0(firmware, kind) && !items.is_empty() {
+        let h = items.remove(0);
+        if h.lat().is_finite() && h.lon().is_finite() && (h.lat() != 0.0 || h.lon() != 0.0) {
+            mission.home = Some(GeoPoint {
+                lat: h.lat(),
+                lon: h.lon(),
+                alt: h.alt(),
+            });
+        }
+    }
+    match kind {
+        MissionKind::Mission => mission.items = items,
+        MissionKind::Fence => mission.fence = items,
+        MissionKind::Rally => mission.rally = items,
+    }
+}
+
+/// `MavMissionType` back to a kind (`None` for ALL).
+pub fn kind_of(t: MavMissionType) -> Option<MissionKind> {
+    match t {
+        MavMissionType::MAV_MISSION_TYPE_MISSION => Some(MissionKind::Mission),
+        MavMissionType::MAV_MISSION_TYPE_FENCE => Some(MissionKind::Fence),
+        MavMissionType::MAV_MISSION_TYPE_RALLY => Some(MissionKind::Rally),
+        MavMissionType::MAV_MISSION_TYPE_ALL => None,
+    }
+}
