@@ -1,9 +1,122 @@
 //! `terraplan upload|download|clear` and `plan --upload` (MAVLink work, issue 5).
 
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
 use clap::Args;
 
-use crate::error::CmdResult;
+use crate::error::{CmdResult, Exit, Failure, WithExit};
+use crate::link::driver::{Link, LinkOptions};
+use crate::link::proto::{Address, Config, MissionKind};
+use crate::link::url::LinkUrl;
+use crate::link::{self, LinkError, TransferOptions};
 use crate::mission::Mission;
+
+/// Connection and protocol flags shared by `upload`, `download`, `clear` and `plan --upload`.
+#[derive(Debug, Args, Clone)]
+pub struct LinkArgs {
+    /// Target system id (default: the first autopilot whose HEARTBEAT is heard).
+    #[arg(long, value_name = "ID")]
+    pub target_system: Option<u8>,
+    /// Target component id (default 1, MAV_COMP_ID_AUTOPILOT1, when --target-system is given).
+    #[arg(long, value_name = "ID", requires = "target_system")]
+    pub target_component: Option<u8>,
+    /// MAVLink 2 signing key: 64 hex digits, or a passphrase (SHA-256 hashed, as MAVProxy does).
+    #[arg(long, value_name = "KEY")]
+    pub signing_key: Option<String>,
+    /// Seconds to wait for the vehicle's heartbeat.
+    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    pub heartbeat_timeout: f64,
+    /// Protocol timeout in ms (count, request list, clear, final ack).
+    #[arg(long, value_name = "MS", default_value_t = 1500)]
+    pub link_timeout_ms: u64,
+    /// Timeout between mission items in ms.
+    #[arg(long, value_name = "MS", default_value_t = 250)]
+    pub item_timeout_ms: u64,
+    /// Retries per protocol step before giving up.
+    #[arg(long, value_name = "N", default_value_t = 5)]
+    pub link_retries: u32,
+    /// Whole-transfer restarts when the vehicle gives up mid-way.
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    pub link_restarts: u32,
+}
+
+impl Default for LinkArgs {
+    /// The same defaults as on the command line.
+    fn default() -> Self {
+        LinkArgs {
+            target_system: None,
+            target_component: None,
+            signing_key: None,
+            heartbeat_timeout: 5.0,
+            link_timeout_ms: 1500,
+            item_timeout_ms: 250,
+            link_retries: 5,
+            link_restarts: 2,
+        }
+    }
+}
+
+impl LinkArgs {
+    fn config(&self) -> Config {
+        Config {
+            timeout: Duration::from_millis(self.link_timeout_ms),
+            item_timeout: Duration::from_millis(self.item_timeout_ms),
+            retries: self.link_retries,
+            ..Config::default()
+        }
+    }
+
+    fn options(&self) -> Result<LinkOptions, Failure> {
+        if !(self.heartbeat_timeout.is_finite() && self.heartbeat_timeout > 0.0) {
+            return Err(Failure::new(
+                Exit::Usage,
+                anyhow::anyhow!("--heartbeat-timeout must be a positive number of seconds"),
+            ));
+        }
+        let signing_key = match &self.signing_key {
+            None => None,
+            Some(k) => Some(parse_signing_key(k).exit(Exit::Usage)?),
+        };
+        Ok(LinkOptions {
+            target: self.target_system.map(|system| Address {
+                system,
+                component: self.target_component.unwrap_or(1),
+            }),
+            heartbeat_timeout: Duration::from_secs_f64(self.heartbeat_timeout),
+            signing_key,
+            config: self.config(),
+            ..LinkOptions::default()
+        })
+    }
+
+    fn transfer(&self) -> TransferOptions {
+        TransferOptions {
+            restarts: self.link_restarts,
+            ..TransferOptions::default()
+        }
+    }
+}
+
+/// A signing key from 64 hex digits, or the SHA-256 of a passphrase.
+pub fn parse_signing_key(s: &str) -> anyhow::Result<[u8; 32]> {
+    if s.is_empty() {
+        anyhow::bail!("--signing-key is empty");
+    }
+    if s.len() == 64 && s.bytes().all(|b| b.is_ascii_hexdigit()) {
+        let mut k = [0u8; 32];
+        for (i, byte) in k.iter_mut().enumerate() {
+            *byte = u8::from_str_radix(&s[2 * i..2 * i + 2], 16)?;
+        }
+        return Ok(k);
+    }
+    use sha2::Digest;
+    let d = sha2::Sha256::digest(s.as_bytes());
+    let mut k = [0u8; 32];
+    k.copy_from_slice(&d);
+    Ok(k)
+}
 
 /// `terraplan upload`
 #[derive(Debug, Args)]
@@ -13,6 +126,9 @@ pub struct UploadArgs {
     /// Connection, e.g. `udpin:127.0.0.1:14550`, `udpout:HOST:PORT`, `tcpout:HOST:5760`.
     #[arg(long)]
     pub url: String,
+    /// Connection and protocol flags.
+    #[command(flatten)]
+    pub link: LinkArgs,
 }
 
 /// `terraplan download`
@@ -24,6 +140,18 @@ pub struct DownloadArgs {
     /// Output file (format by extension).
     #[arg(long)]
     pub out: std::path::PathBuf,
+    /// Also download the geofence.
+    #[arg(long)]
+    pub fence: bool,
+    /// Also download the rally points.
+    #[arg(long)]
+    pub rally: bool,
+    /// Refuse missions with more items than this.
+    #[arg(long, value_name = "N", default_value_t = crate::link::proto::DEFAULT_MAX_DOWNLOAD)]
+    pub max_items: u16,
+    /// Connection and protocol flags.
+    #[command(flatten)]
+    pub link: LinkArgs,
 }
 
 /// `terraplan clear`
@@ -32,6 +160,15 @@ pub struct ClearArgs {
     /// Connection URL.
     #[arg(long)]
     pub url: String,
+    /// Also clear the geofence.
+    #[arg(long)]
+    pub fence: bool,
+    /// Also clear the rally points.
+    #[arg(long)]
+    pub rally: bool,
+    /// Connection and protocol flags.
+    #[command(flatten)]
+    pub link: LinkArgs,
 }
 
 /// Upload options of `plan`.
@@ -40,22 +177,186 @@ pub struct UploadOpts {
     /// Upload the planned mission to this connection after planning, and verify it.
     #[arg(long = "upload", value_name = "URL")]
     pub upload: Option<String>,
+    /// Connection and protocol flags for --upload.
+    #[command(flatten)]
+    pub link: LinkArgs,
+}
+
+fn link_failure(e: LinkError) -> Failure {
+    Failure::new(e.exit(), e)
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime, Failure> {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| Failure::new(Exit::Internal, anyhow::anyhow!("tokio runtime: {e}")))
+}
+
+fn parse_url(url: &str) -> Result<LinkUrl, Failure> {
+    LinkUrl::parse(url).map_err(|e| Failure::new(Exit::Usage, e))
+}
+
+struct Bar(Option<indicatif::ProgressBar>);
+
+impl Bar {
+    fn new() -> Bar {
+        if !std::io::stderr().is_terminal() {
+            return Bar(None);
+        }
+        let pb = indicatif::ProgressBar::with_draw_target(
+            Some(1),
+            indicatif::ProgressDrawTarget::stderr(),
+        );
+        if let Ok(style) =
+            indicatif::ProgressStyle::with_template("{msg:>16} [{bar:40}] {pos}/{len} {elapsed}")
+        {
+            pb.set_style(style.progress_chars("=> "));
+        }
+        Bar(Some(pb))
+    }
+    fn update(&self, phase: &str, done: usize, total: usize) {
+        if let Some(pb) = &self.0 {
+            if pb.message() != phase {
+                pb.set_message(phase.to_string());
+            }
+            pb.set_length(total as u64);
+            pb.set_position(done as u64);
+        }
+    }
+    fn finish(&self) {
+        if let Some(pb) = &self.0 {
+            pb.finish_and_clear();
+        }
+    }
+}
+
+/// Upload `mission` to `url` and verify it; prints the final line on stdout.
+pub fn upload_mission(mission: &Mission, url: &str, args: &LinkArgs) -> CmdResult {
+    let url = parse_url(url)?;
+    let opts = args.options()?;
+    let rt = runtime()?;
+    let bar = Bar::new();
+    let result = rt.block_on(async {
+        let mut link = Link::connect(&url, &opts).await?;
+        link::upload_and_verify(
+            &mut link,
+            mission,
+            &args.transfer(),
+            opts.config,
+            &mut |p, d, t| bar.update(p, d, t),
+        )
+        .await
+    });
+    bar.finish();
+    let report = result.map_err(link_failure)?;
+    for w in &report.warnings {
+        eprintln!("terraplan: warning: {w}");
+    }
+    println!("{}", report.summary());
+    Ok(Exit::Ok)
+}
+
+/// The mission file of a `plan --out` directory, or the path itself.
+pub fn mission_path(p: &Path) -> PathBuf {
+    if p.is_dir() {
+        p.join("mission.plan")
+    } else {
+        p.to_path_buf()
+    }
 }
 
 /// Run `upload`.
-pub fn run_upload(_args: UploadArgs) -> CmdResult {
-    Err(super::not_built("upload"))
+pub fn run_upload(args: UploadArgs) -> CmdResult {
+    // Check the address before reading the file, so a typo costs nothing.
+    parse_url(&args.url)?;
+    let path = mission_path(&args.mission);
+    let mission = crate::mission::io::read_mission(&path).exit(Exit::BadInput)?;
+    upload_mission(&mission, &args.url, &args.link)
 }
+
 /// Run `download`.
-pub fn run_download(_args: DownloadArgs) -> CmdResult {
-    Err(super::not_built("download"))
+pub fn run_download(args: DownloadArgs) -> CmdResult {
+    let url = parse_url(&args.url)?;
+    let mut opts = args.link.options()?;
+    opts.config.max_download = args.max_items;
+    let mut kinds = vec![MissionKind::Mission];
+    if args.fence {
+        kinds.push(MissionKind::Fence);
+    }
+    if args.rally {
+        kinds.push(MissionKind::Rally);
+    }
+    let rt = runtime()?;
+    let bar = Bar::new();
+    let result = rt.block_on(async {
+        let mut link = Link::connect(&url, &opts).await?;
+        let m = link::download(
+            &mut link,
+            &kinds,
+            opts.config,
+            &args.link.transfer(),
+            &mut |p, d, t| bar.update(p, d, t),
+        )
+        .await?;
+        Ok::<_, LinkError>((m, link.vehicle()))
+    });
+    bar.finish();
+    let (mission, vehicle) = result.map_err(link_failure)?;
+    crate::mission::io::write_mission(&args.out, &mission).exit(Exit::Output)?;
+    println!(
+        "downloaded {} mission items{}{} from system {} ({}) to {}",
+        mission.items.len(),
+        if args.fence {
+            format!(", {} fence items", mission.fence.len())
+        } else {
+            String::new()
+        },
+        if args.rally {
+            format!(", {} rally items", mission.rally.len())
+        } else {
+            String::new()
+        },
+        vehicle.address.system,
+        link::firmware_name(vehicle.firmware),
+        args.out.display()
+    );
+    Ok(Exit::Ok)
 }
+
 /// Run `clear`.
-pub fn run_clear(_args: ClearArgs) -> CmdResult {
-    Err(super::not_built("clear"))
+pub fn run_clear(args: ClearArgs) -> CmdResult {
+    let url = parse_url(&args.url)?;
+    let opts = args.link.options()?;
+    let mut kinds = vec![MissionKind::Mission];
+    if args.fence {
+        kinds.push(MissionKind::Fence);
+    }
+    if args.rally {
+        kinds.push(MissionKind::Rally);
+    }
+    let rt = runtime()?;
+    let vehicle = rt
+        .block_on(async {
+            let mut link = Link::connect(&url, &opts).await?;
+            link::clear(&mut link, &kinds, opts.config).await?;
+            Ok::<_, LinkError>(link.vehicle())
+        })
+        .map_err(link_failure)?;
+    let names: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
+    println!(
+        "cleared {} on system {} ({})",
+        names.join(", "),
+        vehicle.address.system,
+        link::firmware_name(vehicle.firmware)
+    );
+    Ok(Exit::Ok)
 }
 
 /// Upload `mission` after `plan` when `--upload` was given.
-pub fn upload_after_plan(_mission: &Mission, _opts: &UploadOpts) -> CmdResult {
-    Err(super::not_built("plan --upload"))
+pub fn upload_after_plan(mission: &Mission, opts: &UploadOpts) -> CmdResult {
+    match &opts.upload {
+        None => Ok(Exit::Ok),
+        Some(url) => upload_mission(mission, url, &opts.link),
+    }
 }

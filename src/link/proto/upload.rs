@@ -8,8 +8,9 @@
 //!   item already sent is answered again (the item was lost) and counts as a retry; a request
 //!   beyond the next item, for another mission type, or from another system is ignored.
 //! * While items flow we never send unprompted (a duplicate item makes ArduPilot answer
-//!   `MAV_MISSION_INVALID_SEQUENCE`); a silent [`Config::item_timeout`] counts as a retry and
-//!   the vehicle is expected to re-request.
+//!   `MAV_MISSION_INVALID_SEQUENCE`); the vehicle re-requests on its own timer, so we wait
+//!   [`Config::timeout`] (refreshed by every valid request) and a silent timeout counts as a
+//!   retry. ([`Config::item_timeout`] is the re-request timer of downloads, where we ask.)
 //! * `MAV_MISSION_INVALID_SEQUENCE` during the transfer is a warning (ArduPilot keeps going);
 //!   any other non-accepted `MISSION_ACK` ends the upload with its own error; an accepted ack
 //!   before the last item was sent is a protocol error.
@@ -175,8 +176,10 @@ impl Upload {
             self.state = State::WaitAck;
             self.deadline = Some(now + self.config.timeout);
         } else {
+            // The vehicle re-requests on its own timer (MAVSDK 0.5 s, ArduPilot ~1 s), so we
+            // wait the full protocol timeout for its next request, refreshed by each request.
             self.state = State::SendItems;
-            self.deadline = Some(now + self.config.item_timeout);
+            self.deadline = Some(now + self.config.timeout);
         }
     }
 
@@ -263,7 +266,6 @@ impl Transfer for Upload {
         self.retries += 1;
         match self.state {
             State::SendCount => self.send_count(now),
-            State::SendItems => self.deadline = Some(now + self.config.item_timeout),
             _ => self.deadline = Some(now + self.config.timeout),
         }
     }
