@@ -1,1 +1,1056 @@
-//! Integration tests: link_transfer.
+//! MAVLink mission transfer against real peers on 127.0.0.1 (ephemeral ports, deadlines):
+//! MAVSDK 4 as the autopilot (tests/peers/mavsdk_autopilot.py), pymavlink as an independent
+//! ground station (tests/peers/pymavlink_gcs.py), a seeded lossy UDP proxy (drop, duplicate,
+//! reorder, delay, both directions), and a hand-written fake vehicle over the mavlink crate for
+//! what the real peers cannot do (legacy requests, NO_SPACE, NACKs, seq 0 home, signing, bogus
+//! counts, wrong read-back).
+
+use std::io::{BufRead, BufReader};
+use std::net::SocketAddr;
+use std::path::Path;
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::common::*;
+use mavlink::{AsyncConnectable, AsyncMavConnection, MavHeader, UdpConfig, UdpMode};
+use rand::{Rng, SeedableRng};
+use serde_json::Value;
+use terraplan::link::driver::{Link, LinkOptions};
+use terraplan::link::proto::{Address, Config, MissionKind, Step, TransferError};
+use terraplan::link::url::LinkUrl;
+use terraplan::link::{self as tlink, LinkError, TransferOptions};
+use terraplan::mission::{cmd, frame, Firmware, GeoPoint, Mission, MissionItem};
+
+use crate::support;
+
+// ------------------------------------------------------------------ helpers
+
+/// A 200-item (or `n`) survey-like mission with varied params, a takeoff and a speed change.
+fn survey(n: usize) -> Mission {
+    let mut items = vec![MissionItem::nav(
+        cmd::NAV_TAKEOFF,
+        frame::GLOBAL_RELATIVE_ALT,
+        40.2501234,
+        -105.6087651,
+        60.0,
+    )];
+    items.push(MissionItem {
+        command: cmd::DO_CHANGE_SPEED,
+        frame: frame::MISSION,
+        params: [1.0, 12.5, -1.0, 0.0, 0.0, 0.0, 0.0],
+        autocontinue: true,
+    });
+    while items.len() < n {
+        let i = items.len() as f64;
+        let mut w = MissionItem::nav(
+            cmd::NAV_WAYPOINT,
+            frame::GLOBAL,
+            40.25 + 0.000_123_456_7 * i,
+            -105.61 + 0.000_098_765_4 * (i * 0.7).sin(),
+            3100.0 + 13.37 * (i * 0.3).cos(),
+        );
+        w.params[1] = 2.0; // acceptance radius
+        w.params[3] = f64::NAN; // yaw unset
+        items.push(w);
+    }
+    items.truncate(n);
+    Mission {
+        firmware: Firmware::Px4,
+        home: Some(GeoPoint {
+            lat: 40.25,
+            lon: -105.61,
+            alt: 3050.0,
+        }),
+        items,
+        ..Mission::default()
+    }
+}
+
+/// MAVSDK's MissionRawServer in a child process (killed on drop).
+struct MavsdkPeer {
+    child: Child,
+    _stdin: ChildStdin,
+    lines: std::sync::mpsc::Receiver<String>,
+    port: u16,
+}
+
+impl MavsdkPeer {
+    fn start(test: &str) -> Option<MavsdkPeer> {
+        let py = support::python_or_skip(test)?;
+        let script = support::root().join("tests/peers/mavsdk_autopilot.py");
+        let mut child = Command::new(py)
+            .arg(script)
+            .args(["--lifetime", "300"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start MAVSDK peer");
+        let stdin = child.stdin.take().unwrap();
+        let out = child.stdout.take().unwrap();
+        let (tx, lines) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for l in BufReader::new(out).lines().map_while(Result::ok) {
+                if tx.send(l).is_err() {
+                    break;
+                }
+            }
+        });
+        let first = lines
+            .recv_timeout(Duration::from_secs(30))
+            .expect("MAVSDK peer did not start");
+        let port = first
+            .strip_prefix("PORT ")
+            .and_then(|p| p.trim().parse().ok())
+            .unwrap_or_else(|| panic!("unexpected first line {first:?}"));
+        Some(MavsdkPeer {
+            child,
+            _stdin: stdin,
+            lines,
+            port,
+        })
+    }
+
+    fn url(&self) -> String {
+        format!("udpout:127.0.0.1:{}", self.port)
+    }
+
+    /// The next mission MAVSDK reports as received.
+    fn received(&self, within: Duration) -> Option<Value> {
+        self.lines
+            .recv_timeout(within)
+            .ok()
+            .map(|l| serde_json::from_str(&l).expect("peer JSON"))
+    }
+
+    /// All missions reported so far (non-blocking).
+    fn drain_received(&self) -> Vec<Value> {
+        std::iter::from_fn(|| self.lines.try_recv().ok())
+            .map(|l| serde_json::from_str(&l).expect("peer JSON"))
+            .collect()
+    }
+}
+
+impl Drop for MavsdkPeer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn num(v: &Value) -> f64 {
+    match v {
+        Value::Number(n) => n.as_f64().unwrap(),
+        Value::String(s) if s == "nan" => f64::NAN,
+        other => panic!("not a number: {other}"),
+    }
+}
+
+/// Compare the items a peer reports (MISSION_ITEM_INT fields) with the mission sent.
+fn assert_peer_items_match(items: &[Value], mission: &Mission) {
+    assert_eq!(items.len(), mission.items.len(), "item count");
+    for (i, (v, m)) in items.iter().zip(&mission.items).enumerate() {
+        assert_eq!(v["seq"].as_u64().unwrap() as usize, i);
+        assert_eq!(
+            v["command"].as_u64().unwrap() as u16,
+            m.command,
+            "item {i} command"
+        );
+        assert_eq!(
+            frame::normalise(v["frame"].as_u64().unwrap() as u8),
+            frame::normalise(m.frame),
+            "item {i} frame"
+        );
+        let scale = if m.frame == frame::MISSION { 1.0 } else { 1e7 };
+        for (k, p) in [("x", 4), ("y", 5)] {
+            let got = num(&v[k]);
+            if m.params[p].is_nan() {
+                assert_eq!(got as i64, i32::MAX as i64, "item {i} {k} unset");
+            } else {
+                assert!(
+                    (got / scale - m.params[p]).abs() <= 0.5e-7 + 1e-12,
+                    "item {i} {k}: {got} vs {}",
+                    m.params[p]
+                );
+            }
+        }
+        assert!((num(&v["z"]) - m.params[6]).abs() <= 0.01, "item {i} z");
+        for (k, p) in [("param1", 0), ("param2", 1), ("param3", 2), ("param4", 3)] {
+            let got = num(&v[k]);
+            let want = m.params[p];
+            assert!(
+                (want.is_nan() && got.is_nan()) || (got - want).abs() <= 1e-6 * want.abs().max(1.0),
+                "item {i} {k}: {got} vs {want}"
+            );
+        }
+        assert_eq!(v["autocontinue"].as_u64().unwrap() == 1, m.autocontinue);
+    }
+}
+
+fn opts() -> LinkOptions {
+    LinkOptions {
+        heartbeat_timeout: Duration::from_secs(10),
+        ..LinkOptions::default()
+    }
+}
+
+async fn connect(url: &str, o: &LinkOptions) -> Result<Link, LinkError> {
+    Link::connect(&LinkUrl::parse(url).unwrap(), o).await
+}
+
+async fn upload(
+    url: &str,
+    o: &LinkOptions,
+    m: &Mission,
+    t: &TransferOptions,
+) -> Result<tlink::UploadReport, LinkError> {
+    let mut link = connect(url, o).await?;
+    tlink::upload_and_verify(&mut link, m, t, o.config, &mut |_, _, _| {}).await
+}
+
+// ------------------------------------------------------------------ lossy proxy
+
+/// Per-direction impairments of the proxy.
+#[derive(Clone, Copy, Debug)]
+struct Impair {
+    drop: f64,
+    dup: f64,
+    max_delay_ms: u64,
+}
+
+/// A seeded lossy UDP proxy: clients send to its port, it forwards to `upstream`, and the
+/// answers go back to the last client address. Drops, duplicates and delays (hence reorders)
+/// datagrams in both directions. Returns its port; runs until the runtime stops.
+async fn lossy_proxy(upstream: u16, seed: u64, imp: Impair) -> u16 {
+    let front = Arc::new(tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap());
+    let back = Arc::new(tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap());
+    back.connect(("127.0.0.1", upstream)).await.unwrap();
+    let port = front.local_addr().unwrap().port();
+    let client: Arc<Mutex<Option<SocketAddr>>> = Arc::default();
+    let rng = Arc::new(Mutex::new(rand_pcg::Pcg64::seed_from_u64(seed)));
+    // The plan for one datagram: how many copies, each with its delay.
+    let plan = {
+        let rng = rng.clone();
+        move || -> Vec<Duration> {
+            let mut r = rng.lock().unwrap();
+            if r.random_bool(imp.drop) {
+                return vec![];
+            }
+            let n = if r.random_bool(imp.dup) { 2 } else { 1 };
+            (0..n)
+                .map(|_| Duration::from_millis(r.random_range(0..=imp.max_delay_ms)))
+                .collect()
+        }
+    };
+    {
+        let (front, back, client, plan) =
+            (front.clone(), back.clone(), client.clone(), plan.clone());
+        tokio::spawn(async move {
+            let mut buf = vec![0u8; 2048];
+            while let Ok((n, from)) = front.recv_from(&mut buf).await {
+                *client.lock().unwrap() = Some(from);
+                for d in plan() {
+                    let (back, data) = (back.clone(), buf[..n].to_vec());
+                    tokio::spawn(async move {
+                        tokio::time::sleep(d).await;
+                        let _ = back.send(&data).await;
+                    });
+                }
+            }
+        });
+    }
+    tokio::spawn(async move {
+        let mut buf = vec![0u8; 2048];
+        while let Ok(n) = back.recv(&mut buf).await {
+            let Some(to) = *client.lock().unwrap() else {
+                continue;
+            };
+            for d in plan() {
+                let (front, data) = (front.clone(), buf[..n].to_vec());
+                tokio::spawn(async move {
+                    tokio::time::sleep(d).await;
+                    let _ = front.send_to(&data, to).await;
+                });
+            }
+        }
+    });
+    port
+}
+
+// ------------------------------------------------------------------ MAVSDK peer tests
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn upload_200_items_to_mavsdk_verifies_and_mavsdk_holds_them() {
+    let Some(peer) = MavsdkPeer::start("upload_200_items_to_mavsdk") else {
+        return;
+    };
+    let m = survey(200);
+    let r = tokio::time::timeout(
+        Duration::from_secs(60),
+        upload(&peer.url(), &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .expect("deadline")
+    .expect("upload");
+    assert_eq!(r.verified, vec![(MissionKind::Mission, 200)]);
+    assert_eq!(
+        r.vehicle.address,
+        Address {
+            system: 1,
+            component: 1
+        }
+    );
+    assert_eq!(r.vehicle.firmware, Firmware::Generic);
+    // Loss-free: exactly one item message per item, no re-sends, one count.
+    assert_eq!(r.stats.items_sent, 200);
+    assert_eq!(r.stats.resends, 0);
+    assert_eq!(r.stats.counts_sent, 1);
+    let got = peer
+        .received(Duration::from_secs(5))
+        .expect("MAVSDK reported the mission");
+    assert_eq!(got["result"], "SUCCESS");
+    assert_peer_items_match(got["items"].as_array().unwrap(), &m);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn upload_at_10_percent_loss_each_way_succeeds_and_verifies() {
+    let Some(peer) = MavsdkPeer::start("upload_at_10_percent_loss") else {
+        return;
+    };
+    let imp = Impair {
+        drop: 0.10,
+        dup: 0.05,
+        max_delay_ms: 8,
+    };
+    let port = lossy_proxy(peer.port, 0x5eed_0010, imp).await;
+    let m = survey(200);
+    let r = tokio::time::timeout(
+        Duration::from_secs(240),
+        upload(
+            &format!("udpout:127.0.0.1:{port}"),
+            &opts(),
+            &m,
+            &TransferOptions::default(),
+        ),
+    )
+    .await
+    .expect("deadline")
+    .expect("upload through 10% loss");
+    eprintln!("10% loss: restarts {} stats {:?}", r.restarts, r.stats);
+    assert_eq!(r.verified, vec![(MissionKind::Mission, 200)]);
+    let all = peer.drain_received();
+    let last = all.last().expect("MAVSDK reported a mission");
+    assert_eq!(last["result"], "SUCCESS");
+    assert_peer_items_match(last["items"].as_array().unwrap(), &m);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn upload_at_30_percent_loss_verifies_or_times_out_never_wrong() {
+    let Some(peer) = MavsdkPeer::start("upload_at_30_percent_loss") else {
+        return;
+    };
+    let imp = Impair {
+        drop: 0.30,
+        dup: 0.05,
+        max_delay_ms: 8,
+    };
+    let port = lossy_proxy(peer.port, 0x5eed_0030, imp).await;
+    let m = survey(200);
+    let t = TransferOptions {
+        restarts: 0,
+        ..TransferOptions::default()
+    };
+    let r = tokio::time::timeout(
+        Duration::from_secs(240),
+        upload(&format!("udpout:127.0.0.1:{port}"), &opts(), &m, &t),
+    )
+    .await
+    .expect("deadline");
+    eprintln!(
+        "30% loss outcome: {:?}",
+        r.as_ref()
+            .map(|r| (r.restarts, r.stats))
+            .map_err(|e| e.to_string())
+    );
+    match r {
+        Ok(rep) => {
+            assert_eq!(rep.verified, vec![(MissionKind::Mission, 200)]);
+            let all = peer.drain_received();
+            let last = all.last().expect("MAVSDK holds a mission");
+            assert_peer_items_match(last["items"].as_array().unwrap(), &m);
+        }
+        Err(e) => {
+            assert_eq!(e.exit(), terraplan::error::Exit::Timeout, "{e}");
+            // Whatever MAVSDK completed, it never completed a *different* mission.
+            for got in peer.drain_received() {
+                if got["result"] == "SUCCESS" {
+                    assert_peer_items_match(got["items"].as_array().unwrap(), &m);
+                }
+            }
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn download_reads_a_mission_written_by_pymavlink() {
+    let Some(peer) = MavsdkPeer::start("download_reads_pymavlink_mission") else {
+        return;
+    };
+    let py = support::python_or_skip("download_reads_pymavlink_mission").unwrap();
+    let m = survey(25);
+    let wire = terraplan::link::proto::wire::mission_to_wire(
+        &m,
+        MissionKind::Mission,
+        Firmware::Px4,
+        Address {
+            system: 1,
+            component: 1,
+        },
+    )
+    .unwrap();
+    let items: Vec<Value> = wire
+        .iter()
+        .map(|w| {
+            let f = |v: f32| {
+                if v.is_nan() {
+                    Value::from(f64::NAN.to_string())
+                } else {
+                    Value::from(v as f64)
+                }
+            };
+            serde_json::json!({
+                "frame": num_traits::ToPrimitive::to_u8(&w.frame).unwrap(),
+                "command": num_traits::ToPrimitive::to_u16(&w.command).unwrap(),
+                "param1": f(w.param1), "param2": f(w.param2), "param3": f(w.param3),
+                "param4": f(w.param4), "x": w.x, "y": w.y, "z": w.z as f64,
+                "autocontinue": w.autocontinue,
+            })
+        })
+        .collect();
+    let dir = support::tempdir();
+    let file = dir.path().join("items.json");
+    // Python reads "nan" strings as floats via float(); keep the JSON simple for it.
+    std::fs::write(
+        &file,
+        serde_json::to_string(&items)
+            .unwrap()
+            .replace("\"NaN\"", "NaN"),
+    )
+    .unwrap();
+    let out = run_with_deadline(
+        Command::new(&py)
+            .arg(support::root().join("tests/peers/pymavlink_gcs.py"))
+            .args(["--url", &peer.url(), "upload"])
+            .arg(&file),
+        Duration::from_secs(60),
+    );
+    assert!(
+        out.status.success(),
+        "pymavlink upload failed: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let mut link = connect(&peer.url(), &opts()).await.unwrap();
+    let got = tokio::time::timeout(
+        Duration::from_secs(30),
+        tlink::download(
+            &mut link,
+            &[MissionKind::Mission],
+            Config::default(),
+            &TransferOptions::default(),
+            &mut |_, _, _| {},
+        ),
+    )
+    .await
+    .expect("deadline")
+    .expect("download");
+    let diffs = terraplan::link::verify::compare(
+        MissionKind::Mission,
+        Firmware::Generic,
+        &m.items,
+        &got.items,
+    );
+    assert!(diffs.is_empty(), "{diffs:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pymavlink_reads_back_what_terraplan_uploaded() {
+    let Some(peer) = MavsdkPeer::start("pymavlink_reads_back") else {
+        return;
+    };
+    let py = support::python_or_skip("pymavlink_reads_back").unwrap();
+    let m = survey(40);
+    upload(&peer.url(), &opts(), &m, &TransferOptions::default())
+        .await
+        .expect("upload");
+    let out = run_with_deadline(
+        Command::new(&py)
+            .arg(support::root().join("tests/peers/pymavlink_gcs.py"))
+            .args(["--url", &peer.url(), "download"]),
+        Duration::from_secs(60),
+    );
+    assert!(out.status.success());
+    let v: Value = serde_json::from_slice(&out.stdout).expect("pymavlink JSON");
+    assert_peer_items_match(v["items"].as_array().unwrap(), &m);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clear_empties_the_mavsdk_mission() {
+    let Some(peer) = MavsdkPeer::start("clear_empties_mavsdk") else {
+        return;
+    };
+    let m = survey(10);
+    upload(&peer.url(), &opts(), &m, &TransferOptions::default())
+        .await
+        .expect("upload");
+    let mut link = connect(&peer.url(), &opts()).await.unwrap();
+    tlink::clear(&mut link, &[MissionKind::Mission], Config::default())
+        .await
+        .expect("clear");
+    let got = tlink::download(
+        &mut link,
+        &[MissionKind::Mission],
+        Config::default(),
+        &TransferOptions::default(),
+        &mut |_, _, _| {},
+    )
+    .await
+    .expect("download");
+    assert!(got.items.is_empty(), "{} items left", got.items.len());
+}
+
+fn run_with_deadline(cmd: &mut Command, within: Duration) -> std::process::Output {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let start = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if start.elapsed() > within {
+            let _ = child.kill();
+            panic!("{cmd:?} exceeded {within:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+// ------------------------------------------------------------------ CLI against MAVSDK
+
+#[test]
+fn cli_clear_against_mavsdk_prints_what_was_cleared() {
+    let Some(peer) = MavsdkPeer::start("cli_clear_against_mavsdk") else {
+        return;
+    };
+    let out = run_with_deadline(
+        Command::new(support::bin()).args(["clear", "--url", &peer.url()]),
+        Duration::from_secs(30),
+    );
+    assert!(out.status.success(), "{}", support::stderr(&out));
+    assert!(support::stdout(&out).contains("cleared mission on system 1"));
+}
+
+#[test]
+fn cli_upload_of_a_waypoints_file_verifies_and_says_so() {
+    let dir = support::tempdir();
+    let file = dir.path().join("m.waypoints");
+    std::fs::write(
+        &file,
+        "QGC WPL 110\n\
+         0\t1\t0\t16\t0\t0\t0\t0\t40.25\t-105.61\t3050\t1\n\
+         1\t0\t3\t22\t0\t0\t0\t0\t40.2501\t-105.6101\t60\t1\n\
+         2\t0\t3\t16\t0\t0\t0\t0\t40.2502\t-105.6102\t80\t1\n\
+         3\t0\t3\t16\t0\t0\t0\t0\t40.2503\t-105.6103\t80\t1\n",
+    )
+    .unwrap();
+    if !mission_readers_built(&file) {
+        return;
+    }
+    let Some(peer) = MavsdkPeer::start("cli_upload_waypoints") else {
+        return;
+    };
+    let out = run_with_deadline(
+        Command::new(support::bin())
+            .arg("upload")
+            .arg(&file)
+            .args(["--url", &peer.url()]),
+        Duration::from_secs(60),
+    );
+    assert!(out.status.success(), "{}", support::stderr(&out));
+    let so = support::stdout(&out);
+    assert!(
+        so.starts_with("verified: 3 mission items on system 1"),
+        "{so}"
+    );
+    let got = peer
+        .received(Duration::from_secs(5))
+        .expect("MAVSDK got it");
+    assert_eq!(got["items"].as_array().unwrap().len(), 3);
+}
+
+/// The mission-file readers come from another work item (issue 4); until they are merged
+/// `read_mission` is `todo!()`. Skip (loudly) only in that case.
+fn mission_readers_built(file: &Path) -> bool {
+    let f = file.to_path_buf();
+    let prev = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let r = std::panic::catch_unwind(move || terraplan::mission::io::read_mission(&f).is_ok());
+    std::panic::set_hook(prev);
+    match r {
+        Ok(ok) => {
+            assert!(ok, "the .waypoints test file must read");
+            true
+        }
+        Err(_) => {
+            eprintln!("SKIPPED cli_upload_of_a_waypoints_file: mission readers not built yet");
+            false
+        }
+    }
+}
+
+#[test]
+fn cli_upload_refuses_a_bad_url_with_usage_exit() {
+    let out = support::run(&["upload", "nonexistent.plan", "--url", "ftp:nowhere"]);
+    assert_eq!(out.status.code(), Some(2), "{}", support::stderr(&out));
+    assert!(support::stderr(&out).contains("ftp:nowhere"));
+}
+
+#[test]
+fn cli_clear_without_a_vehicle_times_out_with_exit_7() {
+    // A bound but silent UDP port: nobody answers.
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let url = format!("udpout:{}", silent.local_addr().unwrap());
+    let out = run_with_deadline(
+        Command::new(support::bin()).args(["clear", "--url", &url, "--heartbeat-timeout", "1"]),
+        Duration::from_secs(20),
+    );
+    assert_eq!(out.status.code(), Some(7), "{}", support::stderr(&out));
+    assert!(support::stderr(&out).contains("no autopilot heartbeat"));
+}
+
+// ------------------------------------------------------------------ fake vehicle
+
+/// Behaviour of the hand-written fake vehicle.
+#[derive(Clone, Default)]
+struct FakeCfg {
+    /// Heartbeat as ArduPilot (seq 0 = home) instead of PX4.
+    ardupilot: bool,
+    /// Ask with the legacy MISSION_REQUEST.
+    legacy: bool,
+    /// Refuse counts with NO_SPACE for this long after start.
+    no_space_for: Duration,
+    /// Answer every count with this result.
+    nack: Option<MavMissionResult>,
+    /// Announce this count on download instead of the real one.
+    fake_count: Option<u16>,
+    /// Report altitudes 1 m higher on download.
+    alter_download: bool,
+    /// Also send heartbeats, requests and acks from system 42.
+    intruder: bool,
+    /// MAVLink 2 signing key (outgoing signed, unsigned incoming refused).
+    signing: Option<[u8; 32]>,
+}
+
+#[derive(Default)]
+struct FakeState {
+    held: Vec<MISSION_ITEM_INT_DATA>,
+    float_items: usize,
+    counts: usize,
+    completed: usize,
+}
+
+/// Start the fake vehicle on 127.0.0.1:<ephemeral>; returns its `udpout:` URL and state.
+async fn fake_vehicle(cfg: FakeCfg) -> (String, Arc<Mutex<FakeState>>) {
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = sock.local_addr().unwrap().port();
+    let mut conn = UdpConfig::from_socket(sock, UdpMode::Udpin)
+        .unwrap()
+        .connect_async::<MavMessage>()
+        .await
+        .unwrap();
+    if let Some(k) = cfg.signing {
+        conn.setup_signing(Some(mavlink::SigningConfig::new(k, 1, true, false)));
+    }
+    let conn = Arc::new(conn);
+    let state: Arc<Mutex<FakeState>> = Arc::default();
+    let me = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+    let intruder = MavHeader {
+        system_id: 42,
+        component_id: 1,
+        sequence: 0,
+    };
+    let hb = |ap| {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: ap,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_STANDBY,
+            mavlink_version: 3,
+        })
+    };
+    {
+        let (conn, cfg) = (conn.clone(), cfg.clone());
+        tokio::spawn(async move {
+            loop {
+                if cfg.intruder {
+                    let _ = conn
+                        .send(&intruder, &hb(MavAutopilot::MAV_AUTOPILOT_PX4))
+                        .await;
+                }
+                let ap = if cfg.ardupilot {
+                    MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
+                } else {
+                    MavAutopilot::MAV_AUTOPILOT_PX4
+                };
+                let _ = conn.send(&me, &hb(ap)).await;
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+        });
+    }
+    let st = state.clone();
+    tokio::spawn(async move {
+        let start = Instant::now();
+        let mut receiving: Option<(u16, Vec<MISSION_ITEM_INT_DATA>)> = None;
+        let mt = MavMissionType::MAV_MISSION_TYPE_MISSION;
+        let ack = |r| {
+            MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+                target_system: 255,
+                target_component: 190,
+                mavtype: r,
+                mission_type: mt,
+                opaque_id: 0,
+            })
+        };
+        #[allow(deprecated)]
+        let request = |seq: u16, legacy: bool| {
+            if legacy {
+                MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+                    seq,
+                    target_system: 255,
+                    target_component: 190,
+                    mission_type: mt,
+                })
+            } else {
+                MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                    seq,
+                    target_system: 255,
+                    target_component: 190,
+                    mission_type: mt,
+                })
+            }
+        };
+        while let Ok((_h, msg)) = conn.recv().await {
+            let mut reply = vec![];
+            match msg {
+                MavMessage::MISSION_COUNT(c) => {
+                    st.lock().unwrap().counts += 1;
+                    if let Some(r) = cfg.nack {
+                        reply.push(ack(r));
+                    } else if start.elapsed() < cfg.no_space_for {
+                        reply.push(ack(MavMissionResult::MAV_MISSION_NO_SPACE));
+                    } else if c.count == 0 {
+                        st.lock().unwrap().held.clear();
+                        reply.push(ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+                    } else {
+                        receiving = Some((c.count, vec![]));
+                        reply.push(request(0, cfg.legacy));
+                    }
+                }
+                #[allow(deprecated)]
+                MavMessage::MISSION_ITEM(_) => st.lock().unwrap().float_items += 1,
+                MavMessage::MISSION_ITEM_INT(i) => {
+                    if let Some((n, v)) = &mut receiving {
+                        if i.seq as usize == v.len() {
+                            v.push(i);
+                            if v.len() == *n as usize {
+                                let mut s = st.lock().unwrap();
+                                s.held = std::mem::take(v);
+                                s.completed += 1;
+                                if cfg.ardupilot {
+                                    // ArduPilot replaces seq 0 with its own home.
+                                    s.held[0].x = 401_000_000;
+                                    s.held[0].y = -1_050_000_000;
+                                }
+                                receiving = None;
+                                reply.push(ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+                            } else {
+                                reply.push(request(v.len() as u16, cfg.legacy));
+                            }
+                        }
+                    }
+                    if cfg.intruder {
+                        let _ = conn.send(&intruder, &request(0, false)).await;
+                        let _ = conn
+                            .send(&intruder, &ack(MavMissionResult::MAV_MISSION_DENIED))
+                            .await;
+                    }
+                }
+                MavMessage::MISSION_REQUEST_LIST(_) => {
+                    let n = cfg
+                        .fake_count
+                        .unwrap_or(st.lock().unwrap().held.len() as u16);
+                    reply.push(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                        count: n,
+                        target_system: 255,
+                        target_component: 190,
+                        mission_type: mt,
+                        opaque_id: 0,
+                    }));
+                }
+                MavMessage::MISSION_REQUEST_INT(r) => {
+                    if let Some(mut it) = st.lock().unwrap().held.get(r.seq as usize).cloned() {
+                        if cfg.alter_download {
+                            it.z += 1.0;
+                        }
+                        reply.push(MavMessage::MISSION_ITEM_INT(it));
+                    }
+                }
+                MavMessage::MISSION_CLEAR_ALL(_) => {
+                    st.lock().unwrap().held.clear();
+                    reply.push(ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+                }
+                _ => {}
+            }
+            for m in reply {
+                let _ = conn.send(&me, &m).await;
+            }
+        }
+    });
+    (format!("udpout:127.0.0.1:{port}"), state)
+}
+
+fn held_as_mission(st: &Arc<Mutex<FakeState>>, fw: Firmware) -> Mission {
+    let mut m = Mission::default();
+    terraplan::link::proto::wire::wire_into_mission(
+        &mut m,
+        MissionKind::Mission,
+        fw,
+        &st.lock().unwrap().held,
+    );
+    m
+}
+
+#[tokio::test]
+async fn ardupilot_legacy_requests_get_mission_item_int_and_home_at_seq0() {
+    let (url, st) = fake_vehicle(FakeCfg {
+        ardupilot: true,
+        legacy: true,
+        ..FakeCfg::default()
+    })
+    .await;
+    let m = survey(30);
+    let r = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .expect("upload to ArduPilot-like vehicle");
+    assert_eq!(r.vehicle.firmware, Firmware::ArduPilot);
+    assert_eq!(r.verified, vec![(MissionKind::Mission, 30)]);
+    let s = st.lock().unwrap();
+    assert_eq!(s.float_items, 0, "never the float MISSION_ITEM");
+    assert_eq!(s.held.len(), 31, "home row + 30 items");
+    drop(s);
+    let held = held_as_mission(&st, Firmware::ArduPilot);
+    assert!(terraplan::link::verify::compare(
+        MissionKind::Mission,
+        Firmware::ArduPilot,
+        &m.items,
+        &held.items
+    )
+    .is_empty());
+}
+
+#[tokio::test]
+async fn ardupilot_no_space_just_after_boot_is_retried_with_backoff() {
+    let (url, st) = fake_vehicle(FakeCfg {
+        ardupilot: true,
+        legacy: true,
+        no_space_for: Duration::from_millis(1200),
+        ..FakeCfg::default()
+    })
+    .await;
+    let m = survey(5);
+    let r = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .expect("upload after NO_SPACE window");
+    assert!(st.lock().unwrap().counts >= 2);
+    assert!(r.warnings.iter().any(|w| w.contains("NO_SPACE")));
+}
+
+#[tokio::test]
+async fn a_nack_is_reported_with_its_result_and_exit_6() {
+    for (nack, want) in [
+        (MavMissionResult::MAV_MISSION_DENIED, TransferError::Denied),
+        (
+            MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME,
+            TransferError::UnsupportedFrame,
+        ),
+        (
+            MavMissionResult::MAV_MISSION_INVALID_PARAM7,
+            TransferError::InvalidParam7,
+        ),
+    ] {
+        let (url, st) = fake_vehicle(FakeCfg {
+            nack: Some(nack),
+            ..FakeCfg::default()
+        })
+        .await;
+        let e = upload(&url, &opts(), &survey(5), &TransferOptions::default())
+            .await
+            .unwrap_err();
+        assert_eq!(e.exit(), terraplan::error::Exit::VehicleRejected);
+        match &e {
+            LinkError::Transfer { error, holds, .. } => {
+                assert_eq!(error, &want);
+                assert!(holds.contains("previous mission"), "{holds}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(st.lock().unwrap().completed, 0);
+    }
+}
+
+#[tokio::test]
+async fn other_systems_on_the_link_are_ignored() {
+    let (url, _st) = fake_vehicle(FakeCfg {
+        intruder: true,
+        ..FakeCfg::default()
+    })
+    .await;
+    let o = LinkOptions {
+        target: Some(Address {
+            system: 1,
+            component: 1,
+        }),
+        ..opts()
+    };
+    let m = survey(20);
+    let r = upload(&url, &o, &m, &TransferOptions::default())
+        .await
+        .expect("upload despite intruder");
+    assert_eq!(r.vehicle.address.system, 1);
+    assert_eq!(
+        r.stats.items_sent, 20,
+        "intruder requests were not answered"
+    );
+}
+
+#[tokio::test]
+async fn a_wrong_read_back_fails_verification_with_exit_8() {
+    let (url, _st) = fake_vehicle(FakeCfg {
+        alter_download: true,
+        ..FakeCfg::default()
+    })
+    .await;
+    let e = upload(&url, &opts(), &survey(4), &TransferOptions::default())
+        .await
+        .unwrap_err();
+    assert_eq!(e.exit(), terraplan::error::Exit::VerifyFailed, "{e}");
+    let LinkError::Verify { diffs, .. } = &e else {
+        panic!("{e:?}")
+    };
+    assert_eq!(diffs.len(), 4);
+    assert!(diffs[0].what.contains("altitude"), "{}", diffs[0]);
+}
+
+#[tokio::test]
+async fn a_huge_download_count_is_refused() {
+    let (url, _st) = fake_vehicle(FakeCfg {
+        fake_count: Some(65535),
+        ..FakeCfg::default()
+    })
+    .await;
+    let mut link = connect(&url, &opts()).await.unwrap();
+    let e = tlink::download(
+        &mut link,
+        &[MissionKind::Mission],
+        Config::default(),
+        &TransferOptions::default(),
+        &mut |_, _, _| {},
+    )
+    .await
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            LinkError::Transfer {
+                error: TransferError::TooManyItems { count: 65535, .. },
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+}
+
+#[tokio::test]
+async fn signed_link_round_trips_with_the_crates_signing_and_wrong_key_fails() {
+    let key = [7u8; 32];
+    let (url, st) = fake_vehicle(FakeCfg {
+        signing: Some(key),
+        ..FakeCfg::default()
+    })
+    .await;
+    let good = LinkOptions {
+        signing_key: Some(key),
+        ..opts()
+    };
+    let m = survey(8);
+    upload(&url, &good, &m, &TransferOptions::default())
+        .await
+        .expect("signed upload");
+    assert_eq!(st.lock().unwrap().completed, 1);
+
+    let (url, st) = fake_vehicle(FakeCfg {
+        signing: Some(key),
+        ..FakeCfg::default()
+    })
+    .await;
+    let bad = LinkOptions {
+        signing_key: Some([8u8; 32]),
+        config: Config {
+            timeout: Duration::from_millis(200),
+            retries: 2,
+            ..Config::default()
+        },
+        heartbeat_timeout: Duration::from_secs(2),
+        ..opts()
+    };
+    let e = upload(
+        &url,
+        &bad,
+        &m,
+        &TransferOptions {
+            restarts: 0,
+            ..TransferOptions::default()
+        },
+    )
+    .await
+    .unwrap_err();
+    assert_eq!(e.exit(), terraplan::error::Exit::Timeout, "{e}");
+    assert_eq!(st.lock().unwrap().completed, 0);
+    let _ = Step::Count;
+}
+
+#[test]
+fn cli_parse_signing_key_accepts_hex_and_passphrase() {
+    let k = terraplan::cli::link::parse_signing_key(&"ab".repeat(32)).unwrap();
+    assert_eq!(k, [0xab; 32]);
+    let p = terraplan::cli::link::parse_signing_key("correct horse").unwrap();
+    assert_ne!(p, [0u8; 32]);
+    assert!(terraplan::cli::link::parse_signing_key("").is_err());
+    let _ = Path::new("");
+}

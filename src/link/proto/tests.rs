@@ -107,7 +107,13 @@ fn ms(n: u64) -> Duration {
 
 #[test]
 fn upload_answers_each_request_once_and_finishes_on_ack() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(3), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
     let first = drain(&mut u);
     assert!(matches!(first.as_slice(), [MavMessage::MISSION_COUNT(c)] if c.count == 3));
     assert_eq!(u.poll_timeout(), Some(DEFAULT_TIMEOUT));
@@ -116,7 +122,11 @@ fn upload_answers_each_request_once_and_finishes_on_ack() {
         assert_eq!(item_seqs(&drain(&mut u)), vec![s]);
     }
     assert!(u.poll_result().is_none());
-    u.handle_message(ms(40), VEHICLE, &ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+    u.handle_message(
+        ms(40),
+        VEHICLE,
+        &ack(MavMissionResult::MAV_MISSION_ACCEPTED),
+    );
     assert_eq!(u.poll_result(), Some(Ok(())));
     assert_eq!(u.stats().items_sent, 3, "one item message per item");
     assert_eq!(u.poll_timeout(), None);
@@ -124,7 +134,13 @@ fn upload_answers_each_request_once_and_finishes_on_ack() {
 
 #[test]
 fn upload_answers_legacy_mission_request_with_mission_item_int() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(2), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(2),
+        Config::default(),
+    );
     drain(&mut u);
     u.handle_message(T0, VEHICLE, &legacy_req(0));
     let out = drain(&mut u);
@@ -159,7 +175,13 @@ fn upload_resends_count_until_retries_exhausted() {
 
 #[test]
 fn upload_count_timeout_reports_count_step() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(1), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(1),
+        Config::default(),
+    );
     let mut now = T0;
     let r = loop {
         now += ms(2000);
@@ -179,7 +201,13 @@ fn upload_count_timeout_reports_count_step() {
 
 #[test]
 fn upload_waits_for_rerequest_on_item_timeout_then_gives_up() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(3), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
     drain(&mut u);
     u.handle_message(T0, VEHICLE, &req(0));
     drain(&mut u);
@@ -207,7 +235,13 @@ fn upload_waits_for_rerequest_on_item_timeout_then_gives_up() {
 
 #[test]
 fn upload_resends_item_on_rerequest_but_gives_up_after_retries() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(3), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
     drain(&mut u);
     u.handle_message(T0, VEHICLE, &req(0));
     u.handle_message(T0, VEHICLE, &req(1));
@@ -220,13 +254,22 @@ fn upload_resends_item_on_rerequest_but_gives_up_after_retries() {
     u.handle_message(ms(9), VEHICLE, &req(1));
     assert!(matches!(
         u.poll_result(),
-        Some(Err(TransferError::Timeout { step: Step::Item { seq: 1 }, .. }))
+        Some(Err(TransferError::Timeout {
+            step: Step::Item { seq: 1 },
+            ..
+        }))
     ));
 }
 
 #[test]
 fn upload_rerequest_progress_resets_retries() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(3), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
     drain(&mut u);
     u.handle_message(T0, VEHICLE, &req(0));
     for _ in 0..MAX_RETRIES {
@@ -241,7 +284,13 @@ fn upload_rerequest_progress_resets_retries() {
 
 #[test]
 fn upload_ignores_out_of_range_future_foreign_and_other_type_requests() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(3), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
     drain(&mut u);
     u.handle_message(T0, VEHICLE, &req(2)); // future
     u.handle_message(T0, VEHICLE, &req(3)); // out of range
@@ -264,7 +313,13 @@ fn upload_ignores_out_of_range_future_foreign_and_other_type_requests() {
 
 #[test]
 fn upload_treats_early_accepted_ack_as_protocol_error() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(3), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
     drain(&mut u);
     u.handle_message(T0, VEHICLE, &req(0));
     u.handle_message(T0, VEHICLE, &ack(MavMissionResult::MAV_MISSION_ACCEPTED));
@@ -279,7 +334,13 @@ fn upload_maps_every_mission_result_to_its_own_error() {
     let mut seen = HashSet::new();
     for n in 1..=15u32 {
         let r: MavMissionResult = num_traits::FromPrimitive::from_u32(n).unwrap();
-        let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(2), Config::default());
+        let mut u = Upload::new(
+            T0,
+            VEHICLE,
+            MissionKind::Mission,
+            items(2),
+            Config::default(),
+        );
         drain(&mut u);
         u.handle_message(T0, VEHICLE, &ack(r));
         let e = u.poll_result().unwrap().unwrap_err();
@@ -296,10 +357,20 @@ fn upload_maps_every_mission_result_to_its_own_error() {
 
 #[test]
 fn upload_invalid_sequence_ack_mid_transfer_is_only_a_warning() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(2), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(2),
+        Config::default(),
+    );
     drain(&mut u);
     u.handle_message(T0, VEHICLE, &req(0));
-    u.handle_message(T0, VEHICLE, &ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE));
+    u.handle_message(
+        T0,
+        VEHICLE,
+        &ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE),
+    );
     assert!(u.poll_result().is_none());
     assert_eq!(u.warnings().len(), 1);
     u.handle_message(T0, VEHICLE, &req(1));
@@ -309,7 +380,13 @@ fn upload_invalid_sequence_ack_mid_transfer_is_only_a_warning() {
 
 #[test]
 fn upload_missing_final_ack_times_out_at_ack_step() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(1), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(1),
+        Config::default(),
+    );
     drain(&mut u);
     u.handle_message(T0, VEHICLE, &req(0));
     drain(&mut u);
@@ -323,12 +400,24 @@ fn upload_missing_final_ack_times_out_at_ack_step() {
             break r;
         }
     };
-    assert!(matches!(r, Err(TransferError::Timeout { step: Step::Ack, .. })));
+    assert!(matches!(
+        r,
+        Err(TransferError::Timeout {
+            step: Step::Ack,
+            ..
+        })
+    ));
 }
 
 #[test]
 fn upload_spurious_timeout_is_a_no_op() {
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(1), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(1),
+        Config::default(),
+    );
     drain(&mut u);
     u.handle_timeout(ms(1));
     u.handle_timeout(ms(1499));
@@ -389,11 +478,15 @@ fn download_requests_each_item_once_and_acks() {
     d.handle_message(T0, VEHICLE, &count(3));
     for (i, w) in its.iter().enumerate() {
         let out = drain(&mut d);
-        assert!(matches!(out.as_slice(), [MavMessage::MISSION_REQUEST_INT(r)] if r.seq as usize == i));
+        assert!(
+            matches!(out.as_slice(), [MavMessage::MISSION_REQUEST_INT(r)] if r.seq as usize == i)
+        );
         d.handle_message(T0, VEHICLE, &item_msg(w));
     }
     let out = drain(&mut d);
-    assert!(matches!(out.as_slice(), [MavMessage::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED));
+    assert!(
+        matches!(out.as_slice(), [MavMessage::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED)
+    );
     assert_eq!(d.poll_result(), Some(Ok(its)));
     assert_eq!(d.requests_sent(), 3);
 }
@@ -404,7 +497,9 @@ fn download_refuses_a_huge_count_without_allocating() {
     drain(&mut d);
     d.handle_message(T0, VEHICLE, &count(65535));
     let out = drain(&mut d);
-    assert!(matches!(out.as_slice(), [MavMessage::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_NO_SPACE));
+    assert!(
+        matches!(out.as_slice(), [MavMessage::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_NO_SPACE)
+    );
     assert_eq!(
         d.poll_result(),
         Some(Err(TransferError::TooManyItems {
@@ -428,7 +523,13 @@ fn download_resends_request_list_then_times_out() {
         }
     };
     assert_eq!(lists, 1 + MAX_RETRIES as usize);
-    assert!(matches!(r, Err(TransferError::Timeout { step: Step::RequestList, .. })));
+    assert!(matches!(
+        r,
+        Err(TransferError::Timeout {
+            step: Step::RequestList,
+            ..
+        })
+    ));
 }
 
 #[test]
@@ -467,7 +568,13 @@ fn download_item_timeouts_give_up_after_retries() {
         }
     };
     assert_eq!(reqs, 1 + MAX_RETRIES as usize);
-    assert!(matches!(r, Err(TransferError::Timeout { step: Step::Item { seq: 0 }, .. })));
+    assert!(matches!(
+        r,
+        Err(TransferError::Timeout {
+            step: Step::Item { seq: 0 },
+            ..
+        })
+    ));
 }
 
 #[test]
@@ -475,7 +582,10 @@ fn download_of_empty_list_acks_and_returns_nothing() {
     let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, Config::default());
     drain(&mut d);
     d.handle_message(T0, VEHICLE, &count(0));
-    assert!(matches!(drain(&mut d).as_slice(), [MavMessage::MISSION_ACK(_)]));
+    assert!(matches!(
+        drain(&mut d).as_slice(),
+        [MavMessage::MISSION_ACK(_)]
+    ));
     assert_eq!(d.poll_result(), Some(Ok(vec![])));
 }
 
@@ -492,12 +602,23 @@ fn download_nack_is_an_error() {
 #[test]
 fn clear_succeeds_on_ack_and_retries_on_timeout() {
     let mut c = Clear::new(T0, VEHICLE, MissionKind::Mission, Config::default());
-    assert!(matches!(drain(&mut c).as_slice(), [MavMessage::MISSION_CLEAR_ALL(_)]));
+    assert!(matches!(
+        drain(&mut c).as_slice(),
+        [MavMessage::MISSION_CLEAR_ALL(_)]
+    ));
     c.handle_timeout(ms(1500));
     assert_eq!(drain(&mut c).len(), 1);
-    c.handle_message(ms(1600), OTHER, &ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+    c.handle_message(
+        ms(1600),
+        OTHER,
+        &ack(MavMissionResult::MAV_MISSION_ACCEPTED),
+    );
     assert!(c.poll_result().is_none());
-    c.handle_message(ms(1600), VEHICLE, &ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+    c.handle_message(
+        ms(1600),
+        VEHICLE,
+        &ack(MavMissionResult::MAV_MISSION_ACCEPTED),
+    );
     assert_eq!(c.poll_result(), Some(Ok(())));
 }
 
@@ -509,7 +630,10 @@ fn clear_times_out_and_reports_denial() {
     }
     assert!(matches!(
         c.poll_result(),
-        Some(Err(TransferError::Timeout { step: Step::Clear, .. }))
+        Some(Err(TransferError::Timeout {
+            step: Step::Clear,
+            ..
+        }))
     ));
     let mut c = Clear::new(T0, VEHICLE, MissionKind::Mission, Config::default());
     c.handle_message(T0, VEHICLE, &ack(MavMissionResult::MAV_MISSION_DENIED));
@@ -551,7 +675,12 @@ fn nan_params_survive_the_wire() {
     let back = wire::from_wire(&w);
     assert!(back.params[4].is_nan() && back.params[5].is_nan() && back.params[6].is_nan());
     non_pos.params[4] = 3.0;
-    assert_eq!(wire::to_wire(&non_pos, 0, MissionKind::Mission, VEHICLE).unwrap().x, 3);
+    assert_eq!(
+        wire::to_wire(&non_pos, 0, MissionKind::Mission, VEHICLE)
+            .unwrap()
+            .x,
+        3
+    );
 }
 
 #[test]
@@ -564,10 +693,13 @@ fn invalid_items_are_refused_before_sending() {
         MissionItem::nav(cmd::NAV_WAYPOINT, frame::GLOBAL, 47.0, 8.0, f64::INFINITY),
     ];
     for it in bad {
-        assert!(matches!(
-            wire::to_wire(&it, 0, MissionKind::Mission, VEHICLE),
-            Err(TransferError::InvalidMission { .. })
-        ), "{it:?}");
+        assert!(
+            matches!(
+                wire::to_wire(&it, 0, MissionKind::Mission, VEHICLE),
+                Err(TransferError::InvalidMission { .. })
+            ),
+            "{it:?}"
+        );
     }
 }
 
@@ -585,7 +717,8 @@ fn ardupilot_gets_home_at_seq0_and_it_comes_back_as_home() {
     assert_eq!(w[1].seq, 1);
     let px4 = wire::mission_to_wire(&m, MissionKind::Mission, Firmware::Px4, VEHICLE).unwrap();
     assert_eq!(px4.len(), 2);
-    let fence = wire::mission_to_wire(&m, MissionKind::Fence, Firmware::ArduPilot, VEHICLE).unwrap();
+    let fence =
+        wire::mission_to_wire(&m, MissionKind::Fence, Firmware::ArduPilot, VEHICLE).unwrap();
     assert!(fence.is_empty(), "no home row in the fence list");
     let mut back = Mission::default();
     wire::wire_into_mission(&mut back, MissionKind::Mission, Firmware::ArduPilot, &w);
@@ -630,8 +763,16 @@ impl SimVehicle {
         }
     }
     fn request(&mut self, now: Time) {
-        let seq = self.receiving.as_ref().map(|(_, v)| v.len() as u16).unwrap_or(0);
-        self.out.push(if self.legacy { legacy_req(seq) } else { req(seq) });
+        let seq = self
+            .receiving
+            .as_ref()
+            .map(|(_, v)| v.len() as u16)
+            .unwrap_or(0);
+        self.out.push(if self.legacy {
+            legacy_req(seq)
+        } else {
+            req(seq)
+        });
         self.deadline = Some(now + ms(500));
     }
     fn handle(&mut self, now: Time, m: &MavMessage) {
@@ -653,7 +794,9 @@ impl SimVehicle {
                 self.request(now);
             }
             MavMessage::MISSION_ITEM_INT(i) => {
-                let Some((n, v)) = &mut self.receiving else { return };
+                let Some((n, v)) = &mut self.receiving else {
+                    return;
+                };
                 if i.seq as usize != v.len() {
                     return;
                 }
@@ -682,7 +825,8 @@ impl SimVehicle {
             if self.retries >= 5 {
                 self.receiving = None;
                 self.deadline = None;
-                self.out.push(ack(MavMissionResult::MAV_MISSION_OPERATION_CANCELLED));
+                self.out
+                    .push(ack(MavMissionResult::MAV_MISSION_OPERATION_CANCELLED));
             } else {
                 self.retries += 1;
                 self.request(now);
@@ -753,11 +897,16 @@ fn simulate<T: Transfer>(
         for m in v.out.drain(..) {
             down.send(now, m);
         }
-        let next = [t.poll_timeout(), v.deadline, up.next_time(), down.next_time()]
-            .into_iter()
-            .flatten()
-            .min()
-            .expect("the client always has a deadline until it finishes");
+        let next = [
+            t.poll_timeout(),
+            v.deadline,
+            up.next_time(),
+            down.next_time(),
+        ]
+        .into_iter()
+        .flatten()
+        .min()
+        .expect("the client always has a deadline until it finishes");
         now = now.max(next);
         for m in up.take_due(now) {
             v.handle(now, &m);
@@ -775,7 +924,13 @@ fn simulate<T: Transfer>(
 fn upload_over_a_clean_link_takes_one_request_per_item() {
     let its = items(200);
     let mut v = SimVehicle::new(false, vec![]);
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, its.clone(), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        its.clone(),
+        Config::default(),
+    );
     let (r, _) = simulate(&mut u, &mut v, 1, 0.0, 0.0);
     assert_eq!(r, Ok(()));
     assert_eq!(v.held, its);
@@ -788,12 +943,20 @@ fn upload_at_ten_percent_loss_succeeds_with_the_exact_mission() {
     for seed in 0..20 {
         let its = items(200);
         let mut v = SimVehicle::new(seed % 2 == 0, vec![]);
-        let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, its.clone(), Config::default());
+        let mut u = Upload::new(
+            T0,
+            VEHICLE,
+            MissionKind::Mission,
+            its.clone(),
+            Config::default(),
+        );
         let (r, _) = simulate(&mut u, &mut v, seed, 0.10, 0.02);
         match r {
             Ok(()) => assert_eq!(v.held, its, "seed {seed}"),
             // A lost final ack is possible; the caller then verifies by download.
-            Err(TransferError::Timeout { step: Step::Ack, .. }) => {}
+            Err(TransferError::Timeout {
+                step: Step::Ack, ..
+            }) => {}
             Err(e) => panic!("seed {seed}: {e:?}"),
         }
     }
