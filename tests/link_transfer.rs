@@ -77,11 +77,16 @@ struct MavsdkPeer {
 
 impl MavsdkPeer {
     fn start(test: &str) -> Option<MavsdkPeer> {
+        Self::start_with(test, &[])
+    }
+
+    fn start_with(test: &str, extra: &[&str]) -> Option<MavsdkPeer> {
         let py = support::python_or_skip(test)?;
         let script = support::root().join("tests/peers/mavsdk_autopilot.py");
         let mut child = Command::new(py)
             .arg(script)
             .args(["--lifetime", "300"])
+            .args(extra)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
@@ -519,6 +524,103 @@ async fn clear_empties_the_mavsdk_mission() {
     assert!(got.items.is_empty(), "{} items left", got.items.len());
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn udpin_waits_for_mavsdk_pushing_to_us() {
+    let port = {
+        let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        s.local_addr().unwrap().port()
+    };
+    let conn = format!("udpout://127.0.0.1:{port}");
+    let Some(peer) = MavsdkPeer::start_with("udpin_waits_for_mavsdk", &["--connection", &conn])
+    else {
+        return;
+    };
+    let m = survey(30);
+    let r = tokio::time::timeout(
+        Duration::from_secs(60),
+        upload(
+            &format!("udpin:127.0.0.1:{port}"),
+            &opts(),
+            &m,
+            &TransferOptions::default(),
+        ),
+    )
+    .await
+    .expect("deadline")
+    .expect("udpin upload");
+    assert_eq!(r.verified, vec![(MissionKind::Mission, 30)]);
+    let got = peer
+        .received(Duration::from_secs(5))
+        .expect("MAVSDK got it");
+    assert_peer_items_match(got["items"].as_array().unwrap(), &m);
+}
+
+/// A TCP server that bridges one client to MAVSDK's UDP port, injecting garbage bytes and an
+/// unknown message id into the TCP stream (which the client must skip, not die on).
+async fn tcp_bridge(udp_port: u16) -> u16 {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let port = listener.local_addr().unwrap().port();
+    tokio::spawn(async move {
+        let (tcp, _) = listener.accept().await.unwrap();
+        let (mut rd, mut wr) = tcp.into_split();
+        let udp = Arc::new(tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap());
+        udp.connect(("127.0.0.1", udp_port)).await.unwrap();
+        let u2 = udp.clone();
+        tokio::spawn(async move {
+            let mut buf = vec![0u8; 4096];
+            while let Ok(n) = rd.read(&mut buf).await {
+                if n == 0 {
+                    break;
+                }
+                let _ = u2.send(&buf[..n]).await;
+            }
+        });
+        let mut buf = vec![0u8; 4096];
+        let mut k = 0u32;
+        while let Ok(n) = udp.recv(&mut buf).await {
+            k += 1;
+            if k % 7 == 0 {
+                // noise, then a MAVLink 2 frame with an unknown message id (0xABCDEF)
+                let _ = wr.write_all(&[0x00, 0x13, 0xFD, 0x01]).await;
+                let _ = wr
+                    .write_all(&[0xFD, 1, 0, 0, 0, 1, 1, 0xEF, 0xCD, 0xAB, 0x55, 0x12, 0x34])
+                    .await;
+            }
+            if wr.write_all(&buf[..n]).await.is_err() {
+                break;
+            }
+        }
+    });
+    port
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tcpout_upload_survives_garbage_and_unknown_messages() {
+    let Some(peer) = MavsdkPeer::start("tcpout_upload") else {
+        return;
+    };
+    let port = tcp_bridge(peer.port).await;
+    let m = survey(60);
+    let r = tokio::time::timeout(
+        Duration::from_secs(60),
+        upload(
+            &format!("tcpout:127.0.0.1:{port}"),
+            &opts(),
+            &m,
+            &TransferOptions::default(),
+        ),
+    )
+    .await
+    .expect("deadline")
+    .expect("tcpout upload");
+    assert_eq!(r.verified, vec![(MissionKind::Mission, 60)]);
+    let got = peer
+        .received(Duration::from_secs(5))
+        .expect("MAVSDK got it");
+    assert_peer_items_match(got["items"].as_array().unwrap(), &m);
+}
+
 fn run_with_deadline(cmd: &mut Command, within: Duration) -> std::process::Output {
     let mut child = cmd
         .stdout(Stdio::piped())
@@ -595,10 +697,7 @@ fn cli_upload_of_a_waypoints_file_verifies_and_says_so() {
 /// `read_mission` is `todo!()`. Skip (loudly) only in that case.
 fn mission_readers_built(file: &Path) -> bool {
     let f = file.to_path_buf();
-    let prev = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
     let r = std::panic::catch_unwind(move || terraplan::mission::io::read_mission(&f).is_ok());
-    std::panic::set_hook(prev);
     match r {
         Ok(ok) => {
             assert!(ok, "the .waypoints test file must read");

@@ -142,9 +142,23 @@ impl Link {
         let reader = {
             let conn = conn.clone();
             tokio::spawn(async move {
-                while let Ok(m) = conn.recv().await {
-                    if tx.send(m).await.is_err() {
-                        break;
+                loop {
+                    match conn.recv().await {
+                        Ok(m) => {
+                            if tx.send(m).await.is_err() {
+                                break;
+                            }
+                        }
+                        // A message we cannot parse (another dialect, bad CRC, bad signature):
+                        // skip it. TCP reports these instead of retrying like UDP does.
+                        Err(mavlink::error::MessageReadError::Parse(_)) => continue,
+                        Err(mavlink::error::MessageReadError::Io(e))
+                            if e.kind() == std::io::ErrorKind::Interrupted
+                                || e.kind() == std::io::ErrorKind::WouldBlock =>
+                        {
+                            continue
+                        }
+                        Err(_) => break,
                     }
                 }
             })

@@ -380,10 +380,9 @@ pub async fn upload_and_verify(
             }
             return Err(LinkError::Verify {
                 diffs,
-                holds: format!(
-                    "The vehicle accepted the upload but holds something else. Do not fly it: \
-                     re-run the upload or `terraplan clear`, then check with `terraplan download`."
-                ),
+                holds: "The vehicle accepted the upload but holds something else. Do not fly it: \
+                        re-run the upload or `terraplan clear`, then check with `terraplan download`."
+                    .to_string(),
             });
         }
     }

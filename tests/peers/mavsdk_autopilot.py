@@ -40,13 +40,16 @@ def main() -> int:
     ap.add_argument("--port", type=int, default=0, help="UDP port (0: pick a free one)")
     ap.add_argument("--lifetime", type=float, default=120.0)
     ap.add_argument("--system-id", type=int, default=1)
+    ap.add_argument("--connection", default="",
+                    help="MAVSDK connection URL instead of udpin://127.0.0.1:PORT "
+                         "(e.g. udpout://127.0.0.1:PORT to push to a listening GCS)")
     args = ap.parse_args()
 
     port = args.port or free_udp_port()
     cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
     cfg.system_id = args.system_id
     drone = Mavsdk(cfg)
-    res = drone.add_any_connection(f"udpin://127.0.0.1:{port}")
+    res = drone.add_any_connection(args.connection or f"udpin://127.0.0.1:{port}")
     lock = threading.Lock()
 
     server = MissionRawServer(drone.server_component())
