@@ -751,14 +751,30 @@ struct FakeCfg {
     intruder: bool,
     /// MAVLink 2 signing key (outgoing signed, unsigned incoming refused).
     signing: Option<[u8; 32]>,
+    /// On the first upload, stop answering after this many items.
+    stall_once_after: Option<usize>,
 }
 
 #[derive(Default)]
 struct FakeState {
+    /// The mission list.
     held: Vec<MISSION_ITEM_INT_DATA>,
+    fence: Vec<MISSION_ITEM_INT_DATA>,
+    rally: Vec<MISSION_ITEM_INT_DATA>,
     float_items: usize,
     counts: usize,
     completed: usize,
+    gcs_heartbeats: usize,
+}
+
+impl FakeState {
+    fn list(&mut self, t: MavMissionType) -> &mut Vec<MISSION_ITEM_INT_DATA> {
+        match t {
+            MavMissionType::MAV_MISSION_TYPE_FENCE => &mut self.fence,
+            MavMissionType::MAV_MISSION_TYPE_RALLY => &mut self.rally,
+            _ => &mut self.held,
+        }
+    }
 }
 
 /// Start the fake vehicle on 127.0.0.1:<ephemeral>; returns its `udpout:` URL and state.
@@ -817,9 +833,9 @@ async fn fake_vehicle(cfg: FakeCfg) -> (String, Arc<Mutex<FakeState>>) {
     let st = state.clone();
     tokio::spawn(async move {
         let start = Instant::now();
-        let mut receiving: Option<(u16, Vec<MISSION_ITEM_INT_DATA>)> = None;
-        let mt = MavMissionType::MAV_MISSION_TYPE_MISSION;
-        let ack = |r| {
+        let mut receiving: Option<(MavMissionType, u16, Vec<MISSION_ITEM_INT_DATA>)> = None;
+        let mut stalled = false;
+        let ack = |r, mt| {
             MavMessage::MISSION_ACK(MISSION_ACK_DATA {
                 target_system: 255,
                 target_component: 190,
@@ -829,7 +845,7 @@ async fn fake_vehicle(cfg: FakeCfg) -> (String, Arc<Mutex<FakeState>>) {
             })
         };
         #[allow(deprecated)]
-        let request = |seq: u16, legacy: bool| {
+        let request = |seq: u16, legacy: bool, mt| {
             if legacy {
                 MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
                     seq,
@@ -846,75 +862,90 @@ async fn fake_vehicle(cfg: FakeCfg) -> (String, Arc<Mutex<FakeState>>) {
                 })
             }
         };
-        while let Ok((_h, msg)) = conn.recv().await {
+        let ok = MavMissionResult::MAV_MISSION_ACCEPTED;
+        while let Ok((h, msg)) = conn.recv().await {
             let mut reply = vec![];
             match msg {
+                MavMessage::HEARTBEAT(_) if h.system_id == 255 => {
+                    st.lock().unwrap().gcs_heartbeats += 1
+                }
                 MavMessage::MISSION_COUNT(c) => {
                     st.lock().unwrap().counts += 1;
+                    let mt = c.mission_type;
                     if let Some(r) = cfg.nack {
-                        reply.push(ack(r));
+                        reply.push(ack(r, mt));
                     } else if start.elapsed() < cfg.no_space_for {
-                        reply.push(ack(MavMissionResult::MAV_MISSION_NO_SPACE));
+                        reply.push(ack(MavMissionResult::MAV_MISSION_NO_SPACE, mt));
                     } else if c.count == 0 {
-                        st.lock().unwrap().held.clear();
-                        reply.push(ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+                        st.lock().unwrap().list(mt).clear();
+                        reply.push(ack(ok, mt));
                     } else {
-                        receiving = Some((c.count, vec![]));
-                        reply.push(request(0, cfg.legacy));
+                        receiving = Some((mt, c.count, vec![]));
+                        reply.push(request(0, cfg.legacy, mt));
                     }
                 }
                 #[allow(deprecated)]
                 MavMessage::MISSION_ITEM(_) => st.lock().unwrap().float_items += 1,
                 MavMessage::MISSION_ITEM_INT(i) => {
-                    if let Some((n, v)) = &mut receiving {
-                        if i.seq as usize == v.len() {
+                    if let Some((mt, n, v)) = &mut receiving {
+                        let mt = *mt;
+                        if i.seq as usize == v.len() && i.mission_type == mt {
                             v.push(i);
-                            if v.len() == *n as usize {
+                            if cfg.stall_once_after == Some(v.len()) && !stalled {
+                                // The vehicle silently gives up mid-way (once).
+                                stalled = true;
+                                receiving = None;
+                            } else if v.len() == *n as usize {
                                 let mut s = st.lock().unwrap();
-                                s.held = std::mem::take(v);
+                                *s.list(mt) = std::mem::take(v);
                                 s.completed += 1;
-                                if cfg.ardupilot {
+                                if cfg.ardupilot && mt == MavMissionType::MAV_MISSION_TYPE_MISSION {
                                     // ArduPilot replaces seq 0 with its own home.
                                     s.held[0].x = 401_000_000;
                                     s.held[0].y = -1_050_000_000;
                                 }
                                 receiving = None;
-                                reply.push(ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+                                reply.push(ack(ok, mt));
                             } else {
-                                reply.push(request(v.len() as u16, cfg.legacy));
+                                reply.push(request(v.len() as u16, cfg.legacy, mt));
                             }
                         }
                     }
                     if cfg.intruder {
-                        let _ = conn.send(&intruder, &request(0, false)).await;
+                        let mt = MavMissionType::MAV_MISSION_TYPE_MISSION;
+                        let _ = conn.send(&intruder, &request(0, false, mt)).await;
                         let _ = conn
-                            .send(&intruder, &ack(MavMissionResult::MAV_MISSION_DENIED))
+                            .send(&intruder, &ack(MavMissionResult::MAV_MISSION_DENIED, mt))
                             .await;
                     }
                 }
-                MavMessage::MISSION_REQUEST_LIST(_) => {
-                    let n = cfg
-                        .fake_count
-                        .unwrap_or(st.lock().unwrap().held.len() as u16);
+                MavMessage::MISSION_REQUEST_LIST(r) => {
+                    let real = st.lock().unwrap().list(r.mission_type).len() as u16;
                     reply.push(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-                        count: n,
+                        count: cfg.fake_count.unwrap_or(real),
                         target_system: 255,
                         target_component: 190,
-                        mission_type: mt,
+                        mission_type: r.mission_type,
                         opaque_id: 0,
                     }));
                 }
                 MavMessage::MISSION_REQUEST_INT(r) => {
-                    if let Some(mut it) = st.lock().unwrap().held.get(r.seq as usize).cloned() {
+                    let it = st
+                        .lock()
+                        .unwrap()
+                        .list(r.mission_type)
+                        .get(r.seq as usize)
+                        .cloned();
+                    if let Some(mut it) = it {
                         if cfg.alter_download {
                             it.z += 1.0;
                         }
                         reply.push(MavMessage::MISSION_ITEM_INT(it));
                     }
                 }
-                MavMessage::MISSION_CLEAR_ALL(_) => {
-                    st.lock().unwrap().held.clear();
-                    reply.push(ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+                MavMessage::MISSION_CLEAR_ALL(c) => {
+                    st.lock().unwrap().list(c.mission_type).clear();
+                    reply.push(ack(ok, c.mission_type));
                 }
                 _ => {}
             }
@@ -1152,4 +1183,140 @@ fn cli_parse_signing_key_accepts_hex_and_passphrase() {
     assert_ne!(p, [0u8; 32]);
     assert!(terraplan::cli::link::parse_signing_key("").is_err());
     let _ = Path::new("");
+}
+
+#[tokio::test]
+async fn fence_and_rally_lists_go_with_their_mission_type() {
+    let (url, st) = fake_vehicle(FakeCfg::default()).await;
+    let mut m = survey(6);
+    m.fence = (0..4)
+        .map(|i| {
+            let mut f = MissionItem::nav(
+                cmd::NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                frame::GLOBAL,
+                40.24 + 0.02 * f64::from(i / 2),
+                -105.62 + 0.02 * f64::from((i + 1) % 4 / 2),
+                0.0,
+            );
+            f.params[0] = 4.0; // vertex count
+            f
+        })
+        .collect();
+    m.rally = vec![MissionItem::nav(
+        cmd::NAV_RALLY_POINT,
+        frame::GLOBAL_RELATIVE_ALT,
+        40.251,
+        -105.611,
+        30.0,
+    )];
+    let r = upload(&url, &opts(), &m, &TransferOptions::default())
+        .await
+        .expect("upload all lists");
+    assert_eq!(
+        r.verified,
+        vec![
+            (MissionKind::Mission, 6),
+            (MissionKind::Fence, 4),
+            (MissionKind::Rally, 1)
+        ]
+    );
+    let s = st.lock().unwrap();
+    assert_eq!((s.held.len(), s.fence.len(), s.rally.len()), (6, 4, 1));
+    assert!(s
+        .fence
+        .iter()
+        .all(|f| f.mission_type == MavMissionType::MAV_MISSION_TYPE_FENCE));
+    assert!(s
+        .rally
+        .iter()
+        .all(|f| f.mission_type == MavMissionType::MAV_MISSION_TYPE_RALLY));
+    drop(s);
+    let mut link = connect(&url, &opts()).await.unwrap();
+    let got = tlink::download(
+        &mut link,
+        &[MissionKind::Mission, MissionKind::Fence, MissionKind::Rally],
+        Config::default(),
+        &TransferOptions::default(),
+        &mut |_, _, _| {},
+    )
+    .await
+    .unwrap();
+    assert_eq!(
+        (got.items.len(), got.fence.len(), got.rally.len()),
+        (6, 4, 1)
+    );
+    tlink::clear(&mut link, &[MissionKind::Fence], Config::default())
+        .await
+        .unwrap();
+    assert!(st.lock().unwrap().fence.is_empty());
+    assert_eq!(
+        st.lock().unwrap().held.len(),
+        6,
+        "clearing the fence keeps the mission"
+    );
+}
+
+#[tokio::test]
+async fn a_vehicle_giving_up_mid_way_triggers_a_bounded_restart() {
+    let (url, st) = fake_vehicle(FakeCfg {
+        stall_once_after: Some(7),
+        ..FakeCfg::default()
+    })
+    .await;
+    let o = LinkOptions {
+        config: Config {
+            timeout: Duration::from_millis(150),
+            ..Config::default()
+        },
+        ..opts()
+    };
+    let m = survey(15);
+    let r = upload(&url, &o, &m, &TransferOptions::default())
+        .await
+        .expect("upload after restart");
+    assert_eq!(r.restarts, 1);
+    assert_eq!(st.lock().unwrap().completed, 1);
+    assert_eq!(st.lock().unwrap().counts, 2);
+
+    // With restarts disabled the same stall is a timeout (exit 7) naming the item.
+    let (url, _st) = fake_vehicle(FakeCfg {
+        stall_once_after: Some(7),
+        ..FakeCfg::default()
+    })
+    .await;
+    let e = upload(
+        &url,
+        &o,
+        &m,
+        &TransferOptions {
+            restarts: 0,
+            ..TransferOptions::default()
+        },
+    )
+    .await
+    .unwrap_err();
+    assert!(
+        matches!(
+            &e,
+            LinkError::Transfer {
+                error: TransferError::Timeout {
+                    step: Step::Item { seq: 6 },
+                    ..
+                },
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(e.exit(), terraplan::error::Exit::Timeout);
+}
+
+#[tokio::test]
+async fn the_gcs_heartbeat_goes_out_at_1_hz() {
+    let (url, st) = fake_vehicle(FakeCfg::default()).await;
+    let _link = connect(&url, &opts()).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(3300)).await;
+    let n = st.lock().unwrap().gcs_heartbeats;
+    // t = 0, 1, 2, 3 s (the first may precede the vehicle learning our address)
+    assert!((3..=6).contains(&n), "{n} heartbeats in 3.3 s");
 }
