@@ -1220,17 +1220,18 @@ async fn fence_and_rally_lists_go_with_their_mission_type() {
             (MissionKind::Rally, 1)
         ]
     );
-    let s = st.lock().unwrap();
-    assert_eq!((s.held.len(), s.fence.len(), s.rally.len()), (6, 4, 1));
-    assert!(s
-        .fence
-        .iter()
-        .all(|f| f.mission_type == MavMissionType::MAV_MISSION_TYPE_FENCE));
-    assert!(s
-        .rally
-        .iter()
-        .all(|f| f.mission_type == MavMissionType::MAV_MISSION_TYPE_RALLY));
-    drop(s);
+    {
+        let s = st.lock().unwrap();
+        assert_eq!((s.held.len(), s.fence.len(), s.rally.len()), (6, 4, 1));
+        assert!(s
+            .fence
+            .iter()
+            .all(|f| f.mission_type == MavMissionType::MAV_MISSION_TYPE_FENCE));
+        assert!(s
+            .rally
+            .iter()
+            .all(|f| f.mission_type == MavMissionType::MAV_MISSION_TYPE_RALLY));
+    }
     let mut link = connect(&url, &opts()).await.unwrap();
     let got = tlink::download(
         &mut link,
