@@ -555,6 +555,17 @@ async fn udpin_waits_for_mavsdk_pushing_to_us() {
     assert_peer_items_match(got["items"].as_array().unwrap(), &m);
 }
 
+/// A valid MAVLink 2 HEARTBEAT frame (correct CRC) with autopilot = 200, which is not a
+/// MAV_AUTOPILOT value: the crate reports it as a parse error.
+fn bad_enum_heartbeat() -> Vec<u8> {
+    let payload = [0u8, 0, 0, 0, 2, 200, 0, 3, 3];
+    let mut f = vec![0xFD, payload.len() as u8, 0, 0, 0, 1, 1, 0, 0, 0];
+    f.extend_from_slice(&payload);
+    let crc = mavlink::calculate_crc(&f[1..], 50);
+    f.extend_from_slice(&crc.to_le_bytes());
+    f
+}
+
 /// A TCP server that bridges one client to MAVSDK's UDP port, injecting garbage bytes and an
 /// unknown message id into the TCP stream (which the client must skip, not die on).
 async fn tcp_bridge(udp_port: u16) -> u16 {
@@ -581,11 +592,13 @@ async fn tcp_bridge(udp_port: u16) -> u16 {
         while let Ok(n) = udp.recv(&mut buf).await {
             k += 1;
             if k % 7 == 0 {
-                // noise, then a MAVLink 2 frame with an unknown message id (0xABCDEF)
+                // noise, a frame with a bad CRC, and a well-formed HEARTBEAT whose
+                // autopilot value is not a MAV_AUTOPILOT (a parse error for the reader)
                 let _ = wr.write_all(&[0x00, 0x13, 0xFD, 0x01]).await;
                 let _ = wr
                     .write_all(&[0xFD, 1, 0, 0, 0, 1, 1, 0xEF, 0xCD, 0xAB, 0x55, 0x12, 0x34])
                     .await;
+                let _ = wr.write_all(&bad_enum_heartbeat()).await;
             }
             if wr.write_all(&buf[..n]).await.is_err() {
                 break;
