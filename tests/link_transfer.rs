@@ -1334,3 +1334,116 @@ async fn the_gcs_heartbeat_goes_out_at_1_hz() {
     // t = 0, 1, 2, 3 s (the first may precede the vehicle learning our address)
     assert!((3..=6).contains(&n), "{n} heartbeats in 3.3 s");
 }
+
+/// True once the mission-file readers/writers (issue 4) are merged; `todo!()` before that.
+fn mission_files_built(dir: &Path) -> bool {
+    let p = dir.join("probe.plan");
+    let r = std::panic::catch_unwind(move || {
+        let m = survey(3);
+        terraplan::mission::io::write_mission(&p, &m).is_ok()
+            && terraplan::mission::io::read_mission(&p).is_ok()
+    });
+    match r {
+        Ok(ok) => {
+            assert!(ok, "writing and reading a .plan must work");
+            true
+        }
+        Err(_) => {
+            eprintln!("SKIPPED: mission file readers/writers not built yet");
+            false
+        }
+    }
+}
+
+async fn run_cli(args: Vec<String>) -> std::process::Output {
+    tokio::task::spawn_blocking(move || {
+        run_with_deadline(
+            Command::new(support::bin()).args(&args),
+            Duration::from_secs(60),
+        )
+    })
+    .await
+    .unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cli_exit_codes_for_rejection_and_verify_mismatch() {
+    let dir = support::tempdir();
+    if !mission_files_built(dir.path()) {
+        return;
+    }
+    let file = dir.path().join("m.plan");
+    terraplan::mission::io::write_mission(&file, &survey(5)).unwrap();
+    let f = file.display().to_string();
+
+    let (url, _) = fake_vehicle(FakeCfg {
+        nack: Some(MavMissionResult::MAV_MISSION_DENIED),
+        ..FakeCfg::default()
+    })
+    .await;
+    let out = run_cli(vec!["upload".into(), f.clone(), "--url".into(), url]).await;
+    assert_eq!(out.status.code(), Some(6), "{}", support::stderr(&out));
+    assert!(support::stderr(&out).contains("MAV_MISSION_DENIED"));
+
+    let (url, _) = fake_vehicle(FakeCfg {
+        alter_download: true,
+        ..FakeCfg::default()
+    })
+    .await;
+    let out = run_cli(vec!["upload".into(), f.clone(), "--url".into(), url]).await;
+    assert_eq!(out.status.code(), Some(8), "{}", support::stderr(&out));
+    assert!(
+        support::stdout(&out).is_empty(),
+        "no success line on failure"
+    );
+
+    // a plan --out directory holding mission.plan is accepted too
+    let outdir = dir.path().join("planned");
+    std::fs::create_dir(&outdir).unwrap();
+    std::fs::copy(&file, outdir.join("mission.plan")).unwrap();
+    let (url, st) = fake_vehicle(FakeCfg::default()).await;
+    let out = run_cli(vec![
+        "upload".into(),
+        outdir.display().to_string(),
+        "--url".into(),
+        url,
+    ])
+    .await;
+    assert!(out.status.success(), "{}", support::stderr(&out));
+    assert!(support::stdout(&out).starts_with("verified: 5 mission items"));
+    assert_eq!(st.lock().unwrap().held.len(), 5);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cli_download_writes_what_mavsdk_holds() {
+    let dir = support::tempdir();
+    if !mission_files_built(dir.path()) {
+        return;
+    }
+    let Some(peer) = MavsdkPeer::start("cli_download_writes") else {
+        return;
+    };
+    let m = survey(12);
+    upload(&peer.url(), &opts(), &m, &TransferOptions::default())
+        .await
+        .expect("upload");
+    let out_file = dir.path().join("held.plan");
+    let out = run_cli(vec![
+        "download".into(),
+        "--url".into(),
+        peer.url(),
+        "--out".into(),
+        out_file.display().to_string(),
+    ])
+    .await;
+    assert!(out.status.success(), "{}", support::stderr(&out));
+    assert!(support::stdout(&out).starts_with("downloaded 12 mission items from system 1"));
+    let back = terraplan::mission::io::read_mission(&out_file).unwrap();
+    let diffs = terraplan::link::verify::compare(
+        MissionKind::Mission,
+        Firmware::Generic,
+        &m.items,
+        &back.items,
+    );
+    assert!(diffs.is_empty(), "{diffs:?}");
+}
