@@ -1447,3 +1447,32 @@ async fn cli_download_writes_what_mavsdk_holds() {
     );
     assert!(diffs.is_empty(), "{diffs:?}");
 }
+
+#[test]
+fn plan_upload_goes_through_upload_after_plan() {
+    use terraplan::cli::link::{upload_after_plan, UploadOpts};
+    use terraplan::error::Exit;
+    let m = survey(9);
+    // without --upload nothing happens
+    assert_eq!(
+        upload_after_plan(&m, &UploadOpts::default()).unwrap(),
+        Exit::Ok
+    );
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let (url, st) = rt.block_on(fake_vehicle(FakeCfg::default()));
+    let opts = UploadOpts {
+        upload: Some(url),
+        ..UploadOpts::default()
+    };
+    assert_eq!(upload_after_plan(&m, &opts).unwrap(), Exit::Ok);
+    assert_eq!(st.lock().unwrap().held.len(), 9);
+    let bad = UploadOpts {
+        upload: Some("udpout:127.0.0.1".into()),
+        ..UploadOpts::default()
+    };
+    assert_eq!(upload_after_plan(&m, &bad).unwrap_err().exit, Exit::Usage);
+}
