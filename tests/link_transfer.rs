@@ -1476,3 +1476,22 @@ fn plan_upload_goes_through_upload_after_plan() {
     };
     assert_eq!(upload_after_plan(&m, &bad).unwrap_err().exit, Exit::Usage);
 }
+
+#[test]
+fn an_invalid_mission_is_refused_before_any_network_traffic() {
+    use terraplan::cli::link::{upload_after_plan, UploadOpts};
+    let mut m = survey(3);
+    m.items[2].params[4] = 123.0; // waypoint latitude out of range
+                                  // a silent port: if we tried to connect we would wait for a heartbeat and exit 7
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let opts = UploadOpts {
+        upload: Some(format!("udpout:{}", silent.local_addr().unwrap())),
+        ..UploadOpts::default()
+    };
+    let f = upload_after_plan(&m, &opts).unwrap_err();
+    assert_eq!(f.exit, terraplan::error::Exit::BadInput, "{f:?}");
+    assert!(format!("{:#}", f.error).contains("latitude 123"), "{f:?}");
+    let mut buf = [0u8; 16];
+    silent.set_nonblocking(true).unwrap();
+    assert!(silent.recv(&mut buf).is_err(), "nothing was sent");
+}

@@ -235,6 +235,20 @@ impl Bar {
 pub fn upload_mission(mission: &Mission, url: &str, args: &LinkArgs) -> CmdResult {
     let url = parse_url(url)?;
     let opts = args.options()?;
+    // Refuse a mission that cannot go on the wire before touching the network.
+    for kind in link::lists_of(mission) {
+        let probe = Address {
+            system: 1,
+            component: 1,
+        };
+        crate::link::proto::wire::mission_to_wire(
+            mission,
+            kind,
+            crate::mission::Firmware::Generic,
+            probe,
+        )
+        .map_err(|e| Failure::new(Exit::BadInput, anyhow::anyhow!("{} list: {e}", kind.name())))?;
+    }
     let rt = runtime()?;
     let bar = Bar::new();
     let result = rt.block_on(async {
