@@ -180,7 +180,7 @@ impl UploadReport {
             .map(|(k, n)| format!("{n} {} item{}", k.name(), if *n == 1 { "" } else { "s" }))
             .collect();
         format!(
-            "verified: {} on system {} ({}) read back and match the file",
+            "verified: {} on system {} ({}) read back and match what was sent",
             lists.join(", "),
             self.vehicle.address.system,
             firmware_name(self.vehicle.firmware)
