@@ -706,21 +706,11 @@ fn cli_upload_of_a_waypoints_file_verifies_and_says_so() {
     assert_eq!(got["items"].as_array().unwrap().len(), 3);
 }
 
-/// The mission-file readers come from another work item (issue 4); until they are merged
-/// `read_mission` is `todo!()`. Skip (loudly) only in that case.
+/// The mission-file readers (issue 4) must read the test file; fails loudly if they do not.
 fn mission_readers_built(file: &Path) -> bool {
-    let f = file.to_path_buf();
-    let r = std::panic::catch_unwind(move || terraplan::mission::io::read_mission(&f).is_ok());
-    match r {
-        Ok(ok) => {
-            assert!(ok, "the .waypoints test file must read");
-            true
-        }
-        Err(_) => {
-            eprintln!("SKIPPED cli_upload_of_a_waypoints_file: mission readers not built yet");
-            false
-        }
-    }
+    let read = terraplan::mission::io::read_mission(file);
+    assert!(read.is_ok(), "the .waypoints test file must read: {read:?}");
+    true
 }
 
 #[test]
@@ -1335,24 +1325,13 @@ async fn the_gcs_heartbeat_goes_out_at_1_hz() {
     assert!((3..=6).contains(&n), "{n} heartbeats in 3.3 s");
 }
 
-/// True once the mission-file readers/writers (issue 4) are merged; `todo!()` before that.
+/// The mission-file writer and reader (issue 4) round-trip a .plan; fails loudly if not.
 fn mission_files_built(dir: &Path) -> bool {
     let p = dir.join("probe.plan");
-    let r = std::panic::catch_unwind(move || {
-        let m = survey(3);
-        terraplan::mission::io::write_mission(&p, &m).is_ok()
-            && terraplan::mission::io::read_mission(&p).is_ok()
-    });
-    match r {
-        Ok(ok) => {
-            assert!(ok, "writing and reading a .plan must work");
-            true
-        }
-        Err(_) => {
-            eprintln!("SKIPPED: mission file readers/writers not built yet");
-            false
-        }
-    }
+    let m = survey(3);
+    terraplan::mission::io::write_mission(&p, &m).expect("write a .plan");
+    terraplan::mission::io::read_mission(&p).expect("read the .plan back");
+    true
 }
 
 async fn run_cli(args: Vec<String>) -> std::process::Output {
