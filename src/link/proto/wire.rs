@@ -4,6 +4,8 @@
 //!   to the nearest integer, so a round trip is exact to 0.5e-7°.
 //! * Local frames (1, 4, 7, 8, 9, 20, 21): `x`/`y` are metres × 10⁴.
 //! * Other frames (e.g. MAV_FRAME_MISSION, 2): `x`/`y` are param5/param6 rounded to integers.
+//! * `DO_JUMP` targets: the model numbers them item index + 1 (doJumpId); on the wire they are the
+//!   mission seq, one less on PX4/generic (no home row), the same on ArduPilot.
 //! * Unset values: a `NaN` param5/param6 is sent as `INT32_MAX` and `INT32_MAX` is read back as
 //!   `NaN` (MISSION_ITEM_INT: "NaN or INT32_MAX may be used in float/integer params
 //!   (respectively) to indicate optional/default values"). Float params keep their `NaN`.
@@ -180,7 +182,8 @@ pub fn mission_to_wire(
     if home_at_seq0(firmware, kind) {
         all.push(home_item(mission.home));
     }
-    all.extend_from_slice(list);
+    let shift = jump_shift(firmware, kind);
+    all.extend(list.iter().map(|it| renumber_jump(it, shift)));
     if all.len() > u16::MAX as usize {
         return Err(TransferError::InvalidMission {
             reason: format!(
@@ -194,6 +197,27 @@ pub fn mission_to_wire(
         .enumerate()
         .map(|(i, it)| to_wire(it, i as u16, kind, target))
         .collect()
+}
+
+/// How a `DO_JUMP` target changes on the wire. The model numbers jump targets as item index + 1
+/// (QGC's doJumpId, the WPL/ArduPilot seq); on the wire the target is the mission seq, which is
+/// the same on ArduPilot (home at seq 0) and one less elsewhere (PX4 and generic: seq 0 is the
+/// first item).
+fn jump_shift(firmware: Firmware, kind: MissionKind) -> f64 {
+    if home_at_seq0(firmware, kind) {
+        0.0
+    } else {
+        -1.0
+    }
+}
+
+/// `item` with a `DO_JUMP` target moved by `shift` (other items unchanged).
+fn renumber_jump(item: &MissionItem, shift: f64) -> MissionItem {
+    let mut it = *item;
+    if it.command == crate::mission::cmd::DO_JUMP && it.params[0].is_finite() {
+        it.params[0] += shift;
+    }
+    it
 }
 
 /// The list of `mission` a kind refers to.
@@ -212,7 +236,11 @@ pub fn wire_into_mission(
     firmware: Firmware,
     items: &[MISSION_ITEM_INT_DATA],
 ) {
-    let mut items: Vec<MissionItem> = items.iter().map(from_wire).collect();
+    let shift = -jump_shift(firmware, kind);
+    let mut items: Vec<MissionItem> = items
+        .iter()
+        .map(|w| renumber_jump(&from_wire(w), shift))
+        .collect();
     if home_at_seq0(firmware, kind) && !items.is_empty() {
         let h = items.remove(0);
         if h.lat().is_finite() && h.lon().is_finite() && (h.lat() != 0.0 || h.lon() != 0.0) {
@@ -237,5 +265,59 @@ pub fn kind_of(t: MavMissionType) -> Option<MissionKind> {
         MavMissionType::MAV_MISSION_TYPE_FENCE => Some(MissionKind::Fence),
         MavMissionType::MAV_MISSION_TYPE_RALLY => Some(MissionKind::Rally),
         MavMissionType::MAV_MISSION_TYPE_ALL => None,
+    }
+}
+
+#[cfg(test)]
+mod jump_tests {
+    use super::*;
+    use crate::mission::{cmd, frame};
+
+    fn jump_mission() -> Mission {
+        let wp = MissionItem::nav(cmd::NAV_WAYPOINT, frame::GLOBAL, 47.0, 8.0, 500.0);
+        let mut jump = MissionItem {
+            command: cmd::DO_JUMP,
+            frame: frame::MISSION,
+            params: [1.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            autocontinue: true,
+        };
+        jump.params[0] = 1.0; // back to the first item (doJumpId 1)
+        Mission {
+            items: vec![wp, wp, jump],
+            ..Mission::default()
+        }
+    }
+
+    fn wire_jump_target(firmware: Firmware) -> f32 {
+        let target = Address {
+            system: 1,
+            component: 1,
+        };
+        let w = mission_to_wire(&jump_mission(), MissionKind::Mission, firmware, target).unwrap();
+        w.last().unwrap().param1
+    }
+
+    #[test]
+    fn do_jump_targets_are_mission_seqs_on_the_wire() {
+        // PX4/generic: the first item is seq 0; ArduPilot: home is seq 0, the first item seq 1.
+        assert_eq!(wire_jump_target(Firmware::Px4) as i32, 0);
+        assert_eq!(wire_jump_target(Firmware::Generic) as i32, 0);
+        assert_eq!(wire_jump_target(Firmware::ArduPilot) as i32, 1);
+    }
+
+    #[test]
+    fn do_jump_targets_round_trip_through_the_wire() {
+        for fw in [Firmware::Px4, Firmware::Generic, Firmware::ArduPilot] {
+            let target = Address {
+                system: 1,
+                component: 1,
+            };
+            let m = jump_mission();
+            let wire = mission_to_wire(&m, MissionKind::Mission, fw, target).unwrap();
+            let mut back = Mission::default();
+            wire_into_mission(&mut back, MissionKind::Mission, fw, &wire);
+            assert_eq!(back.items.len(), 3, "{fw:?}");
+            assert_eq!(back.items[2].params[0] as i32, 1, "{fw:?}");
+        }
     }
 }
