@@ -98,7 +98,7 @@ fn info(a: InfoArgs) -> CmdResult {
             "memory_bytes": t.grid.bytes(),
         }));
         text.push_str(&format!(
-            "{}\n  format:     {}{}\n  crs:        {}\n  datum:      {}\n  grid:       {} rows x {} cols, step {step_x} x {step_y} {units} (~{sx:.1} x {sy:.1} m)\n  extent:     lat {:.6} .. {:.6}, lon {:.6} .. {:.6} (post centres, WGS84)\n  elevation:  {:.1} .. {:.1} m{}\n  voids:      {}\n",
+            "{}\n  format:     {}{}\n  crs:        {}\n  datum:      {}\n  grid:       {} rows x {} cols, step {} x {} {units} (~{sx:.1} x {sy:.1} m)\n  extent:     lat {:.6} .. {:.6}, lon {:.6} .. {:.6} (post centres, WGS84)\n  elevation:  {:.1} .. {:.1} m{}\n  voids:      {}\n",
             t.path.display(),
             t.format.name(),
             if t.detail.is_empty() { String::new() } else { format!(" ({})", t.detail) },
@@ -106,6 +106,8 @@ fn info(a: InfoArgs) -> CmdResult {
             datum.name(),
             t.grid.rows,
             t.grid.cols,
+            short(step_x),
+            short(step_y),
             e.south,
             e.north,
             e.west,
@@ -193,4 +195,10 @@ fn sample(a: SampleArgs) -> CmdResult {
         }
     }
     print(&text)
+}
+
+/// A grid step for people: at most 10 significant digits, so 0.002750000000000042 reads 0.00275.
+fn short(v: f64) -> String {
+    let s = format!("{v:.10e}");
+    s.parse::<f64>().map(|x| format!("{x}")).unwrap_or(s)
 }
