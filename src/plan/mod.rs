@@ -1,10 +1,35 @@
-//! The enhanced genetic algorithm of Pehlivanoglu & Pehlivanoglu (2021).
+//! The enhanced genetic algorithm of Pehlivanoglu & Pehlivanoglu (Applied Soft Computing 112,
+//! 2021, 107796).
 //!
-//! STATUS: interface skeleton; the planner work fills it in (issue 3). The names here
-//! (`Problem`, `Settings`, `Method`, `PlanResult`, `Utility`, `GenerationRecord`, `run`) are used
-//! by the experiment and the mission builder; extend them, do not rename them.
+//! Pipeline of [`run`]:
+//! 1. refuse infeasible input ([`PlanError`]) before anything runs;
+//! 2. order the checkpoints with the Ant System ([`aco`], eqs. 12-15), polished by 2-opt/Or-opt
+//!    unless [`Settings::paper`];
+//! 3. build the initial population GA_1..GA_5 ([`init`], eqs. 24-27, 34-36, Algorithms 1-5),
+//!    using fuzzy c-means ([`fcm`], eq. 28) and the Voronoi diagram ([`voronoi`], eqs. 29-33);
+//! 4. evolve it with the real-coded GA ([`ga`], eqs. 16-17), evaluating the penalty utility
+//!    ([`utility`], eqs. 18-23) of a closed centripetal cubic spline ([`spline`], eqs. 5-11) in
+//!    parallel.
+//!
+//! Randomness: every stochastic step draws from its own `Pcg64` sub-stream derived from the one
+//! seed ([`substream`]); evaluation draws nothing, so the result does not depend on the number
+//! of threads.
+
+pub mod aco;
+pub mod fcm;
+pub mod ga;
+pub mod init;
+pub mod spline;
+pub mod utility;
+pub mod voronoi;
+
+use rand::SeedableRng;
+use rand_pcg::Pcg64;
 
 use crate::terrain::Terrain;
+
+pub use aco::AcoSettings;
+pub use utility::Sampling;
 
 /// Initial-population method (paper section 3, Algorithms 1-5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -20,6 +45,42 @@ pub enum Method {
     Ga4,
     /// ACO tour plus FCM centres of the spline's own collision points (type-2 centres).
     Ga5,
+}
+
+impl Method {
+    /// All methods in order.
+    pub const ALL: [Method; 5] = [Method::Ga1, Method::Ga2, Method::Ga3, Method::Ga4, Method::Ga5];
+
+    /// The lowercase name (`ga1` .. `ga5`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Ga1 => "ga1",
+            Method::Ga2 => "ga2",
+            Method::Ga3 => "ga3",
+            Method::Ga4 => "ga4",
+            Method::Ga5 => "ga5",
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().replace('_', "").as_str() {
+            "ga1" => Ok(Method::Ga1),
+            "ga2" => Ok(Method::Ga2),
+            "ga3" => Ok(Method::Ga3),
+            "ga4" => Ok(Method::Ga4),
+            "ga5" => Ok(Method::Ga5),
+            _ => Err(format!("unknown method {s:?} (expected ga1, ga2, ga3, ga4 or ga5)")),
+        }
+    }
 }
 
 /// Utility terms (paper eqs. 18-23) and the reported fitness 1/f.
@@ -41,14 +102,21 @@ pub struct Utility {
     pub fitness: f64,
 }
 
+impl Utility {
+    /// True when every checkpoint is visited and no path point is collided (`f2 = f4 = 0`).
+    pub fn feasible(&self) -> bool {
+        self.f2 < 0.5 && self.f4 < 0.5
+    }
+}
+
 /// Settings of one run (defaults from the paper's Table 2 unless stated).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Settings {
-    /// Population size.
+    /// Population size p.
     pub population: usize,
-    /// Generations.
+    /// Generations G.
     pub generations: usize,
-    /// Weights a1..a5.
+    /// Weights a1..a5 (eq. 18).
     pub weights: [f64; 5],
     /// Camera radius Rc.
     pub radius: f64,
@@ -58,6 +126,240 @@ pub struct Settings {
     pub max_turn_deg: f64,
     /// Flight altitude / altitude limit AL.
     pub ceiling: f64,
+    /// BLX-alpha parameter (eq. 16); the paper uses 0.5.
+    pub blx_alpha: f64,
+    /// Vibrational mutation period fr in generations (eq. 17); the paper uses 10.
+    pub mutation_every: usize,
+    /// Vibrational mutation amplitude beta (eq. 17); 0.5 in Tables 1-2, 0.25 for urban-1.
+    pub mutation_amplitude: f64,
+    /// Initial-population noise `amp` (eqs. 25, 34-36), applied in normalised coordinates.
+    pub init_amplitude: f64,
+    /// Individuals copied unchanged into the next generation (elitism).
+    pub elites: usize,
+    /// Number of control points of GA_1 (`None` = the number of checkpoints).
+    pub ga1_dimension: Option<usize>,
+    /// FCM clusters `nc` of the terrain above the ceiling (GA_3, GA_4; eq. 28).
+    pub clusters: usize,
+    /// At most this many terrain posts are filtered and clustered (GA_3, GA_4; eqs. 26-27).
+    pub terrain_points: usize,
+    /// Ant System settings (eqs. 12-15) and the polish switch.
+    pub aco: AcoSettings,
+    /// Path discretisation for the utility (eq. 19's `dn`).
+    pub sampling: Sampling,
+    /// Evaluate heights on a bilinear grid resampled once from the terrain at its cell size
+    /// (an improvement beyond the paper; the final utility is recomputed on the terrain itself).
+    pub terrain_cache: bool,
+    /// Stop early once the best path is feasible (all checkpoints visited, nothing collided) and
+    /// its fitness has not improved for this many generations (not in the paper).
+    pub stall_generations: Option<usize>,
+    /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop).
+    pub paper: bool,
+}
+
+impl Default for Settings {
+    /// The paper's Table 2 with the improvements on.
+    fn default() -> Self {
+        Settings::table2()
+    }
+}
+
+impl Settings {
+    /// The paper's Table 1 (rural-1..3): p = 10, a = (10, 500, 1, 500, 100), Rc = 1, Sd = 1,
+    /// theta_S = 60 deg, AL = 20, fr = 10, beta = 0.5, 1000 generations.
+    pub fn table1() -> Self {
+        Settings {
+            population: 10,
+            weights: [10.0, 500.0, 1.0, 500.0, 100.0],
+            radius: 1.0,
+            ceiling: 20.0,
+            ..Settings::table2()
+        }
+    }
+
+    /// The paper's Table 2 (rural-4, urban-1/2): p = 20, a = (10, 750, 1, 1000, 100), Rc = 3,
+    /// Sd = 1, theta_S = 60 deg, AL = 600, fr = 10, beta = 0.5, 1000 generations.
+    pub fn table2() -> Self {
+        Settings {
+            population: 20,
+            generations: 1000,
+            weights: [10.0, 750.0, 1.0, 1000.0, 100.0],
+            radius: 3.0,
+            clearance: 1.0,
+            max_turn_deg: 60.0,
+            ceiling: 600.0,
+            blx_alpha: 0.5,
+            mutation_every: 10,
+            mutation_amplitude: 0.5,
+            init_amplitude: 0.1,
+            elites: 1,
+            ga1_dimension: None,
+            clusters: 8,
+            terrain_points: 4096,
+            aco: AcoSettings::default(),
+            sampling: Sampling::HalfCell,
+            terrain_cache: true,
+            stall_generations: None,
+            paper: false,
+        }
+    }
+
+    /// Turn paper mode on or off. On: no polish, no terrain cache, no early stop.
+    pub fn with_paper(mut self, paper: bool) -> Self {
+        self.paper = paper;
+        if paper {
+            self.aco.polish = false;
+            self.terrain_cache = false;
+            self.stall_generations = None;
+        }
+        self
+    }
+    /// Set the population size.
+    pub fn with_population(mut self, p: usize) -> Self {
+        self.population = p;
+        self
+    }
+    /// Set the number of generations.
+    pub fn with_generations(mut self, g: usize) -> Self {
+        self.generations = g;
+        self
+    }
+    /// Set the weights a1..a5.
+    pub fn with_weights(mut self, w: [f64; 5]) -> Self {
+        self.weights = w;
+        self
+    }
+    /// Set the camera radius Rc.
+    pub fn with_radius(mut self, r: f64) -> Self {
+        self.radius = r;
+        self
+    }
+    /// Set the safe distance Sd.
+    pub fn with_clearance(mut self, sd: f64) -> Self {
+        self.clearance = sd;
+        self
+    }
+    /// Set the altitude limit AL.
+    pub fn with_ceiling(mut self, al: f64) -> Self {
+        self.ceiling = al;
+        self
+    }
+    /// Set theta_S in degrees.
+    pub fn with_max_turn_deg(mut self, deg: f64) -> Self {
+        self.max_turn_deg = deg;
+        self
+    }
+    /// Set the vibrational mutation amplitude beta.
+    pub fn with_mutation_amplitude(mut self, beta: f64) -> Self {
+        self.mutation_amplitude = beta;
+        self
+    }
+    /// Set the initial-population noise amp.
+    pub fn with_init_amplitude(mut self, amp: f64) -> Self {
+        self.init_amplitude = amp;
+        self
+    }
+    /// Set the number of control points of GA_1.
+    pub fn with_ga1_dimension(mut self, d: Option<usize>) -> Self {
+        self.ga1_dimension = d;
+        self
+    }
+    /// Set the path discretisation.
+    pub fn with_sampling(mut self, s: Sampling) -> Self {
+        self.sampling = s;
+        self
+    }
+    /// Set the early stop (ignored in paper mode).
+    pub fn with_stall_generations(mut self, g: Option<usize>) -> Self {
+        self.stall_generations = g;
+        self
+    }
+    /// Set the terrain height cache (ignored in paper mode).
+    pub fn with_terrain_cache(mut self, on: bool) -> Self {
+        self.terrain_cache = on;
+        self
+    }
+    /// Set the FCM cluster count for GA_3/GA_4.
+    pub fn with_clusters(mut self, nc: usize) -> Self {
+        self.clusters = nc;
+        self
+    }
+
+    /// Check every numeric parameter (finite, in range).
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let bad = |name: &'static str, value: f64, need: &'static str| {
+            Err(PlanError::InvalidParameter { name, value, need })
+        };
+        let finite = [
+            ("radius", self.radius),
+            ("clearance", self.clearance),
+            ("max_turn_deg", self.max_turn_deg),
+            ("ceiling", self.ceiling),
+            ("blx_alpha", self.blx_alpha),
+            ("mutation_amplitude", self.mutation_amplitude),
+            ("init_amplitude", self.init_amplitude),
+            ("aco.alpha", self.aco.alpha),
+            ("aco.beta", self.aco.beta),
+            ("aco.rho", self.aco.rho),
+        ];
+        for (name, v) in finite {
+            if !v.is_finite() {
+                return bad(name, v, "a finite number");
+            }
+        }
+        for (i, &w) in self.weights.iter().enumerate() {
+            if !(w.is_finite() && w >= 0.0) {
+                const NAMES: [&str; 5] = ["weight a1", "weight a2", "weight a3", "weight a4", "weight a5"];
+                return bad(NAMES[i], w, "a finite number >= 0");
+            }
+        }
+        if self.weights[0] <= 0.0 {
+            return bad("weight a1", self.weights[0], "> 0 (the path length must count)");
+        }
+        if self.radius < 0.0 {
+            return bad("radius", self.radius, ">= 0");
+        }
+        if self.clearance < 0.0 {
+            return bad("clearance", self.clearance, ">= 0");
+        }
+        if !(0.0..=180.0).contains(&self.max_turn_deg) {
+            return bad("max_turn_deg", self.max_turn_deg, "between 0 and 180");
+        }
+        if self.blx_alpha < 0.0 {
+            return bad("blx_alpha", self.blx_alpha, ">= 0");
+        }
+        if self.mutation_amplitude < 0.0 {
+            return bad("mutation_amplitude", self.mutation_amplitude, ">= 0");
+        }
+        if self.init_amplitude < 0.0 {
+            return bad("init_amplitude", self.init_amplitude, ">= 0");
+        }
+        if !(self.aco.rho > 0.0 && self.aco.rho <= 1.0) {
+            return bad("aco.rho", self.aco.rho, "in (0, 1]");
+        }
+        if self.population < 2 {
+            return bad("population", self.population as f64, ">= 2");
+        }
+        if self.elites >= self.population {
+            return bad("elites", self.elites as f64, "< population");
+        }
+        if self.mutation_every == 0 {
+            return bad("mutation_every", 0.0, ">= 1");
+        }
+        if self.clusters == 0 {
+            return bad("clusters", 0.0, ">= 1");
+        }
+        if self.ga1_dimension.is_some_and(|d| d < 3) {
+            return bad("ga1_dimension", self.ga1_dimension.unwrap_or(0) as f64, ">= 3");
+        }
+        match self.sampling {
+            Sampling::Points(n) if n < 3 => return bad("sampling points", n as f64, ">= 3"),
+            Sampling::Spacing(s) if !(s.is_finite() && s > 0.0) => {
+                return bad("sampling spacing", s, "a finite number > 0")
+            }
+            _ => {}
+        }
+        Ok(())
+    }
 }
 
 /// One planning problem: terrain, checkpoints (local coordinates), settings.
@@ -88,14 +390,25 @@ pub struct PlanResult {
     pub method: Method,
     /// Seed used.
     pub seed: u64,
-    /// Checkpoint tour (indices into `Problem::checkpoints`).
+    /// Checkpoint tour (indices into `Problem::checkpoints`): the order in which the final path
+    /// passes the checkpoints (by the arc position of each checkpoint's closest path point).
     pub order: Vec<usize>,
+    /// The Ant System tour the ACO-based methods started from (empty for GA_1).
+    pub aco_order: Vec<usize>,
     /// Final control points (local coordinates; altitude is the ceiling).
     pub control_points: Vec<[f64; 2]>,
-    /// Final closed spline sampled densely (local coordinates; last point does not repeat the first).
+    /// Control points the initial population added to the checkpoints (GA_3..GA_5).
+    pub inserted: usize,
+    /// Final closed spline sampled densely (local coordinates; last point does not repeat the
+    /// first), at most half a terrain cell apart.
     pub path: Vec<[f64; 2]>,
-    /// Utility of the best individual.
+    /// Utility of the best individual, evaluated on the terrain itself.
     pub utility: Utility,
+    /// Indices of checkpoints farther than Rc from the final path.
+    pub unvisited: Vec<usize>,
+    /// Smallest `AL - terrain` along the final path (conservative per path segment); `None` when
+    /// part of the path is outside the terrain.
+    pub min_clearance: Option<f64>,
     /// Utility evaluations.
     pub evaluations: u64,
     /// Generations run.
@@ -104,21 +417,215 @@ pub struct PlanResult {
     pub history: Vec<GenerationRecord>,
 }
 
-/// Planning errors (infeasible input and the like).
+/// Planning errors: bad input and infeasible problems, each naming what is wrong.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum PlanError {
     /// The problem cannot be planned as given.
     #[error("{0}")]
     Infeasible(String),
+    /// Fewer than three checkpoints.
+    #[error("need at least 3 checkpoints, got {0}")]
+    TooFewCheckpoints(usize),
+    /// A checkpoint coordinate is not a finite number.
+    #[error("checkpoint #{} has a non-finite coordinate ({x}, {y})", index + 1)]
+    BadCheckpoint {
+        /// Index into the checkpoints.
+        index: usize,
+        /// Local x.
+        x: f64,
+        /// Local y.
+        y: f64,
+    },
+    /// A checkpoint lies outside the terrain (or over a void).
+    #[error("checkpoint #{} at local ({x:.1}, {y:.1}) is outside the terrain or over a void", index + 1)]
+    OutsideTerrain {
+        /// Index into the checkpoints.
+        index: usize,
+        /// Local x.
+        x: f64,
+        /// Local y.
+        y: f64,
+    },
+    /// The terrain under a checkpoint comes within Sd of the altitude limit.
+    #[error(
+        "checkpoint #{} is infeasible: ground {ground:.1} leaves {:.1} below the ceiling {ceiling:.1}, less than the clearance {clearance:.1}",
+        index + 1, ceiling - ground
+    )]
+    CheckpointTooHigh {
+        /// Index into the checkpoints.
+        index: usize,
+        /// Ground height under it.
+        ground: f64,
+        /// Altitude limit AL.
+        ceiling: f64,
+        /// Safe distance Sd.
+        clearance: f64,
+    },
+    /// A setting is NaN or out of range.
+    #[error("setting {name} = {value} is invalid: need {need}")]
+    InvalidParameter {
+        /// Which setting.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        need: &'static str,
+    },
 }
 
-/// Run the planner.
+impl PlanError {
+    /// True for problems that are well-formed but cannot be flown safely (exit code 4); false
+    /// for bad input (exit code 3).
+    pub fn is_infeasible(&self) -> bool {
+        matches!(
+            self,
+            PlanError::Infeasible(_) | PlanError::CheckpointTooHigh { .. }
+        )
+    }
+}
+
+/// Sub-stream tags of the one seed.
+pub(crate) mod stream {
+    /// Ant System.
+    pub const ACO: u64 = 1;
+    /// Fuzzy c-means initialisation.
+    pub const FCM: u64 = 2;
+    /// Initial-population noise.
+    pub const INIT: u64 = 3;
+    /// GA selection, crossover, mutation.
+    pub const GA: u64 = 4;
+}
+
+/// A deterministic `Pcg64` sub-stream of `seed` for purpose `tag` (splitmix64 of both).
+pub fn substream(seed: u64, tag: u64) -> Pcg64 {
+    let mut z = seed ^ tag.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    Pcg64::seed_from_u64(z)
+}
+
+/// Refuse infeasible input (checked before any GA runs).
+pub fn validate(problem: &Problem) -> Result<(), PlanError> {
+    problem.settings.validate()?;
+    let cps = &problem.checkpoints;
+    if cps.len() < 3 {
+        return Err(PlanError::TooFewCheckpoints(cps.len()));
+    }
+    let b = problem.terrain.bounds();
+    if !(b.width() > 0.0 && b.height() > 0.0) {
+        return Err(PlanError::Infeasible(
+            "the terrain has an empty extent".to_string(),
+        ));
+    }
+    let (al, sd) = (problem.settings.ceiling, problem.settings.clearance);
+    for (index, c) in cps.iter().enumerate() {
+        let (x, y) = (c[0], c[1]);
+        if !(x.is_finite() && y.is_finite()) {
+            return Err(PlanError::BadCheckpoint { index, x, y });
+        }
+        if !b.contains(x, y) {
+            return Err(PlanError::OutsideTerrain { index, x, y });
+        }
+        let Some(ground) = problem.terrain.height(x, y) else {
+            return Err(PlanError::OutsideTerrain { index, x, y });
+        };
+        if al - ground < sd {
+            return Err(PlanError::CheckpointTooHigh {
+                index,
+                ground,
+                ceiling: al,
+                clearance: sd,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Run the planner: validate, order, initialise, evolve. `observer` sees the best-so-far record
+/// after every generation (generation 0 is the initial population).
 pub fn run(
-    _problem: &Problem,
-    _method: Method,
-    _seed: u64,
-    _observer: &mut dyn FnMut(&GenerationRecord),
+    problem: &Problem,
+    method: Method,
+    seed: u64,
+    observer: &mut dyn FnMut(&GenerationRecord),
 ) -> Result<PlanResult, PlanError> {
-    todo!("planner work")
+    validate(problem)?;
+    let mut settings = problem.settings.clone();
+    if settings.paper {
+        settings = settings.with_paper(true);
+    }
+    let eval = ga::make_evaluator(problem.terrain, &problem.checkpoints, &settings, settings.terrain_cache);
+    let init = init::initial_population(problem, &settings, &eval, method, seed);
+    let mut rng = substream(seed, stream::GA);
+    let out = ga::evolve(&eval, &settings, init.population, init.evaluations, &mut rng, observer);
+    // Final report on the terrain itself (not the cache), with a path at <= half a cell.
+    let exact = ga::make_evaluator(problem.terrain, &problem.checkpoints, &settings, false);
+    let mut ws = utility::Workspace::default();
+    let utility = exact.evaluate(&out.best, &mut ws);
+    let control_points = ws.ctrl.clone();
+    let half = (problem.terrain.cell_size() * 0.5).max(f64::MIN_POSITIVE);
+    let count = ((ws.spline.length() / half).ceil() as usize)
+        .max(ws.path.len())
+        .clamp(3, utility::MAX_SAMPLES * 4);
+    let path: Vec<[f64; 2]> = ws.spline.sample_vec(count).iter().map(|p| p.p).collect();
+    let (order, unvisited) = visit_order(&problem.checkpoints, &path, settings.radius);
+    let min_clearance = min_clearance(problem.terrain, &path, settings.ceiling);
+    Ok(PlanResult {
+        method,
+        seed,
+        order,
+        aco_order: init.aco_order,
+        control_points,
+        inserted: init.inserted,
+        path,
+        utility,
+        unvisited,
+        min_clearance,
+        evaluations: out.evaluations,
+        generations: out.generations,
+        history: out.history,
+    })
+}
+
+/// The order in which `path` passes the checkpoints (by the index of each checkpoint's closest
+/// path point), and the checkpoints farther than `radius` from the path.
+pub fn visit_order(checkpoints: &[[f64; 2]], path: &[[f64; 2]], radius: f64) -> (Vec<usize>, Vec<usize>) {
+    let n = path.len();
+    let mut pos = Vec::with_capacity(checkpoints.len());
+    let mut unvisited = Vec::new();
+    for (i, c) in checkpoints.iter().enumerate() {
+        let mut best = (f64::INFINITY, 0usize);
+        for j in 0..n {
+            let a = path[j];
+            let b = path[(j + 1) % n];
+            let (vx, vy) = (b[0] - a[0], b[1] - a[1]);
+            let (wx, wy) = (c[0] - a[0], c[1] - a[1]);
+            let l2 = vx * vx + vy * vy;
+            let t = if l2 > 0.0 { ((wx * vx + wy * vy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+            let d2 = (wx - t * vx).powi(2) + (wy - t * vy).powi(2);
+            if d2 < best.0 {
+                best = (d2, j);
+            }
+        }
+        if best.0.sqrt() > radius {
+            unvisited.push(i);
+        }
+        pos.push((best.1, i));
+    }
+    pos.sort_by_key(|&(j, i)| (j, i));
+    (pos.into_iter().map(|(_, i)| i).collect(), unvisited)
+}
+
+/// Smallest `ceiling - max ground` over the segments of the closed `path`
+/// ([`Terrain::max_height_on_segment`]); `None` when any segment leaves the terrain.
+pub fn min_clearance(terrain: &dyn Terrain, path: &[[f64; 2]], ceiling: f64) -> Option<f64> {
+    let n = path.len();
+    let mut best = f64::INFINITY;
+    for j in 0..n {
+        let h = terrain.max_height_on_segment(path[j], path[(j + 1) % n])?;
+        best = best.min(ceiling - h);
+    }
+    Some(best)
 }

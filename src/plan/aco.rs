@@ -1,0 +1,321 @@
+//! Checkpoint ordering: the Ant System of Dorigo et al. (paper section 2.5, eqs. 12-15), plus an
+//! optional 2-opt / Or-opt polish (an improvement beyond the paper, off in `--paper` mode).
+
+use rand::Rng;
+use rand_pcg::Pcg64;
+
+/// Ant System parameters.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AcoSettings {
+    /// Number of ants `na` (0 = one per checkpoint).
+    pub ants: usize,
+    /// Pheromone exponent alpha (eq. 14).
+    pub alpha: f64,
+    /// Heuristic exponent beta (eq. 14).
+    pub beta: f64,
+    /// Evaporation rate rho in (0, 1] (eq. 12).
+    pub rho: f64,
+    /// Colony iterations.
+    pub iterations: usize,
+    /// Polish the best tour with 2-opt and Or-opt (not in the paper).
+    pub polish: bool,
+}
+
+impl Default for AcoSettings {
+    fn default() -> Self {
+        AcoSettings {
+            ants: 0,
+            alpha: 1.0,
+            beta: 2.0,
+            rho: 0.5,
+            iterations: 200,
+            polish: true,
+        }
+    }
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Length of the closed tour `order` through `pts`.
+pub fn tour_length(pts: &[[f64; 2]], order: &[usize]) -> f64 {
+    let n = order.len();
+    (0..n)
+        .map(|i| dist(pts[order[i]], pts[order[(i + 1) % n]]))
+        .sum()
+}
+
+/// Order `pts` into a short closed tour with the Ant System; returns a permutation of
+/// `0..pts.len()` starting at 0 (the tour is a cycle, so the start is arbitrary).
+pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
+    let n = pts.len();
+    if n <= 3 {
+        return (0..n).collect();
+    }
+    let na = if s.ants == 0 { n } else { s.ants };
+    let d: Vec<f64> = (0..n * n)
+        .map(|k| dist(pts[k / n], pts[k % n]).max(1e-12))
+        .collect();
+    // eq. 15: eta = 1/d, raised to beta once.
+    let eta_b: Vec<f64> = d.iter().map(|&x| (1.0 / x).powf(s.beta)).collect();
+    // Initial pheromone: na / L_nn (Dorigo's recommendation for the Ant System).
+    let nn = nearest_neighbour(&d, n);
+    let l_nn = tour_len_d(&d, n, &nn);
+    let mut tau = vec![na as f64 / l_nn; n * n];
+    let mut best = nn;
+    let mut best_len = l_nn;
+    let mut tours: Vec<Vec<usize>> = vec![Vec::with_capacity(n); na];
+    let mut lens = vec![0.0; na];
+    let mut visited = vec![false; n];
+    let mut w = vec![0.0; n];
+    let mut attract = vec![0.0; n * n];
+    for _ in 0..s.iterations {
+        // eq. 14 numerators, once per iteration: tau_ij^alpha * eta_ij^beta.
+        for ((a, t), e) in attract.iter_mut().zip(&tau).zip(&eta_b) {
+            *a = t.powf(s.alpha) * e;
+        }
+        for (k, tour) in tours.iter_mut().enumerate() {
+            tour.clear();
+            visited.iter_mut().for_each(|v| *v = false);
+            let mut cur = rng.random_range(0..n);
+            tour.push(cur);
+            visited[cur] = true;
+            for _ in 1..n {
+                // eq. 14: p_ij proportional to tau_ij^alpha * eta_ij^beta over unvisited j.
+                let mut sum = 0.0;
+                for j in 0..n {
+                    w[j] = if visited[j] {
+                        0.0
+                    } else {
+                        attract[cur * n + j]
+                    };
+                    sum += w[j];
+                }
+                let next = if sum > 0.0 && sum.is_finite() {
+                    let mut r = rng.random::<f64>() * sum;
+                    let mut pick = usize::MAX;
+                    for j in 0..n {
+                        if w[j] > 0.0 {
+                            pick = j;
+                            r -= w[j];
+                            if r <= 0.0 {
+                                break;
+                            }
+                        }
+                    }
+                    pick
+                } else {
+                    (0..n).find(|&j| !visited[j]).expect("an unvisited checkpoint remains")
+                };
+                tour.push(next);
+                visited[next] = true;
+                cur = next;
+            }
+            lens[k] = tour_len_d(&d, n, tour);
+            if lens[k] < best_len {
+                best_len = lens[k];
+                best = tour.clone();
+            }
+        }
+        // eq. 12: evaporation, then eq. 13: every ant deposits 1/L_k on its edges.
+        tau.iter_mut().for_each(|t| *t *= 1.0 - s.rho);
+        for (tour, &l) in tours.iter().zip(&lens) {
+            let dep = 1.0 / l;
+            for i in 0..n {
+                let (a, b) = (tour[i], tour[(i + 1) % n]);
+                tau[a * n + b] += dep;
+                tau[b * n + a] += dep;
+            }
+        }
+    }
+    if s.polish {
+        polish(pts, &mut best);
+    }
+    rotate_to_zero(&mut best);
+    best
+}
+
+fn tour_len_d(d: &[f64], n: usize, t: &[usize]) -> f64 {
+    (0..t.len()).map(|i| d[t[i] * n + t[(i + 1) % t.len()]]).sum()
+}
+
+fn nearest_neighbour(d: &[f64], n: usize) -> Vec<usize> {
+    let mut t = vec![0];
+    let mut vis = vec![false; n];
+    vis[0] = true;
+    for _ in 1..n {
+        let c = *t.last().expect("non-empty");
+        let next = (0..n)
+            .filter(|&j| !vis[j])
+            .min_by(|&a, &b| d[c * n + a].total_cmp(&d[c * n + b]))
+            .expect("an unvisited checkpoint remains");
+        vis[next] = true;
+        t.push(next);
+    }
+    t
+}
+
+fn rotate_to_zero(t: &mut [usize]) {
+    if let Some(p) = t.iter().position(|&x| x == 0) {
+        t.rotate_left(p);
+    }
+}
+
+/// Improve a closed tour in place with 2-opt and Or-opt (segments of 1-3 moved, either
+/// direction) until no improving move remains. Never makes the tour longer.
+pub fn polish(pts: &[[f64; 2]], t: &mut [usize]) {
+    let n = t.len();
+    if n < 4 {
+        return;
+    }
+    let dd = |a: usize, b: usize| dist(pts[a], pts[b]);
+    const EPS: f64 = 1e-10;
+    loop {
+        let mut improved = false;
+        // 2-opt: reverse t[i+1..=j].
+        for i in 0..n - 1 {
+            for j in i + 2..n {
+                let (a, b) = (t[i], t[i + 1]);
+                let (c, e) = (t[j], t[(j + 1) % n]);
+                if a == e {
+                    continue;
+                }
+                let delta = dd(a, c) + dd(b, e) - dd(a, b) - dd(c, e);
+                if delta < -EPS {
+                    t[i + 1..=j].reverse();
+                    improved = true;
+                }
+            }
+        }
+        // Or-opt: move a segment of length 1..=3 elsewhere (optionally reversed).
+        'outer: for len in 1..=3usize.min(n - 3) {
+            for i in 0..n {
+                // segment positions i..i+len (cyclic)
+                let prev = t[(i + n - 1) % n];
+                let first = t[i];
+                let last = t[(i + len - 1) % n];
+                let next = t[(i + len) % n];
+                let remove_gain = dd(prev, first) + dd(last, next) - dd(prev, next);
+                for k in 0..n {
+                    // insert between positions k and k+1, both outside the segment and not prev
+                    let in_seg = |p: usize| (p + n - i) % n < len;
+                    let k1 = (k + 1) % n;
+                    if in_seg(k) || in_seg(k1) || k == (i + n - 1) % n {
+                        continue;
+                    }
+                    let (x, y) = (t[k], t[k1]);
+                    let fwd = dd(x, first) + dd(last, y) - dd(x, y);
+                    let rev = dd(x, last) + dd(first, y) - dd(x, y);
+                    let add = fwd.min(rev);
+                    if add - remove_gain < -EPS {
+                        move_segment(t, i, len, k, rev < fwd);
+                        improved = true;
+                        break 'outer;
+                    }
+                }
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+}
+
+/// Move the cyclic segment starting at position `i` of length `len` to between positions `k`
+/// and `k+1` (which lie outside it), reversing it when asked.
+fn move_segment(t: &mut [usize], i: usize, len: usize, k: usize, reverse: bool) {
+    let n = t.len();
+    let mut seg: Vec<usize> = (0..len).map(|o| t[(i + o) % n]).collect();
+    if reverse {
+        seg.reverse();
+    }
+    let anchor = t[k];
+    let rest: Vec<usize> = (0..n - len).map(|o| t[(i + len + o) % n]).collect();
+    let pos = rest.iter().position(|&x| x == anchor).expect("anchor outside the segment");
+    let mut out = Vec::with_capacity(n);
+    out.extend_from_slice(&rest[..=pos]);
+    out.extend_from_slice(&seg);
+    out.extend_from_slice(&rest[pos + 1..]);
+    t.copy_from_slice(&out);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn brute(pts: &[[f64; 2]]) -> f64 {
+        fn rec(pts: &[[f64; 2]], t: &mut Vec<usize>, used: &mut [bool], best: &mut f64) {
+            if t.len() == pts.len() {
+                *best = best.min(tour_length(pts, t));
+                return;
+            }
+            for j in 1..pts.len() {
+                if !used[j] {
+                    used[j] = true;
+                    t.push(j);
+                    rec(pts, t, used, best);
+                    t.pop();
+                    used[j] = false;
+                }
+            }
+        }
+        let mut best = f64::INFINITY;
+        let mut used = vec![false; pts.len()];
+        used[0] = true;
+        rec(pts, &mut vec![0], &mut used, &mut best);
+        best
+    }
+
+    fn random_pts(rng: &mut Pcg64, n: usize) -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|_| [rng.random::<f64>() * 100.0, rng.random::<f64>() * 100.0])
+            .collect()
+    }
+
+    fn is_perm(t: &[usize], n: usize) -> bool {
+        let mut s = t.to_vec();
+        s.sort_unstable();
+        s == (0..n).collect::<Vec<_>>()
+    }
+
+    #[test]
+    fn ant_system_finds_brute_force_optimum_small() {
+        let mut rng = Pcg64::seed_from_u64(7);
+        for n in 5..=9 {
+            for _ in 0..3 {
+                let pts = random_pts(&mut rng, n);
+                let opt = brute(&pts);
+                let s = AcoSettings {
+                    polish: false,
+                    ..AcoSettings::default()
+                };
+                let t = order(&pts, &s, &mut rng);
+                assert!(is_perm(&t, n));
+                let l = tour_length(&pts, &t);
+                assert!(l <= opt * 1.000_001, "n={n}: {l} vs optimum {opt}");
+            }
+        }
+    }
+
+    #[test]
+    fn polish_never_worsens() {
+        let mut rng = Pcg64::seed_from_u64(11);
+        for n in [4, 5, 8, 20, 40] {
+            for _ in 0..10 {
+                let pts = random_pts(&mut rng, n);
+                let mut t: Vec<usize> = (0..n).collect();
+                // random permutation
+                for i in (1..n).rev() {
+                    let j = rng.random_range(0..=i);
+                    t.swap(i, j);
+                }
+                let before = tour_length(&pts, &t);
+                polish(&pts, &mut t);
+                assert!(is_perm(&t, n));
+                assert!(tour_length(&pts, &t) <= before + 1e-9);
+            }
+        }
+    }
+}

@@ -1,0 +1,438 @@
+//! Closed (periodic) cubic spline through control points, as MATLAB `cscvn` builds it for a
+//! closed curve (paper section 2.3, eqs. 5-11).
+//!
+//! * Consecutive duplicate points are removed (also the last one when it equals the first), as
+//!   `cscvn` does, so every knot step is positive.
+//! * Knots are centripetal: the parameter step between consecutive points is the square root of
+//!   their chord length (`cscvn`: `t = cumsum([0; (sum(diff(p).^2,2)).^(1/4)])`).
+//! * End conditions are periodic (value, first and second derivative match at the seam). The
+//!   paper's eq. 11 is the uniform-knot form of this cyclic system; with centripetal knots the
+//!   system for the second derivatives `M_i` is
+//!   `h_{i-1} M_{i-1} + 2 (h_{i-1} + h_i) M_i + h_i M_{i+1} = 6 (Δ_i - Δ_{i-1})`, `Δ_i = (y_{i+1} - y_i) / h_i`,
+//!   with indices taken cyclically. It is solved per coordinate with the cyclic Thomas algorithm
+//!   (Sherman-Morrison), in O(n) and without allocating once the buffers have grown.
+//!
+//! [`ClosedSpline::sample_arc_length`] discretises the curve into points equally spaced in arc
+//! length (the paper's `dn` discretisation, eq. 19).
+
+/// Gauss-Legendre nodes on [0, 1] (3 points) and their weights.
+const GL_NODES: [f64; 3] = [
+    0.112_701_665_379_258_3,
+    0.5,
+    0.887_298_334_620_741_7,
+];
+const GL_WEIGHTS: [f64; 3] = [5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0];
+/// Arc-length table resolution: sub-intervals per spline piece.
+const SUBDIV: usize = 4;
+
+/// A closed cubic spline in the plane with reusable buffers.
+///
+/// Piece `i` covers the parameter interval `[t_i, t_i + h_i]` and is, in the local parameter
+/// `u = t - t_i`, `p(u) = a_i + b_i u + c_i u^2 + d_i u^3` (eq. 5, per coordinate).
+#[derive(Debug, Clone, Default)]
+pub struct ClosedSpline {
+    /// Distinct control points in order (consecutive duplicates removed).
+    pts: Vec<[f64; 2]>,
+    /// For each kept point, the index of the input point it came from.
+    src: Vec<usize>,
+    /// Knot steps h_i (piece i goes from point i to point i+1 mod n).
+    h: Vec<f64>,
+    /// Knot values t_i.
+    t: Vec<f64>,
+    /// Coefficients per piece: [bx, cx, dx, by, cy, dy].
+    coef: Vec<[f64; 6]>,
+    // scratch for the cyclic solve
+    diag: Vec<f64>,
+    cp: Vec<f64>,
+    rx: Vec<f64>,
+    ry: Vec<f64>,
+    z: Vec<f64>,
+    /// Cumulative arc length at the sub-interval ends: `(SUBDIV * n) + 1` entries.
+    cum: Vec<f64>,
+    /// Speed |p'(u)| at the start and end of each sub-interval.
+    spd: Vec<[f64; 2]>,
+}
+
+/// One evaluated spline sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SplinePoint {
+    /// Position.
+    pub p: [f64; 2],
+    /// Spline piece the sample lies on (index into [`ClosedSpline::points`]).
+    pub piece: usize,
+}
+
+impl ClosedSpline {
+    /// Build a spline through `points` (closed: the curve returns to the first point).
+    pub fn new(points: &[[f64; 2]]) -> Self {
+        let mut s = ClosedSpline::default();
+        s.rebuild(points);
+        s
+    }
+
+    /// Rebuild in place through new control points, reusing the buffers.
+    pub fn rebuild(&mut self, points: &[[f64; 2]]) {
+        self.pts.clear();
+        self.src.clear();
+        for (k, &p) in points.iter().enumerate() {
+            if self.pts.last().is_some_and(|q| same(*q, p)) {
+                continue;
+            }
+            self.pts.push(p);
+            self.src.push(k);
+        }
+        while self.pts.len() > 1 && same(self.pts[0], *self.pts.last().expect("len > 1")) {
+            self.pts.pop();
+            self.src.pop();
+        }
+        let n = self.pts.len();
+        self.h.clear();
+        self.t.clear();
+        self.coef.clear();
+        self.cum.clear();
+        self.spd.clear();
+        if n < 2 {
+            return;
+        }
+        let mut t = 0.0;
+        for i in 0..n {
+            let a = self.pts[i];
+            let b = self.pts[(i + 1) % n];
+            let chord = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+            let hi = chord.sqrt();
+            self.t.push(t);
+            self.h.push(hi);
+            t += hi;
+        }
+        self.solve();
+        self.build_arc_table();
+    }
+
+    /// Solve the periodic system for the second derivatives and store the coefficients.
+    fn solve(&mut self) {
+        let n = self.pts.len();
+        resize(&mut self.rx, n);
+        resize(&mut self.ry, n);
+        for i in 0..n {
+            let ip = (i + 1) % n;
+            let im = (i + n - 1) % n;
+            let (h0, h1) = (self.h[im], self.h[i]);
+            for c in 0..2 {
+                let d1 = (self.pts[ip][c] - self.pts[i][c]) / h1;
+                let d0 = (self.pts[i][c] - self.pts[im][c]) / h0;
+                let r = 6.0 * (d1 - d0);
+                if c == 0 {
+                    self.rx[i] = r;
+                } else {
+                    self.ry[i] = r;
+                }
+            }
+        }
+        if n == 2 {
+            // Both neighbours of each point are the other point: a 2x2 system.
+            let s = self.h[0] + self.h[1];
+            let (a, b) = (2.0 * s, s);
+            let det = a * a - b * b;
+            for r in [&mut self.rx, &mut self.ry] {
+                let (r0, r1) = (r[0], r[1]);
+                r[0] = (a * r0 - b * r1) / det;
+                r[1] = (a * r1 - b * r0) / det;
+            }
+        } else {
+            self.cyclic_solve();
+        }
+        // Coefficients per piece.
+        for i in 0..n {
+            let ip = (i + 1) % n;
+            let hi = self.h[i];
+            let mut c6 = [0.0; 6];
+            for (c, m) in [&self.rx, &self.ry].into_iter().enumerate() {
+                let (m0, m1) = (m[i], m[ip]);
+                let dy = self.pts[ip][c] - self.pts[i][c];
+                c6[3 * c] = dy / hi - hi * (2.0 * m0 + m1) / 6.0;
+                c6[3 * c + 1] = 0.5 * m0;
+                c6[3 * c + 2] = (m1 - m0) / (6.0 * hi);
+            }
+            self.coef.push(c6);
+        }
+    }
+
+    /// Cyclic tridiagonal solve (Sherman-Morrison) of the second-derivative system for both
+    /// right-hand sides `rx`, `ry` in place.
+    fn cyclic_solve(&mut self) {
+        let n = self.pts.len();
+        // Row i: sub = h[i-1], diag = 2(h[i-1]+h[i]), sup = h[i]; corners A[0][n-1] = h[n-1],
+        // A[n-1][0] = h[n-1].
+        let sub = |i: usize, h: &[f64]| h[(i + n - 1) % n];
+        let corner = self.h[n - 1];
+        let gamma = -2.0 * (self.h[n - 1] + self.h[0]);
+        resize(&mut self.diag, n);
+        resize(&mut self.z, n);
+        resize(&mut self.cp, n);
+        for i in 0..n {
+            self.diag[i] = 2.0 * (self.h[(i + n - 1) % n] + self.h[i]);
+        }
+        self.diag[0] -= gamma;
+        self.diag[n - 1] -= corner * corner / gamma;
+        // u vector: u[0] = gamma, u[n-1] = corner.
+        for v in self.z.iter_mut() {
+            *v = 0.0;
+        }
+        self.z[0] = gamma;
+        self.z[n - 1] = corner;
+        // Forward elimination shared by the three right-hand sides (tridiagonal part: sub-diagonal
+        // of row i is h[i-1] for i>=1, super-diagonal of row i is h[i] for i<n-1).
+        let h = &self.h;
+        self.cp[0] = h[0] / self.diag[0];
+        let inv0 = 1.0 / self.diag[0];
+        self.rx[0] *= inv0;
+        self.ry[0] *= inv0;
+        self.z[0] *= inv0;
+        for i in 1..n {
+            let a = sub(i, h);
+            let m = 1.0 / (self.diag[i] - a * self.cp[i - 1]);
+            self.cp[i] = if i < n - 1 { h[i] * m } else { 0.0 };
+            self.rx[i] = (self.rx[i] - a * self.rx[i - 1]) * m;
+            self.ry[i] = (self.ry[i] - a * self.ry[i - 1]) * m;
+            self.z[i] = (self.z[i] - a * self.z[i - 1]) * m;
+        }
+        for i in (0..n - 1).rev() {
+            let c = self.cp[i];
+            self.rx[i] -= c * self.rx[i + 1];
+            self.ry[i] -= c * self.ry[i + 1];
+            self.z[i] -= c * self.z[i + 1];
+        }
+        // v = [1, 0, ..., 0, corner/gamma]
+        let vz = self.z[0] + corner / gamma * self.z[n - 1];
+        let fx = (self.rx[0] + corner / gamma * self.rx[n - 1]) / (1.0 + vz);
+        let fy = (self.ry[0] + corner / gamma * self.ry[n - 1]) / (1.0 + vz);
+        for i in 0..n {
+            self.rx[i] -= fx * self.z[i];
+            self.ry[i] -= fy * self.z[i];
+        }
+    }
+
+    fn build_arc_table(&mut self) {
+        let n = self.pts.len();
+        self.cum.push(0.0);
+        let mut s = 0.0;
+        for i in 0..n {
+            let hi = self.h[i];
+            let du = hi / SUBDIV as f64;
+            for k in 0..SUBDIV {
+                let u0 = k as f64 * du;
+                let mut seg = 0.0;
+                for (x, w) in GL_NODES.iter().zip(GL_WEIGHTS) {
+                    seg += w * self.speed(i, u0 + x * du);
+                }
+                s += seg * du;
+                self.cum.push(s);
+                self.spd.push([self.speed(i, u0), self.speed(i, u0 + du)]);
+            }
+        }
+    }
+
+    fn speed(&self, i: usize, u: f64) -> f64 {
+        let c = &self.coef[i];
+        let dx = c[0] + u * (2.0 * c[1] + 3.0 * u * c[2]);
+        let dy = c[3] + u * (2.0 * c[4] + 3.0 * u * c[5]);
+        (dx * dx + dy * dy).sqrt()
+    }
+
+    /// Distinct control points in curve order.
+    pub fn points(&self) -> &[[f64; 2]] {
+        &self.pts
+    }
+
+    /// For each distinct control point, the index of the input point it came from.
+    pub fn source_indices(&self) -> &[usize] {
+        &self.src
+    }
+
+    /// Number of pieces (= distinct control points; 0 for a single point).
+    pub fn pieces(&self) -> usize {
+        self.coef.len()
+    }
+
+    /// Total parameter length (sum of knot steps).
+    pub fn period(&self) -> f64 {
+        self.h.iter().sum()
+    }
+
+    /// Knot value of control point `i`.
+    pub fn knot(&self, i: usize) -> f64 {
+        self.t[i]
+    }
+
+    /// Total arc length (Gauss-Legendre, 3 points on each quarter of every piece).
+    pub fn length(&self) -> f64 {
+        self.cum.last().copied().unwrap_or(0.0)
+    }
+
+    /// Position at global parameter `t` (taken modulo the period).
+    pub fn eval(&self, t: f64) -> [f64; 2] {
+        self.eval_derivs(t).0
+    }
+
+    /// Position, first and second derivative at global parameter `t` (modulo the period).
+    pub fn eval_derivs(&self, t: f64) -> ([f64; 2], [f64; 2], [f64; 2]) {
+        if self.coef.is_empty() {
+            return (self.pts.first().copied().unwrap_or([0.0; 2]), [0.0; 2], [0.0; 2]);
+        }
+        let period = self.period();
+        let t = t.rem_euclid(period);
+        let i = match self.t.binary_search_by(|k| k.total_cmp(&t)) {
+            Ok(i) => i,
+            Err(i) => i.saturating_sub(1),
+        }
+        .min(self.coef.len() - 1);
+        let u = t - self.t[i];
+        let c = &self.coef[i];
+        let a = self.pts[i];
+        let p = [
+            a[0] + u * (c[0] + u * (c[1] + u * c[2])),
+            a[1] + u * (c[3] + u * (c[4] + u * c[5])),
+        ];
+        let d1 = [
+            c[0] + u * (2.0 * c[1] + 3.0 * u * c[2]),
+            c[3] + u * (2.0 * c[4] + 3.0 * u * c[5]),
+        ];
+        let d2 = [2.0 * c[1] + 6.0 * u * c[2], 2.0 * c[4] + 6.0 * u * c[5]];
+        (p, d1, d2)
+    }
+
+    /// Position on piece `i` at local parameter `u` in `[0, h_i]`.
+    #[inline]
+    fn eval_piece(&self, i: usize, u: f64) -> [f64; 2] {
+        let c = &self.coef[i];
+        let a = self.pts[i];
+        [
+            a[0] + u * (c[0] + u * (c[1] + u * c[2])),
+            a[1] + u * (c[3] + u * (c[4] + u * c[5])),
+        ]
+    }
+
+    /// Discretise the closed curve into `count` points equally spaced in arc length, starting at
+    /// the first control point; the last point does not repeat the first. Calls `out(k, point)`
+    /// for each sample in order (no allocation).
+    pub fn sample_arc_length(&self, count: usize, mut out: impl FnMut(usize, SplinePoint)) {
+        if count == 0 {
+            return;
+        }
+        let total = self.length();
+        if self.coef.is_empty() || total <= 0.0 {
+            let p = self.pts.first().copied().unwrap_or([0.0; 2]);
+            for k in 0..count {
+                out(k, SplinePoint { p, piece: 0 });
+            }
+            return;
+        }
+        let ds = total / count as f64;
+        let mut j = 0usize; // sub-interval index
+        let nsub = self.cum.len() - 1;
+        for k in 0..count {
+            let s = k as f64 * ds;
+            while j + 1 < nsub && self.cum[j + 1] <= s {
+                j += 1;
+            }
+            let piece = j / SUBDIV;
+            let sub = j % SUBDIV;
+            let (s0, s1) = (self.cum[j], self.cum[j + 1]);
+            let du = self.h[piece] / SUBDIV as f64;
+            // Invert s(u) on the sub-interval by cubic Hermite interpolation of u(s), whose
+            // end slopes are 1/speed: fourth-order accurate, so samples are equally spaced.
+            let ls = s1 - s0;
+            let tau = if ls > 0.0 {
+                ((s - s0) / ls).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let [v0, v1] = self.spd[j];
+            let frac = if v0 > 1e-12 * ls.max(1e-300) / du && v1 > 1e-12 * ls.max(1e-300) / du {
+                let (m0, m1) = (ls / (v0 * du), ls / (v1 * du));
+                let (t2, t3) = (tau * tau, tau * tau * tau);
+                let f = (t3 - 2.0 * t2 + tau) * m0 + (-2.0 * t3 + 3.0 * t2) + (t3 - t2) * m1;
+                f.clamp(0.0, 1.0)
+            } else {
+                tau
+            };
+            let u = (sub as f64 + frac) * du;
+            out(
+                k,
+                SplinePoint {
+                    p: self.eval_piece(piece, u),
+                    piece,
+                },
+            );
+        }
+    }
+
+    /// Convenience: the arc-length discretisation as a vector.
+    pub fn sample_vec(&self, count: usize) -> Vec<SplinePoint> {
+        let mut v = Vec::with_capacity(count);
+        self.sample_arc_length(count, |_, p| v.push(p));
+        v
+    }
+}
+
+fn same(a: [f64; 2], b: [f64; 2]) -> bool {
+    (a[0] - b[0]).abs() <= 0.0 && (a[1] - b[1]).abs() <= 0.0
+}
+
+fn resize(v: &mut Vec<f64>, n: usize) {
+    v.clear();
+    v.resize(n, 0.0);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pts() -> Vec<[f64; 2]> {
+        vec![
+            [0.0, 0.0],
+            [4.0, 0.5],
+            [6.0, 3.0],
+            [5.0, 6.0],
+            [1.0, 5.0],
+            [-1.0, 2.0],
+        ]
+    }
+
+    #[test]
+    fn interpolates_control_points() {
+        let s = ClosedSpline::new(&pts());
+        for (i, p) in pts().iter().enumerate() {
+            let q = s.eval(s.knot(i));
+            assert!((q[0] - p[0]).abs() < 1e-9 && (q[1] - p[1]).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn duplicates_removed() {
+        let mut p = pts();
+        p.insert(2, p[1]);
+        p.push(p[0]);
+        let s = ClosedSpline::new(&p);
+        assert_eq!(s.points().len(), 6);
+        assert_eq!(s.source_indices(), &[0, 1, 3, 4, 5, 6]);
+    }
+
+    #[test]
+    fn arc_samples_equally_spaced() {
+        let s = ClosedSpline::new(&pts());
+        let v = s.sample_vec(400);
+        let ds = s.length() / 400.0;
+        for w in v.windows(2) {
+            let d = ((w[1].p[0] - w[0].p[0]).powi(2) + (w[1].p[1] - w[0].p[1]).powi(2)).sqrt();
+            assert!((d - ds).abs() < 0.01 * ds, "{d} vs {ds}");
+        }
+    }
+
+    #[test]
+    fn two_points_is_finite() {
+        let s = ClosedSpline::new(&[[0.0, 0.0], [1.0, 1.0]]);
+        let v = s.sample_vec(10);
+        assert!(v.iter().all(|p| p.p[0].is_finite() && p.p[1].is_finite()));
+    }
+}

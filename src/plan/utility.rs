@@ -1,0 +1,355 @@
+//! The penalty utility `f = sum a_i f_i` (paper section 2.7, eqs. 18-23) and its allocation-free
+//! evaluation.
+//!
+//! * `f1` (eq. 19): length of the discretised closed path (all points at the altitude AL, so the
+//!   vertical terms vanish).
+//! * `f2` (eq. 20): number of checkpoints whose closest distance to the path exceeds `Rc`.
+//! * `f3` (eq. 21): the sum of those closest distances.
+//! * `f4` (eq. 22): number of path points with `AL - terrain < Sd` (a point outside the terrain or
+//!   over a void counts as collided: it cannot be shown safe).
+//! * `f5` (eq. 23): number of control points where the control polygon turns sharper than
+//!   `theta_S`, i.e. where the angle between the segments to the previous and the next control
+//!   point is below `theta_S` (a straight pass is 180 degrees). The polygon is closed, so every
+//!   control point has a turn.
+
+use crate::terrain::{Rect, Terrain};
+
+use super::spline::ClosedSpline;
+use super::Utility;
+
+/// Samples per bounding box used to prune checkpoint-distance queries.
+const CHUNK: usize = 16;
+/// Upper bound on the number of path samples of one evaluation (a guard against absurd paths).
+pub const MAX_SAMPLES: usize = 400_000;
+
+/// How the closed spline is discretised (eq. 19's `dn`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sampling {
+    /// A fixed number of points `dn`, equally spaced in arc length.
+    Points(usize),
+    /// Points equally spaced in arc length, at most this far apart (local units).
+    Spacing(f64),
+    /// Spacing of half a terrain cell (`Terrain::cell_size() / 2`), the DEM check resolution.
+    HalfCell,
+}
+
+/// Heights the evaluator queries: the terrain itself, or a regular grid resampled from it.
+pub enum Heights<'a> {
+    /// Query the terrain directly.
+    Direct(&'a dyn Terrain),
+    /// A bilinear grid sampled from the terrain once (faster for expensive terrains).
+    Grid(GridCache),
+}
+
+impl Heights<'_> {
+    #[inline]
+    fn height(&self, x: f64, y: f64) -> Option<f64> {
+        match self {
+            Heights::Direct(t) => t.height(x, y),
+            Heights::Grid(g) => g.height(x, y),
+        }
+    }
+}
+
+/// A regular grid of terrain heights over the terrain bounds, interpolated bilinearly.
+pub struct GridCache {
+    x0: f64,
+    y0: f64,
+    step: f64,
+    nx: usize,
+    ny: usize,
+    h: Vec<f64>,
+}
+
+impl GridCache {
+    /// Sample `terrain` at posts `step` apart over its bounds (voids become NaN, which reads back
+    /// as `None`). The step grows when the grid would exceed `max_posts`.
+    pub fn new(terrain: &dyn Terrain, step: f64, max_posts: usize) -> Self {
+        let b = terrain.bounds();
+        let mut step = step.max(1e-9);
+        loop {
+            let nx = (b.width() / step).ceil() as usize + 1;
+            let ny = (b.height() / step).ceil() as usize + 1;
+            if nx.saturating_mul(ny) <= max_posts {
+                break;
+            }
+            step *= 1.5;
+        }
+        let nx = (b.width() / step).ceil() as usize + 1;
+        let ny = (b.height() / step).ceil() as usize + 1;
+        let mut h = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            let y = (b.y_min + j as f64 * step).min(b.y_max);
+            for i in 0..nx {
+                let x = (b.x_min + i as f64 * step).min(b.x_max);
+                h.push(terrain.height(x, y).unwrap_or(f64::NAN));
+            }
+        }
+        GridCache {
+            x0: b.x_min,
+            y0: b.y_min,
+            step,
+            nx,
+            ny,
+            h,
+        }
+    }
+
+    /// Bilinear height; `None` outside the grid or next to a void post.
+    #[inline]
+    pub fn height(&self, x: f64, y: f64) -> Option<f64> {
+        let fx = (x - self.x0) / self.step;
+        let fy = (y - self.y0) / self.step;
+        if !(fx >= 0.0 && fy >= 0.0) {
+            return None;
+        }
+        let (i, j) = (fx as usize, fy as usize);
+        if i + 1 > self.nx || j + 1 > self.ny {
+            return None;
+        }
+        let i = i.min(self.nx - 2);
+        let j = j.min(self.ny - 2);
+        let (tx, ty) = ((fx - i as f64).min(1.0), (fy - j as f64).min(1.0));
+        let k = j * self.nx + i;
+        let (a, b, c, d) = (
+            self.h[k],
+            self.h[k + 1],
+            self.h[k + self.nx],
+            self.h[k + self.nx + 1],
+        );
+        let v = (a * (1.0 - tx) + b * tx) * (1.0 - ty) + (c * (1.0 - tx) + d * tx) * ty;
+        v.is_finite().then_some(v)
+    }
+}
+
+/// Everything an evaluation needs that does not change during a run.
+pub struct Evaluator<'a> {
+    /// Heights used for `f4`.
+    pub heights: Heights<'a>,
+    /// Normalisation box (the terrain bounds).
+    pub bounds: Rect,
+    /// Checkpoints, local coordinates.
+    pub checkpoints: Vec<[f64; 2]>,
+    /// Weights a1..a5.
+    pub weights: [f64; 5],
+    /// Camera radius Rc.
+    pub radius: f64,
+    /// Altitude limit AL.
+    pub ceiling: f64,
+    /// Safe distance Sd.
+    pub clearance: f64,
+    /// cos(theta_S).
+    pub cos_turn: f64,
+    /// Discretisation (resolved: `HalfCell` is turned into a spacing).
+    pub sampling: Sampling,
+}
+
+/// Per-thread scratch: the spline, its samples and pruning boxes. Reused between evaluations.
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
+    /// Control points of the last evaluation, local coordinates.
+    pub ctrl: Vec<[f64; 2]>,
+    /// The spline of the last evaluation.
+    pub spline: ClosedSpline,
+    /// Path samples of the last evaluation.
+    pub path: Vec<[f64; 2]>,
+    /// Spline piece of each sample.
+    pub piece: Vec<u32>,
+    /// Whether each sample is collided (eq. 22).
+    pub hit: Vec<bool>,
+    boxes: Vec<[f64; 4]>,
+}
+
+impl Evaluator<'_> {
+    /// Map a genome (normalised `[u0, v0, u1, v1, ...]` in `[0, 1]` over the bounds) to local
+    /// control points.
+    pub fn denormalise(&self, genome: &[f64], out: &mut Vec<[f64; 2]>) {
+        out.clear();
+        let b = &self.bounds;
+        for g in genome.chunks_exact(2) {
+            out.push([b.x_min + g[0] * b.width(), b.y_min + g[1] * b.height()]);
+        }
+    }
+
+    /// Map local points to a normalised genome.
+    pub fn normalise(&self, pts: &[[f64; 2]]) -> Vec<f64> {
+        let b = &self.bounds;
+        let mut g = Vec::with_capacity(pts.len() * 2);
+        for p in pts {
+            g.push(((p[0] - b.x_min) / b.width()).clamp(0.0, 1.0));
+            g.push(((p[1] - b.y_min) / b.height()).clamp(0.0, 1.0));
+        }
+        g
+    }
+
+    /// Evaluate a normalised genome. Draws no random numbers.
+    pub fn evaluate(&self, genome: &[f64], ws: &mut Workspace) -> Utility {
+        let mut ctrl = std::mem::take(&mut ws.ctrl);
+        self.denormalise(genome, &mut ctrl);
+        let u = self.evaluate_points(&ctrl, ws);
+        ws.ctrl = ctrl;
+        u
+    }
+
+    /// Evaluate control points given in local coordinates (closed curve in this order).
+    pub fn evaluate_points(&self, ctrl: &[[f64; 2]], ws: &mut Workspace) -> Utility {
+        ws.spline.rebuild(ctrl);
+        let len = ws.spline.length();
+        let count = match self.sampling {
+            Sampling::Points(n) => n,
+            Sampling::Spacing(s) if s.is_finite() && s > 0.0 => (len / s).ceil() as usize,
+            // Resolved to a spacing when the evaluator is built; a fixed count otherwise.
+            _ => 1000,
+        }
+        .clamp(3, MAX_SAMPLES);
+        ws.path.clear();
+        ws.piece.clear();
+        ws.hit.clear();
+        let limit = self.ceiling - self.clearance;
+        let mut f4 = 0usize;
+        {
+            let (path, piece, hit) = (&mut ws.path, &mut ws.piece, &mut ws.hit);
+            let heights = &self.heights;
+            ws.spline.sample_arc_length(count, |_, sp| {
+                path.push(sp.p);
+                piece.push(sp.piece as u32);
+                // eq. 22: collided when AL - h < Sd (or no height at all).
+                let collided = match heights.height(sp.p[0], sp.p[1]) {
+                    Some(h) => !(h <= limit),
+                    None => true,
+                };
+                f4 += collided as usize;
+                hit.push(collided);
+            });
+        }
+        // eq. 19: length of the discretised closed curve.
+        let n = ws.path.len();
+        let mut f1 = 0.0;
+        for i in 0..n {
+            let (a, b) = (ws.path[i], ws.path[(i + 1) % n]);
+            f1 += ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        }
+        // Pruning boxes over CHUNK segments each.
+        ws.boxes.clear();
+        let mut k = 0;
+        while k < n {
+            let end = (k + CHUNK).min(n);
+            let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+            for j in k..=end {
+                let p = ws.path[j % n];
+                bb[0] = bb[0].min(p[0]);
+                bb[1] = bb[1].min(p[1]);
+                bb[2] = bb[2].max(p[0]);
+                bb[3] = bb[3].max(p[1]);
+            }
+            ws.boxes.push(bb);
+            k = end;
+        }
+        // eqs. 20-21.
+        let mut f2 = 0usize;
+        let mut f3 = 0.0;
+        for &c in &self.checkpoints {
+            let d = closest_distance(c, &ws.path, &ws.boxes);
+            if d > self.radius {
+                f2 += 1;
+                f3 += d;
+            }
+        }
+        // eq. 23 on the distinct control points.
+        let f5 = sharp_turns(ws.spline.points(), self.cos_turn);
+        let terms = [f1, f2 as f64, f3, f4 as f64, f5 as f64];
+        let f: f64 = terms.iter().zip(&self.weights).map(|(t, a)| t * a).sum();
+        Utility {
+            f,
+            f1,
+            f2: terms[1],
+            f3,
+            f4: terms[3],
+            f5: terms[4],
+            fitness: if f > 0.0 { 1.0 / f } else { f64::INFINITY },
+        }
+    }
+}
+
+/// Number of control points where the closed control polygon's angle is below theta_S
+/// (`cos(angle) > cos(theta_S)`); eq. 23.
+pub fn sharp_turns(pts: &[[f64; 2]], cos_turn: f64) -> usize {
+    let n = pts.len();
+    if n < 3 {
+        return 0;
+    }
+    let mut count = 0;
+    for i in 0..n {
+        let p = pts[(i + n - 1) % n];
+        let c = pts[i];
+        let q = pts[(i + 1) % n];
+        let a = [p[0] - c[0], p[1] - c[1]];
+        let b = [q[0] - c[0], q[1] - c[1]];
+        let na = (a[0] * a[0] + a[1] * a[1]).sqrt();
+        let nb = (b[0] * b[0] + b[1] * b[1]).sqrt();
+        if na > 0.0 && nb > 0.0 {
+            let cos = (a[0] * b[0] + a[1] * b[1]) / (na * nb);
+            if cos > cos_turn {
+                count += 1;
+            }
+        }
+    }
+    count
+}
+
+#[inline]
+fn seg_dist2(c: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (vx, vy) = (b[0] - a[0], b[1] - a[1]);
+    let (wx, wy) = (c[0] - a[0], c[1] - a[1]);
+    let l2 = vx * vx + vy * vy;
+    let t = if l2 > 0.0 {
+        ((wx * vx + wy * vy) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (dx, dy) = (wx - t * vx, wy - t * vy);
+    dx * dx + dy * dy
+}
+
+#[inline]
+fn box_dist2(c: [f64; 2], bb: &[f64; 4]) -> f64 {
+    let dx = (bb[0] - c[0]).max(0.0).max(c[0] - bb[2]);
+    let dy = (bb[1] - c[1]).max(0.0).max(c[1] - bb[3]);
+    dx * dx + dy * dy
+}
+
+fn chunk_dist2(c: [f64; 2], path: &[[f64; 2]], chunk: usize) -> f64 {
+    let n = path.len();
+    let start = chunk * CHUNK;
+    let end = (start + CHUNK).min(n);
+    let mut best = f64::INFINITY;
+    for j in start..end {
+        best = best.min(seg_dist2(c, path[j], path[(j + 1) % n]));
+    }
+    best
+}
+
+/// Closest distance from `c` to the closed polyline `path`, pruned with per-chunk boxes.
+pub fn closest_distance(c: [f64; 2], path: &[[f64; 2]], boxes: &[[f64; 4]]) -> f64 {
+    if path.len() == 1 {
+        return ((c[0] - path[0][0]).powi(2) + (c[1] - path[0][1]).powi(2)).sqrt();
+    }
+    // Start with the chunk whose box is nearest, then visit only chunks that could beat it.
+    let mut first = 0;
+    let mut first_lb = f64::INFINITY;
+    for (k, bb) in boxes.iter().enumerate() {
+        let lb = box_dist2(c, bb);
+        if lb < first_lb {
+            first_lb = lb;
+            first = k;
+        }
+    }
+    let mut best = chunk_dist2(c, path, first);
+    for (k, bb) in boxes.iter().enumerate() {
+        if k != first && box_dist2(c, bb) < best {
+            best = best.min(chunk_dist2(c, path, k));
+        }
+    }
+    best.sqrt()
+}
