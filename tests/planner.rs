@@ -1,1 +1,616 @@
-//! Integration tests: planner.
+//! Integration tests: planner (issue 3). The algorithm is tested on analytic terrains written
+//! here (Gaussian hills, a flat plain with a wall), independent of the DEM readers; the `plan`
+//! command is tested end to end on the bundled tile.
+
+use terraplan::plan::{
+    self, aco, init, spline::ClosedSpline, utility, Method, PlanError, Problem, Sampling, Settings,
+};
+use terraplan::terrain::{Rect, Terrain};
+
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+
+/// Gaussian hills over a flat base, in metres.
+struct Hills {
+    bounds: Rect,
+    cell: f64,
+    base: f64,
+    hills: Vec<[f64; 4]>, // x, y, sigma, amplitude
+}
+
+impl Terrain for Hills {
+    fn bounds(&self) -> Rect {
+        self.bounds
+    }
+    fn height(&self, x: f64, y: f64) -> Option<f64> {
+        if !self.bounds.contains(x, y) {
+            return None;
+        }
+        let mut h = self.base;
+        for k in &self.hills {
+            let d2 = (x - k[0]).powi(2) + (y - k[1]).powi(2);
+            h += k[3] * (-d2 / (2.0 * k[2] * k[2])).exp();
+        }
+        Some(h)
+    }
+    fn cell_size(&self) -> f64 {
+        self.cell
+    }
+    fn height_range(&self) -> (f64, f64) {
+        (
+            self.base,
+            self.base + self.hills.iter().map(|k| k[3]).sum::<f64>(),
+        )
+    }
+}
+
+/// A plain at height 0 with a wall of height 100 for `x > wall_x` (inside the bounds).
+struct Wall {
+    wall_x: f64,
+}
+
+impl Terrain for Wall {
+    fn bounds(&self) -> Rect {
+        Rect {
+            x_min: 0.0,
+            y_min: 0.0,
+            x_max: 1000.0,
+            y_max: 1000.0,
+        }
+    }
+    fn height(&self, x: f64, y: f64) -> Option<f64> {
+        if !self.bounds().contains(x, y) {
+            return None;
+        }
+        Some(if x > self.wall_x { 100.0 } else { 0.0 })
+    }
+    fn cell_size(&self) -> f64 {
+        5.0
+    }
+    fn height_range(&self) -> (f64, f64) {
+        (0.0, 100.0)
+    }
+}
+
+fn square(size: f64) -> Rect {
+    Rect {
+        x_min: 0.0,
+        y_min: 0.0,
+        x_max: size,
+        y_max: size,
+    }
+}
+
+/// A 10 km square with hills; checkpoints are drawn where the ground stays well below AL.
+fn hills_problem(n: usize, seed: u64) -> (Hills, Vec<[f64; 2]>, Settings) {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let mut hills = Vec::new();
+    for _ in 0..12 {
+        hills.push([
+            rng.random::<f64>() * 10_000.0,
+            rng.random::<f64>() * 10_000.0,
+            300.0 + rng.random::<f64>() * 500.0,
+            300.0 + rng.random::<f64>() * 500.0,
+        ]);
+    }
+    let t = Hills {
+        bounds: square(10_000.0),
+        cell: 30.0,
+        base: 100.0,
+        hills,
+    };
+    let s = Settings::table2()
+        .with_ceiling(500.0)
+        .with_clearance(20.0)
+        .with_radius(100.0)
+        .with_length_unit(30.0);
+    let mut cps = Vec::new();
+    while cps.len() < n {
+        let p = [
+            500.0 + rng.random::<f64>() * 9000.0,
+            500.0 + rng.random::<f64>() * 9000.0,
+        ];
+        if t.height(p[0], p[1]).unwrap() < 350.0 {
+            cps.push(p);
+        }
+    }
+    (t, cps, s)
+}
+
+fn ring(n: usize, c: [f64; 2], r: f64) -> Vec<[f64; 2]> {
+    (0..n)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            [c[0] + r * a.cos(), c[1] + r * a.sin()]
+        })
+        .collect()
+}
+
+// ---------------------------------------------------------------- spline
+
+#[test]
+fn spline_interpolates_and_is_c2_at_the_seam() {
+    let mut rng = Pcg64::seed_from_u64(5);
+    for n in [3, 4, 7, 40] {
+        let pts: Vec<[f64; 2]> = (0..n)
+            .map(|_| [rng.random::<f64>() * 100.0, rng.random::<f64>() * 100.0])
+            .collect();
+        let s = ClosedSpline::new(&pts);
+        for (i, p) in pts.iter().enumerate() {
+            let q = s.eval(s.knot(i));
+            assert!((q[0] - p[0]).abs() < 1e-9 && (q[1] - p[1]).abs() < 1e-9);
+        }
+        // The seam: the last piece's end against the first piece's start.
+        let eps = 1e-7;
+        let (p0, d0, dd0) = s.eval_derivs(0.0);
+        let (p1, d1, dd1) = s.eval_derivs(s.period() - eps);
+        for c in 0..2 {
+            assert!((p0[c] - p1[c]).abs() < 1e-4, "value at the seam");
+            assert!(
+                (d0[c] - d1[c]).abs() < 1e-4 * (1.0 + d0[c].abs()),
+                "slope at the seam"
+            );
+            assert!(
+                (dd0[c] - dd1[c]).abs() < 1e-3 * (1.0 + dd0[c].abs()),
+                "curvature at the seam: {} vs {}",
+                dd0[c],
+                dd1[c]
+            );
+        }
+        // And at every interior knot.
+        for i in 1..n {
+            let t = s.knot(i);
+            let (_, a1, a2) = s.eval_derivs(t - eps);
+            let (_, b1, b2) = s.eval_derivs(t + eps);
+            for c in 0..2 {
+                assert!((a1[c] - b1[c]).abs() < 1e-4 * (1.0 + a1[c].abs()));
+                assert!((a2[c] - b2[c]).abs() < 1e-3 * (1.0 + a2[c].abs()));
+            }
+        }
+    }
+}
+
+/// Independent construction: the 4n unknown polynomial coefficients of the periodic spline
+/// (value at both ends of each piece, C1 and C2 at every knot incl. the seam) solved densely.
+#[test]
+#[allow(clippy::needless_range_loop)]
+fn spline_matches_an_independent_dense_solve() {
+    use nalgebra::{DMatrix, DVector};
+    let pts: Vec<[f64; 2]> = vec![
+        [0.0, 0.0],
+        [10.0, 1.0],
+        [14.0, 9.0],
+        [9.0, 15.0],
+        [2.0, 13.0],
+        [-3.0, 6.0],
+        [-1.0, 2.0],
+    ];
+    let n = pts.len();
+    // centripetal knots: sqrt of the chord
+    let h: Vec<f64> = (0..n)
+        .map(|i| {
+            let (a, b) = (pts[i], pts[(i + 1) % n]);
+            ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2))
+                .sqrt()
+                .sqrt()
+        })
+        .collect();
+    let s = ClosedSpline::new(&pts);
+    for c in 0..2 {
+        let mut a = DMatrix::<f64>::zeros(4 * n, 4 * n);
+        let mut r = DVector::<f64>::zeros(4 * n);
+        let mut row = 0;
+        for i in 0..n {
+            let j = (i + 1) % n;
+            let hi = h[i];
+            // p_i(0) = y_i
+            a[(row, 4 * i)] = 1.0;
+            r[row] = pts[i][c];
+            row += 1;
+            // p_i(h) = y_{i+1}
+            for k in 0..4 {
+                a[(row, 4 * i + k)] = hi.powi(k as i32);
+            }
+            r[row] = pts[j][c];
+            row += 1;
+            // p_i'(h) = p_j'(0)
+            for k in 1..4 {
+                a[(row, 4 * i + k)] = k as f64 * hi.powi(k as i32 - 1);
+            }
+            a[(row, 4 * j + 1)] -= 1.0;
+            row += 1;
+            // p_i''(h) = p_j''(0)
+            a[(row, 4 * i + 2)] = 2.0;
+            a[(row, 4 * i + 3)] = 6.0 * hi;
+            a[(row, 4 * j + 2)] -= 2.0;
+            row += 1;
+        }
+        let x = a.lu().solve(&r).expect("the periodic system is regular");
+        let mut t0 = 0.0;
+        for i in 0..n {
+            for f in [0.0, 0.21, 0.5, 0.77, 0.99] {
+                let u: f64 = f * h[i];
+                let want: f64 = (0..4).map(|k| x[4 * i + k] * u.powi(k as i32)).sum();
+                let got = s.eval(t0 + u)[c];
+                assert!(
+                    (want - got).abs() < 1e-9,
+                    "piece {i} u {u}: {want} vs {got}"
+                );
+            }
+            t0 += h[i];
+        }
+    }
+}
+
+// ---------------------------------------------------------------- ACO
+
+#[test]
+fn aco_with_default_polish_finds_the_optimum_of_small_instances() {
+    let mut rng = Pcg64::seed_from_u64(99);
+    for n in 4..=9 {
+        let pts: Vec<[f64; 2]> = (0..n)
+            .map(|_| [rng.random::<f64>(), rng.random::<f64>()])
+            .collect();
+        // brute force over permutations fixing 0
+        let mut rest: Vec<usize> = (1..n).collect();
+        let mut best = f64::INFINITY;
+        permute(&mut rest, 0, &mut |p| {
+            let mut t = vec![0];
+            t.extend_from_slice(p);
+            best = best.min(aco::tour_length(&pts, &t));
+        });
+        let t = aco::order(&pts, &aco::AcoSettings::default(), &mut rng);
+        let mut sorted = t.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..n).collect::<Vec<_>>());
+        assert!(aco::tour_length(&pts, &t) <= best * (1.0 + 1e-9));
+    }
+}
+
+fn permute(v: &mut Vec<usize>, k: usize, f: &mut impl FnMut(&[usize])) {
+    if k == v.len() {
+        f(v);
+        return;
+    }
+    for i in k..v.len() {
+        v.swap(k, i);
+        permute(v, k + 1, f);
+        v.swap(k, i);
+    }
+}
+
+#[test]
+fn polish_never_worsens_an_ant_system_tour() {
+    let mut rng = Pcg64::seed_from_u64(4);
+    for _ in 0..5 {
+        let pts: Vec<[f64; 2]> = (0..40)
+            .map(|_| [rng.random::<f64>(), rng.random::<f64>()])
+            .collect();
+        let s = aco::AcoSettings {
+            polish: false,
+            iterations: 20,
+            ..Default::default()
+        };
+        let mut t = aco::order(&pts, &s, &mut rng);
+        let before = aco::tour_length(&pts, &t);
+        aco::polish(&pts, &mut t);
+        assert!(aco::tour_length(&pts, &t) <= before + 1e-12);
+    }
+}
+
+// ---------------------------------------------------------------- utility
+
+fn evaluator<'a>(t: &'a dyn Terrain, cps: &[[f64; 2]], s: &Settings) -> utility::Evaluator<'a> {
+    plan::ga::make_evaluator(t, cps, s, false)
+}
+
+#[test]
+fn a_path_through_a_wall_counts_its_collided_points() {
+    let t = Wall { wall_x: 800.0 };
+    let s = Settings::table2()
+        .with_ceiling(50.0)
+        .with_clearance(10.0)
+        .with_radius(5.0)
+        .with_sampling(Sampling::Points(2000));
+    // A ring of radius 350 around (500, 500) reaches x = 850: the part beyond x = 800 collides.
+    let ctrl = ring(24, [500.0, 500.0], 350.0);
+    let ev = evaluator(&t, &ctrl, &s);
+    let mut ws = utility::Workspace::default();
+    let u = ev.evaluate_points(&ctrl, &mut ws);
+    let spline = ClosedSpline::new(&ctrl);
+    let samples = spline.sample_vec(2000);
+    let expected = samples.iter().filter(|p| p.p[0] > 800.0).count();
+    assert!(expected > 100, "the test geometry must collide");
+    assert_eq!(u.f4 as usize, expected);
+    // Independently: the arc of a circle beyond x = 800 is 2*acos(300/350)/(2 pi) of it.
+    let frac = 2.0 * (300.0f64 / 350.0).acos() / std::f64::consts::TAU;
+    assert!(
+        (u.f4 / 2000.0 - frac).abs() < 0.01,
+        "{} vs {frac}",
+        u.f4 / 2000.0
+    );
+    // Length close to the circle's; every control point is on the path.
+    assert!((u.f1 - std::f64::consts::TAU * 350.0).abs() < 0.5);
+    assert!(u.f2 < 0.5 && u.f3.abs() < 1e-12);
+    let want = 10.0 * u.f1 + 1000.0 * u.f4;
+    assert!((u.f - want).abs() < 1e-6 * want);
+    assert!((u.fitness - 1.0 / u.f).abs() < 1e-15);
+}
+
+#[test]
+fn an_unvisited_checkpoint_counts_once_with_its_distance() {
+    let t = Wall { wall_x: 2000.0 };
+    let s = Settings::table2()
+        .with_ceiling(50.0)
+        .with_clearance(10.0)
+        .with_radius(5.0)
+        .with_sampling(Sampling::Points(4000));
+    let ctrl = ring(16, [500.0, 500.0], 200.0);
+    // The centre is 200 from the path; one checkpoint on the path.
+    let cps = vec![[500.0, 500.0], ctrl[3]];
+    let ev = evaluator(&t, &cps, &s);
+    let mut ws = utility::Workspace::default();
+    let u = ev.evaluate_points(&ctrl, &mut ws);
+    assert!((u.f2 - 1.0).abs() < 1e-12, "f2 = {}", u.f2);
+    // Brute-force distance to the sampled path.
+    let samples = ClosedSpline::new(&ctrl).sample_vec(4000);
+    let d = samples
+        .iter()
+        .map(|p| ((p.p[0] - 500.0).powi(2) + (p.p[1] - 500.0).powi(2)).sqrt())
+        .fold(f64::INFINITY, f64::min);
+    assert!((u.f3 - d).abs() < 0.05, "f3 {} vs {d}", u.f3);
+    assert!(u.f4 < 0.5);
+}
+
+#[test]
+fn sharp_turns_are_counted_at_control_points() {
+    // Thin isosceles triangle: angles 20, 80, 80 degrees -> one turn below 60 degrees.
+    let a = 20f64.to_radians();
+    let tri = [
+        [0.0, 0.0],
+        [100.0, -100.0 * (a / 2.0).tan()],
+        [100.0, 100.0 * (a / 2.0).tan()],
+    ];
+    assert_eq!(utility::sharp_turns(&tri, 60f64.to_radians().cos()), 1);
+    assert_eq!(utility::sharp_turns(&tri, 85f64.to_radians().cos()), 3);
+    // A regular hexagon (120 degrees everywhere) has none.
+    assert_eq!(
+        utility::sharp_turns(&ring(6, [0.0, 0.0], 1.0), 60f64.to_radians().cos()),
+        0
+    );
+}
+
+// ---------------------------------------------------------------- initial populations
+
+#[test]
+fn ga5_inserts_one_control_point_per_collided_section() {
+    let (t, cps, s) = hills_problem(40, 21);
+    let s = s.with_population(6);
+    let problem = Problem {
+        terrain: &t,
+        checkpoints: cps.clone(),
+        settings: s.clone(),
+    };
+    let ev = plan::ga::make_evaluator(&t, &cps, &s, false);
+    let initial = init::initial_population(&problem, &s, &ev, Method::Ga5, 1);
+    // The ACO baseline's collided sections, counted independently from the sample flags.
+    let tour: Vec<[f64; 2]> = initial.aco_order.iter().map(|&i| cps[i]).collect();
+    let mut ws = utility::Workspace::default();
+    ev.evaluate_points(&tour, &mut ws);
+    let mut sections: Vec<u32> = ws
+        .piece
+        .iter()
+        .zip(&ws.hit)
+        .filter(|(_, &h)| h)
+        .map(|(&p, _)| p)
+        .collect();
+    sections.dedup();
+    sections.sort_unstable();
+    sections.dedup();
+    assert!(
+        !sections.is_empty(),
+        "the test terrain must make the ACO spline collide"
+    );
+    assert_eq!(initial.inserted, sections.len());
+    assert_eq!(initial.baseline.len(), 40 + sections.len());
+    // Checkpoints stay in the design vector, in tour order; each insertion follows its section's
+    // first control point.
+    let mut k = 0;
+    for (j, p) in tour.iter().enumerate() {
+        assert_eq!(initial.baseline[k], *p);
+        k += 1;
+        if sections.contains(&(j as u32)) {
+            k += 1;
+        }
+    }
+    // Every individual has the grown dimension; individual 0 is the baseline itself.
+    for ind in &initial.population {
+        assert_eq!(ind.genome.len(), 2 * (40 + sections.len()));
+    }
+    assert_eq!(
+        initial.population[0].genome,
+        ev.normalise(&initial.baseline)
+    );
+    assert_eq!(initial.evaluations, 1 + 6);
+}
+
+#[test]
+fn ga3_and_ga4_insert_points_from_the_terrain_above_the_ceiling() {
+    let (t, cps, s) = hills_problem(40, 21);
+    let s = s.with_population(4);
+    let problem = Problem {
+        terrain: &t,
+        checkpoints: cps.clone(),
+        settings: s.clone(),
+    };
+    let ev = plan::ga::make_evaluator(&t, &cps, &s, false);
+    let danger = init::danger_points(&problem, &s);
+    assert!(danger
+        .iter()
+        .all(|p| t.height(p[0], p[1]).unwrap() > s.ceiling - s.clearance));
+    for m in [Method::Ga3, Method::Ga4] {
+        let i = init::initial_population(&problem, &s, &ev, m, 3);
+        assert!(i.inserted > 0, "{m}");
+        assert_eq!(i.baseline.len(), 40 + i.inserted);
+    }
+    let g1 = init::initial_population(&problem, &s, &ev, Method::Ga1, 3);
+    assert_eq!(g1.population[0].genome.len(), 80);
+    assert!(g1.aco_order.is_empty());
+}
+
+// ---------------------------------------------------------------- runs
+
+#[test]
+fn a_run_is_deterministic_for_a_seed_and_across_thread_counts() {
+    let (t, cps, s) = hills_problem(20, 8);
+    let problem = Problem {
+        terrain: &t,
+        checkpoints: cps,
+        settings: s.with_generations(60).with_population(10),
+    };
+    let go = |threads: usize, seed: u64| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| plan::run(&problem, Method::Ga5, seed, &mut |_| {}).unwrap())
+    };
+    let a = serde_json::to_string(&go(1, 42)).unwrap();
+    let b = serde_json::to_string(&go(2, 42)).unwrap();
+    let c = serde_json::to_string(&go(2, 42)).unwrap();
+    let d = serde_json::to_string(&go(2, 43)).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(b, c);
+    assert_ne!(a, d, "a different seed should give a different run");
+}
+
+#[test]
+fn a_run_reports_consistent_history_and_counts() {
+    let (t, cps, s) = hills_problem(40, 21);
+    let g = 150;
+    let problem = Problem {
+        terrain: &t,
+        checkpoints: cps.clone(),
+        settings: s.with_generations(g),
+    };
+    let mut seen = 0;
+    let r = plan::run(&problem, Method::Ga5, 7, &mut |_| seen += 1).unwrap();
+    assert_eq!(seen, g + 1);
+    assert_eq!(r.history.len(), g + 1);
+    assert_eq!(r.generations, g);
+    // p initial + 1 baseline check + (p - 1) per generation (the elite is not re-evaluated).
+    assert_eq!(r.evaluations, 20 + 1 + 19 * g as u64);
+    assert_eq!(r.history.last().unwrap().evaluations, r.evaluations);
+    for w in r.history.windows(2) {
+        assert!(
+            w[1].best_fitness >= w[0].best_fitness,
+            "elitism keeps the best"
+        );
+    }
+    // The path is at most half a cell apart and the reported terms are consistent.
+    for k in 0..r.path.len() {
+        let (a, b) = (r.path[k], r.path[(k + 1) % r.path.len()]);
+        assert!(((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt() <= 15.0 + 1e-6);
+    }
+    let mut order = r.order.clone();
+    order.sort_unstable();
+    assert_eq!(order, (0..40).collect::<Vec<_>>());
+    assert_eq!(r.unvisited.len() as f64, r.utility.f2);
+    assert_eq!(r.control_points.len(), 40 + r.inserted);
+    // GA_5 improves on its own initial population.
+    assert!(r.history.last().unwrap().best_fitness > r.history[0].best_fitness);
+}
+
+#[test]
+fn early_stop_only_outside_paper_mode() {
+    let (t, cps, s) = hills_problem(12, 30);
+    let s = s
+        .with_ceiling(2000.0) // nothing collides: feasible quickly
+        .with_generations(2000)
+        .with_population(8)
+        .with_stall_generations(Some(30));
+    let p = Problem {
+        terrain: &t,
+        checkpoints: cps.clone(),
+        settings: s.clone(),
+    };
+    let r = plan::run(&p, Method::Ga2, 1, &mut |_| {}).unwrap();
+    assert!(r.generations < 2000, "stopped at {}", r.generations);
+    assert!(r.utility.feasible());
+    let p = Problem {
+        terrain: &t,
+        checkpoints: cps,
+        settings: s.with_generations(200).with_paper(true),
+    };
+    let r = plan::run(&p, Method::Ga2, 1, &mut |_| {}).unwrap();
+    assert_eq!(r.generations, 200);
+}
+
+// ---------------------------------------------------------------- refusals
+
+fn refuse(t: &dyn Terrain, cps: Vec<[f64; 2]>, s: Settings) -> PlanError {
+    let p = Problem {
+        terrain: t,
+        checkpoints: cps,
+        settings: s,
+    };
+    let mut called = false;
+    let e = plan::run(&p, Method::Ga5, 1, &mut |_| called = true).unwrap_err();
+    assert!(!called, "refused before any GA ran");
+    e
+}
+
+#[test]
+fn infeasible_input_is_refused_before_any_ga_runs() {
+    let t = Wall { wall_x: 800.0 };
+    let ok = Settings::table2()
+        .with_ceiling(50.0)
+        .with_clearance(10.0)
+        .with_generations(5);
+    let good = vec![[100.0, 100.0], [500.0, 200.0], [300.0, 600.0]];
+    assert!(matches!(
+        refuse(&t, good[..2].to_vec(), ok.clone()),
+        PlanError::TooFewCheckpoints(2)
+    ));
+    let mut nan = good.clone();
+    nan[1][0] = f64::NAN;
+    assert!(matches!(
+        refuse(&t, nan, ok.clone()),
+        PlanError::BadCheckpoint { index: 1, .. }
+    ));
+    let mut out = good.clone();
+    out[2] = [1500.0, 10.0];
+    let e = refuse(&t, out, ok.clone());
+    assert!(matches!(e, PlanError::OutsideTerrain { index: 2, .. }));
+    assert!(!e.is_infeasible());
+    let mut high = good.clone();
+    high[0] = [900.0, 500.0]; // on the wall: 100 m ground above a 50 m ceiling
+    let e = refuse(&t, high, ok.clone());
+    assert!(
+        matches!(e, PlanError::CheckpointTooHigh { index: 0, .. }),
+        "{e}"
+    );
+    assert!(e.is_infeasible());
+    assert!(e.to_string().contains("checkpoint #1"));
+    // Ground 0, ceiling 50, clearance 60: within Sd of AL.
+    let e = refuse(&t, good.clone(), ok.clone().with_clearance(60.0));
+    assert!(matches!(e, PlanError::CheckpointTooHigh { .. }));
+    for s in [
+        ok.clone().with_ceiling(f64::NAN),
+        ok.clone().with_radius(f64::NAN),
+        ok.clone().with_clearance(f64::INFINITY),
+        ok.clone().with_weights([10.0, f64::NAN, 1.0, 1.0, 1.0]),
+        ok.clone().with_mutation_amplitude(f64::NAN),
+        ok.clone().with_max_turn_deg(f64::NAN),
+        ok.clone().with_population(1),
+        ok.clone().with_sampling(Sampling::Spacing(f64::NAN)),
+    ] {
+        assert!(
+            matches!(
+                refuse(&t, good.clone(), s),
+                PlanError::InvalidParameter { .. }
+            ),
+            "NaN/invalid parameter refused"
+        );
+    }
+}

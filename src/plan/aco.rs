@@ -84,21 +84,18 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
             for _ in 1..n {
                 // eq. 14: p_ij proportional to tau_ij^alpha * eta_ij^beta over unvisited j.
                 let mut sum = 0.0;
-                for j in 0..n {
-                    w[j] = if visited[j] {
-                        0.0
-                    } else {
-                        attract[cur * n + j]
-                    };
-                    sum += w[j];
+                let row = &attract[cur * n..(cur + 1) * n];
+                for ((wj, &vis), &a) in w.iter_mut().zip(&visited).zip(row) {
+                    *wj = if vis { 0.0 } else { a };
+                    sum += *wj;
                 }
                 let next = if sum > 0.0 && sum.is_finite() {
                     let mut r = rng.random::<f64>() * sum;
                     let mut pick = usize::MAX;
-                    for j in 0..n {
-                        if w[j] > 0.0 {
+                    for (j, &wj) in w.iter().enumerate() {
+                        if wj > 0.0 {
                             pick = j;
-                            r -= w[j];
+                            r -= wj;
                             if r <= 0.0 {
                                 break;
                             }
@@ -106,7 +103,9 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
                     }
                     pick
                 } else {
-                    (0..n).find(|&j| !visited[j]).expect("an unvisited checkpoint remains")
+                    (0..n)
+                        .find(|&j| !visited[j])
+                        .expect("an unvisited checkpoint remains")
                 };
                 tour.push(next);
                 visited[next] = true;
@@ -137,7 +136,9 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
 }
 
 fn tour_len_d(d: &[f64], n: usize, t: &[usize]) -> f64 {
-    (0..t.len()).map(|i| d[t[i] * n + t[(i + 1) % t.len()]]).sum()
+    (0..t.len())
+        .map(|i| d[t[i] * n + t[(i + 1) % t.len()]])
+        .sum()
 }
 
 fn nearest_neighbour(d: &[f64], n: usize) -> Vec<usize> {
@@ -232,7 +233,10 @@ fn move_segment(t: &mut [usize], i: usize, len: usize, k: usize, reverse: bool) 
     }
     let anchor = t[k];
     let rest: Vec<usize> = (0..n - len).map(|o| t[(i + len + o) % n]).collect();
-    let pos = rest.iter().position(|&x| x == anchor).expect("anchor outside the segment");
+    let pos = rest
+        .iter()
+        .position(|&x| x == anchor)
+        .expect("anchor outside the segment");
     let mut out = Vec::with_capacity(n);
     out.extend_from_slice(&rest[..=pos]);
     out.extend_from_slice(&seg);

@@ -27,6 +27,9 @@ use crate::terrain::Terrain;
 use super::utility::{Evaluator, GridCache, Heights, Sampling, Workspace};
 use super::{GenerationRecord, Settings, Utility};
 
+/// Relative fitness gain below which a feasible run counts as stalled (early stop).
+pub const STALL_GAIN: f64 = 1e-4;
+
 /// One design and its utility.
 #[derive(Debug, Clone)]
 pub struct Individual {
@@ -73,7 +76,13 @@ pub fn make_evaluator<'a>(
         heights,
         bounds: terrain.bounds(),
         checkpoints: checkpoints.to_vec(),
-        weights: s.weights,
+        weights: [
+            s.weights[0] / s.length_unit,
+            s.weights[1],
+            s.weights[2] / s.length_unit,
+            s.weights[3],
+            s.weights[4],
+        ],
         radius: s.radius,
         ceiling: s.ceiling,
         clearance: s.clearance,
@@ -117,7 +126,14 @@ pub fn roulette(fitness: &[f64], total: f64, rng: &mut Pcg64) -> usize {
 
 /// BLX-alpha crossover (eq. 16) of `male` and `female` into `c1`, `c2` (genes clamped to
 /// `[0, 1]`).
-pub fn blx(male: &[f64], female: &[f64], alpha: f64, c1: &mut Vec<f64>, c2: &mut Vec<f64>, rng: &mut Pcg64) {
+pub fn blx(
+    male: &[f64],
+    female: &[f64],
+    alpha: f64,
+    c1: &mut Vec<f64>,
+    c2: &mut Vec<f64>,
+    rng: &mut Pcg64,
+) {
     c1.clear();
     c2.clear();
     for (j, &m) in male.iter().enumerate() {
@@ -181,7 +197,6 @@ pub fn evolve(
     let mut next: Vec<Individual> = pop.clone();
     let mut fitness = vec![0.0; p];
     let mut order: Vec<usize> = (0..p).collect();
-    let mut stall = 0usize;
     let mut generations = 0;
     let (mut c1, mut c2) = (Vec::new(), Vec::new());
     for g in 1..=s.generations {
@@ -201,7 +216,14 @@ pub fn evolve(
         while k < p {
             let m = roulette(&fitness, total, rng);
             let f = roulette(&fitness, total, rng);
-            blx(&pop[m].genome, &pop[f].genome, s.blx_alpha, &mut c1, &mut c2, rng);
+            blx(
+                &pop[m].genome,
+                &pop[f].genome,
+                s.blx_alpha,
+                &mut c1,
+                &mut c2,
+                rng,
+            );
             next[k].genome.clone_from(&c1);
             k += 1;
             if k < p {
@@ -221,9 +243,6 @@ pub fn evolve(
         if pop[bi].utility.fitness > best.utility.fitness {
             best.genome.clone_from(&pop[bi].genome);
             best.utility = pop[bi].utility;
-            stall = 0;
-        } else {
-            stall += 1;
         }
         let rec = GenerationRecord {
             generation: g,
@@ -233,8 +252,12 @@ pub fn evolve(
         observer(&rec);
         history.push(rec);
         if let Some(limit) = s.stall_generations.filter(|_| !s.paper) {
-            if best.utility.feasible() && stall >= limit {
-                break;
+            // Stalled: feasible, and less than STALL_GAIN relative gain over `limit` generations.
+            if best.utility.feasible() && g >= limit {
+                let then = history[history.len() - 1 - limit].best_fitness;
+                if best.utility.fitness <= then * (1.0 + STALL_GAIN) {
+                    break;
+                }
             }
         }
     }

@@ -49,7 +49,13 @@ pub enum Method {
 
 impl Method {
     /// All methods in order.
-    pub const ALL: [Method; 5] = [Method::Ga1, Method::Ga2, Method::Ga3, Method::Ga4, Method::Ga5];
+    pub const ALL: [Method; 5] = [
+        Method::Ga1,
+        Method::Ga2,
+        Method::Ga3,
+        Method::Ga4,
+        Method::Ga5,
+    ];
 
     /// The lowercase name (`ga1` .. `ga5`).
     pub fn name(self) -> &'static str {
@@ -78,7 +84,9 @@ impl std::str::FromStr for Method {
             "ga3" => Ok(Method::Ga3),
             "ga4" => Ok(Method::Ga4),
             "ga5" => Ok(Method::Ga5),
-            _ => Err(format!("unknown method {s:?} (expected ga1, ga2, ga3, ga4 or ga5)")),
+            _ => Err(format!(
+                "unknown method {s:?} (expected ga1, ga2, ga3, ga4 or ga5)"
+            )),
         }
     }
 }
@@ -118,6 +126,11 @@ pub struct Settings {
     pub generations: usize,
     /// Weights a1..a5 (eq. 18).
     pub weights: [f64; 5],
+    /// The length in local units that counts as one "unit" in the length terms: the utility is
+    /// `f = a1 f1 / L + a2 f2 + a3 f3 / L + a4 f4 + a5 f5` with `L = length_unit` (the reported
+    /// `f1`, `f3` stay in local units). 1 for the paper's synthetic terrains; `plan` on a DEM
+    /// uses one DEM cell, as the paper's rural-4 case works on the DEM grid.
+    pub length_unit: f64,
     /// Camera radius Rc.
     pub radius: f64,
     /// Safe distance Sd.
@@ -150,7 +163,8 @@ pub struct Settings {
     /// (an improvement beyond the paper; the final utility is recomputed on the terrain itself).
     pub terrain_cache: bool,
     /// Stop early once the best path is feasible (all checkpoints visited, nothing collided) and
-    /// its fitness has not improved for this many generations (not in the paper).
+    /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
+    /// (not in the paper).
     pub stall_generations: Option<usize>,
     /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop).
     pub paper: bool,
@@ -183,6 +197,7 @@ impl Settings {
             population: 20,
             generations: 1000,
             weights: [10.0, 750.0, 1.0, 1000.0, 100.0],
+            length_unit: 1.0,
             radius: 3.0,
             clearance: 1.0,
             max_turn_deg: 60.0,
@@ -226,6 +241,11 @@ impl Settings {
     /// Set the weights a1..a5.
     pub fn with_weights(mut self, w: [f64; 5]) -> Self {
         self.weights = w;
+        self
+    }
+    /// Set the length unit of the length terms.
+    pub fn with_length_unit(mut self, l: f64) -> Self {
+        self.length_unit = l;
         self
     }
     /// Set the camera radius Rc.
@@ -308,12 +328,25 @@ impl Settings {
         }
         for (i, &w) in self.weights.iter().enumerate() {
             if !(w.is_finite() && w >= 0.0) {
-                const NAMES: [&str; 5] = ["weight a1", "weight a2", "weight a3", "weight a4", "weight a5"];
+                const NAMES: [&str; 5] = [
+                    "weight a1",
+                    "weight a2",
+                    "weight a3",
+                    "weight a4",
+                    "weight a5",
+                ];
                 return bad(NAMES[i], w, "a finite number >= 0");
             }
         }
         if self.weights[0] <= 0.0 {
-            return bad("weight a1", self.weights[0], "> 0 (the path length must count)");
+            return bad(
+                "weight a1",
+                self.weights[0],
+                "> 0 (the path length must count)",
+            );
+        }
+        if !(self.length_unit.is_finite() && self.length_unit > 0.0) {
+            return bad("length_unit", self.length_unit, "a finite number > 0");
         }
         if self.radius < 0.0 {
             return bad("radius", self.radius, ">= 0");
@@ -349,7 +382,11 @@ impl Settings {
             return bad("clusters", 0.0, ">= 1");
         }
         if self.ga1_dimension.is_some_and(|d| d < 3) {
-            return bad("ga1_dimension", self.ga1_dimension.unwrap_or(0) as f64, ">= 3");
+            return bad(
+                "ga1_dimension",
+                self.ga1_dimension.unwrap_or(0) as f64,
+                ">= 3",
+            );
         }
         match self.sampling {
             Sampling::Points(n) if n < 3 => return bad("sampling points", n as f64, ">= 3"),
@@ -556,20 +593,29 @@ pub fn run(
     if settings.paper {
         settings = settings.with_paper(true);
     }
-    let eval = ga::make_evaluator(problem.terrain, &problem.checkpoints, &settings, settings.terrain_cache);
+    let eval = ga::make_evaluator(
+        problem.terrain,
+        &problem.checkpoints,
+        &settings,
+        settings.terrain_cache,
+    );
     let init = init::initial_population(problem, &settings, &eval, method, seed);
     let mut rng = substream(seed, stream::GA);
-    let out = ga::evolve(&eval, &settings, init.population, init.evaluations, &mut rng, observer);
+    let out = ga::evolve(
+        &eval,
+        &settings,
+        init.population,
+        init.evaluations,
+        &mut rng,
+        observer,
+    );
     // Final report on the terrain itself (not the cache), with a path at <= half a cell.
     let exact = ga::make_evaluator(problem.terrain, &problem.checkpoints, &settings, false);
     let mut ws = utility::Workspace::default();
     let utility = exact.evaluate(&out.best, &mut ws);
     let control_points = ws.ctrl.clone();
     let half = (problem.terrain.cell_size() * 0.5).max(f64::MIN_POSITIVE);
-    let count = ((ws.spline.length() / half).ceil() as usize)
-        .max(ws.path.len())
-        .clamp(3, utility::MAX_SAMPLES * 4);
-    let path: Vec<[f64; 2]> = ws.spline.sample_vec(count).iter().map(|p| p.p).collect();
+    let path = ws.spline.sample_max_step(half, utility::MAX_SAMPLES * 4);
     let (order, unvisited) = visit_order(&problem.checkpoints, &path, settings.radius);
     let min_clearance = min_clearance(problem.terrain, &path, settings.ceiling);
     Ok(PlanResult {
@@ -591,7 +637,11 @@ pub fn run(
 
 /// The order in which `path` passes the checkpoints (by the index of each checkpoint's closest
 /// path point), and the checkpoints farther than `radius` from the path.
-pub fn visit_order(checkpoints: &[[f64; 2]], path: &[[f64; 2]], radius: f64) -> (Vec<usize>, Vec<usize>) {
+pub fn visit_order(
+    checkpoints: &[[f64; 2]],
+    path: &[[f64; 2]],
+    radius: f64,
+) -> (Vec<usize>, Vec<usize>) {
     let n = path.len();
     let mut pos = Vec::with_capacity(checkpoints.len());
     let mut unvisited = Vec::new();
@@ -603,7 +653,11 @@ pub fn visit_order(checkpoints: &[[f64; 2]], path: &[[f64; 2]], radius: f64) -> 
             let (vx, vy) = (b[0] - a[0], b[1] - a[1]);
             let (wx, wy) = (c[0] - a[0], c[1] - a[1]);
             let l2 = vx * vx + vy * vy;
-            let t = if l2 > 0.0 { ((wx * vx + wy * vy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+            let t = if l2 > 0.0 {
+                ((wx * vx + wy * vy) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let d2 = (wx - t * vx).powi(2) + (wy - t * vy).powi(2);
             if d2 < best.0 {
                 best = (d2, j);

@@ -16,11 +16,7 @@
 //! length (the paper's `dn` discretisation, eq. 19).
 
 /// Gauss-Legendre nodes on [0, 1] (3 points) and their weights.
-const GL_NODES: [f64; 3] = [
-    0.112_701_665_379_258_3,
-    0.5,
-    0.887_298_334_620_741_7,
-];
+const GL_NODES: [f64; 3] = [0.112_701_665_379_258_3, 0.5, 0.887_298_334_620_741_7];
 const GL_WEIGHTS: [f64; 3] = [5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0];
 /// Arc-length table resolution: sub-intervals per spline piece.
 const SUBDIV: usize = 4;
@@ -60,6 +56,8 @@ pub struct SplinePoint {
     pub p: [f64; 2],
     /// Spline piece the sample lies on (index into [`ClosedSpline::points`]).
     pub piece: usize,
+    /// Global curve parameter of the sample.
+    pub t: f64,
 }
 
 impl ClosedSpline {
@@ -277,7 +275,11 @@ impl ClosedSpline {
     /// Position, first and second derivative at global parameter `t` (modulo the period).
     pub fn eval_derivs(&self, t: f64) -> ([f64; 2], [f64; 2], [f64; 2]) {
         if self.coef.is_empty() {
-            return (self.pts.first().copied().unwrap_or([0.0; 2]), [0.0; 2], [0.0; 2]);
+            return (
+                self.pts.first().copied().unwrap_or([0.0; 2]),
+                [0.0; 2],
+                [0.0; 2],
+            );
         }
         let period = self.period();
         let t = t.rem_euclid(period);
@@ -323,7 +325,14 @@ impl ClosedSpline {
         if self.coef.is_empty() || total <= 0.0 {
             let p = self.pts.first().copied().unwrap_or([0.0; 2]);
             for k in 0..count {
-                out(k, SplinePoint { p, piece: 0 });
+                out(
+                    k,
+                    SplinePoint {
+                        p,
+                        piece: 0,
+                        t: 0.0,
+                    },
+                );
             }
             return;
         }
@@ -348,8 +357,10 @@ impl ClosedSpline {
                 0.0
             };
             let [v0, v1] = self.spd[j];
-            let frac = if v0 > 1e-12 * ls.max(1e-300) / du && v1 > 1e-12 * ls.max(1e-300) / du {
-                let (m0, m1) = (ls / (v0 * du), ls / (v1 * du));
+            // Slopes are limited to [0, 3] (Fritsch-Carlson) so the interpolant stays monotone.
+            let frac = if ls > 0.0 && v0 > 0.0 && v1 > 0.0 {
+                let m0 = (ls / (v0 * du)).min(3.0);
+                let m1 = (ls / (v1 * du)).min(3.0);
                 let (t2, t3) = (tau * tau, tau * tau * tau);
                 let f = (t3 - 2.0 * t2 + tau) * m0 + (-2.0 * t3 + 3.0 * t2) + (t3 - t2) * m1;
                 f.clamp(0.0, 1.0)
@@ -362,9 +373,54 @@ impl ClosedSpline {
                 SplinePoint {
                     p: self.eval_piece(piece, u),
                     piece,
+                    t: self.t[piece] + u,
                 },
             );
         }
+    }
+
+    /// The closed curve as points at most `max_step` apart (chord), starting at the first
+    /// control point; the last point does not repeat the first. Starts from the arc-length
+    /// discretisation and bisects, in the curve parameter, any step that is still too long.
+    pub fn sample_max_step(&self, max_step: f64, limit: usize) -> Vec<[f64; 2]> {
+        let count = ((self.length() / max_step).ceil() as usize).clamp(3, limit.max(3));
+        let base = self.sample_vec(count);
+        let period = self.period();
+        let mut out = Vec::with_capacity(count + count / 8);
+        for (k, a) in base.iter().enumerate() {
+            out.push(a.p);
+            let (bt, bp) = match base.get(k + 1) {
+                Some(b) => (b.t, b.p),
+                None => (period, self.eval(0.0)),
+            };
+            self.refine(a.t, a.p, bt, bp, max_step, 40, &mut out);
+            if out.len() > limit {
+                break;
+            }
+        }
+        out
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn refine(
+        &self,
+        ta: f64,
+        pa: [f64; 2],
+        tb: f64,
+        pb: [f64; 2],
+        max: f64,
+        depth: u32,
+        out: &mut Vec<[f64; 2]>,
+    ) {
+        let d = ((pb[0] - pa[0]).powi(2) + (pb[1] - pa[1]).powi(2)).sqrt();
+        if d <= max || depth == 0 || tb <= ta {
+            return;
+        }
+        let tm = 0.5 * (ta + tb);
+        let pm = self.eval(tm);
+        self.refine(ta, pa, tm, pm, max, depth - 1, out);
+        out.push(pm);
+        self.refine(tm, pm, tb, pb, max, depth - 1, out);
     }
 
     /// Convenience: the arc-length discretisation as a vector.

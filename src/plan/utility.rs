@@ -131,7 +131,7 @@ pub struct Evaluator<'a> {
     pub bounds: Rect,
     /// Checkpoints, local coordinates.
     pub checkpoints: Vec<[f64; 2]>,
-    /// Weights a1..a5.
+    /// Weights a1..a5, with a1 and a3 already divided by the length unit.
     pub weights: [f64; 5],
     /// Camera radius Rc.
     pub radius: f64,
@@ -216,7 +216,7 @@ impl Evaluator<'_> {
                 piece.push(sp.piece as u32);
                 // eq. 22: collided when AL - h < Sd (or no height at all).
                 let collided = match heights.height(sp.p[0], sp.p[1]) {
-                    Some(h) => !(h <= limit),
+                    Some(h) => h > limit || h.is_nan(),
                     None => true,
                 };
                 f4 += collided as usize;
@@ -235,7 +235,12 @@ impl Evaluator<'_> {
         let mut k = 0;
         while k < n {
             let end = (k + CHUNK).min(n);
-            let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+            let mut bb = [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ];
             for j in k..=end {
                 let p = ws.path[j % n];
                 bb[0] = bb[0].min(p[0]);
