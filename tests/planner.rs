@@ -397,6 +397,7 @@ fn ga5_inserts_one_control_point_per_collided_section() {
     let tour: Vec<[f64; 2]> = initial.aco_order.iter().map(|&i| cps[i]).collect();
     let mut ws = utility::Workspace::default();
     ev.evaluate_points(&tour, &mut ws);
+    ev.mark_collisions(&mut ws);
     let mut sections: Vec<u32> = ws
         .piece
         .iter()

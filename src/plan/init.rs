@@ -49,6 +49,7 @@ pub fn collided_sections(
     ws: &mut Workspace,
 ) -> Vec<(usize, Vec<[f64; 2]>)> {
     eval.evaluate_points(ctrl, ws);
+    eval.mark_collisions(ws);
     let src = ws.spline.source_indices().to_vec();
     let mut out: Vec<(usize, Vec<[f64; 2]>)> = Vec::new();
     for k in 0..ws.path.len() {

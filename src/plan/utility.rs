@@ -19,6 +19,38 @@ use super::Utility;
 
 /// Samples per bounding box used to prune checkpoint-distance queries.
 const CHUNK: usize = 16;
+/// Boxes per super-box (the second pruning level).
+const SUPER: usize = 8;
+const EMPTY_BOX: [f64; 4] = [
+    f64::INFINITY,
+    f64::INFINITY,
+    f64::NEG_INFINITY,
+    f64::NEG_INFINITY,
+];
+
+#[inline]
+fn grow(bb: &mut [f64; 4], p: [f64; 2]) {
+    bb[0] = bb[0].min(p[0]);
+    bb[1] = bb[1].min(p[1]);
+    bb[2] = bb[2].max(p[0]);
+    bb[3] = bb[3].max(p[1]);
+}
+
+#[inline]
+fn merge(bb: &mut [f64; 4], o: &[f64; 4]) {
+    bb[0] = bb[0].min(o[0]);
+    bb[1] = bb[1].min(o[1]);
+    bb[2] = bb[2].max(o[2]);
+    bb[3] = bb[3].max(o[3]);
+}
+
+#[inline]
+fn collided(h: Option<f64>, limit: f64) -> bool {
+    match h {
+        Some(h) => h > limit || h.is_nan(),
+        None => true,
+    }
+}
 /// Upper bound on the number of path samples of one evaluation (a guard against absurd paths).
 pub const MAX_SAMPLES: usize = 400_000;
 
@@ -156,9 +188,10 @@ pub struct Workspace {
     pub path: Vec<[f64; 2]>,
     /// Spline piece of each sample.
     pub piece: Vec<u32>,
-    /// Whether each sample is collided (eq. 22).
+    /// Whether each sample is collided (eq. 22); filled by [`Evaluator::mark_collisions`].
     pub hit: Vec<bool>,
     boxes: Vec<[f64; 4]>,
+    supers: Vec<[f64; 4]>,
 }
 
 impl Evaluator<'_> {
@@ -183,6 +216,16 @@ impl Evaluator<'_> {
         g
     }
 
+    /// Fill `ws.hit` for the samples of the last evaluation (which path points are collided).
+    pub fn mark_collisions(&self, ws: &mut Workspace) {
+        let limit = self.ceiling - self.clearance;
+        ws.hit.clear();
+        for p in &ws.path {
+            ws.hit
+                .push(collided(self.heights.height(p[0], p[1]), limit));
+        }
+    }
+
     /// Evaluate a normalised genome. Draws no random numbers.
     pub fn evaluate(&self, genome: &[f64], ws: &mut Workspace) -> Utility {
         let mut ctrl = std::mem::take(&mut ws.ctrl);
@@ -204,58 +247,64 @@ impl Evaluator<'_> {
         }
         .clamp(3, MAX_SAMPLES);
         ws.path.clear();
+        ws.path.resize(count, [0.0; 2]);
         ws.piece.clear();
+        ws.piece.resize(count, 0);
         ws.hit.clear();
-        let limit = self.ceiling - self.clearance;
-        let mut f4 = 0usize;
         {
-            let (path, piece, hit) = (&mut ws.path, &mut ws.piece, &mut ws.hit);
-            let heights = &self.heights;
-            ws.spline.sample_arc_length(count, |_, sp| {
-                path.push(sp.p);
-                piece.push(sp.piece as u32);
-                // eq. 22: collided when AL - h < Sd (or no height at all).
-                let collided = match heights.height(sp.p[0], sp.p[1]) {
-                    Some(h) => h > limit || h.is_nan(),
-                    None => true,
-                };
-                f4 += collided as usize;
-                hit.push(collided);
+            let (path, piece) = (&mut ws.path, &mut ws.piece);
+            ws.spline.sample_arc_length(count, |k, sp| {
+                path[k] = sp.p;
+                piece[k] = sp.piece as u32;
             });
         }
-        // eq. 19: length of the discretised closed curve.
+        // eq. 22: collided when AL - h < Sd (or no height at all).
+        let limit = self.ceiling - self.clearance;
+        let mut f4 = 0usize;
+        match &self.heights {
+            Heights::Grid(g) => {
+                for p in &ws.path {
+                    f4 += collided(g.height(p[0], p[1]), limit) as usize;
+                }
+            }
+            Heights::Direct(t) => {
+                for p in &ws.path {
+                    f4 += collided(t.height(p[0], p[1]), limit) as usize;
+                }
+            }
+        }
+        // eq. 19 (length of the discretised closed curve) and the pruning boxes, in one pass.
         let n = ws.path.len();
         let mut f1 = 0.0;
-        for i in 0..n {
-            let (a, b) = (ws.path[i], ws.path[(i + 1) % n]);
-            f1 += ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        }
-        // Pruning boxes over CHUNK segments each.
         ws.boxes.clear();
-        let mut k = 0;
-        while k < n {
+        ws.supers.clear();
+        let mut sup = EMPTY_BOX;
+        for k in (0..n).step_by(CHUNK) {
             let end = (k + CHUNK).min(n);
-            let mut bb = [
-                f64::INFINITY,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::NEG_INFINITY,
-            ];
-            for j in k..=end {
-                let p = ws.path[j % n];
-                bb[0] = bb[0].min(p[0]);
-                bb[1] = bb[1].min(p[1]);
-                bb[2] = bb[2].max(p[0]);
-                bb[3] = bb[3].max(p[1]);
+            let mut bb = EMPTY_BOX;
+            let mut a = ws.path[k];
+            grow(&mut bb, a);
+            for j in k + 1..=end {
+                let b = ws.path[if j == n { 0 } else { j }];
+                f1 += ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+                grow(&mut bb, b);
+                a = b;
             }
             ws.boxes.push(bb);
-            k = end;
+            merge(&mut sup, &bb);
+            if ws.boxes.len() % SUPER == 0 {
+                ws.supers.push(sup);
+                sup = EMPTY_BOX;
+            }
+        }
+        if ws.boxes.len() % SUPER != 0 {
+            ws.supers.push(sup);
         }
         // eqs. 20-21.
         let mut f2 = 0usize;
         let mut f3 = 0.0;
         for &c in &self.checkpoints {
-            let d = closest_distance(c, &ws.path, &ws.boxes);
+            let d = closest_distance(c, &ws.path, &ws.boxes, &ws.supers, ctrl);
             if d > self.radius {
                 f2 += 1;
                 f3 += d;
@@ -335,25 +384,32 @@ fn chunk_dist2(c: [f64; 2], path: &[[f64; 2]], chunk: usize) -> f64 {
     best
 }
 
-/// Closest distance from `c` to the closed polyline `path`, pruned with per-chunk boxes.
-pub fn closest_distance(c: [f64; 2], path: &[[f64; 2]], boxes: &[[f64; 4]]) -> f64 {
+/// Closest distance from `c` to the closed polyline `path`, pruned with two levels of boxes.
+/// `on_path` are points known to lie on the curve (the control points), used for the first
+/// upper bound.
+pub fn closest_distance(
+    c: [f64; 2],
+    path: &[[f64; 2]],
+    boxes: &[[f64; 4]],
+    supers: &[[f64; 4]],
+    on_path: &[[f64; 2]],
+) -> f64 {
     if path.len() == 1 {
         return ((c[0] - path[0][0]).powi(2) + (c[1] - path[0][1]).powi(2)).sqrt();
     }
-    // Start with the chunk whose box is nearest, then visit only chunks that could beat it.
-    let mut first = 0;
-    let mut first_lb = f64::INFINITY;
-    for (k, bb) in boxes.iter().enumerate() {
-        let lb = box_dist2(c, bb);
-        if lb < first_lb {
-            first_lb = lb;
-            first = k;
-        }
+    let mut best = f64::INFINITY;
+    for q in on_path {
+        best = best.min((c[0] - q[0]).powi(2) + (c[1] - q[1]).powi(2));
     }
-    let mut best = chunk_dist2(c, path, first);
-    for (k, bb) in boxes.iter().enumerate() {
-        if k != first && box_dist2(c, bb) < best {
-            best = best.min(chunk_dist2(c, path, k));
+    for (s, sb) in supers.iter().enumerate() {
+        if box_dist2(c, sb) >= best {
+            continue;
+        }
+        let end = ((s + 1) * SUPER).min(boxes.len());
+        for k in s * SUPER..end {
+            if box_dist2(c, &boxes[k]) < best {
+                best = best.min(chunk_dist2(c, path, k));
+            }
         }
     }
     best.sqrt()
