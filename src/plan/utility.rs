@@ -406,8 +406,8 @@ pub fn closest_distance(
             continue;
         }
         let end = ((s + 1) * SUPER).min(boxes.len());
-        for k in s * SUPER..end {
-            if box_dist2(c, &boxes[k]) < best {
+        for (k, bb) in boxes.iter().enumerate().take(end).skip(s * SUPER) {
+            if box_dist2(c, bb) < best {
                 best = best.min(chunk_dist2(c, path, k));
             }
         }
