@@ -151,12 +151,9 @@ fn main() {
         let dt = start.elapsed().as_secs_f64();
         let cpu = cpu_seconds() - cpu0;
         println!(
-            "evaluate ({}): {:.0} evaluations/s on one core by wall clock, {:.0} per CPU-second; {:.0} path samples per evaluation, {:.1} us each (checksum {:.3e})",
-            format!(
-                "{}, {}",
-                if cache { "grid cache" } else { "direct terrain" },
-                if points.is_some() { "1000 points" } else { "half-cell spacing" }
-            ),
+            "evaluate ({}, {}): {:.0} evaluations/s on one core by wall clock, {:.0} per CPU-second; {:.0} path samples per evaluation, {:.1} us each (checksum {:.3e})",
+            if cache { "grid cache" } else { "direct terrain" },
+            if points.is_some() { "1000 points" } else { "half-cell spacing" },
             n as f64 / dt,
             n as f64 / cpu,
             samples as f64 / n as f64,
