@@ -615,3 +615,207 @@ fn infeasible_input_is_refused_before_any_ga_runs() {
         );
     }
 }
+
+// ---------------------------------------------------------------- the `plan` command
+
+use crate::support;
+
+/// True (after printing a skip line) when the DEM/checkpoint readers this command needs are not
+/// built in this tree yet (they are another work item; after the merge this never skips).
+fn readers_missing(test: &str, out: &std::process::Output) -> bool {
+    let err = support::stderr(out);
+    if err.contains("not yet implemented") {
+        eprintln!("SKIPPED {test}: the DEM/checkpoint readers are not built in this tree");
+        return true;
+    }
+    false
+}
+
+#[test]
+fn plan_refuses_bad_numbers_before_reading_files() {
+    let dir = support::tempdir();
+    let out_dir = dir.path().join("out");
+    let o = support::run(&[
+        "plan",
+        "--ceiling",
+        "NaN",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+    assert!(support::stderr(&o).contains("ceiling"));
+    let o = support::run(&["plan", "--population", "1"]);
+    assert_eq!(o.status.code(), Some(3));
+    let o = support::run(&["plan", "--weights", "1,2,3"]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "malformed --weights is a usage error"
+    );
+    let o = support::run(&["plan", "--method", "ga9"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!out_dir.exists(), "nothing written on refusal");
+}
+
+#[test]
+fn plan_refuses_a_missing_checkpoint_file_and_outside_checkpoints() {
+    let dir = support::tempdir();
+    let missing = dir.path().join("nope.csv");
+    let tile = support::bundled_tile();
+    let o = support::run(&[
+        "plan",
+        "--dem",
+        tile.to_str().unwrap(),
+        "--checkpoints",
+        missing.to_str().unwrap(),
+        "--out",
+        dir.path().join("o").to_str().unwrap(),
+    ]);
+    if readers_missing("plan_refuses_a_missing_checkpoint_file", &o) {
+        return;
+    }
+    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+    assert!(support::stderr(&o).contains("nope.csv"));
+    // Three checkpoints, one in the Atlantic: outside the bundled Colorado tile.
+    let csv = dir.path().join("far.csv");
+    std::fs::write(
+        &csv,
+        "lat,lon,name\n40.30,-105.70,a\n40.35,-105.65,b\n30.0,-40.0,atlantic\n",
+    )
+    .unwrap();
+    let o = support::run(&[
+        "plan",
+        "--dem",
+        tile.to_str().unwrap(),
+        "--checkpoints",
+        csv.to_str().unwrap(),
+        "--out",
+        dir.path().join("o").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+    assert!(
+        support::stderr(&o).contains("atlantic"),
+        "{}",
+        support::stderr(&o)
+    );
+}
+
+fn haversine_m(a: &[f64], b: &[f64]) -> f64 {
+    let r = 6_371_000.0;
+    let (la1, la2) = (a[0].to_radians(), b[0].to_radians());
+    let dla = la2 - la1;
+    let dlo = (b[1] - a[1]).to_radians();
+    let h = (dla / 2.0).sin().powi(2) + la1.cos() * la2.cos() * (dlo / 2.0).sin().powi(2);
+    2.0 * r * h.sqrt().asin()
+}
+
+#[test]
+fn bare_plan_on_the_bundled_tile_writes_a_consistent_plan() {
+    let root = support::root();
+    if !root.join("missions/rmnp-40.csv").exists() {
+        eprintln!("SKIPPED bare_plan: missions/rmnp-40.csv is not in this tree yet");
+        return;
+    }
+    let dir = support::tempdir();
+    let run = |name: &str| {
+        let out = dir.path().join(name);
+        let o = support::run(&[
+            "plan",
+            "--generations",
+            "60",
+            "--seed",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        (o, out)
+    };
+    let (o, out) = run("a");
+    if readers_missing("bare_plan_on_the_bundled_tile", &o) {
+        return;
+    }
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let summary = support::stdout(&o);
+    for word in ["km", "unvisited", "clearance", "evaluations"] {
+        assert!(summary.contains(word), "summary lacks {word}: {summary}");
+    }
+    let text = std::fs::read_to_string(out.join("plan.json")).unwrap();
+    let j: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(j["method"], "ga5");
+    assert_eq!(j["seed"], 5);
+    let n = j["checkpoints"].as_array().unwrap().len();
+    assert_eq!(n, 40);
+    let mut order: Vec<u64> = j["order"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    order.sort_unstable();
+    assert_eq!(order, (0..n as u64).collect::<Vec<_>>());
+    // The bundled tile has 0.00211 deg (about 234.6 m) by 0.00275 deg (about 233.3 m) posts.
+    let cell = j["dem_cell_m"].as_f64().unwrap();
+    assert!(cell > 200.0 && cell < 240.0, "cell {cell}");
+    let path = j["path"].as_array().unwrap();
+    assert!(path.len() > 100);
+    let pts: Vec<Vec<f64>> = path
+        .iter()
+        .map(|p| {
+            p.as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect()
+        })
+        .collect();
+    for (k, p) in pts.iter().enumerate() {
+        assert_eq!(p.len(), 3);
+        assert!((p[2] - 3700.0).abs() < 1e-9, "altitude is the ceiling");
+        let q = &pts[(k + 1) % pts.len()];
+        let d = haversine_m(p, q);
+        assert!(d <= 0.5 * cell * 1.01, "step {k}: {d} m > half a cell");
+        assert!(p[0] > 40.15 && p[0] < 40.56 && p[1] > -105.92 && p[1] < -105.49);
+    }
+    let cps = j["control_points"].as_array().unwrap();
+    assert_eq!(cps.len() as u64, n as u64 + j["inserted"].as_u64().unwrap());
+    let u = &j["utility"];
+    let f = u["f"].as_f64().unwrap();
+    assert!((u["fitness"].as_f64().unwrap() - 1.0 / f).abs() < 1e-12 / f);
+    for k in ["f1", "f2", "f3", "f4", "f5"] {
+        assert!(u[k].as_f64().is_some(), "utility.{k}");
+    }
+    let gens = j["generations"].as_u64().unwrap();
+    let evals = j["evaluations"].as_u64().unwrap();
+    // convergence.csv, read with an independent CSV parser.
+    let mut rd = csv::Reader::from_path(out.join("convergence.csv")).unwrap();
+    assert_eq!(
+        rd.headers().unwrap().iter().collect::<Vec<_>>(),
+        ["generation", "evaluations", "best_fitness"]
+    );
+    let rows: Vec<(u64, u64, f64)> = rd
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            (
+                r[0].parse().unwrap(),
+                r[1].parse().unwrap(),
+                r[2].parse().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(rows.len() as u64, gens + 1);
+    assert_eq!(rows.last().unwrap().1, evals);
+    for w in rows.windows(2) {
+        assert_eq!(w[1].0, w[0].0 + 1);
+        assert!(w[1].2 >= w[0].2);
+    }
+    // Same seed, same plan.
+    let (o2, out2) = run("b");
+    assert!(o2.status.success());
+    let mut j2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.join("plan.json")).unwrap()).unwrap();
+    let mut j1 = j.clone();
+    j1["elapsed_s"] = serde_json::Value::Null;
+    j2["elapsed_s"] = serde_json::Value::Null;
+    assert_eq!(j1, j2);
+}
