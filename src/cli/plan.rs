@@ -161,7 +161,7 @@ pub fn run(args: PlanArgs) -> CmdResult {
     }
     let extent = tiles.extent();
     for c in &cps {
-        if !(c.lat.is_finite() && c.lon.is_finite()) || !extent.contains(c.lat, c.lon) {
+        if !(c.lat.is_finite() && c.lon.is_finite() && extent.contains(c.lat, c.lon)) {
             return Err(Failure::new(
                 Exit::BadInput,
                 anyhow!(
