@@ -819,3 +819,38 @@ fn bare_plan_on_the_bundled_tile_writes_a_consistent_plan() {
     j2["elapsed_s"] = serde_json::Value::Null;
     assert_eq!(j1, j2);
 }
+
+#[test]
+fn anchored_checkpoints_are_always_visited_outside_paper_mode() {
+    let (t, cps, s) = hills_problem(30, 12);
+    let p = Problem {
+        terrain: &t,
+        checkpoints: cps.clone(),
+        settings: s.clone().with_generations(100).with_population(10),
+    };
+    for m in [Method::Ga2, Method::Ga5] {
+        let r = plan::run(&p, m, 3, &mut |_| {}).unwrap();
+        assert!(r.unvisited.is_empty(), "{m}: {:?}", r.unvisited);
+        assert!(r.utility.f2 < 0.5);
+    }
+    // The projection keeps a control point within the (elliptic, normalised) disk.
+    let a = plan::ga::Anchors {
+        centres: vec![Some([0.5, 0.5]), None],
+        rx: 0.01,
+        ry: 0.02,
+    };
+    let mut g = vec![0.9, 0.1, 0.9, 0.1];
+    a.project(&mut g);
+    let (dx, dy) = ((g[0] - 0.5) / 0.01, (g[1] - 0.5) / 0.02);
+    assert!((dx * dx + dy * dy).sqrt() <= 1.0 + 1e-12);
+    assert_eq!(&g[2..], &[0.9, 0.1], "free points are untouched");
+    // Paper mode has no anchoring.
+    let ev = plan::ga::make_evaluator(&t, &cps, &s, false);
+    let pp = Problem {
+        terrain: &t,
+        checkpoints: cps.clone(),
+        settings: s.clone().with_paper(true).with_population(4),
+    };
+    let i = init::initial_population(&pp, &pp.settings, &ev, Method::Ga2, 1);
+    assert!(i.anchors.is_none());
+}

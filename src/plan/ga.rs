@@ -30,6 +30,41 @@ use super::{GenerationRecord, Settings, Utility};
 /// Relative fitness gain below which a feasible run counts as stalled (early stop).
 pub const STALL_GAIN: f64 = 1e-4;
 
+/// Checkpoint anchoring (an improvement beyond the paper, off in paper mode): the control
+/// point of each checkpoint may move only within the camera radius of it, so the path, which
+/// passes through its control points, always visits every checkpoint (f2 = 0 by construction).
+/// Coordinates are normalised; the disk of radius `Rc` is an ellipse with semi-axes `rx`, `ry`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Anchors {
+    /// Per control point: its checkpoint's normalised position, or `None` for a free point.
+    pub centres: Vec<Option<[f64; 2]>>,
+    /// Allowed normalised offset along x (Rc / width, with a 1% margin).
+    pub rx: f64,
+    /// Allowed normalised offset along y (Rc / height, with a 1% margin).
+    pub ry: f64,
+}
+
+impl Anchors {
+    /// Move every anchored control point of `genome` back into its disk.
+    pub fn project(&self, genome: &mut [f64]) {
+        for (g, c) in genome.chunks_exact_mut(2).zip(&self.centres) {
+            let Some(c) = c else { continue };
+            if self.rx <= 0.0 || self.ry <= 0.0 {
+                g[0] = c[0];
+                g[1] = c[1];
+                continue;
+            }
+            let dx = (g[0] - c[0]) / self.rx;
+            let dy = (g[1] - c[1]) / self.ry;
+            let r = (dx * dx + dy * dy).sqrt();
+            if r > 1.0 {
+                g[0] = c[0] + dx / r * self.rx;
+                g[1] = c[1] + dy / r * self.ry;
+            }
+        }
+    }
+}
+
 /// One design and its utility.
 #[derive(Debug, Clone)]
 pub struct Individual {
@@ -177,6 +212,7 @@ pub fn evolve(
     s: &Settings,
     mut pop: Vec<Individual>,
     evaluations: u64,
+    anchors: Option<&Anchors>,
     rng: &mut Pcg64,
     observer: &mut dyn FnMut(&GenerationRecord),
 ) -> Evolution {
@@ -235,6 +271,11 @@ pub fn evolve(
         if g % s.mutation_every == 0 {
             for ind in next[elites..].iter_mut() {
                 vibrate(&mut ind.genome, s.mutation_amplitude, rng);
+            }
+        }
+        if let Some(a) = anchors {
+            for ind in next[elites..].iter_mut() {
+                a.project(&mut ind.genome);
             }
         }
         evals += evaluate_all(eval, &mut next, &mut ws, elites);

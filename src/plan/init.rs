@@ -39,6 +39,10 @@ pub struct Initial {
     pub inserted: usize,
     /// The baseline control points (local coordinates; empty for GA_1).
     pub baseline: Vec<[f64; 2]>,
+    /// For each baseline control point, the checkpoint it is (`None` for inserted points).
+    pub layout: Vec<Option<usize>>,
+    /// The checkpoint anchoring used (default mode, ACO-based methods).
+    pub anchors: Option<super::ga::Anchors>,
 }
 
 /// The collided points of each section of the closed spline through `ctrl`, grouped by the index
@@ -73,20 +77,21 @@ pub fn insert_per_section(
     baseline: &[[f64; 2]],
     ws: &mut Workspace,
     mut pick: impl FnMut(&[[f64; 2]]) -> Option<[f64; 2]>,
-) -> (Vec<[f64; 2]>, usize) {
+) -> (Vec<[f64; 2]>, Vec<bool>) {
     let sections = collided_sections(eval, baseline, ws);
     let mut out = Vec::with_capacity(baseline.len() + sections.len());
-    let mut inserted = 0;
+    let mut is_new = Vec::with_capacity(baseline.len() + sections.len());
     for (j, p) in baseline.iter().enumerate() {
         out.push(*p);
+        is_new.push(false);
         if let Some((_, pts)) = sections.iter().find(|(s, _)| *s == j) {
             if let Some(q) = pick(pts) {
                 out.push(q);
-                inserted += 1;
+                is_new.push(true);
             }
         }
     }
-    (out, inserted)
+    (out, is_new)
 }
 
 fn nearest(points: &[[f64; 2]], to: [f64; 2]) -> Option<[f64; 2]> {
@@ -138,13 +143,24 @@ pub fn initial_population(
                 utility: Utility::default(),
             })
             .collect();
-        return finish(eval, population, evaluations, Vec::new(), 0, Vec::new());
+        return finish(
+            eval,
+            population,
+            evaluations,
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            None,
+        );
     }
     let mut aco_rng = substream(seed, stream::ACO);
     let order = aco::order(&problem.checkpoints, &s.aco, &mut aco_rng);
     let tour: Vec<[f64; 2]> = order.iter().map(|&i| problem.checkpoints[i]).collect();
-    let (baseline, inserted) = match method {
-        Method::Ga1 | Method::Ga2 => (tour, 0),
+    let (baseline, is_new) = match method {
+        Method::Ga1 | Method::Ga2 => {
+            let n = tour.len();
+            (tour, vec![false; n])
+        }
         Method::Ga3 | Method::Ga4 => {
             let mut fcm_rng = substream(seed, stream::FCM);
             let danger = danger_points(problem, s);
@@ -171,6 +187,28 @@ pub fn initial_population(
             })
         }
     };
+    let mut layout = Vec::with_capacity(baseline.len());
+    let mut next_cp = order.iter();
+    for &new in &is_new {
+        layout.push(if new { None } else { next_cp.next().copied() });
+    }
+    let anchors = s.anchor_checkpoints.then(|| {
+        let b = &eval.bounds;
+        let r = 0.99 * s.radius;
+        super::ga::Anchors {
+            centres: layout
+                .iter()
+                .map(|c| {
+                    c.map(|i| {
+                        let g = eval.normalise(&[problem.checkpoints[i]]);
+                        [g[0], g[1]]
+                    })
+                })
+                .collect(),
+            rx: r / b.width(),
+            ry: r / b.height(),
+        }
+    });
     let base_genome = eval.normalise(&baseline);
     let mut population = Vec::with_capacity(p);
     population.push(Individual {
@@ -179,16 +217,27 @@ pub fn initial_population(
     });
     while population.len() < p {
         // eqs. 25, 34-36: x (1 + amp (0.5 - rand)), in normalised coordinates.
-        let genome = base_genome
+        let mut genome: Vec<f64> = base_genome
             .iter()
             .map(|&x| (x * (1.0 + s.init_amplitude * (0.5 - rng.random::<f64>()))).clamp(0.0, 1.0))
             .collect();
+        if let Some(a) = &anchors {
+            a.project(&mut genome);
+        }
         population.push(Individual {
             genome,
             utility: Utility::default(),
         });
     }
-    finish(eval, population, evaluations, order, inserted, baseline)
+    finish(
+        eval,
+        population,
+        evaluations,
+        order,
+        baseline,
+        layout,
+        anchors,
+    )
 }
 
 fn finish(
@@ -196,9 +245,11 @@ fn finish(
     mut population: Vec<Individual>,
     evaluations: u64,
     aco_order: Vec<usize>,
-    inserted: usize,
     baseline: Vec<[f64; 2]>,
+    layout: Vec<Option<usize>>,
+    anchors: Option<super::ga::Anchors>,
 ) -> Initial {
+    let inserted = layout.iter().filter(|c| c.is_none()).count();
     let mut ws = vec![Workspace::default(); population.len()];
     let n = super::ga::evaluate_all(eval, &mut population, &mut ws, 0);
     Initial {
@@ -207,5 +258,7 @@ fn finish(
         aco_order,
         inserted,
         baseline,
+        layout,
+        anchors,
     }
 }

@@ -166,7 +166,11 @@ pub struct Settings {
     /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
     /// (not in the paper).
     pub stall_generations: Option<usize>,
-    /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop).
+    /// Keep each checkpoint's control point within the camera radius of it (ACO-based methods),
+    /// so every checkpoint is visited by construction (not in the paper).
+    pub anchor_checkpoints: bool,
+    /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop,
+    /// no anchoring).
     pub paper: bool,
 }
 
@@ -214,6 +218,7 @@ impl Settings {
             sampling: Sampling::HalfCell,
             terrain_cache: true,
             stall_generations: None,
+            anchor_checkpoints: true,
             paper: false,
         }
     }
@@ -225,7 +230,13 @@ impl Settings {
             self.aco.polish = false;
             self.terrain_cache = false;
             self.stall_generations = None;
+            self.anchor_checkpoints = false;
         }
+        self
+    }
+    /// Set checkpoint anchoring (ignored in paper mode).
+    pub fn with_anchor_checkpoints(mut self, on: bool) -> Self {
+        self.anchor_checkpoints = on;
         self
     }
     /// Set the population size.
@@ -606,6 +617,7 @@ pub fn run(
         &settings,
         init.population,
         init.evaluations,
+        init.anchors.as_ref(),
         &mut rng,
         observer,
     );
