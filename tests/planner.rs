@@ -445,7 +445,7 @@ fn ga3_and_ga4_insert_points_from_the_terrain_above_the_ceiling() {
         settings: s.clone(),
     };
     let ev = plan::ga::make_evaluator(&t, &cps, &s, false);
-    let danger = init::danger_points(&problem, &s);
+    let danger = init::danger_points(&problem, &s, &ev.bounds);
     assert!(danger
         .iter()
         .all(|p| t.height(p[0], p[1]).unwrap() > s.ceiling - s.clearance));

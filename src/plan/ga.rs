@@ -22,7 +22,7 @@ use rand::Rng;
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
 
-use crate::terrain::Terrain;
+use crate::terrain::{Rect, Terrain};
 
 use super::utility::{Evaluator, GridCache, Heights, Sampling, Workspace};
 use super::{GenerationRecord, Settings, Utility};
@@ -102,14 +102,23 @@ pub fn make_evaluator<'a>(
         Sampling::HalfCell => Sampling::Spacing((cell * 0.5).max(f64::MIN_POSITIVE)),
         other => other,
     };
+    let bounds = domain(terrain, checkpoints, s);
     let heights = if cache && !s.paper {
-        Heights::Grid(GridCache::new(terrain, cell, 16_000_000))
+        // The design box plus a margin for spline overshoot.
+        let (mx, my) = (0.1 * bounds.width(), 0.1 * bounds.height());
+        let region = Rect {
+            x_min: bounds.x_min - mx,
+            y_min: bounds.y_min - my,
+            x_max: bounds.x_max + mx,
+            y_max: bounds.y_max + my,
+        };
+        Heights::Grid(GridCache::new(terrain, region, cell, 16_000_000))
     } else {
         Heights::Direct(terrain)
     };
     Evaluator {
         heights,
-        bounds: terrain.bounds(),
+        bounds,
         checkpoints: checkpoints.to_vec(),
         weights: [
             s.weights[0] / s.length_unit,
@@ -123,6 +132,41 @@ pub fn make_evaluator<'a>(
         clearance: s.clearance,
         cos_turn: s.max_turn_deg.to_radians().cos(),
         sampling,
+    }
+}
+
+/// The design box the genes are normalised over. Paper mode: the terrain's bounding box (the
+/// paper's eq. 24 draws from the terrain's bounds). Otherwise the checkpoints' bounding box
+/// grown by a quarter of its size (at least 20 terrain cells) on every side, clipped to the
+/// terrain, so a large DEM around a small survey does not dilute the search.
+pub fn domain(terrain: &dyn Terrain, checkpoints: &[[f64; 2]], s: &Settings) -> Rect {
+    let tb = terrain.bounds();
+    if s.paper || checkpoints.is_empty() {
+        return tb;
+    }
+    let mut b = Rect {
+        x_min: f64::INFINITY,
+        y_min: f64::INFINITY,
+        x_max: f64::NEG_INFINITY,
+        y_max: f64::NEG_INFINITY,
+    };
+    for c in checkpoints {
+        b.x_min = b.x_min.min(c[0]);
+        b.y_min = b.y_min.min(c[1]);
+        b.x_max = b.x_max.max(c[0]);
+        b.y_max = b.y_max.max(c[1]);
+    }
+    let m = (0.25 * b.width().max(b.height())).max(20.0 * terrain.cell_size());
+    let r = Rect {
+        x_min: (b.x_min - m).max(tb.x_min),
+        y_min: (b.y_min - m).max(tb.y_min),
+        x_max: (b.x_max + m).min(tb.x_max),
+        y_max: (b.y_max + m).min(tb.y_max),
+    };
+    if r.width() > 0.0 && r.height() > 0.0 {
+        r
+    } else {
+        tb
     }
 }
 

@@ -25,6 +25,7 @@ use super::ga::Individual;
 use super::utility::{Evaluator, Workspace};
 use super::voronoi::voronoi_vertices;
 use super::{aco, stream, substream, Method, Problem, Settings, Utility};
+use crate::terrain::Rect;
 
 /// An initial population and what building it cost.
 #[derive(Debug, Clone)]
@@ -105,21 +106,28 @@ fn d2(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
 }
 
-/// Terrain posts above the filter height (eq. 27: `x_s3 > AL`; outside paper mode the filter is
+/// Terrain posts of a regular grid over the design box `domain` (eq. 26) above the filter
+/// height (eq. 27: `x_s3 > AL`; outside paper mode the filter is
 /// `x_s3 > AL - Sd`, matching what eq. 22 counts as collided).
-pub fn danger_points(problem: &Problem, s: &Settings) -> Vec<[f64; 2]> {
+pub fn danger_points(problem: &Problem, s: &Settings, domain: &Rect) -> Vec<[f64; 2]> {
     let limit = if s.paper {
         s.ceiling
     } else {
         s.ceiling - s.clearance
     };
-    problem
-        .terrain
-        .grid_points(s.terrain_points)
-        .into_iter()
-        .filter(|p| p[2] > limit)
-        .map(|p| [p[0], p[1]])
-        .collect()
+    // eq. 26: a regular sample of the surface over the design box.
+    let n = ((s.terrain_points.max(4)) as f64).sqrt().floor() as usize;
+    let mut out = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let x = domain.x_min + domain.width() * (i as f64 + 0.5) / n as f64;
+            let y = domain.y_min + domain.height() * (j as f64 + 0.5) / n as f64;
+            if problem.terrain.height(x, y).is_some_and(|h| h > limit) {
+                out.push([x, y]);
+            }
+        }
+    }
+    out
 }
 
 /// Build and evaluate the initial population of `method`.
@@ -163,10 +171,10 @@ pub fn initial_population(
         }
         Method::Ga3 | Method::Ga4 => {
             let mut fcm_rng = substream(seed, stream::FCM);
-            let danger = danger_points(problem, s);
+            let danger = danger_points(problem, s, &eval.bounds);
             let centres = fcm(&danger, s.clusters, 2.0, 200, &mut fcm_rng);
             let candidates = if method == Method::Ga3 {
-                let b = problem.terrain.bounds();
+                let b = eval.bounds;
                 voronoi_vertices(&centres)
                     .into_iter()
                     .filter(|v| b.contains(v[0], v[1]))

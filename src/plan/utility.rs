@@ -95,10 +95,17 @@ pub struct GridCache {
 }
 
 impl GridCache {
-    /// Sample `terrain` at posts `step` apart over its bounds (voids become NaN, which reads back
-    /// as `None`). The step grows when the grid would exceed `max_posts`.
-    pub fn new(terrain: &dyn Terrain, step: f64, max_posts: usize) -> Self {
-        let b = terrain.bounds();
+    /// Sample `terrain` at posts `step` apart over `region` (clipped to the terrain bounds; voids
+    /// become NaN, which reads back as `None`). The step grows when the grid would exceed
+    /// `max_posts`.
+    pub fn new(terrain: &dyn Terrain, region: Rect, step: f64, max_posts: usize) -> Self {
+        let tb = terrain.bounds();
+        let b = Rect {
+            x_min: region.x_min.max(tb.x_min),
+            y_min: region.y_min.max(tb.y_min),
+            x_max: region.x_max.min(tb.x_max),
+            y_max: region.y_max.min(tb.y_max),
+        };
         let mut step = step.max(1e-9);
         loop {
             let nx = (b.width() / step).ceil() as usize + 1;
