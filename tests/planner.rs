@@ -719,22 +719,21 @@ fn bare_plan_on_the_bundled_tile_writes_a_consistent_plan() {
     let dir = support::tempdir();
     let run = |name: &str| {
         let out = dir.path().join(name);
-        let o = support::run(&[
-            "plan",
-            "--generations",
-            "60",
-            "--seed",
-            "5",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let o = support::run(&["plan", "--seed", "5", "--out", out.to_str().unwrap()]);
         (o, out)
     };
     let (o, out) = run("a");
     if readers_missing("bare_plan_on_the_bundled_tile", &o) {
         return;
     }
-    assert!(o.status.success(), "{}", support::stderr(&o));
+    // Exit 0 with a collision-free path, or 4 (infeasible) when the best path still collides;
+    // plan.json and convergence.csv are written either way.
+    let code = o.status.code();
+    assert!(
+        code == Some(0) || code == Some(4),
+        "{}",
+        support::stderr(&o)
+    );
     let summary = support::stdout(&o);
     for word in ["km", "unvisited", "clearance", "evaluations"] {
         assert!(summary.contains(word), "summary lacks {word}: {summary}");
@@ -784,6 +783,18 @@ fn bare_plan_on_the_bundled_tile_writes_a_consistent_plan() {
     for k in ["f1", "f2", "f3", "f4", "f5"] {
         assert!(u[k].as_f64().is_some(), "utility.{k}");
     }
+    let f4 = u["f4"].as_f64().unwrap();
+    if code == Some(4) {
+        assert!(f4 > 0.5);
+        assert!(support::stderr(&o).contains("closer than"));
+    } else {
+        assert!(f4 < 0.5);
+        assert!(j["min_clearance_m"].as_f64().is_some());
+    }
+    assert!(
+        j["unvisited"].as_array().unwrap().is_empty(),
+        "GA_5 anchors every checkpoint within Rc"
+    );
     let gens = j["generations"].as_u64().unwrap();
     let evals = j["evaluations"].as_u64().unwrap();
     // convergence.csv, read with an independent CSV parser.
@@ -811,7 +822,7 @@ fn bare_plan_on_the_bundled_tile_writes_a_consistent_plan() {
     }
     // Same seed, same plan.
     let (o2, out2) = run("b");
-    assert!(o2.status.success());
+    assert_eq!(o2.status.code(), code);
     let mut j2: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out2.join("plan.json")).unwrap()).unwrap();
     let mut j1 = j.clone();
@@ -853,4 +864,36 @@ fn anchored_checkpoints_are_always_visited_outside_paper_mode() {
     };
     let i = init::initial_population(&pp, &pp.settings, &ev, Method::Ga2, 1);
     assert!(i.anchors.is_none());
+}
+
+#[test]
+fn degenerate_checkpoint_sets_do_not_panic() {
+    let t = Wall { wall_x: 900.0 };
+    let s = Settings::table2()
+        .with_ceiling(50.0)
+        .with_clearance(10.0)
+        .with_radius(5.0)
+        .with_generations(20)
+        .with_population(6);
+    for cps in [
+        vec![[100.0, 100.0]; 3],
+        vec![
+            [100.0, 100.0],
+            [200.0, 100.0],
+            [300.0, 100.0],
+            [400.0, 100.0],
+        ],
+        vec![[100.0, 100.0], [100.0, 100.0], [300.0, 300.0]],
+    ] {
+        for m in Method::ALL {
+            let p = Problem {
+                terrain: &t,
+                checkpoints: cps.clone(),
+                settings: s.clone(),
+            };
+            let r = plan::run(&p, m, 1, &mut |_| {}).unwrap();
+            assert!(r.utility.f.is_finite());
+            assert!(r.path.iter().all(|q| q[0].is_finite() && q[1].is_finite()));
+        }
+    }
 }

@@ -259,7 +259,13 @@ pub fn run(args: PlanArgs) -> CmdResult {
         clearance: settings.clearance,
         radius: settings.radius,
     };
-    let mission = super::flight::after_plan(&route, &args.flight, &args.out)?;
+    // No flyable mission from a path that still collides: the plan files stay for inspection.
+    let collided = result.utility.f4 > 0.5;
+    let mission = if collided {
+        None
+    } else {
+        super::flight::after_plan(&route, &args.flight, &args.out)?
+    };
 
     let length_km = path_length(&result.path) / 1000.0;
     let unvisited: Vec<&str> = result
@@ -297,6 +303,17 @@ pub fn run(args: PlanArgs) -> CmdResult {
     .exit(Exit::Output)?;
     drop(out);
 
+    if collided {
+        return Err(Failure::new(
+            Exit::Infeasible,
+            anyhow!(
+                "the best path found still comes closer than {} m to the terrain at {} of its points; \
+                 no mission files were written (try more --generations, a higher --ceiling, or another --seed)",
+                settings.clearance,
+                result.utility.f4
+            ),
+        ));
+    }
     if args.upload.upload.is_some() {
         let Some(mission) = mission else {
             return Err(Failure::new(
