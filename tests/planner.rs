@@ -385,7 +385,8 @@ fn sharp_turns_are_counted_at_control_points() {
 #[test]
 fn ga5_inserts_one_control_point_per_collided_section() {
     let (t, cps, s) = hills_problem(40, 21);
-    let s = s.with_population(6);
+    // The paper's rule (the default mode's smart insertion is tested below).
+    let s = s.with_population(6).with_smart_insertion(false);
     let problem = Problem {
         terrain: &t,
         checkpoints: cps.clone(),
@@ -499,8 +500,10 @@ fn a_run_reports_consistent_history_and_counts() {
     assert_eq!(seen, g + 1);
     assert_eq!(r.history.len(), g + 1);
     assert_eq!(r.generations, g);
-    // p initial + 1 baseline check + (p - 1) per generation (the elite is not re-evaluated).
-    assert_eq!(r.evaluations, 20 + 1 + 19 * g as u64);
+    // p initial + the baseline checks/insertion trials, then (p - 1) per generation (the elite
+    // is not re-evaluated).
+    assert!(r.history[0].evaluations > 20);
+    assert_eq!(r.evaluations, r.history[0].evaluations + 19 * g as u64);
     assert_eq!(r.history.last().unwrap().evaluations, r.evaluations);
     for w in r.history.windows(2) {
         assert!(
@@ -896,4 +899,39 @@ fn degenerate_checkpoint_sets_do_not_panic() {
             assert!(r.path.iter().all(|q| q[0].is_finite() && q[1].is_finite()));
         }
     }
+}
+
+#[test]
+fn smart_insertion_reduces_the_baseline_collisions() {
+    let (t, cps, s) = hills_problem(40, 21);
+    let s = s.with_population(4);
+    let problem = Problem {
+        terrain: &t,
+        checkpoints: cps.clone(),
+        settings: s.clone(),
+    };
+    let ev = plan::ga::make_evaluator(&t, &cps, &s, false);
+    let smart = init::initial_population(&problem, &s, &ev, Method::Ga5, 1);
+    let plain_s = s.clone().with_smart_insertion(false);
+    let plain = init::initial_population(&problem, &plain_s, &ev, Method::Ga5, 1);
+    let mut ws = utility::Workspace::default();
+    let tour: Vec<[f64; 2]> = smart.aco_order.iter().map(|&i| cps[i]).collect();
+    let before = ev.evaluate_points(&tour, &mut ws);
+    let u_plain = ev.evaluate_points(&plain.baseline, &mut ws);
+    let u_smart = ev.evaluate_points(&smart.baseline, &mut ws);
+    assert!(before.f4 > 0.0);
+    assert!(
+        u_smart.f4 <= u_plain.f4 && u_smart.f <= before.f,
+        "{u_smart:?} vs {u_plain:?}"
+    );
+    // Checkpoints stay in the vector in tour order.
+    let kept: Vec<[f64; 2]> = smart
+        .baseline
+        .iter()
+        .zip(&smart.layout)
+        .filter(|(_, l)| l.is_some())
+        .map(|(p, _)| *p)
+        .collect();
+    assert_eq!(kept, tour);
+    assert!(smart.evaluations > plain.evaluations, "trials are counted");
 }

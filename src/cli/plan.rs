@@ -274,7 +274,7 @@ pub fn run(args: PlanArgs) -> CmdResult {
         .map(|&i| cps[i].name.as_str())
         .collect();
     let clearance = match result.min_clearance {
-        Some(c) => format!("{c:.0} m below the ceiling at the highest ground"),
+        Some(c) => format!("{c:.0} m (ceiling minus the highest ground under the path)"),
         None => "unknown (part of the path leaves the DEM)".to_string(),
     };
     let mut out = std::io::stdout().lock();

@@ -130,6 +130,79 @@ pub fn danger_points(problem: &Problem, s: &Settings, domain: &Rect) -> Vec<[f64
     out
 }
 
+/// GA_5's insertion with a local search (an improvement beyond the paper, default mode only):
+/// for each collided section the type-2 centre (mean of the section's collided points) and
+/// points pushed from it perpendicular to the section's chord, on both sides, by 0.5 to 6 times
+/// the collided extent are tried as the inserted control point, and the one giving the lowest
+/// utility is kept. Repeats for sections still collided, up to `rounds` times. Every trial is
+/// one counted evaluation.
+pub fn smart_insertion(
+    eval: &Evaluator,
+    tour: &[[f64; 2]],
+    ws: &mut Workspace,
+    rounds: usize,
+    cell: f64,
+    evaluations: &mut u64,
+) -> (Vec<[f64; 2]>, Vec<bool>) {
+    let mut ctrl = tour.to_vec();
+    let mut is_new = vec![false; tour.len()];
+    let mut trial = Vec::with_capacity(tour.len() + 16);
+    for _ in 0..rounds {
+        let sections = collided_sections(eval, &ctrl, ws);
+        *evaluations += 1;
+        if sections.is_empty() {
+            break;
+        }
+        // Last section first, so earlier indices stay valid while inserting.
+        for (j, pts) in sections.iter().rev() {
+            let j = *j;
+            let n = ctrl.len();
+            let (a, b) = (ctrl[j], ctrl[(j + 1) % n]);
+            let c = super::fcm::mean(pts);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let l = (dx * dx + dy * dy).sqrt();
+            let perp = if l > 0.0 {
+                [-dy / l, dx / l]
+            } else {
+                [1.0, 0.0]
+            };
+            let ext = pts
+                .iter()
+                .map(|p| d2(*p, c).sqrt())
+                .fold(2.0 * cell, f64::max);
+            let mut best: Option<(f64, [f64; 2])> = None;
+            for k in [0.0, 0.5, 1.0, 2.0, 3.0, 4.5, 6.0] {
+                for side in [1.0, -1.0] {
+                    if k == 0.0 && side < 0.0 {
+                        continue;
+                    }
+                    let q = [
+                        c[0] + side * k * ext * perp[0],
+                        c[1] + side * k * ext * perp[1],
+                    ];
+                    if !eval.bounds.contains(q[0], q[1]) {
+                        continue;
+                    }
+                    trial.clear();
+                    trial.extend_from_slice(&ctrl[..=j]);
+                    trial.push(q);
+                    trial.extend_from_slice(&ctrl[j + 1..]);
+                    let u = eval.evaluate_points(&trial, ws);
+                    *evaluations += 1;
+                    if best.is_none_or(|(f, _)| u.f < f) {
+                        best = Some((u.f, q));
+                    }
+                }
+            }
+            if let Some((_, q)) = best {
+                ctrl.insert(j + 1, q);
+                is_new.insert(j + 1, true);
+            }
+        }
+    }
+    (ctrl, is_new)
+}
+
 /// Build and evaluate the initial population of `method`.
 pub fn initial_population(
     problem: &Problem,
@@ -187,6 +260,14 @@ pub fn initial_population(
                 nearest(&candidates, super::fcm::mean(pts))
             })
         }
+        Method::Ga5 if !s.paper && s.smart_insertion => smart_insertion(
+            eval,
+            &tour,
+            &mut ws,
+            3,
+            problem.terrain.cell_size(),
+            &mut evaluations,
+        ),
         Method::Ga5 => {
             let mut fcm_rng = substream(seed, stream::FCM);
             evaluations += 1;

@@ -166,11 +166,14 @@ pub struct Settings {
     /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
     /// (not in the paper).
     pub stall_generations: Option<usize>,
+    /// GA_5 inserts with a local search around the type-2 centre, in up to 3 rounds
+    /// ([`init::smart_insertion`]; not in the paper).
+    pub smart_insertion: bool,
     /// Keep each checkpoint's control point within the camera radius of it (ACO-based methods),
     /// so every checkpoint is visited by construction (not in the paper).
     pub anchor_checkpoints: bool,
     /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop,
-    /// no anchoring).
+    /// no anchoring, no smart insertion).
     pub paper: bool,
 }
 
@@ -219,6 +222,7 @@ impl Settings {
             terrain_cache: true,
             stall_generations: None,
             anchor_checkpoints: true,
+            smart_insertion: true,
             paper: false,
         }
     }
@@ -231,7 +235,13 @@ impl Settings {
             self.terrain_cache = false;
             self.stall_generations = None;
             self.anchor_checkpoints = false;
+            self.smart_insertion = false;
         }
+        self
+    }
+    /// Set GA_5's smart insertion (ignored in paper mode).
+    pub fn with_smart_insertion(mut self, on: bool) -> Self {
+        self.smart_insertion = on;
         self
     }
     /// Set checkpoint anchoring (ignored in paper mode).
