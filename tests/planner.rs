@@ -503,8 +503,14 @@ fn a_run_reports_consistent_history_and_counts() {
     // p initial + the baseline checks/insertion trials, then (p - 1) per generation (the elite
     // is not re-evaluated).
     assert!(r.history[0].evaluations > 20);
-    assert_eq!(r.evaluations, r.history[0].evaluations + 19 * g as u64);
-    assert_eq!(r.history.last().unwrap().evaluations, r.evaluations);
+    assert_eq!(
+        r.evaluations,
+        r.history[0].evaluations + 19 * g as u64 + r.local_search_evaluations
+    );
+    assert_eq!(
+        r.history.last().unwrap().evaluations + r.local_search_evaluations,
+        r.evaluations
+    );
     for w in r.history.windows(2) {
         assert!(
             w[1].best_fitness >= w[0].best_fitness,
@@ -904,7 +910,7 @@ fn degenerate_checkpoint_sets_do_not_panic() {
 #[test]
 fn smart_insertion_reduces_the_baseline_collisions() {
     let (t, cps, s) = hills_problem(40, 21);
-    let s = s.with_population(4);
+    let s = s.with_population(4).with_smart_insertion(true);
     let problem = Problem {
         terrain: &t,
         checkpoints: cps.clone(),
@@ -934,4 +940,68 @@ fn smart_insertion_reduces_the_baseline_collisions() {
         .collect();
     assert_eq!(kept, tour);
     assert!(smart.evaluations > plain.evaluations, "trials are counted");
+}
+
+/// A plain at 0 with a ring-shaped ridge of height 100 between radii 300 and 350 around
+/// (500, 500).
+struct Ring;
+
+impl Terrain for Ring {
+    fn bounds(&self) -> Rect {
+        square(1000.0)
+    }
+    fn height(&self, x: f64, y: f64) -> Option<f64> {
+        if !self.bounds().contains(x, y) {
+            return None;
+        }
+        let r = ((x - 500.0).powi(2) + (y - 500.0).powi(2)).sqrt();
+        Some(if (300.0..=350.0).contains(&r) {
+            100.0
+        } else {
+            0.0
+        })
+    }
+    fn cell_size(&self) -> f64 {
+        5.0
+    }
+    fn height_range(&self) -> (f64, f64) {
+        (0.0, 100.0)
+    }
+}
+
+#[test]
+fn checkpoints_cut_off_by_high_ground_are_refused_with_the_needed_ceiling() {
+    let cps = vec![[500.0, 500.0], [50.0, 50.0], [950.0, 80.0], [900.0, 950.0]];
+    let s = Settings::table2()
+        .with_ceiling(60.0)
+        .with_clearance(10.0)
+        .with_radius(5.0)
+        .with_generations(5)
+        .with_population(4);
+    let e = refuse(&Ring, cps.clone(), s.clone());
+    match &e {
+        PlanError::Disconnected {
+            cut_off, needed, ..
+        } => {
+            assert_eq!(cut_off, &vec![0]);
+            let n = needed.unwrap();
+            assert!((n - 110.0).abs() <= 1.5, "needed ceiling {n}");
+        }
+        other => panic!("expected Disconnected, got {other}"),
+    }
+    assert!(e.is_infeasible());
+    assert!(e.to_string().contains("#1"), "{e}");
+    // High enough, or in paper mode, it plans.
+    let p = Problem {
+        terrain: &Ring,
+        checkpoints: cps.clone(),
+        settings: s.clone().with_ceiling(115.0),
+    };
+    assert!(plan::run(&p, Method::Ga2, 1, &mut |_| {}).is_ok());
+    let p = Problem {
+        terrain: &Ring,
+        checkpoints: cps,
+        settings: s.with_paper(true),
+    };
+    assert!(plan::run(&p, Method::Ga2, 1, &mut |_| {}).is_ok());
 }

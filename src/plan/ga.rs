@@ -38,9 +38,9 @@ pub const STALL_GAIN: f64 = 1e-4;
 pub struct Anchors {
     /// Per control point: its checkpoint's normalised position, or `None` for a free point.
     pub centres: Vec<Option<[f64; 2]>>,
-    /// Allowed normalised offset along x (Rc / width, with a 1% margin).
+    /// Allowed normalised offset along x (0.9 Rc / width: a margin for the discretised path).
     pub rx: f64,
-    /// Allowed normalised offset along y (Rc / height, with a 1% margin).
+    /// Allowed normalised offset along y (0.9 Rc / height).
     pub ry: f64,
 }
 
@@ -353,4 +353,52 @@ pub fn evolve(
         generations,
         history,
     }
+}
+
+/// Pattern search on the best genome (an improvement beyond the paper, default mode only):
+/// every control point in turn tries moves of `step` along +-x and +-y (in local units,
+/// anchored points staying in their disks); an improving move is kept. The step starts at
+/// `start` and halves down to `min_step`. Stops after `budget` evaluations. Returns the number
+/// of evaluations spent.
+pub fn pattern_search(
+    eval: &Evaluator,
+    best: &mut Vec<f64>,
+    best_u: &mut Utility,
+    anchors: Option<&Anchors>,
+    start: f64,
+    min_step: f64,
+    budget: u64,
+) -> u64 {
+    let mut ws = Workspace::default();
+    let mut used = 0u64;
+    let (sx, sy) = (1.0 / eval.bounds.width(), 1.0 / eval.bounds.height());
+    let mut step = start;
+    let mut trial = best.clone();
+    while step >= min_step && used < budget {
+        let mut improved = false;
+        for k in 0..best.len() / 2 {
+            for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+                if used >= budget {
+                    break;
+                }
+                trial.clone_from(best);
+                trial[2 * k] = (trial[2 * k] + dx * step * sx).clamp(0.0, 1.0);
+                trial[2 * k + 1] = (trial[2 * k + 1] + dy * step * sy).clamp(0.0, 1.0);
+                if let Some(a) = anchors {
+                    a.project(&mut trial);
+                }
+                let u = eval.evaluate(&trial, &mut ws);
+                used += 1;
+                if u.f < best_u.f {
+                    best.clone_from(&trial);
+                    *best_u = u;
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            step *= 0.5;
+        }
+    }
+    used
 }

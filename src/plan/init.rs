@@ -283,7 +283,7 @@ pub fn initial_population(
     }
     let anchors = s.anchor_checkpoints.then(|| {
         let b = &eval.bounds;
-        let r = 0.99 * s.radius;
+        let r = 0.9 * s.radius;
         super::ga::Anchors {
             centres: layout
                 .iter()

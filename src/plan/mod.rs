@@ -19,6 +19,7 @@ pub mod aco;
 pub mod fcm;
 pub mod ga;
 pub mod init;
+pub mod reach;
 pub mod spline;
 pub mod utility;
 pub mod voronoi;
@@ -166,14 +167,22 @@ pub struct Settings {
     /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
     /// (not in the paper).
     pub stall_generations: Option<usize>,
+    /// Refuse, before the GA, checkpoints that no collision-free path can join ([`reach`];
+    /// not in the paper, off in paper mode).
+    pub reach_check: bool,
+    /// After the GA, a pattern search on the best path's control points with at most this
+    /// many evaluations (0 = none; not in the paper, off in paper mode). Its evaluations are
+    /// counted in [`PlanResult::evaluations`] but not in the per-generation history.
+    pub local_search: u64,
     /// GA_5 inserts with a local search around the type-2 centre, in up to 3 rounds
-    /// ([`init::smart_insertion`]; not in the paper).
+    /// ([`init::smart_insertion`]; not in the paper). Off by default: on the bundled RMNP
+    /// tile it left more collided points than the paper's rule.
     pub smart_insertion: bool,
     /// Keep each checkpoint's control point within the camera radius of it (ACO-based methods),
     /// so every checkpoint is visited by construction (not in the paper).
     pub anchor_checkpoints: bool,
     /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop,
-    /// no anchoring, no smart insertion).
+    /// no anchoring, no smart insertion, no local search, no reachability check).
     pub paper: bool,
 }
 
@@ -222,7 +231,9 @@ impl Settings {
             terrain_cache: true,
             stall_generations: None,
             anchor_checkpoints: true,
-            smart_insertion: true,
+            smart_insertion: false,
+            local_search: 2000,
+            reach_check: true,
             paper: false,
         }
     }
@@ -236,7 +247,19 @@ impl Settings {
             self.stall_generations = None;
             self.anchor_checkpoints = false;
             self.smart_insertion = false;
+            self.local_search = 0;
+            self.reach_check = false;
         }
+        self
+    }
+    /// Set the reachability check (ignored in paper mode).
+    pub fn with_reach_check(mut self, on: bool) -> Self {
+        self.reach_check = on;
+        self
+    }
+    /// Set the post-GA pattern-search budget (ignored in paper mode).
+    pub fn with_local_search(mut self, evaluations: u64) -> Self {
+        self.local_search = evaluations;
         self
     }
     /// Set GA_5's smart insertion (ignored in paper mode).
@@ -467,8 +490,10 @@ pub struct PlanResult {
     /// Smallest `AL - terrain` along the final path (conservative per path segment); `None` when
     /// part of the path is outside the terrain.
     pub min_clearance: Option<f64>,
-    /// Utility evaluations.
+    /// Utility evaluations (GA, initialisation and the final local search).
     pub evaluations: u64,
+    /// Of those, the final local search's.
+    pub local_search_evaluations: u64,
     /// Generations run.
     pub generations: usize,
     /// Convergence history.
@@ -520,6 +545,26 @@ pub enum PlanError {
         /// Safe distance Sd.
         clearance: f64,
     },
+    /// The checkpoints lie in different regions of safe ground: every closed path at the
+    /// ceiling comes within Sd of the terrain somewhere ([`reach`]).
+    #[error(
+        "no collision-free path can join all checkpoints at ceiling {ceiling:.1} with clearance {clearance:.1}: checkpoint(s) {} are cut off by ground above {:.1} (checked on a {step:.1} grid over the survey area){}",
+        cut_off.iter().map(|i| format!("#{}", i + 1)).collect::<Vec<_>>().join(", "),
+        ceiling - clearance,
+        match needed { Some(c) => format!("; a ceiling of at least {:.0} would connect them", c.ceil()), None => String::new() }
+    )]
+    Disconnected {
+        /// Checkpoints outside the largest connected group.
+        cut_off: Vec<usize>,
+        /// Altitude limit AL.
+        ceiling: f64,
+        /// Safe distance Sd.
+        clearance: f64,
+        /// The smallest ceiling that would connect them (bottleneck + Sd), when one exists.
+        needed: Option<f64>,
+        /// Grid spacing of the check.
+        step: f64,
+    },
     /// A setting is NaN or out of range.
     #[error("setting {name} = {value} is invalid: need {need}")]
     InvalidParameter {
@@ -538,7 +583,9 @@ impl PlanError {
     pub fn is_infeasible(&self) -> bool {
         matches!(
             self,
-            PlanError::Infeasible(_) | PlanError::CheckpointTooHigh { .. }
+            PlanError::Infeasible(_)
+                | PlanError::CheckpointTooHigh { .. }
+                | PlanError::Disconnected { .. }
         )
     }
 }
@@ -598,6 +645,21 @@ pub fn validate(problem: &Problem) -> Result<(), PlanError> {
             });
         }
     }
+    if problem.settings.reach_check && !problem.settings.paper {
+        let domain = ga::domain(problem.terrain, cps, &problem.settings);
+        let step = 0.5 * problem.terrain.cell_size();
+        let grid = reach::SafetyGrid::new(problem.terrain, domain, cps, step, 4_000_000);
+        if !grid.connected(al - sd) {
+            let needed = grid.bottleneck(al - sd, 1.0).map(|h| h + sd);
+            return Err(PlanError::Disconnected {
+                cut_off: grid.cut_off(al - sd),
+                ceiling: al,
+                clearance: sd,
+                needed,
+                step: grid.step,
+            });
+        }
+    }
     Ok(())
 }
 
@@ -622,7 +684,7 @@ pub fn run(
     );
     let init = init::initial_population(problem, &settings, &eval, method, seed);
     let mut rng = substream(seed, stream::GA);
-    let out = ga::evolve(
+    let mut out = ga::evolve(
         &eval,
         &settings,
         init.population,
@@ -631,6 +693,22 @@ pub fn run(
         &mut rng,
         observer,
     );
+    let mut local_search_evaluations = 0;
+    if settings.local_search > 0 && !settings.paper {
+        let b = &eval.bounds;
+        let start = 0.02 * b.width().max(b.height());
+        let min_step = 0.5 * problem.terrain.cell_size();
+        local_search_evaluations = ga::pattern_search(
+            &eval,
+            &mut out.best,
+            &mut out.best_utility,
+            init.anchors.as_ref(),
+            start,
+            min_step,
+            settings.local_search,
+        );
+        out.evaluations += local_search_evaluations;
+    }
     // Final report on the terrain itself (not the cache), with a path at <= half a cell.
     let exact = ga::make_evaluator(problem.terrain, &problem.checkpoints, &settings, false);
     let mut ws = utility::Workspace::default();
@@ -652,6 +730,7 @@ pub fn run(
         unvisited,
         min_clearance,
         evaluations: out.evaluations,
+        local_search_evaluations,
         generations: out.generations,
         history: out.history,
     })
