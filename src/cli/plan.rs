@@ -83,7 +83,11 @@ pub struct PlanArgs {
     /// Stop once feasible and stalled for this many generations (0 = never; off with --paper).
     #[arg(long, default_value_t = 200)]
     pub stall: usize,
-    /// Faithful to the paper: no tour polish, no terrain cache, no early stop.
+    /// Pattern-search evaluations on the best path after the GA (0 = none; off with --paper).
+    #[arg(long, default_value_t = 2000)]
+    pub local_search: u64,
+    /// Faithful to the paper: no tour polish, terrain cache, early stop, checkpoint anchoring,
+    /// local search or reachability check.
     #[arg(long)]
     pub paper: bool,
     /// Options for turning the planned path into a flyable mission.
@@ -131,6 +135,7 @@ impl PlanArgs {
             s = s.with_length_unit(l);
         }
         s.mutation_every = self.mutation_every;
+        s.local_search = self.local_search;
         s.aco.iterations = self.aco_iterations;
         s.with_paper(self.paper)
     }
@@ -221,9 +226,31 @@ pub fn run(args: PlanArgs) -> CmdResult {
         } else {
             Exit::BadInput
         };
+        let names = |idx: &[usize]| {
+            idx.iter()
+                .map(|&i| cps.get(i).map_or(format!("#{}", i + 1), |c| c.name.clone()))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let detail = match &e {
+            plan::PlanError::Disconnected { cut_off, .. } => {
+                format!("checkpoint(s) cut off: {}", names(cut_off))
+            }
+            plan::PlanError::CheckpointTooHigh { index, .. }
+            | plan::PlanError::OutsideTerrain { index, .. }
+            | plan::PlanError::BadCheckpoint { index, .. } => {
+                format!("checkpoint #{} is {}", index + 1, names(&[*index]))
+            }
+            _ => String::new(),
+        };
+        let err = if detail.is_empty() {
+            anyhow::Error::new(e)
+        } else {
+            anyhow::Error::new(e).context(detail)
+        };
         Failure::new(
             exit,
-            anyhow::Error::new(e).context(format!(
+            err.context(format!(
                 "planning {} with {}",
                 args.checkpoints.display(),
                 show_paths(&args.dem)

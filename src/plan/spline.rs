@@ -386,14 +386,32 @@ impl ClosedSpline {
         let count = ((self.length() / max_step).ceil() as usize).clamp(3, limit.max(3));
         let base = self.sample_vec(count);
         let period = self.period();
-        let mut out = Vec::with_capacity(count + count / 8);
-        for (k, a) in base.iter().enumerate() {
-            out.push(a.p);
-            let (bt, bp) = match base.get(k + 1) {
-                Some(b) => (b.t, b.p),
+        // Merge the control points (knots) into the samples, so the polyline passes through
+        // every control point exactly, as the curve does.
+        let mut params: Vec<(f64, [f64; 2])> = Vec::with_capacity(count + self.t.len());
+        let mut knot = 0;
+        for b in &base {
+            while knot < self.t.len() && self.t[knot] < b.t {
+                params.push((self.t[knot], self.pts[knot]));
+                knot += 1;
+            }
+            if knot < self.t.len() && (self.t[knot] - b.t).abs() <= 0.0 {
+                knot += 1;
+            }
+            params.push((b.t, b.p));
+        }
+        while knot < self.t.len() {
+            params.push((self.t[knot], self.pts[knot]));
+            knot += 1;
+        }
+        let mut out = Vec::with_capacity(params.len() + params.len() / 8);
+        for (k, &(at, ap)) in params.iter().enumerate() {
+            out.push(ap);
+            let (bt, bp) = match params.get(k + 1) {
+                Some(&(t, p)) => (t, p),
                 None => (period, self.eval(0.0)),
             };
-            self.refine(a.t, a.p, bt, bp, max_step, 40, &mut out);
+            self.refine(at, ap, bt, bp, max_step, 40, &mut out);
             if out.len() > limit {
                 break;
             }
@@ -490,5 +508,32 @@ mod tests {
         let s = ClosedSpline::new(&[[0.0, 0.0], [1.0, 1.0]]);
         let v = s.sample_vec(10);
         assert!(v.iter().all(|p| p.p[0].is_finite() && p.p[1].is_finite()));
+    }
+}
+
+#[cfg(test)]
+mod max_step_tests {
+    use super::*;
+
+    #[test]
+    fn max_step_path_contains_every_control_point_and_respects_the_step() {
+        let p = vec![
+            [0.0, 0.0],
+            [40.0, 3.0],
+            [41.0, 3.5],
+            [60.0, 30.0],
+            [10.0, 50.0],
+        ];
+        let s = ClosedSpline::new(&p);
+        let path = s.sample_max_step(1.7, 1_000_000);
+        for q in &p {
+            assert!(path
+                .iter()
+                .any(|r| (r[0] - q[0]).abs() < 1e-9 && (r[1] - q[1]).abs() < 1e-9));
+        }
+        for k in 0..path.len() {
+            let (a, b) = (path[k], path[(k + 1) % path.len()]);
+            assert!(((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt() <= 1.7 + 1e-9);
+        }
     }
 }
