@@ -300,9 +300,12 @@ pub fn run(args: PlanArgs) -> CmdResult {
         .iter()
         .map(|&i| cps[i].name.as_str())
         .collect();
-    let clearance = match result.min_clearance {
-        Some(c) => format!("{c:.0} m (ceiling minus the highest ground under the path)"),
-        None => "unknown (part of the path leaves the DEM)".to_string(),
+    let clearance = match (result.min_clearance, result.min_clearance_conservative) {
+        (Some(c), Some(k)) => format!(
+            "{c:.0} m at the path points ({k:.0} m against the highest DEM post of every cell crossed)"
+        ),
+        (Some(c), None) => format!("{c:.0} m at the path points"),
+        _ => "unknown (part of the path leaves the DEM)".to_string(),
     };
     let mut out = std::io::stdout().lock();
     writeln!(
@@ -414,6 +417,7 @@ fn plan_json(
         "utility": r.utility,
         "unvisited": r.unvisited.iter().map(|&i| cps[i].name.clone()).collect::<Vec<_>>(),
         "min_clearance_m": r.min_clearance,
+        "min_clearance_conservative_m": r.min_clearance_conservative,
         "evaluations": r.evaluations,
         "generations": r.generations,
         "elapsed_s": elapsed,

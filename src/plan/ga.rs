@@ -112,7 +112,9 @@ pub fn make_evaluator<'a>(
             x_max: bounds.x_max + mx,
             y_max: bounds.y_max + my,
         };
-        Heights::Grid(GridCache::new(terrain, region, cell, 16_000_000))
+        // A quarter cell: re-interpolating a bilinear DEM this finely stays within a small
+        // fraction of its post differences of the terrain itself.
+        Heights::Grid(GridCache::new(terrain, region, 0.25 * cell, 4_000_000))
     } else {
         Heights::Direct(terrain)
     };

@@ -160,7 +160,7 @@ pub struct Settings {
     pub aco: AcoSettings,
     /// Path discretisation for the utility (eq. 19's `dn`).
     pub sampling: Sampling,
-    /// Evaluate heights on a bilinear grid resampled once from the terrain at its cell size
+    /// Evaluate heights on a bilinear grid resampled once from the terrain at a quarter cell
     /// (an improvement beyond the paper; the final utility is recomputed on the terrain itself).
     pub terrain_cache: bool,
     /// Stop early once the best path is feasible (all checkpoints visited, nothing collided) and
@@ -171,8 +171,10 @@ pub struct Settings {
     /// not in the paper, off in paper mode).
     pub reach_check: bool,
     /// After the GA, a pattern search on the best path's control points with at most this
-    /// many evaluations (0 = none; not in the paper, off in paper mode). Its evaluations are
-    /// counted in [`PlanResult::evaluations`] but not in the per-generation history.
+    /// many evaluations (0 = none; not in the paper, off in paper mode). While the path still
+    /// collides, GA_5's type-2 centres of its collided sections are inserted and the search
+    /// repeats (up to 3 rounds). Its evaluations are counted in [`PlanResult::evaluations`] but
+    /// not in the per-generation history.
     pub local_search: u64,
     /// GA_5 inserts with a local search around the type-2 centre, in up to 3 rounds
     /// ([`init::smart_insertion`]; not in the paper). Off by default: on the bundled RMNP
@@ -478,7 +480,8 @@ pub struct PlanResult {
     pub aco_order: Vec<usize>,
     /// Final control points (local coordinates; altitude is the ceiling).
     pub control_points: Vec<[f64; 2]>,
-    /// Control points the initial population added to the checkpoints (GA_3..GA_5).
+    /// Control points added to the checkpoints: by the initial population (GA_3..GA_5) and by
+    /// the default mode's repair rounds after the GA.
     pub inserted: usize,
     /// Final closed spline sampled densely (local coordinates; last point does not repeat the
     /// first), at most half a terrain cell apart.
@@ -487,9 +490,13 @@ pub struct PlanResult {
     pub utility: Utility,
     /// Indices of checkpoints farther than Rc from the final path.
     pub unvisited: Vec<usize>,
-    /// Smallest `AL - terrain` along the final path (conservative per path segment); `None` when
-    /// part of the path is outside the terrain.
+    /// Smallest `AL - terrain` at the final path's points (the heights `f4` uses); `None` when
+    /// a point is outside the terrain.
     pub min_clearance: Option<f64>,
+    /// Smallest `AL - max ground` over the final path's segments, by
+    /// [`Terrain::max_height_on_segment`] (conservative: for a DEM, the highest post of every
+    /// cell a segment crosses); `None` when a segment leaves the terrain.
+    pub min_clearance_conservative: Option<f64>,
     /// Utility evaluations (GA, initialisation and the final local search).
     pub evaluations: u64,
     /// Of those, the final local search's.
@@ -694,19 +701,61 @@ pub fn run(
         observer,
     );
     let mut local_search_evaluations = 0;
+    let mut repaired = 0;
     if settings.local_search > 0 && !settings.paper {
-        let b = &eval.bounds;
+        let b = eval.bounds;
         let start = 0.02 * b.width().max(b.height());
         let min_step = 0.5 * problem.terrain.cell_size();
-        local_search_evaluations = ga::pattern_search(
-            &eval,
-            &mut out.best,
-            &mut out.best_utility,
-            init.anchors.as_ref(),
-            start,
-            min_step,
-            settings.local_search,
-        );
+        let mut anchors = init.anchors.clone();
+        let budgets = [
+            settings.local_search / 2,
+            settings.local_search / 4,
+            settings.local_search - settings.local_search / 2 - settings.local_search / 4,
+        ];
+        let mut ws = utility::Workspace::default();
+        for (round, &budget) in budgets.iter().enumerate() {
+            local_search_evaluations += ga::pattern_search(
+                &eval,
+                &mut out.best,
+                &mut out.best_utility,
+                anchors.as_ref(),
+                start,
+                min_step,
+                budget,
+            );
+            if out.best_utility.f4 < 0.5 || round + 1 == budgets.len() {
+                break;
+            }
+            // Still collided: insert GA_5's type-2 centre into each collided section of the
+            // best path itself, then search again (repair rounds).
+            let mut ctrl = Vec::new();
+            eval.denormalise(&out.best, &mut ctrl);
+            let sections = init::collided_sections(&eval, &ctrl, &mut ws);
+            local_search_evaluations += 1;
+            let mut new_ctrl = Vec::with_capacity(ctrl.len() + sections.len());
+            let mut new_centres = Vec::with_capacity(ctrl.len() + sections.len());
+            for (j, p) in ctrl.iter().enumerate() {
+                new_ctrl.push(*p);
+                new_centres.push(
+                    anchors
+                        .as_ref()
+                        .and_then(|a| a.centres.get(j).copied().flatten()),
+                );
+                if let Some((_, pts)) = sections.iter().find(|(s, _)| *s == j) {
+                    new_ctrl.push(fcm::mean(pts));
+                    new_centres.push(None);
+                }
+            }
+            let genome = eval.normalise(&new_ctrl);
+            let u = eval.evaluate(&genome, &mut ws);
+            local_search_evaluations += 1;
+            if let Some(a) = anchors.as_mut() {
+                a.centres = new_centres;
+            }
+            repaired += new_ctrl.len() - ctrl.len();
+            out.best = genome;
+            out.best_utility = u;
+        }
         out.evaluations += local_search_evaluations;
     }
     // Final report on the terrain itself (not the cache), with a path at <= half a cell.
@@ -717,18 +766,28 @@ pub fn run(
     let half = (problem.terrain.cell_size() * 0.5).max(f64::MIN_POSITIVE);
     let path = ws.spline.sample_max_step(half, utility::MAX_SAMPLES * 4);
     let (order, unvisited) = visit_order(&problem.checkpoints, &path, settings.radius);
-    let min_clearance = min_clearance(problem.terrain, &path, settings.ceiling);
+    let min_clearance_conservative = min_clearance(problem.terrain, &path, settings.ceiling);
+    let min_clearance = path
+        .iter()
+        .map(|p| {
+            problem
+                .terrain
+                .height(p[0], p[1])
+                .map(|h| settings.ceiling - h)
+        })
+        .try_fold(f64::INFINITY, |m, c| c.map(|c| m.min(c)));
     Ok(PlanResult {
         method,
         seed,
         order,
         aco_order: init.aco_order,
         control_points,
-        inserted: init.inserted,
+        inserted: init.inserted + repaired,
         path,
         utility,
         unvisited,
         min_clearance,
+        min_clearance_conservative,
         evaluations: out.evaluations,
         local_search_evaluations,
         generations: out.generations,
