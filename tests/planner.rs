@@ -824,7 +824,9 @@ fn bare_plan_on_the_bundled_tile_writes_a_consistent_plan() {
         })
         .collect();
     assert_eq!(rows.len() as u64, gens + 1);
-    assert_eq!(rows.last().unwrap().1, evals);
+    // The history counts the GA; the final local search's evaluations come on top.
+    let local = j["local_search_evaluations"].as_u64().unwrap();
+    assert_eq!(rows.last().unwrap().1 + local, evals);
     for w in rows.windows(2) {
         assert_eq!(w[1].0, w[0].0 + 1);
         assert!(w[1].2 >= w[0].2);

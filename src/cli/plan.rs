@@ -419,6 +419,7 @@ fn plan_json(
         "min_clearance_m": r.min_clearance,
         "min_clearance_conservative_m": r.min_clearance_conservative,
         "evaluations": r.evaluations,
+        "local_search_evaluations": r.local_search_evaluations,
         "generations": r.generations,
         "elapsed_s": elapsed,
     })
