@@ -198,4 +198,70 @@ fn main() {
             r.inserted
         );
     }
+
+    // 3. The real thing: the bundled tile and missions/rmnp-40.csv, as `terraplan plan` runs it
+    //    (skipped when the DEM/checkpoint readers are not built in this tree).
+    rmnp();
+}
+
+fn rmnp() {
+    use terraplan::dem::{LocalDem, TileSet};
+    use terraplan::geodesy::LocalFrame;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let (dem, cps) = (
+        root.join("dem/rmnp-dem.tif"),
+        root.join("missions/rmnp-40.csv"),
+    );
+    if !cps.exists() {
+        println!("rmnp plan: skipped (missions/rmnp-40.csv not in this tree)");
+        return;
+    }
+    let loaded = std::panic::catch_unwind(|| {
+        let tiles = TileSet::open(std::slice::from_ref(&dem)).ok()?;
+        let cps = terraplan::checkpoints::load(&cps).ok()?;
+        Some((tiles, cps))
+    });
+    let Ok(Some((tiles, cps))) = loaded else {
+        println!("rmnp plan: skipped (DEM/checkpoint readers not built in this tree)");
+        return;
+    };
+    let (mut s, mut n, mut w, mut e) = (90.0f64, -90.0f64, 180.0f64, -180.0f64);
+    for c in &cps {
+        s = s.min(c.lat);
+        n = n.max(c.lat);
+        w = w.min(c.lon);
+        e = e.max(c.lon);
+    }
+    let frame = LocalFrame::new(0.5 * (s + n), 0.5 * (w + e));
+    let dem = LocalDem::new(tiles, frame);
+    let local: Vec<[f64; 2]> = cps.iter().map(|c| frame.to_local(c.lat, c.lon)).collect();
+    let settings = Settings::table2()
+        .with_ceiling(3700.0)
+        .with_clearance(50.0)
+        .with_radius(250.0)
+        .with_length_unit(dem.cell_size());
+    for (label, stall) in [("no early stop", None), ("early stop 200", Some(200))] {
+        let p = Problem {
+            terrain: &dem,
+            checkpoints: local.clone(),
+            settings: settings.clone().with_stall_generations(stall),
+        };
+        let mut times = Vec::new();
+        let mut feasible = 0;
+        let mut gens = Vec::new();
+        let cpu0 = cpu_seconds();
+        for seed in 1..=5 {
+            let start = Instant::now();
+            let r = plan::run(&p, Method::Ga5, seed, &mut |_| {}).expect("rmnp plan");
+            times.push(start.elapsed().as_secs_f64());
+            feasible += r.utility.feasible() as usize;
+            gens.push(r.generations);
+        }
+        let cpu = (cpu_seconds() - cpu0) / 5.0;
+        times.sort_by(f64::total_cmp);
+        println!(
+            "rmnp plan GA_5 40 cps p=20 G=1000 ({label}): median {:.3} s wall (min {:.3}, max {:.3}), {:.3} CPU-s per plan; feasible {feasible}/5; generations {gens:?}",
+            times[2], times[0], times[4], cpu
+        );
+    }
 }
