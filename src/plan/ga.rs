@@ -1,0 +1,406 @@
+//! The real-coded genetic algorithm (paper section 2.6, eqs. 16-17; Algorithms 1-5, lines
+//! "apply elitism; select; reproduce; mutate; evaluate").
+//!
+//! * Design vector: the control points in domain-normalised coordinates (`[0, 1]` over the
+//!   terrain's bounding box, the paper's positive "units"), `[u0, v0, u1, v1, ...]`. The altitude
+//!   is AL for every control point and is not a gene.
+//! * Elitism: the best `elites` individuals pass unchanged (and are not re-evaluated).
+//! * Proportional fitness scaling: selection probability `fitness_i / sum fitness`, with
+//!   `fitness = 1/f`; roulette-wheel selection of a male and a female.
+//! * BLX-alpha crossover (eq. 16): each gene of the two children is drawn uniformly from
+//!   `[min - alpha I, max + alpha I]`, `I = |x_M - x_F|`.
+//! * Vibrational mutation (eq. 17): every `fr` generations every gene of every non-elite
+//!   individual becomes `x (1 + beta (0.5 - rand))`.
+//! * Genes are kept in `[0, 1]` (the terrain box) after crossover and mutation.
+//!
+//! All individuals of one population have the same dimension, as in the paper, where the
+//! dimension is a property of the method's initial population (40 for GA_2, 44/46/47/53 after
+//! insertions). The operators work on any dimension; if two parents ever differ in length the
+//! children take the male's length and copy its genes beyond the female's.
+
+use rand::Rng;
+use rand_pcg::Pcg64;
+use rayon::prelude::*;
+
+use crate::terrain::{Rect, Terrain};
+
+use super::utility::{Evaluator, GridCache, Heights, Sampling, Workspace};
+use super::{GenerationRecord, Settings, Utility};
+
+/// Relative fitness gain below which a feasible run counts as stalled (early stop).
+pub const STALL_GAIN: f64 = 1e-4;
+
+/// Checkpoint anchoring (an improvement beyond the paper, off in paper mode): the control
+/// point of each checkpoint may move only within the camera radius of it, so the path, which
+/// passes through its control points, always visits every checkpoint (f2 = 0 by construction).
+/// Coordinates are normalised; the disk of radius `Rc` is an ellipse with semi-axes `rx`, `ry`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Anchors {
+    /// Per control point: its checkpoint's normalised position, or `None` for a free point.
+    pub centres: Vec<Option<[f64; 2]>>,
+    /// Allowed normalised offset along x (0.9 Rc / width: a margin for the discretised path).
+    pub rx: f64,
+    /// Allowed normalised offset along y (0.9 Rc / height).
+    pub ry: f64,
+}
+
+impl Anchors {
+    /// Move every anchored control point of `genome` back into its disk.
+    pub fn project(&self, genome: &mut [f64]) {
+        for (g, c) in genome.chunks_exact_mut(2).zip(&self.centres) {
+            let Some(c) = c else { continue };
+            if self.rx <= 0.0 || self.ry <= 0.0 {
+                g[0] = c[0];
+                g[1] = c[1];
+                continue;
+            }
+            let dx = (g[0] - c[0]) / self.rx;
+            let dy = (g[1] - c[1]) / self.ry;
+            let r = (dx * dx + dy * dy).sqrt();
+            if r > 1.0 {
+                g[0] = c[0] + dx / r * self.rx;
+                g[1] = c[1] + dy / r * self.ry;
+            }
+        }
+    }
+}
+
+/// One design and its utility.
+#[derive(Debug, Clone)]
+pub struct Individual {
+    /// Normalised genes.
+    pub genome: Vec<f64>,
+    /// Its utility (valid after evaluation).
+    pub utility: Utility,
+}
+
+/// The outcome of [`evolve`].
+#[derive(Debug, Clone)]
+pub struct Evolution {
+    /// Best genome found.
+    pub best: Vec<f64>,
+    /// Its utility.
+    pub best_utility: Utility,
+    /// Evaluations including those passed in.
+    pub evaluations: u64,
+    /// Generations run.
+    pub generations: usize,
+    /// Best-so-far after each generation.
+    pub history: Vec<GenerationRecord>,
+}
+
+/// Build the evaluator for a problem: resolves [`Sampling::HalfCell`] and, when `cache` is set
+/// (and not in paper mode), resamples the terrain into a [`GridCache`] at its cell size.
+pub fn make_evaluator<'a>(
+    terrain: &'a dyn Terrain,
+    checkpoints: &[[f64; 2]],
+    s: &Settings,
+    cache: bool,
+) -> Evaluator<'a> {
+    let cell = terrain.cell_size();
+    let sampling = match s.sampling {
+        Sampling::HalfCell => Sampling::Spacing((cell * 0.5).max(f64::MIN_POSITIVE)),
+        other => other,
+    };
+    let bounds = domain(terrain, checkpoints, s);
+    let heights = if cache && !s.paper {
+        // The design box plus a margin for spline overshoot.
+        let (mx, my) = (0.1 * bounds.width(), 0.1 * bounds.height());
+        let region = Rect {
+            x_min: bounds.x_min - mx,
+            y_min: bounds.y_min - my,
+            x_max: bounds.x_max + mx,
+            y_max: bounds.y_max + my,
+        };
+        // A quarter cell: re-interpolating a bilinear DEM this finely stays within a small
+        // fraction of its post differences of the terrain itself.
+        Heights::Grid(GridCache::new(terrain, region, 0.25 * cell, 4_000_000))
+    } else {
+        Heights::Direct(terrain)
+    };
+    Evaluator {
+        heights,
+        bounds,
+        checkpoints: checkpoints.to_vec(),
+        weights: [
+            s.weights[0] / s.length_unit,
+            s.weights[1],
+            s.weights[2] / s.length_unit,
+            s.weights[3],
+            s.weights[4],
+        ],
+        radius: s.radius,
+        ceiling: s.ceiling,
+        clearance: s.clearance,
+        cos_turn: s.max_turn_deg.to_radians().cos(),
+        sampling,
+    }
+}
+
+/// The design box the genes are normalised over. Paper mode: the terrain's bounding box (the
+/// paper's eq. 24 draws from the terrain's bounds). Otherwise the checkpoints' bounding box
+/// grown by a quarter of its size (at least 20 terrain cells) on every side, clipped to the
+/// terrain, so a large DEM around a small survey does not dilute the search.
+pub fn domain(terrain: &dyn Terrain, checkpoints: &[[f64; 2]], s: &Settings) -> Rect {
+    let tb = terrain.bounds();
+    if s.paper || checkpoints.is_empty() {
+        return tb;
+    }
+    let mut b = Rect {
+        x_min: f64::INFINITY,
+        y_min: f64::INFINITY,
+        x_max: f64::NEG_INFINITY,
+        y_max: f64::NEG_INFINITY,
+    };
+    for c in checkpoints {
+        b.x_min = b.x_min.min(c[0]);
+        b.y_min = b.y_min.min(c[1]);
+        b.x_max = b.x_max.max(c[0]);
+        b.y_max = b.y_max.max(c[1]);
+    }
+    let m = (0.25 * b.width().max(b.height())).max(20.0 * terrain.cell_size());
+    let r = Rect {
+        x_min: (b.x_min - m).max(tb.x_min),
+        y_min: (b.y_min - m).max(tb.y_min),
+        x_max: (b.x_max + m).min(tb.x_max),
+        y_max: (b.y_max + m).min(tb.y_max),
+    };
+    if r.width() > 0.0 && r.height() > 0.0 {
+        r
+    } else {
+        tb
+    }
+}
+
+/// Evaluate every individual in `pop[from..]` in parallel. Returns the number of evaluations.
+pub fn evaluate_all(
+    eval: &Evaluator,
+    pop: &mut [Individual],
+    ws: &mut [Workspace],
+    from: usize,
+) -> u64 {
+    let todo = &mut pop[from..];
+    let n = todo.len();
+    todo.par_iter_mut()
+        .zip(ws[..n].par_iter_mut())
+        .for_each(|(ind, w)| ind.utility = eval.evaluate(&ind.genome, w));
+    n as u64
+}
+
+/// Roulette-wheel selection on proportionally scaled fitness.
+pub fn roulette(fitness: &[f64], total: f64, rng: &mut Pcg64) -> usize {
+    if !(total.is_finite() && total > 0.0) {
+        // Some fitness is infinite (f = 0) or all are zero: pick among the best uniformly.
+        let best = fitness.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let c: Vec<usize> = (0..fitness.len()).filter(|&i| fitness[i] >= best).collect();
+        return c[rng.random_range(0..c.len())];
+    }
+    let mut r = rng.random::<f64>() * total;
+    for (i, &f) in fitness.iter().enumerate() {
+        r -= f;
+        if r <= 0.0 {
+            return i;
+        }
+    }
+    fitness.len() - 1
+}
+
+/// BLX-alpha crossover (eq. 16) of `male` and `female` into `c1`, `c2` (genes clamped to
+/// `[0, 1]`).
+pub fn blx(
+    male: &[f64],
+    female: &[f64],
+    alpha: f64,
+    c1: &mut Vec<f64>,
+    c2: &mut Vec<f64>,
+    rng: &mut Pcg64,
+) {
+    c1.clear();
+    c2.clear();
+    for (j, &m) in male.iter().enumerate() {
+        match female.get(j) {
+            Some(&f) => {
+                let (lo, hi) = if m < f { (m, f) } else { (f, m) };
+                let i = hi - lo;
+                let (a, b) = (lo - alpha * i, hi + alpha * i);
+                c1.push((a + rng.random::<f64>() * (b - a)).clamp(0.0, 1.0));
+                c2.push((a + rng.random::<f64>() * (b - a)).clamp(0.0, 1.0));
+            }
+            None => {
+                c1.push(m);
+                c2.push(m);
+            }
+        }
+    }
+}
+
+/// Vibrational mutation (eq. 17): `x <- x (1 + beta (0.5 - rand))`, clamped to `[0, 1]`.
+pub fn vibrate(genome: &mut [f64], beta: f64, rng: &mut Pcg64) {
+    for x in genome.iter_mut() {
+        *x = (*x * (1.0 + beta * (0.5 - rng.random::<f64>()))).clamp(0.0, 1.0);
+    }
+}
+
+fn best_index(pop: &[Individual]) -> usize {
+    let mut b = 0;
+    for (i, ind) in pop.iter().enumerate() {
+        if ind.utility.fitness > pop[b].utility.fitness {
+            b = i;
+        }
+    }
+    b
+}
+
+/// Run the GA from an already evaluated population. `evaluations` counts what was spent
+/// before (initial population, baseline checks).
+pub fn evolve(
+    eval: &Evaluator,
+    s: &Settings,
+    mut pop: Vec<Individual>,
+    evaluations: u64,
+    anchors: Option<&Anchors>,
+    rng: &mut Pcg64,
+    observer: &mut dyn FnMut(&GenerationRecord),
+) -> Evolution {
+    let p = pop.len();
+    let elites = s.elites.min(p.saturating_sub(1));
+    let mut evals = evaluations;
+    let mut ws = vec![Workspace::default(); p];
+    let mut history = Vec::with_capacity(s.generations + 1);
+    let mut bi = best_index(&pop);
+    let mut best = pop[bi].clone();
+    let rec = GenerationRecord {
+        generation: 0,
+        evaluations: evals,
+        best_fitness: best.utility.fitness,
+    };
+    observer(&rec);
+    history.push(rec);
+    let mut next: Vec<Individual> = pop.clone();
+    let mut fitness = vec![0.0; p];
+    let mut order: Vec<usize> = (0..p).collect();
+    let mut generations = 0;
+    let (mut c1, mut c2) = (Vec::new(), Vec::new());
+    for g in 1..=s.generations {
+        generations = g;
+        // Elitism: the best `elites` individuals first.
+        order.sort_by(|&a, &b| pop[b].utility.fitness.total_cmp(&pop[a].utility.fitness));
+        for k in 0..elites {
+            next[k].genome.clone_from(&pop[order[k]].genome);
+            next[k].utility = pop[order[k]].utility;
+        }
+        // Proportional scaling + roulette; BLX-alpha children fill the rest.
+        for (f, ind) in fitness.iter_mut().zip(&pop) {
+            *f = ind.utility.fitness;
+        }
+        let total: f64 = fitness.iter().sum();
+        let mut k = elites;
+        while k < p {
+            let m = roulette(&fitness, total, rng);
+            let f = roulette(&fitness, total, rng);
+            blx(
+                &pop[m].genome,
+                &pop[f].genome,
+                s.blx_alpha,
+                &mut c1,
+                &mut c2,
+                rng,
+            );
+            next[k].genome.clone_from(&c1);
+            k += 1;
+            if k < p {
+                next[k].genome.clone_from(&c2);
+                k += 1;
+            }
+        }
+        // eq. 17: vibrational mutation when g = n * fr.
+        if g % s.mutation_every == 0 {
+            for ind in next[elites..].iter_mut() {
+                vibrate(&mut ind.genome, s.mutation_amplitude, rng);
+            }
+        }
+        if let Some(a) = anchors {
+            for ind in next[elites..].iter_mut() {
+                a.project(&mut ind.genome);
+            }
+        }
+        evals += evaluate_all(eval, &mut next, &mut ws, elites);
+        std::mem::swap(&mut pop, &mut next);
+        bi = best_index(&pop);
+        if pop[bi].utility.fitness > best.utility.fitness {
+            best.genome.clone_from(&pop[bi].genome);
+            best.utility = pop[bi].utility;
+        }
+        let rec = GenerationRecord {
+            generation: g,
+            evaluations: evals,
+            best_fitness: best.utility.fitness,
+        };
+        observer(&rec);
+        history.push(rec);
+        if let Some(limit) = s.stall_generations.filter(|_| !s.paper) {
+            // Stalled: feasible, and less than STALL_GAIN relative gain over `limit` generations.
+            if best.utility.feasible() && g >= limit {
+                let then = history[history.len() - 1 - limit].best_fitness;
+                if best.utility.fitness <= then * (1.0 + STALL_GAIN) {
+                    break;
+                }
+            }
+        }
+    }
+    Evolution {
+        best: best.genome,
+        best_utility: best.utility,
+        evaluations: evals,
+        generations,
+        history,
+    }
+}
+
+/// Pattern search on the best genome (an improvement beyond the paper, default mode only):
+/// every control point in turn tries moves of `step` along +-x and +-y (in local units,
+/// anchored points staying in their disks); an improving move is kept. The step starts at
+/// `start` and halves down to `min_step`. Stops after `budget` evaluations. Returns the number
+/// of evaluations spent.
+pub fn pattern_search(
+    eval: &Evaluator,
+    best: &mut Vec<f64>,
+    best_u: &mut Utility,
+    anchors: Option<&Anchors>,
+    start: f64,
+    min_step: f64,
+    budget: u64,
+) -> u64 {
+    let mut ws = Workspace::default();
+    let mut used = 0u64;
+    let (sx, sy) = (1.0 / eval.bounds.width(), 1.0 / eval.bounds.height());
+    let mut step = start;
+    let mut trial = best.clone();
+    while step >= min_step && used < budget {
+        let mut improved = false;
+        for k in 0..best.len() / 2 {
+            for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+                if used >= budget {
+                    break;
+                }
+                trial.clone_from(best);
+                trial[2 * k] = (trial[2 * k] + dx * step * sx).clamp(0.0, 1.0);
+                trial[2 * k + 1] = (trial[2 * k + 1] + dy * step * sy).clamp(0.0, 1.0);
+                if let Some(a) = anchors {
+                    a.project(&mut trial);
+                }
+                let u = eval.evaluate(&trial, &mut ws);
+                used += 1;
+                if u.f < best_u.f {
+                    best.clone_from(&trial);
+                    *best_u = u;
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            step *= 0.5;
+        }
+    }
+    used
+}
