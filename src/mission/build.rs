@@ -1,1 +1,711 @@
-//! Spline to altitude-safe waypoints (issue 4). STATUS: skeleton; the flyable-mission work fills it in.
+//! Spline to altitude-safe waypoints, and the mission layout around them (issue 4).
+//!
+//! An autopilot flies straight legs between waypoints, not the planner's spline. [`build`]
+//! chooses waypoints among the spline samples of a [`PlannedRoute`] so that every straight leg
+//!
+//! * keeps at least the clearance `Sd` above the ground along its whole length, judged with
+//!   [`Terrain::max_height_on_segment`] (conservative over every cell the leg crosses);
+//! * stays within a maximum horizontal deviation of the spline;
+//! * still passes every checkpoint within the camera radius `Rc`,
+//!
+//! using as few waypoints as a greedy farthest-safe-point scan finds. When even the shortest
+//! legs between consecutive spline samples break one of these rules, it returns
+//! [`BuildError::Infeasible`] naming where: it never produces an unsafe mission silently.
+//!
+//! The mission around the tour is: home (launch point), a takeoff (climb) to the flight altitude
+//! above home, a leg to the tour point nearest home, the closed tour starting and ending there,
+//! a waypoint back above home, then land or RTL. The legs to and from home are checked like the
+//! others.
+
+use crate::geodesy::LocalFrame;
+use crate::mission::{cmd, frame, Firmware, GeoPoint, Mission, MissionItem, PlannedRoute, Vehicle};
+use crate::terrain::Terrain;
+
+/// Altitude frame of the written mission items.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AltFrame {
+    /// Metres above mean sea level (MAV_FRAME_GLOBAL, 0): works on PX4 and ArduPilot.
+    #[default]
+    Amsl,
+    /// Metres above home (MAV_FRAME_GLOBAL_RELATIVE_ALT, 3), using the DEM height at home.
+    Relative,
+    /// Metres above terrain (MAV_FRAME_GLOBAL_TERRAIN_ALT, 10); ArduPilot only.
+    Terrain,
+}
+
+impl AltFrame {
+    /// The MAV_FRAME number written into the items.
+    pub fn mav_frame(self) -> u8 {
+        match self {
+            AltFrame::Amsl => frame::GLOBAL,
+            AltFrame::Relative => frame::GLOBAL_RELATIVE_ALT,
+            AltFrame::Terrain => frame::GLOBAL_TERRAIN_ALT,
+        }
+    }
+}
+
+/// What the vehicle does after the waypoint back above home.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EndAction {
+    /// MAV_CMD_NAV_LAND at home.
+    Land,
+    /// MAV_CMD_NAV_RETURN_TO_LAUNCH.
+    Rtl,
+}
+
+/// Options of the discretisation and the mission layout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BuildOptions {
+    /// Launch point `(lat, lon)`; `None` = the first checkpoint of the tour.
+    pub home: Option<(f64, f64)>,
+    /// Vehicle type.
+    pub vehicle: Vehicle,
+    /// Target firmware.
+    pub firmware: Firmware,
+    /// Altitude frame of the items.
+    pub frame: AltFrame,
+    /// Largest horizontal distance of the spline from the straight legs, metres.
+    pub max_deviation: f64,
+    /// Terrain-following mode: fly at this height above the terrain (>= clearance), capped by
+    /// the ceiling; `None` = constant altitude at the ceiling (the paper's model).
+    pub terrain_follow: Option<f64>,
+    /// Largest climb or descent rate in terrain-following mode, m/s (with `cruise_speed` it
+    /// limits the slope of a leg).
+    pub climb_rate: f64,
+    /// Longest leg in terrain-following mode, metres (so the altitude can follow the ground).
+    pub max_leg: f64,
+    /// Emit MAV_CMD_NAV_SPLINE_WAYPOINT (ArduPilot copter). Not supported yet: refused.
+    pub spline_waypoints: bool,
+    /// Land or RTL at the end; `None` = land for a copter, RTL for a plane.
+    pub end: Option<EndAction>,
+    /// Cruise speed, m/s.
+    pub cruise_speed: f64,
+    /// Hover speed, m/s.
+    pub hover_speed: f64,
+    /// Takeoff pitch for a plane, degrees (NAV_TAKEOFF param1).
+    pub takeoff_pitch: f64,
+}
+
+impl Default for BuildOptions {
+    fn default() -> Self {
+        BuildOptions {
+            home: None,
+            vehicle: Vehicle::Copter,
+            firmware: Firmware::Generic,
+            frame: AltFrame::Amsl,
+            max_deviation: 20.0,
+            terrain_follow: None,
+            climb_rate: 3.0,
+            max_leg: 250.0,
+            spline_waypoints: false,
+            end: None,
+            cruise_speed: 15.0,
+            hover_speed: 5.0,
+            takeoff_pitch: 15.0,
+        }
+    }
+}
+
+/// Why no mission was built.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum BuildError {
+    /// No safe discretisation exists (the route itself is unsafe or misses a checkpoint).
+    #[error("no safe mission: {reason}")]
+    Infeasible {
+        /// What is impossible, and where.
+        reason: String,
+    },
+    /// The route or the options are invalid (NaN, too few samples, home off the DEM, ...).
+    #[error("invalid input: {reason}")]
+    BadInput {
+        /// What is wrong.
+        reason: String,
+    },
+    /// The combination of options is not supported (e.g. terrain frame on PX4).
+    #[error("unsupported options: {reason}")]
+    Unsupported {
+        /// What is refused and why.
+        reason: String,
+    },
+}
+
+/// One point of the flown path in local metres with its altitude AMSL.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FlownPoint {
+    /// East, north metres in the route's local frame.
+    pub xy: [f64; 2],
+    /// Altitude, metres AMSL.
+    pub alt: f64,
+}
+
+/// A built mission with the geometry behind it (for pictures and reports).
+#[derive(Debug, Clone)]
+pub struct Built {
+    /// The mission to write and upload.
+    pub mission: Mission,
+    /// Home in local metres.
+    pub home_xy: [f64; 2],
+    /// Ground height at home, metres AMSL (from the terrain).
+    pub home_ground: f64,
+    /// The whole flown path from home (on the ground) back to home (on the ground).
+    pub flown: Vec<FlownPoint>,
+    /// Indices into `flown` that are the closed tour (first and last are the tour start).
+    pub tour: std::ops::Range<usize>,
+    /// Smallest clearance over all airborne legs, metres (conservative, as judged by the build).
+    pub min_clearance: f64,
+    /// Largest horizontal deviation of the spline from its legs, metres.
+    pub max_deviation: f64,
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Horizontal distance from `p` to the segment `a -> b`.
+pub fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let l2 = d[0] * d[0] + d[1] * d[1];
+    let t = if l2 > 0.0 {
+        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    dist(p, [a[0] + t * d[0], a[1] + t * d[1]])
+}
+
+/// Smallest clearance of the straight leg `a -> b` flown with altitude varying linearly from
+/// `alt_a` to `alt_b`: the leg is cut into pieces no longer than `cell` and each piece counts
+/// at its lower end against the conservative maximum ground height over the piece. `None` when
+/// any part of the leg is outside the terrain or over a void.
+pub fn leg_clearance(
+    terrain: &dyn Terrain,
+    a: [f64; 2],
+    b: [f64; 2],
+    alt_a: f64,
+    alt_b: f64,
+) -> Option<f64> {
+    if (alt_a - alt_b).abs() <= 1e-9 {
+        return terrain
+            .max_height_on_segment(a, b)
+            .map(|h| alt_a.min(alt_b) - h);
+    }
+    let len = dist(a, b);
+    let step = terrain.cell_size().max(1e-6);
+    let n = ((len / step).ceil() as usize).clamp(1, 100_000);
+    let mut worst = f64::INFINITY;
+    for k in 0..n {
+        let t0 = k as f64 / n as f64;
+        let t1 = (k + 1) as f64 / n as f64;
+        let p0 = [a[0] + t0 * (b[0] - a[0]), a[1] + t0 * (b[1] - a[1])];
+        let p1 = [a[0] + t1 * (b[0] - a[0]), a[1] + t1 * (b[1] - a[1])];
+        let low = (alt_a + t0 * (alt_b - alt_a)).min(alt_a + t1 * (alt_b - alt_a));
+        let h = terrain.max_height_on_segment(p0, p1)?;
+        worst = worst.min(low - h);
+    }
+    Some(worst)
+}
+
+fn geo(frame: &LocalFrame, xy: [f64; 2]) -> (f64, f64) {
+    frame.to_geo(xy)
+}
+
+fn fmt_geo(frame: &LocalFrame, xy: [f64; 2]) -> String {
+    let (lat, lon) = geo(frame, xy);
+    format!("({lat:.6}, {lon:.6})")
+}
+
+/// Validate the route and the options.
+fn validate(route: &PlannedRoute, opts: &BuildOptions) -> Result<(), BuildError> {
+    let bad = |reason: String| Err(BuildError::BadInput { reason });
+    if route.path.len() < 3 {
+        return bad(format!(
+            "the planned path has {} samples; at least 3 are needed",
+            route.path.len()
+        ));
+    }
+    if let Some(k) = route
+        .path
+        .iter()
+        .position(|p| !p[0].is_finite() || !p[1].is_finite())
+    {
+        return bad(format!("planned path sample {k} is not finite"));
+    }
+    if let Some(k) = route
+        .checkpoints
+        .iter()
+        .position(|p| !p[0].is_finite() || !p[1].is_finite())
+    {
+        return bad(format!("checkpoint {} is not finite", k + 1));
+    }
+    if !route.ceiling.is_finite() {
+        return bad("the flight altitude (ceiling) is not finite".into());
+    }
+    if !(route.clearance.is_finite() && route.clearance >= 0.0) {
+        return bad(format!(
+            "the clearance must be a finite number >= 0, got {}",
+            route.clearance
+        ));
+    }
+    if !(route.radius.is_finite() && route.radius > 0.0) {
+        return bad(format!(
+            "the camera radius must be a finite number > 0, got {}",
+            route.radius
+        ));
+    }
+    if !(opts.max_deviation.is_finite() && opts.max_deviation > 0.0) {
+        return bad(format!(
+            "--max-deviation must be > 0, got {}",
+            opts.max_deviation
+        ));
+    }
+    for (name, v) in [
+        ("--cruise-speed", opts.cruise_speed),
+        ("--hover-speed", opts.hover_speed),
+        ("--climb-rate", opts.climb_rate),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return bad(format!("{name} must be > 0, got {v}"));
+        }
+    }
+    if let Some(agl) = opts.terrain_follow {
+        if !(agl.is_finite() && agl >= route.clearance) {
+            return bad(format!(
+                "--terrain-follow {agl} m is below the clearance {} m",
+                route.clearance
+            ));
+        }
+        if !(opts.max_leg.is_finite() && opts.max_leg > 0.0) {
+            return bad(format!("the longest leg must be > 0, got {}", opts.max_leg));
+        }
+    }
+    if let Some(k) = route.order.iter().find(|&&k| k >= route.checkpoints.len()) {
+        return bad(format!(
+            "the tour names checkpoint index {k}, but there are only {}",
+            route.checkpoints.len()
+        ));
+    }
+    if opts.frame == AltFrame::Terrain && opts.firmware == Firmware::Px4 {
+        return Err(BuildError::Unsupported {
+            reason: "the terrain altitude frame (MAV_FRAME_GLOBAL_TERRAIN_ALT, 10) is ArduPilot \
+                     only; PX4 rejects it. Use --frame amsl or --frame relative"
+                .into(),
+        });
+    }
+    if opts.spline_waypoints {
+        return Err(BuildError::Unsupported {
+            reason: "--spline-waypoints is not implemented yet (the spline ArduPilot flies \
+                     between spline waypoints is not modelled, so it cannot be checked)"
+                .into(),
+        });
+    }
+    if let Some((lat, lon)) = opts.home {
+        if !(lat.is_finite() && lon.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+            return bad(format!(
+                "--home {lat},{lon} is not a valid latitude,longitude"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// For each checkpoint: the index `m` of the polyline segment `q[m] -> q[m+1]` closest to it,
+/// and that distance.
+fn assign_checkpoints(q: &[[f64; 2]], checkpoints: &[[f64; 2]]) -> Vec<(usize, f64)> {
+    checkpoints
+        .iter()
+        .map(|&c| {
+            let mut best = (0, f64::INFINITY);
+            for m in 0..q.len() - 1 {
+                let d = point_segment_distance(c, q[m], q[m + 1]);
+                if d < best.1 {
+                    best = (m, d);
+                }
+            }
+            best
+        })
+        .collect()
+}
+
+/// Largest distance of the samples `q[i+1..j]` from the chord `q[i] -> q[j]`.
+fn chord_deviation(q: &[[f64; 2]], i: usize, j: usize) -> f64 {
+    q[i + 1..j]
+        .iter()
+        .map(|&p| point_segment_distance(p, q[i], q[j]))
+        .fold(0.0, f64::max)
+}
+
+/// Greedy farthest-safe-point discretisation of the closed sample sequence `q` (`q[0] ==
+/// q[last]`) at the constant altitude `alt`. Returns the chosen indices (first 0, last
+/// `q.len() - 1`).
+fn discretise(
+    route: &PlannedRoute,
+    q: &[[f64; 2]],
+    alt: f64,
+    max_dev: f64,
+    max_leg: Option<f64>,
+    assigned: &[(usize, f64)],
+) -> Result<Vec<usize>, BuildError> {
+    let terrain = route.terrain;
+    let last = q.len() - 1;
+    let mut chosen = vec![0usize];
+    let mut i = 0usize;
+    while i < last {
+        let mut best = None;
+        let mut first_failure = None;
+        for j in i + 1..=last {
+            if j > i + 1 && chord_deviation(q, i, j) > max_dev {
+                break;
+            }
+            if let Some(ml) = max_leg {
+                if j > i + 1 && dist(q[i], q[j]) > ml {
+                    break;
+                }
+            }
+            let clear = leg_clearance(terrain, q[i], q[j], alt, alt);
+            let safe = matches!(clear, Some(c) if c >= route.clearance);
+            let covers = assigned.iter().enumerate().all(|(k, &(m, _))| {
+                !(i <= m && m < j)
+                    || point_segment_distance(route.checkpoints[k], q[i], q[j]) <= route.radius
+            });
+            if safe && covers {
+                best = Some(j);
+            } else if j == i + 1 {
+                first_failure = Some(clear);
+            }
+        }
+        match best {
+            Some(j) => {
+                chosen.push(j);
+                i = j;
+            }
+            None => {
+                let fr = route.frame;
+                let reason = match first_failure.flatten() {
+                    None => format!(
+                        "the planned path between {} and {} runs outside the DEM or over a void",
+                        fmt_geo(fr, q[i]),
+                        fmt_geo(fr, q[i + 1])
+                    ),
+                    Some(c) => format!(
+                        "the planned path between {} and {} has only {c:.1} m clearance at the \
+                         flight altitude {alt:.1} m AMSL (need {:.1} m); raise the ceiling or \
+                         replan",
+                        fmt_geo(fr, q[i]),
+                        fmt_geo(fr, q[i + 1]),
+                        route.clearance
+                    ),
+                };
+                return Err(BuildError::Infeasible { reason });
+            }
+        }
+    }
+    Ok(chosen)
+}
+
+/// Turn a planned route into a flyable mission whose every leg is checked.
+pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildError> {
+    validate(route, opts)?;
+    let terrain = route.terrain;
+    let fr = route.frame;
+    let sd = route.clearance;
+    let ceiling = route.ceiling;
+
+    // Home: --home, else the first checkpoint of the tour.
+    let home_xy = match opts.home {
+        Some((lat, lon)) => fr.to_local(lat, lon),
+        None => match route.order.first().or(if route.checkpoints.is_empty() {
+            None
+        } else {
+            Some(&0)
+        }) {
+            Some(&k) => route.checkpoints[k],
+            None => route.path[0],
+        },
+    };
+    let (home_lat, home_lon) = geo(fr, home_xy);
+    let home_ground =
+        terrain
+            .height(home_xy[0], home_xy[1])
+            .ok_or_else(|| BuildError::BadInput {
+                reason: format!(
+            "home ({home_lat:.6}, {home_lon:.6}) is outside the DEM or over a void; give --home \
+             LAT,LON inside it"
+        ),
+            })?;
+    if home_ground + sd > ceiling {
+        return Err(BuildError::Infeasible {
+            reason: format!(
+                "the ground at home ({home_lat:.6}, {home_lon:.6}) is {home_ground:.1} m AMSL: \
+                 the flight altitude {ceiling:.1} m leaves less than the clearance {sd:.1} m above it"
+            ),
+        });
+    }
+
+    // The closed tour starting and ending at the sample nearest home.
+    let n = route.path.len();
+    let s = (0..n)
+        .min_by(|&a, &b| dist(route.path[a], home_xy).total_cmp(&dist(route.path[b], home_xy)))
+        .unwrap_or(0);
+    let q: Vec<[f64; 2]> = (0..=n).map(|m| route.path[(s + m) % n]).collect();
+
+    // Every checkpoint must be covered by the spline itself first.
+    let assigned = assign_checkpoints(&q, &route.checkpoints);
+    for (k, &(_, d)) in assigned.iter().enumerate() {
+        if d > route.radius {
+            let (lat, lon) = geo(fr, route.checkpoints[k]);
+            return Err(BuildError::Infeasible {
+                reason: format!(
+                    "checkpoint {} ({lat:.6}, {lon:.6}) is {d:.1} m from the planned path, more \
+                     than the camera radius {:.1} m",
+                    k + 1,
+                    route.radius
+                ),
+            });
+        }
+    }
+
+    let max_leg = opts.terrain_follow.map(|_| opts.max_leg);
+    let chosen = discretise(route, &q, ceiling, opts.max_deviation, max_leg, &assigned)?;
+    let max_dev = chosen
+        .windows(2)
+        .map(|w| chord_deviation(&q, w[0], w[1]))
+        .fold(0.0, f64::max);
+
+    // Horizontal path: home, tour..., home.
+    let mut xy: Vec<[f64; 2]> = Vec::with_capacity(chosen.len() + 2);
+    xy.push(home_xy);
+    xy.extend(chosen.iter().map(|&m| q[m]));
+    xy.push(home_xy);
+    let tour = 1..xy.len() - 1;
+
+    // The legs to and from home at the ceiling must be safe too.
+    for (a, b, what) in [
+        (xy[0], xy[1], "from home to the tour start"),
+        (
+            xy[xy.len() - 2],
+            xy[xy.len() - 1],
+            "from the tour end back to home",
+        ),
+    ] {
+        match leg_clearance(terrain, a, b, ceiling, ceiling) {
+            Some(c) if c >= sd => {}
+            Some(c) => {
+                return Err(BuildError::Infeasible {
+                    reason: format!(
+                        "the leg {what} ({} -> {}) has only {c:.1} m clearance at {ceiling:.1} m \
+                         AMSL (need {sd:.1} m); choose another --home",
+                        fmt_geo(fr, a),
+                        fmt_geo(fr, b)
+                    ),
+                })
+            }
+            None => {
+                return Err(BuildError::Infeasible {
+                    reason: format!(
+                        "the leg {what} ({} -> {}) runs outside the DEM or over a void",
+                        fmt_geo(fr, a),
+                        fmt_geo(fr, b)
+                    ),
+                })
+            }
+        }
+    }
+
+    // Altitudes.
+    let alts = match opts.terrain_follow {
+        None => vec![ceiling; xy.len()],
+        Some(agl) => terrain_follow_altitudes(route, &xy, agl, opts)?,
+    };
+
+    // Check every airborne leg once more with the final altitudes (constant or sloped).
+    let mut min_clearance = f64::INFINITY;
+    for k in 0..xy.len() - 1 {
+        let c = leg_clearance(terrain, xy[k], xy[k + 1], alts[k], alts[k + 1]);
+        match c {
+            Some(c) if c >= sd => min_clearance = min_clearance.min(c),
+            other => {
+                // Invariant: the altitudes above were made safe leg by leg.
+                return Err(BuildError::Infeasible {
+                    reason: format!(
+                        "internal check: leg {} ({} -> {}) clearance {:?} below {sd:.1} m",
+                        k + 1,
+                        fmt_geo(fr, xy[k]),
+                        fmt_geo(fr, xy[k + 1]),
+                        other
+                    ),
+                });
+            }
+        }
+    }
+
+    let mission = layout(route, opts, &xy, &alts, home_ground)?;
+    let mut flown = Vec::with_capacity(xy.len() + 2);
+    flown.push(FlownPoint {
+        xy: home_xy,
+        alt: home_ground,
+    });
+    flown.extend(
+        xy.iter()
+            .zip(&alts)
+            .map(|(&xy, &alt)| FlownPoint { xy, alt }),
+    );
+    flown.push(FlownPoint {
+        xy: home_xy,
+        alt: home_ground,
+    });
+    Ok(Built {
+        mission,
+        home_xy,
+        home_ground,
+        flown,
+        tour: tour.start + 1..tour.end + 1,
+        min_clearance,
+        max_deviation: max_dev,
+    })
+}
+
+/// Terrain-following altitudes at the horizontal points `xy` (home first and last): each point
+/// flies `agl` above the highest ground of its adjacent legs, capped by the ceiling, then raised
+/// where needed so that no leg climbs or descends faster than the climb-rate limit allows.
+fn terrain_follow_altitudes(
+    route: &PlannedRoute,
+    xy: &[[f64; 2]],
+    agl: f64,
+    opts: &BuildOptions,
+) -> Result<Vec<f64>, BuildError> {
+    let terrain = route.terrain;
+    let n = xy.len();
+    let mut leg_max = Vec::with_capacity(n - 1);
+    for k in 0..n - 1 {
+        let h = terrain
+            .max_height_on_segment(xy[k], xy[k + 1])
+            .ok_or_else(|| BuildError::Infeasible {
+                reason: format!(
+                    "leg {} ({} -> {}) runs outside the DEM or over a void",
+                    k + 1,
+                    fmt_geo(route.frame, xy[k]),
+                    fmt_geo(route.frame, xy[k + 1])
+                ),
+            })?;
+        leg_max.push(h);
+    }
+    let mut alt: Vec<f64> = (0..n)
+        .map(|k| {
+            let before = if k > 0 { leg_max[k - 1] } else { f64::MIN };
+            let after = if k < n - 1 { leg_max[k] } else { f64::MIN };
+            (before.max(after) + agl).min(route.ceiling)
+        })
+        .collect();
+    // Climb-rate limit as a slope: raise lower neighbours (never above the ceiling, since the
+    // higher point is at most the ceiling).
+    let slope = opts.climb_rate / opts.cruise_speed;
+    for _ in 0..2 {
+        for k in 1..n {
+            let lim = alt[k - 1] - slope * dist(xy[k - 1], xy[k]);
+            alt[k] = alt[k].max(lim);
+        }
+        for k in (0..n - 1).rev() {
+            let lim = alt[k + 1] - slope * dist(xy[k], xy[k + 1]);
+            alt[k] = alt[k].max(lim);
+        }
+    }
+    Ok(alt)
+}
+
+/// The mission items for the points `xy` (home, tour..., home) at `alts` (AMSL).
+fn layout(
+    route: &PlannedRoute,
+    opts: &BuildOptions,
+    xy: &[[f64; 2]],
+    alts: &[f64],
+    home_ground: f64,
+) -> Result<Mission, BuildError> {
+    let fr = route.frame;
+    let mav_frame = opts.frame.mav_frame();
+    let item_alt = |p: [f64; 2], amsl: f64| -> Result<f64, BuildError> {
+        Ok(match opts.frame {
+            AltFrame::Amsl => amsl,
+            AltFrame::Relative => amsl - home_ground,
+            AltFrame::Terrain => {
+                let g = route
+                    .terrain
+                    .height(p[0], p[1])
+                    .ok_or_else(|| BuildError::Infeasible {
+                        reason: format!(
+                            "no ground height at waypoint {} for the terrain frame",
+                            fmt_geo(fr, p)
+                        ),
+                    })?;
+                amsl - g
+            }
+        })
+    };
+    let (hlat, hlon) = geo(fr, xy[0]);
+    let mut items = Vec::with_capacity(xy.len() + 2);
+
+    // Takeoff / climb above home.
+    let mut takeoff = MissionItem::nav(
+        cmd::NAV_TAKEOFF,
+        mav_frame,
+        hlat,
+        hlon,
+        item_alt(xy[0], alts[0])?,
+    );
+    takeoff.params[3] = f64::NAN;
+    if opts.vehicle == Vehicle::Plane {
+        takeoff.params[0] = opts.takeoff_pitch;
+    }
+    items.push(takeoff);
+
+    // The tour, then the waypoint back above home.
+    for k in 1..xy.len() {
+        let (lat, lon) = geo(fr, xy[k]);
+        let mut it = MissionItem::nav(
+            cmd::NAV_WAYPOINT,
+            mav_frame,
+            lat,
+            lon,
+            item_alt(xy[k], alts[k])?,
+        );
+        it.params[3] = f64::NAN;
+        items.push(it);
+    }
+
+    let end = opts.end.unwrap_or(match opts.vehicle {
+        Vehicle::Plane => EndAction::Rtl,
+        _ => EndAction::Land,
+    });
+    match end {
+        EndAction::Land => {
+            let alt = match opts.frame {
+                AltFrame::Amsl => home_ground,
+                AltFrame::Relative | AltFrame::Terrain => 0.0,
+            };
+            let mut land = MissionItem::nav(cmd::NAV_LAND, mav_frame, hlat, hlon, alt);
+            land.params[3] = f64::NAN;
+            items.push(land);
+        }
+        EndAction::Rtl => items.push(MissionItem {
+            command: cmd::NAV_RETURN_TO_LAUNCH,
+            frame: frame::MISSION,
+            params: [0.0; 7],
+            autocontinue: true,
+        }),
+    }
+
+    Ok(Mission {
+        firmware: opts.firmware,
+        vehicle: opts.vehicle,
+        home: Some(GeoPoint {
+            lat: hlat,
+            lon: hlon,
+            alt: home_ground,
+        }),
+        cruise_speed: Some(opts.cruise_speed),
+        hover_speed: Some(opts.hover_speed),
+        items,
+        fence: Vec::new(),
+        rally: Vec::new(),
+    })
+}

@@ -1,0 +1,324 @@
+//! `map.png`: hillshaded DEM, terrain that breaks the flight altitude, checkpoints with their
+//! camera-radius circles, the planned spline, the waypoint legs, home and any violation.
+
+use std::path::Path;
+
+use plotters::coord::ReverseCoordTranslate;
+use plotters::prelude::*;
+
+use super::{finish, temp_path, RenderError};
+use crate::terrain::Terrain;
+
+/// What the map shows (all in the terrain's local metres).
+pub struct MapInput<'a> {
+    /// The ground.
+    pub terrain: &'a dyn Terrain,
+    /// Flight altitude / ceiling, metres AMSL.
+    pub ceiling: f64,
+    /// Clearance, metres.
+    pub clearance: f64,
+    /// Camera radius, metres.
+    pub radius: f64,
+    /// Checkpoints.
+    pub checkpoints: &'a [[f64; 2]],
+    /// The planned spline (closed; last point does not repeat the first).
+    pub spline: &'a [[f64; 2]],
+    /// The waypoint legs as flown, in order (home first), empty when there is no mission.
+    pub legs: &'a [[f64; 2]],
+    /// Home.
+    pub home: Option<[f64; 2]>,
+    /// Places to mark as violations.
+    pub violations: &'a [[f64; 2]],
+    /// Title line.
+    pub title: String,
+}
+
+/// Colour of ground height `h` (0..1 normalised), shaded by `shade` (0..1).
+fn tint(t: f64, shade: f64) -> RGBColor {
+    // Green lowlands -> tan -> brown -> light grey peaks.
+    let stops: [(f64, [f64; 3]); 5] = [
+        (0.0, [70.0, 130.0, 70.0]),
+        (0.35, [150.0, 170.0, 95.0]),
+        (0.6, [190.0, 160.0, 110.0]),
+        (0.85, [150.0, 115.0, 90.0]),
+        (1.0, [235.0, 235.0, 235.0]),
+    ];
+    let t = t.clamp(0.0, 1.0);
+    let mut c = stops[stops.len() - 1].1;
+    for w in stops.windows(2) {
+        if t <= w[1].0 {
+            let u = (t - w[0].0) / (w[1].0 - w[0].0);
+            c = [0, 1, 2].map(|i| w[0].1[i] + u * (w[1].1[i] - w[0].1[i]));
+            break;
+        }
+    }
+    let s = 0.35 + 0.65 * shade.clamp(0.0, 1.0);
+    RGBColor(
+        (c[0] * s).min(255.0) as u8,
+        (c[1] * s).min(255.0) as u8,
+        (c[2] * s).min(255.0) as u8,
+    )
+}
+
+fn blend(a: RGBColor, b: RGBColor, w: f64) -> RGBColor {
+    let m = |x: u8, y: u8| (x as f64 * (1.0 - w) + y as f64 * w).round() as u8;
+    RGBColor(m(a.0, b.0), m(a.1, b.1), m(a.2, b.2))
+}
+
+/// Draw the map into `path` (PNG).
+pub fn map_png(path: &Path, input: &MapInput) -> Result<(), RenderError> {
+    let tmp = temp_path(path);
+    let drawn = draw(&tmp, input).map_err(|e| e.to_string());
+    finish(&tmp, path, drawn)
+}
+
+fn draw(path: &Path, m: &MapInput) -> Result<(), Box<dyn std::error::Error>> {
+    // View: the terrain bounds, shrunk to the mission's surroundings when the DEM is much bigger.
+    let b = m.terrain.bounds();
+    let mut xs: Vec<f64> = Vec::new();
+    let mut ys: Vec<f64> = Vec::new();
+    for p in m
+        .spline
+        .iter()
+        .chain(m.legs)
+        .chain(m.checkpoints)
+        .chain(m.home.iter())
+    {
+        xs.push(p[0]);
+        ys.push(p[1]);
+    }
+    let (mut x0, mut x1, mut y0, mut y1) = (b.x_min, b.x_max, b.y_min, b.y_max);
+    if !xs.is_empty() {
+        let pad =
+            0.15 * (xs.iter().cloned().fold(f64::MIN, f64::max)
+                - xs.iter().cloned().fold(f64::MAX, f64::min))
+            .max(
+                ys.iter().cloned().fold(f64::MIN, f64::max)
+                    - ys.iter().cloned().fold(f64::MAX, f64::min),
+            ) + 2.0 * m.radius;
+        x0 = x0.max(xs.iter().cloned().fold(f64::MAX, f64::min) - pad);
+        x1 = x1.min(xs.iter().cloned().fold(f64::MIN, f64::max) + pad);
+        y0 = y0.max(ys.iter().cloned().fold(f64::MAX, f64::min) - pad);
+        y1 = y1.min(ys.iter().cloned().fold(f64::MIN, f64::max) + pad);
+        if x1 <= x0 || y1 <= y0 {
+            (x0, x1, y0, y1) = (b.x_min, b.x_max, b.y_min, b.y_max);
+        }
+    }
+    // Equal scale in x and y: fix the plot width, derive the height.
+    let plot_w = 900.0;
+    let aspect = ((y1 - y0) / (x1 - x0)).clamp(0.25, 4.0);
+    let plot_h = (plot_w * aspect).clamp(300.0, 1400.0);
+    let (w, h) = ((plot_w + 140.0) as u32, (plot_h + 120.0) as u32);
+
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let units = m.terrain.units();
+    let mut chart = ChartBuilder::on(&root)
+        .caption(&m.title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(75)
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(format!("east ({units})"))
+        .y_desc(format!("north ({units})"))
+        .draw()?;
+
+    // Hillshade raster, one height query per pixel.
+    let (pxr, pyr) = chart.plotting_area().get_pixel_range();
+    let (pw, ph) = (
+        (pxr.end - pxr.start).max(1) as usize,
+        (pyr.end - pyr.start).max(1) as usize,
+    );
+    let spec = chart.as_coord_spec().clone();
+    let mut hs = vec![f64::NAN; pw * ph];
+    for j in 0..ph {
+        for i in 0..pw {
+            if let Some((x, y)) =
+                spec.reverse_translate((pxr.start + i as i32, pyr.start + j as i32))
+            {
+                if let Some(v) = m.terrain.height(x, y) {
+                    hs[j * pw + i] = v;
+                }
+            }
+        }
+    }
+    let (lo, hi) = hs
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    let span = (hi - lo).max(1e-9);
+    let px_size = (x1 - x0) / pw as f64;
+    let py_size = (y1 - y0) / ph as f64;
+    // Light from the north-west, 45 degrees up.
+    let (az, el) = (315f64.to_radians(), 45f64.to_radians());
+    let light = [az.sin() * el.cos(), az.cos() * el.cos(), el.sin()];
+    let break_ceiling = m.ceiling - m.clearance;
+    for j in 0..ph {
+        for i in 0..pw {
+            let v = hs[j * pw + i];
+            let px = (pxr.start + i as i32, pyr.start + j as i32);
+            if !v.is_finite() {
+                root.draw_pixel(px, &RGBColor(200, 200, 230))?;
+                continue;
+            }
+            let at = |ii: usize, jj: usize| {
+                let u = hs[jj.min(ph - 1) * pw + ii.min(pw - 1)];
+                if u.is_finite() {
+                    u
+                } else {
+                    v
+                }
+            };
+            let dzdx = (at(i + 1, j) - at(i.saturating_sub(1), j)) / (2.0 * px_size);
+            // Pixel rows grow southwards.
+            let dzdy = (at(i, j.saturating_sub(1)) - at(i, j + 1)) / (2.0 * py_size);
+            let nrm = [-dzdx, -dzdy, 1.0];
+            let len = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + 1.0).sqrt();
+            let shade = (nrm[0] * light[0] + nrm[1] * light[1] + nrm[2] * light[2]) / len;
+            let mut c = tint((v - lo) / span, shade);
+            if v > m.ceiling {
+                c = blend(c, RGBColor(200, 0, 0), 0.6);
+            } else if v > break_ceiling {
+                c = blend(c, RGBColor(255, 140, 0), 0.5);
+            }
+            root.draw_pixel(px, &c)?;
+        }
+    }
+
+    // Legend entries for the terrain shading.
+    chart
+        .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+        .label(format!(
+            "terrain above the flight altitude {:.0} {units}",
+            m.ceiling
+        ))
+        .legend(|(x, y)| {
+            Rectangle::new(
+                [(x, y - 5), (x + 15, y + 5)],
+                RGBColor(200, 40, 30).filled(),
+            )
+        });
+    chart
+        .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+        .label(format!(
+            "terrain within the clearance {:.0} {units} of it",
+            m.clearance
+        ))
+        .legend(|(x, y)| {
+            Rectangle::new(
+                [(x, y - 5), (x + 15, y + 5)],
+                RGBColor(240, 140, 40).filled(),
+            )
+        });
+
+    // Checkpoint circles (camera radius).
+    let cp_col = RGBColor(0, 90, 200);
+    for (k, c) in m.checkpoints.iter().enumerate() {
+        let ring: Vec<(f64, f64)> = (0..=64)
+            .map(|i| {
+                let a = i as f64 / 64.0 * std::f64::consts::TAU;
+                (c[0] + m.radius * a.cos(), c[1] + m.radius * a.sin())
+            })
+            .collect();
+        let s = chart.draw_series(std::iter::once(PathElement::new(
+            ring,
+            cp_col.stroke_width(2),
+        )))?;
+        if k == 0 {
+            s.label(format!("checkpoint, camera radius {:.0} {units}", m.radius))
+                .legend(move |(x, y)| Circle::new((x + 7, y), 5, cp_col.stroke_width(2)));
+        }
+        chart.draw_series(std::iter::once(Cross::new(
+            (c[0], c[1]),
+            4,
+            cp_col.stroke_width(2),
+        )))?;
+        chart.draw_series(std::iter::once(Text::new(
+            format!("{}", k + 1),
+            (c[0] + m.radius * 0.75, c[1] + m.radius * 0.75),
+            ("sans-serif", 14).into_font().color(&cp_col),
+        )))?;
+    }
+
+    // The spline.
+    if !m.spline.is_empty() {
+        let sp: Vec<(f64, f64)> = m
+            .spline
+            .iter()
+            .chain(m.spline.first())
+            .map(|p| (p[0], p[1]))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(sp, RGBColor(0, 170, 255).stroke_width(2)))?
+            .label("planned spline")
+            .legend(|(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 15, y)],
+                    RGBColor(0, 170, 255).stroke_width(2),
+                )
+            });
+    }
+
+    // The legs as flown, with their waypoints.
+    if !m.legs.is_empty() {
+        let lg: Vec<(f64, f64)> = m.legs.iter().map(|p| (p[0], p[1])).collect();
+        chart
+            .draw_series(LineSeries::new(lg.clone(), BLACK.stroke_width(1)))?
+            .label(format!("legs as flown ({} waypoints)", m.legs.len()))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.stroke_width(1)));
+        chart.draw_series(lg.iter().map(|&p| Circle::new(p, 3, BLACK.filled())))?;
+    }
+    if let Some(h) = m.home {
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new(
+                (h[0], h[1]),
+                9,
+                MAGENTA.filled(),
+            )))?
+            .label("home")
+            .legend(|(x, y)| TriangleMarker::new((x + 7, y), 6, MAGENTA.filled()));
+    }
+    if !m.violations.is_empty() {
+        let red = RGBColor(230, 0, 0);
+        chart
+            .draw_series(
+                m.violations
+                    .iter()
+                    .map(|p| Cross::new((p[0], p[1]), 12, red.stroke_width(4))),
+            )?
+            .label("clearance violation")
+            .legend(move |(x, y)| Cross::new((x + 7, y), 6, red.stroke_width(3)));
+    }
+
+    // Scale bar: a round length near a fifth of the width, bottom-left.
+    let target = (x1 - x0) / 5.0;
+    let mag = 10f64.powf(target.log10().floor());
+    let bar = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|f| f * mag)
+        .filter(|l| *l <= target)
+        .fold(mag, f64::max);
+    let (bx, by) = (x0 + 0.04 * (x1 - x0), y0 + 0.05 * (y1 - y0));
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(bx, by), (bx + bar, by + 0.008 * (y1 - y0))],
+        BLACK.filled(),
+    )))?;
+    chart.draw_series(std::iter::once(Text::new(
+        format!("{bar:.0} {units}"),
+        (bx, by + 0.035 * (y1 - y0)),
+        ("sans-serif", 15).into_font(),
+    )))?;
+
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
