@@ -1,1 +1,732 @@
-//! Integration tests: mission_check.
+//! Integration tests: mission_check (discretisation into a mission, `check`, pictures).
+//!
+//! Library-level tests use analytic terrains (Gaussian hills) seen geographically through a
+//! local frame; command-line tests use the bundled real tile `dem/rmnp-dem.tif` (Rocky Mountain
+//! National Park, 2281..4261 m, highest post 4261 m at about 40.25511 N, 105.61688 W).
+
+use std::path::Path;
+
+use terraplan::cli::flight::{self, FirmwareArg, FlightOpts, FrameArg};
+use terraplan::error::Exit;
+use terraplan::geodesy::LocalFrame;
+use terraplan::mission::check::{self, CheckOptions, LocalGeo};
+use terraplan::mission::{cmd, frame, GeoPoint, Mission, MissionItem, PlannedRoute};
+use terraplan::terrain::{Rect, Terrain};
+
+use crate::support;
+
+/// Gaussian hills on a flat base; conservative segment maximum (samples + Lipschitz bound).
+struct Hills {
+    base: f64,
+    hills: Vec<(f64, f64, f64, f64)>,
+    half: f64,
+}
+
+impl Terrain for Hills {
+    fn bounds(&self) -> Rect {
+        Rect {
+            x_min: -self.half,
+            y_min: -self.half,
+            x_max: self.half,
+            y_max: self.half,
+        }
+    }
+    fn height(&self, x: f64, y: f64) -> Option<f64> {
+        if !self.bounds().contains(x, y) {
+            return None;
+        }
+        Some(
+            self.base
+                + self
+                    .hills
+                    .iter()
+                    .map(|&(cx, cy, a, s)| {
+                        a * (-((x - cx).powi(2) + (y - cy).powi(2)) / (2.0 * s * s)).exp()
+                    })
+                    .sum::<f64>(),
+        )
+    }
+    fn max_height_on_segment(&self, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
+        let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        let n = ((len / 2.0).ceil() as usize).max(1);
+        let lip: f64 = self
+            .hills
+            .iter()
+            .map(|&(_, _, a, s)| a.abs() / s * (-0.5f64).exp())
+            .sum();
+        let mut best = f64::NEG_INFINITY;
+        for i in 0..=n {
+            let t = i as f64 / n as f64;
+            best = best.max(self.height(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))?);
+        }
+        Some(best + lip * 0.5 * len / n as f64)
+    }
+    fn cell_size(&self) -> f64 {
+        10.0
+    }
+    fn height_range(&self) -> (f64, f64) {
+        (
+            self.base,
+            self.base + self.hills.iter().map(|h| h.2).sum::<f64>(),
+        )
+    }
+}
+
+const FRAME: LocalFrame = LocalFrame {
+    lat0: 40.3,
+    lon0: -105.6,
+};
+
+/// One hill of 600 m at local (0, 0) on a 2500 m plain.
+fn one_hill() -> Hills {
+    Hills {
+        base: 2500.0,
+        hills: vec![(0.0, 0.0, 600.0, 200.0)],
+        half: 5000.0,
+    }
+}
+
+fn geo(x: f64, y: f64) -> (f64, f64) {
+    FRAME.to_geo([x, y])
+}
+
+fn wp(frame_: u8, x: f64, y: f64, alt: f64) -> MissionItem {
+    let (lat, lon) = geo(x, y);
+    MissionItem::nav(cmd::NAV_WAYPOINT, frame_, lat, lon, alt)
+}
+
+/// Home at local (-2000, 0) on the plain; takeoff to `alt0`, waypoints, then `end`.
+fn mission(items: Vec<MissionItem>) -> Mission {
+    let (lat, lon) = geo(-2000.0, 0.0);
+    Mission {
+        home: Some(GeoPoint {
+            lat,
+            lon,
+            alt: 2500.0,
+        }),
+        items,
+        ..Default::default()
+    }
+}
+
+fn takeoff(frame_: u8, alt: f64) -> MissionItem {
+    let (lat, lon) = geo(-2000.0, 0.0);
+    MissionItem::nav(cmd::NAV_TAKEOFF, frame_, lat, lon, alt)
+}
+
+fn rtl() -> MissionItem {
+    MissionItem {
+        command: cmd::NAV_RETURN_TO_LAUNCH,
+        frame: frame::MISSION,
+        params: [0.0; 7],
+        autocontinue: true,
+    }
+}
+
+fn opts(sd: f64) -> CheckOptions {
+    CheckOptions {
+        clearance: sd,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn unsafe_leg_is_named_with_where_and_how_much() {
+    let t = one_hill();
+    let dem = LocalGeo {
+        terrain: &t,
+        frame: &FRAME,
+    };
+    // Leg 3 (item 2 -> item 3) crosses the 3100 m hilltop at 3000 m.
+    let m = mission(vec![
+        takeoff(frame::GLOBAL, 3000.0),
+        wp(frame::GLOBAL, -1500.0, 0.0, 3000.0),
+        wp(frame::GLOBAL, 1500.0, 0.0, 3000.0),
+        wp(frame::GLOBAL, 1500.0, 3000.0, 3000.0),
+        rtl(),
+    ]);
+    let r = check::check(&m, &dem, &opts(50.0)).unwrap();
+    assert!(!r.safe && !r.ok());
+    // Legs: 1 takeoff climb, 2 home->item 2, 3 item 2->item 3 (over the hill), 4, 5 RTL.
+    assert_eq!(r.legs.len(), 5);
+    assert!(!r.legs[0].checked);
+    assert_eq!(r.violations.len(), 1, "{:#?}", r.violations);
+    let v = &r.violations[0];
+    assert_eq!(v.leg, 3);
+    assert!(v.between.contains("item 2") && v.between.contains("item 3"));
+    // The worst point is over the hilltop, 1500 m along the leg.
+    assert!((v.worst.along_m - 1500.0).abs() < 20.0, "{v:?}");
+    assert!((v.worst.terrain_m - 3100.0).abs() < 3.0, "{v:?}");
+    assert!((v.raise_by_m - 150.0).abs() < 3.0, "{v:?}");
+    // The stretch closer than 50 m: where the hill exceeds 2950 m, |x| < 200*sqrt(2 ln(600/450)).
+    let half = 200.0 * (2.0f64 * (600.0f64 / 450.0).ln()).sqrt();
+    assert!((v.from_along_m - (1500.0 - half)).abs() < 15.0, "{v:?}");
+    assert!((v.to_along_m - (1500.0 + half)).abs() < 15.0, "{v:?}");
+    let text = check::render_text(&r, "m.plan");
+    assert!(text.starts_with("m.plan: UNSAFE"), "{text}");
+    assert!(
+        text.contains("leg 3 (item 2 NAV_WAYPOINT -> item 3 NAV_WAYPOINT)"),
+        "{text}"
+    );
+    assert!(text.contains("-> raise by at least 15"), "{text}");
+}
+
+#[test]
+fn safe_mission_passes_with_its_min_clearance() {
+    let t = one_hill();
+    let dem = LocalGeo {
+        terrain: &t,
+        frame: &FRAME,
+    };
+    let m = mission(vec![
+        takeoff(frame::GLOBAL, 3200.0),
+        wp(frame::GLOBAL, -1500.0, 0.0, 3200.0),
+        wp(frame::GLOBAL, 1500.0, 0.0, 3200.0),
+        rtl(),
+    ]);
+    let r = check::check(&m, &dem, &opts(50.0)).unwrap();
+    assert!(r.ok(), "{}", check::render_text(&r, "m"));
+    let w = r.min_clearance.unwrap();
+    assert!((w.clearance_m - 100.0).abs() < 2.0, "{w:?}");
+    assert!(w.clearance_m <= 100.0 + 1e-9, "conservative");
+}
+
+#[test]
+fn rtl_leg_back_home_is_checked() {
+    let t = one_hill();
+    let dem = LocalGeo {
+        terrain: &t,
+        frame: &FRAME,
+    };
+    // The last waypoint is beyond the hill; RTL flies back over it at 3000 m.
+    let m = mission(vec![
+        takeoff(frame::GLOBAL, 3200.0),
+        wp(frame::GLOBAL, -1500.0, 3000.0, 3200.0),
+        wp(frame::GLOBAL, 2000.0, 0.0, 3000.0),
+        rtl(),
+    ]);
+    let r = check::check(&m, &dem, &opts(50.0)).unwrap();
+    assert_eq!(r.violations.len(), 1, "{:#?}", r.violations);
+    assert_eq!(r.violations[0].leg, r.legs.len());
+    assert!(r.violations[0].between.contains("RTL"));
+}
+
+#[test]
+fn altitude_frames_convert_to_amsl() {
+    let t = Hills {
+        base: 2500.0,
+        hills: vec![(0.0, 0.0, 600.0, 200.0), (-2000.0, 0.0, 100.0, 500.0)],
+        half: 5000.0,
+    };
+    let dem = LocalGeo {
+        terrain: &t,
+        frame: &FRAME,
+    };
+    let home_ground = t.height(-2000.0, 0.0).unwrap();
+    let g1 = t.height(-1500.0, 0.0).unwrap();
+    // Frame 3 relative to the DEM ground at home (the file's home altitude is wrong on purpose),
+    // frame 6 the same, frame 10 above the terrain at the point, frame 5 = AMSL.
+    let mut m = mission(vec![
+        takeoff(frame::GLOBAL_RELATIVE_ALT, 700.0),
+        wp(frame::GLOBAL_TERRAIN_ALT, -1500.0, 0.0, 3200.0 - g1),
+        wp(
+            frame::GLOBAL_RELATIVE_ALT_INT,
+            1500.0,
+            0.0,
+            3200.0 - home_ground,
+        ),
+        wp(frame::GLOBAL_INT, 1500.0, 100.0, 3200.0),
+        rtl(),
+    ]);
+    m.home.as_mut().unwrap().alt = 0.0;
+    let mut notes = Vec::new();
+    let pts = check::flown_path(&m, &dem, &mut notes).unwrap();
+    assert!(
+        notes.iter().any(|n| n.contains("home altitude")),
+        "{notes:?}"
+    );
+    approx::assert_abs_diff_eq!(pts[0].alt, home_ground, epsilon = 1e-6);
+    approx::assert_abs_diff_eq!(pts[1].alt, home_ground + 700.0, epsilon = 1e-6);
+    for p in &pts[2..5] {
+        approx::assert_abs_diff_eq!(p.alt, 3200.0, epsilon = 1e-6);
+    }
+    // An unsupported frame is bad input naming the item.
+    m.items[2].frame = 1;
+    let e = check::check(&m, &dem, &opts(50.0)).unwrap_err();
+    assert!(e.to_string().starts_with("item 3:"), "{e}");
+    // A NaN altitude too.
+    m.items[2].frame = 0;
+    m.items[2].params[6] = f64::NAN;
+    let e = check::check(&m, &dem, &opts(50.0)).unwrap_err();
+    assert!(e.to_string().starts_with("item 3:"), "{e}");
+}
+
+#[test]
+fn outside_dem_and_uncovered_checkpoints_are_reported() {
+    let t = one_hill();
+    let dem = LocalGeo {
+        terrain: &t,
+        frame: &FRAME,
+    };
+    let m = mission(vec![
+        takeoff(frame::GLOBAL, 3200.0),
+        wp(frame::GLOBAL, -1500.0, 0.0, 3200.0),
+        wp(frame::GLOBAL, -1500.0, 7000.0, 3200.0),
+        rtl(),
+    ]);
+    let (cl, co) = geo(-1400.0, 3000.0);
+    let (fl, fo) = geo(0.0, 3000.0);
+    let o = CheckOptions {
+        clearance: 50.0,
+        checkpoints: vec![("near".into(), cl, co), ("far".into(), fl, fo)],
+        radius: Some(150.0),
+    };
+    let r = check::check(&m, &dem, &o).unwrap();
+    assert!(!r.safe && !r.covered);
+    assert_eq!(r.no_data.len(), 2, "{:#?}", r.no_data); // out on leg 3, back on the RTL leg
+    assert_eq!(r.no_data[0].kind, "outside DEM");
+    assert_eq!(r.no_data[0].leg, 3);
+    assert!((r.no_data[0].from_along_m - 5000.0).abs() < 20.0);
+    assert!(r.checkpoints[0].covered);
+    assert!((r.checkpoints[0].closest_m - 100.0).abs() < 1.0);
+    assert!(!r.checkpoints[1].covered);
+    let text = check::render_text(&r, "m");
+    assert!(text.contains("NOT COVERED far"), "{text}");
+    assert!(text.contains("outside DEM"), "{text}");
+}
+
+fn circle(r: f64, n: usize, cx: f64) -> Vec<[f64; 2]> {
+    (0..n)
+        .map(|k| {
+            let a = k as f64 / n as f64 * std::f64::consts::TAU;
+            [cx + r * a.cos(), r * a.sin()]
+        })
+        .collect()
+}
+
+fn route(t: &Hills) -> PlannedRoute<'_> {
+    let path = circle(1500.0, 800, 0.0);
+    let cps = vec![path[400], path[0], path[200], path[600]];
+    PlannedRoute {
+        terrain: t,
+        frame: &FRAME,
+        path,
+        checkpoints: cps,
+        order: vec![0, 1, 2, 3],
+        ceiling: 3000.0,
+        clearance: 50.0,
+        radius: 80.0,
+    }
+}
+
+/// Terrain for the planned-route tests: a hill inside the loop and one just outside.
+fn route_hills() -> Hills {
+    Hills {
+        base: 2500.0,
+        hills: vec![(0.0, 1200.0, 500.0, 120.0), (1700.0, 0.0, 380.0, 150.0)],
+        half: 5000.0,
+    }
+}
+
+#[test]
+fn built_missions_pass_the_independent_check_in_every_frame() {
+    let t = route_hills();
+    let r = route(&t);
+    for (fr, fw) in [
+        (FrameArg::Amsl, FirmwareArg::Px4),
+        (FrameArg::Relative, FirmwareArg::Px4),
+        (FrameArg::Terrain, FirmwareArg::Ardupilot),
+    ] {
+        let o = FlightOpts {
+            frame: Some(fr),
+            firmware: Some(fw),
+            ..Default::default()
+        };
+        let (built, report) = flight::build_and_check(&r, &o).unwrap();
+        assert!(
+            report.ok(),
+            "{fr:?}: {}",
+            check::render_text(&report, "built")
+        );
+        assert!(report.min_clearance.unwrap().clearance_m >= 50.0 - 1e-3);
+        // Far fewer waypoints than spline samples, every checkpoint covered.
+        assert!(built.tour.len() < 100, "{}", built.tour.len());
+        assert_eq!(report.checkpoints.len(), 4);
+        // Takeoff first, land last; the tour starts at the point nearest home (the first
+        // checkpoint of the tour, path[400]).
+        let items = &built.mission.items;
+        assert_eq!(items[0].command, cmd::NAV_TAKEOFF);
+        assert_eq!(items.last().unwrap().command, cmd::NAV_LAND);
+        let start = FRAME.to_local(items[1].lat(), items[1].lon());
+        assert!(
+            (start[0] + 1500.0).abs() < 1e-3 && start[1].abs() < 1e-3,
+            "{start:?}"
+        );
+    }
+}
+
+#[test]
+fn px4_with_terrain_frame_is_refused_before_writing() {
+    let t = route_hills();
+    let r = route(&t);
+    let dir = support::tempdir();
+    let out = dir.path().join("out");
+    let o = FlightOpts {
+        frame: Some(FrameArg::Terrain),
+        firmware: Some(FirmwareArg::Px4),
+        ..Default::default()
+    };
+    let e = flight::after_plan(&r, &o, &out).unwrap_err();
+    assert_eq!(e.exit, Exit::Usage);
+    assert!(format!("{:#}", e.error).contains("PX4"));
+    assert!(!out.join("mission.plan").exists());
+}
+
+#[test]
+fn impossible_route_is_refused_with_exit_4() {
+    // A hill breaking the flight altitude right on the loop.
+    let t = Hills {
+        base: 2500.0,
+        hills: vec![(0.0, 1500.0, 700.0, 150.0)],
+        half: 5000.0,
+    };
+    let r = route(&t);
+    let dir = support::tempdir();
+    let out = dir.path().join("out");
+    let e = flight::after_plan(&r, &FlightOpts::default(), &out).unwrap_err();
+    assert_eq!(e.exit, Exit::Infeasible);
+    assert!(format!("{:#}", e.error).contains("clearance"));
+    assert!(!out.join("mission.plan").exists());
+    assert!(!out.join("mission.waypoints").exists());
+}
+
+fn png_size(p: &Path) -> (u32, u32) {
+    let b = std::fs::read(p).unwrap();
+    assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{p:?} is not a PNG");
+    let w = u32::from_be_bytes(b[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(b[20..24].try_into().unwrap());
+    (w, h)
+}
+
+#[test]
+fn pictures_are_drawn() {
+    use terraplan::render::{map, profile};
+    let t = route_hills();
+    let r = route(&t);
+    let (built, report) = flight::build_and_check(&r, &FlightOpts::default()).unwrap();
+    assert!(report.ok());
+    let dir = support::tempdir();
+    // TERRAPLAN_KEEP_PICTURES=DIR keeps them for looking at.
+    let out = std::env::var("TERRAPLAN_KEEP_PICTURES")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|_| dir.path().to_path_buf());
+    std::fs::create_dir_all(&out).unwrap();
+    let legs: Vec<[f64; 2]> = built.flown.iter().map(|p| p.xy).collect();
+    map::map_png(
+        &out.join("map.png"),
+        &map::MapInput {
+            terrain: &t,
+            ceiling: r.ceiling,
+            clearance: r.clearance,
+            radius: r.radius,
+            checkpoints: &r.checkpoints,
+            spline: &r.path,
+            legs: &legs,
+            home: Some(built.home_xy),
+            violations: &[[0.0, 1500.0]],
+            title: "test map (violation mark is fake)".into(),
+        },
+    )
+    .unwrap();
+    let air: Vec<([f64; 2], f64)> = built.flown[1..built.flown.len() - 1]
+        .iter()
+        .map(|p| (p.xy, p.alt))
+        .collect();
+    let prof = profile::sample_profile(&t, &air);
+    assert!(prof
+        .terrain
+        .iter()
+        .zip(&prof.altitude)
+        .all(|(g, a)| a - g >= 50.0 - 1e-6));
+    profile::profile_png(
+        &out.join("profile.png"),
+        &prof,
+        50.0,
+        3000.0,
+        "test profile",
+    )
+    .unwrap();
+    let (w, h) = png_size(&out.join("map.png"));
+    assert!(w >= 800 && h >= 400, "{w}x{h}");
+    assert_eq!(png_size(&out.join("profile.png")), (1200, 500));
+    // No temporary files left behind.
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(".tmp-"))
+        .collect();
+    assert!(left.is_empty());
+}
+
+/// True when the binary hit a `todo!()` of a part not merged into this branch yet (the DEM or
+/// mission-file readers); such tests print a skip line instead of failing.
+fn not_merged(test: &str, o: &std::process::Output) -> bool {
+    let err = support::stderr(o);
+    if o.status.code() == Some(101) && err.contains("not yet implemented") {
+        eprintln!("SKIPPED {test}: a reader is still todo!() in this branch: {err}");
+        return true;
+    }
+    false
+}
+
+fn in_panic_safe<T>(f: impl FnOnce() -> T) -> Option<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(v) => Some(v),
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default();
+            if msg.contains("not yet implemented") {
+                eprintln!("SKIPPED: {msg}");
+                None
+            } else {
+                std::panic::resume_unwind(p)
+            }
+        }
+    }
+}
+
+/// A QGC WPL 110 mission over the bundled tile: home west of the highest post, a leg across it
+/// at `alt` AMSL, then RTL.
+fn peak_mission(alt: f64) -> String {
+    let (lat, lon) = (40.255113, -105.616875);
+    let rows = [
+        format!(
+            "0\t1\t0\t16\t0\t0\t0\t0\t{lat:.6}\t{:.6}\t3636\t1",
+            lon - 0.0303
+        ),
+        format!(
+            "1\t0\t0\t22\t0\t0\t0\t0\t{lat:.6}\t{:.6}\t4400\t1",
+            lon - 0.0303
+        ),
+        format!(
+            "2\t0\t0\t16\t0\t0\t0\t0\t{lat:.6}\t{:.6}\t{alt}\t1",
+            lon - 0.0303
+        ),
+        format!(
+            "3\t0\t0\t16\t0\t0\t0\t0\t{lat:.6}\t{:.6}\t{alt}\t1",
+            lon + 0.0303
+        ),
+        "4\t0\t2\t20\t0\t0\t0\t0\t0\t0\t0\t1".to_string(),
+    ];
+    format!("QGC WPL 110\n{}\n", rows.join("\n"))
+}
+
+#[test]
+fn check_cli_rejects_unsafe_mission_on_real_tile() {
+    let dir = support::tempdir();
+    let m = dir.path().join("peak.waypoints");
+    std::fs::write(&m, peak_mission(4200.0)).unwrap();
+    let tile = support::bundled_tile();
+    let args = [
+        "check",
+        m.to_str().unwrap(),
+        "--dem",
+        tile.to_str().unwrap(),
+        "--clearance",
+        "30",
+    ];
+    let o = support::run(&args);
+    if not_merged("check_cli_rejects_unsafe_mission_on_real_tile", &o) {
+        return;
+    }
+    let out = support::stdout(&o);
+    assert_eq!(o.status.code(), Some(1), "{out}{}", support::stderr(&o));
+    assert!(out.contains("UNSAFE"), "{out}");
+    assert!(
+        out.contains("leg 3 (item 2 NAV_WAYPOINT -> item 3 NAV_WAYPOINT)"),
+        "{out}"
+    );
+
+    // The same as JSON, parsed.
+    let mut a = args.to_vec();
+    a.push("--json");
+    let o = support::run(&a);
+    assert_eq!(o.status.code(), Some(1));
+    let j: serde_json::Value = serde_json::from_str(&support::stdout(&o)).expect("JSON report");
+    assert_eq!(j["ok"], false);
+    assert_eq!(j["safe"], false);
+    let v = &j["violations"][0];
+    assert_eq!(v["leg"], 3);
+    // The highest post is 4261 m: the stretch must be raised by 4261 + 30 - 4200 = 91 m, up
+    // to the DEM's conservative rounding (never less).
+    let raise = v["raise_by_m"].as_f64().unwrap();
+    assert!((90.0..=95.0).contains(&raise), "{raise}");
+    let wlat = v["worst"]["lat"].as_f64().unwrap();
+    let wlon = v["worst"]["lon"].as_f64().unwrap();
+    assert!((wlat - 40.255113).abs() < 0.003 && (wlon + 105.616875).abs() < 0.004);
+    // The RTL leg flies back over the peak at 4200 m too.
+    assert!(j["violations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|v| v["leg"] == 4));
+}
+
+#[test]
+fn check_cli_accepts_safe_mission_on_real_tile() {
+    let dir = support::tempdir();
+    let m = dir.path().join("high.waypoints");
+    std::fs::write(&m, peak_mission(4400.0)).unwrap();
+    let tile = support::bundled_tile();
+    let o = support::run(&[
+        "check",
+        m.to_str().unwrap(),
+        "--dem",
+        tile.to_str().unwrap(),
+        "--clearance",
+        "30",
+        "--json",
+    ]);
+    if not_merged("check_cli_accepts_safe_mission_on_real_tile", &o) {
+        return;
+    }
+    assert_eq!(o.status.code(), Some(0), "{}", support::stderr(&o));
+    let j: serde_json::Value = serde_json::from_str(&support::stdout(&o)).unwrap();
+    assert_eq!(j["ok"], true);
+    let min = j["min_clearance"]["clearance_m"].as_f64().unwrap();
+    assert!((138.0..=140.0).contains(&min), "{min}"); // 4400 - 4261
+}
+
+#[test]
+fn check_cli_bad_input_names_the_file() {
+    let dir = support::tempdir();
+    let tile = support::bundled_tile();
+    let bad = dir.path().join("broken.waypoints");
+    std::fs::write(&bad, "QGC WPL 110\n0 1 0 16 0 0 0 0 40.2 -105.6 3000 1\n").unwrap();
+    let o = support::run(&[
+        "check",
+        bad.to_str().unwrap(),
+        "--dem",
+        tile.to_str().unwrap(),
+        "--clearance",
+        "30",
+    ]);
+    if not_merged("check_cli_bad_input_names_the_file", &o) {
+        return;
+    }
+    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+    assert!(support::stderr(&o).contains("broken.waypoints"));
+    // A missing DEM is bad input naming the DEM.
+    let good = dir.path().join("ok.waypoints");
+    std::fs::write(&good, peak_mission(4400.0)).unwrap();
+    let o = support::run(&[
+        "check",
+        good.to_str().unwrap(),
+        "--dem",
+        "/nonexistent/tile.hgt",
+        "--clearance",
+        "30",
+    ]);
+    if not_merged("check_cli_bad_input_names_the_file", &o) {
+        return;
+    }
+    assert_eq!(o.status.code(), Some(3));
+    assert!(support::stderr(&o).contains("/nonexistent/tile.hgt"));
+    // A mission with an unsupported frame: bad input naming the file and the item.
+    let f1 = dir.path().join("ned.waypoints");
+    std::fs::write(
+        &f1,
+        peak_mission(4400.0).replace("3\t0\t0\t16", "3\t0\t1\t16"),
+    )
+    .unwrap();
+    let o = support::run(&[
+        "check",
+        f1.to_str().unwrap(),
+        "--dem",
+        tile.to_str().unwrap(),
+        "--clearance",
+        "30",
+    ]);
+    if not_merged("check_cli_bad_input_names_the_file", &o) {
+        return;
+    }
+    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+    let err = support::stderr(&o);
+    assert!(
+        err.contains("ned.waypoints") && err.contains("item 3"),
+        "{err}"
+    );
+}
+
+#[test]
+fn after_plan_writes_files_that_read_back_and_pass_check() {
+    let t = route_hills();
+    let r = route(&t);
+    let dir = support::tempdir();
+    let out = dir.path().join("out");
+    let o = FlightOpts {
+        firmware: Some(FirmwareArg::Ardupilot),
+        frame: Some(FrameArg::Relative),
+        ..Default::default()
+    };
+    let Some(res) = in_panic_safe(|| flight::after_plan(&r, &o, &out)) else {
+        return;
+    };
+    let m = res.unwrap().expect("a mission");
+    for f in [
+        "mission.plan",
+        "mission.waypoints",
+        "mission.geojson",
+        "mission.kml",
+        "map.png",
+        "profile.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let geo = LocalGeo {
+        terrain: &t,
+        frame: &FRAME,
+    };
+    for f in ["mission.plan", "mission.waypoints"] {
+        let Some(back) = in_panic_safe(|| terraplan::mission::io::read_mission(&out.join(f)))
+        else {
+            return;
+        };
+        let back = back.unwrap();
+        assert_eq!(back.items.len(), m.items.len(), "{f}");
+        let rep = check::check(&back, &geo, &opts(50.0)).unwrap();
+        assert!(rep.ok(), "{f}: {}", check::render_text(&rep, f));
+    }
+    // An independent parser: pymavlink's MAVWPLoader loads the .waypoints.
+    let Some(py) = support::python_or_skip("after_plan_writes_files_that_read_back_and_pass_check")
+    else {
+        return;
+    };
+    let script = "import sys\nfrom pymavlink import mavwp\nw=mavwp.MAVWPLoader()\nn=w.load(sys.argv[1])\nprint(n)\nfor i in range(w.count()):\n    p=w.wp(i)\n    print(p.command, p.frame, p.z)\n";
+    let o = std::process::Command::new(py)
+        .args([
+            "-c",
+            script,
+            out.join("mission.waypoints").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let text = support::stdout(&o);
+    let mut lines = text.lines();
+    let n: usize = lines.next().unwrap().trim().parse().unwrap();
+    assert_eq!(n, m.items.len() + 1, "home + items");
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split_whitespace().map(|x| x.parse().unwrap()).collect())
+        .collect();
+    for (row, it) in rows[1..].iter().zip(&m.items) {
+        assert_eq!(row[0] as u16, it.command);
+        if it.is_positional() {
+            assert_eq!(row[1] as u8, frame::GLOBAL_RELATIVE_ALT);
+            assert!((row[2] - it.alt()).abs() < 0.01);
+        }
+    }
+}

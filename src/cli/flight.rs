@@ -173,21 +173,15 @@ fn draw_map(
 
 /// Build the mission for `route` and check it as flown, without writing anything.
 ///
-/// The check runs on the written items (after altitude-frame conversion) against the route's
-/// own terrain seen geographically, independently of the build's own leg checks.
+/// The check runs on the mission items (after altitude-frame conversion) against the route's
+/// own terrain seen geographically, independently of the build's own leg checks. When the check
+/// finds a leg the build judged safe (different sampling of a leg at the limit), the build is
+/// retried with a larger extra margin; a mission is only returned when the check passes.
 pub fn build_and_check(
     route: &PlannedRoute,
     opts: &FlightOpts,
 ) -> Result<(Built, check::CheckReport), Failure> {
-    let bo = opts.build_options()?;
-    let built = build::build(route, &bo).map_err(|e| {
-        let exit = match e {
-            BuildError::Infeasible { .. } => Exit::Infeasible,
-            BuildError::Unsupported { .. } => Exit::Usage,
-            _ => Exit::BadInput,
-        };
-        Failure::new(exit, e)
-    })?;
+    let base = opts.build_options()?;
     let geo = LocalGeo {
         terrain: route.terrain,
         frame: route.frame,
@@ -205,13 +199,38 @@ pub fn build_and_check(
             .collect(),
         radius: Some(route.radius),
     };
-    let report = check::check(&built.mission, &geo, &copts).map_err(|e| {
-        Failure::new(
-            Exit::Internal,
-            anyhow!("checking the built mission failed: {e}"),
-        )
-    })?;
-    Ok((built, report))
+    let mut first: Option<(Built, check::CheckReport)> = None;
+    for margin in [base.margin, base.margin + 2.0, base.margin + 10.0] {
+        let bo = BuildOptions {
+            margin,
+            ..base.clone()
+        };
+        let built = match build::build(route, &bo) {
+            Ok(b) => b,
+            // A retry with a larger margin may be infeasible: report the first check instead.
+            Err(_) if first.is_some() => break,
+            Err(e) => {
+                let exit = match e {
+                    BuildError::Infeasible { .. } => Exit::Infeasible,
+                    BuildError::Unsupported { .. } => Exit::Usage,
+                    _ => Exit::BadInput,
+                };
+                return Err(Failure::new(exit, e));
+            }
+        };
+        let report = check::check(&built.mission, &geo, &copts).map_err(|e| {
+            Failure::new(
+                Exit::Internal,
+                anyhow!("checking the built mission failed: {e}"),
+            )
+        })?;
+        if report.ok() {
+            return Ok((built, report));
+        }
+        first.get_or_insert((built, report));
+    }
+    // Invariant: the loop ran at least once and only breaks after a failed check.
+    Ok(first.expect("at least one build was checked"))
 }
 
 /// Discretise the planned route into a safe mission and write the mission files and pictures
@@ -272,15 +291,7 @@ pub fn after_plan(
     }
 
     let mission = built.mission.clone();
-    for name in [
-        "mission.plan",
-        "mission.waypoints",
-        "mission.geojson",
-        "mission.kml",
-    ] {
-        crate::mission::io::write_mission(&out.join(name), &mission)
-            .map_err(|e| Failure::new(Exit::Output, e))?;
-    }
+    write_checked(route, &mission, out)?;
 
     let min = report
         .min_clearance
@@ -317,4 +328,67 @@ pub fn after_plan(
     )
     .map_err(|e| Failure::new(Exit::Output, e))?;
     Ok(Some(mission))
+}
+
+/// The mission files `after_plan` writes.
+const MISSION_FILES: [&str; 4] = [
+    "mission.plan",
+    "mission.waypoints",
+    "mission.geojson",
+    "mission.kml",
+];
+
+/// Write the mission files into a staging directory inside `out`, read the `.plan` and
+/// `.waypoints` back and check them as flown, and only then move them into `out`. Files
+/// already in `out` are untouched unless every new file passed.
+fn write_checked(route: &PlannedRoute, mission: &Mission, out: &Path) -> Result<(), Failure> {
+    let stage = out.join(format!(".staging-{}", std::process::id()));
+    let fail = |exit: Exit, e: anyhow::Error| {
+        let _ = std::fs::remove_dir_all(&stage);
+        Failure::new(exit, e)
+    };
+    std::fs::create_dir_all(&stage)
+        .map_err(|e| fail(Exit::Output, anyhow!("{}: {e}", stage.display())))?;
+    for name in MISSION_FILES {
+        crate::mission::io::write_mission(&stage.join(name), mission)
+            .map_err(|e| fail(Exit::Output, e.into()))?;
+    }
+    let geo = LocalGeo {
+        terrain: route.terrain,
+        frame: route.frame,
+    };
+    let copts = CheckOptions {
+        clearance: route.clearance,
+        ..Default::default()
+    };
+    for name in ["mission.plan", "mission.waypoints"] {
+        let back = crate::mission::io::read_mission(&stage.join(name)).map_err(|e| {
+            fail(
+                Exit::Internal,
+                anyhow!("reading back the {name} just written failed: {e}"),
+            )
+        })?;
+        let rep = check::check(&back, &geo, &copts).map_err(|e| {
+            fail(
+                Exit::Internal,
+                anyhow!("checking the {name} just written failed: {e}"),
+            )
+        })?;
+        if !rep.ok() || back.items.len() != mission.items.len() {
+            return Err(fail(
+                Exit::Internal,
+                anyhow!(
+                    "the {name} just written does not read back as the checked mission; \
+                     nothing was written:\n{}",
+                    check::render_text(&rep, name)
+                ),
+            ));
+        }
+    }
+    for name in MISSION_FILES {
+        std::fs::rename(stage.join(name), out.join(name))
+            .map_err(|e| fail(Exit::Output, anyhow!("{}: {e}", out.join(name).display())))?;
+    }
+    let _ = std::fs::remove_dir_all(&stage);
+    Ok(())
 }

@@ -84,6 +84,9 @@ pub struct BuildOptions {
     pub hover_speed: f64,
     /// Takeoff pitch for a plane, degrees (NAV_TAKEOFF param1).
     pub takeoff_pitch: f64,
+    /// Extra clearance the discretisation demands beyond the required one, metres, so that an
+    /// independent check (other sampling, lat/lon-straight legs, file rounding) agrees.
+    pub margin: f64,
 }
 
 impl Default for BuildOptions {
@@ -102,6 +105,7 @@ impl Default for BuildOptions {
             cruise_speed: 15.0,
             hover_speed: 5.0,
             takeoff_pitch: 15.0,
+            margin: 0.5,
         }
     }
 }
@@ -268,6 +272,12 @@ fn validate(route: &PlannedRoute, opts: &BuildOptions) -> Result<(), BuildError>
             return bad(format!("{name} must be > 0, got {v}"));
         }
     }
+    if !(opts.margin.is_finite() && opts.margin >= 0.0) {
+        return bad(format!(
+            "the build margin must be >= 0, got {}",
+            opts.margin
+        ));
+    }
     if let Some(agl) = opts.terrain_follow {
         if !(agl.is_finite() && agl >= route.clearance) {
             return bad(format!(
@@ -345,6 +355,7 @@ fn discretise(
     max_dev: f64,
     max_leg: Option<f64>,
     assigned: &[(usize, f64)],
+    need: f64,
 ) -> Result<Vec<usize>, BuildError> {
     let terrain = route.terrain;
     let last = q.len() - 1;
@@ -363,7 +374,7 @@ fn discretise(
                 }
             }
             let clear = leg_clearance(terrain, q[i], q[j], alt, alt);
-            let safe = matches!(clear, Some(c) if c >= route.clearance);
+            let safe = matches!(clear, Some(c) if c >= need);
             let covers = assigned.iter().enumerate().all(|(k, &(m, _))| {
                 !(i <= m && m < j)
                     || point_segment_distance(route.checkpoints[k], q[i], q[j]) <= route.radius
@@ -410,6 +421,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
     let fr = route.frame;
     let sd = route.clearance;
     let ceiling = route.ceiling;
+    let need = sd + opts.margin;
 
     // Home: --home, else the first checkpoint of the tour.
     let home_xy = match opts.home {
@@ -433,7 +445,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
              LAT,LON inside it"
         ),
             })?;
-    if home_ground + sd > ceiling {
+    if home_ground + need > ceiling {
         return Err(BuildError::Infeasible {
             reason: format!(
                 "the ground at home ({home_lat:.6}, {home_lon:.6}) is {home_ground:.1} m AMSL: \
@@ -466,7 +478,15 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
     }
 
     let max_leg = opts.terrain_follow.map(|_| opts.max_leg);
-    let chosen = discretise(route, &q, ceiling, opts.max_deviation, max_leg, &assigned)?;
+    let chosen = discretise(
+        route,
+        &q,
+        ceiling,
+        opts.max_deviation,
+        max_leg,
+        &assigned,
+        need,
+    )?;
     let max_dev = chosen
         .windows(2)
         .map(|w| chord_deviation(&q, w[0], w[1]))
@@ -489,7 +509,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
         ),
     ] {
         match leg_clearance(terrain, a, b, ceiling, ceiling) {
-            Some(c) if c >= sd => {}
+            Some(c) if c >= need => {}
             Some(c) => {
                 return Err(BuildError::Infeasible {
                     reason: format!(
@@ -515,7 +535,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
     // Altitudes.
     let alts = match opts.terrain_follow {
         None => vec![ceiling; xy.len()],
-        Some(agl) => terrain_follow_altitudes(route, &xy, agl, opts)?,
+        Some(agl) => terrain_follow_altitudes(route, &xy, agl.max(need), opts)?,
     };
 
     // Check every airborne leg once more with the final altitudes (constant or sloped).
@@ -523,7 +543,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
     for k in 0..xy.len() - 1 {
         let c = leg_clearance(terrain, xy[k], xy[k + 1], alts[k], alts[k + 1]);
         match c {
-            Some(c) if c >= sd => min_clearance = min_clearance.min(c),
+            Some(c) if c >= need => min_clearance = min_clearance.min(c),
             other => {
                 // Invariant: the altitudes above were made safe leg by leg.
                 return Err(BuildError::Infeasible {
@@ -708,4 +728,356 @@ fn layout(
         fence: Vec::new(),
         rally: Vec::new(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::terrain::Rect;
+    use proptest::prelude::*;
+
+    /// Gaussian hills on a flat base, with a conservative segment maximum (samples plus a
+    /// Lipschitz bound for the gaps between them).
+    struct Hills {
+        base: f64,
+        hills: Vec<(f64, f64, f64, f64)>, // cx, cy, amplitude, sigma
+        half: f64,
+    }
+
+    impl Hills {
+        fn lipschitz(&self) -> f64 {
+            self.hills
+                .iter()
+                .map(|&(_, _, a, s)| a.abs() / s * (-0.5f64).exp())
+                .sum()
+        }
+    }
+
+    impl Terrain for Hills {
+        fn bounds(&self) -> Rect {
+            Rect {
+                x_min: -self.half,
+                y_min: -self.half,
+                x_max: self.half,
+                y_max: self.half,
+            }
+        }
+        fn height(&self, x: f64, y: f64) -> Option<f64> {
+            if !self.bounds().contains(x, y) {
+                return None;
+            }
+            Some(
+                self.base
+                    + self
+                        .hills
+                        .iter()
+                        .map(|&(cx, cy, a, s)| {
+                            a * (-((x - cx).powi(2) + (y - cy).powi(2)) / (2.0 * s * s)).exp()
+                        })
+                        .sum::<f64>(),
+            )
+        }
+        fn max_height_on_segment(&self, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
+            let len = dist(a, b);
+            let step = 2.0;
+            let n = ((len / step).ceil() as usize).max(1);
+            let mut best = f64::NEG_INFINITY;
+            for i in 0..=n {
+                let t = i as f64 / n as f64;
+                best = best.max(self.height(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))?);
+            }
+            Some(best + self.lipschitz() * 0.5 * len / n as f64)
+        }
+        fn cell_size(&self) -> f64 {
+            10.0
+        }
+        fn height_range(&self) -> (f64, f64) {
+            (
+                self.base,
+                self.base + self.hills.iter().map(|h| h.2.max(0.0)).sum::<f64>(),
+            )
+        }
+    }
+
+    fn circle(r: f64, n: usize) -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|k| {
+                let a = k as f64 / n as f64 * std::f64::consts::TAU;
+                [r * a.cos(), r * a.sin()]
+            })
+            .collect()
+    }
+
+    const FRAME: LocalFrame = LocalFrame {
+        lat0: 40.3,
+        lon0: -105.6,
+    };
+
+    fn route<'a>(t: &'a Hills, path: Vec<[f64; 2]>, cps: Vec<[f64; 2]>) -> PlannedRoute<'a> {
+        let order = (0..cps.len()).collect();
+        PlannedRoute {
+            terrain: t,
+            frame: &FRAME,
+            path,
+            checkpoints: cps,
+            order,
+            ceiling: 3000.0,
+            clearance: 50.0,
+            radius: 60.0,
+        }
+    }
+
+    /// Independent dense check of a leg with linear altitude: exact heights every 0.5 m.
+    fn dense_clearance(t: &Hills, a: FlownPoint, b: FlownPoint) -> f64 {
+        let len = dist(a.xy, b.xy);
+        let n = ((len / 0.5).ceil() as usize).max(1);
+        (0..=n)
+            .map(|i| {
+                let s = i as f64 / n as f64;
+                let x = a.xy[0] + s * (b.xy[0] - a.xy[0]);
+                let y = a.xy[1] + s * (b.xy[1] - a.xy[1]);
+                a.alt + s * (b.alt - a.alt) - t.height(x, y).unwrap()
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn flat() -> Hills {
+        Hills {
+            base: 2500.0,
+            hills: vec![],
+            half: 3000.0,
+        }
+    }
+
+    #[test]
+    fn flat_circle_layout() {
+        let t = flat();
+        let cps = vec![[1000.0, 0.0], [0.0, 1000.0], [-1000.0, 0.0]];
+        let r = route(&t, circle(1000.0, 400), cps);
+        let b = build(&r, &BuildOptions::default()).unwrap();
+        let it = &b.mission.items;
+        assert_eq!(it[0].command, cmd::NAV_TAKEOFF);
+        assert_eq!(it[it.len() - 1].command, cmd::NAV_LAND);
+        // Home is the first checkpoint; the tour starts at the spline point nearest it.
+        let home = b.mission.home.unwrap();
+        approx::assert_abs_diff_eq!(home.alt, 2500.0, epsilon = 1e-9);
+        let (hlat, hlon) = FRAME.to_geo([1000.0, 0.0]);
+        approx::assert_abs_diff_eq!(home.lat, hlat, epsilon = 1e-9);
+        approx::assert_abs_diff_eq!(home.lon, hlon, epsilon = 1e-9);
+        // Waypoint back above home before landing.
+        let back = it[it.len() - 2];
+        approx::assert_abs_diff_eq!(back.lat(), hlat, epsilon = 1e-9);
+        assert!(it.iter().all(|i| i.frame == frame::GLOBAL));
+        assert!(it[..it.len() - 1]
+            .iter()
+            .all(|i| (i.alt() - 3000.0).abs() < 1e-9));
+        // A circle of radius 1000 m with 20 m deviation: chord half-angle acos(0.98) -> ~16
+        // legs; the greedy should be close to that and far fewer than the 400 samples.
+        let legs = b.tour.len() - 1;
+        assert!((14..=20).contains(&legs), "{legs} legs");
+        assert!(b.max_deviation <= 20.0 + 1e-9);
+        // The tour is closed.
+        let f = &b.flown;
+        assert!(dist(f[b.tour.start].xy, f[b.tour.end - 1].xy) < 1e-9);
+    }
+
+    #[test]
+    fn refuses_hill_under_the_path() {
+        // A hill whose top comes within 30 m of the flight altitude, right on the circle.
+        let t = Hills {
+            base: 2500.0,
+            hills: vec![(0.0, 1000.0, 470.0, 150.0)],
+            half: 3000.0,
+        };
+        let r = route(&t, circle(1000.0, 400), vec![[1000.0, 0.0]]);
+        match build(&r, &BuildOptions::default()) {
+            Err(BuildError::Infeasible { reason }) => {
+                assert!(reason.contains("clearance"), "{reason}")
+            }
+            other => panic!("expected Infeasible, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn avoids_cutting_over_a_hill_inside_the_loop() {
+        // A tall hill inside the loop near the path: long chords would cross it, so the greedy
+        // must keep legs close to the spline there.
+        let t = Hills {
+            base: 2500.0,
+            hills: vec![(0.0, 850.0, 600.0, 60.0)],
+            half: 3000.0,
+        };
+        let r = route(&t, circle(1000.0, 600), vec![[1000.0, 0.0]]);
+        let opts = BuildOptions {
+            max_deviation: 400.0,
+            ..BuildOptions::default()
+        };
+        let b = build(&r, &opts).unwrap();
+        for w in b.flown[1..b.flown.len() - 1].windows(2) {
+            assert!(dense_clearance(&t, w[0], w[1]) >= 50.0 - 1e-9);
+        }
+    }
+
+    #[test]
+    fn frames_relative_and_terrain() {
+        let t = Hills {
+            base: 2500.0,
+            hills: vec![(500.0, 500.0, 200.0, 300.0)],
+            half: 3000.0,
+        };
+        let r = route(&t, circle(1000.0, 400), vec![[1000.0, 0.0]]);
+        let ground = t.height(1000.0, 0.0).unwrap();
+        let rel = build(
+            &r,
+            &BuildOptions {
+                frame: AltFrame::Relative,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(rel.mission.items.iter().all(|i| i.command == cmd::NAV_LAND
+            || (i.frame == frame::GLOBAL_RELATIVE_ALT
+                && (i.alt() - (3000.0 - ground)).abs() < 1e-9)));
+        let ter = build(
+            &r,
+            &BuildOptions {
+                frame: AltFrame::Terrain,
+                firmware: Firmware::ArduPilot,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        for it in &ter.mission.items[..ter.mission.items.len() - 1] {
+            assert_eq!(it.frame, frame::GLOBAL_TERRAIN_ALT);
+            let p = FRAME.to_local(it.lat(), it.lon());
+            let g = t.height(p[0], p[1]).unwrap();
+            approx::assert_abs_diff_eq!(it.alt() + g, 3000.0, epsilon = 1e-6);
+        }
+        let px4 = build(
+            &r,
+            &BuildOptions {
+                frame: AltFrame::Terrain,
+                firmware: Firmware::Px4,
+                ..Default::default()
+            },
+        );
+        assert!(
+            matches!(px4, Err(BuildError::Unsupported { .. })),
+            "{px4:?}"
+        );
+    }
+
+    #[test]
+    fn plane_takeoff_pitch_and_rtl() {
+        let t = flat();
+        let r = route(&t, circle(1000.0, 400), vec![[1000.0, 0.0]]);
+        let b = build(
+            &r,
+            &BuildOptions {
+                vehicle: Vehicle::Plane,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let it = &b.mission.items;
+        approx::assert_abs_diff_eq!(it[0].params[0], 15.0, epsilon = 1e-12);
+        assert_eq!(it[it.len() - 1].command, cmd::NAV_RETURN_TO_LAUNCH);
+        assert_eq!(b.mission.vehicle, Vehicle::Plane);
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let t = flat();
+        let mut r = route(&t, circle(1000.0, 400), vec![[1000.0, 0.0]]);
+        r.path[3][0] = f64::NAN;
+        assert!(matches!(
+            build(&r, &Default::default()),
+            Err(BuildError::BadInput { .. })
+        ));
+        let r = route(&t, circle(1000.0, 400), vec![[1000.0, 0.0]]);
+        let far = BuildOptions {
+            home: Some((0.0, 0.0)),
+            ..Default::default()
+        };
+        assert!(matches!(build(&r, &far), Err(BuildError::BadInput { .. })));
+        // A checkpoint the spline misses.
+        let r = route(&t, circle(1000.0, 400), vec![[0.0, 0.0]]);
+        assert!(matches!(
+            build(&r, &Default::default()),
+            Err(BuildError::Infeasible { .. })
+        ));
+    }
+
+    #[test]
+    fn terrain_follow_keeps_clearance_and_slope() {
+        let t = Hills {
+            base: 2500.0,
+            hills: vec![(0.0, 1000.0, 300.0, 200.0), (-700.0, -700.0, 250.0, 150.0)],
+            half: 3000.0,
+        };
+        let r = route(&t, circle(1000.0, 600), vec![[1000.0, 0.0]]);
+        let opts = BuildOptions {
+            terrain_follow: Some(80.0),
+            ..Default::default()
+        };
+        let b = build(&r, &opts).unwrap();
+        let slope = opts.climb_rate / opts.cruise_speed;
+        let air = &b.flown[1..b.flown.len() - 1];
+        assert!(
+            air.iter().any(|p| p.alt < 2999.0),
+            "never descends below the ceiling"
+        );
+        for w in air.windows(2) {
+            assert!(dense_clearance(&t, w[0], w[1]) >= 50.0 - 1e-9);
+            assert!(w[0].alt <= 3000.0 + 1e-9);
+            let d = dist(w[0].xy, w[1].xy);
+            assert!((w[1].alt - w[0].alt).abs() <= slope * d + 1e-6);
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        #[test]
+        fn discretisation_is_safe_or_justly_refused(
+            hills in proptest::collection::vec((-1500.0..1500.0f64, -1500.0..1500.0f64, 50.0..600.0f64, 40.0..400.0f64), 0..6),
+            radius_m in 600.0..1400.0f64,
+            max_dev in 5.0..100.0f64,
+        ) {
+            let t = Hills { base: 2500.0, hills, half: 3000.0 };
+            let path = circle(radius_m, 500);
+            let cps = vec![path[0], path[130], path[260], path[390]];
+            let r = route(&t, path.clone(), cps.clone());
+            let opts = BuildOptions { max_deviation: max_dev, ..Default::default() };
+            match build(&r, &opts) {
+                Ok(b) => {
+                    let air = &b.flown[1..b.flown.len() - 1];
+                    for w in air.windows(2) {
+                        let c = dense_clearance(&t, w[0], w[1]);
+                        prop_assert!(c >= 50.0 - 1e-9, "leg clearance {c}");
+                    }
+                    for c in &cps {
+                        let d = air.windows(2).map(|w| point_segment_distance(*c, w[0].xy, w[1].xy)).fold(f64::INFINITY, f64::min);
+                        prop_assert!(d <= 60.0 + 1e-9, "checkpoint {c:?} at {d}");
+                    }
+                    // Deviation of the spline samples from the tour legs.
+                    let tour = &b.flown[b.tour.clone()];
+                    for p in &path {
+                        let d = tour.windows(2).map(|w| point_segment_distance(*p, w[0].xy, w[1].xy)).fold(f64::INFINITY, f64::min);
+                        prop_assert!(d <= max_dev + 1e-9);
+                    }
+                }
+                Err(BuildError::Infeasible { .. }) => {
+                    // Justified: some piece of the spline (or a home leg) really is too close
+                    // by the terrain's own conservative bound.
+                    let n = path.len();
+                    let home = cps[0];
+                    let unsafe_piece = (0..n).any(|k| {
+                        t.max_height_on_segment(path[k], path[(k + 1) % n]).is_none_or(|h| h + 50.5 > 3000.0)
+                    }) || t.height(home[0], home[1]).is_none_or(|h| h + 50.5 > 3000.0);
+                    prop_assert!(unsafe_piece, "refused a route whose every piece is safe");
+                }
+                Err(e) => prop_assert!(false, "unexpected error {e}"),
+            }
+        }
+    }
 }
