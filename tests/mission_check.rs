@@ -458,7 +458,7 @@ fn pictures_are_drawn() {
     .unwrap();
     let (w, h) = png_size(&out.join("map.png"));
     assert!(w >= 800 && h >= 400, "{w}x{h}");
-    assert_eq!(png_size(&out.join("profile.png")), (1200, 500));
+    assert_eq!(png_size(&out.join("profile.png")), (1400, 500));
     // No temporary files left behind.
     let left: Vec<_> = std::fs::read_dir(&out)
         .unwrap()
@@ -729,4 +729,93 @@ fn after_plan_writes_files_that_read_back_and_pass_check() {
             assert!((row[2] - it.alt()).abs() < 0.01);
         }
     }
+}
+
+/// End to end on the bundled real tile: a loop (standing in for a planned spline) whose
+/// interior rises above the flight altitude, discretised, written by `after_plan`, then checked
+/// by `terraplan check` on the tile set directly (geographic, not the planner's local frame).
+#[test]
+fn real_tile_mission_from_after_plan_passes_check_cli() {
+    use terraplan::dem::{LocalDem, TileSet};
+    let tile = support::bundled_tile();
+    let Some(tiles) = in_panic_safe(|| TileSet::open_path(&tile)) else {
+        return;
+    };
+    let fr = LocalFrame::new(40.36, -105.70);
+    let dem = LocalDem::new(tiles.unwrap(), fr);
+    let path = circle(3000.0, 1200, 0.0);
+    let cps = vec![path[0], path[300], path[600], path[900]];
+    // Flight altitude: 60 m above the highest ground under the loop itself (conservative).
+    let n = path.len();
+    let loop_max = (0..n)
+        .map(|k| {
+            dem.max_height_on_segment(path[k], path[(k + 1) % n])
+                .unwrap()
+        })
+        .fold(f64::MIN, f64::max);
+    let r = PlannedRoute {
+        terrain: &dem,
+        frame: &fr,
+        path,
+        checkpoints: cps,
+        order: vec![0, 1, 2, 3],
+        ceiling: loop_max + 60.0,
+        clearance: 50.0,
+        radius: 100.0,
+    };
+    // Some ground inside the loop is above the flight altitude: chords across it are unsafe.
+    let above = (-28..=28)
+        .flat_map(|i| (-28..=28).map(move |j| [i as f64 * 100.0, j as f64 * 100.0]))
+        .filter(|p| p[0].hypot(p[1]) < 2800.0)
+        .filter(|p| dem.height(p[0], p[1]).is_some_and(|h| h > r.ceiling))
+        .count();
+    assert!(
+        above > 0,
+        "test premise: terrain above the ceiling inside the loop"
+    );
+    let dir = support::tempdir();
+    let out = std::env::var("TERRAPLAN_KEEP_PICTURES")
+        .map(|d| std::path::PathBuf::from(d).join("real"))
+        .unwrap_or_else(|_| dir.path().join("out"));
+    let Some(res) = in_panic_safe(|| flight::after_plan(&r, &FlightOpts::default(), &out)) else {
+        return;
+    };
+    let m = res.unwrap().unwrap();
+    let wps = m.items.len();
+    assert!(wps < 200, "{wps} items");
+    for f in ["mission.plan", "mission.waypoints"] {
+        let o = support::run(&[
+            "check",
+            out.join(f).to_str().unwrap(),
+            "--dem",
+            tile.to_str().unwrap(),
+            "--clearance",
+            "50",
+            "--json",
+        ]);
+        let j: serde_json::Value = serde_json::from_str(&support::stdout(&o))
+            .unwrap_or_else(|e| panic!("{f}: {e}: {}", support::stderr(&o)));
+        assert_eq!(o.status.code(), Some(0), "{f}: {j:#}");
+        let min = j["min_clearance"]["clearance_m"].as_f64().unwrap();
+        assert!(min >= 50.0, "{f}: {min}");
+    }
+    // Lower the altitude of the whole mission by 40 m: now the check must fail (exit 1).
+    let mut low = m.clone();
+    for it in &mut low.items {
+        if it.is_positional() && it.command != cmd::NAV_LAND {
+            it.params[6] -= 40.0;
+        }
+    }
+    let lowp = out.join("low.plan");
+    terraplan::mission::io::write_mission(&lowp, &low).unwrap();
+    let o = support::run(&[
+        "check",
+        lowp.to_str().unwrap(),
+        "--dem",
+        tile.to_str().unwrap(),
+        "--clearance",
+        "50",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", support::stdout(&o));
+    assert!(support::stdout(&o).contains("UNSAFE"));
 }

@@ -122,6 +122,8 @@ fn draw(path: &Path, m: &MapInput) -> Result<(), Box<dyn std::error::Error>> {
     chart
         .configure_mesh()
         .disable_mesh()
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
         .x_desc(format!("east ({units})"))
         .y_desc(format!("north ({units})"))
         .draw()?;
@@ -267,7 +269,7 @@ fn draw(path: &Path, m: &MapInput) -> Result<(), Box<dyn std::error::Error>> {
         let lg: Vec<(f64, f64)> = m.legs.iter().map(|p| (p[0], p[1])).collect();
         chart
             .draw_series(LineSeries::new(lg.clone(), BLACK.stroke_width(1)))?
-            .label(format!("legs as flown ({} waypoints)", m.legs.len()))
+            .label("waypoints and the straight legs flown")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.stroke_width(1)));
         chart.draw_series(lg.iter().map(|&p| Circle::new(p, 3, BLACK.filled())))?;
     }

@@ -70,7 +70,7 @@ fn draw(
     ceiling: f64,
     title: &str,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let root = BitMapBackend::new(path, (1200, 500)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1400, 500)).into_drawing_area();
     root.fill(&WHITE)?;
     let km = |s: f64| s / 1000.0;
     let x_max = km(p.along.last().copied().unwrap_or(1.0)).max(1e-3);
@@ -98,6 +98,7 @@ fn draw(
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 20))
         .margin(15)
+        .margin_right(280)
         .x_label_area_size(45)
         .y_label_area_size(75)
         .build_cartesian_2d(0.0..x_max, (lo - pad)..(hi + pad))?;
@@ -105,6 +106,7 @@ fn draw(
         .configure_mesh()
         .x_desc("distance along the flown path (km)")
         .y_desc("metres AMSL")
+        .y_label_formatter(&|v| format!("{v:.0}"))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
 
@@ -186,13 +188,48 @@ fn draw(
             .label("below the clearance")
             .legend(move |(x, y)| Cross::new((x + 7, y), 5, red.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()?;
+    // Legend in the right margin (outside the plot, so it hides nothing).
+    let (px, _) = chart.plotting_area().get_pixel_range();
+    let x0 = px.end + 20;
+    let font = ("sans-serif", 14).into_font();
+    let mut entries: Vec<(String, RGBColor, u8)> = vec![
+        ("terrain (highest ground".into(), ground, 0),
+        ("  of each piece)".into(), WHITE, 3),
+        (format!("clearance band ({sd:.0} m)"), band, 1),
+        (
+            format!("ceiling {ceiling:.0} m"),
+            RGBColor(120, 120, 120),
+            2,
+        ),
+        ("flight altitude as flown".into(), flight, 4),
+    ];
+    if !low.is_empty() {
+        entries.push(("below the clearance".into(), RGBColor(230, 0, 0), 5));
+    }
+    for (i, (label, col, kind)) in entries.iter().enumerate() {
+        let y = 60 + 24 * i as i32;
+        match kind {
+            0 => root.draw(&Rectangle::new(
+                [(x0, y - 6), (x0 + 18, y + 6)],
+                col.mix(0.6).filled(),
+            ))?,
+            1 => root.draw(&Rectangle::new(
+                [(x0, y - 6), (x0 + 18, y + 6)],
+                col.mix(0.35).filled(),
+            ))?,
+            2 => root.draw(&PathElement::new(
+                vec![(x0, y), (x0 + 18, y)],
+                col.stroke_width(1),
+            ))?,
+            4 => root.draw(&PathElement::new(
+                vec![(x0, y), (x0 + 18, y)],
+                col.stroke_width(3),
+            ))?,
+            5 => root.draw(&Cross::new((x0 + 9, y), 5, col.stroke_width(2)))?,
+            _ => {}
+        }
+        root.draw(&Text::new(label.clone(), (x0 + 26, y - 7), font.clone()))?;
+    }
     root.present()?;
     Ok(())
 }
