@@ -819,3 +819,56 @@ fn real_tile_mission_from_after_plan_passes_check_cli() {
     assert_eq!(o.status.code(), Some(1), "{}", support::stdout(&o));
     assert!(support::stdout(&o).contains("UNSAFE"));
 }
+
+/// Every reference mission from other tools is interpreted without a panic: they lie outside
+/// the bundled tile, so `check` reports the legs as outside the DEM (exit 1), or refuses an
+/// item it cannot place (exit 3, naming the file).
+#[test]
+fn check_cli_reads_every_reference_mission() {
+    let Some(dir) = support::shared_or_skip("check_cli_reads_every_reference_mission", "reference")
+    else {
+        return;
+    };
+    let tile = support::bundled_tile();
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension()
+                .is_some_and(|e| e == "plan" || e == "waypoints" || e == "txt")
+        })
+        .collect();
+    files.sort();
+    assert!(!files.is_empty());
+    for f in files {
+        let o = support::run(&[
+            "check",
+            f.to_str().unwrap(),
+            "--dem",
+            tile.to_str().unwrap(),
+            "--clearance",
+            "30",
+            "--json",
+        ]);
+        if not_merged("check_cli_reads_every_reference_mission", &o) {
+            return;
+        }
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        match o.status.code() {
+            Some(1) => {
+                let j: serde_json::Value = serde_json::from_str(&support::stdout(&o)).unwrap();
+                assert_eq!(j["safe"], false, "{name}");
+                assert!(
+                    j["no_data"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .all(|g| g["kind"] == "outside DEM"),
+                    "{name}: {j:#}"
+                );
+            }
+            Some(3) => assert!(support::stderr(&o).contains(&name), "{name}"),
+            other => panic!("{name}: exit {other:?}: {}", support::stderr(&o)),
+        }
+    }
+}
