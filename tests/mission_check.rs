@@ -250,6 +250,16 @@ fn altitude_frames_convert_to_amsl() {
     for p in &pts[2..5] {
         approx::assert_abs_diff_eq!(p.alt, 3200.0, epsilon = 1e-6);
     }
+    // A terrain-frame item where the DEM has no height: its altitude is unknown, so the legs
+    // to and from it are missing data (unsafe), not a crash or a guess.
+    let mut far = m.clone();
+    far.items[3] = wp(frame::GLOBAL_TERRAIN_ALT, 9000.0, 0.0, 100.0);
+    let r = check::check(&far, &dem, &opts(50.0)).unwrap();
+    assert!(!r.safe);
+    assert!(r
+        .no_data
+        .iter()
+        .any(|g| g.leg == 5 && g.kind.contains("terrain-relative")));
     // An unsupported frame is bad input naming the item.
     m.items[2].frame = 1;
     let e = check::check(&m, &dem, &opts(50.0)).unwrap_err();
@@ -863,7 +873,8 @@ fn check_cli_reads_every_reference_mission() {
                         .as_array()
                         .unwrap()
                         .iter()
-                        .all(|g| g["kind"] == "outside DEM"),
+                        .all(|g| g["kind"] == "outside DEM"
+                            || g["kind"] == "no ground height for a terrain-relative altitude"),
                     "{name}: {j:#}"
                 );
             }

@@ -153,7 +153,12 @@ fn item_amsl(
     if !alt.is_finite() {
         return Err(CheckError::Item {
             item: n,
-            reason: format!("{} has no altitude (param7 is unset)", cmd_name(it.command)),
+            reason: format!(
+                "{} has no altitude (param7 is unset; QGroundControl leaves it unset for \
+                 'calculated above terrain' items until it has terrain data: open and save the \
+                 plan in QGroundControl, or give the altitude)",
+                cmd_name(it.command)
+            ),
         });
     }
     match frame::normalise(it.frame) {
@@ -164,17 +169,8 @@ fn item_amsl(
                      DEM has no height there"
                 .into(),
         }),
-        frame::GLOBAL_TERRAIN_ALT => {
-            dem.elevation(lat, lon)
-                .map(|g| g + alt)
-                .ok_or_else(|| CheckError::Item {
-                    item: n,
-                    reason: format!(
-                        "altitude is above terrain (frame 10) but the DEM has no height at \
-                         ({lat:.6}, {lon:.6})"
-                    ),
-                })
-        }
+        // Without a ground height the AMSL altitude is unknown: NaN, reported as missing data.
+        frame::GLOBAL_TERRAIN_ALT => Ok(dem.elevation(lat, lon).map_or(f64::NAN, |g| g + alt)),
         f => Err(CheckError::Item {
             item: n,
             reason: format!(
@@ -432,7 +428,8 @@ pub struct NoData {
     pub leg: usize,
     /// Start label -> end label of the leg.
     pub between: String,
-    /// `"void"` (inside the DEM, no data) or `"outside DEM"`.
+    /// `"void"` (inside the DEM, no data), `"outside DEM"`, or `"no ground height for a
+    /// terrain-relative altitude"` (a frame-10 item where the DEM has no height).
     pub kind: String,
     /// Start of the stretch along the leg, metres.
     pub from_along_m: f64,
@@ -562,6 +559,26 @@ pub fn check(
                 length_m: len,
                 worst: None,
                 checked: false,
+            });
+            continue;
+        }
+        if !(a.alt.is_finite() && b.alt.is_finite()) {
+            no_data.push(NoData {
+                leg,
+                between: between.clone(),
+                kind: "no ground height for a terrain-relative altitude".into(),
+                from_along_m: 0.0,
+                to_along_m: len,
+                lat: a.lat,
+                lon: a.lon,
+            });
+            legs.push(LegReport {
+                leg,
+                from: a.clone(),
+                to: b.clone(),
+                length_m: len,
+                worst: None,
+                checked: true,
             });
             continue;
         }
