@@ -787,27 +787,58 @@ fn real_tile_mission_from_after_plan_passes_check_cli() {
     let out = std::env::var("TERRAPLAN_KEEP_PICTURES")
         .map(|d| std::path::PathBuf::from(d).join("real"))
         .unwrap_or_else(|_| dir.path().join("out"));
+    // Terrain-following variant first (in its own directory), then the constant altitude.
+    let tf_out = out.with_file_name(format!(
+        "{}-terrain-follow",
+        out.file_name().unwrap().to_string_lossy()
+    ));
+    let tf = FlightOpts {
+        terrain_follow: Some(80.0),
+        frame: Some(FrameArg::Relative),
+        ..Default::default()
+    };
+    let t0 = std::time::Instant::now();
+    let Some(res) = in_panic_safe(|| flight::after_plan(&r, &tf, &tf_out)) else {
+        return;
+    };
+    eprintln!("after_plan terrain-follow: {:?}", t0.elapsed());
+    let tfm = res.unwrap().unwrap();
+    // It really follows the ground: some waypoints well below the ceiling (relative frame).
+    let home_ground = tfm.home.unwrap().alt;
+    assert!(tfm
+        .items
+        .iter()
+        .any(|i| i.command == cmd::NAV_WAYPOINT && i.alt() + home_ground < r.ceiling - 100.0));
+    let t0 = std::time::Instant::now();
     let Some(res) = in_panic_safe(|| flight::after_plan(&r, &FlightOpts::default(), &out)) else {
         return;
     };
+    eprintln!("after_plan constant altitude: {:?}", t0.elapsed());
     let m = res.unwrap().unwrap();
     let wps = m.items.len();
     assert!(wps < 200, "{wps} items");
-    for f in ["mission.plan", "mission.waypoints"] {
+    for f in [
+        out.join("mission.plan"),
+        out.join("mission.waypoints"),
+        tf_out.join("mission.plan"),
+        tf_out.join("mission.waypoints"),
+    ] {
+        let t0 = std::time::Instant::now();
         let o = support::run(&[
             "check",
-            out.join(f).to_str().unwrap(),
+            f.to_str().unwrap(),
             "--dem",
             tile.to_str().unwrap(),
             "--clearance",
             "50",
             "--json",
         ]);
+        eprintln!("terraplan check {f:?}: {:?}", t0.elapsed());
         let j: serde_json::Value = serde_json::from_str(&support::stdout(&o))
-            .unwrap_or_else(|e| panic!("{f}: {e}: {}", support::stderr(&o)));
-        assert_eq!(o.status.code(), Some(0), "{f}: {j:#}");
+            .unwrap_or_else(|e| panic!("{f:?}: {e}: {}", support::stderr(&o)));
+        assert_eq!(o.status.code(), Some(0), "{f:?}: {j:#}");
         let min = j["min_clearance"]["clearance_m"].as_f64().unwrap();
-        assert!(min >= 50.0, "{f}: {min}");
+        assert!(min >= 50.0, "{f:?}: {min}");
     }
     // Lower the altitude of the whole mission by 40 m: now the check must fail (exit 1).
     let mut low = m.clone();
