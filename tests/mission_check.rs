@@ -608,6 +608,38 @@ fn check_cli_accepts_safe_mission_on_real_tile() {
     assert_eq!(j["ok"], true);
     let min = j["min_clearance"]["clearance_m"].as_f64().unwrap();
     assert!((138.0..=140.0).contains(&min), "{min}"); // 4400 - 4261
+
+    // Checkpoints: one on the leg (covered), one 0.01 deg (~1.1 km) north of it (not covered).
+    let cps = dir.path().join("cps.csv");
+    std::fs::write(
+        &cps,
+        "lat,lon,name\n40.255113,-105.616875,peak\n40.265113,-105.616875,north\n",
+    )
+    .unwrap();
+    let o = support::run(&[
+        "check",
+        m.to_str().unwrap(),
+        "--dem",
+        tile.to_str().unwrap(),
+        "--clearance",
+        "30",
+        "--checkpoints",
+        cps.to_str().unwrap(),
+        "--radius",
+        "100",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", support::stderr(&o));
+    let j: serde_json::Value = serde_json::from_str(&support::stdout(&o)).unwrap();
+    assert_eq!(j["safe"], true);
+    assert_eq!(j["covered"], false);
+    let c = j["checkpoints"].as_array().unwrap();
+    assert_eq!(c[0]["name"], "peak");
+    assert_eq!(c[0]["covered"], true);
+    assert!(c[0]["closest_m"].as_f64().unwrap() < 1.0);
+    assert_eq!(c[1]["covered"], false);
+    let d = c[1]["closest_m"].as_f64().unwrap();
+    assert!((1100.0..1125.0).contains(&d), "{d}");
 }
 
 #[test]
@@ -911,6 +943,63 @@ fn check_cli_reads_every_reference_mission() {
             }
             Some(3) => assert!(support::stderr(&o).contains(&name), "{name}"),
             other => panic!("{name}: exit {other:?}: {}", support::stderr(&o)),
+        }
+    }
+}
+
+mod agreement {
+    use super::*;
+    use proptest::prelude::*;
+    use terraplan::mission::build::{self, AltFrame, BuildOptions};
+    use terraplan::mission::Firmware;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+        /// Whatever the build accepts, the independent geographic check accepts too (every
+        /// frame, constant altitude or terrain following), and every checkpoint is covered.
+        /// (About 29 of 32 cases build; the rest are refused, which this test does not judge.)
+        #[test]
+        fn build_output_passes_check(
+            hills in proptest::collection::vec((-2000.0..2000.0f64, -2000.0..2000.0f64, 50.0..550.0f64, 60.0..400.0f64), 0..6),
+            r_loop in 800.0..2000.0f64,
+            frame_k in 0usize..3,
+            follow in proptest::option::of(50.0..150.0f64),
+            max_dev in 5.0..80.0f64,
+        ) {
+            let t = Hills { base: 2500.0, hills, half: 5000.0 };
+            let path = circle(r_loop, 700, 0.0);
+            let cps = vec![path[0], path[175], path[350], path[525]];
+            let r = PlannedRoute {
+                terrain: &t,
+                frame: &FRAME,
+                path,
+                checkpoints: cps.clone(),
+                order: vec![0, 1, 2, 3],
+                ceiling: 3000.0,
+                clearance: 50.0,
+                radius: 80.0,
+            };
+            let frame_ = [AltFrame::Amsl, AltFrame::Relative, AltFrame::Terrain][frame_k];
+            let o = BuildOptions {
+                frame: frame_,
+                firmware: Firmware::ArduPilot,
+                terrain_follow: follow,
+                max_deviation: max_dev,
+                ..Default::default()
+            };
+            if let Ok(b) = build::build(&r, &o) {
+                let geo = LocalGeo { terrain: &t, frame: &FRAME };
+                let copts = CheckOptions {
+                    clearance: 50.0,
+                    checkpoints: cps.iter().map(|&c| {
+                        let (lat, lon) = FRAME.to_geo(c);
+                        ("cp".to_string(), lat, lon)
+                    }).collect(),
+                    radius: Some(80.0),
+                };
+                let rep = check::check(&b.mission, &geo, &copts).unwrap();
+                prop_assert!(rep.ok(), "{}", check::render_text(&rep, "built"));
+            }
         }
     }
 }

@@ -213,6 +213,13 @@ pub fn flown_path(
         None => None,
     };
 
+    if mission.vehicle == crate::mission::Vehicle::Plane {
+        notes.push(
+            "fixed wing: the takeoff climb-out is modelled as vertical at home; the real climb \
+             runs ahead along the runway heading, so check that corridor separately"
+                .into(),
+        );
+    }
     let mut pts: Vec<FlownPoint> = Vec::new();
     let mut on_ground = true;
     if let (Some(h), Some(ha)) = (home, home_alt) {
