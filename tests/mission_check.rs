@@ -408,6 +408,14 @@ fn impossible_route_is_refused_with_exit_4() {
     assert!(format!("{:#}", e.error).contains("clearance"));
     assert!(!out.join("mission.plan").exists());
     assert!(!out.join("mission.waypoints").exists());
+    // The map shows where (a best-effort picture of the refused route).
+    assert!(png_size(&out.join("map.png")).0 >= 800);
+    if let Ok(keep) = std::env::var("TERRAPLAN_KEEP_PICTURES") {
+        let _ = std::fs::copy(
+            out.join("map.png"),
+            Path::new(&keep).join("refused-map.png"),
+        );
+    }
 }
 
 fn png_size(p: &Path) -> (u32, u32) {

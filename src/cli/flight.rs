@@ -181,7 +181,15 @@ pub fn build_and_check(
     route: &PlannedRoute,
     opts: &FlightOpts,
 ) -> Result<(Built, check::CheckReport), Failure> {
-    let base = opts.build_options()?;
+    build_and_check_at(route, opts).map_err(|(f, _)| f)
+}
+
+/// [`build_and_check`], also returning where a refused build fails (local metres).
+fn build_and_check_at(
+    route: &PlannedRoute,
+    opts: &FlightOpts,
+) -> Result<(Built, check::CheckReport), (Failure, Vec<[f64; 2]>)> {
+    let base = opts.build_options().map_err(|f| (f, Vec::new()))?;
     let geo = LocalGeo {
         terrain: route.terrain,
         frame: route.frame,
@@ -210,18 +218,21 @@ pub fn build_and_check(
             // A retry with a larger margin may be infeasible: report the first check instead.
             Err(_) if first.is_some() => break,
             Err(e) => {
-                let exit = match e {
-                    BuildError::Infeasible { .. } => Exit::Infeasible,
-                    BuildError::Unsupported { .. } => Exit::Usage,
-                    _ => Exit::BadInput,
+                let (exit, at) = match &e {
+                    BuildError::Infeasible { at, .. } => (Exit::Infeasible, at.clone()),
+                    BuildError::Unsupported { .. } => (Exit::Usage, Vec::new()),
+                    _ => (Exit::BadInput, Vec::new()),
                 };
-                return Err(Failure::new(exit, e));
+                return Err((Failure::new(exit, e), at));
             }
         };
         let report = check::check(&built.mission, &geo, &copts).map_err(|e| {
-            Failure::new(
-                Exit::Internal,
-                anyhow!("checking the built mission failed: {e}"),
+            (
+                Failure::new(
+                    Exit::Internal,
+                    anyhow!("checking the built mission failed: {e}"),
+                ),
+                Vec::new(),
             )
         })?;
         if report.ok() {
@@ -245,18 +256,25 @@ pub fn after_plan(
 ) -> Result<Option<Mission>, Failure> {
     std::fs::create_dir_all(out)
         .map_err(|e| Failure::new(Exit::Output, anyhow!("{}: {e}", out.display())))?;
-    let (built, report) = match build_and_check(route, opts) {
+    let (built, report) = match build_and_check_at(route, opts) {
         Ok(v) => v,
-        Err(f) => {
+        Err((f, at)) => {
             if f.exit == Exit::Infeasible {
-                // Best effort: show the route so the user sees where it fails.
+                // Best effort: show the route and mark where it fails.
                 let _ = draw_map(
                     route,
                     None,
-                    &[],
+                    &at,
                     out,
                     "REFUSED: no safe mission (see the error)".into(),
                 );
+                return Err(Failure::new(
+                    f.exit,
+                    f.error.context(format!(
+                        "no mission files were written ({} marks where)",
+                        out.join("map.png").display()
+                    )),
+                ));
             }
             return Err(f);
         }

@@ -119,6 +119,8 @@ pub enum BuildError {
     Infeasible {
         /// What is impossible, and where.
         reason: String,
+        /// Where to mark it on the map (local metres).
+        at: Vec<[f64; 2]>,
     },
     /// The route or the options are invalid (NaN, too few samples, home off the DEM, ...).
     #[error("invalid input: {reason}")]
@@ -160,6 +162,10 @@ pub struct Built {
     pub min_clearance: f64,
     /// Largest horizontal deviation of the spline from its legs, metres.
     pub max_deviation: f64,
+}
+
+fn mid(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -407,7 +413,10 @@ fn discretise(
                         route.clearance
                     ),
                 };
-                return Err(BuildError::Infeasible { reason });
+                return Err(BuildError::Infeasible {
+                    reason,
+                    at: vec![mid(q[i], q[i + 1])],
+                });
             }
         }
     }
@@ -447,6 +456,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
             })?;
     if home_ground + need > ceiling {
         return Err(BuildError::Infeasible {
+            at: vec![home_xy],
             reason: format!(
                 "the ground at home ({home_lat:.6}, {home_lon:.6}) is {home_ground:.1} m AMSL: \
                  the flight altitude {ceiling:.1} m leaves less than the clearance {sd:.1} m above it"
@@ -467,6 +477,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
         if d > route.radius {
             let (lat, lon) = geo(fr, route.checkpoints[k]);
             return Err(BuildError::Infeasible {
+                at: vec![route.checkpoints[k]],
                 reason: format!(
                     "checkpoint {} ({lat:.6}, {lon:.6}) is {d:.1} m from the planned path, more \
                      than the camera radius {:.1} m",
@@ -512,6 +523,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
             Some(c) if c >= need => {}
             Some(c) => {
                 return Err(BuildError::Infeasible {
+                    at: vec![mid(a, b)],
                     reason: format!(
                         "the leg {what} ({} -> {}) has only {c:.1} m clearance at {ceiling:.1} m \
                          AMSL (need {sd:.1} m); choose another --home",
@@ -522,6 +534,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
             }
             None => {
                 return Err(BuildError::Infeasible {
+                    at: vec![mid(a, b)],
                     reason: format!(
                         "the leg {what} ({} -> {}) runs outside the DEM or over a void",
                         fmt_geo(fr, a),
@@ -547,6 +560,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
             other => {
                 // Invariant: the altitudes above were made safe leg by leg.
                 return Err(BuildError::Infeasible {
+                    at: vec![mid(xy[k], xy[k + 1])],
                     reason: format!(
                         "internal check: leg {} ({} -> {}) clearance {:?} below {sd:.1} m",
                         k + 1,
@@ -601,6 +615,7 @@ fn terrain_follow_altitudes(
         let h = terrain
             .max_height_on_segment(xy[k], xy[k + 1])
             .ok_or_else(|| BuildError::Infeasible {
+                at: vec![mid(xy[k], xy[k + 1])],
                 reason: format!(
                     "leg {} ({} -> {}) runs outside the DEM or over a void",
                     k + 1,
@@ -652,6 +667,7 @@ fn layout(
                     .terrain
                     .height(p[0], p[1])
                     .ok_or_else(|| BuildError::Infeasible {
+                        at: vec![p],
                         reason: format!(
                             "no ground height at waypoint {} for the terrain frame",
                             fmt_geo(fr, p)
@@ -891,7 +907,7 @@ mod tests {
         };
         let r = route(&t, circle(1000.0, 400), vec![[1000.0, 0.0]]);
         match build(&r, &BuildOptions::default()) {
-            Err(BuildError::Infeasible { reason }) => {
+            Err(BuildError::Infeasible { reason, .. }) => {
                 assert!(reason.contains("clearance"), "{reason}")
             }
             other => panic!("expected Infeasible, got {other:?}"),
