@@ -184,11 +184,14 @@ pub fn build_and_check(
     build_and_check_at(route, opts).map_err(|(f, _)| f)
 }
 
+/// A failure with the places (local metres) to mark on the map.
+type Refusal = (Failure, Vec<[f64; 2]>);
+
 /// [`build_and_check`], also returning where a refused build fails (local metres).
 fn build_and_check_at(
     route: &PlannedRoute,
     opts: &FlightOpts,
-) -> Result<(Built, check::CheckReport), (Failure, Vec<[f64; 2]>)> {
+) -> Result<(Built, check::CheckReport), Refusal> {
     let base = opts.build_options().map_err(|f| (f, Vec::new()))?;
     let geo = LocalGeo {
         terrain: route.terrain,
@@ -409,4 +412,65 @@ fn write_checked(route: &PlannedRoute, mission: &Mission, out: &Path) -> Result<
     }
     let _ = std::fs::remove_dir_all(&stage);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::{CommandFactory, Parser};
+
+    #[derive(Debug, Parser)]
+    struct Wrap {
+        #[command(flatten)]
+        flight: FlightOpts,
+    }
+
+    #[test]
+    fn flags_parse() {
+        Wrap::command().debug_assert();
+        let w = Wrap::try_parse_from([
+            "x",
+            "--home",
+            "-33.5,151.25",
+            "--vehicle",
+            "plane",
+            "--firmware",
+            "ardupilot",
+            "--frame",
+            "terrain",
+            "--max-deviation",
+            "12.5",
+            "--terrain-follow",
+            "90",
+            "--climb-rate",
+            "2",
+            "--end",
+            "rtl",
+            "--cruise-speed",
+            "20",
+            "--hover-speed",
+            "4",
+        ])
+        .unwrap();
+        let b = w.flight.build_options().unwrap();
+        assert_eq!(b.home, Some((-33.5, 151.25)));
+        assert_eq!(b.vehicle, Vehicle::Plane);
+        assert_eq!(b.firmware, Firmware::ArduPilot);
+        assert_eq!(b.frame, AltFrame::Terrain);
+        assert_eq!(b.end, Some(EndAction::Rtl));
+        assert_eq!(b.terrain_follow, Some(90.0));
+        approx::assert_abs_diff_eq!(b.max_deviation, 12.5);
+        approx::assert_abs_diff_eq!(b.cruise_speed, 20.0);
+        // Defaults when nothing is given (FlightOpts::default() as the planner may use it).
+        let d = FlightOpts::default().build_options().unwrap();
+        assert_eq!(d, BuildOptions::default());
+        for bad in ["40.1", "40.1,abc", "91,0", "nan,1", "1,2,3"] {
+            let o = FlightOpts {
+                home: Some(bad.into()),
+                ..Default::default()
+            };
+            let e = o.build_options().unwrap_err();
+            assert_eq!(e.exit, Exit::Usage, "{bad}");
+        }
+    }
 }
