@@ -260,6 +260,25 @@ fn altitude_frames_convert_to_amsl() {
         .no_data
         .iter()
         .any(|g| g.leg == 5 && g.kind.contains("terrain-relative")));
+    // Home 0,0 means unset: the vehicle is assumed to arm at the first positioned item (the
+    // takeoff here, at local (-2000, 0)), on the DEM ground there.
+    let mut unset = m.clone();
+    unset.home = Some(GeoPoint {
+        lat: 0.0,
+        lon: 0.0,
+        alt: 0.0,
+    });
+    let mut notes = Vec::new();
+    let pts = check::flown_path(&unset, &dem, &mut notes).unwrap();
+    assert!(
+        notes.iter().any(|n| n.contains("sets no home")),
+        "{notes:?}"
+    );
+    approx::assert_abs_diff_eq!(pts[0].alt, home_ground, epsilon = 1e-6);
+    approx::assert_abs_diff_eq!(pts[1].alt, home_ground + 700.0, epsilon = 1e-6);
+    unset.home = None;
+    let r = check::check(&unset, &dem, &opts(50.0)).unwrap();
+    assert!(r.safe, "{}", check::render_text(&r, "unset home"));
     // An unsupported frame is bad input naming the item.
     m.items[2].frame = 1;
     let e = check::check(&m, &dem, &opts(50.0)).unwrap_err();

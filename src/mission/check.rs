@@ -190,9 +190,30 @@ pub fn flown_path(
     notes: &mut Vec<String>,
 ) -> Result<Vec<FlownPoint>, CheckError> {
     // Home: position from the file; altitude from the DEM (where the vehicle arms), else the file.
-    let home = mission
+    // A home of 0,0 is "not set" (ArduPilot and Mission Planner write it so): then assume the
+    // vehicle arms at the first item with a position, as it would when launched there.
+    let home = match mission
         .home
-        .filter(|h| h.lat.is_finite() && h.lon.is_finite());
+        .filter(|h| h.lat.is_finite() && h.lon.is_finite() && !(h.lat == 0.0 && h.lon == 0.0))
+    {
+        Some(h) => Some(h),
+        None => {
+            let first = mission.items.iter().enumerate().find(|(_, it)| {
+                it.is_positional() && !no_position(it) && it.command != cmd::NAV_RETURN_TO_LAUNCH
+            });
+            first.map(|(k, it)| {
+                notes.push(format!(
+                    "the file sets no home: assuming the vehicle arms at item {}'s position",
+                    k + 1
+                ));
+                crate::mission::GeoPoint {
+                    lat: it.lat(),
+                    lon: it.lon(),
+                    alt: f64::NAN,
+                }
+            })
+        }
+    };
     let home_alt = match home {
         Some(h) => match dem.elevation(h.lat, h.lon) {
             Some(g) => {
@@ -237,6 +258,19 @@ pub fn flown_path(
         );
     }
 
+    if mission.items.iter().any(|it| {
+        matches!(
+            it.command,
+            cmd::NAV_LOITER_UNLIM
+                | cmd::NAV_LOITER_TURNS
+                | cmd::NAV_LOITER_TIME
+                | cmd::NAV_LOITER_TO_ALT
+        )
+    }) {
+        notes.push(
+            "loiter items are checked at their centre; the circle flown around it is not".into(),
+        );
+    }
     let mut saw_spline = false;
     for (idx, it) in mission.items.iter().enumerate() {
         let n = idx + 1;
