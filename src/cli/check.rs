@@ -20,7 +20,7 @@ pub struct CheckArgs {
     /// Required clearance above terrain along every leg, metres.
     #[arg(long)]
     pub clearance: f64,
-    /// Checkpoints the path must pass within --radius (.csv lat,lon[,name] or .geojson).
+    /// Checkpoints the path must pass within --radius (CSV `lat,lon[,name]` with a header, or GeoJSON).
     #[arg(long, requires = "radius")]
     pub checkpoints: Option<PathBuf>,
     /// Camera radius for the checkpoints, metres.

@@ -138,7 +138,7 @@ pub enum BuildError {
 
 /// One point of the flown path in local metres with its altitude AMSL.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct FlownPoint {
+pub struct LocalPoint {
     /// East, north metres in the route's local frame.
     pub xy: [f64; 2],
     /// Altitude, metres AMSL.
@@ -155,7 +155,7 @@ pub struct Built {
     /// Ground height at home, metres AMSL (from the terrain).
     pub home_ground: f64,
     /// The whole flown path from home (on the ground) back to home (on the ground).
-    pub flown: Vec<FlownPoint>,
+    pub flown: Vec<LocalPoint>,
     /// Indices into `flown` that are the closed tour (first and last are the tour start).
     pub tour: std::ops::Range<usize>,
     /// Smallest clearance over all airborne legs, metres (conservative, as judged by the build).
@@ -575,16 +575,16 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
 
     let mission = layout(route, opts, &xy, &alts, home_ground)?;
     let mut flown = Vec::with_capacity(xy.len() + 2);
-    flown.push(FlownPoint {
+    flown.push(LocalPoint {
         xy: home_xy,
         alt: home_ground,
     });
     flown.extend(
         xy.iter()
             .zip(&alts)
-            .map(|(&xy, &alt)| FlownPoint { xy, alt }),
+            .map(|(&xy, &alt)| LocalPoint { xy, alt }),
     );
-    flown.push(FlownPoint {
+    flown.push(LocalPoint {
         xy: home_xy,
         alt: home_ground,
     });
@@ -844,7 +844,7 @@ mod tests {
     }
 
     /// Independent dense check of a leg with linear altitude: exact heights every 0.5 m.
-    fn dense_clearance(t: &Hills, a: FlownPoint, b: FlownPoint) -> f64 {
+    fn dense_clearance(t: &Hills, a: LocalPoint, b: LocalPoint) -> f64 {
         let len = dist(a.xy, b.xy);
         let n = ((len / 0.5).ceil() as usize).max(1);
         (0..=n)
