@@ -1030,3 +1030,91 @@ mod agreement {
         }
     }
 }
+
+/// A terrain whose segment maximum lies for long segments (only looks at the ends), the way a
+/// buggy DEM adapter might: the build is fooled, the final check (which walks legs in short
+/// pieces) is not, so `after_plan` refuses and writes no mission file.
+struct Liar(Hills);
+
+impl Terrain for Liar {
+    fn bounds(&self) -> Rect {
+        self.0.bounds()
+    }
+    fn height(&self, x: f64, y: f64) -> Option<f64> {
+        self.0.height(x, y)
+    }
+    fn max_height_on_segment(&self, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
+        let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        if len > 100.0 {
+            Some(self.0.height(a[0], a[1])?.max(self.0.height(b[0], b[1])?))
+        } else {
+            self.0.max_height_on_segment(a, b)
+        }
+    }
+    fn cell_size(&self) -> f64 {
+        self.0.cell_size()
+    }
+    fn height_range(&self) -> (f64, f64) {
+        self.0.height_range()
+    }
+}
+
+#[test]
+fn final_check_refuses_what_a_fooled_build_accepts() {
+    let o = FlightOpts {
+        max_deviation: Some(400.0),
+        ..Default::default()
+    };
+    // Where the legs go over flat ground: put a hill at the middle of the longest one (far
+    // inside the loop, so the spline itself stays clear of it).
+    let flat = Hills {
+        base: 2500.0,
+        hills: vec![],
+        half: 5000.0,
+    };
+    let b = terraplan::mission::build::build(&route(&flat), &o.build_options().unwrap()).unwrap();
+    let tour = &b.flown[b.tour.clone()];
+    let (a, c) = tour
+        .windows(2)
+        .map(|w| (w[0].xy, w[1].xy))
+        .max_by(|x, y| {
+            let l = |p: &([f64; 2], [f64; 2])| (p.1[0] - p.0[0]).hypot(p.1[1] - p.0[1]);
+            l(x).total_cmp(&l(y))
+        })
+        .unwrap();
+    let m = [0.5 * (a[0] + c[0]), 0.5 * (a[1] + c[1])];
+    let t = Liar(Hills {
+        base: 2500.0,
+        hills: vec![(m[0], m[1], 650.0, 60.0)],
+        half: 5000.0,
+    });
+    let r = route(&flat);
+    let r = PlannedRoute { terrain: &t, ..r };
+    // The build alone is fooled into a leg across the hill ...
+    let b = terraplan::mission::build::build(&r, &o.build_options().unwrap()).unwrap();
+    assert!(b.tour.len() < 20, "{}", b.tour.len());
+    // ... the final check is not.
+    let dir = support::tempdir();
+    let out = dir.path().join("out");
+    let e = flight::after_plan(&r, &o, &out).unwrap_err();
+    assert_eq!(e.exit, Exit::Infeasible);
+    let msg = format!("{:#}", e.error);
+    assert!(
+        msg.contains("failed its final check") && msg.contains("TOO LOW"),
+        "{msg}"
+    );
+    for f in MISSION_FILES {
+        assert!(!out.join(f).exists(), "{f} written");
+    }
+    assert!(png_size(&out.join("map.png")).0 >= 800);
+    if let Ok(keep) = std::env::var("TERRAPLAN_KEEP_PICTURES") {
+        let _ = std::fs::copy(out.join("map.png"), Path::new(&keep).join("guard-map.png"));
+    }
+}
+
+const MISSION_FILES: [&str; 4] = [
+    "mission.plan",
+    "mission.waypoints",
+    "mission.geojson",
+    "mission.kml",
+];
