@@ -1118,3 +1118,60 @@ const MISSION_FILES: [&str; 4] = [
     "mission.geojson",
     "mission.kml",
 ];
+
+/// Legs over SRTM voids (Kauai, N22W160: row 1044 has void posts at columns 518..=528 and
+/// 541..=543) are reported as missing data: the mission is not judged safe (exit 1) even far
+/// above the highest ground.
+#[test]
+fn check_cli_reports_legs_over_voids() {
+    let Some(tile) =
+        support::shared_or_skip("check_cli_reports_legs_over_voids", "dem/N22W160.hgt")
+    else {
+        return;
+    };
+    let lat = 23.0 - 1044.0 / 1200.0;
+    let lon = |col: f64| -160.0 + col / 1200.0;
+    let rows = [
+        format!("0\t1\t0\t16\t0\t0\t0\t0\t{lat:.8}\t{:.8}\t0\t1", lon(505.0)),
+        format!(
+            "1\t0\t0\t22\t0\t0\t0\t0\t{lat:.8}\t{:.8}\t2000\t1",
+            lon(505.0)
+        ),
+        format!(
+            "2\t0\t0\t16\t0\t0\t0\t0\t{lat:.8}\t{:.8}\t2000\t1",
+            lon(560.0)
+        ),
+        "3\t0\t2\t20\t0\t0\t0\t0\t0\t0\t0\t1".to_string(),
+    ];
+    let dir = support::tempdir();
+    let m = dir.path().join("void.waypoints");
+    std::fs::write(&m, format!("QGC WPL 110\n{}\n", rows.join("\n"))).unwrap();
+    let o = support::run(&[
+        "check",
+        m.to_str().unwrap(),
+        "--dem",
+        tile.to_str().unwrap(),
+        "--clearance",
+        "50",
+        "--json",
+    ]);
+    if not_merged("check_cli_reports_legs_over_voids", &o) {
+        return;
+    }
+    assert_eq!(o.status.code(), Some(1), "{}", support::stderr(&o));
+    let j: serde_json::Value = serde_json::from_str(&support::stdout(&o)).unwrap();
+    assert_eq!(j["safe"], false);
+    assert!(j["violations"].as_array().unwrap().is_empty());
+    let gaps: Vec<&serde_json::Value> = j["no_data"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|g| g["leg"] == 2)
+        .collect();
+    assert!(!gaps.is_empty(), "{j:#}");
+    assert!(gaps.iter().all(|g| g["kind"] == "void"));
+    // The first void stretch starts near column 517.5 (one post spacing ~ 77 m east-west here),
+    // i.e. about 12.5 posts = ~960 m from the leg start; allow a post of conservative slack.
+    let start = gaps[0]["from_along_m"].as_f64().unwrap();
+    assert!((800.0..1000.0).contains(&start), "{start}");
+}
