@@ -16,6 +16,20 @@
 //! above home, a leg to the tour point nearest home, the closed tour starting and ending there,
 //! a waypoint back above home, then land or RTL. The legs to and from home are checked like the
 //! others.
+//!
+//! Safety margins: the build demands `Sd + margin` ([`BuildOptions::margin`], 0.5 m by default)
+//! so that the independent check of the written mission ([`super::check`], which walks legs in
+//! latitude/longitude in half-cell pieces) agrees with it; `cli::flight::after_plan` runs that
+//! check as the final guard and only writes files that pass it.
+//!
+//! Terrain following ([`BuildOptions::terrain_follow`]): the waypoints are chosen as above (so
+//! every leg is safe at the ceiling), legs are capped at [`BuildOptions::max_leg`], and each
+//! waypoint flies AGL above the highest ground of its two legs, capped by the ceiling and
+//! raised where the climb-rate limit requires; since both ends of every leg are at least that
+//! high, the sloped legs keep the clearance too (and are checked again).
+//!
+//! Not implemented: MAV_CMD_NAV_SPLINE_WAYPOINT (refused, because the curve ArduPilot flies
+//! between spline waypoints is not modelled and so could not be checked).
 
 use crate::geodesy::LocalFrame;
 use crate::mission::{cmd, frame, Firmware, GeoPoint, Mission, MissionItem, PlannedRoute, Vehicle};
