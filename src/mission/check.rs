@@ -414,7 +414,7 @@ fn finish(
 /// Where on a leg something is.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Where {
-    /// Latitude, degrees.
+    /// Latitude, degrees (the highest ground of the piece of the leg judged here).
     pub lat: f64,
     /// Longitude, degrees.
     pub lon: f64,
@@ -666,7 +666,7 @@ pub fn check(
             if let Some(g) = gap.take() {
                 no_data.push(g);
             }
-            let here = Where {
+            let mut here = Where {
                 lat: mid.0,
                 lon: mid.1,
                 along_m: tm * len,
@@ -674,6 +674,26 @@ pub fn check(
                 altitude_m: low,
                 clearance_m: low - h,
             };
+            let notable = here.clearance_m < sd - TOLERANCE_M
+                || worst
+                    .as_ref()
+                    .is_none_or(|w| here.clearance_m < w.clearance_m);
+            if notable {
+                // Place it at the highest ground of the piece (the clearance stays the
+                // conservative one of the whole piece).
+                let mut best = (f64::NEG_INFINITY, tm);
+                for k in 0..=8 {
+                    let t = t0 + (t1 - t0) * k as f64 / 8.0;
+                    if let Some(e) = dem.elevation(lerp(a.lat, b.lat, t), lerp(a.lon, b.lon, t)) {
+                        if e > best.0 {
+                            best = (e, t);
+                        }
+                    }
+                }
+                here.lat = lerp(a.lat, b.lat, best.1);
+                here.lon = lerp(a.lon, b.lon, best.1);
+                here.along_m = best.1 * len;
+            }
             if worst
                 .as_ref()
                 .is_none_or(|w| here.clearance_m < w.clearance_m)
