@@ -603,7 +603,11 @@ fn check_cli_rejects_unsafe_mission_on_real_tile() {
     assert!((90.0..=95.0).contains(&raise), "{raise}");
     let wlat = v["worst"]["lat"].as_f64().unwrap();
     let wlon = v["worst"]["lon"].as_f64().unwrap();
-    assert!((wlat - 40.255113).abs() < 0.003 && (wlon + 105.616875).abs() < 0.004);
+    // Named at the highest post itself (within half a cell: 0.00106 deg lat, 0.001375 deg lon).
+    assert!(
+        (wlat - 40.255113).abs() < 0.0011 && (wlon + 105.616875).abs() < 0.0014,
+        "{v}"
+    );
     // The RTL leg flies back over the peak at 4200 m too.
     assert!(j["violations"]
         .as_array()

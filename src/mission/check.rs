@@ -625,7 +625,9 @@ pub fn check(
         }
         let n = ((len / step).ceil() as usize).clamp(1, 50_000);
         let mut worst: Option<Where> = None;
+        let mut worst_e = f64::NEG_INFINITY;
         let mut viol: Option<Violation> = None;
+        let mut viol_e = f64::NEG_INFINITY;
         let mut gap: Option<NoData> = None;
         for i in 0..n {
             let t0 = i as f64 / n as f64;
@@ -677,7 +679,8 @@ pub fn check(
             let notable = here.clearance_m < sd - TOLERANCE_M
                 || worst
                     .as_ref()
-                    .is_none_or(|w| here.clearance_m < w.clearance_m);
+                    .is_none_or(|w| here.clearance_m <= w.clearance_m + 1e-6);
+            let mut here_e = f64::NEG_INFINITY;
             if notable {
                 // Place it at the highest ground of the piece (the clearance stays the
                 // conservative one of the whole piece).
@@ -693,23 +696,30 @@ pub fn check(
                 here.lat = lerp(a.lat, b.lat, best.1);
                 here.lon = lerp(a.lon, b.lon, best.1);
                 here.along_m = best.1 * len;
+                here_e = best.0;
             }
-            if worst
-                .as_ref()
-                .is_none_or(|w| here.clearance_m < w.clearance_m)
-            {
+            // Worse clearance wins; on a tie (several pieces touch the same highest post) the
+            // piece whose own ground is highest, so the place named is the obstacle itself.
+            let beats = |w: &Where, w_e: f64| {
+                here.clearance_m < w.clearance_m - 1e-6
+                    || ((here.clearance_m - w.clearance_m).abs() <= 1e-6 && here_e > w_e)
+            };
+            if worst.as_ref().is_none_or(|w| beats(w, worst_e)) {
                 worst = Some(here.clone());
+                worst_e = here_e;
             }
             if here.clearance_m < sd - TOLERANCE_M {
                 match &mut viol {
                     Some(v) => {
                         v.to_along_m = t1 * len;
-                        if here.clearance_m < v.worst.clearance_m {
+                        if beats(&v.worst, viol_e) {
                             v.raise_by_m = sd - here.clearance_m;
                             v.worst = here;
+                            viol_e = here_e;
                         }
                     }
                     None => {
+                        viol_e = here_e;
                         viol = Some(Violation {
                             leg,
                             between: between.clone(),
