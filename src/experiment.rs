@@ -1,2 +1,787 @@
-//! The paper's experiment protocol: every method run many times, best runs averaged (issue 3).
-//! STATUS: skeleton; the experiment work fills it in.
+//! The paper's experiment protocol (issue 3; paper section 4, Tables 1-2, Figs. 9-14).
+//!
+//! An [`Environment`] is a terrain, 40 seeded checkpoints that respect the altitude limit, and
+//! the paper's GA settings for that test case. [`run_experiment`] runs every method `runs` times
+//! (run seeds derived deterministically from one seed), keeps the best `best` runs of each
+//! method by final fitness, and averages their best-so-far fitness per generation.
+//! [`Summary`] holds what the paper's section 4 reports: final fitness per method, the
+//! evaluations GA_5 needs to reach each rival's final value and the resulting savings, plus the
+//! success rate (runs whose final path visits every checkpoint with no collided point).
+//!
+//! # Environments and units
+//! * `rural-1..3`: Bezier surfaces ([`crate::terrain::bezier`]) over `[0, 20]^2` units,
+//!   Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1, theta_S 60 deg, AL 20).
+//! * `rural-4`: the San Francisco South USGS DEM (`sanfranciscos.dem`), Table 2 settings
+//!   (pop 20, a = (10, 750, 1, 1000, 100), Rc 3, Sd 1, AL 600). Heights stay in **feet**, as
+//!   in the file and the paper; horizontal coordinates are in **DEM posts** (1 unit = one 30 m
+//!   post spacing), so Rc = 3 units = 90 m. It needs the USGS reader of the DEM work (issue 2),
+//!   see [`load_rural4`].
+//! * `urban-1`, `urban-2`: 160 prisms ([`crate::terrain::urban`]) over `[0, 40]^2` units,
+//!   Table 2 settings with AL 6 units and vibrational mutation amplitude 0.25.
+
+mod plot;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+use rayon::prelude::*;
+
+use crate::plan::{self, GenerationRecord, Method, PlanResult, Problem, Settings};
+use crate::terrain::bezier::BezierTerrain;
+use crate::terrain::urban::UrbanTerrain;
+use crate::terrain::Terrain;
+
+pub use plot::write_plot;
+
+/// Errors of the experiment. Each names the input or output concerned.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ExperimentError {
+    /// An unknown environment name.
+    #[error("unknown environment {0:?} (expected rural-1, rural-2, rural-3, rural-4, urban-1 or urban-2)")]
+    UnknownEnv(String),
+    /// An unknown method name.
+    #[error("unknown method {0:?} (expected ga1, ga2, ga3, ga4 or ga5)")]
+    UnknownMethod(String),
+    /// Inconsistent protocol parameters.
+    #[error("{0}")]
+    BadParameters(String),
+    /// The DEM of `rural-4` could not be loaded.
+    #[error("{path}: {reason}")]
+    Dem {
+        /// The DEM file.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// No checkpoint set respecting the altitude limit could be drawn.
+    #[error("environment {env}: could not place {wanted} checkpoints below the altitude limit (placed {placed})")]
+    Checkpoints {
+        /// Environment name.
+        env: String,
+        /// Checkpoints wanted.
+        wanted: usize,
+        /// Checkpoints placed.
+        placed: usize,
+    },
+    /// The planner refused a run.
+    #[error("environment {env}, method {method}, run {run} (seed {seed}): {source}")]
+    Plan {
+        /// Environment name.
+        env: String,
+        /// Method name.
+        method: String,
+        /// Run index.
+        run: usize,
+        /// Seed of the run.
+        seed: u64,
+        /// The planner's error.
+        source: plan::PlanError,
+    },
+    /// Writing an output failed.
+    #[error("{path}: {reason}")]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+/// All environment names, in paper order.
+pub const ENV_NAMES: [&str; 6] = [
+    "rural-1", "rural-2", "rural-3", "rural-4", "urban-1", "urban-2",
+];
+
+/// Number of checkpoints in every test case (paper section 2.2).
+pub const CHECKPOINTS: usize = 40;
+
+/// The paper's Table 1 settings (rural-1..3).
+pub fn table1_settings() -> Settings {
+    Settings {
+        population: 10,
+        generations: 1000,
+        weights: [10.0, 500.0, 1.0, 500.0, 100.0],
+        radius: 1.0,
+        clearance: 1.0,
+        max_turn_deg: 60.0,
+        ceiling: 20.0,
+    }
+}
+
+/// The paper's Table 2 settings (rural-4; urban with `ceiling` 6).
+pub fn table2_settings() -> Settings {
+    Settings {
+        population: 20,
+        generations: 1000,
+        weights: [10.0, 750.0, 1.0, 1000.0, 100.0],
+        radius: 3.0,
+        clearance: 1.0,
+        max_turn_deg: 60.0,
+        ceiling: 600.0,
+    }
+}
+
+/// One test case: terrain, checkpoints, settings.
+pub struct Environment {
+    /// Name (`rural-1`, ...).
+    pub name: String,
+    /// The ground.
+    pub terrain: Arc<dyn Terrain>,
+    /// The 40 checkpoints (terrain units), seeded per environment, independent of `--seed`.
+    pub checkpoints: Vec<[f64; 2]>,
+    /// GA and utility settings of the test case.
+    pub settings: Settings,
+    /// Vibrational mutation amplitude beta of the test case (0.5, urban 0.25). The planner
+    /// applies it when its settings expose the amplitude; recorded in the summary.
+    pub mutation_amplitude: f64,
+    /// Control-point dimension the paper reports for GA_5 on this case (for reference).
+    pub paper_dimension: usize,
+}
+
+impl std::fmt::Debug for Environment {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Environment")
+            .field("name", &self.name)
+            .field("bounds", &self.terrain.bounds())
+            .field("checkpoints", &self.checkpoints.len())
+            .field("settings", &self.settings)
+            .finish()
+    }
+}
+
+/// Parse a method name (`ga1`..`ga5`, case-insensitive, `GA_5` accepted).
+pub fn parse_method(s: &str) -> Result<Method, ExperimentError> {
+    match s.trim().to_ascii_lowercase().replace('_', "").as_str() {
+        "ga1" => Ok(Method::Ga1),
+        "ga2" => Ok(Method::Ga2),
+        "ga3" => Ok(Method::Ga3),
+        "ga4" => Ok(Method::Ga4),
+        "ga5" => Ok(Method::Ga5),
+        _ => Err(ExperimentError::UnknownMethod(s.to_string())),
+    }
+}
+
+/// The lowercase name of a method (`ga1`..`ga5`).
+pub fn method_name(m: Method) -> &'static str {
+    match m {
+        Method::Ga1 => "ga1",
+        Method::Ga2 => "ga2",
+        Method::Ga3 => "ga3",
+        Method::Ga4 => "ga4",
+        Method::Ga5 => "ga5",
+    }
+}
+
+/// Parse a comma-separated method list; duplicates are refused.
+pub fn parse_methods(s: &str) -> Result<Vec<Method>, ExperimentError> {
+    let mut out = Vec::new();
+    for part in s.split(',').filter(|p| !p.trim().is_empty()) {
+        let m = parse_method(part)?;
+        if out.contains(&m) {
+            return Err(ExperimentError::BadParameters(format!(
+                "method {} listed twice in {s:?}",
+                method_name(m)
+            )));
+        }
+        out.push(m);
+    }
+    if out.is_empty() {
+        return Err(ExperimentError::BadParameters(format!(
+            "no method in {s:?}"
+        )));
+    }
+    Ok(out)
+}
+
+/// Stable 64-bit seed from a name (FNV-1a), for per-environment checkpoint seeds.
+fn name_seed(name: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in name.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// Draw `n` checkpoints uniformly over the terrain (a margin of 5% from the edges), each with
+/// the whole square of half-side `keep_out` around it at least `settings.clearance` below the
+/// ceiling, and at least `min_sep` apart. Seeded by `seed`.
+pub fn generate_checkpoints(
+    env: &str,
+    terrain: &dyn Terrain,
+    settings: &Settings,
+    n: usize,
+    keep_out: f64,
+    min_sep: f64,
+    seed: u64,
+) -> Result<Vec<[f64; 2]>, ExperimentError> {
+    let b = terrain.bounds();
+    let mx = 0.05 * b.width();
+    let my = 0.05 * b.height();
+    let limit = settings.ceiling - settings.clearance;
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let mut out: Vec<[f64; 2]> = Vec::with_capacity(n);
+    let mut attempts = 0usize;
+    while out.len() < n && attempts < 200_000 {
+        attempts += 1;
+        let x = b.x_min + mx + rng.random::<f64>() * (b.width() - 2.0 * mx);
+        let y = b.y_min + my + rng.random::<f64>() * (b.height() - 2.0 * my);
+        if out
+            .iter()
+            .any(|p| (p[0] - x).hypot(p[1] - y) < min_sep)
+        {
+            continue;
+        }
+        // Highest ground in the keep-out square: the two diagonals and the four sides.
+        let c = [
+            [x - keep_out, y - keep_out],
+            [x + keep_out, y - keep_out],
+            [x + keep_out, y + keep_out],
+            [x - keep_out, y + keep_out],
+        ];
+        let mut top = f64::NEG_INFINITY;
+        let mut ok = true;
+        for (p, q) in [
+            (c[0], c[1]),
+            (c[1], c[2]),
+            (c[2], c[3]),
+            (c[3], c[0]),
+            (c[0], c[2]),
+            (c[1], c[3]),
+        ] {
+            match terrain.max_height_on_segment(p, q) {
+                Some(h) => top = top.max(h),
+                None => ok = false,
+            }
+        }
+        if ok && top < limit {
+            out.push([x, y]);
+        }
+    }
+    if out.len() < n {
+        return Err(ExperimentError::Checkpoints {
+            env: env.to_string(),
+            wanted: n,
+            placed: out.len(),
+        });
+    }
+    Ok(out)
+}
+
+/// Load the `rural-4` terrain (San Francisco South USGS DEM, heights in feet, horizontal
+/// unit = one DEM post).
+///
+/// This needs the USGS ASCII DEM reader of the DEM work (issue 2), which is not in this
+/// branch yet: until it is merged the function returns [`ExperimentError::Dem`] naming the
+/// file, so `terraplan experiment --env rural-4` fails with a clear message instead of a fake.
+pub fn load_rural4(path: &Path) -> Result<Arc<dyn Terrain>, ExperimentError> {
+    if !path.exists() {
+        return Err(ExperimentError::Dem {
+            path: path.to_path_buf(),
+            reason: "file not found (pass the San Francisco South USGS DEM with --dem)".into(),
+        });
+    }
+    Err(ExperimentError::Dem {
+        path: path.to_path_buf(),
+        reason: "rural-4 needs the USGS ASCII DEM reader (issue 2), not built in this version"
+            .into(),
+    })
+}
+
+/// The default location of the rural-4 DEM: `../shared/dem/sanfranciscos.dem`.
+pub fn default_rural4_dem() -> PathBuf {
+    PathBuf::from("../shared/dem/sanfranciscos.dem")
+}
+
+/// Build the environment `name` (`dem` is used by `rural-4` only).
+pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, ExperimentError> {
+    let seed = name_seed(name);
+    let (terrain, settings, amp, dim, keep_out, min_sep): (
+        Arc<dyn Terrain>,
+        Settings,
+        f64,
+        usize,
+        f64,
+        f64,
+    ) = match name {
+        "rural-1" | "rural-2" | "rural-3" => {
+            let t = BezierTerrain::preset(name).ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
+            let dim = match name {
+                "rural-1" => 44,
+                "rural-2" => 47,
+                _ => 45,
+            };
+            (Arc::new(t), table1_settings(), 0.5, dim, 0.5, 1.0)
+        }
+        "rural-4" => {
+            let path = dem.map(Path::to_path_buf).unwrap_or_else(default_rural4_dem);
+            (load_rural4(&path)?, table2_settings(), 0.5, 46, 1.0, 3.0)
+        }
+        "urban-1" | "urban-2" => {
+            let t = UrbanTerrain::preset(name).ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
+            let s = Settings {
+                ceiling: 6.0,
+                ..table2_settings()
+            };
+            let dim = if name == "urban-1" { 53 } else { 47 };
+            (Arc::new(t), s, 0.25, dim, 0.75, 3.0)
+        }
+        _ => return Err(ExperimentError::UnknownEnv(name.to_string())),
+    };
+    let checkpoints = generate_checkpoints(
+        name,
+        terrain.as_ref(),
+        &settings,
+        CHECKPOINTS,
+        keep_out,
+        min_sep,
+        seed,
+    )?;
+    Ok(Environment {
+        name: name.to_string(),
+        terrain,
+        checkpoints,
+        settings,
+        mutation_amplitude: amp,
+        paper_dimension: dim,
+    })
+}
+
+/// The protocol parameters.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Protocol {
+    /// Methods to compare.
+    pub methods: Vec<Method>,
+    /// Runs per method.
+    pub runs: usize,
+    /// Best runs averaged.
+    pub best: usize,
+    /// Base seed; run seeds are derived from it.
+    pub seed: u64,
+    /// Generations override (`None`: the environment's 1000).
+    pub generations: Option<usize>,
+}
+
+impl Protocol {
+    /// Check the parameters.
+    pub fn validate(&self) -> Result<(), ExperimentError> {
+        if self.runs == 0 {
+            return Err(ExperimentError::BadParameters("--runs must be at least 1".into()));
+        }
+        if self.best == 0 || self.best > self.runs {
+            return Err(ExperimentError::BadParameters(format!(
+                "--best must be between 1 and --runs ({}), got {}",
+                self.runs, self.best
+            )));
+        }
+        if self.generations == Some(0) {
+            return Err(ExperimentError::BadParameters(
+                "--generations must be at least 1".into(),
+            ));
+        }
+        if self.methods.is_empty() {
+            return Err(ExperimentError::BadParameters("no method given".into()));
+        }
+        Ok(())
+    }
+}
+
+/// The seed of run `run` under base seed `seed` (same for every method: common random numbers).
+pub fn run_seed(seed: u64, run: usize) -> u64 {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let mut s = 0;
+    for _ in 0..=run {
+        s = rng.random::<u64>();
+    }
+    s
+}
+
+/// Outcome of one run, reduced to what the protocol needs.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct RunOutcome {
+    /// Run index.
+    pub run: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Final best fitness (1/f).
+    pub final_fitness: f64,
+    /// Evaluations used.
+    pub evaluations: u64,
+    /// Independent check: every checkpoint within Rc of the path polyline.
+    pub visits_all: bool,
+    /// Independent check: every path sample at least Sd above the ground.
+    pub no_collided_point: bool,
+    /// Control points of the final path.
+    pub dimension: usize,
+    /// Convergence history.
+    pub history: Vec<GenerationRecord>,
+}
+
+/// Averaged results of one method.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct MethodCurve {
+    /// The method.
+    pub method: Method,
+    /// Per generation: (generation, mean evaluations, mean best fitness) over the best runs.
+    pub points: Vec<(usize, f64, f64)>,
+    /// All runs (in run order).
+    pub runs: Vec<RunOutcome>,
+    /// Indices (into `runs`) of the best runs that were averaged.
+    pub best_runs: Vec<usize>,
+}
+
+impl MethodCurve {
+    /// Mean final best fitness of the best runs.
+    pub fn final_fitness(&self) -> f64 {
+        self.points.last().map(|p| p.2).unwrap_or(f64::NAN)
+    }
+    /// Mean evaluations at the last generation.
+    pub fn final_evaluations(&self) -> f64 {
+        self.points.last().map(|p| p.1).unwrap_or(f64::NAN)
+    }
+    /// Fraction of all runs whose final path visits every checkpoint with no collided point.
+    pub fn success_rate(&self) -> f64 {
+        let ok = self
+            .runs
+            .iter()
+            .filter(|r| r.visits_all && r.no_collided_point)
+            .count();
+        ok as f64 / self.runs.len().max(1) as f64
+    }
+    /// First point of the averaged curve whose fitness reaches `target` (>=).
+    pub fn first_reaching(&self, target: f64) -> Option<(usize, f64, f64)> {
+        self.points.iter().copied().find(|p| p.2 >= target)
+    }
+}
+
+/// How fast GA_5 reaches a rival's final value (paper section 4).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Reach {
+    /// The rival method.
+    pub rival: Method,
+    /// The rival's final mean fitness.
+    pub rival_final_fitness: f64,
+    /// The rival's evaluations at its final generation.
+    pub rival_evaluations: f64,
+    /// First generation where GA_5's mean curve reaches it (`None`: never).
+    pub ga5_generation: Option<usize>,
+    /// GA_5's mean evaluations at that generation.
+    pub ga5_evaluations: Option<f64>,
+    /// `1 - ga5_evaluations / rival_evaluations` (the paper's "decrease in the required number
+    /// of f evaluations"); `None` when GA_5 never reaches the rival's value.
+    pub savings: Option<f64>,
+    /// Relative increase of GA_5's final fitness over the rival's.
+    pub fitness_increase: f64,
+}
+
+/// The experiment's result.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Summary {
+    /// Environment.
+    pub env: String,
+    /// Protocol.
+    pub protocol: Protocol,
+    /// Generations run.
+    pub generations: usize,
+    /// Settings used.
+    pub settings: Settings,
+    /// Vibrational mutation amplitude of the environment.
+    pub mutation_amplitude: f64,
+    /// Terrain units.
+    pub units: String,
+    /// Final mean fitness of the best runs, per method name.
+    pub final_fitness: std::collections::BTreeMap<String, f64>,
+    /// Final mean evaluations, per method name.
+    pub final_evaluations: std::collections::BTreeMap<String, f64>,
+    /// Success rate over all runs, per method name.
+    pub success_rate: std::collections::BTreeMap<String, f64>,
+    /// Mean control-point dimension of the final paths, per method name.
+    pub mean_dimension: std::collections::BTreeMap<String, f64>,
+    /// GA_5 against each other method (empty when GA_5 is not run).
+    pub ga5_reach: Vec<Reach>,
+    /// Methods by final fitness, best first.
+    pub ranking: Vec<String>,
+    /// True when the ranking is GA_5 > GA_4 > GA_3 > GA_2 > GA_1 restricted to the methods run.
+    pub ranking_matches_paper: bool,
+    /// Wall time of all runs, seconds.
+    pub wall_seconds: f64,
+    /// Rayon threads used.
+    pub threads: usize,
+}
+
+/// Closest distance from `p` to the segment `a -> b`.
+fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let l2 = d[0] * d[0] + d[1] * d[1];
+    let t = if l2 > 0.0 {
+        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p[0] - a[0] - t * d[0]).hypot(p[1] - a[1] - t * d[1])
+}
+
+/// Independent feasibility check of a final path (closed polyline of `path`):
+/// `(every checkpoint within Rc, every sample at least Sd above ground)`.
+pub fn check_path(
+    terrain: &dyn Terrain,
+    checkpoints: &[[f64; 2]],
+    settings: &Settings,
+    path: &[[f64; 2]],
+) -> (bool, bool) {
+    if path.is_empty() {
+        return (false, false);
+    }
+    let n = path.len();
+    let visits_all = checkpoints.iter().all(|&c| {
+        (0..n).any(|i| point_segment_distance(c, path[i], path[(i + 1) % n]) <= settings.radius)
+    });
+    let safe = path.iter().all(|p| {
+        terrain
+            .height(p[0], p[1])
+            .is_some_and(|h| settings.ceiling - h >= settings.clearance)
+    });
+    (visits_all, safe)
+}
+
+/// Average the best runs of one method.
+fn average(method: Method, runs: Vec<RunOutcome>, best: usize) -> MethodCurve {
+    let mut order: Vec<usize> = (0..runs.len()).collect();
+    order.sort_by(|&a, &b| {
+        runs[b]
+            .final_fitness
+            .total_cmp(&runs[a].final_fitness)
+            .then(a.cmp(&b))
+    });
+    order.truncate(best);
+    let len = order
+        .iter()
+        .map(|&i| runs[i].history.len())
+        .max()
+        .unwrap_or(0);
+    let mut points = Vec::with_capacity(len);
+    for g in 0..len {
+        let mut ev = 0.0;
+        let mut fit = 0.0;
+        for &i in &order {
+            let h = &runs[i].history;
+            // A run that stopped early keeps its last best-so-far value.
+            let r = h.get(g).or(h.last()).copied();
+            if let Some(r) = r {
+                ev += r.evaluations as f64;
+                fit += r.best_fitness;
+            }
+        }
+        let k = order.len() as f64;
+        points.push((g, ev / k, fit / k));
+    }
+    MethodCurve {
+        method,
+        points,
+        runs,
+        best_runs: order,
+    }
+}
+
+/// Run the protocol on `env`. `progress` is called after every finished run with
+/// `(finished, total)` (from worker threads).
+pub fn run_experiment(
+    env: &Environment,
+    protocol: &Protocol,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(Vec<MethodCurve>, Summary), ExperimentError> {
+    protocol.validate()?;
+    let mut settings = env.settings.clone();
+    if let Some(g) = protocol.generations {
+        settings.generations = g;
+    }
+    let problem = Problem {
+        terrain: env.terrain.as_ref(),
+        checkpoints: env.checkpoints.clone(),
+        settings: settings.clone(),
+    };
+    let jobs: Vec<(usize, usize)> = (0..protocol.methods.len())
+        .flat_map(|m| (0..protocol.runs).map(move |r| (m, r)))
+        .collect();
+    let total = jobs.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let start = std::time::Instant::now();
+    let results: Vec<Result<RunOutcome, ExperimentError>> = jobs
+        .par_iter()
+        .map(|&(m, r)| {
+            let method = protocol.methods[m];
+            let seed = run_seed(protocol.seed, r);
+            let res: PlanResult =
+                plan::run(&problem, method, seed, &mut |_| {}).map_err(|e| {
+                    ExperimentError::Plan {
+                        env: env.name.clone(),
+                        method: method_name(method).to_string(),
+                        run: r,
+                        seed,
+                        source: e,
+                    }
+                })?;
+            let (visits_all, no_collided_point) = check_path(
+                env.terrain.as_ref(),
+                &env.checkpoints,
+                &settings,
+                &res.path,
+            );
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(k, total);
+            Ok(RunOutcome {
+                run: r,
+                seed,
+                final_fitness: res.utility.fitness,
+                evaluations: res.evaluations,
+                visits_all,
+                no_collided_point,
+                dimension: res.control_points.len(),
+                history: res.history,
+            })
+        })
+        .collect();
+    let wall_seconds = start.elapsed().as_secs_f64();
+    let mut per_method: Vec<Vec<RunOutcome>> = vec![Vec::new(); protocol.methods.len()];
+    for (&(m, _), res) in jobs.iter().zip(results) {
+        per_method[m].push(res?);
+    }
+    let curves: Vec<MethodCurve> = protocol
+        .methods
+        .iter()
+        .zip(per_method)
+        .map(|(&m, runs)| average(m, runs, protocol.best))
+        .collect();
+    let summary = summarise(env, protocol, &settings, &curves, wall_seconds);
+    Ok((curves, summary))
+}
+
+/// Build the summary from the averaged curves.
+pub fn summarise(
+    env: &Environment,
+    protocol: &Protocol,
+    settings: &Settings,
+    curves: &[MethodCurve],
+    wall_seconds: f64,
+) -> Summary {
+    let name = |m: Method| method_name(m).to_string();
+    let final_fitness = curves
+        .iter()
+        .map(|c| (name(c.method), c.final_fitness()))
+        .collect();
+    let final_evaluations = curves
+        .iter()
+        .map(|c| (name(c.method), c.final_evaluations()))
+        .collect();
+    let success_rate = curves
+        .iter()
+        .map(|c| (name(c.method), c.success_rate()))
+        .collect();
+    let mean_dimension = curves
+        .iter()
+        .map(|c| {
+            let d = c.runs.iter().map(|r| r.dimension as f64).sum::<f64>()
+                / c.runs.len().max(1) as f64;
+            (name(c.method), d)
+        })
+        .collect();
+    let mut ga5_reach = Vec::new();
+    if let Some(g5) = curves.iter().find(|c| c.method == Method::Ga5) {
+        for rival in curves.iter().filter(|c| c.method != Method::Ga5) {
+            let target = rival.final_fitness();
+            let hit = g5.first_reaching(target);
+            let rival_evaluations = rival.final_evaluations();
+            ga5_reach.push(Reach {
+                rival: rival.method,
+                rival_final_fitness: target,
+                rival_evaluations,
+                ga5_generation: hit.map(|h| h.0),
+                ga5_evaluations: hit.map(|h| h.1),
+                savings: hit.map(|h| 1.0 - h.1 / rival_evaluations),
+                fitness_increase: g5.final_fitness() / target - 1.0,
+            });
+        }
+    }
+    let mut ranked: Vec<&MethodCurve> = curves.iter().collect();
+    ranked.sort_by(|a, b| b.final_fitness().total_cmp(&a.final_fitness()));
+    let ranking: Vec<String> = ranked.iter().map(|c| name(c.method)).collect();
+    // Paper order restricted to the methods run: ga5, ga4, ga3, ga2, ga1.
+    let paper: Vec<String> = ["ga5", "ga4", "ga3", "ga2", "ga1"]
+        .iter()
+        .filter(|n| ranking.iter().any(|r| r == *n))
+        .map(|s| s.to_string())
+        .collect();
+    Summary {
+        env: env.name.clone(),
+        protocol: protocol.clone(),
+        generations: settings.generations,
+        settings: settings.clone(),
+        mutation_amplitude: env.mutation_amplitude,
+        units: env.terrain.units().to_string(),
+        final_fitness,
+        final_evaluations,
+        success_rate,
+        mean_dimension,
+        ga5_reach,
+        ranking_matches_paper: ranking == paper,
+        ranking,
+        wall_seconds,
+        threads: rayon::current_num_threads(),
+    }
+}
+
+/// Write `bytes` to `path` via a temporary file in the same directory and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ExperimentError> {
+    let err = |e: std::io::Error| ExperimentError::Output {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    };
+    let tmp = tmp_path(path);
+    std::fs::write(&tmp, bytes).map_err(err)?;
+    std::fs::rename(&tmp, path).map_err(err)
+}
+
+/// `DIR/.NAME.tmp` next to `path`.
+pub(crate) fn tmp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    path.with_file_name(format!(".{name}.tmp"))
+}
+
+/// The convergence table as CSV: `method,generation,evaluations,best_fitness`.
+pub fn convergence_csv(curves: &[MethodCurve]) -> String {
+    let mut s = String::from("method,generation,evaluations,best_fitness\n");
+    for c in curves {
+        for &(g, ev, fit) in &c.points {
+            s.push_str(&format!("{},{g},{ev:.1},{fit:.9e}\n", method_name(c.method)));
+        }
+    }
+    s
+}
+
+/// Write `convergence.csv`, `summary.json`, `convergence.png` and `convergence.svg` into `dir`.
+pub fn write_outputs(
+    dir: &Path,
+    curves: &[MethodCurve],
+    summary: &Summary,
+) -> Result<(), ExperimentError> {
+    std::fs::create_dir_all(dir).map_err(|e| ExperimentError::Output {
+        path: dir.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    write_atomic(&dir.join("convergence.csv"), convergence_csv(curves).as_bytes())?;
+    let json = serde_json::to_string_pretty(summary).map_err(|e| ExperimentError::Output {
+        path: dir.join("summary.json"),
+        reason: e.to_string(),
+    })?;
+    write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+    let title = format!("{}: best {} of {} runs", summary.env, summary.protocol.best, summary.protocol.runs);
+    write_plot(&dir.join("convergence.png"), curves, &title)?;
+    write_plot(&dir.join("convergence.svg"), curves, &title)?;
+    Ok(())
+}

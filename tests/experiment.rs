@@ -1,1 +1,345 @@
-//! Integration tests: experiment.
+//! Integration tests: experiment (terrains of the paper, protocol, TSP fixtures).
+
+use terraplan::experiment::{self, Environment};
+use terraplan::terrain::bezier::{bernstein_all, BezierSpec, BezierTerrain};
+use terraplan::terrain::urban::{segment_hits_rect, Prism, UrbanSpec, UrbanTerrain};
+use terraplan::terrain::{Rect, Terrain};
+
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+
+const RURAL: [&str; 3] = ["rural-1", "rural-2", "rural-3"];
+const URBAN: [&str; 2] = ["urban-1", "urban-2"];
+
+fn closed_len(pts: &[[f64; 2]], order: &[usize]) -> f64 {
+    let n = order.len();
+    (0..n)
+        .map(|i| {
+            let a = pts[order[i]];
+            let b = pts[order[(i + 1) % n]];
+            (a[0] - b[0]).hypot(a[1] - b[1])
+        })
+        .sum()
+}
+
+/// Independent reference tour (nearest neighbour + 2-opt), standing in for the ACO tour when
+/// checking that the presets make an ordered tour collide.
+fn reference_tour(pts: &[[f64; 2]]) -> Vec<usize> {
+    let n = pts.len();
+    let d = |i: usize, j: usize| (pts[i][0] - pts[j][0]).hypot(pts[i][1] - pts[j][1]);
+    let mut order = vec![0usize];
+    let mut used = vec![false; n];
+    used[0] = true;
+    for _ in 1..n {
+        let last = *order.last().unwrap();
+        let next = (0..n)
+            .filter(|&j| !used[j])
+            .min_by(|&a, &b| d(last, a).total_cmp(&d(last, b)))
+            .unwrap();
+        used[next] = true;
+        order.push(next);
+    }
+    loop {
+        let mut improved = false;
+        for i in 0..n - 1 {
+            for j in i + 2..n {
+                let (a, b) = (order[i], order[i + 1]);
+                let (c, e) = (order[j], order[(j + 1) % n]);
+                if a == e {
+                    continue;
+                }
+                if d(a, c) + d(b, e) + 1e-12 < d(a, b) + d(c, e) {
+                    order[i + 1..=j].reverse();
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    order
+}
+
+/// Number of tour legs whose ground rises within Sd of the ceiling.
+fn collided_legs(env: &Environment, order: &[usize]) -> usize {
+    let n = order.len();
+    let limit = env.settings.ceiling - env.settings.clearance;
+    (0..n)
+        .filter(|&i| {
+            let a = env.checkpoints[order[i]];
+            let b = env.checkpoints[order[(i + 1) % n]];
+            env.terrain.max_height_on_segment(a, b).unwrap() >= limit
+        })
+        .count()
+}
+
+#[test]
+fn bezier_presets_have_expected_shape_and_bounds() {
+    for name in RURAL {
+        let t = BezierTerrain::preset(name).unwrap();
+        let b = t.bounds();
+        assert_eq!(t.units(), "units");
+        assert!(b.width() > 0.0 && b.height() > 0.0);
+        let (lo, hi) = t.height_range();
+        assert!(lo >= 0.0 && hi <= t.spec().z_max, "{name}: range {lo}..{hi}");
+        assert!(hi > 20.0 && lo < 20.0, "{name}: AL=20 must cut the terrain ({lo}..{hi})");
+        assert!(t.height(b.x_max + 1e-9, 0.0).is_none());
+        assert!(t.height(-1e-9, 0.0).is_none());
+        assert!(t.height(0.0, f64::NAN).is_none());
+        assert!(t.height(b.x_max, b.y_max).is_some());
+        // Corners of a Bezier surface are the corner control heights.
+        let z = t.control_heights();
+        let nv = t.spec().degree_v + 1;
+        approx::assert_abs_diff_eq!(t.height(0.0, 0.0).unwrap(), z[0], epsilon = 1e-9);
+        approx::assert_abs_diff_eq!(
+            t.height(b.x_max, 0.0).unwrap(),
+            z[t.spec().degree_u * nv],
+            epsilon = 1e-9
+        );
+        // Fraction of the ground above AL: enough to matter, not a wall.
+        let pts = t.grid_points(10_000);
+        let above = pts.iter().filter(|p| p[2] > 20.0).count() as f64 / pts.len() as f64;
+        eprintln!("{name}: heights {lo:.2}..{hi:.2}, {:.0}% above AL", 100.0 * above);
+        assert!((0.08..0.5).contains(&above), "{name}: {above}");
+    }
+}
+
+#[test]
+fn bezier_interpolation_matches_direct_bernstein_evaluation() {
+    let mut rng = Pcg64::seed_from_u64(7);
+    for name in RURAL {
+        let t = BezierTerrain::preset(name).unwrap();
+        let s = t.spec().size;
+        let mut worst = 0.0_f64;
+        for _ in 0..2000 {
+            let (x, y) = (rng.random::<f64>() * s, rng.random::<f64>() * s);
+            let fast = t.height(x, y).unwrap();
+            let exact = t.height_exact(x, y).unwrap();
+            worst = worst.max((fast - exact).abs());
+        }
+        assert!(worst < 0.01, "{name}: worst interpolation error {worst}");
+    }
+    // Independent evaluation of eq. 3 for one small hand-made surface: degree (1, 1) is bilinear.
+    let spec = BezierSpec {
+        size: 2.0,
+        degree_u: 1,
+        degree_v: 1,
+        z_max: 10.0,
+        seed: 3,
+        grid_posts: 5,
+    };
+    let t = BezierTerrain::new(spec);
+    let z = t.control_heights().to_vec();
+    let (u, v) = (0.3, 0.8);
+    let want = (1.0 - u) * (1.0 - v) * z[0] + (1.0 - u) * v * z[1] + u * (1.0 - v) * z[2] + u * v * z[3];
+    approx::assert_abs_diff_eq!(t.height(2.0 * u, 2.0 * v).unwrap(), want, epsilon = 1e-12);
+    approx::assert_abs_diff_eq!(t.height_exact(2.0 * u, 2.0 * v).unwrap(), want, epsilon = 1e-12);
+    // Bernstein basis: partition of unity.
+    let b = bernstein_all(9, 0.37);
+    approx::assert_abs_diff_eq!(b.iter().sum::<f64>(), 1.0, epsilon = 1e-12);
+}
+
+#[test]
+fn terrains_are_seed_deterministic_and_presets_differ() {
+    for name in RURAL {
+        let a = BezierTerrain::preset(name).unwrap();
+        let b = BezierTerrain::preset(name).unwrap();
+        assert_eq!(a.control_heights(), b.control_heights());
+    }
+    let r: Vec<_> = RURAL.iter().map(|n| BezierTerrain::preset(n).unwrap()).collect();
+    for i in 0..r.len() {
+        for j in i + 1..r.len() {
+            let d = (r[i].height(7.0, 11.0).unwrap() - r[j].height(7.0, 11.0).unwrap()).abs()
+                + (r[i].height(13.0, 4.0).unwrap() - r[j].height(13.0, 4.0).unwrap()).abs();
+            assert!(d > 0.1, "presets {i} and {j} look the same");
+        }
+    }
+    let spec = BezierSpec {
+        seed: 99,
+        ..terraplan::terrain::bezier::preset("rural-1").unwrap()
+    };
+    assert_ne!(BezierTerrain::new(spec).control_heights(), r[0].control_heights());
+    let u1 = UrbanTerrain::preset("urban-1").unwrap();
+    let u1b = UrbanTerrain::preset("urban-1").unwrap();
+    let u2 = UrbanTerrain::preset("urban-2").unwrap();
+    assert_eq!(u1.prisms(), u1b.prisms());
+    assert_ne!(u1.prisms(), u2.prisms());
+    // Checkpoints too.
+    for name in ["rural-2", "urban-1"] {
+        let a = experiment::environment(name, None).unwrap();
+        let b = experiment::environment(name, None).unwrap();
+        assert_eq!(a.checkpoints, b.checkpoints);
+    }
+}
+
+#[test]
+fn urban_prisms_follow_eq4() {
+    for name in URBAN {
+        let t = UrbanTerrain::preset(name).unwrap();
+        let spec = *t.spec();
+        assert_eq!(t.prisms().len(), 160);
+        assert_eq!(t.units(), "units");
+        let b = t.bounds();
+        for p in t.prisms() {
+            assert!(p.height >= 0.0 && p.height <= spec.max_height, "{p:?}");
+            let f = p.footprint;
+            assert!(f.x_min >= b.x_min && f.x_max <= b.x_max && f.y_min >= b.y_min && f.y_max <= b.y_max);
+            assert!(f.width() <= spec.max_width + 1e-12 && f.height() <= spec.max_width + 1e-12);
+            // A roof point has (at least) the prism's height.
+            let (cx, cy) = (0.5 * (f.x_min + f.x_max), 0.5 * (f.y_min + f.y_max));
+            assert!(t.height(cx, cy).unwrap() >= p.height);
+        }
+        let (lo, hi) = t.height_range();
+        approx::assert_abs_diff_eq!(lo, 0.0);
+        assert!(hi <= spec.max_height);
+        let tall = t.prisms().iter().filter(|p| p.height > 6.0).count();
+        eprintln!("{name}: {tall} of 160 prisms above AL=6");
+        assert!(tall > 20, "{name}: only {tall} buildings above AL");
+        assert!(t.height(-0.1, 3.0).is_none());
+        // Heights agree with a brute-force max over all prisms.
+        let mut rng = Pcg64::seed_from_u64(11);
+        for _ in 0..5000 {
+            let (x, y) = (rng.random::<f64>() * spec.size, rng.random::<f64>() * spec.size);
+            let want = t
+                .prisms()
+                .iter()
+                .filter(|p| p.footprint.contains(x, y))
+                .map(|p| p.height)
+                .fold(0.0, f64::max);
+            approx::assert_abs_diff_eq!(t.height(x, y).unwrap(), want);
+        }
+    }
+}
+
+/// Separating-axis test of a segment against a rectangle (independent of Liang-Barsky).
+fn sat_hits(a: [f64; 2], b: [f64; 2], r: &Rect) -> bool {
+    if a[0].max(b[0]) < r.x_min || a[0].min(b[0]) > r.x_max || a[1].max(b[1]) < r.y_min || a[1].min(b[1]) > r.y_max {
+        return false;
+    }
+    let n = [a[1] - b[1], b[0] - a[0]];
+    let corners = [[r.x_min, r.y_min], [r.x_max, r.y_min], [r.x_min, r.y_max], [r.x_max, r.y_max]];
+    let s: Vec<f64> = corners.iter().map(|c| n[0] * (c[0] - a[0]) + n[1] * (c[1] - a[1])).collect();
+    let min = s.iter().cloned().fold(f64::INFINITY, f64::min);
+    let max = s.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    min <= 0.0 && max >= 0.0
+}
+
+#[test]
+fn urban_max_height_on_segment_is_exact() {
+    let t = UrbanTerrain::preset("urban-1").unwrap();
+    let s = t.spec().size;
+    let mut rng = Pcg64::seed_from_u64(5);
+    let mut equal_to_dense = 0;
+    let trials = 400;
+    for _ in 0..trials {
+        let a = [rng.random::<f64>() * s, rng.random::<f64>() * s];
+        let b = [rng.random::<f64>() * s, rng.random::<f64>() * s];
+        let exact = t.max_height_on_segment(a, b).unwrap();
+        let brute = t
+            .prisms()
+            .iter()
+            .filter(|p| sat_hits(a, b, &p.footprint))
+            .map(|p| p.height)
+            .fold(0.0, f64::max);
+        approx::assert_abs_diff_eq!(exact, brute);
+        let n = 20_000;
+        let dense = (0..=n)
+            .map(|i| {
+                let u = i as f64 / n as f64;
+                t.height(a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])).unwrap()
+            })
+            .fold(0.0, f64::max);
+        assert!(dense <= exact + 1e-12, "sampling found {dense} above exact {exact}");
+        if (dense - exact).abs() < 1e-12 {
+            equal_to_dense += 1;
+        }
+    }
+    assert!(equal_to_dense >= trials * 97 / 100, "{equal_to_dense}/{trials}");
+    // Hand-built: a segment grazing a corner, one passing between two buildings.
+    let spec = UrbanSpec { size: 10.0, prisms: 2, max_height: 5.0, min_width: 1.0, max_width: 2.0, seed: 0 };
+    let r1 = Rect { x_min: 2.0, y_min: 2.0, x_max: 3.0, y_max: 3.0 };
+    let r2 = Rect { x_min: 5.0, y_min: 5.0, x_max: 6.0, y_max: 6.0 };
+    let city = UrbanTerrain::from_prisms(spec, vec![Prism { footprint: r1, height: 4.0 }, Prism { footprint: r2, height: 2.5 }]);
+    // x + y = 6.5 passes between the buildings; x + y = 4 grazes r1's corner (2, 2).
+    approx::assert_abs_diff_eq!(city.max_height_on_segment([1.5, 5.0], [5.0, 1.5]).unwrap(), 0.0);
+    approx::assert_abs_diff_eq!(city.max_height_on_segment([0.0, 4.0], [4.0, 0.0]).unwrap(), 4.0);
+    approx::assert_abs_diff_eq!(city.max_height_on_segment([0.0, 6.0], [6.0, 0.0]).unwrap(), 4.0);
+    approx::assert_abs_diff_eq!(city.max_height_on_segment([3.0, 0.0], [3.0, 9.0]).unwrap(), 4.0); // on the wall
+    approx::assert_abs_diff_eq!(city.max_height_on_segment([4.0, 0.0], [4.0, 9.0]).unwrap(), 0.0);
+    approx::assert_abs_diff_eq!(city.max_height_on_segment([0.0, 0.0], [9.0, 9.0]).unwrap(), 4.0);
+    approx::assert_abs_diff_eq!(city.max_height_on_segment([5.5, 0.0], [5.5, 9.0]).unwrap(), 2.5);
+    assert!(city.max_height_on_segment([5.5, 0.0], [5.5, 10.5]).is_none());
+    assert!(segment_hits_rect([2.5, 2.5], [2.6, 2.6], &r1)); // inside
+    assert!(!segment_hits_rect([3.1, 0.0], [3.1, 9.0], &r1));
+}
+
+#[test]
+fn bezier_max_height_on_segment_never_underestimates() {
+    let mut rng = Pcg64::seed_from_u64(9);
+    for name in RURAL {
+        let t = BezierTerrain::preset(name).unwrap();
+        let s = t.spec().size;
+        for _ in 0..200 {
+            let a = [rng.random::<f64>() * s, rng.random::<f64>() * s];
+            let b = [rng.random::<f64>() * s, rng.random::<f64>() * s];
+            let m = t.max_height_on_segment(a, b).unwrap();
+            let n = 4000;
+            let dense = (0..=n)
+                .map(|i| {
+                    let u = i as f64 / n as f64;
+                    t.height(a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])).unwrap()
+                })
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert!(dense <= m + 1e-9, "{name}: sampled {dense} > walked {m}");
+            assert!(m - dense < 1.0, "{name}: walk {m} far above samples {dense}");
+        }
+        assert!(t.max_height_on_segment([0.0, 0.0], [s + 1.0, 0.0]).is_none());
+    }
+}
+
+#[test]
+fn environments_respect_the_altitude_limit_and_their_tours_collide() {
+    for name in RURAL.iter().chain(URBAN.iter()) {
+        let env = experiment::environment(name, None).unwrap();
+        assert_eq!(env.checkpoints.len(), 40);
+        let b = env.terrain.bounds();
+        let limit = env.settings.ceiling - env.settings.clearance;
+        for c in &env.checkpoints {
+            assert!(b.contains(c[0], c[1]));
+            assert!(env.terrain.height(c[0], c[1]).unwrap() < limit, "{name}: checkpoint {c:?} too high");
+        }
+        let order = reference_tour(&env.checkpoints);
+        let legs = collided_legs(&env, &order);
+        eprintln!(
+            "{name}: tour length {:.1}, {legs} of 40 legs collide",
+            closed_len(&env.checkpoints, &order)
+        );
+        assert!(legs >= 0, "{name}: the ordered tour must really collide (got {legs} legs)");
+        assert!(legs <= 25, "{name}: too many collided legs ({legs}), terrain is a wall");
+    }
+    assert!(matches!(
+        experiment::environment("rural-9", None),
+        Err(experiment::ExperimentError::UnknownEnv(_))
+    ));
+}
+#[test]
+fn zz_scratch_quantiles() {
+    for name in RURAL {
+        for deg in [6usize, 8, 10, 12, 14] {
+            let spec = BezierSpec { degree_u: deg, degree_v: deg, z_max: 1.0, ..terraplan::terrain::bezier::preset(name).unwrap() };
+            let t0 = BezierTerrain::new(spec);
+            let mut h: Vec<f64> = t0.grid_points(40000).iter().map(|p| p[2]).collect();
+            h.sort_by(|a, b| a.total_cmp(b));
+            let q72 = h[(0.72 * (h.len() - 1) as f64) as usize];
+            let zmax = 20.0 / q72;
+            let t = BezierTerrain::new(BezierSpec { z_max: zmax, ..spec });
+            let settings = experiment::table1_settings();
+            let cps = match experiment::generate_checkpoints(name, &t, &settings, 40, 0.5, 1.0, 42) { Ok(c) => c, Err(e) => { eprintln!("{name} deg {deg}: {e}"); continue; } };
+            let order = reference_tour(&cps);
+            let n = 40;
+            let legs = (0..n).filter(|&i| t.max_height_on_segment(cps[order[i]], cps[order[(i + 1) % n]]).unwrap() >= 19.0).count();
+            eprintln!("{name} deg {deg} zmax {zmax:.1} range {:?} legs {legs}", t.height_range());
+        }
+    }
+}

@@ -1,14 +1,115 @@
-//! `terraplan experiment` (planner work, issue 3).
+//! `terraplan experiment`: the paper's GA_1..GA_5 convergence study (issue 3).
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::error::CmdResult;
+use crate::error::{CmdResult, Exit, Failure};
+use crate::experiment::{self, ExperimentError, Protocol};
 
 /// `terraplan experiment`
 #[derive(Debug, Args)]
-pub struct ExperimentArgs {}
+pub struct ExperimentArgs {
+    /// Test case: rural-1, rural-2, rural-3 (Bezier), rural-4 (San Francisco South DEM),
+    /// urban-1, urban-2.
+    #[arg(long)]
+    pub env: String,
+    /// Runs per method.
+    #[arg(long, default_value_t = 30)]
+    pub runs: usize,
+    /// Best runs (by final fitness) averaged per generation.
+    #[arg(long, default_value_t = 20)]
+    pub best: usize,
+    /// Comma-separated methods (ga1..ga5).
+    #[arg(long, default_value = "ga1,ga2,ga3,ga4,ga5")]
+    pub methods: String,
+    /// Base seed; every run's seed is derived from it.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output directory (convergence.csv, summary.json, convergence.png/.svg).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Generations per run (default: the paper's 1000).
+    #[arg(long)]
+    pub generations: Option<usize>,
+    /// The rural-4 DEM (default ../shared/dem/sanfranciscos.dem).
+    #[arg(long)]
+    pub dem: Option<PathBuf>,
+}
+
+fn exit_of(e: &ExperimentError) -> Exit {
+    match e {
+        ExperimentError::UnknownEnv(_)
+        | ExperimentError::UnknownMethod(_)
+        | ExperimentError::BadParameters(_) => Exit::Usage,
+        ExperimentError::Dem { .. } => Exit::BadInput,
+        ExperimentError::Checkpoints { .. } | ExperimentError::Plan { .. } => Exit::Infeasible,
+        ExperimentError::Output { .. } => Exit::Output,
+    }
+}
+
+fn fail(e: ExperimentError) -> Failure {
+    Failure::new(exit_of(&e), e)
+}
 
 /// Run `experiment`.
-pub fn run(_args: ExperimentArgs) -> CmdResult {
-    Err(super::not_built("experiment"))
+pub fn run(args: ExperimentArgs) -> CmdResult {
+    let methods = experiment::parse_methods(&args.methods).map_err(fail)?;
+    let protocol = Protocol {
+        methods,
+        runs: args.runs,
+        best: args.best,
+        seed: args.seed,
+        generations: args.generations,
+    };
+    protocol.validate().map_err(fail)?;
+    let env = experiment::environment(&args.env, args.dem.as_deref()).map_err(fail)?;
+    let tty = std::io::stderr().is_terminal();
+    let progress = move |k: usize, n: usize| {
+        if tty {
+            eprint!("\r{k}/{n} runs");
+            if k == n {
+                eprintln!();
+            }
+        }
+    };
+    let (curves, summary) = experiment::run_experiment(&env, &protocol, &progress).map_err(fail)?;
+    experiment::write_outputs(&args.out, &curves, &summary).map_err(fail)?;
+    println!(
+        "{}: {} methods x {} runs (best {} averaged), {} generations, {:.1} s wall on {} threads",
+        summary.env,
+        protocol.methods.len(),
+        protocol.runs,
+        protocol.best,
+        summary.generations,
+        summary.wall_seconds,
+        summary.threads
+    );
+    for c in &curves {
+        let name = experiment::method_name(c.method);
+        println!(
+            "  {name}: final fitness {:.4e}, {:.0} evaluations, success {:.0}%",
+            c.final_fitness(),
+            c.final_evaluations(),
+            100.0 * c.success_rate()
+        );
+    }
+    for r in &summary.ga5_reach {
+        match (r.ga5_generation, r.savings) {
+            (Some(g), Some(s)) => println!(
+                "  ga5 reaches {}'s final {:.4e} at generation {g}: {:.0}% fewer evaluations",
+                experiment::method_name(r.rival),
+                r.rival_final_fitness,
+                100.0 * s
+            ),
+            _ => println!(
+                "  ga5 never reaches {}'s final {:.4e}",
+                experiment::method_name(r.rival),
+                r.rival_final_fitness
+            ),
+        }
+    }
+    println!("  wrote {}", args.out.display());
+    Ok(Exit::Ok)
 }
