@@ -229,10 +229,7 @@ pub fn generate_checkpoints(
         attempts += 1;
         let x = b.x_min + mx + rng.random::<f64>() * (b.width() - 2.0 * mx);
         let y = b.y_min + my + rng.random::<f64>() * (b.height() - 2.0 * my);
-        if out
-            .iter()
-            .any(|p| (p[0] - x).hypot(p[1] - y) < min_sep)
-        {
+        if out.iter().any(|p| (p[0] - x).hypot(p[1] - y) < min_sep) {
             continue;
         }
         // Highest ground in the keep-out square: the two diagonals and the four sides.
@@ -308,20 +305,24 @@ pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, Experi
         f64,
     ) = match name {
         "rural-1" | "rural-2" | "rural-3" => {
-            let t = BezierTerrain::preset(name).ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
+            let t = BezierTerrain::preset(name)
+                .ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
             let dim = match name {
                 "rural-1" => 44,
                 "rural-2" => 47,
                 _ => 45,
             };
-            (Arc::new(t), table1_settings(), 0.5, dim, 0.5, 1.0)
+            (Arc::new(t), table1_settings(), 0.5, dim, 0.1, 1.0)
         }
         "rural-4" => {
-            let path = dem.map(Path::to_path_buf).unwrap_or_else(default_rural4_dem);
+            let path = dem
+                .map(Path::to_path_buf)
+                .unwrap_or_else(default_rural4_dem);
             (load_rural4(&path)?, table2_settings(), 0.5, 46, 1.0, 3.0)
         }
         "urban-1" | "urban-2" => {
-            let t = UrbanTerrain::preset(name).ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
+            let t = UrbanTerrain::preset(name)
+                .ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
             let s = Settings {
                 ceiling: 6.0,
                 ..table2_settings()
@@ -369,7 +370,9 @@ impl Protocol {
     /// Check the parameters.
     pub fn validate(&self) -> Result<(), ExperimentError> {
         if self.runs == 0 {
-            return Err(ExperimentError::BadParameters("--runs must be at least 1".into()));
+            return Err(ExperimentError::BadParameters(
+                "--runs must be at least 1".into(),
+            ));
         }
         if self.best == 0 || self.best > self.runs {
             return Err(ExperimentError::BadParameters(format!(
@@ -614,22 +617,17 @@ pub fn run_experiment(
         .map(|&(m, r)| {
             let method = protocol.methods[m];
             let seed = run_seed(protocol.seed, r);
-            let res: PlanResult =
-                plan::run(&problem, method, seed, &mut |_| {}).map_err(|e| {
-                    ExperimentError::Plan {
-                        env: env.name.clone(),
-                        method: method_name(method).to_string(),
-                        run: r,
-                        seed,
-                        source: e,
-                    }
-                })?;
-            let (visits_all, no_collided_point) = check_path(
-                env.terrain.as_ref(),
-                &env.checkpoints,
-                &settings,
-                &res.path,
-            );
+            let res: PlanResult = plan::run(&problem, method, seed, &mut |_| {}).map_err(|e| {
+                ExperimentError::Plan {
+                    env: env.name.clone(),
+                    method: method_name(method).to_string(),
+                    run: r,
+                    seed,
+                    source: e,
+                }
+            })?;
+            let (visits_all, no_collided_point) =
+                check_path(env.terrain.as_ref(), &env.checkpoints, &settings, &res.path);
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress(k, total);
             Ok(RunOutcome {
@@ -683,8 +681,8 @@ pub fn summarise(
     let mean_dimension = curves
         .iter()
         .map(|c| {
-            let d = c.runs.iter().map(|r| r.dimension as f64).sum::<f64>()
-                / c.runs.len().max(1) as f64;
+            let d =
+                c.runs.iter().map(|r| r.dimension as f64).sum::<f64>() / c.runs.len().max(1) as f64;
             (name(c.method), d)
         })
         .collect();
@@ -758,7 +756,10 @@ pub fn convergence_csv(curves: &[MethodCurve]) -> String {
     let mut s = String::from("method,generation,evaluations,best_fitness\n");
     for c in curves {
         for &(g, ev, fit) in &c.points {
-            s.push_str(&format!("{},{g},{ev:.1},{fit:.9e}\n", method_name(c.method)));
+            s.push_str(&format!(
+                "{},{g},{ev:.1},{fit:.9e}\n",
+                method_name(c.method)
+            ));
         }
     }
     s
@@ -774,13 +775,19 @@ pub fn write_outputs(
         path: dir.to_path_buf(),
         reason: e.to_string(),
     })?;
-    write_atomic(&dir.join("convergence.csv"), convergence_csv(curves).as_bytes())?;
+    write_atomic(
+        &dir.join("convergence.csv"),
+        convergence_csv(curves).as_bytes(),
+    )?;
     let json = serde_json::to_string_pretty(summary).map_err(|e| ExperimentError::Output {
         path: dir.join("summary.json"),
         reason: e.to_string(),
     })?;
     write_atomic(&dir.join("summary.json"), json.as_bytes())?;
-    let title = format!("{}: best {} of {} runs", summary.env, summary.protocol.best, summary.protocol.runs);
+    let title = format!(
+        "{}: best {} of {} runs",
+        summary.env, summary.protocol.best, summary.protocol.runs
+    );
     write_plot(&dir.join("convergence.png"), curves, &title)?;
     write_plot(&dir.join("convergence.svg"), curves, &title)?;
     Ok(())

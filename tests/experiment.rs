@@ -61,6 +61,82 @@ fn reference_tour(pts: &[[f64; 2]]) -> Vec<usize> {
     order
 }
 
+/// Independent closed cubic spline through `pts` (centripetal knots, periodic end conditions,
+/// as MATLAB `cscvn` for a closed curve), sampled `per` points per section: returns the samples
+/// of each section.
+fn closed_spline_sections(pts: &[[f64; 2]], per: usize) -> Vec<Vec<[f64; 2]>> {
+    let n = pts.len();
+    let h: Vec<f64> = (0..n)
+        .map(|i| {
+            let (a, b) = (pts[i], pts[(i + 1) % n]);
+            (a[0] - b[0]).hypot(a[1] - b[1]).sqrt().max(1e-9)
+        })
+        .collect();
+    let mut m = nalgebra::DMatrix::<f64>::zeros(n, n);
+    for i in 0..n {
+        let hp = h[(i + n - 1) % n];
+        m[(i, (i + n - 1) % n)] += hp;
+        m[(i, i)] += 2.0 * (hp + h[i]);
+        m[(i, (i + 1) % n)] += h[i];
+    }
+    let lu = m.lu();
+    let mut second = [vec![0.0; n], vec![0.0; n]];
+    for (k, sec) in second.iter_mut().enumerate() {
+        let rhs = nalgebra::DVector::from_fn(n, |i, _| {
+            let y0 = pts[(i + n - 1) % n][k];
+            let y1 = pts[i][k];
+            let y2 = pts[(i + 1) % n][k];
+            6.0 * ((y2 - y1) / h[i] - (y1 - y0) / h[(i + n - 1) % n])
+        });
+        let sol = lu.solve(&rhs).expect("periodic spline system");
+        sec.copy_from_slice(sol.as_slice());
+    }
+    (0..n)
+        .map(|i| {
+            let j = (i + 1) % n;
+            let hi = h[i];
+            (0..per)
+                .map(|s| {
+                    let t = hi * s as f64 / per as f64;
+                    let u = hi - t;
+                    let mut p = [0.0; 2];
+                    for k in 0..2 {
+                        let (mi, mj) = (second[k][i], second[k][j]);
+                        let (yi, yj) = (pts[i][k], pts[j][k]);
+                        p[k] = mi * u.powi(3) / (6.0 * hi)
+                            + mj * t.powi(3) / (6.0 * hi)
+                            + (yi / hi - mi * hi / 6.0) * u
+                            + (yj / hi - mj * hi / 6.0) * t;
+                    }
+                    p
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Sections of the closed spline through the tour-ordered checkpoints with a point closer than
+/// Sd to the ground at the ceiling (or off the terrain).
+fn collided_sections(
+    terrain: &dyn Terrain,
+    cps: &[[f64; 2]],
+    order: &[usize],
+    ceiling: f64,
+    clearance: f64,
+) -> usize {
+    let pts: Vec<[f64; 2]> = order.iter().map(|&i| cps[i]).collect();
+    closed_spline_sections(&pts, 40)
+        .iter()
+        .filter(|sec| {
+            sec.iter().any(|p| {
+                terrain
+                    .height(p[0], p[1])
+                    .is_none_or(|h| ceiling - h < clearance)
+            })
+        })
+        .count()
+}
+
 /// Number of tour legs whose ground rises within Sd of the ceiling.
 fn collided_legs(env: &Environment, order: &[usize]) -> usize {
     let n = order.len();
@@ -82,8 +158,14 @@ fn bezier_presets_have_expected_shape_and_bounds() {
         assert_eq!(t.units(), "units");
         assert!(b.width() > 0.0 && b.height() > 0.0);
         let (lo, hi) = t.height_range();
-        assert!(lo >= 0.0 && hi <= t.spec().z_max, "{name}: range {lo}..{hi}");
-        assert!(hi > 20.0 && lo < 20.0, "{name}: AL=20 must cut the terrain ({lo}..{hi})");
+        assert!(
+            lo >= 0.0 && hi <= t.spec().z_max,
+            "{name}: range {lo}..{hi}"
+        );
+        assert!(
+            hi > 20.0 && lo < 20.0,
+            "{name}: AL=20 must cut the terrain ({lo}..{hi})"
+        );
         assert!(t.height(b.x_max + 1e-9, 0.0).is_none());
         assert!(t.height(-1e-9, 0.0).is_none());
         assert!(t.height(0.0, f64::NAN).is_none());
@@ -100,7 +182,10 @@ fn bezier_presets_have_expected_shape_and_bounds() {
         // Fraction of the ground above AL: enough to matter, not a wall.
         let pts = t.grid_points(10_000);
         let above = pts.iter().filter(|p| p[2] > 20.0).count() as f64 / pts.len() as f64;
-        eprintln!("{name}: heights {lo:.2}..{hi:.2}, {:.0}% above AL", 100.0 * above);
+        eprintln!(
+            "{name}: heights {lo:.2}..{hi:.2}, {:.0}% above AL",
+            100.0 * above
+        );
         assert!((0.08..0.5).contains(&above), "{name}: {above}");
     }
 }
@@ -132,9 +217,14 @@ fn bezier_interpolation_matches_direct_bernstein_evaluation() {
     let t = BezierTerrain::new(spec);
     let z = t.control_heights().to_vec();
     let (u, v) = (0.3, 0.8);
-    let want = (1.0 - u) * (1.0 - v) * z[0] + (1.0 - u) * v * z[1] + u * (1.0 - v) * z[2] + u * v * z[3];
+    let want =
+        (1.0 - u) * (1.0 - v) * z[0] + (1.0 - u) * v * z[1] + u * (1.0 - v) * z[2] + u * v * z[3];
     approx::assert_abs_diff_eq!(t.height(2.0 * u, 2.0 * v).unwrap(), want, epsilon = 1e-12);
-    approx::assert_abs_diff_eq!(t.height_exact(2.0 * u, 2.0 * v).unwrap(), want, epsilon = 1e-12);
+    approx::assert_abs_diff_eq!(
+        t.height_exact(2.0 * u, 2.0 * v).unwrap(),
+        want,
+        epsilon = 1e-12
+    );
     // Bernstein basis: partition of unity.
     let b = bernstein_all(9, 0.37);
     approx::assert_abs_diff_eq!(b.iter().sum::<f64>(), 1.0, epsilon = 1e-12);
@@ -147,7 +237,10 @@ fn terrains_are_seed_deterministic_and_presets_differ() {
         let b = BezierTerrain::preset(name).unwrap();
         assert_eq!(a.control_heights(), b.control_heights());
     }
-    let r: Vec<_> = RURAL.iter().map(|n| BezierTerrain::preset(n).unwrap()).collect();
+    let r: Vec<_> = RURAL
+        .iter()
+        .map(|n| BezierTerrain::preset(n).unwrap())
+        .collect();
     for i in 0..r.len() {
         for j in i + 1..r.len() {
             let d = (r[i].height(7.0, 11.0).unwrap() - r[j].height(7.0, 11.0).unwrap()).abs()
@@ -159,7 +252,10 @@ fn terrains_are_seed_deterministic_and_presets_differ() {
         seed: 99,
         ..terraplan::terrain::bezier::preset("rural-1").unwrap()
     };
-    assert_ne!(BezierTerrain::new(spec).control_heights(), r[0].control_heights());
+    assert_ne!(
+        BezierTerrain::new(spec).control_heights(),
+        r[0].control_heights()
+    );
     let u1 = UrbanTerrain::preset("urban-1").unwrap();
     let u1b = UrbanTerrain::preset("urban-1").unwrap();
     let u2 = UrbanTerrain::preset("urban-2").unwrap();
@@ -184,7 +280,12 @@ fn urban_prisms_follow_eq4() {
         for p in t.prisms() {
             assert!(p.height >= 0.0 && p.height <= spec.max_height, "{p:?}");
             let f = p.footprint;
-            assert!(f.x_min >= b.x_min && f.x_max <= b.x_max && f.y_min >= b.y_min && f.y_max <= b.y_max);
+            assert!(
+                f.x_min >= b.x_min
+                    && f.x_max <= b.x_max
+                    && f.y_min >= b.y_min
+                    && f.y_max <= b.y_max
+            );
             assert!(f.width() <= spec.max_width + 1e-12 && f.height() <= spec.max_width + 1e-12);
             // A roof point has (at least) the prism's height.
             let (cx, cy) = (0.5 * (f.x_min + f.x_max), 0.5 * (f.y_min + f.y_max));
@@ -200,7 +301,10 @@ fn urban_prisms_follow_eq4() {
         // Heights agree with a brute-force max over all prisms.
         let mut rng = Pcg64::seed_from_u64(11);
         for _ in 0..5000 {
-            let (x, y) = (rng.random::<f64>() * spec.size, rng.random::<f64>() * spec.size);
+            let (x, y) = (
+                rng.random::<f64>() * spec.size,
+                rng.random::<f64>() * spec.size,
+            );
             let want = t
                 .prisms()
                 .iter()
@@ -214,12 +318,24 @@ fn urban_prisms_follow_eq4() {
 
 /// Separating-axis test of a segment against a rectangle (independent of Liang-Barsky).
 fn sat_hits(a: [f64; 2], b: [f64; 2], r: &Rect) -> bool {
-    if a[0].max(b[0]) < r.x_min || a[0].min(b[0]) > r.x_max || a[1].max(b[1]) < r.y_min || a[1].min(b[1]) > r.y_max {
+    if a[0].max(b[0]) < r.x_min
+        || a[0].min(b[0]) > r.x_max
+        || a[1].max(b[1]) < r.y_min
+        || a[1].min(b[1]) > r.y_max
+    {
         return false;
     }
     let n = [a[1] - b[1], b[0] - a[0]];
-    let corners = [[r.x_min, r.y_min], [r.x_max, r.y_min], [r.x_min, r.y_max], [r.x_max, r.y_max]];
-    let s: Vec<f64> = corners.iter().map(|c| n[0] * (c[0] - a[0]) + n[1] * (c[1] - a[1])).collect();
+    let corners = [
+        [r.x_min, r.y_min],
+        [r.x_max, r.y_min],
+        [r.x_min, r.y_max],
+        [r.x_max, r.y_max],
+    ];
+    let s: Vec<f64> = corners
+        .iter()
+        .map(|c| n[0] * (c[0] - a[0]) + n[1] * (c[1] - a[1]))
+        .collect();
     let min = s.iter().cloned().fold(f64::INFINITY, f64::min);
     let max = s.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     min <= 0.0 && max >= 0.0
@@ -247,29 +363,88 @@ fn urban_max_height_on_segment_is_exact() {
         let dense = (0..=n)
             .map(|i| {
                 let u = i as f64 / n as f64;
-                t.height(a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])).unwrap()
+                t.height(a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]))
+                    .unwrap()
             })
             .fold(0.0, f64::max);
-        assert!(dense <= exact + 1e-12, "sampling found {dense} above exact {exact}");
+        assert!(
+            dense <= exact + 1e-12,
+            "sampling found {dense} above exact {exact}"
+        );
         if (dense - exact).abs() < 1e-12 {
             equal_to_dense += 1;
         }
     }
-    assert!(equal_to_dense >= trials * 97 / 100, "{equal_to_dense}/{trials}");
+    assert!(
+        equal_to_dense >= trials * 97 / 100,
+        "{equal_to_dense}/{trials}"
+    );
     // Hand-built: a segment grazing a corner, one passing between two buildings.
-    let spec = UrbanSpec { size: 10.0, prisms: 2, max_height: 5.0, min_width: 1.0, max_width: 2.0, seed: 0 };
-    let r1 = Rect { x_min: 2.0, y_min: 2.0, x_max: 3.0, y_max: 3.0 };
-    let r2 = Rect { x_min: 5.0, y_min: 5.0, x_max: 6.0, y_max: 6.0 };
-    let city = UrbanTerrain::from_prisms(spec, vec![Prism { footprint: r1, height: 4.0 }, Prism { footprint: r2, height: 2.5 }]);
+    let spec = UrbanSpec {
+        size: 10.0,
+        prisms: 2,
+        max_height: 5.0,
+        min_width: 1.0,
+        max_width: 2.0,
+        seed: 0,
+    };
+    let r1 = Rect {
+        x_min: 2.0,
+        y_min: 2.0,
+        x_max: 3.0,
+        y_max: 3.0,
+    };
+    let r2 = Rect {
+        x_min: 5.0,
+        y_min: 5.0,
+        x_max: 6.0,
+        y_max: 6.0,
+    };
+    let city = UrbanTerrain::from_prisms(
+        spec,
+        vec![
+            Prism {
+                footprint: r1,
+                height: 4.0,
+            },
+            Prism {
+                footprint: r2,
+                height: 2.5,
+            },
+        ],
+    );
     // x + y = 6.5 passes between the buildings; x + y = 4 grazes r1's corner (2, 2).
-    approx::assert_abs_diff_eq!(city.max_height_on_segment([1.5, 5.0], [5.0, 1.5]).unwrap(), 0.0);
-    approx::assert_abs_diff_eq!(city.max_height_on_segment([0.0, 4.0], [4.0, 0.0]).unwrap(), 4.0);
-    approx::assert_abs_diff_eq!(city.max_height_on_segment([0.0, 6.0], [6.0, 0.0]).unwrap(), 4.0);
-    approx::assert_abs_diff_eq!(city.max_height_on_segment([3.0, 0.0], [3.0, 9.0]).unwrap(), 4.0); // on the wall
-    approx::assert_abs_diff_eq!(city.max_height_on_segment([4.0, 0.0], [4.0, 9.0]).unwrap(), 0.0);
-    approx::assert_abs_diff_eq!(city.max_height_on_segment([0.0, 0.0], [9.0, 9.0]).unwrap(), 4.0);
-    approx::assert_abs_diff_eq!(city.max_height_on_segment([5.5, 0.0], [5.5, 9.0]).unwrap(), 2.5);
-    assert!(city.max_height_on_segment([5.5, 0.0], [5.5, 10.5]).is_none());
+    approx::assert_abs_diff_eq!(
+        city.max_height_on_segment([1.5, 5.0], [5.0, 1.5]).unwrap(),
+        0.0
+    );
+    approx::assert_abs_diff_eq!(
+        city.max_height_on_segment([0.0, 4.0], [4.0, 0.0]).unwrap(),
+        4.0
+    );
+    approx::assert_abs_diff_eq!(
+        city.max_height_on_segment([0.0, 6.0], [6.0, 0.0]).unwrap(),
+        4.0
+    );
+    approx::assert_abs_diff_eq!(
+        city.max_height_on_segment([3.0, 0.0], [3.0, 9.0]).unwrap(),
+        4.0
+    ); // on the wall
+    approx::assert_abs_diff_eq!(
+        city.max_height_on_segment([4.0, 0.0], [4.0, 9.0]).unwrap(),
+        0.0
+    );
+    approx::assert_abs_diff_eq!(
+        city.max_height_on_segment([0.0, 0.0], [9.0, 9.0]).unwrap(),
+        4.0
+    );
+    approx::assert_abs_diff_eq!(
+        city.max_height_on_segment([5.5, 0.0], [5.5, 9.0]).unwrap(),
+        2.5
+    );
+    assert!(city
+        .max_height_on_segment([5.5, 0.0], [5.5, 10.5])
+        .is_none());
     assert!(segment_hits_rect([2.5, 2.5], [2.6, 2.6], &r1)); // inside
     assert!(!segment_hits_rect([3.1, 0.0], [3.1, 9.0], &r1));
 }
@@ -288,13 +463,19 @@ fn bezier_max_height_on_segment_never_underestimates() {
             let dense = (0..=n)
                 .map(|i| {
                     let u = i as f64 / n as f64;
-                    t.height(a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])).unwrap()
+                    t.height(a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]))
+                        .unwrap()
                 })
                 .fold(f64::NEG_INFINITY, f64::max);
             assert!(dense <= m + 1e-9, "{name}: sampled {dense} > walked {m}");
-            assert!(m - dense < 1.0, "{name}: walk {m} far above samples {dense}");
+            assert!(
+                m - dense < 1.0,
+                "{name}: walk {m} far above samples {dense}"
+            );
         }
-        assert!(t.max_height_on_segment([0.0, 0.0], [s + 1.0, 0.0]).is_none());
+        assert!(t
+            .max_height_on_segment([0.0, 0.0], [s + 1.0, 0.0])
+            .is_none());
     }
 }
 
@@ -307,39 +488,309 @@ fn environments_respect_the_altitude_limit_and_their_tours_collide() {
         let limit = env.settings.ceiling - env.settings.clearance;
         for c in &env.checkpoints {
             assert!(b.contains(c[0], c[1]));
-            assert!(env.terrain.height(c[0], c[1]).unwrap() < limit, "{name}: checkpoint {c:?} too high");
+            assert!(
+                env.terrain.height(c[0], c[1]).unwrap() < limit,
+                "{name}: checkpoint {c:?} too high"
+            );
         }
         let order = reference_tour(&env.checkpoints);
         let legs = collided_legs(&env, &order);
+        let secs = collided_sections(
+            env.terrain.as_ref(),
+            &env.checkpoints,
+            &order,
+            env.settings.ceiling,
+            env.settings.clearance,
+        );
         eprintln!(
-            "{name}: tour length {:.1}, {legs} of 40 legs collide",
+            "{name}: tour length {:.1}, {legs} of 40 legs and {secs} spline sections collide",
             closed_len(&env.checkpoints, &order)
         );
-        assert!(legs >= 0, "{name}: the ordered tour must really collide (got {legs} legs)");
-        assert!(legs <= 25, "{name}: too many collided legs ({legs}), terrain is a wall");
+        assert!(
+            secs >= 2,
+            "{name}: the ordered spline must really collide (got {secs} sections)"
+        );
+        assert!(
+            legs <= 25,
+            "{name}: too many collided legs ({legs}), terrain is a wall"
+        );
     }
     assert!(matches!(
         experiment::environment("rural-9", None),
         Err(experiment::ExperimentError::UnknownEnv(_))
     ));
 }
+
+/// Write the checkpoint sets of the environments as TSP instance stubs (points only), for the
+/// offline exact solver (`tests/data/tsp/README.md`). Run once with `--ignored`.
 #[test]
-fn zz_scratch_quantiles() {
-    for name in RURAL {
-        for deg in [6usize, 8, 10, 12, 14] {
-            let spec = BezierSpec { degree_u: deg, degree_v: deg, z_max: 1.0, ..terraplan::terrain::bezier::preset(name).unwrap() };
-            let t0 = BezierTerrain::new(spec);
-            let mut h: Vec<f64> = t0.grid_points(40000).iter().map(|p| p[2]).collect();
-            h.sort_by(|a, b| a.total_cmp(b));
-            let q72 = h[(0.72 * (h.len() - 1) as f64) as usize];
-            let zmax = 20.0 / q72;
-            let t = BezierTerrain::new(BezierSpec { z_max: zmax, ..spec });
-            let settings = experiment::table1_settings();
-            let cps = match experiment::generate_checkpoints(name, &t, &settings, 40, 0.5, 1.0, 42) { Ok(c) => c, Err(e) => { eprintln!("{name} deg {deg}: {e}"); continue; } };
-            let order = reference_tour(&cps);
-            let n = 40;
-            let legs = (0..n).filter(|&i| t.max_height_on_segment(cps[order[i]], cps[order[(i + 1) % n]]).unwrap() >= 19.0).count();
-            eprintln!("{name} deg {deg} zmax {zmax:.1} range {:?} legs {legs}", t.height_range());
+#[ignore = "generator of tests/data/tsp/env-*.json; run once offline"]
+fn dump_environment_checkpoint_sets() {
+    for name in RURAL.iter().chain(URBAN.iter()) {
+        let env = experiment::environment(name, None).unwrap();
+        let path = crate::support::root().join(format!("tests/data/tsp/env-{name}.points.json"));
+        let v = serde_json::json!({ "name": format!("env-{name}"), "points": env.checkpoints });
+        std::fs::write(path, serde_json::to_string(&v).unwrap()).unwrap();
+    }
+}
+
+/// One committed TSP fixture (`tests/data/tsp/*.json`).
+#[derive(serde::Deserialize)]
+struct TspFixture {
+    name: String,
+    points: Vec<[f64; 2]>,
+    optimal_length: f64,
+    optimal_tour: Vec<usize>,
+}
+
+fn tsp_fixtures() -> Vec<TspFixture> {
+    let dir = crate::support::root().join("tests/data/tsp");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    files.sort();
+    files
+        .iter()
+        .map(|p| serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap())
+        .collect()
+}
+
+#[test]
+fn tsp_fixtures_are_consistent() {
+    let fx = tsp_fixtures();
+    assert!(
+        fx.len() >= 15,
+        "expected 10 random + 5 environment instances, got {}",
+        fx.len()
+    );
+    for f in &fx {
+        let mut t = f.optimal_tour.clone();
+        t.sort_unstable();
+        assert_eq!(t, (0..f.points.len()).collect::<Vec<_>>(), "{}", f.name);
+        approx::assert_relative_eq!(
+            closed_len(&f.points, &f.optimal_tour),
+            f.optimal_length,
+            max_relative = 1e-12
+        );
+        // No simple heuristic beats the recorded optimum.
+        let heur = closed_len(&f.points, &reference_tour(&f.points));
+        assert!(
+            heur >= f.optimal_length * (1.0 - 1e-9),
+            "{}: 2-opt {heur} < optimum {}",
+            f.name,
+            f.optimal_length
+        );
+        if let Some(env) = f.name.strip_prefix("env-") {
+            let e = experiment::environment(env, None).unwrap();
+            assert_eq!(
+                e.checkpoints, f.points,
+                "{}: environment checkpoints changed; regenerate the fixture",
+                f.name
+            );
         }
     }
+}
+
+/// Adapter to the planner's ACO ordering with polish (issue 3): the tour as indices into
+/// `points`. Returns `None` while the planner's ACO API is not available in this branch.
+fn planner_aco_tour(_points: &[[f64; 2]], _seed: u64) -> Option<Vec<usize>> {
+    None
+}
+
+#[test]
+#[ignore = "needs the planner's ACO API (issue 3); fill in planner_aco_tour after the merge"]
+fn aco_with_polish_is_within_one_percent_of_optimal() {
+    for f in tsp_fixtures() {
+        let tour = planner_aco_tour(&f.points, 1).expect("planner ACO API not wired");
+        let mut t = tour.clone();
+        t.sort_unstable();
+        assert_eq!(
+            t,
+            (0..f.points.len()).collect::<Vec<_>>(),
+            "{}: not a permutation",
+            f.name
+        );
+        let len = closed_len(&f.points, &tour);
+        let gap = len / f.optimal_length - 1.0;
+        eprintln!(
+            "{}: ACO {len:.4} vs optimum {:.4} (gap {:.3}%)",
+            f.name,
+            f.optimal_length,
+            100.0 * gap
+        );
+        assert!(gap <= 0.01, "{}: ACO gap {:.3}% > 1%", f.name, 100.0 * gap);
+    }
+}
+
+#[test]
+fn experiment_cli_refuses_bad_input() {
+    let dir = crate::support::tempdir();
+    let out = dir.path().join("out");
+    let out_s = out.to_str().unwrap();
+    let cases: [(&[&str], i32, &str); 5] = [
+        (
+            &["experiment", "--env", "rural-9", "--out", out_s],
+            2,
+            "unknown environment",
+        ),
+        (
+            &[
+                "experiment",
+                "--env",
+                "rural-1",
+                "--methods",
+                "ga1,ga7",
+                "--out",
+                out_s,
+            ],
+            2,
+            "unknown method",
+        ),
+        (
+            &[
+                "experiment",
+                "--env",
+                "rural-1",
+                "--runs",
+                "3",
+                "--best",
+                "4",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--best",
+        ),
+        (
+            &[
+                "experiment",
+                "--env",
+                "rural-1",
+                "--methods",
+                "ga2,ga2",
+                "--out",
+                out_s,
+            ],
+            2,
+            "twice",
+        ),
+        (
+            &[
+                "experiment",
+                "--env",
+                "rural-4",
+                "--dem",
+                "/nonexistent/sf.dem",
+                "--out",
+                out_s,
+            ],
+            3,
+            "/nonexistent/sf.dem",
+        ),
+    ];
+    for (args, code, msg) in cases {
+        let o = crate::support::run(args);
+        let err = crate::support::stderr(&o);
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
+        assert!(err.contains(msg), "{args:?}: stderr {err:?} lacks {msg:?}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    assert!(!out.exists(), "nothing may be written on refused input");
+}
+
+#[test]
+fn experiment_smoke_run_writes_csv_summary_and_plot() {
+    let dir = crate::support::tempdir();
+    let out = dir.path().join("exp");
+    let o = crate::support::run(&[
+        "experiment",
+        "--env",
+        "rural-1",
+        "--runs",
+        "3",
+        "--best",
+        "2",
+        "--methods",
+        "ga2,ga5",
+        "--generations",
+        "15",
+        "--seed",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", crate::support::stderr(&o));
+    // convergence.csv: header, one row per method and generation, best-so-far never decreases.
+    let mut rdr = csv::Reader::from_path(out.join("convergence.csv")).unwrap();
+    assert_eq!(
+        rdr.headers().unwrap().iter().collect::<Vec<_>>(),
+        ["method", "generation", "evaluations", "best_fitness"]
+    );
+    let mut rows: Vec<(String, usize, f64, f64)> = Vec::new();
+    for r in rdr.records() {
+        let r = r.unwrap();
+        rows.push((
+            r[0].to_string(),
+            r[1].parse().unwrap(),
+            r[2].parse().unwrap(),
+            r[3].parse().unwrap(),
+        ));
+    }
+    for m in ["ga2", "ga5"] {
+        let mine: Vec<_> = rows.iter().filter(|r| r.0 == m).collect();
+        assert_eq!(mine.len(), 16, "{m}: generations 0..=15");
+        for (g, w) in mine.iter().enumerate() {
+            assert_eq!(w.1, g);
+            assert!(w.3 > 0.0 && w.3.is_finite());
+        }
+        for w in mine.windows(2) {
+            assert!(w[1].3 >= w[0].3 * (1.0 - 1e-12), "{m}: best-so-far fell");
+            assert!(w[1].2 >= w[0].2, "{m}: evaluations fell");
+        }
+    }
+    // summary.json parsed independently.
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["env"], "rural-1");
+    let g2 = s["final_fitness"]["ga2"].as_f64().unwrap();
+    let last_g2 = rows.iter().rfind(|r| r.0 == "ga2").unwrap().3;
+    approx::assert_relative_eq!(g2, last_g2, max_relative = 1e-6);
+    let reach = &s["ga5_reach"][0];
+    assert_eq!(reach["rival"], "ga2");
+    if let Some(sv) = reach["savings"].as_f64() {
+        assert!(sv < 1.0);
+    }
+    let sr = s["success_rate"]["ga5"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&sr));
+    // The plots: a real PNG and an SVG.
+    let png = std::fs::read(out.join("convergence.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let svg = std::fs::read_to_string(out.join("convergence.svg")).unwrap();
+    assert!(svg.contains("<svg") && svg.contains("GA_5"));
+    // Same seed, same numbers.
+    let out2 = dir.path().join("exp2");
+    let o2 = crate::support::run(&[
+        "experiment",
+        "--env",
+        "rural-1",
+        "--runs",
+        "3",
+        "--best",
+        "2",
+        "--methods",
+        "ga2,ga5",
+        "--generations",
+        "15",
+        "--seed",
+        "4",
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(o2.status.success());
+    assert_eq!(
+        std::fs::read_to_string(out.join("convergence.csv")).unwrap(),
+        std::fs::read_to_string(out2.join("convergence.csv")).unwrap()
+    );
 }

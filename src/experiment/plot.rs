@@ -68,7 +68,10 @@ where
             .map_err(|e| e.to_string())?
             .label(label)
             .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 22, y)], ShapeStyle::from(&col).stroke_width(3))
+                PathElement::new(
+                    vec![(x, y), (x + 22, y)],
+                    ShapeStyle::from(&col).stroke_width(3),
+                )
             });
     }
     chart

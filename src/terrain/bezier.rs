@@ -39,15 +39,15 @@ pub struct BezierSpec {
 
 /// The three rural presets of the paper (`rural-1`, `rural-2`, `rural-3`; paper Fig. 1).
 ///
-/// Scales are chosen so that, at the paper's altitude limit AL = 20 units, about a fifth to a
-/// third of the ground is above AL and an ACO-ordered tour of 40 checkpoints crosses it (checked
+/// Scales are chosen so that, at the paper's altitude limit AL = 20 units, about 35-40% of the
+/// ground is above AL and an ACO-ordered tour of 40 checkpoints crosses it (checked
 /// in `tests/experiment.rs`), as in the paper's Fig. 4 and 7.
 pub fn preset(name: &str) -> Option<BezierSpec> {
     let base = BezierSpec {
         size: 20.0,
-        degree_u: 6,
-        degree_v: 6,
-        z_max: 36.0,
+        degree_u: 12,
+        degree_v: 12,
+        z_max: 38.5,
         seed: 0,
         grid_posts: 513,
     };
@@ -57,15 +57,14 @@ pub fn preset(name: &str) -> Option<BezierSpec> {
             ..base
         }),
         "rural-2" => Some(BezierSpec {
-            degree_u: 7,
-            degree_v: 5,
+            degree_u: 8,
+            degree_v: 8,
+            z_max: 37.7,
             seed: 0x7275_7261_6c32,
             ..base
         }),
         "rural-3" => Some(BezierSpec {
-            degree_u: 5,
-            degree_v: 7,
-            z_max: 37.0,
+            z_max: 42.3,
             seed: 0x7275_7261_6c33,
             ..base
         }),
@@ -118,9 +117,7 @@ impl BezierTerrain {
         }
         let mut rng = Pcg64::seed_from_u64(spec.seed);
         let nc = (spec.degree_u + 1) * (spec.degree_v + 1);
-        let control: Vec<f64> = (0..nc)
-            .map(|_| rng.random::<f64>() * spec.z_max)
-            .collect();
+        let control: Vec<f64> = (0..nc).map(|_| rng.random::<f64>() * spec.z_max).collect();
         let posts = spec.grid_posts;
         // Precomputed Bernstein tables at the grid abscissae (separable evaluation).
         let tu: Vec<Vec<f64>> = (0..posts)
