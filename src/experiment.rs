@@ -792,3 +792,138 @@ pub fn write_outputs(
     write_plot(&dir.join("convergence.svg"), curves, &title)?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outcome(run: usize, curve: &[(u64, f64)]) -> RunOutcome {
+        RunOutcome {
+            run,
+            seed: run as u64,
+            final_fitness: curve.last().unwrap().1,
+            evaluations: curve.last().unwrap().0,
+            visits_all: run % 2 == 0,
+            no_collided_point: true,
+            dimension: 40 + run,
+            history: curve
+                .iter()
+                .enumerate()
+                .map(|(g, &(e, f))| GenerationRecord {
+                    generation: g,
+                    evaluations: e,
+                    best_fitness: f,
+                })
+                .collect(),
+        }
+    }
+
+    fn env() -> Environment {
+        environment("rural-1", None).unwrap()
+    }
+
+    #[test]
+    fn best_runs_are_averaged_and_short_histories_carry_forward() {
+        let runs = vec![
+            outcome(0, &[(10, 1.0), (20, 2.0), (30, 3.0)]),
+            outcome(1, &[(10, 1.0), (20, 5.0)]), // stopped early at 5.0
+            outcome(2, &[(10, 0.5), (20, 0.6), (30, 0.7)]),
+        ];
+        let c = average(Method::Ga2, runs, 2);
+        assert_eq!(c.best_runs, vec![1, 0]);
+        assert_eq!(c.points.len(), 3);
+        approx::assert_abs_diff_eq!(c.points[2].2, 4.0);
+        approx::assert_abs_diff_eq!(c.points[2].1, 25.0);
+        approx::assert_abs_diff_eq!(c.success_rate(), 2.0 / 3.0);
+    }
+
+    #[test]
+    fn savings_follow_the_papers_definition() {
+        // GA_2 ends at 2.0 after 1000 evaluations; GA_5 reaches 2.0 at generation 2 (300 evals).
+        let ga2 = average(
+            Method::Ga2,
+            vec![outcome(0, &[(100, 1.0), (500, 1.5), (1000, 2.0)])],
+            1,
+        );
+        let ga5 = average(
+            Method::Ga5,
+            vec![outcome(0, &[(110, 1.2), (200, 1.9), (300, 2.5)])],
+            1,
+        );
+        let ga1 = average(
+            Method::Ga1,
+            vec![outcome(0, &[(100, 0.1), (500, 0.2), (1000, 9.0)])],
+            1,
+        );
+        let protocol = Protocol {
+            methods: vec![Method::Ga1, Method::Ga2, Method::Ga5],
+            runs: 1,
+            best: 1,
+            seed: 0,
+            generations: Some(2),
+        };
+        let e = env();
+        let curves = vec![ga1, ga2, ga5];
+        let s = summarise(&e, &protocol, &e.settings, &curves, 1.0);
+        let r2 = s.ga5_reach.iter().find(|r| r.rival == Method::Ga2).unwrap();
+        assert_eq!(r2.ga5_generation, Some(2));
+        approx::assert_abs_diff_eq!(r2.savings.unwrap(), 0.7);
+        approx::assert_abs_diff_eq!(r2.fitness_increase, 0.25);
+        let r1 = s.ga5_reach.iter().find(|r| r.rival == Method::Ga1).unwrap();
+        assert!(r1.savings.is_none() && r1.ga5_generation.is_none());
+        assert_eq!(s.ranking, vec!["ga1", "ga5", "ga2"]);
+        assert!(!s.ranking_matches_paper);
+        // Outputs: csv rows, json, png and svg.
+        let dir = tempfile::tempdir().unwrap();
+        write_outputs(dir.path(), &curves, &s).unwrap();
+        let csv = std::fs::read_to_string(dir.path().join("convergence.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 1 + 3 * 3);
+        assert!(csv.starts_with("method,generation,evaluations,best_fitness\nga1,0,100.0,"));
+        let png = std::fs::read(dir.path().join("convergence.png")).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        if let Ok(keep) = std::env::var("TERRAPLAN_KEEP_PLOT") {
+            std::fs::copy(dir.path().join("convergence.png"), keep).unwrap();
+        }
+        let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
+            .collect();
+        assert!(leftovers.is_empty(), "temporary files left behind");
+    }
+
+    #[test]
+    fn run_seeds_are_deterministic_and_distinct() {
+        assert_eq!(run_seed(5, 3), run_seed(5, 3));
+        assert_ne!(run_seed(5, 3), run_seed(5, 4));
+        assert_ne!(run_seed(5, 0), run_seed(6, 0));
+    }
+
+    #[test]
+    fn check_path_is_independent_of_the_planner() {
+        let e = env();
+        let s = &e.settings;
+        // A tiny loop around each checkpoint visits only that one.
+        let c = e.checkpoints[0];
+        let ring: Vec<[f64; 2]> = (0..16)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 16.0;
+                [c[0] + 0.5 * a.cos(), c[1] + 0.5 * a.sin()]
+            })
+            .collect();
+        let (visits, _) = check_path(e.terrain.as_ref(), &e.checkpoints, s, &ring);
+        assert!(!visits);
+        let (visits, _) = check_path(e.terrain.as_ref(), &e.checkpoints[..1], s, &ring);
+        assert!(visits);
+        // A point over the highest ground is a collided point.
+        let top = e
+            .terrain
+            .grid_points(10_000)
+            .into_iter()
+            .max_by(|a, b| a[2].total_cmp(&b[2]))
+            .unwrap();
+        let (_, safe) = check_path(e.terrain.as_ref(), &[], s, &[[top[0], top[1]], c]);
+        assert!(!safe);
+        assert_eq!(check_path(e.terrain.as_ref(), &[], s, &[]), (false, false));
+    }
+}
