@@ -98,30 +98,14 @@ pub const ENV_NAMES: [&str; 6] = [
 /// Number of checkpoints in every test case (paper section 2.2).
 pub const CHECKPOINTS: usize = 40;
 
-/// The paper's Table 1 settings (rural-1..3).
+/// The paper's Table 1 settings (rural-1..3), from [`Settings::table1`].
 pub fn table1_settings() -> Settings {
-    Settings {
-        population: 10,
-        generations: 1000,
-        weights: [10.0, 500.0, 1.0, 500.0, 100.0],
-        radius: 1.0,
-        clearance: 1.0,
-        max_turn_deg: 60.0,
-        ceiling: 20.0,
-    }
+    Settings::table1()
 }
 
-/// The paper's Table 2 settings (rural-4; urban with `ceiling` 6).
+/// The paper's Table 2 settings (rural-4; urban with `ceiling` 6), from [`Settings::table2`].
 pub fn table2_settings() -> Settings {
-    Settings {
-        population: 20,
-        generations: 1000,
-        weights: [10.0, 750.0, 1.0, 1000.0, 100.0],
-        radius: 3.0,
-        clearance: 1.0,
-        max_turn_deg: 60.0,
-        ceiling: 600.0,
-    }
+    Settings::table2()
 }
 
 /// One test case: terrain, checkpoints, settings.
@@ -134,8 +118,8 @@ pub struct Environment {
     pub checkpoints: Vec<[f64; 2]>,
     /// GA and utility settings of the test case.
     pub settings: Settings,
-    /// Vibrational mutation amplitude beta of the test case (0.5, urban 0.25). The planner
-    /// applies it when its settings expose the amplitude; recorded in the summary.
+    /// Vibrational mutation amplitude beta of the test case (0.5, urban 0.25; also in
+    /// `settings.mutation_amplitude`).
     pub mutation_amplitude: f64,
     /// Control-point dimension the paper reports for GA_5 on this case (for reference).
     pub paper_dimension: usize,
@@ -323,10 +307,9 @@ pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, Experi
         "urban-1" | "urban-2" => {
             let t = UrbanTerrain::preset(name)
                 .ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
-            let s = Settings {
-                ceiling: 6.0,
-                ..table2_settings()
-            };
+            let s = table2_settings()
+                .with_ceiling(6.0)
+                .with_mutation_amplitude(0.25);
             let dim = if name == "urban-1" { 53 } else { 47 };
             (Arc::new(t), s, 0.25, dim, 0.75, 3.0)
         }
@@ -364,6 +347,8 @@ pub struct Protocol {
     pub seed: u64,
     /// Generations override (`None`: the environment's 1000).
     pub generations: Option<usize>,
+    /// Paper mode: every planner improvement beyond the paper off.
+    pub paper: bool,
 }
 
 impl Protocol {
@@ -601,6 +586,7 @@ pub fn run_experiment(
     if let Some(g) = protocol.generations {
         settings.generations = g;
     }
+    settings = settings.with_paper(protocol.paper);
     let problem = Problem {
         terrain: env.terrain.as_ref(),
         checkpoints: env.checkpoints.clone(),
@@ -861,6 +847,7 @@ mod tests {
             best: 1,
             seed: 0,
             generations: Some(2),
+            paper: false,
         };
         let e = env();
         let curves = vec![ga1, ga2, ga5];

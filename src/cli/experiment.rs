@@ -33,6 +33,10 @@ pub struct ExperimentArgs {
     /// Generations per run (default: the paper's 1000).
     #[arg(long)]
     pub generations: Option<usize>,
+    /// Paper mode: turn every planner improvement beyond the paper off (no tour polish, no
+    /// terrain cache, no early stop).
+    #[arg(long)]
+    pub paper: bool,
     /// The rural-4 DEM (default ../shared/dem/sanfranciscos.dem).
     #[arg(long)]
     pub dem: Option<PathBuf>,
@@ -62,6 +66,7 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
         best: args.best,
         seed: args.seed,
         generations: args.generations,
+        paper: args.paper,
     };
     protocol.validate().map_err(fail)?;
     let env = experiment::environment(&args.env, args.dem.as_deref()).map_err(fail)?;
