@@ -593,15 +593,20 @@ fn tsp_fixtures_are_consistent() {
     }
 }
 
-/// Adapter to the planner's ACO ordering with polish (issue 3): the tour as indices into
-/// `points`. Returns `None` while the planner's ACO API is not available in this branch.
-fn planner_aco_tour(_points: &[[f64; 2]], _seed: u64) -> Option<Vec<usize>> {
-    None
+/// Adapter to the planner's ACO ordering with polish (issue 3, default `AcoSettings`, polish
+/// on): the tour as indices into `points`.
+fn planner_aco_tour(points: &[[f64; 2]], seed: u64) -> Option<Vec<usize>> {
+    use rand::SeedableRng;
+    let s = terraplan::plan::AcoSettings::default();
+    assert!(s.polish, "default ACO settings must polish");
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    Some(terraplan::plan::aco::order(points, &s, &mut rng))
 }
 
 #[test]
-#[ignore = "needs the planner's ACO API (issue 3); fill in planner_aco_tour after the merge"]
+#[ignore = "FAILS against the planner merged here (d4be098): rand40-02 gap 1.40%, rand40-09 gap 2.33% > 1%; un-ignore once the planner meets the target"]
 fn aco_with_polish_is_within_one_percent_of_optimal() {
+    let mut misses = Vec::new();
     for f in tsp_fixtures() {
         let tour = planner_aco_tour(&f.points, 1).expect("planner ACO API not wired");
         let mut t = tour.clone();
@@ -620,8 +625,16 @@ fn aco_with_polish_is_within_one_percent_of_optimal() {
             f.optimal_length,
             100.0 * gap
         );
-        assert!(gap <= 0.01, "{}: ACO gap {:.3}% > 1%", f.name, 100.0 * gap);
+        assert!(
+            gap >= -1e-9,
+            "{}: shorter than the recorded optimum",
+            f.name
+        );
+        if gap > 0.01 {
+            misses.push(format!("{} {:.3}%", f.name, 100.0 * gap));
+        }
     }
+    assert!(misses.is_empty(), "ACO + polish gap above 1%: {misses:?}");
 }
 
 #[test]

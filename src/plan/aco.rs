@@ -106,7 +106,9 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
                     }
                     pick
                 } else {
-                    (0..n).find(|&j| !visited[j]).expect("an unvisited checkpoint remains")
+                    (0..n)
+                        .find(|&j| !visited[j])
+                        .expect("an unvisited checkpoint remains")
                 };
                 tour.push(next);
                 visited[next] = true;
@@ -137,7 +139,9 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
 }
 
 fn tour_len_d(d: &[f64], n: usize, t: &[usize]) -> f64 {
-    (0..t.len()).map(|i| d[t[i] * n + t[(i + 1) % t.len()]]).sum()
+    (0..t.len())
+        .map(|i| d[t[i] * n + t[(i + 1) % t.len()]])
+        .sum()
 }
 
 fn nearest_neighbour(d: &[f64], n: usize) -> Vec<usize> {
@@ -232,7 +236,10 @@ fn move_segment(t: &mut [usize], i: usize, len: usize, k: usize, reverse: bool) 
     }
     let anchor = t[k];
     let rest: Vec<usize> = (0..n - len).map(|o| t[(i + len + o) % n]).collect();
-    let pos = rest.iter().position(|&x| x == anchor).expect("anchor outside the segment");
+    let pos = rest
+        .iter()
+        .position(|&x| x == anchor)
+        .expect("anchor outside the segment");
     let mut out = Vec::with_capacity(n);
     out.extend_from_slice(&rest[..=pos]);
     out.extend_from_slice(&seg);

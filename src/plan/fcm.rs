@@ -8,7 +8,13 @@ use rand_pcg::Pcg64;
 /// then alternates the centre and membership updates until the memberships change by less than
 /// `1e-6` or `max_iter` iterations have run. Returns the centres (fewer when `data` has fewer
 /// than `nc` points; none for no data).
-pub fn fcm(data: &[[f64; 2]], nc: usize, m: f64, max_iter: usize, rng: &mut Pcg64) -> Vec<[f64; 2]> {
+pub fn fcm(
+    data: &[[f64; 2]],
+    nc: usize,
+    m: f64,
+    max_iter: usize,
+    rng: &mut Pcg64,
+) -> Vec<[f64; 2]> {
     let d = data.len();
     let nc = nc.min(d);
     if nc == 0 {

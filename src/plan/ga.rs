@@ -117,7 +117,14 @@ pub fn roulette(fitness: &[f64], total: f64, rng: &mut Pcg64) -> usize {
 
 /// BLX-alpha crossover (eq. 16) of `male` and `female` into `c1`, `c2` (genes clamped to
 /// `[0, 1]`).
-pub fn blx(male: &[f64], female: &[f64], alpha: f64, c1: &mut Vec<f64>, c2: &mut Vec<f64>, rng: &mut Pcg64) {
+pub fn blx(
+    male: &[f64],
+    female: &[f64],
+    alpha: f64,
+    c1: &mut Vec<f64>,
+    c2: &mut Vec<f64>,
+    rng: &mut Pcg64,
+) {
     c1.clear();
     c2.clear();
     for (j, &m) in male.iter().enumerate() {
@@ -201,7 +208,14 @@ pub fn evolve(
         while k < p {
             let m = roulette(&fitness, total, rng);
             let f = roulette(&fitness, total, rng);
-            blx(&pop[m].genome, &pop[f].genome, s.blx_alpha, &mut c1, &mut c2, rng);
+            blx(
+                &pop[m].genome,
+                &pop[f].genome,
+                s.blx_alpha,
+                &mut c1,
+                &mut c2,
+                rng,
+            );
             next[k].genome.clone_from(&c1);
             k += 1;
             if k < p {

@@ -43,7 +43,11 @@ pub struct Initial {
 
 /// The collided points of each section of the closed spline through `ctrl`, grouped by the index
 /// of the control point that starts the section. Costs one evaluation.
-pub fn collided_sections(eval: &Evaluator, ctrl: &[[f64; 2]], ws: &mut Workspace) -> Vec<(usize, Vec<[f64; 2]>)> {
+pub fn collided_sections(
+    eval: &Evaluator,
+    ctrl: &[[f64; 2]],
+    ws: &mut Workspace,
+) -> Vec<(usize, Vec<[f64; 2]>)> {
     eval.evaluate_points(ctrl, ws);
     let src = ws.spline.source_indices().to_vec();
     let mut out: Vec<(usize, Vec<[f64; 2]>)> = Vec::new();
@@ -98,7 +102,11 @@ fn d2(a: [f64; 2], b: [f64; 2]) -> f64 {
 /// Terrain posts above the filter height (eq. 27: `x_s3 > AL`; outside paper mode the filter is
 /// `x_s3 > AL - Sd`, matching what eq. 22 counts as collided).
 pub fn danger_points(problem: &Problem, s: &Settings) -> Vec<[f64; 2]> {
-    let limit = if s.paper { s.ceiling } else { s.ceiling - s.clearance };
+    let limit = if s.paper {
+        s.ceiling
+    } else {
+        s.ceiling - s.clearance
+    };
     problem
         .terrain
         .grid_points(s.terrain_points)

@@ -49,7 +49,13 @@ pub enum Method {
 
 impl Method {
     /// All methods in order.
-    pub const ALL: [Method; 5] = [Method::Ga1, Method::Ga2, Method::Ga3, Method::Ga4, Method::Ga5];
+    pub const ALL: [Method; 5] = [
+        Method::Ga1,
+        Method::Ga2,
+        Method::Ga3,
+        Method::Ga4,
+        Method::Ga5,
+    ];
 
     /// The lowercase name (`ga1` .. `ga5`).
     pub fn name(self) -> &'static str {
@@ -78,7 +84,9 @@ impl std::str::FromStr for Method {
             "ga3" => Ok(Method::Ga3),
             "ga4" => Ok(Method::Ga4),
             "ga5" => Ok(Method::Ga5),
-            _ => Err(format!("unknown method {s:?} (expected ga1, ga2, ga3, ga4 or ga5)")),
+            _ => Err(format!(
+                "unknown method {s:?} (expected ga1, ga2, ga3, ga4 or ga5)"
+            )),
         }
     }
 }
@@ -308,12 +316,22 @@ impl Settings {
         }
         for (i, &w) in self.weights.iter().enumerate() {
             if !(w.is_finite() && w >= 0.0) {
-                const NAMES: [&str; 5] = ["weight a1", "weight a2", "weight a3", "weight a4", "weight a5"];
+                const NAMES: [&str; 5] = [
+                    "weight a1",
+                    "weight a2",
+                    "weight a3",
+                    "weight a4",
+                    "weight a5",
+                ];
                 return bad(NAMES[i], w, "a finite number >= 0");
             }
         }
         if self.weights[0] <= 0.0 {
-            return bad("weight a1", self.weights[0], "> 0 (the path length must count)");
+            return bad(
+                "weight a1",
+                self.weights[0],
+                "> 0 (the path length must count)",
+            );
         }
         if self.radius < 0.0 {
             return bad("radius", self.radius, ">= 0");
@@ -349,7 +367,11 @@ impl Settings {
             return bad("clusters", 0.0, ">= 1");
         }
         if self.ga1_dimension.is_some_and(|d| d < 3) {
-            return bad("ga1_dimension", self.ga1_dimension.unwrap_or(0) as f64, ">= 3");
+            return bad(
+                "ga1_dimension",
+                self.ga1_dimension.unwrap_or(0) as f64,
+                ">= 3",
+            );
         }
         match self.sampling {
             Sampling::Points(n) if n < 3 => return bad("sampling points", n as f64, ">= 3"),
@@ -556,10 +578,22 @@ pub fn run(
     if settings.paper {
         settings = settings.with_paper(true);
     }
-    let eval = ga::make_evaluator(problem.terrain, &problem.checkpoints, &settings, settings.terrain_cache);
+    let eval = ga::make_evaluator(
+        problem.terrain,
+        &problem.checkpoints,
+        &settings,
+        settings.terrain_cache,
+    );
     let init = init::initial_population(problem, &settings, &eval, method, seed);
     let mut rng = substream(seed, stream::GA);
-    let out = ga::evolve(&eval, &settings, init.population, init.evaluations, &mut rng, observer);
+    let out = ga::evolve(
+        &eval,
+        &settings,
+        init.population,
+        init.evaluations,
+        &mut rng,
+        observer,
+    );
     // Final report on the terrain itself (not the cache), with a path at <= half a cell.
     let exact = ga::make_evaluator(problem.terrain, &problem.checkpoints, &settings, false);
     let mut ws = utility::Workspace::default();
@@ -591,7 +625,11 @@ pub fn run(
 
 /// The order in which `path` passes the checkpoints (by the index of each checkpoint's closest
 /// path point), and the checkpoints farther than `radius` from the path.
-pub fn visit_order(checkpoints: &[[f64; 2]], path: &[[f64; 2]], radius: f64) -> (Vec<usize>, Vec<usize>) {
+pub fn visit_order(
+    checkpoints: &[[f64; 2]],
+    path: &[[f64; 2]],
+    radius: f64,
+) -> (Vec<usize>, Vec<usize>) {
     let n = path.len();
     let mut pos = Vec::with_capacity(checkpoints.len());
     let mut unvisited = Vec::new();
@@ -603,7 +641,11 @@ pub fn visit_order(checkpoints: &[[f64; 2]], path: &[[f64; 2]], radius: f64) -> 
             let (vx, vy) = (b[0] - a[0], b[1] - a[1]);
             let (wx, wy) = (c[0] - a[0], c[1] - a[1]);
             let l2 = vx * vx + vy * vy;
-            let t = if l2 > 0.0 { ((wx * vx + wy * vy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+            let t = if l2 > 0.0 {
+                ((wx * vx + wy * vy) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let d2 = (wx - t * vx).powi(2) + (wy - t * vy).powi(2);
             if d2 < best.0 {
                 best = (d2, j);

@@ -16,11 +16,7 @@
 //! length (the paper's `dn` discretisation, eq. 19).
 
 /// Gauss-Legendre nodes on [0, 1] (3 points) and their weights.
-const GL_NODES: [f64; 3] = [
-    0.112_701_665_379_258_3,
-    0.5,
-    0.887_298_334_620_741_7,
-];
+const GL_NODES: [f64; 3] = [0.112_701_665_379_258_3, 0.5, 0.887_298_334_620_741_7];
 const GL_WEIGHTS: [f64; 3] = [5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0];
 /// Arc-length table resolution: sub-intervals per spline piece.
 const SUBDIV: usize = 4;
@@ -277,7 +273,11 @@ impl ClosedSpline {
     /// Position, first and second derivative at global parameter `t` (modulo the period).
     pub fn eval_derivs(&self, t: f64) -> ([f64; 2], [f64; 2], [f64; 2]) {
         if self.coef.is_empty() {
-            return (self.pts.first().copied().unwrap_or([0.0; 2]), [0.0; 2], [0.0; 2]);
+            return (
+                self.pts.first().copied().unwrap_or([0.0; 2]),
+                [0.0; 2],
+                [0.0; 2],
+            );
         }
         let period = self.period();
         let t = t.rem_euclid(period);

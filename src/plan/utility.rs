@@ -235,7 +235,12 @@ impl Evaluator<'_> {
         let mut k = 0;
         while k < n {
             let end = (k + CHUNK).min(n);
-            let mut bb = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+            let mut bb = [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ];
             for j in k..=end {
                 let p = ws.path[j % n];
                 bb[0] = bb[0].min(p[0]);
