@@ -13,13 +13,14 @@
 //!   Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1, theta_S 60 deg, AL 20).
 //! * `rural-4`: the San Francisco South USGS DEM (`sanfranciscos.dem`), Table 2 settings
 //!   (pop 20, a = (10, 750, 1, 1000, 100), Rc 3, Sd 1, AL 600). Heights stay in **feet**, as
-//!   in the file and the paper; horizontal coordinates are in **DEM posts** (1 unit = one 30 m
-//!   post spacing), so Rc = 3 units = 90 m. It needs the USGS reader of the DEM work (issue 2),
-//!   see [`load_rural4`].
+//!   in the file and the paper (AL = 600 ft, Sd = 1 ft); horizontal coordinates are in units
+//!   of **100 m** from the grid's south-west corner (Rc = 3 units = 300 m), see
+//!   [`load_rural4`].
 //! * `urban-1`, `urban-2`: 160 prisms ([`crate::terrain::urban`]) over `[0, 40]^2` units,
 //!   Table 2 settings with AL 6 units and vibrational mutation amplitude 0.25.
 
 mod plot;
+pub mod scaled;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -28,7 +29,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
 
-use crate::plan::{self, GenerationRecord, Method, PlanResult, Problem, Settings};
+use crate::plan::{self, GenerationRecord, Method, PlanResult, Problem, Sampling, Settings};
 use crate::terrain::bezier::BezierTerrain;
 use crate::terrain::urban::UrbanTerrain;
 use crate::terrain::Terrain;
@@ -252,24 +253,35 @@ pub fn generate_checkpoints(
     Ok(out)
 }
 
-/// Load the `rural-4` terrain (San Francisco South USGS DEM, heights in feet, horizontal
-/// unit = one DEM post).
-///
-/// This needs the USGS ASCII DEM reader of the DEM work (issue 2), which is not in this
-/// branch yet: until it is merged the function returns [`ExperimentError::Dem`] naming the
-/// file, so `terraplan experiment --env rural-4` fails with a clear message instead of a fake.
+/// Metres of the San Francisco South grid per horizontal `rural-4` unit.
+pub const RURAL4_METRES_PER_UNIT: f64 = 100.0;
+
+/// Load the `rural-4` terrain: the San Francisco South USGS DEM on its native UTM grid
+/// ([`crate::dem::GridTerrain`]), heights kept in **feet** (the file's unit, as in the paper),
+/// horizontal coordinates in units of [`RURAL4_METRES_PER_UNIT`] metres from the grid's
+/// south-west corner (so Rc = 3 units = 300 m, and the ~11 x 14 km quad is ~110 x 140 units).
 pub fn load_rural4(path: &Path) -> Result<Arc<dyn Terrain>, ExperimentError> {
-    if !path.exists() {
+    let grid =
+        crate::dem::GridTerrain::open(path, crate::dem::HeightUnit::Native).map_err(|e| {
+            ExperimentError::Dem {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            }
+        })?;
+    if grid.height_unit() != "ft" {
         return Err(ExperimentError::Dem {
             path: path.to_path_buf(),
-            reason: "file not found (pass the San Francisco South USGS DEM with --dem)".into(),
+            reason: format!(
+                "rural-4 expects the San Francisco South DEM with heights in feet, got {:?}",
+                grid.height_unit()
+            ),
         });
     }
-    Err(ExperimentError::Dem {
-        path: path.to_path_buf(),
-        reason: "rural-4 needs the USGS ASCII DEM reader (issue 2), not built in this version"
-            .into(),
-    })
+    Ok(Arc::new(scaled::ScaledTerrain::new(
+        grid,
+        RURAL4_METRES_PER_UNIT,
+        "units",
+    )))
 }
 
 /// The default location of the rural-4 DEM: `../shared/dem/sanfranciscos.dem`.
@@ -296,20 +308,25 @@ pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, Experi
                 "rural-2" => 47,
                 _ => 45,
             };
-            (Arc::new(t), table1_settings(), 0.5, dim, 0.1, 1.0)
+            // ~900 samples on a 90-unit path; the final path is still checked at half a cell.
+            let s = table1_settings().with_sampling(Sampling::Spacing(0.1));
+            (Arc::new(t), s, 0.5, dim, 0.1, 1.0)
         }
         "rural-4" => {
             let path = dem
                 .map(Path::to_path_buf)
                 .unwrap_or_else(default_rural4_dem);
-            (load_rural4(&path)?, table2_settings(), 0.5, 46, 1.0, 3.0)
+            // Half a unit = 50 m (the grid is 30 m): ~1200 samples on a ~600-unit path.
+            let s = table2_settings().with_sampling(Sampling::Spacing(0.5));
+            (load_rural4(&path)?, s, 0.5, 46, 0.3, 3.0)
         }
         "urban-1" | "urban-2" => {
             let t = UrbanTerrain::preset(name)
                 .ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
             let s = table2_settings()
                 .with_ceiling(6.0)
-                .with_mutation_amplitude(0.25);
+                .with_mutation_amplitude(0.25)
+                .with_sampling(Sampling::Spacing(0.25));
             let dim = if name == "urban-1" { 53 } else { 47 };
             (Arc::new(t), s, 0.25, dim, 0.75, 3.0)
         }

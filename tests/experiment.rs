@@ -515,6 +515,35 @@ fn environments_respect_the_altitude_limit_and_their_tours_collide() {
             "{name}: too many collided legs ({legs}), terrain is a wall"
         );
     }
+    if let Some(dem) =
+        crate::support::shared_or_skip("rural-4 environment", "dem/sanfranciscos.dem")
+    {
+        let env = experiment::environment("rural-4", Some(&dem)).unwrap();
+        assert_eq!(env.terrain.units(), "units");
+        let (lo, hi) = env.terrain.height_range();
+        assert!(
+            lo >= -1.0 && (1300.0..1320.0).contains(&hi),
+            "heights in feet: {lo}..{hi}"
+        );
+        let b = env.terrain.bounds();
+        assert!(
+            (100.0..130.0).contains(&b.width()) && (120.0..160.0).contains(&b.height()),
+            "{b:?}"
+        );
+        let order = reference_tour(&env.checkpoints);
+        let secs = collided_sections(env.terrain.as_ref(), &env.checkpoints, &order, 600.0, 1.0);
+        eprintln!(
+            "rural-4: tour length {:.1}, {secs} spline sections collide",
+            closed_len(&env.checkpoints, &order)
+        );
+        assert!(
+            secs >= 2,
+            "rural-4: the ordered spline must really collide (got {secs})"
+        );
+        for c in &env.checkpoints {
+            assert!(env.terrain.height(c[0], c[1]).unwrap() < 599.0);
+        }
+    }
     assert!(matches!(
         experiment::environment("rural-9", None),
         Err(experiment::ExperimentError::UnknownEnv(_))
