@@ -421,6 +421,8 @@ pub struct RunOutcome {
     pub no_collided_point: bool,
     /// Control points of the final path.
     pub dimension: usize,
+    /// Final utility terms (the planner's own report).
+    pub utility: plan::Utility,
     /// Convergence history.
     pub history: Vec<GenerationRecord>,
 }
@@ -505,6 +507,8 @@ pub struct Summary {
     pub success_rate: std::collections::BTreeMap<String, f64>,
     /// Mean control-point dimension of the final paths, per method name.
     pub mean_dimension: std::collections::BTreeMap<String, f64>,
+    /// Mean final utility terms `[f, f1, f2, f3, f4, f5]` of the best runs, per method name.
+    pub mean_terms: std::collections::BTreeMap<String, [f64; 6]>,
     /// GA_5 against each other method (empty when GA_5 is not run).
     pub ga5_reach: Vec<Reach>,
     /// Methods by final fitness, best first.
@@ -641,6 +645,7 @@ pub fn run_experiment(
                 visits_all,
                 no_collided_point,
                 dimension: res.control_points.len(),
+                utility: res.utility,
                 history: res.history,
             })
         })
@@ -689,6 +694,20 @@ pub fn summarise(
             (name(c.method), d)
         })
         .collect();
+    let mean_terms = curves
+        .iter()
+        .map(|c| {
+            let mut t = [0.0; 6];
+            for &i in &c.best_runs {
+                let u = &c.runs[i].utility;
+                for (acc, v) in t.iter_mut().zip([u.f, u.f1, u.f2, u.f3, u.f4, u.f5]) {
+                    *acc += v;
+                }
+            }
+            let k = c.best_runs.len().max(1) as f64;
+            (name(c.method), t.map(|v| v / k))
+        })
+        .collect();
     let mut ga5_reach = Vec::new();
     if let Some(g5) = curves.iter().find(|c| c.method == Method::Ga5) {
         for rival in curves.iter().filter(|c| c.method != Method::Ga5) {
@@ -726,6 +745,7 @@ pub fn summarise(
         final_evaluations,
         success_rate,
         mean_dimension,
+        mean_terms,
         ga5_reach,
         ranking_matches_paper: ranking == paper,
         ranking,
@@ -809,6 +829,7 @@ mod tests {
             visits_all: run % 2 == 0,
             no_collided_point: true,
             dimension: 40 + run,
+            utility: plan::Utility::default(),
             history: curve
                 .iter()
                 .enumerate()

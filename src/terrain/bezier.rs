@@ -39,15 +39,16 @@ pub struct BezierSpec {
 
 /// The three rural presets of the paper (`rural-1`, `rural-2`, `rural-3`; paper Fig. 1).
 ///
-/// Scales are chosen so that, at the paper's altitude limit AL = 20 units, about 35-40% of the
-/// ground is above AL and an ACO-ordered tour of 40 checkpoints crosses it (checked
+/// Scales are chosen so that, at the paper's altitude limit AL = 20 units, about 15-25% of the
+/// ground is above AL and the closed spline through an ordered tour of 40 checkpoints
+/// crosses it on a few sections (a few percent of its length) (checked
 /// in `tests/experiment.rs`), as in the paper's Fig. 4 and 7.
 pub fn preset(name: &str) -> Option<BezierSpec> {
     let base = BezierSpec {
         size: 20.0,
-        degree_u: 12,
-        degree_v: 12,
-        z_max: 38.5,
+        degree_u: 10,
+        degree_v: 10,
+        z_max: 37.1,
         seed: 0,
         grid_posts: 513,
     };
@@ -59,12 +60,12 @@ pub fn preset(name: &str) -> Option<BezierSpec> {
         "rural-2" => Some(BezierSpec {
             degree_u: 8,
             degree_v: 8,
-            z_max: 37.7,
+            z_max: 36.7,
             seed: 0x7275_7261_6c32,
             ..base
         }),
         "rural-3" => Some(BezierSpec {
-            z_max: 42.3,
+            z_max: 36.9,
             seed: 0x7275_7261_6c33,
             ..base
         }),
