@@ -84,21 +84,18 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
             for _ in 1..n {
                 // eq. 14: p_ij proportional to tau_ij^alpha * eta_ij^beta over unvisited j.
                 let mut sum = 0.0;
-                for j in 0..n {
-                    w[j] = if visited[j] {
-                        0.0
-                    } else {
-                        attract[cur * n + j]
-                    };
-                    sum += w[j];
+                let row = &attract[cur * n..(cur + 1) * n];
+                for ((wj, &vis), &a) in w.iter_mut().zip(&visited).zip(row) {
+                    *wj = if vis { 0.0 } else { a };
+                    sum += *wj;
                 }
                 let next = if sum > 0.0 && sum.is_finite() {
                     let mut r = rng.random::<f64>() * sum;
                     let mut pick = usize::MAX;
-                    for j in 0..n {
-                        if w[j] > 0.0 {
+                    for (j, &wj) in w.iter().enumerate() {
+                        if wj > 0.0 {
                             pick = j;
-                            r -= w[j];
+                            r -= wj;
                             if r <= 0.0 {
                                 break;
                             }

@@ -22,10 +22,48 @@ use rand::Rng;
 use rand_pcg::Pcg64;
 use rayon::prelude::*;
 
-use crate::terrain::Terrain;
+use crate::terrain::{Rect, Terrain};
 
 use super::utility::{Evaluator, GridCache, Heights, Sampling, Workspace};
 use super::{GenerationRecord, Settings, Utility};
+
+/// Relative fitness gain below which a feasible run counts as stalled (early stop).
+pub const STALL_GAIN: f64 = 1e-4;
+
+/// Checkpoint anchoring (an improvement beyond the paper, off in paper mode): the control
+/// point of each checkpoint may move only within the camera radius of it, so the path, which
+/// passes through its control points, always visits every checkpoint (f2 = 0 by construction).
+/// Coordinates are normalised; the disk of radius `Rc` is an ellipse with semi-axes `rx`, `ry`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Anchors {
+    /// Per control point: its checkpoint's normalised position, or `None` for a free point.
+    pub centres: Vec<Option<[f64; 2]>>,
+    /// Allowed normalised offset along x (Rc / width, with a 1% margin).
+    pub rx: f64,
+    /// Allowed normalised offset along y (Rc / height, with a 1% margin).
+    pub ry: f64,
+}
+
+impl Anchors {
+    /// Move every anchored control point of `genome` back into its disk.
+    pub fn project(&self, genome: &mut [f64]) {
+        for (g, c) in genome.chunks_exact_mut(2).zip(&self.centres) {
+            let Some(c) = c else { continue };
+            if self.rx <= 0.0 || self.ry <= 0.0 {
+                g[0] = c[0];
+                g[1] = c[1];
+                continue;
+            }
+            let dx = (g[0] - c[0]) / self.rx;
+            let dy = (g[1] - c[1]) / self.ry;
+            let r = (dx * dx + dy * dy).sqrt();
+            if r > 1.0 {
+                g[0] = c[0] + dx / r * self.rx;
+                g[1] = c[1] + dy / r * self.ry;
+            }
+        }
+    }
+}
 
 /// One design and its utility.
 #[derive(Debug, Clone)]
@@ -64,21 +102,71 @@ pub fn make_evaluator<'a>(
         Sampling::HalfCell => Sampling::Spacing((cell * 0.5).max(f64::MIN_POSITIVE)),
         other => other,
     };
+    let bounds = domain(terrain, checkpoints, s);
     let heights = if cache && !s.paper {
-        Heights::Grid(GridCache::new(terrain, cell, 16_000_000))
+        // The design box plus a margin for spline overshoot.
+        let (mx, my) = (0.1 * bounds.width(), 0.1 * bounds.height());
+        let region = Rect {
+            x_min: bounds.x_min - mx,
+            y_min: bounds.y_min - my,
+            x_max: bounds.x_max + mx,
+            y_max: bounds.y_max + my,
+        };
+        Heights::Grid(GridCache::new(terrain, region, cell, 16_000_000))
     } else {
         Heights::Direct(terrain)
     };
     Evaluator {
         heights,
-        bounds: terrain.bounds(),
+        bounds,
         checkpoints: checkpoints.to_vec(),
-        weights: s.weights,
+        weights: [
+            s.weights[0] / s.length_unit,
+            s.weights[1],
+            s.weights[2] / s.length_unit,
+            s.weights[3],
+            s.weights[4],
+        ],
         radius: s.radius,
         ceiling: s.ceiling,
         clearance: s.clearance,
         cos_turn: s.max_turn_deg.to_radians().cos(),
         sampling,
+    }
+}
+
+/// The design box the genes are normalised over. Paper mode: the terrain's bounding box (the
+/// paper's eq. 24 draws from the terrain's bounds). Otherwise the checkpoints' bounding box
+/// grown by a quarter of its size (at least 20 terrain cells) on every side, clipped to the
+/// terrain, so a large DEM around a small survey does not dilute the search.
+pub fn domain(terrain: &dyn Terrain, checkpoints: &[[f64; 2]], s: &Settings) -> Rect {
+    let tb = terrain.bounds();
+    if s.paper || checkpoints.is_empty() {
+        return tb;
+    }
+    let mut b = Rect {
+        x_min: f64::INFINITY,
+        y_min: f64::INFINITY,
+        x_max: f64::NEG_INFINITY,
+        y_max: f64::NEG_INFINITY,
+    };
+    for c in checkpoints {
+        b.x_min = b.x_min.min(c[0]);
+        b.y_min = b.y_min.min(c[1]);
+        b.x_max = b.x_max.max(c[0]);
+        b.y_max = b.y_max.max(c[1]);
+    }
+    let m = (0.25 * b.width().max(b.height())).max(20.0 * terrain.cell_size());
+    let r = Rect {
+        x_min: (b.x_min - m).max(tb.x_min),
+        y_min: (b.y_min - m).max(tb.y_min),
+        x_max: (b.x_max + m).min(tb.x_max),
+        y_max: (b.y_max + m).min(tb.y_max),
+    };
+    if r.width() > 0.0 && r.height() > 0.0 {
+        r
+    } else {
+        tb
     }
 }
 
@@ -168,6 +256,7 @@ pub fn evolve(
     s: &Settings,
     mut pop: Vec<Individual>,
     evaluations: u64,
+    anchors: Option<&Anchors>,
     rng: &mut Pcg64,
     observer: &mut dyn FnMut(&GenerationRecord),
 ) -> Evolution {
@@ -188,7 +277,6 @@ pub fn evolve(
     let mut next: Vec<Individual> = pop.clone();
     let mut fitness = vec![0.0; p];
     let mut order: Vec<usize> = (0..p).collect();
-    let mut stall = 0usize;
     let mut generations = 0;
     let (mut c1, mut c2) = (Vec::new(), Vec::new());
     for g in 1..=s.generations {
@@ -229,15 +317,17 @@ pub fn evolve(
                 vibrate(&mut ind.genome, s.mutation_amplitude, rng);
             }
         }
+        if let Some(a) = anchors {
+            for ind in next[elites..].iter_mut() {
+                a.project(&mut ind.genome);
+            }
+        }
         evals += evaluate_all(eval, &mut next, &mut ws, elites);
         std::mem::swap(&mut pop, &mut next);
         bi = best_index(&pop);
         if pop[bi].utility.fitness > best.utility.fitness {
             best.genome.clone_from(&pop[bi].genome);
             best.utility = pop[bi].utility;
-            stall = 0;
-        } else {
-            stall += 1;
         }
         let rec = GenerationRecord {
             generation: g,
@@ -247,8 +337,12 @@ pub fn evolve(
         observer(&rec);
         history.push(rec);
         if let Some(limit) = s.stall_generations.filter(|_| !s.paper) {
-            if best.utility.feasible() && stall >= limit {
-                break;
+            // Stalled: feasible, and less than STALL_GAIN relative gain over `limit` generations.
+            if best.utility.feasible() && g >= limit {
+                let then = history[history.len() - 1 - limit].best_fitness;
+                if best.utility.fitness <= then * (1.0 + STALL_GAIN) {
+                    break;
+                }
             }
         }
     }

@@ -25,6 +25,7 @@ use super::ga::Individual;
 use super::utility::{Evaluator, Workspace};
 use super::voronoi::voronoi_vertices;
 use super::{aco, stream, substream, Method, Problem, Settings, Utility};
+use crate::terrain::Rect;
 
 /// An initial population and what building it cost.
 #[derive(Debug, Clone)]
@@ -39,6 +40,10 @@ pub struct Initial {
     pub inserted: usize,
     /// The baseline control points (local coordinates; empty for GA_1).
     pub baseline: Vec<[f64; 2]>,
+    /// For each baseline control point, the checkpoint it is (`None` for inserted points).
+    pub layout: Vec<Option<usize>>,
+    /// The checkpoint anchoring used (default mode, ACO-based methods).
+    pub anchors: Option<super::ga::Anchors>,
 }
 
 /// The collided points of each section of the closed spline through `ctrl`, grouped by the index
@@ -49,6 +54,7 @@ pub fn collided_sections(
     ws: &mut Workspace,
 ) -> Vec<(usize, Vec<[f64; 2]>)> {
     eval.evaluate_points(ctrl, ws);
+    eval.mark_collisions(ws);
     let src = ws.spline.source_indices().to_vec();
     let mut out: Vec<(usize, Vec<[f64; 2]>)> = Vec::new();
     for k in 0..ws.path.len() {
@@ -72,20 +78,21 @@ pub fn insert_per_section(
     baseline: &[[f64; 2]],
     ws: &mut Workspace,
     mut pick: impl FnMut(&[[f64; 2]]) -> Option<[f64; 2]>,
-) -> (Vec<[f64; 2]>, usize) {
+) -> (Vec<[f64; 2]>, Vec<bool>) {
     let sections = collided_sections(eval, baseline, ws);
     let mut out = Vec::with_capacity(baseline.len() + sections.len());
-    let mut inserted = 0;
+    let mut is_new = Vec::with_capacity(baseline.len() + sections.len());
     for (j, p) in baseline.iter().enumerate() {
         out.push(*p);
+        is_new.push(false);
         if let Some((_, pts)) = sections.iter().find(|(s, _)| *s == j) {
             if let Some(q) = pick(pts) {
                 out.push(q);
-                inserted += 1;
+                is_new.push(true);
             }
         }
     }
-    (out, inserted)
+    (out, is_new)
 }
 
 fn nearest(points: &[[f64; 2]], to: [f64; 2]) -> Option<[f64; 2]> {
@@ -99,21 +106,101 @@ fn d2(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
 }
 
-/// Terrain posts above the filter height (eq. 27: `x_s3 > AL`; outside paper mode the filter is
+/// Terrain posts of a regular grid over the design box `domain` (eq. 26) above the filter
+/// height (eq. 27: `x_s3 > AL`; outside paper mode the filter is
 /// `x_s3 > AL - Sd`, matching what eq. 22 counts as collided).
-pub fn danger_points(problem: &Problem, s: &Settings) -> Vec<[f64; 2]> {
+pub fn danger_points(problem: &Problem, s: &Settings, domain: &Rect) -> Vec<[f64; 2]> {
     let limit = if s.paper {
         s.ceiling
     } else {
         s.ceiling - s.clearance
     };
-    problem
-        .terrain
-        .grid_points(s.terrain_points)
-        .into_iter()
-        .filter(|p| p[2] > limit)
-        .map(|p| [p[0], p[1]])
-        .collect()
+    // eq. 26: a regular sample of the surface over the design box.
+    let n = ((s.terrain_points.max(4)) as f64).sqrt().floor() as usize;
+    let mut out = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let x = domain.x_min + domain.width() * (i as f64 + 0.5) / n as f64;
+            let y = domain.y_min + domain.height() * (j as f64 + 0.5) / n as f64;
+            if problem.terrain.height(x, y).is_some_and(|h| h > limit) {
+                out.push([x, y]);
+            }
+        }
+    }
+    out
+}
+
+/// GA_5's insertion with a local search (an improvement beyond the paper, default mode only):
+/// for each collided section the type-2 centre (mean of the section's collided points) and
+/// points pushed from it perpendicular to the section's chord, on both sides, by 0.5 to 6 times
+/// the collided extent are tried as the inserted control point, and the one giving the lowest
+/// utility is kept. Repeats for sections still collided, up to `rounds` times. Every trial is
+/// one counted evaluation.
+pub fn smart_insertion(
+    eval: &Evaluator,
+    tour: &[[f64; 2]],
+    ws: &mut Workspace,
+    rounds: usize,
+    cell: f64,
+    evaluations: &mut u64,
+) -> (Vec<[f64; 2]>, Vec<bool>) {
+    let mut ctrl = tour.to_vec();
+    let mut is_new = vec![false; tour.len()];
+    let mut trial = Vec::with_capacity(tour.len() + 16);
+    for _ in 0..rounds {
+        let sections = collided_sections(eval, &ctrl, ws);
+        *evaluations += 1;
+        if sections.is_empty() {
+            break;
+        }
+        // Last section first, so earlier indices stay valid while inserting.
+        for (j, pts) in sections.iter().rev() {
+            let j = *j;
+            let n = ctrl.len();
+            let (a, b) = (ctrl[j], ctrl[(j + 1) % n]);
+            let c = super::fcm::mean(pts);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let l = (dx * dx + dy * dy).sqrt();
+            let perp = if l > 0.0 {
+                [-dy / l, dx / l]
+            } else {
+                [1.0, 0.0]
+            };
+            let ext = pts
+                .iter()
+                .map(|p| d2(*p, c).sqrt())
+                .fold(2.0 * cell, f64::max);
+            let mut best: Option<(f64, [f64; 2])> = None;
+            for k in [0.0, 0.5, 1.0, 2.0, 3.0, 4.5, 6.0] {
+                for side in [1.0, -1.0] {
+                    if k == 0.0 && side < 0.0 {
+                        continue;
+                    }
+                    let q = [
+                        c[0] + side * k * ext * perp[0],
+                        c[1] + side * k * ext * perp[1],
+                    ];
+                    if !eval.bounds.contains(q[0], q[1]) {
+                        continue;
+                    }
+                    trial.clear();
+                    trial.extend_from_slice(&ctrl[..=j]);
+                    trial.push(q);
+                    trial.extend_from_slice(&ctrl[j + 1..]);
+                    let u = eval.evaluate_points(&trial, ws);
+                    *evaluations += 1;
+                    if best.is_none_or(|(f, _)| u.f < f) {
+                        best = Some((u.f, q));
+                    }
+                }
+            }
+            if let Some((_, q)) = best {
+                ctrl.insert(j + 1, q);
+                is_new.insert(j + 1, true);
+            }
+        }
+    }
+    (ctrl, is_new)
 }
 
 /// Build and evaluate the initial population of `method`.
@@ -137,19 +224,30 @@ pub fn initial_population(
                 utility: Utility::default(),
             })
             .collect();
-        return finish(eval, population, evaluations, Vec::new(), 0, Vec::new());
+        return finish(
+            eval,
+            population,
+            evaluations,
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            None,
+        );
     }
     let mut aco_rng = substream(seed, stream::ACO);
     let order = aco::order(&problem.checkpoints, &s.aco, &mut aco_rng);
     let tour: Vec<[f64; 2]> = order.iter().map(|&i| problem.checkpoints[i]).collect();
-    let (baseline, inserted) = match method {
-        Method::Ga1 | Method::Ga2 => (tour, 0),
+    let (baseline, is_new) = match method {
+        Method::Ga1 | Method::Ga2 => {
+            let n = tour.len();
+            (tour, vec![false; n])
+        }
         Method::Ga3 | Method::Ga4 => {
             let mut fcm_rng = substream(seed, stream::FCM);
-            let danger = danger_points(problem, s);
+            let danger = danger_points(problem, s, &eval.bounds);
             let centres = fcm(&danger, s.clusters, 2.0, 200, &mut fcm_rng);
             let candidates = if method == Method::Ga3 {
-                let b = problem.terrain.bounds();
+                let b = eval.bounds;
                 voronoi_vertices(&centres)
                     .into_iter()
                     .filter(|v| b.contains(v[0], v[1]))
@@ -162,6 +260,14 @@ pub fn initial_population(
                 nearest(&candidates, super::fcm::mean(pts))
             })
         }
+        Method::Ga5 if !s.paper && s.smart_insertion => smart_insertion(
+            eval,
+            &tour,
+            &mut ws,
+            3,
+            problem.terrain.cell_size(),
+            &mut evaluations,
+        ),
         Method::Ga5 => {
             let mut fcm_rng = substream(seed, stream::FCM);
             evaluations += 1;
@@ -170,6 +276,28 @@ pub fn initial_population(
             })
         }
     };
+    let mut layout = Vec::with_capacity(baseline.len());
+    let mut next_cp = order.iter();
+    for &new in &is_new {
+        layout.push(if new { None } else { next_cp.next().copied() });
+    }
+    let anchors = s.anchor_checkpoints.then(|| {
+        let b = &eval.bounds;
+        let r = 0.99 * s.radius;
+        super::ga::Anchors {
+            centres: layout
+                .iter()
+                .map(|c| {
+                    c.map(|i| {
+                        let g = eval.normalise(&[problem.checkpoints[i]]);
+                        [g[0], g[1]]
+                    })
+                })
+                .collect(),
+            rx: r / b.width(),
+            ry: r / b.height(),
+        }
+    });
     let base_genome = eval.normalise(&baseline);
     let mut population = Vec::with_capacity(p);
     population.push(Individual {
@@ -178,16 +306,27 @@ pub fn initial_population(
     });
     while population.len() < p {
         // eqs. 25, 34-36: x (1 + amp (0.5 - rand)), in normalised coordinates.
-        let genome = base_genome
+        let mut genome: Vec<f64> = base_genome
             .iter()
             .map(|&x| (x * (1.0 + s.init_amplitude * (0.5 - rng.random::<f64>()))).clamp(0.0, 1.0))
             .collect();
+        if let Some(a) = &anchors {
+            a.project(&mut genome);
+        }
         population.push(Individual {
             genome,
             utility: Utility::default(),
         });
     }
-    finish(eval, population, evaluations, order, inserted, baseline)
+    finish(
+        eval,
+        population,
+        evaluations,
+        order,
+        baseline,
+        layout,
+        anchors,
+    )
 }
 
 fn finish(
@@ -195,9 +334,11 @@ fn finish(
     mut population: Vec<Individual>,
     evaluations: u64,
     aco_order: Vec<usize>,
-    inserted: usize,
     baseline: Vec<[f64; 2]>,
+    layout: Vec<Option<usize>>,
+    anchors: Option<super::ga::Anchors>,
 ) -> Initial {
+    let inserted = layout.iter().filter(|c| c.is_none()).count();
     let mut ws = vec![Workspace::default(); population.len()];
     let n = super::ga::evaluate_all(eval, &mut population, &mut ws, 0);
     Initial {
@@ -206,5 +347,7 @@ fn finish(
         aco_order,
         inserted,
         baseline,
+        layout,
+        anchors,
     }
 }

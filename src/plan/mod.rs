@@ -126,6 +126,11 @@ pub struct Settings {
     pub generations: usize,
     /// Weights a1..a5 (eq. 18).
     pub weights: [f64; 5],
+    /// The length in local units that counts as one "unit" in the length terms: the utility is
+    /// `f = a1 f1 / L + a2 f2 + a3 f3 / L + a4 f4 + a5 f5` with `L = length_unit` (the reported
+    /// `f1`, `f3` stay in local units). 1 for the paper's synthetic terrains; `plan` on a DEM
+    /// uses one DEM cell, as the paper's rural-4 case works on the DEM grid.
+    pub length_unit: f64,
     /// Camera radius Rc.
     pub radius: f64,
     /// Safe distance Sd.
@@ -158,9 +163,17 @@ pub struct Settings {
     /// (an improvement beyond the paper; the final utility is recomputed on the terrain itself).
     pub terrain_cache: bool,
     /// Stop early once the best path is feasible (all checkpoints visited, nothing collided) and
-    /// its fitness has not improved for this many generations (not in the paper).
+    /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
+    /// (not in the paper).
     pub stall_generations: Option<usize>,
-    /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop).
+    /// GA_5 inserts with a local search around the type-2 centre, in up to 3 rounds
+    /// ([`init::smart_insertion`]; not in the paper).
+    pub smart_insertion: bool,
+    /// Keep each checkpoint's control point within the camera radius of it (ACO-based methods),
+    /// so every checkpoint is visited by construction (not in the paper).
+    pub anchor_checkpoints: bool,
+    /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop,
+    /// no anchoring, no smart insertion).
     pub paper: bool,
 }
 
@@ -191,6 +204,7 @@ impl Settings {
             population: 20,
             generations: 1000,
             weights: [10.0, 750.0, 1.0, 1000.0, 100.0],
+            length_unit: 1.0,
             radius: 3.0,
             clearance: 1.0,
             max_turn_deg: 60.0,
@@ -207,6 +221,8 @@ impl Settings {
             sampling: Sampling::HalfCell,
             terrain_cache: true,
             stall_generations: None,
+            anchor_checkpoints: true,
+            smart_insertion: true,
             paper: false,
         }
     }
@@ -218,7 +234,19 @@ impl Settings {
             self.aco.polish = false;
             self.terrain_cache = false;
             self.stall_generations = None;
+            self.anchor_checkpoints = false;
+            self.smart_insertion = false;
         }
+        self
+    }
+    /// Set GA_5's smart insertion (ignored in paper mode).
+    pub fn with_smart_insertion(mut self, on: bool) -> Self {
+        self.smart_insertion = on;
+        self
+    }
+    /// Set checkpoint anchoring (ignored in paper mode).
+    pub fn with_anchor_checkpoints(mut self, on: bool) -> Self {
+        self.anchor_checkpoints = on;
         self
     }
     /// Set the population size.
@@ -234,6 +262,11 @@ impl Settings {
     /// Set the weights a1..a5.
     pub fn with_weights(mut self, w: [f64; 5]) -> Self {
         self.weights = w;
+        self
+    }
+    /// Set the length unit of the length terms.
+    pub fn with_length_unit(mut self, l: f64) -> Self {
+        self.length_unit = l;
         self
     }
     /// Set the camera radius Rc.
@@ -332,6 +365,9 @@ impl Settings {
                 self.weights[0],
                 "> 0 (the path length must count)",
             );
+        }
+        if !(self.length_unit.is_finite() && self.length_unit > 0.0) {
+            return bad("length_unit", self.length_unit, "a finite number > 0");
         }
         if self.radius < 0.0 {
             return bad("radius", self.radius, ">= 0");
@@ -591,6 +627,7 @@ pub fn run(
         &settings,
         init.population,
         init.evaluations,
+        init.anchors.as_ref(),
         &mut rng,
         observer,
     );
@@ -600,10 +637,7 @@ pub fn run(
     let utility = exact.evaluate(&out.best, &mut ws);
     let control_points = ws.ctrl.clone();
     let half = (problem.terrain.cell_size() * 0.5).max(f64::MIN_POSITIVE);
-    let count = ((ws.spline.length() / half).ceil() as usize)
-        .max(ws.path.len())
-        .clamp(3, utility::MAX_SAMPLES * 4);
-    let path: Vec<[f64; 2]> = ws.spline.sample_vec(count).iter().map(|p| p.p).collect();
+    let path = ws.spline.sample_max_step(half, utility::MAX_SAMPLES * 4);
     let (order, unvisited) = visit_order(&problem.checkpoints, &path, settings.radius);
     let min_clearance = min_clearance(problem.terrain, &path, settings.ceiling);
     Ok(PlanResult {
