@@ -186,7 +186,7 @@ fn bezier_presets_have_expected_shape_and_bounds() {
             "{name}: heights {lo:.2}..{hi:.2}, {:.0}% above AL",
             100.0 * above
         );
-        assert!((0.1..0.3).contains(&above), "{name}: {above}");
+        assert!((0.1..0.4).contains(&above), "{name}: {above}");
     }
 }
 

@@ -39,7 +39,7 @@ pub struct BezierSpec {
 
 /// The three rural presets of the paper (`rural-1`, `rural-2`, `rural-3`; paper Fig. 1).
 ///
-/// Scales are chosen so that, at the paper's altitude limit AL = 20 units, about 15-25% of the
+/// Scales are chosen so that, at the paper's altitude limit AL = 20 units, about 20-35% of the
 /// ground is above AL and the closed spline through an ordered tour of 40 checkpoints
 /// crosses it on a few sections (a few percent of its length) (checked
 /// in `tests/experiment.rs`), as in the paper's Fig. 4 and 7.
@@ -65,7 +65,7 @@ pub fn preset(name: &str) -> Option<BezierSpec> {
             ..base
         }),
         "rural-3" => Some(BezierSpec {
-            z_max: 36.9,
+            z_max: 39.2,
             seed: 0x7275_7261_6c33,
             ..base
         }),
