@@ -99,14 +99,17 @@ pub const ENV_NAMES: [&str; 6] = [
 /// Number of checkpoints in every test case (paper section 2.2).
 pub const CHECKPOINTS: usize = 40;
 
-/// The paper's Table 1 settings (rural-1..3), from [`Settings::table1`].
+/// The paper's Table 1 settings (rural-1..3), from [`Settings::table1`]. The study counts
+/// collided path points as eq. 22 does (no conservative piece check, which `terraplan plan`
+/// uses for flyable paths), so that its numbers compare with the paper's.
 pub fn table1_settings() -> Settings {
-    Settings::table1()
+    Settings::table1().with_conservative(false)
 }
 
-/// The paper's Table 2 settings (rural-4; urban with `ceiling` 6), from [`Settings::table2`].
+/// The paper's Table 2 settings (rural-4; urban with `ceiling` 6), from [`Settings::table2`],
+/// with eq. 22's point count as in [`table1_settings`].
 pub fn table2_settings() -> Settings {
-    Settings::table2()
+    Settings::table2().with_conservative(false)
 }
 
 /// One test case: terrain, checkpoints, settings.

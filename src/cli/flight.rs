@@ -144,7 +144,7 @@ impl FlightOpts {
 }
 
 /// Draw `map.png` for a route, with the legs of `built` (if any) and violations marked.
-fn draw_map(
+pub(crate) fn draw_map(
     route: &PlannedRoute,
     built: Option<&Built>,
     violations: &[[f64; 2]],

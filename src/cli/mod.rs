@@ -61,11 +61,3 @@ pub fn run(cli: Cli) -> CmdResult {
         Command::Experiment(a) => experiment::run(a),
     }
 }
-
-/// The failure every not-yet-built command returns (no panics on the command line).
-pub(crate) fn not_built(what: &str) -> crate::error::Failure {
-    crate::error::Failure::new(
-        crate::error::Exit::Internal,
-        anyhow::anyhow!("{what} is not built yet"),
-    )
-}

@@ -289,6 +289,23 @@ pub fn run(args: PlanArgs) -> CmdResult {
     // No flyable mission from a path that still collides: the plan files stay for inspection.
     let collided = result.utility.f4 > 0.5;
     let mission = if collided {
+        // Best effort: show the path and mark its pieces that come too close to the terrain.
+        let limit = settings.ceiling - settings.clearance;
+        let n = route.path.len();
+        let marks: Vec<[f64; 2]> = (0..n)
+            .filter(|&k| {
+                dem.max_height_on_segment(route.path[k], route.path[(k + 1) % n])
+                    .is_none_or(|h| h > limit)
+            })
+            .map(|k| route.path[k])
+            .collect();
+        let _ = super::flight::draw_map(
+            &route,
+            None,
+            &marks,
+            &args.out,
+            "REFUSED: the planned path still collides".into(),
+        );
         None
     } else {
         super::flight::after_plan(&route, &args.flight, &args.out)?
@@ -338,9 +355,10 @@ pub fn run(args: PlanArgs) -> CmdResult {
             Exit::Infeasible,
             anyhow!(
                 "the best path found still comes closer than {} m to the terrain at {} of its points; \
-                 no mission files were written (try more --generations, a higher --ceiling, or another --seed)",
+                 no mission files were written ({} marks where; try more --generations, a higher --ceiling, or another --seed)",
                 settings.clearance,
-                result.utility.f4
+                result.utility.f4,
+                args.out.join("map.png").display()
             ),
         ));
     }

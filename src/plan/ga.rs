@@ -24,7 +24,7 @@ use rayon::prelude::*;
 
 use crate::terrain::{Rect, Terrain};
 
-use super::utility::{Evaluator, GridCache, Heights, Sampling, Workspace};
+use super::utility::{CellMaxGrid, Evaluator, GridCache, Heights, Sampling, Workspace};
 use super::{GenerationRecord, Settings, Utility};
 
 /// Relative fitness gain below which a feasible run counts as stalled (early stop).
@@ -112,9 +112,17 @@ pub fn make_evaluator<'a>(
             x_max: bounds.x_max + mx,
             y_max: bounds.y_max + my,
         };
-        // A quarter cell: re-interpolating a bilinear DEM this finely stays within a small
-        // fraction of its post differences of the terrain itself.
-        Heights::Grid(GridCache::new(terrain, region, 0.25 * cell, 4_000_000))
+        if s.conservative {
+            // Half a cell, as fine as the path samples: each piece touches at most four cache
+            // cells, each holding the highest post of the DEM cells it meets.
+            Heights::CellMax(CellMaxGrid::new(terrain, region, 0.5 * cell, 4_000_000))
+        } else {
+            // A quarter cell: re-interpolating a bilinear DEM this finely stays within a small
+            // fraction of its post differences of the terrain itself.
+            Heights::Grid(GridCache::new(terrain, region, 0.25 * cell, 4_000_000))
+        }
+    } else if s.conservative && !s.paper {
+        Heights::Segments(terrain)
     } else {
         Heights::Direct(terrain)
     };

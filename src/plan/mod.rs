@@ -163,6 +163,11 @@ pub struct Settings {
     /// Evaluate heights on a bilinear grid resampled once from the terrain at a quarter cell
     /// (an improvement beyond the paper; the final utility is recomputed on the terrain itself).
     pub terrain_cache: bool,
+    /// f4 judges every path piece by the highest ground it crosses
+    /// ([`Terrain::max_height_on_segment`], the rule the mission build and `check` apply to
+    /// flown legs) instead of the height at the path points (eq. 22). Not in the paper; on by
+    /// default so that planned paths can be flown, off in paper mode and in the paper's study.
+    pub conservative: bool,
     /// Stop early once the best path is feasible (all checkpoints visited, nothing collided) and
     /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
     /// (not in the paper).
@@ -231,6 +236,7 @@ impl Settings {
             aco: AcoSettings::default(),
             sampling: Sampling::HalfCell,
             terrain_cache: true,
+            conservative: true,
             stall_generations: None,
             anchor_checkpoints: true,
             smart_insertion: false,
@@ -246,6 +252,7 @@ impl Settings {
         if paper {
             self.aco.polish = false;
             self.terrain_cache = false;
+            self.conservative = false;
             self.stall_generations = None;
             self.anchor_checkpoints = false;
             self.smart_insertion = false;
@@ -339,7 +346,13 @@ impl Settings {
         self.stall_generations = g;
         self
     }
-    /// Set the terrain height cache (ignored in paper mode).
+    /// Set the conservative f4 (ignored in paper mode).
+    pub fn with_conservative(mut self, on: bool) -> Self {
+        self.conservative = on;
+        self
+    }
+
+    /// Use the terrain cache (ignored in paper mode).
     pub fn with_terrain_cache(mut self, on: bool) -> Self {
         self.terrain_cache = on;
         self

@@ -6,7 +6,12 @@
 //! * `f2` (eq. 20): number of checkpoints whose closest distance to the path exceeds `Rc`.
 //! * `f3` (eq. 21): the sum of those closest distances.
 //! * `f4` (eq. 22): number of path points with `AL - terrain < Sd` (a point outside the terrain or
-//!   over a void counts as collided: it cannot be shown safe).
+//!   over a void counts as collided: it cannot be shown safe). In the default (conservative)
+//!   mode, beyond the paper, a path point counts as collided when the ground anywhere along the
+//!   piece of path from it to the next point comes within `Sd` of AL, judged by
+//!   [`Terrain::max_height_on_segment`] (for a DEM: the highest post of every cell crossed),
+//!   which is the rule the mission build and `terraplan check` apply to the flown legs. Point
+//!   samples alone miss ridges between samples on coarse DEMs.
 //! * `f5` (eq. 23): number of control points where the control polygon turns sharper than
 //!   `theta_S`, i.e. where the angle between the segments to the previous and the next control
 //!   point is below `theta_S` (a straight pass is 180 degrees). The polygon is closed, so every
@@ -72,15 +77,158 @@ pub enum Heights<'a> {
     Direct(&'a dyn Terrain),
     /// A bilinear grid sampled from the terrain once (faster for expensive terrains).
     Grid(GridCache),
+    /// Conservative: the highest ground along each path piece, from the terrain itself.
+    Segments(&'a dyn Terrain),
+    /// Conservative, cached: the highest ground of every cache cell a path piece touches.
+    CellMax(CellMaxGrid),
 }
 
 impl Heights<'_> {
+    /// True when f4 judges path pieces (conservative) rather than points.
+    pub fn conservative(&self) -> bool {
+        matches!(self, Heights::Segments(_) | Heights::CellMax(_))
+    }
+
+    /// Highest ground along the path piece `a -> b` for the conservative variants, the height
+    /// at `a` for the point variants; `None` when it cannot be shown (void, outside).
     #[inline]
-    fn height(&self, x: f64, y: f64) -> Option<f64> {
+    fn piece_height(&self, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
         match self {
-            Heights::Direct(t) => t.height(x, y),
-            Heights::Grid(g) => g.height(x, y),
+            Heights::Direct(t) => t.height(a[0], a[1]),
+            Heights::Grid(g) => g.height(a[0], a[1]),
+            Heights::Segments(t) => t.max_height_on_segment(a, b),
+            Heights::CellMax(g) => g.max_on_segment(a, b),
         }
+    }
+}
+
+/// Square cells over a region, each holding the highest ground of the terrain anywhere in it
+/// (for a DEM: the highest post of every DEM cell the square touches, from
+/// [`Terrain::max_height_on_segment`] along its four edges, which cross every DEM cell that
+/// meets the square without containing it). A void or uncovered cell holds NaN.
+pub struct CellMaxGrid {
+    x0: f64,
+    y0: f64,
+    step: f64,
+    nx: usize,
+    ny: usize,
+    v: Vec<f64>,
+}
+
+impl CellMaxGrid {
+    /// Cells of `step` (grown by 1.5x while there would be more than `max_cells`) over
+    /// `region` clipped to the terrain bounds.
+    pub fn new(terrain: &dyn Terrain, region: Rect, step: f64, max_cells: usize) -> Self {
+        use rayon::prelude::*;
+        let tb = terrain.bounds();
+        let b = Rect {
+            x_min: region.x_min.max(tb.x_min),
+            y_min: region.y_min.max(tb.y_min),
+            x_max: region.x_max.min(tb.x_max),
+            y_max: region.y_max.min(tb.y_max),
+        };
+        let mut step = step.max(1e-9);
+        let dims = |step: f64| {
+            (
+                ((b.width() / step).ceil() as usize).max(1),
+                ((b.height() / step).ceil() as usize).max(1),
+            )
+        };
+        while {
+            let (nx, ny) = dims(step);
+            nx.saturating_mul(ny) > max_cells
+        } {
+            step *= 1.5;
+        }
+        let (nx, ny) = dims(step);
+        // Grid line coordinates, the last ones clamped onto the bounds.
+        let xs: Vec<f64> = (0..=nx)
+            .map(|i| (b.x_min + i as f64 * step).min(b.x_max))
+            .collect();
+        let ys: Vec<f64> = (0..=ny)
+            .map(|j| (b.y_min + j as f64 * step).min(b.y_max))
+            .collect();
+        let nan = |h: Option<f64>| h.filter(|h| !h.is_nan()).unwrap_or(f64::NAN);
+        // Horizontal edges: (ny + 1) rows of nx; vertical edges: ny rows of (nx + 1).
+        let horiz: Vec<f64> = (0..=ny)
+            .into_par_iter()
+            .flat_map_iter(|j| {
+                let (xs, y) = (&xs, ys[j]);
+                (0..nx).map(move |i| nan(terrain.max_height_on_segment([xs[i], y], [xs[i + 1], y])))
+            })
+            .collect();
+        let vert: Vec<f64> = (0..ny)
+            .into_par_iter()
+            .flat_map_iter(|j| {
+                let (xs, y0, y1) = (&xs, ys[j], ys[j + 1]);
+                (0..=nx).map(move |i| nan(terrain.max_height_on_segment([xs[i], y0], [xs[i], y1])))
+            })
+            .collect();
+        // NaN-propagating max: a cell touching a void is unknown.
+        let m = |a: f64, b: f64| {
+            if a.is_nan() || b.is_nan() {
+                f64::NAN
+            } else {
+                a.max(b)
+            }
+        };
+        let mut v = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let h = m(
+                    m(horiz[j * nx + i], horiz[(j + 1) * nx + i]),
+                    m(vert[j * (nx + 1) + i], vert[j * (nx + 1) + i + 1]),
+                );
+                v.push(h);
+            }
+        }
+        CellMaxGrid {
+            x0: b.x_min,
+            y0: b.y_min,
+            step,
+            nx,
+            ny,
+            v,
+        }
+    }
+
+    /// The cell step actually used.
+    pub fn step(&self) -> f64 {
+        self.step
+    }
+
+    #[inline]
+    fn cell(&self, p: [f64; 2]) -> Option<(usize, usize)> {
+        let fx = (p[0] - self.x0) / self.step;
+        let fy = (p[1] - self.y0) / self.step;
+        // A point exactly on the far bounds belongs to the last cell.
+        if !(fx >= 0.0 && fy >= 0.0 && fx <= self.nx as f64 && fy <= self.ny as f64) {
+            return None;
+        }
+        Some((
+            (fx as usize).min(self.nx - 1),
+            (fy as usize).min(self.ny - 1),
+        ))
+    }
+
+    /// Highest ground over every cell the segment `a -> b` can touch (all cells of the
+    /// rectangle spanned by the cells of its ends: exact for pieces shorter than a cell, a
+    /// superset for longer ones); `None` outside the grid or over a void.
+    #[inline]
+    pub fn max_on_segment(&self, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
+        let (ia, ja) = self.cell(a)?;
+        let (ib, jb) = self.cell(b)?;
+        let mut best = f64::NEG_INFINITY;
+        for j in ja.min(jb)..=ja.max(jb) {
+            for i in ia.min(ib)..=ia.max(ib) {
+                let h = self.v[j * self.nx + i];
+                if h.is_nan() {
+                    return None;
+                }
+                best = best.max(h);
+            }
+        }
+        Some(best)
     }
 }
 
@@ -227,9 +375,11 @@ impl Evaluator<'_> {
     pub fn mark_collisions(&self, ws: &mut Workspace) {
         let limit = self.ceiling - self.clearance;
         ws.hit.clear();
-        for p in &ws.path {
+        let n = ws.path.len();
+        for k in 0..n {
+            let (a, b) = (ws.path[k], ws.path[(k + 1) % n]);
             ws.hit
-                .push(collided(self.heights.height(p[0], p[1]), limit));
+                .push(collided(self.heights.piece_height(a, b), limit));
         }
     }
 
@@ -277,6 +427,13 @@ impl Evaluator<'_> {
             Heights::Direct(t) => {
                 for p in &ws.path {
                     f4 += collided(t.height(p[0], p[1]), limit) as usize;
+                }
+            }
+            h => {
+                let n = ws.path.len();
+                for k in 0..n {
+                    let (a, b) = (ws.path[k], ws.path[(k + 1) % n]);
+                    f4 += collided(h.piece_height(a, b), limit) as usize;
                 }
             }
         }
