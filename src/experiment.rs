@@ -78,8 +78,8 @@ pub enum ExperimentError {
         run: usize,
         /// Seed of the run.
         seed: u64,
-        /// The planner's error.
-        source: plan::PlanError,
+        /// The planner's error (boxed: it is large and rare).
+        source: Box<plan::PlanError>,
     },
     /// Writing an output failed.
     #[error("{path}: {reason}")]
@@ -633,7 +633,7 @@ pub fn run_experiment(
                     method: method_name(method).to_string(),
                     run: r,
                     seed,
-                    source: e,
+                    source: Box::new(e),
                 }
             })?;
             let (visits_all, no_collided_point) =

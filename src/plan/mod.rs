@@ -16,6 +16,7 @@
 //! of threads.
 
 pub mod aco;
+pub mod detour;
 pub mod fcm;
 pub mod ga;
 pub mod init;
@@ -768,6 +769,60 @@ pub fn run(
             repaired += new_ctrl.len() - ctrl.len();
             out.best = genome;
             out.best_utility = u;
+        }
+        // Still collided: reroute the collided stretches around the high ground on a grid of
+        // safe cells (detour repair), polish, and keep the result when it is better.
+        if out.best_utility.f4 > 0.5 && settings.conservative {
+            let owned;
+            let grid = match &eval.heights {
+                utility::Heights::CellMax(g) => g,
+                _ => {
+                    let b = eval.bounds;
+                    owned = utility::CellMaxGrid::new(
+                        problem.terrain,
+                        b,
+                        0.5 * problem.terrain.cell_size(),
+                        4_000_000,
+                    );
+                    &owned
+                }
+            };
+            let mut ctrl = Vec::new();
+            eval.denormalise(&out.best, &mut ctrl);
+            let centres: Vec<Option<[f64; 2]>> = match anchors.as_ref() {
+                Some(a) => a.centres.clone(),
+                None => vec![None; ctrl.len()],
+            };
+            let anchor_radius = anchors
+                .as_ref()
+                .map(|a| (a.rx * eval.bounds.width()).min(a.ry * eval.bounds.height()))
+                .unwrap_or(0.0);
+            if let Some((new_ctrl, new_centres)) =
+                detour::reroute(&eval, grid, &ctrl, &centres, anchor_radius, &mut ws)
+            {
+                let mut genome = eval.normalise(&new_ctrl);
+                let mut new_anchors = anchors.clone();
+                if let Some(a) = new_anchors.as_mut() {
+                    a.centres = new_centres;
+                    a.project(&mut genome);
+                }
+                let mut u = eval.evaluate(&genome, &mut ws);
+                local_search_evaluations += 1;
+                local_search_evaluations += ga::pattern_search(
+                    &eval,
+                    &mut genome,
+                    &mut u,
+                    new_anchors.as_ref(),
+                    0.25 * start,
+                    min_step,
+                    settings.local_search,
+                );
+                if u.f < out.best_utility.f {
+                    repaired += new_ctrl.len().saturating_sub(ctrl.len());
+                    out.best = genome;
+                    out.best_utility = u;
+                }
+            }
         }
         out.evaluations += local_search_evaluations;
     }

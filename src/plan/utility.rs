@@ -197,6 +197,30 @@ impl CellMaxGrid {
         self.step
     }
 
+    /// Number of cells along x and y.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.nx, self.ny)
+    }
+
+    /// Centre of cell `(i, j)`.
+    pub fn centre(&self, i: usize, j: usize) -> [f64; 2] {
+        [
+            self.x0 + (i as f64 + 0.5) * self.step,
+            self.y0 + (j as f64 + 0.5) * self.step,
+        ]
+    }
+
+    /// Highest ground of cell `(i, j)` (`None` over a void or outside the coverage).
+    pub fn value(&self, i: usize, j: usize) -> Option<f64> {
+        let h = self.v[j * self.nx + i];
+        (!h.is_nan()).then_some(h)
+    }
+
+    /// The cell holding `p`.
+    pub fn cell_of(&self, p: [f64; 2]) -> Option<(usize, usize)> {
+        self.cell(p)
+    }
+
     #[inline]
     fn cell(&self, p: [f64; 2]) -> Option<(usize, usize)> {
         let fx = (p[0] - self.x0) / self.step;
@@ -216,8 +240,16 @@ impl CellMaxGrid {
     /// superset for longer ones); `None` outside the grid or over a void.
     #[inline]
     pub fn max_on_segment(&self, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
-        let (ia, ja) = self.cell(a)?;
-        let (ib, jb) = self.cell(b)?;
+        self.rect_max(self.cell(a)?, self.cell(b)?)
+    }
+
+    /// Highest ground over the rectangle of cells spanned by two cells (`None` over a void).
+    #[inline(always)]
+    fn rect_max(&self, (ia, ja): (usize, usize), (ib, jb): (usize, usize)) -> Option<f64> {
+        if ia == ib && ja == jb {
+            let h = self.v[ja * self.nx + ia];
+            return (!h.is_nan()).then_some(h);
+        }
         let mut best = f64::NEG_INFINITY;
         for j in ja.min(jb)..=ja.max(jb) {
             for i in ia.min(ib)..=ia.max(ib) {
@@ -345,6 +377,8 @@ pub struct Workspace {
     pub piece: Vec<u32>,
     /// Whether each sample is collided (eq. 22); filled by [`Evaluator::mark_collisions`].
     pub hit: Vec<bool>,
+    /// Cache cell of each sample (conservative cached f4).
+    cells: Vec<Option<(usize, usize)>>,
     boxes: Vec<[f64; 4]>,
     supers: Vec<[f64; 4]>,
 }
@@ -427,6 +461,18 @@ impl Evaluator<'_> {
             Heights::Direct(t) => {
                 for p in &ws.path {
                     f4 += collided(t.height(p[0], p[1]), limit) as usize;
+                }
+            }
+            Heights::CellMax(g) => {
+                ws.cells.clear();
+                ws.cells.extend(ws.path.iter().map(|p| g.cell(*p)));
+                let n = ws.cells.len();
+                for k in 0..n {
+                    let h = match (ws.cells[k], ws.cells[if k + 1 == n { 0 } else { k + 1 }]) {
+                        (Some(a), Some(b)) => g.rect_max(a, b),
+                        _ => None,
+                    };
+                    f4 += collided(h, limit) as usize;
                 }
             }
             h => {

@@ -1,0 +1,368 @@
+//! Detour repair (beyond the paper; default mode with the conservative f4 only).
+//!
+//! The GA and its local search sometimes end with a path that still crosses high ground: a
+//! massif in the way of the tour, which moving a few control points cannot clear. This step
+//! takes each collided stretch of the best path in turn, finds the shortest way around it on a
+//! grid of safe cells (A*, 8-connected, over [`CellMaxGrid`] cells whose highest ground is at most
+//! `AL - Sd`, preferring cells with a safe ring around them so the spline has room to bend),
+//! pulls that way taut into a few straight safe runs, and replaces the control points of the
+//! stretch with the run ends. Checkpoint-anchored control points inside the stretch become
+//! intermediate goals of the search, so every checkpoint keeps its control point. The caller
+//! polishes the result with the pattern search and keeps it only when the utility improves.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use super::utility::{CellMaxGrid, Evaluator, Workspace};
+use crate::terrain::Rect;
+
+/// At most this many collided stretches are repaired per call.
+const MAX_STRETCHES: usize = 24;
+/// Path samples kept between the collided stretch and the entry/exit points.
+const BACK_OFF: usize = 3;
+
+/// Safe-cell map over the design box.
+struct SafeMap<'g> {
+    grid: &'g CellMaxGrid,
+    limit: f64,
+    /// Cell usable (inside the design box and highest ground <= limit).
+    ok: Vec<bool>,
+    /// Cell usable and all 8 neighbours usable.
+    roomy: Vec<bool>,
+}
+
+impl<'g> SafeMap<'g> {
+    fn new(grid: &'g CellMaxGrid, bounds: Rect, limit: f64) -> Self {
+        let (nx, ny) = grid.dims();
+        let mut ok = vec![false; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = grid.centre(i, j);
+                ok[j * nx + i] =
+                    bounds.contains(c[0], c[1]) && grid.value(i, j).is_some_and(|h| h <= limit);
+            }
+        }
+        let mut roomy = vec![false; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                if !ok[j * nx + i] {
+                    continue;
+                }
+                let mut all = true;
+                'n: for dj in -1i64..=1 {
+                    for di in -1i64..=1 {
+                        let (a, b) = (i as i64 + di, j as i64 + dj);
+                        if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
+                            continue;
+                        }
+                        if !ok[b as usize * nx + a as usize] {
+                            all = false;
+                            break 'n;
+                        }
+                    }
+                }
+                roomy[j * nx + i] = all;
+            }
+        }
+        SafeMap {
+            grid,
+            limit,
+            ok,
+            roomy,
+        }
+    }
+
+    /// The straight segment `a -> b` stays over safe cells (walked in pieces shorter than a
+    /// cell, each judged by every cell it can touch).
+    fn segment_safe(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        let n = ((len / (0.5 * self.grid.step())).ceil() as usize).max(1);
+        let mut p = a;
+        for k in 1..=n {
+            let t = k as f64 / n as f64;
+            let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+            if self
+                .grid
+                .max_on_segment(p, q)
+                .is_none_or(|h| h > self.limit)
+            {
+                return false;
+            }
+            p = q;
+        }
+        true
+    }
+
+    /// The usable cell nearest to `p` within `radius` (itself when usable).
+    fn nearest_ok(&self, p: [f64; 2], radius: f64) -> Option<usize> {
+        let (nx, ny) = self.grid.dims();
+        let (ci, cj) = self.grid.cell_of(p)?;
+        let r = (radius / self.grid.step()).ceil() as i64;
+        let mut best: Option<(f64, usize)> = None;
+        for dj in -r..=r {
+            for di in -r..=r {
+                let (a, b) = (ci as i64 + di, cj as i64 + dj);
+                if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
+                    continue;
+                }
+                let k = b as usize * nx + a as usize;
+                if !self.ok[k] {
+                    continue;
+                }
+                let c = self.grid.centre(a as usize, b as usize);
+                let d = ((c[0] - p[0]).powi(2) + (c[1] - p[1]).powi(2)).sqrt();
+                if d <= radius && best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, k));
+                }
+            }
+        }
+        best.map(|(_, k)| k)
+    }
+
+    /// A* from cell `s` to cell `t` over usable cells; steps into cells without a safe ring
+    /// cost three times their length. Returns the cell sequence.
+    fn route(&self, s: usize, t: usize) -> Option<Vec<usize>> {
+        #[derive(PartialEq)]
+        struct Node(f64, usize);
+        impl Eq for Node {}
+        impl PartialOrd for Node {
+            fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+                Some(self.cmp(o))
+            }
+        }
+        impl Ord for Node {
+            fn cmp(&self, o: &Self) -> Ordering {
+                o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+            }
+        }
+        let (nx, ny) = self.grid.dims();
+        let (ti, tj) = ((t % nx) as f64, (t / nx) as f64);
+        let hfun = |k: usize| {
+            let (i, j) = ((k % nx) as f64, (k / nx) as f64);
+            ((i - ti).powi(2) + (j - tj).powi(2)).sqrt()
+        };
+        let mut g = vec![f64::INFINITY; nx * ny];
+        let mut from = vec![usize::MAX; nx * ny];
+        let mut heap = BinaryHeap::new();
+        g[s] = 0.0;
+        heap.push(Node(hfun(s), s));
+        while let Some(Node(_, k)) = heap.pop() {
+            if k == t {
+                let mut out = vec![t];
+                let mut c = t;
+                while c != s {
+                    c = from[c];
+                    out.push(c);
+                }
+                out.reverse();
+                return Some(out);
+            }
+            let (i, j) = ((k % nx) as i64, (k / nx) as i64);
+            for dj in -1i64..=1 {
+                for di in -1i64..=1 {
+                    if di == 0 && dj == 0 {
+                        continue;
+                    }
+                    let (a, b) = (i + di, j + dj);
+                    if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
+                        continue;
+                    }
+                    let q = b as usize * nx + a as usize;
+                    if !self.ok[q] {
+                        continue;
+                    }
+                    // No corner cutting between two unusable cells.
+                    if di != 0
+                        && dj != 0
+                        && !self.ok[j as usize * nx + a as usize]
+                        && !self.ok[b as usize * nx + i as usize]
+                    {
+                        continue;
+                    }
+                    let step = if di != 0 && dj != 0 {
+                        std::f64::consts::SQRT_2
+                    } else {
+                        1.0
+                    };
+                    let w = if self.roomy[q] || q == t { 1.0 } else { 3.0 };
+                    let ng = g[k] + step * w;
+                    if ng < g[q] {
+                        g[q] = ng;
+                        from[q] = k;
+                        heap.push(Node(ng + hfun(q), q));
+                    }
+                }
+            }
+        }
+        None
+    }
+
+    /// Pull a cell route taut: from each kept point, jump to the farthest later route point
+    /// reachable by a safe straight segment no longer than `max_len`.
+    fn taut(&self, pts: &[[f64; 2]], max_len: f64) -> Vec<[f64; 2]> {
+        let mut out = vec![pts[0]];
+        let mut i = 0;
+        while i + 1 < pts.len() {
+            let mut j = i + 1;
+            for k in (i + 2..pts.len()).rev() {
+                let d = ((pts[k][0] - pts[i][0]).powi(2) + (pts[k][1] - pts[i][1]).powi(2)).sqrt();
+                if d <= max_len && self.segment_safe(pts[i], pts[k]) {
+                    j = k;
+                    break;
+                }
+            }
+            out.push(pts[j]);
+            i = j;
+        }
+        out
+    }
+}
+
+/// Control points with their anchor centres (`None` for a free point).
+pub type Rerouted = (Vec<[f64; 2]>, Vec<Option<[f64; 2]>>);
+
+/// The control points and anchor centres after rerouting collided stretches of the path
+/// through `ctrl`, or `None` when nothing could be rerouted. `anchor_radius` is how far (local
+/// units) an anchored control point may sit from its checkpoint; `bounds` the design box (in
+/// local units, matching `Evaluator::bounds`).
+pub fn reroute(
+    eval: &Evaluator,
+    grid: &CellMaxGrid,
+    ctrl: &[[f64; 2]],
+    centres: &[Option<[f64; 2]>],
+    anchor_radius: f64,
+    ws: &mut Workspace,
+) -> Option<Rerouted> {
+    let limit = eval.ceiling - eval.clearance;
+    let map = SafeMap::new(grid, eval.bounds, limit);
+    let b = eval.bounds;
+    let max_len = (10.0 * grid.step()).max(0.01 * (b.width().hypot(b.height())));
+    let mut ctrl = ctrl.to_vec();
+    let mut centres = centres.to_vec();
+    centres.resize(ctrl.len(), None);
+    let mut changed = false;
+    let mut skip = 0usize;
+    for _ in 0..MAX_STRETCHES {
+        eval.evaluate_points(&ctrl, ws);
+        eval.mark_collisions(ws);
+        let n = ws.path.len();
+        let src = ws.spline.source_indices().to_vec();
+        if n < 8 || src.len() < 3 {
+            break;
+        }
+        // Collided stretches as (first, last) sample indices, cyclic.
+        let Some(start) = (0..n).find(|&k| !ws.hit[k]) else {
+            break;
+        };
+        let mut runs = Vec::new();
+        let mut k = 0;
+        while k < n {
+            let idx = (start + k) % n;
+            if ws.hit[idx] {
+                let first = idx;
+                let mut len = 0;
+                while k < n && ws.hit[(start + k) % n] {
+                    k += 1;
+                    len += 1;
+                }
+                runs.push((first, len));
+            } else {
+                k += 1;
+            }
+        }
+        let Some(&(first, len)) = runs.get(skip) else {
+            break;
+        };
+        let entry = (first + n - BACK_OFF) % n;
+        let exit = (first + len - 1 + BACK_OFF + 1) % n;
+        let (pe, px) = (src[ws.piece[entry] as usize], src[ws.piece[exit] as usize]);
+        let m = ctrl.len();
+        // Control points between entry and exit along the path: pe+1 ..= px (cyclic).
+        let between = (px + m - pe) % m;
+        if between + 2 >= m {
+            skip += 1;
+            continue;
+        }
+        let (ep, xp) = (ws.path[entry], ws.path[exit]);
+        let mut goals = vec![(ep, None)];
+        for d in 1..=between {
+            let j = (pe + d) % m;
+            if let Some(c) = centres[j] {
+                goals.push((ctrl[j], Some(c)));
+            }
+        }
+        goals.push((xp, None));
+        // Route between consecutive goals.
+        let mut pts: Vec<[f64; 2]> = Vec::new();
+        let mut new_centres: Vec<Option<[f64; 2]>> = Vec::new();
+        let mut failed = false;
+        let mut cells = Vec::with_capacity(goals.len());
+        for (g, c) in &goals {
+            let radius = match c {
+                Some(_) => anchor_radius,
+                None => 2.0 * grid.step(),
+            };
+            // An anchored point may move within its disk around the checkpoint.
+            let around = c.map(|c| [b.x_min + c[0] * b.width(), b.y_min + c[1] * b.height()]);
+            match map.nearest_ok(around.unwrap_or(*g), radius) {
+                Some(k) => cells.push(k),
+                None => {
+                    failed = true;
+                    break;
+                }
+            }
+        }
+        if !failed {
+            for w in 0..goals.len() - 1 {
+                let Some(route) = map.route(cells[w], cells[w + 1]) else {
+                    failed = true;
+                    break;
+                };
+                let (nx, _) = grid.dims();
+                let mut line: Vec<[f64; 2]> =
+                    route.iter().map(|&k| grid.centre(k % nx, k / nx)).collect();
+                // Keep the goals themselves (entry/exit lie on the old, safe path).
+                if goals[w].1.is_none() {
+                    line[0] = goals[w].0;
+                }
+                if w + 2 == goals.len() {
+                    *line.last_mut().unwrap() = goals[w + 1].0;
+                }
+                let tight = map.taut(&line, max_len);
+                for (q, p) in tight.iter().enumerate() {
+                    if q == 0 && w > 0 {
+                        continue; // the previous leg's end
+                    }
+                    pts.push(*p);
+                    let is_goal_end = q == tight.len() - 1;
+                    let anchor = if q == 0 {
+                        goals[w].1
+                    } else if is_goal_end {
+                        goals[w + 1].1
+                    } else {
+                        None
+                    };
+                    new_centres.push(anchor);
+                }
+            }
+        }
+        if failed || pts.len() < 2 {
+            skip += 1;
+            continue;
+        }
+        // Rebuild: ctrl[..=pe], detour points, ctrl[px+1..] (cyclic, by rotation to pe = 0).
+        let rot: Vec<usize> = (0..m).map(|d| (pe + d) % m).collect();
+        let mut nc = vec![ctrl[rot[0]]];
+        let mut ncent = vec![centres[rot[0]]];
+        nc.extend_from_slice(&pts);
+        ncent.extend_from_slice(&new_centres);
+        for &j in &rot[between + 1..] {
+            nc.push(ctrl[j]);
+            ncent.push(centres[j]);
+        }
+        ctrl = nc;
+        centres = ncent;
+        changed = true;
+    }
+    changed.then_some((ctrl, centres))
+}
