@@ -311,7 +311,8 @@ fn a_path_through_a_wall_counts_its_collided_points() {
         .with_ceiling(50.0)
         .with_clearance(10.0)
         .with_radius(5.0)
-        .with_sampling(Sampling::Points(2000));
+        .with_sampling(Sampling::Points(2000))
+        .with_conservative(false);
     // A ring of radius 350 around (500, 500) reaches x = 850: the part beyond x = 800 collides.
     let ctrl = ring(24, [500.0, 500.0], 350.0);
     let ev = evaluator(&t, &ctrl, &s);
@@ -335,6 +336,41 @@ fn a_path_through_a_wall_counts_its_collided_points() {
     let want = 10.0 * u.f1 + 1000.0 * u.f4;
     assert!((u.f - want).abs() < 1e-6 * want);
     assert!((u.fitness - 1.0 / u.f).abs() < 1e-15);
+}
+
+/// The default (conservative) f4 judges every path piece by the highest ground along it: the
+/// same points as eq. 22, plus the piece that enters the wall from outside. The cached variant
+/// (cells of half a terrain cell) may add the pieces within one cache cell of the wall, never
+/// fewer.
+#[test]
+fn the_conservative_f4_counts_every_piece_that_touches_the_wall() {
+    let t = Wall { wall_x: 800.0 };
+    let base = Settings::table2()
+        .with_ceiling(50.0)
+        .with_clearance(10.0)
+        .with_radius(5.0)
+        .with_sampling(Sampling::Points(2000));
+    let ctrl = ring(24, [500.0, 500.0], 350.0);
+    let samples = ClosedSpline::new(&ctrl).sample_vec(2000);
+    let points = samples.iter().filter(|p| p.p[0] > 800.0).count();
+    let mut ws = utility::Workspace::default();
+    let exact = plan::ga::make_evaluator(&t, &ctrl, &base, false).evaluate_points(&ctrl, &mut ws);
+    assert_eq!(
+        exact.f4 as usize,
+        points + 1,
+        "one entering piece more than the points"
+    );
+    let cached = plan::ga::make_evaluator(&t, &ctrl, &base, true).evaluate_points(&ctrl, &mut ws);
+    // Pieces are ~1.1 long, cache cells 2.5: at most a few more on each side of the arc.
+    assert!(
+        cached.f4 as usize >= points + 1 && cached.f4 as usize <= points + 12,
+        "cached {} vs points {points}",
+        cached.f4
+    );
+    // And no piece clear of the wall by more than two cache cells is counted.
+    let far = ring(24, [500.0, 500.0], 290.0);
+    let none = plan::ga::make_evaluator(&t, &far, &base, true).evaluate_points(&far, &mut ws);
+    assert_eq!(none.f4, 0.0);
 }
 
 #[test]

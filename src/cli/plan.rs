@@ -86,8 +86,9 @@ pub struct PlanArgs {
     /// Pattern-search evaluations on the best path after the GA (0 = none; off with --paper).
     #[arg(long, default_value_t = 2000)]
     pub local_search: u64,
-    /// Faithful to the paper: no tour polish, terrain cache, early stop, checkpoint anchoring,
-    /// local search or reachability check.
+    /// Faithful to the paper: no tour polish, terrain cache, conservative piece check (f4 counts
+    /// path points), early stop, checkpoint anchoring, local search, detour repair or
+    /// reachability check.
     #[arg(long)]
     pub paper: bool,
     /// Options for turning the planned path into a flyable mission.
