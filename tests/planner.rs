@@ -363,7 +363,7 @@ fn the_conservative_f4_counts_every_piece_that_touches_the_wall() {
     let cached = plan::ga::make_evaluator(&t, &ctrl, &base, true).evaluate_points(&ctrl, &mut ws);
     // Pieces are ~1.1 long, cache cells 2.5: at most a few more on each side of the arc.
     assert!(
-        cached.f4 as usize >= points + 1 && cached.f4 as usize <= points + 12,
+        cached.f4 as usize > points && cached.f4 as usize <= points + 12,
         "cached {} vs points {points}",
         cached.f4
     );
