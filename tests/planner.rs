@@ -421,8 +421,12 @@ fn sharp_turns_are_counted_at_control_points() {
 #[test]
 fn ga5_inserts_one_control_point_per_collided_section() {
     let (t, cps, s) = hills_problem(40, 21);
-    // The paper's rule (the default mode's smart insertion is tested below).
-    let s = s.with_population(6).with_smart_insertion(false);
+    // The paper's rule, with eq. 22's point count (the default mode's smart insertion and
+    // detour repair are tested below).
+    let s = s
+        .with_population(6)
+        .with_smart_insertion(false)
+        .with_conservative(false);
     let problem = Problem {
         terrain: &t,
         checkpoints: cps.clone(),
@@ -563,8 +567,65 @@ fn a_run_reports_consistent_history_and_counts() {
     assert_eq!(order, (0..40).collect::<Vec<_>>());
     assert_eq!(r.unvisited.len() as f64, r.utility.f2);
     assert_eq!(r.control_points.len(), 40 + r.inserted);
-    // GA_5 improves on its own initial population.
-    assert!(r.history.last().unwrap().best_fitness > r.history[0].best_fitness);
+    // Never worse than its own initial population (elitism). Strict improvement is not
+    // guaranteed in the default mode: the detour-repaired GA_5 baseline can already be a local
+    // optimum the GA's moves do not beat (the pattern search after it usually does).
+    assert!(r.history.last().unwrap().best_fitness >= r.history[0].best_fitness);
+}
+
+#[test]
+fn detour_repair_gives_ga5_a_collision_free_start_and_result() {
+    let (t, cps, s) = hills_problem(40, 21);
+    let problem = Problem {
+        terrain: &t,
+        checkpoints: cps.clone(),
+        settings: s.clone().with_generations(100),
+    };
+    let ev = plan::ga::make_evaluator(&t, &cps, &s, false);
+    // The paper's insertion alone leaves the baseline collided on this terrain ...
+    let paper_like = s.clone().with_conservative(false);
+    let ev_points = plan::ga::make_evaluator(&t, &cps, &paper_like, false);
+    let plain = init::initial_population(
+        &Problem {
+            terrain: &t,
+            checkpoints: cps.clone(),
+            settings: paper_like.clone(),
+        },
+        &paper_like,
+        &ev_points,
+        Method::Ga5,
+        1,
+    );
+    let mut ws = utility::Workspace::default();
+    let before = ev.evaluate_points(&plain.baseline, &mut ws);
+    assert!(
+        before.f4 > 0.0,
+        "the test terrain must make the baseline collide"
+    );
+    // ... the default mode reroutes it around the hills before the GA starts.
+    let initial = init::initial_population(&problem, &s, &ev, Method::Ga5, 1);
+    let after = ev.evaluate_points(&initial.baseline, &mut ws);
+    assert!(after.f4 < before.f4, "{} -> {}", before.f4, after.f4);
+    // Every checkpoint keeps its control point (anchored ones are tagged in the layout).
+    let tagged: Vec<usize> = initial.layout.iter().flatten().copied().collect();
+    let mut sorted = tagged.clone();
+    sorted.sort_unstable();
+    assert_eq!(sorted, (0..40).collect::<Vec<_>>());
+    // And the final path is collision-free against the terrain itself (piece by piece).
+    let r = plan::run(&problem, Method::Ga5, 1, &mut |_| {}).unwrap();
+    assert_eq!(r.utility.f4, 0.0, "{:?}", r.utility);
+    let limit = s.ceiling - s.clearance;
+    let n = r.path.len();
+    for k in 0..n {
+        let h = t
+            .max_height_on_segment(r.path[k], r.path[(k + 1) % n])
+            .unwrap();
+        assert!(
+            h <= limit,
+            "piece {k} at {:?}: ground {h} > {limit}",
+            r.path[k]
+        );
+    }
 }
 
 #[test]

@@ -218,21 +218,24 @@ impl<'g> SafeMap<'g> {
     }
 }
 
-/// Control points with their anchor centres (`None` for a free point).
-pub type Rerouted = (Vec<[f64; 2]>, Vec<Option<[f64; 2]>>);
+/// Control points with their tags (`Some` for a checkpoint-anchored point).
+pub type Rerouted<T> = (Vec<[f64; 2]>, Vec<Option<T>>);
 
-/// The control points and anchor centres after rerouting collided stretches of the path
-/// through `ctrl`, or `None` when nothing could be rerouted. `anchor_radius` is how far (local
-/// units) an anchored control point may sit from its checkpoint; `bounds` the design box (in
-/// local units, matching `Evaluator::bounds`).
-pub fn reroute(
+/// The control points and their tags after rerouting collided stretches of the path through
+/// `ctrl`, or `None` when nothing could be rerouted. A control point tagged `Some(t)` is
+/// anchored to the checkpoint at `anchor_pos(t)` (local units) and may sit up to
+/// `anchor_radius` from it; detours keep it. `evaluations` counts the utility evaluations.
+#[allow(clippy::too_many_arguments)]
+pub fn reroute<T: Copy>(
     eval: &Evaluator,
     grid: &CellMaxGrid,
     ctrl: &[[f64; 2]],
-    centres: &[Option<[f64; 2]>],
+    centres: &[Option<T>],
+    anchor_pos: impl Fn(T) -> [f64; 2],
     anchor_radius: f64,
     ws: &mut Workspace,
-) -> Option<Rerouted> {
+    evaluations: &mut u64,
+) -> Option<Rerouted<T>> {
     let limit = eval.ceiling - eval.clearance;
     let map = SafeMap::new(grid, eval.bounds, limit);
     let b = eval.bounds;
@@ -244,6 +247,7 @@ pub fn reroute(
     let mut skip = 0usize;
     for _ in 0..MAX_STRETCHES {
         eval.evaluate_points(&ctrl, ws);
+        *evaluations += 1;
         eval.mark_collisions(ws);
         let n = ws.path.len();
         let src = ws.spline.source_indices().to_vec();
@@ -294,7 +298,7 @@ pub fn reroute(
         goals.push((xp, None));
         // Route between consecutive goals.
         let mut pts: Vec<[f64; 2]> = Vec::new();
-        let mut new_centres: Vec<Option<[f64; 2]>> = Vec::new();
+        let mut new_centres: Vec<Option<T>> = Vec::new();
         let mut failed = false;
         let mut cells = Vec::with_capacity(goals.len());
         for (g, c) in &goals {
@@ -303,7 +307,7 @@ pub fn reroute(
                 None => 2.0 * grid.step(),
             };
             // An anchored point may move within its disk around the checkpoint.
-            let around = c.map(|c| [b.x_min + c[0] * b.width(), b.y_min + c[1] * b.height()]);
+            let around = c.map(&anchor_pos);
             match map.nearest_ok(around.unwrap_or(*g), radius) {
                 Some(k) => cells.push(k),
                 None => {

@@ -281,6 +281,22 @@ pub fn initial_population(
     for &new in &is_new {
         layout.push(if new { None } else { next_cp.next().copied() });
     }
+    // GA_5 beyond the paper (default mode, conservative f4): sections the inserted type-2
+    // centres leave collided are rerouted around the high ground before the GA starts, so
+    // the population starts near a feasible path (detour repair, `super::detour`).
+    let (baseline, layout) = if method == Method::Ga5 && !s.paper && s.conservative {
+        reroute_baseline(
+            problem,
+            s,
+            eval,
+            baseline,
+            layout,
+            &mut ws,
+            &mut evaluations,
+        )
+    } else {
+        (baseline, layout)
+    };
     let anchors = s.anchor_checkpoints.then(|| {
         let b = &eval.bounds;
         let r = 0.9 * s.radius;
@@ -327,6 +343,60 @@ pub fn initial_population(
         layout,
         anchors,
     )
+}
+
+/// Detour repair of the GA_5 baseline; unchanged when nothing collides or nothing could be
+/// rerouted.
+fn reroute_baseline(
+    problem: &Problem,
+    s: &Settings,
+    eval: &Evaluator,
+    baseline: Vec<[f64; 2]>,
+    layout: Vec<Option<usize>>,
+    ws: &mut Workspace,
+    evaluations: &mut u64,
+) -> (Vec<[f64; 2]>, Vec<Option<usize>>) {
+    let u = eval.evaluate_points(&baseline, ws);
+    *evaluations += 1;
+    if u.f4 < 0.5 {
+        return (baseline, layout);
+    }
+    let owned;
+    let grid = match &eval.heights {
+        super::utility::Heights::CellMax(g) => g,
+        _ => {
+            owned = super::utility::CellMaxGrid::new(
+                problem.terrain,
+                eval.bounds,
+                0.5 * problem.terrain.cell_size(),
+                4_000_000,
+            );
+            &owned
+        }
+    };
+    // Within the camera radius, as the anchors allow (the checkpoint stays visited).
+    let radius = 0.9 * s.radius;
+    match super::detour::reroute(
+        eval,
+        grid,
+        &baseline,
+        &layout,
+        |i| problem.checkpoints[i],
+        radius,
+        ws,
+        evaluations,
+    ) {
+        Some((ctrl, tags)) => {
+            let after = eval.evaluate_points(&ctrl, ws);
+            *evaluations += 1;
+            if after.f < u.f {
+                (ctrl, tags)
+            } else {
+                (baseline, layout)
+            }
+        }
+        None => (baseline, layout),
+    }
 }
 
 fn finish(

@@ -796,10 +796,19 @@ pub fn run(
             let anchor_radius = anchors
                 .as_ref()
                 .map(|a| (a.rx * eval.bounds.width()).min(a.ry * eval.bounds.height()))
-                .unwrap_or(0.0);
-            if let Some((new_ctrl, new_centres)) =
-                detour::reroute(&eval, grid, &ctrl, &centres, anchor_radius, &mut ws)
-            {
+                .unwrap_or(0.9 * settings.radius);
+            let b = eval.bounds;
+            let to_local = |c: [f64; 2]| [b.x_min + c[0] * b.width(), b.y_min + c[1] * b.height()];
+            if let Some((new_ctrl, new_centres)) = detour::reroute(
+                &eval,
+                grid,
+                &ctrl,
+                &centres,
+                to_local,
+                anchor_radius,
+                &mut ws,
+                &mut local_search_evaluations,
+            ) {
                 let mut genome = eval.normalise(&new_ctrl);
                 let mut new_anchors = anchors.clone();
                 if let Some(a) = new_anchors.as_mut() {
