@@ -199,8 +199,7 @@ fn main() {
         );
     }
 
-    // 3. The real thing: the bundled tile and missions/rmnp-40.csv, as `terraplan plan` runs it
-    //    (skipped when the DEM/checkpoint readers are not built in this tree).
+    // 3. The real thing: the bundled tile and missions/rmnp-40.csv, as `terraplan plan` runs it.
     rmnp();
 }
 
@@ -212,19 +211,8 @@ fn rmnp() {
         root.join("dem/rmnp-dem.tif"),
         root.join("missions/rmnp-40.csv"),
     );
-    if !cps.exists() {
-        println!("rmnp plan: skipped (missions/rmnp-40.csv not in this tree)");
-        return;
-    }
-    let loaded = std::panic::catch_unwind(|| {
-        let tiles = TileSet::open(std::slice::from_ref(&dem)).ok()?;
-        let cps = terraplan::checkpoints::load(&cps).ok()?;
-        Some((tiles, cps))
-    });
-    let Ok(Some((tiles, cps))) = loaded else {
-        println!("rmnp plan: skipped (DEM/checkpoint readers not built in this tree)");
-        return;
-    };
+    let tiles = TileSet::open(std::slice::from_ref(&dem)).expect("the bundled tile");
+    let cps = terraplan::checkpoints::load(&cps).expect("missions/rmnp-40.csv");
     let (mut s, mut n, mut w, mut e) = (90.0f64, -90.0f64, 180.0f64, -180.0f64);
     for c in &cps {
         s = s.min(c.lat);

@@ -516,25 +516,6 @@ fn not_merged(test: &str, o: &std::process::Output) -> bool {
     false
 }
 
-fn in_panic_safe<T>(f: impl FnOnce() -> T) -> Option<T> {
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
-        Ok(v) => Some(v),
-        Err(p) => {
-            let msg = p
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_default();
-            if msg.contains("not yet implemented") {
-                eprintln!("SKIPPED: {msg}");
-                None
-            } else {
-                std::panic::resume_unwind(p)
-            }
-        }
-    }
-}
-
 /// A QGC WPL 110 mission over the bundled tile: home west of the highest post, a leg across it
 /// at `alt` AMSL, then RTL.
 fn peak_mission(alt: f64) -> String {
@@ -745,9 +726,7 @@ fn after_plan_writes_files_that_read_back_and_pass_check() {
         frame: Some(FrameArg::Relative),
         ..Default::default()
     };
-    let Some(res) = in_panic_safe(|| flight::after_plan(&r, &o, &out)) else {
-        return;
-    };
+    let res = flight::after_plan(&r, &o, &out);
     let m = res.unwrap().expect("a mission");
     for f in [
         "mission.plan",
@@ -764,10 +743,7 @@ fn after_plan_writes_files_that_read_back_and_pass_check() {
         frame: &FRAME,
     };
     for f in ["mission.plan", "mission.waypoints"] {
-        let Some(back) = in_panic_safe(|| terraplan::mission::io::read_mission(&out.join(f)))
-        else {
-            return;
-        };
+        let back = terraplan::mission::io::read_mission(&out.join(f));
         let back = back.unwrap();
         assert_eq!(back.items.len(), m.items.len(), "{f}");
         let rep = check::check(&back, &geo, &opts(50.0)).unwrap();
@@ -811,9 +787,7 @@ fn after_plan_writes_files_that_read_back_and_pass_check() {
 fn real_tile_mission_from_after_plan_passes_check_cli() {
     use terraplan::dem::{LocalDem, TileSet};
     let tile = support::bundled_tile();
-    let Some(tiles) = in_panic_safe(|| TileSet::open_path(&tile)) else {
-        return;
-    };
+    let tiles = TileSet::open_path(&tile);
     let fr = LocalFrame::new(40.36, -105.70);
     let dem = LocalDem::new(tiles.unwrap(), fr);
     let path = circle(3000.0, 1200, 0.0);
@@ -861,9 +835,7 @@ fn real_tile_mission_from_after_plan_passes_check_cli() {
         ..Default::default()
     };
     let t0 = std::time::Instant::now();
-    let Some(res) = in_panic_safe(|| flight::after_plan(&r, &tf, &tf_out)) else {
-        return;
-    };
+    let res = flight::after_plan(&r, &tf, &tf_out);
     eprintln!("after_plan terrain-follow: {:?}", t0.elapsed());
     let tfm = res.unwrap().unwrap();
     // It really follows the ground: some waypoints well below the ceiling (relative frame).
@@ -873,9 +845,7 @@ fn real_tile_mission_from_after_plan_passes_check_cli() {
         .iter()
         .any(|i| i.command == cmd::NAV_WAYPOINT && i.alt() + home_ground < r.ceiling - 100.0));
     let t0 = std::time::Instant::now();
-    let Some(res) = in_panic_safe(|| flight::after_plan(&r, &FlightOpts::default(), &out)) else {
-        return;
-    };
+    let res = flight::after_plan(&r, &FlightOpts::default(), &out);
     eprintln!("after_plan constant altitude: {:?}", t0.elapsed());
     let m = res.unwrap().unwrap();
     let wps = m.items.len();

@@ -885,17 +885,7 @@ pub fn visit_order(
     for (i, c) in checkpoints.iter().enumerate() {
         let mut best = (f64::INFINITY, 0usize);
         for j in 0..n {
-            let a = path[j];
-            let b = path[(j + 1) % n];
-            let (vx, vy) = (b[0] - a[0], b[1] - a[1]);
-            let (wx, wy) = (c[0] - a[0], c[1] - a[1]);
-            let l2 = vx * vx + vy * vy;
-            let t = if l2 > 0.0 {
-                ((wx * vx + wy * vy) / l2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let d2 = (wx - t * vx).powi(2) + (wy - t * vy).powi(2);
+            let d2 = utility::seg_dist2(*c, path[j], path[(j + 1) % n]);
             if d2 < best.0 {
                 best = (d2, j);
             }

@@ -120,13 +120,7 @@ impl CellMaxGrid {
     /// `region` clipped to the terrain bounds.
     pub fn new(terrain: &dyn Terrain, region: Rect, step: f64, max_cells: usize) -> Self {
         use rayon::prelude::*;
-        let tb = terrain.bounds();
-        let b = Rect {
-            x_min: region.x_min.max(tb.x_min),
-            y_min: region.y_min.max(tb.y_min),
-            x_max: region.x_max.min(tb.x_max),
-            y_max: region.y_max.min(tb.y_max),
-        };
+        let b = clip(region, terrain.bounds());
         let mut step = step.max(1e-9);
         let dims = |step: f64| {
             (
@@ -264,6 +258,16 @@ impl CellMaxGrid {
     }
 }
 
+/// `region` clipped to `bounds`.
+fn clip(region: Rect, bounds: Rect) -> Rect {
+    Rect {
+        x_min: region.x_min.max(bounds.x_min),
+        y_min: region.y_min.max(bounds.y_min),
+        x_max: region.x_max.min(bounds.x_max),
+        y_max: region.y_max.min(bounds.y_max),
+    }
+}
+
 /// A regular grid of terrain heights over the terrain bounds, interpolated bilinearly.
 pub struct GridCache {
     x0: f64,
@@ -279,13 +283,7 @@ impl GridCache {
     /// become NaN, which reads back as `None`). The step grows when the grid would exceed
     /// `max_posts`.
     pub fn new(terrain: &dyn Terrain, region: Rect, step: f64, max_posts: usize) -> Self {
-        let tb = terrain.bounds();
-        let b = Rect {
-            x_min: region.x_min.max(tb.x_min),
-            y_min: region.y_min.max(tb.y_min),
-            x_max: region.x_max.min(tb.x_max),
-            y_max: region.y_max.min(tb.y_max),
-        };
+        let b = clip(region, terrain.bounds());
         let mut step = step.max(1e-9);
         loop {
             let nx = (b.width() / step).ceil() as usize + 1;
@@ -562,8 +560,9 @@ pub fn sharp_turns(pts: &[[f64; 2]], cos_turn: f64) -> usize {
     count
 }
 
+/// Squared distance from `c` to the segment `a -> b`.
 #[inline]
-fn seg_dist2(c: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+pub fn seg_dist2(c: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let (vx, vy) = (b[0] - a[0], b[1] - a[1]);
     let (wx, wy) = (c[0] - a[0], c[1] - a[1]);
     let l2 = vx * vx + vy * vy;
