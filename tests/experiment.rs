@@ -564,7 +564,7 @@ fn dump_environment_checkpoint_sets() {
 }
 
 /// One committed TSP fixture (`tests/data/tsp/*.json`).
-#[derive(serde::Deserialize)]
+#[derive(Clone, serde::Deserialize)]
 struct TspFixture {
     name: String,
     points: Vec<[f64; 2]>,
@@ -632,12 +632,15 @@ fn planner_aco_tour(points: &[[f64; 2]], seed: u64) -> Option<Vec<usize>> {
     Some(terraplan::plan::aco::order(points, &s, &mut rng))
 }
 
+/// Three seeds: the target must not hang on one lucky run.
 #[test]
-#[ignore = "FAILS against the planner merged here (d4be098): rand40-02 gap 1.40%, rand40-09 gap 2.33% > 1%; un-ignore once the planner meets the target"]
 fn aco_with_polish_is_within_one_percent_of_optimal() {
     let mut misses = Vec::new();
-    for f in tsp_fixtures() {
-        let tour = planner_aco_tour(&f.points, 1).expect("planner ACO API not wired");
+    for (f, seed) in tsp_fixtures()
+        .into_iter()
+        .flat_map(|f| [1u64, 2, 3].map(|s| (f.clone(), s)))
+    {
+        let tour = planner_aco_tour(&f.points, seed).expect("planner ACO API not wired");
         let mut t = tour.clone();
         t.sort_unstable();
         assert_eq!(
@@ -649,7 +652,7 @@ fn aco_with_polish_is_within_one_percent_of_optimal() {
         let len = closed_len(&f.points, &tour);
         let gap = len / f.optimal_length - 1.0;
         eprintln!(
-            "{}: ACO {len:.4} vs optimum {:.4} (gap {:.3}%)",
+            "{} seed {seed}: ACO {len:.4} vs optimum {:.4} (gap {:.3}%)",
             f.name,
             f.optimal_length,
             100.0 * gap
@@ -660,7 +663,7 @@ fn aco_with_polish_is_within_one_percent_of_optimal() {
             f.name
         );
         if gap > 0.01 {
-            misses.push(format!("{} {:.3}%", f.name, 100.0 * gap));
+            misses.push(format!("{} seed {seed} {:.3}%", f.name, 100.0 * gap));
         }
     }
     assert!(misses.is_empty(), "ACO + polish gap above 1%: {misses:?}");

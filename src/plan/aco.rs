@@ -17,7 +17,8 @@ pub struct AcoSettings {
     pub rho: f64,
     /// Colony iterations.
     pub iterations: usize,
-    /// Polish the best tour with 2-opt and Or-opt (not in the paper).
+    /// Polish the best tour with 2-opt and Or-opt, then an iterated local search of
+    /// [`KICKS`] double-bridge kicks, each polished and kept when shorter (not in the paper).
     pub polish: bool,
 }
 
@@ -33,6 +34,9 @@ impl Default for AcoSettings {
         }
     }
 }
+
+/// Double-bridge kicks of the iterated local search after the colony (with `polish`).
+pub const KICKS: usize = 400;
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
@@ -130,9 +134,50 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
     }
     if s.polish {
         polish(pts, &mut best);
+        iterated_local_search(pts, &mut best, KICKS, rng);
     }
     rotate_to_zero(&mut best);
     best
+}
+
+/// Iterated local search (Lourenco, Martin & Stuetzle): `kicks` times, perturb the best tour
+/// with a random double-bridge move (three cut points, segments reconnected A C B D, which
+/// 2-opt and Or-opt cannot undo in one step), polish it, and keep it when shorter.
+pub fn iterated_local_search(
+    pts: &[[f64; 2]],
+    best: &mut Vec<usize>,
+    kicks: usize,
+    rng: &mut Pcg64,
+) {
+    let n = best.len();
+    if n < 8 {
+        return;
+    }
+    let mut best_len = tour_length(pts, best);
+    let mut cand = Vec::with_capacity(n);
+    for _ in 0..kicks {
+        let mut cut = [
+            rng.random_range(1..n),
+            rng.random_range(1..n),
+            rng.random_range(1..n),
+        ];
+        cut.sort_unstable();
+        if cut[0] == cut[1] || cut[1] == cut[2] {
+            continue;
+        }
+        let [i, j, k] = cut;
+        cand.clear();
+        cand.extend_from_slice(&best[..i]);
+        cand.extend_from_slice(&best[j..k]);
+        cand.extend_from_slice(&best[i..j]);
+        cand.extend_from_slice(&best[k..]);
+        polish(pts, &mut cand);
+        let l = tour_length(pts, &cand);
+        if l < best_len - 1e-9 * best_len {
+            best_len = l;
+            best.clone_from(&cand);
+        }
+    }
 }
 
 fn tour_len_d(d: &[f64], n: usize, t: &[usize]) -> f64 {
