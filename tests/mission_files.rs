@@ -1311,3 +1311,57 @@ mod roundtrip_props {
         }
     }
 }
+
+/// `terraplan plan` on the bundled tile with a fixed seed writes the same mission files, byte
+/// for byte, as the committed golden files (regenerate with `UPDATE_GOLDEN=1` after a change
+/// that is meant to alter plans). 120 generations keep it quick; the planner is deterministic
+/// for a seed whatever the thread count, so this pins the whole chain from DEM to files.
+#[test]
+fn plan_on_the_bundled_tile_matches_golden_files() {
+    let dir = support::root().join("tests/golden");
+    let update = std::env::var("UPDATE_GOLDEN").as_deref() == Ok("1");
+    let tmp = support::tempdir();
+    let out = tmp.path().join("out");
+    let o = support::run(&[
+        "plan",
+        "--seed",
+        "7",
+        "--generations",
+        "120",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let mut mismatches = Vec::new();
+    for f in ["mission.plan", "mission.waypoints", "mission.geojson"] {
+        let got = std::fs::read(out.join(f)).unwrap();
+        let golden = dir.join(format!("rmnp-seed7-{f}"));
+        if update {
+            std::fs::write(&golden, &got).unwrap();
+            continue;
+        }
+        let want = std::fs::read(&golden)
+            .unwrap_or_else(|e| panic!("{golden:?}: {e} (run with UPDATE_GOLDEN=1)"));
+        if got != want {
+            mismatches.push(f);
+        }
+    }
+    assert!(
+        mismatches.is_empty(),
+        "plan output differs from tests/golden for {mismatches:?} (UPDATE_GOLDEN=1 if intended)"
+    );
+    // The golden mission is itself safe by the independent check.
+    let o = support::run(&[
+        "check",
+        dir.join("rmnp-seed7-mission.plan").to_str().unwrap(),
+        "--dem",
+        "dem/rmnp-dem.tif",
+        "--clearance",
+        "50",
+        "--checkpoints",
+        "missions/rmnp-40.csv",
+        "--radius",
+        "250",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", support::stdout(&o));
+}
