@@ -142,9 +142,27 @@ impl PlanArgs {
     }
 }
 
+/// The bundled default inputs, found relative to the working directory or, failing that, to
+/// the source tree the binary was built from (so a bare `plan` also works outside the root).
+fn bundled_default(p: &Path, default: &str) -> PathBuf {
+    if p != Path::new(default) || p.exists() {
+        return p.to_path_buf();
+    }
+    let alt = Path::new(env!("CARGO_MANIFEST_DIR")).join(default);
+    if alt.exists() {
+        alt
+    } else {
+        p.to_path_buf()
+    }
+}
+
 /// Run `plan`.
-pub fn run(args: PlanArgs) -> CmdResult {
+pub fn run(mut args: PlanArgs) -> CmdResult {
     let started = Instant::now();
+    if let [d] = args.dem.as_mut_slice() {
+        *d = bundled_default(d, "dem/rmnp-dem.tif");
+    }
+    args.checkpoints = bundled_default(&args.checkpoints, "missions/rmnp-40.csv");
     // Numbers first: a NaN or out-of-range setting is refused before any file is read.
     let mut settings = args.settings();
     settings.validate().exit(Exit::BadInput)?;
@@ -166,8 +184,21 @@ pub fn run(args: PlanArgs) -> CmdResult {
         ));
     }
     let extent = tiles.extent();
-    for c in &cps {
-        if !(c.lat.is_finite() && c.lon.is_finite() && extent.contains(c.lat, c.lon)) {
+    for (i, c) in cps.iter().enumerate() {
+        if !(c.lat.is_finite() && c.lon.is_finite()) {
+            return Err(Failure::new(
+                Exit::BadInput,
+                anyhow!(
+                    "{}: checkpoint #{} {} has coordinates that are not numbers ({}, {})",
+                    args.checkpoints.display(),
+                    i + 1,
+                    c.name,
+                    c.lat,
+                    c.lon
+                ),
+            ));
+        }
+        if !extent.contains(c.lat, c.lon) {
             return Err(Failure::new(
                 Exit::BadInput,
                 anyhow!(
