@@ -1,4 +1,4 @@
-//! Detour repair (beyond the paper; default mode with the conservative f4 only).
+//! Detour repair (beyond the paper; default mode only).
 //!
 //! The GA and its local search sometimes end with a path that still crosses high ground: a
 //! massif in the way of the tour, which moving a few control points cannot clear. This step

@@ -281,10 +281,10 @@ pub fn initial_population(
     for &new in &is_new {
         layout.push(if new { None } else { next_cp.next().copied() });
     }
-    // GA_5 beyond the paper (default mode, conservative f4): sections the inserted type-2
-    // centres leave collided are rerouted around the high ground before the GA starts, so
-    // the population starts near a feasible path (detour repair, `super::detour`).
-    let (baseline, layout) = if method == Method::Ga5 && !s.paper && s.conservative {
+    // GA_5 beyond the paper (default mode): sections the inserted type-2 centres leave
+    // collided are rerouted around the high ground before the GA starts, so the population
+    // starts near a feasible path (detour repair, `super::detour`).
+    let (baseline, layout) = if method == Method::Ga5 && !s.paper {
         reroute_baseline(
             problem,
             s,

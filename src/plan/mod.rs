@@ -772,7 +772,7 @@ pub fn run(
         }
         // Still collided: reroute the collided stretches around the high ground on a grid of
         // safe cells (detour repair), polish, and keep the result when it is better.
-        if out.best_utility.f4 > 0.5 && settings.conservative {
+        if out.best_utility.f4 > 0.5 {
             let owned;
             let grid = match &eval.heights {
                 utility::Heights::CellMax(g) => g,
