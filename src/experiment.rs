@@ -196,7 +196,10 @@ fn name_seed(name: &str) -> u64 {
 
 /// Draw `n` checkpoints uniformly over the terrain (a margin of 5% from the edges), each with
 /// the whole square of half-side `keep_out` around it at least `settings.clearance` below the
-/// ceiling, and at least `min_sep` apart. Seeded by `seed`.
+/// ceiling, at least `min_sep` apart, and all in one connected region of free space (so that a
+/// collision-free closed path through them exists, as in the paper's cases). Candidates are
+/// drawn in a seeded sequence (`seed`); the first `n` that lie in the free region holding most
+/// candidates are kept.
 pub fn generate_checkpoints(
     env: &str,
     terrain: &dyn Terrain,
@@ -213,7 +216,9 @@ pub fn generate_checkpoints(
     let mut rng = Pcg64::seed_from_u64(seed);
     let mut out: Vec<[f64; 2]> = Vec::with_capacity(n);
     let mut attempts = 0usize;
-    while out.len() < n && attempts < 200_000 {
+    // A pool larger than n, so that candidates cut off from the main free region can be left out.
+    let pool = 5 * n;
+    while out.len() < pool && attempts < 200_000 {
         attempts += 1;
         let x = b.x_min + mx + rng.random::<f64>() * (b.width() - 2.0 * mx);
         let y = b.y_min + my + rng.random::<f64>() * (b.height() - 2.0 * my);
@@ -246,6 +251,31 @@ pub fn generate_checkpoints(
             out.push([x, y]);
         }
     }
+    // Keep the candidates of the free region (the planner's reachability grid: half a terrain
+    // cell) that holds most of them, in draw order.
+    let grid = crate::plan::reach::SafetyGrid::new(
+        terrain,
+        b,
+        &out,
+        0.5 * terrain.cell_size(),
+        4_000_000,
+    );
+    let labels = grid.components(limit);
+    let mut counts: std::collections::BTreeMap<u32, usize> = Default::default();
+    for l in labels.iter().flatten() {
+        *counts.entry(*l).or_default() += 1;
+    }
+    let main = counts
+        .iter()
+        .max_by_key(|(l, c)| (**c, std::cmp::Reverse(**l)))
+        .map(|(l, _)| *l);
+    let out: Vec<[f64; 2]> = out
+        .iter()
+        .zip(&labels)
+        .filter(|(_, l)| l.is_some() && **l == main)
+        .map(|(p, _)| *p)
+        .take(n)
+        .collect();
     if out.len() < n {
         return Err(ExperimentError::Checkpoints {
             env: env.to_string(),

@@ -569,7 +569,7 @@ pub enum PlanError {
     /// The checkpoints lie in different regions of safe ground: every closed path at the
     /// ceiling comes within Sd of the terrain somewhere ([`reach`]).
     #[error(
-        "no collision-free path can join all checkpoints at ceiling {ceiling:.1} with clearance {clearance:.1}: checkpoint(s) {} are cut off by ground above {:.1} (checked on a {step:.1} grid over the survey area){}",
+        "no collision-free path can join all checkpoints at ceiling {ceiling:.1} with clearance {clearance:.1}: checkpoint(s) {} are cut off by ground above {:.1} (checked on a {step:.3} grid over the survey area){}",
         cut_off.iter().map(|i| format!("#{}", i + 1)).collect::<Vec<_>>().join(", "),
         ceiling - clearance,
         match needed { Some(c) => format!("; a ceiling of at least {:.0} would connect them", c.ceil()), None => String::new() }
@@ -671,7 +671,7 @@ pub fn validate(problem: &Problem) -> Result<(), PlanError> {
         let step = 0.5 * problem.terrain.cell_size();
         let grid = reach::SafetyGrid::new(problem.terrain, domain, cps, step, 4_000_000);
         if !grid.connected(al - sd) {
-            let needed = grid.bottleneck(al - sd, 1.0).map(|h| h + sd);
+            let needed = grid.bottleneck(al - sd, (1e-3 * al.abs()).max(1e-6)).map(|h| h + sd);
             return Err(PlanError::Disconnected {
                 cut_off: grid.cut_off(al - sd),
                 ceiling: al,
