@@ -633,7 +633,7 @@ fn planner_aco_tour(points: &[[f64; 2]], seed: u64) -> Option<Vec<usize>> {
 }
 
 #[test]
-#[ignore = "FAILS against the planner merged here (d4be098): rand40-02 gap 1.40%, rand40-09 gap 2.33% > 1%; un-ignore once the planner meets the target"]
+#[ignore = "FAILS against the planner at 57467de (measured 2026-12-15): rand40-02 gap 1.396%, rand40-09 2.331%, env-rural-2 2.383%, env-rural-3 1.319% > 1% (other 11 fixtures <= 0.411%); un-ignore once the planner meets the target"]
 fn aco_with_polish_is_within_one_percent_of_optimal() {
     let mut misses = Vec::new();
     for f in tsp_fixtures() {
