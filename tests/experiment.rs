@@ -550,6 +550,82 @@ fn environments_respect_the_altitude_limit_and_their_tours_collide() {
     ));
 }
 
+/// Checkpoints of `env` (1-based, as the planner numbers them) outside the largest 4-connected component of ground below AL - Sd
+/// (independent flood fill on a grid of about 800 x 800 nodes, at least half a terrain cell).
+fn cut_off_checkpoints(env: &Environment) -> Vec<usize> {
+    let t = env.terrain.as_ref();
+    let b = t.bounds();
+    let limit = env.settings.ceiling - env.settings.clearance;
+    let step = (b.width().max(b.height()) / 800.0).max(0.5 * t.cell_size());
+    let nx = (b.width() / step) as usize + 1;
+    let ny = (b.height() / step) as usize + 1;
+    let free: Vec<bool> = (0..nx * ny)
+        .map(|k| {
+            let x = (b.x_min + (k % nx) as f64 * step).min(b.x_max);
+            let y = (b.y_min + (k / nx) as f64 * step).min(b.y_max);
+            t.height(x, y).is_some_and(|h| h < limit)
+        })
+        .collect();
+    let mut comp = vec![usize::MAX; nx * ny];
+    let mut sizes = Vec::new();
+    for s0 in 0..nx * ny {
+        if !free[s0] || comp[s0] != usize::MAX {
+            continue;
+        }
+        let c = sizes.len();
+        let (mut stack, mut n) = (vec![s0], 0usize);
+        comp[s0] = c;
+        while let Some(k) = stack.pop() {
+            n += 1;
+            let (i, j) = (k % nx, k / nx);
+            let nb = [
+                (i > 0).then(|| k - 1),
+                (i + 1 < nx).then(|| k + 1),
+                (j > 0).then(|| k - nx),
+                (j + 1 < ny).then(|| k + nx),
+            ];
+            for q in nb.into_iter().flatten() {
+                if free[q] && comp[q] == usize::MAX {
+                    comp[q] = c;
+                    stack.push(q);
+                }
+            }
+        }
+        sizes.push(n);
+    }
+    let main = (0..sizes.len()).max_by_key(|&c| sizes[c]).unwrap();
+    env.checkpoints
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| {
+            let i = (((c[0] - b.x_min) / step).round() as usize).min(nx - 1);
+            let j = (((c[1] - b.y_min) / step).round() as usize).min(ny - 1);
+            comp[j * nx + i] != main
+        })
+        .map(|(k, _)| k + 1)
+        .collect()
+}
+
+/// The paper's cases are solvable: every sample path it shows is collision-free. So all 40
+/// checkpoints must lie in one connected region of ground below AL - Sd.
+#[test]
+#[ignore = "FAILS at 57467de: rural-2 has 16 checkpoints (#4 #5 #6 #7 #8 #10 #11 #12 #15 #17 #22 #27 #30 #36 #37 #38) and rural-3 2 (#3 #20) cut off from the rest, so the planner's reach check refuses them; regenerate the checkpoints (and tests/data/tsp/env-*.json) from the main free component"]
+fn environment_checkpoints_are_connected_below_the_altitude_limit() {
+    let mut bad = Vec::new();
+    for name in RURAL.iter().chain(URBAN.iter()) {
+        let env = experiment::environment(name, None).unwrap();
+        let cut = cut_off_checkpoints(&env);
+        eprintln!("{name}: {} checkpoints cut off {cut:?}", cut.len());
+        if !cut.is_empty() {
+            bad.push(format!("{name}: {cut:?}"));
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "checkpoints cut off by ground above AL - Sd: {bad:?}"
+    );
+}
+
 /// Write the checkpoint sets of the environments as TSP instance stubs (points only), for the
 /// offline exact solver (`tests/data/tsp/README.md`). Run once with `--ignored`.
 #[test]
