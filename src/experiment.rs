@@ -185,7 +185,7 @@ pub fn parse_methods(s: &str) -> Result<Vec<Method>, ExperimentError> {
 }
 
 /// Stable 64-bit seed from a name (FNV-1a), for per-environment checkpoint seeds.
-fn name_seed(name: &str) -> u64 {
+pub fn name_seed(name: &str) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in name.bytes() {
         h ^= b as u64;
@@ -253,13 +253,8 @@ pub fn generate_checkpoints(
     }
     // Keep the candidates of the free region (the planner's reachability grid: half a terrain
     // cell) that holds most of them, in draw order.
-    let grid = crate::plan::reach::SafetyGrid::new(
-        terrain,
-        b,
-        &out,
-        0.5 * terrain.cell_size(),
-        4_000_000,
-    );
+    let grid =
+        crate::plan::reach::SafetyGrid::new(terrain, b, &out, 0.5 * terrain.cell_size(), 4_000_000);
     let labels = grid.components(limit);
     let mut counts: std::collections::BTreeMap<u32, usize> = Default::default();
     for l in labels.iter().flatten() {

@@ -426,7 +426,8 @@ fn ga5_inserts_one_control_point_per_collided_section() {
     let s = s
         .with_population(6)
         .with_smart_insertion(false)
-        .with_conservative(false);
+        .with_conservative(false)
+        .with_detour(false);
     let problem = Problem {
         terrain: &t,
         checkpoints: cps.clone(),
@@ -583,7 +584,7 @@ fn detour_repair_gives_ga5_a_collision_free_start_and_result() {
     };
     let ev = plan::ga::make_evaluator(&t, &cps, &s, false);
     // The paper's insertion alone leaves the baseline collided on this terrain ...
-    let paper_like = s.clone().with_conservative(false);
+    let paper_like = s.clone().with_conservative(false).with_detour(false);
     let ev_points = plan::ga::make_evaluator(&t, &cps, &paper_like, false);
     let plain = init::initial_population(
         &Problem {

@@ -86,6 +86,10 @@ pub struct PlanArgs {
     /// Pattern-search evaluations on the best path after the GA (0 = none; off with --paper).
     #[arg(long, default_value_t = 2000)]
     pub local_search: u64,
+    /// No detour repair (rerouting collided stretches around high ground on a grid of safe
+    /// cells, for GA_5's initial path and the final path; off with --paper).
+    #[arg(long)]
+    pub no_detour: bool,
     /// Faithful to the paper: no tour polish, terrain cache, conservative piece check (f4 counts
     /// path points), early stop, checkpoint anchoring, local search, detour repair or
     /// reachability check.
@@ -137,6 +141,7 @@ impl PlanArgs {
         }
         s.mutation_every = self.mutation_every;
         s.local_search = self.local_search;
+        s.detour = !self.no_detour;
         s.aco.iterations = self.aco_iterations;
         s.with_paper(self.paper)
     }

@@ -284,7 +284,7 @@ pub fn initial_population(
     // GA_5 beyond the paper (default mode): sections the inserted type-2 centres leave
     // collided are rerouted around the high ground before the GA starts, so the population
     // starts near a feasible path (detour repair, `super::detour`).
-    let (baseline, layout) = if method == Method::Ga5 && !s.paper {
+    let (baseline, layout) = if method == Method::Ga5 && !s.paper && s.detour {
         reroute_baseline(
             problem,
             s,

@@ -169,6 +169,10 @@ pub struct Settings {
     /// flown legs) instead of the height at the path points (eq. 22). Not in the paper; on by
     /// default so that planned paths can be flown, off in paper mode and in the paper's study.
     pub conservative: bool,
+    /// Detour repair ([`detour`]): GA_5's baseline and the final best path get their collided
+    /// stretches rerouted around the high ground on a grid of safe cells (not in the paper;
+    /// off in paper mode).
+    pub detour: bool,
     /// Stop early once the best path is feasible (all checkpoints visited, nothing collided) and
     /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
     /// (not in the paper).
@@ -238,6 +242,7 @@ impl Settings {
             sampling: Sampling::HalfCell,
             terrain_cache: true,
             conservative: true,
+            detour: true,
             stall_generations: None,
             anchor_checkpoints: true,
             smart_insertion: false,
@@ -254,6 +259,7 @@ impl Settings {
             self.aco.polish = false;
             self.terrain_cache = false;
             self.conservative = false;
+            self.detour = false;
             self.stall_generations = None;
             self.anchor_checkpoints = false;
             self.smart_insertion = false;
@@ -347,6 +353,12 @@ impl Settings {
         self.stall_generations = g;
         self
     }
+    /// Set the detour repair (ignored in paper mode).
+    pub fn with_detour(mut self, on: bool) -> Self {
+        self.detour = on;
+        self
+    }
+
     /// Set the conservative f4 (ignored in paper mode).
     pub fn with_conservative(mut self, on: bool) -> Self {
         self.conservative = on;
@@ -671,7 +683,9 @@ pub fn validate(problem: &Problem) -> Result<(), PlanError> {
         let step = 0.5 * problem.terrain.cell_size();
         let grid = reach::SafetyGrid::new(problem.terrain, domain, cps, step, 4_000_000);
         if !grid.connected(al - sd) {
-            let needed = grid.bottleneck(al - sd, (1e-3 * al.abs()).max(1e-6)).map(|h| h + sd);
+            let needed = grid
+                .bottleneck(al - sd, (1e-3 * al.abs()).max(1e-6))
+                .map(|h| h + sd);
             return Err(PlanError::Disconnected {
                 cut_off: grid.cut_off(al - sd),
                 ceiling: al,
@@ -772,7 +786,7 @@ pub fn run(
         }
         // Still collided: reroute the collided stretches around the high ground on a grid of
         // safe cells (detour repair), polish, and keep the result when it is better.
-        if out.best_utility.f4 > 0.5 {
+        if out.best_utility.f4 > 0.5 && settings.detour {
             let owned;
             let grid = match &eval.heights {
                 utility::Heights::CellMax(g) => g,

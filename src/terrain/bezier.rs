@@ -61,12 +61,16 @@ pub fn preset(name: &str) -> Option<BezierSpec> {
             degree_u: 8,
             degree_v: 8,
             z_max: 36.7,
-            seed: 0x7275_7261_6c32,
+            // Seed 4: the earlier draw (0x7275_7261_6c32) split the free space in two, and
+            // with all checkpoints in one region the ordered tour no longer collided.
+            seed: 4,
             ..base
         }),
         "rural-3" => Some(BezierSpec {
-            z_max: 39.2,
-            seed: 0x7275_7261_6c33,
+            z_max: 37.0,
+            // Seed 7, z_max 37 (33% above AL): with checkpoints from one free region, the
+            // earlier draw (0x7275_7261_6c33, z_max 39.2) gave a tour that no longer collided.
+            seed: 7,
             ..base
         }),
         _ => None,
