@@ -10,11 +10,26 @@
 //! intermediate goals of the search, so every checkpoint keeps its control point. The caller
 //! polishes the result with the pattern search and keeps it only when the utility improves.
 
+use std::borrow::Cow;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use super::utility::{CellMaxGrid, Evaluator, Workspace};
-use crate::terrain::Rect;
+use super::utility::{CellMaxGrid, Evaluator, Heights, Workspace};
+use crate::terrain::{Rect, Terrain};
+
+/// The safe-cell grid for [`reroute`]: the evaluator's own conservative cache when it has one,
+/// else one built over the design box at half a terrain cell.
+pub fn safe_grid<'e>(eval: &'e Evaluator, terrain: &dyn Terrain) -> Cow<'e, CellMaxGrid> {
+    match &eval.heights {
+        Heights::CellMax(g) => Cow::Borrowed(g),
+        _ => Cow::Owned(CellMaxGrid::new(
+            terrain,
+            eval.bounds,
+            0.5 * terrain.cell_size(),
+            4_000_000,
+        )),
+    }
+}
 
 /// At most this many collided stretches are repaired per call.
 const MAX_STRETCHES: usize = 24;

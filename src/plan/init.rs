@@ -361,24 +361,12 @@ fn reroute_baseline(
     if u.f4 < 0.5 {
         return (baseline, layout);
     }
-    let owned;
-    let grid = match &eval.heights {
-        super::utility::Heights::CellMax(g) => g,
-        _ => {
-            owned = super::utility::CellMaxGrid::new(
-                problem.terrain,
-                eval.bounds,
-                0.5 * problem.terrain.cell_size(),
-                4_000_000,
-            );
-            &owned
-        }
-    };
+    let grid = super::detour::safe_grid(eval, problem.terrain);
     // Within the camera radius, as the anchors allow (the checkpoint stays visited).
     let radius = 0.9 * s.radius;
     match super::detour::reroute(
         eval,
-        grid,
+        &grid,
         &baseline,
         &layout,
         |i| problem.checkpoints[i],

@@ -787,20 +787,7 @@ pub fn run(
         // Still collided: reroute the collided stretches around the high ground on a grid of
         // safe cells (detour repair), polish, and keep the result when it is better.
         if out.best_utility.f4 > 0.5 && settings.detour {
-            let owned;
-            let grid = match &eval.heights {
-                utility::Heights::CellMax(g) => g,
-                _ => {
-                    let b = eval.bounds;
-                    owned = utility::CellMaxGrid::new(
-                        problem.terrain,
-                        b,
-                        0.5 * problem.terrain.cell_size(),
-                        4_000_000,
-                    );
-                    &owned
-                }
-            };
+            let grid = detour::safe_grid(&eval, problem.terrain);
             let mut ctrl = Vec::new();
             eval.denormalise(&out.best, &mut ctrl);
             let centres: Vec<Option<[f64; 2]>> = match anchors.as_ref() {
@@ -815,7 +802,7 @@ pub fn run(
             let to_local = |c: [f64; 2]| [b.x_min + c[0] * b.width(), b.y_min + c[1] * b.height()];
             if let Some((new_ctrl, new_centres)) = detour::reroute(
                 &eval,
-                grid,
+                &grid,
                 &ctrl,
                 &centres,
                 to_local,

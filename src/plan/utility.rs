@@ -106,6 +106,7 @@ impl Heights<'_> {
 /// (for a DEM: the highest post of every DEM cell the square touches, from
 /// [`Terrain::max_height_on_segment`] along its four edges, which cross every DEM cell that
 /// meets the square without containing it). A void or uncovered cell holds NaN.
+#[derive(Clone)]
 pub struct CellMaxGrid {
     x0: f64,
     y0: f64,
