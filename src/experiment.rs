@@ -8,6 +8,11 @@
 //! evaluations GA_5 needs to reach each rival's final value and the resulting savings, plus the
 //! success rate (runs whose final path visits every checkpoint with no collided point).
 //!
+//! The convergence curves, `final_fitness`, the ranking and the savings are the GA's (the
+//! paper's comparison). The planner then polishes every method's best path (pattern search,
+//! repairs; default mode only): the success rate, the mean terms and `searched_*` (fitness,
+//! evaluations including the search, ranking) describe the plans after that step.
+//!
 //! # Environments and units
 //! * `rural-1..3`: Bezier surfaces ([`crate::terrain::bezier`]) over `[0, 20]^2` units,
 //!   Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1, theta_S 60 deg, AL 20).
@@ -439,9 +444,9 @@ pub struct RunOutcome {
     pub run: usize,
     /// Seed.
     pub seed: u64,
-    /// Final best fitness (1/f).
+    /// Final fitness (1/f) of the returned plan, after the local search and repairs.
     pub final_fitness: f64,
-    /// Evaluations used.
+    /// Evaluations used, local search and repairs included.
     pub evaluations: u64,
     /// Independent check: every checkpoint within Rc of the path polyline.
     pub visits_all: bool,
@@ -469,7 +474,25 @@ pub struct MethodCurve {
 }
 
 impl MethodCurve {
-    /// Mean final best fitness of the best runs.
+    /// Mean fitness of the best runs after the local search and repairs.
+    pub fn searched_fitness(&self) -> f64 {
+        let k = self.best_runs.len().max(1) as f64;
+        self.best_runs
+            .iter()
+            .map(|&i| self.runs[i].final_fitness)
+            .sum::<f64>()
+            / k
+    }
+    /// Mean evaluations of the best runs, local search and repairs included.
+    pub fn searched_evaluations(&self) -> f64 {
+        let k = self.best_runs.len().max(1) as f64;
+        self.best_runs
+            .iter()
+            .map(|&i| self.runs[i].evaluations as f64)
+            .sum::<f64>()
+            / k
+    }
+    /// Mean best fitness of the best runs at the GA's last generation.
     pub fn final_fitness(&self) -> f64 {
         self.points.last().map(|p| p.2).unwrap_or(f64::NAN)
     }
@@ -527,10 +550,18 @@ pub struct Summary {
     pub mutation_amplitude: f64,
     /// Terrain units.
     pub units: String,
-    /// Final mean fitness of the best runs, per method name.
+    /// Mean fitness of the best runs at the GA's last generation (the end of the convergence
+    /// curve, the paper's measure), per method name.
     pub final_fitness: std::collections::BTreeMap<String, f64>,
-    /// Final mean evaluations, per method name.
+    /// Mean evaluations at the GA's last generation, per method name.
     pub final_evaluations: std::collections::BTreeMap<String, f64>,
+    /// Mean fitness of the best runs after the planner's post-GA local search and repairs
+    /// (the plan a user gets; equal to `final_fitness` in paper mode), per method name.
+    pub searched_fitness: std::collections::BTreeMap<String, f64>,
+    /// Mean evaluations of the best runs including the local search and repairs.
+    pub searched_evaluations: std::collections::BTreeMap<String, f64>,
+    /// Methods by `searched_fitness`, best first.
+    pub searched_ranking: Vec<String>,
     /// Success rate over all runs, per method name.
     pub success_rate: std::collections::BTreeMap<String, f64>,
     /// Mean control-point dimension of the final paths, per method name.
@@ -710,6 +741,17 @@ pub fn summarise(
         .iter()
         .map(|c| (name(c.method), c.final_evaluations()))
         .collect();
+    let searched_fitness = curves
+        .iter()
+        .map(|c| (name(c.method), c.searched_fitness()))
+        .collect();
+    let searched_evaluations = curves
+        .iter()
+        .map(|c| (name(c.method), c.searched_evaluations()))
+        .collect();
+    let mut by_search: Vec<&MethodCurve> = curves.iter().collect();
+    by_search.sort_by(|a, b| b.searched_fitness().total_cmp(&a.searched_fitness()));
+    let searched_ranking = by_search.iter().map(|c| name(c.method)).collect();
     let success_rate = curves
         .iter()
         .map(|c| (name(c.method), c.success_rate()))
@@ -771,6 +813,9 @@ pub fn summarise(
         units: env.terrain.units().to_string(),
         final_fitness,
         final_evaluations,
+        searched_fitness,
+        searched_evaluations,
+        searched_ranking,
         success_rate,
         mean_dimension,
         mean_terms,
@@ -887,6 +932,15 @@ mod tests {
         approx::assert_abs_diff_eq!(c.points[2].2, 4.0);
         approx::assert_abs_diff_eq!(c.points[2].1, 25.0);
         approx::assert_abs_diff_eq!(c.success_rate(), 2.0 / 3.0);
+        // After the local search: the runs' own final values (here the curves' last points,
+        // but a run's plan can beat its GA curve), averaged over the same best runs.
+        let mut runs = c.runs.clone();
+        runs[1].final_fitness = 9.0;
+        runs[1].evaluations = 44;
+        let c = average(Method::Ga2, runs, 2);
+        approx::assert_abs_diff_eq!(c.final_fitness(), 4.0);
+        approx::assert_abs_diff_eq!(c.searched_fitness(), 6.0);
+        approx::assert_abs_diff_eq!(c.searched_evaluations(), 37.0);
     }
 
     #[test]

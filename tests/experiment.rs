@@ -379,6 +379,24 @@ fn urban_max_height_on_segment_is_exact() {
         equal_to_dense >= trials * 97 / 100,
         "{equal_to_dense}/{trials}"
     );
+    // Short segments (the planner's path pieces) take the bucketed path; same answer.
+    for _ in 0..4000 {
+        let a = [rng.random::<f64>() * s, rng.random::<f64>() * s];
+        let len = 0.05 + 3.0 * rng.random::<f64>();
+        let ang = std::f64::consts::TAU * rng.random::<f64>();
+        let b = [
+            (a[0] + len * ang.cos()).clamp(0.0, s),
+            (a[1] + len * ang.sin()).clamp(0.0, s),
+        ];
+        let exact = t.max_height_on_segment(a, b).unwrap();
+        let brute = t
+            .prisms()
+            .iter()
+            .filter(|p| sat_hits(a, b, &p.footprint))
+            .map(|p| p.height)
+            .fold(0.0, f64::max);
+        approx::assert_abs_diff_eq!(exact, brute);
+    }
     // Hand-built: a segment grazing a corner, one passing between two buildings.
     let spec = UrbanSpec {
         size: 10.0,
@@ -820,6 +838,50 @@ fn experiment_cli_refuses_bad_input() {
     assert!(!out.exists(), "nothing may be written on refused input");
 }
 
+/// GA_5 on the urban presets: the planned path stays out of every building however it is
+/// sampled. Each piece of the returned path, and of the same spline resampled four times as
+/// densely, is judged exactly against the prisms (`max_height_on_segment`), not at points: the
+/// planner must not graze walls between its own samples.
+#[test]
+fn urban_ga5_paths_clear_every_wall_between_samples() {
+    use terraplan::plan::{self, Method, Problem};
+    for name in URBAN {
+        let env = experiment::environment(name, None).unwrap();
+        let mut settings = env.settings.clone();
+        settings.generations = 60;
+        let problem = Problem {
+            terrain: env.terrain.as_ref(),
+            checkpoints: env.checkpoints.clone(),
+            settings: settings.clone(),
+        };
+        let limit = settings.ceiling - settings.clearance;
+        for seed in [1, 2] {
+            let r = plan::run(&problem, Method::Ga5, seed, &mut |_| {}).unwrap();
+            let (visits, safe) =
+                experiment::check_path(env.terrain.as_ref(), &env.checkpoints, &settings, &r.path);
+            assert!(
+                visits && safe,
+                "{name} seed {seed}: visits {visits} safe {safe}"
+            );
+            let n = r.path.len();
+            let mut worst: f64 = 0.0;
+            for k in 0..n {
+                let (a, b) = (r.path[k], r.path[(k + 1) % n]);
+                for q in 0..4 {
+                    let (u, v) = (q as f64 / 4.0, (q + 1) as f64 / 4.0);
+                    let p = |t: f64| [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+                    worst = worst.max(env.terrain.max_height_on_segment(p(u), p(v)).unwrap());
+                }
+            }
+            assert!(
+                worst <= limit,
+                "{name} seed {seed}: the path touches a {worst:.2}-unit building (limit {limit})"
+            );
+            assert_eq!(r.utility.f4, 0.0, "{name} seed {seed}: {:?}", r.utility);
+        }
+    }
+}
+
 #[test]
 fn experiment_smoke_run_writes_csv_summary_and_plot() {
     let dir = crate::support::tempdir();
@@ -882,6 +944,14 @@ fn experiment_smoke_run_writes_csv_summary_and_plot() {
     if let Some(sv) = reach["savings"].as_f64() {
         assert!(sv < 1.0);
     }
+    // After the local search: a fitness, the evaluations including the search, a ranking.
+    for m in ["ga2", "ga5"] {
+        let f = s["searched_fitness"][m].as_f64().unwrap();
+        assert!(f > 0.0 && f.is_finite());
+        let e = s["searched_evaluations"][m].as_f64().unwrap();
+        assert!(e >= s["final_evaluations"][m].as_f64().unwrap());
+    }
+    assert_eq!(s["searched_ranking"].as_array().unwrap().len(), 2);
     let sr = s["success_rate"]["ga5"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&sr));
     // The plots: a real PNG and an SVG.

@@ -94,12 +94,19 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
     for c in &curves {
         let name = experiment::method_name(c.method);
         println!(
-            "  {name}: final fitness {:.4e}, {:.0} evaluations, success {:.0}%",
+            "  {name}: final fitness {:.4e}, {:.0} evaluations (GA); {:.4e}, {:.0} after local search; success {:.0}%",
             c.final_fitness(),
             c.final_evaluations(),
+            c.searched_fitness(),
+            c.searched_evaluations(),
             100.0 * c.success_rate()
         );
     }
+    println!(
+        "  ranking (GA): {}; after local search: {}",
+        summary.ranking.join(" > "),
+        summary.searched_ranking.join(" > ")
+    );
     for r in &summary.ga5_reach {
         match (r.ga5_generation, r.savings) {
             (Some(g), Some(s)) => println!(

@@ -75,6 +75,9 @@ impl<T: Terrain> Terrain for ScaledTerrain<T> {
             })
             .collect()
     }
+    fn continuous(&self) -> bool {
+        self.inner.continuous()
+    }
     fn units(&self) -> &'static str {
         self.units
     }

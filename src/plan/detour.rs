@@ -5,8 +5,11 @@
 //! takes each collided stretch of the best path in turn, finds the shortest way around it on a
 //! grid of safe cells (A*, 8-connected, over [`CellMaxGrid`] cells whose highest ground is at most
 //! `AL - Sd`, preferring cells with a safe ring around them so the spline has room to bend),
-//! pulls that way taut into a few straight safe runs, and replaces the control points of the
-//! stretch with the run ends. Checkpoint-anchored control points inside the stretch become
+//! pulls that way taut into a few straight runs that keep up to [`MARGIN`] cells from unsafe
+//! cells where the route allows (so the spline through their corners has room to round them),
+//! and replaces the control points of the stretch with the run ends. Stretches closer together
+//! than the back-off are repaired as one, and an entry or exit on unsafe cells moves to the
+//! nearest safe cell (up to eight cells away). Checkpoint-anchored control points inside the stretch become
 //! intermediate goals of the search, so every checkpoint keeps its control point. The caller
 //! polishes the result with the pattern search and keeps it only when the utility improves.
 
@@ -42,9 +45,13 @@ struct SafeMap<'g> {
     limit: f64,
     /// Cell usable (inside the design box and highest ground <= limit).
     ok: Vec<bool>,
-    /// Cell usable and all 8 neighbours usable.
-    roomy: Vec<bool>,
+    /// Chebyshev distance, in cells, from each usable cell to the nearest unusable one minus
+    /// one (0: touches an unusable cell), capped at [`MARGIN`]; 0 for unusable cells too.
+    room: Vec<u8>,
 }
+
+/// Widest safety margin, in cells, that the taut pulling tries to keep from unsafe cells.
+const MARGIN: u8 = 3;
 
 impl<'g> SafeMap<'g> {
     fn new(grid: &'g CellMaxGrid, bounds: Rect, limit: f64) -> Self {
@@ -57,33 +64,43 @@ impl<'g> SafeMap<'g> {
                     bounds.contains(c[0], c[1]) && grid.value(i, j).is_some_and(|h| h <= limit);
             }
         }
-        let mut roomy = vec![false; nx * ny];
-        for j in 0..ny {
-            for i in 0..nx {
-                if !ok[j * nx + i] {
-                    continue;
-                }
-                let mut all = true;
-                'n: for dj in -1i64..=1 {
-                    for di in -1i64..=1 {
-                        let (a, b) = (i as i64 + di, j as i64 + dj);
-                        if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
-                            continue;
-                        }
-                        if !ok[b as usize * nx + a as usize] {
-                            all = false;
-                            break 'n;
+        // room by repeated erosion: a cell keeps room r + 1 when all 8 neighbours have room r.
+        let mut room: Vec<u8> = ok.iter().map(|&o| u8::from(o)).collect();
+        for r in 1..=MARGIN {
+            let prev = room.clone();
+            for j in 0..ny {
+                for i in 0..nx {
+                    if prev[j * nx + i] < r {
+                        continue;
+                    }
+                    let mut all = true;
+                    'n: for dj in -1i64..=1 {
+                        for di in -1i64..=1 {
+                            let (a, b) = (i as i64 + di, j as i64 + dj);
+                            if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
+                                continue;
+                            }
+                            if prev[b as usize * nx + a as usize] < r {
+                                all = false;
+                                break 'n;
+                            }
                         }
                     }
+                    if all {
+                        room[j * nx + i] = r + 1;
+                    }
                 }
-                roomy[j * nx + i] = all;
             }
+        }
+        // Shift so that 0 means "unusable or touching an unusable cell".
+        for v in &mut room {
+            *v = v.saturating_sub(1);
         }
         SafeMap {
             grid,
             limit,
             ok,
-            roomy,
+            room,
         }
     }
 
@@ -106,6 +123,21 @@ impl<'g> SafeMap<'g> {
             p = q;
         }
         true
+    }
+
+    /// The straight segment `a -> b` keeps at least `need` cells (>= 1) between itself and every
+    /// unsafe cell: every cell it passes (walked at a quarter cell) has room >= `need`.
+    fn segment_roomy(&self, a: [f64; 2], b: [f64; 2], need: u8) -> bool {
+        let (nx, _) = self.grid.dims();
+        let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        let n = ((len / (0.25 * self.grid.step())).ceil() as usize).max(1);
+        (0..=n).all(|k| {
+            let t = k as f64 / n as f64;
+            let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+            self.grid
+                .cell_of(q)
+                .is_some_and(|(i, j)| self.room[j * nx + i] >= need)
+        })
     }
 
     /// The usable cell nearest to `p` within `radius` (itself when usable).
@@ -199,7 +231,12 @@ impl<'g> SafeMap<'g> {
                     } else {
                         1.0
                     };
-                    let w = if self.roomy[q] || q == t { 1.0 } else { 3.0 };
+                    let w = match self.room[q] {
+                        _ if q == t => 1.0,
+                        0 => 3.0,
+                        1 => 1.5,
+                        _ => 1.0,
+                    };
                     let ng = g[k] + step * w;
                     if ng < g[q] {
                         g[q] = ng;
@@ -213,17 +250,29 @@ impl<'g> SafeMap<'g> {
     }
 
     /// Pull a cell route taut: from each kept point, jump to the farthest later route point
-    /// reachable by a safe straight segment no longer than `max_len`.
+    /// reachable by a straight segment no longer than `max_len` that keeps the widest margin
+    /// from unsafe cells that any jump longer than one step can keep (down to merely safe).
+    /// The margin gives the spline through the corners room to round them.
     fn taut(&self, pts: &[[f64; 2]], max_len: f64) -> Vec<[f64; 2]> {
         let mut out = vec![pts[0]];
         let mut i = 0;
         while i + 1 < pts.len() {
+            let reach = |k: usize| {
+                ((pts[k][0] - pts[i][0]).powi(2) + (pts[k][1] - pts[i][1]).powi(2)).sqrt()
+                    <= max_len
+            };
             let mut j = i + 1;
-            for k in (i + 2..pts.len()).rev() {
-                let d = ((pts[k][0] - pts[i][0]).powi(2) + (pts[k][1] - pts[i][1]).powi(2)).sqrt();
-                if d <= max_len && self.segment_safe(pts[i], pts[k]) {
-                    j = k;
-                    break;
+            'need: for need in (0..=MARGIN).rev() {
+                for k in (i + 2..pts.len()).rev() {
+                    let clear = if need == 0 {
+                        self.segment_safe(pts[i], pts[k])
+                    } else {
+                        self.segment_roomy(pts[i], pts[k], need)
+                    };
+                    if reach(k) && clear {
+                        j = k;
+                        break 'need;
+                    }
                 }
             }
             out.push(pts[j]);
@@ -289,6 +338,31 @@ pub fn reroute<T: Copy>(
                 k += 1;
             }
         }
+        // Stretches closer than the back-off on both sides are one stretch: the entry of the
+        // second would lie inside the first.
+        let mut merged: Vec<(usize, usize)> = Vec::with_capacity(runs.len());
+        for (f, l) in runs {
+            if let Some(last) = merged.last_mut() {
+                let gap = (f + n - (last.0 + last.1)) % n;
+                if gap <= 2 * BACK_OFF + 1 {
+                    last.1 += gap + l;
+                    continue;
+                }
+            }
+            merged.push((f, l));
+        }
+        if merged.len() > 1 {
+            let (lf, ll) = merged[merged.len() - 1];
+            let gap = (merged[0].0 + n - (lf + ll)) % n;
+            if gap <= 2 * BACK_OFF + 1 {
+                merged[0] = (lf, ll + gap + merged[0].1);
+                merged.pop();
+            }
+        }
+        let runs = merged;
+        if runs.iter().map(|r| r.1).sum::<usize>() + 2 * BACK_OFF + 2 > n {
+            break;
+        }
         let Some(&(first, len)) = runs.get(skip) else {
             break;
         };
@@ -317,13 +391,16 @@ pub fn reroute<T: Copy>(
         let mut failed = false;
         let mut cells = Vec::with_capacity(goals.len());
         for (g, c) in &goals {
-            let radius = match c {
-                Some(_) => anchor_radius,
-                None => 2.0 * grid.step(),
-            };
-            // An anchored point may move within its disk around the checkpoint.
+            // An anchored point may move within its disk around the checkpoint; the entry and
+            // exit (on the old path) move as little as the safe cells allow.
             let around = c.map(&anchor_pos);
-            match map.nearest_ok(around.unwrap_or(*g), radius) {
+            let found = match c {
+                Some(_) => map.nearest_ok(around.unwrap_or(*g), anchor_radius),
+                None => [2.0, 4.0, 8.0]
+                    .iter()
+                    .find_map(|r| map.nearest_ok(*g, r * grid.step())),
+            };
+            match found {
                 Some(k) => cells.push(k),
                 None => {
                     failed = true;

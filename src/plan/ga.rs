@@ -103,7 +103,13 @@ pub fn make_evaluator<'a>(
         other => other,
     };
     let bounds = domain(terrain, checkpoints, s);
-    let heights = if cache && !s.paper {
+    let heights = if !s.paper && !terrain.continuous() {
+        // Vertical walls (urban prisms): judge every path piece exactly against the walls.
+        // A point count lets the optimiser graze a wall between its samples, and a resampled
+        // cache makes walls lean; either passes paths that other samples of the same curve
+        // find inside a building.
+        Heights::Segments(terrain)
+    } else if cache && !s.paper {
         // The design box plus a margin for spline overshoot.
         let (mx, my) = (0.1 * bounds.width(), 0.1 * bounds.height());
         let region = Rect {

@@ -93,6 +93,14 @@ pub trait Terrain: Send + Sync {
         out
     }
 
+    /// True when the ground is continuous, so that re-interpolating it bilinearly from a
+    /// finer grid of its own heights stays close to it (DEMs, Bezier surfaces). Terrain with
+    /// vertical walls (the urban prisms) returns false: a resampled wall leans, and a path
+    /// that grazes the leaning wall would pass an optimiser's cache and fail the terrain itself.
+    fn continuous(&self) -> bool {
+        true
+    }
+
     /// Unit name for reports: `"m"` or `"units"`.
     fn units(&self) -> &'static str {
         "m"

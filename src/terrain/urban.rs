@@ -228,6 +228,30 @@ impl Terrain for UrbanTerrain {
         let lo = [a[0].min(b[0]), a[1].min(b[1])];
         let hi = [a[0].max(b[0]), a[1].max(b[1])];
         let mut best = 0.0_f64;
+        let idx = |v: f64| ((v / self.bucket).max(0.0) as usize).min(self.nb - 1);
+        let (c0, c1, r0, r1) = (idx(lo[0]), idx(hi[0]), idx(lo[1]), idx(hi[1]));
+        if (c1 - c0 + 1) * (r1 - r0 + 1) <= 16 {
+            // Short segment (the planner's path pieces): only the prisms of the buckets its
+            // bounding box meets (each bucket lists every prism whose footprint meets it).
+            for row in r0..=r1 {
+                for col in c0..=c1 {
+                    for &k in &self.buckets[row * self.nb + col] {
+                        let p = &self.prisms[k as usize];
+                        let f = &p.footprint;
+                        if p.height > best
+                            && f.x_max >= lo[0]
+                            && f.x_min <= hi[0]
+                            && f.y_max >= lo[1]
+                            && f.y_min <= hi[1]
+                            && segment_hits_rect(a, b, f)
+                        {
+                            best = p.height;
+                        }
+                    }
+                }
+            }
+            return Some(best);
+        }
         for p in &self.prisms {
             let f = &p.footprint;
             if p.height <= best
@@ -243,6 +267,11 @@ impl Terrain for UrbanTerrain {
             }
         }
         Some(best)
+    }
+
+    /// Vertical walls: resampling them would make the walls lean.
+    fn continuous(&self) -> bool {
+        false
     }
 
     fn cell_size(&self) -> f64 {
