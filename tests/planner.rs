@@ -373,6 +373,61 @@ fn the_conservative_f4_counts_every_piece_that_touches_the_wall() {
     assert_eq!(none.f4, 0.0);
 }
 
+/// Terrain with walls (urban prisms) is judged piece by piece, exactly, in default mode; the
+/// cached evaluator screens pieces with a grid of cell maxima first and must count exactly what
+/// the uncached one counts, on any path.
+#[test]
+fn screened_wall_pieces_count_exactly_what_the_exact_test_counts() {
+    use terraplan::terrain::urban::UrbanTerrain;
+    for name in ["urban-1", "urban-2"] {
+        let t = UrbanTerrain::preset(name).unwrap();
+        let s = Settings::table2()
+            .with_ceiling(6.0)
+            .with_clearance(1.0)
+            .with_radius(3.0)
+            .with_sampling(Sampling::Spacing(0.25));
+        let mut rng = Pcg64::seed_from_u64(9);
+        let cps: Vec<[f64; 2]> = (0..40)
+            .map(|_| {
+                [
+                    2.0 + 36.0 * rng.random::<f64>(),
+                    2.0 + 36.0 * rng.random::<f64>(),
+                ]
+            })
+            .collect();
+        let exact = plan::ga::make_evaluator(&t, &cps, &s, false);
+        let screened = plan::ga::make_evaluator(&t, &cps, &s, true);
+        let (mut wa, mut wb) = (utility::Workspace::default(), utility::Workspace::default());
+        let mut total = 0.0;
+        for trial in 0..300 {
+            let n = 5 + trial % 40;
+            let ctrl: Vec<[f64; 2]> = (0..n)
+                .map(|_| {
+                    [
+                        1.0 + 38.0 * rng.random::<f64>(),
+                        1.0 + 38.0 * rng.random::<f64>(),
+                    ]
+                })
+                .collect();
+            let a = exact.evaluate_points(&ctrl, &mut wa);
+            let b = screened.evaluate_points(&ctrl, &mut wb);
+            assert_eq!(a.f4, b.f4, "{name} trial {trial}");
+            assert_eq!(a.f, b.f, "{name} trial {trial}");
+            total += a.f4;
+            // And both count every piece that touches a prism taller than AL - Sd.
+            let m = wa.path.len();
+            let want = (0..m)
+                .filter(|&k| {
+                    t.max_height_on_segment(wa.path[k], wa.path[(k + 1) % m])
+                        .is_none_or(|h| h > 5.0)
+                })
+                .count();
+            assert_eq!(a.f4 as usize, want, "{name} trial {trial}");
+        }
+        assert!(total > 1000.0, "{name}: the random paths must collide");
+    }
+}
+
 #[test]
 fn an_unvisited_checkpoint_counts_once_with_its_distance() {
     let t = Wall { wall_x: 2000.0 };

@@ -103,21 +103,29 @@ pub fn make_evaluator<'a>(
         other => other,
     };
     let bounds = domain(terrain, checkpoints, s);
+    // The design box plus a margin for spline overshoot (the caches' region).
+    let (mx, my) = (0.1 * bounds.width(), 0.1 * bounds.height());
+    let region = Rect {
+        x_min: bounds.x_min - mx,
+        y_min: bounds.y_min - my,
+        x_max: bounds.x_max + mx,
+        y_max: bounds.y_max + my,
+    };
     let heights = if !s.paper && !terrain.continuous() {
         // Vertical walls (urban prisms): judge every path piece exactly against the walls.
         // A point count lets the optimiser graze a wall between its samples, and a resampled
         // cache makes walls lean; either passes paths that other samples of the same curve
-        // find inside a building.
-        Heights::Segments(terrain)
+        // find inside a building. With the cache, pieces far from tall walls are cleared by
+        // a grid of per-cell maxima without the exact test.
+        if cache {
+            Heights::Screened(
+                CellMaxGrid::new(terrain, region, 0.5 * cell, 4_000_000),
+                terrain,
+            )
+        } else {
+            Heights::Segments(terrain)
+        }
     } else if cache && !s.paper {
-        // The design box plus a margin for spline overshoot.
-        let (mx, my) = (0.1 * bounds.width(), 0.1 * bounds.height());
-        let region = Rect {
-            x_min: bounds.x_min - mx,
-            y_min: bounds.y_min - my,
-            x_max: bounds.x_max + mx,
-            y_max: bounds.y_max + my,
-        };
         if s.conservative {
             // Half a cell, as fine as the path samples: each piece touches at most four cache
             // cells, each holding the highest post of the DEM cells it meets.

@@ -81,12 +81,19 @@ pub enum Heights<'a> {
     Segments(&'a dyn Terrain),
     /// Conservative, cached: the highest ground of every cache cell a path piece touches.
     CellMax(CellMaxGrid),
+    /// Exact pieces, screened (terrain with walls): a piece whose cache cells are all low
+    /// enough is safe without asking the terrain; only the rest are judged by the terrain's
+    /// own [`Terrain::max_height_on_segment`]. Counts exactly what `Segments` counts, faster.
+    Screened(CellMaxGrid, &'a dyn Terrain),
 }
 
 impl Heights<'_> {
     /// True when f4 judges path pieces (conservative) rather than points.
     pub fn conservative(&self) -> bool {
-        matches!(self, Heights::Segments(_) | Heights::CellMax(_))
+        matches!(
+            self,
+            Heights::Segments(_) | Heights::CellMax(_) | Heights::Screened(..)
+        )
     }
 
     /// Highest ground along the path piece `a -> b` for the conservative variants, the height
@@ -96,7 +103,7 @@ impl Heights<'_> {
         match self {
             Heights::Direct(t) => t.height(a[0], a[1]),
             Heights::Grid(g) => g.height(a[0], a[1]),
-            Heights::Segments(t) => t.max_height_on_segment(a, b),
+            Heights::Segments(t) | Heights::Screened(_, t) => t.max_height_on_segment(a, b),
             Heights::CellMax(g) => g.max_on_segment(a, b),
         }
     }
@@ -110,6 +117,10 @@ impl Heights<'_> {
 pub struct CellMaxGrid {
     x0: f64,
     y0: f64,
+    /// Far bounds of the covered region (the last row and column of cells may be narrower
+    /// than `step`; points beyond these are outside the grid).
+    x1: f64,
+    y1: f64,
     step: f64,
     nx: usize,
     ny: usize,
@@ -180,6 +191,8 @@ impl CellMaxGrid {
         CellMaxGrid {
             x0: b.x_min,
             y0: b.y_min,
+            x1: b.x_max,
+            y1: b.y_max,
             step,
             nx,
             ny,
@@ -218,12 +231,13 @@ impl CellMaxGrid {
 
     #[inline]
     fn cell(&self, p: [f64; 2]) -> Option<(usize, usize)> {
-        let fx = (p[0] - self.x0) / self.step;
-        let fy = (p[1] - self.y0) / self.step;
-        // A point exactly on the far bounds belongs to the last cell.
-        if !(fx >= 0.0 && fy >= 0.0 && fx <= self.nx as f64 && fy <= self.ny as f64) {
+        // A point exactly on the far bounds belongs to the last cell; beyond them (where the
+        // last cell, narrower than a step, does not reach) there is no cell.
+        if !(p[0] >= self.x0 && p[1] >= self.y0 && p[0] <= self.x1 && p[1] <= self.y1) {
             return None;
         }
+        let fx = (p[0] - self.x0) / self.step;
+        let fy = (p[1] - self.y0) / self.step;
         Some((
             (fx as usize).min(self.nx - 1),
             (fy as usize).min(self.ny - 1),
@@ -472,6 +486,19 @@ impl Evaluator<'_> {
                         _ => None,
                     };
                     f4 += collided(h, limit) as usize;
+                }
+            }
+            Heights::Screened(g, t) => {
+                let n = ws.path.len();
+                for k in 0..n {
+                    let (a, b) = (ws.path[k], ws.path[if k + 1 == n { 0 } else { k + 1 }]);
+                    // The cache cells bound the piece's ground from above: at or below the
+                    // limit there, the exact answer is too.
+                    let low = match (g.cell(a), g.cell(b)) {
+                        (Some(ca), Some(cb)) => g.rect_max(ca, cb).is_some_and(|h| h <= limit),
+                        _ => false,
+                    };
+                    f4 += (!low && collided(t.max_height_on_segment(a, b), limit)) as usize;
                 }
             }
             h => {
