@@ -733,29 +733,17 @@ pub fn summarise(
     wall_seconds: f64,
 ) -> Summary {
     let name = |m: Method| method_name(m).to_string();
-    let final_fitness = curves
-        .iter()
-        .map(|c| (name(c.method), c.final_fitness()))
-        .collect();
-    let final_evaluations = curves
-        .iter()
-        .map(|c| (name(c.method), c.final_evaluations()))
-        .collect();
-    let searched_fitness = curves
-        .iter()
-        .map(|c| (name(c.method), c.searched_fitness()))
-        .collect();
-    let searched_evaluations = curves
-        .iter()
-        .map(|c| (name(c.method), c.searched_evaluations()))
-        .collect();
+    let per_method = |f: fn(&MethodCurve) -> f64| -> std::collections::BTreeMap<String, f64> {
+        curves.iter().map(|c| (name(c.method), f(c))).collect()
+    };
+    let final_fitness = per_method(MethodCurve::final_fitness);
+    let final_evaluations = per_method(MethodCurve::final_evaluations);
+    let searched_fitness = per_method(MethodCurve::searched_fitness);
+    let searched_evaluations = per_method(MethodCurve::searched_evaluations);
     let mut by_search: Vec<&MethodCurve> = curves.iter().collect();
     by_search.sort_by(|a, b| b.searched_fitness().total_cmp(&a.searched_fitness()));
     let searched_ranking = by_search.iter().map(|c| name(c.method)).collect();
-    let success_rate = curves
-        .iter()
-        .map(|c| (name(c.method), c.success_rate()))
-        .collect();
+    let success_rate = per_method(MethodCurve::success_rate);
     let mean_dimension = curves
         .iter()
         .map(|c| {

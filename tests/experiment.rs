@@ -348,17 +348,19 @@ fn urban_max_height_on_segment_is_exact() {
     let mut rng = Pcg64::seed_from_u64(5);
     let mut equal_to_dense = 0;
     let trials = 400;
+    // Every prism, by the separating-axis test.
+    let brute = |a: [f64; 2], b: [f64; 2]| {
+        t.prisms()
+            .iter()
+            .filter(|p| sat_hits(a, b, &p.footprint))
+            .map(|p| p.height)
+            .fold(0.0, f64::max)
+    };
     for _ in 0..trials {
         let a = [rng.random::<f64>() * s, rng.random::<f64>() * s];
         let b = [rng.random::<f64>() * s, rng.random::<f64>() * s];
         let exact = t.max_height_on_segment(a, b).unwrap();
-        let brute = t
-            .prisms()
-            .iter()
-            .filter(|p| sat_hits(a, b, &p.footprint))
-            .map(|p| p.height)
-            .fold(0.0, f64::max);
-        approx::assert_abs_diff_eq!(exact, brute);
+        approx::assert_abs_diff_eq!(exact, brute(a, b));
         let n = 20_000;
         let dense = (0..=n)
             .map(|i| {
@@ -389,13 +391,7 @@ fn urban_max_height_on_segment_is_exact() {
             (a[1] + len * ang.sin()).clamp(0.0, s),
         ];
         let exact = t.max_height_on_segment(a, b).unwrap();
-        let brute = t
-            .prisms()
-            .iter()
-            .filter(|p| sat_hits(a, b, &p.footprint))
-            .map(|p| p.height)
-            .fold(0.0, f64::max);
-        approx::assert_abs_diff_eq!(exact, brute);
+        approx::assert_abs_diff_eq!(exact, brute(a, b));
     }
     // Hand-built: a segment grazing a corner, one passing between two buildings.
     let spec = UrbanSpec {
