@@ -474,23 +474,22 @@ pub struct MethodCurve {
 }
 
 impl MethodCurve {
-    /// Mean fitness of the best runs after the local search and repairs.
-    pub fn searched_fitness(&self) -> f64 {
+    /// Mean of `f` over the best runs.
+    fn best_runs_mean(&self, f: impl Fn(&RunOutcome) -> f64) -> f64 {
         let k = self.best_runs.len().max(1) as f64;
         self.best_runs
             .iter()
-            .map(|&i| self.runs[i].final_fitness)
+            .map(|&i| f(&self.runs[i]))
             .sum::<f64>()
             / k
     }
+    /// Mean fitness of the best runs after the local search and repairs.
+    pub fn searched_fitness(&self) -> f64 {
+        self.best_runs_mean(|r| r.final_fitness)
+    }
     /// Mean evaluations of the best runs, local search and repairs included.
     pub fn searched_evaluations(&self) -> f64 {
-        let k = self.best_runs.len().max(1) as f64;
-        self.best_runs
-            .iter()
-            .map(|&i| self.runs[i].evaluations as f64)
-            .sum::<f64>()
-            / k
+        self.best_runs_mean(|r| r.evaluations as f64)
     }
     /// Mean best fitness of the best runs at the GA's last generation.
     pub fn final_fitness(&self) -> f64 {

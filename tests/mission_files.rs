@@ -468,10 +468,23 @@ fn golden_cases() -> Vec<(&'static str, Mission, ExportExtras)> {
     ]
 }
 
+/// `got` against the golden file byte for byte: `Some(true)` when equal, `Some(false)` when
+/// not (a missing golden file panics with how to make it). With `UPDATE_GOLDEN=1` the golden
+/// file is written from `got` instead and the answer is `None`.
+fn golden_matches(golden: &std::path::Path, got: &[u8]) -> Option<bool> {
+    if std::env::var("UPDATE_GOLDEN").as_deref() == Ok("1") {
+        std::fs::create_dir_all(golden.parent().unwrap()).unwrap();
+        std::fs::write(golden, got).unwrap();
+        return None;
+    }
+    let want = std::fs::read(golden)
+        .unwrap_or_else(|e| panic!("{golden:?}: {e} (run with UPDATE_GOLDEN=1)"));
+    Some(got == want)
+}
+
 #[test]
 fn golden_files_match_byte_for_byte() {
     let dir = support::root().join("tests/golden");
-    let update = std::env::var("UPDATE_GOLDEN").as_deref() == Ok("1");
     let tmp = support::tempdir();
     let mut mismatches = Vec::new();
     for (name, mission, extras) in golden_cases() {
@@ -479,14 +492,10 @@ fn golden_files_match_byte_for_byte() {
         write_mission_with(&out, &mission, &extras).unwrap();
         let got = std::fs::read(&out).unwrap();
         let golden = dir.join(name);
-        if update {
-            std::fs::create_dir_all(&dir).unwrap();
-            std::fs::write(&golden, &got).unwrap();
+        let Some(same) = golden_matches(&golden, &got) else {
             continue;
-        }
-        let want = std::fs::read(&golden)
-            .unwrap_or_else(|e| panic!("{golden:?}: {e} (run with UPDATE_GOLDEN=1)"));
-        if got != want {
+        };
+        if !same {
             mismatches.push(name);
         }
         // Readable formats read back to the mission.
@@ -1319,7 +1328,6 @@ mod roundtrip_props {
 #[test]
 fn plan_on_the_bundled_tile_matches_golden_files() {
     let dir = support::root().join("tests/golden");
-    let update = std::env::var("UPDATE_GOLDEN").as_deref() == Ok("1");
     let tmp = support::tempdir();
     let out = tmp.path().join("out");
     let o = support::run(&[
@@ -1336,13 +1344,10 @@ fn plan_on_the_bundled_tile_matches_golden_files() {
     for f in ["mission.plan", "mission.waypoints", "mission.geojson"] {
         let got = std::fs::read(out.join(f)).unwrap();
         let golden = dir.join(format!("rmnp-seed7-{f}"));
-        if update {
-            std::fs::write(&golden, &got).unwrap();
+        let Some(same) = golden_matches(&golden, &got) else {
             continue;
-        }
-        let want = std::fs::read(&golden)
-            .unwrap_or_else(|e| panic!("{golden:?}: {e} (run with UPDATE_GOLDEN=1)"));
-        if got != want {
+        };
+        if !same {
             mismatches.push(f);
         }
     }

@@ -264,12 +264,14 @@ impl<'g> SafeMap<'g> {
             let mut j = i + 1;
             'need: for need in (0..=MARGIN).rev() {
                 for k in (i + 2..pts.len()).rev() {
-                    let clear = if need == 0 {
-                        self.segment_safe(pts[i], pts[k])
-                    } else {
-                        self.segment_roomy(pts[i], pts[k], need)
-                    };
-                    if reach(k) && clear {
+                    // The cheap length test first: the segment walk only for jumps in reach.
+                    if reach(k)
+                        && if need == 0 {
+                            self.segment_safe(pts[i], pts[k])
+                        } else {
+                            self.segment_roomy(pts[i], pts[k], need)
+                        }
+                    {
                         j = k;
                         break 'need;
                     }

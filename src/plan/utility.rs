@@ -494,10 +494,7 @@ impl Evaluator<'_> {
                     let (a, b) = (ws.path[k], ws.path[if k + 1 == n { 0 } else { k + 1 }]);
                     // The cache cells bound the piece's ground from above: at or below the
                     // limit there, the exact answer is too.
-                    let low = match (g.cell(a), g.cell(b)) {
-                        (Some(ca), Some(cb)) => g.rect_max(ca, cb).is_some_and(|h| h <= limit),
-                        _ => false,
-                    };
+                    let low = g.max_on_segment(a, b).is_some_and(|h| h <= limit);
                     f4 += (!low && collided(t.max_height_on_segment(a, b), limit)) as usize;
                 }
             }

@@ -155,7 +155,7 @@ impl UrbanTerrain {
         let nb = ((spec.size / spec.max_width.max(0.5)).ceil() as usize).clamp(1, 256);
         let bucket = spec.size / nb as f64;
         let mut buckets = vec![Vec::new(); nb * nb];
-        let idx = |v: f64| ((v / bucket) as usize).min(nb - 1);
+        let idx = |v: f64| bucket_index(v, bucket, nb);
         for (k, p) in prisms.iter().enumerate() {
             let f = &p.footprint;
             for row in idx(f.y_min)..=idx(f.y_max) {
@@ -191,6 +191,12 @@ impl UrbanTerrain {
     }
 }
 
+/// Bucket column (or row) of coordinate `v`, clamped into `0..nb` (a negative or NaN `v`
+/// saturates to 0).
+fn bucket_index(v: f64, bucket: f64, nb: usize) -> usize {
+    ((v / bucket) as usize).min(nb - 1)
+}
+
 impl Terrain for UrbanTerrain {
     fn bounds(&self) -> Rect {
         Rect {
@@ -207,8 +213,8 @@ impl Terrain for UrbanTerrain {
         if !(x >= 0.0 && x <= s && y >= 0.0 && y <= s) {
             return None;
         }
-        let col = ((x / self.bucket) as usize).min(self.nb - 1);
-        let row = ((y / self.bucket) as usize).min(self.nb - 1);
+        let col = bucket_index(x, self.bucket, self.nb);
+        let row = bucket_index(y, self.bucket, self.nb);
         let mut h = 0.0_f64;
         for &k in &self.buckets[row * self.nb + col] {
             let p = &self.prisms[k as usize];
@@ -228,7 +234,19 @@ impl Terrain for UrbanTerrain {
         let lo = [a[0].min(b[0]), a[1].min(b[1])];
         let hi = [a[0].max(b[0]), a[1].max(b[1])];
         let mut best = 0.0_f64;
-        let idx = |v: f64| ((v / self.bucket).max(0.0) as usize).min(self.nb - 1);
+        let mut consider = |p: &Prism| {
+            let f = &p.footprint;
+            if p.height > best
+                && f.x_max >= lo[0]
+                && f.x_min <= hi[0]
+                && f.y_max >= lo[1]
+                && f.y_min <= hi[1]
+                && segment_hits_rect(a, b, f)
+            {
+                best = p.height;
+            }
+        };
+        let idx = |v: f64| bucket_index(v, self.bucket, self.nb);
         let (c0, c1, r0, r1) = (idx(lo[0]), idx(hi[0]), idx(lo[1]), idx(hi[1]));
         if (c1 - c0 + 1) * (r1 - r0 + 1) <= 16 {
             // Short segment (the planner's path pieces): only the prisms of the buckets its
@@ -236,35 +254,12 @@ impl Terrain for UrbanTerrain {
             for row in r0..=r1 {
                 for col in c0..=c1 {
                     for &k in &self.buckets[row * self.nb + col] {
-                        let p = &self.prisms[k as usize];
-                        let f = &p.footprint;
-                        if p.height > best
-                            && f.x_max >= lo[0]
-                            && f.x_min <= hi[0]
-                            && f.y_max >= lo[1]
-                            && f.y_min <= hi[1]
-                            && segment_hits_rect(a, b, f)
-                        {
-                            best = p.height;
-                        }
+                        consider(&self.prisms[k as usize]);
                     }
                 }
             }
-            return Some(best);
-        }
-        for p in &self.prisms {
-            let f = &p.footprint;
-            if p.height <= best
-                || f.x_max < lo[0]
-                || f.x_min > hi[0]
-                || f.y_max < lo[1]
-                || f.y_min > hi[1]
-            {
-                continue;
-            }
-            if segment_hits_rect(a, b, f) {
-                best = p.height;
-            }
+        } else {
+            self.prisms.iter().for_each(consider);
         }
         Some(best)
     }
