@@ -373,6 +373,148 @@ fn the_conservative_f4_counts_every_piece_that_touches_the_wall() {
     assert_eq!(none.f4, 0.0);
 }
 
+/// Cells of `grid` whose square, grown by `grow` cells on every side (shrunk when negative),
+/// the segment `a -> b` meets, found by clipping the segment to each square near the
+/// rectangle spanned by its ends (Liang-Barsky); the highest of their values (+infinity over a
+/// void).
+fn clipped_cells_max(grid: &utility::CellMaxGrid, a: [f64; 2], b: [f64; 2], grow: f64) -> f64 {
+    let step = grid.step();
+    let (nx, ny) = grid.dims();
+    let origin = {
+        let c = grid.centre(0, 0);
+        [c[0] - 0.5 * step, c[1] - 0.5 * step]
+    };
+    let (ia, ja) = grid.cell_of(a).expect("a in the grid");
+    let (ib, jb) = grid.cell_of(b).expect("b in the grid");
+    let mut best = f64::NEG_INFINITY;
+    for j in ja.min(jb).saturating_sub(1)..=(ja.max(jb) + 1).min(ny - 1) {
+        for i in ia.min(ib).saturating_sub(1)..=(ia.max(ib) + 1).min(nx - 1) {
+            let lo = [
+                origin[0] + (i as f64 - grow) * step,
+                origin[1] + (j as f64 - grow) * step,
+            ];
+            let hi = [
+                origin[0] + (i as f64 + 1.0 + grow) * step,
+                origin[1] + (j as f64 + 1.0 + grow) * step,
+            ];
+            let (mut t0, mut t1) = (0.0f64, 1.0f64);
+            let mut meets = true;
+            for c in 0..2 {
+                let d = b[c] - a[c];
+                if d == 0.0 {
+                    meets &= a[c] >= lo[c] && a[c] <= hi[c];
+                } else {
+                    let (mut u, mut v) = ((lo[c] - a[c]) / d, (hi[c] - a[c]) / d);
+                    if u > v {
+                        std::mem::swap(&mut u, &mut v);
+                    }
+                    t0 = t0.max(u);
+                    t1 = t1.min(v);
+                }
+            }
+            if meets && t0 <= t1 {
+                best = best.max(grid.value(i, j).unwrap_or(f64::INFINITY));
+            }
+        }
+    }
+    best
+}
+
+/// The cell-max grid's walk visits exactly the cells a segment passes through: never fewer
+/// (every cell the segment meets, found by clipping it to each cell), and none it passes
+/// farther than a hair from; on random segments, segments along grid lines and through cell
+/// corners, and segments ending on the far bounds (where the last cells are narrower).
+#[test]
+fn the_cell_walk_takes_exactly_the_cells_a_segment_crosses() {
+    let (t, _, _) = hills_problem(3, 4);
+    let region = Rect {
+        x_min: 0.0,
+        y_min: 0.0,
+        x_max: 9_990.0,
+        y_max: 9_990.0,
+    };
+    let grid = utility::CellMaxGrid::new(&t, region, 15.0, 1_000_000);
+    let step = grid.step();
+    let mut rng = Pcg64::seed_from_u64(5);
+    let mut segments = Vec::new();
+    for _ in 0..4000 {
+        let a = [rng.random::<f64>() * 9_990.0, rng.random::<f64>() * 9_990.0];
+        // Mostly short pieces (as the evaluator makes), some long ones.
+        let len = step * if rng.random::<f64>() < 0.8 { 4.0 } else { 60.0 } * rng.random::<f64>();
+        let ang = rng.random::<f64>() * std::f64::consts::TAU;
+        let b = [
+            (a[0] + len * ang.cos()).clamp(0.0, 9_990.0),
+            (a[1] + len * ang.sin()).clamp(0.0, 9_990.0),
+        ];
+        segments.push((a, b));
+    }
+    // Along a grid line, exactly through cell corners, and onto the far bounds.
+    segments.push(([15.0 * 10.0, 7.0], [15.0 * 10.0, 15.0 * 30.0]));
+    segments.push(([15.0 * 3.0, 15.0 * 4.0], [15.0 * 9.0, 15.0 * 10.0]));
+    segments.push(([15.0 * 9.0, 15.0 * 4.0], [15.0 * 3.0, 15.0 * 10.0]));
+    segments.push(([9_950.0, 9_900.0], [9_990.0, 9_990.0]));
+    segments.push(([9_990.0, 9_000.0], [9_990.0, 9_990.0]));
+    let mut multi = 0;
+    for (k, &(a, b)) in segments.iter().enumerate() {
+        let walk = grid.max_on_segment(a, b).expect("inside, no voids");
+        // Cells the segment enters (squares shrunk by a hair: touching an edge or corner
+        // is not entering, the neighbour's value holds that edge too) up to cells it comes
+        // within a hair of.
+        let inner = clipped_cells_max(&grid, a, b, -1e-6);
+        let outer = clipped_cells_max(&grid, a, b, 1e-6);
+        assert!(
+            walk >= inner && walk <= outer,
+            "segment {k} {a:?} -> {b:?}: walk {walk}, touched cells {inner}..{outer}"
+        );
+        // What it is for: no point of the segment is higher than the walk says.
+        for q in 0..=64 {
+            let f = q as f64 / 64.0;
+            let h = t
+                .height(a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
+                .expect("inside");
+            assert!(h <= walk, "segment {k}: ground {h} above the walk's {walk}");
+        }
+        multi += (grid.cell_of(a) != grid.cell_of(b)) as usize;
+    }
+    assert!(multi > 3000, "most segments cross cells: {multi}");
+}
+
+/// The cached conservative f4 (blocks of cells clear whole stretches of path at once) counts
+/// exactly the pieces whose cells come within Sd of AL: the same as judging every piece by the
+/// cells it crosses (`mark_collisions`), on paths that collide a little, a lot, or not at all.
+#[test]
+fn block_screened_f4_counts_what_the_piece_walk_counts() {
+    let (t, cps, s) = hills_problem(20, 8);
+    let mut rng = Pcg64::seed_from_u64(10);
+    let mut collided = 0.0;
+    for ceiling in [420.0, 520.0, 700.0, 2_000.0] {
+        let s = s.clone().with_ceiling(ceiling);
+        let ev = plan::ga::make_evaluator(&t, &cps, &s, true);
+        assert!(ev.heights.conservative());
+        let mut ws = utility::Workspace::default();
+        for trial in 0..60 {
+            let n = 4 + trial % 30;
+            let ctrl: Vec<[f64; 2]> = (0..n)
+                .map(|_| {
+                    [
+                        300.0 + rng.random::<f64>() * 9_400.0,
+                        300.0 + rng.random::<f64>() * 9_400.0,
+                    ]
+                })
+                .collect();
+            let u = ev.evaluate_points(&ctrl, &mut ws);
+            ev.mark_collisions(&mut ws);
+            let pieces = ws.hit.iter().filter(|h| **h).count();
+            assert_eq!(u.f4 as usize, pieces, "ceiling {ceiling} trial {trial}");
+            collided += u.f4;
+        }
+    }
+    assert!(
+        collided > 1000.0,
+        "the random paths must collide: {collided}"
+    );
+}
+
 /// Terrain with walls (urban prisms) is judged piece by piece, exactly, in default mode; the
 /// cached evaluator screens pieces with a grid of cell maxima first and must count exactly what
 /// the uncached one counts, on any path.

@@ -71,8 +71,9 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
     let mut best_len = l_nn;
     let mut tours: Vec<Vec<usize>> = vec![Vec::with_capacity(n); na];
     let mut lens = vec![0.0; na];
-    let mut visited = vec![false; n];
-    let mut w = vec![0.0; n];
+    // The unvisited checkpoints of the current ant, in ascending order (the order the
+    // roulette scans them in).
+    let mut open: Vec<usize> = Vec::with_capacity(n);
     let mut attract = vec![0.0; n * n];
     for _ in 0..s.iterations {
         // eq. 14 numerators, once per iteration: tau_ij^alpha * eta_ij^beta.
@@ -81,24 +82,21 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
         }
         for (k, tour) in tours.iter_mut().enumerate() {
             tour.clear();
-            visited.iter_mut().for_each(|v| *v = false);
             let mut cur = rng.random_range(0..n);
             tour.push(cur);
-            visited[cur] = true;
+            open.clear();
+            open.extend((0..n).filter(|&j| j != cur));
             for _ in 1..n {
                 // eq. 14: p_ij proportional to tau_ij^alpha * eta_ij^beta over unvisited j.
-                let mut sum = 0.0;
                 let row = &attract[cur * n..(cur + 1) * n];
-                for ((wj, &vis), &a) in w.iter_mut().zip(&visited).zip(row) {
-                    *wj = if vis { 0.0 } else { a };
-                    sum += *wj;
-                }
-                let next = if sum > 0.0 && sum.is_finite() {
+                let sum: f64 = open.iter().map(|&j| row[j]).sum();
+                let at = if sum > 0.0 && sum.is_finite() {
                     let mut r = rng.random::<f64>() * sum;
                     let mut pick = usize::MAX;
-                    for (j, &wj) in w.iter().enumerate() {
+                    for (p, &j) in open.iter().enumerate() {
+                        let wj = row[j];
                         if wj > 0.0 {
-                            pick = j;
+                            pick = p;
                             r -= wj;
                             if r <= 0.0 {
                                 break;
@@ -107,12 +105,12 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
                     }
                     pick
                 } else {
-                    (0..n)
-                        .find(|&j| !visited[j])
-                        .expect("an unvisited checkpoint remains")
+                    0
                 };
+                // Every weight zero: the first unvisited checkpoint.
+                let at = if at == usize::MAX { 0 } else { at };
+                let next = open.remove(at);
                 tour.push(next);
-                visited[next] = true;
                 cur = next;
             }
             lens[k] = tour_len_d(&d, n, tour);

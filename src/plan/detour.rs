@@ -104,25 +104,11 @@ impl<'g> SafeMap<'g> {
         }
     }
 
-    /// The straight segment `a -> b` stays over safe cells (walked in pieces shorter than a
-    /// cell, each judged by every cell it can touch).
+    /// The straight segment `a -> b` stays over safe cells (every cell it passes through).
     fn segment_safe(&self, a: [f64; 2], b: [f64; 2]) -> bool {
-        let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        let n = ((len / (0.5 * self.grid.step())).ceil() as usize).max(1);
-        let mut p = a;
-        for k in 1..=n {
-            let t = k as f64 / n as f64;
-            let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
-            if self
-                .grid
-                .max_on_segment(p, q)
-                .is_none_or(|h| h > self.limit)
-            {
-                return false;
-            }
-            p = q;
-        }
-        true
+        self.grid
+            .max_on_segment(a, b)
+            .is_some_and(|h| h <= self.limit)
     }
 
     /// The straight segment `a -> b` keeps at least `need` cells (>= 1) between itself and every

@@ -45,8 +45,9 @@ pub struct ClosedSpline {
     z: Vec<f64>,
     /// Cumulative arc length at the sub-interval ends: `(SUBDIV * n) + 1` entries.
     cum: Vec<f64>,
-    /// Speed |p'(u)| at the start and end of each sub-interval.
-    spd: Vec<[f64; 2]>,
+    /// Per sub-interval, what the arc-length inversion needs: `[1 / length, m0, m1]`, the
+    /// Hermite end slopes of `u(s)` (all 0 when the sub-interval has no length).
+    sub: Vec<[f64; 3]>,
 }
 
 /// One evaluated spline sample.
@@ -88,7 +89,7 @@ impl ClosedSpline {
         self.t.clear();
         self.coef.clear();
         self.cum.clear();
-        self.spd.clear();
+        self.sub.clear();
         if n < 2 {
             return;
         }
@@ -217,15 +218,32 @@ impl ClosedSpline {
         for i in 0..n {
             let hi = self.h[i];
             let du = hi / SUBDIV as f64;
+            let mut v0 = self.speed(i, 0.0);
             for k in 0..SUBDIV {
                 let u0 = k as f64 * du;
                 let mut seg = 0.0;
                 for (x, w) in GL_NODES.iter().zip(GL_WEIGHTS) {
                     seg += w * self.speed(i, u0 + x * du);
                 }
-                s += seg * du;
+                let ls = seg * du;
+                s += ls;
                 self.cum.push(s);
-                self.spd.push([self.speed(i, u0), self.speed(i, u0 + du)]);
+                let v1 = self.speed(i, u0 + du);
+                // Slopes of u(s) in units of the sub-interval are 1/speed scaled by ls/du,
+                // limited to [0, 3] (Fritsch-Carlson) so the interpolant stays monotone.
+                // Unit slopes make the Hermite interpolant linear (a zero speed at an end).
+                self.sub.push(if !(ls > 0.0) {
+                    [0.0; 3]
+                } else if v0 > 0.0 && v1 > 0.0 {
+                    [
+                        1.0 / ls,
+                        (ls / (v0 * du)).min(3.0),
+                        (ls / (v1 * du)).min(3.0),
+                    ]
+                } else {
+                    [1.0 / ls, 1.0, 1.0]
+                });
+                v0 = v1;
             }
         }
     }
@@ -337,45 +355,52 @@ impl ClosedSpline {
             return;
         }
         let ds = total / count as f64;
-        let mut j = 0usize; // sub-interval index
-        let nsub = self.cum.len() - 1;
-        for k in 0..count {
-            let s = k as f64 * ds;
-            while j + 1 < nsub && self.cum[j + 1] <= s {
-                j += 1;
+        let nsub = self.sub.len();
+        let mut k = 0usize;
+        // Sub-interval by sub-interval: the samples with cum[j] <= s < cum[j + 1] (the last
+        // sub-interval takes the rest), their constants held across the inner loop.
+        for j in 0..nsub {
+            if k == count {
+                break;
             }
+            let s_end = if j + 1 == nsub {
+                f64::INFINITY
+            } else {
+                self.cum[j + 1]
+            };
             let piece = j / SUBDIV;
-            let sub = j % SUBDIV;
-            let (s0, s1) = (self.cum[j], self.cum[j + 1]);
-            let du = self.h[piece] / SUBDIV as f64;
-            // Invert s(u) on the sub-interval by cubic Hermite interpolation of u(s), whose
-            // end slopes are 1/speed: fourth-order accurate, so samples are equally spaced.
-            let ls = s1 - s0;
-            let tau = if ls > 0.0 {
-                ((s - s0) / ls).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let [v0, v1] = self.spd[j];
-            // Slopes are limited to [0, 3] (Fritsch-Carlson) so the interpolant stays monotone.
-            let frac = if ls > 0.0 && v0 > 0.0 && v1 > 0.0 {
-                let m0 = (ls / (v0 * du)).min(3.0);
-                let m1 = (ls / (v1 * du)).min(3.0);
-                let (t2, t3) = (tau * tau, tau * tau * tau);
-                let f = (t3 - 2.0 * t2 + tau) * m0 + (-2.0 * t3 + 3.0 * t2) + (t3 - t2) * m1;
-                f.clamp(0.0, 1.0)
-            } else {
-                tau
-            };
-            let u = (sub as f64 + frac) * du;
-            out(
-                k,
-                SplinePoint {
-                    p: self.eval_piece(piece, u),
-                    piece,
-                    t: self.t[piece] + u,
-                },
-            );
+            let u0 = (j % SUBDIV) as f64;
+            let [inv_ls, m0, m1] = self.sub[j];
+            let s0 = self.cum[j];
+            let du = self.h[piece] * (1.0 / SUBDIV as f64);
+            let t0 = self.t[piece];
+            while k < count {
+                let s = k as f64 * ds;
+                if s >= s_end {
+                    break;
+                }
+                // Invert s(u) on the sub-interval by cubic Hermite interpolation of u(s),
+                // whose end slopes are 1/speed: fourth-order accurate, so samples are equally
+                // spaced.
+                let frac = if inv_ls > 0.0 {
+                    let tau = ((s - s0) * inv_ls).clamp(0.0, 1.0);
+                    let (t2, t3) = (tau * tau, tau * tau * tau);
+                    let f = (t3 - 2.0 * t2 + tau) * m0 + (-2.0 * t3 + 3.0 * t2) + (t3 - t2) * m1;
+                    f.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let u = (u0 + frac) * du;
+                out(
+                    k,
+                    SplinePoint {
+                        p: self.eval_piece(piece, u),
+                        piece,
+                        t: t0 + u,
+                    },
+                );
+                k += 1;
+            }
         }
     }
 

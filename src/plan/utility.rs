@@ -112,7 +112,8 @@ impl Heights<'_> {
 /// Square cells over a region, each holding the highest ground of the terrain anywhere in it
 /// (for a DEM: the highest post of every DEM cell the square touches, from
 /// [`Terrain::max_height_on_segment`] along its four edges, which cross every DEM cell that
-/// meets the square without containing it). A void or uncovered cell holds NaN.
+/// meets the square without containing it). A void or uncovered cell holds +infinity (higher
+/// than any limit, so it needs no separate test).
 #[derive(Clone)]
 pub struct CellMaxGrid {
     x0: f64,
@@ -122,10 +123,18 @@ pub struct CellMaxGrid {
     x1: f64,
     y1: f64,
     step: f64,
+    inv_step: f64,
     nx: usize,
     ny: usize,
     v: Vec<f64>,
+    /// Highest value of each block of `BLOCK x BLOCK` cells (`bnx` blocks per row): one
+    /// lookup clears a whole stretch of path far below the limit.
+    blocks: Vec<f64>,
+    bnx: usize,
 }
+
+/// Cells per side of a [`CellMaxGrid`] block.
+const BLOCK: usize = 8;
 
 impl CellMaxGrid {
     /// Cells of `step` (grown by 1.5x while there would be more than `max_cells`) over
@@ -154,7 +163,7 @@ impl CellMaxGrid {
         let ys: Vec<f64> = (0..=ny)
             .map(|j| (b.y_min + j as f64 * step).min(b.y_max))
             .collect();
-        let nan = |h: Option<f64>| h.filter(|h| !h.is_nan()).unwrap_or(f64::NAN);
+        let nan = |h: Option<f64>| h.filter(|h| h.is_finite()).unwrap_or(f64::NAN);
         // Horizontal edges: (ny + 1) rows of nx; vertical edges: ny rows of (nx + 1).
         let horiz: Vec<f64> = (0..=ny)
             .into_par_iter()
@@ -170,10 +179,10 @@ impl CellMaxGrid {
                 (0..=nx).map(move |i| nan(terrain.max_height_on_segment([xs[i], y0], [xs[i], y1])))
             })
             .collect();
-        // NaN-propagating max: a cell touching a void is unknown.
+        // A cell touching a void (NaN edge) is unknown: +infinity.
         let m = |a: f64, b: f64| {
             if a.is_nan() || b.is_nan() {
-                f64::NAN
+                f64::INFINITY
             } else {
                 a.max(b)
             }
@@ -188,15 +197,26 @@ impl CellMaxGrid {
                 v.push(h);
             }
         }
+        let (bnx, bny) = (nx.div_ceil(BLOCK), ny.div_ceil(BLOCK));
+        let mut blocks = vec![f64::NEG_INFINITY; bnx * bny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let k = (j / BLOCK) * bnx + i / BLOCK;
+                blocks[k] = blocks[k].max(v[j * nx + i]);
+            }
+        }
         CellMaxGrid {
             x0: b.x_min,
             y0: b.y_min,
             x1: b.x_max,
             y1: b.y_max,
             step,
+            inv_step: 1.0 / step,
             nx,
             ny,
             v,
+            blocks,
+            bnx,
         }
     }
 
@@ -221,7 +241,7 @@ impl CellMaxGrid {
     /// Highest ground of cell `(i, j)` (`None` over a void or outside the coverage).
     pub fn value(&self, i: usize, j: usize) -> Option<f64> {
         let h = self.v[j * self.nx + i];
-        (!h.is_nan()).then_some(h)
+        h.is_finite().then_some(h)
     }
 
     /// The cell holding `p`.
@@ -236,40 +256,109 @@ impl CellMaxGrid {
         if !(p[0] >= self.x0 && p[1] >= self.y0 && p[0] <= self.x1 && p[1] <= self.y1) {
             return None;
         }
-        let fx = (p[0] - self.x0) / self.step;
-        let fy = (p[1] - self.y0) / self.step;
+        let fx = (p[0] - self.x0) * self.inv_step;
+        let fy = (p[1] - self.y0) * self.inv_step;
         Some((
             (fx as usize).min(self.nx - 1),
             (fy as usize).min(self.ny - 1),
         ))
     }
 
-    /// Highest ground over every cell the segment `a -> b` can touch (all cells of the
-    /// rectangle spanned by the cells of its ends: exact for pieces shorter than a cell, a
-    /// superset for longer ones); `None` outside the grid or over a void.
+    /// Highest ground over every cell the segment `a -> b` passes through (both ends
+    /// included); `None` outside the grid or over a void.
     #[inline]
     pub fn max_on_segment(&self, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
-        self.rect_max(self.cell(a)?, self.cell(b)?)
+        let h = self.walk_max(a, b, self.cell(a)?, self.cell(b)?);
+        h.is_finite().then_some(h)
     }
 
-    /// Highest ground over the rectangle of cells spanned by two cells (`None` over a void).
-    #[inline(always)]
-    fn rect_max(&self, (ia, ja): (usize, usize), (ib, jb): (usize, usize)) -> Option<f64> {
-        if ia == ib && ja == jb {
-            let h = self.v[ja * self.nx + ia];
-            return (!h.is_nan()).then_some(h);
-        }
+    /// An upper bound of the cells in the box `[x_min, y_min, x_max, y_max]` (the maximum of
+    /// the blocks it meets); +infinity when the box leaves the grid or meets a void.
+    #[inline]
+    fn box_max(&self, bb: &[f64; 4]) -> f64 {
+        let (Some((i0, j0)), Some((i1, j1))) =
+            (self.cell([bb[0], bb[1]]), self.cell([bb[2], bb[3]]))
+        else {
+            return f64::INFINITY;
+        };
         let mut best = f64::NEG_INFINITY;
-        for j in ja.min(jb)..=ja.max(jb) {
-            for i in ia.min(ib)..=ia.max(ib) {
-                let h = self.v[j * self.nx + i];
-                if h.is_nan() {
-                    return None;
-                }
-                best = best.max(h);
+        for bj in j0 / BLOCK..=j1 / BLOCK {
+            for bi in i0 / BLOCK..=i1 / BLOCK {
+                best = best.max(self.blocks[bj * self.bnx + bi]);
             }
         }
-        Some(best)
+        best
+    }
+
+    /// Highest value of the cells the segment `a -> b` passes through, given the cells of its
+    /// ends (+infinity over a void). A grid walk (Amanatides-Woo): it steps to the next cell
+    /// across whichever cell edge the segment meets first, and takes both side cells when it
+    /// passes within a hair of a cell corner, so rounding cannot skip a cell it touches. It
+    /// never steps past the end cell along either axis, so it ends there after exactly
+    /// `|ib - ia| + |jb - ja|` steps even when the end cell was clamped onto the far bounds.
+    #[inline]
+    fn walk_max(
+        &self,
+        a: [f64; 2],
+        b: [f64; 2],
+        (ia, ja): (usize, usize),
+        (ib, jb): (usize, usize),
+    ) -> f64 {
+        let nx = self.nx;
+        let mut best = self.v[ja * nx + ia];
+        if ia == ib && ja == jb {
+            return best;
+        }
+        // Grid coordinates of the ends, and the parameter t in [0, 1] at which the segment
+        // crosses the next vertical (x) and horizontal (y) cell edge.
+        let (fx, fy) = (
+            (a[0] - self.x0) * self.inv_step,
+            (a[1] - self.y0) * self.inv_step,
+        );
+        let (gx, gy) = (
+            (b[0] - self.x0) * self.inv_step,
+            (b[1] - self.y0) * self.inv_step,
+        );
+        let (dx, dy) = (gx - fx, gy - fy);
+        let (sx, sy) = (ib >= ia, jb >= ja);
+        let crossing = |d: f64, from: f64, cell: usize, up: bool| -> (f64, f64) {
+            if d == 0.0 {
+                return (f64::INFINITY, f64::INFINITY);
+            }
+            let step = 1.0 / d.abs();
+            let dist = if up {
+                cell as f64 + 1.0 - from
+            } else {
+                from - cell as f64
+            };
+            (dist.max(0.0) * step, step)
+        };
+        let (mut tx, dtx) = crossing(dx, fx, ia, sx);
+        let (mut ty, dty) = crossing(dy, fy, ja, sy);
+        const HAIR: f64 = 1e-9;
+        let (mut i, mut j) = (ia, ja);
+        let next = |k: usize, up: bool| if up { k + 1 } else { k - 1 };
+        while i != ib || j != jb {
+            let step_x = j == jb || (i != ib && tx < ty - HAIR);
+            let step_y = i == ib || (j != jb && ty < tx - HAIR);
+            if step_x {
+                i = next(i, sx);
+                tx += dtx;
+            } else if step_y {
+                j = next(j, sy);
+                ty += dty;
+            } else {
+                // Through (or next to) a corner: both side cells, then the diagonal one.
+                let (i2, j2) = (next(i, sx), next(j, sy));
+                best = best.max(self.v[j * nx + i2]).max(self.v[j2 * nx + i]);
+                i = i2;
+                j = j2;
+                tx += dtx;
+                ty += dty;
+            }
+            best = best.max(self.v[j * nx + i]);
+        }
+        best
     }
 }
 
@@ -390,8 +479,6 @@ pub struct Workspace {
     pub piece: Vec<u32>,
     /// Whether each sample is collided (eq. 22); filled by [`Evaluator::mark_collisions`].
     pub hit: Vec<bool>,
-    /// Cache cell of each sample (conservative cached f4).
-    cells: Vec<Option<(usize, usize)>>,
     boxes: Vec<[f64; 4]>,
     supers: Vec<[f64; 4]>,
 }
@@ -462,52 +549,8 @@ impl Evaluator<'_> {
                 piece[k] = sp.piece as u32;
             });
         }
-        // eq. 22: collided when AL - h < Sd (or no height at all).
-        let limit = self.ceiling - self.clearance;
-        let mut f4 = 0usize;
-        match &self.heights {
-            Heights::Grid(g) => {
-                for p in &ws.path {
-                    f4 += collided(g.height(p[0], p[1]), limit) as usize;
-                }
-            }
-            Heights::Direct(t) => {
-                for p in &ws.path {
-                    f4 += collided(t.height(p[0], p[1]), limit) as usize;
-                }
-            }
-            Heights::CellMax(g) => {
-                ws.cells.clear();
-                ws.cells.extend(ws.path.iter().map(|p| g.cell(*p)));
-                let n = ws.cells.len();
-                for k in 0..n {
-                    let h = match (ws.cells[k], ws.cells[if k + 1 == n { 0 } else { k + 1 }]) {
-                        (Some(a), Some(b)) => g.rect_max(a, b),
-                        _ => None,
-                    };
-                    f4 += collided(h, limit) as usize;
-                }
-            }
-            Heights::Screened(g, t) => {
-                let n = ws.path.len();
-                for k in 0..n {
-                    let (a, b) = (ws.path[k], ws.path[if k + 1 == n { 0 } else { k + 1 }]);
-                    // The cache cells bound the piece's ground from above: at or below the
-                    // limit there, the exact answer is too.
-                    let low = g.max_on_segment(a, b).is_some_and(|h| h <= limit);
-                    f4 += (!low && collided(t.max_height_on_segment(a, b), limit)) as usize;
-                }
-            }
-            h => {
-                let n = ws.path.len();
-                for k in 0..n {
-                    let (a, b) = (ws.path[k], ws.path[(k + 1) % n]);
-                    f4 += collided(h.piece_height(a, b), limit) as usize;
-                }
-            }
-        }
-        // eq. 19 (length of the discretised closed curve) and the pruning boxes, in one pass.
         let n = ws.path.len();
+        // eq. 19 (length of the discretised closed curve) and the pruning boxes, in one pass.
         let mut f1 = 0.0;
         ws.boxes.clear();
         ws.supers.clear();
@@ -533,11 +576,72 @@ impl Evaluator<'_> {
         if ws.boxes.len() % SUPER != 0 {
             ws.supers.push(sup);
         }
+        // eq. 22: collided when AL - h < Sd (or no height at all).
+        let limit = self.ceiling - self.clearance;
+        let mut f4 = 0usize;
+        match &self.heights {
+            Heights::Grid(g) => {
+                for p in &ws.path {
+                    f4 += collided(g.height(p[0], p[1]), limit) as usize;
+                }
+            }
+            Heights::Direct(t) => {
+                for p in &ws.path {
+                    f4 += collided(t.height(p[0], p[1]), limit) as usize;
+                }
+            }
+            Heights::CellMax(g) => {
+                // A chunk whose box lies over blocks low enough is clear without a walk.
+                let n = ws.path.len();
+                for (c, bb) in ws.boxes.iter().enumerate() {
+                    if g.box_max(bb) <= limit {
+                        continue;
+                    }
+                    let (k0, k1) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                    let mut a = g.cell(ws.path[k0]);
+                    for k in k0..k1 {
+                        let kn = if k + 1 == n { 0 } else { k + 1 };
+                        let b = g.cell(ws.path[kn]);
+                        // Voids read +infinity, above any limit.
+                        let h = match (a, b) {
+                            (Some(ca), Some(cb)) => g.walk_max(ws.path[k], ws.path[kn], ca, cb),
+                            _ => f64::INFINITY,
+                        };
+                        f4 += (h > limit) as usize;
+                        a = b;
+                    }
+                }
+            }
+            Heights::Screened(g, t) => {
+                let n = ws.path.len();
+                for (c, bb) in ws.boxes.iter().enumerate() {
+                    if g.box_max(bb) <= limit {
+                        continue;
+                    }
+                    for k in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                        let (a, b) = (ws.path[k], ws.path[if k + 1 == n { 0 } else { k + 1 }]);
+                        // The cache cells bound the piece's ground from above: at or below
+                        // the limit there, the exact answer is too.
+                        let low = g.max_on_segment(a, b).is_some_and(|h| h <= limit);
+                        f4 += (!low && collided(t.max_height_on_segment(a, b), limit)) as usize;
+                    }
+                }
+            }
+            h => {
+                let n = ws.path.len();
+                for k in 0..n {
+                    let (a, b) = (ws.path[k], ws.path[(k + 1) % n]);
+                    f4 += collided(h.piece_height(a, b), limit) as usize;
+                }
+            }
+        }
         // eqs. 20-21.
         let mut f2 = 0usize;
         let mut f3 = 0.0;
+        let visited2 = self.radius * self.radius;
         for &c in &self.checkpoints {
-            let d = closest_distance(c, &ws.path, &ws.boxes, &ws.supers, ctrl);
+            // Only distances beyond Rc count, so the search may stop at any point within Rc.
+            let d = closest_distance(c, &ws.path, &ws.boxes, &ws.supers, ctrl, visited2);
             if d > self.radius {
                 f2 += 1;
                 f3 += d;
@@ -618,15 +722,20 @@ fn chunk_dist2(c: [f64; 2], path: &[[f64; 2]], chunk: usize) -> f64 {
     best
 }
 
-/// Closest distance from `c` to the closed polyline `path`, pruned with two levels of boxes.
-/// `on_path` are points known to lie on the curve (the control points), used for the first
-/// upper bound.
+/// Closest distance from `c` to the closed polyline `path` and the points `on_path` (the
+/// control points, which lie on the curve; they give the first upper bound), pruned with two
+/// levels of boxes.
+///
+/// The search stops as soon as it has found a point within `sqrt(enough2)`: the result is
+/// exact when it is larger than that, and some distance at most that otherwise (pass 0 for
+/// the exact distance everywhere).
 pub fn closest_distance(
     c: [f64; 2],
     path: &[[f64; 2]],
     boxes: &[[f64; 4]],
     supers: &[[f64; 4]],
     on_path: &[[f64; 2]],
+    enough2: f64,
 ) -> f64 {
     if path.len() == 1 {
         return ((c[0] - path[0][0]).powi(2) + (c[1] - path[0][1]).powi(2)).sqrt();
@@ -634,6 +743,9 @@ pub fn closest_distance(
     let mut best = f64::INFINITY;
     for q in on_path {
         best = best.min((c[0] - q[0]).powi(2) + (c[1] - q[1]).powi(2));
+        if best <= enough2 {
+            return best.sqrt();
+        }
     }
     for (s, sb) in supers.iter().enumerate() {
         if box_dist2(c, sb) >= best {
@@ -643,6 +755,9 @@ pub fn closest_distance(
         for (k, bb) in boxes.iter().enumerate().take(end).skip(s * SUPER) {
             if box_dist2(c, bb) < best {
                 best = best.min(chunk_dist2(c, path, k));
+                if best <= enough2 {
+                    return best.sqrt();
+                }
             }
         }
     }
