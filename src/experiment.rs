@@ -72,6 +72,14 @@ pub enum ExperimentError {
         /// Checkpoints placed.
         placed: usize,
     },
+    /// The planner refused the environment's problem (before any run).
+    #[error("environment {env}: {source}")]
+    Problem {
+        /// Environment name.
+        env: String,
+        /// The planner's error (boxed: it is large and rare).
+        source: Box<plan::PlanError>,
+    },
     /// The planner refused a run.
     #[error("environment {env}, method {method}, run {run} (seed {seed}): {source}")]
     Plan {
@@ -677,20 +685,26 @@ pub fn run_experiment(
     let total = jobs.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let start = std::time::Instant::now();
+    // Validated once, caches built once: every run gives what `plan::run` would.
+    let prepared = plan::Prepared::new(&problem).map_err(|e| ExperimentError::Problem {
+        env: env.name.clone(),
+        source: Box::new(e),
+    })?;
     let results: Vec<Result<RunOutcome, ExperimentError>> = jobs
         .par_iter()
         .map(|&(m, r)| {
             let method = protocol.methods[m];
             let seed = run_seed(protocol.seed, r);
-            let res: PlanResult = plan::run(&problem, method, seed, &mut |_| {}).map_err(|e| {
-                ExperimentError::Plan {
-                    env: env.name.clone(),
-                    method: method_name(method).to_string(),
-                    run: r,
-                    seed,
-                    source: Box::new(e),
-                }
-            })?;
+            let res: PlanResult =
+                prepared
+                    .run(method, seed, &mut |_| {})
+                    .map_err(|e| ExperimentError::Plan {
+                        env: env.name.clone(),
+                        method: method_name(method).to_string(),
+                        run: r,
+                        seed,
+                        source: Box::new(e),
+                    })?;
             let (visits_all, no_collided_point) =
                 check_path(env.terrain.as_ref(), &env.checkpoints, &settings, &res.path);
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;

@@ -479,18 +479,64 @@ fn the_cell_walk_takes_exactly_the_cells_a_segment_crosses() {
     assert!(multi > 3000, "most segments cross cells: {multi}");
 }
 
-/// The cached conservative f4 (blocks of cells clear whole stretches of path at once) counts
-/// exactly the pieces whose cells come within Sd of AL: the same as judging every piece by the
-/// cells it crosses (`mark_collisions`), on paths that collide a little, a lot, or not at all.
+/// On terrain that is itself a bilinear grid aligned with the local axes (the Bezier
+/// surfaces), the height cache puts its posts on the terrain's own and reproduces it: the
+/// paper's point count with the cache is the count on the terrain.
+#[test]
+fn the_height_cache_on_a_bezier_surface_is_the_surface() {
+    use terraplan::terrain::bezier::BezierTerrain;
+    let t = BezierTerrain::preset("rural-2").unwrap();
+    assert!(t.post_origin().is_some());
+    let b = t.bounds();
+    let region = Rect {
+        x_min: b.x_min + 0.137 * b.width(),
+        y_min: b.y_min + 0.071 * b.height(),
+        x_max: b.x_max - 0.05 * b.width(),
+        y_max: b.y_max,
+    };
+    let cache = utility::GridCache::new(&t, region, t.cell_size(), 4_000_000, true);
+    let mut rng = Pcg64::seed_from_u64(12);
+    let (lo, hi) = t.height_range();
+    for _ in 0..20_000 {
+        let x = region.x_min + rng.random::<f64>() * region.width();
+        let y = region.y_min + rng.random::<f64>() * region.height();
+        let (a, c) = (t.height(x, y).unwrap(), cache.height(x, y).unwrap());
+        assert!(
+            (a - c).abs() <= 1e-9 * (hi - lo),
+            "({x}, {y}): terrain {a}, cache {c}"
+        );
+    }
+    // Unaligned, a coarse cache would not be the surface.
+    let off = utility::GridCache::new(&t, region, t.cell_size(), 4_000_000, false);
+    let worst = (0..20_000)
+        .map(|_| {
+            let x = region.x_min + rng.random::<f64>() * region.width();
+            let y = region.y_min + rng.random::<f64>() * region.height();
+            (t.height(x, y).unwrap() - off.height(x, y).unwrap()).abs()
+        })
+        .fold(0.0, f64::max);
+    assert!(worst > 1e-6 * (hi - lo), "worst unaligned error {worst}");
+}
+
+/// The cached f4 (blocks of cells clear whole stretches of path at once) counts exactly what
+/// judging every piece (conservative: by the cells it crosses) or every point (the paper's
+/// count, bilinear cache) one by one counts (`mark_collisions`), on paths that collide a
+/// little, a lot, or not at all.
 #[test]
 fn block_screened_f4_counts_what_the_piece_walk_counts() {
     let (t, cps, s) = hills_problem(20, 8);
     let mut rng = Pcg64::seed_from_u64(10);
     let mut collided = 0.0;
-    for ceiling in [420.0, 520.0, 700.0, 2_000.0] {
-        let s = s.clone().with_ceiling(ceiling);
+    for (ceiling, conservative) in [420.0, 520.0, 700.0, 2_000.0]
+        .into_iter()
+        .flat_map(|c| [(c, true), (c, false)])
+    {
+        let s = s
+            .clone()
+            .with_ceiling(ceiling)
+            .with_conservative(conservative);
         let ev = plan::ga::make_evaluator(&t, &cps, &s, true);
-        assert!(ev.heights.conservative());
+        assert_eq!(ev.heights.conservative(), conservative);
         let mut ws = utility::Workspace::default();
         for trial in 0..60 {
             let n = 4 + trial % 30;
@@ -505,7 +551,10 @@ fn block_screened_f4_counts_what_the_piece_walk_counts() {
             let u = ev.evaluate_points(&ctrl, &mut ws);
             ev.mark_collisions(&mut ws);
             let pieces = ws.hit.iter().filter(|h| **h).count();
-            assert_eq!(u.f4 as usize, pieces, "ceiling {ceiling} trial {trial}");
+            assert_eq!(
+                u.f4 as usize, pieces,
+                "ceiling {ceiling} conservative {conservative} trial {trial}"
+            );
             collided += u.f4;
         }
     }
@@ -722,6 +771,40 @@ fn a_run_is_deterministic_for_a_seed_and_across_thread_counts() {
     assert_eq!(a, b);
     assert_eq!(b, c);
     assert_ne!(a, d, "a different seed should give a different run");
+}
+
+/// Runs sharing one prepared problem (the experiment's way: caches and the detour's safe
+/// grid built once) give exactly what separate `plan::run` calls give, in any order.
+#[test]
+fn runs_on_one_prepared_problem_match_separate_runs() {
+    let (t, cps, s) = hills_problem(20, 8);
+    for conservative in [false, true] {
+        let problem = Problem {
+            terrain: &t,
+            checkpoints: cps.clone(),
+            settings: s
+                .clone()
+                .with_ceiling(450.0)
+                .with_conservative(conservative)
+                .with_generations(30)
+                .with_population(10),
+        };
+        let prepared = plan::Prepared::new(&problem).unwrap();
+        for (method, seed) in [
+            (Method::Ga5, 3),
+            (Method::Ga2, 4),
+            (Method::Ga5, 5),
+            (Method::Ga5, 3),
+        ] {
+            let shared = prepared.run(method, seed, &mut |_| {}).unwrap();
+            let alone = plan::run(&problem, method, seed, &mut |_| {}).unwrap();
+            assert_eq!(
+                serde_json::to_string(&shared).unwrap(),
+                serde_json::to_string(&alone).unwrap(),
+                "conservative {conservative}, {method:?} seed {seed}"
+            );
+        }
+    }
 }
 
 #[test]

@@ -48,7 +48,9 @@ fn exit_of(e: &ExperimentError) -> Exit {
         | ExperimentError::UnknownMethod(_)
         | ExperimentError::BadParameters(_) => Exit::Usage,
         ExperimentError::Dem { .. } => Exit::BadInput,
-        ExperimentError::Checkpoints { .. } | ExperimentError::Plan { .. } => Exit::Infeasible,
+        ExperimentError::Checkpoints { .. }
+        | ExperimentError::Problem { .. }
+        | ExperimentError::Plan { .. } => Exit::Infeasible,
         ExperimentError::Output { .. } => Exit::Output,
     }
 }

@@ -78,6 +78,13 @@ impl<T: Terrain> Terrain for ScaledTerrain<T> {
     fn continuous(&self) -> bool {
         self.inner.continuous()
     }
+    fn post_origin(&self) -> Option<[f64; 2]> {
+        let p = self.inner.post_origin()?;
+        Some([
+            (p[0] - self.origin[0]) / self.scale,
+            (p[1] - self.origin[1]) / self.scale,
+        ])
+    }
     fn units(&self) -> &'static str {
         self.units
     }

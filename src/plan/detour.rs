@@ -13,7 +13,6 @@
 //! intermediate goals of the search, so every checkpoint keeps its control point. The caller
 //! polishes the result with the pattern search and keeps it only when the utility improves.
 
-use std::borrow::Cow;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -21,16 +20,13 @@ use super::utility::{CellMaxGrid, Evaluator, Heights, Workspace};
 use crate::terrain::{Rect, Terrain};
 
 /// The safe-cell grid for [`reroute`]: the evaluator's own conservative cache when it has one,
-/// else one built over the design box at half a terrain cell.
-pub fn safe_grid<'e>(eval: &'e Evaluator, terrain: &dyn Terrain) -> Cow<'e, CellMaxGrid> {
+/// else one over the design box at half a terrain cell, built once per evaluator.
+pub fn safe_grid<'e>(eval: &'e Evaluator, terrain: &dyn Terrain) -> &'e CellMaxGrid {
     match &eval.heights {
-        Heights::CellMax(g) => Cow::Borrowed(g),
-        _ => Cow::Owned(CellMaxGrid::new(
-            terrain,
-            eval.bounds,
-            0.5 * terrain.cell_size(),
-            4_000_000,
-        )),
+        Heights::CellMax(g) => g,
+        _ => eval.safe_cells.get_or_init(|| {
+            CellMaxGrid::new(terrain, eval.bounds, 0.5 * terrain.cell_size(), 4_000_000)
+        }),
     }
 }
 
@@ -39,10 +35,9 @@ const MAX_STRETCHES: usize = 24;
 /// Path samples kept between the collided stretch and the entry/exit points.
 const BACK_OFF: usize = 3;
 
-/// Safe-cell map over the design box.
-struct SafeMap<'g> {
-    grid: &'g CellMaxGrid,
-    limit: f64,
+/// Which cells of an evaluator's safe grid ([`safe_grid`]) are usable, and their room; built
+/// once per evaluator (its design box and limit never change) and shared by every reroute.
+pub struct SafeCells {
     /// Cell usable (inside the design box and highest ground <= limit).
     ok: Vec<bool>,
     /// Chebyshev distance, in cells, from each usable cell to the nearest unusable one minus
@@ -50,11 +45,19 @@ struct SafeMap<'g> {
     room: Vec<u8>,
 }
 
+/// Safe-cell map over the design box: the grid and its [`SafeCells`].
+struct SafeMap<'g> {
+    grid: &'g CellMaxGrid,
+    limit: f64,
+    ok: &'g [bool],
+    room: &'g [u8],
+}
+
 /// Widest safety margin, in cells, that the taut pulling tries to keep from unsafe cells.
 const MARGIN: u8 = 3;
 
-impl<'g> SafeMap<'g> {
-    fn new(grid: &'g CellMaxGrid, bounds: Rect, limit: f64) -> Self {
+impl SafeCells {
+    fn new(grid: &CellMaxGrid, bounds: Rect, limit: f64) -> Self {
         let (nx, ny) = grid.dims();
         let mut ok = vec![false; nx * ny];
         for j in 0..ny {
@@ -96,11 +99,23 @@ impl<'g> SafeMap<'g> {
         for v in &mut room {
             *v = v.saturating_sub(1);
         }
+        SafeCells { ok, room }
+    }
+}
+
+impl<'g> SafeMap<'g> {
+    /// The evaluator's safe map (grid and cells built on first use).
+    fn of(eval: &'g Evaluator, terrain: &dyn Terrain) -> Self {
+        let grid = safe_grid(eval, terrain);
+        let limit = eval.ceiling - eval.clearance;
+        let cells = eval
+            .safe_map
+            .get_or_init(|| SafeCells::new(grid, eval.bounds, limit));
         SafeMap {
             grid,
             limit,
-            ok,
-            room,
+            ok: &cells.ok,
+            room: &cells.room,
         }
     }
 
@@ -174,17 +189,27 @@ impl<'g> SafeMap<'g> {
             let (i, j) = ((k % nx) as f64, (k / nx) as f64);
             ((i - ti).powi(2) + (j - tj).powi(2)).sqrt()
         };
-        let mut g = vec![f64::INFINITY; nx * ny];
-        let mut from = vec![usize::MAX; nx * ny];
+        // Cost so far, valid where the predecessor (plus one; 0: not reached) is set: zeroed
+        // buffers are mapped lazily, so a search costs what it touches, not the grid's size.
+        let mut gv = vec![0.0f64; nx * ny];
+        let mut from1 = vec![0usize; nx * ny];
+        let g = |gv: &[f64], from1: &[usize], k: usize| {
+            if k == s {
+                0.0
+            } else if from1[k] != 0 {
+                gv[k]
+            } else {
+                f64::INFINITY
+            }
+        };
         let mut heap = BinaryHeap::new();
-        g[s] = 0.0;
         heap.push(Node(hfun(s), s));
         while let Some(Node(_, k)) = heap.pop() {
             if k == t {
                 let mut out = vec![t];
                 let mut c = t;
                 while c != s {
-                    c = from[c];
+                    c = from1[c] - 1;
                     out.push(c);
                 }
                 out.reverse();
@@ -223,10 +248,10 @@ impl<'g> SafeMap<'g> {
                         1 => 1.5,
                         _ => 1.0,
                     };
-                    let ng = g[k] + step * w;
-                    if ng < g[q] {
-                        g[q] = ng;
-                        from[q] = k;
+                    let ng = g(&gv, &from1, k) + step * w;
+                    if ng < g(&gv, &from1, q) {
+                        gv[q] = ng;
+                        from1[q] = k + 1;
                         heap.push(Node(ng + hfun(q), q));
                     }
                 }
@@ -280,7 +305,7 @@ pub type Rerouted<T> = (Vec<[f64; 2]>, Vec<Option<T>>);
 #[allow(clippy::too_many_arguments)]
 pub fn reroute<T: Copy>(
     eval: &Evaluator,
-    grid: &CellMaxGrid,
+    terrain: &dyn Terrain,
     ctrl: &[[f64; 2]],
     centres: &[Option<T>],
     anchor_pos: impl Fn(T) -> [f64; 2],
@@ -288,8 +313,8 @@ pub fn reroute<T: Copy>(
     ws: &mut Workspace,
     evaluations: &mut u64,
 ) -> Option<Rerouted<T>> {
-    let limit = eval.ceiling - eval.clearance;
-    let map = SafeMap::new(grid, eval.bounds, limit);
+    let map = SafeMap::of(eval, terrain);
+    let grid = map.grid;
     let b = eval.bounds;
     let max_len = (10.0 * grid.step()).max(0.01 * (b.width().hypot(b.height())));
     let mut ctrl = ctrl.to_vec();

@@ -34,14 +34,19 @@ pub fn fcm(
         row.iter_mut().for_each(|v| *v /= s);
     }
     let mut c = vec![[0.0; 2]; nc];
-    let ex = 2.0 / (m - 1.0);
-    let mut dist = vec![0.0; nc];
+    // mu_ij = 1 / sum_k (d_ij / d_ik)^(2/(m-1)) = w_ij / sum_k w_ik with w = (d^2)^(-1/(m-1)),
+    // O(nc) per point; for the paper's m = 2, w = 1 / d^2 and mu^m = mu * mu, without powers.
+    #[allow(clippy::float_cmp)] // exactly the paper's m = 2, where no powers are needed
+    let two = m == 2.0;
+    let ex = -1.0 / (m - 1.0);
+    let pow_m = |v: f64| if two { v * v } else { v.powf(m) };
+    let mut w = vec![0.0; nc];
     for _ in 0..max_iter {
         // Centres: c_j = sum mu_ij^m x_i / sum mu_ij^m.
         for (j, cj) in c.iter_mut().enumerate() {
             let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
             for (i, x) in data.iter().enumerate() {
-                let w = u[i * nc + j].powf(m);
+                let w = pow_m(u[i * nc + j]);
                 sx += w * x[0];
                 sy += w * x[1];
                 sw += w;
@@ -50,14 +55,19 @@ pub fn fcm(
                 *cj = [sx / sw, sy / sw];
             }
         }
-        // Memberships: mu_ij = 1 / sum_k (d_ij / d_ik)^(2/(m-1)).
+        // Memberships.
         let mut change: f64 = 0.0;
         for (i, x) in data.iter().enumerate() {
             let row = &mut u[i * nc..(i + 1) * nc];
-            for (dj, cj) in dist.iter_mut().zip(&c) {
-                *dj = ((x[0] - cj[0]).powi(2) + (x[1] - cj[1]).powi(2)).sqrt();
+            let mut on_centre = None;
+            for (j, (wj, cj)) in w.iter_mut().zip(&c).enumerate() {
+                let d2 = (x[0] - cj[0]).powi(2) + (x[1] - cj[1]).powi(2);
+                if d2 <= 1e-300 {
+                    on_centre.get_or_insert(j);
+                }
+                *wj = if two { 1.0 / d2 } else { d2.powf(ex) };
             }
-            if let Some(z) = dist.iter().position(|&v| v <= 1e-300) {
+            if let Some(z) = on_centre {
                 for (j, v) in row.iter_mut().enumerate() {
                     let new = if j == z { 1.0 } else { 0.0 };
                     change = change.max((new - *v).abs());
@@ -65,11 +75,11 @@ pub fn fcm(
                 }
                 continue;
             }
-            for j in 0..nc {
-                let s: f64 = dist.iter().map(|dk| (dist[j] / dk).powf(ex)).sum();
-                let new = 1.0 / s;
-                change = change.max((new - row[j]).abs());
-                row[j] = new;
+            let sum: f64 = w.iter().sum();
+            for (v, wj) in row.iter_mut().zip(&w) {
+                let new = wj / sum;
+                change = change.max((new - *v).abs());
+                *v = new;
             }
         }
         if change < 1e-6 {

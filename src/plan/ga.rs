@@ -131,9 +131,21 @@ pub fn make_evaluator<'a>(
             // cells, each holding the highest post of the DEM cells it meets.
             Heights::CellMax(CellMaxGrid::new(terrain, region, 0.5 * cell, 4_000_000))
         } else {
-            // A quarter cell: re-interpolating a bilinear DEM this finely stays within a small
-            // fraction of its post differences of the terrain itself.
-            Heights::Grid(GridCache::new(terrain, region, 0.25 * cell, 4_000_000))
+            // On the terrain's own posts when it is a grid aligned with the local axes (the
+            // Bezier surfaces): the cache is the terrain. Otherwise a quarter cell:
+            // re-interpolating a bilinear DEM this finely stays within a small fraction of
+            // its post differences of the terrain itself.
+            if terrain.post_origin().is_some() {
+                Heights::Grid(GridCache::new(terrain, region, cell, 4_000_000, true))
+            } else {
+                Heights::Grid(GridCache::new(
+                    terrain,
+                    region,
+                    0.25 * cell,
+                    4_000_000,
+                    false,
+                ))
+            }
         }
     } else if s.conservative && !s.paper {
         Heights::Segments(terrain)
@@ -156,6 +168,8 @@ pub fn make_evaluator<'a>(
         clearance: s.clearance,
         cos_turn: s.max_turn_deg.to_radians().cos(),
         sampling,
+        safe_cells: std::sync::OnceLock::new(),
+        safe_map: std::sync::OnceLock::new(),
     }
 }
 

@@ -361,12 +361,11 @@ fn reroute_baseline(
     if u.f4 < 0.5 {
         return (baseline, layout);
     }
-    let grid = super::detour::safe_grid(eval, problem.terrain);
     // Within the camera radius, as the anchors allow (the checkpoint stays visited).
     let radius = 0.9 * s.radius;
     match super::detour::reroute(
         eval,
-        &grid,
+        problem.terrain,
         &baseline,
         &layout,
         |i| problem.checkpoints[i],

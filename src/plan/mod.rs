@@ -706,21 +706,65 @@ pub fn run(
     seed: u64,
     observer: &mut dyn FnMut(&GenerationRecord),
 ) -> Result<PlanResult, PlanError> {
-    validate(problem)?;
-    let mut settings = problem.settings.clone();
-    if settings.paper {
-        settings = settings.with_paper(true);
+    Prepared::new(problem)?.run(method, seed, observer)
+}
+
+/// A validated problem with what every run on it shares, built once: the evaluator and its
+/// terrain caches (and, lazily, the detour's safe-cell grid). Runs of any method and seed on
+/// one `Prepared` give exactly what [`run`] gives (the caches are deterministic and evaluation
+/// draws no random numbers); the experiment runs its 150 plans on one.
+pub struct Prepared<'p> {
+    problem: &'p Problem<'p>,
+    settings: Settings,
+    eval: utility::Evaluator<'p>,
+}
+
+impl<'p> Prepared<'p> {
+    /// Validate `problem` (refusing infeasible input) and build its caches.
+    pub fn new(problem: &'p Problem<'p>) -> Result<Self, PlanError> {
+        validate(problem)?;
+        let mut settings = problem.settings.clone();
+        if settings.paper {
+            settings = settings.with_paper(true);
+        }
+        let eval = ga::make_evaluator(
+            problem.terrain,
+            &problem.checkpoints,
+            &settings,
+            settings.terrain_cache,
+        );
+        Ok(Prepared {
+            problem,
+            settings,
+            eval,
+        })
     }
-    let eval = ga::make_evaluator(
-        problem.terrain,
-        &problem.checkpoints,
-        &settings,
-        settings.terrain_cache,
-    );
-    let init = init::initial_population(problem, &settings, &eval, method, seed);
+
+    /// One run of `method` with `seed`; see [`run`].
+    pub fn run(
+        &self,
+        method: Method,
+        seed: u64,
+        observer: &mut dyn FnMut(&GenerationRecord),
+    ) -> Result<PlanResult, PlanError> {
+        let (problem, settings, eval) = (self.problem, &self.settings, &self.eval);
+        run_prepared(problem, settings, eval, method, seed, observer)
+    }
+}
+
+fn run_prepared(
+    problem: &Problem,
+    settings: &Settings,
+    eval: &utility::Evaluator,
+    method: Method,
+    seed: u64,
+    observer: &mut dyn FnMut(&GenerationRecord),
+) -> Result<PlanResult, PlanError> {
+    let settings = settings.clone();
+    let init = init::initial_population(problem, &settings, eval, method, seed);
     let mut rng = substream(seed, stream::GA);
     let mut out = ga::evolve(
-        &eval,
+        eval,
         &settings,
         init.population,
         init.evaluations,
@@ -743,7 +787,7 @@ pub fn run(
         let mut ws = utility::Workspace::default();
         for (round, &budget) in budgets.iter().enumerate() {
             local_search_evaluations += ga::pattern_search(
-                &eval,
+                eval,
                 &mut out.best,
                 &mut out.best_utility,
                 anchors.as_ref(),
@@ -758,7 +802,7 @@ pub fn run(
             // best path itself, then search again (repair rounds).
             let mut ctrl = Vec::new();
             eval.denormalise(&out.best, &mut ctrl);
-            let sections = init::collided_sections(&eval, &ctrl, &mut ws);
+            let sections = init::collided_sections(eval, &ctrl, &mut ws);
             local_search_evaluations += 1;
             let mut new_ctrl = Vec::with_capacity(ctrl.len() + sections.len());
             let mut new_centres = Vec::with_capacity(ctrl.len() + sections.len());
@@ -787,7 +831,6 @@ pub fn run(
         // Still collided: reroute the collided stretches around the high ground on a grid of
         // safe cells (detour repair), polish, and keep the result when it is better.
         if out.best_utility.f4 > 0.5 && settings.detour {
-            let grid = detour::safe_grid(&eval, problem.terrain);
             let mut ctrl = Vec::new();
             eval.denormalise(&out.best, &mut ctrl);
             let centres: Vec<Option<[f64; 2]>> = match anchors.as_ref() {
@@ -801,8 +844,8 @@ pub fn run(
             let b = eval.bounds;
             let to_local = |c: [f64; 2]| [b.x_min + c[0] * b.width(), b.y_min + c[1] * b.height()];
             if let Some((new_ctrl, new_centres)) = detour::reroute(
-                &eval,
-                &grid,
+                eval,
+                problem.terrain,
                 &ctrl,
                 &centres,
                 to_local,
@@ -819,7 +862,7 @@ pub fn run(
                 let mut u = eval.evaluate(&genome, &mut ws);
                 local_search_evaluations += 1;
                 local_search_evaluations += ga::pattern_search(
-                    &eval,
+                    eval,
                     &mut genome,
                     &mut u,
                     new_anchors.as_ref(),

@@ -232,7 +232,7 @@ impl ClosedSpline {
                 // Slopes of u(s) in units of the sub-interval are 1/speed scaled by ls/du,
                 // limited to [0, 3] (Fritsch-Carlson) so the interpolant stays monotone.
                 // Unit slopes make the Hermite interpolant linear (a zero speed at an end).
-                self.sub.push(if !(ls > 0.0) {
+                self.sub.push(if ls.is_nan() || ls <= 0.0 {
                     [0.0; 3]
                 } else if v0 > 0.0 && v1 > 0.0 {
                     [

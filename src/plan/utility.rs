@@ -284,7 +284,10 @@ impl CellMaxGrid {
         let mut best = f64::NEG_INFINITY;
         for bj in j0 / BLOCK..=j1 / BLOCK {
             for bi in i0 / BLOCK..=i1 / BLOCK {
-                best = best.max(self.blocks[bj * self.bnx + bi]);
+                let v = self.blocks[bj * self.bnx + bi];
+                if v > best {
+                    best = v;
+                }
             }
         }
         best
@@ -380,15 +383,47 @@ pub struct GridCache {
     nx: usize,
     ny: usize,
     h: Vec<f64>,
+    /// Highest post of each block of `BLOCK x BLOCK` cells (its `BLOCK + 1` posts a side;
+    /// +infinity next to a void), `bnx` blocks per row: a bilinear height never exceeds the
+    /// posts of its cell, so one lookup clears a stretch of path far below the limit.
+    blocks: Vec<f64>,
+    bnx: usize,
 }
 
 impl GridCache {
     /// Sample `terrain` at posts `step` apart over `region` (clipped to the terrain bounds; voids
     /// become NaN, which reads back as `None`). The step grows when the grid would exceed
     /// `max_posts`.
-    pub fn new(terrain: &dyn Terrain, region: Rect, step: f64, max_posts: usize) -> Self {
-        let b = clip(region, terrain.bounds());
+    ///
+    /// With `aligned`, the posts sit on the terrain's own ([`Terrain::post_origin`]; `step`
+    /// should then be its cell size), so the cache reproduces the terrain.
+    pub fn new(
+        terrain: &dyn Terrain,
+        region: Rect,
+        step: f64,
+        max_posts: usize,
+        aligned: bool,
+    ) -> Self {
+        let tb = terrain.bounds();
+        let mut b = clip(region, tb);
         let mut step = step.max(1e-9);
+        if let (true, Some(o)) = (aligned, terrain.post_origin()) {
+            // Move the first post down onto the terrain's grid (not below the bounds).
+            let snap = |v: f64, o: f64, lo: f64| {
+                let s = o + ((v - o) / step).floor() * step;
+                if s >= lo {
+                    s
+                } else {
+                    s + step
+                }
+            };
+            b.x_min = snap(b.x_min, o[0], tb.x_min).min(b.x_min);
+            b.y_min = snap(b.y_min, o[1], tb.y_min).min(b.y_min);
+            // And the last post up onto the grid too (within the bounds): `height` takes
+            // every cell as a full step.
+            b.x_max = (b.x_min + (b.width() / step).ceil() * step).min(tb.x_max);
+            b.y_max = (b.y_min + (b.height() / step).ceil() * step).min(tb.y_max);
+        }
         loop {
             let nx = (b.width() / step).ceil() as usize + 1;
             let ny = (b.height() / step).ceil() as usize + 1;
@@ -407,6 +442,19 @@ impl GridCache {
                 h.push(terrain.height(x, y).unwrap_or(f64::NAN));
             }
         }
+        let cells = |n: usize| n.saturating_sub(1).max(1);
+        let (bnx, bny) = (cells(nx).div_ceil(BLOCK), cells(ny).div_ceil(BLOCK));
+        let mut blocks = vec![f64::NEG_INFINITY; bnx * bny];
+        for (bj, row) in blocks.chunks_mut(bnx).enumerate() {
+            for (bi, m) in row.iter_mut().enumerate() {
+                for j in bj * BLOCK..=((bj + 1) * BLOCK).min(ny - 1) {
+                    for i in bi * BLOCK..=((bi + 1) * BLOCK).min(nx - 1) {
+                        let v = h[j * nx + i];
+                        *m = if v.is_nan() { f64::INFINITY } else { m.max(v) };
+                    }
+                }
+            }
+        }
         GridCache {
             x0: b.x_min,
             y0: b.y_min,
@@ -414,7 +462,37 @@ impl GridCache {
             nx,
             ny,
             h,
+            blocks,
+            bnx,
         }
+    }
+
+    /// An upper bound of the bilinear heights in the box `[x_min, y_min, x_max, y_max]` (the
+    /// highest post of the blocks it meets); +infinity when the box leaves the grid or meets
+    /// a void.
+    #[inline]
+    fn box_max(&self, bb: &[f64; 4]) -> f64 {
+        let inv = 1.0 / self.step;
+        let (fx0, fy0) = ((bb[0] - self.x0) * inv, (bb[1] - self.y0) * inv);
+        let (fx1, fy1) = ((bb[2] - self.x0) * inv, (bb[3] - self.y0) * inv);
+        let last = |n: usize| (n - 1) as f64;
+        if !(fx0 >= 0.0 && fy0 >= 0.0 && fx1 <= last(self.nx) && fy1 <= last(self.ny)) {
+            return f64::INFINITY;
+        }
+        // Cells as `height` picks them (the last post row and column belong to the last cell).
+        let cell = |f: f64, n: usize| (f as usize).min(n.saturating_sub(2));
+        let (i0, j0) = (cell(fx0, self.nx), cell(fy0, self.ny));
+        let (i1, j1) = (cell(fx1, self.nx), cell(fy1, self.ny));
+        let mut best = f64::NEG_INFINITY;
+        for bj in j0 / BLOCK..=j1 / BLOCK {
+            for bi in i0 / BLOCK..=i1 / BLOCK {
+                let v = self.blocks[bj * self.bnx + bi];
+                if v > best {
+                    best = v;
+                }
+            }
+        }
+        best
     }
 
     /// Bilinear height; `None` outside the grid or next to a void post.
@@ -464,6 +542,11 @@ pub struct Evaluator<'a> {
     pub cos_turn: f64,
     /// Discretisation (resolved: `HalfCell` is turned into a spacing).
     pub sampling: Sampling,
+    /// The detour repair's grid of safe cells when `heights` has none to lend, built on first
+    /// use and then shared by every run on this evaluator (see `detour::safe_grid`).
+    pub safe_cells: std::sync::OnceLock<CellMaxGrid>,
+    /// Which of those cells the detour may use, built with them.
+    pub safe_map: std::sync::OnceLock<super::detour::SafeCells>,
 }
 
 /// Per-thread scratch: the spline, its samples and pruning boxes. Reused between evaluations.
@@ -581,8 +664,14 @@ impl Evaluator<'_> {
         let mut f4 = 0usize;
         match &self.heights {
             Heights::Grid(g) => {
-                for p in &ws.path {
-                    f4 += collided(g.height(p[0], p[1]), limit) as usize;
+                // A chunk whose box lies over blocks low enough is clear point by point too.
+                for (c, bb) in ws.boxes.iter().enumerate() {
+                    if g.box_max(bb) <= limit {
+                        continue;
+                    }
+                    for p in &ws.path[c * CHUNK..((c + 1) * CHUNK).min(n)] {
+                        f4 += collided(g.height(p[0], p[1]), limit) as usize;
+                    }
                 }
             }
             Heights::Direct(t) => {

@@ -327,6 +327,11 @@ impl Terrain for BezierTerrain {
         self.step
     }
 
+    fn post_origin(&self) -> Option<[f64; 2]> {
+        // Posts at (col * step, row * step); `height` interpolates them bilinearly.
+        Some([0.0, 0.0])
+    }
+
     fn height_range(&self) -> (f64, f64) {
         self.range
     }

@@ -101,6 +101,14 @@ pub trait Terrain: Send + Sync {
         true
     }
 
+    /// Where the terrain's own posts lie, when its `height` is the bilinear interpolation of
+    /// posts on a regular grid aligned with the local axes, `cell_size()` apart: the position
+    /// of one post. A height cache with its posts on exactly these points reproduces the
+    /// terrain, so it needs no finer step. `None` (the default) for any other terrain.
+    fn post_origin(&self) -> Option<[f64; 2]> {
+        None
+    }
+
     /// Unit name for reports: `"m"` or `"units"`.
     fn units(&self) -> &'static str {
         "m"
