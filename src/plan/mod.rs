@@ -161,8 +161,11 @@ pub struct Settings {
     pub aco: AcoSettings,
     /// Path discretisation for the utility (eq. 19's `dn`).
     pub sampling: Sampling,
-    /// Evaluate heights on a bilinear grid resampled once from the terrain at a quarter cell
-    /// (an improvement beyond the paper; the final utility is recomputed on the terrain itself).
+    /// Evaluate heights from caches built once per problem (an improvement beyond the paper;
+    /// the final utility is recomputed on the terrain itself): per-cell maxima at half a cell for
+    /// the conservative f4 (and as the screen of the exact wall test on urban terrain), or, for
+    /// the paper's point count, a bilinear grid on the terrain's own posts when it is an aligned
+    /// grid (the Bezier surfaces) and at a quarter cell otherwise.
     pub terrain_cache: bool,
     /// f4 judges every path piece by the highest ground it crosses
     /// ([`Terrain::max_height_on_segment`], the rule the mission build and `check` apply to
