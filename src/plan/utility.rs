@@ -127,14 +127,51 @@ pub struct CellMaxGrid {
     nx: usize,
     ny: usize,
     v: Vec<f64>,
-    /// Highest value of each block of `BLOCK x BLOCK` cells (`bnx` blocks per row): one
-    /// lookup clears a whole stretch of path far below the limit.
-    blocks: Vec<f64>,
+    blocks: BlockMax,
+}
+
+/// Cells per side of a [`BlockMax`] block.
+const BLOCK: usize = 8;
+
+/// The highest value of every block of `BLOCK x BLOCK` cells of a cache: one lookup bounds a
+/// whole stretch of path, and clears it when it is far below the limit.
+#[derive(Clone)]
+struct BlockMax {
+    v: Vec<f64>,
+    /// Blocks per row.
     bnx: usize,
 }
 
-/// Cells per side of a [`CellMaxGrid`] block.
-const BLOCK: usize = 8;
+impl BlockMax {
+    /// Blocks over `nx x ny` cells, cell `(i, j)` bounded by `cell_max(i, j)` (+infinity
+    /// when unknown).
+    fn new(nx: usize, ny: usize, cell_max: impl Fn(usize, usize) -> f64) -> Self {
+        let (bnx, bny) = (nx.div_ceil(BLOCK), ny.div_ceil(BLOCK));
+        let mut v = vec![f64::NEG_INFINITY; bnx * bny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let k = (j / BLOCK) * bnx + i / BLOCK;
+                v[k] = v[k].max(cell_max(i, j));
+            }
+        }
+        BlockMax { v, bnx }
+    }
+
+    /// The highest block value over the cells `i0..=i1` x `j0..=j1`.
+    #[inline]
+    fn over(&self, (i0, j0): (usize, usize), (i1, j1): (usize, usize)) -> f64 {
+        let mut best = f64::NEG_INFINITY;
+        for bj in j0 / BLOCK..=j1 / BLOCK {
+            for bi in i0 / BLOCK..=i1 / BLOCK {
+                let v = self.v[bj * self.bnx + bi];
+                if v > best {
+                    best = v;
+                }
+            }
+        }
+        best
+    }
+}
 
 impl CellMaxGrid {
     /// Cells of `step` (grown by 1.5x while there would be more than `max_cells`) over
@@ -197,14 +234,7 @@ impl CellMaxGrid {
                 v.push(h);
             }
         }
-        let (bnx, bny) = (nx.div_ceil(BLOCK), ny.div_ceil(BLOCK));
-        let mut blocks = vec![f64::NEG_INFINITY; bnx * bny];
-        for j in 0..ny {
-            for i in 0..nx {
-                let k = (j / BLOCK) * bnx + i / BLOCK;
-                blocks[k] = blocks[k].max(v[j * nx + i]);
-            }
-        }
+        let blocks = BlockMax::new(nx, ny, |i, j| v[j * nx + i]);
         CellMaxGrid {
             x0: b.x_min,
             y0: b.y_min,
@@ -216,7 +246,6 @@ impl CellMaxGrid {
             ny,
             v,
             blocks,
-            bnx,
         }
     }
 
@@ -276,21 +305,10 @@ impl CellMaxGrid {
     /// the blocks it meets); +infinity when the box leaves the grid or meets a void.
     #[inline]
     fn box_max(&self, bb: &[f64; 4]) -> f64 {
-        let (Some((i0, j0)), Some((i1, j1))) =
-            (self.cell([bb[0], bb[1]]), self.cell([bb[2], bb[3]]))
-        else {
-            return f64::INFINITY;
-        };
-        let mut best = f64::NEG_INFINITY;
-        for bj in j0 / BLOCK..=j1 / BLOCK {
-            for bi in i0 / BLOCK..=i1 / BLOCK {
-                let v = self.blocks[bj * self.bnx + bi];
-                if v > best {
-                    best = v;
-                }
-            }
+        match (self.cell([bb[0], bb[1]]), self.cell([bb[2], bb[3]])) {
+            (Some(lo), Some(hi)) => self.blocks.over(lo, hi),
+            _ => f64::INFINITY,
         }
-        best
     }
 
     /// Highest value of the cells the segment `a -> b` passes through, given the cells of its
@@ -383,11 +401,9 @@ pub struct GridCache {
     nx: usize,
     ny: usize,
     h: Vec<f64>,
-    /// Highest post of each block of `BLOCK x BLOCK` cells (its `BLOCK + 1` posts a side;
-    /// +infinity next to a void), `bnx` blocks per row: a bilinear height never exceeds the
-    /// posts of its cell, so one lookup clears a stretch of path far below the limit.
-    blocks: Vec<f64>,
-    bnx: usize,
+    /// Highest post of each cell's block (+infinity next to a void): a bilinear height never
+    /// exceeds the posts of its cell.
+    blocks: BlockMax,
 }
 
 impl GridCache {
@@ -442,19 +458,18 @@ impl GridCache {
                 h.push(terrain.height(x, y).unwrap_or(f64::NAN));
             }
         }
+        // Cell (i, j) spans posts i..=i + 1, j..=j + 1 (one cell for a single post).
         let cells = |n: usize| n.saturating_sub(1).max(1);
-        let (bnx, bny) = (cells(nx).div_ceil(BLOCK), cells(ny).div_ceil(BLOCK));
-        let mut blocks = vec![f64::NEG_INFINITY; bnx * bny];
-        for (bj, row) in blocks.chunks_mut(bnx).enumerate() {
-            for (bi, m) in row.iter_mut().enumerate() {
-                for j in bj * BLOCK..=((bj + 1) * BLOCK).min(ny - 1) {
-                    for i in bi * BLOCK..=((bi + 1) * BLOCK).min(nx - 1) {
-                        let v = h[j * nx + i];
-                        *m = if v.is_nan() { f64::INFINITY } else { m.max(v) };
-                    }
+        let blocks = BlockMax::new(cells(nx), cells(ny), |i, j| {
+            let mut m = f64::NEG_INFINITY;
+            for jj in j..=(j + 1).min(ny - 1) {
+                for ii in i..=(i + 1).min(nx - 1) {
+                    let v = h[jj * nx + ii];
+                    m = if v.is_nan() { f64::INFINITY } else { m.max(v) };
                 }
             }
-        }
+            m
+        });
         GridCache {
             x0: b.x_min,
             y0: b.y_min,
@@ -463,7 +478,6 @@ impl GridCache {
             ny,
             h,
             blocks,
-            bnx,
         }
     }
 
@@ -483,16 +497,7 @@ impl GridCache {
         let cell = |f: f64, n: usize| (f as usize).min(n.saturating_sub(2));
         let (i0, j0) = (cell(fx0, self.nx), cell(fy0, self.ny));
         let (i1, j1) = (cell(fx1, self.nx), cell(fy1, self.ny));
-        let mut best = f64::NEG_INFINITY;
-        for bj in j0 / BLOCK..=j1 / BLOCK {
-            for bi in i0 / BLOCK..=i1 / BLOCK {
-                let v = self.blocks[bj * self.bnx + bi];
-                if v > best {
-                    best = v;
-                }
-            }
-        }
-        best
+        self.blocks.over((i0, j0), (i1, j1))
     }
 
     /// Bilinear height; `None` outside the grid or next to a void post.
