@@ -319,35 +319,41 @@ pub fn after_plan(
         .as_ref()
         .map(|w| w.clearance_m)
         .unwrap_or(f64::NAN);
-    draw_map(
-        route,
-        Some(&built),
-        &[],
-        out,
-        format!(
-            "{} waypoints, min clearance {min:.1} m (required {:.1} m), ceiling {:.0} m",
-            built.tour.len(),
+    // The two pictures at once.
+    let map = || {
+        draw_map(
+            route,
+            Some(&built),
+            &[],
+            out,
+            format!(
+                "{} waypoints, min clearance {min:.1} m (required {:.1} m), ceiling {:.0} m",
+                built.tour.len(),
+                route.clearance,
+                route.ceiling
+            ),
+        )
+    };
+    let profile = || {
+        let airborne: Vec<([f64; 2], f64)> = built.flown[1..built.flown.len() - 1]
+            .iter()
+            .map(|p| (p.xy, p.alt))
+            .collect();
+        let prof = render::profile::sample_profile(route.terrain, &airborne);
+        render::profile::profile_png(
+            &out.join("profile.png"),
+            &prof,
             route.clearance,
-            route.ceiling
-        ),
-    )
-    .map_err(|e| Failure::new(Exit::Output, e))?;
-    let airborne: Vec<([f64; 2], f64)> = built.flown[1..built.flown.len() - 1]
-        .iter()
-        .map(|p| (p.xy, p.alt))
-        .collect();
-    let prof = render::profile::sample_profile(route.terrain, &airborne);
-    render::profile::profile_png(
-        &out.join("profile.png"),
-        &prof,
-        route.clearance,
-        route.ceiling,
-        &format!(
-            "altitude profile: min clearance {min:.1} m (required {:.1} m)",
-            route.clearance
-        ),
-    )
-    .map_err(|e| Failure::new(Exit::Output, e))?;
+            route.ceiling,
+            &format!(
+                "altitude profile: min clearance {min:.1} m (required {:.1} m)",
+                route.clearance
+            ),
+        )
+    };
+    let (map, profile) = rayon::join(map, profile);
+    map.and(profile)
+        .map_err(|e| Failure::new(Exit::Output, e))?;
     Ok(Some(mission))
 }
 
@@ -382,21 +388,22 @@ fn write_checked(route: &PlannedRoute, mission: &Mission, out: &Path) -> Result<
         clearance: route.clearance,
         ..Default::default()
     };
-    for name in ["mission.plan", "mission.waypoints"] {
+    // Both files read back and checked at once (each check follows every leg over the DEM).
+    let verify = |name: &str| -> Result<(), (Exit, anyhow::Error)> {
         let back = crate::mission::io::read_mission(&stage.join(name)).map_err(|e| {
-            fail(
+            (
                 Exit::Internal,
                 anyhow!("reading back the {name} just written failed: {e}"),
             )
         })?;
         let rep = check::check(&back, &geo, &copts).map_err(|e| {
-            fail(
+            (
                 Exit::Internal,
                 anyhow!("checking the {name} just written failed: {e}"),
             )
         })?;
         if !rep.ok() || back.items.len() != mission.items.len() {
-            return Err(fail(
+            return Err((
                 Exit::Internal,
                 anyhow!(
                     "the {name} just written does not read back as the checked mission; \
@@ -405,6 +412,11 @@ fn write_checked(route: &PlannedRoute, mission: &Mission, out: &Path) -> Result<
                 ),
             ));
         }
+        Ok(())
+    };
+    let (plan, waypoints) = rayon::join(|| verify("mission.plan"), || verify("mission.waypoints"));
+    if let Err((exit, e)) = plan.and(waypoints) {
+        return Err(fail(exit, e));
     }
     for name in MISSION_FILES {
         std::fs::rename(stage.join(name), out.join(name))
