@@ -21,7 +21,7 @@ use crate::terrain::{Rect, Terrain};
 
 /// The safe-cell grid for [`reroute`]: the evaluator's own conservative cache when it has one,
 /// else one over the design box at half a terrain cell, built once per evaluator.
-pub fn safe_grid<'e>(eval: &'e Evaluator, terrain: &dyn Terrain) -> &'e CellMaxGrid {
+fn safe_grid<'e>(eval: &'e Evaluator, terrain: &dyn Terrain) -> &'e CellMaxGrid {
     match &eval.heights {
         Heights::CellMax(g) => g,
         _ => eval.safe_cells.get_or_init(|| {

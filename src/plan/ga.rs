@@ -135,17 +135,9 @@ pub fn make_evaluator<'a>(
             // Bezier surfaces): the cache is the terrain. Otherwise a quarter cell:
             // re-interpolating a bilinear DEM this finely stays within a small fraction of
             // its post differences of the terrain itself.
-            if terrain.post_origin().is_some() {
-                Heights::Grid(GridCache::new(terrain, region, cell, 4_000_000, true))
-            } else {
-                Heights::Grid(GridCache::new(
-                    terrain,
-                    region,
-                    0.25 * cell,
-                    4_000_000,
-                    false,
-                ))
-            }
+            let aligned = terrain.post_origin().is_some();
+            let step = if aligned { cell } else { 0.25 * cell };
+            Heights::Grid(GridCache::new(terrain, region, step, 4_000_000, aligned))
         }
     } else if s.conservative && !s.paper {
         Heights::Segments(terrain)

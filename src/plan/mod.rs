@@ -763,12 +763,11 @@ fn run_prepared(
     seed: u64,
     observer: &mut dyn FnMut(&GenerationRecord),
 ) -> Result<PlanResult, PlanError> {
-    let settings = settings.clone();
-    let init = init::initial_population(problem, &settings, eval, method, seed);
+    let init = init::initial_population(problem, settings, eval, method, seed);
     let mut rng = substream(seed, stream::GA);
     let mut out = ga::evolve(
         eval,
-        &settings,
+        settings,
         init.population,
         init.evaluations,
         init.anchors.as_ref(),
@@ -883,7 +882,7 @@ fn run_prepared(
         out.evaluations += local_search_evaluations;
     }
     // Final report on the terrain itself (not the cache), with a path at <= half a cell.
-    let exact = ga::make_evaluator(problem.terrain, &problem.checkpoints, &settings, false);
+    let exact = ga::make_evaluator(problem.terrain, &problem.checkpoints, settings, false);
     let mut ws = utility::Workspace::default();
     let utility = exact.evaluate(&out.best, &mut ws);
     let control_points = ws.ctrl.clone();

@@ -669,12 +669,8 @@ impl Evaluator<'_> {
         let mut f4 = 0usize;
         match &self.heights {
             Heights::Grid(g) => {
-                // A chunk whose box lies over blocks low enough is clear point by point too.
-                for (c, bb) in ws.boxes.iter().enumerate() {
-                    if g.box_max(bb) <= limit {
-                        continue;
-                    }
-                    for p in &ws.path[c * CHUNK..((c + 1) * CHUNK).min(n)] {
+                for r in unscreened(&ws.boxes, n, |bb| g.box_max(bb) <= limit) {
+                    for p in &ws.path[r] {
                         f4 += collided(g.height(p[0], p[1]), limit) as usize;
                     }
                 }
@@ -684,45 +680,33 @@ impl Evaluator<'_> {
                     f4 += collided(t.height(p[0], p[1]), limit) as usize;
                 }
             }
-            Heights::CellMax(g) => {
-                // A chunk whose box lies over blocks low enough is clear without a walk.
-                let n = ws.path.len();
-                for (c, bb) in ws.boxes.iter().enumerate() {
-                    if g.box_max(bb) <= limit {
-                        continue;
-                    }
-                    let (k0, k1) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-                    let mut a = g.cell(ws.path[k0]);
-                    for k in k0..k1 {
+            Heights::CellMax(g) | Heights::Screened(g, _) => {
+                // With walls, a piece the cache cells cannot clear is judged exactly.
+                let exact = match &self.heights {
+                    Heights::Screened(_, t) => Some(*t),
+                    _ => None,
+                };
+                for r in unscreened(&ws.boxes, n, |bb| g.box_max(bb) <= limit) {
+                    let mut a = g.cell(ws.path[r.start]);
+                    for k in r {
                         let kn = if k + 1 == n { 0 } else { k + 1 };
                         let b = g.cell(ws.path[kn]);
-                        // Voids read +infinity, above any limit.
-                        let h = match (a, b) {
+                        // The cache cells bound the piece's ground from above (voids read
+                        // +infinity, above any limit): at or below the limit, so is the
+                        // exact answer.
+                        let cached = match (a, b) {
                             (Some(ca), Some(cb)) => g.walk_max(ws.path[k], ws.path[kn], ca, cb),
                             _ => f64::INFINITY,
                         };
-                        f4 += (h > limit) as usize;
+                        f4 += (cached > limit
+                            && exact.is_none_or(|t| {
+                                collided(t.max_height_on_segment(ws.path[k], ws.path[kn]), limit)
+                            })) as usize;
                         a = b;
                     }
                 }
             }
-            Heights::Screened(g, t) => {
-                let n = ws.path.len();
-                for (c, bb) in ws.boxes.iter().enumerate() {
-                    if g.box_max(bb) <= limit {
-                        continue;
-                    }
-                    for k in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                        let (a, b) = (ws.path[k], ws.path[if k + 1 == n { 0 } else { k + 1 }]);
-                        // The cache cells bound the piece's ground from above: at or below
-                        // the limit there, the exact answer is too.
-                        let low = g.max_on_segment(a, b).is_some_and(|h| h <= limit);
-                        f4 += (!low && collided(t.max_height_on_segment(a, b), limit)) as usize;
-                    }
-                }
-            }
             h => {
-                let n = ws.path.len();
                 for k in 0..n {
                     let (a, b) = (ws.path[k], ws.path[(k + 1) % n]);
                     f4 += collided(h.piece_height(a, b), limit) as usize;
@@ -755,6 +739,20 @@ impl Evaluator<'_> {
             fitness: if f > 0.0 { 1.0 / f } else { f64::INFINITY },
         }
     }
+}
+
+/// The sample ranges of the `CHUNK`-sample stretches (of `n` samples, boxed by `boxes`) whose
+/// box `clear` cannot clear: only their samples need judging one by one.
+fn unscreened<'b>(
+    boxes: &'b [[f64; 4]],
+    n: usize,
+    clear: impl Fn(&[f64; 4]) -> bool + 'b,
+) -> impl Iterator<Item = std::ops::Range<usize>> + 'b {
+    boxes
+        .iter()
+        .enumerate()
+        .filter(move |(_, bb)| !clear(bb))
+        .map(move |(c, _)| c * CHUNK..((c + 1) * CHUNK).min(n))
 }
 
 /// Number of control points where the closed control polygon's angle is below theta_S
