@@ -980,3 +980,55 @@ fn experiment_smoke_run_writes_csv_summary_and_plot() {
         std::fs::read_to_string(out2.join("convergence.csv")).unwrap()
     );
 }
+
+/// A problem the planner refuses (here a checkpoint moved onto ground above the altitude
+/// limit) stops the experiment before any run, with an error naming the environment and the
+/// planner's reason, and no run attached.
+#[test]
+fn a_refused_environment_stops_before_any_run_and_says_why() {
+    let mut env = experiment::environment("rural-2", None).unwrap();
+    let t = env.terrain.clone();
+    let b = t.bounds();
+    // The highest post of a coarse scan: far above AL = 20 on every rural preset.
+    let (mut top, mut at) = (f64::NEG_INFINITY, [0.0; 2]);
+    for j in 0..=100 {
+        for i in 0..=100 {
+            let p = [
+                b.x_min + b.width() * i as f64 / 100.0,
+                b.y_min + b.height() * j as f64 / 100.0,
+            ];
+            if let Some(h) = t.height(p[0], p[1]) {
+                if h > top {
+                    (top, at) = (h, p);
+                }
+            }
+        }
+    }
+    assert!(top > env.settings.ceiling, "rural-2 must rise above AL");
+    env.checkpoints[7] = at;
+    let protocol = experiment::Protocol {
+        methods: vec![terraplan::plan::Method::Ga2, terraplan::plan::Method::Ga5],
+        runs: 2,
+        best: 1,
+        seed: 1,
+        generations: Some(2),
+        paper: false,
+    };
+    let runs = std::sync::atomic::AtomicUsize::new(0);
+    let err = experiment::run_experiment(&env, &protocol, &|_, _| {
+        runs.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    })
+    .unwrap_err();
+    assert!(
+        matches!(err, experiment::ExperimentError::Problem { .. }),
+        "{err:?}"
+    );
+    let msg = err.to_string();
+    assert!(msg.starts_with("environment rural-2: "), "{msg}");
+    assert!(msg.contains("checkpoint"), "{msg}");
+    assert_eq!(
+        runs.into_inner(),
+        0,
+        "no run may start on a refused problem"
+    );
+}
