@@ -518,6 +518,40 @@ fn the_height_cache_on_a_bezier_surface_is_the_surface() {
     assert!(worst > 1e-6 * (hi - lo), "worst unaligned error {worst}");
 }
 
+/// rural-4's terrain (the San Francisco South DEM on its native UTM grid, in units of 100 m)
+/// has its posts on the local axes, so its height cache is the DEM itself, posts and voids
+/// (it was a quarter-cell re-interpolation, 16x the posts, before `GridTerrain` said so).
+#[test]
+fn the_height_cache_on_the_rural4_grid_is_the_dem() {
+    let Some(dem) = crate::support::shared_or_skip("rural4_cache", "dem/sanfranciscos.dem") else {
+        return;
+    };
+    let t = terraplan::experiment::load_rural4(&dem).unwrap();
+    assert!(t.post_origin().is_some());
+    let b = t.bounds();
+    let cache = utility::GridCache::new(&*t, b, t.cell_size(), 4_000_000, true);
+    let mut rng = Pcg64::seed_from_u64(13);
+    let (lo, hi) = t.height_range();
+    let (mut both, mut voids) = (0, 0);
+    for _ in 0..50_000 {
+        let x = b.x_min + rng.random::<f64>() * b.width();
+        let y = b.y_min + rng.random::<f64>() * b.height();
+        match (t.height(x, y), cache.height(x, y)) {
+            (Some(a), Some(c)) => {
+                both += 1;
+                assert!(
+                    (a - c).abs() <= 1e-9 * (hi - lo),
+                    "({x}, {y}): DEM {a}, cache {c}"
+                );
+            }
+            (None, None) => voids += 1,
+            (a, c) => panic!("({x}, {y}): DEM {a:?}, cache {c:?}"),
+        }
+    }
+    // The terrain's bounds are the rectangle of the grid's data posts.
+    assert!(both > 49_000, "{both} heights, {voids} voids");
+}
+
 /// The cached f4 (blocks of cells clear whole stretches of path at once) counts exactly what
 /// judging every piece (conservative: by the cells it crosses) or every point (the paper's
 /// count, bilinear cache) one by one counts (`mark_collisions`), on paths that collide a

@@ -517,6 +517,12 @@ impl Terrain for GridTerrain {
     fn cell_size(&self) -> f64 {
         self.tile.step[0].min(self.tile.step[1])
     }
+    /// The south-west post of the data, when the posts are square (`height` interpolates the
+    /// native grid bilinearly, and its axes are the local axes).
+    fn post_origin(&self) -> Option<[f64; 2]> {
+        let [sx, sy] = self.tile.step;
+        ((sx - sy).abs() <= 1e-9 * sx).then_some([self.bounds.x_min, self.bounds.y_min])
+    }
     fn height_range(&self) -> (f64, f64) {
         (
             self.tile.stats.min * self.scale,

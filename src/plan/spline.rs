@@ -45,9 +45,10 @@ pub struct ClosedSpline {
     z: Vec<f64>,
     /// Cumulative arc length at the sub-interval ends: `(SUBDIV * n) + 1` entries.
     cum: Vec<f64>,
-    /// Per sub-interval, what the arc-length inversion needs: `[1 / length, m0, m1]`, the
-    /// Hermite end slopes of `u(s)` (all 0 when the sub-interval has no length).
-    sub: Vec<[f64; 3]>,
+    /// Per sub-interval, what the arc-length inversion needs: `[s0, 1 / length, m0, m1]`, its
+    /// start (`cum[j]`) and the Hermite end slopes of `u(s)` (all but `s0` 0 when the
+    /// sub-interval has no length).
+    sub: Vec<[f64; 4]>,
 }
 
 /// One evaluated spline sample.
@@ -96,7 +97,7 @@ impl ClosedSpline {
         let mut t = 0.0;
         for i in 0..n {
             let a = self.pts[i];
-            let b = self.pts[(i + 1) % n];
+            let b = self.pts[next(i, n)];
             let chord = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
             let hi = chord.sqrt();
             self.t.push(t);
@@ -113,8 +114,7 @@ impl ClosedSpline {
         resize(&mut self.rx, n);
         resize(&mut self.ry, n);
         for i in 0..n {
-            let ip = (i + 1) % n;
-            let im = (i + n - 1) % n;
+            let (ip, im) = (next(i, n), prev(i, n));
             let (h0, h1) = (self.h[im], self.h[i]);
             for c in 0..2 {
                 let d1 = (self.pts[ip][c] - self.pts[i][c]) / h1;
@@ -142,7 +142,7 @@ impl ClosedSpline {
         }
         // Coefficients per piece.
         for i in 0..n {
-            let ip = (i + 1) % n;
+            let ip = next(i, n);
             let hi = self.h[i];
             let mut c6 = [0.0; 6];
             for (c, m) in [&self.rx, &self.ry].into_iter().enumerate() {
@@ -162,14 +162,14 @@ impl ClosedSpline {
         let n = self.pts.len();
         // Row i: sub = h[i-1], diag = 2(h[i-1]+h[i]), sup = h[i]; corners A[0][n-1] = h[n-1],
         // A[n-1][0] = h[n-1].
-        let sub = |i: usize, h: &[f64]| h[(i + n - 1) % n];
+        let sub = |i: usize, h: &[f64]| h[prev(i, n)];
         let corner = self.h[n - 1];
         let gamma = -2.0 * (self.h[n - 1] + self.h[0]);
         resize(&mut self.diag, n);
         resize(&mut self.z, n);
         resize(&mut self.cp, n);
         for i in 0..n {
-            self.diag[i] = 2.0 * (self.h[(i + n - 1) % n] + self.h[i]);
+            self.diag[i] = 2.0 * (self.h[prev(i, n)] + self.h[i]);
         }
         self.diag[0] -= gamma;
         self.diag[n - 1] -= corner * corner / gamma;
@@ -213,46 +213,52 @@ impl ClosedSpline {
 
     fn build_arc_table(&mut self) {
         let n = self.pts.len();
-        self.cum.push(0.0);
+        let (cum, sub) = (&mut self.cum, &mut self.sub);
+        cum.reserve(SUBDIV * n + 1);
+        sub.reserve(SUBDIV * n);
+        cum.push(0.0);
         let mut s = 0.0;
-        for i in 0..n {
-            let hi = self.h[i];
+        for (&hi, c) in self.h.iter().zip(&self.coef) {
             let du = hi / SUBDIV as f64;
-            let mut v0 = self.speed(i, 0.0);
+            // The speeds first (independent, so they pipeline): at the sub-interval ends and
+            // at the Gauss nodes.
+            let mut ends = [0.0; SUBDIV + 1];
+            let mut nodes = [[0.0; 3]; SUBDIV];
+            ends[0] = speed(c, 0.0);
             for k in 0..SUBDIV {
                 let u0 = k as f64 * du;
+                for (v, x) in nodes[k].iter_mut().zip(GL_NODES) {
+                    *v = speed(c, u0 + x * du);
+                }
+                ends[k + 1] = speed(c, u0 + du);
+            }
+            for k in 0..SUBDIV {
                 let mut seg = 0.0;
-                for (x, w) in GL_NODES.iter().zip(GL_WEIGHTS) {
-                    seg += w * self.speed(i, u0 + x * du);
+                for (v, w) in nodes[k].iter().zip(GL_WEIGHTS) {
+                    seg += w * v;
                 }
                 let ls = seg * du;
+                let s0 = s;
                 s += ls;
-                self.cum.push(s);
-                let v1 = self.speed(i, u0 + du);
+                cum.push(s);
+                let (v0, v1) = (ends[k], ends[k + 1]);
                 // Slopes of u(s) in units of the sub-interval are 1/speed scaled by ls/du,
                 // limited to [0, 3] (Fritsch-Carlson) so the interpolant stays monotone.
                 // Unit slopes make the Hermite interpolant linear (a zero speed at an end).
-                self.sub.push(if ls.is_nan() || ls <= 0.0 {
-                    [0.0; 3]
+                sub.push(if ls.is_nan() || ls <= 0.0 {
+                    [s0, 0.0, 0.0, 0.0]
                 } else if v0 > 0.0 && v1 > 0.0 {
                     [
+                        s0,
                         1.0 / ls,
                         (ls / (v0 * du)).min(3.0),
                         (ls / (v1 * du)).min(3.0),
                     ]
                 } else {
-                    [1.0 / ls, 1.0, 1.0]
+                    [s0, 1.0 / ls, 1.0, 1.0]
                 });
-                v0 = v1;
             }
         }
-    }
-
-    fn speed(&self, i: usize, u: f64) -> f64 {
-        let c = &self.coef[i];
-        let dx = c[0] + u * (2.0 * c[1] + 3.0 * u * c[2]);
-        let dy = c[3] + u * (2.0 * c[4] + 3.0 * u * c[5]);
-        (dx * dx + dy * dy).sqrt()
     }
 
     /// Distinct control points in curve order.
@@ -334,73 +340,132 @@ impl ClosedSpline {
 
     /// Discretise the closed curve into `count` points equally spaced in arc length, starting at
     /// the first control point; the last point does not repeat the first. Calls `out(k, point)`
-    /// for each sample in order (no allocation).
+    /// for each sample in order.
     pub fn sample_arc_length(&self, count: usize, mut out: impl FnMut(usize, SplinePoint)) {
-        if count == 0 {
-            return;
-        }
+        let mut marks = Vec::new();
+        self.sample_with(count, &mut marks, |k, piece, u, p| {
+            out(
+                k,
+                SplinePoint {
+                    p,
+                    piece,
+                    t: self.t.get(piece).map_or(0.0, |t0| t0 + u),
+                },
+            )
+        });
+    }
+
+    /// [`Self::sample_arc_length`] into slices of `count` positions and spline pieces, with a
+    /// scratch buffer `marks` kept by the caller (no allocation once it has grown): the
+    /// utility's hot path. Panics if a slice is shorter than `count`.
+    pub fn sample_into(
+        &self,
+        count: usize,
+        marks: &mut Vec<u32>,
+        path: &mut [[f64; 2]],
+        piece: &mut [u32],
+    ) {
+        let (path, piece) = (&mut path[..count], &mut piece[..count]);
+        self.sample_with(count, marks, |k, i, _, p| {
+            path[k] = p;
+            piece[k] = i as u32;
+        });
+    }
+
+    /// The arc-length discretisation: `out(k, piece, u, position)` for sample `k` at local
+    /// parameter `u` of `piece`.
+    ///
+    /// Two passes, so the second has no data-dependent branch (a sub-interval holds only a
+    /// few samples, and a loop over each mispredicts its exit): first each arc-length
+    /// sub-interval end is placed among the samples (one multiplication), then the samples
+    /// are computed, their sub-interval the running count of the ends passed.
+    #[inline(always)]
+    fn sample_with(
+        &self,
+        count: usize,
+        marks: &mut Vec<u32>,
+        mut out: impl FnMut(usize, usize, f64, [f64; 2]),
+    ) {
         let total = self.length();
-        if self.coef.is_empty() || total <= 0.0 {
+        if self.coef.is_empty() || !(total > 0.0 && total.is_finite()) {
             let p = self.pts.first().copied().unwrap_or([0.0; 2]);
             for k in 0..count {
-                out(
-                    k,
-                    SplinePoint {
-                        p,
-                        piece: 0,
-                        t: 0.0,
-                    },
-                );
+                out(k, 0, 0.0, p);
             }
             return;
         }
         let ds = total / count as f64;
-        let nsub = self.sub.len();
-        let mut k = 0usize;
-        // Sub-interval by sub-interval: the samples with cum[j] <= s < cum[j + 1] (the last
-        // sub-interval takes the rest), their constants held across the inner loop.
-        for j in 0..nsub {
-            if k == count {
-                break;
+        self.sub_marks(count, ds, marks);
+        let mut j = 0usize;
+        // Four samples at a time, in three steps each over the four: the sub-interval
+        // constants, the inversion, the points. One long dependency chain per sample keeps
+        // the processor from overlapping more than a sample or two; side by side, the lanes'
+        // chains overlap (the values are the same bits as one at a time).
+        const L: usize = 4;
+        let mut k0 = 0;
+        while k0 < count {
+            let lanes = L.min(count - k0);
+            let mut piece = [0usize; L];
+            let mut tau = [0.0f64; L];
+            let mut abc = [[0.0f64; 4]; L];
+            for l in 0..lanes {
+                j += marks[k0 + l] as usize;
+                piece[l] = j / SUBDIV;
+                let [s0, inv_ls, m0, m1] = self.sub[j];
+                let s = (k0 + l) as f64 * ds;
+                tau[l] = ((s - s0) * inv_ls).clamp(0.0, 1.0);
+                abc[l] = [
+                    m0,
+                    m1,
+                    (j % SUBDIV) as f64,
+                    self.h[piece[l]] * (1.0 / SUBDIV as f64),
+                ];
             }
-            let s_end = if j + 1 == nsub {
-                f64::INFINITY
-            } else {
-                self.cum[j + 1]
-            };
-            let piece = j / SUBDIV;
-            let u0 = (j % SUBDIV) as f64;
-            let [inv_ls, m0, m1] = self.sub[j];
-            let s0 = self.cum[j];
-            let du = self.h[piece] * (1.0 / SUBDIV as f64);
-            let t0 = self.t[piece];
-            while k < count {
-                let s = k as f64 * ds;
-                if s >= s_end {
-                    break;
-                }
+            let mut u = [0.0f64; L];
+            for l in 0..lanes {
                 // Invert s(u) on the sub-interval by cubic Hermite interpolation of u(s),
                 // whose end slopes are 1/speed: fourth-order accurate, so samples are equally
-                // spaced.
-                let frac = if inv_ls > 0.0 {
-                    let tau = ((s - s0) * inv_ls).clamp(0.0, 1.0);
-                    let (t2, t3) = (tau * tau, tau * tau * tau);
-                    let f = (t3 - 2.0 * t2 + tau) * m0 + (-2.0 * t3 + 3.0 * t2) + (t3 - t2) * m1;
-                    f.clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                let u = (u0 + frac) * du;
-                out(
-                    k,
-                    SplinePoint {
-                        p: self.eval_piece(piece, u),
-                        piece,
-                        t: t0 + u,
-                    },
-                );
-                k += 1;
+                // spaced. A sub-interval without length has all constants 0: fraction 0.
+                let ([m0, m1, u0, du], tau) = (abc[l], tau[l]);
+                let (t2, t3) = (tau * tau, tau * tau * tau);
+                let f = (t3 - 2.0 * t2 + tau) * m0 + (-2.0 * t3 + 3.0 * t2) + (t3 - t2) * m1;
+                u[l] = (u0 + f.clamp(0.0, 1.0)) * du;
             }
+            for l in 0..lanes {
+                out(k0 + l, piece[l], u[l], self.eval_piece(piece[l], u[l]));
+            }
+            k0 += lanes;
+        }
+    }
+
+    /// `marks[k]` = how many arc-length sub-interval ends sample `k` (at `s = k ds`) is the
+    /// first to reach, so that the running sum of `marks[..=k]` is the sub-interval `j` of
+    /// sample `k`: the first with `s < cum[j + 1]`, or the last one. Sample `k` is past end
+    /// `b` exactly when `k >= e_b`, the first index with `k ds >= cum[b]`; so `j` counts the
+    /// ends with `e_b <= k`. A NaN end (from a degenerate piece) is never passed, as a
+    /// comparison with it is false.
+    fn sub_marks(&self, count: usize, ds: f64, marks: &mut Vec<u32>) {
+        marks.clear();
+        marks.resize(count + 1, 0);
+        let nsub = self.sub.len();
+        let inv_ds = 1.0 / ds;
+        for &c in &self.cum[1..nsub] {
+            let e = if c.is_nan() {
+                count
+            } else {
+                // With q = c / ds computed as c * (1 / ds) (relative error below 3 ulp) and
+                // truncated to t, the answer is t, t + 1 or t + 2: (t - 1) ds < c even after
+                // rounding, (t + 2) ds >= c (for q below ~1e15). Two branch-free steps settle it with the
+                // product the samples use (a `while` here becomes a slow vector search).
+                let mut e = ((c * inv_ds) as usize).min(count);
+                for _ in 0..2 {
+                    e += (e < count && (e as f64) * ds < c) as usize;
+                }
+                debug_assert!(e == count || e as f64 * ds >= c);
+                debug_assert!(e == 0 || ((e - 1) as f64) * ds < c);
+                e
+            };
+            marks[e] += 1;
         }
     }
 
@@ -478,6 +543,34 @@ fn same(a: [f64; 2], b: [f64; 2]) -> bool {
     (a[0] - b[0]).abs() <= 0.0 && (a[1] - b[1]).abs() <= 0.0
 }
 
+/// Speed `|p'(u)|` of the piece with coefficients `c` at local parameter `u`.
+#[inline(always)]
+fn speed(c: &[f64; 6], u: f64) -> f64 {
+    let dx = c[0] + u * (2.0 * c[1] + 3.0 * u * c[2]);
+    let dy = c[3] + u * (2.0 * c[4] + 3.0 * u * c[5]);
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// `(i + 1) % n` for `i < n`, without the division.
+#[inline]
+fn next(i: usize, n: usize) -> usize {
+    if i + 1 == n {
+        0
+    } else {
+        i + 1
+    }
+}
+
+/// `(i + n - 1) % n` for `i < n`, without the division.
+#[inline]
+fn prev(i: usize, n: usize) -> usize {
+    if i == 0 {
+        n - 1
+    } else {
+        i - 1
+    }
+}
+
 fn resize(v: &mut Vec<f64>, n: usize) {
     v.clear();
     v.resize(n, 0.0);
@@ -525,6 +618,82 @@ mod tests {
         for w in v.windows(2) {
             let d = ((w[1].p[0] - w[0].p[0]).powi(2) + (w[1].p[1] - w[0].p[1]).powi(2)).sqrt();
             assert!((d - ds).abs() < 0.01 * ds, "{d} vs {ds}");
+        }
+    }
+
+    /// The sampler as a plain scan: sub-interval after sub-interval, the samples before its
+    /// end (the first implementation; the branch-free one must give the same bits).
+    fn scan_samples(s: &ClosedSpline, count: usize) -> Vec<([f64; 2], usize)> {
+        let ds = s.length() / count as f64;
+        let nsub = s.sub.len();
+        let mut v = Vec::new();
+        let mut k = 0;
+        for j in 0..nsub {
+            let s_end = if j + 1 == nsub {
+                f64::INFINITY
+            } else {
+                s.cum[j + 1]
+            };
+            let piece = j / SUBDIV;
+            let [s0, inv_ls, m0, m1] = s.sub[j];
+            let du = s.h[piece] * (1.0 / SUBDIV as f64);
+            while k < count && (k as f64 * ds) < s_end {
+                let frac = if inv_ls > 0.0 {
+                    let tau = ((k as f64 * ds - s0) * inv_ls).clamp(0.0, 1.0);
+                    let (t2, t3) = (tau * tau, tau * tau * tau);
+                    let f = (t3 - 2.0 * t2 + tau) * m0 + (-2.0 * t3 + 3.0 * t2) + (t3 - t2) * m1;
+                    f.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let u = ((j % SUBDIV) as f64 + frac) * du;
+                v.push((s.eval_piece(piece, u), piece));
+                k += 1;
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn the_sampler_gives_the_bits_of_a_plain_scan() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let (mut marks, mut path, mut piece) = (Vec::new(), Vec::new(), Vec::new());
+        for case in 0..400 {
+            let n = rng.random_range(2..90);
+            // Points of very different spacing (some nearly coincident), so sub-intervals
+            // range from empty of samples to holding many.
+            let scale = 10f64.powi(rng.random_range(-3..5));
+            let mut p: Vec<[f64; 2]> = (0..n)
+                .map(|_| [rng.random::<f64>() * scale, rng.random::<f64>() * scale])
+                .collect();
+            if case % 5 == 0 && n > 3 {
+                p[1] = [p[0][0] + 1e-9 * scale, p[0][1]];
+            }
+            let s = ClosedSpline::new(&p);
+            for count in [3, 7, n, 4 * n, 1000, 1001] {
+                path.resize(count, [0.0; 2]);
+                piece.resize(count, 0);
+                s.sample_into(count, &mut marks, &mut path, &mut piece);
+                let want = scan_samples(&s, count);
+                assert_eq!(want.len(), count, "case {case}");
+                for (k, (q, i)) in want.iter().enumerate() {
+                    assert_eq!(
+                        (
+                            path[k][0].to_bits(),
+                            path[k][1].to_bits(),
+                            piece[k] as usize
+                        ),
+                        (q[0].to_bits(), q[1].to_bits(), *i),
+                        "case {case}, {count} samples, sample {k}"
+                    );
+                }
+                let via = s.sample_vec(count);
+                assert!(via
+                    .iter()
+                    .zip(&path)
+                    .all(|(a, b)| a.p.map(f64::to_bits) == b.map(f64::to_bits)));
+            }
         }
     }
 

@@ -33,12 +33,14 @@ const EMPTY_BOX: [f64; 4] = [
     f64::NEG_INFINITY,
 ];
 
+/// Grow the box to hold `p` (a NaN coordinate is ignored, as by `f64::min`; written as
+/// comparisons so that each is one instruction).
 #[inline]
 fn grow(bb: &mut [f64; 4], p: [f64; 2]) {
-    bb[0] = bb[0].min(p[0]);
-    bb[1] = bb[1].min(p[1]);
-    bb[2] = bb[2].max(p[0]);
-    bb[3] = bb[3].max(p[1]);
+    bb[0] = if p[0] < bb[0] { p[0] } else { bb[0] };
+    bb[1] = if p[1] < bb[1] { p[1] } else { bb[1] };
+    bb[2] = if p[0] > bb[2] { p[0] } else { bb[2] };
+    bb[3] = if p[1] > bb[3] { p[1] } else { bb[3] };
 }
 
 #[inline]
@@ -569,6 +571,7 @@ pub struct Workspace {
     pub hit: Vec<bool>,
     boxes: Vec<[f64; 4]>,
     supers: Vec<[f64; 4]>,
+    marks: Vec<u32>,
 }
 
 impl Evaluator<'_> {
@@ -630,13 +633,8 @@ impl Evaluator<'_> {
         ws.piece.clear();
         ws.piece.resize(count, 0);
         ws.hit.clear();
-        {
-            let (path, piece) = (&mut ws.path, &mut ws.piece);
-            ws.spline.sample_arc_length(count, |k, sp| {
-                path[k] = sp.p;
-                piece[k] = sp.piece as u32;
-            });
-        }
+        ws.spline
+            .sample_into(count, &mut ws.marks, &mut ws.path, &mut ws.piece);
         let n = ws.path.len();
         // eq. 19 (length of the discretised closed curve) and the pruning boxes, in one pass.
         let mut f1 = 0.0;
@@ -764,9 +762,9 @@ pub fn sharp_turns(pts: &[[f64; 2]], cos_turn: f64) -> usize {
     }
     let mut count = 0;
     for i in 0..n {
-        let p = pts[(i + n - 1) % n];
+        let p = pts[if i == 0 { n - 1 } else { i - 1 }];
         let c = pts[i];
-        let q = pts[(i + 1) % n];
+        let q = pts[if i + 1 == n { 0 } else { i + 1 }];
         let a = [p[0] - c[0], p[1] - c[1]];
         let b = [q[0] - c[0], q[1] - c[1]];
         let na = (a[0] * a[0] + a[1] * a[1]).sqrt();
@@ -808,10 +806,17 @@ fn chunk_dist2(c: [f64; 2], path: &[[f64; 2]], chunk: usize) -> f64 {
     let start = chunk * CHUNK;
     let end = (start + CHUNK).min(n);
     let mut best = f64::INFINITY;
-    for j in start..end {
-        best = best.min(seg_dist2(c, path[j], path[(j + 1) % n]));
+    // The pieces start..end-1 have both ends in the slice; the chunk's last piece may be the
+    // closing one (back to sample 0).
+    for w in path[start..end].windows(2) {
+        best = best.min(seg_dist2(c, w[0], w[1]));
     }
-    best
+    let last = end - 1;
+    best.min(seg_dist2(
+        c,
+        path[last],
+        path[if end == n { 0 } else { end }],
+    ))
 }
 
 /// Closest distance from `c` to the closed polyline `path` and the points `on_path` (the
