@@ -64,6 +64,8 @@ fn wpl(m: &Mission) -> String {
 struct Peer {
     child: Child,
     port: u16,
+    /// The peer's TMPDIR (mavsdk_server leaves a component-metadata folder there).
+    _tmp: tempfile::TempDir,
 }
 
 impl Drop for Peer {
@@ -74,8 +76,10 @@ impl Drop for Peer {
 }
 
 fn start_peer(py: &PathBuf) -> Peer {
+    let tmp = tempfile::tempdir().expect("peer temp dir");
     let mut child = Command::new(py)
         .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/peers/mavsdk_autopilot.py"))
+        .env("TMPDIR", tmp.path())
         .args(["--lifetime", "600"])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
@@ -91,7 +95,11 @@ fn start_peer(py: &PathBuf) -> Peer {
         .expect("PORT line");
     // keep draining the peer's reports so its pipe never fills
     std::thread::spawn(move || for _ in lines.by_ref() {});
-    Peer { child, port }
+    Peer {
+        child,
+        port,
+        _tmp: tmp,
+    }
 }
 
 fn stats(v: &mut [f64]) -> (f64, f64, f64) {

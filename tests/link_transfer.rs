@@ -73,6 +73,9 @@ struct MavsdkPeer {
     _stdin: ChildStdin,
     lines: std::sync::mpsc::Receiver<String>,
     port: u16,
+    /// The peer's TMPDIR: mavsdk_server leaves a component-metadata folder there, removed
+    /// with this (after the child is killed).
+    _tmp: tempfile::TempDir,
 }
 
 impl MavsdkPeer {
@@ -83,8 +86,10 @@ impl MavsdkPeer {
     fn start_with(test: &str, extra: &[&str]) -> Option<MavsdkPeer> {
         let py = support::python_or_skip(test)?;
         let script = support::root().join("tests/peers/mavsdk_autopilot.py");
+        let tmp = tempfile::tempdir().expect("peer temp dir");
         let mut child = Command::new(py)
             .arg(script)
+            .env("TMPDIR", tmp.path())
             .args(["--lifetime", "300"])
             .args(extra)
             .stdin(Stdio::piped())
@@ -114,6 +119,7 @@ impl MavsdkPeer {
             _stdin: stdin,
             lines,
             port,
+            _tmp: tmp,
         })
     }
 

@@ -615,6 +615,9 @@ fn run_peer(python: &Path, script: &str, files: &[&Path]) -> Vec<serde_json::Val
     c.arg(support::root().join("tests/peers").join(script));
     c.args(files);
     c.env("TERRAPLAN_PEER_DEADLINE", "90");
+    // MAVSDK's server leaves a component-metadata folder in its TMPDIR: a private one.
+    let tmp = tempfile::tempdir().expect("peer temp dir");
+    c.env("TMPDIR", tmp.path());
     let out = c.output().expect("run python peer");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(

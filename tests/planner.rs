@@ -757,6 +757,79 @@ fn ga5_inserts_one_control_point_per_collided_section() {
     assert_eq!(initial.evaluations, 1 + 6);
 }
 
+/// GA_5's baseline loses the inserted points it does not need and keeps the ones it does:
+/// a ring of checkpoints whose spline would bulge into a wall on the right, with one inserted
+/// point there pulling it clear (needed) and one on the far left pushing it out (not needed).
+#[test]
+fn pruning_drops_the_inserted_points_the_path_does_not_need() {
+    let t = Wall { wall_x: 745.0 };
+    let s = Settings::table2()
+        .with_ceiling(50.0)
+        .with_clearance(10.0)
+        .with_radius(5.0)
+        .with_sampling(Sampling::Points(2000))
+        .with_conservative(false);
+    let ring16 = ring(16, [500.0, 500.0], 250.0);
+    // Checkpoints: the ring without its point at x = 750 (inside the wall).
+    let cps: Vec<[f64; 2]> = ring16[1..].to_vec();
+    let ev = evaluator(&t, &cps, &s);
+    let mut ws = utility::Workspace::default();
+    assert!(
+        ev.evaluate_points(&cps, &mut ws).f4 > 0.5,
+        "without the inner point the path must reach the wall"
+    );
+    let (inner, outer) = ([718.0, 500.0], [180.0, 560.0]);
+    let mut ctrl = vec![inner];
+    let mut layout = vec![None];
+    for (i, c) in cps.iter().enumerate() {
+        ctrl.push(*c);
+        layout.push(Some(i));
+        if i == 6 {
+            ctrl.push(outer);
+            layout.push(None);
+        }
+    }
+    let before = ev.evaluate_points(&ctrl, &mut ws);
+    assert!(before.f4 < 0.5, "the inner point must clear the wall");
+    let mut evaluations = 0;
+    let (pruned, tags) = init::prune_inserted(&ev, ctrl.clone(), layout, &mut ws, &mut evaluations);
+    assert!(pruned.contains(&inner), "the needed point was dropped");
+    assert!(!pruned.contains(&outer), "the detour point was kept");
+    assert_eq!(pruned.len(), cps.len() + 1);
+    // Every checkpoint keeps its control point, in order.
+    let kept: Vec<usize> = tags.iter().flatten().copied().collect();
+    assert_eq!(kept, (0..cps.len()).collect::<Vec<_>>());
+    let after = ev.evaluate_points(&pruned, &mut ws);
+    assert!(after.f < before.f && after.f4 < 0.5);
+    // One evaluation of the start, then one per trial: two trials in the first pass (both
+    // inserted points), one in the second (the inner point again).
+    assert_eq!(evaluations, 4);
+}
+
+/// In the default mode GA_5's baseline is polished by the pattern search before the GA:
+/// never worse than without, and its evaluations are counted (at most half the post-GA
+/// budget, plus the start).
+#[test]
+fn ga5s_baseline_is_polished_before_the_ga_and_the_evaluations_count() {
+    let (t, cps, s) = hills_problem(40, 21);
+    let s = s.with_population(6).with_local_search(600);
+    let go = |s: &Settings| {
+        let problem = Problem {
+            terrain: &t,
+            checkpoints: cps.clone(),
+            settings: s.clone(),
+        };
+        let ev = plan::ga::make_evaluator(&t, &cps, s, false);
+        let i = init::initial_population(&problem, s, &ev, Method::Ga5, 1);
+        let mut ws = utility::Workspace::default();
+        (ev.evaluate_points(&i.baseline, &mut ws).f, i.evaluations)
+    };
+    let (polished, n1) = go(&s);
+    let (plain, n0) = go(&s.clone().with_local_search(0));
+    assert!(polished < plain, "polish {polished} vs {plain}");
+    assert!(n1 > n0 && n1 <= n0 + 300 + 1, "{n1} vs {n0}");
+}
+
 #[test]
 fn ga3_and_ga4_insert_points_from_the_terrain_above_the_ceiling() {
     let (t, cps, s) = hills_problem(40, 21);

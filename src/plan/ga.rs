@@ -279,8 +279,11 @@ fn best_index(pop: &[Individual]) -> usize {
     b
 }
 
-/// Run the GA from an already evaluated population. `evaluations` counts what was spent
+/// Run the GA from an already evaluated population. Once the best-so-far path passes `gate`
+/// (the planner's check on the terrain itself, beyond the paper; `|_| true` keeps the paper's
+/// rule), a better path replaces it only if it passes too. `evaluations` counts what was spent
 /// before (initial population, baseline checks).
+#[allow(clippy::too_many_arguments)]
 pub fn evolve(
     eval: &Evaluator,
     s: &Settings,
@@ -289,6 +292,7 @@ pub fn evolve(
     anchors: Option<&Anchors>,
     rng: &mut Pcg64,
     observer: &mut dyn FnMut(&GenerationRecord),
+    gate: &mut dyn FnMut(&[f64]) -> bool,
 ) -> Evolution {
     let p = pop.len();
     let elites = s.elites.min(p.saturating_sub(1));
@@ -297,6 +301,9 @@ pub fn evolve(
     let mut history = Vec::with_capacity(s.generations + 1);
     let mut bi = best_index(&pop);
     let mut best = pop[bi].clone();
+    // Once the best-so-far passes `gate`, only paths that pass it replace it.
+    let mut best_gated = gate(&best.genome);
+    let mut refused = f64::NAN;
     let rec = GenerationRecord {
         generation: 0,
         evaluations: evals,
@@ -355,9 +362,16 @@ pub fn evolve(
         evals += evaluate_all(eval, &mut next, &mut ws, elites);
         std::mem::swap(&mut pop, &mut next);
         bi = best_index(&pop);
-        if pop[bi].utility.fitness > best.utility.fitness {
-            best.genome.clone_from(&pop[bi].genome);
-            best.utility = pop[bi].utility;
+        let f = pop[bi].utility.fitness;
+        // (An elite the gate refused is carried over unchanged: not asked again.)
+        if f > best.utility.fitness && f.to_bits() != refused.to_bits() {
+            if !best_gated || gate(&pop[bi].genome) {
+                best.genome.clone_from(&pop[bi].genome);
+                best.utility = pop[bi].utility;
+                best_gated = best_gated || gate(&best.genome);
+            } else {
+                refused = f;
+            }
         }
         let rec = GenerationRecord {
             generation: g,
@@ -399,6 +413,30 @@ pub fn pattern_search(
     min_step: f64,
     budget: u64,
 ) -> u64 {
+    pattern_search_with(
+        eval,
+        best,
+        best_u,
+        anchors,
+        start,
+        min_step,
+        budget,
+        &mut |_| true,
+    )
+}
+
+/// [`pattern_search`] that takes an improving move only when `accept(genome)` also holds.
+#[allow(clippy::too_many_arguments)]
+pub fn pattern_search_with(
+    eval: &Evaluator,
+    best: &mut Vec<f64>,
+    best_u: &mut Utility,
+    anchors: Option<&Anchors>,
+    start: f64,
+    min_step: f64,
+    budget: u64,
+    accept: &mut dyn FnMut(&[f64]) -> bool,
+) -> u64 {
     let mut ws = Workspace::default();
     let mut used = 0u64;
     let (sx, sy) = (1.0 / eval.bounds.width(), 1.0 / eval.bounds.height());
@@ -419,7 +457,7 @@ pub fn pattern_search(
                 }
                 let u = eval.evaluate(&trial, &mut ws);
                 used += 1;
-                if u.f < best_u.f {
+                if u.f < best_u.f && accept(&trial) {
                     best.clone_from(&trial);
                     *best_u = u;
                     improved = true;

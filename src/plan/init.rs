@@ -283,9 +283,10 @@ pub fn initial_population(
     }
     // GA_5 beyond the paper (default mode): sections the inserted type-2 centres leave
     // collided are rerouted around the high ground before the GA starts, so the population
-    // starts near a feasible path (detour repair, `super::detour`).
+    // starts near a feasible path (detour repair, `super::detour`); then the inserted points
+    // the path does not need are dropped.
     let (baseline, layout) = if method == Method::Ga5 && !s.paper && s.detour {
-        reroute_baseline(
+        let (b, l) = reroute_baseline(
             problem,
             s,
             eval,
@@ -293,7 +294,8 @@ pub fn initial_population(
             layout,
             &mut ws,
             &mut evaluations,
-        )
+        );
+        prune_inserted(eval, b, l, &mut ws, &mut evaluations)
     } else {
         (baseline, layout)
     };
@@ -314,7 +316,34 @@ pub fn initial_population(
             ry: r / b.height(),
         }
     });
-    let base_genome = eval.normalise(&baseline);
+    let mut base_genome = eval.normalise(&baseline);
+    let mut baseline = baseline;
+    if method == Method::Ga5 && !s.paper && s.detour && s.local_search > 0 {
+        // GA_5 beyond the paper: the repaired baseline is polished with the planner's pattern
+        // search (half its post-GA budget) before the GA starts; its evaluations count. The
+        // paper's operators rarely improve a feasible start that threads between hills (its
+        // children collide), so without this GA_5 kept the ordered tour's length and sharp
+        // turns wherever the repair left them (rural-2: f 1270 against GA_2's final 911).
+        // A clean start stays clean on the terrain itself at half a cell (the check the
+        // finished path gets): the search would otherwise learn to graze the ground between
+        // the utility's path samples.
+        let mut u = eval.evaluate(&base_genome, &mut ws);
+        evaluations += 1;
+        let b = eval.bounds;
+        let mut fine = FineCheck::new(problem, s);
+        let clean = !eval.heights.conservative() && fine.clean(eval, &base_genome);
+        evaluations += super::ga::pattern_search_with(
+            eval,
+            &mut base_genome,
+            &mut u,
+            anchors.as_ref(),
+            0.02 * b.width().max(b.height()),
+            0.5 * problem.terrain.cell_size(),
+            s.local_search / 2,
+            &mut |g| !clean || fine.clean(eval, g),
+        );
+        eval.denormalise(&base_genome, &mut baseline);
+    }
     let mut population = Vec::with_capacity(p);
     population.push(Individual {
         genome: base_genome.clone(),
@@ -385,6 +414,91 @@ fn reroute_baseline(
         None => (baseline, layout),
     }
 }
+
+/// Drop the inserted control points (`layout[i] == None`) that the path does not need: each in
+/// turn is removed when the utility without it is no worse, until a pass removes none (at most
+/// [`PRUNE_PASSES`]). The detour's runs and the type-2 centres bring many points; the ones on
+/// a straight stretch, or making a turn sharper than theta_S, only lengthen the design vector
+/// and the path. Deterministic; every trial is a counted evaluation.
+pub fn prune_inserted(
+    eval: &Evaluator,
+    mut ctrl: Vec<[f64; 2]>,
+    mut layout: Vec<Option<usize>>,
+    ws: &mut Workspace,
+    evaluations: &mut u64,
+) -> (Vec<[f64; 2]>, Vec<Option<usize>>) {
+    if !layout.iter().any(Option::is_none) {
+        return (ctrl, layout);
+    }
+    let mut best = eval.evaluate_points(&ctrl, ws).f;
+    *evaluations += 1;
+    let mut trial = Vec::with_capacity(ctrl.len());
+    for _ in 0..PRUNE_PASSES {
+        let mut removed = false;
+        let mut i = 0;
+        while i < ctrl.len() {
+            if layout[i].is_some() || ctrl.len() <= 3 {
+                i += 1;
+                continue;
+            }
+            trial.clear();
+            trial.extend_from_slice(&ctrl[..i]);
+            trial.extend_from_slice(&ctrl[i + 1..]);
+            let f = eval.evaluate_points(&trial, ws).f;
+            *evaluations += 1;
+            if f <= best {
+                best = f;
+                ctrl.remove(i);
+                layout.remove(i);
+                removed = true;
+            } else {
+                i += 1;
+            }
+        }
+        if !removed {
+            break;
+        }
+    }
+    (ctrl, layout)
+}
+
+/// Whether a genome's path clears the ground on the terrain itself, sampled at half a cell
+/// (no height above `AL - Sd`, no void), as the finished path is checked.
+pub(crate) struct FineCheck<'a> {
+    terrain: &'a dyn crate::terrain::Terrain,
+    limit: f64,
+    half: f64,
+    ctrl: Vec<[f64; 2]>,
+    spline: super::spline::ClosedSpline,
+}
+
+impl<'a> FineCheck<'a> {
+    pub(crate) fn new(problem: &'a Problem, s: &Settings) -> Self {
+        FineCheck {
+            terrain: problem.terrain,
+            limit: s.ceiling - s.clearance,
+            half: (0.5 * problem.terrain.cell_size()).max(f64::MIN_POSITIVE),
+            ctrl: Vec::new(),
+            spline: Default::default(),
+        }
+    }
+
+    pub(crate) fn clean(&mut self, eval: &Evaluator, genome: &[f64]) -> bool {
+        eval.denormalise(genome, &mut self.ctrl);
+        self.spline.rebuild(&self.ctrl);
+        self.spline
+            .sample_max_step(self.half, super::utility::MAX_SAMPLES * 4)
+            .iter()
+            .all(|p| {
+                self.terrain
+                    .height(p[0], p[1])
+                    .is_some_and(|h| h <= self.limit)
+            })
+    }
+}
+
+/// Passes of [`prune_inserted`] over the inserted points.
+const PRUNE_PASSES: usize = 3;
 
 fn finish(
     eval: &Evaluator,

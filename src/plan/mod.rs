@@ -174,7 +174,9 @@ pub struct Settings {
     pub conservative: bool,
     /// Detour repair ([`detour`]): GA_5's baseline and the final best path get their collided
     /// stretches rerouted around the high ground on a grid of safe cells (not in the paper;
-    /// off in paper mode).
+    /// off in paper mode). With it, GA_5's baseline also loses the inserted points it does not
+    /// need ([`init::prune_inserted`]) and, when `local_search` > 0, is polished by the pattern
+    /// search (half that budget) before the GA starts.
     pub detour: bool,
     /// Stop early once the best path is feasible (all checkpoints visited, nothing collided) and
     /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
@@ -765,6 +767,12 @@ fn run_prepared(
 ) -> Result<PlanResult, PlanError> {
     let init = init::initial_population(problem, settings, eval, method, seed);
     let mut rng = substream(seed, stream::GA);
+    // Beyond the paper, when f4 counts points (not pieces): a path that is clean on the
+    // terrain itself at half a cell (the check the finished path gets) is replaced, in the GA
+    // and the searches below, only by one that is clean too; otherwise they learn to graze
+    // the ground between the utility's path samples.
+    let mut fine = init::FineCheck::new(problem, settings);
+    let fine_on = !settings.paper && !eval.heights.conservative();
     let mut out = ga::evolve(
         eval,
         settings,
@@ -773,6 +781,7 @@ fn run_prepared(
         init.anchors.as_ref(),
         &mut rng,
         observer,
+        &mut |g| !fine_on || fine.clean(eval, g),
     );
     let mut local_search_evaluations = 0;
     let mut repaired = 0;
@@ -788,7 +797,8 @@ fn run_prepared(
         ];
         let mut ws = utility::Workspace::default();
         for (round, &budget) in budgets.iter().enumerate() {
-            local_search_evaluations += ga::pattern_search(
+            let clean = fine_on && fine.clean(eval, &out.best);
+            local_search_evaluations += ga::pattern_search_with(
                 eval,
                 &mut out.best,
                 &mut out.best_utility,
@@ -796,6 +806,7 @@ fn run_prepared(
                 start,
                 min_step,
                 budget,
+                &mut |g| !clean || fine.clean(eval, g),
             );
             if out.best_utility.f4 < 0.5 || round + 1 == budgets.len() {
                 break;
@@ -863,7 +874,8 @@ fn run_prepared(
                 }
                 let mut u = eval.evaluate(&genome, &mut ws);
                 local_search_evaluations += 1;
-                local_search_evaluations += ga::pattern_search(
+                let clean = fine_on && fine.clean(eval, &genome);
+                local_search_evaluations += ga::pattern_search_with(
                     eval,
                     &mut genome,
                     &mut u,
@@ -871,6 +883,7 @@ fn run_prepared(
                     0.25 * start,
                     min_step,
                     settings.local_search,
+                    &mut |g| !clean || fine.clean(eval, g),
                 );
                 if u.f < out.best_utility.f {
                     repaired += new_ctrl.len().saturating_sub(ctrl.len());
