@@ -484,16 +484,34 @@ impl<'a> FineCheck<'a> {
     }
 
     pub(crate) fn clean(&mut self, eval: &Evaluator, genome: &[f64]) -> bool {
+        use super::utility::{grow, Heights, EMPTY_BOX};
         eval.denormalise(genome, &mut self.ctrl);
         self.spline.rebuild(&self.ctrl);
-        self.spline
-            .sample_max_step(self.half, super::utility::MAX_SAMPLES * 4)
-            .iter()
-            .all(|p| {
+        let path = self
+            .spline
+            .sample_max_step(self.half, super::utility::MAX_SAMPLES * 4);
+        // A height cache that is the terrain itself bounds each stretch's ground by its
+        // blocks' highest posts: stretches over low ground need no point-by-point look.
+        let screen = match &eval.heights {
+            Heights::Grid(g) if g.is_terrain() => Some(g),
+            _ => None,
+        };
+        path.chunks(16).all(|chunk| {
+            if let Some(g) = screen {
+                let mut bb = EMPTY_BOX;
+                for &p in chunk {
+                    grow(&mut bb, p);
+                }
+                if g.box_max(&bb) <= self.limit {
+                    return true;
+                }
+            }
+            chunk.iter().all(|p| {
                 self.terrain
                     .height(p[0], p[1])
                     .is_some_and(|h| h <= self.limit)
             })
+        })
     }
 }
 

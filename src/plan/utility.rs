@@ -26,7 +26,7 @@ use super::Utility;
 const CHUNK: usize = 16;
 /// Boxes per super-box (the second pruning level).
 const SUPER: usize = 8;
-const EMPTY_BOX: [f64; 4] = [
+pub(crate) const EMPTY_BOX: [f64; 4] = [
     f64::INFINITY,
     f64::INFINITY,
     f64::NEG_INFINITY,
@@ -36,7 +36,7 @@ const EMPTY_BOX: [f64; 4] = [
 /// Grow the box to hold `p` (a NaN coordinate is ignored, as by `f64::min`; written as
 /// comparisons so that each is one instruction).
 #[inline]
-fn grow(bb: &mut [f64; 4], p: [f64; 2]) {
+pub(crate) fn grow(bb: &mut [f64; 4], p: [f64; 2]) {
     bb[0] = if p[0] < bb[0] { p[0] } else { bb[0] };
     bb[1] = if p[1] < bb[1] { p[1] } else { bb[1] };
     bb[2] = if p[0] > bb[2] { p[0] } else { bb[2] };
@@ -397,6 +397,8 @@ fn clip(region: Rect, bounds: Rect) -> Rect {
 
 /// A regular grid of terrain heights over the terrain bounds, interpolated bilinearly.
 pub struct GridCache {
+    /// The posts are the terrain's own ([`Terrain::post_origin`]): the cache is the terrain.
+    exact: bool,
     x0: f64,
     y0: f64,
     step: f64,
@@ -425,6 +427,7 @@ impl GridCache {
         let tb = terrain.bounds();
         let mut b = clip(region, tb);
         let mut step = step.max(1e-9);
+        let exact = aligned && terrain.post_origin().is_some();
         if let (true, Some(o)) = (aligned, terrain.post_origin()) {
             // Move the first post down onto the terrain's grid (not below the bounds).
             let snap = |v: f64, o: f64, lo: f64| {
@@ -473,6 +476,7 @@ impl GridCache {
             m
         });
         GridCache {
+            exact,
             x0: b.x_min,
             y0: b.y_min,
             step,
@@ -483,11 +487,17 @@ impl GridCache {
         }
     }
 
+    /// Whether the cache is the terrain itself (its posts are the terrain's; see `new`), so
+    /// that [`Self::box_max`] bounds the terrain too.
+    pub fn is_terrain(&self) -> bool {
+        self.exact
+    }
+
     /// An upper bound of the bilinear heights in the box `[x_min, y_min, x_max, y_max]` (the
     /// highest post of the blocks it meets); +infinity when the box leaves the grid or meets
     /// a void.
     #[inline]
-    fn box_max(&self, bb: &[f64; 4]) -> f64 {
+    pub(crate) fn box_max(&self, bb: &[f64; 4]) -> f64 {
         let inv = 1.0 / self.step;
         let (fx0, fy0) = ((bb[0] - self.x0) * inv, (bb[1] - self.y0) * inv);
         let (fx1, fy1) = ((bb[2] - self.x0) * inv, (bb[3] - self.y0) * inv);
