@@ -762,7 +762,9 @@ fn ga5_inserts_one_control_point_per_collided_section() {
 /// point there pulling it clear (needed) and one on the far left pushing it out (not needed).
 #[test]
 fn pruning_drops_the_inserted_points_the_path_does_not_need() {
-    let t = Wall { wall_x: 745.0 };
+    // Without the inner point the spline bulges to x = 742.9 between the checkpoints at
+    // x = 731; with it, to 731.6.
+    let t = Wall { wall_x: 738.0 };
     let s = Settings::table2()
         .with_ceiling(50.0)
         .with_clearance(10.0)
@@ -1397,7 +1399,12 @@ fn degenerate_checkpoint_sets_do_not_panic() {
 #[test]
 fn smart_insertion_reduces_the_baseline_collisions() {
     let (t, cps, s) = hills_problem(40, 21);
-    let s = s.with_population(4).with_smart_insertion(true);
+    // The insertion rule alone: no detour repair, pruning or polish after it (the polish
+    // moves the checkpoints' control points within their anchors).
+    let s = s
+        .with_population(4)
+        .with_smart_insertion(true)
+        .with_detour(false);
     let problem = Problem {
         terrain: &t,
         checkpoints: cps.clone(),
