@@ -300,6 +300,17 @@ fn polish_never_worsens_an_ant_system_tour() {
 
 // ---------------------------------------------------------------- utility
 
+/// The `Wall` tests' settings: AL 50, Sd 10 (the wall's 100 collides, the plain's 0 does not),
+/// Rc 5, 2000 path points, and the paper's point count for f4.
+fn wall_settings() -> Settings {
+    Settings::table2()
+        .with_ceiling(50.0)
+        .with_clearance(10.0)
+        .with_radius(5.0)
+        .with_sampling(Sampling::Points(2000))
+        .with_conservative(false)
+}
+
 fn evaluator<'a>(t: &'a dyn Terrain, cps: &[[f64; 2]], s: &Settings) -> utility::Evaluator<'a> {
     plan::ga::make_evaluator(t, cps, s, false)
 }
@@ -307,12 +318,7 @@ fn evaluator<'a>(t: &'a dyn Terrain, cps: &[[f64; 2]], s: &Settings) -> utility:
 #[test]
 fn a_path_through_a_wall_counts_its_collided_points() {
     let t = Wall { wall_x: 800.0 };
-    let s = Settings::table2()
-        .with_ceiling(50.0)
-        .with_clearance(10.0)
-        .with_radius(5.0)
-        .with_sampling(Sampling::Points(2000))
-        .with_conservative(false);
+    let s = wall_settings();
     // A ring of radius 350 around (500, 500) reaches x = 850: the part beyond x = 800 collides.
     let ctrl = ring(24, [500.0, 500.0], 350.0);
     let ev = evaluator(&t, &ctrl, &s);
@@ -765,12 +771,7 @@ fn pruning_drops_the_inserted_points_the_path_does_not_need() {
     // Without the inner point the spline bulges to x = 742.9 between the checkpoints at
     // x = 731; with it, to 731.6.
     let t = Wall { wall_x: 738.0 };
-    let s = Settings::table2()
-        .with_ceiling(50.0)
-        .with_clearance(10.0)
-        .with_radius(5.0)
-        .with_sampling(Sampling::Points(2000))
-        .with_conservative(false);
+    let s = wall_settings();
     let ring16 = ring(16, [500.0, 500.0], 250.0);
     // Checkpoints: the ring without its point at x = 750 (inside the wall).
     let cps: Vec<[f64; 2]> = ring16[1..].to_vec();

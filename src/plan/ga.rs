@@ -402,32 +402,11 @@ pub fn evolve(
 /// Pattern search on the best genome (an improvement beyond the paper, default mode only):
 /// every control point in turn tries moves of `step` along +-x and +-y (in local units,
 /// anchored points staying in their disks); an improving move is kept. The step starts at
-/// `start` and halves down to `min_step`. Stops after `budget` evaluations. Returns the number
-/// of evaluations spent.
-pub fn pattern_search(
-    eval: &Evaluator,
-    best: &mut Vec<f64>,
-    best_u: &mut Utility,
-    anchors: Option<&Anchors>,
-    start: f64,
-    min_step: f64,
-    budget: u64,
-) -> u64 {
-    pattern_search_with(
-        eval,
-        best,
-        best_u,
-        anchors,
-        start,
-        min_step,
-        budget,
-        &mut |_| true,
-    )
-}
-
-/// [`pattern_search`] that takes an improving move only when `accept(genome)` also holds.
+/// `start` and halves down to `min_step`; an improving move is taken only when
+/// `accept(genome)` holds too (`&mut |_| true` for none). Stops after `budget` evaluations.
+/// Returns the number of evaluations spent.
 #[allow(clippy::too_many_arguments)]
-pub fn pattern_search_with(
+pub fn pattern_search(
     eval: &Evaluator,
     best: &mut Vec<f64>,
     best_u: &mut Utility,

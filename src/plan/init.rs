@@ -332,7 +332,7 @@ pub fn initial_population(
         let b = eval.bounds;
         let mut fine = FineCheck::new(problem, s);
         let clean = !eval.heights.conservative() && fine.clean(eval, &base_genome);
-        evaluations += super::ga::pattern_search_with(
+        evaluations += super::ga::pattern_search(
             eval,
             &mut base_genome,
             &mut u,

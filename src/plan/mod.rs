@@ -798,7 +798,7 @@ fn run_prepared(
         let mut ws = utility::Workspace::default();
         for (round, &budget) in budgets.iter().enumerate() {
             let clean = fine_on && fine.clean(eval, &out.best);
-            local_search_evaluations += ga::pattern_search_with(
+            local_search_evaluations += ga::pattern_search(
                 eval,
                 &mut out.best,
                 &mut out.best_utility,
@@ -875,7 +875,7 @@ fn run_prepared(
                 let mut u = eval.evaluate(&genome, &mut ws);
                 local_search_evaluations += 1;
                 let clean = fine_on && fine.clean(eval, &genome);
-                local_search_evaluations += ga::pattern_search_with(
+                local_search_evaluations += ga::pattern_search(
                     eval,
                     &mut genome,
                     &mut u,
