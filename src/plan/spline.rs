@@ -43,11 +43,11 @@ pub struct ClosedSpline {
     rx: Vec<f64>,
     ry: Vec<f64>,
     z: Vec<f64>,
-    /// Cumulative arc length at the sub-interval ends: `(SUBDIV * n) + 1` entries.
-    cum: Vec<f64>,
-    /// Per sub-interval, what the arc-length inversion needs: `[s0, 1 / length, m0, m1]`, its
-    /// start (`cum[j]`) and the Hermite end slopes of `u(s)` (all but `s0` 0 when the
-    /// sub-interval has no length).
+    /// Total arc length (0 for fewer than two distinct points).
+    total: f64,
+    /// Per sub-interval (`SUBDIV` per piece), what the arc-length inversion needs:
+    /// `[s0, 1 / length, m0, m1]`, the arc length at its start and the Hermite end slopes of
+    /// `u(s)` (all but `s0` 0 when the sub-interval has no length).
     sub: Vec<[f64; 4]>,
 }
 
@@ -89,7 +89,7 @@ impl ClosedSpline {
         self.h.clear();
         self.t.clear();
         self.coef.clear();
-        self.cum.clear();
+        self.total = 0.0;
         self.sub.clear();
         if n < 2 {
             return;
@@ -213,10 +213,8 @@ impl ClosedSpline {
 
     fn build_arc_table(&mut self) {
         let n = self.pts.len();
-        let (cum, sub) = (&mut self.cum, &mut self.sub);
-        cum.reserve(SUBDIV * n + 1);
+        let sub = &mut self.sub;
         sub.reserve(SUBDIV * n);
-        cum.push(0.0);
         let mut s = 0.0;
         for (&hi, c) in self.h.iter().zip(&self.coef) {
             let du = hi / SUBDIV as f64;
@@ -240,7 +238,6 @@ impl ClosedSpline {
                 let ls = seg * du;
                 let s0 = s;
                 s += ls;
-                cum.push(s);
                 let (v0, v1) = (ends[k], ends[k + 1]);
                 // Slopes of u(s) in units of the sub-interval are 1/speed scaled by ls/du,
                 // limited to [0, 3] (Fritsch-Carlson) so the interpolant stays monotone.
@@ -259,6 +256,7 @@ impl ClosedSpline {
                 });
             }
         }
+        self.total = s;
     }
 
     /// Distinct control points in curve order.
@@ -288,7 +286,7 @@ impl ClosedSpline {
 
     /// Total arc length (Gauss-Legendre, 3 points on each quarter of every piece).
     pub fn length(&self) -> f64 {
-        self.cum.last().copied().unwrap_or(0.0)
+        self.total
     }
 
     /// Position at global parameter `t` (taken modulo the period).
@@ -440,23 +438,24 @@ impl ClosedSpline {
 
     /// `marks[k]` = how many arc-length sub-interval ends sample `k` (at `s = k ds`) is the
     /// first to reach, so that the running sum of `marks[..=k]` is the sub-interval `j` of
-    /// sample `k`: the first with `s < cum[j + 1]`, or the last one. Sample `k` is past end
-    /// `b` exactly when `k >= e_b`, the first index with `k ds >= cum[b]`; so `j` counts the
-    /// ends with `e_b <= k`. A NaN end (from a degenerate piece) is never passed, as a
-    /// comparison with it is false.
+    /// sample `k`: the first whose end `c_j` (the next one's start) has `s < c_j`, or the last
+    /// one. Sample `k` is past end `c` exactly when `k >= e`, the first index with
+    /// `k ds >= c`; so `j` counts the ends with `e <= k`. A NaN end (from a degenerate piece)
+    /// is never passed, as a comparison with it is false.
     fn sub_marks(&self, count: usize, ds: f64, marks: &mut Vec<u32>) {
         marks.clear();
         marks.resize(count + 1, 0);
         let nsub = self.sub.len();
         let inv_ds = 1.0 / ds;
-        for &c in &self.cum[1..nsub] {
+        for c in self.sub[1..nsub].iter().map(|v| v[0]) {
             let e = if c.is_nan() {
                 count
             } else {
                 // With q = c / ds computed as c * (1 / ds) (relative error below 3 ulp) and
                 // truncated to t, the answer is t, t + 1 or t + 2: (t - 1) ds < c even after
-                // rounding, (t + 2) ds >= c (for q below ~1e15). Two branch-free steps settle it with the
-                // product the samples use (a `while` here becomes a slow vector search).
+                // rounding, (t + 2) ds >= c (for q below ~1e15). Two branch-free steps settle
+                // it with the product the samples use (a `while` here becomes a slow vector
+                // search).
                 let mut e = ((c * inv_ds) as usize).min(count);
                 for _ in 0..2 {
                     e += (e < count && (e as f64) * ds < c) as usize;
@@ -553,7 +552,7 @@ fn speed(c: &[f64; 6], u: f64) -> f64 {
 
 /// `(i + 1) % n` for `i < n`, without the division.
 #[inline]
-fn next(i: usize, n: usize) -> usize {
+pub(crate) fn next(i: usize, n: usize) -> usize {
     if i + 1 == n {
         0
     } else {
@@ -563,7 +562,7 @@ fn next(i: usize, n: usize) -> usize {
 
 /// `(i + n - 1) % n` for `i < n`, without the division.
 #[inline]
-fn prev(i: usize, n: usize) -> usize {
+pub(crate) fn prev(i: usize, n: usize) -> usize {
     if i == 0 {
         n - 1
     } else {
@@ -632,7 +631,7 @@ mod tests {
             let s_end = if j + 1 == nsub {
                 f64::INFINITY
             } else {
-                s.cum[j + 1]
+                s.sub[j + 1][0]
             };
             let piece = j / SUBDIV;
             let [s0, inv_ls, m0, m1] = s.sub[j];

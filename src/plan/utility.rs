@@ -19,7 +19,7 @@
 
 use crate::terrain::{Rect, Terrain};
 
-use super::spline::ClosedSpline;
+use super::spline::{next, prev, ClosedSpline};
 use super::Utility;
 
 /// Samples per bounding box used to prune checkpoint-distance queries.
@@ -697,7 +697,7 @@ impl Evaluator<'_> {
                 for r in unscreened(&ws.boxes, n, |bb| g.box_max(bb) <= limit) {
                     let mut a = g.cell(ws.path[r.start]);
                     for k in r {
-                        let kn = if k + 1 == n { 0 } else { k + 1 };
+                        let kn = next(k, n);
                         let b = g.cell(ws.path[kn]);
                         // The cache cells bound the piece's ground from above (voids read
                         // +infinity, above any limit): at or below the limit, so is the
@@ -772,9 +772,9 @@ pub fn sharp_turns(pts: &[[f64; 2]], cos_turn: f64) -> usize {
     }
     let mut count = 0;
     for i in 0..n {
-        let p = pts[if i == 0 { n - 1 } else { i - 1 }];
+        let p = pts[prev(i, n)];
         let c = pts[i];
-        let q = pts[if i + 1 == n { 0 } else { i + 1 }];
+        let q = pts[next(i, n)];
         let a = [p[0] - c[0], p[1] - c[1]];
         let b = [q[0] - c[0], q[1] - c[1]];
         let na = (a[0] * a[0] + a[1] * a[1]).sqrt();
@@ -822,11 +822,7 @@ fn chunk_dist2(c: [f64; 2], path: &[[f64; 2]], chunk: usize) -> f64 {
         best = best.min(seg_dist2(c, w[0], w[1]));
     }
     let last = end - 1;
-    best.min(seg_dist2(
-        c,
-        path[last],
-        path[if end == n { 0 } else { end }],
-    ))
+    best.min(seg_dist2(c, path[last], path[next(last, n)]))
 }
 
 /// Closest distance from `c` to the closed polyline `path` and the points `on_path` (the
