@@ -399,6 +399,13 @@ pub fn evolve(
     }
 }
 
+/// The pattern search's first and smallest steps, in local units: 2% of the design box's
+/// longer side, and half a terrain cell.
+pub fn search_steps(eval: &Evaluator, terrain: &dyn Terrain) -> (f64, f64) {
+    let b = eval.bounds;
+    (0.02 * b.width().max(b.height()), 0.5 * terrain.cell_size())
+}
+
 /// Pattern search on the best genome (an improvement beyond the paper, default mode only):
 /// every control point in turn tries moves of `step` along +-x and +-y (in local units,
 /// anchored points staying in their disks); an improving move is kept. The step starts at

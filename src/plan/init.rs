@@ -329,18 +329,18 @@ pub fn initial_population(
         // the utility's path samples.
         let mut u = eval.evaluate(&base_genome, &mut ws);
         evaluations += 1;
-        let b = eval.bounds;
-        let mut fine = FineCheck::new(problem, s);
-        let clean = !eval.heights.conservative() && fine.clean(eval, &base_genome);
+        let (start, min_step) = super::ga::search_steps(eval, problem.terrain);
+        let mut fine = FineCheck::new(problem, s, eval);
+        let mut accept = fine.keeping(eval, &base_genome);
         evaluations += super::ga::pattern_search(
             eval,
             &mut base_genome,
             &mut u,
             anchors.as_ref(),
-            0.02 * b.width().max(b.height()),
-            0.5 * problem.terrain.cell_size(),
+            start,
+            min_step,
             s.local_search / 2,
-            &mut |g| !clean || fine.clean(eval, g),
+            &mut accept,
         );
         eval.denormalise(&base_genome, &mut baseline);
     }
@@ -462,56 +462,48 @@ pub fn prune_inserted(
     (ctrl, layout)
 }
 
-/// Whether a genome's path clears the ground on the terrain itself, sampled at half a cell
-/// (no height above `AL - Sd`, no void), as the finished path is checked.
+/// Whether a genome's finished path ([`super::finished_path`]) clears the ground on the
+/// terrain itself ([`Evaluator::clear_on_terrain`]), as the finished path is checked. Beyond
+/// the paper; off (every path passes) in paper mode and where f4 judges path pieces, which
+/// already bounds the ground along every piece.
 pub(crate) struct FineCheck<'a> {
     terrain: &'a dyn crate::terrain::Terrain,
-    limit: f64,
-    half: f64,
+    on: bool,
     ctrl: Vec<[f64; 2]>,
     spline: super::spline::ClosedSpline,
 }
 
 impl<'a> FineCheck<'a> {
-    pub(crate) fn new(problem: &'a Problem, s: &Settings) -> Self {
+    pub(crate) fn new(problem: &'a Problem, s: &Settings, eval: &Evaluator) -> Self {
         FineCheck {
             terrain: problem.terrain,
-            limit: s.ceiling - s.clearance,
-            half: (0.5 * problem.terrain.cell_size()).max(f64::MIN_POSITIVE),
+            on: !s.paper && !eval.heights.conservative(),
             ctrl: Vec::new(),
             spline: Default::default(),
         }
     }
 
     pub(crate) fn clean(&mut self, eval: &Evaluator, genome: &[f64]) -> bool {
-        use super::utility::{grow, Heights, EMPTY_BOX};
+        if !self.on {
+            return true;
+        }
         eval.denormalise(genome, &mut self.ctrl);
         self.spline.rebuild(&self.ctrl);
-        let path = self
-            .spline
-            .sample_max_step(self.half, super::utility::MAX_SAMPLES * 4);
-        // A height cache that is the terrain itself bounds each stretch's ground by its
-        // blocks' highest posts: stretches over low ground need no point-by-point look.
-        let screen = match &eval.heights {
-            Heights::Grid(g) if g.is_terrain() => Some(g),
-            _ => None,
-        };
-        path.chunks(16).all(|chunk| {
-            if let Some(g) = screen {
-                let mut bb = EMPTY_BOX;
-                for &p in chunk {
-                    grow(&mut bb, p);
-                }
-                if g.box_max(&bb) <= self.limit {
-                    return true;
-                }
-            }
-            chunk.iter().all(|p| {
-                self.terrain
-                    .height(p[0], p[1])
-                    .is_some_and(|h| h <= self.limit)
-            })
-        })
+        eval.clear_on_terrain(
+            self.terrain,
+            &super::finished_path(&self.spline, self.terrain),
+        )
+    }
+
+    /// The acceptance test of a search from `start`: a clean start stays clean (only clean
+    /// paths are taken); from a start that is not, every path is.
+    pub(crate) fn keeping<'s>(
+        &'s mut self,
+        eval: &'s Evaluator,
+        start: &[f64],
+    ) -> impl FnMut(&[f64]) -> bool + use<'a, 's> {
+        let keep = self.clean(eval, start);
+        move |g| !keep || self.clean(eval, g)
     }
 }
 

@@ -757,6 +757,13 @@ impl<'p> Prepared<'p> {
     }
 }
 
+/// The finished path: the spline at most half a terrain cell between points, as a plan reports
+/// it and the checks follow it.
+pub(crate) fn finished_path(spline: &spline::ClosedSpline, terrain: &dyn Terrain) -> Vec<[f64; 2]> {
+    let half = (terrain.cell_size() * 0.5).max(f64::MIN_POSITIVE);
+    spline.sample_max_step(half, utility::MAX_SAMPLES * 4)
+}
+
 fn run_prepared(
     problem: &Problem,
     settings: &Settings,
@@ -771,8 +778,7 @@ fn run_prepared(
     // terrain itself at half a cell (the check the finished path gets) is replaced, in the GA
     // and the searches below, only by one that is clean too; otherwise they learn to graze
     // the ground between the utility's path samples.
-    let mut fine = init::FineCheck::new(problem, settings);
-    let fine_on = !settings.paper && !eval.heights.conservative();
+    let mut fine = init::FineCheck::new(problem, settings, eval);
     let mut out = ga::evolve(
         eval,
         settings,
@@ -781,14 +787,12 @@ fn run_prepared(
         init.anchors.as_ref(),
         &mut rng,
         observer,
-        &mut |g| !fine_on || fine.clean(eval, g),
+        &mut |g| fine.clean(eval, g),
     );
     let mut local_search_evaluations = 0;
     let mut repaired = 0;
     if settings.local_search > 0 && !settings.paper {
-        let b = eval.bounds;
-        let start = 0.02 * b.width().max(b.height());
-        let min_step = 0.5 * problem.terrain.cell_size();
+        let (start, min_step) = ga::search_steps(eval, problem.terrain);
         let mut anchors = init.anchors.clone();
         let budgets = [
             settings.local_search / 2,
@@ -797,7 +801,7 @@ fn run_prepared(
         ];
         let mut ws = utility::Workspace::default();
         for (round, &budget) in budgets.iter().enumerate() {
-            let clean = fine_on && fine.clean(eval, &out.best);
+            let mut accept = fine.keeping(eval, &out.best);
             local_search_evaluations += ga::pattern_search(
                 eval,
                 &mut out.best,
@@ -806,7 +810,7 @@ fn run_prepared(
                 start,
                 min_step,
                 budget,
-                &mut |g| !clean || fine.clean(eval, g),
+                &mut accept,
             );
             if out.best_utility.f4 < 0.5 || round + 1 == budgets.len() {
                 break;
@@ -874,7 +878,7 @@ fn run_prepared(
                 }
                 let mut u = eval.evaluate(&genome, &mut ws);
                 local_search_evaluations += 1;
-                let clean = fine_on && fine.clean(eval, &genome);
+                let mut accept = fine.keeping(eval, &genome);
                 local_search_evaluations += ga::pattern_search(
                     eval,
                     &mut genome,
@@ -883,7 +887,7 @@ fn run_prepared(
                     0.25 * start,
                     min_step,
                     settings.local_search,
-                    &mut |g| !clean || fine.clean(eval, g),
+                    &mut accept,
                 );
                 if u.f < out.best_utility.f {
                     repaired += new_ctrl.len().saturating_sub(ctrl.len());
@@ -899,8 +903,7 @@ fn run_prepared(
     let mut ws = utility::Workspace::default();
     let utility = exact.evaluate(&out.best, &mut ws);
     let control_points = ws.ctrl.clone();
-    let half = (problem.terrain.cell_size() * 0.5).max(f64::MIN_POSITIVE);
-    let path = ws.spline.sample_max_step(half, utility::MAX_SAMPLES * 4);
+    let path = finished_path(&ws.spline, problem.terrain);
     let (order, unvisited) = visit_order(&problem.checkpoints, &path, settings.radius);
     let min_clearance_conservative = min_clearance(problem.terrain, &path, settings.ceiling);
     let min_clearance = path

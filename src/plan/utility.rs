@@ -26,7 +26,7 @@ use super::Utility;
 const CHUNK: usize = 16;
 /// Boxes per super-box (the second pruning level).
 const SUPER: usize = 8;
-pub(crate) const EMPTY_BOX: [f64; 4] = [
+const EMPTY_BOX: [f64; 4] = [
     f64::INFINITY,
     f64::INFINITY,
     f64::NEG_INFINITY,
@@ -36,7 +36,7 @@ pub(crate) const EMPTY_BOX: [f64; 4] = [
 /// Grow the box to hold `p` (a NaN coordinate is ignored, as by `f64::min`; written as
 /// comparisons so that each is one instruction).
 #[inline]
-pub(crate) fn grow(bb: &mut [f64; 4], p: [f64; 2]) {
+fn grow(bb: &mut [f64; 4], p: [f64; 2]) {
     bb[0] = if p[0] < bb[0] { p[0] } else { bb[0] };
     bb[1] = if p[1] < bb[1] { p[1] } else { bb[1] };
     bb[2] = if p[0] > bb[2] { p[0] } else { bb[2] };
@@ -427,8 +427,9 @@ impl GridCache {
         let tb = terrain.bounds();
         let mut b = clip(region, tb);
         let mut step = step.max(1e-9);
-        let exact = aligned && terrain.post_origin().is_some();
-        if let (true, Some(o)) = (aligned, terrain.post_origin()) {
+        let origin = if aligned { terrain.post_origin() } else { None };
+        let exact = origin.is_some();
+        if let Some(o) = origin {
             // Move the first post down onto the terrain's grid (not below the bounds).
             let snap = |v: f64, o: f64, lo: f64| {
                 let s = o + ((v - o) / step).floor() * step;
@@ -487,17 +488,11 @@ impl GridCache {
         }
     }
 
-    /// Whether the cache is the terrain itself (its posts are the terrain's; see `new`), so
-    /// that [`Self::box_max`] bounds the terrain too.
-    pub fn is_terrain(&self) -> bool {
-        self.exact
-    }
-
     /// An upper bound of the bilinear heights in the box `[x_min, y_min, x_max, y_max]` (the
     /// highest post of the blocks it meets); +infinity when the box leaves the grid or meets
     /// a void.
     #[inline]
-    pub(crate) fn box_max(&self, bb: &[f64; 4]) -> f64 {
+    fn box_max(&self, bb: &[f64; 4]) -> f64 {
         let inv = 1.0 / self.step;
         let (fx0, fy0) = ((bb[0] - self.x0) * inv, (bb[1] - self.y0) * inv);
         let (fx1, fy1) = ((bb[2] - self.x0) * inv, (bb[3] - self.y0) * inv);
@@ -616,6 +611,31 @@ impl Evaluator<'_> {
             ws.hit
                 .push(collided(self.heights.piece_height(a, b), limit));
         }
+    }
+
+    /// Whether every point of `path` clears `AL - Sd` on `terrain` itself (no height above it,
+    /// no void: eq. 22's rule, on the terrain rather than a cache). When the height cache is the
+    /// terrain, stretches of `CHUNK` points over blocks below the limit pass at once.
+    pub fn clear_on_terrain(&self, terrain: &dyn Terrain, path: &[[f64; 2]]) -> bool {
+        let limit = self.ceiling - self.clearance;
+        let screen = match &self.heights {
+            Heights::Grid(g) if g.exact => Some(g),
+            _ => None,
+        };
+        path.chunks(CHUNK).all(|chunk| {
+            if let Some(g) = screen {
+                let mut bb = EMPTY_BOX;
+                for &p in chunk {
+                    grow(&mut bb, p);
+                }
+                if g.box_max(&bb) <= limit {
+                    return true;
+                }
+            }
+            chunk
+                .iter()
+                .all(|p| !collided(terrain.height(p[0], p[1]), limit))
+        })
     }
 
     /// Evaluate a normalised genome. Draws no random numbers.
