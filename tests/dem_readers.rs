@@ -388,6 +388,101 @@ fn sub_grid(posts: &[i16], n: usize, c0: usize, c1: usize) -> Vec<i16> {
     out
 }
 
+/// Tiled GeoTIFFs (the layout of Cloud-Optimised GeoTIFFs such as Copernicus GLO-30) written by
+/// an independent writer, Python's `tifffile`: deflate, with and without the horizontal
+/// predictor, tile sizes that leave partial tiles at the right and bottom edges, and a void.
+/// Every post and 1,600 bilinear samples must equal the strip-organised original's.
+#[test]
+fn tiled_geotiffs_from_tifffile_read_like_the_strip_originals() {
+    let test = "tiled_geotiffs_from_tifffile_read_like_the_strip_originals";
+    let Some(py) = support::python_or_skip(test) else {
+        return;
+    };
+    let mut sources = vec![(support::bundled_tile(), "int16", [128usize, 128], true)];
+    if let Some(sf) = support::shared_or_skip(test, "dem/sanfranciscos_south_wgs84_m.tif") {
+        sources.push((sf, "float32", [64, 80], false));
+    }
+    let dir = support::tempdir();
+    for (k, (src, dtype, tile, predictor)) in sources.into_iter().enumerate() {
+        let orig = TileSet::open_path(&src).unwrap();
+        let t = &orig.tiles()[0];
+        let (rows, cols) = (t.grid.rows, t.grid.cols);
+        assert!(
+            rows % tile[0] != 0 && cols % tile[1] != 0,
+            "partial edge tiles"
+        );
+        // The posts, one of them made a void.
+        let void = (rows / 2, cols / 3);
+        let mut raw = Vec::new();
+        for r in 0..rows {
+            for c in 0..cols {
+                // The SF tile has voids of its own (the corners its warp left empty).
+                let v = t.post(r, c).filter(|_| (r, c) != void);
+                if dtype == "int16" {
+                    let v = v.map_or(-32768, |v| v as i16);
+                    raw.extend_from_slice(&v.to_le_bytes());
+                } else {
+                    let v = v.map_or(f32::NAN, |v| v as f32);
+                    raw.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+        }
+        let raw_path = dir.path().join(format!("posts-{k}.bin"));
+        std::fs::write(&raw_path, &raw).unwrap();
+        let out = dir.path().join(format!("tiled-{k}.tif"));
+        let (dx, dy) = (t.step[0], t.step[1]);
+        let spec = serde_json::json!({
+            "raw": raw_path, "dtype": format!("<{}", if dtype == "int16" { "i2" } else { "f4" }),
+            "rows": rows, "cols": cols, "tile": tile, "predictor": predictor,
+            "scale": [dx, dy, 0.0],
+            "tie": [0.0, 0.0, 0.0, t.origin[0] - 0.5 * dx, t.origin[1] + 0.5 * dy, 0.0],
+            "keys": keys(1, 4326),
+            "nodata": if dtype == "int16" { Some("-32768") } else { None },
+            "out": out,
+        });
+        let spec_path = dir.path().join(format!("spec-{k}.json"));
+        std::fs::write(&spec_path, spec.to_string()).unwrap();
+        let o = std::process::Command::new(&py)
+            .arg(support::root().join("tests/peers/tifffile_tiled.py"))
+            .arg(&spec_path)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "tifffile: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        eprintln!("{}: {}", out.display(), support::stdout(&o).trim());
+        let tiled = TileSet::open_path(&out).unwrap_or_else(|e| panic!("{}: {e}", out.display()));
+        let u = &tiled.tiles()[0];
+        assert_eq!((u.grid.rows, u.grid.cols), (rows, cols));
+        assert!(t.post(void.0, void.1).is_some());
+        assert_eq!(tiled.void_count(), orig.void_count() + 1);
+        for r in 0..rows {
+            for c in 0..cols {
+                let want = if (r, c) == void { None } else { t.post(r, c) };
+                assert_eq!(u.post(r, c), want, "{}: post ({r}, {c})", out.display());
+            }
+        }
+        let e = orig.extent();
+        let mut voided = 0;
+        for i in 0..40 {
+            for j in 0..40 {
+                let lat = e.south + (e.north - e.south) * (i as f64 + 0.37) / 40.0;
+                let lon = e.west + (e.east - e.west) * (j as f64 + 0.61) / 40.0;
+                match (orig.elevation(lat, lon), tiled.elevation(lat, lon)) {
+                    (Some(a), Some(b)) => assert!((a - b).abs() < 1e-9, "{lat},{lon}: {a} vs {b}"),
+                    // Samples in the four cells around the void become voids, nothing else.
+                    (Some(_), None) => voided += 1,
+                    (None, None) => {}
+                    (a, b) => panic!("{lat},{lon}: {a:?} vs {b:?}"),
+                }
+            }
+        }
+        assert!(voided <= 4, "{voided} samples lost to one void post");
+    }
+}
+
 #[test]
 fn split_geotiff_tiles_are_seamless_with_and_without_shared_posts() {
     let Some(src) = support::shared_or_skip("geotiff_seam", "dem/N44W072.hgt") else {

@@ -3,7 +3,9 @@
 //! # Georeferencing rules
 //! * One band of `int16`, `uint16` or `float32` (also `uint8`, `int32`, `float64`, converted);
 //!   any compression/predictor the `tiff` crate decodes (none, LZW, deflate, PackBits;
-//!   horizontal and floating-point predictors).
+//!   horizontal and floating-point predictors), in strips or in tiles (the layout of
+//!   Cloud-Optimised GeoTIFFs; tested with files written by Python's `tifffile`). Only the
+//!   first image is read: overviews are ignored.
 //! * Position from `ModelTiepointTag` + `ModelPixelScaleTag` (or a non-rotated
 //!   `ModelTransformationTag`). `GTRasterTypeGeoKey` decides where a pixel's value sits:
 //!   `PixelIsArea` (1, the default) = at the pixel centre, half a pixel in from the tie point's
