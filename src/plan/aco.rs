@@ -151,7 +151,9 @@ pub fn iterated_local_search(
     if n < 8 {
         return;
     }
-    let mut best_len = tour_length(pts, best);
+    let d = distances(pts);
+    let m = pts.len();
+    let mut best_len = tour_len_d(&d, m, best);
     let mut cand = Vec::with_capacity(n);
     for _ in 0..kicks {
         let mut cut = [
@@ -169,8 +171,8 @@ pub fn iterated_local_search(
         cand.extend_from_slice(&best[j..k]);
         cand.extend_from_slice(&best[i..j]);
         cand.extend_from_slice(&best[k..]);
-        polish(pts, &mut cand);
-        let l = tour_length(pts, &cand);
+        polish_d(&d, m, &mut cand);
+        let l = tour_len_d(&d, m, &cand);
         if l < best_len - 1e-9 * best_len {
             best_len = l;
             best.clone_from(&cand);
@@ -209,11 +211,23 @@ fn rotate_to_zero(t: &mut [usize]) {
 /// Improve a closed tour in place with 2-opt and Or-opt (segments of 1-3 moved, either
 /// direction) until no improving move remains. Never makes the tour longer.
 pub fn polish(pts: &[[f64; 2]], t: &mut [usize]) {
+    polish_d(&distances(pts), pts.len(), t);
+}
+
+/// The exact distance matrix of `pts` (row-major, `n x n`; no floor, unlike the colony's), so
+/// that the polish's and the iterated search's sums are bit-identical to [`tour_length`]'s.
+fn distances(pts: &[[f64; 2]]) -> Vec<f64> {
+    let n = pts.len();
+    (0..n * n).map(|k| dist(pts[k / n], pts[k % n])).collect()
+}
+
+/// [`polish`] on the distance matrix `d` of `n` points.
+fn polish_d(d: &[f64], n_pts: usize, t: &mut [usize]) {
     let n = t.len();
     if n < 4 {
         return;
     }
-    let dd = |a: usize, b: usize| dist(pts[a], pts[b]);
+    let dd = |a: usize, b: usize| d[a * n_pts + b];
     const EPS: f64 = 1e-10;
     loop {
         let mut improved = false;
