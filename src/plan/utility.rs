@@ -129,6 +129,10 @@ pub struct CellMaxGrid {
     nx: usize,
     ny: usize,
     v: Vec<f64>,
+    /// The highest value of each cell and its (up to) eight neighbours: it bounds every cell a
+    /// segment from that cell walks through when its other end lies in the same 3 x 3, as a
+    /// path piece of at most one cell step does.
+    near: Vec<f64>,
     blocks: BlockMax,
 }
 
@@ -237,6 +241,7 @@ impl CellMaxGrid {
             }
         }
         let blocks = BlockMax::new(nx, ny, |i, j| v[j * nx + i]);
+        let near = neighbourhood_max(&v, nx, ny);
         CellMaxGrid {
             x0: b.x_min,
             y0: b.y_min,
@@ -247,7 +252,20 @@ impl CellMaxGrid {
             nx,
             ny,
             v,
+            near,
             blocks,
+        }
+    }
+
+    /// An upper bound of [`Self::walk_max`] from cell `a` to cell `b`, from one lookup when
+    /// `b` is `a` or one of its neighbours (the walk then stays in `a`'s 3 x 3: it only takes
+    /// cells between the two ends on either axis); +infinity otherwise.
+    #[inline]
+    fn near_max(&self, (ia, ja): (usize, usize), (ib, jb): (usize, usize)) -> f64 {
+        if ia.abs_diff(ib) <= 1 && ja.abs_diff(jb) <= 1 {
+            self.near[ja * self.nx + ia]
+        } else {
+            f64::INFINITY
         }
     }
 
@@ -383,6 +401,29 @@ impl CellMaxGrid {
         }
         best
     }
+}
+
+/// The maximum of each cell's 3 x 3 neighbourhood (clipped at the grid's edges) of the
+/// `nx x ny` values `v`: a row pass, then a column pass.
+fn neighbourhood_max(v: &[f64], nx: usize, ny: usize) -> Vec<f64> {
+    let mut rows = vec![f64::NEG_INFINITY; nx * ny];
+    for j in 0..ny {
+        let r = &v[j * nx..(j + 1) * nx];
+        for i in 0..nx {
+            rows[j * nx + i] = r[i.saturating_sub(1)..=(i + 1).min(nx - 1)]
+                .iter()
+                .fold(f64::NEG_INFINITY, |m, &x| m.max(x));
+        }
+    }
+    let mut out = vec![f64::NEG_INFINITY; nx * ny];
+    for j in 0..ny {
+        for i in 0..nx {
+            out[j * nx + i] = (j.saturating_sub(1)..=(j + 1).min(ny - 1))
+                .map(|jj| rows[jj * nx + i])
+                .fold(f64::NEG_INFINITY, f64::max);
+        }
+    }
+    out
 }
 
 /// `region` clipped to `bounds`.
@@ -722,13 +763,16 @@ impl Evaluator<'_> {
                         // The cache cells bound the piece's ground from above (voids read
                         // +infinity, above any limit): at or below the limit, so is the
                         // exact answer.
+                        // A piece between neighbouring cells whose 3 x 3 is low is clear
+                        // without the walk.
                         let cached = match (a, b) {
+                            (Some(ca), Some(cb)) if g.near_max(ca, cb) <= limit => limit,
                             (Some(ca), Some(cb)) => g.walk_max(ws.path[k], ws.path[kn], ca, cb),
                             _ => f64::INFINITY,
                         };
                         f4 += (cached > limit
                             && exact.is_none_or(|t| {
-                                collided(t.max_height_on_segment(ws.path[k], ws.path[kn]), limit)
+                                t.rises_above_on_segment(ws.path[k], ws.path[kn], limit)
                             })) as usize;
                         a = b;
                     }
@@ -885,4 +929,58 @@ pub fn closest_distance(
         }
     }
     best.sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::terrain::bezier::BezierTerrain;
+    use rand::{Rng, SeedableRng};
+
+    /// The 3 x 3 maxima are the brute-force ones, and they bound the walk of every piece whose
+    /// ends lie in neighbouring cells (the pieces the evaluator clears with one lookup).
+    #[test]
+    #[allow(clippy::float_cmp)] // maxima of the same stored values: exact
+    fn the_neighbourhood_maximum_bounds_the_walk_of_neighbouring_pieces() {
+        let t = BezierTerrain::preset("rural-1").unwrap();
+        let b = t.bounds();
+        let g = CellMaxGrid::new(&t, b, 0.37, 1_000_000);
+        let (nx, ny) = g.dims();
+        for j in 0..ny {
+            for i in 0..nx {
+                let mut want = f64::NEG_INFINITY;
+                for jj in j.saturating_sub(1)..=(j + 1).min(ny - 1) {
+                    for ii in i.saturating_sub(1)..=(i + 1).min(nx - 1) {
+                        want = want.max(g.v[jj * nx + ii]);
+                    }
+                }
+                assert_eq!(g.near[j * nx + i], want, "cell ({i}, {j})");
+            }
+        }
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
+        let (mut neighbours, mut tight) = (0, 0);
+        for _ in 0..20_000 {
+            let a = [
+                b.x_min + rng.random::<f64>() * b.width(),
+                b.y_min + rng.random::<f64>() * b.height(),
+            ];
+            let len = g.step() * 2.5 * rng.random::<f64>();
+            let ang = rng.random::<f64>() * std::f64::consts::TAU;
+            let e = [
+                (a[0] + len * ang.cos()).clamp(b.x_min, b.x_max),
+                (a[1] + len * ang.sin()).clamp(b.y_min, b.y_max),
+            ];
+            let (ca, ce) = (g.cell(a).unwrap(), g.cell(e).unwrap());
+            let walk = g.walk_max(a, e, ca, ce);
+            let near = g.near_max(ca, ce);
+            if ca.0.abs_diff(ce.0) <= 1 && ca.1.abs_diff(ce.1) <= 1 {
+                neighbours += 1;
+                assert!(near >= walk, "{a:?} -> {e:?}: near {near} < walk {walk}");
+                tight += (near == walk) as usize;
+            } else {
+                assert_eq!(near, f64::INFINITY);
+            }
+        }
+        assert!(neighbours > 10_000 && tight > 1_000, "{neighbours} {tight}");
+    }
 }

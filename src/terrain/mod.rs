@@ -69,6 +69,14 @@ pub trait Terrain: Send + Sync {
         Some(best)
     }
 
+    /// Whether the ground along `a -> b` rises above `limit` by
+    /// [`Terrain::max_height_on_segment`]'s measure, or is unknown there (outside the coverage,
+    /// a void, NaN). Implementations may stop at the first part found above the limit.
+    fn rises_above_on_segment(&self, a: [f64; 2], b: [f64; 2], limit: f64) -> bool {
+        self.max_height_on_segment(a, b)
+            .is_none_or(|h| h > limit || h.is_nan())
+    }
+
     /// Typical horizontal spacing of the height posts (for choosing sampling steps).
     fn cell_size(&self) -> f64;
 

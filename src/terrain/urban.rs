@@ -264,6 +264,43 @@ impl Terrain for UrbanTerrain {
         Some(best)
     }
 
+    /// [`Self::max_height_on_segment`] `> limit`, looking only at the prisms taller than
+    /// `limit` and stopping at the first one the segment meets.
+    fn rises_above_on_segment(&self, a: [f64; 2], b: [f64; 2], limit: f64) -> bool {
+        let r = self.bounds();
+        if !r.contains(a[0], a[1]) || !r.contains(b[0], b[1]) {
+            return true;
+        }
+        // The ground between the prisms is at 0.
+        if 0.0 > limit {
+            return true;
+        }
+        let lo = [a[0].min(b[0]), a[1].min(b[1])];
+        let hi = [a[0].max(b[0]), a[1].max(b[1])];
+        let hits = |p: &Prism| {
+            let f = &p.footprint;
+            p.height > limit
+                && f.x_max >= lo[0]
+                && f.x_min <= hi[0]
+                && f.y_max >= lo[1]
+                && f.y_min <= hi[1]
+                && segment_hits_rect(a, b, f)
+        };
+        let idx = |v: f64| bucket_index(v, self.bucket, self.nb);
+        let (c0, c1, r0, r1) = (idx(lo[0]), idx(hi[0]), idx(lo[1]), idx(hi[1]));
+        if (c1 - c0 + 1) * (r1 - r0 + 1) <= 16 {
+            (r0..=r1).any(|row| {
+                (c0..=c1).any(|col| {
+                    self.buckets[row * self.nb + col]
+                        .iter()
+                        .any(|&k| hits(&self.prisms[k as usize]))
+                })
+            })
+        } else {
+            self.prisms.iter().any(hits)
+        }
+    }
+
     /// Vertical walls: resampling them would make the walls lean.
     fn continuous(&self) -> bool {
         false
@@ -281,5 +318,46 @@ impl Terrain for UrbanTerrain {
 
     fn units(&self) -> &'static str {
         "units"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The early-exit test answers what the maximum says, for pieces of every length (the
+    /// bucket path and the all-prisms path), limits across the heights, and ends off the map.
+    #[test]
+    fn rises_above_agrees_with_the_maximum() {
+        let t = UrbanTerrain::preset("urban-1").unwrap();
+        let b = t.bounds();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
+        let (mut above, mut total) = (0, 0);
+        for k in 0..30_000 {
+            let a = [
+                b.x_min - 1.0 + rng.random::<f64>() * (b.width() + 2.0),
+                b.y_min - 1.0 + rng.random::<f64>() * (b.height() + 2.0),
+            ];
+            let len = if k % 10 == 0 { 20.0 } else { 0.6 } * rng.random::<f64>();
+            let ang = rng.random::<f64>() * std::f64::consts::TAU;
+            let e = [a[0] + len * ang.cos(), a[1] + len * ang.sin()];
+            let limit = -1.0 + rng.random::<f64>() * 12.0;
+            let want = t
+                .max_height_on_segment(a, e)
+                .is_none_or(|h| h > limit || h.is_nan());
+            assert_eq!(
+                t.rises_above_on_segment(a, e, limit),
+                want,
+                "{a:?} -> {e:?} at {limit}"
+            );
+            above += want as usize;
+            total += 1;
+        }
+        assert!(
+            above > total / 10 && above < total * 9 / 10,
+            "{above} of {total}"
+        );
+        assert!(!t.rises_above_on_segment([1.0, 1.0], [1.0, 1.0], f64::NAN));
     }
 }
