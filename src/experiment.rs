@@ -407,6 +407,10 @@ pub struct Protocol {
     pub generations: Option<usize>,
     /// Paper mode: every planner improvement beyond the paper off.
     pub paper: bool,
+    /// Ablation (default mode): polish every ACO-based start before the GA, not only GA_5's
+    /// ([`Settings::polish_every_start`]).
+    #[serde(default)]
+    pub polish_all_starts: bool,
 }
 
 impl Protocol {
@@ -674,6 +678,7 @@ pub fn run_experiment(
         settings.generations = g;
     }
     settings = settings.with_paper(protocol.paper);
+    settings.polish_every_start = protocol.polish_all_starts;
     let problem = Problem {
         terrain: env.terrain.as_ref(),
         checkpoints: env.checkpoints.clone(),
@@ -969,6 +974,7 @@ mod tests {
             seed: 0,
             generations: Some(2),
             paper: false,
+            polish_all_starts: false,
         };
         let e = env();
         let curves = vec![ga1, ga2, ga5];

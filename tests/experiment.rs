@@ -1013,6 +1013,7 @@ fn a_refused_environment_stops_before_any_run_and_says_why() {
         seed: 1,
         generations: Some(2),
         paper: false,
+        polish_all_starts: false,
     };
     let runs = std::sync::atomic::AtomicUsize::new(0);
     let err = experiment::run_experiment(&env, &protocol, &|_, _| {

@@ -833,6 +833,45 @@ fn ga5s_baseline_is_polished_before_the_ga_and_the_evaluations_count() {
     assert!(n1 > n0 && n1 <= n0 + 300 + 1, "{n1} vs {n0}");
 }
 
+/// The ablation `polish_every_start`: GA_2..GA_4's starts are polished like GA_5's (their
+/// evaluations counted), GA_1 has no start to polish, and by default only GA_5's is.
+#[test]
+fn every_aco_start_is_polished_only_when_asked() {
+    let (t, cps, s) = hills_problem(40, 21);
+    let s = s.with_population(6).with_local_search(600);
+    let go = |s: &Settings, m: Method| {
+        let problem = Problem {
+            terrain: &t,
+            checkpoints: cps.clone(),
+            settings: s.clone(),
+        };
+        let ev = plan::ga::make_evaluator(&t, &cps, s, false);
+        let i = init::initial_population(&problem, s, &ev, m, 1);
+        let mut ws = utility::Workspace::default();
+        let f = (!i.baseline.is_empty()).then(|| ev.evaluate_points(&i.baseline, &mut ws).f);
+        (f, i.evaluations, i.population[0].genome.clone())
+    };
+    let mut all = s.clone();
+    all.polish_every_start = true;
+    for m in [Method::Ga2, Method::Ga3, Method::Ga4] {
+        let (plain, n0, _) = go(&s, m);
+        let (polished, n1, _) = go(&all, m);
+        let (plain, polished) = (plain.unwrap(), polished.unwrap());
+        assert!(polished < plain, "{m}: polish {polished} vs {plain}");
+        // Pruning (GA_3/GA_4's inserted points) and the search: at most 300 + a few.
+        assert!(
+            n1 > n0 + 1 && n1 <= n0 + 300 + 2 + 3 * 41,
+            "{m}: {n1} vs {n0}"
+        );
+        // Off in paper mode.
+        let paper = all.clone().with_paper(true);
+        let base = s.clone().with_paper(true);
+        assert_eq!(go(&paper, m), go(&base, m), "{m}: paper mode");
+    }
+    assert_eq!(go(&s, Method::Ga1), go(&all, Method::Ga1));
+    assert_eq!(go(&s, Method::Ga5), go(&all, Method::Ga5));
+}
+
 #[test]
 fn ga3_and_ga4_insert_points_from_the_terrain_above_the_ceiling() {
     let (t, cps, s) = hills_problem(40, 21);

@@ -37,6 +37,11 @@ pub struct ExperimentArgs {
     /// terrain cache, no early stop).
     #[arg(long)]
     pub paper: bool,
+    /// Ablation: polish every ACO-based start (GA_2..GA_4 too: unneeded inserted points
+    /// dropped, then the pattern search) before the GA, as GA_5's is by default. Ignored with
+    /// --paper.
+    #[arg(long)]
+    pub polish_all_starts: bool,
     /// The rural-4 DEM (default ../shared/dem/sanfranciscos.dem).
     #[arg(long)]
     pub dem: Option<PathBuf>,
@@ -69,6 +74,7 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
         seed: args.seed,
         generations: args.generations,
         paper: args.paper,
+        polish_all_starts: args.polish_all_starts,
     };
     protocol.validate().map_err(fail)?;
     let env = experiment::environment(&args.env, args.dem.as_deref()).map_err(fail)?;

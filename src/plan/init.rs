@@ -285,7 +285,10 @@ pub fn initial_population(
     // collided are rerouted around the high ground before the GA starts, so the population
     // starts near a feasible path (detour repair, `super::detour`); then the inserted points
     // the path does not need are dropped.
-    let (baseline, layout) = if method == Method::Ga5 && !s.paper && s.detour {
+    let polished = !s.paper
+        && s.detour
+        && (method == Method::Ga5 || (s.polish_every_start && method != Method::Ga1));
+    let (baseline, layout) = if method == Method::Ga5 && polished {
         let (b, l) = reroute_baseline(
             problem,
             s,
@@ -296,6 +299,8 @@ pub fn initial_population(
             &mut evaluations,
         );
         prune_inserted(eval, b, l, &mut ws, &mut evaluations)
+    } else if polished {
+        prune_inserted(eval, baseline, layout, &mut ws, &mut evaluations)
     } else {
         (baseline, layout)
     };
@@ -318,7 +323,7 @@ pub fn initial_population(
     });
     let mut base_genome = eval.normalise(&baseline);
     let mut baseline = baseline;
-    if method == Method::Ga5 && !s.paper && s.detour && s.local_search > 0 {
+    if polished && s.local_search > 0 {
         // GA_5 beyond the paper: the repaired baseline is polished with the planner's pattern
         // search (half its post-GA budget) before the GA starts; its evaluations count. The
         // paper's operators rarely improve a feasible start that threads between hills (its

@@ -198,6 +198,10 @@ pub struct Settings {
     /// Keep each checkpoint's control point within the camera radius of it (ACO-based methods),
     /// so every checkpoint is visited by construction (not in the paper).
     pub anchor_checkpoints: bool,
+    /// Every ACO-based start (GA_2..GA_4 as well as GA_5) loses the inserted points it does not
+    /// need and is polished like GA_5's before the GA (with `detour` and `local_search`; not in
+    /// the paper). Only GA_5's gets the detour repair, which is part of its insertion.
+    pub polish_every_start: bool,
     /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop,
     /// no anchoring, no smart insertion, no local search, no reachability check).
     pub paper: bool,
@@ -251,6 +255,7 @@ impl Settings {
             stall_generations: None,
             anchor_checkpoints: true,
             smart_insertion: false,
+            polish_every_start: false,
             local_search: 2000,
             reach_check: true,
             paper: false,
