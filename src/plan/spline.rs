@@ -477,30 +477,36 @@ impl ClosedSpline {
         let period = self.period();
         // Merge the control points (knots) into the samples, so the polyline passes through
         // every control point exactly, as the curve does.
-        let mut params: Vec<(f64, [f64; 2])> = Vec::with_capacity(count + self.t.len());
+        // (parameter, point, the piece the step that starts there lies on).
+        let mut params: Vec<(f64, [f64; 2], usize)> = Vec::with_capacity(count + self.t.len());
         let mut knot = 0;
         for b in &base {
             while knot < self.t.len() && self.t[knot] < b.t {
-                params.push((self.t[knot], self.pts[knot]));
+                params.push((self.t[knot], self.pts[knot], knot));
                 knot += 1;
             }
             if knot < self.t.len() && (self.t[knot] - b.t).abs() <= 0.0 {
                 knot += 1;
             }
-            params.push((b.t, b.p));
+            params.push((b.t, b.p, b.piece));
         }
         while knot < self.t.len() {
-            params.push((self.t[knot], self.pts[knot]));
+            params.push((self.t[knot], self.pts[knot], knot));
             knot += 1;
         }
         let mut out = Vec::with_capacity(params.len() + params.len() / 8);
-        for (k, &(at, ap)) in params.iter().enumerate() {
+        for (k, &(at, ap, piece)) in params.iter().enumerate() {
             out.push(ap);
             let (bt, bp) = match params.get(k + 1) {
-                Some(&(t, p)) => (t, p),
+                Some(&(t, p, _)) => (t, p),
                 None => (period, self.eval(0.0)),
             };
-            self.refine(at, ap, bt, bp, max_step, 40, &mut out);
+            let step = Step {
+                piece,
+                period,
+                max: max_step,
+            };
+            self.refine(&step, at, ap, bt, bp, 40, &mut out);
             if out.len() > limit {
                 break;
             }
@@ -508,26 +514,44 @@ impl ClosedSpline {
         out
     }
 
+    /// Bisect the step from `(ta, pa)` to `(tb, pb)` until no chord is longer than
+    /// `step.max`, pushing the points in between.
     #[allow(clippy::too_many_arguments)]
     fn refine(
         &self,
+        step: &Step,
         ta: f64,
         pa: [f64; 2],
         tb: f64,
         pb: [f64; 2],
-        max: f64,
         depth: u32,
         out: &mut Vec<[f64; 2]>,
     ) {
         let d = ((pb[0] - pa[0]).powi(2) + (pb[1] - pa[1]).powi(2)).sqrt();
-        if d <= max || depth == 0 || tb <= ta {
+        if d <= step.max || depth == 0 || tb <= ta {
             return;
         }
         let tm = 0.5 * (ta + tb);
-        let pm = self.eval(tm);
-        self.refine(ta, pa, tm, pm, max, depth - 1, out);
+        let pm = self.eval_on(step, tm);
+        self.refine(step, ta, pa, tm, pm, depth - 1, out);
         out.push(pm);
-        self.refine(tm, pm, tb, pb, max, depth - 1, out);
+        self.refine(step, tm, pm, tb, pb, depth - 1, out);
+    }
+
+    /// [`Self::eval`] at `t`, on the step's piece when `t` lies in it (where `eval`'s search
+    /// would find it: the same bits without the search), else by `eval`.
+    #[inline]
+    fn eval_on(&self, step: &Step, t: f64) -> [f64; 2] {
+        let i = step.piece;
+        let end = match self.t.get(i + 1) {
+            Some(&e) => e,
+            None => step.period,
+        };
+        if i < self.coef.len() && self.t[i] <= t && t < end {
+            self.eval_piece(i, t - self.t[i])
+        } else {
+            self.eval(t)
+        }
     }
 
     /// Convenience: the arc-length discretisation as a vector.
@@ -536,6 +560,16 @@ impl ClosedSpline {
         self.sample_arc_length(count, |_, p| v.push(p));
         v
     }
+}
+
+/// What [`ClosedSpline::refine`] needs of its step besides the ends.
+struct Step {
+    /// The spline piece the step lies on.
+    piece: usize,
+    /// The curve's period.
+    period: f64,
+    /// The longest chord allowed.
+    max: f64,
 }
 
 fn same(a: [f64; 2], b: [f64; 2]) -> bool {
@@ -728,5 +762,85 @@ mod max_step_tests {
             let (a, b) = (path[k], path[(k + 1) % path.len()]);
             assert!(((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt() <= 1.7 + 1e-9);
         }
+    }
+
+    /// The bisection evaluates on the step's own piece without the knot search; its points
+    /// are the bits of the curve evaluated by `eval` (a plain bisection with `eval` is the
+    /// reference), for splines with nearly coincident points and steps that do and do not
+    /// need bisecting.
+    #[test]
+    fn max_step_bisection_gives_the_bits_of_eval() {
+        use rand::{Rng, SeedableRng};
+        fn reference(s: &ClosedSpline, max: f64) -> Vec<[f64; 2]> {
+            let count = ((s.length() / max).ceil() as usize).max(3);
+            let base = s.sample_vec(count);
+            let mut params: Vec<(f64, [f64; 2])> = Vec::new();
+            let mut knot = 0;
+            for b in &base {
+                while knot < s.t.len() && s.t[knot] < b.t {
+                    params.push((s.t[knot], s.pts[knot]));
+                    knot += 1;
+                }
+                if knot < s.t.len() && (s.t[knot] - b.t).abs() <= 0.0 {
+                    knot += 1;
+                }
+                params.push((b.t, b.p));
+            }
+            while knot < s.t.len() {
+                params.push((s.t[knot], s.pts[knot]));
+                knot += 1;
+            }
+            fn bisect(
+                s: &ClosedSpline,
+                (ta, pa): (f64, [f64; 2]),
+                (tb, pb): (f64, [f64; 2]),
+                max: f64,
+                depth: u32,
+                out: &mut Vec<[f64; 2]>,
+            ) {
+                let d = ((pb[0] - pa[0]).powi(2) + (pb[1] - pa[1]).powi(2)).sqrt();
+                if d <= max || depth == 0 || tb <= ta {
+                    return;
+                }
+                let tm = 0.5 * (ta + tb);
+                let pm = s.eval(tm);
+                bisect(s, (ta, pa), (tm, pm), max, depth - 1, out);
+                out.push(pm);
+                bisect(s, (tm, pm), (tb, pb), max, depth - 1, out);
+            }
+            let mut out = Vec::new();
+            for (k, &a) in params.iter().enumerate() {
+                out.push(a.1);
+                let b = params
+                    .get(k + 1)
+                    .copied()
+                    .unwrap_or((s.period(), s.eval(0.0)));
+                bisect(s, a, b, max, 40, &mut out);
+            }
+            out
+        }
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        let mut bisected = 0;
+        for case in 0..300 {
+            let n = rng.random_range(3..60);
+            let scale = 10f64.powi(rng.random_range(-2..4));
+            let mut p: Vec<[f64; 2]> = (0..n)
+                .map(|_| [rng.random::<f64>() * scale, rng.random::<f64>() * scale])
+                .collect();
+            if case % 4 == 0 {
+                p[1] = [p[0][0] + 1e-9 * scale, p[0][1]];
+            }
+            let s = ClosedSpline::new(&p);
+            for max in [s.length() / 997.0, s.length() / 50.3, s.length() / 7.0] {
+                let got = s.sample_max_step(max, usize::MAX / 2);
+                let want = reference(&s, max);
+                bisected += got.len() - got.len().min(((s.length() / max).ceil() as usize) + n);
+                assert_eq!(got.len(), want.len(), "case {case}, max {max}");
+                for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "case {case}, point {k}");
+                }
+            }
+        }
+        assert!(bisected > 1000, "the bisection ran: {bisected} extra points");
     }
 }
