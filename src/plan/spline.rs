@@ -837,10 +837,17 @@ mod max_step_tests {
                 bisected += got.len() - got.len().min(((s.length() / max).ceil() as usize) + n);
                 assert_eq!(got.len(), want.len(), "case {case}, max {max}");
                 for (k, (a, b)) in got.iter().zip(&want).enumerate() {
-                    assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "case {case}, point {k}");
+                    assert_eq!(
+                        a.map(f64::to_bits),
+                        b.map(f64::to_bits),
+                        "case {case}, point {k}"
+                    );
                 }
             }
         }
-        assert!(bisected > 1000, "the bisection ran: {bisected} extra points");
+        assert!(
+            bisected > 1000,
+            "the bisection ran: {bisected} extra points"
+        );
     }
 }

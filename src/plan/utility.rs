@@ -618,6 +618,9 @@ pub struct Workspace {
     boxes: Vec<[f64; 4]>,
     supers: Vec<[f64; 4]>,
     marks: Vec<u32>,
+    /// For each checkpoint, the control point found within Rc of it last time (where the next
+    /// search looks first: in a population sharing a layout it is the same one).
+    near_hint: Vec<u32>,
 }
 
 impl Evaluator<'_> {
@@ -789,9 +792,18 @@ impl Evaluator<'_> {
         let mut f2 = 0usize;
         let mut f3 = 0.0;
         let visited2 = self.radius * self.radius;
-        for &c in &self.checkpoints {
+        ws.near_hint.resize(self.checkpoints.len(), 0);
+        for (i, &c) in self.checkpoints.iter().enumerate() {
             // Only distances beyond Rc count, so the search may stop at any point within Rc.
-            let d = closest_distance(c, &ws.path, &ws.boxes, &ws.supers, ctrl, visited2);
+            let d = closest_distance(
+                c,
+                &ws.path,
+                &ws.boxes,
+                &ws.supers,
+                ctrl,
+                visited2,
+                &mut ws.near_hint[i],
+            );
             if d > self.radius {
                 f2 += 1;
                 f3 += d;
@@ -895,7 +907,8 @@ fn chunk_dist2(c: [f64; 2], path: &[[f64; 2]], chunk: usize) -> f64 {
 ///
 /// The search stops as soon as it has found a point within `sqrt(enough2)`: the result is
 /// exact when it is larger than that, and some distance at most that otherwise (pass 0 for
-/// the exact distance everywhere).
+/// the exact distance everywhere). `hint` is the index of the point of `on_path` to try first,
+/// updated to the one that ended the search.
 pub fn closest_distance(
     c: [f64; 2],
     path: &[[f64; 2]],
@@ -903,14 +916,22 @@ pub fn closest_distance(
     supers: &[[f64; 4]],
     on_path: &[[f64; 2]],
     enough2: f64,
+    hint: &mut u32,
 ) -> f64 {
     if path.len() == 1 {
         return ((c[0] - path[0][0]).powi(2) + (c[1] - path[0][1]).powi(2)).sqrt();
     }
-    let mut best = f64::INFINITY;
-    for q in on_path {
-        best = best.min((c[0] - q[0]).powi(2) + (c[1] - q[1]).powi(2));
+    let d2 = |q: &[f64; 2]| (c[0] - q[0]).powi(2) + (c[1] - q[1]).powi(2);
+    // The point found last time first. Any point within `enough` ends the search, and the
+    // minimum over all of them does not depend on the order: the answer is the same.
+    let mut best = on_path.get(*hint as usize).map_or(f64::INFINITY, d2);
+    if best <= enough2 {
+        return best.sqrt();
+    }
+    for (k, q) in on_path.iter().enumerate() {
+        best = best.min(d2(q));
         if best <= enough2 {
+            *hint = k as u32;
             return best.sqrt();
         }
     }
