@@ -1480,3 +1480,120 @@ fn an_invalid_mission_is_refused_before_any_network_traffic() {
     silent.set_nonblocking(true).unwrap();
     assert!(silent.recv(&mut buf).is_err(), "nothing was sent");
 }
+
+// ------------------------------------------------------------------ serial
+
+/// Two linked pseudo-terminals made by `socat` (a null-modem cable in software): bytes written
+/// to one come out of the other, through the kernel's tty layer, as over a USB serial adapter.
+struct PtyPair {
+    child: Child,
+    dir: tempfile::TempDir,
+}
+
+impl PtyPair {
+    /// `None` (after a skip line) when socat is not installed, unless `TERRAPLAN_REQUIRE_PEERS=1`
+    /// (set by `.ci/run`, which installs it).
+    fn new(test: &str) -> Option<PtyPair> {
+        let dir = support::tempdir();
+        let spawned = Command::new("socat")
+            .arg("-d")
+            .arg(format!(
+                "pty,raw,echo=0,link={}",
+                dir.path().join("gcs").display()
+            ))
+            .arg(format!(
+                "pty,raw,echo=0,link={}",
+                dir.path().join("fc").display()
+            ))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn();
+        let child = match spawned {
+            Ok(c) => c,
+            Err(e) => {
+                if std::env::var("TERRAPLAN_REQUIRE_PEERS").as_deref() == Ok("1") {
+                    panic!("{test}: socat is required (TERRAPLAN_REQUIRE_PEERS=1): {e}");
+                }
+                eprintln!("SKIPPED {test}: socat not found ({e})");
+                return None;
+            }
+        };
+        let pair = PtyPair { child, dir };
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !(pair.end("gcs").exists() && pair.end("fc").exists()) {
+            assert!(Instant::now() < deadline, "socat made no pty pair");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Some(pair)
+    }
+
+    fn end(&self, name: &str) -> std::path::PathBuf {
+        self.dir.path().join(name)
+    }
+}
+
+impl Drop for PtyPair {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Upload and verify over a serial line: MAVSDK's autopilot on one end of a pty pair (its own
+/// serial code), terraplan on the other through the `serial:` address.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn upload_over_a_serial_line_to_mavsdk() {
+    let test = "upload_over_a_serial_line_to_mavsdk";
+    let Some(pty) = PtyPair::new(test) else {
+        return;
+    };
+    let conn = format!("serial://{}:57600", pty.end("fc").display());
+    let Some(peer) = MavsdkPeer::start_with(test, &["--connection", &conn]) else {
+        return;
+    };
+    let m = survey(60);
+    let url = format!("serial:{}:57600", pty.end("gcs").display());
+    let r = tokio::time::timeout(
+        Duration::from_secs(60),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .expect("deadline")
+    .expect("serial upload");
+    assert_eq!(r.verified, vec![(MissionKind::Mission, 60)]);
+    let got = peer
+        .received(Duration::from_secs(5))
+        .expect("MAVSDK got it");
+    assert_peer_items_match(got["items"].as_array().unwrap(), &m);
+}
+
+/// A serial device that is not there is an error naming it, with a non-zero exit code, and
+/// nothing else happens.
+#[test]
+fn a_missing_serial_device_is_named_in_the_error() {
+    let dir = support::tempdir();
+    let mission = dir.path().join("m.waypoints");
+    std::fs::write(
+        &mission,
+        "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40.25\t-105.6\t2500\t1\n1\t0\t3\t16\t0\t0\t0\t0\t40.26\t-105.61\t60\t1\n",
+    )
+    .unwrap();
+    let device = dir.path().join("ttyUSB9");
+    let url = format!("serial:{}:57600", device.display());
+    let out = support::run(&["upload", mission.to_str().unwrap(), "--url", &url]);
+    assert!(!out.status.success());
+    let err = support::stderr(&out);
+    assert!(
+        err.contains("ttyUSB9") && err.contains("no serial device"),
+        "{err}"
+    );
+    let bad = support::run(&[
+        "upload",
+        mission.to_str().unwrap(),
+        "--url",
+        "serial:/dev/x",
+    ]);
+    assert_eq!(bad.status.code(), Some(2), "{}", support::stderr(&bad));
+    assert!(support::stderr(&bad).contains("serial:DEVICE:BAUD"));
+}

@@ -123,7 +123,8 @@ pub fn parse_signing_key(s: &str) -> anyhow::Result<[u8; 32]> {
 pub struct UploadArgs {
     /// Mission file (.plan, .waypoints) or a `plan --out` directory.
     pub mission: std::path::PathBuf,
-    /// Connection, e.g. `udpin:127.0.0.1:14550`, `udpout:HOST:PORT`, `tcpout:HOST:5760`.
+    /// Connection, e.g. `udpin:127.0.0.1:14550`, `udpout:HOST:PORT`, `tcpout:HOST:5760`,
+    /// `serial:/dev/ttyUSB0:57600`.
     #[arg(long)]
     pub url: String,
     /// Connection and protocol flags.

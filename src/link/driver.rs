@@ -111,6 +111,25 @@ pub fn autopilot_firmware(autopilot: u8, mav_type: u8) -> Option<Firmware> {
     }
 }
 
+/// What to check when opening `url` failed with `e` (serial devices: missing or not ours).
+fn connect_hint(url: &LinkUrl, e: &std::io::Error) -> String {
+    if !matches!(url.mode, super::url::Mode::Serial { .. }) {
+        return String::new();
+    }
+    let dev = &url.host;
+    match e.kind() {
+        std::io::ErrorKind::NotFound => format!(
+            "; there is no serial device {dev} (is the radio or autopilot plugged in? \
+             `ls /dev/serial/by-id/` lists the ones there are)"
+        ),
+        std::io::ErrorKind::PermissionDenied => format!(
+            "; no permission to open {dev} (on Linux, join its group, usually `dialout`, \
+             and log in again)"
+        ),
+        _ => String::new(),
+    }
+}
+
 impl Link {
     /// Connect to `url` and wait for the target's heartbeat.
     pub async fn connect(url: &LinkUrl, opts: &LinkOptions) -> Result<Link, LinkError> {
@@ -124,9 +143,10 @@ impl Link {
             url: url.to_string(),
             waited: opts.heartbeat_timeout,
         })?
-        .map_err(|source| LinkError::Connect {
+        .map_err(|error| LinkError::Connect {
             url: url.to_string(),
-            source,
+            hint: connect_hint(url, &error),
+            error,
         })?;
         conn.set_allow_recv_any_version(true);
         if let Some(key) = opts.signing_key {

@@ -55,12 +55,14 @@ pub enum LinkError {
     #[error(transparent)]
     Url(#[from] url::UrlError),
     /// Opening the connection failed.
-    #[error("{url}: cannot open connection: {source}")]
+    #[error("{url}: cannot open connection: {error}{hint}")]
     Connect {
         /// The address.
         url: String,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error (in the message, not a separate cause, so it is said once).
+        error: std::io::Error,
+        /// What to check (empty, or starting with "; ").
+        hint: String,
     },
     /// No autopilot heartbeat arrived.
     #[error("{url}: no autopilot heartbeat within {waited:?} (is the vehicle on this address? for udpin the vehicle must send to us)")]

@@ -1,5 +1,6 @@
-//! Connection addresses: `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpout:HOST:PORT` (MAVSDK's
-//! `udpin://HOST:PORT` spelling is accepted too).
+//! Connection addresses: `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpout:HOST:PORT` and
+//! `serial:DEVICE:BAUD` (MAVSDK's `udpin://HOST:PORT` and `serial:///dev/ttyUSB0:57600`
+//! spellings are accepted too).
 
 use std::fmt;
 
@@ -12,6 +13,12 @@ pub enum Mode {
     UdpOut,
     /// Connect over TCP (ArduPilot SITL's 5760).
     TcpOut,
+    /// A serial device (a telemetry radio, a USB autopilot) at this baud rate, 8N1, no flow
+    /// control. `host` is the device path and `port` is 0.
+    Serial {
+        /// Bits per second.
+        baud: u32,
+    },
 }
 
 /// A parsed connection address.
@@ -27,7 +34,7 @@ pub struct LinkUrl {
 
 /// Why an address was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("bad connection address {url:?}: {reason} (expected udpin:HOST:PORT, udpout:HOST:PORT or tcpout:HOST:PORT)")]
+#[error("bad connection address {url:?}: {reason} (expected udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT or serial:DEVICE:BAUD)")]
 pub struct UrlError {
     /// The address as given.
     pub url: String,
@@ -36,7 +43,7 @@ pub struct UrlError {
 }
 
 impl LinkUrl {
-    /// Parse `scheme:HOST:PORT` or `scheme://HOST:PORT`.
+    /// Parse `scheme:HOST:PORT` or `scheme://HOST:PORT`, or `serial:DEVICE:BAUD`.
     pub fn parse(s: &str) -> Result<LinkUrl, UrlError> {
         let err = |reason: &str| UrlError {
             url: s.to_string(),
@@ -48,7 +55,7 @@ impl LinkUrl {
             "udpin" => Mode::UdpIn,
             "udpout" | "udp" => Mode::UdpOut,
             "tcpout" | "tcp" => Mode::TcpOut,
-            "serial" => return Err(err("serial links are not supported in this build")),
+            "serial" => return Self::parse_serial(rest).map_err(|r| err(&r)),
             _ => return Err(err("unknown scheme")),
         };
         let (host, port) = rest.rsplit_once(':').ok_or_else(|| err("no port"))?;
@@ -69,6 +76,26 @@ impl LinkUrl {
         })
     }
 
+    /// `DEVICE:BAUD` (after `serial:` and an optional `//`).
+    fn parse_serial(rest: &str) -> Result<LinkUrl, String> {
+        let (device, baud) = rest
+            .rsplit_once(':')
+            .ok_or("no baud rate (serial:DEVICE:BAUD, e.g. serial:/dev/ttyUSB0:57600)")?;
+        if device.is_empty() {
+            return Err("no serial device".into());
+        }
+        let baud: u32 = baud
+            .parse()
+            .ok()
+            .filter(|&b| b > 0)
+            .ok_or("the baud rate is not a positive whole number")?;
+        Ok(LinkUrl {
+            mode: Mode::Serial { baud },
+            host: device.to_string(),
+            port: 0,
+        })
+    }
+
     /// The address in the `mavlink` crate's syntax.
     pub fn to_mavlink(&self) -> String {
         self.to_string()
@@ -81,6 +108,7 @@ impl fmt::Display for LinkUrl {
             Mode::UdpIn => "udpin",
             Mode::UdpOut => "udpout",
             Mode::TcpOut => "tcpout",
+            Mode::Serial { baud } => return write!(f, "serial:{}:{baud}", self.host),
         };
         if self.host.contains(':') {
             write!(f, "{scheme}:[{}]:{}", self.host, self.port)
@@ -107,6 +135,32 @@ mod tests {
         );
         let t = LinkUrl::parse("tcpout:localhost:5760").unwrap();
         assert_eq!(t.to_mavlink(), "tcpout:localhost:5760");
+    }
+
+    #[test]
+    fn parses_serial_devices_and_their_baud() {
+        for (text, device, baud) in [
+            ("serial:/dev/ttyUSB0:57600", "/dev/ttyUSB0", 57600),
+            ("serial:///dev/ttyACM0:921600", "/dev/ttyACM0", 921600),
+            ("serial:COM3:115200", "COM3", 115200),
+        ] {
+            let u = LinkUrl::parse(text).unwrap();
+            assert_eq!(
+                (u.mode, u.host.as_str()),
+                (Mode::Serial { baud }, device),
+                "{text}"
+            );
+            assert_eq!(u.to_mavlink(), format!("serial:{device}:{baud}"));
+        }
+        for bad in [
+            "serial:/dev/ttyUSB0",
+            "serial::57600",
+            "serial:/dev/ttyUSB0:0",
+            "serial:/dev/ttyUSB0:fast",
+        ] {
+            let e = LinkUrl::parse(bad).unwrap_err();
+            assert!(e.to_string().contains("serial:DEVICE:BAUD"), "{e}");
+        }
     }
 
     #[test]
