@@ -220,6 +220,25 @@ async fn upload(
     tlink::upload_and_verify(&mut link, m, t, o.config, &mut |_, _, _| {}).await
 }
 
+/// Upload `m` to `url` (60 s deadline), check that it verified as all of `m`'s items and that
+/// the MAVSDK `peer` reports receiving those items; returns the report.
+async fn upload_to_peer(url: &str, peer: &MavsdkPeer, m: &Mission) -> tlink::UploadReport {
+    let r = tokio::time::timeout(
+        Duration::from_secs(60),
+        upload(url, &opts(), m, &TransferOptions::default()),
+    )
+    .await
+    .expect("deadline")
+    .unwrap_or_else(|e| panic!("upload to {url}: {e}"));
+    assert_eq!(r.verified, vec![(MissionKind::Mission, m.items.len())]);
+    let got = peer
+        .received(Duration::from_secs(5))
+        .expect("MAVSDK reported the mission");
+    assert_eq!(got["result"], "SUCCESS");
+    assert_peer_items_match(got["items"].as_array().unwrap(), m);
+    r
+}
+
 // ------------------------------------------------------------------ lossy proxy
 
 /// Per-direction impairments of the proxy.
@@ -297,14 +316,7 @@ async fn upload_200_items_to_mavsdk_verifies_and_mavsdk_holds_them() {
         return;
     };
     let m = survey(200);
-    let r = tokio::time::timeout(
-        Duration::from_secs(60),
-        upload(&peer.url(), &opts(), &m, &TransferOptions::default()),
-    )
-    .await
-    .expect("deadline")
-    .expect("upload");
-    assert_eq!(r.verified, vec![(MissionKind::Mission, 200)]);
+    let r = upload_to_peer(&peer.url(), &peer, &m).await;
     assert_eq!(
         r.vehicle.address,
         Address {
@@ -317,11 +329,6 @@ async fn upload_200_items_to_mavsdk_verifies_and_mavsdk_holds_them() {
     assert_eq!(r.stats.items_sent, 200);
     assert_eq!(r.stats.resends, 0);
     assert_eq!(r.stats.counts_sent, 1);
-    let got = peer
-        .received(Duration::from_secs(5))
-        .expect("MAVSDK reported the mission");
-    assert_eq!(got["result"], "SUCCESS");
-    assert_peer_items_match(got["items"].as_array().unwrap(), &m);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -541,24 +548,7 @@ async fn udpin_waits_for_mavsdk_pushing_to_us() {
     else {
         return;
     };
-    let m = survey(30);
-    let r = tokio::time::timeout(
-        Duration::from_secs(60),
-        upload(
-            &format!("udpin:127.0.0.1:{port}"),
-            &opts(),
-            &m,
-            &TransferOptions::default(),
-        ),
-    )
-    .await
-    .expect("deadline")
-    .expect("udpin upload");
-    assert_eq!(r.verified, vec![(MissionKind::Mission, 30)]);
-    let got = peer
-        .received(Duration::from_secs(5))
-        .expect("MAVSDK got it");
-    assert_peer_items_match(got["items"].as_array().unwrap(), &m);
+    upload_to_peer(&format!("udpin:127.0.0.1:{port}"), &peer, &survey(30)).await;
 }
 
 /// A valid MAVLink 2 HEARTBEAT frame (correct CRC) with autopilot = 200, which is not a
@@ -620,24 +610,7 @@ async fn tcpout_upload_survives_garbage_and_unknown_messages() {
         return;
     };
     let port = tcp_bridge(peer.port).await;
-    let m = survey(60);
-    let r = tokio::time::timeout(
-        Duration::from_secs(60),
-        upload(
-            &format!("tcpout:127.0.0.1:{port}"),
-            &opts(),
-            &m,
-            &TransferOptions::default(),
-        ),
-    )
-    .await
-    .expect("deadline")
-    .expect("tcpout upload");
-    assert_eq!(r.verified, vec![(MissionKind::Mission, 60)]);
-    let got = peer
-        .received(Duration::from_secs(5))
-        .expect("MAVSDK got it");
-    assert_peer_items_match(got["items"].as_array().unwrap(), &m);
+    upload_to_peer(&format!("tcpout:127.0.0.1:{port}"), &peer, &survey(60)).await;
 }
 
 fn run_with_deadline(cmd: &mut Command, within: Duration) -> std::process::Output {
@@ -674,10 +647,9 @@ fn cli_clear_against_mavsdk_prints_what_was_cleared() {
     assert!(support::stdout(&out).contains("cleared mission on system 1"));
 }
 
-#[test]
-fn cli_upload_of_a_waypoints_file_verifies_and_says_so() {
-    let dir = support::tempdir();
-    let file = dir.path().join("m.waypoints");
+/// `DIR/m.waypoints`: home, a takeoff and two waypoints (3 mission items for the vehicle).
+fn small_waypoints(dir: &Path) -> std::path::PathBuf {
+    let file = dir.join("m.waypoints");
     std::fs::write(
         &file,
         "QGC WPL 110\n\
@@ -687,6 +659,13 @@ fn cli_upload_of_a_waypoints_file_verifies_and_says_so() {
          3\t0\t3\t16\t0\t0\t0\t0\t40.2503\t-105.6103\t80\t1\n",
     )
     .unwrap();
+    file
+}
+
+#[test]
+fn cli_upload_of_a_waypoints_file_verifies_and_says_so() {
+    let dir = support::tempdir();
+    let file = small_waypoints(dir.path());
     if !mission_readers_built(&file) {
         return;
     }
@@ -1552,20 +1531,8 @@ async fn upload_over_a_serial_line_to_mavsdk() {
     let Some(peer) = MavsdkPeer::start_with(test, &["--connection", &conn]) else {
         return;
     };
-    let m = survey(60);
     let url = format!("serial:{}:57600", pty.end("gcs").display());
-    let r = tokio::time::timeout(
-        Duration::from_secs(60),
-        upload(&url, &opts(), &m, &TransferOptions::default()),
-    )
-    .await
-    .expect("deadline")
-    .expect("serial upload");
-    assert_eq!(r.verified, vec![(MissionKind::Mission, 60)]);
-    let got = peer
-        .received(Duration::from_secs(5))
-        .expect("MAVSDK got it");
-    assert_peer_items_match(got["items"].as_array().unwrap(), &m);
+    upload_to_peer(&url, &peer, &survey(60)).await;
 }
 
 /// A serial device that is not there is an error naming it, with a non-zero exit code, and
@@ -1573,12 +1540,7 @@ async fn upload_over_a_serial_line_to_mavsdk() {
 #[test]
 fn a_missing_serial_device_is_named_in_the_error() {
     let dir = support::tempdir();
-    let mission = dir.path().join("m.waypoints");
-    std::fs::write(
-        &mission,
-        "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40.25\t-105.6\t2500\t1\n1\t0\t3\t16\t0\t0\t0\t0\t40.26\t-105.61\t60\t1\n",
-    )
-    .unwrap();
+    let mission = small_waypoints(dir.path());
     let device = dir.path().join("ttyUSB9");
     let url = format!("serial:{}:57600", device.display());
     let out = support::run(&["upload", mission.to_str().unwrap(), "--url", &url]);

@@ -687,22 +687,36 @@ mod tests {
         v
     }
 
+    /// A random closed polygon: a count in `n`, coordinates up to `10^k` for `k` in `scale`,
+    /// and with `coincide` (and at least 4 points) the second point a hair from the first.
+    pub(super) fn awkward_points(
+        rng: &mut rand_pcg::Pcg64,
+        n: std::ops::Range<usize>,
+        scale: std::ops::Range<i32>,
+        coincide: bool,
+    ) -> Vec<[f64; 2]> {
+        use rand::Rng;
+        let n = rng.random_range(n);
+        let scale = 10f64.powi(rng.random_range(scale));
+        let mut p: Vec<[f64; 2]> = (0..n)
+            .map(|_| [rng.random::<f64>() * scale, rng.random::<f64>() * scale])
+            .collect();
+        if coincide && n > 3 {
+            p[1] = [p[0][0] + 1e-9 * scale, p[0][1]];
+        }
+        p
+    }
+
     #[test]
     fn the_sampler_gives_the_bits_of_a_plain_scan() {
-        use rand::{Rng, SeedableRng};
+        use rand::SeedableRng;
         let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
         let (mut marks, mut path, mut piece) = (Vec::new(), Vec::new(), Vec::new());
         for case in 0..400 {
-            let n = rng.random_range(2..90);
             // Points of very different spacing (some nearly coincident), so sub-intervals
             // range from empty of samples to holding many.
-            let scale = 10f64.powi(rng.random_range(-3..5));
-            let mut p: Vec<[f64; 2]> = (0..n)
-                .map(|_| [rng.random::<f64>() * scale, rng.random::<f64>() * scale])
-                .collect();
-            if case % 5 == 0 && n > 3 {
-                p[1] = [p[0][0] + 1e-9 * scale, p[0][1]];
-            }
+            let p = awkward_points(&mut rng, 2..90, -3..5, case % 5 == 0);
+            let n = p.len();
             let s = ClosedSpline::new(&p);
             for count in [3, 7, n, 4 * n, 1000, 1001] {
                 path.resize(count, [0.0; 2]);
@@ -770,7 +784,7 @@ mod max_step_tests {
     /// need bisecting.
     #[test]
     fn max_step_bisection_gives_the_bits_of_eval() {
-        use rand::{Rng, SeedableRng};
+        use rand::SeedableRng;
         fn reference(s: &ClosedSpline, max: f64) -> Vec<[f64; 2]> {
             let count = ((s.length() / max).ceil() as usize).max(3);
             let base = s.sample_vec(count);
@@ -822,14 +836,8 @@ mod max_step_tests {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
         let mut bisected = 0;
         for case in 0..300 {
-            let n = rng.random_range(3..60);
-            let scale = 10f64.powi(rng.random_range(-2..4));
-            let mut p: Vec<[f64; 2]> = (0..n)
-                .map(|_| [rng.random::<f64>() * scale, rng.random::<f64>() * scale])
-                .collect();
-            if case % 4 == 0 {
-                p[1] = [p[0][0] + 1e-9 * scale, p[0][1]];
-            }
+            let p = super::tests::awkward_points(&mut rng, 3..60, -2..4, case % 4 == 0);
+            let n = p.len();
             let s = ClosedSpline::new(&p);
             for max in [s.length() / 997.0, s.length() / 50.3, s.length() / 7.0] {
                 let got = s.sample_max_step(max, usize::MAX / 2);
