@@ -1559,3 +1559,33 @@ fn a_missing_serial_device_is_named_in_the_error() {
     assert_eq!(bad.status.code(), Some(2), "{}", support::stderr(&bad));
     assert!(support::stderr(&bad).contains("serial:DEVICE:BAUD"));
 }
+
+/// A serial line with nothing answering on it (the far end of the pty pair is open, silent):
+/// no heartbeat within the timeout, exit 7, and the error says to check the baud rate.
+#[test]
+fn a_silent_serial_line_asks_about_the_baud_rate() {
+    let test = "a_silent_serial_line_asks_about_the_baud_rate";
+    let Some(pty) = PtyPair::new(test) else {
+        return;
+    };
+    let dir = support::tempdir();
+    let mission = small_waypoints(dir.path());
+    let url = format!("serial:{}:57600", pty.end("gcs").display());
+    let out = run_with_deadline(
+        Command::new(support::bin()).args([
+            "upload",
+            mission.to_str().unwrap(),
+            "--url",
+            &url,
+            "--heartbeat-timeout",
+            "1",
+        ]),
+        Duration::from_secs(30),
+    );
+    assert_eq!(out.status.code(), Some(7), "{}", support::stderr(&out));
+    let err = support::stderr(&out);
+    assert!(
+        err.contains("no autopilot heartbeat") && err.contains("baud rate"),
+        "{err}"
+    );
+}

@@ -111,6 +111,22 @@ pub fn autopilot_firmware(autopilot: u8, mav_type: u8) -> Option<Firmware> {
     }
 }
 
+/// What to check when no heartbeat came over `url`.
+fn heartbeat_hint(url: &LinkUrl) -> &'static str {
+    use super::url::Mode;
+    match url.mode {
+        Mode::UdpIn => {
+            "is the vehicle sending to this address? for udpin the vehicle must send to us"
+        }
+        Mode::UdpOut | Mode::TcpOut => "is the vehicle on this address?",
+        Mode::Serial { .. } => {
+            "is the baud rate the vehicle's? telemetry radios usually run at 57600, USB \
+             autopilots at 115200, and at a wrong rate nothing parses; is another program \
+             holding the port?"
+        }
+    }
+}
+
 /// What to check when opening `url` failed with `e` (serial devices: missing or not ours).
 fn connect_hint(url: &LinkUrl, e: &std::io::Error) -> String {
     if !matches!(url.mode, super::url::Mode::Serial { .. }) {
@@ -142,6 +158,7 @@ impl Link {
         .map_err(|_| LinkError::NoHeartbeat {
             url: url.to_string(),
             waited: opts.heartbeat_timeout,
+            hint: heartbeat_hint(url),
         })?
         .map_err(|error| LinkError::Connect {
             url: url.to_string(),
@@ -237,6 +254,7 @@ impl Link {
                     return Err(LinkError::NoHeartbeat {
                         url: self.url.to_string(),
                         waited: opts.heartbeat_timeout,
+                        hint: heartbeat_hint(&self.url),
                     })
                 }
                 Ok(None) => {

@@ -65,12 +65,14 @@ pub enum LinkError {
         hint: String,
     },
     /// No autopilot heartbeat arrived.
-    #[error("{url}: no autopilot heartbeat within {waited:?} (is the vehicle on this address? for udpin the vehicle must send to us)")]
+    #[error("{url}: no autopilot heartbeat within {waited:?} ({hint})")]
     NoHeartbeat {
         /// The address.
         url: String,
         /// How long we waited.
         waited: Duration,
+        /// What to check, for this kind of address.
+        hint: &'static str,
     },
     /// The connection closed (TCP peer went away).
     #[error("{url}: connection closed")]
