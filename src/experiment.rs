@@ -589,6 +589,34 @@ pub struct Summary {
     pub wall_seconds: f64,
     /// Rayon threads used.
     pub threads: usize,
+    /// The processor the wall time was measured on (`/proc/cpuinfo`'s model name and
+    /// bogomips; empty where that is not available), so that wall times can be compared.
+    #[serde(default)]
+    pub cpu: String,
+}
+
+/// The processor's model name and bogomips from `/proc/cpuinfo` (Linux), e.g.
+/// `Intel(R) Xeon(R) Processor, 5199.99 bogomips`; empty elsewhere.
+pub fn cpu_description() -> String {
+    let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") else {
+        return String::new();
+    };
+    let field = |name: &str| {
+        info.lines()
+            .find(|l| {
+                l.split(':')
+                    .next()
+                    .is_some_and(|k| k.trim().eq_ignore_ascii_case(name))
+            })
+            .and_then(|l| l.split_once(':'))
+            .map(|(_, v)| v.trim().to_string())
+    };
+    match (field("model name"), field("bogomips")) {
+        (Some(m), Some(b)) => format!("{m}, {b} bogomips"),
+        (Some(m), None) => m,
+        (None, Some(b)) => format!("{b} bogomips"),
+        (None, None) => String::new(),
+    }
 }
 
 /// Closest distance from `p` to the segment `a -> b`.
@@ -830,6 +858,7 @@ pub fn summarise(
         ranking,
         wall_seconds,
         threads: rayon::current_num_threads(),
+        cpu: cpu_description(),
     }
 }
 
@@ -1004,6 +1033,17 @@ mod tests {
             .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
             .collect();
         assert!(leftovers.is_empty(), "temporary files left behind");
+    }
+
+    /// Where the kernel describes the processor, the summary names it.
+    #[test]
+    fn the_cpu_is_described_where_linux_says_what_it_is() {
+        let d = cpu_description();
+        if std::fs::read_to_string("/proc/cpuinfo")
+            .is_ok_and(|i| i.to_ascii_lowercase().contains("bogomips"))
+        {
+            assert!(d.contains("bogomips"), "{d:?}");
+        }
     }
 
     #[test]
