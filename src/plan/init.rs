@@ -324,8 +324,9 @@ pub fn initial_population(
     let mut base_genome = eval.normalise(&baseline);
     let mut baseline = baseline;
     if polished && s.local_search > 0 {
-        // GA_5 beyond the paper: the repaired baseline is polished with the planner's pattern
-        // search (half its post-GA budget) before the GA starts; its evaluations count. The
+        // GA_5 beyond the paper (and GA_2..GA_4 with `polish_every_start`, an ablation): the
+        // repaired baseline is polished with the planner's pattern search (half its post-GA
+        // budget) before the GA starts; its evaluations count. The
         // paper's operators rarely improve a feasible start that threads between hills (its
         // children collide), so without this GA_5 kept the ordered tour's length and sharp
         // turns wherever the repair left them (rural-2: f 1270 against GA_2's final 911).
