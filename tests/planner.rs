@@ -1167,6 +1167,39 @@ fn readers_missing(test: &str, out: &std::process::Output) -> bool {
     false
 }
 
+/// A plane's bare plan on the bundled tile says which take-off headings clear the terrain, and
+/// a pitch outside (0, 90) degrees is refused before anything is written.
+#[test]
+fn plane_plan_reports_its_climb_out_headings() {
+    let dir = support::tempdir();
+    let out_dir = dir.path().join("out");
+    let out = out_dir.to_str().unwrap();
+    let o = support::run(&["plan", "--vehicle", "plane", "--seed", "3", "--out", out]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let err = support::stderr(&o);
+    assert!(
+        err.contains("take-off climb at 15 deg pitch reaches the flight altitude"),
+        "{err}"
+    );
+    let bad = dir.path().join("bad");
+    let o = support::run(&[
+        "plan",
+        "--vehicle",
+        "plane",
+        "--takeoff-pitch",
+        "95",
+        "--out",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        support::stderr(&o).contains("--takeoff-pitch"),
+        "{}",
+        support::stderr(&o)
+    );
+    assert!(!bad.join("mission.plan").exists());
+}
+
 #[test]
 fn plan_refuses_bad_numbers_before_reading_files() {
     let dir = support::tempdir();

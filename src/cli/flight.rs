@@ -89,6 +89,10 @@ pub struct FlightOpts {
     /// Hover speed, m/s [default: 5].
     #[arg(long, value_name = "M/S")]
     pub hover_speed: Option<f64>,
+    /// A plane's take-off pitch, degrees (NAV_TAKEOFF param1; the climb-out is checked on
+    /// every heading at it) [default: 15].
+    #[arg(long, value_name = "DEG")]
+    pub takeoff_pitch: Option<f64>,
 }
 
 /// Parse `LAT,LON`.
@@ -138,6 +142,7 @@ impl FlightOpts {
             }),
             cruise_speed: self.cruise_speed.unwrap_or(d.cruise_speed),
             hover_speed: self.hover_speed.unwrap_or(d.hover_speed),
+            takeoff_pitch: self.takeoff_pitch.unwrap_or(d.takeoff_pitch),
             ..d
         })
     }
@@ -313,6 +318,9 @@ pub fn after_plan(
 
     let mission = built.mission.clone();
     write_checked(route, &mission, out)?;
+    if let Some(c) = &built.climb_out {
+        eprintln!("{}", c.describe());
+    }
 
     let min = report
         .min_clearance

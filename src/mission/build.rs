@@ -176,6 +176,128 @@ pub struct Built {
     pub min_clearance: f64,
     /// Largest horizontal deviation of the spline from its legs, metres.
     pub max_deviation: f64,
+    /// A plane's take-off climb: the headings on which it clears the terrain (`None` for
+    /// other vehicles, which climb vertically above home).
+    pub climb_out: Option<ClimbOut>,
+}
+
+/// The headings on which a plane's take-off climb from home clears the terrain (beyond the
+/// paper). NAV_TAKEOFF climbs on the heading the plane happens to point, at least at its
+/// pitch, to the flight altitude; the mission cannot choose the heading, so every heading
+/// is tried and the clear ones are reported for the pilot to take off on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClimbOut {
+    /// The climb's pitch, degrees (NAV_TAKEOFF's minimum pitch).
+    pub pitch_deg: f64,
+    /// Horizontal distance of the climb to the take-off altitude, metres.
+    pub distance: f64,
+    /// For each heading `k * 360 / n` degrees (clockwise from north), whether it is clear.
+    pub clear: Vec<bool>,
+}
+
+impl ClimbOut {
+    /// Headings checked, degrees apart.
+    pub const STEP_DEG: f64 = 5.0;
+
+    /// The clear headings as sectors `[from, to]` in degrees, clockwise (a sector across north
+    /// has `from > to`); one `[0, 360]` when every heading is clear.
+    pub fn sectors(&self) -> Vec<[f64; 2]> {
+        let n = self.clear.len();
+        if self.clear.iter().all(|&c| c) {
+            return vec![[0.0, 360.0]];
+        }
+        let step = 360.0 / n as f64;
+        // Start just after a blocked heading, so no sector is split at the start.
+        let start = (0..n).find(|&k| !self.clear[k]).map_or(0, |k| k + 1);
+        let mut out = Vec::new();
+        let mut run: Option<usize> = None;
+        for o in 0..n {
+            let k = (start + o) % n;
+            match (self.clear[k], run) {
+                (true, None) => run = Some(k),
+                (false, Some(a)) => {
+                    out.push([a as f64 * step, ((k + n - 1) % n) as f64 * step]);
+                    run = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(a) = run {
+            out.push([a as f64 * step, ((start + n - 1) % n) as f64 * step]);
+        }
+        out
+    }
+
+    /// One line for the pilot.
+    pub fn describe(&self) -> String {
+        let what = format!(
+            "take-off climb at {:.0} deg pitch reaches the flight altitude {:.0} m from home",
+            self.pitch_deg, self.distance
+        );
+        let sectors = self.sectors();
+        if sectors.is_empty() {
+            format!(
+                "WARNING: {what}, and no heading clears the terrain on the way; take off \
+                 elsewhere (--home) or climb over home first"
+            )
+        } else if self.clear.iter().all(|&c| c) {
+            format!("{what}; every heading clears the terrain")
+        } else {
+            let list: Vec<String> = sectors
+                .iter()
+                .map(|[a, b]| {
+                    if (a - b).abs() < 1e-9 {
+                        format!("{a:03.0}")
+                    } else {
+                        format!("{a:03.0}-{b:03.0}")
+                    }
+                })
+                .collect();
+            format!(
+                "{what}; it clears the terrain only on headings {} deg (each range clockwise; take \
+                 off on one of them)",
+                list.join(", ")
+            )
+        }
+    }
+}
+
+/// The take-off climb from `home` (ground `home_ground`) to `alt` AMSL at `pitch_deg`, on
+/// every heading [`ClimbOut::STEP_DEG`] apart, sampled every half terrain cell: a heading is
+/// clear when the ground stays below the climb line by `min(sd, climb / 2)` (the margin grows
+/// from nothing at the start of the climb to the clearance, as an obstacle clearance surface
+/// lies below the climb gradient). Ground off the DEM or over a void blocks the heading.
+pub fn climb_out(
+    terrain: &dyn Terrain,
+    home: [f64; 2],
+    home_ground: f64,
+    alt: f64,
+    pitch_deg: f64,
+    sd: f64,
+) -> ClimbOut {
+    let tan = pitch_deg.to_radians().tan().max(1e-6);
+    let distance = ((alt - home_ground) / tan).max(0.0);
+    let step = (terrain.cell_size() * 0.5).max(1e-3);
+    let n = (360.0 / ClimbOut::STEP_DEG).round() as usize;
+    let samples = (distance / step).ceil() as usize;
+    let clear = (0..n)
+        .map(|k| {
+            let th = (k as f64 * ClimbOut::STEP_DEG).to_radians();
+            let dir = [th.sin(), th.cos()];
+            (1..=samples).all(|i| {
+                let r = (i as f64 * step).min(distance);
+                let climb = r * tan;
+                terrain
+                    .height(home[0] + r * dir[0], home[1] + r * dir[1])
+                    .is_some_and(|g| g <= home_ground + climb - sd.min(0.5 * climb))
+            })
+        })
+        .collect();
+    ClimbOut {
+        pitch_deg,
+        distance,
+        clear,
+    }
 }
 
 fn mid(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
@@ -291,6 +413,12 @@ fn validate(route: &PlannedRoute, opts: &BuildOptions) -> Result<(), BuildError>
         if !(v.is_finite() && v > 0.0) {
             return bad(format!("{name} must be > 0, got {v}"));
         }
+    }
+    if !(opts.takeoff_pitch.is_finite() && opts.takeoff_pitch > 0.0 && opts.takeoff_pitch < 90.0) {
+        return bad(format!(
+            "--takeoff-pitch must be between 0 and 90 degrees, got {}",
+            opts.takeoff_pitch
+        ));
     }
     if !(opts.margin.is_finite() && opts.margin >= 0.0) {
         return bad(format!(
@@ -610,6 +738,16 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
         tour: tour.start + 1..tour.end + 1,
         min_clearance,
         max_deviation: max_dev,
+        climb_out: (opts.vehicle == Vehicle::Plane).then(|| {
+            climb_out(
+                terrain,
+                home_xy,
+                home_ground,
+                alts[0],
+                opts.takeoff_pitch,
+                sd,
+            )
+        }),
     })
 }
 
@@ -994,6 +1132,99 @@ mod tests {
         assert!(
             matches!(px4, Err(BuildError::Unsupported { .. })),
             "{px4:?}"
+        );
+    }
+
+    /// A plane's climb-out: every heading on flat ground, all but the ones toward a hill north
+    /// of home, none inside a ring of hills; copters (vertical climb) get none.
+    #[test]
+    fn plane_climb_out_reports_the_clear_headings() {
+        let home = [1000.0, 0.0];
+        let flat_out = climb_out(&flat(), home, 2500.0, 3000.0, 15.0, 50.0);
+        approx::assert_abs_diff_eq!(
+            flat_out.distance,
+            500.0 / 15f64.to_radians().tan(),
+            epsilon = 1e-9
+        );
+        assert_eq!(flat_out.clear.len(), 72);
+        assert_eq!(flat_out.sectors(), vec![[0.0, 360.0]]);
+        assert!(flat_out.describe().contains("every heading clears"));
+
+        let north = Hills {
+            base: 2500.0,
+            hills: vec![(1000.0, 800.0, 400.0, 150.0)],
+            half: 3000.0,
+        };
+        let c = climb_out(&north, home, 2500.0, 3000.0, 15.0, 50.0);
+        assert!(
+            !c.clear[0] && c.clear[18] && c.clear[36] && c.clear[54],
+            "{:?}",
+            c.clear
+        );
+        let sectors = c.sectors();
+        assert_eq!(sectors.len(), 1, "{sectors:?}");
+        let [from, to] = sectors[0];
+        assert!(
+            from > 0.0 && from < 90.0 && to > 270.0 && to < 360.0,
+            "{sectors:?}"
+        );
+        assert!(
+            c.describe().contains("only on headings"),
+            "{}",
+            c.describe()
+        );
+        // Steeper than the hill needs: clear everywhere again.
+        let steep = climb_out(&north, home, 2500.0, 3000.0, 45.0, 50.0);
+        assert!(steep.clear.iter().all(|&k| k), "{:?}", steep.clear);
+
+        let ring = Hills {
+            base: 2500.0,
+            hills: (0..12)
+                .map(|k| {
+                    let a = k as f64 / 12.0 * std::f64::consts::TAU;
+                    (1000.0 + 700.0 * a.cos(), 700.0 * a.sin(), 400.0, 200.0)
+                })
+                .collect(),
+            half: 3000.0,
+        };
+        let none = climb_out(&ring, home, 2500.0, 3000.0, 15.0, 50.0);
+        assert!(none.sectors().is_empty());
+        assert!(
+            none.describe().starts_with("WARNING"),
+            "{}",
+            none.describe()
+        );
+
+        let r = route(&north, circle(1000.0, 400), vec![home]);
+        let plane = BuildOptions {
+            vehicle: Vehicle::Plane,
+            ..Default::default()
+        };
+        let built = build(&r, &plane).unwrap();
+        assert_eq!(built.climb_out.as_ref().map(|c| &c.clear), Some(&c.clear));
+        assert!(build(&r, &BuildOptions::default())
+            .unwrap()
+            .climb_out
+            .is_none());
+    }
+
+    /// Sectors wrap across north, and a single clear heading is a sector of its own.
+    #[test]
+    fn climb_out_sectors_wrap_across_north() {
+        let mut clear = vec![false; 72];
+        for k in [70, 71, 0, 1, 2, 20] {
+            clear[k] = true;
+        }
+        let c = ClimbOut {
+            pitch_deg: 15.0,
+            distance: 1000.0,
+            clear,
+        };
+        assert_eq!(c.sectors(), vec![[100.0, 100.0], [350.0, 10.0]]);
+        assert!(
+            c.describe().contains("100, 350-010 deg"),
+            "{}",
+            c.describe()
         );
     }
 
