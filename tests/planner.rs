@@ -1177,9 +1177,37 @@ fn plane_plan_reports_its_climb_out_headings() {
     let o = support::run(&["plan", "--vehicle", "plane", "--seed", "3", "--out", out]);
     assert!(o.status.success(), "{}", support::stderr(&o));
     let err = support::stderr(&o);
+    let line = err
+        .lines()
+        .find(|l| l.contains("take-off climb at 15 deg pitch reaches the flight altitude"))
+        .unwrap_or_else(|| panic!("{err}"))
+        .to_string();
+    // `check` finds the same headings in the written file, on the DEM in latitude/longitude.
+    let mission = out_dir.join("mission.plan");
+    let tile = support::bundled_tile();
+    let c = support::run(&[
+        "check",
+        mission.to_str().unwrap(),
+        "--dem",
+        tile.to_str().unwrap(),
+        "--clearance",
+        "50",
+        "--json",
+    ]);
+    assert_eq!(c.status.code(), Some(0), "{}", support::stdout(&c));
+    let v: serde_json::Value = serde_json::from_str(&support::stdout(&c)).unwrap();
+    let notes: Vec<&str> = v["notes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|n| n.as_str())
+        .collect();
+    let headings = |s: &str| s.split_once("; ").map(|(_, rest)| rest.to_string());
     assert!(
-        err.contains("take-off climb at 15 deg pitch reaches the flight altitude"),
-        "{err}"
+        notes
+            .iter()
+            .any(|n| n.starts_with("take-off climb") && headings(n) == headings(&line)),
+        "plan said {line:?}; check said {notes:?}"
     );
     let bad = dir.path().join("bad");
     let o = support::run(&[

@@ -275,9 +275,30 @@ pub fn climb_out(
     pitch_deg: f64,
     sd: f64,
 ) -> ClimbOut {
+    climb_out_on(
+        |p| terrain.height(p[0], p[1]),
+        terrain.cell_size() * 0.5,
+        home,
+        home_ground,
+        alt,
+        pitch_deg,
+        sd,
+    )
+}
+
+/// [`climb_out`] on any ground `height` (local metres), sampled every `step` metres.
+pub fn climb_out_on(
+    height: impl Fn([f64; 2]) -> Option<f64>,
+    step: f64,
+    home: [f64; 2],
+    home_ground: f64,
+    alt: f64,
+    pitch_deg: f64,
+    sd: f64,
+) -> ClimbOut {
     let tan = pitch_deg.to_radians().tan().max(1e-6);
     let distance = ((alt - home_ground) / tan).max(0.0);
-    let step = (terrain.cell_size() * 0.5).max(1e-3);
+    let step = step.max(1e-3);
     let n = (360.0 / ClimbOut::STEP_DEG).round() as usize;
     let samples = (distance / step).ceil() as usize;
     let clear = (0..n)
@@ -287,8 +308,7 @@ pub fn climb_out(
             (1..=samples).all(|i| {
                 let r = (i as f64 * step).min(distance);
                 let climb = r * tan;
-                terrain
-                    .height(home[0] + r * dir[0], home[1] + r * dir[1])
+                height([home[0] + r * dir[0], home[1] + r * dir[1]])
                     .is_some_and(|g| g <= home_ground + climb - sd.min(0.5 * climb))
             })
         })

@@ -236,8 +236,8 @@ pub fn flown_path(
 
     if mission.vehicle == crate::mission::Vehicle::Plane {
         notes.push(
-            "fixed wing: the takeoff climb-out is modelled as vertical at home; the real climb \
-             runs ahead along the runway heading, so check that corridor separately"
+            "fixed wing: the legs start from the top of a vertical climb at home; the real \
+             climb runs ahead on the take-off heading, checked on every heading below"
                 .into(),
         );
     }
@@ -544,6 +544,51 @@ impl CheckReport {
     }
 }
 
+/// A plane's climb-out from home (the ground point first in `pts`) to the takeoff's altitude,
+/// on every heading ([`crate::mission::build::climb_out_on`]), as a note for the pilot; the
+/// pitch is the NAV_TAKEOFF's param1 (15 deg when unset).
+fn plane_climb_out(
+    mission: &Mission,
+    dem: &dyn GeoTerrain,
+    pts: &[FlownPoint],
+    sd: f64,
+    step: f64,
+) -> Vec<String> {
+    let (Some(home), Some(top)) = (
+        pts.first().filter(|p| p.item.is_none()),
+        pts.iter().find(|p| p.takeoff_climb),
+    ) else {
+        return Vec::new();
+    };
+    let takeoff = mission
+        .items
+        .iter()
+        .find(|it| it.command == cmd::NAV_TAKEOFF);
+    let mut notes = Vec::new();
+    let pitch = match takeoff.map(|it| it.params[0]) {
+        Some(p) if p.is_finite() && p > 0.0 && p < 90.0 => p,
+        _ => {
+            notes.push("the takeoff sets no pitch: the climb-out is checked at 15 deg".into());
+            15.0
+        }
+    };
+    let frame = LocalFrame::new(home.lat, home.lon);
+    let c = crate::mission::build::climb_out_on(
+        |p| {
+            let (lat, lon) = frame.to_geo(p);
+            dem.elevation(lat, lon)
+        },
+        step,
+        [0.0, 0.0],
+        home.alt,
+        top.alt,
+        pitch,
+        sd,
+    );
+    notes.push(c.describe());
+    notes
+}
+
 /// Horizontal leg geometry in a local frame at the leg's start.
 fn leg_len(a: &FlownPoint, b: &FlownPoint) -> f64 {
     let f = LocalFrame::new(a.lat, a.lon);
@@ -581,6 +626,9 @@ pub fn check(
     let pts = flown_path(mission, dem, &mut notes)?;
     let sd = opts.clearance;
     let step = (dem.cell_m() * 0.5).max(0.01);
+    if mission.vehicle == crate::mission::Vehicle::Plane {
+        notes.extend(plane_climb_out(mission, dem, &pts, sd, step));
+    }
 
     let mut legs = Vec::new();
     let mut violations = Vec::new();
