@@ -262,40 +262,48 @@ impl ClimbOut {
     }
 }
 
-/// The take-off climb from `home` (ground `home_ground`) to `alt` AMSL at `pitch_deg`, on
-/// every heading [`ClimbOut::STEP_DEG`] apart, sampled every half terrain cell: a heading is
-/// clear when the ground stays below the climb line by `min(sd, climb / 2)` (the margin grows
+/// The take-off `climb` ([`Climb`]) on every heading [`ClimbOut::STEP_DEG`] apart, sampled
+/// every half terrain cell: a heading is clear when the ground stays below the climb line by
+/// `min(clearance, climb so far / 2)` (the margin grows
 /// from nothing at the start of the climb to the clearance, as an obstacle clearance surface
 /// lies below the climb gradient). Ground off the DEM or over a void blocks the heading.
-pub fn climb_out(
-    terrain: &dyn Terrain,
-    home: [f64; 2],
-    home_ground: f64,
-    alt: f64,
-    pitch_deg: f64,
-    sd: f64,
-) -> ClimbOut {
+pub fn climb_out(terrain: &dyn Terrain, climb: &Climb) -> ClimbOut {
     climb_out_on(
         |p| terrain.height(p[0], p[1]),
         terrain.cell_size() * 0.5,
-        home,
-        home_ground,
-        alt,
-        pitch_deg,
-        sd,
+        climb,
     )
+}
+
+/// A take-off climb: from `home` (local metres, ground `home_ground` AMSL) to `alt` AMSL at
+/// `pitch_deg`, keeping `clearance` once the climb has gained twice that.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Climb {
+    /// Where it starts, local metres.
+    pub home: [f64; 2],
+    /// Ground at home, metres AMSL.
+    pub home_ground: f64,
+    /// The take-off altitude, metres AMSL.
+    pub alt: f64,
+    /// Pitch, degrees.
+    pub pitch_deg: f64,
+    /// Required clearance, metres.
+    pub clearance: f64,
 }
 
 /// [`climb_out`] on any ground `height` (local metres), sampled every `step` metres.
 pub fn climb_out_on(
     height: impl Fn([f64; 2]) -> Option<f64>,
     step: f64,
-    home: [f64; 2],
-    home_ground: f64,
-    alt: f64,
-    pitch_deg: f64,
-    sd: f64,
+    climb: &Climb,
 ) -> ClimbOut {
+    let Climb {
+        home,
+        home_ground,
+        alt,
+        pitch_deg,
+        clearance: sd,
+    } = *climb;
     let tan = pitch_deg.to_radians().tan().max(1e-6);
     let distance = ((alt - home_ground) / tan).max(0.0);
     let step = step.max(1e-3);
@@ -759,14 +767,14 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
         min_clearance,
         max_deviation: max_dev,
         climb_out: (opts.vehicle == Vehicle::Plane).then(|| {
-            climb_out(
-                terrain,
-                home_xy,
+            let climb = Climb {
+                home: home_xy,
                 home_ground,
-                alts[0],
-                opts.takeoff_pitch,
-                sd,
-            )
+                alt: alts[0],
+                pitch_deg: opts.takeoff_pitch,
+                clearance: sd,
+            };
+            climb_out(terrain, &climb)
         }),
     })
 }
@@ -1160,7 +1168,14 @@ mod tests {
     #[test]
     fn plane_climb_out_reports_the_clear_headings() {
         let home = [1000.0, 0.0];
-        let flat_out = climb_out(&flat(), home, 2500.0, 3000.0, 15.0, 50.0);
+        let climb = |pitch_deg: f64| Climb {
+            home,
+            home_ground: 2500.0,
+            alt: 3000.0,
+            pitch_deg,
+            clearance: 50.0,
+        };
+        let flat_out = climb_out(&flat(), &climb(15.0));
         approx::assert_abs_diff_eq!(
             flat_out.distance,
             500.0 / 15f64.to_radians().tan(),
@@ -1175,7 +1190,7 @@ mod tests {
             hills: vec![(1000.0, 800.0, 400.0, 150.0)],
             half: 3000.0,
         };
-        let c = climb_out(&north, home, 2500.0, 3000.0, 15.0, 50.0);
+        let c = climb_out(&north, &climb(15.0));
         assert!(
             !c.clear[0] && c.clear[18] && c.clear[36] && c.clear[54],
             "{:?}",
@@ -1194,7 +1209,7 @@ mod tests {
             c.describe()
         );
         // Steeper than the hill needs: clear everywhere again.
-        let steep = climb_out(&north, home, 2500.0, 3000.0, 45.0, 50.0);
+        let steep = climb_out(&north, &climb(45.0));
         assert!(steep.clear.iter().all(|&k| k), "{:?}", steep.clear);
 
         let ring = Hills {
@@ -1207,7 +1222,7 @@ mod tests {
                 .collect(),
             half: 3000.0,
         };
-        let none = climb_out(&ring, home, 2500.0, 3000.0, 15.0, 50.0);
+        let none = climb_out(&ring, &climb(15.0));
         assert!(none.sectors().is_empty());
         assert!(
             none.describe().starts_with("WARNING"),

@@ -579,11 +579,13 @@ fn plane_climb_out(
             dem.elevation(lat, lon)
         },
         step,
-        [0.0, 0.0],
-        home.alt,
-        top.alt,
-        pitch,
-        sd,
+        &crate::mission::build::Climb {
+            home: [0.0, 0.0],
+            home_ground: home.alt,
+            alt: top.alt,
+            pitch_deg: pitch,
+            clearance: sd,
+        },
     );
     notes.push(c.describe());
     notes
