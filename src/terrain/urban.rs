@@ -89,6 +89,16 @@ pub struct UrbanTerrain {
     range: (f64, f64),
 }
 
+/// Whether the segment `a -> b` touches the closed rectangle `f` (its bounding box first).
+#[inline]
+fn touches(f: &Rect, a: [f64; 2], b: [f64; 2]) -> bool {
+    f.x_max >= a[0].min(b[0])
+        && f.x_min <= a[0].max(b[0])
+        && f.y_max >= a[1].min(b[1])
+        && f.y_min <= a[1].max(b[1])
+        && segment_hits_rect(a, b, f)
+}
+
 /// Clip the segment `a -> b` against a closed rectangle (Liang-Barsky): true when they share a
 /// point.
 pub fn segment_hits_rect(a: [f64; 2], b: [f64; 2], r: &Rect) -> bool {
@@ -122,6 +132,44 @@ pub fn segment_hits_rect(a: [f64; 2], b: [f64; 2], r: &Rect) -> bool {
 }
 
 impl UrbanTerrain {
+    /// Visit the prisms that may meet the segment `a -> b` (a prism may come more than once)
+    /// until `visit` returns true; whether it did, or `None` when an end is outside the
+    /// bounds. A short segment (the planner's path pieces) visits only the prisms of the
+    /// buckets its bounding box meets (each bucket lists every prism whose footprint meets
+    /// it), a long one every prism.
+    fn visit_near_segment(
+        &self,
+        a: [f64; 2],
+        b: [f64; 2],
+        mut visit: impl FnMut(&Prism) -> bool,
+    ) -> Option<bool> {
+        let r = self.bounds();
+        if !r.contains(a[0], a[1]) || !r.contains(b[0], b[1]) {
+            return None;
+        }
+        let idx = |v: f64| bucket_index(v, self.bucket, self.nb);
+        let (c0, c1) = (idx(a[0].min(b[0])), idx(a[0].max(b[0])));
+        let (r0, r1) = (idx(a[1].min(b[1])), idx(a[1].max(b[1])));
+        if (c1 - c0 + 1) * (r1 - r0 + 1) <= 16 {
+            for row in r0..=r1 {
+                for col in c0..=c1 {
+                    for &k in &self.buckets[row * self.nb + col] {
+                        if visit(&self.prisms[k as usize]) {
+                            return Some(true);
+                        }
+                    }
+                }
+            }
+        } else {
+            for p in &self.prisms {
+                if visit(p) {
+                    return Some(true);
+                }
+            }
+        }
+        Some(false)
+    }
+
     /// Build the terrain of `spec`.
     pub fn new(spec: UrbanSpec) -> Self {
         let mut spec = spec;
@@ -227,78 +275,25 @@ impl Terrain for UrbanTerrain {
 
     /// Exact: the tallest prism whose closed footprint the segment touches (0 if none).
     fn max_height_on_segment(&self, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
-        let r = self.bounds();
-        if !r.contains(a[0], a[1]) || !r.contains(b[0], b[1]) {
-            return None;
-        }
-        let lo = [a[0].min(b[0]), a[1].min(b[1])];
-        let hi = [a[0].max(b[0]), a[1].max(b[1])];
         let mut best = 0.0_f64;
-        let mut consider = |p: &Prism| {
-            let f = &p.footprint;
-            if p.height > best
-                && f.x_max >= lo[0]
-                && f.x_min <= hi[0]
-                && f.y_max >= lo[1]
-                && f.y_min <= hi[1]
-                && segment_hits_rect(a, b, f)
-            {
+        self.visit_near_segment(a, b, |p| {
+            if p.height > best && touches(&p.footprint, a, b) {
                 best = p.height;
             }
-        };
-        let idx = |v: f64| bucket_index(v, self.bucket, self.nb);
-        let (c0, c1, r0, r1) = (idx(lo[0]), idx(hi[0]), idx(lo[1]), idx(hi[1]));
-        if (c1 - c0 + 1) * (r1 - r0 + 1) <= 16 {
-            // Short segment (the planner's path pieces): only the prisms of the buckets its
-            // bounding box meets (each bucket lists every prism whose footprint meets it).
-            for row in r0..=r1 {
-                for col in c0..=c1 {
-                    for &k in &self.buckets[row * self.nb + col] {
-                        consider(&self.prisms[k as usize]);
-                    }
-                }
-            }
-        } else {
-            self.prisms.iter().for_each(consider);
-        }
+            false
+        })?;
         Some(best)
     }
 
     /// [`Self::max_height_on_segment`] `> limit`, looking only at the prisms taller than
     /// `limit` and stopping at the first one the segment meets.
     fn rises_above_on_segment(&self, a: [f64; 2], b: [f64; 2], limit: f64) -> bool {
-        let r = self.bounds();
-        if !r.contains(a[0], a[1]) || !r.contains(b[0], b[1]) {
-            return true;
-        }
         // The ground between the prisms is at 0.
-        if 0.0 > limit {
-            return true;
-        }
-        let lo = [a[0].min(b[0]), a[1].min(b[1])];
-        let hi = [a[0].max(b[0]), a[1].max(b[1])];
-        let hits = |p: &Prism| {
-            let f = &p.footprint;
-            p.height > limit
-                && f.x_max >= lo[0]
-                && f.x_min <= hi[0]
-                && f.y_max >= lo[1]
-                && f.y_min <= hi[1]
-                && segment_hits_rect(a, b, f)
-        };
-        let idx = |v: f64| bucket_index(v, self.bucket, self.nb);
-        let (c0, c1, r0, r1) = (idx(lo[0]), idx(hi[0]), idx(lo[1]), idx(hi[1]));
-        if (c1 - c0 + 1) * (r1 - r0 + 1) <= 16 {
-            (r0..=r1).any(|row| {
-                (c0..=c1).any(|col| {
-                    self.buckets[row * self.nb + col]
-                        .iter()
-                        .any(|&k| hits(&self.prisms[k as usize]))
-                })
-            })
-        } else {
-            self.prisms.iter().any(hits)
-        }
+        let ground = 0.0 > limit;
+        ground
+            || self
+                .visit_near_segment(a, b, |p| p.height > limit && touches(&p.footprint, a, b))
+                .unwrap_or(true)
     }
 
     /// Vertical walls: resampling them would make the walls lean.
