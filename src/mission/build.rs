@@ -124,6 +124,49 @@ impl Default for BuildOptions {
     }
 }
 
+impl BuildOptions {
+    /// The checks the options pass on their own, before any route exists (a caller can run
+    /// them before planning, so a bad flag costs no plan and writes nothing); [`build`] runs
+    /// them too.
+    pub fn validate(&self) -> Result<(), BuildError> {
+        let bad = |reason: String| Err(BuildError::BadInput { reason });
+        if !(self.max_deviation.is_finite() && self.max_deviation > 0.0) {
+            return bad(format!(
+                "--max-deviation must be > 0, got {}",
+                self.max_deviation
+            ));
+        }
+        for (name, v) in [
+            ("--cruise-speed", self.cruise_speed),
+            ("--hover-speed", self.hover_speed),
+            ("--climb-rate", self.climb_rate),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{name} must be > 0, got {v}"));
+            }
+        }
+        if !(self.takeoff_pitch.is_finite()
+            && self.takeoff_pitch > 0.0
+            && self.takeoff_pitch < 90.0)
+        {
+            return bad(format!(
+                "--takeoff-pitch must be between 0 and 90 degrees, got {}",
+                self.takeoff_pitch
+            ));
+        }
+        if !(self.margin.is_finite() && self.margin >= 0.0) {
+            return bad(format!(
+                "the build margin must be >= 0, got {}",
+                self.margin
+            ));
+        }
+        if self.terrain_follow.is_some() && !(self.max_leg.is_finite() && self.max_leg > 0.0) {
+            return bad(format!("the longest leg must be > 0, got {}", self.max_leg));
+        }
+        Ok(())
+    }
+}
+
 /// Why no mission was built.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -203,12 +246,13 @@ impl ClimbOut {
     /// has `from > to`); one `[0, 360]` when every heading is clear.
     pub fn sectors(&self) -> Vec<[f64; 2]> {
         let n = self.clear.len();
-        if self.clear.iter().all(|&c| c) {
+        let Some(blocked) = self.clear.iter().position(|&c| !c) else {
             return vec![[0.0, 360.0]];
-        }
+        };
         let step = 360.0 / n as f64;
-        // Start just after a blocked heading, so no sector is split at the start.
-        let start = (0..n).find(|&k| !self.clear[k]).map_or(0, |k| k + 1);
+        // Start just after a blocked heading and end on it, so every sector closes in the
+        // loop and none is split at the start.
+        let start = blocked + 1;
         let mut out = Vec::new();
         let mut run: Option<usize> = None;
         for o in 0..n {
@@ -221,9 +265,6 @@ impl ClimbOut {
                 }
                 _ => {}
             }
-        }
-        if let Some(a) = run {
-            out.push([a as f64 * step, ((start + n - 1) % n) as f64 * step]);
         }
         out
     }
@@ -264,9 +305,9 @@ impl ClimbOut {
 
 /// The take-off `climb` ([`Climb`]) on every heading [`ClimbOut::STEP_DEG`] apart, sampled
 /// every half terrain cell: a heading is clear when the ground stays below the climb line by
-/// `min(clearance, climb so far / 2)` (the margin grows
-/// from nothing at the start of the climb to the clearance, as an obstacle clearance surface
-/// lies below the climb gradient). Ground off the DEM or over a void blocks the heading.
+/// `min(clearance, climb so far / 2)` (the margin grows from nothing at the start of the climb
+/// to the clearance, as an obstacle clearance surface lies below the climb gradient). Ground
+/// off the DEM or over a void blocks the heading.
 pub fn climb_out(terrain: &dyn Terrain, climb: &Climb) -> ClimbOut {
     climb_out_on(
         |p| terrain.height(p[0], p[1]),
@@ -427,42 +468,13 @@ fn validate(route: &PlannedRoute, opts: &BuildOptions) -> Result<(), BuildError>
             route.radius
         ));
     }
-    if !(opts.max_deviation.is_finite() && opts.max_deviation > 0.0) {
-        return bad(format!(
-            "--max-deviation must be > 0, got {}",
-            opts.max_deviation
-        ));
-    }
-    for (name, v) in [
-        ("--cruise-speed", opts.cruise_speed),
-        ("--hover-speed", opts.hover_speed),
-        ("--climb-rate", opts.climb_rate),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return bad(format!("{name} must be > 0, got {v}"));
-        }
-    }
-    if !(opts.takeoff_pitch.is_finite() && opts.takeoff_pitch > 0.0 && opts.takeoff_pitch < 90.0) {
-        return bad(format!(
-            "--takeoff-pitch must be between 0 and 90 degrees, got {}",
-            opts.takeoff_pitch
-        ));
-    }
-    if !(opts.margin.is_finite() && opts.margin >= 0.0) {
-        return bad(format!(
-            "the build margin must be >= 0, got {}",
-            opts.margin
-        ));
-    }
+    opts.validate()?;
     if let Some(agl) = opts.terrain_follow {
         if !(agl.is_finite() && agl >= route.clearance) {
             return bad(format!(
                 "--terrain-follow {agl} m is below the clearance {} m",
                 route.clearance
             ));
-        }
-        if !(opts.max_leg.is_finite() && opts.max_leg > 0.0) {
-            return bad(format!("the longest leg must be > 0, got {}", opts.max_leg));
         }
     }
     if let Some(k) = route.order.iter().find(|&&k| k >= route.checkpoints.len()) {

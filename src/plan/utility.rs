@@ -765,9 +765,8 @@ impl Evaluator<'_> {
                         let b = g.cell(ws.path[kn]);
                         // The cache cells bound the piece's ground from above (voids read
                         // +infinity, above any limit): at or below the limit, so is the
-                        // exact answer.
-                        // A piece between neighbouring cells whose 3 x 3 is low is clear
-                        // without the walk.
+                        // exact answer. A piece between neighbouring cells whose 3 x 3 is low
+                        // is cleared without the walk.
                         let cached = match (a, b) {
                             (Some(ca), Some(cb)) if g.near_max(ca, cb) <= limit => limit,
                             (Some(ca), Some(cb)) => g.walk_max(ws.path[k], ws.path[kn], ca, cb),
