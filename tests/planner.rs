@@ -1168,7 +1168,7 @@ fn readers_missing(test: &str, out: &std::process::Output) -> bool {
 }
 
 /// A plane's bare plan on the bundled tile says which take-off headings clear the terrain, and
-/// a pitch outside (0, 90) degrees is refused before anything is written.
+/// a pitch outside (0, 90) degrees is refused before planning, so nothing is written.
 #[test]
 fn plane_plan_reports_its_climb_out_headings() {
     let dir = support::tempdir();
@@ -1225,7 +1225,9 @@ fn plane_plan_reports_its_climb_out_headings() {
         "{}",
         support::stderr(&o)
     );
-    assert!(!bad.join("mission.plan").exists());
+    // Refused before planning, with the input error's exit code: nothing at all is written.
+    assert_eq!(o.status.code(), Some(3));
+    assert!(!bad.exists(), "a bad flight flag wrote {}", bad.display());
 }
 
 #[test]

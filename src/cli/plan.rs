@@ -171,6 +171,10 @@ pub fn run(mut args: PlanArgs) -> CmdResult {
     // Numbers first: a NaN or out-of-range setting is refused before any file is read.
     let mut settings = args.settings();
     settings.validate().exit(Exit::BadInput)?;
+    args.flight
+        .build_options()?
+        .validate()
+        .exit(Exit::BadInput)?;
 
     let tiles = TileSet::open(&args.dem)
         .with_context(|| format!("opening DEM {}", show_paths(&args.dem)))
