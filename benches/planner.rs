@@ -165,7 +165,7 @@ fn main() {
     // 2. One plan: 40 checkpoints, GA_5, p = 20, G = 1000, all cores.
     for paper in [false, true] {
         let mut s = settings.clone().with_paper(paper);
-        s.stall_generations = None;
+        s = s.with_stall_generations(None);
         let p = Problem {
             terrain: &t,
             checkpoints: cps.clone(),

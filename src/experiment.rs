@@ -706,7 +706,7 @@ pub fn run_experiment(
         settings.generations = g;
     }
     settings = settings.with_paper(protocol.paper);
-    settings.polish_every_start = protocol.polish_all_starts;
+    settings = settings.with_polish_every_start(protocol.polish_all_starts);
     let problem = Problem {
         terrain: env.terrain.as_ref(),
         checkpoints: env.checkpoints.clone(),

@@ -852,7 +852,7 @@ fn every_aco_start_is_polished_only_when_asked() {
         (f, i.evaluations, i.population[0].genome.clone())
     };
     let mut all = s.clone();
-    all.polish_every_start = true;
+    all = all.with_polish_every_start(true);
     for m in [Method::Ga2, Method::Ga3, Method::Ga4] {
         let (plain, n0, _) = go(&s, m);
         let (polished, n1, _) = go(&all, m);

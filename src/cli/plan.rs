@@ -140,10 +140,10 @@ impl PlanArgs {
             s = s.with_length_unit(l);
         }
         s.mutation_every = self.mutation_every;
-        s.local_search = self.local_search;
-        s.detour = !self.no_detour;
         s.aco.iterations = self.aco_iterations;
-        s.with_paper(self.paper)
+        s.with_local_search(self.local_search)
+            .with_detour(!self.no_detour)
+            .with_paper(self.paper)
     }
 }
 
@@ -479,6 +479,7 @@ fn plan_json(
         "min_clearance_conservative_m": r.min_clearance_conservative,
         "evaluations": r.evaluations,
         "local_search_evaluations": r.local_search_evaluations,
+        "steps": r.steps,
         "generations": r.generations,
         "elapsed_s": elapsed,
     })

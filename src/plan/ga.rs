@@ -111,7 +111,9 @@ pub fn make_evaluator<'a>(
         x_max: bounds.x_max + mx,
         y_max: bounds.y_max + my,
     };
-    let heights = if !s.paper && !terrain.continuous() {
+    let improved = s.improvements();
+    let conservative = improved.is_some_and(|i| i.conservative);
+    let heights = if improved.is_some() && !terrain.continuous() {
         // Vertical walls (urban prisms): judge every path piece exactly against the walls.
         // A point count lets the optimiser graze a wall between its samples, and a resampled
         // cache makes walls lean; either passes paths that other samples of the same curve
@@ -125,8 +127,8 @@ pub fn make_evaluator<'a>(
         } else {
             Heights::Segments(terrain)
         }
-    } else if cache && !s.paper {
-        if s.conservative {
+    } else if cache && improved.is_some() {
+        if conservative {
             // Half a cell, as fine as the path samples: each piece touches at most four cache
             // cells, each holding the highest post of the DEM cells it meets.
             Heights::CellMax(CellMaxGrid::new(terrain, region, 0.5 * cell, 4_000_000))
@@ -139,7 +141,7 @@ pub fn make_evaluator<'a>(
             let step = if aligned { cell } else { 0.25 * cell };
             Heights::Grid(GridCache::new(terrain, region, step, 4_000_000, aligned))
         }
-    } else if s.conservative && !s.paper {
+    } else if conservative {
         Heights::Segments(terrain)
     } else {
         Heights::Direct(terrain)
@@ -171,7 +173,7 @@ pub fn make_evaluator<'a>(
 /// terrain, so a large DEM around a small survey does not dilute the search.
 pub fn domain(terrain: &dyn Terrain, checkpoints: &[[f64; 2]], s: &Settings) -> Rect {
     let tb = terrain.bounds();
-    if s.paper || checkpoints.is_empty() {
+    if s.is_paper() || checkpoints.is_empty() {
         return tb;
     }
     let mut b = Rect {
@@ -380,7 +382,7 @@ pub fn evolve(
         };
         observer(&rec);
         history.push(rec);
-        if let Some(limit) = s.stall_generations.filter(|_| !s.paper) {
+        if let Some(limit) = s.improvements().and_then(|i| i.stall_generations) {
             // Stalled: feasible, and less than STALL_GAIN relative gain over `limit` generations.
             if best.utility.feasible() && g >= limit {
                 let then = history[history.len() - 1 - limit].best_fitness;

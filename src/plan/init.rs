@@ -24,7 +24,7 @@ use super::fcm::fcm;
 use super::ga::Individual;
 use super::utility::{Evaluator, Workspace};
 use super::voronoi::voronoi_vertices;
-use super::{aco, stream, substream, Method, Problem, Settings, Utility};
+use super::{aco, stream, substream, AcoSettings, Method, Problem, Settings, Utility};
 use crate::terrain::Rect;
 
 /// An initial population and what building it cost.
@@ -110,7 +110,7 @@ fn d2(a: [f64; 2], b: [f64; 2]) -> f64 {
 /// height (eq. 27: `x_s3 > AL`; outside paper mode the filter is
 /// `x_s3 > AL - Sd`, matching what eq. 22 counts as collided).
 pub fn danger_points(problem: &Problem, s: &Settings, domain: &Rect) -> Vec<[f64; 2]> {
-    let limit = if s.paper {
+    let limit = if s.is_paper() {
         s.ceiling
     } else {
         s.ceiling - s.clearance
@@ -235,7 +235,12 @@ pub fn initial_population(
         );
     }
     let mut aco_rng = substream(seed, stream::ACO);
-    let order = aco::order(&problem.checkpoints, &s.aco, &mut aco_rng);
+    // The tour polish is an improvement: off in paper mode.
+    let aco_settings = AcoSettings {
+        polish: s.aco.polish && !s.is_paper(),
+        ..s.aco.clone()
+    };
+    let order = aco::order(&problem.checkpoints, &aco_settings, &mut aco_rng);
     let tour: Vec<[f64; 2]> = order.iter().map(|&i| problem.checkpoints[i]).collect();
     let (baseline, is_new) = match method {
         Method::Ga1 | Method::Ga2 => {
@@ -260,7 +265,7 @@ pub fn initial_population(
                 nearest(&candidates, super::fcm::mean(pts))
             })
         }
-        Method::Ga5 if !s.paper && s.smart_insertion => smart_insertion(
+        Method::Ga5 if s.improvements().is_some_and(|i| i.smart_insertion) => smart_insertion(
             eval,
             &tour,
             &mut ws,
@@ -285,9 +290,9 @@ pub fn initial_population(
     // collided are rerouted around the high ground before the GA starts, so the population
     // starts near a feasible path (detour repair, `super::detour`); then the inserted points
     // the path does not need are dropped.
-    let polished = !s.paper
-        && s.detour
-        && (method == Method::Ga5 || (s.polish_every_start && method != Method::Ga1));
+    let polished = s.improvements().is_some_and(|i| {
+        i.detour && (method == Method::Ga5 || (i.polish_every_start && method != Method::Ga1))
+    });
     let (baseline, layout) = if method == Method::Ga5 && polished {
         let (b, l) = reroute_baseline(
             problem,
@@ -304,26 +309,30 @@ pub fn initial_population(
     } else {
         (baseline, layout)
     };
-    let anchors = s.anchor_checkpoints.then(|| {
-        let b = &eval.bounds;
-        let r = 0.9 * s.radius;
-        super::ga::Anchors {
-            centres: layout
-                .iter()
-                .map(|c| {
-                    c.map(|i| {
-                        let g = eval.normalise(&[problem.checkpoints[i]]);
-                        [g[0], g[1]]
+    let anchors = s
+        .improvements()
+        .is_some_and(|i| i.anchor_checkpoints)
+        .then(|| {
+            let b = &eval.bounds;
+            let r = 0.9 * s.radius;
+            super::ga::Anchors {
+                centres: layout
+                    .iter()
+                    .map(|c| {
+                        c.map(|i| {
+                            let g = eval.normalise(&[problem.checkpoints[i]]);
+                            [g[0], g[1]]
+                        })
                     })
-                })
-                .collect(),
-            rx: r / b.width(),
-            ry: r / b.height(),
-        }
-    });
+                    .collect(),
+                rx: r / b.width(),
+                ry: r / b.height(),
+            }
+        });
     let mut base_genome = eval.normalise(&baseline);
     let mut baseline = baseline;
-    if polished && s.local_search > 0 {
+    let local_search = s.improvements().map_or(0, |i| i.local_search);
+    if polished && local_search > 0 {
         // GA_5 beyond the paper (and GA_2..GA_4 with `polish_every_start`, an ablation): the
         // repaired baseline is polished with the planner's pattern search (half its post-GA
         // budget) before the GA starts; its evaluations count. The
@@ -345,7 +354,7 @@ pub fn initial_population(
             anchors.as_ref(),
             start,
             min_step,
-            s.local_search / 2,
+            local_search / 2,
             &mut accept,
         );
         eval.denormalise(&base_genome, &mut baseline);
@@ -483,7 +492,7 @@ impl<'a> FineCheck<'a> {
     pub(crate) fn new(problem: &'a Problem, s: &Settings, eval: &Evaluator) -> Self {
         FineCheck {
             terrain: problem.terrain,
-            on: !s.paper && !eval.heights.conservative(),
+            on: !s.is_paper() && !eval.heights.conservative(),
             ctrl: Vec::new(),
             spline: Default::default(),
         }

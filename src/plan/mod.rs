@@ -4,7 +4,7 @@
 //! Pipeline of [`run`]:
 //! 1. refuse infeasible input ([`PlanError`]) before anything runs;
 //! 2. order the checkpoints with the Ant System ([`aco`], eqs. 12-15), polished by 2-opt/Or-opt
-//!    unless [`Settings::paper`];
+//!    unless in paper mode ([`Mode`]);
 //! 3. build the initial population GA_1..GA_5 ([`init`], eqs. 24-27, 34-36, Algorithms 1-5),
 //!    using fuzzy c-means ([`fcm`], eq. 28) and the Voronoi diagram ([`voronoi`], eqs. 29-33);
 //! 4. evolve it with the real-coded GA ([`ga`], eqs. 16-17), evaluating the penalty utility
@@ -119,48 +119,9 @@ impl Utility {
     }
 }
 
-/// Settings of one run (defaults from the paper's Table 2 unless stated).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Settings {
-    /// Population size p.
-    pub population: usize,
-    /// Generations G.
-    pub generations: usize,
-    /// Weights a1..a5 (eq. 18).
-    pub weights: [f64; 5],
-    /// The length in local units that counts as one "unit" in the length terms: the utility is
-    /// `f = a1 f1 / L + a2 f2 + a3 f3 / L + a4 f4 + a5 f5` with `L = length_unit` (the reported
-    /// `f1`, `f3` stay in local units). 1 for the paper's synthetic terrains; `plan` on a DEM
-    /// uses one DEM cell, as the paper's rural-4 case works on the DEM grid.
-    pub length_unit: f64,
-    /// Camera radius Rc.
-    pub radius: f64,
-    /// Safe distance Sd.
-    pub clearance: f64,
-    /// Turn limit theta_S, degrees.
-    pub max_turn_deg: f64,
-    /// Flight altitude / altitude limit AL.
-    pub ceiling: f64,
-    /// BLX-alpha parameter (eq. 16); the paper uses 0.5.
-    pub blx_alpha: f64,
-    /// Vibrational mutation period fr in generations (eq. 17); the paper uses 10.
-    pub mutation_every: usize,
-    /// Vibrational mutation amplitude beta (eq. 17); 0.5 in Tables 1-2, 0.25 for urban-1.
-    pub mutation_amplitude: f64,
-    /// Initial-population noise `amp` (eqs. 25, 34-36), applied in normalised coordinates.
-    pub init_amplitude: f64,
-    /// Individuals copied unchanged into the next generation (elitism).
-    pub elites: usize,
-    /// Number of control points of GA_1 (`None` = the number of checkpoints).
-    pub ga1_dimension: Option<usize>,
-    /// FCM clusters `nc` of the terrain above the ceiling (GA_3, GA_4; eq. 28).
-    pub clusters: usize,
-    /// At most this many terrain posts are filtered and clustered (GA_3, GA_4; eqs. 26-27).
-    pub terrain_points: usize,
-    /// Ant System settings (eqs. 12-15) and the polish switch.
-    pub aco: AcoSettings,
-    /// Path discretisation for the utility (eq. 19's `dn`).
-    pub sampling: Sampling,
+/// The improvements beyond the paper (each one off in paper mode). Defaults: the planner's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Improvements {
     /// Evaluate heights from caches built once per problem (an improvement beyond the paper;
     /// the final utility is recomputed on the terrain itself): per-cell maxima at half a cell for
     /// the conservative f4 (and as the screen of the exact wall test on urban terrain), or, for
@@ -202,9 +163,315 @@ pub struct Settings {
     /// need and is polished like GA_5's before the GA (with `detour` and `local_search`; not in
     /// the paper). Only GA_5's gets the detour repair, which is part of its insertion.
     pub polish_every_start: bool,
-    /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop,
-    /// no anchoring, no smart insertion, no local search, no reachability check).
-    pub paper: bool,
+}
+
+impl Default for Improvements {
+    fn default() -> Self {
+        Improvements {
+            terrain_cache: true,
+            conservative: true,
+            detour: true,
+            stall_generations: None,
+            anchor_checkpoints: true,
+            smart_insertion: false,
+            polish_every_start: false,
+            local_search: 2000,
+            reach_check: true,
+        }
+    }
+}
+
+impl Improvements {
+    /// Every switch off (what `with_paper(false)` leaves after paper mode).
+    pub fn none() -> Self {
+        Improvements {
+            terrain_cache: false,
+            conservative: false,
+            detour: false,
+            stall_generations: None,
+            anchor_checkpoints: false,
+            smart_insertion: false,
+            polish_every_start: false,
+            local_search: 0,
+            reach_check: false,
+        }
+    }
+}
+
+/// Faithful to the paper, or improved. Paper mode also turns off what has no switch of its
+/// own: the Ant System tour polish ([`AcoSettings::polish`]), the design box around the
+/// checkpoints ([`ga::domain`]), the exact wall test on discontinuous terrain, the
+/// `AL - Sd` danger filter of GA_3/GA_4 and the fine check of point-count paths.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Mode {
+    /// The paper's algorithm, no improvement.
+    Paper,
+    /// The planner's default: the paper plus these improvements.
+    Improved(Improvements),
+}
+
+impl Default for Mode {
+    fn default() -> Self {
+        Mode::Improved(Improvements::default())
+    }
+}
+
+/// One named step of a run's pipeline ([`Settings::steps`]), in the order they run; a plan
+/// lists the ones that ran ([`PlanResult::steps`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Step {
+    /// The initial population of the method ([`init::initial_population`]).
+    Initialise,
+    /// The GA ([`ga::evolve`]).
+    Evolve,
+    /// Pattern search on the best path (improved mode, `local_search` > 0): up to 3 rounds
+    /// (half, a quarter, the rest of the budget); while the path still collides, GA_5's
+    /// type-2 centres are inserted into its collided sections between rounds.
+    Polish,
+    /// Detour repair (improved mode with `detour` and `local_search` > 0): a best path that
+    /// still collides gets its collided stretches rerouted around the high ground, is
+    /// polished, and is kept when better. Listed as run only when the path still collided.
+    Detour,
+    /// The final utility and clearances on the terrain itself (not the caches).
+    Report,
+}
+
+impl Step {
+    /// The snake_case name plan.json uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Step::Initialise => "initialise",
+            Step::Evolve => "evolve",
+            Step::Polish => "polish",
+            Step::Detour => "detour",
+            Step::Report => "report",
+        }
+    }
+}
+
+/// Settings of one run (defaults from the paper's Table 2 unless stated). Serialised flat (as
+/// [`wire::Settings`]: the improvement switches as fields, `paper` a bool), as plan.json and
+/// summary.json have always written them.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(into = "wire::Settings", from = "wire::Settings")]
+pub struct Settings {
+    /// Population size p.
+    pub population: usize,
+    /// Generations G.
+    pub generations: usize,
+    /// Weights a1..a5 (eq. 18).
+    pub weights: [f64; 5],
+    /// The length in local units that counts as one "unit" in the length terms: the utility is
+    /// `f = a1 f1 / L + a2 f2 + a3 f3 / L + a4 f4 + a5 f5` with `L = length_unit` (the reported
+    /// `f1`, `f3` stay in local units). 1 for the paper's synthetic terrains; `plan` on a DEM
+    /// uses one DEM cell, as the paper's rural-4 case works on the DEM grid.
+    pub length_unit: f64,
+    /// Camera radius Rc.
+    pub radius: f64,
+    /// Safe distance Sd.
+    pub clearance: f64,
+    /// Turn limit theta_S, degrees.
+    pub max_turn_deg: f64,
+    /// Flight altitude / altitude limit AL.
+    pub ceiling: f64,
+    /// BLX-alpha parameter (eq. 16); the paper uses 0.5.
+    pub blx_alpha: f64,
+    /// Vibrational mutation period fr in generations (eq. 17); the paper uses 10.
+    pub mutation_every: usize,
+    /// Vibrational mutation amplitude beta (eq. 17); 0.5 in Tables 1-2, 0.25 for urban-1.
+    pub mutation_amplitude: f64,
+    /// Initial-population noise `amp` (eqs. 25, 34-36), applied in normalised coordinates.
+    pub init_amplitude: f64,
+    /// Individuals copied unchanged into the next generation (elitism).
+    pub elites: usize,
+    /// Number of control points of GA_1 (`None` = the number of checkpoints).
+    pub ga1_dimension: Option<usize>,
+    /// FCM clusters `nc` of the terrain above the ceiling (GA_3, GA_4; eq. 28).
+    pub clusters: usize,
+    /// At most this many terrain posts are filtered and clustered (GA_3, GA_4; eqs. 26-27).
+    pub terrain_points: usize,
+    /// Ant System settings (eqs. 12-15) and the polish switch.
+    pub aco: AcoSettings,
+    /// Path discretisation for the utility (eq. 19's `dn`).
+    pub sampling: Sampling,
+    /// Paper mode, or which improvements beyond the paper are on ([`Mode`]). Every decision
+    /// that differs from the paper reads this one value, in one place.
+    pub mode: Mode,
+}
+
+/// The flat serialised form of [`Settings`] (plan.json's and summary.json's `settings`): the
+/// improvement switches as fields, as they read in paper mode when `paper` is true.
+pub mod wire {
+    use super::{AcoSettings, Improvements, Mode, Sampling};
+
+    /// [`super::Settings`] as written.
+    #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+    pub struct Settings {
+        /// Population size p.
+        pub population: usize,
+        /// Generations G.
+        pub generations: usize,
+        /// Weights a1..a5 (eq. 18).
+        pub weights: [f64; 5],
+        /// The length in local units that counts as one "unit" in the length terms: the utility is
+        /// `f = a1 f1 / L + a2 f2 + a3 f3 / L + a4 f4 + a5 f5` with `L = length_unit` (the reported
+        /// `f1`, `f3` stay in local units). 1 for the paper's synthetic terrains; `plan` on a DEM
+        /// uses one DEM cell, as the paper's rural-4 case works on the DEM grid.
+        pub length_unit: f64,
+        /// Camera radius Rc.
+        pub radius: f64,
+        /// Safe distance Sd.
+        pub clearance: f64,
+        /// Turn limit theta_S, degrees.
+        pub max_turn_deg: f64,
+        /// Flight altitude / altitude limit AL.
+        pub ceiling: f64,
+        /// BLX-alpha parameter (eq. 16); the paper uses 0.5.
+        pub blx_alpha: f64,
+        /// Vibrational mutation period fr in generations (eq. 17); the paper uses 10.
+        pub mutation_every: usize,
+        /// Vibrational mutation amplitude beta (eq. 17); 0.5 in Tables 1-2, 0.25 for urban-1.
+        pub mutation_amplitude: f64,
+        /// Initial-population noise `amp` (eqs. 25, 34-36), applied in normalised coordinates.
+        pub init_amplitude: f64,
+        /// Individuals copied unchanged into the next generation (elitism).
+        pub elites: usize,
+        /// Number of control points of GA_1 (`None` = the number of checkpoints).
+        pub ga1_dimension: Option<usize>,
+        /// FCM clusters `nc` of the terrain above the ceiling (GA_3, GA_4; eq. 28).
+        pub clusters: usize,
+        /// At most this many terrain posts are filtered and clustered (GA_3, GA_4; eqs. 26-27).
+        pub terrain_points: usize,
+        /// Ant System settings (eqs. 12-15) and the polish switch.
+        pub aco: AcoSettings,
+        /// Path discretisation for the utility (eq. 19's `dn`).
+        pub sampling: Sampling,
+        /// Evaluate heights from caches built once per problem (an improvement beyond the paper;
+        /// the final utility is recomputed on the terrain itself): per-cell maxima at half a cell for
+        /// the conservative f4 (and as the screen of the exact wall test on urban terrain), or, for
+        /// the paper's point count, a bilinear grid on the terrain's own posts when it is an aligned
+        /// grid (the Bezier surfaces) and at a quarter cell otherwise.
+        pub terrain_cache: bool,
+        /// f4 judges every path piece by the highest ground it crosses
+        /// ([`Terrain::max_height_on_segment`], the rule the mission build and `check` apply to
+        /// flown legs) instead of the height at the path points (eq. 22). Not in the paper; on by
+        /// default so that planned paths can be flown, off in paper mode and in the paper's study.
+        pub conservative: bool,
+        /// Detour repair ([`detour`]): GA_5's baseline and the final best path get their collided
+        /// stretches rerouted around the high ground on a grid of safe cells (not in the paper;
+        /// off in paper mode). With it, GA_5's baseline also loses the inserted points it does not
+        /// need ([`init::prune_inserted`]) and, when `local_search` > 0, is polished by the pattern
+        /// search (half that budget) before the GA starts.
+        pub detour: bool,
+        /// Stop early once the best path is feasible (all checkpoints visited, nothing collided) and
+        /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
+        /// (not in the paper).
+        pub stall_generations: Option<usize>,
+        /// Refuse, before the GA, checkpoints that no collision-free path can join ([`reach`];
+        /// not in the paper, off in paper mode).
+        pub reach_check: bool,
+        /// After the GA, a pattern search on the best path's control points with at most this
+        /// many evaluations (0 = none; not in the paper, off in paper mode). While the path still
+        /// collides, GA_5's type-2 centres of its collided sections are inserted and the search
+        /// repeats (up to 3 rounds). Its evaluations are counted in [`PlanResult::evaluations`] but
+        /// not in the per-generation history.
+        pub local_search: u64,
+        /// GA_5 inserts with a local search around the type-2 centre, in up to 3 rounds
+        /// ([`init::smart_insertion`]; not in the paper). Off by default: on the bundled RMNP
+        /// tile it left more collided points than the paper's rule.
+        pub smart_insertion: bool,
+        /// Keep each checkpoint's control point within the camera radius of it (ACO-based methods),
+        /// so every checkpoint is visited by construction (not in the paper).
+        pub anchor_checkpoints: bool,
+        /// Every ACO-based start (GA_2..GA_4 as well as GA_5) loses the inserted points it does not
+        /// need and is polished like GA_5's before the GA (with `detour` and `local_search`; not in
+        /// the paper). Only GA_5's gets the detour repair, which is part of its insertion.
+        pub polish_every_start: bool,
+        /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop,
+        /// no anchoring, no smart insertion, no local search, no reachability check).
+        pub paper: bool,
+    }
+
+    impl From<super::Settings> for Settings {
+        fn from(s: super::Settings) -> Self {
+            let paper = s.is_paper();
+            let i = s.improvements().cloned().unwrap_or_else(Improvements::none);
+            let mut aco = s.aco;
+            aco.polish &= !paper;
+            Settings {
+                population: s.population,
+                generations: s.generations,
+                weights: s.weights,
+                length_unit: s.length_unit,
+                radius: s.radius,
+                clearance: s.clearance,
+                max_turn_deg: s.max_turn_deg,
+                ceiling: s.ceiling,
+                blx_alpha: s.blx_alpha,
+                mutation_every: s.mutation_every,
+                mutation_amplitude: s.mutation_amplitude,
+                init_amplitude: s.init_amplitude,
+                elites: s.elites,
+                ga1_dimension: s.ga1_dimension,
+                clusters: s.clusters,
+                terrain_points: s.terrain_points,
+                sampling: s.sampling,
+                aco,
+                terrain_cache: i.terrain_cache,
+                conservative: i.conservative,
+                detour: i.detour,
+                stall_generations: i.stall_generations,
+                reach_check: i.reach_check,
+                local_search: i.local_search,
+                smart_insertion: i.smart_insertion,
+                anchor_checkpoints: i.anchor_checkpoints,
+                polish_every_start: i.polish_every_start,
+                paper,
+            }
+        }
+    }
+
+    impl From<Settings> for super::Settings {
+        fn from(w: Settings) -> Self {
+            let mode = if w.paper {
+                Mode::Paper
+            } else {
+                Mode::Improved(Improvements {
+                    terrain_cache: w.terrain_cache,
+                    conservative: w.conservative,
+                    detour: w.detour,
+                    stall_generations: w.stall_generations,
+                    reach_check: w.reach_check,
+                    local_search: w.local_search,
+                    smart_insertion: w.smart_insertion,
+                    anchor_checkpoints: w.anchor_checkpoints,
+                    polish_every_start: w.polish_every_start,
+                })
+            };
+            super::Settings {
+                population: w.population,
+                generations: w.generations,
+                weights: w.weights,
+                length_unit: w.length_unit,
+                radius: w.radius,
+                clearance: w.clearance,
+                max_turn_deg: w.max_turn_deg,
+                ceiling: w.ceiling,
+                blx_alpha: w.blx_alpha,
+                mutation_every: w.mutation_every,
+                mutation_amplitude: w.mutation_amplitude,
+                init_amplitude: w.init_amplitude,
+                elites: w.elites,
+                ga1_dimension: w.ga1_dimension,
+                clusters: w.clusters,
+                terrain_points: w.terrain_points,
+                aco: w.aco,
+                sampling: w.sampling,
+                mode,
+            }
+        }
+    }
 }
 
 impl Default for Settings {
@@ -249,54 +516,69 @@ impl Settings {
             terrain_points: 4096,
             aco: AcoSettings::default(),
             sampling: Sampling::HalfCell,
-            terrain_cache: true,
-            conservative: true,
-            detour: true,
-            stall_generations: None,
-            anchor_checkpoints: true,
-            smart_insertion: false,
-            polish_every_start: false,
-            local_search: 2000,
-            reach_check: true,
-            paper: false,
+            mode: Mode::default(),
         }
     }
 
-    /// Turn paper mode on or off. On: no polish, no terrain cache, no early stop.
+    /// Turn paper mode on (every improvement off) or off (a settings value in paper mode
+    /// leaves it with every improvement switch off; an improved one is kept as it is).
     pub fn with_paper(mut self, paper: bool) -> Self {
-        self.paper = paper;
         if paper {
-            self.aco.polish = false;
-            self.terrain_cache = false;
-            self.conservative = false;
-            self.detour = false;
-            self.stall_generations = None;
-            self.anchor_checkpoints = false;
-            self.smart_insertion = false;
-            self.local_search = 0;
-            self.reach_check = false;
+            self.mode = Mode::Paper;
+        } else if self.mode == Mode::Paper {
+            self.mode = Mode::Improved(Improvements::none());
         }
         self
     }
-    /// Set the reachability check (ignored in paper mode).
-    pub fn with_reach_check(mut self, on: bool) -> Self {
-        self.reach_check = on;
+    /// True in paper mode.
+    pub fn is_paper(&self) -> bool {
+        self.mode == Mode::Paper
+    }
+    /// The improvements that are on; `None` in paper mode.
+    pub fn improvements(&self) -> Option<&Improvements> {
+        match &self.mode {
+            Mode::Paper => None,
+            Mode::Improved(i) => Some(i),
+        }
+    }
+    /// Change the improvements (ignored in paper mode).
+    fn improve(mut self, f: impl FnOnce(&mut Improvements)) -> Self {
+        if let Mode::Improved(i) = &mut self.mode {
+            f(i);
+        }
         self
+    }
+    /// The steps of a run in this mode, in order (a plan lists the ones that ran).
+    pub fn steps(&self) -> Vec<Step> {
+        let mut steps = vec![Step::Initialise, Step::Evolve];
+        if let Some(i) = self.improvements().filter(|i| i.local_search > 0) {
+            steps.push(Step::Polish);
+            if i.detour {
+                steps.push(Step::Detour);
+            }
+        }
+        steps.push(Step::Report);
+        steps
+    }
+    /// Set the reachability check (ignored in paper mode).
+    pub fn with_reach_check(self, on: bool) -> Self {
+        self.improve(|i| i.reach_check = on)
     }
     /// Set the post-GA pattern-search budget (ignored in paper mode).
-    pub fn with_local_search(mut self, evaluations: u64) -> Self {
-        self.local_search = evaluations;
-        self
+    pub fn with_local_search(self, evaluations: u64) -> Self {
+        self.improve(|i| i.local_search = evaluations)
     }
     /// Set GA_5's smart insertion (ignored in paper mode).
-    pub fn with_smart_insertion(mut self, on: bool) -> Self {
-        self.smart_insertion = on;
-        self
+    pub fn with_smart_insertion(self, on: bool) -> Self {
+        self.improve(|i| i.smart_insertion = on)
     }
     /// Set checkpoint anchoring (ignored in paper mode).
-    pub fn with_anchor_checkpoints(mut self, on: bool) -> Self {
-        self.anchor_checkpoints = on;
-        self
+    pub fn with_anchor_checkpoints(self, on: bool) -> Self {
+        self.improve(|i| i.anchor_checkpoints = on)
+    }
+    /// Polish every ACO-based start, not only GA_5's (ignored in paper mode).
+    pub fn with_polish_every_start(self, on: bool) -> Self {
+        self.improve(|i| i.polish_every_start = on)
     }
     /// Set the population size.
     pub fn with_population(mut self, p: usize) -> Self {
@@ -359,26 +641,22 @@ impl Settings {
         self
     }
     /// Set the early stop (ignored in paper mode).
-    pub fn with_stall_generations(mut self, g: Option<usize>) -> Self {
-        self.stall_generations = g;
-        self
+    pub fn with_stall_generations(self, g: Option<usize>) -> Self {
+        self.improve(|i| i.stall_generations = g)
     }
     /// Set the detour repair (ignored in paper mode).
-    pub fn with_detour(mut self, on: bool) -> Self {
-        self.detour = on;
-        self
+    pub fn with_detour(self, on: bool) -> Self {
+        self.improve(|i| i.detour = on)
     }
 
     /// Set the conservative f4 (ignored in paper mode).
-    pub fn with_conservative(mut self, on: bool) -> Self {
-        self.conservative = on;
-        self
+    pub fn with_conservative(self, on: bool) -> Self {
+        self.improve(|i| i.conservative = on)
     }
 
     /// Use the terrain cache (ignored in paper mode).
-    pub fn with_terrain_cache(mut self, on: bool) -> Self {
-        self.terrain_cache = on;
-        self
+    pub fn with_terrain_cache(self, on: bool) -> Self {
+        self.improve(|i| i.terrain_cache = on)
     }
     /// Set the FCM cluster count for GA_3/GA_4.
     pub fn with_clusters(mut self, nc: usize) -> Self {
@@ -541,6 +819,9 @@ pub struct PlanResult {
     pub generations: usize,
     /// Convergence history.
     pub history: Vec<GenerationRecord>,
+    /// The pipeline steps that ran, in order ([`Settings::steps`]).
+    #[serde(default)]
+    pub steps: Vec<Step>,
 }
 
 /// Planning errors: bad input and infeasible problems, each naming what is wrong.
@@ -688,7 +969,11 @@ pub fn validate(problem: &Problem) -> Result<(), PlanError> {
             });
         }
     }
-    if problem.settings.reach_check && !problem.settings.paper {
+    if problem
+        .settings
+        .improvements()
+        .is_some_and(|i| i.reach_check)
+    {
         let domain = ga::domain(problem.terrain, cps, &problem.settings);
         let step = 0.5 * problem.terrain.cell_size();
         let grid = reach::SafetyGrid::new(problem.terrain, domain, cps, step, 4_000_000);
@@ -733,16 +1018,9 @@ impl<'p> Prepared<'p> {
     /// Validate `problem` (refusing infeasible input) and build its caches.
     pub fn new(problem: &'p Problem<'p>) -> Result<Self, PlanError> {
         validate(problem)?;
-        let mut settings = problem.settings.clone();
-        if settings.paper {
-            settings = settings.with_paper(true);
-        }
-        let eval = ga::make_evaluator(
-            problem.terrain,
-            &problem.checkpoints,
-            &settings,
-            settings.terrain_cache,
-        );
+        let settings = problem.settings.clone();
+        let cache = settings.improvements().is_some_and(|i| i.terrain_cache);
+        let eval = ga::make_evaluator(problem.terrain, &problem.checkpoints, &settings, cache);
         Ok(Prepared {
             problem,
             settings,
@@ -784,7 +1062,7 @@ fn run_prepared(
     // and the searches below, only by one that is clean too; otherwise they learn to graze
     // the ground between the utility's path samples.
     let mut fine = init::FineCheck::new(problem, settings, eval);
-    let mut out = ga::evolve(
+    let out = ga::evolve(
         eval,
         settings,
         init.population,
@@ -794,115 +1072,41 @@ fn run_prepared(
         observer,
         &mut |g| fine.clean(eval, g),
     );
-    let mut local_search_evaluations = 0;
-    let mut repaired = 0;
-    if settings.local_search > 0 && !settings.paper {
-        let (start, min_step) = ga::search_steps(eval, problem.terrain);
-        let mut anchors = init.anchors.clone();
-        let budgets = [
-            settings.local_search / 2,
-            settings.local_search / 4,
-            settings.local_search - settings.local_search / 2 - settings.local_search / 4,
-        ];
-        let mut ws = utility::Workspace::default();
-        for (round, &budget) in budgets.iter().enumerate() {
-            let mut accept = fine.keeping(eval, &out.best);
-            local_search_evaluations += ga::pattern_search(
-                eval,
-                &mut out.best,
-                &mut out.best_utility,
-                anchors.as_ref(),
-                start,
-                min_step,
-                budget,
-                &mut accept,
-            );
-            if out.best_utility.f4 < 0.5 || round + 1 == budgets.len() {
-                break;
+    let local_search = settings.improvements().map_or(0, |i| i.local_search);
+    let mut run = Repair {
+        problem,
+        eval,
+        fine,
+        anchors: init.anchors.clone(),
+        search: ga::search_steps(eval, problem.terrain),
+        local_search,
+        ws: utility::Workspace::default(),
+        out,
+        evaluations: 0,
+        repaired: 0,
+    };
+    let mut steps = Vec::new();
+    for step in settings.steps() {
+        let ran = match step {
+            // Run above: the GA needs the initial population's anchors, and `fine` borrows.
+            Step::Initialise | Step::Evolve | Step::Report => true,
+            Step::Polish => {
+                run.polish();
+                true
             }
-            // Still collided: insert GA_5's type-2 centre into each collided section of the
-            // best path itself, then search again (repair rounds).
-            let mut ctrl = Vec::new();
-            eval.denormalise(&out.best, &mut ctrl);
-            let sections = init::collided_sections(eval, &ctrl, &mut ws);
-            local_search_evaluations += 1;
-            let mut new_ctrl = Vec::with_capacity(ctrl.len() + sections.len());
-            let mut new_centres = Vec::with_capacity(ctrl.len() + sections.len());
-            for (j, p) in ctrl.iter().enumerate() {
-                new_ctrl.push(*p);
-                new_centres.push(
-                    anchors
-                        .as_ref()
-                        .and_then(|a| a.centres.get(j).copied().flatten()),
-                );
-                if let Some((_, pts)) = sections.iter().find(|(s, _)| *s == j) {
-                    new_ctrl.push(fcm::mean(pts));
-                    new_centres.push(None);
-                }
-            }
-            let genome = eval.normalise(&new_ctrl);
-            let u = eval.evaluate(&genome, &mut ws);
-            local_search_evaluations += 1;
-            if let Some(a) = anchors.as_mut() {
-                a.centres = new_centres;
-            }
-            repaired += new_ctrl.len() - ctrl.len();
-            out.best = genome;
-            out.best_utility = u;
+            Step::Detour => run.detour(settings.radius),
+        };
+        if ran {
+            steps.push(step);
         }
-        // Still collided: reroute the collided stretches around the high ground on a grid of
-        // safe cells (detour repair), polish, and keep the result when it is better.
-        if out.best_utility.f4 > 0.5 && settings.detour {
-            let mut ctrl = Vec::new();
-            eval.denormalise(&out.best, &mut ctrl);
-            let centres: Vec<Option<[f64; 2]>> = match anchors.as_ref() {
-                Some(a) => a.centres.clone(),
-                None => vec![None; ctrl.len()],
-            };
-            let anchor_radius = anchors
-                .as_ref()
-                .map(|a| (a.rx * eval.bounds.width()).min(a.ry * eval.bounds.height()))
-                .unwrap_or(0.9 * settings.radius);
-            let b = eval.bounds;
-            let to_local = |c: [f64; 2]| [b.x_min + c[0] * b.width(), b.y_min + c[1] * b.height()];
-            if let Some((new_ctrl, new_centres)) = detour::reroute(
-                eval,
-                problem.terrain,
-                &ctrl,
-                &centres,
-                to_local,
-                anchor_radius,
-                &mut ws,
-                &mut local_search_evaluations,
-            ) {
-                let mut genome = eval.normalise(&new_ctrl);
-                let mut new_anchors = anchors.clone();
-                if let Some(a) = new_anchors.as_mut() {
-                    a.centres = new_centres;
-                    a.project(&mut genome);
-                }
-                let mut u = eval.evaluate(&genome, &mut ws);
-                local_search_evaluations += 1;
-                let mut accept = fine.keeping(eval, &genome);
-                local_search_evaluations += ga::pattern_search(
-                    eval,
-                    &mut genome,
-                    &mut u,
-                    new_anchors.as_ref(),
-                    0.25 * start,
-                    min_step,
-                    settings.local_search,
-                    &mut accept,
-                );
-                if u.f < out.best_utility.f {
-                    repaired += new_ctrl.len().saturating_sub(ctrl.len());
-                    out.best = genome;
-                    out.best_utility = u;
-                }
-            }
-        }
-        out.evaluations += local_search_evaluations;
     }
+    let Repair {
+        mut out,
+        evaluations: local_search_evaluations,
+        repaired,
+        ..
+    } = run;
+    out.evaluations += local_search_evaluations;
     // Final report on the terrain itself (not the cache), with a path at <= half a cell.
     let exact = ga::make_evaluator(problem.terrain, &problem.checkpoints, settings, false);
     let mut ws = utility::Workspace::default();
@@ -936,7 +1140,145 @@ fn run_prepared(
         local_search_evaluations,
         generations: out.generations,
         history: out.history,
+        steps,
     })
+}
+
+/// The state the repair steps after the GA ([`Step::Polish`], [`Step::Detour`]) share.
+struct Repair<'r, 'p> {
+    problem: &'r Problem<'p>,
+    eval: &'r utility::Evaluator<'r>,
+    fine: init::FineCheck<'r>,
+    /// Checkpoint anchors, grown with the inserted points.
+    anchors: Option<ga::Anchors>,
+    /// Pattern-search start and smallest step.
+    search: (f64, f64),
+    /// The pattern-search budget.
+    local_search: u64,
+    ws: utility::Workspace,
+    out: ga::Evolution,
+    /// Evaluations spent by the repair steps.
+    evaluations: u64,
+    /// Control points they inserted.
+    repaired: usize,
+}
+
+impl Repair<'_, '_> {
+    /// [`Step::Polish`]: pattern-search rounds, inserting type-2 centres while collided.
+    fn polish(&mut self) {
+        let (start, min_step) = self.search;
+        let eval = self.eval;
+        let budgets = [
+            self.local_search / 2,
+            self.local_search / 4,
+            self.local_search - self.local_search / 2 - self.local_search / 4,
+        ];
+        for (round, &budget) in budgets.iter().enumerate() {
+            let mut accept = self.fine.keeping(eval, &self.out.best);
+            self.evaluations += ga::pattern_search(
+                eval,
+                &mut self.out.best,
+                &mut self.out.best_utility,
+                self.anchors.as_ref(),
+                start,
+                min_step,
+                budget,
+                &mut accept,
+            );
+            if self.out.best_utility.f4 < 0.5 || round + 1 == budgets.len() {
+                break;
+            }
+            // Still collided: insert GA_5's type-2 centre into each collided section of the
+            // best path itself, then search again (repair rounds).
+            let mut ctrl = Vec::new();
+            eval.denormalise(&self.out.best, &mut ctrl);
+            let sections = init::collided_sections(eval, &ctrl, &mut self.ws);
+            self.evaluations += 1;
+            let mut new_ctrl = Vec::with_capacity(ctrl.len() + sections.len());
+            let mut new_centres = Vec::with_capacity(ctrl.len() + sections.len());
+            for (j, p) in ctrl.iter().enumerate() {
+                new_ctrl.push(*p);
+                new_centres.push(
+                    self.anchors
+                        .as_ref()
+                        .and_then(|a| a.centres.get(j).copied().flatten()),
+                );
+                if let Some((_, pts)) = sections.iter().find(|(s, _)| *s == j) {
+                    new_ctrl.push(fcm::mean(pts));
+                    new_centres.push(None);
+                }
+            }
+            let genome = eval.normalise(&new_ctrl);
+            let u = eval.evaluate(&genome, &mut self.ws);
+            self.evaluations += 1;
+            if let Some(a) = self.anchors.as_mut() {
+                a.centres = new_centres;
+            }
+            self.repaired += new_ctrl.len() - ctrl.len();
+            self.out.best = genome;
+            self.out.best_utility = u;
+        }
+    }
+
+    /// [`Step::Detour`]: when the best path still collides, reroute the collided stretches
+    /// around the high ground on a grid of safe cells, polish, and keep the result when it is
+    /// better. False when the path was clean (the step did not run).
+    fn detour(&mut self, radius: f64) -> bool {
+        if self.out.best_utility.f4 <= 0.5 {
+            return false;
+        }
+        let (start, min_step) = self.search;
+        let eval = self.eval;
+        let mut ctrl = Vec::new();
+        eval.denormalise(&self.out.best, &mut ctrl);
+        let centres: Vec<Option<[f64; 2]>> = match self.anchors.as_ref() {
+            Some(a) => a.centres.clone(),
+            None => vec![None; ctrl.len()],
+        };
+        let anchor_radius = self
+            .anchors
+            .as_ref()
+            .map(|a| (a.rx * eval.bounds.width()).min(a.ry * eval.bounds.height()))
+            .unwrap_or(0.9 * radius);
+        let b = eval.bounds;
+        let to_local = |c: [f64; 2]| [b.x_min + c[0] * b.width(), b.y_min + c[1] * b.height()];
+        if let Some((new_ctrl, new_centres)) = detour::reroute(
+            eval,
+            self.problem.terrain,
+            &ctrl,
+            &centres,
+            to_local,
+            anchor_radius,
+            &mut self.ws,
+            &mut self.evaluations,
+        ) {
+            let mut genome = eval.normalise(&new_ctrl);
+            let mut new_anchors = self.anchors.clone();
+            if let Some(a) = new_anchors.as_mut() {
+                a.centres = new_centres;
+                a.project(&mut genome);
+            }
+            let mut u = eval.evaluate(&genome, &mut self.ws);
+            self.evaluations += 1;
+            let mut accept = self.fine.keeping(eval, &genome);
+            self.evaluations += ga::pattern_search(
+                eval,
+                &mut genome,
+                &mut u,
+                new_anchors.as_ref(),
+                0.25 * start,
+                min_step,
+                self.local_search,
+                &mut accept,
+            );
+            if u.f < self.out.best_utility.f {
+                self.repaired += new_ctrl.len().saturating_sub(ctrl.len());
+                self.out.best = genome;
+                self.out.best_utility = u;
+            }
+        }
+        true
+    }
 }
 
 /// The order in which `path` passes the checkpoints (by the index of each checkpoint's closest
