@@ -153,27 +153,16 @@ impl std::fmt::Debug for Environment {
     }
 }
 
-/// Parse a method name (`ga1`..`ga5`, case-insensitive, `GA_5` accepted).
+/// Parse a method name (`ga1`..`ga5`, case-insensitive, `GA_5` accepted; [`Method`]'s
+/// `FromStr`).
 pub fn parse_method(s: &str) -> Result<Method, ExperimentError> {
-    match s.trim().to_ascii_lowercase().replace('_', "").as_str() {
-        "ga1" => Ok(Method::Ga1),
-        "ga2" => Ok(Method::Ga2),
-        "ga3" => Ok(Method::Ga3),
-        "ga4" => Ok(Method::Ga4),
-        "ga5" => Ok(Method::Ga5),
-        _ => Err(ExperimentError::UnknownMethod(s.to_string())),
-    }
+    s.parse()
+        .map_err(|_| ExperimentError::UnknownMethod(s.to_string()))
 }
 
-/// The lowercase name of a method (`ga1`..`ga5`).
+/// The lowercase name of a method (`ga1`..`ga5`; [`Method::name`]).
 pub fn method_name(m: Method) -> &'static str {
-    match m {
-        Method::Ga1 => "ga1",
-        Method::Ga2 => "ga2",
-        Method::Ga3 => "ga3",
-        Method::Ga4 => "ga4",
-        Method::Ga5 => "ga5",
-    }
+    m.name()
 }
 
 /// Parse a comma-separated method list; duplicates are refused.
@@ -619,18 +608,6 @@ pub fn cpu_description() -> String {
     }
 }
 
-/// Closest distance from `p` to the segment `a -> b`.
-fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
-    let d = [b[0] - a[0], b[1] - a[1]];
-    let l2 = d[0] * d[0] + d[1] * d[1];
-    let t = if l2 > 0.0 {
-        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p[0] - a[0] - t * d[0]).hypot(p[1] - a[1] - t * d[1])
-}
-
 /// Independent feasibility check of a final path (closed polyline of `path`):
 /// `(every checkpoint within Rc, every sample at least Sd above ground)`.
 pub fn check_path(
@@ -644,7 +621,10 @@ pub fn check_path(
     }
     let n = path.len();
     let visits_all = checkpoints.iter().all(|&c| {
-        (0..n).any(|i| point_segment_distance(c, path[i], path[(i + 1) % n]) <= settings.radius)
+        (0..n).any(|i| {
+            crate::mission::build::point_segment_distance(c, path[i], path[(i + 1) % n])
+                <= settings.radius
+        })
     });
     let safe = path.iter().all(|p| {
         terrain

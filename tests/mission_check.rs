@@ -11,66 +11,10 @@ use terraplan::error::Exit;
 use terraplan::geodesy::LocalFrame;
 use terraplan::mission::check::{self, CheckOptions, LocalGeo};
 use terraplan::mission::{cmd, frame, GeoPoint, Mission, MissionItem, PlannedRoute};
+use terraplan::terrain::hills::Hills;
 use terraplan::terrain::{Rect, Terrain};
 
 use crate::support;
-
-/// Gaussian hills on a flat base; conservative segment maximum (samples + Lipschitz bound).
-struct Hills {
-    base: f64,
-    hills: Vec<(f64, f64, f64, f64)>,
-    half: f64,
-}
-
-impl Terrain for Hills {
-    fn bounds(&self) -> Rect {
-        Rect {
-            x_min: -self.half,
-            y_min: -self.half,
-            x_max: self.half,
-            y_max: self.half,
-        }
-    }
-    fn height(&self, x: f64, y: f64) -> Option<f64> {
-        if !self.bounds().contains(x, y) {
-            return None;
-        }
-        Some(
-            self.base
-                + self
-                    .hills
-                    .iter()
-                    .map(|&(cx, cy, a, s)| {
-                        a * (-((x - cx).powi(2) + (y - cy).powi(2)) / (2.0 * s * s)).exp()
-                    })
-                    .sum::<f64>(),
-        )
-    }
-    fn max_height_on_segment(&self, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
-        let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        let n = ((len / 2.0).ceil() as usize).max(1);
-        let lip: f64 = self
-            .hills
-            .iter()
-            .map(|&(_, _, a, s)| a.abs() / s * (-0.5f64).exp())
-            .sum();
-        let mut best = f64::NEG_INFINITY;
-        for i in 0..=n {
-            let t = i as f64 / n as f64;
-            best = best.max(self.height(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))?);
-        }
-        Some(best + lip * 0.5 * len / n as f64)
-    }
-    fn cell_size(&self) -> f64 {
-        10.0
-    }
-    fn height_range(&self) -> (f64, f64) {
-        (
-            self.base,
-            self.base + self.hills.iter().map(|h| h.2).sum::<f64>(),
-        )
-    }
-}
 
 const FRAME: LocalFrame = LocalFrame {
     lat0: 40.3,

@@ -16,36 +16,16 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use super::utility::{CellMaxGrid, Evaluator, Heights, Workspace};
-use crate::terrain::{Rect, Terrain};
-
-/// The safe-cell grid for [`reroute`]: the evaluator's own conservative cache when it has one,
-/// else one over the design box at half a terrain cell, built once per evaluator.
-fn safe_grid<'e>(eval: &'e Evaluator, terrain: &dyn Terrain) -> &'e CellMaxGrid {
-    match &eval.heights {
-        Heights::CellMax(g) => g,
-        _ => eval.safe_cells.get_or_init(|| {
-            CellMaxGrid::new(terrain, eval.bounds, 0.5 * terrain.cell_size(), 4_000_000)
-        }),
-    }
-}
+use super::cache::{CellMaxGrid, MARGIN};
+use super::utility::{Evaluator, Workspace};
+use crate::terrain::Terrain;
 
 /// At most this many collided stretches are repaired per call.
 const MAX_STRETCHES: usize = 24;
 /// Path samples kept between the collided stretch and the entry/exit points.
 const BACK_OFF: usize = 3;
 
-/// Which cells of an evaluator's safe grid ([`safe_grid`]) are usable, and their room; built
-/// once per evaluator (its design box and limit never change) and shared by every reroute.
-pub struct SafeCells {
-    /// Cell usable (inside the design box and highest ground <= limit).
-    ok: Vec<bool>,
-    /// Chebyshev distance, in cells, from each usable cell to the nearest unusable one minus
-    /// one (0: touches an unusable cell), capped at [`MARGIN`]; 0 for unusable cells too.
-    room: Vec<u8>,
-}
-
-/// Safe-cell map over the design box: the grid and its [`SafeCells`].
+/// Safe-cell map over the design box: the grid and its [`super::cache::SafeCells`].
 struct SafeMap<'g> {
     grid: &'g CellMaxGrid,
     limit: f64,
@@ -53,64 +33,11 @@ struct SafeMap<'g> {
     room: &'g [u8],
 }
 
-/// Widest safety margin, in cells, that the taut pulling tries to keep from unsafe cells.
-const MARGIN: u8 = 3;
-
-impl SafeCells {
-    fn new(grid: &CellMaxGrid, bounds: Rect, limit: f64) -> Self {
-        let (nx, ny) = grid.dims();
-        let mut ok = vec![false; nx * ny];
-        for j in 0..ny {
-            for i in 0..nx {
-                let c = grid.centre(i, j);
-                ok[j * nx + i] =
-                    bounds.contains(c[0], c[1]) && grid.value(i, j).is_some_and(|h| h <= limit);
-            }
-        }
-        // room by repeated erosion: a cell keeps room r + 1 when all 8 neighbours have room r.
-        let mut room: Vec<u8> = ok.iter().map(|&o| u8::from(o)).collect();
-        for r in 1..=MARGIN {
-            let prev = room.clone();
-            for j in 0..ny {
-                for i in 0..nx {
-                    if prev[j * nx + i] < r {
-                        continue;
-                    }
-                    let mut all = true;
-                    'n: for dj in -1i64..=1 {
-                        for di in -1i64..=1 {
-                            let (a, b) = (i as i64 + di, j as i64 + dj);
-                            if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
-                                continue;
-                            }
-                            if prev[b as usize * nx + a as usize] < r {
-                                all = false;
-                                break 'n;
-                            }
-                        }
-                    }
-                    if all {
-                        room[j * nx + i] = r + 1;
-                    }
-                }
-            }
-        }
-        // Shift so that 0 means "unusable or touching an unusable cell".
-        for v in &mut room {
-            *v = v.saturating_sub(1);
-        }
-        SafeCells { ok, room }
-    }
-}
-
 impl<'g> SafeMap<'g> {
     /// The evaluator's safe map (grid and cells built on first use).
     fn of(eval: &'g Evaluator, terrain: &dyn Terrain) -> Self {
-        let grid = safe_grid(eval, terrain);
         let limit = eval.ceiling - eval.clearance;
-        let cells = eval
-            .safe_map
-            .get_or_init(|| SafeCells::new(grid, eval.bounds, limit));
+        let (grid, cells) = eval.safe.get(&eval.heights, terrain, eval.bounds, limit);
         SafeMap {
             grid,
             limit,

@@ -162,8 +162,7 @@ pub fn make_evaluator<'a>(
         clearance: s.clearance,
         cos_turn: s.max_turn_deg.to_radians().cos(),
         sampling,
-        safe_cells: std::sync::OnceLock::new(),
-        safe_map: std::sync::OnceLock::new(),
+        safe: Default::default(),
     }
 }
 

@@ -16,6 +16,7 @@
 //! of threads.
 
 pub mod aco;
+pub mod cache;
 pub mod detour;
 pub mod fcm;
 pub mod ga;
@@ -77,10 +78,12 @@ impl std::fmt::Display for Method {
     }
 }
 
+/// `ga1`..`ga5`, case-insensitive, `GA_5` accepted, surrounding blanks ignored: the one
+/// parser of method names (`plan --method`, `experiment --methods`).
 impl std::str::FromStr for Method {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        match s.to_ascii_lowercase().replace('_', "").as_str() {
+        match s.trim().to_ascii_lowercase().replace('_', "").as_str() {
             "ga1" => Ok(Method::Ga1),
             "ga2" => Ok(Method::Ga2),
             "ga3" => Ok(Method::Ga3),
@@ -251,7 +254,7 @@ impl Step {
 }
 
 /// Settings of one run (defaults from the paper's Table 2 unless stated). Serialised flat (as
-/// [`wire::Settings`]: the improvement switches as fields, `paper` a bool), as plan.json and
+/// `wire::Settings`: the improvement switches as fields, `paper` a bool), as plan.json and
 /// summary.json have always written them.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(into = "wire::Settings", from = "wire::Settings")]
@@ -302,95 +305,41 @@ pub struct Settings {
 
 /// The flat serialised form of [`Settings`] (plan.json's and summary.json's `settings`): the
 /// improvement switches as fields, as they read in paper mode when `paper` is true.
-pub mod wire {
+mod wire {
     use super::{AcoSettings, Improvements, Mode, Sampling};
 
-    /// [`super::Settings`] as written.
+    /// [`super::Settings`] as written (the fields are documented there and on
+    /// [`Improvements`]).
     #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-    pub struct Settings {
-        /// Population size p.
-        pub population: usize,
-        /// Generations G.
-        pub generations: usize,
-        /// Weights a1..a5 (eq. 18).
-        pub weights: [f64; 5],
-        /// The length in local units that counts as one "unit" in the length terms: the utility is
-        /// `f = a1 f1 / L + a2 f2 + a3 f3 / L + a4 f4 + a5 f5` with `L = length_unit` (the reported
-        /// `f1`, `f3` stay in local units). 1 for the paper's synthetic terrains; `plan` on a DEM
-        /// uses one DEM cell, as the paper's rural-4 case works on the DEM grid.
-        pub length_unit: f64,
-        /// Camera radius Rc.
-        pub radius: f64,
-        /// Safe distance Sd.
-        pub clearance: f64,
-        /// Turn limit theta_S, degrees.
-        pub max_turn_deg: f64,
-        /// Flight altitude / altitude limit AL.
-        pub ceiling: f64,
-        /// BLX-alpha parameter (eq. 16); the paper uses 0.5.
-        pub blx_alpha: f64,
-        /// Vibrational mutation period fr in generations (eq. 17); the paper uses 10.
-        pub mutation_every: usize,
-        /// Vibrational mutation amplitude beta (eq. 17); 0.5 in Tables 1-2, 0.25 for urban-1.
-        pub mutation_amplitude: f64,
-        /// Initial-population noise `amp` (eqs. 25, 34-36), applied in normalised coordinates.
-        pub init_amplitude: f64,
-        /// Individuals copied unchanged into the next generation (elitism).
-        pub elites: usize,
-        /// Number of control points of GA_1 (`None` = the number of checkpoints).
-        pub ga1_dimension: Option<usize>,
-        /// FCM clusters `nc` of the terrain above the ceiling (GA_3, GA_4; eq. 28).
-        pub clusters: usize,
-        /// At most this many terrain posts are filtered and clustered (GA_3, GA_4; eqs. 26-27).
-        pub terrain_points: usize,
-        /// Ant System settings (eqs. 12-15) and the polish switch.
-        pub aco: AcoSettings,
-        /// Path discretisation for the utility (eq. 19's `dn`).
-        pub sampling: Sampling,
-        /// Evaluate heights from caches built once per problem (an improvement beyond the paper;
-        /// the final utility is recomputed on the terrain itself): per-cell maxima at half a cell for
-        /// the conservative f4 (and as the screen of the exact wall test on urban terrain), or, for
-        /// the paper's point count, a bilinear grid on the terrain's own posts when it is an aligned
-        /// grid (the Bezier surfaces) and at a quarter cell otherwise.
-        pub terrain_cache: bool,
-        /// f4 judges every path piece by the highest ground it crosses
-        /// ([`Terrain::max_height_on_segment`], the rule the mission build and `check` apply to
-        /// flown legs) instead of the height at the path points (eq. 22). Not in the paper; on by
-        /// default so that planned paths can be flown, off in paper mode and in the paper's study.
-        pub conservative: bool,
-        /// Detour repair ([`detour`]): GA_5's baseline and the final best path get their collided
-        /// stretches rerouted around the high ground on a grid of safe cells (not in the paper;
-        /// off in paper mode). With it, GA_5's baseline also loses the inserted points it does not
-        /// need ([`init::prune_inserted`]) and, when `local_search` > 0, is polished by the pattern
-        /// search (half that budget) before the GA starts.
-        pub detour: bool,
-        /// Stop early once the best path is feasible (all checkpoints visited, nothing collided) and
-        /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
-        /// (not in the paper).
-        pub stall_generations: Option<usize>,
-        /// Refuse, before the GA, checkpoints that no collision-free path can join ([`reach`];
-        /// not in the paper, off in paper mode).
-        pub reach_check: bool,
-        /// After the GA, a pattern search on the best path's control points with at most this
-        /// many evaluations (0 = none; not in the paper, off in paper mode). While the path still
-        /// collides, GA_5's type-2 centres of its collided sections are inserted and the search
-        /// repeats (up to 3 rounds). Its evaluations are counted in [`PlanResult::evaluations`] but
-        /// not in the per-generation history.
-        pub local_search: u64,
-        /// GA_5 inserts with a local search around the type-2 centre, in up to 3 rounds
-        /// ([`init::smart_insertion`]; not in the paper). Off by default: on the bundled RMNP
-        /// tile it left more collided points than the paper's rule.
-        pub smart_insertion: bool,
-        /// Keep each checkpoint's control point within the camera radius of it (ACO-based methods),
-        /// so every checkpoint is visited by construction (not in the paper).
-        pub anchor_checkpoints: bool,
-        /// Every ACO-based start (GA_2..GA_4 as well as GA_5) loses the inserted points it does not
-        /// need and is polished like GA_5's before the GA (with `detour` and `local_search`; not in
-        /// the paper). Only GA_5's gets the detour repair, which is part of its insertion.
-        pub polish_every_start: bool,
-        /// Paper mode: every improvement beyond the paper off (no polish, no cache, no early stop,
-        /// no anchoring, no smart insertion, no local search, no reachability check).
-        pub paper: bool,
+    pub(super) struct Settings {
+        population: usize,
+        generations: usize,
+        weights: [f64; 5],
+        length_unit: f64,
+        radius: f64,
+        clearance: f64,
+        max_turn_deg: f64,
+        ceiling: f64,
+        blx_alpha: f64,
+        mutation_every: usize,
+        mutation_amplitude: f64,
+        init_amplitude: f64,
+        elites: usize,
+        ga1_dimension: Option<usize>,
+        clusters: usize,
+        terrain_points: usize,
+        aco: AcoSettings,
+        sampling: Sampling,
+        terrain_cache: bool,
+        conservative: bool,
+        detour: bool,
+        stall_generations: Option<usize>,
+        reach_check: bool,
+        local_search: u64,
+        smart_insertion: bool,
+        anchor_checkpoints: bool,
+        polish_every_start: bool,
+        paper: bool,
     }
 
     impl From<super::Settings> for Settings {

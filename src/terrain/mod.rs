@@ -5,6 +5,7 @@
 //! in the paper's dimensionless "units".
 
 pub mod bezier;
+pub mod hills;
 pub mod urban;
 
 /// An axis-aligned rectangle in local horizontal coordinates (`x` east, `y` north).
