@@ -79,6 +79,27 @@ pub enum CheckpointError {
         /// Their distance in metres.
         dist: f64,
     },
+    /// The terrain under a checkpoint comes within the clearance of the ceiling (a well-formed
+    /// but infeasible problem: `plan` exits 4).
+    #[error("{file}: checkpoint {name:?} (#{number}, {lat}, {lon}): terrain {ground:.1} m AMSL breaks the ceiling: flying at {ceiling} m leaves {:.1} m, less than the clearance {clearance} m", ceiling - ground)]
+    TooHigh {
+        /// The checkpoint file.
+        file: String,
+        /// The checkpoint's name.
+        name: String,
+        /// 1-based position in the file.
+        number: usize,
+        /// Latitude.
+        lat: f64,
+        /// Longitude.
+        lon: f64,
+        /// Terrain height under it, metres AMSL.
+        ground: f64,
+        /// The ceiling, metres AMSL.
+        ceiling: f64,
+        /// The clearance, metres.
+        clearance: f64,
+    },
     /// Fewer than three checkpoints.
     #[error("{file}: {count} checkpoint(s); a closed survey path needs at least 3")]
     TooFew {
@@ -87,6 +108,14 @@ pub enum CheckpointError {
         /// How many there are.
         count: usize,
     },
+}
+
+impl CheckpointError {
+    /// True for a well-formed checkpoint set that cannot be flown at this ceiling and clearance
+    /// (exit 4 in `plan`); false for bad input (exit 3).
+    pub fn is_infeasible(&self) -> bool {
+        matches!(self, CheckpointError::TooHigh { .. })
+    }
 }
 
 /// Checkpoints closer than this (metres) are duplicates.
@@ -215,25 +244,11 @@ pub fn parse_geojson(path: &Path, text: &str) -> Result<Vec<Checkpoint>, Checkpo
     Ok(out)
 }
 
-/// Write text via a temporary file in the same directory and a rename.
+/// Write text via a temporary file in the same directory and a rename ([`crate::output`]).
 fn write_atomic(path: &Path, text: &str) -> Result<(), CheckpointError> {
-    let io = |error| CheckpointError::Io {
+    crate::output::write_atomic(path, text.as_bytes()).map_err(|e| CheckpointError::Io {
         path: path.to_path_buf(),
-        error,
-    };
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    std::fs::write(&tmp, text).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(e)
+        error: e.source,
     })
 }
 
@@ -374,14 +389,16 @@ fn validate_named(
             ));
         };
         if h > ceiling - clearance {
-            return Err(bad(
-                i,
-                c,
-                format!(
-                    "terrain {h:.1} m AMSL breaks the ceiling: flying at {ceiling} m leaves {:.1} m, less than the clearance {clearance} m",
-                    ceiling - h
-                ),
-            ));
+            return Err(CheckpointError::TooHigh {
+                file: file.to_string(),
+                name: c.name.clone(),
+                number: i + 1,
+                lat: c.lat,
+                lon: c.lon,
+                ground: h,
+                ceiling,
+                clearance,
+            });
         }
     }
     if let Some(first) = cps.first() {

@@ -862,24 +862,13 @@ pub fn summarise(
     }
 }
 
-/// Write `bytes` to `path` via a temporary file in the same directory and a rename.
+/// Write `bytes` to `path` via a unique temporary file in the same directory and a rename
+/// ([`crate::output::write_atomic`]; two concurrent runs never share a temporary file).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ExperimentError> {
-    let err = |e: std::io::Error| ExperimentError::Output {
+    crate::output::write_atomic(path, bytes).map_err(|e| ExperimentError::Output {
         path: path.to_path_buf(),
-        reason: e.to_string(),
-    };
-    let tmp = tmp_path(path);
-    std::fs::write(&tmp, bytes).map_err(err)?;
-    std::fs::rename(&tmp, path).map_err(err)
-}
-
-/// `DIR/.NAME.tmp` next to `path`.
-pub(crate) fn tmp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    path.with_file_name(format!(".{name}.tmp"))
+        reason: e.source.to_string(),
+    })
 }
 
 /// The convergence table as CSV: `method,generation,evaluations,best_fitness`.

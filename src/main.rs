@@ -1,10 +1,33 @@
 //! The `terraplan` command: parse the arguments, run, map the outcome to an exit code.
+//!
+//! Two process-wide guards are installed first: a panic is reported as an internal error
+//! (exit 70, never a Rust panic message and its 101), and SIGINT/SIGTERM remove the temporary
+//! files and staging directories of an unfinished write before exiting 130/143
+//! ([`terraplan::output`]), so an interrupted `plan` leaves its old outputs as they were.
 
 use std::process::ExitCode;
 
 use clap::Parser;
 
 fn main() -> ExitCode {
+    std::panic::set_hook(Box::new(|info| {
+        let at = info
+            .location()
+            .map(|l| format!(" at {}:{}", l.file(), l.line()))
+            .unwrap_or_default();
+        let what = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "panic".into());
+        terraplan::output::cleanup_all();
+        eprintln!("terraplan: internal error, please report: {what}{at}");
+        std::process::exit(terraplan::error::Exit::Internal as i32);
+    }));
+    if let Err(e) = terraplan::output::install_signal_cleanup() {
+        eprintln!("terraplan: warning: no SIGINT/SIGTERM cleanup: {e}");
+    }
     let cli = terraplan::cli::Cli::parse();
     match terraplan::cli::run(cli) {
         Ok(exit) => exit.into(),

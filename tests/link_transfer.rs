@@ -1310,13 +1310,30 @@ async fn the_gcs_heartbeat_goes_out_at_1_hz() {
     assert!((3..=6).contains(&n), "{n} heartbeats in 3.3 s");
 }
 
-/// The mission-file writer and reader (issue 4) round-trip a .plan; fails loudly if not.
+/// The mission-file writer and reader (issue 4) round-trip a .plan: true only when the mission
+/// read back has the same items (commands, frames, params within 1e-7, NaN for NaN).
 fn mission_files_built(dir: &Path) -> bool {
     let p = dir.join("probe.plan");
     let m = survey(3);
-    terraplan::mission::io::write_mission(&p, &m).expect("write a .plan");
-    terraplan::mission::io::read_mission(&p).expect("read the .plan back");
-    true
+    if let Err(e) = terraplan::mission::io::write_mission(&p, &m) {
+        eprintln!("mission_files_built: writing {}: {e}", p.display());
+        return false;
+    }
+    let back = match terraplan::mission::io::read_mission(&p) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("mission_files_built: reading {} back: {e}", p.display());
+            return false;
+        }
+    };
+    let same = |a: f64, b: f64| (a.is_nan() && b.is_nan()) || (a - b).abs() <= 1e-7;
+    back.items.len() == m.items.len()
+        && back.items.iter().zip(&m.items).all(|(a, b)| {
+            a.command == b.command
+                && a.frame == b.frame
+                && a.autocontinue == b.autocontinue
+                && a.params.iter().zip(&b.params).all(|(&x, &y)| same(x, y))
+        })
 }
 
 async fn run_cli(args: Vec<String>) -> std::process::Output {
@@ -1333,9 +1350,10 @@ async fn run_cli(args: Vec<String>) -> std::process::Output {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn cli_exit_codes_for_rejection_and_verify_mismatch() {
     let dir = support::tempdir();
-    if !mission_files_built(dir.path()) {
-        return;
-    }
+    assert!(
+        mission_files_built(dir.path()),
+        "a .plan does not round-trip through the mission writer and reader"
+    );
     let file = dir.path().join("m.plan");
     terraplan::mission::io::write_mission(&file, &survey(5)).unwrap();
     let f = file.display().to_string();
@@ -1381,9 +1399,10 @@ async fn cli_exit_codes_for_rejection_and_verify_mismatch() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn cli_download_writes_what_mavsdk_holds() {
     let dir = support::tempdir();
-    if !mission_files_built(dir.path()) {
-        return;
-    }
+    assert!(
+        mission_files_built(dir.path()),
+        "a .plan does not round-trip through the mission writer and reader"
+    );
     let Some(peer) = MavsdkPeer::start("cli_download_writes") else {
         return;
     };

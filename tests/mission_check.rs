@@ -6,10 +6,12 @@
 
 use std::path::Path;
 
-use terraplan::cli::flight::{self, FirmwareArg, FlightOpts, FrameArg};
+use terraplan::app::flight;
 use terraplan::error::Exit;
 use terraplan::geodesy::LocalFrame;
+use terraplan::mission::build::{AltFrame, BuildOptions};
 use terraplan::mission::check::{self, CheckOptions, LocalGeo};
+use terraplan::mission::Firmware;
 use terraplan::mission::{cmd, frame, GeoPoint, Mission, MissionItem, PlannedRoute};
 use terraplan::terrain::{Rect, Terrain};
 
@@ -362,13 +364,13 @@ fn built_missions_pass_the_independent_check_in_every_frame() {
     let t = route_hills();
     let r = route(&t);
     for (fr, fw) in [
-        (FrameArg::Amsl, FirmwareArg::Px4),
-        (FrameArg::Relative, FirmwareArg::Px4),
-        (FrameArg::Terrain, FirmwareArg::Ardupilot),
+        (AltFrame::Amsl, Firmware::Px4),
+        (AltFrame::Relative, Firmware::Px4),
+        (AltFrame::Terrain, Firmware::ArduPilot),
     ] {
-        let o = FlightOpts {
-            frame: Some(fr),
-            firmware: Some(fw),
+        let o = BuildOptions {
+            frame: fr,
+            firmware: fw,
             ..Default::default()
         };
         let (built, report) = flight::build_and_check(&r, &o).unwrap();
@@ -400,9 +402,9 @@ fn px4_with_terrain_frame_is_refused_before_writing() {
     let r = route(&t);
     let dir = support::tempdir();
     let out = dir.path().join("out");
-    let o = FlightOpts {
-        frame: Some(FrameArg::Terrain),
-        firmware: Some(FirmwareArg::Px4),
+    let o = BuildOptions {
+        frame: AltFrame::Terrain,
+        firmware: Firmware::Px4,
         ..Default::default()
     };
     let e = flight::after_plan(&r, &o, &out).unwrap_err();
@@ -422,7 +424,7 @@ fn impossible_route_is_refused_with_exit_4() {
     let r = route(&t);
     let dir = support::tempdir();
     let out = dir.path().join("out");
-    let e = flight::after_plan(&r, &FlightOpts::default(), &out).unwrap_err();
+    let e = flight::after_plan(&r, &BuildOptions::default(), &out).unwrap_err();
     assert_eq!(e.exit, Exit::Infeasible);
     assert!(format!("{:#}", e.error).contains("clearance"));
     assert!(!out.join("mission.plan").exists());
@@ -450,7 +452,7 @@ fn pictures_are_drawn() {
     use terraplan::render::{map, profile};
     let t = route_hills();
     let r = route(&t);
-    let (built, report) = flight::build_and_check(&r, &FlightOpts::default()).unwrap();
+    let (built, report) = flight::build_and_check(&r, &BuildOptions::default()).unwrap();
     assert!(report.ok());
     let dir = support::tempdir();
     // TERRAPLAN_KEEP_PICTURES=DIR keeps them for looking at.
@@ -721,9 +723,9 @@ fn after_plan_writes_files_that_read_back_and_pass_check() {
     let r = route(&t);
     let dir = support::tempdir();
     let out = dir.path().join("out");
-    let o = FlightOpts {
-        firmware: Some(FirmwareArg::Ardupilot),
-        frame: Some(FrameArg::Relative),
+    let o = BuildOptions {
+        firmware: Firmware::ArduPilot,
+        frame: AltFrame::Relative,
         ..Default::default()
     };
     let res = flight::after_plan(&r, &o, &out);
@@ -829,9 +831,9 @@ fn real_tile_mission_from_after_plan_passes_check_cli() {
         "{}-terrain-follow",
         out.file_name().unwrap().to_string_lossy()
     ));
-    let tf = FlightOpts {
+    let tf = BuildOptions {
         terrain_follow: Some(80.0),
-        frame: Some(FrameArg::Relative),
+        frame: AltFrame::Relative,
         ..Default::default()
     };
     let t0 = std::time::Instant::now();
@@ -845,7 +847,7 @@ fn real_tile_mission_from_after_plan_passes_check_cli() {
         .iter()
         .any(|i| i.command == cmd::NAV_WAYPOINT && i.alt() + home_ground < r.ceiling - 100.0));
     let t0 = std::time::Instant::now();
-    let res = flight::after_plan(&r, &FlightOpts::default(), &out);
+    let res = flight::after_plan(&r, &BuildOptions::default(), &out);
     eprintln!("after_plan constant altitude: {:?}", t0.elapsed());
     let m = res.unwrap().unwrap();
     let wps = m.items.len();
@@ -1035,8 +1037,8 @@ impl Terrain for Liar {
 
 #[test]
 fn final_check_refuses_what_a_fooled_build_accepts() {
-    let o = FlightOpts {
-        max_deviation: Some(400.0),
+    let o = BuildOptions {
+        max_deviation: 400.0,
         ..Default::default()
     };
     // Where the legs go over flat ground: put a hill at the middle of the longest one (far
@@ -1046,7 +1048,7 @@ fn final_check_refuses_what_a_fooled_build_accepts() {
         hills: vec![],
         half: 5000.0,
     };
-    let b = terraplan::mission::build::build(&route(&flat), &o.build_options().unwrap()).unwrap();
+    let b = terraplan::mission::build::build(&route(&flat), &o).unwrap();
     let tour = &b.flown[b.tour.clone()];
     let (a, c) = tour
         .windows(2)
@@ -1065,7 +1067,7 @@ fn final_check_refuses_what_a_fooled_build_accepts() {
     let r = route(&flat);
     let r = PlannedRoute { terrain: &t, ..r };
     // The build alone is fooled into a leg across the hill ...
-    let b = terraplan::mission::build::build(&r, &o.build_options().unwrap()).unwrap();
+    let b = terraplan::mission::build::build(&r, &o).unwrap();
     assert!(b.tour.len() < 20, "{}", b.tour.len());
     // ... the final check is not.
     let dir = support::tempdir();

@@ -1225,8 +1225,8 @@ fn plane_plan_reports_its_climb_out_headings() {
         "{}",
         support::stderr(&o)
     );
-    // Refused before planning, with the input error's exit code: nothing at all is written.
-    assert_eq!(o.status.code(), Some(3));
+    // Refused before planning as a bad flag (exit 2, issue 14.5): nothing at all is written.
+    assert_eq!(o.status.code(), Some(2));
     assert!(!bad.exists(), "a bad flight flag wrote {}", bad.display());
 }
 
@@ -1241,10 +1241,11 @@ fn plan_refuses_bad_numbers_before_reading_files() {
         "--out",
         out_dir.to_str().unwrap(),
     ]);
-    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+    // A NaN flag is a usage error (exit 2, as the README says; issue 14.5).
+    assert_eq!(o.status.code(), Some(2), "{}", support::stderr(&o));
     assert!(support::stderr(&o).contains("ceiling"));
     let o = support::run(&["plan", "--population", "1"]);
-    assert_eq!(o.status.code(), Some(3));
+    assert_eq!(o.status.code(), Some(2));
     let o = support::run(&["plan", "--weights", "1,2,3"]);
     assert_eq!(
         o.status.code(),

@@ -2,6 +2,7 @@
 
 mod support;
 
+mod app_output;
 mod cli_basics;
 mod dem_readers;
 mod experiment;

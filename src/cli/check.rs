@@ -3,11 +3,11 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
 
+use crate::app::{self, check::CheckConfig, limits};
 use crate::error::{CmdResult, Exit, Failure, WithExit};
-use crate::mission::check::{self, CheckError, CheckOptions, CheckReport};
+use crate::mission::check::{self, CheckReport};
 
 /// `terraplan check`
 #[derive(Debug, Args)]
@@ -41,48 +41,22 @@ struct JsonReport<'a> {
     report: &'a CheckReport,
 }
 
-/// Run `check`. Exit 0 when safe and covered, 1 otherwise, 3 on bad input.
-pub fn run(args: CheckArgs) -> CmdResult {
-    if !(args.clearance.is_finite() && args.clearance >= 0.0) {
-        return Err(Failure::new(
-            Exit::Usage,
-            anyhow::anyhow!("--clearance must be a number >= 0, got {}", args.clearance),
-        ));
-    }
-    if let Some(r) = args.radius {
-        if !(r.is_finite() && r > 0.0) {
-            return Err(Failure::new(
-                Exit::Usage,
-                anyhow::anyhow!("--radius must be a number > 0, got {r}"),
-            ));
-        }
-    }
-    let mission = crate::mission::io::read_mission(&args.mission).exit(Exit::BadInput)?;
-    let dem = crate::dem::TileSet::open(&args.dem).exit(Exit::BadInput)?;
-    let checkpoints = match &args.checkpoints {
-        Some(p) => crate::checkpoints::load(p)
-            .with_context(|| format!("{}", p.display()))
-            .exit(Exit::BadInput)?
-            .into_iter()
-            .map(|c| (c.name, c.lat, c.lon))
-            .collect(),
-        None => Vec::new(),
-    };
-    let opts = CheckOptions {
+/// Turn the flags into a validated [`CheckConfig`].
+pub fn construct_config(args: &CheckArgs) -> Result<CheckConfig, Failure> {
+    limits::CLEARANCE.check(args.clearance)?;
+    limits::CHECK_RADIUS.check_opt(args.radius)?;
+    Ok(CheckConfig {
+        mission: args.mission.clone(),
+        dem: args.dem.clone(),
         clearance: args.clearance,
-        checkpoints,
+        checkpoints: args.checkpoints.clone(),
         radius: args.radius,
-    };
-    let report = check::check(&mission, &dem, &opts).map_err(|e| {
-        let exit = match e {
-            CheckError::Options(_) => Exit::Usage,
-            _ => Exit::BadInput,
-        };
-        Failure::new(
-            exit,
-            anyhow::Error::new(e).context(format!("{}", args.mission.display())),
-        )
-    })?;
+    })
+}
+
+/// Run `check`. Exit 0 when safe and covered, 1 otherwise, 2 on bad flags, 3 on bad input.
+pub fn run(args: CheckArgs) -> CmdResult {
+    let report = app::check::check_mission(&construct_config(&args)?)?;
     let name = args.mission.display().to_string();
     let out = if args.json {
         let j = JsonReport {

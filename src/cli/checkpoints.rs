@@ -2,6 +2,7 @@
 
 use clap::{Args, Subcommand};
 
+use crate::app::limits;
 use crate::checkpoints::{self as cps, RandomOptions};
 use crate::dem::TileSet;
 use crate::error::{CmdResult, Exit, Failure, WithExit};
@@ -77,6 +78,8 @@ pub fn run(cmd: CheckpointsCmd) -> CmdResult {
 }
 
 fn check(a: CheckArgs) -> CmdResult {
+    limits::CEILING.check(a.ceiling)?;
+    limits::CLEARANCE.check(a.clearance)?;
     let list = cps::load(&a.file).exit(Exit::BadInput)?;
     let tiles = TileSet::open_path(&a.dem).exit(Exit::BadInput)?;
     cps::validate_file(&a.file, &list, &tiles, a.ceiling, a.clearance).exit(Exit::BadInput)?;
@@ -92,23 +95,11 @@ fn check(a: CheckArgs) -> CmdResult {
 
 fn random(a: RandomArgs) -> CmdResult {
     let bad = |m: String| Failure::new(Exit::BadInput, anyhow::anyhow!(m));
-    if !(a.ceiling.is_finite() && a.clearance.is_finite() && a.clearance >= 0.0) {
-        return Err(bad(format!(
-            "--ceiling {} / --clearance {}: need finite numbers, clearance >= 0",
-            a.ceiling, a.clearance
-        )));
-    }
-    if a.count == 0 || a.count > 100_000 {
-        return Err(bad(format!("--count {}: must be 1..=100000", a.count)));
-    }
-    if !(a.margin.is_finite() && a.margin >= 0.0)
-        || a.min_separation
-            .is_some_and(|s| !(s.is_finite() && s >= 0.0))
-    {
-        return Err(bad(
-            "--margin / --min-separation must be finite and >= 0".into()
-        ));
-    }
+    limits::CEILING.check(a.ceiling)?;
+    limits::CLEARANCE.check(a.clearance)?;
+    limits::COUNT.check(a.count as u64)?;
+    limits::MARGIN.check(a.margin)?;
+    limits::MIN_SEPARATION.check_opt(a.min_separation)?;
     let tiles = TileSet::open_path(&a.dem).exit(Exit::BadInput)?;
     let opts = RandomOptions {
         count: a.count,

@@ -6,13 +6,10 @@
 //! 3 the input is missing, unreadable or malformed (or holds what OUT's format cannot), 5 the
 //! output could not be written.
 
-use std::path::Path;
-
-use anyhow::anyhow;
 use clap::Args;
 
-use crate::error::{CmdResult, Exit, Failure};
-use crate::mission::io::{self, Format, MissionFileError};
+use crate::app::{self, convert::ConvertConfig};
+use crate::error::{CmdResult, Exit};
 
 /// `terraplan convert`
 #[derive(Debug, Args)]
@@ -23,51 +20,21 @@ pub struct ConvertArgs {
     pub output: std::path::PathBuf,
 }
 
-fn same_file(a: &Path, b: &Path) -> bool {
-    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => false,
-    }
-}
-
 /// Run `convert`.
 pub fn run(args: ConvertArgs) -> CmdResult {
-    let out_format = Format::from_path(&args.output).ok_or_else(|| {
-        Failure::new(
-            Exit::Usage,
-            anyhow!(
-                "{}: unknown output extension (use .plan, .waypoints, .txt, .geojson or .kml)",
-                args.output.display()
-            ),
-        )
+    let done = app::convert::convert_mission(&ConvertConfig {
+        input: args.input.clone(),
+        output: args.output.clone(),
     })?;
-    if same_file(&args.input, &args.output) {
-        return Err(Failure::new(
-            Exit::Usage,
-            anyhow!(
-                "{}: output is the input file; convert never overwrites its input",
-                args.output.display()
-            ),
-        ));
-    }
-    // The errors' Display already includes their I/O cause; print it once (not as a chain).
-    let (mission, notes) = io::read_mission_with_notes(&args.input)
-        .map_err(|e| Failure::new(Exit::BadInput, anyhow!(e.to_string())))?;
-    for n in &notes {
+    for n in &done.notes {
         eprintln!("terraplan: note: {}: {n}", args.input.display());
     }
-    io::write_mission(&args.output, &mission).map_err(|e| {
-        let exit = match e {
-            MissionFileError::Io { .. } => Exit::Output,
-            _ => Exit::BadInput,
-        };
-        Failure::new(exit, anyhow!(e.to_string()))
-    })?;
+    let mission = &done.mission;
     println!(
         "{} -> {} ({}): {} mission items, {} geofence items, {} rally points{}",
         args.input.display(),
         args.output.display(),
-        out_format.name(),
+        done.format.name(),
         mission.items.len(),
         mission.fence.len(),
         mission.rally.len(),

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
+use crate::app::limits;
 use crate::error::{CmdResult, Exit, Failure};
 use crate::experiment::{self, ExperimentError, Protocol};
 
@@ -66,6 +67,10 @@ fn fail(e: ExperimentError) -> Failure {
 
 /// Run `experiment`.
 pub fn run(args: ExperimentArgs) -> CmdResult {
+    limits::RUNS.check(args.runs as u64)?;
+    if let Some(g) = args.generations {
+        limits::EXPERIMENT_GENERATIONS.check(g as u64)?;
+    }
     let methods = experiment::parse_methods(&args.methods).map_err(fail)?;
     let protocol = Protocol {
         methods,

@@ -1,16 +1,14 @@
-//! Flight options shared by `plan` (home, vehicle, altitude frame) and the step that turns a
-//! planned route into mission files and pictures (flyable-mission work, issue 4).
-
-use std::path::Path;
+//! Flight options of `plan` (home, vehicle, altitude frame, speeds): the flags and their
+//! translation into the library's [`BuildOptions`]. Turning a planned route into mission files
+//! is the application layer's ([`crate::app::flight`]).
 
 use anyhow::anyhow;
 use clap::{Args, ValueEnum};
 
+use crate::app::limits;
 use crate::error::{Exit, Failure};
-use crate::mission::build::{self, AltFrame, BuildError, BuildOptions, Built, EndAction};
-use crate::mission::check::{self, CheckOptions, LocalGeo};
-use crate::mission::{Firmware, Mission, PlannedRoute, Vehicle};
-use crate::render;
+use crate::mission::build::{AltFrame, BuildOptions, EndAction};
+use crate::mission::{Firmware, Vehicle};
 
 /// `--vehicle`
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -113,9 +111,35 @@ fn parse_home(s: &str) -> Result<(f64, f64), Failure> {
 }
 
 impl FlightOpts {
-    /// The library options these flags mean.
+    /// The library options these flags mean; every number is checked against its documented
+    /// limit (exit 2 naming the flag).
     pub fn build_options(&self) -> Result<BuildOptions, Failure> {
         let d = BuildOptions::default();
+        limits::MAX_DEVIATION.check_opt(self.max_deviation)?;
+        limits::TERRAIN_FOLLOW.check_opt(self.terrain_follow)?;
+        limits::CLIMB_RATE.check_opt(self.climb_rate)?;
+        limits::CRUISE_SPEED.check_opt(self.cruise_speed)?;
+        limits::HOVER_SPEED.check_opt(self.hover_speed)?;
+        limits::TAKEOFF_PITCH.check_opt(self.takeoff_pitch)?;
+        // The combinations the builder refuses, refused here too, so they cost no plan.
+        if self.spline_waypoints {
+            return Err(Failure::new(
+                Exit::Usage,
+                anyhow!(
+                    "--spline-waypoints is not implemented yet (the spline ArduPilot flies between \
+                     spline waypoints is not modelled, so it cannot be checked)"
+                ),
+            ));
+        }
+        if self.frame == Some(FrameArg::Terrain) && self.firmware == Some(FirmwareArg::Px4) {
+            return Err(Failure::new(
+                Exit::Usage,
+                anyhow!(
+                    "--frame terrain is ArduPilot only (MAV_FRAME_GLOBAL_TERRAIN_ALT, 10); PX4 \
+                     rejects it. Use --frame amsl or --frame relative"
+                ),
+            ));
+        }
         Ok(BuildOptions {
             home: self.home.as_deref().map(parse_home).transpose()?,
             vehicle: match self.vehicle {
@@ -146,292 +170,6 @@ impl FlightOpts {
             ..d
         })
     }
-}
-
-/// Draw `map.png` for a route, with the legs of `built` (if any) and violations marked.
-pub(crate) fn draw_map(
-    route: &PlannedRoute,
-    built: Option<&Built>,
-    violations: &[[f64; 2]],
-    out: &Path,
-    title: String,
-) -> Result<(), render::RenderError> {
-    let legs: Vec<[f64; 2]> = built
-        .map(|b| b.flown[1..b.flown.len() - 1].iter().map(|p| p.xy).collect())
-        .unwrap_or_default();
-    render::map::map_png(
-        &out.join("map.png"),
-        &render::map::MapInput {
-            terrain: route.terrain,
-            ceiling: route.ceiling,
-            clearance: route.clearance,
-            radius: route.radius,
-            checkpoints: &route.checkpoints,
-            spline: &route.path,
-            legs: &legs,
-            home: built.map(|b| b.home_xy),
-            violations,
-            title,
-        },
-    )
-}
-
-/// Build the mission for `route` and check it as flown, without writing anything.
-///
-/// The check runs on the mission items (after altitude-frame conversion) against the route's
-/// own terrain seen geographically, independently of the build's own leg checks. When the check
-/// finds a leg the build judged safe (different sampling of a leg at the limit), the build is
-/// retried with a larger extra margin; a mission is only returned when the check passes.
-pub fn build_and_check(
-    route: &PlannedRoute,
-    opts: &FlightOpts,
-) -> Result<(Built, check::CheckReport), Failure> {
-    build_and_check_at(route, opts).map_err(|(f, _)| f)
-}
-
-/// A failure with the places (local metres) to mark on the map.
-type Refusal = (Failure, Vec<[f64; 2]>);
-
-/// [`build_and_check`], also returning where a refused build fails (local metres).
-fn build_and_check_at(
-    route: &PlannedRoute,
-    opts: &FlightOpts,
-) -> Result<(Built, check::CheckReport), Refusal> {
-    let base = opts.build_options().map_err(|f| (f, Vec::new()))?;
-    let geo = LocalGeo {
-        terrain: route.terrain,
-        frame: route.frame,
-    };
-    let copts = CheckOptions {
-        clearance: route.clearance,
-        checkpoints: route
-            .checkpoints
-            .iter()
-            .enumerate()
-            .map(|(k, &c)| {
-                let (lat, lon) = route.frame.to_geo(c);
-                (format!("cp{}", k + 1), lat, lon)
-            })
-            .collect(),
-        radius: Some(route.radius),
-    };
-    let mut first: Option<(Built, check::CheckReport)> = None;
-    for margin in [base.margin, base.margin + 2.0, base.margin + 10.0] {
-        let bo = BuildOptions {
-            margin,
-            ..base.clone()
-        };
-        let built = match build::build(route, &bo) {
-            Ok(b) => b,
-            // A retry with a larger margin may be infeasible: report the first check instead.
-            Err(_) if first.is_some() => break,
-            Err(e) => {
-                let (exit, at) = match &e {
-                    BuildError::Infeasible { at, .. } => (Exit::Infeasible, at.clone()),
-                    BuildError::Unsupported { .. } => (Exit::Usage, Vec::new()),
-                    _ => (Exit::BadInput, Vec::new()),
-                };
-                return Err((Failure::new(exit, e), at));
-            }
-        };
-        let report = check::check(&built.mission, &geo, &copts).map_err(|e| {
-            (
-                Failure::new(
-                    Exit::Internal,
-                    anyhow!("checking the built mission failed: {e}"),
-                ),
-                Vec::new(),
-            )
-        })?;
-        if report.ok() {
-            return Ok((built, report));
-        }
-        first.get_or_insert((built, report));
-    }
-    // Invariant: the loop ran at least once and only breaks after a failed check.
-    Ok(first.expect("at least one build was checked"))
-}
-
-/// Discretise the planned route into a safe mission and write the mission files and pictures
-/// into `out`. Returns the mission (for `--upload`).
-///
-/// The mission is checked leg by leg as flown before anything is written; an unsafe or
-/// incomplete mission is refused (exit 4) and only `map.png` is drawn, with the problem marked.
-pub fn after_plan(
-    route: &PlannedRoute,
-    opts: &FlightOpts,
-    out: &Path,
-) -> Result<Option<Mission>, Failure> {
-    std::fs::create_dir_all(out)
-        .map_err(|e| Failure::new(Exit::Output, anyhow!("{}: {e}", out.display())))?;
-    let (built, report) = match build_and_check_at(route, opts) {
-        Ok(v) => v,
-        Err((f, at)) => {
-            if f.exit == Exit::Infeasible {
-                // Best effort: show the route and mark where it fails.
-                let _ = draw_map(
-                    route,
-                    None,
-                    &at,
-                    out,
-                    "REFUSED: no safe mission (see the error)".into(),
-                );
-                return Err(Failure::new(
-                    f.exit,
-                    f.error.context(format!(
-                        "no mission files were written ({} marks where)",
-                        out.join("map.png").display()
-                    )),
-                ));
-            }
-            return Err(f);
-        }
-    };
-    if !report.ok() {
-        let marks: Vec<[f64; 2]> = report
-            .violations
-            .iter()
-            .map(|v| route.frame.to_local(v.worst.lat, v.worst.lon))
-            .chain(
-                report
-                    .no_data
-                    .iter()
-                    .map(|g| route.frame.to_local(g.lat, g.lon)),
-            )
-            .collect();
-        let _ = draw_map(
-            route,
-            Some(&built),
-            &marks,
-            out,
-            "REFUSED: unsafe mission".into(),
-        );
-        return Err(Failure::new(
-            Exit::Infeasible,
-            anyhow!(
-                "the built mission failed its final check; no mission files were written \
-                 (map.png shows the problem):\n{}",
-                check::render_text(&report, "mission")
-            ),
-        ));
-    }
-
-    let mission = built.mission.clone();
-    write_checked(route, &mission, out)?;
-    if let Some(c) = &built.climb_out {
-        eprintln!("{}", c.describe());
-    }
-
-    let min = report
-        .min_clearance
-        .as_ref()
-        .map(|w| w.clearance_m)
-        .unwrap_or(f64::NAN);
-    // The two pictures at once.
-    let map = || {
-        draw_map(
-            route,
-            Some(&built),
-            &[],
-            out,
-            format!(
-                "{} waypoints, min clearance {min:.1} m (required {:.1} m), ceiling {:.0} m",
-                built.tour.len(),
-                route.clearance,
-                route.ceiling
-            ),
-        )
-    };
-    let profile = || {
-        let airborne: Vec<([f64; 2], f64)> = built.flown[1..built.flown.len() - 1]
-            .iter()
-            .map(|p| (p.xy, p.alt))
-            .collect();
-        let prof = render::profile::sample_profile(route.terrain, &airborne);
-        render::profile::profile_png(
-            &out.join("profile.png"),
-            &prof,
-            route.clearance,
-            route.ceiling,
-            &format!(
-                "altitude profile: min clearance {min:.1} m (required {:.1} m)",
-                route.clearance
-            ),
-        )
-    };
-    let (map, profile) = rayon::join(map, profile);
-    map.and(profile)
-        .map_err(|e| Failure::new(Exit::Output, e))?;
-    Ok(Some(mission))
-}
-
-/// The mission files `after_plan` writes.
-const MISSION_FILES: [&str; 4] = [
-    "mission.plan",
-    "mission.waypoints",
-    "mission.geojson",
-    "mission.kml",
-];
-
-/// Write the mission files into a staging directory inside `out`, read the `.plan` and
-/// `.waypoints` back and check them as flown, and only then move them into `out`. Files
-/// already in `out` are untouched unless every new file passed.
-fn write_checked(route: &PlannedRoute, mission: &Mission, out: &Path) -> Result<(), Failure> {
-    let stage = out.join(format!(".staging-{}", std::process::id()));
-    let fail = |exit: Exit, e: anyhow::Error| {
-        let _ = std::fs::remove_dir_all(&stage);
-        Failure::new(exit, e)
-    };
-    std::fs::create_dir_all(&stage)
-        .map_err(|e| fail(Exit::Output, anyhow!("{}: {e}", stage.display())))?;
-    for name in MISSION_FILES {
-        crate::mission::io::write_mission(&stage.join(name), mission)
-            .map_err(|e| fail(Exit::Output, e.into()))?;
-    }
-    let geo = LocalGeo {
-        terrain: route.terrain,
-        frame: route.frame,
-    };
-    let copts = CheckOptions {
-        clearance: route.clearance,
-        ..Default::default()
-    };
-    // Both files read back and checked at once (each check follows every leg over the DEM).
-    let verify = |name: &str| -> Result<(), (Exit, anyhow::Error)> {
-        let back = crate::mission::io::read_mission(&stage.join(name)).map_err(|e| {
-            (
-                Exit::Internal,
-                anyhow!("reading back the {name} just written failed: {e}"),
-            )
-        })?;
-        let rep = check::check(&back, &geo, &copts).map_err(|e| {
-            (
-                Exit::Internal,
-                anyhow!("checking the {name} just written failed: {e}"),
-            )
-        })?;
-        if !rep.ok() || back.items.len() != mission.items.len() {
-            return Err((
-                Exit::Internal,
-                anyhow!(
-                    "the {name} just written does not read back as the checked mission; \
-                     nothing was written:\n{}",
-                    check::render_text(&rep, name)
-                ),
-            ));
-        }
-        Ok(())
-    };
-    let (plan, waypoints) = rayon::join(|| verify("mission.plan"), || verify("mission.waypoints"));
-    if let Err((exit, e)) = plan.and(waypoints) {
-        return Err(fail(exit, e));
-    }
-    for name in MISSION_FILES {
-        std::fs::rename(stage.join(name), out.join(name))
-            .map_err(|e| fail(Exit::Output, anyhow!("{}: {e}", out.join(name).display())))?;
-    }
-    let _ = std::fs::remove_dir_all(&stage);
-    Ok(())
 }
 
 #[cfg(test)]
@@ -484,6 +222,33 @@ mod tests {
         // Defaults when nothing is given (FlightOpts::default() as the planner may use it).
         let d = FlightOpts::default().build_options().unwrap();
         assert_eq!(d, BuildOptions::default());
+        for (flag, o) in [
+            (
+                "--cruise-speed",
+                FlightOpts {
+                    cruise_speed: Some(f64::NAN),
+                    ..Default::default()
+                },
+            ),
+            (
+                "--terrain-follow",
+                FlightOpts {
+                    terrain_follow: Some(1e308),
+                    ..Default::default()
+                },
+            ),
+            (
+                "--takeoff-pitch",
+                FlightOpts {
+                    takeoff_pitch: Some(95.0),
+                    ..Default::default()
+                },
+            ),
+        ] {
+            let e = o.build_options().unwrap_err();
+            assert_eq!(e.exit, Exit::Usage, "{flag}");
+            assert!(format!("{:#}", e.error).contains(flag), "{flag}");
+        }
         for bad in ["40.1", "40.1,abc", "91,0", "nan,1", "1,2,3"] {
             let o = FlightOpts {
                 home: Some(bad.into()),

@@ -1,5 +1,6 @@
-//! Command-line interface: clap-derive arguments per command, each validated and run by its
-//! own module. Nothing below `cli` knows about clap.
+//! Command-line interface: clap-derive arguments per command. Each command's module turns its
+//! flags into a validated configuration of the application layer ([`crate::app`]) and prints
+//! the outcome. Nothing below `cli` knows about clap.
 
 pub mod check;
 pub mod checkpoints;

@@ -7,20 +7,16 @@
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
-use anyhow::{anyhow, Context};
+use anyhow::Context;
 use clap::Args;
 
-use crate::checkpoints::{self, Checkpoint};
-use crate::dem::{LocalDem, TileSet};
+use super::link::UploadOpts;
+use crate::app::{self, limits, plan::PlanConfig};
 use crate::error::{CmdResult, Exit, Failure, WithExit};
-use crate::geodesy::LocalFrame;
-use crate::mission::PlannedRoute;
-use crate::plan::{self, Method, PlanResult, Problem, Sampling, Settings};
-use crate::terrain::Terrain;
+use crate::plan::{self, Method, Sampling, Settings};
 
-/// `terraplan plan`
+/// `terraplan plan` (clap flags; [`construct_config`] turns them into an [`app::plan::PlanConfig`])
 #[derive(Debug, Args)]
 pub struct PlanArgs {
     /// DEM tiles: files or directories (SRTM .hgt, GeoTIFF, USGS DEM). Repeatable.
@@ -161,86 +157,65 @@ fn bundled_default(p: &Path, default: &str) -> PathBuf {
     }
 }
 
-/// Run `plan`.
-pub fn run(mut args: PlanArgs) -> CmdResult {
-    let started = Instant::now();
+/// Turn the flags into a validated [`PlanConfig`] (fd's `construct_config`: the only place
+/// that does). Every number is checked against its documented limit ([`limits`]) before any
+/// file is read: a bad flag is exit 2, naming the flag.
+pub fn construct_config(mut args: PlanArgs) -> Result<(PlanConfig, UploadOpts), Failure> {
     if let [d] = args.dem.as_mut_slice() {
         *d = bundled_default(d, "dem/rmnp-dem.tif");
     }
     args.checkpoints = bundled_default(&args.checkpoints, "missions/rmnp-40.csv");
-    // Numbers first: a NaN or out-of-range setting is refused before any file is read.
-    let mut settings = args.settings();
-    settings.validate().exit(Exit::BadInput)?;
-    args.flight
-        .build_options()?
-        .validate()
-        .exit(Exit::BadInput)?;
-
-    let tiles = TileSet::open(&args.dem)
-        .with_context(|| format!("opening DEM {}", show_paths(&args.dem)))
-        .exit(Exit::BadInput)?;
-    let cps = checkpoints::load(&args.checkpoints)
-        .with_context(|| format!("reading checkpoints {}", args.checkpoints.display()))
-        .exit(Exit::BadInput)?;
-    if cps.len() < 3 {
-        return Err(Failure::new(
-            Exit::BadInput,
-            anyhow!(
-                "{}: need at least 3 checkpoints, got {}",
-                args.checkpoints.display(),
-                cps.len()
-            ),
-        ));
-    }
-    let extent = tiles.extent();
-    for (i, c) in cps.iter().enumerate() {
-        if !(c.lat.is_finite() && c.lon.is_finite()) {
-            return Err(Failure::new(
-                Exit::BadInput,
-                anyhow!(
-                    "{}: checkpoint #{} {} has coordinates that are not numbers ({}, {})",
-                    args.checkpoints.display(),
-                    i + 1,
-                    c.name,
-                    c.lat,
-                    c.lon
-                ),
-            ));
-        }
-        if !extent.contains(c.lat, c.lon) {
-            return Err(Failure::new(
-                Exit::BadInput,
-                anyhow!(
-                    "{}: checkpoint {} ({}, {}) is outside the DEM {} (lat {:.5}..{:.5}, lon {:.5}..{:.5})",
-                    args.checkpoints.display(),
-                    c.name,
-                    c.lat,
-                    c.lon,
-                    show_paths(&args.dem),
-                    extent.south,
-                    extent.north,
-                    extent.west,
-                    extent.east
-                ),
-            ));
+    limits::CEILING.check(args.ceiling)?;
+    limits::CLEARANCE.check(args.clearance)?;
+    limits::RADIUS.check(args.radius)?;
+    limits::POPULATION.check(args.population as u64)?;
+    limits::GENERATIONS.check(args.generations as u64)?;
+    if let Some(w) = args.weights {
+        for v in w {
+            limits::WEIGHT.check(v)?;
         }
     }
-    // Local frame at the centre of the checkpoint area.
-    let (lat0, lon0) = centre(&cps);
-    let frame = LocalFrame::new(lat0, lon0);
-    let dem = LocalDem::new(tiles, frame);
-    let local: Vec<[f64; 2]> = cps.iter().map(|c| frame.to_local(c.lat, c.lon)).collect();
-    if args.length_unit.is_none() {
-        settings = settings.with_length_unit(dem.cell_size());
+    limits::LENGTH_UNIT.check_opt(args.length_unit)?;
+    limits::MAX_TURN.check(args.max_turn)?;
+    limits::MUTATION_AMPLITUDE.check(args.mutation_amplitude)?;
+    limits::MUTATION_EVERY.check(args.mutation_every as u64)?;
+    limits::INIT_AMPLITUDE.check(args.init_amplitude)?;
+    limits::CLUSTERS.check(args.clusters as u64)?;
+    limits::ACO_ITERATIONS.check(args.aco_iterations as u64)?;
+    if let Some(n) = args.samples {
+        limits::SAMPLES.check(n as u64)?;
     }
-    let problem = Problem {
-        terrain: &dem,
-        checkpoints: local.clone(),
-        settings: settings.clone(),
+    limits::STALL.check(args.stall as u64)?;
+    limits::LOCAL_SEARCH.check(args.local_search)?;
+    let settings = args.settings();
+    settings.validate().exit(Exit::Usage)?;
+    let build = args.flight.build_options()?;
+    build.validate().exit(Exit::Usage)?;
+    if let Some(url) = &args.upload.upload {
+        // An upload that cannot start is refused before planning, not after the files.
+        crate::link::url::LinkUrl::parse(url)
+            .map_err(|e| Failure::new(Exit::Usage, anyhow::Error::new(e).context("--upload")))?;
+        limits::HEARTBEAT_TIMEOUT.check(args.upload.link.heartbeat_timeout)?;
+    }
+    let cfg = PlanConfig {
+        length_unit_from_dem: args.length_unit.is_none(),
+        dem: args.dem,
+        checkpoints: args.checkpoints,
+        method: args.method,
+        seed: args.seed,
+        out: args.out,
+        settings,
+        build,
     };
+    Ok((cfg, args.upload))
+}
 
+/// Run `plan`: build the configuration, plan with a progress bar on a terminal, print the
+/// summary, then upload when asked.
+pub fn run(args: PlanArgs) -> CmdResult {
+    let (cfg, upload) = construct_config(args)?;
     let bar = std::io::stderr().is_terminal().then(|| {
-        let b = indicatif::ProgressBar::new(settings.generations as u64);
+        let b = indicatif::ProgressBar::new(cfg.settings.generations as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template(
                 "{prefix} [{bar:30}] {pos}/{len} generations  {msg}",
@@ -248,7 +223,7 @@ pub fn run(mut args: PlanArgs) -> CmdResult {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
             .progress_chars("=> "),
         );
-        b.set_prefix(format!("planning {}", args.method));
+        b.set_prefix(format!("planning {}", cfg.method));
         b
     });
     let mut observe = |r: &plan::GenerationRecord| {
@@ -257,250 +232,30 @@ pub fn run(mut args: PlanArgs) -> CmdResult {
             b.set_message(format!("best fitness {:.4e}", r.best_fitness));
         }
     };
-    let result = plan::run(&problem, args.method, args.seed, &mut observe);
+    let outcome = app::plan::plan_mission_with(&cfg, &mut observe);
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    let result = result.map_err(|e| {
-        let exit = if e.is_infeasible() {
-            Exit::Infeasible
-        } else {
-            Exit::BadInput
-        };
-        let names = |idx: &[usize]| {
-            idx.iter()
-                .map(|&i| cps.get(i).map_or(format!("#{}", i + 1), |c| c.name.clone()))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        let detail = match &e {
-            plan::PlanError::Disconnected { cut_off, .. } => {
-                format!("checkpoint(s) cut off: {}", names(cut_off))
-            }
-            plan::PlanError::CheckpointTooHigh { index, .. }
-            | plan::PlanError::OutsideTerrain { index, .. }
-            | plan::PlanError::BadCheckpoint { index, .. } => {
-                format!("checkpoint #{} is {}", index + 1, names(&[*index]))
-            }
-            _ => String::new(),
-        };
-        let err = if detail.is_empty() {
-            anyhow::Error::new(e)
-        } else {
-            anyhow::Error::new(e).context(detail)
-        };
-        Failure::new(
-            exit,
-            err.context(format!(
-                "planning {} with {}",
-                args.checkpoints.display(),
-                show_paths(&args.dem)
-            )),
-        )
-    })?;
-    let elapsed = started.elapsed().as_secs_f64();
-
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating output directory {}", args.out.display()))
-        .exit(Exit::Output)?;
-    let json = plan_json(&args, &settings, &result, &cps, &frame, &dem, elapsed);
-    let text = serde_json::to_string_pretty(&json)
-        .context("encoding plan.json")
-        .exit(Exit::Internal)?;
-    write_atomic(&args.out.join("plan.json"), text.as_bytes()).exit(Exit::Output)?;
-    let mut csv = String::from("generation,evaluations,best_fitness\n");
-    for r in &result.history {
-        csv.push_str(&format!(
-            "{},{},{:e}\n",
-            r.generation, r.evaluations, r.best_fitness
-        ));
+    let outcome = outcome?;
+    for n in &outcome.notes {
+        eprintln!("{n}");
     }
-    write_atomic(&args.out.join("convergence.csv"), csv.as_bytes()).exit(Exit::Output)?;
-
-    let route = PlannedRoute {
-        terrain: &dem,
-        frame: &frame,
-        path: result.path.clone(),
-        checkpoints: local,
-        order: result.order.clone(),
-        ceiling: settings.ceiling,
-        clearance: settings.clearance,
-        radius: settings.radius,
-    };
-    // No flyable mission from a path that still collides: the plan files stay for inspection.
-    let collided = result.utility.f4 > 0.5;
-    let mission = if collided {
-        // Best effort: show the path and mark its pieces that come too close to the terrain.
-        let limit = settings.ceiling - settings.clearance;
-        let n = route.path.len();
-        let marks: Vec<[f64; 2]> = (0..n)
-            .filter(|&k| {
-                dem.max_height_on_segment(route.path[k], route.path[(k + 1) % n])
-                    .is_none_or(|h| h > limit)
-            })
-            .map(|k| route.path[k])
-            .collect();
-        let _ = super::flight::draw_map(
-            &route,
-            None,
-            &marks,
-            &args.out,
-            "REFUSED: the planned path still collides".into(),
-        );
-        None
-    } else {
-        super::flight::after_plan(&route, &args.flight, &args.out)?
-    };
-
-    let length_km = path_length(&result.path) / 1000.0;
-    let unvisited: Vec<&str> = result
-        .unvisited
-        .iter()
-        .map(|&i| cps[i].name.as_str())
-        .collect();
-    let clearance = match (result.min_clearance, result.min_clearance_conservative) {
-        (Some(c), Some(k)) => format!(
-            "{c:.0} m at the path points ({k:.0} m against the highest DEM post of every cell crossed)"
-        ),
-        (Some(c), None) => format!("{c:.0} m at the path points"),
-        _ => "unknown (part of the path leaves the DEM)".to_string(),
-    };
     let mut out = std::io::stdout().lock();
-    writeln!(
-        out,
-        "Planned {} checkpoints with {} (seed {}): a closed path of {:.2} km at {:.0} m AMSL through {} control points ({} inserted); {} unvisited{}; {} collided path points; minimum clearance {}; utility f = {:.1} (fitness {:.4e}) after {} evaluations in {} generations, {:.2} s. Wrote {}.",
-        cps.len(),
-        result.method,
-        result.seed,
-        length_km,
-        settings.ceiling,
-        result.control_points.len(),
-        result.inserted,
-        unvisited.len(),
-        if unvisited.is_empty() { String::new() } else { format!(" ({})", unvisited.join(", ")) },
-        result.utility.f4,
-        clearance,
-        result.utility.f,
-        result.utility.fitness,
-        result.evaluations,
-        result.generations,
-        elapsed,
-        args.out.join("plan.json").display()
-    )
-    .context("writing the summary")
-    .exit(Exit::Output)?;
+    writeln!(out, "{}", outcome.summary)
+        .context("writing the summary")
+        .exit(Exit::Output)?;
     drop(out);
-
-    if collided {
-        return Err(Failure::new(
-            Exit::Infeasible,
-            anyhow!(
-                "the best path found still comes closer than {} m to the terrain at {} of its points; \
-                 no mission files were written ({} marks where; try more --generations, a higher --ceiling, or another --seed)",
-                settings.clearance,
-                result.utility.f4,
-                args.out.join("map.png").display()
-            ),
-        ));
+    if let Some(refused) = outcome.refused {
+        return Err(refused);
     }
-    if args.upload.upload.is_some() {
-        let Some(mission) = mission else {
+    if upload.upload.is_some() {
+        let Some(mission) = outcome.mission else {
             return Err(Failure::new(
                 Exit::Internal,
-                anyhow!("--upload: no flyable mission was built from the plan"),
+                anyhow::anyhow!("--upload: no flyable mission was built from the plan"),
             ));
         };
-        return super::link::upload_after_plan(&mission, &args.upload);
+        return super::link::upload_after_plan(&mission, &upload);
     }
     Ok(Exit::Ok)
-}
-
-fn show_paths(p: &[PathBuf]) -> String {
-    p.iter()
-        .map(|p| p.display().to_string())
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
-fn centre(cps: &[Checkpoint]) -> (f64, f64) {
-    let (mut s, mut n, mut w, mut e) = (90.0f64, -90.0f64, 180.0f64, -180.0f64);
-    for c in cps {
-        s = s.min(c.lat);
-        n = n.max(c.lat);
-        w = w.min(c.lon);
-        e = e.max(c.lon);
-    }
-    (0.5 * (s + n), 0.5 * (w + e))
-}
-
-fn path_length(p: &[[f64; 2]]) -> f64 {
-    let n = p.len();
-    (0..n)
-        .map(|i| {
-            let (a, b) = (p[i], p[(i + 1) % n]);
-            ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt()
-        })
-        .sum()
-}
-
-fn geo(frame: &LocalFrame, xy: [f64; 2], alt: f64) -> [f64; 3] {
-    let (lat, lon) = frame.to_geo(xy);
-    [lat, lon, alt]
-}
-
-fn plan_json(
-    args: &PlanArgs,
-    settings: &Settings,
-    r: &PlanResult,
-    cps: &[Checkpoint],
-    frame: &LocalFrame,
-    dem: &LocalDem,
-    elapsed: f64,
-) -> serde_json::Value {
-    let al = settings.ceiling;
-    serde_json::json!({
-        "method": r.method,
-        "seed": r.seed,
-        "settings": settings,
-        "dem": args.dem.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-        "dem_cell_m": dem.cell_size(),
-        "checkpoints_file": args.checkpoints.display().to_string(),
-        "frame": {"lat0": frame.lat0, "lon0": frame.lon0},
-        "checkpoints": cps.iter().map(|c| serde_json::json!({"name": c.name, "lat": c.lat, "lon": c.lon})).collect::<Vec<_>>(),
-        "order": r.order,
-        "aco_order": r.aco_order,
-        "control_points": r.control_points.iter().map(|&p| geo(frame, p, al)).collect::<Vec<_>>(),
-        "inserted": r.inserted,
-        "path": r.path.iter().map(|&p| geo(frame, p, al)).collect::<Vec<_>>(),
-        "path_length_m": path_length(&r.path),
-        "utility": r.utility,
-        "unvisited": r.unvisited.iter().map(|&i| cps[i].name.clone()).collect::<Vec<_>>(),
-        "min_clearance_m": r.min_clearance,
-        "min_clearance_conservative_m": r.min_clearance_conservative,
-        "evaluations": r.evaluations,
-        "local_search_evaluations": r.local_search_evaluations,
-        "generations": r.generations,
-        "elapsed_s": elapsed,
-    })
-}
-
-/// Write `bytes` to `path` through a temporary file in the same directory and a rename, so an
-/// existing file is never left half-written.
-fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let res = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res.with_context(|| format!("writing {}", path.display()))
 }

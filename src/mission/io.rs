@@ -9,7 +9,6 @@
 //! to a temporary file next to the target, which is then renamed over it, so an existing file is
 //! either replaced whole or left untouched.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::Mission;
@@ -297,34 +296,11 @@ pub const MAX_FILE_BYTES: u64 = 64 * 1024 * 1024;
 /// Write `bytes` to `path` via a temporary file in the same directory and a rename, so that
 /// readers never see a half-written file and an existing file survives a failed write.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MissionFileError> {
-    let io = |source: std::io::Error| MissionFileError::Io {
+    // The one writer (unique temporary name per process and call, fsync, rename, cleanup).
+    crate::output::write_atomic(path, bytes).map_err(|e| MissionFileError::Io {
         path: path.to_path_buf(),
-        source,
-    };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "mission".to_string());
-    // Unique per process and call, so concurrent writers never share a temporary file.
-    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io(e));
-    }
-    Ok(())
+        source: e.source,
+    })
 }
 
 /// Altitude AMSL of a positional item when it follows from the item alone (frames 0/5) or from

@@ -6,7 +6,7 @@ use std::path::Path;
 use plotters::coord::ReverseCoordTranslate;
 use plotters::prelude::*;
 
-use super::{finish, temp_path, RenderError};
+use super::{draw_atomic, RenderError};
 use crate::terrain::Terrain;
 
 /// What the map shows (all in the terrain's local metres).
@@ -67,9 +67,7 @@ fn blend(a: RGBColor, b: RGBColor, w: f64) -> RGBColor {
 
 /// Draw the map into `path` (PNG).
 pub fn map_png(path: &Path, input: &MapInput) -> Result<(), RenderError> {
-    let tmp = temp_path(path);
-    let drawn = draw(&tmp, input).map_err(|e| e.to_string());
-    finish(&tmp, path, drawn)
+    draw_atomic(path, |tmp| draw(tmp, input).map_err(|e| e.to_string()))
 }
 
 fn draw(path: &Path, m: &MapInput) -> Result<(), Box<dyn std::error::Error>> {

@@ -1,7 +1,7 @@
 //! Pictures: the mission map ([`map`]) and the altitude profile ([`profile`]) (issue 4).
 //!
 //! Both are drawn with `plotters` into PNG files, written to a temporary file next to the target
-//! and renamed into place, so an existing picture is never left half-written.
+//! and renamed into place ([`crate::output`]), so an existing picture is never left half-written.
 
 pub mod map;
 pub mod profile;
@@ -30,34 +30,20 @@ pub enum RenderError {
     },
 }
 
-/// The temporary sibling a picture is drawn into before the rename.
-pub(crate) fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "picture.png".into());
-    // Keep the extension last: plotters picks the encoder from it.
-    path.with_file_name(format!(".tmp-{}-{name}", std::process::id()))
-}
-
-/// Rename the finished temporary picture into place (or remove it on error).
-pub(crate) fn finish(
-    tmp: &Path,
+/// Draw a picture into `path` through a unique temporary sibling ([`crate::output::TempFile`]):
+/// `draw` writes the temporary file, which is then renamed into place (or removed on error).
+pub(crate) fn draw_atomic(
     path: &Path,
-    drawn: Result<(), String>,
+    draw: impl FnOnce(&Path) -> Result<(), String>,
 ) -> Result<(), RenderError> {
-    if let Err(reason) = drawn {
-        let _ = std::fs::remove_file(tmp);
-        return Err(RenderError::Draw {
-            path: path.to_path_buf(),
-            reason,
-        });
-    }
-    std::fs::rename(tmp, path).map_err(|source| {
-        let _ = std::fs::remove_file(tmp);
-        RenderError::Io {
-            path: path.to_path_buf(),
-            source,
-        }
-    })
+    let io = |e: crate::output::OutputError| RenderError::Io {
+        path: path.to_path_buf(),
+        source: e.source,
+    };
+    let tmp = crate::output::TempFile::new(path).map_err(io)?;
+    draw(tmp.path()).map_err(|reason| RenderError::Draw {
+        path: path.to_path_buf(),
+        reason,
+    })?;
+    tmp.commit().map_err(io)
 }

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{finish, temp_path, RenderError};
+use super::{draw_atomic, RenderError};
 use crate::terrain::Terrain;
 
 /// The profile samples along the flown path.
@@ -58,9 +58,9 @@ pub fn profile_png(
     ceiling: f64,
     title: &str,
 ) -> Result<(), RenderError> {
-    let tmp = temp_path(path);
-    let drawn = draw(&tmp, prof, clearance, ceiling, title).map_err(|e| e.to_string());
-    finish(&tmp, path, drawn)
+    draw_atomic(path, |tmp| {
+        draw(tmp, prof, clearance, ceiling, title).map_err(|e| e.to_string())
+    })
 }
 
 fn draw(
