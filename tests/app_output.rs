@@ -260,7 +260,7 @@ fn bad_numbers_are_usage_errors_naming_the_flag() {
     for (args, flag) in [
         (vec!["plan", "--out", o, "--ceiling", "nan"], "--ceiling"),
         (vec!["plan", "--out", o, "--ceiling", "1e308"], "--ceiling"),
-        (vec!["plan", "--out", o, "--clearance", "-1"], "--clearance"),
+        (vec!["plan", "--out", o, "--clearance=-1"], "--clearance"),
         (vec!["plan", "--out", o, "--radius", "1e7"], "--radius"),
         (
             vec!["plan", "--out", o, "--samples", "1000000000"],
@@ -457,4 +457,72 @@ fn plan_mission_runs_without_the_cli_and_publishes_the_whole_set() {
     let e = plan_mission(&bad).unwrap_err();
     assert_eq!(e.exit, terraplan::error::Exit::Usage);
     assert!(!dir.path().join("bad").exists());
+}
+
+// Issue 12.1: the layering rule. Nothing in src/app knows clap or the CLI, and nothing below
+// the CLI reaches up into it.
+#[test]
+fn the_app_layer_and_the_library_below_it_know_no_clap() {
+    fn sources(d: &Path, out: &mut Vec<std::path::PathBuf>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                sources(&p, out);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                out.push(p);
+            }
+        }
+    }
+    let src = support::root().join("src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    let mut offenders = Vec::new();
+    for f in files {
+        let rel = f
+            .strip_prefix(&src)
+            .unwrap()
+            .to_string_lossy()
+            .replace('\\', "/");
+        if rel.starts_with("cli/") || rel == "main.rs" || rel == "lib.rs" {
+            continue;
+        }
+        let text = std::fs::read_to_string(&f).unwrap();
+        for (n, line) in text.lines().enumerate() {
+            let code = line.split("//").next().unwrap_or("");
+            if code.contains("clap::") || code.contains("crate::cli") || code.contains("use clap") {
+                offenders.push(format!("src/{rel}:{}: {}", n + 1, line.trim()));
+            }
+        }
+    }
+    assert!(
+        offenders.is_empty(),
+        "below the CLI:\n{}",
+        offenders.join("\n")
+    );
+}
+
+// Issue 14.5: a panic is an internal error (exit 70 with a request to report it), never a Rust
+// panic message and exit 101. `download --heartbeat-timeout 1e20` panicked converting to a
+// Duration at 0650afe; once the link flags are range-checked it is a usage error (2) instead.
+#[test]
+fn a_panic_is_reported_as_an_internal_error_never_as_a_rust_panic() {
+    let dir = support::tempdir();
+    let out = dir.path().join("x.plan");
+    let r = support::run(&[
+        "download",
+        "--url",
+        "udpin:127.0.0.1:0",
+        "--out",
+        out.to_str().unwrap(),
+        "--heartbeat-timeout",
+        "1e20",
+    ]);
+    let err = support::stderr(&r);
+    assert!(!err.contains("panicked at"), "{err}");
+    match r.status.code() {
+        Some(70) => assert!(err.contains("internal error, please report"), "{err}"),
+        Some(2) => assert!(err.contains("--heartbeat-timeout"), "{err}"),
+        other => panic!("exit {other:?}: {err}"),
+    }
+    assert!(!out.exists());
 }
