@@ -278,12 +278,8 @@ impl OutputSet {
     }
 
     fn publish_locked(&self, managed: &[&str]) -> Result<(), OutputError> {
-        for n in &self.names {
-            let p = self.stage.join(n);
-            std::fs::File::open(&p)
-                .and_then(|f| f.sync_all())
-                .map_err(oerr(&self.final_path(n)))?;
-        }
+        // Every staged file was flushed to disk when written ([`OutputSet::write`], or the
+        // writers' own [`write_atomic`]/[`TempFile::commit`]); a missing one fails the rename.
         if self.fresh {
             return std::fs::rename(&self.stage, &self.target).map_err(oerr(&self.target));
         }
