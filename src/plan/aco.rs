@@ -57,15 +57,66 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
     if n <= 3 {
         return (0..n).collect();
     }
-    let na = if s.ants == 0 { n } else { s.ants };
     let d: Vec<f64> = (0..n * n)
         .map(|k| dist(pts[k / n], pts[k % n]).max(1e-12))
         .collect();
+    let mut best = colony(&d, n, s, rng);
+    if s.polish {
+        polish(pts, &mut best);
+        iterated_local_search(pts, &mut best, KICKS, rng);
+    }
+    rotate_to_zero(&mut best);
+    best
+}
+
+/// [`order`] on a distance matrix (row-major `n x n`, symmetric, finite or `+inf` for pairs
+/// that cannot be joined): the same Ant System (eqs. 12-15) and, with `s.polish`, the same
+/// 2-opt / Or-opt polish and iterated local search, all on `d` instead of straight lines.
+/// The obstacle-aware ordering runs it on shortest safe path lengths ([`super::geodesic`]).
+pub fn order_matrix(d: &[f64], n: usize, s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
+    if n <= 3 {
+        return (0..n).collect();
+    }
+    // A pair that cannot be joined gets a finite but prohibitive length, so every sum stays
+    // comparable and the colony's 1/L deposits stay finite.
+    let top = d
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite())
+        .fold(0.0, f64::max);
+    let big = (top * n as f64).max(1.0);
+    let exact: Vec<f64> = d
+        .iter()
+        .map(|&x| if x.is_finite() { x } else { big })
+        .collect();
+    let floored: Vec<f64> = exact.iter().map(|&x| x.max(1e-12)).collect();
+    let mut best = colony(&floored, n, s, rng);
+    if s.polish {
+        polish_d(&exact, n, &mut best);
+        iterated_local_search_d(&exact, n, &mut best, KICKS, rng);
+    }
+    rotate_to_zero(&mut best);
+    best
+}
+
+/// Length of the closed tour `order` by the matrix `d` of `n` points.
+pub fn tour_length_matrix(d: &[f64], n: usize, order: &[usize]) -> f64 {
+    tour_len_d(d, n, order)
+}
+
+/// [`polish`] on a distance matrix (row-major `n x n`).
+pub fn polish_matrix(d: &[f64], n: usize, t: &mut [usize]) {
+    polish_d(d, n, t);
+}
+
+/// The Ant System's best tour on the floored matrix `d` (eqs. 12-15).
+fn colony(d: &[f64], n: usize, s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
+    let na = if s.ants == 0 { n } else { s.ants };
     // eq. 15: eta = 1/d, raised to beta once.
     let eta_b: Vec<f64> = d.iter().map(|&x| (1.0 / x).powf(s.beta)).collect();
     // Initial pheromone: na / L_nn (Dorigo's recommendation for the Ant System).
-    let nn = nearest_neighbour(&d, n);
-    let l_nn = tour_len_d(&d, n, &nn);
+    let nn = nearest_neighbour(d, n);
+    let l_nn = tour_len_d(d, n, &nn);
     let mut tau = vec![na as f64 / l_nn; n * n];
     let mut best = nn;
     let mut best_len = l_nn;
@@ -113,7 +164,7 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
                 tour.push(next);
                 cur = next;
             }
-            lens[k] = tour_len_d(&d, n, tour);
+            lens[k] = tour_len_d(d, n, tour);
             if lens[k] < best_len {
                 best_len = lens[k];
                 best = tour.clone();
@@ -130,11 +181,6 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
             }
         }
     }
-    if s.polish {
-        polish(pts, &mut best);
-        iterated_local_search(pts, &mut best, KICKS, rng);
-    }
-    rotate_to_zero(&mut best);
     best
 }
 
@@ -147,13 +193,25 @@ pub fn iterated_local_search(
     kicks: usize,
     rng: &mut Pcg64,
 ) {
+    if best.len() < 8 {
+        return;
+    }
+    iterated_local_search_d(&distances(pts), pts.len(), best, kicks, rng);
+}
+
+/// [`iterated_local_search`] on the distance matrix `d` of `m` points.
+fn iterated_local_search_d(
+    d: &[f64],
+    m: usize,
+    best: &mut Vec<usize>,
+    kicks: usize,
+    rng: &mut Pcg64,
+) {
     let n = best.len();
     if n < 8 {
         return;
     }
-    let d = distances(pts);
-    let m = pts.len();
-    let mut best_len = tour_len_d(&d, m, best);
+    let mut best_len = tour_len_d(d, m, best);
     let mut cand = Vec::with_capacity(n);
     for _ in 0..kicks {
         let mut cut = [
@@ -171,8 +229,8 @@ pub fn iterated_local_search(
         cand.extend_from_slice(&best[j..k]);
         cand.extend_from_slice(&best[i..j]);
         cand.extend_from_slice(&best[k..]);
-        polish_d(&d, m, &mut cand);
-        let l = tour_len_d(&d, m, &cand);
+        polish_d(d, m, &mut cand);
+        let l = tour_len_d(d, m, &cand);
         if l < best_len - 1e-9 * best_len {
             best_len = l;
             best.clone_from(&cand);

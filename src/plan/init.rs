@@ -235,8 +235,28 @@ pub fn initial_population(
         );
     }
     let mut aco_rng = substream(seed, stream::ACO);
-    let order = aco::order(&problem.checkpoints, &s.aco, &mut aco_rng);
+    // Beyond the paper (default mode, with the conservative f4 and the detour repair): the
+    // Ant System and its polish run on shortest safe distances, not straight lines
+    // ([`super::safe_tour`]); the straight-line order when that cannot be built.
+    let safe = (geodesic_ordering(s))
+        .then(|| {
+            super::safe_tour::safe_tour(
+                problem.terrain,
+                &problem.checkpoints,
+                eval.bounds,
+                s.ceiling - s.clearance,
+                &s.aco,
+                &mut aco_rng,
+            )
+        })
+        .flatten();
+    let order = match &safe {
+        Some(t) => t.order.clone(),
+        None => aco::order(&problem.checkpoints, &s.aco, &mut aco_rng),
+    };
     let tour: Vec<[f64; 2]> = order.iter().map(|&i| problem.checkpoints[i]).collect();
+    // What each point of the baseline's input is (GA_5 from a safe tour: its corners too).
+    let mut input_layout: Vec<Option<usize>> = order.iter().map(|&i| Some(i)).collect();
     let (baseline, is_new) = match method {
         Method::Ga1 | Method::Ga2 => {
             let n = tour.len();
@@ -269,17 +289,30 @@ pub fn initial_population(
             &mut evaluations,
         ),
         Method::Ga5 => {
+            // Beyond the paper: from the safe tour's corners (string-pulled legs), so the
+            // paper's insertion below only has what still collides to fix.
+            let start = match &safe {
+                Some(t) => {
+                    input_layout.clone_from(&t.layout);
+                    t.corners.clone()
+                }
+                None => tour,
+            };
             let mut fcm_rng = substream(seed, stream::FCM);
             evaluations += 1;
-            insert_per_section(eval, &tour, &mut ws, |pts| {
+            insert_per_section(eval, &start, &mut ws, |pts| {
                 fcm(pts, 1, 2.0, 100, &mut fcm_rng).first().copied()
             })
         }
     };
     let mut layout = Vec::with_capacity(baseline.len());
-    let mut next_cp = order.iter();
+    let mut next_in = input_layout.iter();
     for &new in &is_new {
-        layout.push(if new { None } else { next_cp.next().copied() });
+        layout.push(if new {
+            None
+        } else {
+            next_in.next().copied().flatten()
+        });
     }
     // GA_5 beyond the paper (default mode): sections the inserted type-2 centres leave
     // collided are rerouted around the high ground before the GA starts, so the population
@@ -378,6 +411,13 @@ pub fn initial_population(
         layout,
         anchors,
     )
+}
+
+/// Whether the checkpoints are ordered by shortest safe distance ([`super::safe_tour`]):
+/// default mode with the conservative f4 and the detour repair (so neither `--paper` nor the
+/// paper's study, which keep the paper's straight-line Ant System).
+pub fn geodesic_ordering(s: &Settings) -> bool {
+    !s.paper && s.conservative && s.detour
 }
 
 /// Detour repair of the GA_5 baseline; unchanged when nothing collides or nothing could be

@@ -1,0 +1,821 @@
+//! Obstacle-aware distances between checkpoints (beyond the paper; issue #13).
+//!
+//! The straight-line distance between two checkpoints says nothing about the ridge between
+//! them. This module measures the length of the shortest *safe* way at the flight altitude:
+//!
+//! 1. **Safe-cell map** ([`SafeMap`]): a [`CellMaxGrid`] over the design box (the highest DEM
+//!    post of every terrain cell each grid cell touches, the rule of the planner's conservative
+//!    f4, the mission build and `terraplan check`). A cell is free when that height is at most
+//!    `AL - Sd` (one comparison, no tolerance: the rule of [`SafeMap::segment_safe`]).
+//! 2. **One multi-target search per checkpoint** ([`Geodesic::new`]): Dijkstra on the
+//!    8-connected grid of free cells (a diagonal step needs both side cells free, so every step
+//!    between cell centres passes the segment test), stopped once the `k` nearest other
+//!    checkpoints are reached (all of them for small N).
+//! 3. **String pulling** ([`SafeMap::pull`]): each found grid path is shortened into straight
+//!    segments from a vertex to the farthest later vertex it sees (the same segment test), so
+//!    the distance is that of an any-angle safe polyline, not of the grid's staircase.
+//!
+//! Pairs beyond a checkpoint's `k` nearest get a lower bound (the straight distance, and the
+//! search radius at which they were still not reached, divided by the 8-connected grid's worst
+//! detour factor); [`Geodesic::refine`] computes such a pair exactly on demand (the ordering
+//! does so for every pair its tour uses).
+
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+
+use super::utility::CellMaxGrid;
+use crate::terrain::{Rect, Terrain};
+
+/// The longest an 8-connected grid path can be relative to the straight line in free space
+/// (`(sqrt 2 - 1) / sin 67.5` style octile bound: `1 / cos 22.5 deg`).
+pub const OCTILE_FACTOR: f64 = 1.082_392_200_292_394;
+
+/// Free cells of a [`CellMaxGrid`] at a ground limit `AL - Sd`.
+pub struct SafeMap {
+    grid: CellMaxGrid,
+    limit: f64,
+    free: Vec<bool>,
+    nx: usize,
+    ny: usize,
+}
+
+impl SafeMap {
+    /// The safe-cell map over `domain` at `step` (coarser while there would be more than
+    /// `max_cells` cells) for the ground limit `limit = AL - Sd`.
+    pub fn new(
+        terrain: &dyn Terrain,
+        domain: Rect,
+        step: f64,
+        limit: f64,
+        max_cells: usize,
+    ) -> Self {
+        Self::from_grid(CellMaxGrid::new(terrain, domain, step, max_cells), limit)
+    }
+
+    /// The safe-cell map of an existing grid.
+    pub fn from_grid(grid: CellMaxGrid, limit: f64) -> Self {
+        let (nx, ny) = grid.dims();
+        let mut free = vec![false; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                free[j * nx + i] = grid.value(i, j).is_some_and(|h| h <= limit);
+            }
+        }
+        SafeMap {
+            grid,
+            limit,
+            free,
+            nx,
+            ny,
+        }
+    }
+
+    /// The ground limit `AL - Sd`.
+    pub fn limit(&self) -> f64 {
+        self.limit
+    }
+
+    /// The grid's cell step.
+    pub fn step(&self) -> f64 {
+        self.grid.step()
+    }
+
+    /// Cells along x and y.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.nx, self.ny)
+    }
+
+    /// Cell `(i, j)` is free.
+    pub fn is_free(&self, i: usize, j: usize) -> bool {
+        self.free[j * self.nx + i]
+    }
+
+    /// Centre of cell index `k` (`j * nx + i`).
+    pub fn centre_of(&self, k: usize) -> [f64; 2] {
+        self.grid.centre(k % self.nx, k / self.nx)
+    }
+
+    /// The straight segment `a -> b` passes only over ground at most `AL - Sd` (every cell of
+    /// the grid it touches); false when it leaves the grid or meets a void.
+    pub fn segment_safe(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        self.grid
+            .max_on_segment(a, b)
+            .is_some_and(|h| h <= self.limit)
+    }
+
+    /// The free cell a search from `p` starts at: `p`'s own cell when free, else the free cell
+    /// with the nearest centre within 8 cells (a checkpoint whose own ground is safe may sit in
+    /// a cell that touches higher ground).
+    pub fn attach(&self, p: [f64; 2]) -> Option<usize> {
+        let (ci, cj) = self.grid.cell_of(p)?;
+        if self.is_free(ci, cj) {
+            return Some(cj * self.nx + ci);
+        }
+        let mut best: Option<(f64, usize)> = None;
+        for r in 1..=8i64 {
+            for dj in -r..=r {
+                for di in -r..=r {
+                    if di.abs() != r && dj.abs() != r {
+                        continue;
+                    }
+                    let (a, b) = (ci as i64 + di, cj as i64 + dj);
+                    if a < 0 || b < 0 || a >= self.nx as i64 || b >= self.ny as i64 {
+                        continue;
+                    }
+                    let (a, b) = (a as usize, b as usize);
+                    if !self.is_free(a, b) {
+                        continue;
+                    }
+                    let c = self.grid.centre(a, b);
+                    let d = dist(c, p);
+                    let k = b * self.nx + a;
+                    if best.is_none_or(|(bd, _)| d < bd) {
+                        best = Some((d, k));
+                    }
+                }
+            }
+            if best.is_some() {
+                break;
+            }
+        }
+        best.map(|(_, k)| k)
+    }
+
+    /// The neighbours of cell `k` reachable in one step, with the step's length.
+    #[inline]
+    fn neighbours(&self, k: usize, out: &mut [(usize, f64); 8]) -> usize {
+        let (nx, ny) = (self.nx as i64, self.ny as i64);
+        let (i, j) = ((k % self.nx) as i64, (k / self.nx) as i64);
+        let s = self.grid.step();
+        let d = s * std::f64::consts::SQRT_2;
+        let ok = |a: i64, b: i64| {
+            a >= 0 && b >= 0 && a < nx && b < ny && self.free[(b * nx + a) as usize]
+        };
+        let mut m = 0;
+        for (di, dj) in [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)] {
+            if ok(i + di, j + dj) {
+                out[m] = (((j + dj) * nx + i + di) as usize, s);
+                m += 1;
+            }
+        }
+        for (di, dj) in [(1i64, 1i64), (1, -1), (-1, 1), (-1, -1)] {
+            if ok(i + di, j + dj) && ok(i + di, j) && ok(i, j + dj) {
+                out[m] = (((j + dj) * nx + i + di) as usize, d);
+                m += 1;
+            }
+        }
+        m
+    }
+
+    /// Shorten the polyline `pts` (consecutive points joined by safe segments) into straight
+    /// safe segments: from each kept vertex to the farthest later vertex it sees (galloping,
+    /// then bisection). The ends stay.
+    pub fn pull(&self, pts: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        if pts.len() <= 2 {
+            return pts.to_vec();
+        }
+        let last = pts.len() - 1;
+        let mut out = vec![pts[0]];
+        let mut i = 0;
+        while i < last {
+            let mut lo = i + 1;
+            let mut step = 1;
+            while lo + step <= last && self.segment_safe(pts[i], pts[lo + step]) {
+                lo += step;
+                step *= 2;
+            }
+            while step > 1 {
+                step /= 2;
+                if lo + step <= last && self.segment_safe(pts[i], pts[lo + step]) {
+                    lo += step;
+                }
+            }
+            out.push(pts[lo]);
+            i = lo;
+        }
+        out
+    }
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Length of an open polyline.
+pub fn polyline_length(p: &[[f64; 2]]) -> f64 {
+    p.windows(2).map(|w| dist(w[0], w[1])).sum()
+}
+
+#[derive(PartialEq)]
+struct Node(f64, usize);
+impl Eq for Node {}
+impl PartialOrd for Node {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Node {
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+    }
+}
+
+/// Reusable search buffers (stamped, so a search costs what it touches, not the grid's size).
+#[derive(Default)]
+pub struct Scratch {
+    g: Vec<f64>,
+    pred: Vec<u32>,
+    stamp: Vec<u32>,
+    done: Vec<u32>,
+    now: u32,
+}
+
+impl Scratch {
+    fn reset(&mut self, cells: usize) {
+        if self.stamp.len() != cells {
+            self.g = vec![0.0; cells];
+            self.pred = vec![0; cells];
+            self.stamp = vec![0; cells];
+            self.done = vec![0; cells];
+            self.now = 0;
+        }
+        self.now = self.now.wrapping_add(1);
+        if self.now == 0 {
+            self.stamp.iter_mut().for_each(|s| *s = 0);
+            self.done.iter_mut().for_each(|s| *s = 0);
+            self.now = 1;
+        }
+    }
+    fn cells_to(&self, start: usize, end: usize) -> Vec<usize> {
+        let mut cells = vec![end];
+        let mut k = end;
+        while k != start {
+            k = self.pred[k] as usize;
+            cells.push(k);
+        }
+        cells.reverse();
+        cells
+    }
+}
+
+/// Grid distances (8-connected, cell-centre to cell-centre) from `start` to every cell, or
+/// until `stop` says the search may end (given the cell just settled and its distance).
+/// Returns the distance at which it ended (`+inf` when it ran out of cells).
+fn dijkstra(
+    map: &SafeMap,
+    start: usize,
+    sc: &mut Scratch,
+    stop: &mut dyn FnMut(usize, f64, &Scratch) -> bool,
+) -> f64 {
+    sc.reset(map.free.len());
+    let now = sc.now;
+    let mut heap = BinaryHeap::new();
+    sc.g[start] = 0.0;
+    sc.stamp[start] = now;
+    sc.pred[start] = start as u32;
+    heap.push(Node(0.0, start));
+    let mut nb = [(0usize, 0.0f64); 8];
+    while let Some(Node(d, k)) = heap.pop() {
+        if sc.done[k] == now {
+            continue;
+        }
+        sc.done[k] = now;
+        if stop(k, d, sc) {
+            return d;
+        }
+        let m = map.neighbours(k, &mut nb);
+        for &(q, w) in &nb[..m] {
+            if sc.done[q] == now {
+                continue;
+            }
+            let nd = d + w;
+            if sc.stamp[q] != now || nd < sc.g[q] {
+                sc.stamp[q] = now;
+                sc.g[q] = nd;
+                sc.pred[q] = k as u32;
+                heap.push(Node(nd, q));
+            }
+        }
+    }
+    f64::INFINITY
+}
+
+/// Grid distance between two cells (for tests and checks); `None` when not connected.
+pub fn grid_distance(map: &SafeMap, a: usize, b: usize) -> Option<f64> {
+    let mut sc = Scratch::default();
+    let mut found = None;
+    dijkstra(map, a, &mut sc, &mut |k, d, _| {
+        if k == b {
+            found = Some(d);
+            true
+        } else {
+            false
+        }
+    });
+    found
+}
+
+/// Shortest safe distances between checkpoints and the polyline of every computed leg.
+pub struct Geodesic {
+    n: usize,
+    pts: Vec<[f64; 2]>,
+    /// Start cell of each checkpoint.
+    cells: Vec<usize>,
+    /// Row-major `n x n`: the pulled length for exact pairs, a lower bound otherwise
+    /// (`+inf` when not connected at all).
+    d: Vec<f64>,
+    exact: Vec<bool>,
+    /// The grid distance at which each checkpoint's search stopped (`+inf`: it saw all the
+    /// cells it can reach, so an unreached pair is disconnected).
+    radius: Vec<f64>,
+    legs: HashMap<(u32, u32), Vec<[f64; 2]>>,
+    step: f64,
+}
+
+impl Geodesic {
+    /// Distances between `pts` on `map`: one search per checkpoint to its `k` nearest others
+    /// (by the search itself; `k >= n - 1` gives the full matrix). Fails with the index of the
+    /// first checkpoint that has no free cell within 8 cells.
+    pub fn new(map: &SafeMap, pts: &[[f64; 2]], k: usize) -> Result<Self, usize> {
+        use rayon::prelude::*;
+        let n = pts.len();
+        let mut cells = Vec::with_capacity(n);
+        for (i, p) in pts.iter().enumerate() {
+            cells.push(map.attach(*p).ok_or(i)?);
+        }
+        let mut at: HashMap<usize, Vec<usize>> = HashMap::new();
+        for (i, &c) in cells.iter().enumerate() {
+            at.entry(c).or_default().push(i);
+        }
+        let k = k.min(n.saturating_sub(1));
+        type Found = (f64, Vec<(usize, Vec<[f64; 2]>)>);
+        let rows: Vec<Found> = (0..n)
+            .into_par_iter()
+            .map_init(Scratch::default, |sc, a| {
+                let mut hits: Vec<(usize, usize)> = Vec::new();
+                let mut seen = 0usize;
+                let r = dijkstra(map, cells[a], sc, &mut |c, _, _| {
+                    if let Some(list) = at.get(&c) {
+                        for &b in list {
+                            if b != a {
+                                hits.push((b, c));
+                                seen += 1;
+                            }
+                        }
+                    }
+                    seen >= k
+                });
+                let legs = hits
+                    .into_iter()
+                    .map(|(b, c)| {
+                        let grid = sc.cells_to(cells[a], c);
+                        (b, leg_polyline(map, pts[a], pts[b], &grid))
+                    })
+                    .collect();
+                (r, legs)
+            })
+            .collect();
+        let mut g = Geodesic {
+            n,
+            pts: pts.to_vec(),
+            cells,
+            d: vec![f64::NAN; n * n],
+            exact: vec![false; n * n],
+            radius: rows.iter().map(|r| r.0).collect(),
+            legs: HashMap::new(),
+            step: map.step(),
+        };
+        for a in 0..n {
+            g.d[a * n + a] = 0.0;
+            g.exact[a * n + a] = true;
+        }
+        for (a, (_, legs)) in rows.into_iter().enumerate() {
+            for (b, poly) in legs {
+                g.offer(a, b, poly);
+            }
+        }
+        for a in 0..n {
+            for b in 0..n {
+                if !g.exact[a * n + b] {
+                    g.d[a * n + b] = g.lower_bound(a, b);
+                }
+            }
+        }
+        Ok(g)
+    }
+
+    /// Keep `poly` (from `a` to `b`) for the pair when it is the first or the shortest.
+    fn offer(&mut self, a: usize, b: usize, poly: Vec<[f64; 2]>) {
+        let n = self.n;
+        let len = polyline_length(&poly);
+        if self.exact[a * n + b] && self.d[a * n + b] <= len {
+            return;
+        }
+        self.d[a * n + b] = len;
+        self.d[b * n + a] = len;
+        self.exact[a * n + b] = true;
+        self.exact[b * n + a] = true;
+        let (key, poly) = if a < b {
+            ((a as u32, b as u32), poly)
+        } else {
+            let mut p = poly;
+            p.reverse();
+            ((b as u32, a as u32), p)
+        };
+        self.legs.insert(key, poly);
+    }
+
+    fn lower_bound(&self, a: usize, b: usize) -> f64 {
+        let (ra, rb) = (self.radius[a], self.radius[b]);
+        if ra.is_infinite() || rb.is_infinite() {
+            // One of the two searches saw everything it can reach and not the other.
+            return f64::INFINITY;
+        }
+        // The grid path is at most OCTILE_FACTOR times the pulled one (up to a cell at each end).
+        let slack = 2.0 * std::f64::consts::SQRT_2 * 0.5 * self.step;
+        let grid_lb = (ra.max(rb) / OCTILE_FACTOR - slack).max(0.0);
+        dist(self.pts[a], self.pts[b]).max(grid_lb)
+    }
+
+    /// Number of checkpoints.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// True when there are no checkpoints.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// The distance between `a` and `b` (exact or a lower bound; see [`Self::is_exact`]).
+    pub fn dist(&self, a: usize, b: usize) -> f64 {
+        self.d[a * self.n + b]
+    }
+
+    /// The row-major matrix of [`Self::dist`].
+    pub fn matrix(&self) -> &[f64] {
+        &self.d
+    }
+
+    /// True when the pair's distance is the pulled length of a found path.
+    pub fn is_exact(&self, a: usize, b: usize) -> bool {
+        self.exact[a * self.n + b]
+    }
+
+    /// The safe polyline from checkpoint `a` to `b` (its ends are the checkpoints, or the
+    /// nearest free cell centre for a checkpoint whose own cell is not free), when computed.
+    pub fn leg(&self, a: usize, b: usize) -> Option<Vec<[f64; 2]>> {
+        if a == b {
+            return Some(vec![self.pts[a]]);
+        }
+        let key = (a.min(b) as u32, a.max(b) as u32);
+        let p = self.legs.get(&key)?;
+        let mut p = p.clone();
+        if a > b {
+            p.reverse();
+        }
+        Some(p)
+    }
+
+    /// Compute the pair `a`, `b` exactly (a search from `a` to `b` alone); false when they are
+    /// not connected.
+    pub fn refine(&mut self, map: &SafeMap, a: usize, b: usize, sc: &mut Scratch) -> bool {
+        if self.is_exact(a, b) {
+            return self.dist(a, b).is_finite();
+        }
+        let (ca, cb) = (self.cells[a], self.cells[b]);
+        let mut found = false;
+        dijkstra(map, ca, sc, &mut |c, _, _| {
+            found = c == cb;
+            found
+        });
+        if !found {
+            let n = self.n;
+            self.d[a * n + b] = f64::INFINITY;
+            self.d[b * n + a] = f64::INFINITY;
+            self.exact[a * n + b] = true;
+            self.exact[b * n + a] = true;
+            return false;
+        }
+        let grid = sc.cells_to(ca, cb);
+        let poly = leg_polyline(map, self.pts[a], self.pts[b], &grid);
+        self.offer(a, b, poly);
+        true
+    }
+
+    /// Make every leg of the closed tour `order` exact; returns how many were refined.
+    pub fn refine_tour(&mut self, map: &SafeMap, order: &[usize]) -> usize {
+        let mut sc = Scratch::default();
+        let n = order.len();
+        let mut count = 0;
+        for i in 0..n {
+            let (a, b) = (order[i], order[(i + 1) % n]);
+            if !self.is_exact(a, b) {
+                self.refine(map, a, b, &mut sc);
+                count += 1;
+            }
+        }
+        count
+    }
+
+    /// The closed safe polyline of the tour `order` (each leg's vertices, the shared ends once);
+    /// `None` when a leg has not been computed.
+    pub fn tour_polyline(&self, order: &[usize]) -> Option<Vec<[f64; 2]>> {
+        let n = order.len();
+        let mut out = Vec::new();
+        for i in 0..n {
+            let leg = self.leg(order[i], order[(i + 1) % n])?;
+            out.extend_from_slice(&leg[..leg.len().saturating_sub(1).max(1)]);
+        }
+        Some(out)
+    }
+
+    /// Total length of the closed tour `order` by [`Self::dist`].
+    pub fn tour_length(&self, order: &[usize]) -> f64 {
+        let n = order.len();
+        (0..n)
+            .map(|i| self.dist(order[i], order[(i + 1) % n]))
+            .sum()
+    }
+}
+
+/// The pulled polyline of a leg from checkpoint point `pa` to `pb` along grid cells `grid`:
+/// each end is the checkpoint itself when the step from it to its cell's centre is safe,
+/// else that centre.
+fn leg_polyline(map: &SafeMap, pa: [f64; 2], pb: [f64; 2], grid: &[usize]) -> Vec<[f64; 2]> {
+    let mut pts = Vec::with_capacity(grid.len() + 2);
+    let first = map.centre_of(grid[0]);
+    let last = map.centre_of(*grid.last().expect("a path has cells"));
+    if map.segment_safe(pa, first) {
+        pts.push(pa);
+    }
+    pts.extend(grid.iter().map(|&k| map.centre_of(k)));
+    if map.segment_safe(last, pb) {
+        pts.push(pb);
+    }
+    map.pull(&pts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Blocks of constant height on unit cells: `h[j][i]` over `[i, i+1) x [j, j+1)`.
+    struct Blocks {
+        h: Vec<Vec<f64>>,
+    }
+    impl Terrain for Blocks {
+        fn bounds(&self) -> Rect {
+            Rect {
+                x_min: 0.0,
+                y_min: 0.0,
+                x_max: self.h[0].len() as f64,
+                y_max: self.h.len() as f64,
+            }
+        }
+        fn height(&self, x: f64, y: f64) -> Option<f64> {
+            let (nx, ny) = (self.h[0].len(), self.h.len());
+            if !(x >= 0.0 && y >= 0.0 && x <= nx as f64 && y <= ny as f64) {
+                return None;
+            }
+            let i = (x.floor() as usize).min(nx - 1);
+            let j = (y.floor() as usize).min(ny - 1);
+            Some(self.h[j][i])
+        }
+        fn cell_size(&self) -> f64 {
+            1.0
+        }
+        fn height_range(&self) -> (f64, f64) {
+            (0.0, 100.0)
+        }
+    }
+
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn map_of(t: &Blocks) -> SafeMap {
+        // A grid step of 1 would put grid edges on the block edges, where the edge's
+        // max_height_on_segment takes both sides; a step of 0.5 keeps the cells distinct.
+        SafeMap::new(t, t.bounds(), 0.5, 50.0, 1 << 20)
+    }
+
+    /// Floyd-Warshall on the same 8-connected graph of free cells.
+    fn floyd(map: &SafeMap) -> Vec<f64> {
+        let (nx, ny) = map.dims();
+        let n = nx * ny;
+        let mut d = vec![f64::INFINITY; n * n];
+        let mut nb = [(0usize, 0.0); 8];
+        for k in 0..n {
+            if !map.free[k] {
+                continue;
+            }
+            d[k * n + k] = 0.0;
+            let m = map.neighbours(k, &mut nb);
+            for &(q, w) in &nb[..m] {
+                d[k * n + q] = d[k * n + q].min(w);
+            }
+        }
+        for m in 0..n {
+            for i in 0..n {
+                let dim = d[i * n + m];
+                if !dim.is_finite() {
+                    continue;
+                }
+                for j in 0..n {
+                    let v = dim + d[m * n + j];
+                    if v < d[i * n + j] {
+                        d[i * n + j] = v;
+                    }
+                }
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn grid_distances_match_brute_force() {
+        let mut seed = 5u64;
+        for case in 0..4 {
+            let (w, hgt) = (6 + case, 5 + case);
+            let h: Vec<Vec<f64>> = (0..hgt)
+                .map(|_| {
+                    (0..w)
+                        .map(|_| if lcg(&mut seed) < 0.25 { 100.0 } else { 0.0 })
+                        .collect()
+                })
+                .collect();
+            let t = Blocks { h };
+            let map = map_of(&t);
+            let d = floyd(&map);
+            let (nx, ny) = map.dims();
+            let n = nx * ny;
+            for a in (0..n).step_by(3) {
+                for b in (0..n).step_by(5) {
+                    let want = d[a * n + b];
+                    let got = if map.free[a] && map.free[b] {
+                        grid_distance(&map, a, b)
+                    } else {
+                        None
+                    };
+                    match got {
+                        Some(g) => assert!((g - want).abs() < 1e-9, "{a}->{b}: {g} vs {want}"),
+                        None => assert!(!want.is_finite() || !map.free[a] || !map.free[b]),
+                    }
+                }
+            }
+        }
+    }
+
+    /// The shortest any-angle safe path between cell centres, by Dijkstra on the visibility
+    /// graph of every free cell centre (brute force).
+    fn visibility_shortest(map: &SafeMap, a: [f64; 2], b: [f64; 2]) -> f64 {
+        let mut nodes = vec![a, b];
+        let (nx, ny) = map.dims();
+        for k in 0..nx * ny {
+            if map.free[k] {
+                nodes.push(map.centre_of(k));
+            }
+        }
+        let m = nodes.len();
+        let mut best = vec![f64::INFINITY; m];
+        let mut done = vec![false; m];
+        best[0] = 0.0;
+        for _ in 0..m {
+            let Some(u) = (0..m)
+                .filter(|&i| !done[i] && best[i].is_finite())
+                .min_by(|&i, &j| best[i].total_cmp(&best[j]))
+            else {
+                break;
+            };
+            done[u] = true;
+            for v in 0..m {
+                if !done[v] && map.segment_safe(nodes[u], nodes[v]) {
+                    let nd = best[u] + dist(nodes[u], nodes[v]);
+                    if nd < best[v] {
+                        best[v] = nd;
+                    }
+                }
+            }
+        }
+        best[1]
+    }
+
+    #[test]
+    fn pulled_distances_are_safe_and_near_the_any_angle_optimum() {
+        let mut seed = 17u64;
+        let (w, hgt) = (14, 10);
+        let mut h = vec![vec![0.0; w]; hgt];
+        for row in h.iter_mut() {
+            for v in row.iter_mut() {
+                if lcg(&mut seed) < 0.18 {
+                    *v = 100.0;
+                }
+            }
+        }
+        let t = Blocks { h };
+        let map = map_of(&t);
+        // Checkpoints on free cell centres.
+        let mut pts = Vec::new();
+        let (nx, ny) = map.dims();
+        while pts.len() < 8 {
+            let k = (lcg(&mut seed) * (nx * ny) as f64) as usize;
+            if map.free[k] && !pts.contains(&map.centre_of(k)) {
+                pts.push(map.centre_of(k));
+            }
+        }
+        let g = Geodesic::new(&map, &pts, 7).expect("all attach");
+        for a in 0..pts.len() {
+            for b in 0..pts.len() {
+                if a == b {
+                    continue;
+                }
+                let opt = visibility_shortest(&map, pts[a], pts[b]);
+                let got = g.dist(a, b);
+                if !opt.is_finite() {
+                    assert!(!got.is_finite(), "{a}->{b}: {got} but disconnected");
+                    continue;
+                }
+                assert!(g.is_exact(a, b));
+                let leg = g.leg(a, b).expect("computed");
+                assert!(dist(leg[0], pts[a]) < 1e-12);
+                assert!(dist(*leg.last().unwrap(), pts[b]) < 1e-12);
+                for s in leg.windows(2) {
+                    assert!(map.segment_safe(s[0], s[1]), "{a}->{b}: unsafe piece");
+                }
+                assert!((polyline_length(&leg) - got).abs() < 1e-9);
+                assert!(got >= opt - 1e-9, "{a}->{b}: {got} below the optimum {opt}");
+                assert!(got <= opt * 1.08 + 1e-9, "{a}->{b}: {got} vs optimum {opt}");
+            }
+        }
+    }
+
+    /// A wall across the whole terrain except for a gap; checkpoints on both sides.
+    fn wall() -> Blocks {
+        let (w, hgt) = (40, 30);
+        let mut h = vec![vec![0.0; w]; hgt];
+        for (j, row) in h.iter_mut().enumerate() {
+            if !(4..=6).contains(&j) {
+                row[20] = 100.0;
+            }
+        }
+        Blocks { h }
+    }
+
+    #[test]
+    fn wall_with_a_gap_is_crossed_through_the_gap() {
+        let t = wall();
+        let map = map_of(&t);
+        let pts = [[5.2, 25.1], [10.3, 20.7], [34.6, 26.2], [30.1, 18.9]];
+        let g = Geodesic::new(&map, &pts, 3).expect("attach");
+        for (a, b) in [(0, 2), (1, 3), (0, 3)] {
+            let leg = g.leg(a, b).expect("computed");
+            let straight = dist(pts[a], pts[b]);
+            assert!(g.dist(a, b) > straight + 10.0, "must go round by the gap");
+            // Where it crosses x = 20.5 (the wall's middle), it is in the gap.
+            let mut crossings = 0;
+            for s in leg.windows(2) {
+                let (p, q) = (s[0], s[1]);
+                if (p[0] - 20.5) * (q[0] - 20.5) < 0.0 {
+                    let t = (20.5 - p[0]) / (q[0] - p[0]);
+                    let y = p[1] + t * (q[1] - p[1]);
+                    assert!((4.0..7.0).contains(&y), "crosses the wall at y = {y}");
+                    crossings += 1;
+                }
+            }
+            assert_eq!(crossings, 1);
+        }
+        // Same side: straight.
+        assert!((g.dist(0, 1) - dist(pts[0], pts[1])).abs() < 1e-9);
+    }
+
+    #[test]
+    fn lower_bounds_beyond_the_candidates_then_refined() {
+        let t = wall();
+        let map = map_of(&t);
+        let pts = [
+            [5.2, 25.1],
+            [6.3, 22.7],
+            [8.1, 26.2],
+            [34.6, 26.2],
+            [30.1, 18.9],
+        ];
+        let full = Geodesic::new(&map, &pts, 4).expect("attach");
+        let mut near = Geodesic::new(&map, &pts, 1).expect("attach");
+        for a in 0..pts.len() {
+            for b in 0..pts.len() {
+                assert!(
+                    near.dist(a, b) <= full.dist(a, b) + 1e-9,
+                    "{a}->{b} not a bound"
+                );
+            }
+        }
+        assert!(!near.is_exact(0, 3));
+        let mut sc = Scratch::default();
+        assert!(near.refine(&map, 0, 3, &mut sc));
+        assert!((near.dist(0, 3) - full.dist(0, 3)).abs() < 1e-6);
+    }
+}
