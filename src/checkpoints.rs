@@ -470,7 +470,10 @@ pub fn random(tiles: &TileSet, opts: &RandomOptions) -> Result<Vec<Checkpoint>, 
         let (lat, lon) = dem.frame().to_geo(p);
         let (lat, lon) = (round7(lat), round7(lon));
         match tiles.elevation(lat, lon) {
-            Some(h) if h <= opts.ceiling - opts.clearance => {}
+            // One tolerance with the mission check (issue #13.5): a checkpoint is kept only
+            // when it clears the ceiling by the clearance plus that tolerance, so the planner's
+            // own test (`AL - ground >= Sd`, in its local frame) can never refuse it.
+            Some(h) if opts.ceiling - h >= opts.clearance + crate::mission::check::TOLERANCE_M => {}
             _ => continue,
         }
         xy.push(p);

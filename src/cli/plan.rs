@@ -251,10 +251,21 @@ pub fn run(mut args: PlanArgs) -> CmdResult {
         b.set_prefix(format!("planning {}", args.method));
         b
     });
+    // Not a terminal: a progress line every few seconds instead (issue #13.6).
+    let mut lines = bar.is_none().then(|| {
+        plan::progress::Progress::new(
+            std::io::stderr(),
+            plan::progress::EVERY,
+            settings.generations,
+            format!("planning {}", args.method),
+        )
+    });
     let mut observe = |r: &plan::GenerationRecord| {
         if let Some(b) = &bar {
             b.set_position(r.generation as u64);
             b.set_message(format!("best fitness {:.4e}", r.best_fitness));
+        } else if let Some(p) = lines.as_mut() {
+            p.observe(r);
         }
     };
     let result = plan::run(&problem, args.method, args.seed, &mut observe);

@@ -32,6 +32,7 @@
 //! between spline waypoints is not modelled and so could not be checked).
 
 use crate::geodesy::LocalFrame;
+use crate::mission::check::TOLERANCE_M;
 use crate::mission::{cmd, frame, Firmware, GeoPoint, Mission, MissionItem, PlannedRoute, Vehicle};
 use crate::terrain::Terrain;
 
@@ -562,7 +563,9 @@ fn discretise(
                 }
             }
             let clear = leg_clearance(terrain, q[i], q[j], alt, alt);
-            let safe = matches!(clear, Some(c) if c >= need);
+            // The guard's rule, within half its tolerance (issue #13.5; the other half is for
+            // the guard walking the leg in lat/lon): float noise at exactly Sd is not a refusal.
+            let safe = matches!(clear, Some(c) if c >= need - 0.5 * TOLERANCE_M);
             let covers = assigned.iter().enumerate().all(|(k, &(m, _))| {
                 !(i <= m && m < j)
                     || point_segment_distance(route.checkpoints[k], q[i], q[j]) <= route.radius
@@ -702,7 +705,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
         ),
     ] {
         match leg_clearance(terrain, a, b, ceiling, ceiling) {
-            Some(c) if c >= need => {}
+            Some(c) if c >= need - 0.5 * TOLERANCE_M => {}
             Some(c) => {
                 return Err(BuildError::Infeasible {
                     at: vec![mid(a, b)],

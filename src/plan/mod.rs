@@ -21,6 +21,7 @@ pub mod fcm;
 pub mod ga;
 pub mod geodesic;
 pub mod init;
+pub mod progress;
 pub mod reach;
 pub mod safe_tour;
 pub mod spline;
