@@ -51,6 +51,8 @@ def main():
     ap.add_argument("--dems", default="rmnp,n44,n22")
     ap.add_argument("--timeout", type=float, default=120.0)
     ap.add_argument("--extra", default="", help="extra flags for plan, space separated")
+    ap.add_argument("--reuse", help="an earlier run's OUT dir: take its checkpoints and reference "
+                    "(the reference does not depend on terraplan's planner) instead of recomputing")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     rows = []
@@ -64,7 +66,13 @@ def main():
                 d = os.path.join(a.out, case)
                 os.makedirs(d, exist_ok=True)
                 cps = os.path.join(d, "checkpoints.csv")
-                rc0, _, _, err = run([a.terraplan, "checkpoints", "random", "--dem", path,
+                old = os.path.join(a.reuse, case) if a.reuse else None
+                if old and os.path.exists(os.path.join(old, "checkpoints.csv")):
+                    import shutil
+                    shutil.copy(os.path.join(old, "checkpoints.csv"), cps)
+                    if os.path.exists(os.path.join(old, "reference.json")):
+                        shutil.copy(os.path.join(old, "reference.json"), os.path.join(d, "reference.json"))
+                rc0, _, _, err = (0, 0, "", "") if os.path.exists(cps) and old else run([a.terraplan, "checkpoints", "random", "--dem", path,
                                       "--count", str(count), "--ceiling", str(al),
                                       "--clearance", str(sd), "--seed", str(seed),
                                       "--margin", str(margin), "--out", cps], 60)
@@ -93,10 +101,15 @@ def main():
                 else:
                     row["plan_error"] = (err.strip().splitlines() or [""])[-1][:300]
                 try:
-                    ref = rr.reference(dem, rr.read_checkpoints(cps), al, sd)
+                    ref_path = os.path.join(d, "reference.json")
+                    if os.path.exists(ref_path):
+                        with open(ref_path) as f:
+                            ref = json.load(f)
+                    else:
+                        ref = rr.reference(dem, rr.read_checkpoints(cps), al, sd)
                     row["reference_km"] = round(ref["length_km"], 3)
                     row["reference_s"] = round(sum(ref["seconds"].values()), 2)
-                    with open(os.path.join(d, "reference.json"), "w") as f:
+                    with open(ref_path, "w") as f:
                         json.dump(ref, f)
                 except SystemExit as e:
                     row["reference_error"] = str(e)

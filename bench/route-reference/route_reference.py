@@ -6,7 +6,8 @@ near-shortest closed tour through every checkpoint that stays clear of the terra
 
 1. Cells are the squares between four DEM posts; a cell is an obstacle when its highest post
    is above AL - Sd (or any of its posts is a void). Obstacles are grown by one cell (3x3
-   dilation). The cell holding a checkpoint and its neighbours are carved out of the growth
+   dilation; when that cuts a checkpoint off, the ungrown obstacles, and the result says so).
+   The cell holding a checkpoint and its neighbours are carved out of the growth
    (never out of the ungrown obstacles).
 2. Shortest safe grid paths between every pair of checkpoints: scikit-image's
    `MCP_Geometric` (8-connected, unit cost, the true anisotropic cell spacing in metres).
@@ -165,7 +166,21 @@ RADIUS_FACTOR = 3.0
 RADIUS_NEIGHBOUR = 12
 
 
+class Unreachable(Exception):
+    pass
+
+
 def reference(dem, cps, ceiling, clearance, margin_cells=None):
+    """The reference on obstacles grown by one cell; when the growth cuts a checkpoint off
+    (a pocket of free cells that terraplan may still reach), on the ungrown obstacles, which
+    the result says (`grown`: false)."""
+    try:
+        return _reference(dem, cps, ceiling, clearance, margin_cells, True)
+    except Unreachable:
+        return _reference(dem, cps, ceiling, clearance, margin_cells, False)
+
+
+def _reference(dem, cps, ceiling, clearance, margin_cells, grow):
     from skimage.graph import MCP_Geometric
     import elkai
 
@@ -187,7 +202,7 @@ def reference(dem, cps, ceiling, clearance, margin_cells=None):
         cellmax = np.max(corners, axis=0)
     blocked = ~(cellmax <= limit)  # NaN (void) is blocked
     grown = blocked.copy()
-    g = blocked
+    g = blocked if grow else np.zeros_like(blocked)
     grown[1:, :] |= g[:-1, :]
     grown[:-1, :] |= g[1:, :]
     grown[:, 1:] |= g[:, :-1]
@@ -279,7 +294,12 @@ def reference(dem, cps, ceiling, clearance, margin_cells=None):
     while True:
         full, known = merged()
         if np.any(full == np.inf):
-            bad = sorted({int(b) + 1 for a, b in zip(*np.where(full == np.inf))})
+            # The checkpoints outside the largest group of mutually reachable ones.
+            reach = np.isfinite(full)
+            main = int(np.argmax(reach.sum(axis=1)))
+            bad = [b + 1 for b in range(n) if not reach[main, b]]
+            if grow:
+                raise Unreachable()
             raise SystemExit(f"no safe grid path to checkpoint(s) {bad} at limit {limit:.1f}")
         M = [[int(round(full[a, b] * scale)) for b in range(n)] for a in range(n)]
         t0 = time.time()
@@ -347,6 +367,7 @@ def reference(dem, cps, ceiling, clearance, margin_cells=None):
         "vertices": [[round(a, 7), round(b, 7)] for a, b in ll],
         "cells": [int(ncr), int(ncc)],
         "pairs_bounded_only": capped,
+        "grown": grow,
         "lkh_rounds": rounds,
         "blocked_cells": int(blocked.sum()),
         "grown_cells": int(grown.sum()),

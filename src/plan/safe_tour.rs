@@ -127,3 +127,71 @@ pub fn matrix(
     let geo = Geodesic::new(&map, checkpoints, k).ok()?;
     Some((map, geo))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// A wall at x in [20, 21) across the whole box but for a gap at y in [4, 7).
+    struct Wall;
+    impl Terrain for Wall {
+        fn bounds(&self) -> Rect {
+            Rect {
+                x_min: 0.0,
+                y_min: 0.0,
+                x_max: 40.0,
+                y_max: 30.0,
+            }
+        }
+        fn height(&self, x: f64, y: f64) -> Option<f64> {
+            if !self.bounds().contains(x, y) {
+                return None;
+            }
+            let wall = (20.0..21.0).contains(&x) && !(4.0..7.0).contains(&y);
+            Some(if wall { 100.0 } else { 0.0 })
+        }
+        fn cell_size(&self) -> f64 {
+            0.5
+        }
+        fn height_range(&self) -> (f64, f64) {
+            (0.0, 100.0)
+        }
+    }
+
+    #[test]
+    fn tour_crosses_the_wall_through_the_gap_twice_at_most() {
+        let mut rng = Pcg64::seed_from_u64(3);
+        // Two groups far from the gap, on either side of the wall.
+        let mut pts = Vec::new();
+        for _ in 0..10 {
+            pts.push([rng.random_range(2.0..17.0), rng.random_range(12.0..28.0)]);
+            pts.push([rng.random_range(24.0..38.0), rng.random_range(12.0..28.0)]);
+        }
+        let t = safe_tour(&Wall, &pts, Wall.bounds(), 50.0, &AcoSettings::default(), &mut rng)
+            .expect("a safe tour");
+        let mut crossings = 0;
+        let n = t.corners.len();
+        for i in 0..n {
+            let (p, q) = (t.corners[i], t.corners[(i + 1) % n]);
+            if (p[0] - 20.5) * (q[0] - 20.5) < 0.0 {
+                let s = (20.5 - p[0]) / (q[0] - p[0]);
+                let y = p[1] + s * (q[1] - p[1]);
+                assert!((4.0..7.0).contains(&y), "crosses the wall at y = {y}");
+                crossings += 1;
+            }
+        }
+        assert_eq!(crossings, 2, "the tour goes through the gap once each way");
+        // Every piece of the polyline is over safe ground.
+        let map = SafeMap::new(&Wall, Wall.bounds(), 0.5, 50.0, MAX_CELLS);
+        for i in 0..n {
+            assert!(map.segment_safe(t.corners[i], t.corners[(i + 1) % n]));
+        }
+        // The straight-line order would cross the wall more than twice or through it; the
+        // safe one is no longer than the closed polyline says.
+        assert!((closed_length(&t.corners) - t.length).abs() < 1e-6 * t.length);
+        let mut seen = t.order.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..pts.len()).collect::<Vec<_>>());
+    }
+}
