@@ -23,7 +23,7 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 
-use super::utility::CellMaxGrid;
+use super::cache::CellMaxGrid;
 use crate::terrain::{Rect, Terrain};
 
 /// The longest an 8-connected grid path can be relative to the straight line in free space

@@ -168,8 +168,15 @@ mod tests {
             pts.push([rng.random_range(2.0..17.0), rng.random_range(12.0..28.0)]);
             pts.push([rng.random_range(24.0..38.0), rng.random_range(12.0..28.0)]);
         }
-        let t = safe_tour(&Wall, &pts, Wall.bounds(), 50.0, &AcoSettings::default(), &mut rng)
-            .expect("a safe tour");
+        let t = safe_tour(
+            &Wall,
+            &pts,
+            Wall.bounds(),
+            50.0,
+            &AcoSettings::default(),
+            &mut rng,
+        )
+        .expect("a safe tour");
         let mut crossings = 0;
         let n = t.corners.len();
         for i in 0..n {
