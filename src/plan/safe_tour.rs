@@ -1,0 +1,204 @@
+//! Obstacle-aware checkpoint ordering (beyond the paper; default mode; issue #13).
+//!
+//! The paper's Ant System (eqs. 12-15) and the 2-opt / Or-opt polish run on the lengths of the
+//! shortest *safe* ways between checkpoints ([`super::geodesic`]) instead of straight lines.
+//! Every leg the tour uses is then computed exactly (a pair beyond a checkpoint's candidate
+//! list only had a lower bound) and the tour polished again, until it uses exact legs only.
+//! The result also carries the tour's safe polyline: the checkpoints with the corners of the
+//! string-pulled legs between them, which GA_5 takes as its baseline control points.
+
+use rand_pcg::Pcg64;
+
+use super::aco::{self, AcoSettings};
+use super::geodesic::{Geodesic, SafeMap};
+use crate::terrain::{Rect, Terrain};
+
+/// Checkpoint sets up to this size get the full matrix; larger ones candidate lists.
+pub const FULL_MATRIX_UP_TO: usize = 60;
+/// Candidates per checkpoint beyond [`FULL_MATRIX_UP_TO`].
+pub const CANDIDATES: usize = 16;
+/// Cells of the safe-cell map at most (the step grows beyond).
+pub const MAX_CELLS: usize = 1_000_000;
+/// Refine-and-polish rounds at most.
+const ROUNDS: usize = 8;
+
+/// An obstacle-aware tour.
+#[derive(Debug, Clone)]
+pub struct SafeTour {
+    /// The checkpoints in tour order (a permutation starting at 0).
+    pub order: Vec<usize>,
+    /// The closed safe polyline: each checkpoint of `order` followed by its leg's corners.
+    pub corners: Vec<[f64; 2]>,
+    /// For each point of `corners`, the checkpoint it is (`None` for a corner).
+    pub layout: Vec<Option<usize>>,
+    /// Length of the closed safe polyline.
+    pub length: f64,
+    /// Legs computed exactly after the first ordering (candidate misses).
+    pub refined: usize,
+}
+
+/// Order `checkpoints` by shortest safe distance at ground limit `limit = AL - Sd` over
+/// `domain`; `None` when some checkpoint has no free cell nearby or some tour leg has no safe
+/// way at all (the caller falls back to the straight-line order).
+pub fn safe_tour(
+    terrain: &dyn Terrain,
+    checkpoints: &[[f64; 2]],
+    domain: Rect,
+    limit: f64,
+    settings: &AcoSettings,
+    rng: &mut Pcg64,
+) -> Option<SafeTour> {
+    let n = checkpoints.len();
+    if n < 3 {
+        return None;
+    }
+    let map = SafeMap::new(terrain, domain, terrain.cell_size(), limit, MAX_CELLS);
+    let k = if n <= FULL_MATRIX_UP_TO {
+        n - 1
+    } else {
+        CANDIDATES
+    };
+    let mut geo = Geodesic::new(&map, checkpoints, k).ok()?;
+    let mut order = aco::order_matrix(geo.matrix(), n, settings, rng);
+    let mut refined = 0;
+    for _ in 0..ROUNDS {
+        let r = geo.refine_tour(&map, &order);
+        refined += r;
+        if r == 0 {
+            break;
+        }
+        if settings.polish {
+            aco::polish_matrix(geo.matrix(), n, &mut order);
+        }
+    }
+    refined += geo.refine_tour(&map, &order);
+    if !(0..n).all(|i| geo.dist(order[i], order[(i + 1) % n]).is_finite()) {
+        return None;
+    }
+    let mut corners = Vec::new();
+    let mut layout = Vec::new();
+    for i in 0..n {
+        let (a, b) = (order[i], order[(i + 1) % n]);
+        corners.push(checkpoints[a]);
+        layout.push(Some(a));
+        let leg = geo.leg(a, b)?;
+        let same = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).abs() + (p[1] - q[1]).abs() < 1e-9;
+        let first = usize::from(same(leg[0], checkpoints[a]));
+        let last = leg.len() - usize::from(same(*leg.last()?, checkpoints[b]));
+        for p in &leg[first.min(last)..last] {
+            corners.push(*p);
+            layout.push(None);
+        }
+    }
+    Some(SafeTour {
+        length: geo.tour_length(&order),
+        order,
+        corners,
+        layout,
+        refined,
+    })
+}
+
+/// The straight-line length of the closed polyline `pts`.
+pub fn closed_length(pts: &[[f64; 2]]) -> f64 {
+    let n = pts.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (pts[i], pts[(i + 1) % n]);
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+        })
+        .sum()
+}
+
+/// The geodesic matrix of `checkpoints` (for studies and tests): as [`safe_tour`] builds it.
+pub fn matrix(
+    terrain: &dyn Terrain,
+    checkpoints: &[[f64; 2]],
+    domain: Rect,
+    limit: f64,
+) -> Option<(SafeMap, Geodesic)> {
+    let map = SafeMap::new(terrain, domain, terrain.cell_size(), limit, MAX_CELLS);
+    let n = checkpoints.len();
+    let k = if n <= FULL_MATRIX_UP_TO {
+        n.saturating_sub(1)
+    } else {
+        CANDIDATES
+    };
+    let geo = Geodesic::new(&map, checkpoints, k).ok()?;
+    Some((map, geo))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// A wall at x in [20, 21) across the whole box but for a gap at y in [4, 7).
+    struct Wall;
+    impl Terrain for Wall {
+        fn bounds(&self) -> Rect {
+            Rect {
+                x_min: 0.0,
+                y_min: 0.0,
+                x_max: 40.0,
+                y_max: 30.0,
+            }
+        }
+        fn height(&self, x: f64, y: f64) -> Option<f64> {
+            if !self.bounds().contains(x, y) {
+                return None;
+            }
+            let wall = (20.0..21.0).contains(&x) && !(4.0..7.0).contains(&y);
+            Some(if wall { 100.0 } else { 0.0 })
+        }
+        fn cell_size(&self) -> f64 {
+            0.5
+        }
+        fn height_range(&self) -> (f64, f64) {
+            (0.0, 100.0)
+        }
+    }
+
+    #[test]
+    fn tour_crosses_the_wall_through_the_gap_twice_at_most() {
+        let mut rng = Pcg64::seed_from_u64(3);
+        // Two groups far from the gap, on either side of the wall.
+        let mut pts = Vec::new();
+        for _ in 0..10 {
+            pts.push([rng.random_range(2.0..17.0), rng.random_range(12.0..28.0)]);
+            pts.push([rng.random_range(24.0..38.0), rng.random_range(12.0..28.0)]);
+        }
+        let t = safe_tour(
+            &Wall,
+            &pts,
+            Wall.bounds(),
+            50.0,
+            &AcoSettings::default(),
+            &mut rng,
+        )
+        .expect("a safe tour");
+        let mut crossings = 0;
+        let n = t.corners.len();
+        for i in 0..n {
+            let (p, q) = (t.corners[i], t.corners[(i + 1) % n]);
+            if (p[0] - 20.5) * (q[0] - 20.5) < 0.0 {
+                let s = (20.5 - p[0]) / (q[0] - p[0]);
+                let y = p[1] + s * (q[1] - p[1]);
+                assert!((4.0..7.0).contains(&y), "crosses the wall at y = {y}");
+                crossings += 1;
+            }
+        }
+        assert_eq!(crossings, 2, "the tour goes through the gap once each way");
+        // Every piece of the polyline is over safe ground.
+        let map = SafeMap::new(&Wall, Wall.bounds(), 0.5, 50.0, MAX_CELLS);
+        for i in 0..n {
+            assert!(map.segment_safe(t.corners[i], t.corners[(i + 1) % n]));
+        }
+        // The straight-line order would cross the wall more than twice or through it; the
+        // safe one is no longer than the closed polyline says.
+        assert!((closed_length(&t.corners) - t.length).abs() < 1e-6 * t.length);
+        let mut seen = t.order.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..pts.len()).collect::<Vec<_>>());
+    }
+}
