@@ -231,8 +231,8 @@ pub fn run(args: PlanArgs) -> CmdResult {
         plan::progress::Progress::new(
             std::io::stderr(),
             plan::progress::EVERY,
-            settings.generations,
-            format!("planning {}", args.method),
+            cfg.settings.generations,
+            format!("planning {}", cfg.method),
         )
     });
     let mut observe = |r: &plan::GenerationRecord| {
