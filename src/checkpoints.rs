@@ -92,12 +92,27 @@ pub enum CheckpointError {
 /// Checkpoints closer than this (metres) are duplicates.
 pub const DUPLICATE_M: f64 = 1.0;
 
-/// Read a checkpoint file (`.csv` or `.geojson`/`.json`).
+/// Largest checkpoint file terraplan reads (far more than any survey's checkpoints).
+pub const MAX_FILE_BYTES: u64 = 16 * 1024 * 1024;
+
+/// Read a checkpoint file (`.csv` or `.geojson`/`.json`). Every coordinate must be a finite
+/// WGS84 latitude (-90..=90) and longitude (-180..=180); a file larger than
+/// [`MAX_FILE_BYTES`] is refused before it is read.
 pub fn load(path: &Path) -> Result<Vec<Checkpoint>, CheckpointError> {
-    let text = std::fs::read_to_string(path).map_err(|error| CheckpointError::Io {
+    let io = |error| CheckpointError::Io {
         path: path.to_path_buf(),
         error,
-    })?;
+    };
+    let len = std::fs::metadata(path).map_err(io)?.len();
+    if len > MAX_FILE_BYTES {
+        return Err(perr(
+            path,
+            format!(
+                "{len} bytes is larger than any checkpoint file ({MAX_FILE_BYTES} bytes at most)"
+            ),
+        ));
+    }
+    let text = std::fs::read_to_string(path).map_err(io)?;
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
@@ -152,13 +167,15 @@ pub fn parse_csv(path: &Path, text: &str) -> Result<Vec<Checkpoint>, CheckpointE
         if rec.iter().all(|f| f.is_empty()) {
             continue;
         }
-        let num = |i: usize, what: &str| -> Result<f64, CheckpointError> {
+        let num = |i: usize, what: &str, lim: f64| -> Result<f64, CheckpointError> {
             let f = rec.get(i).unwrap_or("");
-            f.parse::<f64>()
-                .map_err(|_| perr(path, format!("line {line}: {what} {f:?} is not a number")))
+            let v = f
+                .parse::<f64>()
+                .map_err(|_| perr(path, format!("line {line}: {what} {f:?} is not a number")))?;
+            coordinate(v, lim).map_err(|why| perr(path, format!("line {line}: {what} {f:?} {why}")))
         };
-        let lat = num(ilat, "lat")?;
-        let lon = num(ilon, "lon")?;
+        let lat = num(ilat, "lat", 90.0)?;
+        let lon = num(ilon, "lon", 180.0)?;
         let name = iname
             .and_then(|i| rec.get(i))
             .filter(|s| !s.is_empty())
@@ -167,6 +184,17 @@ pub fn parse_csv(path: &Path, text: &str) -> Result<Vec<Checkpoint>, CheckpointE
         out.push(Checkpoint { name, lat, lon });
     }
     Ok(out)
+}
+
+/// A coordinate in degrees: finite and within `-lim..=lim`.
+fn coordinate(v: f64, lim: f64) -> Result<f64, String> {
+    if !v.is_finite() {
+        return Err("is not a finite number".into());
+    }
+    if v.abs() > lim {
+        return Err(format!("is outside -{lim}..={lim} degrees"));
+    }
+    Ok(v)
 }
 
 /// Parse GeoJSON text (`path` only names the source in errors).
@@ -194,16 +222,18 @@ pub fn parse_geojson(path: &Path, text: &str) -> Result<Vec<Checkpoint>, Checkpo
             .and_then(|c| c.as_array())
             .filter(|c| c.len() >= 2)
             .ok_or_else(|| perr(path, format!("feature {}: Point without [lon, lat]", i + 1)))?;
-        let num = |x: &serde_json::Value| {
-            x.as_f64().ok_or_else(|| {
+        let num = |x: &serde_json::Value, what: &str, lim: f64| {
+            let v = x.as_f64().ok_or_else(|| {
                 perr(
                     path,
-                    format!("feature {}: coordinate {x} is not a number", i + 1),
+                    format!("feature {}: {what} {x} is not a number", i + 1),
                 )
-            })
+            })?;
+            coordinate(v, lim)
+                .map_err(|why| perr(path, format!("feature {}: {what} {v} {why}", i + 1)))
         };
-        let lon = num(&c[0])?;
-        let lat = num(&c[1])?;
+        let lon = num(&c[0], "longitude", 180.0)?;
+        let lat = num(&c[1], "latitude", 90.0)?;
         let name = f
             .get("properties")
             .and_then(|p| p.get("name"))

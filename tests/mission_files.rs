@@ -290,6 +290,12 @@ fn assert_missions_eq(what: &str, a: &Mission, b: &Mission, tol: Tol, same_meta:
     }
 }
 
+/// True when a positional item has no altitude (a `.plan` may hold that, `.waypoints` not).
+fn unset_altitude(m: &Mission) -> bool {
+    m.validate_values(terraplan::mission::validate::AltitudePolicy::Required)
+        .is_err()
+}
+
 fn reference_files(test: &str) -> Option<Vec<PathBuf>> {
     let dir = support::shared_or_skip(test, "reference")?;
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
@@ -333,6 +339,13 @@ fn every_reference_file_loads_and_round_trips() {
             "other-{name}.{}",
             if is_plan { "waypoints" } else { "plan" }
         ));
+        if is_plan && unset_altitude(&m) {
+            // QGC's uncomputed terrain altitude (`null`) has no .waypoints form: refused, named.
+            let e = write_mission(&other, &m).unwrap_err().to_string();
+            assert!(e.contains("altitude (param7) is not set"), "{name}: {e}");
+            assert!(!other.exists(), "{name}");
+            continue;
+        }
         write_mission(&other, &m).unwrap();
         let back = read_mission(&other).unwrap();
         assert_missions_eq(
@@ -601,6 +614,12 @@ fn files_for_peers(dir: &Path, test: &str) -> Vec<(PathBuf, Mission)> {
             for ext in ["plan", "waypoints"] {
                 let p = dir.join(format!("conv_{stem}.{ext}"));
                 let o = support::run(&["convert", f.to_str().unwrap(), p.to_str().unwrap()]);
+                if ext == "waypoints" && unset_altitude(&read_mission(&f).unwrap()) {
+                    // Refused (exit 3), naming the item: see every_reference_file_loads...
+                    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+                    assert!(support::stderr(&o).contains("altitude (param7) is not set"));
+                    continue;
+                }
                 assert!(o.status.success(), "convert {f:?}: {}", support::stderr(&o));
                 let m = read_mission(&f).unwrap();
                 out.push((p, m));
@@ -1258,6 +1277,12 @@ mod roundtrip_props {
             .prop_map(|(command, frame, p, lat, lon, alt, autocontinue)| {
                 // A DO_JUMP must name an existing item in .plan; keep its target at item 1.
                 let p0 = if command == cmd::DO_JUMP { 1.0 } else { p[0] };
+                // A position needs its altitude (an unset one is refused by .waypoints).
+                let alt = if cmd::has_position(command) && alt.is_nan() {
+                    0.0
+                } else {
+                    alt
+                };
                 MissionItem {
                     command,
                     frame,

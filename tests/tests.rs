@@ -8,4 +8,5 @@ mod experiment;
 mod link_transfer;
 mod mission_check;
 mod mission_files;
+mod mission_values;
 mod planner;

@@ -119,23 +119,11 @@ pub struct FlownPoint {
 }
 
 fn cmd_name(c: u16) -> String {
-    match c {
-        cmd::NAV_WAYPOINT => "NAV_WAYPOINT".into(),
-        cmd::NAV_LOITER_UNLIM => "NAV_LOITER_UNLIM".into(),
-        cmd::NAV_LOITER_TURNS => "NAV_LOITER_TURNS".into(),
-        cmd::NAV_LOITER_TIME => "NAV_LOITER_TIME".into(),
-        cmd::NAV_RETURN_TO_LAUNCH => "NAV_RETURN_TO_LAUNCH".into(),
-        cmd::NAV_LAND => "NAV_LAND".into(),
-        cmd::NAV_TAKEOFF => "NAV_TAKEOFF".into(),
-        cmd::NAV_LOITER_TO_ALT => "NAV_LOITER_TO_ALT".into(),
-        cmd::NAV_SPLINE_WAYPOINT => "NAV_SPLINE_WAYPOINT".into(),
-        cmd::NAV_VTOL_TAKEOFF => "NAV_VTOL_TAKEOFF".into(),
-        cmd::NAV_VTOL_LAND => "NAV_VTOL_LAND".into(),
-        other => format!("MAV_CMD {other}"),
-    }
+    cmd::label(c)
 }
 
-/// True when an item's lat/lon mean "here" (unset, or 0,0 as ArduPilot writes for takeoff).
+/// True when an item's lat/lon mean "here" (0,0 as ArduPilot writes for takeoff; an unset
+/// latitude or longitude is refused by [`flown_path`] before this is asked).
 fn no_position(it: &MissionItem) -> bool {
     !it.lat().is_finite() || !it.lon().is_finite() || (it.lat() == 0.0 && it.lon() == 0.0)
 }
@@ -189,6 +177,28 @@ pub fn flown_path(
     dem: &dyn GeoTerrain,
     notes: &mut Vec<String>,
 ) -> Result<Vec<FlownPoint>, CheckError> {
+    // Values first: an unset or out-of-range position is an error, never a 0 m leg (issue 14).
+    // An unset altitude is reported below with what to do about it.
+    if let Some(h) = mission.home {
+        if !(h.lat.is_finite() && h.lon.is_finite()) {
+            return Err(CheckError::Mission(format!(
+                "the home position ({}, {}) has no latitude/longitude",
+                h.lat, h.lon
+            )));
+        }
+    }
+    for (idx, it) in mission.items.iter().enumerate() {
+        if cmd::has_position(it.command) {
+            crate::mission::validate::check_item(
+                it,
+                crate::mission::validate::AltitudePolicy::UnsetAllowed,
+            )
+            .map_err(|e| CheckError::Item {
+                item: idx + 1,
+                reason: format!("{}: {e}", cmd_name(it.command)),
+            })?;
+        }
+    }
     // Home: position from the file; altitude from the DEM (where the vehicle arms), else the file.
     // A home of 0,0 is "not set" (ArduPilot and Mission Planner write it so): then assume the
     // vehicle arms at the first item with a position, as it would when launched there.
@@ -858,10 +868,51 @@ pub fn check(
     })
 }
 
+/// `v` with the fewest decimals (1 to 3) that keep the printed `v` on the same side of the
+/// printed `limit` as the comparison that judged it (`bad`: `v` failed the limit, `below`:
+/// failing means being below it), so a report never says "49.96 m" is "50.0 m, need 50.0 m".
+/// With 3 decimals the numbers differ whenever they differ by more than [`TOLERANCE_M`].
+pub fn shown(v: f64, limit: f64, bad: bool, below: bool) -> String {
+    for d in 1..=3 {
+        let (sv, sl) = (format!("{v:.d$}"), format!("{limit:.d$}"));
+        let (pv, pl) = (sv.parse::<f64>(), sl.parse::<f64>());
+        let fails_as_printed = match (pv, pl) {
+            (Ok(a), Ok(b)) if below => a < b,
+            (Ok(a), Ok(b)) => a > b,
+            _ => bad,
+        };
+        if fails_as_printed == bad {
+            return sv;
+        }
+    }
+    format!("{v:.3}")
+}
+
+/// A height to add, rounded up (so raising by the printed amount is enough) and never shown as 0.
+fn rounded_up(v: f64) -> String {
+    if v >= 0.1 {
+        format!("{:.1}", (v * 10.0 - 1e-9).ceil() / 10.0)
+    } else {
+        format!("{:.3}", (v * 1000.0 - 1e-9).ceil().max(1.0) / 1000.0)
+    }
+}
+
+/// A required value as given: one decimal when that is exact, else as many as it has.
+fn exact(v: f64) -> String {
+    let one = format!("{v:.1}");
+    if one.parse::<f64>() == Ok(v) {
+        one
+    } else {
+        format!("{v}")
+    }
+}
+
 /// The human-readable report: verdict first, then what to fix and where.
 pub fn render_text(r: &CheckReport, mission_name: &str) -> String {
     use std::fmt::Write;
     let mut s = String::new();
+    let need = r.clearance_required_m;
+    let clear = |c: f64| shown(c, need, c < need - TOLERANCE_M, true);
     let verdict = match (r.safe, r.covered) {
         (true, true) => "SAFE",
         (true, false) => "SAFE BUT INCOMPLETE",
@@ -869,28 +920,28 @@ pub fn render_text(r: &CheckReport, mission_name: &str) -> String {
     };
     let _ = writeln!(
         s,
-        "{mission_name}: {verdict} ({} legs, required clearance {:.1} m)",
+        "{mission_name}: {verdict} ({} legs, required clearance {} m)",
         r.legs.len(),
-        r.clearance_required_m
+        exact(need)
     );
     if let (Some(w), Some(l)) = (&r.min_clearance, r.min_clearance_leg) {
         let _ = writeln!(
             s,
-            "minimum clearance {:.1} m on leg {l} at ({:.6}, {:.6}), {:.0} m along: terrain {:.1} m, altitude {:.1} m AMSL",
-            w.clearance_m, w.lat, w.lon, w.along_m, w.terrain_m, w.altitude_m
+            "minimum clearance {} m on leg {l} at ({:.6}, {:.6}), {:.0} m along: terrain {:.1} m, altitude {:.1} m AMSL",
+            clear(w.clearance_m), w.lat, w.lon, w.along_m, w.terrain_m, w.altitude_m
         );
     }
     if !r.violations.is_empty() {
         let _ = writeln!(
             s,
-            "\n{} stretch(es) closer than {:.1} m:",
+            "\n{} stretch(es) closer than {} m:",
             r.violations.len(),
-            r.clearance_required_m
+            exact(need)
         );
         for v in &r.violations {
             let _ = writeln!(
                 s,
-                "  leg {} ({}): {:.0}-{:.0} m along, worst at ({:.6}, {:.6}) {:.0} m along: terrain {:.1} m, altitude {:.1} m, clearance {:.1} m -> raise by at least {:.1} m",
+                "  leg {} ({}): {:.0}-{:.0} m along, worst at ({:.6}, {:.6}) {:.0} m along: terrain {:.1} m, altitude {:.1} m, clearance {} m -> raise by at least {} m",
                 v.leg,
                 v.between,
                 v.from_along_m,
@@ -900,8 +951,8 @@ pub fn render_text(r: &CheckReport, mission_name: &str) -> String {
                 v.worst.along_m,
                 v.worst.terrain_m,
                 v.worst.altitude_m,
-                v.worst.clearance_m,
-                v.raise_by_m
+                clear(v.worst.clearance_m),
+                rounded_up(v.raise_by_m)
             );
         }
     }
@@ -923,16 +974,20 @@ pub fn render_text(r: &CheckReport, mission_name: &str) -> String {
         let missed: Vec<_> = r.checkpoints.iter().filter(|c| !c.covered).collect();
         let _ = writeln!(
             s,
-            "\ncheckpoints: {} of {} within {:.1} m",
+            "\ncheckpoints: {} of {} within {} m",
             r.checkpoints.len() - missed.len(),
             r.checkpoints.len(),
-            r.radius_m.unwrap_or(0.0)
+            exact(r.radius_m.unwrap_or(0.0))
         );
         for c in missed {
             let _ = writeln!(
                 s,
-                "  NOT COVERED {} ({:.6}, {:.6}): closest approach {:.1} m on leg {}",
-                c.name, c.lat, c.lon, c.closest_m, c.leg
+                "  NOT COVERED {} ({:.6}, {:.6}): closest approach {} m on leg {}",
+                c.name,
+                c.lat,
+                c.lon,
+                shown(c.closest_m, r.radius_m.unwrap_or(0.0), true, false),
+                c.leg
             );
         }
     }
@@ -952,11 +1007,16 @@ pub fn render_text(r: &CheckReport, mission_name: &str) -> String {
                 } else {
                     ""
                 };
-                let _ =
-                    writeln!(
+                let _ = writeln!(
                     s,
-                    "  {:>3} {} -> {}: {:.0} m, {:.1}->{:.1} m AMSL, min clearance {:.1} m{flag}",
-                    l.leg, l.from.label, l.to.label, l.length_m, l.from.alt, l.to.alt, w.clearance_m
+                    "  {:>3} {} -> {}: {:.0} m, {:.1}->{:.1} m AMSL, min clearance {} m{flag}",
+                    l.leg,
+                    l.from.label,
+                    l.to.label,
+                    l.length_m,
+                    l.from.alt,
+                    l.to.alt,
+                    clear(w.clearance_m)
                 );
             }
             (None, true) => {
@@ -975,4 +1035,24 @@ pub fn render_text(r: &CheckReport, mission_name: &str) -> String {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{exact, rounded_up, shown};
+
+    #[test]
+    fn printed_numbers_agree_with_the_comparison() {
+        assert_eq!(shown(49.96, 50.0, true, true), "49.96");
+        assert_eq!(shown(49.998, 50.0, true, true), "49.998");
+        assert_eq!(shown(49.9995, 50.0, false, true), "50.0");
+        assert_eq!(shown(62.34, 50.0, false, true), "62.3");
+        assert_eq!(shown(250.04, 250.0, true, false), "250.04");
+        assert_eq!(rounded_up(0.04), "0.040");
+        assert_eq!(rounded_up(0.0004), "0.001");
+        assert_eq!(rounded_up(3.21), "3.3");
+        assert_eq!(rounded_up(3.2), "3.2");
+        assert_eq!(exact(50.0), "50.0");
+        assert_eq!(exact(50.04), "50.04");
+    }
 }

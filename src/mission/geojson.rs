@@ -17,103 +17,9 @@
 
 use std::collections::BTreeMap;
 
-use super::io::{amsl_of, ExportExtras};
-use super::qgc_plan::{
-    Json, FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_POLYGON_EXCLUSION,
-    FENCE_POLYGON_INCLUSION,
-};
-use super::{cmd, Mission, MissionItem};
-
-/// Mean Earth radius used for drawing circles, metres.
-const EARTH_RADIUS: f64 = 6_371_008.8;
-
-/// Degrees rounded to 1e-8.
-pub(crate) fn r8(x: f64) -> f64 {
-    (x * 1e8).round() / 1e8
-}
-
-/// Metres rounded to centimetres.
-pub(crate) fn r2(x: f64) -> f64 {
-    (x * 100.0).round() / 100.0
-}
-
-/// A short name for a MAV_CMD, for labels.
-pub(crate) fn command_name(c: u16) -> String {
-    match c {
-        cmd::NAV_WAYPOINT => "WAYPOINT".into(),
-        cmd::NAV_LOITER_UNLIM => "LOITER_UNLIM".into(),
-        cmd::NAV_LOITER_TURNS => "LOITER_TURNS".into(),
-        cmd::NAV_LOITER_TIME => "LOITER_TIME".into(),
-        cmd::NAV_RETURN_TO_LAUNCH => "RETURN_TO_LAUNCH".into(),
-        cmd::NAV_LAND => "LAND".into(),
-        cmd::NAV_TAKEOFF => "TAKEOFF".into(),
-        cmd::NAV_LOITER_TO_ALT => "LOITER_TO_ALT".into(),
-        cmd::NAV_SPLINE_WAYPOINT => "SPLINE_WAYPOINT".into(),
-        cmd::NAV_VTOL_TAKEOFF => "VTOL_TAKEOFF".into(),
-        cmd::NAV_VTOL_LAND => "VTOL_LAND".into(),
-        cmd::DO_JUMP => "DO_JUMP".into(),
-        cmd::DO_CHANGE_SPEED => "DO_CHANGE_SPEED".into(),
-        other => format!("MAV_CMD {other}"),
-    }
-}
-
-/// True when the item has a drawable position (positional, and not the `0, 0` that ArduPilot
-/// uses for "here" in takeoff and land items).
-pub(crate) fn drawable(it: &MissionItem) -> bool {
-    it.is_positional() && !(it.lat() == 0.0 && it.lon() == 0.0)
-}
-
-/// `n` points (`[lat, lon]`) of a circle of `radius` metres around `(lat, lon)`, closed (the
-/// first point repeats at the end).
-pub(crate) fn circle(lat: f64, lon: f64, radius: f64, n: usize) -> Vec<[f64; 2]> {
-    let dlat = (radius / EARTH_RADIUS).to_degrees();
-    let dlon = dlat / lat.to_radians().cos().max(1e-6);
-    (0..=n)
-        .map(|k| {
-            let t = std::f64::consts::TAU * (k % n) as f64 / n as f64;
-            [r8(lat + dlat * t.cos()), r8(lon + dlon * t.sin())]
-        })
-        .collect()
-}
-
-/// Fence polygons (`inclusion`, `[lat, lon]` vertices) and circles (`inclusion`, lat, lon,
-/// radius) of a mission's fence items; malformed groups are skipped.
-#[allow(clippy::type_complexity)]
-pub(crate) fn fence_shapes(
-    fence: &[MissionItem],
-) -> (Vec<(bool, Vec<[f64; 2]>)>, Vec<(bool, f64, f64, f64)>) {
-    let mut polys = Vec::new();
-    let mut circles = Vec::new();
-    let mut i = 0;
-    while i < fence.len() {
-        let it = &fence[i];
-        match it.command {
-            FENCE_POLYGON_INCLUSION | FENCE_POLYGON_EXCLUSION => {
-                let n = it.params[0];
-                let n = if n.is_finite() && n >= 1.0 {
-                    n as usize
-                } else {
-                    1
-                };
-                let end = (i + n).min(fence.len());
-                let pts = fence[i..end].iter().map(|v| [v.lat(), v.lon()]).collect();
-                polys.push((it.command == FENCE_POLYGON_INCLUSION, pts));
-                i = end;
-            }
-            FENCE_CIRCLE_INCLUSION | FENCE_CIRCLE_EXCLUSION => {
-                circles.push((
-                    it.command == FENCE_CIRCLE_INCLUSION,
-                    it.lat(),
-                    it.lon(),
-                    it.params[0],
-                ));
-                i += 1;
-            }
-            _ => i += 1,
-        }
-    }
-    (polys, circles)
-}
+use super::export::{amsl_of, circle, command_name, drawable, fence_shapes, r2, r8, ExportExtras};
+use super::json::Json;
+use super::{Mission, MissionItem};
 
 fn point(lat: f64, lon: f64, alt: Option<f64>) -> Json {
     match alt {
@@ -281,7 +187,8 @@ pub fn to_string(mission: &Mission, extras: &ExportExtras, title: &str) -> Strin
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mission::{frame, GeoPoint};
+    use crate::mission::export::EARTH_RADIUS;
+    use crate::mission::{cmd, frame, GeoPoint};
 
     #[test]
     fn relative_altitudes_become_amsl_with_home() {

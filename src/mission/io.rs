@@ -34,6 +34,15 @@ pub enum MissionFileError {
         /// What is wrong (with the line number where known).
         reason: String,
     },
+    /// The file's contents do not parse as its format (the error names the line and field).
+    #[error("{path}: {error}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, typed by format (in the message, deliberately not a `source()`, so a
+        /// `{:#}` chain prints it once; boxed, as it is large).
+        error: Box<ParseError>,
+    },
     /// The file name's extension is not a mission format terraplan knows.
     #[error(
         "{path}: unknown mission file extension (use .plan, .waypoints, .txt, .geojson or .kml)"
@@ -58,6 +67,18 @@ pub enum MissionFileError {
         /// What cannot be written and what to do instead.
         reason: String,
     },
+}
+
+/// Why a mission file's text does not parse, by format.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ParseError {
+    /// A QGC WPL 110 `.waypoints` file.
+    #[error(transparent)]
+    Wpl(#[from] super::wpl::WplError),
+    /// A QGroundControl `.plan` file.
+    #[error(transparent)]
+    Plan(#[from] super::qgc_plan::PlanError),
 }
 
 /// A mission file format, chosen by extension.
@@ -109,31 +130,7 @@ impl Format {
     }
 }
 
-/// A checkpoint drawn in the GeoJSON and KML exports.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ExportCheckpoint {
-    /// Label (e.g. `"C3"`).
-    pub name: String,
-    /// Latitude, degrees.
-    pub lat: f64,
-    /// Longitude, degrees.
-    pub lon: f64,
-}
-
-/// What the planner knows beyond the mission itself, drawn by the GeoJSON and KML exports
-/// (ignored by `.plan` and `.waypoints`). `ExportExtras::default()` adds nothing.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ExportExtras {
-    /// The planned spline as `[lat, lon, alt AMSL]` samples (degrees, degrees, metres); empty
-    /// when there is none. Drawn as a separate line from the straight legs actually flown.
-    pub path: Vec<[f64; 3]>,
-    /// Checkpoints, in input order.
-    pub checkpoints: Vec<ExportCheckpoint>,
-    /// The camera radius Rc around each checkpoint, metres.
-    pub radius: Option<f64>,
-    /// A title for the document (KML `<name>`, GeoJSON `name`); defaults to the file stem.
-    pub title: Option<String>,
-}
+pub use super::export::{ExportCheckpoint, ExportExtras};
 
 /// Read a mission file; the format is chosen by extension (and content where ambiguous).
 ///
@@ -179,6 +176,11 @@ pub fn read_mission_with_notes(path: &Path) -> Result<(Mission, Vec<String>), Mi
         path: path.to_path_buf(),
         reason,
     };
+    let parse = |error: ParseError| MissionFileError::Parse {
+        path: path.to_path_buf(),
+        error: Box::new(error),
+    };
+    let plan = |text: &str| super::qgc_plan::parse_with_notes(text).map_err(|e| parse(e.into()));
     let body = text.trim_start_matches(['\u{feff}', ' ', '\t', '\r', '\n']);
     let looks_json = body.starts_with('{');
     let looks_wpl = body.starts_with("QGC WPL");
@@ -190,14 +192,14 @@ pub fn read_mission_with_notes(path: &Path) -> Result<(Mission, Vec<String>), Mi
             "line 1: this is a QGC WPL text mission, not a .plan (JSON); rename it to .waypoints"
                 .into(),
         )),
-        Format::QgcPlan => super::qgc_plan::parse_with_notes(&text).map_err(invalid),
+        Format::QgcPlan => plan(&text),
         // `.txt` is ambiguous: QGC also saves plans as text; read by content.
-        Format::Wpl if looks_json && is_txt => super::qgc_plan::parse_with_notes(&text).map_err(invalid),
+        Format::Wpl if looks_json && is_txt => plan(&text),
         Format::Wpl if looks_json => Err(invalid(
             "line 1: this is a JSON (QGroundControl .plan) file, not QGC WPL 110; rename it to .plan"
                 .into(),
         )),
-        Format::Wpl => super::wpl::parse_with_notes(&text).map_err(invalid),
+        Format::Wpl => super::wpl::parse_with_notes(&text).map_err(|e| parse(e.into())),
         Format::GeoJson | Format::Kml => unreachable!("checked by is_readable above"),
     }
 }
@@ -257,38 +259,16 @@ pub fn render_mission(
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "terraplan mission".to_string())
     });
-    if matches!(format, Format::QgcPlan | Format::Wpl) {
-        no_infinities(mission).map_err(unrepresentable)?;
-    }
+    // The writers refuse what their readers would refuse (unset positions, values out of
+    // range: `super::validate`), naming the item and the value.
     match format {
-        Format::QgcPlan => super::qgc_plan::to_string(mission).map_err(unrepresentable),
-        Format::Wpl => super::wpl::to_string(mission).map_err(unrepresentable),
+        Format::QgcPlan => {
+            super::qgc_plan::to_string(mission).map_err(|e| unrepresentable(e.to_string()))
+        }
+        Format::Wpl => super::wpl::to_string(mission).map_err(|e| unrepresentable(e.to_string())),
         Format::GeoJson => Ok(super::geojson::to_string(mission, extras, &title)),
         Format::Kml => Ok(super::kml::to_string(mission, extras, &title)),
     }
-}
-
-/// Refuse infinite params and a non-finite home: neither format can hold them (`NaN` params are
-/// fine: they mean "unset").
-fn no_infinities(mission: &Mission) -> Result<(), String> {
-    let lists = [
-        ("mission item", &mission.items),
-        ("geofence item", &mission.fence),
-        ("rally item", &mission.rally),
-    ];
-    for (what, items) in lists {
-        for (i, it) in items.iter().enumerate() {
-            if let Some(k) = it.params.iter().position(|p| p.is_infinite()) {
-                return Err(format!("{what} {i}: param{} is infinite", k + 1));
-            }
-        }
-    }
-    if let Some(h) = mission.home {
-        if !(h.lat.is_finite() && h.lon.is_finite() && h.alt.is_finite()) {
-            return Err(format!("home position {h:?} is not finite"));
-        }
-    }
-    Ok(())
 }
 
 /// Largest mission file terraplan reads (a mission of 65535 items is about 13 MB as `.plan`).
@@ -325,21 +305,6 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MissionFileError> {
         return Err(io(e));
     }
     Ok(())
-}
-
-/// Altitude AMSL of a positional item when it follows from the item alone (frames 0/5) or from
-/// the mission's home (frames 3/6); `None` for terrain frames, unknown frames or a NaN altitude.
-pub(crate) fn amsl_of(item: &super::MissionItem, home: Option<&super::GeoPoint>) -> Option<f64> {
-    use super::frame;
-    let alt = item.alt();
-    if !alt.is_finite() {
-        return None;
-    }
-    match frame::normalise(item.frame) {
-        frame::GLOBAL => Some(alt),
-        frame::GLOBAL_RELATIVE_ALT => home.filter(|h| h.alt.is_finite()).map(|h| h.alt + alt),
-        _ => None,
-    }
 }
 
 #[cfg(test)]
@@ -417,7 +382,11 @@ mod tests {
         };
         for name in ["a.plan", "a.waypoints"] {
             let e = render_mission(Path::new(name), &m, &ExportExtras::default()).unwrap_err();
-            assert!(e.to_string().contains("param7 is infinite"), "{e}");
+            assert!(
+                e.to_string()
+                    .contains("mission item 1 (NAV_WAYPOINT): altitude (param7) is inf"),
+                "{e}"
+            );
         }
     }
 

@@ -10,8 +10,7 @@
 
 use std::fmt::Write as _;
 
-use super::geojson::{circle, command_name, drawable, fence_shapes};
-use super::io::{amsl_of, ExportExtras};
+use super::export::{amsl_of, circle, command_name, drawable, fence_shapes, ExportExtras};
 use super::{frame, Mission};
 
 fn esc(s: &str) -> String {

@@ -17,10 +17,13 @@
 
 pub mod build;
 pub mod check;
+pub mod export;
 pub mod geojson;
 pub mod io;
+mod json;
 pub mod kml;
 pub mod qgc_plan;
+pub mod validate;
 pub mod wpl;
 
 /// MAV_CMD numbers used by terraplan.
@@ -53,8 +56,57 @@ pub mod cmd {
     pub const DO_CHANGE_SPEED: u16 = 178;
     /// MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION.
     pub const NAV_FENCE_POLYGON_VERTEX_INCLUSION: u16 = 5001;
+    /// MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION.
+    pub const NAV_FENCE_POLYGON_VERTEX_EXCLUSION: u16 = 5002;
+    /// MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION (radius in param1).
+    pub const NAV_FENCE_CIRCLE_INCLUSION: u16 = 5003;
+    /// MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION (radius in param1).
+    pub const NAV_FENCE_CIRCLE_EXCLUSION: u16 = 5004;
     /// MAV_CMD_NAV_RALLY_POINT.
     pub const NAV_RALLY_POINT: u16 = 5100;
+
+    /// The MAVLink name of a command terraplan knows, without the `MAV_CMD_` prefix
+    /// (`"NAV_WAYPOINT"`); `None` for others. The one command-name table: labels in reports
+    /// and exports are made from it.
+    pub fn name(command: u16) -> Option<&'static str> {
+        Some(match command {
+            NAV_WAYPOINT => "NAV_WAYPOINT",
+            NAV_LOITER_UNLIM => "NAV_LOITER_UNLIM",
+            NAV_LOITER_TURNS => "NAV_LOITER_TURNS",
+            NAV_LOITER_TIME => "NAV_LOITER_TIME",
+            NAV_RETURN_TO_LAUNCH => "NAV_RETURN_TO_LAUNCH",
+            NAV_LAND => "NAV_LAND",
+            NAV_TAKEOFF => "NAV_TAKEOFF",
+            NAV_LOITER_TO_ALT => "NAV_LOITER_TO_ALT",
+            NAV_SPLINE_WAYPOINT => "NAV_SPLINE_WAYPOINT",
+            NAV_VTOL_TAKEOFF => "NAV_VTOL_TAKEOFF",
+            NAV_VTOL_LAND => "NAV_VTOL_LAND",
+            DO_JUMP => "DO_JUMP",
+            DO_CHANGE_SPEED => "DO_CHANGE_SPEED",
+            NAV_FENCE_POLYGON_VERTEX_INCLUSION => "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
+            NAV_FENCE_POLYGON_VERTEX_EXCLUSION => "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
+            NAV_FENCE_CIRCLE_INCLUSION => "NAV_FENCE_CIRCLE_INCLUSION",
+            NAV_FENCE_CIRCLE_EXCLUSION => "NAV_FENCE_CIRCLE_EXCLUSION",
+            NAV_RALLY_POINT => "NAV_RALLY_POINT",
+            _ => return None,
+        })
+    }
+
+    /// [`name`], or `"MAV_CMD <n>"` for a command terraplan has no name for.
+    pub fn label(command: u16) -> String {
+        name(command).map_or_else(|| format!("MAV_CMD {command}"), str::to_string)
+    }
+
+    /// True for the geofence commands (polygon vertices and circles, 5001-5004).
+    pub fn is_fence(command: u16) -> bool {
+        matches!(
+            command,
+            NAV_FENCE_POLYGON_VERTEX_INCLUSION
+                | NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+                | NAV_FENCE_CIRCLE_INCLUSION
+                | NAV_FENCE_CIRCLE_EXCLUSION
+        )
+    }
 
     /// True for commands whose params 5/6/7 are a position the vehicle flies to or over.
     pub fn has_position(command: u16) -> bool {
@@ -92,6 +144,20 @@ pub mod frame {
     pub const GLOBAL_TERRAIN_ALT: u8 = 10;
     /// MAV_FRAME_GLOBAL_TERRAIN_ALT_INT (deprecated alias of 10).
     pub const GLOBAL_TERRAIN_ALT_INT: u8 = 11;
+
+    /// True for the global frames, whose params 5/6 are latitude/longitude (`x`/`y` on the wire
+    /// are degrees x 1e7).
+    pub fn is_global(f: u8) -> bool {
+        matches!(
+            normalise(f),
+            GLOBAL | GLOBAL_RELATIVE_ALT | GLOBAL_TERRAIN_ALT
+        )
+    }
+
+    /// True for the local (metric) frames, whose `x`/`y` on the wire are metres x 1e4.
+    pub fn is_local(f: u8) -> bool {
+        matches!(f, 1 | 4 | 7 | 8 | 9 | 20 | 21)
+    }
 
     /// Map the deprecated `_INT` aliases to their base frame, as vehicles do (5->0, 6->3, 11->10).
     pub fn normalise(f: u8) -> u8 {

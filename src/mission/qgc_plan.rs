@@ -33,132 +33,27 @@ use std::collections::BTreeMap;
 use serde::de::Error as _;
 use serde::Deserialize;
 
+#[cfg(test)]
+use super::json::fmt_json_num;
+use super::json::Json;
+use super::validate::{
+    check_home, check_item, AltitudePolicy, InvalidMission, ValueError, MAX_ITEMS,
+};
 use super::{cmd, frame, Firmware, GeoPoint, Mission, MissionItem, Vehicle};
 
-/// Fence vertex of an inclusion polygon (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION).
-pub const FENCE_POLYGON_INCLUSION: u16 = 5001;
-/// Fence vertex of an exclusion polygon (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION).
-pub const FENCE_POLYGON_EXCLUSION: u16 = 5002;
-/// Inclusion fence circle (MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION).
-pub const FENCE_CIRCLE_INCLUSION: u16 = 5003;
-/// Exclusion fence circle (MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION).
-pub const FENCE_CIRCLE_EXCLUSION: u16 = 5004;
+/// Exclusion fence circle (alias of [`cmd::NAV_FENCE_CIRCLE_EXCLUSION`]).
+pub use super::cmd::NAV_FENCE_CIRCLE_EXCLUSION as FENCE_CIRCLE_EXCLUSION;
+/// Inclusion fence circle (alias of [`cmd::NAV_FENCE_CIRCLE_INCLUSION`]).
+pub use super::cmd::NAV_FENCE_CIRCLE_INCLUSION as FENCE_CIRCLE_INCLUSION;
+/// Fence vertex of an exclusion polygon (alias of [`cmd::NAV_FENCE_POLYGON_VERTEX_EXCLUSION`]).
+pub use super::cmd::NAV_FENCE_POLYGON_VERTEX_EXCLUSION as FENCE_POLYGON_EXCLUSION;
+/// Fence vertex of an inclusion polygon (alias of [`cmd::NAV_FENCE_POLYGON_VERTEX_INCLUSION`]).
+pub use super::cmd::NAV_FENCE_POLYGON_VERTEX_INCLUSION as FENCE_POLYGON_INCLUSION;
 
 /// QGC's default cruise speed (m/s), written when the mission has none.
 pub const DEFAULT_CRUISE_SPEED: f64 = 15.0;
 /// QGC's default hover speed (m/s), written when the mission has none.
 pub const DEFAULT_HOVER_SPEED: f64 = 5.0;
-
-// ---------------------------------------------------------------------------------------------
-// A small JSON tree written the way Qt's QJsonDocument::Indented does.
-
-/// A JSON value with a writer that formats like QGroundControl (Qt) does.
-#[derive(Debug, Clone)]
-pub(crate) enum Json {
-    /// `null`.
-    Null,
-    /// `true` / `false`.
-    Bool(bool),
-    /// A number; non-finite values are written as `null`.
-    Num(f64),
-    /// A string.
-    Str(String),
-    /// An array.
-    Arr(Vec<Json>),
-    /// An object; keys are written sorted.
-    Obj(BTreeMap<String, Json>),
-}
-
-impl Json {
-    /// An object from `(key, value)` pairs.
-    pub(crate) fn obj<I: IntoIterator<Item = (&'static str, Json)>>(pairs: I) -> Json {
-        Json::Obj(pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect())
-    }
-
-    /// A number array.
-    pub(crate) fn nums(v: &[f64]) -> Json {
-        Json::Arr(v.iter().map(|&x| Json::Num(x)).collect())
-    }
-
-    /// The whole document, 4-space indented, ending in a newline.
-    pub(crate) fn to_document(&self) -> String {
-        let mut out = String::new();
-        self.write(&mut out, 0);
-        out.push('\n');
-        out
-    }
-
-    fn write(&self, out: &mut String, level: usize) {
-        match self {
-            Json::Null => out.push_str("null"),
-            Json::Bool(b) => out.push_str(if *b { "true" } else { "false" }),
-            Json::Num(x) => out.push_str(&fmt_json_num(*x)),
-            Json::Str(s) => write_json_str(out, s),
-            Json::Arr(items) => {
-                out.push_str("[\n");
-                for (i, v) in items.iter().enumerate() {
-                    indent(out, level + 1);
-                    v.write(out, level + 1);
-                    if i + 1 < items.len() {
-                        out.push(',');
-                    }
-                    out.push('\n');
-                }
-                indent(out, level);
-                out.push(']');
-            }
-            Json::Obj(map) => {
-                out.push_str("{\n");
-                for (i, (k, v)) in map.iter().enumerate() {
-                    indent(out, level + 1);
-                    write_json_str(out, k);
-                    out.push_str(": ");
-                    v.write(out, level + 1);
-                    if i + 1 < map.len() {
-                        out.push(',');
-                    }
-                    out.push('\n');
-                }
-                indent(out, level);
-                out.push('}');
-            }
-        }
-    }
-}
-
-fn indent(out: &mut String, level: usize) {
-    for _ in 0..level {
-        out.push_str("    ");
-    }
-}
-
-/// Shortest decimal that reads back to the same `f64` (no exponent), `null` when not finite.
-pub(crate) fn fmt_json_num(x: f64) -> String {
-    if !x.is_finite() {
-        return "null".to_string();
-    }
-    if x == 0.0 {
-        // Also turns -0 into 0.
-        return "0".to_string();
-    }
-    format!("{x}")
-}
-
-fn write_json_str(out: &mut String, s: &str) {
-    out.push('"');
-    for c in s.chars() {
-        match c {
-            '"' => out.push_str("\\\""),
-            '\\' => out.push_str("\\\\"),
-            '\n' => out.push_str("\\n"),
-            '\r' => out.push_str("\\r"),
-            '\t' => out.push_str("\\t"),
-            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
-            c => out.push(c),
-        }
-    }
-    out.push('"');
-}
 
 // ---------------------------------------------------------------------------------------------
 // Writer
@@ -206,7 +101,68 @@ fn item_json(item: &MissionItem, do_jump_id: usize) -> Json {
     Json::Obj(m)
 }
 
-fn fence_json(fence: &[MissionItem]) -> Result<Json, String> {
+/// Why a mission cannot be written as `.plan`; each names the item (0-based index in its list).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlanWriteError {
+    /// A DO_JUMP whose target is no item.
+    #[error("mission item {index}: DO_JUMP to {target}, but a jump target is an item number 1..={count} (item index + 1, the doJumpId)")]
+    DoJump {
+        /// The DO_JUMP's index.
+        index: usize,
+        /// Its param1.
+        target: f64,
+        /// How many items the mission has.
+        count: usize,
+    },
+    /// A polygon vertex with a bad vertex count.
+    #[error("fence item {index}: polygon vertex with vertex count {count} (param1 must be >= 3)")]
+    VertexCount {
+        /// The vertex's index.
+        index: usize,
+        /// Its param1.
+        count: f64,
+    },
+    /// A polygon whose vertices do not follow.
+    #[error("fence item {index}: polygon of {count} vertices is not followed by {count} vertices of the same kind")]
+    Polygon {
+        /// The first vertex's index.
+        index: usize,
+        /// The vertex count.
+        count: usize,
+    },
+    /// A fence item that is no fence command.
+    #[error("fence item {index}: MAV_CMD {command} is not a fence polygon vertex or circle")]
+    NotFence {
+        /// The item's index.
+        index: usize,
+        /// Its command.
+        command: u16,
+    },
+    /// A rally item that is no rally point.
+    #[error("rally item {index}: MAV_CMD {command} is not a rally point (5100)")]
+    NotRally {
+        /// The item's index.
+        index: usize,
+        /// Its command.
+        command: u16,
+    },
+    /// A rally point not relative to home.
+    #[error(
+        "rally item {index}: frame {frame} (QGC .plan rally points are relative to home, frame 3)"
+    )]
+    RallyFrame {
+        /// The item's index.
+        index: usize,
+        /// Its frame.
+        frame: u8,
+    },
+    /// A value the format (or a vehicle) cannot hold.
+    #[error(transparent)]
+    Value(#[from] InvalidMission),
+}
+
+fn fence_json(fence: &[MissionItem]) -> Result<Json, PlanWriteError> {
     let mut polygons = Vec::new();
     let mut circles = Vec::new();
     let mut i = 0;
@@ -216,15 +172,11 @@ fn fence_json(fence: &[MissionItem]) -> Result<Json, String> {
             FENCE_POLYGON_INCLUSION | FENCE_POLYGON_EXCLUSION => {
                 let n = it.params[0];
                 if !(n.is_finite() && n >= 3.0 && n.fract() == 0.0) {
-                    return Err(format!(
-                        "fence item {i}: polygon vertex with vertex count {n} (param1 must be >= 3)"
-                    ));
+                    return Err(PlanWriteError::VertexCount { index: i, count: n });
                 }
                 let n = n as usize;
                 if i + n > fence.len() || fence[i..i + n].iter().any(|v| v.command != it.command) {
-                    return Err(format!(
-                        "fence item {i}: polygon of {n} vertices is not followed by {n} vertices of the same kind"
-                    ));
+                    return Err(PlanWriteError::Polygon { index: i, count: n });
                 }
                 let pts = fence[i..i + n]
                     .iter()
@@ -258,9 +210,10 @@ fn fence_json(fence: &[MissionItem]) -> Result<Json, String> {
                 i += 1;
             }
             other => {
-                return Err(format!(
-                    "fence item {i}: MAV_CMD {other} is not a fence polygon vertex or circle"
-                ))
+                return Err(PlanWriteError::NotFence {
+                    index: i,
+                    command: other,
+                })
             }
         }
     }
@@ -271,20 +224,20 @@ fn fence_json(fence: &[MissionItem]) -> Result<Json, String> {
     ]))
 }
 
-fn rally_json(rally: &[MissionItem]) -> Result<Json, String> {
+fn rally_json(rally: &[MissionItem]) -> Result<Json, PlanWriteError> {
     let mut points = Vec::new();
     for (i, it) in rally.iter().enumerate() {
         if it.command != cmd::NAV_RALLY_POINT {
-            return Err(format!(
-                "rally item {i}: MAV_CMD {} is not a rally point (5100)",
-                it.command
-            ));
+            return Err(PlanWriteError::NotRally {
+                index: i,
+                command: it.command,
+            });
         }
         if frame::normalise(it.frame) != frame::GLOBAL_RELATIVE_ALT {
-            return Err(format!(
-                "rally item {i}: frame {} (QGC .plan rally points are relative to home, frame 3)",
-                it.frame
-            ));
+            return Err(PlanWriteError::RallyFrame {
+                index: i,
+                frame: it.frame,
+            });
         }
         points.push(Json::nums(&[it.lat(), it.lon(), it.alt()]));
     }
@@ -310,15 +263,19 @@ fn home_for_file(mission: &Mission) -> [f64; 3] {
 
 /// The `.plan` text for a mission. Fails when a `DO_JUMP` names no item (its param1 is the
 /// target's index + 1, which becomes the target's `doJumpId`), or when the fence or rally items
-/// cannot be written as QGC geofence polygons/circles or rally points.
-pub fn to_string(mission: &Mission) -> Result<String, String> {
+/// cannot be written as QGC geofence polygons/circles or rally points, or when a value is one a
+/// reader would refuse ([`Mission::validate_values`]; an unset altitude is written as `null`).
+pub fn to_string(mission: &Mission) -> Result<String, PlanWriteError> {
+    mission.validate_values(AltitudePolicy::UnsetAllowed)?;
     let n = mission.items.len();
     for (i, it) in mission.items.iter().enumerate() {
         let t = it.params[0];
         if it.command == cmd::DO_JUMP && !(t.fract() == 0.0 && t >= 1.0 && t <= n as f64) {
-            return Err(format!(
-                "mission item {i}: DO_JUMP to {t}, but a jump target is an item number 1..={n} (item index + 1, the doJumpId)"
-            ));
+            return Err(PlanWriteError::DoJump {
+                index: i,
+                target: t,
+                count: n,
+            });
         }
     }
     let items: Vec<Json> = mission
@@ -425,15 +382,100 @@ struct RawTransect {
     items: Option<Vec<ParsedItem>>,
 }
 
+/// Why one `items` entry cannot be read (inside [`PlanError::Item`], which adds the line).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ItemError {
+    /// No `type` key.
+    #[error("{what}: missing \"type\"")]
+    MissingType {
+        /// The item ("item with doJumpId 3").
+        what: String,
+    },
+    /// An item type terraplan does not know.
+    #[error("{what}: unknown item type \"{kind}\" (expected SimpleItem or ComplexItem)")]
+    UnknownType {
+        /// The item.
+        what: String,
+        /// Its `type`.
+        kind: String,
+    },
+    /// A survey without its generated items.
+    #[error("ComplexItem \"{complex}\" ({what}) has no (or empty) TransectStyleComplexItem.Items, so its waypoints exist only as QGC's survey settings; open and save it in QGroundControl 4 so it writes them")]
+    EmptyComplex {
+        /// The item.
+        what: String,
+        /// Its `complexItemType`.
+        complex: String,
+    },
+    /// A complex item terraplan cannot expand.
+    #[error("ComplexItem \"{complex}\" ({what}) cannot be read: terraplan expands only \"survey\" and \"CorridorScan\" items; convert it to simple waypoints in QGroundControl first")]
+    UnsupportedComplex {
+        /// The item.
+        what: String,
+        /// Its `complexItemType`.
+        complex: String,
+    },
+    /// A required key is missing.
+    #[error("SimpleItem ({what}) is missing \"{key}\"")]
+    MissingKey {
+        /// The item.
+        what: String,
+        /// The key.
+        key: &'static str,
+    },
+    /// An array has the wrong length.
+    #[error("SimpleItem ({what}): \"{key}\" has {count} entries, expected {expected}")]
+    Count {
+        /// The item.
+        what: String,
+        /// The key (`params`, `coordinate`).
+        key: &'static str,
+        /// Entries found.
+        count: usize,
+        /// Entries expected.
+        expected: usize,
+    },
+    /// A param key that is not a number.
+    #[error("SimpleItem ({what}): \"param{param}\" is {text}, not a number")]
+    NotNumber {
+        /// The item.
+        what: String,
+        /// Which param (1-4).
+        param: usize,
+        /// The JSON found.
+        text: String,
+    },
+    /// A value unset or out of range (see [`super::validate`]).
+    #[error("SimpleItem ({what}, {command}): {error}")]
+    Value {
+        /// The item.
+        what: String,
+        /// The command's name.
+        command: String,
+        /// What is wrong (naming the field).
+        error: ValueError,
+    },
+}
+
+thread_local! {
+    /// The typed error of the item whose conversion failed last: serde carries only a message
+    /// out of `Deserialize`, so the item's error waits here for [`parse_with_notes`].
+    static ITEM_FAILURE: std::cell::RefCell<Option<ItemError>> = const { std::cell::RefCell::new(None) };
+}
+
 /// Marks errors raised after a whole item was read: serde_json then reports the position just
-/// past the item, which [`parse`] rewords as "in the item ending at line N".
+/// past the item, which [`parse`] turns into [`PlanError::Item`] ("in the item ending at line N").
 const ITEM_ERROR: &str = "\u{1}item:";
 
 impl<'de> Deserialize<'de> for ParsedItem {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let raw = RawItem::deserialize(d)?;
-        raw.convert()
-            .map_err(|m| D::Error::custom(format!("{ITEM_ERROR}{m}")))
+        raw.convert().map_err(|e| {
+            let msg = format!("{ITEM_ERROR}{e}");
+            ITEM_FAILURE.with(|f| *f.borrow_mut() = Some(e));
+            D::Error::custom(msg)
+        })
     }
 }
 
@@ -450,7 +492,7 @@ impl RawItem {
         }
     }
 
-    fn convert(self) -> Result<ParsedItem, String> {
+    fn convert(self) -> Result<ParsedItem, ItemError> {
         let what = self.describe();
         match self.kind.as_deref() {
             Some("SimpleItem") | Some("missionItem") => self.simple(&what),
@@ -469,31 +511,34 @@ impl RawItem {
                         ));
                         Ok(ParsedItem { items, notes })
                     }
-                    ("survey" | "CorridorScan", _) => Err(format!(
-                        "ComplexItem \"{ty}\" ({what}) has no (or empty) TransectStyleComplexItem.Items, so its waypoints exist only as QGC's survey settings; open and save it in QGroundControl 4 so it writes them"
-                    )),
-                    _ => Err(format!(
-                        "ComplexItem \"{ty}\" ({what}) cannot be read: terraplan expands only \"survey\" and \"CorridorScan\" items; convert it to simple waypoints in QGroundControl first"
-                    )),
+                    ("survey" | "CorridorScan", _) => {
+                        Err(ItemError::EmptyComplex { what, complex: ty })
+                    }
+                    _ => Err(ItemError::UnsupportedComplex { what, complex: ty }),
                 }
             }
-            Some(other) => Err(format!(
-                "{what}: unknown item type \"{other}\" (expected SimpleItem or ComplexItem)"
-            )),
-            None => Err(format!("{what}: missing \"type\"")),
+            Some(other) => Err(ItemError::UnknownType {
+                kind: other.chars().take(40).collect(),
+                what,
+            }),
+            None => Err(ItemError::MissingType { what }),
         }
     }
 
-    fn simple(self, what: &str) -> Result<ParsedItem, String> {
-        let command = self
-            .command
-            .ok_or_else(|| format!("SimpleItem ({what}) is missing \"command\""))?;
-        let frame = self
-            .frame
-            .ok_or_else(|| format!("SimpleItem ({what}) is missing \"frame\""))?;
-        let autocontinue = self
-            .auto_continue
-            .ok_or_else(|| format!("SimpleItem ({what}) is missing \"autoContinue\""))?;
+    fn simple(self, what: &str) -> Result<ParsedItem, ItemError> {
+        let missing = |key| ItemError::MissingKey {
+            what: what.to_string(),
+            key,
+        };
+        let count = |key, count, expected| ItemError::Count {
+            what: what.to_string(),
+            key,
+            count,
+            expected,
+        };
+        let command = self.command.ok_or_else(|| missing("command"))?;
+        let frame = self.frame.ok_or_else(|| missing("frame"))?;
+        let autocontinue = self.auto_continue.ok_or_else(|| missing("autoContinue"))?;
         let params: [f64; 7] = match (self.params, self.coordinate) {
             // QGC's first plan form: four params plus a coordinate.
             (Some(p), Some(c)) if p.len() == 4 && c.len() == 3 => [
@@ -507,10 +552,7 @@ impl RawItem {
             ],
             (Some(p), _) => {
                 if p.len() != 7 {
-                    return Err(format!(
-                        "SimpleItem ({what}): \"params\" has {} entries, expected 7",
-                        p.len()
-                    ));
+                    return Err(count("params", p.len(), 7));
                 }
                 let mut out = [0.0; 7];
                 for (o, v) in out.iter_mut().zip(p) {
@@ -520,18 +562,17 @@ impl RawItem {
             }
             (None, Some(c)) => {
                 if c.len() != 3 {
-                    return Err(format!(
-                        "item ({what}): \"coordinate\" has {} entries, expected 3",
-                        c.len()
-                    ));
+                    return Err(count("coordinate", c.len(), 3));
                 }
                 // Missing params are 0, `null` is NaN.
                 let p = |v: Option<serde_json::Value>, k: usize| match v {
                     None => Ok(0.0),
                     Some(serde_json::Value::Null) => Ok(f64::NAN),
-                    Some(x) => x
-                        .as_f64()
-                        .ok_or_else(|| format!("item ({what}): \"param{k}\" is {x}, not a number")),
+                    Some(x) => x.as_f64().ok_or_else(|| ItemError::NotNumber {
+                        what: what.to_string(),
+                        param: k,
+                        text: x.to_string().chars().take(40).collect(),
+                    }),
                 };
                 [
                     p(self.param1, 1)?,
@@ -543,24 +584,34 @@ impl RawItem {
                     nan_if_null(c[2]),
                 ]
             }
-            (None, None) => return Err(format!("SimpleItem ({what}) is missing \"params\"")),
+            (None, None) => return Err(missing("params")),
         };
+        let item = MissionItem {
+            command,
+            frame,
+            params,
+            autocontinue,
+        };
+        check_item(&item, AltitudePolicy::UnsetAllowed).map_err(|error| ItemError::Value {
+            what: what.to_string(),
+            command: cmd::label(command),
+            error,
+        })?;
         let mut notes = Vec::new();
-        if self.altitude_mode == Some(3) && params[6].is_nan() {
+        let unset_alt = super::validate::needs_position(command)
+            && !cmd::is_fence(command)
+            && params[6].is_nan();
+        if unset_alt && self.altitude_mode == Some(3) {
             notes.push(format!(
                 "{what}: QGC \"calculated above terrain\" altitude that QGC has not computed yet (param7 null); it cannot be flown as is"
             ));
+        } else if unset_alt {
+            notes.push(format!(
+                "{what}: the altitude (param7) is null; it cannot be checked, flown or uploaded as is"
+            ));
         }
         Ok(ParsedItem {
-            items: vec![(
-                MissionItem {
-                    command,
-                    frame,
-                    params,
-                    autocontinue,
-                },
-                self.do_jump_id.or(self.id),
-            )],
+            items: vec![(item, self.do_jump_id.or(self.id))],
             notes,
         })
     }
@@ -630,68 +681,194 @@ struct RawRally {
     points: Option<Vec<[f64; 3]>>,
 }
 
-fn parse_home(v: &serde_json::Value) -> Result<GeoPoint, String> {
+/// Why `.plan` text cannot be read; each names the key or item and, where serde_json knows it,
+/// the line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlanError {
+    /// Not JSON (serde_json's message names the line and column).
+    #[error("malformed JSON: {message}")]
+    Syntax {
+        /// serde_json's message.
+        message: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+    },
+    /// JSON of the wrong shape (a key of the wrong type; serde_json's message names the line).
+    #[error("{message}")]
+    Shape {
+        /// serde_json's message.
+        message: String,
+        /// 1-based line.
+        line: usize,
+    },
+    /// One `items` entry cannot be read.
+    #[error("{error} (in the item ending at line {line})")]
+    Item {
+        /// The line where the item ends.
+        line: usize,
+        /// What is wrong.
+        error: ItemError,
+    },
+    /// No `fileType`.
+    #[error("missing \"fileType\" (not a QGroundControl plan file)")]
+    NoFileType,
+    /// Another `fileType`.
+    #[error("\"fileType\" is \"{0}\", expected \"Plan\" (a QGroundControl plan file)")]
+    FileType(String),
+    /// A top-level `version` other than 1.
+    #[error("top-level \"version\" is {0}; terraplan reads QGC plan files of version 1")]
+    Version(i64),
+    /// A section's `version` terraplan does not read.
+    #[error("\"{key}\" is {version}; terraplan reads {what} versions 1 and 2")]
+    SectionVersion {
+        /// The key (`mission.version`, ...).
+        key: &'static str,
+        /// The version found.
+        version: i64,
+        /// What the section is.
+        what: &'static str,
+    },
+    /// A required key is missing (named with its path).
+    #[error("missing {0}")]
+    Missing(String),
+    /// `plannedHomePosition` is not three numbers.
+    #[error("{0}")]
+    Home(String),
+    /// A DO_JUMP to no item.
+    #[error("mission item {index}: DO_JUMP to doJumpId {target}, which no item has")]
+    JumpTarget {
+        /// The DO_JUMP's index.
+        index: usize,
+        /// Its param1.
+        target: f64,
+    },
+    /// A fence polygon with fewer than 3 vertices.
+    #[error("geoFence.polygons[{index}] has {count} vertices, at least 3 needed")]
+    PolygonTooFew {
+        /// The polygon's index.
+        index: usize,
+        /// Its vertex count.
+        count: usize,
+    },
+    /// A value unset or out of range, with where it is (`geoFence.circles[0]`, ...).
+    #[error("{location}: {error}")]
+    Value {
+        /// Where the value is.
+        location: String,
+        /// What is wrong.
+        error: ValueError,
+    },
+    /// More items than a vehicle holds.
+    #[error("{count} {what}; a vehicle holds at most {MAX_ITEMS}")]
+    TooMany {
+        /// `mission items`, `geofence items` or `rally points`.
+        what: &'static str,
+        /// How many.
+        count: usize,
+    },
+}
+
+fn parse_home(v: &serde_json::Value) -> Result<GeoPoint, PlanError> {
     let arr = match v {
         serde_json::Value::Array(a) => a.clone(),
         serde_json::Value::Object(o) => match o.get("coordinate") {
             Some(serde_json::Value::Array(a)) => a.clone(),
-            _ => return Err("\"plannedHomePosition\" object has no \"coordinate\" array".into()),
+            _ => {
+                return Err(PlanError::Home(
+                    "\"plannedHomePosition\" object has no \"coordinate\" array".into(),
+                ))
+            }
         },
-        _ => return Err("\"plannedHomePosition\" is neither [lat, lon, alt] nor an item".into()),
+        _ => {
+            return Err(PlanError::Home(
+                "\"plannedHomePosition\" is neither [lat, lon, alt] nor an item".into(),
+            ))
+        }
     };
     let nums: Option<Vec<f64>> = arr.iter().map(|x| x.as_f64()).collect();
     match nums.as_deref() {
-        Some([lat, lon, alt]) => Ok(GeoPoint {
-            lat: *lat,
-            lon: *lon,
-            alt: *alt,
-        }),
-        _ => Err(format!(
+        Some([lat, lon, alt]) => {
+            let h = GeoPoint {
+                lat: *lat,
+                lon: *lon,
+                alt: *alt,
+            };
+            check_home(&h).map_err(|error| PlanError::Value {
+                location: "\"plannedHomePosition\"".into(),
+                error,
+            })?;
+            Ok(h)
+        }
+        _ => Err(PlanError::Home(format!(
             "\"plannedHomePosition\" must be three numbers [lat, lon, alt], found {}",
             serde_json::Value::Array(arr)
-        )),
+                .to_string()
+                .chars()
+                .take(80)
+                .collect::<String>()
+        ))),
     }
 }
 
-fn check_lat_lon(items: &[MissionItem], what: &str) -> Result<(), String> {
+/// Every item of `items` checked ([`check_item`]); `location(i)` names item `i` in errors.
+fn check_values(
+    items: &[MissionItem],
+    what: &'static str,
+    location: impl Fn(usize) -> String,
+) -> Result<(), PlanError> {
+    if items.len() > MAX_ITEMS {
+        return Err(PlanError::TooMany {
+            what,
+            count: items.len(),
+        });
+    }
     for (i, it) in items.iter().enumerate() {
-        if cmd::has_position(it.command) {
-            let (lat, lon) = (it.lat(), it.lon());
-            if (lat.is_finite() && !(-90.0..=90.0).contains(&lat))
-                || (lon.is_finite() && !(-180.0..=180.0).contains(&lon))
-            {
-                return Err(format!(
-                    "{what} {i} (doJumpId {}): latitude {lat} / longitude {lon} out of range",
-                    i + 1
-                ));
-            }
-        }
+        check_item(it, AltitudePolicy::UnsetAllowed).map_err(|error| PlanError::Value {
+            location: location(i),
+            error,
+        })?;
     }
     Ok(())
 }
 
 /// Parse `.plan` (or older `.mission`) text. Errors name the key, the item and, for malformed
 /// JSON and item problems, the line and column.
-pub fn parse(text: &str) -> Result<Mission, String> {
+pub fn parse(text: &str) -> Result<Mission, PlanError> {
     parse_with_notes(text).map(|(m, _)| m)
 }
 
 /// Like [`parse`], also returning notes on what was read differently from the file (expanded
 /// complex items, uncomputed terrain altitudes, a dropped geofence breach-return point).
-pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
+///
+/// Every item's values are checked ([`check_item`]): a positional item needs its latitude and
+/// longitude (`null` there is refused, naming the item and its line), and every value must be in
+/// range; an unset altitude (`null` param7) is read, with a note.
+pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), PlanError> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    ITEM_FAILURE.with(|f| f.borrow_mut().take());
     let root: RawRoot = serde_json::from_str(text).map_err(|e| match e.classify() {
         serde_json::error::Category::Syntax | serde_json::error::Category::Eof => {
-            format!("malformed JSON: {e}")
+            PlanError::Syntax {
+                message: e.to_string(),
+                line: e.line(),
+                column: e.column(),
+            }
         }
         _ => {
             let msg = e.to_string();
-            match msg.strip_prefix(ITEM_ERROR) {
-                Some(rest) => {
-                    let rest = rest.rsplit_once(" at line ").map_or(rest, |(m, _)| m);
-                    format!("{rest} (in the item ending at line {})", e.line())
-                }
-                None => msg,
+            let item = ITEM_FAILURE.with(|f| f.borrow_mut().take());
+            match (msg.starts_with(ITEM_ERROR), item) {
+                (true, Some(error)) => PlanError::Item {
+                    line: e.line(),
+                    error,
+                },
+                _ => PlanError::Shape {
+                    message: msg,
+                    line: e.line(),
+                },
             }
         }
     })?;
@@ -699,52 +876,46 @@ pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
         Some("Plan") => {
             match root.version {
                 Some(1) => {}
-                Some(v) => {
-                    return Err(format!(
-                        "top-level \"version\" is {v}; terraplan reads QGC plan files of version 1"
-                    ))
-                }
-                None => return Err("missing top-level \"version\"".into()),
+                Some(v) => return Err(PlanError::Version(v)),
+                None => return Err(PlanError::Missing("top-level \"version\"".into())),
             }
             let m = root
                 .mission
-                .ok_or_else(|| "missing \"mission\" object".to_string())?;
+                .ok_or_else(|| PlanError::Missing("\"mission\" object".into()))?;
             (m, false)
         }
         Some("Mission") => (root.legacy, true),
-        Some(other) => {
-            return Err(format!(
-                "\"fileType\" is \"{other}\", expected \"Plan\" (a QGroundControl plan file)"
-            ))
-        }
-        None => return Err("missing \"fileType\" (not a QGroundControl plan file)".into()),
+        Some(other) => return Err(PlanError::FileType(other.chars().take(40).collect())),
+        None => return Err(PlanError::NoFileType),
     };
     if !legacy {
         match m.version {
             Some(1 | 2) => {}
             Some(v) => {
-                return Err(format!(
-                    "\"mission.version\" is {v}; terraplan reads mission versions 1 and 2"
-                ))
+                return Err(PlanError::SectionVersion {
+                    key: "mission.version",
+                    version: v,
+                    what: "mission",
+                })
             }
-            None => return Err("missing \"mission.version\"".into()),
+            None => return Err(PlanError::Missing("\"mission.version\"".into())),
         }
     }
     let prefix = if legacy { "" } else { "mission." };
     let parsed = m
         .items
-        .ok_or_else(|| format!("missing \"{prefix}items\""))?;
+        .ok_or_else(|| PlanError::Missing(format!("\"{prefix}items\"")))?;
     let home = match &m.planned_home {
         Some(v) => Some(parse_home(v)?),
         None if legacy => None,
-        None => return Err("missing \"mission.plannedHomePosition\"".into()),
+        None => return Err(PlanError::Missing("\"mission.plannedHomePosition\"".into())),
     };
     let firmware_type = m
         .firmware_type
-        .ok_or_else(|| format!("missing \"{prefix}firmwareType\""))?;
+        .ok_or_else(|| PlanError::Missing(format!("\"{prefix}firmwareType\"")))?;
     let vehicle_type = m
         .vehicle_type
-        .ok_or_else(|| format!("missing \"{prefix}vehicleType\""))?;
+        .ok_or_else(|| PlanError::Missing(format!("\"{prefix}vehicleType\"")))?;
 
     let mut notes: Vec<String> = parsed.iter().flat_map(|p| p.notes.clone()).collect();
     let flat: Vec<(MissionItem, Option<i64>)> = parsed.into_iter().flat_map(|p| p.items).collect();
@@ -764,16 +935,14 @@ pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
                     .flatten();
                 match found {
                     Some(&t) => it.params[0] = (t + 1) as f64,
-                    None => {
-                        return Err(format!(
-                            "mission item {idx}: DO_JUMP to doJumpId {target}, which no item has"
-                        ))
-                    }
+                    None => return Err(PlanError::JumpTarget { index: idx, target }),
                 }
             }
         }
     }
-    check_lat_lon(&items, "mission item")?;
+    check_values(&items, "mission items", |i| {
+        format!("mission item {i} (doJumpId {})", i + 1)
+    })?;
 
     let mut fence = Vec::new();
     if let Some(f) = root.geo_fence {
@@ -786,17 +955,19 @@ pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
         match f.version {
             Some(1 | 2) | None => {}
             Some(v) => {
-                return Err(format!(
-                    "\"geoFence.version\" is {v}; terraplan reads geofence versions 1 and 2"
-                ))
+                return Err(PlanError::SectionVersion {
+                    key: "geoFence.version",
+                    version: v,
+                    what: "geofence",
+                })
             }
         }
         for (pi, p) in f.polygons.unwrap_or_default().into_iter().enumerate() {
             if p.polygon.len() < 3 {
-                return Err(format!(
-                    "geoFence.polygons[{pi}] has {} vertices, at least 3 needed",
-                    p.polygon.len()
-                ));
+                return Err(PlanError::PolygonTooFew {
+                    index: pi,
+                    count: p.polygon.len(),
+                });
             }
             let command = if p.inclusion.unwrap_or(true) {
                 FENCE_POLYGON_INCLUSION
@@ -833,9 +1004,11 @@ pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
         match r.version {
             Some(1 | 2) | None => {}
             Some(v) => {
-                return Err(format!(
-                    "\"rallyPoints.version\" is {v}; terraplan reads rally point versions 1 and 2"
-                ))
+                return Err(PlanError::SectionVersion {
+                    key: "rallyPoints.version",
+                    version: v,
+                    what: "rally point",
+                })
             }
         }
         for [lat, lon, alt] in r.points.unwrap_or_default() {
@@ -847,8 +1020,10 @@ pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
             });
         }
     }
-    check_lat_lon(&fence, "geofence item")?;
-    check_lat_lon(&rally, "rally point")?;
+    check_values(&fence, "geofence items", |i| format!("geofence item {i}"))?;
+    check_values(&rally, "rally points", |i| {
+        format!("rallyPoints.points[{i}]")
+    })?;
 
     let mission = Mission {
         firmware: Firmware::from_mav_autopilot(firmware_type),
@@ -934,12 +1109,14 @@ mod tests {
         let bad = to_string(&sample())
             .unwrap()
             .replace("\"command\": 16,", "");
-        let e = parse(&bad).unwrap_err();
+        let e = parse(&bad).unwrap_err().to_string();
         assert!(
             e.contains("missing \"command\"") && e.contains("line "),
             "{e}"
         );
-        let e = parse("{\"fileType\": \"Plan\", \"version\": 1,").unwrap_err();
+        let e = parse("{\"fileType\": \"Plan\", \"version\": 1,")
+            .unwrap_err()
+            .to_string();
         assert!(
             e.starts_with("malformed JSON") && e.contains("line 1"),
             "{e}"
@@ -949,9 +1126,12 @@ mod tests {
                 .unwrap()
                 .replace("    \"version\": 1\n}", "    \"version\": 7\n}"),
         )
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("\"version\" is 7"), "{e}");
-        let e = parse("{\"fileType\": \"Plan\", \"version\": 1}").unwrap_err();
+        let e = parse("{\"fileType\": \"Plan\", \"version\": 1}")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("missing \"mission\""), "{e}");
     }
 
@@ -964,7 +1144,10 @@ mod tests {
             params: [9.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
             autocontinue: true,
         });
-        assert!(to_string(&m).unwrap_err().contains("DO_JUMP to 9"));
+        assert!(to_string(&m)
+            .unwrap_err()
+            .to_string()
+            .contains("DO_JUMP to 9"));
         m.items[3].params[0] = 2.0;
         let back = parse(&to_string(&m).unwrap()).unwrap();
         assert!((back.items[3].params[0] - 2.0).abs() < 1e-12);

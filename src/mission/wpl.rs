@@ -16,6 +16,9 @@
 //! `current` is 1 on the home line only. The format has no geofence or rally section, so a
 //! mission with fence or rally items is refused rather than written without them.
 
+use super::validate::{
+    check_home, check_item, AltitudePolicy, Field, InvalidMission, ValueError, MAX_ITEMS,
+};
 use super::{frame, GeoPoint, Mission, MissionItem};
 
 /// The only header terraplan reads and writes.
@@ -66,15 +69,33 @@ fn line(seq: usize, current: bool, it: &MissionItem) -> String {
     )
 }
 
-/// The `.waypoints` text for a mission; refuses missions with geofence or rally items.
-pub fn to_string(mission: &Mission) -> Result<String, String> {
+/// Why a mission cannot be written as `.waypoints`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WplWriteError {
+    /// The format has no geofence or rally section.
+    #[error("QGC WPL 110 has no geofence or rally section, and this mission has {fence} geofence and {rally} rally items; write a .plan file to keep them")]
+    FenceOrRally {
+        /// Geofence items.
+        fence: usize,
+        /// Rally items.
+        rally: usize,
+    },
+    /// A value the format (or a vehicle) cannot hold.
+    #[error(transparent)]
+    Value(#[from] InvalidMission),
+}
+
+/// The `.waypoints` text for a mission; refuses missions with geofence or rally items, and
+/// values a reader would refuse ([`Mission::validate_values`], an altitude is required).
+pub fn to_string(mission: &Mission) -> Result<String, WplWriteError> {
     if !mission.fence.is_empty() || !mission.rally.is_empty() {
-        return Err(format!(
-            "QGC WPL 110 has no geofence or rally section, and this mission has {} geofence and {} rally items; write a .plan file to keep them",
-            mission.fence.len(),
-            mission.rally.len()
-        ));
+        return Err(WplWriteError::FenceOrRally {
+            fence: mission.fence.len(),
+            rally: mission.rally.len(),
+        });
     }
+    mission.validate_values(AltitudePolicy::Required)?;
     let h = mission.home.unwrap_or(GeoPoint {
         lat: 0.0,
         lon: 0.0,
@@ -91,54 +112,181 @@ pub fn to_string(mission: &Mission) -> Result<String, String> {
     Ok(out)
 }
 
-fn parse_int<T: std::str::FromStr>(s: &str, field: usize, lineno: usize) -> Result<T, String> {
-    s.parse().map_err(|_| {
-        format!(
-            "line {lineno}: field {} ({}) is \"{s}\", not a valid integer",
-            field + 1,
-            FIELD_NAMES[field]
-        )
+/// A field of a `.waypoints` line: its 0-based position, shown as "field N (name)".
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WplField(pub usize);
+
+impl std::fmt::Display for WplField {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "field {} ({})", self.0 + 1, FIELD_NAMES[self.0])
+    }
+}
+
+/// Why `.waypoints` text cannot be read; every error names the line (1-based, the header is
+/// line 1) and, where one is at fault, the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WplError {
+    /// Another QGC WPL version.
+    #[error(
+        "line 1: QGC WPL version {version}; terraplan reads version 110 (header \"{HEADER}\")"
+    )]
+    Version {
+        /// The version found.
+        version: String,
+    },
+    /// No QGC WPL header.
+    #[error("line 1: expected the header \"{HEADER}\", found \"{found}\" (not a QGC WPL mission)")]
+    Header {
+        /// The first line (at most 40 characters).
+        found: String,
+    },
+    /// Fields separated by spaces.
+    #[error("line {line}: fields are separated by spaces; QGC WPL 110 needs exactly one tab between fields")]
+    Spaces {
+        /// The line.
+        line: usize,
+    },
+    /// Not 12 fields.
+    #[error("line {line}: {count} tab-separated fields, expected 12 (seq, current, frame, command, param1-4, latitude, longitude, altitude, autocontinue)")]
+    FieldCount {
+        /// The line.
+        line: usize,
+        /// How many fields it has.
+        count: usize,
+    },
+    /// An integer field does not parse (or does not fit).
+    #[error("line {line}: {field} is \"{text}\", not a valid integer")]
+    Integer {
+        /// The line.
+        line: usize,
+        /// The field.
+        field: WplField,
+        /// The text found.
+        text: String,
+    },
+    /// A number field does not parse.
+    #[error("line {line}: {field} is \"{text}\", not a number")]
+    Number {
+        /// The line.
+        line: usize,
+        /// The field.
+        field: WplField,
+        /// The text found.
+        text: String,
+    },
+    /// A number field is infinite.
+    #[error("line {line}: {field} is infinite")]
+    Infinite {
+        /// The line.
+        line: usize,
+        /// The field.
+        field: WplField,
+    },
+    /// A 0/1 field holds something else.
+    #[error("line {line}: {field} is \"{text}\", expected 0 or 1")]
+    Flag {
+        /// The line.
+        line: usize,
+        /// The field.
+        field: WplField,
+        /// The text found.
+        text: String,
+    },
+    /// Items out of order.
+    #[error("line {line}: seq {seq}, expected {expected} (items must be numbered 0, 1, 2, ... in order)")]
+    Seq {
+        /// The line.
+        line: usize,
+        /// The seq found.
+        seq: usize,
+        /// The seq expected.
+        expected: usize,
+    },
+    /// An item's value is unset or out of range (see [`super::validate`]).
+    #[error("line {line}: {field} of item {seq} ({command}): {error}")]
+    Value {
+        /// The line.
+        line: usize,
+        /// The item's seq.
+        seq: usize,
+        /// The command's name.
+        command: String,
+        /// The field.
+        field: WplField,
+        /// What is wrong.
+        error: ValueError,
+    },
+    /// The home line's position is unset or out of range.
+    #[error("line {line}: {field} of the home line (seq 0): {error}")]
+    Home {
+        /// The line.
+        line: usize,
+        /// The field.
+        field: WplField,
+        /// What is wrong.
+        error: ValueError,
+    },
+    /// More items than a vehicle holds.
+    #[error("line {line}: more than {MAX_ITEMS} items; a vehicle holds at most {MAX_ITEMS}")]
+    TooMany {
+        /// The line.
+        line: usize,
+    },
+}
+
+fn value_field(f: Field) -> WplField {
+    WplField(4 + f.index())
+}
+
+fn parse_int<T: std::str::FromStr>(s: &str, field: usize, line: usize) -> Result<T, WplError> {
+    s.parse().map_err(|_| WplError::Integer {
+        line,
+        field: WplField(field),
+        text: s.to_string(),
     })
 }
 
-fn parse_float(s: &str, field: usize, lineno: usize) -> Result<f64, String> {
-    let v: f64 = s.parse().map_err(|_| {
-        format!(
-            "line {lineno}: field {} ({}) is \"{s}\", not a number",
-            field + 1,
-            FIELD_NAMES[field]
-        )
+fn parse_float(s: &str, field: usize, line: usize) -> Result<f64, WplError> {
+    let v: f64 = s.parse().map_err(|_| WplError::Number {
+        line,
+        field: WplField(field),
+        text: s.to_string(),
     })?;
     if v.is_infinite() {
-        return Err(format!(
-            "line {lineno}: field {} ({}) is infinite",
-            field + 1,
-            FIELD_NAMES[field]
-        ));
+        return Err(WplError::Infinite {
+            line,
+            field: WplField(field),
+        });
     }
     Ok(v)
 }
 
-fn parse_flag(s: &str, field: usize, lineno: usize) -> Result<bool, String> {
+fn parse_flag(s: &str, field: usize, line: usize) -> Result<bool, WplError> {
     match s {
         "0" => Ok(false),
         "1" => Ok(true),
-        _ => Err(format!(
-            "line {lineno}: field {} ({}) is \"{s}\", expected 0 or 1",
-            field + 1,
-            FIELD_NAMES[field]
-        )),
+        _ => Err(WplError::Flag {
+            line,
+            field: WplField(field),
+            text: s.to_string(),
+        }),
     }
 }
 
 /// Parse QGC WPL 110 text. Errors start with `line N:` (1-based, the header is line 1).
-pub fn parse(text: &str) -> Result<Mission, String> {
+pub fn parse(text: &str) -> Result<Mission, WplError> {
     parse_with_notes(text).map(|(m, _)| m)
 }
 
 /// Like [`parse`], also returning notes on what was read differently from the file (a line 0
 /// that is not a plain home waypoint, which QGC and ArduPilot treat as home but PX4 would fly).
-pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
+///
+/// Every item's values are checked ([`super::validate::check_item`]): a positional item needs
+/// its latitude, longitude and altitude (`nan` there is refused, naming the line and field),
+/// and every value must be in range. A home line of latitude 0 and longitude 0 means "no home";
+/// any other home must be a valid position.
+pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), WplError> {
     let mut notes = Vec::new();
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text.split('\n').map(|l| l.strip_suffix('\r').unwrap_or(l));
@@ -146,14 +294,13 @@ pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
     if header != HEADER {
         let mut words = header.split_whitespace();
         if let (Some("QGC"), Some("WPL"), Some(v)) = (words.next(), words.next(), words.next()) {
-            return Err(format!(
-                "line 1: QGC WPL version {v}; terraplan reads version 110 (header \"{HEADER}\")"
-            ));
+            return Err(WplError::Version {
+                version: v.chars().take(40).collect(),
+            });
         }
-        let shown: String = header.chars().take(40).collect();
-        return Err(format!(
-            "line 1: expected the header \"{HEADER}\", found \"{shown}\" (not a QGC WPL mission)"
-        ));
+        return Err(WplError::Header {
+            found: header.chars().take(40).collect(),
+        });
     }
     let mut home = None;
     let mut items = Vec::new();
@@ -166,21 +313,24 @@ pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
         }
         let fields: Vec<&str> = l.split('\t').map(str::trim).collect();
         if fields.iter().any(|f| f.contains(char::is_whitespace)) {
-            return Err(format!(
-                "line {lineno}: fields are separated by spaces; QGC WPL 110 needs exactly one tab between fields"
-            ));
+            return Err(WplError::Spaces { line: lineno });
         }
         if fields.len() != 12 {
-            return Err(format!(
-                "line {lineno}: {} tab-separated fields, expected 12 (seq, current, frame, command, param1-4, latitude, longitude, altitude, autocontinue)",
-                fields.len()
-            ));
+            return Err(WplError::FieldCount {
+                line: lineno,
+                count: fields.len(),
+            });
         }
         let seq: usize = parse_int(fields[0], 0, lineno)?;
         if seq != seq_expected {
-            return Err(format!(
-                "line {lineno}: seq {seq}, expected {seq_expected} (items must be numbered 0, 1, 2, ... in order)"
-            ));
+            return Err(WplError::Seq {
+                line: lineno,
+                seq,
+                expected: seq_expected,
+            });
+        }
+        if seq > MAX_ITEMS {
+            return Err(WplError::TooMany { line: lineno });
         }
         seq_expected += 1;
         let _current = parse_flag(fields[1], 1, lineno)?;
@@ -192,35 +342,41 @@ pub fn parse_with_notes(text: &str) -> Result<(Mission, Vec<String>), String> {
         }
         let autocontinue = parse_flag(fields[11], 11, lineno)?;
         let (lat, lon) = (params[4], params[5]);
-        if super::cmd::has_position(command)
-            && ((lat.is_finite() && !(-90.0..=90.0).contains(&lat))
-                || (lon.is_finite() && !(-180.0..=180.0).contains(&lon)))
-        {
-            return Err(format!(
-                "line {lineno}: latitude {lat} / longitude {lon} out of range"
-            ));
-        }
         if seq == 0 {
             if command != super::cmd::NAV_WAYPOINT {
                 notes.push(format!(
                     "line {lineno}: line 0 is MAV_CMD {command} (frame {frame}), read as the home position as QGroundControl and ArduPilot do; a PX4 vehicle would have flown it as the first item"
                 ));
             }
-            if !(lat == 0.0 && lon == 0.0) && lat.is_finite() && lon.is_finite() {
-                home = Some(GeoPoint {
+            if !(lat == 0.0 && lon == 0.0) {
+                let h = GeoPoint {
                     lat,
                     lon,
                     alt: params[6],
-                });
+                };
+                check_home(&h).map_err(|error| WplError::Home {
+                    line: lineno,
+                    field: value_field(error.field()),
+                    error,
+                })?;
+                home = Some(h);
             }
             continue;
         }
-        items.push(MissionItem {
+        let item = MissionItem {
             command,
             frame,
             params,
             autocontinue,
-        });
+        };
+        check_item(&item, AltitudePolicy::Required).map_err(|error| WplError::Value {
+            line: lineno,
+            seq,
+            command: super::cmd::label(command),
+            field: value_field(error.field()),
+            error,
+        })?;
+        items.push(item);
     }
     let mission = Mission {
         home,
@@ -268,20 +424,26 @@ mod tests {
     fn errors_name_the_line() {
         let ok = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1\n";
         assert!(parse(ok).is_ok());
-        let e = parse(&ok.replace('\t', " ")).unwrap_err();
+        let e = parse(&ok.replace('\t', " ")).unwrap_err().to_string();
         assert!(e.starts_with("line 2:") && e.contains("spaces"), "{e}");
-        let e = parse("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t1\t2\t3\t1\n").unwrap_err();
+        let e = parse("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t1\t2\t3\t1\n")
+            .unwrap_err()
+            .to_string();
         assert!(
             e.starts_with("line 2:") && e.contains("11 tab-separated"),
             "{e}"
         );
-        let e = parse("QGC WPL 120\n").unwrap_err();
+        let e = parse("QGC WPL 120\n").unwrap_err().to_string();
         assert!(e.contains("version 120"), "{e}");
-        let e = parse("{\"fileType\": \"Plan\"}").unwrap_err();
+        let e = parse("{\"fileType\": \"Plan\"}").unwrap_err().to_string();
         assert!(e.starts_with("line 1:"), "{e}");
-        let e = parse(&format!("{ok}1\t0\t3\t16\t0\t0\t0\t0\t4x\t2\t3\t1\n")).unwrap_err();
+        let e = parse(&format!("{ok}1\t0\t3\t16\t0\t0\t0\t0\t4x\t2\t3\t1\n"))
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("line 3:") && e.contains("latitude"), "{e}");
-        let e = parse(&format!("{ok}2\t0\t3\t16\t0\t0\t0\t0\t4\t2\t3\t1\n")).unwrap_err();
+        let e = parse(&format!("{ok}2\t0\t3\t16\t0\t0\t0\t0\t4\t2\t3\t1\n"))
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("line 3:") && e.contains("seq 2"), "{e}");
     }
 
@@ -291,6 +453,6 @@ mod tests {
             fence: vec![MissionItem::nav(5003, 0, 1.0, 2.0, 0.0)],
             ..Mission::default()
         };
-        assert!(to_string(&m).unwrap_err().contains("geofence"));
+        assert!(to_string(&m).unwrap_err().to_string().contains("geofence"));
     }
 }
