@@ -11,9 +11,11 @@
 //! those to and from [`Mission::home`].
 //!
 //! Submodules: [`io`] (read/write by extension), [`build`] (spline to altitude-safe waypoints),
-//! [`check`] (leg-by-leg terrain check of any mission); the formats behind [`io`]:
-//! [`qgc_plan`] (QGroundControl `.plan`), [`wpl`] (QGC WPL 110 `.waypoints`), [`geojson`] and
-//! [`kml`] (export only).
+//! [`check`] (leg-by-leg terrain check of any mission), [`validate`] (the value checks shared by
+//! readers, writers and the link: [`Mission::validate_sendable`] before anything is sent); the
+//! formats behind [`io`], each depending on this model only (plus the shared `json` writer and
+//! [`export`] helpers): [`qgc_plan`] (QGroundControl `.plan`), [`wpl`] (QGC WPL 110
+//! `.waypoints`), [`geojson`] and [`kml`] (export only).
 
 pub mod build;
 pub mod check;
