@@ -1265,7 +1265,7 @@ fn srtm1_tiles_are_read_with_one_arc_second_posts() {
     let p = dir.path().join("S01E010.hgt");
     let n = 3601usize;
     let posts: Vec<i16> = (0..n * n)
-        .map(|i| ((i / n) as i16) - (i % n) as i16 / 2)
+        .map(|i| ((i / n) as i16) - (i % n) as i16 / 8)
         .collect();
     terraplan::dem::srtm::write(&p, &posts).unwrap();
     let s = TileSet::open_path(&p).unwrap();

@@ -3,6 +3,7 @@
 mod support;
 
 mod cli_basics;
+mod dem_hostile;
 mod dem_readers;
 mod experiment;
 mod link_transfer;

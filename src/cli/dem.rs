@@ -31,6 +31,10 @@ pub struct InfoArgs {
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
+    /// Largest number of posts one tile may hold (default 100000000, or the environment
+    /// variable TERRAPLAN_MAX_DEM_CELLS); a larger tile is refused before it is read.
+    #[arg(long, value_name = "N")]
+    pub max_dem_cells: Option<u64>,
 }
 
 /// `dem sample`
@@ -44,10 +48,33 @@ pub struct SampleArgs {
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
+    /// Largest number of posts one tile may hold (default 100000000, or the environment
+    /// variable TERRAPLAN_MAX_DEM_CELLS); a larger tile is refused before it is read.
+    #[arg(long, value_name = "N")]
+    pub max_dem_cells: Option<u64>,
+}
+
+/// Apply `--max-dem-cells` (0 is refused: it would refuse every tile).
+fn max_cells(n: Option<u64>) -> Result<(), Failure> {
+    match n {
+        Some(0) => Err(Failure::new(
+            Exit::Usage,
+            anyhow::anyhow!("--max-dem-cells 0: the limit must be at least 1 post"),
+        )),
+        Some(n) => {
+            crate::dem::set_max_cells(n);
+            Ok(())
+        }
+        None => Ok(()),
+    }
 }
 
 /// Run `dem`.
 pub fn run(cmd: DemCmd) -> CmdResult {
+    match &cmd.command {
+        DemSub::Info(a) => max_cells(a.max_dem_cells)?,
+        DemSub::Sample(a) => max_cells(a.max_dem_cells)?,
+    }
     match cmd.command {
         DemSub::Info(a) => info(a),
         DemSub::Sample(a) => sample(a),
@@ -90,15 +117,16 @@ fn info(a: InfoArgs) -> CmdResult {
             "step_units": units,
             "resolution_m": [sx, sy],
             "height_unit": t.unit,
-            "min_native": t.stats.min,
-            "max_native": t.stats.max,
-            "min_m": t.stats.min * t.unit_to_m,
-            "max_m": t.stats.max * t.unit_to_m,
+            "min_native": finite(t.stats.min),
+            "max_native": finite(t.stats.max),
+            "min_m": finite(t.stats.min * t.unit_to_m),
+            "max_m": finite(t.stats.max * t.unit_to_m),
             "voids": t.voids(),
+            "notes": t.notes,
             "memory_bytes": t.grid.bytes(),
         }));
         text.push_str(&format!(
-            "{}\n  format:     {}{}\n  crs:        {}\n  datum:      {}\n  grid:       {} rows x {} cols, step {} x {} {units} (~{sx:.1} x {sy:.1} m)\n  extent:     lat {:.6} .. {:.6}, lon {:.6} .. {:.6} (post centres, WGS84)\n  elevation:  {:.1} .. {:.1} m{}\n  voids:      {}\n",
+            "{}\n  format:     {}{}\n  crs:        {}\n  datum:      {}\n  grid:       {} rows x {} cols, step {} x {} {units} (~{sx:.1} x {sy:.1} m)\n  extent:     lat {:.6} .. {:.6}, lon {:.6} .. {:.6} (post centres, WGS84)\n  elevation:  {}{}\n  voids:      {}\n",
             t.path.display(),
             t.format.name(),
             if t.detail.is_empty() { String::new() } else { format!(" ({})", t.detail) },
@@ -112,8 +140,7 @@ fn info(a: InfoArgs) -> CmdResult {
             e.north,
             e.west,
             e.east,
-            t.stats.min * t.unit_to_m,
-            t.stats.max * t.unit_to_m,
+            range_m(t.stats.min * t.unit_to_m, t.stats.max * t.unit_to_m),
             if t.unit == "m" { String::new() } else { format!(" ({} .. {} {} in the file)", t.stats.min, t.stats.max, t.unit) },
             t.voids(),
         ));
@@ -126,18 +153,22 @@ fn info(a: InfoArgs) -> CmdResult {
             "extent": e,
             "resolution_deg": set.resolution_deg(),
             "resolution_m": set.resolution_m(),
-            "min_m": lo,
-            "max_m": hi,
+            "min_m": finite(lo),
+            "max_m": finite(hi),
             "voids": set.void_count(),
+            "notes": set.notes(),
             "memory_bytes": set.memory_bytes(),
         });
         let s = serde_json::to_string_pretty(&v).map_err(|e| Failure::new(Exit::Internal, e))?;
         return print(&(s + "\n"));
     }
     text.push_str(&format!(
-        "tile set: {} tile(s), lat {:.6} .. {:.6}, lon {:.6} .. {:.6}, finest step {:.3e} deg (~{:.1} m), {:.1} .. {:.1} m, {} voids, {} bytes of posts\n",
-        set.tiles().len(), e.south, e.north, e.west, e.east, set.resolution_deg(), set.resolution_m(), lo, hi, set.void_count(), set.memory_bytes()
+        "tile set: {} tile(s), lat {:.6} .. {:.6}, lon {:.6} .. {:.6}, finest step {:.3e} deg (~{:.1} m), {}, {} voids, {} bytes of posts\n",
+        set.tiles().len(), e.south, e.north, e.west, e.east, set.resolution_deg(), set.resolution_m(), range_m(lo, hi), set.void_count(), set.memory_bytes()
     ));
+    for n in set.notes() {
+        text.push_str(&format!("note: {n}\n"));
+    }
     print(&text)
 }
 
@@ -195,6 +226,20 @@ fn sample(a: SampleArgs) -> CmdResult {
         }
     }
     print(&text)
+}
+
+/// `Some(v)` for a finite value (JSON `null` otherwise).
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+/// `lo .. hi m` of valid posts, or "no valid posts".
+fn range_m(lo: f64, hi: f64) -> String {
+    if lo.is_finite() && hi.is_finite() {
+        format!("{lo:.1} .. {hi:.1} m")
+    } else {
+        "no valid posts".to_string()
+    }
 }
 
 /// A grid step for people: at most 10 significant digits, so 0.002750000000000042 reads 0.00275.

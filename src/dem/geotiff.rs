@@ -36,15 +36,26 @@ mod key {
 /// Read one GeoTIFF tile.
 pub fn read(path: &Path) -> Result<Tile, DemError> {
     let file = std::fs::File::open(path).map_err(|e| DemError::io(path, e))?;
+    from_reader(path, std::io::BufReader::new(file))
+}
+
+/// Read a GeoTIFF tile from any seekable reader (`path` names it in errors).
+///
+/// Memory: the raster's size is checked against [`super::max_cells`] from the header, before
+/// anything is decoded, and the decoder's own buffer limit is set to that many 8-byte samples,
+/// so a small file claiming a huge raster (or a small sample type converted to float32) is an
+/// error, not an out-of-memory abort.
+pub fn from_reader<R: std::io::Read + std::io::Seek>(
+    path: &Path,
+    reader: R,
+) -> Result<Tile, DemError> {
     let tiff_err = |e: tiff::TiffError| DemError::format(path, format!("not a readable TIFF: {e}"));
-    // Default limits except a 1 GiB decoded raster (a 16k x 16k float tile), so a corrupt
-    // header claiming a gigantic raster is an error, not an out-of-memory abort.
+    let max = super::max_cells();
     let mut limits = Limits::default();
-    limits.decoding_buffer_size = 1 << 30;
-    let mut dec = Decoder::new(std::io::BufReader::new(file))
-        .map_err(tiff_err)?
-        .with_limits(limits);
+    limits.decoding_buffer_size = usize::try_from(max.saturating_mul(8)).unwrap_or(usize::MAX);
+    let mut dec = Decoder::new(reader).map_err(tiff_err)?.with_limits(limits);
     let (width, height) = dec.dimensions().map_err(tiff_err)?;
+    super::check_cells(path, u64::from(height), u64::from(width))?;
     let (cols, rows) = (width as usize, height as usize);
     if cols < 2 || rows < 2 {
         return Err(DemError::format(

@@ -130,6 +130,43 @@ impl Grid {
         GridStats { min, max, voids }
     }
 
+    /// Number of valid posts outside `lo ..= hi` (native units).
+    pub fn count_outside(&self, lo: f64, hi: f64) -> usize {
+        let out = |v: f64| !(lo..=hi).contains(&v);
+        match &self.samples {
+            Samples::I16 { data, void } => data
+                .iter()
+                .filter(|&&v| Some(v) != *void && out(f64::from(v)))
+                .count(),
+            Samples::U16 { data, void } => data
+                .iter()
+                .filter(|&&v| Some(v) != *void && out(f64::from(v)))
+                .count(),
+            Samples::F32 { data } => data
+                .iter()
+                .filter(|v| !v.is_nan() && out(f64::from(**v)))
+                .count(),
+        }
+    }
+
+    /// Lowest and highest of the (up to four) posts of the cell holding fractional index
+    /// `(x, y)`; `None` outside the hull or when one of them is void.
+    pub fn cell_range(&self, x: f64, y: f64) -> Option<(f64, f64)> {
+        if !self.in_hull(x, y) {
+            return None;
+        }
+        let c = (x.max(0.0).floor() as usize).min(self.cols - 2);
+        let r = (y.max(0.0).floor() as usize).min(self.rows - 2);
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for (rr, cc) in [(r, c), (r + 1, c), (r, c + 1), (r + 1, c + 1)] {
+            let v = self.post(rr, cc)?;
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        Some((lo, hi))
+    }
+
     /// True when the fractional index lies on the post hull `[0, cols-1] x [0, rows-1]`.
     #[inline]
     pub fn in_hull(&self, x: f64, y: f64) -> bool {

@@ -19,9 +19,81 @@ mod tileset;
 pub mod usgs;
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 pub use local::{GridTerrain, HeightUnit, LocalDem};
 pub use tileset::{Crs, Format, Tile, TileSet};
+
+/// Default largest number of posts one tile may hold: 100 million (400 MB as float32; an SRTM1
+/// tile has 13 million, a 10k x 10k GeoTIFF 100 million). Raised with the environment variable
+/// `TERRAPLAN_MAX_DEM_CELLS` or `terraplan dem ... --max-dem-cells N` ([`set_max_cells`]).
+pub const DEFAULT_MAX_CELLS: u64 = 100_000_000;
+
+/// Environment variable that raises (or lowers) [`DEFAULT_MAX_CELLS`].
+pub const MAX_CELLS_ENV: &str = "TERRAPLAN_MAX_DEM_CELLS";
+
+/// Plausible elevations in metres: posts outside `-500 ..= 9000` (voids aside) are implausible
+/// for ground heights; a tile with more than [`MAX_IMPLAUSIBLE_FRACTION`] of them is refused as
+/// not an elevation model (random bytes, a wrong byte order, a bathymetry or radar product),
+/// a tile with fewer is read and `dem info` notes them.
+pub const PLAUSIBLE_M: (f64, f64) = (-500.0, 9000.0);
+
+/// See [`PLAUSIBLE_M`]: 1% of the valid posts.
+pub const MAX_IMPLAUSIBLE_FRACTION: f64 = 0.01;
+
+static MAX_CELLS_OVERRIDE: AtomicU64 = AtomicU64::new(0);
+
+/// Override the per-tile post limit for this process (0 = back to the environment/default).
+pub fn set_max_cells(n: u64) {
+    MAX_CELLS_OVERRIDE.store(n, Ordering::Relaxed);
+}
+
+thread_local! {
+    static MAX_CELLS_THREAD: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+/// Run `f` with the per-tile post limit set to `n` on this thread only (fuzz tests bound their
+/// memory this way without changing the limit for other threads).
+pub fn with_max_cells<T>(n: u64, f: impl FnOnce() -> T) -> T {
+    let old = MAX_CELLS_THREAD.with(|c| c.replace(n));
+    let out = f();
+    MAX_CELLS_THREAD.with(|c| c.set(old));
+    out
+}
+
+/// The per-tile post limit in force: [`with_max_cells`] on this thread, else [`set_max_cells`], else `TERRAPLAN_MAX_DEM_CELLS`, else
+/// [`DEFAULT_MAX_CELLS`]. A malformed environment value is ignored (the default applies).
+pub fn max_cells() -> u64 {
+    let t = MAX_CELLS_THREAD.with(std::cell::Cell::get);
+    if t > 0 {
+        return t;
+    }
+    match MAX_CELLS_OVERRIDE.load(Ordering::Relaxed) {
+        0 => std::env::var(MAX_CELLS_ENV)
+            .ok()
+            .and_then(|v| v.trim().replace('_', "").parse::<u64>().ok())
+            .filter(|&n| n > 0)
+            .unwrap_or(DEFAULT_MAX_CELLS),
+        n => n,
+    }
+}
+
+/// Refuse a raster of `rows x cols` posts above [`max_cells`], before anything is allocated.
+pub fn check_cells(path: &Path, rows: u64, cols: u64) -> Result<(), DemError> {
+    let n = rows.saturating_mul(cols);
+    let max = max_cells();
+    if n > max {
+        return Err(DemError::format(
+            path,
+            format!(
+                "{cols} x {rows} = {n} posts is more than the limit of {max} posts per tile \
+                 (a corrupt or hostile header, or a huge tile: raise the limit with \
+                 {MAX_CELLS_ENV}=N or --max-dem-cells N)"
+            ),
+        ));
+    }
+    Ok(())
+}
 
 /// Errors from reading or querying elevation tiles. Each names the file.
 #[derive(Debug, thiserror::Error)]

@@ -42,20 +42,45 @@ pub fn corner_from_name(path: &Path) -> Result<(i32, i32), DemError> {
     };
     let lat: i32 = name.get(1..3).ok_or_else(bad)?.parse().map_err(|_| bad())?;
     let lon: i32 = name.get(4..7).ok_or_else(bad)?.parse().map_err(|_| bad())?;
-    if lat > 89 || lon > 180 {
-        return Err(bad());
+    // The tile covers lat..lat+1, lon..lon+1: N00..N89, S01..S90, E000..E179, W001..W180.
+    let (lat, lon) = (ns * lat, ew * lon);
+    if !(-90..=89).contains(&lat) || !(-180..=179).contains(&lon) {
+        return Err(DemError::format(
+            path,
+            format!(
+                "SRTM file name gives an impossible tile: latitude {lat}..{} and longitude {lon}..{} \
+                 (a tile's south-west corner is N00..N89 or S01..S90, E000..E179 or W001..W180)",
+                lat + 1,
+                lon + 1
+            ),
+        ));
     }
-    Ok((ns * lat, ew * lon))
+    Ok((lat, lon))
 }
 
 /// Read one `.hgt` tile.
 pub fn read(path: &Path) -> Result<Tile, DemError> {
-    let (lat, lon) = corner_from_name(path)?;
+    corner_from_name(path)?;
+    // The size is checked before reading, so a huge file with an .hgt name is not loaded.
+    let len = std::fs::metadata(path)
+        .map_err(|e| DemError::io(path, e))?
+        .len();
+    if len != 2_884_802 && len != 25_934_402 {
+        return from_bytes(path, &[], len);
+    }
     let bytes = std::fs::read(path).map_err(|e| DemError::io(path, e))?;
-    let n = match bytes.len() {
-        2_884_802 => 1201,
-        25_934_402 => 3601,
-        len => {
+    let len = bytes.len() as u64;
+    from_bytes(path, &bytes, len)
+}
+
+/// Read a `.hgt` tile from its bytes (`path` gives the corner and names it in errors; `len`
+/// is the file's size, `bytes.len()` when the bytes are all there).
+pub fn from_bytes(path: &Path, bytes: &[u8], len: u64) -> Result<Tile, DemError> {
+    let (lat, lon) = corner_from_name(path)?;
+    let n = match (len, bytes.len() as u64 == len) {
+        (2_884_802, true) => 1201,
+        (25_934_402, true) => 3601,
+        _ => {
             return Err(DemError::format(
                 path,
                 format!(
@@ -124,5 +149,24 @@ mod tests {
         assert!(corner_from_name(Path::new("Né4W072.hgt")).is_err());
         assert!(corner_from_name(Path::new("N4éW072.hgt")).is_err());
         assert!(corner_from_name(Path::new("N+4W072.hgt")).is_err());
+        // Impossible tiles: past the antimeridian or the pole.
+        for bad in [
+            "N44E180.hgt",
+            "N90E000.hgt",
+            "S91W001.hgt",
+            "N00W181.hgt",
+            "N99E000.hgt",
+        ] {
+            let e = corner_from_name(Path::new(bad)).unwrap_err().to_string();
+            assert!(e.contains(bad), "{e}");
+        }
+        assert_eq!(
+            corner_from_name(Path::new("S90W180.hgt")).unwrap(),
+            (-90, -180)
+        );
+        assert_eq!(
+            corner_from_name(Path::new("N89E179.hgt")).unwrap(),
+            (89, 179)
+        );
     }
 }

@@ -109,6 +109,8 @@ pub struct Tile {
     pub detail: String,
     /// Min/max/voids over the posts, native units.
     pub stats: GridStats,
+    /// Warnings about the tile's content (implausible posts), for `dem info` and stderr.
+    pub notes: Vec<String>,
     inv_step: [f64; 2],
 }
 
@@ -139,8 +141,82 @@ impl Tile {
             padding: 0,
             detail: String::new(),
             stats,
+            notes: Vec::new(),
             inv_step: [1.0 / step[0], 1.0 / step[1]],
         }
+    }
+
+    /// The checks every reader's tile passes before it is used (see the README's DEM section):
+    /// at least one valid post; a position on the Earth (latitudes within +-90, longitudes
+    /// within +-180, a projection that round-trips at the corners); and plausible heights: more
+    /// than [`super::MAX_IMPLAUSIBLE_FRACTION`] of the valid posts outside
+    /// [`super::PLAUSIBLE_M`] refuse the file, fewer are noted in [`Tile::notes`].
+    pub fn validate(mut self) -> Result<Tile, DemError> {
+        let path = self.path.clone();
+        let posts = self.grid.rows * self.grid.cols;
+        let valid = posts - self.stats.voids;
+        if valid == 0 {
+            return Err(DemError::format(
+                &path,
+                format!("all {posts} posts are voids: no elevation data"),
+            ));
+        }
+        let (r, c) = ((self.grid.rows - 1) as f64, (self.grid.cols - 1) as f64);
+        for ix in [[0.0, 0.0], [c, 0.0], [0.0, r], [c, r], [0.5 * c, 0.5 * r]] {
+            let [x, y] = self.native_of_index(ix);
+            let (lat, lon) = self.geo_of_index(ix);
+            let on_earth = lat.is_finite()
+                && lon.is_finite()
+                && lat.abs() <= 90.0 + 1e-9
+                && lon.abs() <= 180.0 + 1e-9;
+            let back = self.index_of_geo(lat, lon);
+            let round_trips = (back[0] - ix[0]).abs() < 1e-3 && (back[1] - ix[1]).abs() < 1e-3;
+            if !on_earth || !round_trips {
+                return Err(DemError::format(
+                    &path,
+                    format!(
+                        "impossible position: the post at row {}, column {} is at {x}, {y} \
+                         in {}, which is latitude {lat:.6}, longitude {lon:.6}{} \
+                         (latitudes are within +-90, longitudes within +-180)",
+                        ix[1],
+                        ix[0],
+                        self.crs.name(),
+                        if on_earth {
+                            " only approximately (the projection does not round-trip there)"
+                        } else {
+                            ""
+                        }
+                    ),
+                ));
+            }
+        }
+        let (lo, hi) = super::PLAUSIBLE_M;
+        let outside = self
+            .grid
+            .count_outside(lo / self.unit_to_m, hi / self.unit_to_m);
+        if outside > 0 {
+            let what = format!(
+                "{outside} of {valid} valid posts ({:.2}%) are outside the plausible ground \
+                 heights {lo}..{hi} m (lowest {:.1} m, highest {:.1} m)",
+                100.0 * outside as f64 / valid as f64,
+                self.stats.min * self.unit_to_m,
+                self.stats.max * self.unit_to_m
+            );
+            if outside as f64 > super::MAX_IMPLAUSIBLE_FRACTION * valid as f64 {
+                return Err(DemError::format(
+                    &path,
+                    format!(
+                        "{what}: not an elevation model of the ground (random bytes, wrong byte \
+                         order or sample type, or not a DEM)"
+                    ),
+                ));
+            }
+            self.notes.push(format!(
+                "{}: {what}; they are used as they are",
+                path.display()
+            ));
+        }
+        Ok(self)
     }
 
     /// Real void posts (not counting padding outside a USGS quad).
@@ -267,6 +343,7 @@ struct Lattice {
 pub struct TileSet {
     tiles: Vec<Tile>,
     lattice: Option<Lattice>,
+    notes: Vec<String>,
 }
 
 /// Extensions recognised in directories.
@@ -281,7 +358,7 @@ fn open_file(path: &Path) -> Result<Tile, DemError> {
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    match ext.as_str() {
+    let tile = match ext.as_str() {
         "hgt" => super::srtm::read(path),
         "tif" | "tiff" => super::geotiff::read(path),
         "dem" => super::usgs::read(path),
@@ -300,13 +377,15 @@ fn open_file(path: &Path) -> Result<Tile, DemError> {
                 ))
             }
         }
-    }
+    }?;
+    tile.validate()
 }
 
 impl TileSet {
     /// Open files and/or directories of tiles (format by extension, TIFF also by content).
     /// A directory contributes its files with extensions `.hgt`, `.tif`, `.tiff`, `.dem`
-    /// (not recursively); a directory without any is an error.
+    /// (not recursively); a directory without any is an error. Every tile passes
+    /// [`Tile::validate`]; each of [`TileSet::notes`] is printed on stderr as a warning.
     pub fn open(paths: &[PathBuf]) -> Result<TileSet, DemError> {
         let mut tiles = Vec::new();
         if paths.is_empty() {
@@ -338,7 +417,11 @@ impl TileSet {
                 tiles.push(open_file(p)?);
             }
         }
-        Ok(Self::from_tiles(tiles))
+        let set = Self::from_tiles(tiles);
+        for n in set.notes() {
+            eprintln!("warning: {n}");
+        }
+        Ok(set)
     }
 
     /// Open a single path (file or directory).
@@ -349,7 +432,20 @@ impl TileSet {
     /// A tile set from tiles already read.
     pub fn from_tiles(tiles: Vec<Tile>) -> TileSet {
         let lattice = Self::lattice_of(&tiles);
-        TileSet { tiles, lattice }
+        let mut notes: Vec<String> = tiles.iter().flat_map(|t| t.notes.clone()).collect();
+        notes.extend(overlap_notes(&tiles));
+        TileSet {
+            tiles,
+            lattice,
+            notes,
+        }
+    }
+
+    /// Warnings about the set: implausible posts kept in a tile, and overlapping tiles that
+    /// disagree (where tiles overlap the first listed gives [`TileSet::elevation`] and the
+    /// clearance checks take the highest of them).
+    pub fn notes(&self) -> &[String] {
+        &self.notes
     }
 
     fn lattice_of(tiles: &[Tile]) -> Option<Lattice> {
@@ -571,6 +667,75 @@ impl TileSet {
         self.tiles.iter().map(|t| t.grid.bytes()).sum::<usize>()
             + self.tiles.len() * std::mem::size_of::<Tile>()
     }
+}
+
+/// Overlapping tiles that disagree: for every pair of tiles whose extents meet (also along an
+/// edge, as SRTM neighbours share their edge posts), heights are compared on a 41 x 41 lattice
+/// over the common part. A point disagrees when the two heights differ by more than 1 m plus
+/// the height range of either tile's cell there (what bilinear interpolation on two different
+/// grids can differ by).
+fn overlap_notes(tiles: &[Tile]) -> Vec<String> {
+    const N: usize = 40;
+    let mut notes = Vec::new();
+    let ext: Vec<GeoExtent> = tiles.iter().map(Tile::extent).collect();
+    for i in 0..tiles.len() {
+        for j in i + 1..tiles.len() {
+            let (a, b) = (&ext[i], &ext[j]);
+            let south = a.south.max(b.south);
+            let north = a.north.min(b.north);
+            let west = a.west.max(b.west);
+            let east = a.east.min(b.east);
+            if south > north + 1e-9 || west > east + 1e-9 {
+                continue;
+            }
+            let (ta, tb) = (&tiles[i], &tiles[j]);
+            let (mut compared, mut bad) = (0usize, 0usize);
+            let mut worst = (0.0f64, 0.0, 0.0);
+            for r in 0..=N {
+                for c in 0..=N {
+                    let lat = south + (north - south) * r as f64 / N as f64;
+                    let lon = west + (east - west) * c as f64 / N as f64;
+                    let ia = ta.index_of_geo(lat, lon);
+                    let ib = tb.index_of_geo(lat, lon);
+                    let (Some(va), Some(vb)) = (
+                        ta.grid.bilinear(ia[0], ia[1]),
+                        tb.grid.bilinear(ib[0], ib[1]),
+                    ) else {
+                        continue;
+                    };
+                    let spread = |t: &Tile, ix: [f64; 2]| {
+                        t.grid
+                            .cell_range(ix[0], ix[1])
+                            .map_or(0.0, |(lo, hi)| (hi - lo) * t.unit_to_m)
+                    };
+                    let tol = 1.0 + spread(ta, ia).max(spread(tb, ib));
+                    let d = (va * ta.unit_to_m - vb * tb.unit_to_m).abs();
+                    compared += 1;
+                    if d > tol {
+                        bad += 1;
+                        if d > worst.0 {
+                            worst = (d, lat, lon);
+                        }
+                    }
+                }
+            }
+            if bad > 0 {
+                notes.push(format!(
+                    "{} and {} overlap (lat {south:.6} .. {north:.6}, lon {west:.6} .. {east:.6}) \
+                     and disagree at {bad} of {compared} compared points, by up to {:.1} m (at \
+                     {:.6}, {:.6}); heights there come from {} (listed first), clearance checks \
+                     take the higher of the two",
+                    ta.path.display(),
+                    tb.path.display(),
+                    worst.0,
+                    worst.1,
+                    worst.2,
+                    ta.path.display()
+                ));
+            }
+        }
+    }
+    notes
 }
 
 fn lerp2(a: [f64; 2], b: [f64; 2], t: f64) -> [f64; 2] {

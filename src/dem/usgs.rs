@@ -40,17 +40,30 @@ impl Fields<'_> {
     }
     fn real(&self, from: usize, to: usize, what: &str) -> Result<f64, DemError> {
         let t = self.text(from, to).replace(['D', 'd'], "E");
-        t.parse::<f64>().map_err(|_| {
-            DemError::format(self.path, format!("bad {what} field {t:?} at byte {from}"))
-        })
+        t.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| {
+                DemError::format(self.path, format!("bad {what} field {t:?} at byte {from}"))
+            })
     }
 }
 
 /// Read one USGS ASCII DEM.
 pub fn read(path: &Path) -> Result<Tile, DemError> {
     let raw = std::fs::read(path).map_err(|e| DemError::io(path, e))?;
+    from_bytes(path, &raw)
+}
+
+/// Read a USGS ASCII DEM from its bytes (`path` names it in errors).
+///
+/// Memory: posts are only allocated for profiles present in the bytes, and the grid over all
+/// profiles is checked against [`super::max_cells`] before it is allocated (profiles whose
+/// northings are far apart would otherwise make a small file claim a huge grid).
+pub fn from_bytes(path: &Path, raw: &[u8]) -> Result<Tile, DemError> {
     let bytes: Vec<u8> = raw
-        .into_iter()
+        .iter()
+        .copied()
         .filter(|&c| c != b'\n' && c != b'\r')
         .collect();
     if bytes.len() < 2048 {
@@ -131,7 +144,8 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
         y: f64,
         z: Vec<f32>,
     }
-    let mut profiles = Vec::with_capacity(nprof as usize);
+    // Each profile takes at least one 1024-byte block.
+    let mut profiles = Vec::with_capacity((nprof as usize).min(bytes.len() / 1024));
     let mut off = 1024;
     for p in 0..nprof {
         if off + 144 > bytes.len() {
@@ -155,7 +169,8 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
             ));
         }
         let m = m as usize;
-        let mut z = Vec::with_capacity(m);
+        // At most as many posts as the bytes left can hold (6 bytes each).
+        let mut z = Vec::with_capacity(m.min((bytes.len() - off) / 6));
         // 146 posts in the first block, 170 in each following one.
         let mut block = off;
         let mut pos = 144;
@@ -211,12 +226,13 @@ pub fn read(path: &Path) -> Result<Tile, DemError> {
         .fold(f64::NEG_INFINITY, f64::max);
     let rows_f = ((y_max - y_min) / dy).round() + 1.0;
     let cols = profiles.len();
-    if !(2.0..=1e6).contains(&rows_f) || rows_f * cols as f64 > 4e8 {
+    if !(2.0..=1e9).contains(&rows_f) {
         return Err(DemError::format(
             path,
             format!("profiles span {rows_f} rows x {cols} columns: not a plausible DEM grid"),
         ));
     }
+    super::check_cells(path, rows_f as u64, cols as u64)?;
     let rows = rows_f as usize;
     let mut data = vec![f32::NAN; rows * cols];
     for (c, p) in profiles.iter().enumerate() {
