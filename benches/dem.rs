@@ -215,4 +215,72 @@ fn main() {
         println!("SKIPPED SRTM3: {} not found", srtm.display());
     }
     bench_tile("bundled GeoTIFF", &root.join("dem/rmnp-dem.tif"));
+    if srtm.exists() {
+        bench_projected(&srtm);
+    }
+}
+
+/// Samples/s (best of 5, one core) of `TileSet::elevation` at `pts`.
+fn rate(set: &TileSet, pts: &[(f64, f64)]) -> f64 {
+    let mut best = 0.0f64;
+    for _ in 0..5 {
+        let t0 = Clock::start();
+        let mut acc = 0.0;
+        for &(la, lo) in pts {
+            acc += set.elevation(la, lo).unwrap_or(0.0);
+        }
+        black_box(acc);
+        best = best.max(pts.len() as f64 / t0.secs());
+    }
+    best
+}
+
+/// Sampling a projected tile (proj4rs) against the geographic original: the same SRTM3 posts
+/// warped by `gdalwarp` (when installed) to NAD83 / UTM 19N and to Web Mercator, sampled at the
+/// same random lat/lon points (target: projected <= 2x the cost of geographic).
+fn bench_projected(srtm: &Path) {
+    println!("== projected vs geographic (same posts warped by gdalwarp)");
+    let dir = std::env::temp_dir().join(format!("terraplan-bench-dem-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let geo = TileSet::open_path(srtm).expect("open tile");
+    let e = geo.extent();
+    let mut rng = Lcg(7);
+    let pts: Vec<(f64, f64)> = (0..400_000)
+        .map(|_| {
+            (
+                e.south + 0.1 + (e.north - e.south - 0.2) * rng.next(),
+                e.west + 0.1 + (e.east - e.west - 0.2) * rng.next(),
+            )
+        })
+        .collect();
+    let g = rate(&geo, &pts);
+    println!("geographic SRTM3: {:.2} M samples/s", g / 1e6);
+    for code in [26919, 3857] {
+        let out = dir.join(format!("p{code}.tif"));
+        let ok = std::process::Command::new("gdalwarp")
+            .args([
+                "-q",
+                "-overwrite",
+                "-t_srs",
+                &format!("EPSG:{code}"),
+                "-r",
+                "bilinear",
+            ])
+            .arg(srtm)
+            .arg(&out)
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            println!("SKIPPED projected: gdalwarp is not installed");
+            break;
+        }
+        let set = TileSet::open_path(&out).expect("open warped tile");
+        let p = rate(&set, &pts);
+        println!(
+            "EPSG:{code} (proj4rs): {:.2} M samples/s, {:.2}x the cost of geographic",
+            p / 1e6,
+            g / p
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -20,40 +20,16 @@ pub struct LocalFrame {
     pub lon0: f64,
 }
 
-fn e2() -> f64 {
-    WGS84_F * (2.0 - WGS84_F)
-}
-
-/// Geodetic (degrees, metres above the ellipsoid) to ECEF metres.
+/// Geodetic (degrees, metres above the WGS84 ellipsoid) to ECEF metres
+/// ([`Ellipsoid::to_ecef`] on WGS84: the one conversion).
 pub fn geodetic_to_ecef(lat: f64, lon: f64, h: f64) -> [f64; 3] {
-    let (sl, cl) = lat.to_radians().sin_cos();
-    let (so, co) = lon.to_radians().sin_cos();
-    let n = WGS84_A / (1.0 - e2() * sl * sl).sqrt();
-    [
-        (n + h) * cl * co,
-        (n + h) * cl * so,
-        (n * (1.0 - e2()) + h) * sl,
-    ]
+    Ellipsoid::WGS84.to_ecef(lat, lon, h)
 }
 
-/// ECEF metres to geodetic (degrees, degrees, metres above the ellipsoid); Bowring iteration.
+/// ECEF metres to geodetic (degrees, degrees, metres above the WGS84 ellipsoid)
+/// ([`Ellipsoid::from_ecef`] on WGS84: the one conversion).
 pub fn ecef_to_geodetic(p: [f64; 3]) -> (f64, f64, f64) {
-    let [x, y, z] = p;
-    let lon = y.atan2(x);
-    let r = (x * x + y * y).sqrt();
-    let mut lat = z.atan2(r * (1.0 - e2()));
-    let mut h = 0.0;
-    for _ in 0..6 {
-        let sl = lat.sin();
-        let n = WGS84_A / (1.0 - e2() * sl * sl).sqrt();
-        h = if lat.cos().abs() > 1e-9 {
-            r / lat.cos() - n
-        } else {
-            z.abs() - n * (1.0 - e2())
-        };
-        lat = z.atan2(r * (1.0 - e2() * n / (n + h)));
-    }
-    (lat.to_degrees(), lon.to_degrees(), h)
+    Ellipsoid::WGS84.from_ecef(p)
 }
 
 impl LocalFrame {

@@ -292,6 +292,7 @@ fn usgs_dem_with_far_apart_profiles_is_refused() {
     assert_refused(&out, &bomb, &["400000000 posts", "limit of 100000000"]);
 }
 
+#[allow(clippy::too_many_arguments)]
 fn write_i16_tif(
     path: &Path,
     w: u32,

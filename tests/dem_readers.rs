@@ -905,7 +905,7 @@ fn bad_tiles_fail_with_one_line_naming_the_file() {
         None,
     );
     assert_bad_input(&["dem", "info", &s(&nokeys)], &s(&nokeys), "CRS is unknown");
-    // Unknown CRS: Web Mercator.
+    // Unknown CRS: a code that is not in the EPSG table; the refusal names code and key.
     let merc = d.join("merc.tif");
     write_geotiff_i16(
         &merc,
@@ -914,10 +914,14 @@ fn bad_tiles_fail_with_one_line_naming_the_file() {
         &[1; 16],
         [0.0, 0.0, 0.0, 1e6, 5e6, 0.0],
         [30.0, 30.0, 0.0],
-        Some(&[1, 1, 0, 2, 1024, 0, 1, 1, 3072, 0, 1, 3857]),
+        Some(&[1, 1, 0, 2, 1024, 0, 1, 1, 3072, 0, 1, 1]),
         None,
     );
-    assert_bad_input(&["dem", "info", &s(&merc)], &s(&merc), "EPSG:3857");
+    assert_bad_input(
+        &["dem", "info", &s(&merc)],
+        &s(&merc),
+        "EPSG:1 (ProjectedCSTypeGeoKey)",
+    );
     let nad83geo = d.join("geo4269.tif");
     write_geotiff_i16(
         &nad83geo,
@@ -926,10 +930,14 @@ fn bad_tiles_fail_with_one_line_naming_the_file() {
         &[1; 16],
         [0.0, 0.0, 0.0, 10.0, 50.0, 0.0],
         [0.1, 0.1, 0.0],
-        Some(&keys(1, 4269)),
+        Some(&keys(1, 1)),
         None,
     );
-    assert_bad_input(&["dem", "info", &s(&nad83geo)], &s(&nad83geo), "EPSG:4269");
+    assert_bad_input(
+        &["dem", "info", &s(&nad83geo)],
+        &s(&nad83geo),
+        "EPSG:1 (GeographicTypeGeoKey)",
+    );
     // Not a TIFF at all, with a .tif name.
     let junk = d.join("junk.tif");
     std::fs::write(&junk, b"hello").unwrap();

@@ -3,6 +3,7 @@
 mod support;
 
 mod cli_basics;
+mod dem_gdal;
 mod dem_hostile;
 mod dem_readers;
 mod experiment;

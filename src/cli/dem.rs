@@ -2,7 +2,7 @@
 
 use clap::{Args, Subcommand};
 
-use crate::dem::{Crs, TileSet};
+use crate::dem::TileSet;
 use crate::error::{CmdResult, Exit, Failure, WithExit};
 
 /// `terraplan dem ...`
@@ -97,19 +97,21 @@ fn info(a: InfoArgs) -> CmdResult {
     for t in set.tiles() {
         let e = t.extent();
         let (sx, sy) = t.spacing_m();
-        let datum = t.crs.datum();
+        let datum = t.crs.datum_name();
         let (step_x, step_y) = (t.step[0], t.step[1]);
-        let units = if matches!(t.crs, Crs::Geographic(_)) {
-            "deg"
+        let units = if t.crs.is_geographic() {
+            "deg".to_string()
+        } else if (t.crs.unit_m() - 1.0).abs() < 1e-12 {
+            "m".to_string()
         } else {
-            "m"
+            format!("x {} m", t.crs.unit_m())
         };
         tiles.push(serde_json::json!({
             "path": t.path.display().to_string(),
             "format": t.format.name(),
             "detail": t.detail,
             "crs": t.crs.name(),
-            "datum": datum.name(),
+            "datum": datum,
             "rows": t.grid.rows,
             "cols": t.grid.cols,
             "extent": e,
@@ -131,7 +133,7 @@ fn info(a: InfoArgs) -> CmdResult {
             t.format.name(),
             if t.detail.is_empty() { String::new() } else { format!(" ({})", t.detail) },
             t.crs.name(),
-            datum.name(),
+            datum,
             t.grid.rows,
             t.grid.cols,
             short(step_x),

@@ -21,6 +21,7 @@ use tiff::decoder::{Decoder, DecodingResult, Limits};
 use tiff::tags::Tag;
 
 use super::grid::{Grid, Samples};
+use super::tileset::ProjCrs;
 use super::{Crs, DemError, Format, Tile};
 use crate::geodesy::Datum;
 
@@ -31,6 +32,31 @@ mod key {
     pub const GEOGRAPHIC_TYPE: u16 = 2048;
     pub const GEOG_DATUM: u16 = 2050;
     pub const PROJECTED_CS_TYPE: u16 = 3072;
+    pub const PROJ_COORD_TRANS: u16 = 3075;
+    pub const VERTICAL_CS_TYPE: u16 = 4096;
+    pub const VERTICAL_DATUM: u16 = 4098;
+    pub const VERTICAL_UNITS: u16 = 4099;
+}
+
+/// A vertical CRS or datum code for people (the ones DEM products use).
+fn vertical_name(code: u16) -> String {
+    let name = match code {
+        5773 => "EGM96 height",
+        3855 => "EGM2008 height",
+        5703 => "NAVD88 height",
+        5701 => "ODN height",
+        5714 => "MSL height",
+        5171 => "EGM96 geoid",
+        1027 => "EGM2008 geoid",
+        5103 => "NAVD88",
+        4326 | 4979 | 6326 | 7030 => "WGS84 ellipsoidal height",
+        _ => "",
+    };
+    if name.is_empty() {
+        format!("EPSG:{code}")
+    } else {
+        format!("{name} (EPSG:{code})")
+    }
 }
 
 /// Read one GeoTIFF tile.
@@ -126,6 +152,24 @@ pub fn from_reader<R: std::io::Read + std::io::Seek>(
             .map(|e| e[3])
     };
     let (crs, crs_name) = crs_from_keys(path, &geokey)?;
+    let (unit_to_m, unit) = match geokey(key::VERTICAL_UNITS) {
+        None | Some(9001) => (1.0, "m"),
+        Some(9002) => (0.3048, "ft"),
+        Some(9003) => (1200.0 / 3937.0, "US survey ft"),
+        Some(9036) => (1000.0, "km"),
+        Some(u) => {
+            return Err(DemError::format(
+                path,
+                format!(
+                    "VerticalUnitsGeoKey {u} is not supported (9001 metre, 9002 foot, 9003 US survey foot)"
+                ),
+            ))
+        }
+    };
+    let vertical = geokey(key::VERTICAL_CS_TYPE)
+        .filter(|&c| c != 32767 && c != 0)
+        .or(geokey(key::VERTICAL_DATUM).filter(|&c| c != 32767 && c != 0))
+        .map(vertical_name);
     let pixel_is_point = geokey(key::RASTER_TYPE) == Some(2);
     let off = if pixel_is_point { 0.0 } else { 0.5 };
     let left = x0 + off * dx;
@@ -210,15 +254,20 @@ pub fn from_reader<R: std::io::Read + std::io::Seek>(
         crs,
         [left, top],
         [dx, dy],
-        1.0,
-        "m",
+        unit_to_m,
+        unit,
     );
     tile.detail = format!(
-        "{type_name}, {}, {crs_name}",
+        "{type_name}, {}, {crs_name}{}",
         if pixel_is_point {
             "PixelIsPoint"
         } else {
             "PixelIsArea"
+        },
+        match vertical {
+            Some(v) => format!(", heights: {v} in {unit}"),
+            None if unit != "m" => format!(", heights in {unit}"),
+            None => String::new(),
         }
     );
     Ok(tile)
@@ -237,8 +286,8 @@ fn crs_from_keys(
             "GeoKeys name no CRS (no GTModelTypeGeoKey, GeographicTypeGeoKey or ProjectedCSTypeGeoKey)",
         ));
     }
-    let supported =
-        "supported: EPSG:4326 WGS84 lat/lon, WGS84 UTM EPSG:326zz/327zz, NAD27 UTM EPSG:267zz";
+    let supported = "supported: EPSG:4326, WGS84 UTM EPSG:326zz/327zz and NAD27 UTM EPSG:267zz \
+         (own transverse Mercator), every other EPSG code proj4rs can build";
     if model == Some(1) || (model.is_none() && proj.is_some()) {
         let code = match proj {
             Some(c) => c,
@@ -264,12 +313,14 @@ fn crs_from_keys(
             )),
             32767 => Err(DemError::format(
                 path,
-                format!("unsupported CRS: user-defined projection ({supported})"),
+                format!(
+                    "unsupported CRS: user-defined projection (ProjectedCSTypeGeoKey 32767, \
+                     ProjCoordTransGeoKey {}): user-defined GeoKeys are not read; warp the file \
+                     to an EPSG coordinate system (gdalwarp -t_srs EPSG:...)",
+                    geokey(key::PROJ_COORD_TRANS).map_or("missing".to_string(), |v| v.to_string())
+                ),
             )),
-            c => Err(DemError::format(
-                path,
-                format!("unsupported CRS EPSG:{c} ({supported})"),
-            )),
+            c => epsg(path, c, "ProjectedCSTypeGeoKey", supported),
         };
     }
     if model == Some(2) || (model.is_none() && geog.is_some()) {
@@ -286,10 +337,7 @@ fn crs_from_keys(
                     geokey(key::GEOG_DATUM)
                 ),
             )),
-            Some(c) => Err(DemError::format(
-                path,
-                format!("unsupported CRS EPSG:{c} ({supported})"),
-            )),
+            Some(c) => epsg(path, c, "GeographicTypeGeoKey", supported),
             None => Err(DemError::format(
                 path,
                 "geographic GeoTIFF whose GeoKeys name no GeographicTypeGeoKey (no CRS)",
@@ -303,4 +351,18 @@ fn crs_from_keys(
             model.unwrap_or(0)
         ),
     ))
+}
+
+/// Any EPSG code through proj4rs, or a refusal naming the code and the key.
+fn epsg(path: &Path, code: u16, key: &str, supported: &str) -> Result<(Crs, String), DemError> {
+    match ProjCrs::from_epsg(code) {
+        Ok(p) => {
+            let name = format!("EPSG:{code} via proj4rs");
+            Ok((Crs::Proj(std::sync::Arc::new(p)), name))
+        }
+        Err(why) => Err(DemError::format(
+            path,
+            format!("unsupported CRS EPSG:{code} ({key}): {why} ({supported})"),
+        )),
+    }
 }

@@ -144,9 +144,12 @@ impl LocalDem {
         let min_step_deg = tiles
             .tiles()
             .iter()
-            .map(|t| match t.crs {
-                Crs::Geographic(_) => t.step[0].min(t.step[1]),
-                Crs::Utm { .. } => t.step[0].min(t.step[1]) / 111_000.0,
+            .map(|t| {
+                if t.crs.is_geographic() {
+                    t.step[0].min(t.step[1])
+                } else {
+                    t.step[0].min(t.step[1]) * t.crs.unit_m() / 111_000.0
+                }
             })
             .fold(f64::INFINITY, f64::min);
         LocalDem {

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 pub use local::{GridTerrain, HeightUnit, LocalDem};
-pub use tileset::{Crs, Format, Tile, TileSet};
+pub use tileset::{Crs, Format, ProjCrs, Tile, TileSet};
 
 /// Default largest number of posts one tile may hold: 100 million (400 MB as float32; an SRTM1
 /// tile has 13 million, a 10k x 10k GeoTIFF 100 million). Raised with the environment variable
