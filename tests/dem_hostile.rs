@@ -616,3 +616,38 @@ proptest! {
         read_fuzzed("N44W072.hgt", &mutate(src, 4096, &e, cut))?;
     }
 }
+
+/// Issue 17.3: `VerticalUnitsGeoKey` in US survey feet is converted to metres, and `dem info`
+/// names the vertical datum the file states; an unknown unit is refused naming the key.
+#[test]
+fn vertical_units_and_datum_from_geokeys() {
+    let dir = support::tempdir();
+    let p = dir.path().join("usft.tif");
+    let keys = [
+        1, 1, 0, 5, 1024, 0, 1, 2, 1025, 0, 1, 1, 2048, 0, 1, 4326, 4096, 0, 1, 5703, 4099, 0, 1,
+        9003,
+    ];
+    let posts: Vec<i16> = (0..16).map(|i| 3937 + i).collect();
+    let tie = [0.0, 0.0, 0.0, 10.0, 40.0, 0.0];
+    write_i16_tif(&p, 4, 4, &posts, tie, [0.1, 0.1, 0.0], &keys, None);
+    let out = support::run(&["dem", "info", &s(&p)]);
+    let text = support::stdout(&out);
+    assert_eq!(out.status.code(), Some(0), "{}", support::stderr(&out));
+    assert!(
+        text.contains("heights: NAVD88 height (EPSG:5703) in US survey ft"),
+        "{text}"
+    );
+    // The north-west post centre: 3937 US survey feet = 1200 m.
+    let set = TileSet::open_path(&p).unwrap();
+    let v = set.elevation(39.95, 10.05).unwrap();
+    assert!((v - 1200.0).abs() < 1e-9, "{v}");
+    let mut bad = keys;
+    bad[23] = 9999;
+    let p2 = dir.path().join("badunit.tif");
+    write_i16_tif(&p2, 4, 4, &posts, tie, [0.1, 0.1, 0.0], &bad, None);
+    assert_refused(
+        &support::run(&["dem", "info", &s(&p2)]),
+        &p2,
+        &["VerticalUnitsGeoKey 9999"],
+    );
+}
