@@ -168,6 +168,11 @@ fn projected_tiles_agree_with_gdal_in_eleven_crs() {
                     continue;
                 }
                 let ix = t.index_of_geo(la, lo);
+                let exact = t.exact_index_of_geo(la, lo);
+                assert!(
+                    (ix[0] - exact[0]).abs().max((ix[1] - exact[1]).abs()) < 1e-4,
+                    "EPSG:{code}: fast mapping {ix:?} vs exact {exact:?}"
+                );
                 let (lo_p, hi_p) = t.grid.cell_range(ix[0], ix[1]).unwrap();
                 assert!(
                     g >= lo_p - 1e-3 && g <= hi_p + 1e-3 && v >= lo_p - 1e-6 && v <= hi_p + 1e-6,
@@ -229,7 +234,8 @@ fn projected_tiles_agree_with_gdal_in_eleven_crs() {
                 "EPSG:{code}: coordinates differ from gdaltransform by {worst_deg:e} deg"
             );
             eprintln!(
-                "EPSG:{code}: {compared} heights within the cell range (worst {:.0}% of it), coordinates within {worst_deg:.1e} deg of gdaltransform",
+                "EPSG:{code} (fast mapping: {}): {compared} heights within the cell range (worst {:.0}% of it), coordinates within {worst_deg:.1e} deg of gdaltransform",
+                t.has_fast_mapping(),
                 100.0 * worst
             );
             codes_done.push(code);

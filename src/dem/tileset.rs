@@ -244,6 +244,100 @@ pub struct Tile {
     /// Warnings about the tile's content (implausible posts), for `dem info` and stderr.
     pub notes: Vec<String>,
     inv_step: [f64; 2],
+    geo_lattice: Option<std::sync::Arc<GeoLattice>>,
+}
+
+/// The lat/lon -> fractional index map of a proj4rs tile, interpolated bilinearly on a
+/// 256 x 256 lattice over the tile's extent (exact at the nodes). Built only when the
+/// interpolation stays within [`GeoLattice::TOLERANCE`] index units of the exact map at checked
+/// cell centres; otherwise every query is projected exactly.
+#[derive(Debug)]
+struct GeoLattice {
+    south: f64,
+    west: f64,
+    inv_dlat: f64,
+    inv_dlon: f64,
+    n: usize,
+    nodes: Vec<[f64; 2]>,
+}
+
+impl GeoLattice {
+    const N: usize = 256;
+    /// 1e-4 of a post spacing (9 mm on 90 m posts).
+    const TOLERANCE: f64 = 1e-4;
+
+    fn build(t: &Tile) -> Option<GeoLattice> {
+        let e = t.extent();
+        let (plat, plon) = (0.01 * (e.north - e.south), 0.01 * (e.east - e.west));
+        let (south, north) = (e.south - plat, e.north + plat);
+        let (west, east) = (e.west - plon, e.east + plon);
+        if !(south.is_finite() && north.is_finite() && west.is_finite() && east.is_finite())
+            || north <= south
+            || east <= west
+        {
+            return None;
+        }
+        let n = Self::N;
+        let (dlat, dlon) = ((north - south) / n as f64, (east - west) / n as f64);
+        let mut nodes = Vec::with_capacity((n + 1) * (n + 1));
+        for r in 0..=n {
+            for c in 0..=n {
+                let ix = t.exact_index_of_geo(south + r as f64 * dlat, west + c as f64 * dlon);
+                if !(ix[0].is_finite() && ix[1].is_finite()) {
+                    return None;
+                }
+                nodes.push(ix);
+            }
+        }
+        let l = GeoLattice {
+            south,
+            west,
+            inv_dlat: 1.0 / dlat,
+            inv_dlon: 1.0 / dlon,
+            n,
+            nodes,
+        };
+        for r in (0..n).step_by(3) {
+            for c in (0..n).step_by(3) {
+                let (lat, lon) = (
+                    south + (r as f64 + 0.5) * dlat,
+                    west + (c as f64 + 0.5) * dlon,
+                );
+                let exact = t.exact_index_of_geo(lat, lon);
+                let got = l.index(lat, lon)?;
+                if (got[0] - exact[0]).abs().max((got[1] - exact[1]).abs()) > Self::TOLERANCE {
+                    return None;
+                }
+            }
+        }
+        Some(l)
+    }
+
+    #[inline]
+    fn index(&self, lat: f64, lon: f64) -> Option<[f64; 2]> {
+        let u = (lon - self.west) * self.inv_dlon;
+        let v = (lat - self.south) * self.inv_dlat;
+        let nf = self.n as f64;
+        if !(u >= 0.0 && v >= 0.0 && u < nf && v < nf) {
+            return None;
+        }
+        let (c, r) = (u as usize, v as usize);
+        let (fx, fy) = (u - c as f64, v - r as f64);
+        let w = self.n + 1;
+        let i = r * w + c;
+        let (a, b, cc, d) = (
+            self.nodes[i],
+            self.nodes[i + 1],
+            self.nodes[i + w],
+            self.nodes[i + w + 1],
+        );
+        let lerp = |k: usize| {
+            let lo = a[k] + fx * (b[k] - a[k]);
+            let hi = cc[k] + fx * (d[k] - cc[k]);
+            lo + fy * (hi - lo)
+        };
+        Some([lerp(0), lerp(1)])
+    }
 }
 
 impl Tile {
@@ -260,7 +354,7 @@ impl Tile {
         unit: &'static str,
     ) -> Tile {
         let stats = grid.stats();
-        Tile {
+        let mut t = Tile {
             path: path.to_path_buf(),
             format,
             inner: [0, grid.rows - 1, 0, grid.cols - 1],
@@ -275,7 +369,12 @@ impl Tile {
             stats,
             notes: Vec::new(),
             inv_step: [1.0 / step[0], 1.0 / step[1]],
+            geo_lattice: None,
+        };
+        if matches!(t.crs, Crs::Proj(_)) {
+            t.geo_lattice = GeoLattice::build(&t).map(std::sync::Arc::new);
         }
+        t
     }
 
     /// The checks every reader's tile passes before it is used (see the README's DEM section):
@@ -373,7 +472,9 @@ impl Tile {
         ]
     }
 
-    /// Fractional `[col, row]` index of a WGS84 position.
+    /// Fractional `[col, row]` index of a WGS84 position. For proj4rs tiles, interpolated on
+    /// a lattice that is exact at its nodes and checked to within 1e-4 of a post spacing at
+    /// build (else projected exactly); [`Tile::exact_index_of_geo`] always projects.
     #[inline]
     pub fn index_of_geo(&self, lat: f64, lon: f64) -> [f64; 2] {
         match &self.crs {
@@ -388,10 +489,30 @@ impl Tile {
                 self.index_of_native(e, n)
             }
             Crs::Proj(p) => {
+                if let Some(ix) = self.geo_lattice.as_ref().and_then(|l| l.index(lat, lon)) {
+                    return ix;
+                }
                 let (x, y) = p.forward(lat, lon);
                 self.index_of_native(x, y)
             }
         }
+    }
+
+    /// [`Tile::index_of_geo`] through the exact projection (never the interpolated lattice).
+    pub fn exact_index_of_geo(&self, lat: f64, lon: f64) -> [f64; 2] {
+        match &self.crs {
+            Crs::Proj(p) => {
+                let (x, y) = p.forward(lat, lon);
+                self.index_of_native(x, y)
+            }
+            _ => self.index_of_geo(lat, lon),
+        }
+    }
+
+    /// True when lat/lon -> index is interpolated on a lattice (proj4rs tiles whose lattice
+    /// passed its check; see the README's DEM section).
+    pub fn has_fast_mapping(&self) -> bool {
+        self.geo_lattice.is_some()
     }
 
     /// WGS84 `(lat, lon)` of a fractional `[col, row]` index.
