@@ -4,6 +4,8 @@ mod support;
 
 mod app_output;
 mod cli_basics;
+mod dem_gdal;
+mod dem_hostile;
 mod dem_readers;
 mod experiment;
 mod link_transfer;
