@@ -12,7 +12,7 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use mavlink::dialects::common::*;
+use mavlink::dialects::ardupilotmega::*;
 use mavlink::{AsyncConnectable, AsyncMavConnection, MavHeader, UdpConfig, UdpMode};
 use rand::{Rng, SeedableRng};
 use serde_json::Value;
@@ -723,7 +723,10 @@ fn cli_clear_without_a_vehicle_times_out_with_exit_7() {
 /// Behaviour of the hand-written fake vehicle.
 #[derive(Clone, Default)]
 struct FakeCfg {
-    /// Heartbeat as ArduPilot (seq 0 = home) instead of PX4.
+    /// Heartbeat and behave as ArduPilot instead of PX4: seq 0 = home, items stored as
+    /// `ap_store` / `ap_store_rally` say (refusing what `sanity_check_params` refuses), items
+    /// outside a transfer answered with MAV_MISSION_ERROR and out-of-sequence ones with
+    /// INVALID_SEQUENCE, requests beyond the list with MAV_MISSION_ERROR.
     ardupilot: bool,
     /// Ask with the legacy MISSION_REQUEST.
     legacy: bool,
@@ -741,6 +744,25 @@ struct FakeCfg {
     signing: Option<[u8; 32]>,
     /// On the first upload, stop answering after this many items.
     stall_once_after: Option<usize>,
+    /// The heartbeat says fixed wing (ArduPlane) instead of a quadrotor.
+    plane: bool,
+    /// After the final ACCEPTED, also send the ERROR ack a late duplicate item draws.
+    late_error_after_accept: bool,
+    /// Lose the first final ACCEPTED and send only the ERROR ack of a late duplicate.
+    late_error_instead_once: bool,
+    /// Refuse counts above this with NO_SPACE and "Only N items are supported" (ArduPilot).
+    max_items: Option<u16>,
+    /// Before every heartbeat and every reply, send an ardupilotmega-only message (MEMINFO)
+    /// whose payload holds 0xFD followed by what reads as a 200-byte MAVLink 2 header.
+    fd_noise: bool,
+    /// Acknowledge MISSION_CLEAR_ALL but keep the mission.
+    keep_on_clear: bool,
+    /// Also heartbeat as a camera (component 100, MAV_TYPE_CAMERA, MAV_AUTOPILOT_INVALID), first.
+    camera: bool,
+    /// Send only the camera's heartbeat (no autopilot).
+    camera_only: bool,
+    /// Listen on TCP (`tcpout:` URL) instead of UDP.
+    tcp: bool,
 }
 
 #[derive(Default)]
@@ -753,6 +775,10 @@ struct FakeState {
     counts: usize,
     completed: usize,
     gcs_heartbeats: usize,
+    /// Error acks sent for items (late or refused).
+    item_nacks: usize,
+    /// Most MISSION_REQUEST_INT received within 2 ms of each other (a download window).
+    max_burst: usize,
 }
 
 impl FakeState {
@@ -765,20 +791,205 @@ impl FakeState {
     }
 }
 
-/// Start the fake vehicle on 127.0.0.1:<ephemeral>; returns its `udpout:` URL and state.
-async fn fake_vehicle(cfg: FakeCfg) -> (String, Arc<Mutex<FakeState>>) {
-    let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    let port = sock.local_addr().unwrap().port();
-    let mut conn = UdpConfig::from_socket(sock, UdpMode::Udpin)
-        .unwrap()
-        .connect_async::<MavMessage>()
-        .await
-        .unwrap();
-    if let Some(k) = cfg.signing {
-        conn.setup_signing(Some(mavlink::SigningConfig::new(k, 1, true, false)));
+/// What ArduPilot stores of one mission item and reads back, written from its source
+/// independently of terraplan's table (libraries/AP_Mission/AP_Mission.cpp:
+/// `sanity_check_params`, `mavlink_int_to_mission_cmd`, `mission_cmd_to_mavlink_int`;
+/// GCS_MAVLink/MissionItemProtocol_Waypoints.cpp `get_item`, which sets autocontinue to 1; the
+/// packet starts zeroed in `MissionItemProtocol::handle_mission_request_int`).
+#[allow(deprecated)]
+fn ap_store(
+    p: &MISSION_ITEM_INT_DATA,
+    plane: bool,
+) -> Result<MISSION_ITEM_INT_DATA, MavMissionResult> {
+    use MavMissionResult::*;
+    let cmd = p.command as u32;
+    // sanity_check_params: NaN allowed in param4 of 16/21/22/84 and params 3-4 of 85.
+    let nan_ok =
+        |i: usize| (i == 3 && matches!(cmd, 16 | 21 | 22 | 84 | 85)) || (i == 2 && cmd == 85);
+    let ps = [p.param1, p.param2, p.param3, p.param4];
+    let errs = [
+        MAV_MISSION_INVALID_PARAM1,
+        MAV_MISSION_INVALID_PARAM2,
+        MAV_MISSION_INVALID_PARAM3,
+        MAV_MISSION_INVALID_PARAM4,
+    ];
+    for i in 0..4 {
+        if ps[i].is_infinite() || (ps[i].is_nan() && !nan_ok(i)) {
+            return Err(errs[i]);
+        }
     }
-    let conn = Arc::new(conn);
+    let mut out = MISSION_ITEM_INT_DATA {
+        param1: 0.0,
+        param2: 0.0,
+        param3: 0.0,
+        param4: 0.0,
+        x: 0,
+        y: 0,
+        z: 0.0,
+        seq: p.seq,
+        command: p.command,
+        target_system: 255,
+        target_component: 190,
+        frame: MavFrame::MAV_FRAME_GLOBAL,
+        current: 0,
+        autocontinue: 1,
+        mission_type: p.mission_type,
+    };
+    // C's float -> uint16_t / int16_t / uint8_t / int8_t conversions truncate.
+    let u16c = |v: f32| v.trunc().clamp(0.0, 65535.0);
+    let location = match cmd {
+        16 => {
+            if plane {
+                out.param2 = p.param2.trunc().clamp(0.0, 255.0);
+                out.param3 = p.param3.trunc().clamp(0.0, 255.0);
+            } else {
+                out.param1 = u16c(p.param1);
+            }
+            true
+        }
+        20 => false,
+        21 => {
+            out.param1 = u16c(p.param1);
+            // loiter_ccw = is_negative(param4); read back as loiter_ccw ? -1 : 1.
+            out.param4 = if p.param4 < 0.0 { -1.0 } else { 1.0 };
+            true
+        }
+        22 | 82 => {
+            out.param1 = u16c(p.param1);
+            true
+        }
+        177 => {
+            out.param1 = u16c(p.param1);
+            out.param2 = p.param2.trunc();
+            false
+        }
+        178 => {
+            out.param1 = p.param1.trunc();
+            out.param2 = p.param2;
+            out.param3 = p.param3.trunc();
+            false
+        }
+        _ => return Err(MAV_MISSION_UNSUPPORTED),
+    };
+    if location {
+        if p.x.unsigned_abs() > 900_000_000 {
+            return Err(MAV_MISSION_INVALID_PARAM5_X);
+        }
+        if p.y.unsigned_abs() > 1_800_000_000 {
+            return Err(MAV_MISSION_INVALID_PARAM6_Y);
+        }
+        if p.z.is_nan() || p.z.abs() >= 83000.0 {
+            return Err(MAV_MISSION_INVALID_PARAM7);
+        }
+        out.x = p.x;
+        out.y = p.y;
+        // location.alt = packet.z * 100.0f (int32 cm); read back as alt / 100.0f.
+        let cm = (p.z * 100.0) as i32;
+        out.z = cm as f32 / 100.0;
+        out.frame = match p.frame {
+            MavFrame::MAV_FRAME_MISSION
+            | MavFrame::MAV_FRAME_GLOBAL
+            | MavFrame::MAV_FRAME_GLOBAL_INT => MavFrame::MAV_FRAME_GLOBAL,
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT => {
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+            }
+            MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT => {
+                MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT
+            }
+            _ => return Err(MAV_MISSION_UNSUPPORTED_FRAME),
+        };
+    }
+    Ok(out)
+}
+
+/// ArduPilot's rally storage (GCS_MAVLink/MissionItemProtocol_Rally.cpp): relative frames only,
+/// altitude an int16 of metres, read back with frame GLOBAL_RELATIVE_ALT and nothing else.
+#[allow(deprecated)]
+fn ap_store_rally(p: &MISSION_ITEM_INT_DATA) -> Result<MISSION_ITEM_INT_DATA, MavMissionResult> {
+    use MavMissionResult::*;
+    if p.command != MavCmd::MAV_CMD_NAV_RALLY_POINT {
+        return Err(MAV_MISSION_UNSUPPORTED);
+    }
+    if !matches!(
+        p.frame,
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    ) {
+        return Err(MAV_MISSION_UNSUPPORTED_FRAME);
+    }
+    if p.z < i16::MIN as f32 || p.z > i16::MAX as f32 {
+        return Err(MAV_MISSION_INVALID_PARAM7);
+    }
+    Ok(MISSION_ITEM_INT_DATA {
+        param1: 0.0,
+        param2: 0.0,
+        param3: 0.0,
+        param4: 0.0,
+        x: p.x,
+        y: p.y,
+        z: (p.z as i16) as f32,
+        seq: p.seq,
+        command: p.command,
+        target_system: 255,
+        target_component: 190,
+        frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        current: 0,
+        autocontinue: 0,
+        mission_type: p.mission_type,
+    })
+}
+
+/// An ardupilotmega-only message (MEMINFO, id 152, not in common) whose payload is
+/// `FD C8 00 01`: a parser that does not know the message skips its marker, takes the 0xFD in
+/// the payload for a MAVLink 2 frame of 200 bytes and waits for them.
+fn fd_noise() -> MavMessage {
+    MavMessage::MEMINFO(MEMINFO_DATA {
+        brkval: 0xC8FD,
+        freemem: 0x0100,
+        freemem32: 0,
+    })
+}
+
+/// Start the fake vehicle on 127.0.0.1:<ephemeral>; returns its `udpout:` (or `tcpout:`) URL
+/// and state.
+async fn fake_vehicle(cfg: FakeCfg) -> (String, Arc<Mutex<FakeState>>) {
     let state: Arc<Mutex<FakeState>> = Arc::default();
+    let (url, conn_fut): (
+        String,
+        std::pin::Pin<Box<dyn std::future::Future<Output = _> + Send>>,
+    ) = if cfg.tcp {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = l.local_addr().unwrap().port();
+        let c = mavlink::TcpConfig::from_listener(l).unwrap();
+        (
+            format!("tcpout:127.0.0.1:{port}"),
+            Box::pin(async move { c.connect_async::<MavMessage>().await.unwrap() }),
+        )
+    } else {
+        let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let port = sock.local_addr().unwrap().port();
+        let c = UdpConfig::from_socket(sock, UdpMode::Udpin).unwrap();
+        (
+            format!("udpout:127.0.0.1:{port}"),
+            Box::pin(async move { c.connect_async::<MavMessage>().await.unwrap() }),
+        )
+    };
+    let st = state.clone();
+    tokio::spawn(async move {
+        let mut conn = conn_fut.await;
+        if let Some(k) = cfg.signing {
+            conn.setup_signing(Some(mavlink::SigningConfig::new(k, 1, true, false)));
+        }
+        run_fake(Arc::new(conn), cfg, st).await
+    });
+    (url, state)
+}
+
+async fn run_fake(
+    conn: Arc<mavlink::AsyncConnection<MavMessage>>,
+    cfg: FakeCfg,
+    st: Arc<Mutex<FakeState>>,
+) {
     let me = MavHeader {
         system_id: 1,
         component_id: 1,
@@ -789,10 +1000,15 @@ async fn fake_vehicle(cfg: FakeCfg) -> (String, Arc<Mutex<FakeState>>) {
         component_id: 1,
         sequence: 0,
     };
-    let hb = |ap| {
+    let camera = MavHeader {
+        system_id: 1,
+        component_id: 100,
+        sequence: 0,
+    };
+    let hb = |ap, t| {
         MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode: 0,
-            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            mavtype: t,
             autopilot: ap,
             base_mode: MavModeFlag::empty(),
             system_status: MavState::MAV_STATE_STANDBY,
@@ -803,146 +1019,248 @@ async fn fake_vehicle(cfg: FakeCfg) -> (String, Arc<Mutex<FakeState>>) {
         let (conn, cfg) = (conn.clone(), cfg.clone());
         tokio::spawn(async move {
             loop {
+                if cfg.camera || cfg.camera_only {
+                    let cam = hb(
+                        MavAutopilot::MAV_AUTOPILOT_INVALID,
+                        MavType::MAV_TYPE_CAMERA,
+                    );
+                    let _ = conn.send(&camera, &cam).await;
+                }
                 if cfg.intruder {
                     let _ = conn
-                        .send(&intruder, &hb(MavAutopilot::MAV_AUTOPILOT_PX4))
+                        .send(
+                            &intruder,
+                            &hb(MavAutopilot::MAV_AUTOPILOT_PX4, MavType::MAV_TYPE_QUADROTOR),
+                        )
                         .await;
+                }
+                if cfg.fd_noise {
+                    let _ = conn.send(&me, &fd_noise()).await;
                 }
                 let ap = if cfg.ardupilot {
                     MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
                 } else {
                     MavAutopilot::MAV_AUTOPILOT_PX4
                 };
-                let _ = conn.send(&me, &hb(ap)).await;
+                let t = if cfg.plane {
+                    MavType::MAV_TYPE_FIXED_WING
+                } else {
+                    MavType::MAV_TYPE_QUADROTOR
+                };
+                if !cfg.camera_only {
+                    let _ = conn.send(&me, &hb(ap, t)).await;
+                }
                 tokio::time::sleep(Duration::from_millis(200)).await;
             }
         });
     }
-    let st = state.clone();
-    tokio::spawn(async move {
-        let start = Instant::now();
-        let mut receiving: Option<(MavMissionType, u16, Vec<MISSION_ITEM_INT_DATA>)> = None;
-        let mut stalled = false;
-        let ack = |r, mt| {
-            MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+    let start = Instant::now();
+    let mut receiving: Option<(MavMissionType, u16, Vec<MISSION_ITEM_INT_DATA>)> = None;
+    let mut stalled = false;
+    let mut lost_accept = false;
+    let ack = |r, mt| {
+        MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: 255,
+            target_component: 190,
+            mavtype: r,
+            mission_type: mt,
+            opaque_id: 0,
+        })
+    };
+    #[allow(deprecated)]
+    let request = |seq: u16, legacy: bool, mt| {
+        if legacy {
+            MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+                seq,
                 target_system: 255,
                 target_component: 190,
-                mavtype: r,
                 mission_type: mt,
-                opaque_id: 0,
             })
-        };
-        #[allow(deprecated)]
-        let request = |seq: u16, legacy: bool, mt| {
-            if legacy {
-                MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
-                    seq,
-                    target_system: 255,
-                    target_component: 190,
-                    mission_type: mt,
-                })
-            } else {
-                MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-                    seq,
-                    target_system: 255,
-                    target_component: 190,
-                    mission_type: mt,
-                })
+        } else {
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq,
+                target_system: 255,
+                target_component: 190,
+                mission_type: mt,
+            })
+        }
+    };
+    let ok = MavMissionResult::MAV_MISSION_ACCEPTED;
+    let ap_model = cfg.ardupilot;
+    let mut last_request_at: Option<Instant> = None;
+    let mut burst = 0usize;
+    while let Ok((h, msg)) = conn.recv().await {
+        let mut reply = vec![];
+        match msg {
+            MavMessage::HEARTBEAT(_) if h.system_id == 255 => {
+                st.lock().unwrap().gcs_heartbeats += 1
             }
-        };
-        let ok = MavMissionResult::MAV_MISSION_ACCEPTED;
-        while let Ok((h, msg)) = conn.recv().await {
-            let mut reply = vec![];
-            match msg {
-                MavMessage::HEARTBEAT(_) if h.system_id == 255 => {
-                    st.lock().unwrap().gcs_heartbeats += 1
+            MavMessage::MISSION_COUNT(c) => {
+                st.lock().unwrap().counts += 1;
+                let mt = c.mission_type;
+                if let Some(r) = cfg.nack {
+                    reply.push(ack(r, mt));
+                } else if cfg.max_items.is_some_and(|m| c.count > m) {
+                    // MissionItemProtocol::handle_mission_count: NO_SPACE, then the text.
+                    reply.push(ack(MavMissionResult::MAV_MISSION_NO_SPACE, mt));
+                    let n = cfg.max_items.unwrap();
+                    reply.push(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                        severity: MavSeverity::MAV_SEVERITY_WARNING,
+                        text: format!("Only {n} items are supported").as_str().into(),
+                        id: 0,
+                        chunk_seq: 0,
+                    }));
+                } else if start.elapsed() < cfg.no_space_for {
+                    reply.push(ack(MavMissionResult::MAV_MISSION_NO_SPACE, mt));
+                } else if c.count == 0 {
+                    st.lock().unwrap().list(mt).clear();
+                    reply.push(ack(ok, mt));
+                } else {
+                    receiving = Some((mt, c.count, vec![]));
+                    reply.push(request(0, cfg.legacy, mt));
                 }
-                MavMessage::MISSION_COUNT(c) => {
-                    st.lock().unwrap().counts += 1;
-                    let mt = c.mission_type;
-                    if let Some(r) = cfg.nack {
-                        reply.push(ack(r, mt));
-                    } else if start.elapsed() < cfg.no_space_for {
-                        reply.push(ack(MavMissionResult::MAV_MISSION_NO_SPACE, mt));
-                    } else if c.count == 0 {
-                        st.lock().unwrap().list(mt).clear();
-                        reply.push(ack(ok, mt));
-                    } else {
-                        receiving = Some((mt, c.count, vec![]));
-                        reply.push(request(0, cfg.legacy, mt));
-                    }
-                }
-                #[allow(deprecated)]
-                MavMessage::MISSION_ITEM(_) => st.lock().unwrap().float_items += 1,
-                MavMessage::MISSION_ITEM_INT(i) => {
-                    if let Some((mt, n, v)) = &mut receiving {
+            }
+            #[allow(deprecated)]
+            MavMessage::MISSION_ITEM(_) => st.lock().unwrap().float_items += 1,
+            MavMessage::MISSION_ITEM_INT(i) => {
+                match &mut receiving {
+                    Some((mt, n, v)) if i.mission_type == *mt && i.seq as usize == v.len() => {
                         let mt = *mt;
-                        if i.seq as usize == v.len() && i.mission_type == mt {
-                            v.push(i);
-                            if cfg.stall_once_after == Some(v.len()) && !stalled {
-                                // The vehicle silently gives up mid-way (once).
-                                stalled = true;
+                        let stored = if !ap_model {
+                            Ok(i.clone())
+                        } else if mt == MavMissionType::MAV_MISSION_TYPE_RALLY {
+                            ap_store_rally(&i)
+                        } else if mt == MavMissionType::MAV_MISSION_TYPE_MISSION {
+                            ap_store(&i, cfg.plane)
+                        } else {
+                            Ok(i.clone())
+                        };
+                        match stored {
+                            Err(r) => {
+                                // The item is refused: error ack, the transfer ends.
+                                st.lock().unwrap().item_nacks += 1;
+                                reply.push(ack(r, mt));
                                 receiving = None;
-                            } else if v.len() == *n as usize {
-                                let mut s = st.lock().unwrap();
-                                *s.list(mt) = std::mem::take(v);
-                                s.completed += 1;
-                                if cfg.ardupilot && mt == MavMissionType::MAV_MISSION_TYPE_MISSION {
-                                    // ArduPilot replaces seq 0 with its own home.
-                                    s.held[0].x = 401_000_000;
-                                    s.held[0].y = -1_050_000_000;
+                            }
+                            Ok(it) => {
+                                v.push(it);
+                                if cfg.stall_once_after == Some(v.len()) && !stalled {
+                                    // The vehicle silently gives up mid-way (once).
+                                    stalled = true;
+                                    receiving = None;
+                                } else if v.len() == *n as usize {
+                                    let mut s = st.lock().unwrap();
+                                    *s.list(mt) = std::mem::take(v);
+                                    s.completed += 1;
+                                    if cfg.ardupilot
+                                        && mt == MavMissionType::MAV_MISSION_TYPE_MISSION
+                                    {
+                                        // ArduPilot replaces seq 0 with its own home.
+                                        s.held[0].x = 401_000_000;
+                                        s.held[0].y = -1_050_000_000;
+                                    }
+                                    receiving = None;
+                                    let err = MavMissionResult::MAV_MISSION_ERROR;
+                                    if cfg.late_error_instead_once && !lost_accept {
+                                        lost_accept = true;
+                                        reply.push(ack(err, mt));
+                                    } else {
+                                        reply.push(ack(ok, mt));
+                                        if cfg.late_error_after_accept {
+                                            reply.push(ack(err, mt));
+                                        }
+                                    }
+                                } else {
+                                    reply.push(request(v.len() as u16, cfg.legacy, mt));
                                 }
-                                receiving = None;
-                                reply.push(ack(ok, mt));
-                            } else {
-                                reply.push(request(v.len() as u16, cfg.legacy, mt));
                             }
                         }
                     }
-                    if cfg.intruder {
-                        let mt = MavMissionType::MAV_MISSION_TYPE_MISSION;
-                        let _ = conn.send(&intruder, &request(0, false, mt)).await;
-                        let _ = conn
-                            .send(&intruder, &ack(MavMissionResult::MAV_MISSION_DENIED, mt))
-                            .await;
+                    Some((mt, _, _)) if cfg.ardupilot => {
+                        // MissionItemProtocol::handle_mission_item: seq != request_i.
+                        let mt = *mt;
+                        st.lock().unwrap().item_nacks += 1;
+                        reply.push(ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, mt));
                     }
+                    None if cfg.ardupilot => {
+                        // GCS_MAVLINK::handle_mission_item: not receiving.
+                        st.lock().unwrap().item_nacks += 1;
+                        reply.push(ack(MavMissionResult::MAV_MISSION_ERROR, i.mission_type));
+                    }
+                    _ => {}
                 }
-                MavMessage::MISSION_REQUEST_LIST(r) => {
-                    let real = st.lock().unwrap().list(r.mission_type).len() as u16;
-                    reply.push(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-                        count: cfg.fake_count.unwrap_or(real),
-                        target_system: 255,
-                        target_component: 190,
-                        mission_type: r.mission_type,
-                        opaque_id: 0,
-                    }));
+                if cfg.intruder {
+                    let mt = MavMissionType::MAV_MISSION_TYPE_MISSION;
+                    let _ = conn.send(&intruder, &request(0, false, mt)).await;
+                    let _ = conn
+                        .send(&intruder, &ack(MavMissionResult::MAV_MISSION_DENIED, mt))
+                        .await;
                 }
-                MavMessage::MISSION_REQUEST_INT(r) => {
-                    let it = st
-                        .lock()
-                        .unwrap()
-                        .list(r.mission_type)
-                        .get(r.seq as usize)
-                        .cloned();
-                    if let Some(mut it) = it {
+            }
+            MavMessage::MISSION_REQUEST_LIST(r) => {
+                let real = st.lock().unwrap().list(r.mission_type).len() as u16;
+                reply.push(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                    count: cfg.fake_count.unwrap_or(real),
+                    target_system: 255,
+                    target_component: 190,
+                    mission_type: r.mission_type,
+                    opaque_id: 0,
+                }));
+            }
+            MavMessage::MISSION_REQUEST_INT(r) => {
+                // Requests arriving within 2 ms of each other count as one burst (a window).
+                let now = Instant::now();
+                if last_request_at.is_some_and(|t| now - t < Duration::from_millis(2)) {
+                    burst += 1;
+                } else {
+                    burst = 1;
+                }
+                last_request_at = Some(now);
+                {
+                    let mut s = st.lock().unwrap();
+                    s.max_burst = s.max_burst.max(burst);
+                }
+                let it = st
+                    .lock()
+                    .unwrap()
+                    .list(r.mission_type)
+                    .get(r.seq as usize)
+                    .cloned();
+                match it {
+                    Some(mut it) => {
                         if cfg.alter_download {
                             it.z += 1.0;
                         }
                         reply.push(MavMessage::MISSION_ITEM_INT(it));
                     }
+                    None if cfg.ardupilot => {
+                        reply.push(ack(MavMissionResult::MAV_MISSION_ERROR, r.mission_type))
+                    }
+                    None => {}
                 }
-                MavMessage::MISSION_CLEAR_ALL(c) => {
-                    st.lock().unwrap().list(c.mission_type).clear();
-                    reply.push(ack(ok, c.mission_type));
+            }
+            MavMessage::MISSION_CLEAR_ALL(c) => {
+                if !cfg.keep_on_clear {
+                    let mut s = st.lock().unwrap();
+                    let l = s.list(c.mission_type);
+                    if cfg.ardupilot && c.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION {
+                        // AP_Mission::clear keeps the home row.
+                        l.truncate(1);
+                    } else {
+                        l.clear();
+                    }
                 }
-                _ => {}
+                reply.push(ack(ok, c.mission_type));
             }
-            for m in reply {
-                let _ = conn.send(&me, &m).await;
-            }
+            _ => {}
         }
-    });
-    (format!("udpout:127.0.0.1:{port}"), state)
+        for m in reply {
+            if cfg.fd_noise {
+                let _ = conn.send(&me, &fd_noise()).await;
+            }
+            let _ = conn.send(&me, &m).await;
+        }
+    }
 }
 
 fn held_as_mission(st: &Arc<Mutex<FakeState>>, fw: Firmware) -> Mission {
@@ -1588,4 +1906,515 @@ fn a_silent_serial_line_asks_about_the_baud_rate() {
         err.contains("no autopilot heartbeat") && err.contains("baud rate"),
         "{err}"
     );
+}
+
+// ------------------------------------------------------------------ ArduPilot as its source says
+
+/// A fake ArduCopter that stores items as `AP_Mission` does (see `ap_store`).
+fn ardupilot_store() -> FakeCfg {
+    FakeCfg {
+        ardupilot: true,
+        legacy: true,
+        ..FakeCfg::default()
+    }
+}
+
+fn golden(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+/// Issue 18.1: what `terraplan plan` writes for a copter (the golden rmnp-seed7 outputs: a
+/// takeoff, 224 waypoints and a NAV_LAND whose yaw is NaN) uploads and verifies, exit 0, on a
+/// vehicle that stores it as ArduPilot does (NaN yaw of NAV_LAND read back as +1, dropped
+/// params 0, centimetre altitudes), over UDP and TCP, from both file formats.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn planned_copter_missions_verify_on_a_vehicle_that_stores_like_ardupilot() {
+    let dir = support::tempdir();
+    if !mission_files_built(dir.path()) {
+        return;
+    }
+    for (file, tcp) in [
+        ("rmnp-seed7-mission.plan", false),
+        ("rmnp-seed7-mission.plan", true),
+        ("rmnp-seed7-mission.waypoints", false),
+        ("rmnp-seed7-mission.waypoints", true),
+    ] {
+        let (url, st) = fake_vehicle(FakeCfg {
+            tcp,
+            ..ardupilot_store()
+        })
+        .await;
+        let out = run_cli(vec![
+            "upload".into(),
+            golden(file),
+            "--url".into(),
+            url.clone(),
+        ])
+        .await;
+        assert!(
+            out.status.success(),
+            "{file} over {url}: {}",
+            support::stderr(&out)
+        );
+        assert!(
+            support::stdout(&out).starts_with("verified: 226 mission items"),
+            "{}",
+            support::stdout(&out)
+        );
+        let s = st.lock().unwrap();
+        assert_eq!(s.item_nacks, 0, "ArduPilot refused nothing");
+        let land = s.held.last().unwrap();
+        assert_eq!(land.command, MavCmd::MAV_CMD_NAV_LAND);
+        assert_eq!(land.param4, 1.0, "the vehicle holds yaw +1, not NaN");
+    }
+}
+
+/// The fake's model really changes what it holds, and a vehicle that keeps something else than
+/// ArduPilot would (here: 1 m higher) still fails verification.
+#[tokio::test]
+async fn the_ardupilot_model_is_not_a_pass_through_and_a_real_change_still_fails() {
+    let (url, _st) = fake_vehicle(FakeCfg {
+        alter_download: true,
+        ..ardupilot_store()
+    })
+    .await;
+    let mut m = survey(5);
+    m.items[2].params[0] = 3.7; // hold 3.7 s: ArduCopter keeps 3
+    let e = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .unwrap_err();
+    assert!(matches!(e, LinkError::Verify { .. }), "{e}");
+    assert_eq!(e.exit(), terraplan::error::Exit::VerifyFailed);
+
+    let (url, st) = fake_vehicle(ardupilot_store()).await;
+    let r = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .expect("hold 3.7 s is held as 3 s, which ArduPilot flies");
+    assert_eq!(r.verified, vec![(MissionKind::Mission, 5)]);
+    assert_eq!(st.lock().unwrap().held[3].param1, 3.0);
+}
+
+/// What ArduPilot would refuse (NaN in a kept param) is refused before anything is sent.
+#[tokio::test]
+async fn what_ardupilot_would_refuse_is_refused_before_sending() {
+    let (url, st) = fake_vehicle(ardupilot_store()).await;
+    let mut m = survey(5);
+    m.items[1].params[0] = f64::NAN; // NAV_WAYPOINT hold time: sanity_check_params refuses
+    let e = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .unwrap_err();
+    assert_eq!(e.exit(), terraplan::error::Exit::BadInput, "{e}");
+    assert!(e.to_string().contains("param1"), "{e}");
+    assert_eq!(st.lock().unwrap().counts, 0, "nothing was sent");
+}
+
+/// Rally points: ArduPilot keeps whole metres; the upload verifies.
+#[tokio::test]
+async fn rally_altitudes_in_whole_metres_verify() {
+    let (url, st) = fake_vehicle(ardupilot_store()).await;
+    let mut m = survey(3);
+    let mut r = MissionItem::nav(
+        cmd::NAV_RALLY_POINT,
+        frame::GLOBAL_RELATIVE_ALT,
+        40.2,
+        -105.3,
+        45.6,
+    );
+    r.autocontinue = false;
+    m.rally = vec![r];
+    let rep = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .expect("rally at whole metres");
+    assert!(rep.verified.contains(&(MissionKind::Rally, 1)));
+    assert_eq!(st.lock().unwrap().rally[0].z, 45.0);
+}
+
+/// Issue 18.3: an error ack after the ACCEPTED (ArduPilot's answer to a late duplicate item)
+/// is not a failure.
+#[tokio::test]
+async fn a_late_error_ack_after_accepted_is_not_a_failure() {
+    let (url, _st) = fake_vehicle(FakeCfg {
+        late_error_after_accept: true,
+        ..ardupilot_store()
+    })
+    .await;
+    let m = survey(20);
+    let r = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .expect("late error ack ignored");
+    assert_eq!(r.verified, vec![(MissionKind::Mission, 20)]);
+}
+
+/// Issue 18.3: when the ACCEPTED is lost and only the error ack of a late duplicate arrives,
+/// the read-back decides: the vehicle holds the mission, so it verifies (with a warning).
+#[tokio::test]
+async fn an_error_ack_instead_of_accepted_lets_the_read_back_decide() {
+    let (url, _st) = fake_vehicle(FakeCfg {
+        late_error_instead_once: true,
+        ..ardupilot_store()
+    })
+    .await;
+    let m = survey(20);
+    let r = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .expect("read-back decides");
+    assert_eq!(r.verified, vec![(MissionKind::Mission, 20)]);
+    assert!(
+        r.warnings.iter().any(|w| w.contains("read-back")),
+        "{:?}",
+        r.warnings
+    );
+}
+
+/// ... but an error ack that was a real refusal of the last item stays a failure (exit 6).
+#[tokio::test]
+async fn a_refused_last_item_is_still_a_failure() {
+    let (url, _st) = fake_vehicle(ardupilot_store()).await;
+    let mut m = survey(5);
+    // A command the fake's ArduPilot does not support, last: it answers UNSUPPORTED to it.
+    m.items[4].command = cmd::NAV_LOITER_TIME; // not in the fake's model
+    m.items[4].params[3] = 0.0;
+    let e = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .unwrap_err();
+    assert_eq!(e.exit(), terraplan::error::Exit::VehicleRejected, "{e}");
+}
+
+/// Issue 18.5: a mission longer than the vehicle stores is refused at once (one count, no
+/// retries), saying the limit.
+#[tokio::test]
+async fn a_mission_longer_than_the_vehicle_stores_is_refused_at_once() {
+    let (url, st) = fake_vehicle(FakeCfg {
+        max_items: Some(10),
+        ..ardupilot_store()
+    })
+    .await;
+    let m = survey(30);
+    let e = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            LinkError::Transfer {
+                error: TransferError::TooLong { max: 10, .. },
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("at most 10 items"), "{e}");
+    assert_eq!(st.lock().unwrap().counts, 1, "not retried");
+    assert_eq!(e.exit(), terraplan::error::Exit::VehicleRejected);
+}
+
+/// Issue 18.2: ardupilotmega-only messages whose payload holds 0xFD (what an unknown-message
+/// parser takes for a 200-byte frame) before every heartbeat and reply: download with a 3 s
+/// heartbeat timeout works.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ardupilot_only_messages_with_0xfd_do_not_stall_the_link() {
+    let dir = support::tempdir();
+    if !mission_files_built(dir.path()) {
+        return;
+    }
+    let (url, _st) = fake_vehicle(FakeCfg {
+        fd_noise: true,
+        ..ardupilot_store()
+    })
+    .await;
+    let m = survey(20);
+    tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &m, &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .expect("upload through the noise");
+    let out_file = dir.path().join("got.plan");
+    let out = run_cli(vec![
+        "download".into(),
+        "--url".into(),
+        url,
+        "--heartbeat-timeout".into(),
+        "3".into(),
+        "--out".into(),
+        out_file.display().to_string(),
+    ])
+    .await;
+    assert!(out.status.success(), "{}", support::stderr(&out));
+    let back = terraplan::mission::io::read_mission(&out_file).unwrap();
+    assert_eq!(back.items.len(), 20);
+}
+
+/// The parser on a byte stream: an ardupilotmega message with 0xFD in its payload, a frame with
+/// a bad CRC and an unknown message id, then a heartbeat. With the ardupilotmega dialect every
+/// message is found in the bytes there are; with the common dialect alone the parser takes the
+/// 0xFD in MEMINFO's payload for a 200-byte frame and needs more bytes than the stream holds
+/// (the stall of issue 18.2).
+#[test]
+fn the_parser_resyncs_over_0xfd_payloads_bad_crcs_and_unknown_ids() {
+    let h = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 7,
+    };
+    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_STANDBY,
+        mavlink_version: 3,
+    });
+    let mut bytes = Vec::new();
+    mavlink::write_v2_msg(&mut bytes, h, &fd_noise()).unwrap();
+    let mut bad = Vec::new();
+    mavlink::write_v2_msg(&mut bad, h, &hb).unwrap();
+    let n = bad.len();
+    bad[n - 1] ^= 0x5a; // CRC no longer matches
+    bytes.extend_from_slice(&bad);
+    // An unknown message id (0xABCDE) with a plausible frame.
+    bytes.extend_from_slice(&[
+        0xFD, 3, 0, 0, 9, 1, 1, 0xDE, 0xBC, 0x0A, 1, 2, 3, 0x11, 0x22,
+    ]);
+    mavlink::write_v2_msg(&mut bytes, h, &hb).unwrap();
+
+    let mut r = mavlink::MavlinkReader::new(std::io::Cursor::new(bytes.clone()));
+    let (_, m1) = r.read_any_message::<MavMessage>().expect("MEMINFO parses");
+    assert!(matches!(m1, MavMessage::MEMINFO(_)), "{m1:?}");
+    let (_, m2) = r
+        .read_any_message::<MavMessage>()
+        .expect("the heartbeat after the bad frames");
+    assert!(matches!(m2, MavMessage::HEARTBEAT(_)), "{m2:?}");
+
+    let mut r = mavlink::MavlinkReader::new(std::io::Cursor::new(bytes));
+    let common = r.read_any_message::<mavlink::dialects::common::MavMessage>();
+    assert!(
+        common.is_err(),
+        "with common only the heartbeat is stuck behind MEMINFO's 0xFD: {common:?}"
+    );
+}
+
+/// Issue 14.3: a vehicle that acknowledges the clear but keeps its mission: `clear` fails with
+/// exit 8, never "cleared"; a real clear still succeeds (ArduPilot keeps its home row).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clear_is_verified_by_reading_the_list_back() {
+    for keep in [true, false] {
+        let (url, _st) = fake_vehicle(FakeCfg {
+            keep_on_clear: keep,
+            ..ardupilot_store()
+        })
+        .await;
+        tokio::time::timeout(
+            Duration::from_secs(30),
+            upload(&url, &opts(), &survey(5), &TransferOptions::default()),
+        )
+        .await
+        .unwrap()
+        .unwrap();
+        let out = run_cli(vec!["clear".into(), "--url".into(), url]).await;
+        if keep {
+            assert_eq!(out.status.code(), Some(8), "{}", support::stderr(&out));
+            assert!(support::stderr(&out).contains("still holds 5 items"));
+            assert!(support::stdout(&out).is_empty());
+        } else {
+            assert!(out.status.success(), "{}", support::stderr(&out));
+            assert!(support::stdout(&out).starts_with("cleared mission"));
+        }
+    }
+}
+
+/// Issue 14.8: a camera heartbeating first is not taken as the vehicle; with only the camera
+/// there, the timeout names what it waited for and what it ignored.
+#[tokio::test]
+async fn a_camera_heartbeat_is_not_the_vehicle() {
+    let (url, _st) = fake_vehicle(FakeCfg {
+        camera: true,
+        ..FakeCfg::default()
+    })
+    .await;
+    let r = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &survey(5), &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .expect("the autopilot, not the camera");
+    assert_eq!(
+        r.vehicle.address,
+        Address {
+            system: 1,
+            component: 1
+        }
+    );
+
+    let (url, _st) = fake_vehicle(FakeCfg {
+        camera_only: true,
+        ..FakeCfg::default()
+    })
+    .await;
+    let o = LinkOptions {
+        heartbeat_timeout: Duration::from_millis(1500),
+        ..opts()
+    };
+    let e = match connect(&url, &o).await {
+        Ok(_) => panic!("the camera was taken for the vehicle"),
+        Err(e) => e,
+    };
+    let text = e.to_string();
+    assert!(text.contains("any autopilot"), "{text}");
+    assert!(text.contains("component 100"), "{text}");
+    assert!(text.contains("MAV_TYPE 30"), "{text}");
+    assert_eq!(e.exit(), terraplan::error::Exit::Timeout);
+}
+
+/// Issue 14.5: numeric link flags are checked (exit 2, the flag named), never a panic.
+#[test]
+fn absurd_link_flags_are_usage_errors_not_panics() {
+    for (flag, v) in [
+        ("--heartbeat-timeout", "1e20"),
+        ("--heartbeat-timeout", "inf"),
+        ("--heartbeat-timeout", "NaN"),
+        ("--heartbeat-timeout", "0"),
+        ("--heartbeat-timeout", "-1"),
+        ("--link-timeout-ms", "0"),
+        ("--item-timeout-ms", "99999999999"),
+        ("--link-retries", "4000000000"),
+    ] {
+        for cmd in ["upload", "download", "clear"] {
+            let mut args = vec![cmd, "--url", "udpout:127.0.0.1:9", flag, v];
+            if cmd == "upload" {
+                args.insert(1, "missing.plan");
+            }
+            if cmd == "download" {
+                args.extend(["--out", "x.plan"]);
+            }
+            let out = support::run(&args);
+            assert_eq!(
+                out.status.code(),
+                Some(2),
+                "{cmd} {flag} {v}: {}",
+                support::stderr(&out)
+            );
+            assert!(
+                !support::stderr(&out).contains("panicked"),
+                "{cmd} {flag} {v}"
+            );
+        }
+    }
+}
+
+/// Issue 18.4: the read-back from ArduPilot keeps several requests in flight (the window itself
+/// is checked deterministically in the sans-IO tests); end to end it reads back 60 items, the
+/// requests of a window arriving together.
+#[tokio::test]
+async fn the_ardupilot_read_back_keeps_a_window_of_requests() {
+    let (url, st) = fake_vehicle(ardupilot_store()).await;
+    let r = tokio::time::timeout(
+        Duration::from_secs(30),
+        upload(&url, &opts(), &survey(60), &TransferOptions::default()),
+    )
+    .await
+    .unwrap()
+    .unwrap();
+    assert_eq!(r.verified, vec![(MissionKind::Mission, 60)]);
+    assert_eq!(st.lock().unwrap().held.len(), 61);
+}
+
+/// Issue 14.9: `download` parses ArduPilot-only commands (NAV_SCRIPT_TIME, 42702) and stores them
+/// verbatim; an item whose latitude is INT32_MAX is refused with the item named (exit 6) and no
+/// file is written (never `nan` in a file).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn download_stores_ardupilot_only_commands_and_refuses_unset_latitudes() {
+    let dir = support::tempdir();
+    if !mission_files_built(dir.path()) {
+        return;
+    }
+    let (url, st) = fake_vehicle(ardupilot_store()).await;
+    let m = survey(3);
+    let mut wire = terraplan::link::proto::wire::mission_to_wire(
+        &m,
+        MissionKind::Mission,
+        Firmware::ArduPilot,
+        Address {
+            system: 255,
+            component: 190,
+        },
+    )
+    .unwrap();
+    wire[2].command = MavCmd::MAV_CMD_NAV_SCRIPT_TIME;
+    wire[2].frame = MavFrame::MAV_FRAME_MISSION;
+    wire[2].param1 = 7.0;
+    st.lock().unwrap().held = wire.clone();
+    let file = dir.path().join("got.plan");
+    let out = run_cli(vec![
+        "download".into(),
+        "--url".into(),
+        url,
+        "--out".into(),
+        file.display().to_string(),
+    ])
+    .await;
+    assert!(out.status.success(), "{}", support::stderr(&out));
+    let back = terraplan::mission::io::read_mission(&file).unwrap();
+    assert_eq!(back.items[1].command, 42702);
+    assert_eq!(back.items[1].params[0], 7.0);
+
+    let (url, st) = fake_vehicle(ardupilot_store()).await;
+    let mut bad = wire;
+    bad[3].x = i32::MAX;
+    st.lock().unwrap().held = bad;
+    let file = dir.path().join("bad.plan");
+    let out = run_cli(vec![
+        "download".into(),
+        "--url".into(),
+        url,
+        "--out".into(),
+        file.display().to_string(),
+    ])
+    .await;
+    assert_eq!(out.status.code(), Some(6), "{}", support::stderr(&out));
+    assert!(
+        support::stderr(&out).contains("mission item 3"),
+        "{}",
+        support::stderr(&out)
+    );
+    assert!(support::stderr(&out).contains("latitude"));
+    assert!(!file.exists(), "nothing written");
 }

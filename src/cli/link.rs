@@ -68,13 +68,40 @@ impl LinkArgs {
         }
     }
 
-    fn options(&self) -> Result<LinkOptions, Failure> {
-        if !(self.heartbeat_timeout.is_finite() && self.heartbeat_timeout > 0.0) {
-            return Err(Failure::new(
-                Exit::Usage,
-                anyhow::anyhow!("--heartbeat-timeout must be a positive number of seconds"),
+    /// Check every numeric flag (finite, positive, bounded): exit 2 with the flag named, never
+    /// a panic later (`Duration::from_secs_f64(1e20)` would panic).
+    pub fn validate(&self) -> Result<(), Failure> {
+        let usage = |msg: String| Err(Failure::new(Exit::Usage, anyhow::anyhow!(msg)));
+        let h = self.heartbeat_timeout;
+        if !(h.is_finite() && h > 0.0 && h <= MAX_HEARTBEAT_TIMEOUT_S) {
+            return usage(format!(
+                "--heartbeat-timeout {h}: must be a number of seconds above 0 and at most \
+                 {MAX_HEARTBEAT_TIMEOUT_S}"
             ));
         }
+        for (flag, v) in [
+            ("--link-timeout-ms", self.link_timeout_ms),
+            ("--item-timeout-ms", self.item_timeout_ms),
+        ] {
+            if !(1..=MAX_TIMEOUT_MS).contains(&v) {
+                return usage(format!(
+                    "{flag} {v}: must be between 1 and {MAX_TIMEOUT_MS} milliseconds"
+                ));
+            }
+        }
+        for (flag, v) in [
+            ("--link-retries", self.link_retries),
+            ("--link-restarts", self.link_restarts),
+        ] {
+            if v > MAX_RETRIES {
+                return usage(format!("{flag} {v}: must be at most {MAX_RETRIES}"));
+            }
+        }
+        Ok(())
+    }
+
+    fn options(&self) -> Result<LinkOptions, Failure> {
+        self.validate()?;
         let signing_key = match &self.signing_key {
             None => None,
             Some(k) => Some(parse_signing_key(k).exit(Exit::Usage)?),
@@ -96,6 +123,28 @@ impl LinkArgs {
             restarts: self.link_restarts,
             ..TransferOptions::default()
         }
+    }
+}
+
+/// Largest `--heartbeat-timeout`, seconds (one hour).
+pub const MAX_HEARTBEAT_TIMEOUT_S: f64 = 3600.0;
+/// Largest `--link-timeout-ms` / `--item-timeout-ms` (ten minutes).
+pub const MAX_TIMEOUT_MS: u64 = 600_000;
+/// Largest `--link-retries` / `--link-restarts`.
+pub const MAX_RETRIES: u32 = 100;
+
+impl UploadOpts {
+    /// Check the `--upload` address and the link flags before planning, so a bad flag costs
+    /// nothing (exit 2) instead of failing after the files are written.
+    pub fn validate(&self) -> Result<(), Failure> {
+        if let Some(url) = &self.upload {
+            parse_url(url)?;
+            self.link.validate()?;
+            if let Some(k) = &self.link.signing_key {
+                parse_signing_key(k).exit(Exit::Usage)?;
+            }
+        }
+        Ok(())
     }
 }
 
@@ -283,8 +332,9 @@ pub fn mission_path(p: &Path) -> PathBuf {
 
 /// Run `upload`.
 pub fn run_upload(args: UploadArgs) -> CmdResult {
-    // Check the address before reading the file, so a typo costs nothing.
+    // Check the address and the flags before reading the file, so a typo costs nothing.
     parse_url(&args.url)?;
+    args.link.validate()?;
     let path = mission_path(&args.mission);
     let mission = crate::mission::io::read_mission(&path).exit(Exit::BadInput)?;
     upload_mission(&mission, &args.url, &args.link)

@@ -175,6 +175,7 @@ pub fn run(mut args: PlanArgs) -> CmdResult {
         .build_options()?
         .validate()
         .exit(Exit::BadInput)?;
+    args.upload.validate()?;
 
     let tiles = TileSet::open(&args.dem)
         .with_context(|| format!("opening DEM {}", show_paths(&args.dem)))

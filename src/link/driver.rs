@@ -6,7 +6,7 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use mavlink::dialects::common::{
+use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
 };
 use mavlink::{AsyncMavConnection, MavHeader};
@@ -67,6 +67,15 @@ pub struct VehicleInfo {
     pub firmware: Firmware,
     /// The raw MAV_AUTOPILOT number (`None` when no heartbeat was heard and ids were given).
     pub autopilot: Option<u8>,
+    /// The raw MAV_TYPE of its heartbeat (`None` when none was heard).
+    pub mav_type: Option<u8>,
+}
+
+impl VehicleInfo {
+    /// The ArduPilot build (plane or not) from the heartbeat's MAV_TYPE.
+    pub fn build(&self) -> super::ardupilot::Build {
+        super::ardupilot::Build::from_mav_type(self.mav_type)
+    }
 }
 
 /// Message counters of a link.
@@ -78,10 +87,22 @@ pub struct LinkStats {
     pub received: usize,
 }
 
+/// What the reader task passes on.
+// Boxing every parsed message to shrink the rare UnknownCommand would cost an allocation per
+// message for nothing.
+#[allow(clippy::large_enum_variant)]
+enum Incoming {
+    /// A parsed message.
+    Msg(MavHeader, MavMessage),
+    /// A CRC-valid message that names a MAV_CMD outside the ardupilotmega dialect (the crate
+    /// cannot parse it; in a download it is an item we cannot store).
+    UnknownCommand(u64),
+}
+
 /// An open link to one vehicle.
 pub struct Link {
     conn: Arc<Conn>,
-    rx: mpsc::Receiver<(MavHeader, MavMessage)>,
+    rx: mpsc::Receiver<Incoming>,
     epoch: Instant,
     own: Address,
     vehicle: VehicleInfo,
@@ -99,15 +120,34 @@ impl Drop for Link {
     }
 }
 
-/// The firmware an autopilot number stands for, or `None` for non-autopilots (GCS, etc.).
+/// True for MAV_TYPEs that are not vehicles: antenna tracker (5), GCS (6), onboard controller
+/// (18), gimbal (26), ADS-B (27), camera (30), charging station (31), FLARM (32), servo (33),
+/// OpenDroneID (34), battery (36), parachute (37), log (38), OSD (39), IMU (40), GPS (41),
+/// winch (42), illuminator (44).
+pub fn is_peripheral(mav_type: u8) -> bool {
+    matches!(mav_type, 5 | 6 | 18 | 26 | 27 | 30..=34 | 36..=42 | 44)
+}
+
+/// The firmware an autopilot number stands for, or `None` for non-autopilots: components whose
+/// MAV_TYPE is not a vehicle (GCS, camera, gimbal, ...) and MAV_AUTOPILOT values other than
+/// generic (0), ArduPilot (3) and PX4 (12) (MAV_AUTOPILOT_INVALID, 8, is what non-autopilot
+/// components send).
 pub fn autopilot_firmware(autopilot: u8, mav_type: u8) -> Option<Firmware> {
-    const MAV_TYPE_GCS: u8 = 6;
-    if mav_type == MAV_TYPE_GCS {
+    if is_peripheral(mav_type) {
         return None;
     }
     match autopilot {
         0 | 3 | 12 => Some(Firmware::from_mav_autopilot(autopilot)),
         _ => None,
+    }
+}
+
+/// The component a link waits for, for messages.
+fn waited_for(opts: &LinkOptions) -> String {
+    match opts.target {
+        Some(t) => format!("system {} component {}", t.system, t.component),
+        None => "any autopilot (MAV_AUTOPILOT generic, ArduPilot or PX4 on a vehicle MAV_TYPE)"
+            .to_string(),
     }
 }
 
@@ -157,6 +197,8 @@ impl Link {
         .await
         .map_err(|_| LinkError::NoHeartbeat {
             url: url.to_string(),
+            waited_for: waited_for(opts),
+            heard: String::new(),
             waited: opts.heartbeat_timeout,
             hint: heartbeat_hint(url),
         })?
@@ -181,8 +223,18 @@ impl Link {
             tokio::spawn(async move {
                 loop {
                     match conn.recv().await {
-                        Ok(m) => {
-                            if tx.send(m).await.is_err() {
+                        Ok((h, m)) => {
+                            if tx.send(Incoming::Msg(h, m)).await.is_err() {
+                                break;
+                            }
+                        }
+                        Err(mavlink::error::MessageReadError::Parse(
+                            mavlink::error::ParserError::InvalidEnum {
+                                enum_type: "MavCmd",
+                                value,
+                            },
+                        )) => {
+                            if tx.send(Incoming::UnknownCommand(value)).await.is_err() {
                                 break;
                             }
                         }
@@ -236,6 +288,7 @@ impl Link {
                 }),
                 firmware: Firmware::Generic,
                 autopilot: None,
+                mav_type: None,
             },
             url: url.clone(),
             tasks: vec![reader, beat],
@@ -247,22 +300,32 @@ impl Link {
 
     async fn discover(&mut self, opts: &LinkOptions) -> Result<VehicleInfo, LinkError> {
         let deadline = tokio::time::Instant::now() + opts.heartbeat_timeout;
+        // Components heard and ignored, for the error message (bounded).
+        let mut ignored: Vec<String> = Vec::new();
         loop {
             let next = tokio::time::timeout_at(deadline, self.rx.recv()).await;
             let (h, msg) = match next {
                 Err(_) => {
+                    let heard = if ignored.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; heard and ignored: {}", ignored.join(", "))
+                    };
                     return Err(LinkError::NoHeartbeat {
                         url: self.url.to_string(),
+                        waited_for: waited_for(opts),
+                        heard,
                         waited: opts.heartbeat_timeout,
                         hint: heartbeat_hint(&self.url),
-                    })
+                    });
                 }
                 Ok(None) => {
                     return Err(LinkError::Closed {
                         url: self.url.to_string(),
                     })
                 }
-                Ok(Some(m)) => m,
+                Ok(Some(Incoming::Msg(h, m))) => (h, m),
+                Ok(Some(Incoming::UnknownCommand(_))) => continue,
             };
             let MavMessage::HEARTBEAT(hb) = msg else {
                 continue;
@@ -273,11 +336,22 @@ impl Link {
             };
             let autopilot = hb.autopilot.to_u8().unwrap_or(u8::MAX);
             let mav_type = hb.mavtype.to_u8().unwrap_or(u8::MAX);
+            let mut note = |why: &str| {
+                let s = format!(
+                    "system {} component {} (MAV_TYPE {mav_type}, MAV_AUTOPILOT {autopilot}: {why})",
+                    from.system, from.component
+                );
+                if ignored.len() < 4 && !ignored.contains(&s) {
+                    ignored.push(s);
+                }
+            };
             let Some(firmware) = autopilot_firmware(autopilot, mav_type) else {
+                note("not an autopilot");
                 continue;
             };
             if let Some(t) = opts.target {
                 if t != from {
+                    note("not the requested target");
                     continue;
                 }
             }
@@ -285,6 +359,7 @@ impl Link {
                 address: from,
                 firmware,
                 autopilot: Some(autopilot),
+                mav_type: Some(mav_type),
             });
         }
     }
@@ -345,7 +420,10 @@ impl Link {
             let sleep = tokio::time::sleep_until((self.epoch + deadline).into());
             tokio::select! {
                 m = self.rx.recv() => match m {
-                    Some((h, msg)) => {
+                    Some(Incoming::UnknownCommand(c)) => {
+                        t.handle_unknown_command(self.epoch.elapsed(), c);
+                    }
+                    Some(Incoming::Msg(h, msg)) => {
                         let from = Address {
                             system: h.system_id.min(255) as u8,
                             component: h.component_id,

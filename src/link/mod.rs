@@ -5,6 +5,7 @@
 //! then download and compare; never reports success for a mission the vehicle does not hold),
 //! [`download`] and [`clear`].
 
+pub mod ardupilot;
 pub mod driver;
 pub mod proto;
 pub mod url;
@@ -65,10 +66,14 @@ pub enum LinkError {
         hint: String,
     },
     /// No autopilot heartbeat arrived.
-    #[error("{url}: no autopilot heartbeat within {waited:?} ({hint})")]
+    #[error("{url}: no autopilot heartbeat from {waited_for} within {waited:?}{heard} ({hint})")]
     NoHeartbeat {
         /// The address.
         url: String,
+        /// Which component we waited for (a fixed target, or any autopilot).
+        waited_for: String,
+        /// What was heard instead and ignored (empty, or starting with "; ").
+        heard: String,
         /// How long we waited.
         waited: Duration,
         /// What to check, for this kind of address.
@@ -110,6 +115,22 @@ pub enum LinkError {
         /// What the vehicle may now hold and how to recover.
         holds: String,
     },
+    /// A clear was acknowledged but the list read back is not empty.
+    #[error("clear of the {} list on system {system} was acknowledged, but the vehicle still holds {held} item{} (read back): it was not cleared. Do not fly it: re-run `terraplan clear` and check with `terraplan download`.", kind.name(), if *held == 1 { "" } else { "s" })]
+    NotCleared {
+        /// Which list.
+        kind: MissionKind,
+        /// The target system.
+        system: u8,
+        /// Items still held (ArduPilot's home excluded).
+        held: usize,
+    },
+    /// A downloaded item cannot be written to a mission file as it is.
+    #[error("download: {reason}; nothing was written")]
+    Unstorable {
+        /// What cannot be stored.
+        reason: String,
+    },
     /// A bug.
     #[error("internal error: {reason}")]
     Internal {
@@ -132,7 +153,8 @@ impl LinkError {
                 TransferError::InvalidMission { .. } => Exit::BadInput,
                 _ => Exit::VehicleRejected,
             },
-            LinkError::Verify { .. } => Exit::VerifyFailed,
+            LinkError::Verify { .. } | LinkError::NotCleared { .. } => Exit::VerifyFailed,
+            LinkError::Unstorable { .. } => Exit::VehicleRejected,
             LinkError::Internal { .. } => Exit::Internal,
         }
     }
@@ -256,6 +278,36 @@ pub fn lists_of(mission: &Mission) -> Vec<MissionKind> {
     v
 }
 
+/// The mission as it goes to a vehicle with firmware `fw` (build `build`): on ArduPilot every
+/// item is [`ardupilot::prepare`]d (NaN in dropped params → 0, no location for commands that
+/// keep none, whole-metre rally altitudes) and what ArduPilot would refuse or mangle is refused
+/// here, before any byte is sent. Other firmware get the mission unchanged.
+pub fn prepare_for(
+    mission: &Mission,
+    fw: Firmware,
+    build: ardupilot::Build,
+) -> Result<Mission, (MissionKind, TransferError)> {
+    if fw != Firmware::ArduPilot {
+        return Ok(mission.clone());
+    }
+    let mut out = mission.clone();
+    let bad = |kind: MissionKind, i: usize, reason: String| {
+        (
+            kind,
+            TransferError::InvalidMission {
+                reason: format!("{} item {}: {reason} (ArduPilot)", kind.name(), i + 1),
+            },
+        )
+    };
+    for (i, it) in out.items.iter_mut().enumerate() {
+        *it = ardupilot::prepare(it, build).map_err(|r| bad(MissionKind::Mission, i, r))?;
+    }
+    for (i, it) in out.rally.iter_mut().enumerate() {
+        *it = ardupilot::prepare_rally(it).map_err(|r| bad(MissionKind::Rally, i, r))?;
+    }
+    Ok(out)
+}
+
 /// Upload every list of `mission` and verify each by downloading it back.
 pub async fn upload_and_verify(
     link: &mut Link,
@@ -288,6 +340,9 @@ pub async fn upload_and_verify(
         holds: holds_after_upload_failure(fw, kind, items_sent),
         error,
     };
+    let build = vehicle.build();
+    let prepared = prepare_for(mission, fw, build).map_err(|(kind, e)| fail(kind, e, 0))?;
+    let mission = &prepared;
     for kind in lists_of(mission) {
         let items =
             wire::mission_to_wire(mission, kind, fw, target).map_err(|e| fail(kind, e, 0))?;
@@ -302,8 +357,18 @@ pub async fn upload_and_verify(
                 .await?;
             sum(&mut report.stats, up.stats());
             report.warnings.extend(up.warnings().iter().cloned());
+            let mut late_error = None;
             let acked = match r {
                 Ok(()) => true,
+                Err(TransferError::Unconfirmed { ack }) => {
+                    report.warnings.push(format!(
+                        "the {} upload drew \"{ack}\" after its last item instead of ACCEPTED \
+                         (ArduPilot answers a late duplicate item so); relying on the read-back",
+                        kind.name()
+                    ));
+                    late_error = Some(*ack);
+                    false
+                }
                 Err(TransferError::Timeout {
                     step: Step::Ack, ..
                 }) => {
@@ -354,9 +419,10 @@ pub async fn upload_and_verify(
             };
             let mut held = Mission::default();
             wire::wire_into_mission(&mut held, kind, fw, &got);
-            let diffs = verify::compare(
+            let diffs = verify::compare_for(
                 kind,
                 fw,
+                build,
                 wire::list_of(mission, kind),
                 wire::list_of(&held, kind),
             );
@@ -365,6 +431,10 @@ pub async fn upload_and_verify(
                     .verified
                     .push((kind, wire::list_of(mission, kind).len()));
                 break;
+            }
+            if let Some(e) = late_error {
+                // The error ack was real: the vehicle refused the last item.
+                return Err(fail(kind, e, up.stats().items_sent));
             }
             if !acked {
                 // The vehicle gave up before completing: treat as the timeout it was.
@@ -399,11 +469,16 @@ async fn read_back(
     cfg: proto::Config,
     opts: &TransferOptions,
     progress: Progress<'_>,
-) -> Result<Vec<mavlink::dialects::common::MISSION_ITEM_INT_DATA>, LinkError> {
+) -> Result<Vec<mavlink::dialects::ardupilotmega::MISSION_ITEM_INT_DATA>, LinkError> {
     let mut attempts = 0;
     loop {
         link.drain();
         let target = link.vehicle().address;
+        let mut cfg = cfg;
+        if link.vehicle().firmware == Firmware::ArduPilot && cfg.window <= 1 {
+            // ArduPilot answers each MISSION_REQUEST_INT at once: keep several in flight.
+            cfg.window = proto::ARDUPILOT_WINDOW;
+        }
         let mut d = Download::new(link.now(), target, kind, cfg);
         let phase = format!("verify {}", kind.name());
         match link.run(&mut d, &mut |a, t| progress(&phase, a, t)).await? {
@@ -455,8 +530,38 @@ pub async fn download(
                 e => e,
             })?;
         wire::wire_into_mission(&mut m, kind, fw, &items);
+        check_storable(kind, wire::list_of(&m, kind))?;
     }
     Ok(m)
+}
+
+/// Refuse downloaded items a mission file cannot hold as they are: a position command in a
+/// global frame whose latitude, longitude or altitude is unset (INT32_MAX / NaN) would be
+/// written as `nan`, which no reader accepts.
+fn check_storable(
+    kind: MissionKind,
+    items: &[crate::mission::MissionItem],
+) -> Result<(), LinkError> {
+    for (i, it) in items.iter().enumerate() {
+        if !(wire::is_global(it.frame) && crate::mission::cmd::has_position(it.command)) {
+            continue;
+        }
+        for (p, name) in [(4, "latitude"), (5, "longitude"), (6, "altitude")] {
+            if !it.params[p].is_finite() {
+                return Err(LinkError::Unstorable {
+                    reason: format!(
+                        "{} item {} (command {}) has no {name} (the vehicle sent {}), which a \
+                         mission file cannot hold",
+                        kind.name(),
+                        i + 1,
+                        it.command,
+                        if p == 6 { "NaN" } else { "INT32_MAX" }
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Clear the given lists (`MISSION_CLEAR_ALL` per list).
@@ -479,6 +584,38 @@ pub async fn clear(
                     "The {} may or may not have been cleared; check with `terraplan download`.",
                     kind.name()
                 ),
+            });
+        }
+        // Verify, as upload does: read the list back (ArduPilot keeps its home at seq 0).
+        let got = read_back(
+            link,
+            kind,
+            cfg,
+            &TransferOptions::default(),
+            &mut |_, _, _| {},
+        )
+        .await
+        .map_err(|e| match e {
+            LinkError::Transfer { error, .. } => LinkError::Transfer {
+                op: Op::Verify,
+                kind,
+                system: target.system,
+                error,
+                holds: format!(
+                    "The clear was acknowledged but the {} could not be read back, so it is \
+                         not verified; check with `terraplan download`.",
+                    kind.name()
+                ),
+            },
+            e => e,
+        })?;
+        let home = usize::from(wire::home_at_seq0(link.vehicle().firmware, kind));
+        let held = got.len().saturating_sub(home);
+        if held > 0 {
+            return Err(LinkError::NotCleared {
+                kind,
+                system: target.system,
+                held,
             });
         }
     }

@@ -2,10 +2,13 @@
 //!
 //! Tolerances (issue 5): latitude/longitude 1e-7° (the wire resolution), altitude 1 cm;
 //! commands, frames (normalised the way vehicles do: 5→0, 6→3, 11→10) and autocontinue exactly;
-//! params 1-4 to `f32` precision. ArduPilot stores some params in integer fields and reports an
-//! unset (`NaN`) param as 0, so on ArduPilot params 1-4 may differ by up to 0.5 and `NaN` matches
-//! 0. ArduPilot's seq 0 (home) is never compared: the callers pass lists without it.
+//! params 1-4 to `f32` precision. On ArduPilot the item compared is what ArduPilot keeps of the
+//! one sent ([`super::ardupilot`]: dropped params 0, integer fields truncated, NAV_LAND's yaw
+//! ±1, centimetre altitudes, whole-metre rally altitudes); only commands outside that table are
+//! compared loosely (params within 0.5, `NaN` equal to 0). ArduPilot's seq 0 (home) is never
+//! compared: the callers pass lists without it.
 
+use super::ardupilot::{self, Build};
 use super::proto::wire::{is_global, is_local};
 use super::proto::MissionKind;
 use crate::mission::{frame, Firmware, MissionItem};
@@ -44,10 +47,27 @@ fn close(a: f64, b: f64, tol: f64, nan_is_zero: bool) -> bool {
     (a - b).abs() <= tol
 }
 
-/// Every difference between `sent` and `got` (both without ArduPilot's home).
+/// Every difference between `sent` and `got` (both without ArduPilot's home), for a copter
+/// build on ArduPilot (see [`compare_for`]).
 pub fn compare(
     kind: MissionKind,
     firmware: Firmware,
+    sent: &[MissionItem],
+    got: &[MissionItem],
+) -> Vec<Difference> {
+    compare_for(kind, firmware, Build::Copter, sent, got)
+}
+
+/// Every difference between `sent` and `got` (both without ArduPilot's home).
+///
+/// On ArduPilot each sent item is first replaced by what ArduPilot keeps of it
+/// ([`super::ardupilot::stored`], [`super::ardupilot::stored_rally`]), which is then compared
+/// exactly (f32 precision); only commands outside that table keep the loose comparison (params
+/// within 0.5, NaN equal to 0).
+pub fn compare_for(
+    kind: MissionKind,
+    firmware: Firmware,
+    build: Build,
     sent: &[MissionItem],
     got: &[MissionItem],
 ) -> Vec<Difference> {
@@ -68,47 +88,60 @@ pub fn compare(
                 what,
             })
         };
-        if s.command != g.command {
+        // What the vehicle should hold: on ArduPilot, what it keeps of the item.
+        let expected = if !ardupilot {
+            Some(*s)
+        } else if kind == MissionKind::Rally {
+            Some(ardupilot::stored_rally(s))
+        } else if kind == MissionKind::Mission {
+            ardupilot::stored(s, build)
+        } else {
+            None
+        };
+        let exact = expected.is_some();
+        let e = expected.unwrap_or(*s);
+        let loose = ardupilot && !exact;
+        if e.command != g.command {
             diff(format!("command {} became {}", s.command, g.command));
             continue;
         }
-        if frame::normalise(s.frame) != frame::normalise(g.frame) {
+        if frame::normalise(e.frame) != frame::normalise(g.frame) {
             diff(format!("frame {} became {}", s.frame, g.frame));
         }
-        if s.autocontinue != g.autocontinue {
+        if kind != MissionKind::Rally && e.autocontinue != g.autocontinue {
             diff(format!(
                 "autocontinue {} became {}",
                 s.autocontinue, g.autocontinue
             ));
         }
         for p in 0..4 {
-            let (a, b) = (s.params[p], g.params[p]);
-            let tol = if ardupilot {
+            let (a, b) = (e.params[p], g.params[p]);
+            let tol = if loose {
                 0.5
             } else {
                 f64::from(f32::EPSILON) * a.abs().max(1.0)
             };
-            if !close(a, b, tol, ardupilot) {
-                diff(format!("param{} {a} became {b}", p + 1));
+            if !close(a, b, tol, loose) {
+                diff(format!("param{} {} became {b}", p + 1, s.params[p]));
             }
         }
-        let xy_tol = if is_global(s.frame) {
+        let xy_tol = if is_global(e.frame) {
             DEG_TOL
-        } else if is_local(s.frame) {
+        } else if is_local(e.frame) {
             1e-4 + 1e-9
         } else {
             0.5
         };
         for (p, name) in [(4, "latitude/param5"), (5, "longitude/param6")] {
-            let (a, b) = (s.params[p], g.params[p]);
-            if !close(a, b, xy_tol, ardupilot) {
-                diff(format!("{name} {a} became {b}"));
+            let (a, b) = (e.params[p], g.params[p]);
+            if !close(a, b, xy_tol, loose) {
+                diff(format!("{name} {} became {b}", s.params[p]));
             }
         }
-        let (a, b) = (s.params[6], g.params[6]);
+        let (a, b) = (e.params[6], g.params[6]);
         let z_tol = ALT_TOL.max(f64::from(f32::EPSILON) * a.abs());
-        if !close(a, b, z_tol, ardupilot) {
-            diff(format!("altitude/param7 {a} became {b}"));
+        if !close(a, b, z_tol, loose) {
+            diff(format!("altitude/param7 {} became {b}", s.params[6]));
         }
     }
     out
@@ -155,5 +188,52 @@ mod tests {
         b[0].params[3] = 0.0;
         assert!(!compare(MissionKind::Mission, Firmware::Px4, &a, &b).is_empty());
         assert!(compare(MissionKind::Mission, Firmware::ArduPilot, &a, &b).is_empty());
+    }
+}
+
+#[cfg(test)]
+mod ardupilot_tests {
+    use super::*;
+    use crate::mission::cmd;
+
+    /// Issue 18.1: NAV_LAND's NaN yaw is held as +1 by ArduPilot; that verifies, a -1 does not,
+    /// and a hold time changed beyond ArduPilot's truncation is still caught.
+    #[test]
+    fn ardupilot_read_back_is_compared_with_what_ardupilot_keeps() {
+        let mut land =
+            MissionItem::nav(cmd::NAV_LAND, frame::GLOBAL_RELATIVE_ALT, 40.3, -105.6, 0.0);
+        land.params[3] = f64::NAN;
+        let mut held = land;
+        held.params[3] = 1.0;
+        let ap = Firmware::ArduPilot;
+        assert!(compare_for(MissionKind::Mission, ap, Build::Copter, &[land], &[held]).is_empty());
+        held.params[3] = -1.0;
+        assert_eq!(
+            compare_for(MissionKind::Mission, ap, Build::Copter, &[land], &[held]).len(),
+            1
+        );
+        // On PX4 the NaN must come back as NaN.
+        held.params[3] = 1.0;
+        assert!(!compare(MissionKind::Mission, Firmware::Px4, &[land], &[held]).is_empty());
+
+        let mut wp = MissionItem::nav(
+            cmd::NAV_WAYPOINT,
+            frame::GLOBAL_RELATIVE_ALT,
+            40.3,
+            -105.6,
+            50.0,
+        );
+        wp.params[0] = 3.7;
+        let mut got = wp;
+        got.params[0] = 3.0;
+        assert!(compare_for(MissionKind::Mission, ap, Build::Copter, &[wp], &[got]).is_empty());
+        got.params[0] = 4.0;
+        assert!(!compare_for(MissionKind::Mission, ap, Build::Copter, &[wp], &[got]).is_empty());
+        // ArduPlane keeps the acceptance radius instead, and drops the hold.
+        wp.params[1] = 12.0;
+        let mut plane = wp;
+        plane.params[0] = 0.0;
+        assert!(compare_for(MissionKind::Mission, ap, Build::Plane, &[wp], &[plane]).is_empty());
+        assert!(!compare_for(MissionKind::Mission, ap, Build::Copter, &[wp], &[plane]).is_empty());
     }
 }

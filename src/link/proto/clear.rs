@@ -1,7 +1,7 @@
 //! Clear one mission list: `MISSION_CLEAR_ALL` → `MISSION_ACK`, re-sent on each
 //! [`Config::timeout`] at most [`Config::retries`] times.
 
-use mavlink::dialects::common::{MavMessage, MISSION_CLEAR_ALL_DATA};
+use mavlink::dialects::ardupilotmega::{MavMessage, MISSION_CLEAR_ALL_DATA};
 
 use super::{Address, Config, MissionKind, Step, Time, Transfer, TransferError};
 

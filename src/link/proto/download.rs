@@ -1,13 +1,18 @@
 //! Download one mission list: `MISSION_REQUEST_LIST` → `MISSION_COUNT` → `MISSION_REQUEST_INT`
 //! per item → `MISSION_ITEM_INT` → final `MISSION_ACK`.
 //!
-//! The request list is re-sent on each [`Config::timeout`], the current item request on each
-//! [`Config::item_timeout`], each at most [`Config::retries`] times in a row. A count above
+//! The request list is re-sent on each [`Config::timeout`], at most [`Config::retries`] times in
+//! a row. Items are requested [`Config::window`] at a time (the protocol permits re-requests and
+//! ArduPilot answers each `MISSION_REQUEST_INT` at once, as MAVProxy relies on); on each
+//! [`Config::item_timeout`] without an item the window falls back to one and the lowest missing
+//! item is asked for again, at most [`Config::retries`] times in a row. Items may arrive in any
+//! order; a duplicate is ignored. An ERROR or INVALID_SEQUENCE ack is ignored (ArduPilot's answer
+//! to a late duplicate of the previous upload), any other non-accepted ack ends the download. A count above
 //! [`Config::max_download`] is refused (answered with `MAV_MISSION_NO_SPACE`) before anything is
 //! allocated. Items with an unexpected `seq`, another mission type or from another system are
 //! ignored.
 
-use mavlink::dialects::common::{
+use mavlink::dialects::ardupilotmega::{
     MavMessage, MavMissionResult, MISSION_ACK_DATA, MISSION_ITEM_INT_DATA,
     MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
 };
@@ -29,12 +34,23 @@ pub struct Download {
     config: Config,
     state: State,
     count: u16,
-    items: Vec<MISSION_ITEM_INT_DATA>,
+    /// Items by seq (`None` until received); allocated once the count is accepted.
+    items: Vec<Option<MISSION_ITEM_INT_DATA>>,
+    /// Which seqs have been requested since the last timeout.
+    requested: Vec<bool>,
+    received: usize,
+    /// Requested, not yet received (since the last timeout).
+    outstanding: usize,
+    /// Lowest seq that may still need a request.
+    cursor: usize,
+    /// Requests kept in flight: [`Config::window`], down to 1 after the first loss.
+    window: usize,
     retries: u32,
     deadline: Option<Time>,
     outbox: std::collections::VecDeque<MavMessage>,
     result: Option<Result<Vec<MISSION_ITEM_INT_DATA>, TransferError>>,
     requests_sent: usize,
+    ignored_acks: usize,
 }
 
 impl Download {
@@ -47,11 +63,17 @@ impl Download {
             state: State::RequestList,
             count: 0,
             items: Vec::new(),
+            requested: Vec::new(),
+            received: 0,
+            outstanding: 0,
+            cursor: 0,
+            window: usize::from(config.window.max(1)),
             retries: 0,
             deadline: None,
             outbox: Default::default(),
             result: None,
             requests_sent: 0,
+            ignored_acks: 0,
         };
         d.send_list(now);
         d
@@ -60,6 +82,11 @@ impl Download {
     /// Item requests sent so far (re-sends included).
     pub fn requests_sent(&self) -> usize {
         self.requests_sent
+    }
+
+    /// Error acks ignored (ArduPilot's answers to late duplicates of an upload).
+    pub fn ignored_acks(&self) -> usize {
+        self.ignored_acks
     }
 
     fn send_list(&mut self, now: Time) {
@@ -73,15 +100,33 @@ impl Download {
         self.deadline = Some(now + self.config.timeout);
     }
 
-    fn request_next(&mut self, now: Time) {
+    fn request(&mut self, seq: usize) {
         self.outbox
             .push_back(MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-                seq: self.items.len() as u16,
+                seq: seq as u16,
                 target_system: self.target.system,
                 target_component: self.target.component,
                 mission_type: self.kind.mav(),
             }));
+        self.requested[seq] = true;
+        self.outstanding += 1;
         self.requests_sent += 1;
+    }
+
+    /// Keep `window` requests in flight, lowest missing seqs first; re-arm the item timer.
+    fn refill(&mut self, now: Time) {
+        let n = self.items.len();
+        while self.outstanding < self.window {
+            while self.cursor < n
+                && (self.items[self.cursor].is_some() || self.requested[self.cursor])
+            {
+                self.cursor += 1;
+            }
+            if self.cursor >= n {
+                break;
+            }
+            self.request(self.cursor);
+        }
         self.deadline = Some(now + self.config.item_timeout);
     }
 
@@ -121,24 +166,37 @@ impl Download {
             self.finish(Ok(Vec::new()));
             return;
         }
-        self.items = Vec::with_capacity(count as usize);
+        self.items = vec![None; count as usize];
+        self.requested = vec![false; count as usize];
         self.state = State::Items;
-        self.request_next(now);
+        self.refill(now);
     }
 
     fn on_item(&mut self, now: Time, item: &MISSION_ITEM_INT_DATA) {
-        if self.state != State::Items || item.seq as usize != self.items.len() {
+        let seq = item.seq as usize;
+        if self.state != State::Items || seq >= self.items.len() || self.items[seq].is_some() {
             return;
         }
-        self.items.push(item.clone());
+        if self.requested[seq] {
+            self.outstanding -= 1;
+        }
+        self.items[seq] = Some(item.clone());
+        self.received += 1;
         self.retries = 0;
-        if self.items.len() == self.count as usize {
+        if self.received == self.items.len() {
             self.ack(MavMissionResult::MAV_MISSION_ACCEPTED);
-            let items = std::mem::take(&mut self.items);
+            let items = std::mem::take(&mut self.items)
+                .into_iter()
+                .flatten()
+                .collect();
             self.finish(Ok(items));
         } else {
-            self.request_next(now);
+            self.refill(now);
         }
+    }
+
+    fn first_missing(&self) -> u16 {
+        self.items.iter().position(|i| i.is_none()).unwrap_or(0) as u16
     }
 }
 
@@ -154,11 +212,24 @@ impl Transfer for Download {
             MavMessage::MISSION_COUNT(c) if c.mission_type == kind => self.on_count(now, c.count),
             MavMessage::MISSION_ITEM_INT(i) if i.mission_type == kind => self.on_item(now, i),
             MavMessage::MISSION_ACK(a) if a.mission_type == kind => {
-                if let Some(e) = TransferError::from_result(a.mavtype) {
-                    self.finish(Err(e));
+                match TransferError::from_result(a.mavtype) {
+                    // ArduPilot's answer to a late duplicate item of the upload before this
+                    // download (GCS_MAVLINK::handle_mission_item when not receiving,
+                    // MissionItemProtocol::handle_mission_item): not about this transfer.
+                    Some(TransferError::Error | TransferError::InvalidSequence) => {
+                        self.ignored_acks += 1
+                    }
+                    Some(e) => self.finish(Err(e)),
+                    None => {}
                 }
             }
             _ => {}
+        }
+    }
+
+    fn handle_unknown_command(&mut self, _now: Time, command: u64) {
+        if self.state == State::Items {
+            self.finish(Err(TransferError::UnknownCommand { command }));
         }
     }
 
@@ -170,7 +241,7 @@ impl Transfer for Download {
         let step = match self.state {
             State::RequestList => Step::RequestList,
             State::Items => Step::Item {
-                seq: self.items.len() as u16,
+                seq: self.first_missing(),
             },
             State::Done => return,
         };
@@ -184,7 +255,14 @@ impl Transfer for Download {
         self.retries += 1;
         match self.state {
             State::RequestList => self.send_list(now),
-            _ => self.request_next(now),
+            _ => {
+                // A loss: fall back to one request at a time, from the lowest missing seq.
+                self.window = 1;
+                self.requested.fill(false);
+                self.outstanding = 0;
+                self.cursor = 0;
+                self.refill(now);
+            }
         }
     }
 
@@ -201,7 +279,7 @@ impl Transfer for Download {
     }
 
     fn progress(&self) -> (usize, usize) {
-        let done = self.items.len() + usize::from(self.state != State::RequestList);
+        let done = self.received + usize::from(self.state != State::RequestList);
         (done, self.count as usize + 1)
     }
 }

@@ -22,7 +22,7 @@ mod tests;
 
 use std::time::Duration;
 
-use mavlink::dialects::common::{MavMessage, MavMissionResult, MavMissionType};
+use mavlink::dialects::ardupilotmega::{MavMessage, MavMissionResult, MavMissionType};
 
 /// Monotonic time as an offset from the driver's epoch (the core never reads a clock).
 pub type Time = Duration;
@@ -35,6 +35,8 @@ pub const ITEM_TIMEOUT: Duration = Duration::from_millis(250);
 pub const MAX_RETRIES: u32 = 5;
 /// Largest mission a download accepts by default (a peer must not make us allocate 65535 items).
 pub const DEFAULT_MAX_DOWNLOAD: u16 = 5000;
+/// Download window used with ArduPilot, which answers every request at once.
+pub const ARDUPILOT_WINDOW: u16 = 8;
 
 /// Timeouts and retry limits of one transfer (defaults from the spec).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,6 +49,8 @@ pub struct Config {
     pub retries: u32,
     /// Largest `MISSION_COUNT` a download accepts ([`TransferError::TooManyItems`] above).
     pub max_download: u16,
+    /// Item requests a download keeps in flight (1 = one at a time; falls back to 1 on loss).
+    pub window: u16,
 }
 
 impl Default for Config {
@@ -56,6 +60,7 @@ impl Default for Config {
             item_timeout: ITEM_TIMEOUT,
             retries: MAX_RETRIES,
             max_download: DEFAULT_MAX_DOWNLOAD,
+            window: 1,
         }
     }
 }
@@ -205,6 +210,28 @@ pub enum TransferError {
         /// Our limit.
         limit: u16,
     },
+    /// The vehicle said it cannot store this many items (`NO_SPACE` with ArduPilot's
+    /// "Only N items are supported"): not retried.
+    #[error("the vehicle stores at most {max} items and this list has {count} (MAV_MISSION_NO_SPACE); shorten the mission")]
+    TooLong {
+        /// Items in the list (with ArduPilot's home).
+        count: usize,
+        /// The vehicle's limit.
+        max: u16,
+    },
+    /// All items went out but the only answer after the last one was an error ack that a late
+    /// duplicate item also draws (`ack`); only the read-back can tell.
+    #[error("no MISSION_ACCEPTED after the last item, only \"{ack}\"")]
+    Unconfirmed {
+        /// The ack received.
+        ack: Box<TransferError>,
+    },
+    /// A downloaded item names a command outside the ardupilotmega dialect.
+    #[error("the vehicle sent a mission item with command {command}, which is not in the MAVLink ardupilotmega dialect (which includes common), so terraplan cannot store it")]
+    UnknownCommand {
+        /// The MAV_CMD number.
+        command: u64,
+    },
     /// The mission cannot be sent as it is (checked before any byte is sent).
     #[error("invalid mission: {reason}")]
     InvalidMission {
@@ -244,6 +271,7 @@ impl TransferError {
             TransferError::Timeout { .. }
                 | TransferError::TooManyItems { .. }
                 | TransferError::InvalidMission { .. }
+                | TransferError::Unconfirmed { .. }
         )
     }
 }
@@ -258,6 +286,9 @@ pub trait Transfer {
     type Output;
     /// A message from `from` arrived at `now`. Messages from other systems are ignored.
     fn handle_message(&mut self, now: Time, from: Address, msg: &MavMessage);
+    /// A message arrived that names MAV_CMD `command`, which is outside the dialect (it could
+    /// not be parsed). Ignored unless the transfer expects items (a download).
+    fn handle_unknown_command(&mut self, _now: Time, _command: u64) {}
     /// The clock reached `now`; acts only if the deadline has passed.
     fn handle_timeout(&mut self, now: Time);
     /// The next message to send to the target, if any.

@@ -5,7 +5,7 @@
 use std::collections::HashSet;
 use std::time::Duration;
 
-use mavlink::dialects::common::*;
+use mavlink::dialects::ardupilotmega::*;
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 
@@ -343,6 +343,11 @@ fn upload_maps_every_mission_result_to_its_own_error() {
         );
         drain(&mut u);
         u.handle_message(T0, VEHICLE, &ack(r));
+        if r == MavMissionResult::MAV_MISSION_NO_SPACE {
+            // NO_SPACE first waits briefly for ArduPilot's "Only N items" text.
+            assert_eq!(u.poll_result(), None);
+            u.handle_timeout(u.poll_timeout().unwrap());
+        }
         let e = u.poll_result().unwrap().unwrap_err();
         assert!(e.is_rejection(), "{e:?}");
         assert_eq!(TransferError::from_result(r), Some(e.clone()));
@@ -997,4 +1002,331 @@ proptest! {
             Err(e) => prop_assert!(matches!(e, TransferError::Timeout { .. }), "{:?}", e),
         }
     }
+}
+
+// ---------------------------------------------------------------- issue 18 (ArduPilot)
+
+fn statustext(s: &str) -> MavMessage {
+    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity: MavSeverity::MAV_SEVERITY_WARNING,
+        text: s.into(),
+        id: 0,
+        chunk_seq: 0,
+    })
+}
+
+/// Feed every request 0..n, returning the items sent.
+fn request_all(u: &mut Upload, n: u16) {
+    for s in 0..n {
+        u.handle_message(T0, VEHICLE, &req(s));
+    }
+    drain(u);
+}
+
+#[test]
+fn upload_error_ack_after_the_last_item_is_unconfirmed_not_a_failure() {
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
+    drain(&mut u);
+    request_all(&mut u, 3);
+    u.handle_message(ms(10), VEHICLE, &ack(MavMissionResult::MAV_MISSION_ERROR));
+    assert_eq!(u.poll_result(), None, "waits for the ACCEPTED");
+    let d = u.poll_timeout().unwrap();
+    u.handle_timeout(d);
+    match u.poll_result() {
+        Some(Err(TransferError::Unconfirmed { ack })) => assert_eq!(*ack, TransferError::Error),
+        r => panic!("{r:?}"),
+    }
+    // An ACCEPTED after the error ack settles it.
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
+    request_all(&mut u, 3);
+    u.handle_message(
+        ms(10),
+        VEHICLE,
+        &ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE),
+    );
+    u.handle_message(
+        ms(11),
+        VEHICLE,
+        &ack(MavMissionResult::MAV_MISSION_ACCEPTED),
+    );
+    assert_eq!(u.poll_result(), Some(Ok(())));
+    // Any other error after the last item stays an error.
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
+    request_all(&mut u, 3);
+    u.handle_message(
+        ms(10),
+        VEHICLE,
+        &ack(MavMissionResult::MAV_MISSION_INVALID_PARAM7),
+    );
+    assert_eq!(u.poll_result(), Some(Err(TransferError::InvalidParam7)));
+}
+
+#[test]
+fn upload_no_space_with_only_n_items_text_is_too_long_without_it_plain_no_space() {
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(30),
+        Config::default(),
+    );
+    drain(&mut u);
+    u.handle_message(ms(1), VEHICLE, &ack(MavMissionResult::MAV_MISSION_NO_SPACE));
+    assert_eq!(u.poll_result(), None, "waits briefly for the text");
+    u.handle_message(ms(2), VEHICLE, &statustext("Only 10 items are supported"));
+    assert_eq!(
+        u.poll_result(),
+        Some(Err(TransferError::TooLong { count: 30, max: 10 }))
+    );
+    // Text first, then the ack.
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(30),
+        Config::default(),
+    );
+    u.handle_message(ms(1), VEHICLE, &statustext("Only 10 items are supported"));
+    u.handle_message(ms(2), VEHICLE, &ack(MavMissionResult::MAV_MISSION_NO_SPACE));
+    assert!(matches!(
+        u.poll_result(),
+        Some(Err(TransferError::TooLong { .. }))
+    ));
+    // No text: after the grace the plain NO_SPACE (the caller retries it).
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(30),
+        Config::default(),
+    );
+    u.handle_message(ms(1), VEHICLE, &ack(MavMissionResult::MAV_MISSION_NO_SPACE));
+    let d = u.poll_timeout().unwrap();
+    assert!(d <= ms(1) + upload::NO_SPACE_GRACE);
+    u.handle_timeout(d);
+    assert_eq!(u.poll_result(), Some(Err(TransferError::NoSpace)));
+    assert_eq!(
+        upload::parse_only_n_items("Only 724 items are supported"),
+        Some(724)
+    );
+    assert_eq!(upload::parse_only_n_items("Flight plan received"), None);
+}
+
+#[test]
+fn download_keeps_a_window_of_requests_and_falls_back_to_one_on_loss() {
+    let cfg = Config {
+        window: 4,
+        ..Config::default()
+    };
+    let its = items(10);
+    let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, cfg);
+    drain(&mut d);
+    d.handle_message(ms(1), VEHICLE, &count(10));
+    let first: Vec<u16> = drain(&mut d)
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::MISSION_REQUEST_INT(r) => Some(r.seq),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(first, vec![0, 1, 2, 3]);
+    // Item 1 arrives (0 is lost): one new request, for 4.
+    d.handle_message(ms(2), VEHICLE, &item_msg(&its[1]));
+    let next = drain(&mut d);
+    assert!(
+        matches!(&next[..], [MavMessage::MISSION_REQUEST_INT(r)] if r.seq == 4),
+        "{next:?}"
+    );
+    // The timer fires: one request only, for the lowest missing item.
+    let t = d.poll_timeout().unwrap();
+    d.handle_timeout(t);
+    let re = drain(&mut d);
+    assert!(
+        matches!(&re[..], [MavMessage::MISSION_REQUEST_INT(r)] if r.seq == 0),
+        "{re:?}"
+    );
+    // Everything arrives, in any order, duplicates ignored: exactly the items, in seq order.
+    for i in [3usize, 2, 0, 0, 4, 9, 8, 7, 6, 5, 1] {
+        d.handle_message(t + ms(1), VEHICLE, &item_msg(&its[i]));
+        drain(&mut d);
+    }
+    assert_eq!(d.poll_result(), Some(Ok(its)));
+}
+
+#[test]
+fn download_ignores_error_acks_of_late_upload_duplicates() {
+    let its = items(3);
+    let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, Config::default());
+    drain(&mut d);
+    d.handle_message(ms(1), VEHICLE, &ack(MavMissionResult::MAV_MISSION_ERROR));
+    d.handle_message(ms(1), VEHICLE, &count(3));
+    d.handle_message(
+        ms(2),
+        VEHICLE,
+        &ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE),
+    );
+    for it in &its {
+        d.handle_message(ms(3), VEHICLE, &item_msg(it));
+    }
+    assert_eq!(d.poll_result(), Some(Ok(its)));
+    assert_eq!(d.ignored_acks(), 2);
+}
+
+/// An arbitrary message for the protocol core: any mission message with random fields, a
+/// STATUSTEXT, or a heartbeat.
+fn arb_message() -> impl Strategy<Value = MavMessage> {
+    let result = (0u32..16)
+        .prop_map(|r| <MavMissionResult as num_traits::FromPrimitive>::from_u32(r).unwrap());
+    let mtype =
+        (0u32..3).prop_map(|t| <MavMissionType as num_traits::FromPrimitive>::from_u32(t).unwrap());
+    prop_oneof![
+        (0u16..70, mtype.clone()).prop_map(|(seq, mission_type)| {
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq,
+                target_system: 255,
+                target_component: 190,
+                mission_type,
+            })
+        }),
+        (result, mtype.clone()).prop_map(|(mavtype, mission_type)| {
+            MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+                target_system: 255,
+                target_component: 190,
+                mavtype,
+                mission_type,
+                opaque_id: 0,
+            })
+        }),
+        (0u16..70, mtype.clone()).prop_map(|(count, mission_type)| {
+            MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                count,
+                target_system: 255,
+                target_component: 190,
+                mission_type,
+                opaque_id: 0,
+            })
+        }),
+        (0usize..60, 0u16..70, any::<i32>()).prop_map(|(i, seq, x)| {
+            let mut it = items(60)[i].clone();
+            it.seq = seq;
+            it.x = x;
+            MavMessage::MISSION_ITEM_INT(it)
+        }),
+        (0u32..20).prop_map(|n| statustext(&format!("Only {n} items are supported"))),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Arbitrary message sequences (any order, any senders, any time steps) into the upload:
+    /// no panic, a bounded outbox, and Ok only after every item was requested by the vehicle
+    /// and the vehicle sent MAV_MISSION_ACCEPTED for this list.
+    /// Longer: `PROPTEST_CASES=100000 cargo test --release --lib proto::tests::arbitrary`.
+    #[test]
+    fn arbitrary_sequences_never_make_the_upload_claim_success_wrongly(
+        n in 0usize..20,
+        msgs in proptest::collection::vec((arb_message(), any::<bool>(), 0u64..2000), 0..300),
+    ) {
+        let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(n), Config::default());
+        let mut now = T0;
+        let mut requested = vec![false; n];
+        let mut accepted = false;
+        let mut result = None;
+        for (m, foreign, dt) in msgs {
+            now += ms(dt);
+            let from = if foreign { OTHER } else { VEHICLE };
+            if !foreign {
+                match &m {
+                    MavMessage::MISSION_REQUEST_INT(r)
+                        if r.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
+                            && (r.seq as usize) < n =>
+                    {
+                        requested[r.seq as usize] = true
+                    }
+                    MavMessage::MISSION_ACK(a)
+                        if a.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
+                            && a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED =>
+                    {
+                        accepted = true
+                    }
+                    _ => {}
+                }
+            }
+            u.handle_message(now, from, &m);
+            u.handle_timeout(now);
+            prop_assert!(drain(&mut u).len() <= 2, "bounded output per event");
+            if let Some(r) = u.poll_result() {
+                result = Some(r);
+                break;
+            }
+        }
+        if let Some(Ok(())) = result {
+            prop_assert!(accepted, "Ok without an ACCEPTED");
+            prop_assert!(requested.iter().all(|r| *r), "Ok with an item never requested");
+        }
+    }
+
+    /// The same for the download: Ok only with items the vehicle sent, one per seq of the count
+    /// it announced; memory bounded by the count limit.
+    #[test]
+    fn arbitrary_sequences_never_make_the_download_return_unseen_items(
+        window in 1u16..10,
+        msgs in proptest::collection::vec((arb_message(), 0u64..400), 0..400),
+    ) {
+        let cfg = Config { window, max_download: 60, ..Config::default() };
+        let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, cfg);
+        let mut now = T0;
+        let mut seen: Vec<MISSION_ITEM_INT_DATA> = Vec::new();
+        for (m, dt) in msgs {
+            now += ms(dt);
+            if let MavMessage::MISSION_ITEM_INT(it) = &m {
+                seen.push(it.clone());
+            }
+            d.handle_message(now, VEHICLE, &m);
+            d.handle_timeout(now);
+            prop_assert!(drain(&mut d).len() <= usize::from(window) + 1);
+            if let Some(r) = d.poll_result() {
+                if let Ok(got) = r {
+                    for (i, it) in got.iter().enumerate() {
+                        prop_assert_eq!(it.seq as usize, i);
+                        prop_assert!(seen.contains(it), "an item never received");
+                    }
+                }
+                break;
+            }
+        }
+    }
+}
+
+#[test]
+fn download_refuses_an_item_with_a_command_outside_the_dialect() {
+    let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, Config::default());
+    drain(&mut d);
+    d.handle_unknown_command(T0, 50000);
+    assert_eq!(d.poll_result(), None, "not while waiting for the count");
+    d.handle_message(ms(1), VEHICLE, &count(3));
+    d.handle_unknown_command(ms(2), 50000);
+    assert_eq!(
+        d.poll_result(),
+        Some(Err(TransferError::UnknownCommand { command: 50000 }))
+    );
 }

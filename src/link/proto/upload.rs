@@ -17,7 +17,7 @@
 //! * When the final ack never arrives the result is `Timeout { step: Ack }`: the vehicle may or
 //!   may not hold the mission, which the caller settles by downloading it.
 
-use mavlink::dialects::common::{
+use mavlink::dialects::ardupilotmega::{
     MavMessage, MavMissionResult, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
 };
 
@@ -26,9 +26,28 @@ use super::{Address, Config, MissionKind, Step, Time, Transfer, TransferError};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum State {
     SendCount,
+    /// NO_SPACE before any request: waiting [`NO_SPACE_GRACE`] for ArduPilot's
+    /// "Only N items are supported" STATUSTEXT, which says the mission is simply too long.
+    NoSpace,
     SendItems,
     WaitAck,
     Done,
+}
+
+/// How long to wait after `MAV_MISSION_NO_SPACE` for the STATUSTEXT that ArduPilot sends right
+/// after it when the count exceeds what it can store (`MissionItemProtocol::handle_mission_count`:
+/// `send_mission_ack(NO_SPACE)` then `GCS_SEND_TEXT("Only %u items are supported")`). The
+/// NO_SPACE ArduPilot answers just after boot comes without it.
+pub const NO_SPACE_GRACE: std::time::Duration = std::time::Duration::from_millis(400);
+
+/// The `N` of ArduPilot's "Only N items are supported".
+pub fn parse_only_n_items(text: &str) -> Option<u16> {
+    let rest = text.trim().strip_prefix("Only ")?;
+    let (n, tail) = rest.split_once(' ')?;
+    if !tail.starts_with("items are supported") {
+        return None;
+    }
+    n.parse().ok()
 }
 
 /// Counters a driver or test can inspect after the transfer.
@@ -62,6 +81,10 @@ pub struct Upload {
     result: Option<Result<(), TransferError>>,
     stats: UploadStats,
     warnings: Vec<String>,
+    /// A non-accepted ack (ERROR, INVALID_SEQUENCE) received after the last item was sent.
+    late_error: Option<TransferError>,
+    /// The largest list the vehicle said it can store (ArduPilot's STATUSTEXT).
+    vehicle_max: Option<u16>,
 }
 
 impl Upload {
@@ -87,6 +110,8 @@ impl Upload {
             result: None,
             stats: UploadStats::default(),
             warnings: Vec::new(),
+            late_error: None,
+            vehicle_max: None,
         };
         if let Some(reason) = u.validate() {
             u.finish(Err(TransferError::InvalidMission { reason }));
@@ -183,7 +208,20 @@ impl Upload {
         }
     }
 
-    fn on_ack(&mut self, result: MavMissionResult) {
+    fn too_long(&self) -> bool {
+        self.vehicle_max
+            .is_some_and(|max| self.items.len() > usize::from(max))
+    }
+
+    fn finish_too_long(&mut self) {
+        let max = self.vehicle_max.unwrap_or(0);
+        self.finish(Err(TransferError::TooLong {
+            count: self.items.len(),
+            max,
+        }));
+    }
+
+    fn on_ack(&mut self, now: Time, result: MavMissionResult) {
         match TransferError::from_result(result) {
             None => {
                 if self.next == self.items.len() {
@@ -201,6 +239,28 @@ impl Upload {
                             self.items.len()
                         ),
                     }));
+                }
+            }
+            // After the last item: ArduPilot answers a late duplicate item with ERROR (not
+            // receiving any more, GCS_MAVLINK::handle_mission_item) or INVALID_SEQUENCE
+            // (MissionItemProtocol::handle_mission_item, seq != request_i). Neither says the
+            // upload failed; wait for the ACCEPTED until the deadline, then let the read-back
+            // decide (TransferError::Unconfirmed).
+            Some(e @ (TransferError::Error | TransferError::InvalidSequence))
+                if self.state == State::WaitAck =>
+            {
+                self.warnings.push(format!(
+                    "vehicle answered \"{e}\" after the last item (a late duplicate?); \
+                     the read-back decides"
+                ));
+                self.late_error.get_or_insert(e);
+            }
+            Some(TransferError::NoSpace) if self.state == State::SendCount && self.next == 0 => {
+                if self.too_long() {
+                    self.finish_too_long();
+                } else {
+                    self.state = State::NoSpace;
+                    self.deadline = Some(now + NO_SPACE_GRACE);
                 }
             }
             Some(TransferError::InvalidSequence) if self.state != State::SendCount => {
@@ -234,7 +294,20 @@ impl Transfer for Upload {
             #[allow(deprecated)]
             MavMessage::MISSION_REQUEST(r) if r.mission_type == kind => self.on_request(now, r.seq),
             MavMessage::MISSION_ACK(a) if a.mission_type == self.kind.mav() => {
-                self.on_ack(a.mavtype)
+                self.on_ack(now, a.mavtype)
+            }
+            MavMessage::STATUSTEXT(t) => {
+                let text = String::from_utf8_lossy(t.text.as_ref()).into_owned();
+                let text = text.trim_end_matches('\0');
+                match parse_only_n_items(text) {
+                    Some(n) => {
+                        self.vehicle_max = Some(n);
+                        if self.state == State::NoSpace && self.too_long() {
+                            self.finish_too_long();
+                        }
+                    }
+                    None => self.stats.ignored += 1,
+                }
             }
             _ => self.stats.ignored += 1,
         }
@@ -248,7 +321,19 @@ impl Transfer for Upload {
             return;
         }
         self.stats.timeouts += 1;
+        if self.state == State::NoSpace {
+            // No "Only N items" text: the NO_SPACE of a vehicle not ready (the caller retries).
+            self.finish(Err(TransferError::NoSpace));
+            return;
+        }
+        if self.state == State::WaitAck {
+            if let Some(e) = self.late_error.take() {
+                self.finish(Err(TransferError::Unconfirmed { ack: Box::new(e) }));
+                return;
+            }
+        }
         let step = match self.state {
+            State::NoSpace => Step::Count,
             State::SendCount => Step::Count,
             State::SendItems => Step::Item {
                 seq: (self.next - 1) as u16,

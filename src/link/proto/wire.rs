@@ -10,7 +10,7 @@
 //!   `NaN` (MISSION_ITEM_INT: "NaN or INT32_MAX may be used in float/integer params
 //!   (respectively) to indicate optional/default values"). Float params keep their `NaN`.
 
-use mavlink::dialects::common::{MavCmd, MavFrame, MavMissionType, MISSION_ITEM_INT_DATA};
+use mavlink::dialects::ardupilotmega::{MavCmd, MavFrame, MavMissionType, MISSION_ITEM_INT_DATA};
 use num_traits::{FromPrimitive, ToPrimitive};
 
 use super::{Address, MissionKind, TransferError};
@@ -78,7 +78,18 @@ pub fn e7_to_deg(v: i32) -> f64 {
     from_int(v, 1e7)
 }
 
-/// One mission item as `MISSION_ITEM_INT` with sequence number `seq`.
+/// Commands whose position may be left unset (NaN, "here"): takeoff and landing.
+fn may_omit_position(command: u16) -> bool {
+    matches!(
+        command,
+        cmd::NAV_TAKEOFF | cmd::NAV_LAND | cmd::NAV_VTOL_TAKEOFF | cmd::NAV_VTOL_LAND
+    )
+}
+
+/// One mission item as `MISSION_ITEM_INT` with sequence number `seq`. Refuses (before anything
+/// is sent) what MAVLink cannot carry: non-finite or out-of-`f32` params, out-of-`i32` x/y,
+/// latitudes/longitudes out of range, and a missing (NaN) position or altitude on a command
+/// that needs one.
 pub fn to_wire(
     item: &MissionItem,
     seq: u16,
@@ -90,7 +101,7 @@ pub fn to_wire(
     };
     let command = MavCmd::from_u16(item.command).ok_or_else(|| {
         bad(format!(
-            "command {} is not in the MAVLink common dialect",
+            "command {} is not in the MAVLink ardupilotmega dialect (which includes common)",
             item.command
         ))
     })?;
@@ -104,6 +115,34 @@ pub fn to_wire(
         }
         if !(lon.is_nan() || (-180.0..=180.0).contains(&lon)) {
             return Err(bad(format!("longitude {lon} outside -180..180")));
+        }
+    }
+    if is_global(item.frame) && cmd::has_position(item.command) && !may_omit_position(item.command)
+    {
+        if item.lat().is_nan() || item.lon().is_nan() {
+            return Err(bad(format!(
+                "command {} has no latitude/longitude (NaN); it would reach the vehicle as \
+                 INT32_MAX",
+                item.command
+            )));
+        }
+        if item.params[6].is_nan() {
+            return Err(bad(format!(
+                "command {} has no altitude (NaN)",
+                item.command
+            )));
+        }
+    }
+    // Every float param must survive the conversion to f32 (1e308 would become +inf).
+    for (i, &p) in item.params.iter().enumerate() {
+        if i == 4 || i == 5 {
+            continue;
+        }
+        if p.is_infinite() || (p.is_finite() && (p as f32).is_infinite()) {
+            return Err(bad(format!(
+                "param{} = {p} does not fit MAVLink's 32-bit float",
+                i + 1
+            )));
         }
     }
     let x = to_int(item.params[4], s)
