@@ -141,9 +141,6 @@ pub const TAKEOFF_PITCH: Range = Range {
     lo_inclusive: false,
     unit: "degrees, below 90",
 };
-/// Seconds to wait for a heartbeat (beyond a day is a typo, and beyond ~5.8e11 years it used to
-/// panic converting to a Duration).
-pub const HEARTBEAT_TIMEOUT: Range = positive("--heartbeat-timeout", 86_400.0, "seconds");
 /// `checkpoints random --min-separation`.
 pub const MIN_SEPARATION: Range = range("--min-separation", 0.0, 100_000.0, "metres");
 /// `checkpoints random --margin`.

@@ -191,12 +191,8 @@ pub fn construct_config(mut args: PlanArgs) -> Result<(PlanConfig, UploadOpts), 
     settings.validate().exit(Exit::Usage)?;
     let build = args.flight.build_options()?;
     build.validate().exit(Exit::Usage)?;
-    if let Some(url) = &args.upload.upload {
-        // An upload that cannot start is refused before planning, not after the files.
-        crate::link::url::LinkUrl::parse(url)
-            .map_err(|e| Failure::new(Exit::Usage, anyhow::Error::new(e).context("--upload")))?;
-        limits::HEARTBEAT_TIMEOUT.check(args.upload.link.heartbeat_timeout)?;
-    }
+    // An upload that cannot start is refused before planning, not after the files.
+    args.upload.validate()?;
     let cfg = PlanConfig {
         length_unit_from_dem: args.length_unit.is_none(),
         dem: args.dem,
