@@ -319,6 +319,16 @@ pub fn default_rural4_dem() -> PathBuf {
     PathBuf::from("../shared/dem/sanfranciscos.dem")
 }
 
+/// GA_1's control-point count on a test case: the best of the paper's 40/42/44/46 sweep,
+/// the one drawn in its Figs. 9-11(b) (rural-1 and rural-2: 44, rural-3: 40). The paper runs
+/// no GA_1 on rural-4 and the urban cases; there it keeps the checkpoint count (40).
+pub fn paper_ga1_dimension(name: &str) -> usize {
+    match name {
+        "rural-1" | "rural-2" => 44,
+        _ => CHECKPOINTS,
+    }
+}
+
 /// Build the environment `name` (`dem` is used by `rural-4` only).
 pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, ExperimentError> {
     let seed = name_seed(name);
@@ -339,7 +349,9 @@ pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, Experi
                 _ => 45,
             };
             // ~900 samples on a 90-unit path; the final path is still checked at half a cell.
-            let s = table1_settings().with_sampling(Sampling::Spacing(0.1));
+            let s = table1_settings()
+                .with_sampling(Sampling::Spacing(0.1))
+                .with_ga1_dimension(Some(paper_ga1_dimension(name)));
             (Arc::new(t), s, 0.5, dim, 0.1, 1.0)
         }
         "rural-4" => {
@@ -396,10 +408,42 @@ pub struct Protocol {
     pub generations: Option<usize>,
     /// Paper mode: every planner improvement beyond the paper off.
     pub paper: bool,
-    /// Ablation (default mode): polish every ACO-based start before the GA, not only GA_5's
-    /// ([`Settings::polish_every_start`]).
+    /// Default mode: polish every ACO-based start before the GA, not only GA_5's
+    /// ([`Settings::polish_every_start`]). This is the experiment's default-mode behaviour
+    /// now (like for like, issue 15.3); the field is kept so older summaries still parse.
     #[serde(default)]
     pub polish_all_starts: bool,
+    /// Ablation (default mode): polish GA_5's start only, as before issue 15 (GA_2..GA_4
+    /// start unpolished, so their curves are not like for like with GA_5's).
+    #[serde(default)]
+    pub polish_ga5_only: bool,
+}
+
+impl Protocol {
+    /// Whether every ACO-based start gets the pre-GA polish (default mode unless
+    /// [`Protocol::polish_ga5_only`]; never in paper mode).
+    pub fn polish_every_start(&self) -> bool {
+        !self.paper && !self.polish_ga5_only
+    }
+
+    /// What the convergence curves contain besides the GA, per method (summary.json's
+    /// `curve_extras` and the printed table).
+    pub fn curve_extras(&self) -> String {
+        if self.paper {
+            "none: paper mode, every curve is the GA alone from its initial population".into()
+        } else if self.polish_ga5_only {
+            "unequal (ablation --polish-ga5-only): only GA_5's start is repaired (detour) and \
+             polished before the GA, inside its curve; GA_2..GA_4 start unpolished; every \
+             method's post-GA search is outside the curves"
+                .into()
+        } else {
+            "same place for every ACO-based method: GA_2..GA_5's starts are pruned and polished \
+             (pattern search) before the GA, inside the curves, and GA_5's also gets the detour \
+             repair of its collided sections (its type-2 insertion step); GA_1 (no ACO start) \
+             none; every method's post-GA search is outside the curves"
+                .into()
+        }
+    }
 }
 
 impl Protocol {
@@ -423,6 +467,11 @@ impl Protocol {
         }
         if self.methods.is_empty() {
             return Err(ExperimentError::BadParameters("no method given".into()));
+        }
+        if self.polish_all_starts && self.polish_ga5_only {
+            return Err(ExperimentError::BadParameters(
+                "--polish-all-starts and --polish-ga5-only contradict each other".into(),
+            ));
         }
         Ok(())
     }
@@ -528,9 +577,14 @@ pub struct Reach {
     pub ga5_generation: Option<usize>,
     /// GA_5's mean evaluations at that generation.
     pub ga5_evaluations: Option<f64>,
-    /// `1 - ga5_evaluations / rival_evaluations` (the paper's "decrease in the required number
-    /// of f evaluations"); `None` when GA_5 never reaches the rival's value.
+    /// `1 - ga5_evaluations / rival_evaluations` (evaluation-based: every evaluation counted,
+    /// pre-GA repairs included); `None` when GA_5 never reaches the rival's value.
     pub savings: Option<f64>,
+    /// The paper's measure: `1 - g / G`, `g` = [`Reach::ga5_generation`], `G` the rival's last
+    /// generation (the paper's "GA_2 reaches 1.1e-3 at the 1000th iteration, GA_5 gets the same
+    /// value at the 140th: 86% decrease"); `None` when GA_5 never reaches it.
+    #[serde(default)]
+    pub generation_savings: Option<f64>,
     /// Relative increase of GA_5's final fitness over the rival's.
     pub fitness_increase: f64,
 }
@@ -572,6 +626,9 @@ pub struct Summary {
     pub ga5_reach: Vec<Reach>,
     /// Methods by final fitness, best first.
     pub ranking: Vec<String>,
+    /// What the curves hold besides the GA ([`Protocol::curve_extras`]).
+    #[serde(default)]
+    pub curve_extras: String,
     /// True when the ranking is GA_5 > GA_4 > GA_3 > GA_2 > GA_1 restricted to the methods run.
     pub ranking_matches_paper: bool,
     /// Wall time of all runs, seconds.
@@ -686,7 +743,7 @@ pub fn run_experiment(
         settings.generations = g;
     }
     settings = settings.with_paper(protocol.paper);
-    settings = settings.with_polish_every_start(protocol.polish_all_starts);
+    settings = settings.with_polish_every_start(protocol.polish_every_start());
     let problem = Problem {
         terrain: env.terrain.as_ref(),
         checkpoints: env.checkpoints.clone(),
@@ -750,6 +807,21 @@ pub fn run_experiment(
     Ok((curves, summary))
 }
 
+/// The paper's generation-based savings `1 - g / G` (section 4): GA_5 reaches the rival's
+/// final value at generation `g` of `G`. `G = 0` gives 0.
+pub fn generation_savings(g: usize, total: usize) -> f64 {
+    if total == 0 {
+        0.0
+    } else {
+        1.0 - g as f64 / total as f64
+    }
+}
+
+/// The last generation of a method's averaged curve (the `G` of [`generation_savings`]).
+fn rival_generations(c: &MethodCurve) -> usize {
+    c.points.last().map_or(0, |p| p.0)
+}
+
 /// Build the summary from the averaged curves.
 pub fn summarise(
     env: &Environment,
@@ -805,6 +877,7 @@ pub fn summarise(
                 ga5_generation: hit.map(|h| h.0),
                 ga5_evaluations: hit.map(|h| h.1),
                 savings: hit.map(|h| 1.0 - h.1 / rival_evaluations),
+                generation_savings: hit.map(|h| generation_savings(h.0, rival_generations(rival))),
                 fitness_increase: g5.final_fitness() / target - 1.0,
             });
         }
@@ -836,6 +909,7 @@ pub fn summarise(
         ga5_reach,
         ranking_matches_paper: ranking == paper,
         ranking,
+        curve_extras: protocol.curve_extras(),
         wall_seconds,
         threads: rayon::current_num_threads(),
         cpu: cpu_description(),
@@ -984,6 +1058,7 @@ mod tests {
             generations: Some(2),
             paper: false,
             polish_all_starts: false,
+            polish_ga5_only: false,
         };
         let e = env();
         let curves = vec![ga1, ga2, ga5];

@@ -1014,6 +1014,7 @@ fn a_refused_environment_stops_before_any_run_and_says_why() {
         generations: Some(2),
         paper: false,
         polish_all_starts: false,
+        polish_ga5_only: false,
     };
     let runs = std::sync::atomic::AtomicUsize::new(0);
     let err = experiment::run_experiment(&env, &protocol, &|_, _| {
@@ -1032,4 +1033,222 @@ fn a_refused_environment_stops_before_any_run_and_says_why() {
         0,
         "no run may start on a refused problem"
     );
+}
+
+// ---- Issue 15.2/15.3: the paper's small deviations fixed, savings reported like the paper's ----
+
+/// Random genomes of `d` control points on rural-1, evaluated.
+fn rural1_population(
+    eval: &terraplan::plan::utility::Evaluator,
+    p: usize,
+    d: usize,
+    seed: u64,
+) -> Vec<terraplan::plan::ga::Individual> {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let mut pop: Vec<terraplan::plan::ga::Individual> = (0..p)
+        .map(|_| terraplan::plan::ga::Individual {
+            genome: (0..2 * d).map(|_| rng.random::<f64>()).collect(),
+            utility: terraplan::plan::Utility::default(),
+        })
+        .collect();
+    let mut ws = vec![terraplan::plan::utility::Workspace::default(); p];
+    terraplan::plan::ga::evaluate_all(eval, &mut pop, &mut ws, 0);
+    pop
+}
+
+#[test]
+fn paper_vibrational_mutation_touches_every_individual_elites_included() {
+    use terraplan::plan::ga;
+    let env = experiment::environment("rural-1", None).unwrap();
+    let p = 10;
+    for paper in [true, false] {
+        let s = env
+            .settings
+            .clone()
+            .with_paper(paper)
+            .with_population(p)
+            .with_generations(20);
+        assert_eq!(s.mutation_every, 10, "Table 1's fr");
+        let elites = s.elites.min(p - 1);
+        assert!(elites >= 1, "the test needs an elite");
+        let eval = ga::make_evaluator(env.terrain.as_ref(), &env.checkpoints, &s, false);
+        let pop = rural1_population(&eval, p, 40, 7);
+        let mut rng = Pcg64::seed_from_u64(3);
+        let evo = ga::evolve(
+            &eval,
+            &s,
+            pop,
+            p as u64,
+            None,
+            &mut rng,
+            &mut |_| {},
+            &mut |_| true,
+        );
+        // 20 generations, mutation at g = 10 and 20. Every generation evaluates the p - e
+        // children; a mutation generation of paper mode (i = 1..p) re-evaluates the mutated
+        // elites too.
+        let per_gen = (p - elites) as u64;
+        let expected = if paper {
+            p as u64 + 18 * per_gen + 2 * p as u64
+        } else {
+            p as u64 + 20 * per_gen
+        };
+        assert_eq!(evo.evaluations, expected, "paper = {paper}");
+        assert_eq!(
+            ga::vibration_start(&s, elites),
+            if paper { 0 } else { elites }
+        );
+        // The best-so-far never gets worse although the elites are mutated.
+        for w in evo.history.windows(2) {
+            assert!(w[1].best_fitness >= w[0].best_fitness);
+        }
+    }
+}
+
+#[test]
+fn paper_f5_sums_n_minus_one_turns_and_default_counts_all() {
+    use terraplan::plan::{ga, utility};
+    // A kite: only the start point (index 0) turns sharper than 60 degrees (about 33).
+    let kite = [[0.0, 0.0], [10.0, 3.0], [12.0, 0.0], [10.0, -3.0]];
+    let c60 = 60f64.to_radians().cos();
+    assert_eq!(utility::sharp_turns(&kite, c60), 1);
+    assert_eq!(utility::sharp_turns_from(&kite, c60, 0), 1);
+    assert_eq!(utility::sharp_turns_from(&kite, c60, 1), 0);
+    // Turned so that the sharp point is index 2: both readings count it.
+    let turned = [kite[2], kite[3], kite[0], kite[1]];
+    assert_eq!(utility::sharp_turns_from(&turned, c60, 1), 1);
+    // The evaluators: paper mode starts eq. 23's sum at i = 1, default mode at 0.
+    let env = experiment::environment("rural-1", None).unwrap();
+    let paper = env.settings.clone().with_paper(true);
+    let default = env.settings.clone().with_paper(false);
+    let t = env.terrain.as_ref();
+    assert_eq!(
+        ga::make_evaluator(t, &env.checkpoints, &paper, false).turns_from,
+        1
+    );
+    assert_eq!(
+        ga::make_evaluator(t, &env.checkpoints, &default, false).turns_from,
+        0
+    );
+    // And f5 follows: on the same genomes paper mode's f5 is all turns but the start's.
+    let ep = ga::make_evaluator(t, &env.checkpoints, &paper, false);
+    let mut ws = utility::Workspace::default();
+    for ind in rural1_population(&ep, 6, 40, 11) {
+        let u = ep.evaluate(&ind.genome, &mut ws);
+        let pts = ws.spline.points().to_vec();
+        assert_eq!(
+            u.f5 as usize,
+            utility::sharp_turns_from(&pts, ep.cos_turn, 1)
+        );
+        assert!((u.f5 as usize) < pts.len());
+    }
+}
+
+#[test]
+fn ga1_has_the_papers_dimension_per_environment() {
+    let want = [
+        ("rural-1", 44),
+        ("rural-2", 44),
+        ("rural-3", 40),
+        ("urban-1", 40),
+    ];
+    for (name, d) in want {
+        assert_eq!(experiment::paper_ga1_dimension(name), d, "{name}");
+        let env = experiment::environment(name, None).unwrap();
+        assert_eq!(env.settings.ga1_dimension.unwrap_or(40), d, "{name}");
+    }
+    // A real GA_1 run on rural-1 (paper mode, nothing added or dropped) flies 44 points.
+    let env = experiment::environment("rural-1", None).unwrap();
+    let protocol = experiment::Protocol {
+        methods: vec![terraplan::plan::Method::Ga1],
+        runs: 1,
+        best: 1,
+        seed: 5,
+        generations: Some(1),
+        paper: true,
+        polish_all_starts: false,
+        polish_ga5_only: false,
+    };
+    let (curves, _) = experiment::run_experiment(&env, &protocol, &|_, _| {}).unwrap();
+    assert_eq!(curves[0].runs[0].dimension, 44);
+}
+
+#[test]
+fn generation_savings_on_a_hand_made_curve() {
+    use terraplan::plan::{GenerationRecord, Method};
+    approx::assert_abs_diff_eq!(experiment::generation_savings(140, 1000), 0.86);
+    approx::assert_abs_diff_eq!(experiment::generation_savings(0, 0), 0.0);
+    let run = |f: &[f64]| experiment::RunOutcome {
+        run: 0,
+        seed: 0,
+        final_fitness: *f.last().unwrap(),
+        evaluations: 10 * f.len() as u64,
+        visits_all: true,
+        no_collided_point: true,
+        dimension: 40,
+        utility: terraplan::plan::Utility::default(),
+        history: f
+            .iter()
+            .enumerate()
+            .map(|(g, &b)| GenerationRecord {
+                generation: g,
+                evaluations: 10 * (g as u64 + 1),
+                best_fitness: b,
+            })
+            .collect(),
+    };
+    // 10 generations; GA_2 ends at 2.0; GA_5's curve first reaches 2.0 at generation 3, but
+    // its evaluations are higher (a pre-GA repair: 200 evaluations at generation 0).
+    let ga2 = [1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7, 1.8, 1.9, 2.0];
+    let ga5 = [1.5, 1.8, 1.9, 2.0, 2.1, 2.2, 2.3, 2.4, 2.5, 2.6, 2.7];
+    let curve = |m: Method, f: &[f64], extra: f64| experiment::MethodCurve {
+        method: m,
+        points: f
+            .iter()
+            .enumerate()
+            .map(|(g, &b)| (g, 10.0 * (g as f64 + 1.0) + extra, b))
+            .collect(),
+        runs: vec![run(f)],
+        best_runs: vec![0],
+    };
+    let curves = vec![
+        curve(Method::Ga2, &ga2, 0.0),
+        curve(Method::Ga5, &ga5, 30.0),
+    ];
+    let env = experiment::environment("rural-1", None).unwrap();
+    let protocol = experiment::Protocol {
+        methods: vec![Method::Ga2, Method::Ga5],
+        runs: 1,
+        best: 1,
+        seed: 1,
+        generations: Some(10),
+        paper: true,
+        polish_all_starts: false,
+        polish_ga5_only: false,
+    };
+    let s = experiment::summarise(&env, &protocol, &env.settings, &curves, 0.0);
+    let r = &s.ga5_reach[0];
+    assert_eq!(r.ga5_generation, Some(3));
+    approx::assert_abs_diff_eq!(r.generation_savings.unwrap(), 0.7);
+    // Evaluation-based: GA_5 used 70 of GA_2's 110 evaluations.
+    approx::assert_abs_diff_eq!(r.savings.unwrap(), 1.0 - 70.0 / 110.0, epsilon = 1e-12);
+    assert!(s.curve_extras.starts_with("none"), "{}", s.curve_extras);
+    // Default mode: the summary says where the extras are.
+    let d = experiment::Protocol {
+        paper: false,
+        ..protocol.clone()
+    };
+    assert!(d.polish_every_start());
+    assert!(d.curve_extras().starts_with("same place"));
+    let ab = experiment::Protocol {
+        polish_ga5_only: true,
+        ..d.clone()
+    };
+    assert!(!ab.polish_every_start());
+    assert!(ab.curve_extras().starts_with("unequal"));
+    let bad = experiment::Protocol {
+        polish_all_starts: true,
+        ..ab
+    };
+    assert!(bad.validate().is_err());
 }

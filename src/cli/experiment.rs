@@ -37,11 +37,15 @@ pub struct ExperimentArgs {
     /// terrain cache, no early stop).
     #[arg(long)]
     pub paper: bool,
-    /// Ablation: polish every ACO-based start (GA_2..GA_4 too: unneeded inserted points
-    /// dropped, then the pattern search) before the GA, as GA_5's is by default. Ignored with
-    /// --paper.
+    /// Polish every ACO-based start (GA_2..GA_4 too: unneeded inserted points dropped, then
+    /// the pattern search) before the GA, as GA_5's is. The default-mode behaviour (kept for
+    /// compatibility). Ignored with --paper.
     #[arg(long)]
     pub polish_all_starts: bool,
+    /// Ablation: polish GA_5's start only (the behaviour before issue 15; not like for like).
+    /// Ignored with --paper.
+    #[arg(long)]
+    pub polish_ga5_only: bool,
     /// The rural-4 DEM (default ../shared/dem/sanfranciscos.dem).
     #[arg(long)]
     pub dem: Option<PathBuf>,
@@ -75,6 +79,7 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
         generations: args.generations,
         paper: args.paper,
         polish_all_starts: args.polish_all_starts,
+        polish_ga5_only: args.polish_ga5_only,
     };
     protocol.validate().map_err(fail)?;
     let env = experiment::environment(&args.env, args.dem.as_deref()).map_err(fail)?;
@@ -115,12 +120,14 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
         summary.ranking.join(" > "),
         summary.searched_ranking.join(" > ")
     );
+    println!("  curves' extras: {}", summary.curve_extras);
     for r in &summary.ga5_reach {
-        match (r.ga5_generation, r.savings) {
-            (Some(g), Some(s)) => println!(
-                "  ga5 reaches {}'s final {:.4e} at generation {g}: {:.0}% fewer evaluations",
+        match (r.ga5_generation, r.savings, r.generation_savings) {
+            (Some(g), Some(s), Some(gs)) => println!(
+                "  ga5 reaches {}'s final {:.4e} at generation {g}: {:.0}% fewer generations (paper's 1 - g/G), {:.0}% fewer evaluations",
                 experiment::method_name(r.rival),
                 r.rival_final_fitness,
+                100.0 * gs,
                 100.0 * s
             ),
             _ => println!(

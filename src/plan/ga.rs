@@ -9,8 +9,9 @@
 //!   `fitness = 1/f`; roulette-wheel selection of a male and a female.
 //! * BLX-alpha crossover (eq. 16): each gene of the two children is drawn uniformly from
 //!   `[min - alpha I, max + alpha I]`, `I = |x_M - x_F|`.
-//! * Vibrational mutation (eq. 17): every `fr` generations every gene of every non-elite
-//!   individual becomes `x (1 + beta (0.5 - rand))`.
+//! * Vibrational mutation (eq. 17): every `fr` generations every gene of every individual
+//!   (paper mode: i = 1..p, the elites too, which are then evaluated again; default mode:
+//!   every non-elite individual) becomes `x (1 + beta (0.5 - rand))`.
 //! * Genes are kept in `[0, 1]` (the terrain box) after crossover and mutation.
 //!
 //! All individuals of one population have the same dimension, as in the paper, where the
@@ -161,6 +162,7 @@ pub fn make_evaluator<'a>(
         ceiling: s.ceiling,
         clearance: s.clearance,
         cos_turn: s.max_turn_deg.to_radians().cos(),
+        turns_from: usize::from(s.is_paper()),
         sampling,
         safe: Default::default(),
     }
@@ -263,6 +265,16 @@ pub fn blx(
     }
 }
 
+/// The first individual vibrational mutation applies to: 0 in paper mode (eq. 17's
+/// i = 1..p, the whole population), `elites` otherwise (the elites pass unmutated).
+pub fn vibration_start(s: &Settings, elites: usize) -> usize {
+    if s.is_paper() {
+        0
+    } else {
+        elites
+    }
+}
+
 /// Vibrational mutation (eq. 17): `x <- x (1 + beta (0.5 - rand))`, clamped to `[0, 1]`.
 pub fn vibrate(genome: &mut [f64], beta: f64, rng: &mut Pcg64) {
     for x in genome.iter_mut() {
@@ -349,18 +361,23 @@ pub fn evolve(
                 k += 1;
             }
         }
-        // eq. 17: vibrational mutation when g = n * fr.
+        // eq. 17: vibrational mutation when g = n * fr. Paper mode: on the whole population
+        // (i = 1..p, elites included; the best-so-far is kept aside in `best`), so every
+        // individual is evaluated again. Default mode: the elites pass unmutated.
+        let mut from = elites;
         if g % s.mutation_every == 0 {
-            for ind in next[elites..].iter_mut() {
+            let first = vibration_start(s, elites);
+            for ind in next[first..].iter_mut() {
                 vibrate(&mut ind.genome, s.mutation_amplitude, rng);
             }
+            from = first;
         }
         if let Some(a) = anchors {
             for ind in next[elites..].iter_mut() {
                 a.project(&mut ind.genome);
             }
         }
-        evals += evaluate_all(eval, &mut next, &mut ws, elites);
+        evals += evaluate_all(eval, &mut next, &mut ws, from);
         std::mem::swap(&mut pop, &mut next);
         bi = best_index(&pop);
         let f = pop[bi].utility.fitness;

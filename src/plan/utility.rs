@@ -15,7 +15,9 @@
 //! * `f5` (eq. 23): number of control points where the control polygon turns sharper than
 //!   `theta_S`, i.e. where the angle between the segments to the previous and the next control
 //!   point is below `theta_S` (a straight pass is 180 degrees). The polygon is closed, so every
-//!   control point has a turn.
+//!   control point has a turn; default mode counts all `n`, paper mode eq. 23's `n - 1`
+//!   (i = 1..nT-1, reading nT as the number of control points, 40 for GA_2; the closing turn
+//!   at the start point is left out).
 
 use crate::terrain::{Rect, Terrain};
 
@@ -92,6 +94,10 @@ pub struct Evaluator<'a> {
     pub clearance: f64,
     /// cos(theta_S).
     pub cos_turn: f64,
+    /// First control point whose turn `f5` counts: 0 (every turn of the closed polygon,
+    /// default mode) or 1 (paper mode: eq. 23 sums `n - 1` turns, i = 1..n-1, the turns at
+    /// control points 2..n, leaving out the closing turn at the start point).
+    pub turns_from: usize,
     /// Discretisation (resolved: `HalfCell` is turned into a spacing).
     pub sampling: Sampling,
     /// The detour repair's safe cells, built on first use and then shared by every run on
@@ -305,8 +311,8 @@ impl Evaluator<'_> {
                 f3 += d;
             }
         }
-        // eq. 23 on the distinct control points.
-        let f5 = sharp_turns(ws.spline.points(), self.cos_turn);
+        // eq. 23 on the distinct control points (paper mode: i = 1..n-1, see `turns_from`).
+        let f5 = sharp_turns_from(ws.spline.points(), self.cos_turn, self.turns_from);
         let terms = [f1, f2 as f64, f3, f4 as f64, f5 as f64];
         let f: f64 = terms.iter().zip(&self.weights).map(|(t, a)| t * a).sum();
         Utility {
@@ -338,12 +344,18 @@ fn unscreened<'b>(
 /// Number of control points where the closed control polygon's angle is below theta_S
 /// (`cos(angle) > cos(theta_S)`); eq. 23.
 pub fn sharp_turns(pts: &[[f64; 2]], cos_turn: f64) -> usize {
+    sharp_turns_from(pts, cos_turn, 0)
+}
+
+/// [`sharp_turns`] counting only the turns at control points `first..n` (0-based): with
+/// `first = 1`, eq. 23's `n - 1` terms (the closing turn at the start point left out).
+pub fn sharp_turns_from(pts: &[[f64; 2]], cos_turn: f64, first: usize) -> usize {
     let n = pts.len();
     if n < 3 {
         return 0;
     }
     let mut count = 0;
-    for i in 0..n {
+    for i in first.min(n)..n {
         let p = pts[prev(i, n)];
         let c = pts[i];
         let q = pts[next(i, n)];
