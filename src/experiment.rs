@@ -856,7 +856,10 @@ pub fn summarise(
             let mut t = [0.0; 6];
             for &i in &c.best_runs {
                 let u = &c.runs[i].utility;
-                for (acc, v) in t.iter_mut().zip([u.f, u.f1, u.f2, u.f3, u.f4, u.f5]) {
+                for (acc, v) in t
+                    .iter_mut()
+                    .zip([u.f, u.f1, u.f2 as f64, u.f3, u.f4 as f64, u.f5])
+                {
                     *acc += v;
                 }
             }

@@ -873,7 +873,7 @@ fn urban_ga5_paths_clear_every_wall_between_samples() {
                 worst <= limit,
                 "{name} seed {seed}: the path touches a {worst:.2}-unit building (limit {limit})"
             );
-            assert_eq!(r.utility.f4, 0.0, "{name} seed {seed}: {:?}", r.utility);
+            assert_eq!(r.utility.f4, 0, "{name} seed {seed}: {:?}", r.utility);
         }
     }
 }

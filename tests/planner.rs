@@ -328,18 +328,18 @@ fn a_path_through_a_wall_counts_its_collided_points() {
     let samples = spline.sample_vec(2000);
     let expected = samples.iter().filter(|p| p.p[0] > 800.0).count();
     assert!(expected > 100, "the test geometry must collide");
-    assert_eq!(u.f4 as usize, expected);
+    assert_eq!(u.f4, expected);
     // Independently: the arc of a circle beyond x = 800 is 2*acos(300/350)/(2 pi) of it.
     let frac = 2.0 * (300.0f64 / 350.0).acos() / std::f64::consts::TAU;
     assert!(
-        (u.f4 / 2000.0 - frac).abs() < 0.01,
+        (u.f4 as f64 / 2000.0 - frac).abs() < 0.01,
         "{} vs {frac}",
-        u.f4 / 2000.0
+        u.f4 as f64 / 2000.0
     );
     // Length close to the circle's; every control point is on the path.
     assert!((u.f1 - std::f64::consts::TAU * 350.0).abs() < 0.5);
-    assert!(u.f2 < 0.5 && u.f3.abs() < 1e-12);
-    let want = 10.0 * u.f1 + 1000.0 * u.f4;
+    assert!(u.f2 == 0 && u.f3.abs() < 1e-12);
+    let want = 10.0 * u.f1 + 1000.0 * u.f4 as f64;
     assert!((u.f - want).abs() < 1e-6 * want);
     assert!((u.fitness - 1.0 / u.f).abs() < 1e-15);
 }
@@ -362,21 +362,21 @@ fn the_conservative_f4_counts_every_piece_that_touches_the_wall() {
     let mut ws = utility::Workspace::default();
     let exact = plan::ga::make_evaluator(&t, &ctrl, &base, false).evaluate_points(&ctrl, &mut ws);
     assert_eq!(
-        exact.f4 as usize,
+        exact.f4,
         points + 1,
         "one entering piece more than the points"
     );
     let cached = plan::ga::make_evaluator(&t, &ctrl, &base, true).evaluate_points(&ctrl, &mut ws);
     // Pieces are ~1.1 long, cache cells 2.5: at most a few more on each side of the arc.
     assert!(
-        cached.f4 as usize > points && cached.f4 as usize <= points + 12,
+        cached.f4 > points && cached.f4 <= points + 12,
         "cached {} vs points {points}",
         cached.f4
     );
     // And no piece clear of the wall by more than two cache cells is counted.
     let far = ring(24, [500.0, 500.0], 290.0);
     let none = plan::ga::make_evaluator(&t, &far, &base, true).evaluate_points(&far, &mut ws);
-    assert_eq!(none.f4, 0.0);
+    assert_eq!(none.f4, 0);
 }
 
 /// Cells of `grid` whose square, grown by `grow` cells on every side (shrunk when negative),
@@ -566,7 +566,7 @@ fn the_height_cache_on_the_rural4_grid_is_the_dem() {
 fn block_screened_f4_counts_what_the_piece_walk_counts() {
     let (t, cps, s) = hills_problem(20, 8);
     let mut rng = Pcg64::seed_from_u64(10);
-    let mut collided = 0.0;
+    let mut collided = 0;
     for (ceiling, conservative) in [420.0, 520.0, 700.0, 2_000.0]
         .into_iter()
         .flat_map(|c| [(c, true), (c, false)])
@@ -592,16 +592,13 @@ fn block_screened_f4_counts_what_the_piece_walk_counts() {
             ev.mark_collisions(&mut ws);
             let pieces = ws.hit.iter().filter(|h| **h).count();
             assert_eq!(
-                u.f4 as usize, pieces,
+                u.f4, pieces,
                 "ceiling {ceiling} conservative {conservative} trial {trial}"
             );
             collided += u.f4;
         }
     }
-    assert!(
-        collided > 1000.0,
-        "the random paths must collide: {collided}"
-    );
+    assert!(collided > 1000, "the random paths must collide: {collided}");
 }
 
 /// Terrain with walls (urban prisms) is judged piece by piece, exactly, in default mode; the
@@ -629,7 +626,7 @@ fn screened_wall_pieces_count_exactly_what_the_exact_test_counts() {
         let exact = plan::ga::make_evaluator(&t, &cps, &s, false);
         let screened = plan::ga::make_evaluator(&t, &cps, &s, true);
         let (mut wa, mut wb) = (utility::Workspace::default(), utility::Workspace::default());
-        let mut total = 0.0;
+        let mut total = 0;
         for trial in 0..300 {
             let n = 5 + trial % 40;
             let ctrl: Vec<[f64; 2]> = (0..n)
@@ -653,9 +650,9 @@ fn screened_wall_pieces_count_exactly_what_the_exact_test_counts() {
                         .is_none_or(|h| h > 5.0)
                 })
                 .count();
-            assert_eq!(a.f4 as usize, want, "{name} trial {trial}");
+            assert_eq!(a.f4, want, "{name} trial {trial}");
         }
-        assert!(total > 1000.0, "{name}: the random paths must collide");
+        assert!(total > 1000, "{name}: the random paths must collide");
     }
 }
 
@@ -673,7 +670,7 @@ fn an_unvisited_checkpoint_counts_once_with_its_distance() {
     let ev = evaluator(&t, &cps, &s);
     let mut ws = utility::Workspace::default();
     let u = ev.evaluate_points(&ctrl, &mut ws);
-    assert!((u.f2 - 1.0).abs() < 1e-12, "f2 = {}", u.f2);
+    assert_eq!(u.f2, 1, "f2 = {}", u.f2);
     // Brute-force distance to the sampled path.
     let samples = ClosedSpline::new(&ctrl).sample_vec(4000);
     let d = samples
@@ -681,7 +678,7 @@ fn an_unvisited_checkpoint_counts_once_with_its_distance() {
         .map(|p| ((p.p[0] - 500.0).powi(2) + (p.p[1] - 500.0).powi(2)).sqrt())
         .fold(f64::INFINITY, f64::min);
     assert!((u.f3 - d).abs() < 0.05, "f3 {} vs {d}", u.f3);
-    assert!(u.f4 < 0.5);
+    assert_eq!(u.f4, 0);
 }
 
 #[test]
@@ -778,7 +775,7 @@ fn pruning_drops_the_inserted_points_the_path_does_not_need() {
     let ev = evaluator(&t, &cps, &s);
     let mut ws = utility::Workspace::default();
     assert!(
-        ev.evaluate_points(&cps, &mut ws).f4 > 0.5,
+        ev.evaluate_points(&cps, &mut ws).f4 > 0,
         "without the inner point the path must reach the wall"
     );
     let (inner, outer) = ([718.0, 500.0], [180.0, 560.0]);
@@ -793,7 +790,7 @@ fn pruning_drops_the_inserted_points_the_path_does_not_need() {
         }
     }
     let before = ev.evaluate_points(&ctrl, &mut ws);
-    assert!(before.f4 < 0.5, "the inner point must clear the wall");
+    assert_eq!(before.f4, 0, "the inner point must clear the wall");
     let mut evaluations = 0;
     let (pruned, tags) = init::prune_inserted(&ev, ctrl.clone(), layout, &mut ws, &mut evaluations);
     assert!(pruned.contains(&inner), "the needed point was dropped");
@@ -803,7 +800,7 @@ fn pruning_drops_the_inserted_points_the_path_does_not_need() {
     let kept: Vec<usize> = tags.iter().flatten().copied().collect();
     assert_eq!(kept, (0..cps.len()).collect::<Vec<_>>());
     let after = ev.evaluate_points(&pruned, &mut ws);
-    assert!(after.f < before.f && after.f4 < 0.5);
+    assert!(after.f < before.f && after.f4 == 0);
     // One evaluation of the start, then one per trial: two trials in the first pass (both
     // inserted points), one in the second (the inner point again).
     assert_eq!(evaluations, 4);
@@ -995,7 +992,7 @@ fn a_run_reports_consistent_history_and_counts() {
     let mut order = r.order.clone();
     order.sort_unstable();
     assert_eq!(order, (0..40).collect::<Vec<_>>());
-    assert_eq!(r.unvisited.len() as f64, r.utility.f2);
+    assert_eq!(r.unvisited.len(), r.utility.f2);
     assert_eq!(r.control_points.len(), 40 + r.inserted);
     // Never worse than its own initial population (elitism). Strict improvement is not
     // guaranteed in the default mode: the detour-repaired GA_5 baseline can already be a local
@@ -1029,7 +1026,7 @@ fn detour_repair_gives_ga5_a_collision_free_start_and_result() {
     let mut ws = utility::Workspace::default();
     let before = ev.evaluate_points(&plain.baseline, &mut ws);
     assert!(
-        before.f4 > 0.0,
+        before.f4 > 0,
         "the test terrain must make the baseline collide"
     );
     // ... the default mode reroutes it around the hills before the GA starts.
@@ -1043,7 +1040,7 @@ fn detour_repair_gives_ga5_a_collision_free_start_and_result() {
     assert_eq!(sorted, (0..40).collect::<Vec<_>>());
     // And the final path is collision-free against the terrain itself (piece by piece).
     let r = plan::run(&problem, Method::Ga5, 1, &mut |_| {}).unwrap();
-    assert_eq!(r.utility.f4, 0.0, "{:?}", r.utility);
+    assert_eq!(r.utility.f4, 0, "{:?}", r.utility);
     let limit = s.ceiling - s.clearance;
     let n = r.path.len();
     for k in 0..n {
@@ -1380,15 +1377,19 @@ fn bare_plan_on_the_bundled_tile_writes_a_consistent_plan() {
     let u = &j["utility"];
     let f = u["f"].as_f64().unwrap();
     assert!((u["fitness"].as_f64().unwrap() - 1.0 / f).abs() < 1e-12 / f);
-    for k in ["f1", "f2", "f3", "f4", "f5"] {
+    for k in ["f1", "f3", "f5"] {
         assert!(u[k].as_f64().is_some(), "utility.{k}");
     }
-    let f4 = u["f4"].as_f64().unwrap();
+    // The counts are JSON integers.
+    for k in ["f2", "f4"] {
+        assert!(u[k].as_u64().is_some(), "utility.{k} = {}", u[k]);
+    }
+    let f4 = u["f4"].as_u64().unwrap();
     if code == Some(4) {
-        assert!(f4 > 0.5);
+        assert!(f4 > 0);
         assert!(support::stderr(&o).contains("closer than"));
     } else {
-        assert!(f4 < 0.5);
+        assert_eq!(f4, 0);
         assert!(j["min_clearance_m"].as_f64().is_some());
     }
     assert!(
@@ -1444,7 +1445,7 @@ fn anchored_checkpoints_are_always_visited_outside_paper_mode() {
     for m in [Method::Ga2, Method::Ga5] {
         let r = plan::run(&p, m, 3, &mut |_| {}).unwrap();
         assert!(r.unvisited.is_empty(), "{m}: {:?}", r.unvisited);
-        assert!(r.utility.f2 < 0.5);
+        assert_eq!(r.utility.f2, 0);
     }
     // The projection keeps a control point within the (elliptic, normalised) disk.
     let a = plan::ga::Anchors {
@@ -1523,7 +1524,7 @@ fn smart_insertion_reduces_the_baseline_collisions() {
     let before = ev.evaluate_points(&tour, &mut ws);
     let u_plain = ev.evaluate_points(&plain.baseline, &mut ws);
     let u_smart = ev.evaluate_points(&smart.baseline, &mut ws);
-    assert!(before.f4 > 0.0);
+    assert!(before.f4 > 0);
     assert!(
         u_smart.f4 <= u_plain.f4 && u_smart.f <= before.f,
         "{u_smart:?} vs {u_plain:?}"

@@ -167,7 +167,7 @@ pub fn plan_mission_with(
         radius: settings.radius,
     };
     // No flyable mission from a path that still collides.
-    let collided = result.utility.f4 > 0.5;
+    let collided = result.utility.f4 > 0;
     let (mission, notes, refused, wrote) = if collided {
         // Best effort: show the path and mark its pieces that come too close to the terrain.
         let limit = settings.ceiling - settings.clearance;

@@ -442,7 +442,7 @@ fn reroute_baseline(
 ) -> (Vec<[f64; 2]>, Vec<Option<usize>>) {
     let u = eval.evaluate_points(&baseline, ws);
     *evaluations += 1;
-    if u.f4 < 0.5 {
+    if u.f4 == 0 {
         return (baseline, layout);
     }
     // Within the camera radius, as the anchors allow (the checkpoint stays visited).

@@ -106,12 +106,13 @@ pub struct Utility {
     pub f: f64,
     /// Path length.
     pub f1: f64,
-    /// Checkpoints farther than Rc from the path.
-    pub f2: f64,
+    /// Checkpoints farther than Rc from the path (a count; `usize` like the lengths it is
+    /// compared with, and f weighs it as `f2 as f64`, exact far beyond any path's size).
+    pub f2: usize,
     /// Summed distance of those checkpoints.
     pub f3: f64,
-    /// Path points with clearance below Sd.
-    pub f4: f64,
+    /// Path points with clearance below Sd (a count, as `f2`).
+    pub f4: usize,
     /// Turns sharper than theta_S.
     pub f5: f64,
     /// 1 / f.
@@ -121,7 +122,7 @@ pub struct Utility {
 impl Utility {
     /// True when every checkpoint is visited and no path point is collided (`f2 = f4 = 0`).
     pub fn feasible(&self) -> bool {
-        self.f2 < 0.5 && self.f4 < 0.5
+        self.f2 == 0 && self.f4 == 0
     }
 }
 
@@ -1137,7 +1138,7 @@ impl Repair<'_, '_> {
                 budget,
                 &mut accept,
             );
-            if self.out.best_utility.f4 < 0.5 || round + 1 == budgets.len() {
+            if self.out.best_utility.f4 == 0 || round + 1 == budgets.len() {
                 break;
             }
             // Still collided: insert GA_5's type-2 centre into each collided section of the
@@ -1176,7 +1177,7 @@ impl Repair<'_, '_> {
     /// around the high ground on a grid of safe cells, polish, and keep the result when it is
     /// better. False when the path was clean (the step did not run).
     fn detour(&mut self, radius: f64) -> bool {
-        if self.out.best_utility.f4 <= 0.5 {
+        if self.out.best_utility.f4 == 0 {
             return false;
         }
         let (start, min_step) = self.search;

@@ -318,9 +318,9 @@ impl Evaluator<'_> {
         Utility {
             f,
             f1,
-            f2: terms[1],
+            f2,
             f3,
-            f4: terms[3],
+            f4,
             f5: terms[4],
             fitness: if f > 0.0 { 1.0 / f } else { f64::INFINITY },
         }
