@@ -1947,7 +1947,7 @@ fn golden(name: &str) -> String {
 }
 
 /// Issue 18.1: what `terraplan plan` writes for a copter (the golden rmnp-seed7 outputs: a
-/// takeoff, 224 waypoints and a NAV_LAND whose yaw is NaN) uploads and verifies, exit 0, on a
+/// takeoff, its waypoints and a NAV_LAND whose yaw is NaN) uploads and verifies, exit 0, on a
 /// vehicle that stores it as ArduPilot does (NaN yaw of NAV_LAND read back as +1, dropped
 /// params 0, centimetre altitudes), over UDP and TCP, from both file formats.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -1979,8 +1979,14 @@ async fn planned_copter_missions_verify_on_a_vehicle_that_stores_like_ardupilot(
             "{file} over {url}: {}",
             support::stderr(&out)
         );
+        // Every item of the planned file, however many the current planner writes.
+        let n = terraplan::mission::io::read_mission(Path::new(&golden(file)))
+            .unwrap()
+            .items
+            .len();
+        assert!(n > 100, "{file}: a planned survey, not a stub ({n} items)");
         assert!(
-            support::stdout(&out).starts_with("verified: 226 mission items"),
+            support::stdout(&out).starts_with(&format!("verified: {n} mission items")),
             "{}",
             support::stdout(&out)
         );

@@ -93,31 +93,25 @@ pub fn write_plot(path: &Path, curves: &[MethodCurve], title: &str) -> Result<()
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    // Keep the extension last: the bitmap encoder picks the format from it.
-    let tmp = path.with_file_name(format!(".tmp-{name}"));
-    let size = (1000, 640);
-    let res = match ext.as_str() {
-        "png" => {
-            let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-            draw(&root, curves, title)
-        }
-        "svg" => {
-            let root = SVGBackend::new(&tmp, size).into_drawing_area();
-            draw(&root, curves, title)
-        }
-        other => Err(format!("unsupported plot format {other:?} (png or svg)")),
-    };
     let fail = |reason: String| ExperimentError::Output {
         path: path.to_path_buf(),
         reason,
     };
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(fail(e));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| fail(e.to_string()))
+    // The one output writer's unique temporary sibling (extension kept last: the bitmap encoder
+    // picks the format from it); dropped uncommitted, it is removed.
+    let tmp = crate::output::TempFile::new(path).map_err(|e| fail(e.to_string()))?;
+    let size = (1000, 640);
+    let res = match ext.as_str() {
+        "png" => {
+            let root = BitMapBackend::new(tmp.path(), size).into_drawing_area();
+            draw(&root, curves, title)
+        }
+        "svg" => {
+            let root = SVGBackend::new(tmp.path(), size).into_drawing_area();
+            draw(&root, curves, title)
+        }
+        other => Err(format!("unsupported plot format {other:?} (png or svg)")),
+    };
+    res.map_err(fail)?;
+    tmp.commit().map_err(|e| fail(e.to_string()))
 }
