@@ -13,10 +13,10 @@
 //! intermediate goals of the search, so every checkpoint keeps its control point. The caller
 //! polishes the result with the pattern search and keeps it only when the utility improves.
 
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use super::cache::{CellMaxGrid, MARGIN};
+use super::geodesic::Node;
 use super::utility::{Evaluator, Workspace};
 use crate::terrain::Terrain;
 
@@ -97,19 +97,6 @@ impl<'g> SafeMap<'g> {
     /// A* from cell `s` to cell `t` over usable cells; steps into cells without a safe ring
     /// cost three times their length. Returns the cell sequence.
     fn route(&self, s: usize, t: usize) -> Option<Vec<usize>> {
-        #[derive(PartialEq)]
-        struct Node(f64, usize);
-        impl Eq for Node {}
-        impl PartialOrd for Node {
-            fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-                Some(self.cmp(o))
-            }
-        }
-        impl Ord for Node {
-            fn cmp(&self, o: &Self) -> Ordering {
-                o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
-            }
-        }
         let (nx, ny) = self.grid.dims();
         let (ti, tj) = ((t % nx) as f64, (t / nx) as f64);
         let hfun = |k: usize| {

@@ -206,8 +206,10 @@ pub fn polyline_length(p: &[[f64; 2]]) -> f64 {
     p.windows(2).map(|w| dist(w[0], w[1])).sum()
 }
 
+/// A min-heap entry for `BinaryHeap` (smallest cost first, ties by index): the cost and the
+/// cell. Shared by this Dijkstra and the detour's A*.
 #[derive(PartialEq)]
-struct Node(f64, usize);
+pub(crate) struct Node(pub(crate) f64, pub(crate) usize);
 impl Eq for Node {}
 impl PartialOrd for Node {
     fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
