@@ -29,6 +29,11 @@ fn main() -> ExitCode {
         eprintln!("terraplan: warning: no SIGINT/SIGTERM cleanup: {e}");
     }
     let cli = terraplan::cli::Cli::parse();
+    // Test hook (docs/reliability.md): a forced internal error, so the panic hook above is
+    // tested directly through the binary.
+    if std::env::var_os("TERRAPLAN_TEST_FORCE_PANIC").is_some() {
+        panic!("forced by TERRAPLAN_TEST_FORCE_PANIC");
+    }
     match terraplan::cli::run(cli) {
         Ok(exit) => exit.into(),
         Err(failure) => {

@@ -6,7 +6,6 @@
 //! counts, wrong read-back).
 
 use std::io::{BufRead, BufReader};
-use std::net::SocketAddr;
 use std::path::Path;
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -14,7 +13,6 @@ use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::*;
 use mavlink::{AsyncConnectable, AsyncMavConnection, MavHeader, UdpConfig, UdpMode};
-use rand::{Rng, SeedableRng};
 use serde_json::Value;
 use terraplan::link::driver::{Link, LinkOptions};
 use terraplan::link::proto::{Address, Config, MissionKind, Step, TransferError};
@@ -22,6 +20,7 @@ use terraplan::link::url::LinkUrl;
 use terraplan::link::{self as tlink, LinkError, TransferOptions};
 use terraplan::mission::{cmd, frame, Firmware, GeoPoint, Mission, MissionItem};
 
+use crate::link_lossy::{lossy_proxy, Impair};
 use crate::support;
 
 // ------------------------------------------------------------------ helpers
@@ -239,75 +238,6 @@ async fn upload_to_peer(url: &str, peer: &MavsdkPeer, m: &Mission) -> tlink::Upl
     r
 }
 
-// ------------------------------------------------------------------ lossy proxy
-
-/// Per-direction impairments of the proxy.
-#[derive(Clone, Copy, Debug)]
-struct Impair {
-    drop: f64,
-    dup: f64,
-    max_delay_ms: u64,
-}
-
-/// A seeded lossy UDP proxy: clients send to its port, it forwards to `upstream`, and the
-/// answers go back to the last client address. Drops, duplicates and delays (hence reorders)
-/// datagrams in both directions. Returns its port; runs until the runtime stops.
-async fn lossy_proxy(upstream: u16, seed: u64, imp: Impair) -> u16 {
-    let front = Arc::new(tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap());
-    let back = Arc::new(tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap());
-    back.connect(("127.0.0.1", upstream)).await.unwrap();
-    let port = front.local_addr().unwrap().port();
-    let client: Arc<Mutex<Option<SocketAddr>>> = Arc::default();
-    let rng = Arc::new(Mutex::new(rand_pcg::Pcg64::seed_from_u64(seed)));
-    // The plan for one datagram: how many copies, each with its delay.
-    let plan = {
-        let rng = rng.clone();
-        move || -> Vec<Duration> {
-            let mut r = rng.lock().unwrap();
-            if r.random_bool(imp.drop) {
-                return vec![];
-            }
-            let n = if r.random_bool(imp.dup) { 2 } else { 1 };
-            (0..n)
-                .map(|_| Duration::from_millis(r.random_range(0..=imp.max_delay_ms)))
-                .collect()
-        }
-    };
-    {
-        let (front, back, client, plan) =
-            (front.clone(), back.clone(), client.clone(), plan.clone());
-        tokio::spawn(async move {
-            let mut buf = vec![0u8; 2048];
-            while let Ok((n, from)) = front.recv_from(&mut buf).await {
-                *client.lock().unwrap() = Some(from);
-                for d in plan() {
-                    let (back, data) = (back.clone(), buf[..n].to_vec());
-                    tokio::spawn(async move {
-                        tokio::time::sleep(d).await;
-                        let _ = back.send(&data).await;
-                    });
-                }
-            }
-        });
-    }
-    tokio::spawn(async move {
-        let mut buf = vec![0u8; 2048];
-        while let Ok(n) = back.recv(&mut buf).await {
-            let Some(to) = *client.lock().unwrap() else {
-                continue;
-            };
-            for d in plan() {
-                let (front, data) = (front.clone(), buf[..n].to_vec());
-                tokio::spawn(async move {
-                    tokio::time::sleep(d).await;
-                    let _ = front.send_to(&data, to).await;
-                });
-            }
-        }
-    });
-    port
-}
-
 // ------------------------------------------------------------------ MAVSDK peer tests
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -361,6 +291,43 @@ async fn upload_at_10_percent_loss_each_way_succeeds_and_verifies() {
     let last = all.last().expect("MAVSDK reported a mission");
     assert_eq!(last["result"], "SUCCESS");
     assert_peer_items_match(last["items"].as_array().unwrap(), &m);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_few_uploads_at_10_percent_loss_all_verify_and_mavsdk_holds_each() {
+    // The loss campaign's conditions (BENCHMARKS.md "Lossy link"), a few runs: 10% dropped
+    // each way, 5% duplicated, 0-20 ms delay (reordering), seeded; each run a fresh link (as
+    // separate `terraplan upload` runs) and a different mission, so a mission MAVSDK held from
+    // the run before never passes for this one.
+    let Some(peer) = MavsdkPeer::start("a_few_uploads_at_10_percent_loss") else {
+        return;
+    };
+    let imp = Impair {
+        drop: 0.10,
+        dup: 0.05,
+        max_delay_ms: 20,
+    };
+    let port = lossy_proxy(peer.port, 0x5eed_1010, imp).await;
+    let url = format!("udpout:127.0.0.1:{port}");
+    for k in 0..3 {
+        let mut m = survey(30);
+        for it in m.items.iter_mut().filter(|i| i.frame != frame::MISSION) {
+            it.params[4] += 1e-5 * (k + 1) as f64;
+            it.params[6] += k as f64;
+        }
+        let r = tokio::time::timeout(
+            Duration::from_secs(120),
+            upload(&url, &opts(), &m, &TransferOptions::default()),
+        )
+        .await
+        .expect("deadline")
+        .unwrap_or_else(|e| panic!("upload {k} through 10% loss: {e}"));
+        assert_eq!(r.verified, vec![(MissionKind::Mission, 30)]);
+        let all = peer.drain_received();
+        let last = all.last().expect("MAVSDK reported the mission");
+        assert_eq!(last["result"], "SUCCESS");
+        assert_peer_items_match(last["items"].as_array().unwrap(), &m);
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

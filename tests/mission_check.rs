@@ -1095,3 +1095,212 @@ fn check_cli_reports_legs_over_voids() {
     let start = gaps[0]["from_along_m"].as_f64().unwrap();
     assert!((800.0..1000.0).contains(&start), "{start}");
 }
+
+// ------------------------------------------------------------------ camera actions (16.4)
+
+fn camera_items(m: &Mission) -> Vec<usize> {
+    (0..m.items.len())
+        .filter(|&i| m.items[i].command == cmd::IMAGE_START_CAPTURE)
+        .collect()
+}
+
+/// The nav item a camera item at `i` belongs to: the nearest positional item before it.
+fn nav_before(m: &Mission, i: usize) -> usize {
+    (0..i)
+        .rev()
+        .find(|&j| cmd::has_position(m.items[j].command))
+        .expect("a camera item follows a waypoint")
+}
+
+#[test]
+fn camera_items_are_at_each_checkpoints_waypoint_one_per_checkpoint() {
+    let t = route_hills();
+    let r = route(&t);
+    for fr in [AltFrame::Amsl, AltFrame::Relative, AltFrame::Terrain] {
+        let o = BuildOptions {
+            frame: fr,
+            firmware: Firmware::ArduPilot,
+            ..Default::default()
+        };
+        let (built, report) = flight::build_and_check(&r, &o).unwrap();
+        assert!(report.ok(), "{}", check::render_text(&report, "built"));
+        let m = &built.mission;
+        let cams = camera_items(m);
+        assert_eq!(
+            cams.len(),
+            r.checkpoints.len(),
+            "{fr:?}: one photo per checkpoint"
+        );
+        // One image each, all cameras, sequence numbers 1..=n in mission order.
+        for (n, &i) in cams.iter().enumerate() {
+            let p = m.items[i].params;
+            assert_eq!(m.items[i].frame, frame::MISSION);
+            assert_eq!(&p[..4], &[0.0, 0.0, 1.0, (n + 1) as f64]);
+        }
+        // Each checkpoint's nearest positional item is followed by a photo, and that item is
+        // (within float noise) the point of the flown path nearest the checkpoint.
+        let mut owners: Vec<usize> = cams.iter().map(|&i| nav_before(m, i)).collect();
+        for (k, c) in r.checkpoints.iter().enumerate() {
+            let (j, d) = (0..m.items.len())
+                .filter(|&j| cmd::has_position(m.items[j].command))
+                .map(|j| {
+                    let p = FRAME.to_local(m.items[j].lat(), m.items[j].lon());
+                    (j, ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2)).sqrt())
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap();
+            let pos = owners.iter().position(|&o| o == j).unwrap_or_else(|| {
+                panic!("{fr:?}: the item nearest checkpoint {c:?} ({d:.1} m) has no photo")
+            });
+            owners.remove(pos);
+            // The photo is taken at the path's closest approach (within the 1 m snap).
+            let closest = report.checkpoints[k].closest_m;
+            assert!(d <= r.radius, "{fr:?}: photo {d:.1} m from its checkpoint");
+            assert!(
+                d <= closest + 1.0 + 1e-6,
+                "{fr:?}: photo {d:.2} m, closest {closest:.2} m"
+            );
+        }
+        assert!(owners.is_empty());
+    }
+}
+
+#[test]
+fn camera_none_emits_no_camera_items_and_hover_holds_at_the_photo_waypoints() {
+    let t = route_hills();
+    let r = route(&t);
+    let none = BuildOptions {
+        camera: terraplan::mission::build::CameraAction::None,
+        ..Default::default()
+    };
+    let (b, rep) = flight::build_and_check(&r, &none).unwrap();
+    assert!(rep.ok());
+    assert!(camera_items(&b.mission).is_empty());
+    assert!(b
+        .mission
+        .items
+        .iter()
+        .all(|i| i.params[0] == 0.0 || i.command != cmd::NAV_WAYPOINT));
+
+    let hover = BuildOptions {
+        hover: 7.5,
+        ..Default::default()
+    };
+    let (b, rep) = flight::build_and_check(&r, &hover).unwrap();
+    assert!(rep.ok());
+    let m = &b.mission;
+    let cams = camera_items(m);
+    assert_eq!(cams.len(), 4);
+    let held: Vec<usize> = (0..m.items.len())
+        .filter(|&i| m.items[i].command == cmd::NAV_WAYPOINT && m.items[i].params[0] > 0.0)
+        .collect();
+    for &i in &held {
+        assert_eq!(m.items[i].params[0], 7.5);
+        assert_eq!(
+            m.items[i + 1].command,
+            cmd::IMAGE_START_CAPTURE,
+            "hold then photo"
+        );
+    }
+    // Every photo waypoint holds (the takeoff, if a photo follows it, has no hold time).
+    for &c in &cams {
+        let j = nav_before(m, c);
+        assert!(held.contains(&j) || m.items[j].command == cmd::NAV_TAKEOFF);
+    }
+
+    // A plane cannot hover; bad values are refused.
+    for bad in [
+        BuildOptions {
+            hover: 5.0,
+            vehicle: terraplan::mission::Vehicle::Plane,
+            ..Default::default()
+        },
+        BuildOptions {
+            hover: f64::NAN,
+            ..Default::default()
+        },
+        BuildOptions {
+            hover: -1.0,
+            ..Default::default()
+        },
+    ] {
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("--hover"), "{e}");
+    }
+}
+
+#[test]
+fn check_skips_camera_and_other_non_nav_items_same_legs_and_verdict() {
+    let t = route_hills();
+    let r = route(&t);
+    let o = BuildOptions {
+        hover: 3.0,
+        ..Default::default()
+    };
+    let (b, with) = flight::build_and_check(&r, &o).unwrap();
+    let mut bare = b.mission.clone();
+    bare.items.retain(|i| cmd::has_position(i.command));
+    assert!(bare.items.len() < b.mission.items.len());
+    // And with more non-NAV items between the waypoints: a speed change after every one.
+    let mut busy = b.mission.clone();
+    busy.items = b
+        .mission
+        .items
+        .iter()
+        .flat_map(|i| {
+            let speed = MissionItem {
+                command: cmd::DO_CHANGE_SPEED,
+                frame: frame::MISSION,
+                params: [1.0, 12.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+                autocontinue: true,
+            };
+            [*i, speed]
+        })
+        .collect();
+    let geo = LocalGeo {
+        terrain: &t,
+        frame: &FRAME,
+    };
+    let cps: Vec<(String, f64, f64)> = r
+        .checkpoints
+        .iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let (lat, lon) = FRAME.to_geo(*c);
+            (format!("cp{k}"), lat, lon)
+        })
+        .collect();
+    let copts = CheckOptions {
+        clearance: 50.0,
+        radius: Some(r.radius),
+        checkpoints: cps,
+    };
+    let reports: Vec<_> = [&b.mission, &bare, &busy]
+        .iter()
+        .map(|m| check::check(m, &geo, &copts).unwrap())
+        .collect();
+    for rep in &reports {
+        assert!(rep.ok());
+        assert_eq!(rep.legs.len(), with.legs.len());
+        for (a, b) in rep.legs.iter().zip(&reports[0].legs) {
+            assert_eq!(
+                (a.from.lat, a.from.lon, a.from.alt),
+                (b.from.lat, b.from.lon, b.from.alt)
+            );
+            assert_eq!(
+                (a.to.lat, a.to.lon, a.to.alt),
+                (b.to.lat, b.to.lon, b.to.alt)
+            );
+            assert_eq!(a.length_m, b.length_m);
+            assert_eq!(
+                a.worst.as_ref().map(|w| w.clearance_m),
+                b.worst.as_ref().map(|w| w.clearance_m)
+            );
+        }
+        assert_eq!(rep.covered, reports[0].covered);
+        assert_eq!(
+            rep.min_clearance.as_ref().map(|w| w.clearance_m),
+            reports[0].min_clearance.as_ref().map(|w| w.clearance_m)
+        );
+    }
+}

@@ -1398,3 +1398,70 @@ fn plan_on_the_bundled_tile_matches_golden_files() {
     ]);
     assert_eq!(o.status.code(), Some(0), "{}", support::stdout(&o));
 }
+
+#[test]
+fn a_missing_mission_file_is_named_with_its_os_error_once() {
+    let dir = support::tempdir();
+    let missing = dir.path().join("missing.plan");
+    let m = missing.to_str().unwrap();
+    let tile = support::bundled_tile();
+    for args in [
+        vec![
+            "check",
+            m,
+            "--dem",
+            tile.to_str().unwrap(),
+            "--clearance",
+            "50",
+        ],
+        vec!["convert", m, "out.waypoints"],
+        vec!["upload", m, "--url", "udpout:127.0.0.1:9"],
+    ] {
+        let r = support::run_in(dir.path(), &args);
+        let err = support::stderr(&r);
+        assert_eq!(r.status.code(), Some(3), "{args:?}: {err}");
+        assert!(err.contains(m), "{args:?}: {err}");
+        assert_eq!(
+            err.matches("No such file or directory").count(),
+            1,
+            "{args:?}: the OS error is said once: {err}"
+        );
+    }
+}
+
+#[test]
+fn the_panic_hook_reports_an_internal_error_with_exit_70() {
+    // A forced panic (TERRAPLAN_TEST_FORCE_PANIC, documented in docs/reliability.md) goes
+    // through the binary's panic hook: exit 70, "internal error, please report", never
+    // Rust's own "panicked at" message and exit 101.
+    let r = Command::new(support::bin())
+        .args([
+            "checkpoints",
+            "check",
+            "--dem",
+            "dem/rmnp-dem.tif",
+            "missions/rmnp-40.csv",
+        ])
+        .current_dir(support::root())
+        .env("TERRAPLAN_TEST_FORCE_PANIC", "1")
+        .output()
+        .unwrap();
+    let err = support::stderr(&r);
+    assert_eq!(r.status.code(), Some(70), "{err}");
+    assert!(
+        err.contains(
+            "terraplan: internal error, please report: forced by TERRAPLAN_TEST_FORCE_PANIC"
+        ),
+        "{err}"
+    );
+    assert!(!err.contains("panicked at"), "{err}");
+    // Without the variable the same command works.
+    let ok = support::run(&[
+        "checkpoints",
+        "check",
+        "--dem",
+        "dem/rmnp-dem.tif",
+        "missions/rmnp-40.csv",
+    ]);
+    assert_ne!(ok.status.code(), Some(70));
+}

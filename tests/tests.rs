@@ -8,6 +8,7 @@ mod dem_gdal;
 mod dem_hostile;
 mod dem_readers;
 mod experiment;
+mod link_lossy;
 mod link_transfer;
 mod mission_check;
 mod mission_files;

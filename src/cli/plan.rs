@@ -16,6 +16,15 @@ use crate::app::{self, limits, plan::PlanConfig};
 use crate::error::{CmdResult, Exit, Failure, WithExit};
 use crate::plan::{self, Method, Sampling, Settings};
 
+/// `--camera`
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CameraArg {
+    /// One photo at each checkpoint's waypoint.
+    Photo,
+    /// No camera items.
+    None,
+}
+
 /// `terraplan plan` (clap flags; [`construct_config`] turns them into an [`app::plan::PlanConfig`])
 #[derive(Debug, Args)]
 pub struct PlanArgs {
@@ -94,6 +103,15 @@ pub struct PlanArgs {
     /// Options for turning the planned path into a flyable mission.
     #[command(flatten)]
     pub flight: super::flight::FlightOpts,
+    // --- camera actions (issue 16.4) ---
+    /// Camera action at each checkpoint's waypoint: `photo` (MAV_CMD_IMAGE_START_CAPTURE, one
+    /// image; ArduPilot, PX4 and MAVSDK all run it) or `none`.
+    #[arg(long, value_enum, default_value = "photo")]
+    pub camera: CameraArg,
+    /// Hold time at each checkpoint's waypoint, seconds (copters: NAV_WAYPOINT param1, the
+    /// photo is taken when the hold ends; 0 = fly through).
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    pub hover: f64,
     /// Options for uploading the mission after planning.
     #[command(flatten)]
     pub upload: super::link::UploadOpts,
@@ -189,7 +207,12 @@ pub fn construct_config(mut args: PlanArgs) -> Result<(PlanConfig, UploadOpts), 
     limits::LOCAL_SEARCH.check(args.local_search)?;
     let settings = args.settings();
     settings.validate().exit(Exit::Usage)?;
-    let build = args.flight.build_options()?;
+    let mut build = args.flight.build_options()?;
+    build.camera = match args.camera {
+        CameraArg::Photo => crate::mission::build::CameraAction::Photo,
+        CameraArg::None => crate::mission::build::CameraAction::None,
+    };
+    build.hover = args.hover;
     build.validate().exit(Exit::Usage)?;
     // An upload that cannot start is refused before planning, not after the files.
     args.upload.validate()?;

@@ -130,6 +130,10 @@ fn rule(command: u16, build: Build) -> Option<Rule> {
         cmd::DO_JUMP => r([U16, I16, Drop, Drop], NO_NAN, false),
         // speed.speed_type (uint8), speed.target_ms (float), speed.throttle_pct (int8).
         cmd::DO_CHANGE_SPEED => r([U8, Float, I8, Drop], NO_NAN, false),
+        // image_start_capture_Command (AP_Mission.h): uint8_t instance, float interval_s,
+        // uint16_t total_num_images, uint16_t start_seq_number; no location. Run by
+        // AP_Mission::start_command_camera (total_num_images == 1: one picture).
+        cmd::IMAGE_START_CAPTURE => r([U8, Float, U16, U16], NO_NAN, false),
         _ => None,
     }
 }

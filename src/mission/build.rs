@@ -68,6 +68,86 @@ pub enum EndAction {
     Rtl,
 }
 
+/// Largest `--hover`, seconds (an hour; ArduPilot keeps the hold time in a `uint16_t`).
+pub const MAX_HOVER_S: f64 = 3600.0;
+
+/// Photo stops closer than this to a waypoint use that waypoint instead of a new one, metres.
+const STOP_SNAP_M: f64 = 1.0;
+
+/// Where checkpoint `k` is photographed: at fraction `t` of the leg `xy[leg] -> xy[leg + 1]`
+/// (the point of that leg nearest the checkpoint, over all legs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stop {
+    leg: usize,
+    t: f64,
+    k: usize,
+}
+
+/// The photo stop of every checkpoint on the horizontal path `xy` (home, tour..., home):
+/// the nearest point of the nearest leg, snapped to a leg end within [`STOP_SNAP_M`]; a stop at
+/// the end of a leg is the start of the next one. Sorted along the path.
+fn photo_stops(xy: &[[f64; 2]], checkpoints: &[[f64; 2]]) -> Vec<Stop> {
+    let last_leg = xy.len().saturating_sub(2);
+    let mut stops: Vec<Stop> = checkpoints
+        .iter()
+        .enumerate()
+        .map(|(k, &c)| {
+            let mut best = (0usize, f64::INFINITY);
+            for a in 0..xy.len() - 1 {
+                let d = point_segment_distance(c, xy[a], xy[a + 1]);
+                if d < best.1 {
+                    best = (a, d);
+                }
+            }
+            let (a, b) = (xy[best.0], xy[best.0 + 1]);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let len2 = dx * dx + dy * dy;
+            let len = len2.sqrt();
+            let mut t = if len2 > 0.0 {
+                (((c[0] - a[0]) * dx + (c[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            if t * len < STOP_SNAP_M {
+                t = 0.0;
+            } else if (1.0 - t) * len < STOP_SNAP_M {
+                t = 1.0;
+            }
+            let mut leg = best.0;
+            if t >= 1.0 && leg < last_leg {
+                leg += 1;
+                t = 0.0;
+            }
+            Stop { leg, t, k }
+        })
+        .collect();
+    stops.sort_by(|x, y| (x.leg, x.t, x.k).partial_cmp(&(y.leg, y.t, y.k)).unwrap());
+    stops
+}
+
+/// The camera item for the `seq`-th photo (1-based: MAVLink's capture sequence number).
+fn camera_item(seq: usize) -> MissionItem {
+    MissionItem {
+        command: cmd::IMAGE_START_CAPTURE,
+        frame: frame::MISSION,
+        // all cameras, no interval, one image, its sequence number
+        params: [0.0, 0.0, 1.0, seq as f64, 0.0, 0.0, 0.0],
+        autocontinue: true,
+    }
+}
+
+/// What the mission does at each checkpoint (`--camera`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraAction {
+    /// One MAV_CMD_IMAGE_START_CAPTURE (all cameras, one image, its own sequence number)
+    /// after the waypoint of each checkpoint. ArduPilot runs it in `AP_Mission::
+    /// start_command_camera` (`total_num_images == 1`: `take_picture`), PX4 and MAVSDK
+    /// forward it to the camera.
+    Photo,
+    /// No camera items.
+    None,
+}
+
 /// Options of the discretisation and the mission layout.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BuildOptions {
@@ -102,6 +182,11 @@ pub struct BuildOptions {
     /// Extra clearance the discretisation demands beyond the required one, metres, so that an
     /// independent check (other sampling, lat/lon-straight legs, file rounding) agrees.
     pub margin: f64,
+    /// Camera action at each checkpoint's waypoint.
+    pub camera: CameraAction,
+    /// Hold time at each checkpoint's waypoint, seconds (NAV_WAYPOINT param1, copters only;
+    /// 0 = fly through).
+    pub hover: f64,
 }
 
 impl Default for BuildOptions {
@@ -121,6 +206,8 @@ impl Default for BuildOptions {
             hover_speed: 5.0,
             takeoff_pitch: 15.0,
             margin: 0.5,
+            camera: CameraAction::Photo,
+            hover: 0.0,
         }
     }
 }
@@ -163,6 +250,20 @@ impl BuildOptions {
         }
         if self.terrain_follow.is_some() && !(self.max_leg.is_finite() && self.max_leg > 0.0) {
             return bad(format!("the longest leg must be > 0, got {}", self.max_leg));
+        }
+        if !(self.hover.is_finite() && (0.0..=MAX_HOVER_S).contains(&self.hover)) {
+            return bad(format!(
+                "--hover must be between 0 and {MAX_HOVER_S} seconds, got {}",
+                self.hover
+            ));
+        }
+        if self.hover > 0.0 && self.vehicle == Vehicle::Plane {
+            return bad(format!(
+                "--hover {}: a plane cannot hold position over a checkpoint (NAV_WAYPOINT's \
+                 hold time is for rotary wings, and a loiter circle would leave the checked \
+                 path); use --hover only with --vehicle copter",
+                self.hover
+            ));
         }
         Ok(())
     }
@@ -889,19 +990,81 @@ fn layout(
     }
     items.push(takeoff);
 
-    // The tour, then the waypoint back above home.
-    for k in 1..xy.len() {
-        let (lat, lon) = geo(fr, xy[k]);
-        let mut it = MissionItem::nav(
-            cmd::NAV_WAYPOINT,
-            mav_frame,
-            lat,
-            lon,
-            item_alt(xy[k], alts[k])?,
-        );
+    // The tour, then the waypoint back above home, with each checkpoint's photo stop: a
+    // waypoint at the point of the path nearest the checkpoint (an existing one within
+    // STOP_SNAP_M, else a new one on the leg, which is straight and already checked, so the
+    // geometry is unchanged), held `hover` s (copter), then the camera item.
+    let stops = if opts.camera != CameraAction::None || opts.hover > 0.0 {
+        photo_stops(xy, &route.checkpoints)
+    } else {
+        Vec::new()
+    };
+    let waypoint = |p: [f64; 2], amsl: f64| -> Result<MissionItem, BuildError> {
+        let (lat, lon) = geo(fr, p);
+        let mut it = MissionItem::nav(cmd::NAV_WAYPOINT, mav_frame, lat, lon, item_alt(p, amsl)?);
         it.params[3] = f64::NAN;
-        items.push(it);
+        Ok(it)
+    };
+    let mut photos = 0usize;
+    let mut shoot = |items: &mut Vec<MissionItem>, n: usize| {
+        if opts.camera == CameraAction::Photo {
+            for _ in 0..n {
+                photos += 1;
+                // MAVLink's capture sequence number (ArduPilot keeps it in a uint16_t).
+                items.push(camera_item((photos - 1) % 65535 + 1));
+            }
+        }
+    };
+    let hold = |items: &mut [MissionItem], at: usize| {
+        if opts.hover > 0.0 && items[at].command == cmd::NAV_WAYPOINT {
+            items[at].params[0] = opts.hover;
+        }
+    };
+    let last = xy.len() - 1;
+    let mut si = 0;
+    for p in 0..xy.len() {
+        if p > 0 {
+            items.push(waypoint(xy[p], alts[p])?);
+        }
+        let at = items.len() - 1;
+        // Stops at this point: the start of leg p, or the end of the last leg.
+        let n0 = si;
+        while si < stops.len()
+            && ((stops[si].leg == p && stops[si].t == 0.0)
+                || (p == last && stops[si].leg + 1 == p && stops[si].t >= 1.0))
+        {
+            si += 1;
+        }
+        if si > n0 {
+            hold(&mut items, at);
+            shoot(&mut items, si - n0);
+        }
+        if p == last {
+            break;
+        }
+        // Stops inside leg p, in order along it (those within STOP_SNAP_M share a waypoint).
+        let len = dist(xy[p], xy[p + 1]);
+        while si < stops.len() && stops[si].leg == p && stops[si].t < 1.0 {
+            let t = stops[si].t;
+            let pt = [
+                xy[p][0] + t * (xy[p + 1][0] - xy[p][0]),
+                xy[p][1] + t * (xy[p + 1][1] - xy[p][1]),
+            ];
+            items.push(waypoint(pt, alts[p] + t * (alts[p + 1] - alts[p]))?);
+            let at = items.len() - 1;
+            let n0 = si;
+            while si < stops.len()
+                && stops[si].leg == p
+                && stops[si].t < 1.0
+                && (stops[si].t - t) * len < STOP_SNAP_M
+            {
+                si += 1;
+            }
+            hold(&mut items, at);
+            shoot(&mut items, si - n0);
+        }
     }
+    debug_assert_eq!(si, stops.len(), "every photo stop is laid out");
 
     let end = opts.end.unwrap_or(match opts.vehicle {
         Vehicle::Plane => EndAction::Rtl,
@@ -1016,10 +1179,18 @@ mod tests {
         // Waypoint back above home before landing.
         let back = it[it.len() - 2];
         approx::assert_abs_diff_eq!(back.lat(), hlat, epsilon = 1e-9);
-        assert!(it.iter().all(|i| i.frame == frame::GLOBAL));
-        assert!(it[..it.len() - 1]
+        // Camera items (frame MISSION) aside.
+        let nav: Vec<_> = it.iter().filter(|i| cmd::has_position(i.command)).collect();
+        assert!(nav.iter().all(|i| i.frame == frame::GLOBAL));
+        assert!(nav[..nav.len() - 1]
             .iter()
             .all(|i| (i.alt() - 3000.0).abs() < 1e-9));
+        assert_eq!(
+            it.iter()
+                .filter(|i| i.command == cmd::IMAGE_START_CAPTURE)
+                .count(),
+            r.checkpoints.len()
+        );
         // A circle of radius 1000 m with 20 m deviation: chord half-angle acos(0.98) -> ~16
         // legs; the greedy should be close to that and far fewer than the 400 samples.
         let legs = b.tour.len() - 1;
@@ -1085,6 +1256,7 @@ mod tests {
         )
         .unwrap();
         assert!(rel.mission.items.iter().all(|i| i.command == cmd::NAV_LAND
+            || i.command == cmd::IMAGE_START_CAPTURE
             || (i.frame == frame::GLOBAL_RELATIVE_ALT
                 && (i.alt() - (3000.0 - ground)).abs() < 1e-9)));
         let ter = build(
@@ -1096,7 +1268,11 @@ mod tests {
             },
         )
         .unwrap();
-        for it in &ter.mission.items[..ter.mission.items.len() - 1] {
+        let n = ter.mission.items.len();
+        for it in ter.mission.items[..n - 1]
+            .iter()
+            .filter(|i| cmd::has_position(i.command))
+        {
             assert_eq!(it.frame, frame::GLOBAL_TERRAIN_ALT);
             let p = FRAME.to_local(it.lat(), it.lon());
             let g = t.height(p[0], p[1]).unwrap();

@@ -18,12 +18,13 @@ use super::Mission;
 #[non_exhaustive]
 pub enum MissionFileError {
     /// I/O on the file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
+        /// The I/O error (in the message, deliberately not a `source()`, so a `{:#}` chain
+        /// prints it once).
+        error: std::io::Error,
     },
     /// The file's contents are invalid.
     #[error("{path}: {reason}")]
@@ -150,9 +151,9 @@ pub fn read_mission_with_notes(path: &Path) -> Result<(Mission, Vec<String>), Mi
             format: format.name(),
         });
     }
-    let io = |source| MissionFileError::Io {
+    let io = |error| MissionFileError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     };
     let len = std::fs::metadata(path).map_err(io)?.len();
     if len > MAX_FILE_BYTES {
@@ -279,7 +280,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MissionFileError> {
     // The one writer (unique temporary name per process and call, fsync, rename, cleanup).
     crate::output::write_atomic(path, bytes).map_err(|e| MissionFileError::Io {
         path: path.to_path_buf(),
-        source: e.source,
+        error: e.source,
     })
 }
 

@@ -56,6 +56,9 @@ pub mod cmd {
     pub const DO_JUMP: u16 = 177;
     /// MAV_CMD_DO_CHANGE_SPEED.
     pub const DO_CHANGE_SPEED: u16 = 178;
+    /// MAV_CMD_IMAGE_START_CAPTURE (param1 camera id, 0 = all; param2 interval s; param3
+    /// number of images; param4 capture sequence number for a single image).
+    pub const IMAGE_START_CAPTURE: u16 = 2000;
     /// MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION.
     pub const NAV_FENCE_POLYGON_VERTEX_INCLUSION: u16 = 5001;
     /// MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION.
@@ -85,6 +88,7 @@ pub mod cmd {
             NAV_VTOL_LAND => "NAV_VTOL_LAND",
             DO_JUMP => "DO_JUMP",
             DO_CHANGE_SPEED => "DO_CHANGE_SPEED",
+            IMAGE_START_CAPTURE => "IMAGE_START_CAPTURE",
             NAV_FENCE_POLYGON_VERTEX_INCLUSION => "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
             NAV_FENCE_POLYGON_VERTEX_EXCLUSION => "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
             NAV_FENCE_CIRCLE_INCLUSION => "NAV_FENCE_CIRCLE_INCLUSION",

@@ -5,7 +5,7 @@
 //! a row. Items are requested [`Config::window`] at a time (the protocol permits re-requests and
 //! ArduPilot answers each `MISSION_REQUEST_INT` at once, as MAVProxy relies on); on each
 //! [`Config::item_timeout`] without an item the window falls back to one and the lowest missing
-//! item is asked for again, at most [`Config::retries`] times in a row. Items may arrive in any
+//! item is asked for again, at most [`Config::item_retries`] times in a row. Items may arrive in any
 //! order; a duplicate is ignored. An ERROR or INVALID_SEQUENCE ack is ignored (ArduPilot's answer
 //! to a late duplicate of the previous upload), any other non-accepted ack ends the download. A count above
 //! [`Config::max_download`] is refused (answered with `MAV_MISSION_NO_SPACE`) before anything is
@@ -245,7 +245,11 @@ impl Transfer for Download {
             },
             State::Done => return,
         };
-        if self.retries >= self.config.retries {
+        let limit = match self.state {
+            State::Items => self.config.item_retries(),
+            _ => self.config.retries,
+        };
+        if self.retries >= limit {
             self.finish(Err(TransferError::Timeout {
                 step,
                 retries: self.retries,

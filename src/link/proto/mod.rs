@@ -53,6 +53,21 @@ pub struct Config {
     pub window: u16,
 }
 
+/// Item-level retries are this many times [`Config::retries`] (see [`Config::item_retries`]).
+pub const ITEM_RETRY_FACTOR: u32 = 4;
+
+impl Config {
+    /// Retries in a row allowed for one item: a download's re-requests of a missing item, an
+    /// upload's answers to the vehicle's repeated requests for one item. Four times
+    /// [`Config::retries`] (20 by default, 5 s at the 250 ms item timeout): while items flow
+    /// the other side is plainly there, and at 30% loss each way a round trip fails about half
+    /// the time, so six failures in a row (1.8% per item) would end most 50-item transfers.
+    /// The first exchange (count, request list) keeps [`Config::retries`].
+    pub fn item_retries(&self) -> u32 {
+        self.retries.saturating_mul(ITEM_RETRY_FACTOR)
+    }
+}
+
 impl Default for Config {
     fn default() -> Self {
         Config {

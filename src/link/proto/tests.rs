@@ -246,12 +246,14 @@ fn upload_resends_item_on_rerequest_but_gives_up_after_retries() {
     u.handle_message(T0, VEHICLE, &req(0));
     u.handle_message(T0, VEHICLE, &req(1));
     assert_eq!(item_seqs(&drain(&mut u)), vec![0, 1]);
-    for k in 0..MAX_RETRIES {
+    let limit = Config::default().item_retries();
+    assert_eq!(limit, MAX_RETRIES * super::ITEM_RETRY_FACTOR);
+    for k in 0..limit {
         u.handle_message(ms(k as u64), VEHICLE, &req(1));
         assert_eq!(item_seqs(&drain(&mut u)), vec![1]);
     }
-    assert_eq!(u.stats().resends, MAX_RETRIES as usize);
-    u.handle_message(ms(9), VEHICLE, &req(1));
+    assert_eq!(u.stats().resends, limit as usize);
+    u.handle_message(ms(99), VEHICLE, &req(1));
     assert!(matches!(
         u.poll_result(),
         Some(Err(TransferError::Timeout {
@@ -572,7 +574,7 @@ fn download_item_timeouts_give_up_after_retries() {
             break r;
         }
     };
-    assert_eq!(reqs, 1 + MAX_RETRIES as usize);
+    assert_eq!(reqs, 1 + (MAX_RETRIES * super::ITEM_RETRY_FACTOR) as usize);
     assert!(matches!(
         r,
         Err(TransferError::Timeout {

@@ -5,7 +5,8 @@
 //! * The count is re-sent on each [`Config::timeout`] until the first request, at most
 //!   [`Config::retries`] times.
 //! * A request for the next new item sends it and resets the retry counter; a request for an
-//!   item already sent is answered again (the item was lost) and counts as a retry; a request
+//!   item already sent is answered again (the item was lost) and counts as a retry, at most
+//!   [`Config::item_retries`] in a row; a request
 //!   beyond the next item, for another mission type, or from another system is ignored.
 //! * While items flow we never send unprompted (a duplicate item makes ArduPilot answer
 //!   `MAV_MISSION_INVALID_SEQUENCE`); the vehicle re-requests on its own timer, so we wait
@@ -185,8 +186,9 @@ impl Upload {
             self.next += 1;
             self.retries = 0;
         } else {
-            // A repeated request: our item (or their earlier request) was lost.
-            if self.retries >= self.config.retries {
+            // A repeated request: our item (or their earlier request) was lost. The vehicle
+            // is there and retrying on its own timer, so allow item_retries in a row.
+            if self.retries >= self.config.item_retries() {
                 self.finish(Err(TransferError::Timeout {
                     step: Step::Item { seq: seq as u16 },
                     retries: self.retries,
