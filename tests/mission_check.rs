@@ -332,7 +332,12 @@ fn built_missions_pass_the_independent_check_in_every_frame() {
         let items = &built.mission.items;
         assert_eq!(items[0].command, cmd::NAV_TAKEOFF);
         assert_eq!(items.last().unwrap().command, cmd::NAV_LAND);
-        let start = FRAME.to_local(items[1].lat(), items[1].lon());
+        // (A photo of the first checkpoint, at home, may follow the takeoff.)
+        let first = items[1..]
+            .iter()
+            .find(|i| cmd::has_position(i.command))
+            .unwrap();
+        let start = FRAME.to_local(first.lat(), first.lon());
         assert!(
             (start[0] + 1500.0).abs() < 1e-3 && start[1].abs() < 1e-3,
             "{start:?}"
