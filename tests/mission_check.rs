@@ -1309,3 +1309,42 @@ fn check_skips_camera_and_other_non_nav_items_same_legs_and_verdict() {
         );
     }
 }
+
+#[test]
+fn plan_cli_camera_none_hover_and_a_plane_that_cannot_hover() {
+    let dir = support::tempdir();
+    let out = dir.path().join("none");
+    let r = support::run(&[
+        "plan",
+        "--camera",
+        "none",
+        "--hover",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(0), "{}", support::stderr(&r));
+    let m = terraplan::mission::io::read_mission(&out.join("mission.plan")).unwrap();
+    assert!(camera_items(&m).is_empty());
+    let held = m
+        .items
+        .iter()
+        .filter(|i| i.command == cmd::NAV_WAYPOINT && i.params[0] == 4.0)
+        .count();
+    // One hold per checkpoint of missions/rmnp-40.csv, except one photographed at home
+    // (the takeoff holds nothing).
+    assert!((39..=40).contains(&held), "{held}");
+    let bad = dir.path().join("plane");
+    let r = support::run(&[
+        "plan",
+        "--vehicle",
+        "plane",
+        "--hover",
+        "5",
+        "--out",
+        bad.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2), "{}", support::stderr(&r));
+    assert!(support::stderr(&r).contains("--hover"));
+    assert!(!bad.exists());
+}
