@@ -6,6 +6,7 @@ mod app_output;
 mod cli_basics;
 mod dem_gdal;
 mod dem_hostile;
+mod dem_products;
 mod dem_readers;
 mod experiment;
 mod link_transfer;

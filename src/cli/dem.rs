@@ -159,6 +159,8 @@ fn info(a: InfoArgs) -> CmdResult {
             "max_m": finite(hi),
             "voids": set.void_count(),
             "notes": set.notes(),
+            "sampling": set.sampling_note(),
+            "priority": set.priority().map(|t| t.path.display().to_string()).collect::<Vec<_>>(),
             "memory_bytes": set.memory_bytes(),
         });
         let s = serde_json::to_string_pretty(&v).map_err(|e| Failure::new(Exit::Internal, e))?;
@@ -168,6 +170,9 @@ fn info(a: InfoArgs) -> CmdResult {
         "tile set: {} tile(s), lat {:.6} .. {:.6}, lon {:.6} .. {:.6}, finest step {:.3e} deg (~{:.1} m), {}, {} voids, {} bytes of posts\n",
         set.tiles().len(), e.south, e.north, e.west, e.east, set.resolution_deg(), set.resolution_m(), range_m(lo, hi), set.void_count(), set.memory_bytes()
     ));
+    if let Some(n) = set.sampling_note() {
+        text.push_str(&format!("sampling: {n}\n"));
+    }
     for n in set.notes() {
         text.push_str(&format!("note: {n}\n"));
     }

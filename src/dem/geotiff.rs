@@ -20,6 +20,8 @@ use std::path::Path;
 use tiff::decoder::{Decoder, DecodingResult, Limits};
 use tiff::tags::Tag;
 
+mod user_defined;
+
 use super::grid::{Grid, Samples};
 use super::tileset::ProjCrs;
 use super::{Crs, DemError, Format, Tile};
@@ -59,10 +61,89 @@ fn vertical_name(code: u16) -> String {
     }
 }
 
-/// Read one GeoTIFF tile.
+/// A Copernicus DEM tile's name (`Copernicus_DSM_COG_10_N44_00_W072_00_DEM.tif`, GLO-30;
+/// `..._COG_30_...`, GLO-90): `(arc-seconds, south latitude, west longitude)` of the 1-degree
+/// cell it names.
+pub fn copernicus_name(path: &Path) -> Option<(u32, i32, i32)> {
+    let name = path.file_name()?.to_str()?;
+    let rest = name.strip_prefix("Copernicus_DSM_")?;
+    let rest = rest.strip_prefix("COG_").unwrap_or(rest);
+    let parts: Vec<&str> = rest.split('_').collect();
+    let [res, lat, "00", lon, "00", tail] = parts.as_slice() else {
+        return None;
+    };
+    if !tail.to_ascii_uppercase().starts_with("DEM") {
+        return None;
+    }
+    let arcsec = match *res {
+        "10" => 1,
+        "30" => 3,
+        _ => return None,
+    };
+    let signed = |s: &str, pos: char, neg: char, digits: usize| -> Option<i32> {
+        let (h, d) = s.split_at_checked(1)?;
+        if d.len() != digits || !d.bytes().all(|b| b.is_ascii_digit()) {
+            return None;
+        }
+        let v: i32 = d.parse().ok()?;
+        match h.chars().next()? {
+            c if c == pos => Some(v),
+            c if c == neg => Some(-v),
+            _ => None,
+        }
+    };
+    let lat = signed(lat, 'N', 'S', 2)?;
+    let lon = signed(lon, 'E', 'W', 3)?;
+    ((-90..=89).contains(&lat) && (-180..=179).contains(&lon)).then_some((arcsec, lat, lon))
+}
+
+/// Read one GeoTIFF tile. A Copernicus DEM tile ([`copernicus_name`]) is said so in its
+/// detail, with its heights' datum (EGM2008) when the file's keys state none; a tile whose
+/// georeferencing is not the cell its name gives gets a note.
 pub fn read(path: &Path) -> Result<Tile, DemError> {
     let file = std::fs::File::open(path).map_err(|e| DemError::io(path, e))?;
-    from_reader(path, std::io::BufReader::new(file))
+    let mut tile = from_reader(path, std::io::BufReader::new(file))?;
+    if let Some((arcsec, lat, lon)) = copernicus_name(path) {
+        let cell = format!(
+            "{}{:02} {}{:03}",
+            if lat < 0 { 'S' } else { 'N' },
+            lat.abs(),
+            if lon < 0 { 'W' } else { 'E' },
+            lon.abs()
+        );
+        let heights = if tile.detail.contains("heights:") {
+            String::new()
+        } else {
+            ", heights: EGM2008 (the Copernicus DEM's vertical datum)".to_string()
+        };
+        tile.detail = format!(
+            "Copernicus DEM GLO-{} ({arcsec} arc-second) tile {cell}, {}{heights}",
+            if arcsec == 1 { 30 } else { 90 },
+            tile.detail
+        );
+        let e = tile.extent();
+        let tol = 0.01; // degrees: a few posts of either product.
+        let (la, lo) = (f64::from(lat), f64::from(lon));
+        if !(e.south >= la - tol
+            && e.north <= la + 1.0 + tol
+            && e.west >= lo - tol
+            && e.east <= lo + 1.0 + tol)
+        {
+            tile.notes.push(format!(
+                "{}: the name says the Copernicus tile {cell} (lat {lat}..{}, lon {lon}..{}) but \
+                 its georeferencing covers lat {:.4}..{:.4}, lon {:.4}..{:.4}; the georeferencing \
+                 is used",
+                path.display(),
+                lat + 1,
+                lon + 1,
+                e.south,
+                e.north,
+                e.west,
+                e.east
+            ));
+        }
+    }
+    Ok(tile)
 }
 
 /// Read a GeoTIFF tile from any seekable reader (`path` names it in errors).
@@ -136,7 +217,7 @@ pub fn from_reader<R: std::io::Read + std::io::Seek>(
         ));
     }
 
-    let keys = match dec.find_tag(Tag::GeoKeyDirectoryTag).ok().flatten() {
+    let dir = match dec.find_tag(Tag::GeoKeyDirectoryTag).ok().flatten() {
         Some(v) => v.into_u16_vec().map_err(tiff_err)?,
         None => {
             return Err(DemError::format(
@@ -145,13 +226,13 @@ pub fn from_reader<R: std::io::Read + std::io::Seek>(
             ))
         }
     };
-    let geokey = |id: u16| -> Option<u16> {
-        keys.get(4..)?
-            .chunks_exact(4)
-            .find(|e| e[0] == id && e[1] == 0)
-            .map(|e| e[3])
+    let doubles = match dec.find_tag(Tag::GeoDoubleParamsTag).ok().flatten() {
+        Some(v) => v.into_f64_vec().map_err(tiff_err)?,
+        None => Vec::new(),
     };
-    let (crs, crs_name) = crs_from_keys(path, &geokey)?;
+    let keys = GeoKeys { dir, doubles };
+    let geokey = |id: u16| keys.short(id);
+    let (crs, crs_name) = crs_from_keys(path, &keys)?;
     let (unit_to_m, unit) = match geokey(key::VERTICAL_UNITS) {
         None | Some(9001) => (1.0, "m"),
         Some(9002) => (0.3048, "ft"),
@@ -273,10 +354,39 @@ pub fn from_reader<R: std::io::Read + std::io::Seek>(
     Ok(tile)
 }
 
-fn crs_from_keys(
-    path: &Path,
-    geokey: &dyn Fn(u16) -> Option<u16>,
-) -> Result<(Crs, String), DemError> {
+/// The GeoKey directory (`GeoKeyDirectoryTag`) and its double parameters
+/// (`GeoDoubleParamsTag`).
+pub(crate) struct GeoKeys {
+    dir: Vec<u16>,
+    doubles: Vec<f64>,
+}
+
+impl GeoKeys {
+    fn entry(&self, id: u16) -> Option<&[u16]> {
+        self.dir.get(4..)?.chunks_exact(4).find(|e| e[0] == id)
+    }
+    /// A SHORT key stored in the directory itself.
+    pub(crate) fn short(&self, id: u16) -> Option<u16> {
+        self.entry(id).filter(|e| e[1] == 0).map(|e| e[3])
+    }
+    /// A DOUBLE key's values (from `GeoDoubleParamsTag`); `None` when absent or malformed.
+    pub(crate) fn doubles(&self, id: u16) -> Option<&[f64]> {
+        let e = self.entry(id).filter(|e| e[1] == 34736)?;
+        let (n, at) = (usize::from(e[2]), usize::from(e[3]));
+        self.doubles.get(at..at.checked_add(n)?)
+    }
+    /// A DOUBLE key's first value.
+    pub(crate) fn double(&self, id: u16) -> Option<f64> {
+        self.doubles(id)?.first().copied()
+    }
+    /// True when the key is present (any type).
+    pub(crate) fn has(&self, id: u16) -> bool {
+        self.entry(id).is_some()
+    }
+}
+
+fn crs_from_keys(path: &Path, keys: &GeoKeys) -> Result<(Crs, String), DemError> {
+    let geokey = |id: u16| keys.short(id);
     let model = geokey(key::MODEL_TYPE);
     let geog = geokey(key::GEOGRAPHIC_TYPE);
     let proj = geokey(key::PROJECTED_CS_TYPE);
@@ -286,11 +396,10 @@ fn crs_from_keys(
             "GeoKeys name no CRS (no GTModelTypeGeoKey, GeographicTypeGeoKey or ProjectedCSTypeGeoKey)",
         ));
     }
-    let supported = "supported: EPSG:4326, WGS84 UTM EPSG:326zz/327zz and NAD27 UTM EPSG:267zz \
-         (own transverse Mercator), every other EPSG code proj4rs can build";
     if model == Some(1) || (model.is_none() && proj.is_some()) {
         let code = match proj {
             Some(c) => c,
+            None if keys.has(key::PROJ_COORD_TRANS) => return user_defined::projected(path, keys),
             None => {
                 return Err(DemError::format(
                     path,
@@ -299,45 +408,18 @@ fn crs_from_keys(
             }
         };
         return match code {
-            32601..=32660 => Ok((
-                Crs::utm((code - 32600) as u8, true, Datum::Wgs84),
-                format!("EPSG:{code} WGS84 / UTM zone {}N", code - 32600),
-            )),
-            32701..=32760 => Ok((
-                Crs::utm((code - 32700) as u8, false, Datum::Wgs84),
-                format!("EPSG:{code} WGS84 / UTM zone {}S", code - 32700),
-            )),
-            26703..=26722 => Ok((
-                Crs::utm((code - 26700) as u8, true, Datum::Nad27),
-                format!("EPSG:{code} NAD27 / UTM zone {}N", code - 26700),
-            )),
-            32767 => Err(DemError::format(
-                path,
-                format!(
-                    "unsupported CRS: user-defined projection (ProjectedCSTypeGeoKey 32767, \
-                     ProjCoordTransGeoKey {}): user-defined GeoKeys are not read; warp the file \
-                     to an EPSG coordinate system (gdalwarp -t_srs EPSG:...)",
-                    geokey(key::PROJ_COORD_TRANS).map_or("missing".to_string(), |v| v.to_string())
-                ),
-            )),
-            c => epsg(path, c, "ProjectedCSTypeGeoKey", supported),
+            32767 => user_defined::projected(path, keys),
+            c => crs_of_epsg(path, c, "ProjectedCSTypeGeoKey"),
         };
     }
     if model == Some(2) || (model.is_none() && geog.is_some()) {
         return match geog {
-            Some(4326) => Ok((Crs::Geographic(Datum::Wgs84), "EPSG:4326 WGS84".to_string())),
             Some(32767) if geokey(key::GEOG_DATUM) == Some(6326) => Ok((
                 Crs::Geographic(Datum::Wgs84),
                 "user-defined geographic on WGS84 datum".to_string(),
             )),
-            Some(32767) => Err(DemError::format(
-                path,
-                format!(
-                    "unsupported CRS: user-defined geographic CRS with datum {:?} ({supported})",
-                    geokey(key::GEOG_DATUM)
-                ),
-            )),
-            Some(c) => epsg(path, c, "GeographicTypeGeoKey", supported),
+            Some(32767) => user_defined::geographic(path, keys),
+            Some(c) => crs_of_epsg(path, c, "GeographicTypeGeoKey"),
             None => Err(DemError::format(
                 path,
                 "geographic GeoTIFF whose GeoKeys name no GeographicTypeGeoKey (no CRS)",
@@ -347,10 +429,36 @@ fn crs_from_keys(
     Err(DemError::format(
         path,
         format!(
-            "unsupported CRS: GTModelTypeGeoKey = {} ({supported})",
+            "unsupported CRS: GTModelTypeGeoKey = {} ({SUPPORTED})",
             model.unwrap_or(0)
         ),
     ))
+}
+
+const SUPPORTED: &str = "supported: EPSG:4326, WGS84 UTM EPSG:326zz/327zz and NAD27 UTM \
+    EPSG:267zz (own transverse Mercator), every other EPSG code proj4rs can build, and \
+    user-defined GeoKeys for transverse Mercator, Mercator, Lambert conformal conic, Albers and \
+    polar stereographic";
+
+/// The CRS of an EPSG code (named by `key` of `path` in a refusal): WGS84 geographic and the
+/// WGS84/NAD27 UTM zones by the crate's own code, every other code through proj4rs.
+pub(crate) fn crs_of_epsg(path: &Path, code: u16, key: &str) -> Result<(Crs, String), DemError> {
+    match code {
+        4326 => Ok((Crs::Geographic(Datum::Wgs84), "EPSG:4326 WGS84".to_string())),
+        32601..=32660 => Ok((
+            Crs::utm((code - 32600) as u8, true, Datum::Wgs84),
+            format!("EPSG:{code} WGS84 / UTM zone {}N", code - 32600),
+        )),
+        32701..=32760 => Ok((
+            Crs::utm((code - 32700) as u8, false, Datum::Wgs84),
+            format!("EPSG:{code} WGS84 / UTM zone {}S", code - 32700),
+        )),
+        26703..=26722 => Ok((
+            Crs::utm((code - 26700) as u8, true, Datum::Nad27),
+            format!("EPSG:{code} NAD27 / UTM zone {}N", code - 26700),
+        )),
+        c => epsg(path, c, key, SUPPORTED),
+    }
 }
 
 /// Any EPSG code through proj4rs, or a refusal naming the code and the key.

@@ -1,6 +1,7 @@
 //! Real elevation tiles with geographic coordinates.
 //!
-//! Readers: [`srtm`] (`.hgt`), [`geotiff`] (GeoTIFF), [`usgs`] (USGS ASCII DEM). A [`TileSet`]
+//! Readers: [`srtm`] (`.hgt`, `.hgt.zip`), [`geotiff`] (GeoTIFF, Copernicus DEM COG tiles),
+//! [`usgs`] (USGS ASCII DEM), [`ascii`] (ESRI ASCII grid with `.prj`). A [`TileSet`]
 //! holds one or more tiles and samples them seamlessly by latitude/longitude; [`LocalDem`]
 //! adapts a tile set to the planner's [`crate::terrain::Terrain`] trait in local metres.
 //! [`GridTerrain`] exposes a projected tile's native grid (UTM metres, heights optionally in the
@@ -11,6 +12,7 @@
 //! autopilots call AMSL) unless a type says otherwise. Tiles on another datum (NAD27 USGS
 //! DEMs) are converted on the fly (see [`crate::geodesy::Datum`] for the accuracy).
 
+pub mod ascii;
 pub mod geotiff;
 pub mod grid;
 mod local;

@@ -6,7 +6,8 @@
 //! also `n44w072.hgt` or `N44W072.SRTMGL1.hgt`) gives the south-west corner; posts lie on
 //! whole-degree lines, row 0 at the northern edge: post `(r, c)` of `N44W072` is at latitude
 //! `45 - r/1200`, longitude `-72 + c/1200`. Adjacent tiles share their edge posts. `-32768` is
-//! a void. Heights are metres above the EGM96 geoid.
+//! a void. Heights are metres above the EGM96 geoid. The zipped tiles of the download sites
+//! (`N44W072.hgt.zip`, `N44W072.SRTMGL1.hgt.zip`) are read in place ([`read_zip`]).
 
 use std::path::Path;
 
@@ -115,6 +116,117 @@ pub fn from_bytes(path: &Path, bytes: &[u8], len: u64) -> Result<Tile, DemError>
         1.0,
         "m",
     ))
+}
+
+/// Read a zipped tile (`N44W072.hgt.zip`, `N44W072.SRTMGL1.hgt.zip`) without unpacking it on
+/// disk: the archive's one `.hgt` member (or one `.tif`/`.tiff`) is inflated into memory.
+///
+/// Memory: the member's size from the archive's directory is checked before anything is
+/// allocated (an `.hgt` must be 2884802 or 25934402 bytes; a GeoTIFF at most 8 bytes per post
+/// of [`super::max_cells`] plus 1 MiB), and inflating stops one byte past that size, so an
+/// archive that lies about its sizes (a zip bomb) is an error, not an out-of-memory abort.
+/// The tile is named `archive.zip/member` in messages and `dem info`.
+pub fn read_zip(path: &Path) -> Result<Tile, DemError> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| DemError::io(path, e))?;
+    let mut zip = zip::ZipArchive::new(std::io::BufReader::new(file))
+        .map_err(|e| DemError::format(path, format!("not a readable zip archive: {e}")))?;
+    let members: Vec<(usize, String)> = (0..zip.len())
+        .filter_map(|i| {
+            let name = zip.name_for_index(i)?.to_string();
+            let lower = name.to_ascii_lowercase();
+            (!name.ends_with('/') && [".hgt", ".tif", ".tiff"].iter().any(|e| lower.ends_with(e)))
+                .then_some((i, name))
+        })
+        .collect();
+    let (index, name) = match members.as_slice() {
+        [one] => one.clone(),
+        [] => {
+            return Err(DemError::format(
+                path,
+                format!(
+                    "zip archive holds no .hgt or .tif tile ({} member(s))",
+                    zip.len()
+                ),
+            ))
+        }
+        many => {
+            return Err(DemError::format(
+                path,
+                format!(
+                    "zip archive holds {} tiles ({}): one tile per archive is read",
+                    many.len(),
+                    many.iter()
+                        .map(|(_, n)| n.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ))
+        }
+    };
+    let base = name.rsplit('/').next().unwrap_or(&name).to_string();
+    let inner = path.join(&base);
+    let hgt = base.to_ascii_lowercase().ends_with(".hgt");
+    if hgt {
+        corner_from_name(&inner)?;
+    }
+    let mut member = zip
+        .by_index(index)
+        .map_err(|e| DemError::format(&inner, format!("cannot read from the zip archive: {e}")))?;
+    let size = member.size();
+    let limit = if hgt {
+        if size != 2_884_802 && size != 25_934_402 {
+            return from_bytes(&inner, &[], size);
+        }
+        size
+    } else {
+        super::max_cells().saturating_mul(8).saturating_add(1 << 20)
+    };
+    if size > limit {
+        return Err(DemError::format(
+            &inner,
+            format!(
+                "{size} bytes unpacked is more than {limit} bytes (the limit of {} posts per tile: \
+                 raise it with {}=N or --max-dem-cells N)",
+                super::max_cells(),
+                super::MAX_CELLS_ENV
+            ),
+        ));
+    }
+    let mut bytes = Vec::with_capacity(usize::try_from(size).unwrap_or(0));
+    (&mut member)
+        .take(size.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(|e| {
+            DemError::format(&inner, format!("cannot inflate from the zip archive: {e}"))
+        })?;
+    if bytes.len() as u64 != size {
+        return Err(DemError::format(
+            &inner,
+            format!(
+                "the zip archive says {size} bytes but the member inflates to {}{} bytes \
+                 (a corrupt or hostile archive)",
+                if bytes.len() as u64 > size {
+                    "more than "
+                } else {
+                    ""
+                },
+                bytes.len().min(usize::try_from(size).unwrap_or(usize::MAX))
+            ),
+        ));
+    }
+    drop(member);
+    let mut tile = if hgt {
+        from_bytes(&inner, &bytes, size)?
+    } else {
+        super::geotiff::from_reader(&inner, std::io::Cursor::new(bytes))?
+    };
+    tile.detail = if tile.detail.is_empty() {
+        "read from the zip archive".to_string()
+    } else {
+        format!("{}, read from the zip archive", tile.detail)
+    };
+    Ok(tile)
 }
 
 /// Write a `.hgt` tile (used by tests to build adjacent tiles from real posts).
