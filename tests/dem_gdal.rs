@@ -255,7 +255,19 @@ fn agrees_with_gdal(
         let d = ((la - lat) * 111_320.0).hypot((lo - lon) * 111_320.0 * lat.to_radians().cos());
         worst_mm = worst_mm.max(d * 1e3);
     }
-    assert!(worst_mm < 5.0, "{code}: round trip off by {worst_mm} mm");
+    // proj4rs's geocentric inverse (for a non-zero +towgs84 shift) stops iterating at a few
+    // millimetres (7 mm measured for the 3-parameter shift below): 10 mm then, else 1 mm.
+    let shifted = p.definition.split_whitespace().any(|w| {
+        w.starts_with("+towgs84=")
+            && w.trim_start_matches("+towgs84=")
+                .split(',')
+                .any(|v| v.parse::<f64>() != Ok(0.0))
+    });
+    let limit_mm = if shifted { 10.0 } else { 1.0 };
+    assert!(
+        worst_mm < limit_mm,
+        "{code}: round trip off by {worst_mm} mm (limit {limit_mm} mm)"
+    );
     eprintln!(
         "{code} (fast mapping: {}): {compared} heights within the cell range (worst {:.0}% of it), coordinates within {worst_deg:.1e} deg of gdaltransform, round trip {worst_mm:.3} mm",
         t.has_fast_mapping(),

@@ -295,7 +295,7 @@ fn method_params(keys: &GeoKeys, ct: u16, unit_m: f64) -> Result<String, String>
     let xy = |e: &[u16], n: &[u16]| format!("+x_0={} +y_0={}", length(e), length(n));
     Ok(match ct {
         1 => format!(
-            "+proj=tmerc +lat_0={} +lon_0={} +k_0={} {}",
+            "+proj=tmerc +lat_0={} +lon_0={} +k={} {}",
             angle(&nat_lat)?,
             angle(&nat_lon)?,
             scale(&k0, None)?,
@@ -310,7 +310,7 @@ fn method_params(keys: &GeoKeys, ct: u16, unit_m: f64) -> Result<String, String>
                     xy(&fe, &fn_)
                 ),
                 None => format!(
-                    "+proj=merc +lon_0={lon} +k_0={} {}",
+                    "+proj=merc +lon_0={lon} +k={} {}",
                     scale(&k0, Some(1.0))?,
                     xy(&fe, &fn_)
                 ),
@@ -327,7 +327,7 @@ fn method_params(keys: &GeoKeys, ct: u16, unit_m: f64) -> Result<String, String>
         9 => {
             let lat = angle(&nat_lat)?;
             format!(
-                "+proj=lcc +lat_1={lat} +lat_0={lat} +lon_0={} +k_0={} {}",
+                "+proj=lcc +lat_1={lat} +lat_0={lat} +lon_0={} +k={} {}",
                 angle(&nat_lon)?,
                 scale(&k0, None)?,
                 xy(&fe, &fn_)
@@ -348,7 +348,7 @@ fn method_params(keys: &GeoKeys, ct: u16, unit_m: f64) -> Result<String, String>
             xy(&fe, &fn_)
         ),
         16 => format!(
-            "+proj=sterea +lat_0={} +lon_0={} +k_0={} {}",
+            "+proj=sterea +lat_0={} +lon_0={} +k={} {}",
             angle(&nat_lat)?,
             angle(&nat_lon)?,
             scale(&k0, Some(1.0))?,
@@ -367,7 +367,7 @@ fn method_params(keys: &GeoKeys, ct: u16, unit_m: f64) -> Result<String, String>
             let pole = 90.0f64.copysign(lat);
             if (lat.abs() - 90.0).abs() < 1e-9 {
                 format!(
-                    "+proj=stere +lat_0={pole} +lon_0={lon} +k_0={} {}",
+                    "+proj=stere +lat_0={pole} +lon_0={lon} +k={} {}",
                     scale(&k0, Some(1.0))?,
                     xy(&fe, &fn_)
                 )
