@@ -209,12 +209,16 @@ fn bench_tile(name: &str, path: &Path) {
 fn main() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let srtm = root.join("../shared/dem/N44W072.hgt");
-    if srtm.exists() {
-        bench_tile("SRTM3", &srtm);
-    } else {
-        println!("SKIPPED SRTM3: {} not found", srtm.display());
+    // TERRAPLAN_DEM_BENCH=projected runs only the last section (projected vs geographic).
+    let only_projected = std::env::var("TERRAPLAN_DEM_BENCH").as_deref() == Ok("projected");
+    if !only_projected {
+        if srtm.exists() {
+            bench_tile("SRTM3", &srtm);
+        } else {
+            println!("SKIPPED SRTM3: {} not found", srtm.display());
+        }
+        bench_tile("bundled GeoTIFF", &root.join("dem/rmnp-dem.tif"));
     }
-    bench_tile("bundled GeoTIFF", &root.join("dem/rmnp-dem.tif"));
     if srtm.exists() {
         bench_projected(&srtm);
     }

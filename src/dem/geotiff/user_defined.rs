@@ -512,7 +512,7 @@ fn geog_words(path: &Path, keys: &GeoKeys) -> Result<(String, String), DemError>
                 keys.double(key::GEOG_SEMI_MINOR),
             ) {
                 (Some(rf), _) if rf.is_finite() && rf > 1.0 => format!("+a={a} +rf={rf}"),
-                (Some(rf), _) if rf == 0.0 => format!("+a={a} +b={a}"),
+                (Some(0.0), _) => format!("+a={a} +b={a}"),
                 (_, Some(b)) if (b * lin).is_finite() && b * lin > 0.9 * a && b * lin <= a => {
                     format!("+a={a} +b={}", b * lin)
                 }
