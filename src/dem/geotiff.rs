@@ -11,8 +11,10 @@
 //!   `PixelIsArea` (1, the default) = at the pixel centre, half a pixel in from the tie point's
 //!   corner; `PixelIsPoint` (2) = at the tie point itself.
 //! * CRS from the GeoKeys: geographic WGS84 (`GeographicTypeGeoKey` 4326, or user-defined with
-//!   datum 6326), or projected UTM on WGS84 (EPSG:326zz/327zz) or NAD27 (EPSG:267zz). Anything
-//!   else is refused with an error naming the CRS.
+//!   datum 6326), projected UTM on WGS84 (EPSG:326zz/327zz) or NAD27 (EPSG:267zz) by the
+//!   crate's own transverse Mercator, any other EPSG code through proj4rs, and user-defined
+//!   GeoKeys (32767) as described in [`user_defined`]. Anything else is refused with an error
+//!   naming the CRS and the key.
 //! * `GDAL_NODATA` (tag 42113) marks voids; float NaN is always a void.
 
 use std::path::Path;
