@@ -991,6 +991,7 @@ mod tests {
                     generation: g,
                     evaluations: e,
                     best_fitness: f,
+                    ..Default::default()
                 })
                 .collect(),
         }

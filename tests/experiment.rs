@@ -1194,6 +1194,7 @@ fn generation_savings_on_a_hand_made_curve() {
                 generation: g,
                 evaluations: 10 * (g as u64 + 1),
                 best_fitness: b,
+                ..Default::default()
             })
             .collect(),
     };

@@ -1604,3 +1604,70 @@ fn checkpoints_cut_off_by_high_ground_are_refused_with_the_needed_ceiling() {
     };
     assert!(plan::run(&p, Method::Ga2, 1, &mut |_| {}).is_ok());
 }
+
+/// Issue #13.6: with stderr not a terminal (piped here), `plan` prints progress lines with the
+/// generation, evaluations, best f, the best path's length and its collided points;
+/// `TERRAPLAN_PROGRESS_EVERY=0` asks for one every generation (no timing is asserted). plan.json
+/// reports the GA's start, its end and the final path (issue #13.3), and the summary says what
+/// the GA gained.
+#[test]
+fn piped_plan_prints_progress_lines_and_reports_the_ga_gain() {
+    let dir = support::tempdir();
+    let out = dir.path().join("out");
+    let o = std::process::Command::new(support::bin())
+        .current_dir(support::root())
+        .env("TERRAPLAN_PROGRESS_EVERY", "0")
+        .args(["plan", "--generations", "30", "--seed", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = support::stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let lines: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("planning ga5: generation "))
+        .collect();
+    assert!(lines.len() >= 30, "one line per generation: {err}");
+    let mut last_gen = None;
+    for l in &lines {
+        // planning ga5: generation G/30, E evaluations, best f F (fitness X), length L km,
+        // C collided points, T s
+        let rest = l.strip_prefix("planning ga5: generation ").unwrap();
+        let (gen, rest) = rest.split_once("/30, ").expect(l);
+        let gen: usize = gen.parse().expect(l);
+        let (evals, rest) = rest.split_once(" evaluations, best f ").expect(l);
+        let _: u64 = evals.parse().expect(l);
+        let (f, rest) = rest.split_once(" (fitness ").expect(l);
+        let f: f64 = f.parse().expect(l);
+        let (fit, rest) = rest.split_once("), length ").expect(l);
+        let fit: f64 = fit.parse().expect(l);
+        assert!((f * fit - 1.0).abs() < 1e-3, "{l}");
+        let (km, rest) = rest.split_once(" km, ").expect(l);
+        let km: f64 = km.parse().expect(l);
+        assert!(
+            km > 100.0 && km < 400.0,
+            "the bundled survey is about 200 km: {l}"
+        );
+        let (collided, rest) = rest.split_once(" collided points, ").expect(l);
+        let _: usize = collided.parse().expect(l);
+        let secs = rest.strip_suffix(" s").expect(l);
+        let _: f64 = secs.parse().expect(l);
+        assert!(
+            last_gen.is_none_or(|g| gen > g),
+            "generations increase: {l}"
+        );
+        last_gen = Some(gen);
+    }
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plan.json")).unwrap()).unwrap();
+    for k in ["start", "evolved", "final"] {
+        for t in ["f", "f1", "f2", "f3", "f4", "f5", "fitness", "length_m"] {
+            assert!(j[k][t].is_number(), "plan.json {k}.{t}");
+        }
+        assert_eq!(j[k]["f1"], j[k]["length_m"]);
+    }
+    assert_eq!(j["final"]["f"], j["utility"]["f"]);
+    let summary = support::stdout(&o);
+    assert!(summary.contains("GA: fitness "), "{summary}");
+    assert!(summary.contains(" km; after polish"), "{summary}");
+}

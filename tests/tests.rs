@@ -3,6 +3,7 @@
 mod support;
 
 mod app_output;
+mod boundary;
 mod cli_basics;
 mod dem_gdal;
 mod dem_hostile;

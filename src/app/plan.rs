@@ -280,7 +280,7 @@ fn summary(
         _ => "unknown (part of the path leaves the DEM)".to_string(),
     };
     format!(
-        "Planned {} checkpoints with {} (seed {}): a closed path of {:.2} km at {:.0} m AMSL through {} control points ({} inserted); {} unvisited{}; {} collided path points; minimum clearance {}; utility f = {:.1} (fitness {:.4e}) after {} evaluations in {} generations, {:.2} s. {}.",
+        "Planned {} checkpoints with {} (seed {}): a closed path of {:.2} km at {:.0} m AMSL through {} control points ({} inserted); {} unvisited{}; {} collided path points; minimum clearance {}; utility f = {:.1} (fitness {:.4e}) after {} evaluations in {} generations, {:.2} s. {} {}.",
         cps.len(),
         result.method,
         result.seed,
@@ -297,11 +297,49 @@ fn summary(
         result.evaluations,
         result.generations,
         elapsed,
+        ga_gain(result),
         if wrote {
             format!("Wrote {}", cfg.out.join("plan.json").display())
         } else {
             format!("Left {} as it was", cfg.out.display())
         }
+    )
+}
+
+/// What the GA gained on its start, and where the steps after it left the path: "GA: fitness
+/// 3.7135e-5 -> 3.7245e-5 (+0.30%), f 26929.1 -> 26850.0, length 176.34 -> 175.82 km; after
+/// polish, detour: f 26837.7, 175.76 km."
+fn ga_gain(r: &PlanResult) -> String {
+    let (a, b, c) = (&r.start, &r.evolved, &r.utility);
+    let gain = if a.fitness > 0.0 && a.fitness.is_finite() {
+        format!("{:+.2}%", 100.0 * (b.fitness / a.fitness - 1.0))
+    } else {
+        "n/a".to_string()
+    };
+    let after: Vec<&str> = r
+        .steps
+        .iter()
+        .filter(|s| matches!(s, plan::Step::Polish | plan::Step::Detour))
+        .map(|s| s.name())
+        .collect();
+    let tail = if after.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "; after {}: f {:.1}, {:.2} km",
+            after.join(", "),
+            c.f,
+            c.f1 / 1000.0
+        )
+    };
+    format!(
+        "GA: fitness {:.4e} -> {:.4e} ({gain}), f {:.1} -> {:.1}, length {:.2} -> {:.2} km{tail}.",
+        a.fitness,
+        b.fitness,
+        a.f,
+        b.f,
+        a.f1 / 1000.0,
+        b.f1 / 1000.0
     )
 }
 
@@ -329,6 +367,16 @@ fn path_length(p: &[[f64; 2]]) -> f64 {
 fn geo(frame: &LocalFrame, xy: [f64; 2], alt: f64) -> [f64; 3] {
     let (lat, lon) = frame.to_geo(xy);
     [lat, lon, alt]
+}
+
+/// One stage of the run (the GA's start, its end, the final path) in plan.json: the utility's
+/// terms and the discretised path's length `f1` as `length_m`.
+fn stage_json(u: &plan::Utility) -> serde_json::Value {
+    let mut v = serde_json::json!(u);
+    if let Some(o) = v.as_object_mut() {
+        o.insert("length_m".into(), serde_json::json!(u.f1));
+    }
+    v
 }
 
 fn plan_json(
@@ -363,6 +411,9 @@ fn plan_json(
         "evaluations": r.evaluations,
         "local_search_evaluations": r.local_search_evaluations,
         "steps": r.steps,
+        "start": stage_json(&r.start),
+        "evolved": stage_json(&r.evolved),
+        "final": stage_json(&r.utility),
         "generations": r.generations,
         "elapsed_s": elapsed,
     })

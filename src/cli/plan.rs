@@ -226,7 +226,7 @@ pub fn run(args: PlanArgs) -> CmdResult {
     let mut lines = bar.is_none().then(|| {
         plan::progress::Progress::new(
             std::io::stderr(),
-            plan::progress::EVERY,
+            plan::progress::every(),
             cfg.settings.generations,
             format!("planning {}", cfg.method),
         )

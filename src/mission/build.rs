@@ -565,6 +565,15 @@ fn discretise(
             let clear = leg_clearance(terrain, q[i], q[j], alt, alt);
             // The guard's rule, within half its tolerance (issue #13.5; the other half is for
             // the guard walking the leg in lat/lon): float noise at exactly Sd is not a refusal.
+            // A leg between consecutive samples is a segment of the planned path itself, which
+            // the planner judged by the same rule at Sd: it is held to Sd, not Sd + margin
+            // (the margin is for the longer legs the build makes up), so a path the planner
+            // calls safe is never refused here.
+            let need = if j == i + 1 {
+                need.min(route.clearance)
+            } else {
+                need
+            };
             let safe = matches!(clear, Some(c) if c >= need - 0.5 * TOLERANCE_M);
             let covers = assigned.iter().enumerate().all(|(k, &(m, _))| {
                 !(i <= m && m < j)

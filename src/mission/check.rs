@@ -22,8 +22,12 @@ use crate::mission::{cmd, frame, Mission, MissionItem};
 use crate::terrain::Terrain;
 
 /// Tolerance for altitudes rounded by file formats: a clearance counts as too small only when
-/// it is below the required one by more than this (metres).
-pub const TOLERANCE_M: f64 = 1e-3;
+/// it is below the required one by more than this (metres). Half a millimetre: above the
+/// rounding of every format terraplan reads (6 decimals in `.waypoints`; an `f32` altitude
+/// below 16 km rounds by at most 0.49 mm), below 1 mm, so a leg 1 mm short of the clearance is
+/// refused (tests/boundary.rs). The one tolerance of the clearance rule (issue #13.5): the
+/// planner judges `ground <= AL - Sd` exactly, the build accepts half of it, this check all.
+pub const TOLERANCE_M: f64 = 5e-4;
 
 /// Elevation data addressed by latitude/longitude, as the check needs it.
 pub trait GeoTerrain {

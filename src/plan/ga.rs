@@ -28,8 +28,11 @@ use crate::terrain::{Rect, Terrain};
 use super::utility::{CellMaxGrid, Evaluator, GridCache, Heights, Sampling, Workspace};
 use super::{GenerationRecord, Settings, Utility};
 
-/// Relative fitness gain below which a feasible run counts as stalled (early stop).
-pub const STALL_GAIN: f64 = 1e-4;
+/// Relative fitness gain below which a feasible run counts as stalled (early stop): 0.1% over
+/// the stall window. (1e-4 until the default-mode GA started improving on its start: then
+/// runs on long paths went on for 600-1000 generations for the last 0.03% of f; measured on
+/// 9 DEM cases, BENCHMARKS.md "GA gain".)
+pub const STALL_GAIN: f64 = 1e-3;
 
 /// Checkpoint anchoring (an improvement beyond the paper, off in paper mode): the control
 /// point of each checkpoint may move only within the camera radius of it, so the path, which
@@ -265,6 +268,116 @@ pub fn blx(
     }
 }
 
+/// Default-mode mutation (beyond the paper; off in paper mode, which keeps eq. 17).
+///
+/// The paper's vibration `x (1 + beta (0.5 - rand))` moves every coordinate by up to
+/// `beta / 2` of its own value, in units of the design box: on a DEM survey box tens of
+/// kilometres wide that is kilometres for every control point at once, far beyond the camera
+/// radius, so every such child of a good start collides or doubles its length and the
+/// best-so-far never changes. This operator works at the scale of the problem's slack instead:
+/// every child moves a few control points (1 to 3, each with probability 1/2 dragging its two
+/// neighbours half as far, so a run of the path shifts together) by a Gaussian step `sigma`
+/// in local units. `sigma` starts at `beta Rc` (`--mutation-amplitude`, 0.5: half the camera
+/// radius, the slack a checkpoint gives) and follows the 1/5 success rule (Rechenberg): when
+/// more than a fifth of a generation's children beat their better parent it grows by `ADAPT`,
+/// otherwise it shrinks by `ADAPT^(1/4)`, within `[spacing / 4, Rc]` (spacing: the path
+/// samples' distance, half a DEM cell). Every step draws from the GA's one stream. Parents
+/// are chosen by binary tournaments ([`tournament`]). The initial population around the start
+/// is drawn with the same operator ([`super::init`]).
+#[derive(Debug, Clone)]
+pub struct LocalMutation {
+    /// The current step, local units.
+    pub sigma: f64,
+    min: f64,
+    max: f64,
+    /// 1 / width, 1 / height of the design box (local units to genes).
+    sx: f64,
+    sy: f64,
+}
+
+/// The 1/5 rule's growth factor per generation.
+const ADAPT: f64 = 1.5;
+
+impl LocalMutation {
+    /// The operator for `eval`'s design box and camera radius, first step `beta Rc`.
+    pub fn new(eval: &Evaluator, beta: f64) -> Self {
+        let b = eval.bounds;
+        let side = b.width().max(b.height());
+        let spacing = match eval.sampling {
+            Sampling::Spacing(d) if d.is_finite() && d > 0.0 => d,
+            _ => 1e-3 * side,
+        };
+        let base = if eval.radius > 0.0 {
+            eval.radius
+        } else {
+            0.01 * side
+        };
+        let min = (0.25 * spacing).min(0.5 * base);
+        LocalMutation {
+            sigma: (beta * base).clamp(min, base),
+            min,
+            max: base,
+            sx: 1.0 / b.width(),
+            sy: 1.0 / b.height(),
+        }
+    }
+
+    /// Move a few control points of `genome` (genes clamped to `[0, 1]`).
+    pub fn mutate(&self, genome: &mut [f64], rng: &mut Pcg64) {
+        let n = genome.len() / 2;
+        if n == 0 {
+            return;
+        }
+        let moves = rng.random_range(1..=3usize).min(n);
+        for _ in 0..moves {
+            let j = rng.random_range(0..n);
+            let (dx, dy) = (gauss(rng) * self.sigma, gauss(rng) * self.sigma);
+            self.shift(genome, j, dx, dy);
+            if n >= 3 && rng.random::<f64>() < 0.5 {
+                self.shift(genome, (j + n - 1) % n, 0.5 * dx, 0.5 * dy);
+                self.shift(genome, (j + 1) % n, 0.5 * dx, 0.5 * dy);
+            }
+        }
+    }
+
+    fn shift(&self, genome: &mut [f64], j: usize, dx: f64, dy: f64) {
+        genome[2 * j] = (genome[2 * j] + dx * self.sx).clamp(0.0, 1.0);
+        genome[2 * j + 1] = (genome[2 * j + 1] + dy * self.sy).clamp(0.0, 1.0);
+    }
+
+    /// The 1/5 success rule after a generation with `wins` of `children` better than their
+    /// better parent.
+    pub fn adapt(&mut self, wins: usize, children: usize) {
+        if children == 0 {
+            return;
+        }
+        if 5 * wins > children {
+            self.sigma *= ADAPT;
+        } else {
+            self.sigma /= ADAPT.powf(0.25);
+        }
+        self.sigma = self.sigma.clamp(self.min, self.max);
+    }
+}
+
+/// Binary tournament: the better (smaller f) of two individuals drawn uniformly.
+pub fn tournament(pop: &[Individual], rng: &mut Pcg64) -> usize {
+    let a = rng.random_range(0..pop.len());
+    let b = rng.random_range(0..pop.len());
+    if pop[b].utility.f < pop[a].utility.f {
+        b
+    } else {
+        a
+    }
+}
+
+/// A standard normal draw (Box-Muller, one of the pair).
+fn gauss(rng: &mut Pcg64) -> f64 {
+    let u1 = 1.0 - rng.random::<f64>();
+    let u2 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
 /// The first individual vibrational mutation applies to: 0 in paper mode (eq. 17's
 /// i = 1..p, the whole population), `elites` otherwise (the elites pass unmutated).
 pub fn vibration_start(s: &Settings, elites: usize) -> usize {
@@ -321,6 +434,8 @@ pub fn evolve(
         generation: 0,
         evaluations: evals,
         best_fitness: best.utility.fitness,
+        best_length: best.utility.f1,
+        best_collided: best.utility.f4,
     };
     observer(&rec);
     history.push(rec);
@@ -329,6 +444,8 @@ pub fn evolve(
     let mut order: Vec<usize> = (0..p).collect();
     let mut generations = 0;
     let (mut c1, mut c2) = (Vec::new(), Vec::new());
+    let mut local = (!s.is_paper()).then(|| LocalMutation::new(eval, s.mutation_amplitude));
+    let mut parent_f = vec![f64::INFINITY; p];
     for g in 1..=s.generations {
         generations = g;
         // Elitism: the best `elites` individuals first.
@@ -344,8 +461,16 @@ pub fn evolve(
         let total: f64 = fitness.iter().sum();
         let mut k = elites;
         while k < p {
-            let m = roulette(&fitness, total, rng);
-            let f = roulette(&fitness, total, rng);
+            // Default mode: binary tournaments (the roulette on 1/f barely prefers a path
+            // 1% shorter, and every collided child keeps half a good one's chance).
+            let (m, f) = if local.is_some() {
+                (tournament(&pop, rng), tournament(&pop, rng))
+            } else {
+                (
+                    roulette(&fitness, total, rng),
+                    roulette(&fitness, total, rng),
+                )
+            };
             blx(
                 &pop[m].genome,
                 &pop[f].genome,
@@ -354,10 +479,13 @@ pub fn evolve(
                 &mut c2,
                 rng,
             );
+            let pf = pop[m].utility.f.min(pop[f].utility.f);
             next[k].genome.clone_from(&c1);
+            parent_f[k] = pf;
             k += 1;
             if k < p {
                 next[k].genome.clone_from(&c2);
+                parent_f[k] = pf;
                 k += 1;
             }
         }
@@ -365,7 +493,12 @@ pub fn evolve(
         // (i = 1..p, elites included; the best-so-far is kept aside in `best`), so every
         // individual is evaluated again. Default mode: the elites pass unmutated.
         let mut from = elites;
-        if g % s.mutation_every == 0 {
+        // Default mode: every child gets the local mutation instead ([`LocalMutation`]).
+        if let Some(lm) = local.as_mut() {
+            for ind in next[elites..].iter_mut() {
+                lm.mutate(&mut ind.genome, rng);
+            }
+        } else if g % s.mutation_every == 0 {
             let first = vibration_start(s, elites);
             for ind in next[first..].iter_mut() {
                 vibrate(&mut ind.genome, s.mutation_amplitude, rng);
@@ -378,6 +511,14 @@ pub fn evolve(
             }
         }
         evals += evaluate_all(eval, &mut next, &mut ws, from);
+        if let Some(lm) = local.as_mut() {
+            let wins = next[elites..]
+                .iter()
+                .zip(&parent_f[elites..])
+                .filter(|(c, &pf)| c.utility.f < pf)
+                .count();
+            lm.adapt(wins, p - elites);
+        }
         std::mem::swap(&mut pop, &mut next);
         bi = best_index(&pop);
         let f = pop[bi].utility.fitness;
@@ -395,6 +536,8 @@ pub fn evolve(
             generation: g,
             evaluations: evals,
             best_fitness: best.utility.fitness,
+            best_length: best.utility.f1,
+            best_collided: best.utility.f4,
         };
         observer(&rec);
         history.push(rec);

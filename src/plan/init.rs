@@ -365,10 +365,15 @@ pub fn initial_population(
     let mut base_genome = eval.normalise(&baseline);
     let mut baseline = baseline;
     let local_search = s.improvements().map_or(0, |i| i.local_search);
-    if polished && local_search > 0 {
-        // GA_5 beyond the paper (and GA_2..GA_4 with `polish_every_start`, an ablation): the
-        // repaired baseline is polished with the planner's pattern search (half its post-GA
-        // budget) before the GA starts; its evaluations count. The
+    // The pattern search before the GA: only with `polish_every_start` (the experiment's
+    // like-for-like protocol, every ACO-based start polished at the same place). The planner's
+    // GA_5 leaves its start to the GA (issue #13.3): polished first, the start was a local
+    // optimum of the search that the GA's moves could not beat, and the best fitness was flat
+    // from generation 0; the pattern search runs after the GA instead (`Step::Polish`).
+    let pre_polish = s.improvements().is_some_and(|i| i.polish_every_start);
+    if polished && local_search > 0 && pre_polish {
+        // The repaired baseline is polished with the planner's pattern search (half its
+        // post-GA budget) before the GA starts; its evaluations count. The
         // paper's operators rarely improve a feasible start that threads between hills (its
         // children collide), so without this GA_5 kept the ordered tour's length and sharp
         // turns wherever the repair left them (rural-2: f 1270 against GA_2's final 911).
@@ -397,7 +402,24 @@ pub fn initial_population(
         genome: base_genome.clone(),
         utility: Utility::default(),
     });
+    // Default mode: the start with a few control points moved at the scale of the camera
+    // radius ([`super::ga::LocalMutation`]); eq. 25's `x (1 + amp (0.5 - rand))` moves every
+    // coordinate by up to 5% of the design box (kilometres on a DEM survey), and nearly every
+    // such individual collided or doubled back.
+    let local = (!s.is_paper()).then(|| super::ga::LocalMutation::new(eval, s.mutation_amplitude));
     while population.len() < p {
+        if let Some(lm) = &local {
+            let mut genome = base_genome.clone();
+            lm.mutate(&mut genome, &mut rng);
+            if let Some(a) = &anchors {
+                a.project(&mut genome);
+            }
+            population.push(Individual {
+                genome,
+                utility: Utility::default(),
+            });
+            continue;
+        }
         // eqs. 25, 34-36: x (1 + amp (0.5 - rand)), in normalised coordinates.
         let mut genome: Vec<f64> = base_genome
             .iter()

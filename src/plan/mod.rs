@@ -143,8 +143,8 @@ pub struct Improvements {
     /// Detour repair ([`detour`]): GA_5's baseline and the final best path get their collided
     /// stretches rerouted around the high ground on a grid of safe cells (not in the paper;
     /// off in paper mode). With it, GA_5's baseline also loses the inserted points it does not
-    /// need ([`init::prune_inserted`]) and, when `local_search` > 0, is polished by the pattern
-    /// search (half that budget) before the GA starts.
+    /// need ([`init::prune_inserted`]); with `polish_every_start` and `local_search` > 0 it is
+    /// also polished by the pattern search (half that budget) before the GA starts.
     pub detour: bool,
     /// Stop early once the best path is feasible (all checkpoints visited, nothing collided) and
     /// its fitness has gained less than [`ga::STALL_GAIN`] (relative) over this many generations
@@ -167,8 +167,10 @@ pub struct Improvements {
     /// so every checkpoint is visited by construction (not in the paper).
     pub anchor_checkpoints: bool,
     /// Every ACO-based start (GA_2..GA_4 as well as GA_5) loses the inserted points it does not
-    /// need and is polished like GA_5's before the GA (with `detour` and `local_search`; not in
-    /// the paper). Only GA_5's gets the detour repair, which is part of its insertion.
+    /// need and is polished by the pattern search before the GA (with `detour` and
+    /// `local_search`; not in the paper; the experiment's default-mode protocol). Off (`plan`):
+    /// GA_5's start is pruned but not polished, the GA improves it and the pattern search runs
+    /// after the GA. Only GA_5's gets the detour repair, which is part of its insertion.
     pub polish_every_start: bool,
 }
 
@@ -723,7 +725,7 @@ pub struct Problem<'a> {
 }
 
 /// Best-so-far record after a generation.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GenerationRecord {
     /// Generation number (0 = initial population).
     pub generation: usize,
@@ -731,6 +733,13 @@ pub struct GenerationRecord {
     pub evaluations: u64,
     /// Best fitness (1/f) so far.
     pub best_fitness: f64,
+    /// The best-so-far path's length `f1` (local units; for the progress line, not
+    /// serialised: convergence files keep their columns).
+    #[serde(skip)]
+    pub best_length: f64,
+    /// The best-so-far path's collided points `f4` (for the progress line, not serialised).
+    #[serde(skip)]
+    pub best_collided: usize,
 }
 
 /// The outcome of a run.
@@ -775,6 +784,14 @@ pub struct PlanResult {
     /// The pipeline steps that ran, in order ([`Settings::steps`]).
     #[serde(default)]
     pub steps: Vec<Step>,
+    /// The GA's start: the best individual of the initial population (generation 0), evaluated
+    /// on the terrain itself as [`PlanResult::utility`] is.
+    #[serde(default)]
+    pub start: Utility,
+    /// The GA's best when it stopped ([`Step::Evolve`]), before the repair steps after it,
+    /// evaluated on the terrain itself.
+    #[serde(default)]
+    pub evolved: Utility,
 }
 
 /// Planning errors: bad input and infeasible problems, each naming what is wrong.
@@ -913,7 +930,9 @@ pub fn validate(problem: &Problem) -> Result<(), PlanError> {
         let Some(ground) = problem.terrain.height(x, y) else {
             return Err(PlanError::OutsideTerrain { index, x, y });
         };
-        if al - ground < sd {
+        // The clearance rule of f4, the mission build and the guard (issue #13.5): ground at
+        // most AL - Sd, the same expression as the utility's collision test.
+        if ground > al - sd || ground.is_nan() {
             return Err(PlanError::CheckpointTooHigh {
                 index,
                 ground,
@@ -1015,6 +1034,15 @@ fn run_prepared(
     // and the searches below, only by one that is clean too; otherwise they learn to graze
     // the ground between the utility's path samples.
     let mut fine = init::FineCheck::new(problem, settings, eval);
+    let start_genome = init
+        .population
+        .iter()
+        .fold(None::<&ga::Individual>, |b, i| match b {
+            Some(b) if b.utility.fitness >= i.utility.fitness => Some(b),
+            _ => Some(i),
+        })
+        .map(|i| i.genome.clone())
+        .unwrap_or_default();
     let out = ga::evolve(
         eval,
         settings,
@@ -1025,6 +1053,7 @@ fn run_prepared(
         observer,
         &mut |g| fine.clean(eval, g),
     );
+    let evolved_genome = out.best.clone();
     let local_search = settings.improvements().map_or(0, |i| i.local_search);
     let mut run = Repair {
         problem,
@@ -1063,6 +1092,8 @@ fn run_prepared(
     // Final report on the terrain itself (not the cache), with a path at <= half a cell.
     let exact = ga::make_evaluator(problem.terrain, &problem.checkpoints, settings, false);
     let mut ws = utility::Workspace::default();
+    let start = exact.evaluate(&start_genome, &mut ws);
+    let evolved = exact.evaluate(&evolved_genome, &mut ws);
     let utility = exact.evaluate(&out.best, &mut ws);
     let control_points = ws.ctrl.clone();
     let path = finished_path(&ws.spline, problem.terrain);
@@ -1094,6 +1125,8 @@ fn run_prepared(
         generations: out.generations,
         history: out.history,
         steps,
+        start,
+        evolved,
     })
 }
 

@@ -19,6 +19,20 @@ pub struct Progress<W: Write> {
 /// The default period between lines.
 pub const EVERY: Duration = Duration::from_secs(3);
 
+/// The environment variable that sets the period in seconds (a tool that wants more lines,
+/// or a test that wants one per generation with `0`).
+pub const EVERY_ENV: &str = "TERRAPLAN_PROGRESS_EVERY";
+
+/// The period between lines: [`EVERY_ENV`] when it holds a number of seconds >= 0, else
+/// [`EVERY`].
+pub fn every() -> Duration {
+    std::env::var(EVERY_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s >= 0.0 && *s <= 86_400.0)
+        .map_or(EVERY, Duration::from_secs_f64)
+}
+
 impl<W: Write> Progress<W> {
     /// Lines to `out` about a run of `generations` generations, headed `label`.
     pub fn new(out: W, every: Duration, generations: usize, label: impl Into<String>) -> Self {
@@ -52,7 +66,8 @@ impl<W: Write> Progress<W> {
     }
 }
 
-/// One progress line: generation, evaluations, best f and fitness, elapsed time.
+/// One progress line: generation, evaluations, best f and fitness, the best path's length
+/// (km when the local unit is the metre, as for a DEM) and collided points, elapsed time.
 pub fn format_line(
     label: &str,
     r: &GenerationRecord,
@@ -65,10 +80,12 @@ pub fn format_line(
         f64::INFINITY
     };
     format!(
-        "{label}: generation {}/{generations}, {} evaluations, best f {f:.1} (fitness {:.4e}), {:.0} s",
+        "{label}: generation {}/{generations}, {} evaluations, best f {f:.1} (fitness {:.4e}), length {:.2} km, {} collided points, {:.0} s",
         r.generation,
         r.evaluations,
         r.best_fitness,
+        r.best_length / 1000.0,
+        r.best_collided,
         elapsed.as_secs_f64()
     )
 }
@@ -83,6 +100,8 @@ mod tests {
             generation: 7,
             evaluations: 140,
             best_fitness: 1e-4,
+            best_length: 214_050.0,
+            best_collided: 2,
         };
         let mut buf = Vec::new();
         {
@@ -95,6 +114,12 @@ mod tests {
             p.observe(&rec);
         }
         let s = String::from_utf8(buf).unwrap();
-        assert!(s.starts_with("planning ga5: generation 7/200, 140 evaluations, best f 10000.0"));
+        assert!(
+            s.starts_with(
+                "planning ga5: generation 7/200, 140 evaluations, best f 10000.0 (fitness \
+                 1.0000e-4), length 214.05 km, 2 collided points, "
+            ),
+            "{s}"
+        );
     }
 }

@@ -1,0 +1,221 @@
+//! The clearance boundary (issue #13.5): the planner's collision test (utility f4, the
+//! reachability check), the mission build and the final guard / `terraplan check` apply one
+//! rule, ground at most `AL - Sd` along every flown segment (the highest DEM post of every cell
+//! a segment crosses), with one tolerance (`mission::check::TOLERANCE_M`, half a millimetre,
+//! for file rounding). On a synthetic SRTM tile whose only way between two groups of
+//! checkpoints crosses a wall of posts at exactly `AL - Sd`, and 1 mm below and above it, every
+//! stage gives the same verdict: the path that crosses the wall is planned, built and checked
+//! safe, and 1 mm too low is refused by the planner (exit 4) and by `check` (exit 1).
+
+use std::path::{Path, PathBuf};
+
+use crate::support;
+
+/// Ground everywhere but the wall, m.
+const LOW: i16 = 500;
+/// The wall's posts, m: `AL - Sd` exactly at AL 1030, Sd 30.
+const WALL: i16 = 1000;
+const SD: &str = "30";
+const RC: &str = "150";
+
+/// `N10E010.hgt` (SRTM3, 1201 x 1201 posts, row 0 at latitude 11): `LOW` everywhere except
+/// five rows of `WALL` across the whole tile at latitude 10.5 (rows 598..=602), so the tile
+/// has two halves joined only over the wall.
+fn write_tile(dir: &Path) -> PathBuf {
+    let n = 1201usize;
+    let mut bytes = Vec::with_capacity(n * n * 2);
+    for r in 0..n {
+        let h = if (598..=602).contains(&r) { WALL } else { LOW };
+        for _ in 0..n {
+            bytes.extend_from_slice(&h.to_be_bytes());
+        }
+    }
+    let p = dir.join("N10E010.hgt");
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+/// Three checkpoints 1.3 km north of the wall and three 1.3 km south of it.
+fn write_checkpoints(dir: &Path) -> PathBuf {
+    let mut s = String::from("lat,lon,name\n");
+    for (k, (dlat, dlon)) in [
+        (0.012, -0.01),
+        (0.012, 0.0),
+        (0.012, 0.01),
+        (-0.012, 0.01),
+        (-0.012, 0.0),
+        (-0.012, -0.01),
+    ]
+    .iter()
+    .enumerate()
+    {
+        s.push_str(&format!("{},{},cp{}\n", 10.5 + dlat, 10.5 + dlon, k + 1));
+    }
+    let p = dir.join("cps.csv");
+    std::fs::write(&p, s).unwrap();
+    p
+}
+
+fn plan(dir: &Path, tile: &Path, cps: &Path, ceiling: &str, out: &str) -> std::process::Output {
+    support::run_in(
+        dir,
+        &[
+            "plan",
+            "--dem",
+            tile.to_str().unwrap(),
+            "--checkpoints",
+            cps.to_str().unwrap(),
+            "--ceiling",
+            ceiling,
+            "--clearance",
+            SD,
+            "--radius",
+            RC,
+            "--seed",
+            "1",
+            "--generations",
+            "60",
+            "--out",
+            out,
+        ],
+    )
+}
+
+fn check(dir: &Path, mission: &Path, tile: &Path, cps: &Path, clearance: &str) -> i32 {
+    let o = support::run_in(
+        dir,
+        &[
+            "check",
+            mission.to_str().unwrap(),
+            "--dem",
+            tile.to_str().unwrap(),
+            "--clearance",
+            clearance,
+            "--checkpoints",
+            cps.to_str().unwrap(),
+            "--radius",
+            RC,
+        ],
+    );
+    o.status.code().unwrap_or(-1)
+}
+
+fn json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+#[test]
+fn ground_exactly_at_the_limit_plans_builds_and_checks_and_one_mm_more_is_refused_everywhere() {
+    let tmp = support::tempdir();
+    let dir = tmp.path();
+    let tile = write_tile(dir);
+    let cps = write_checkpoints(dir);
+
+    // AL - Sd exactly at the wall (1030 - 30 = 1000), and 1 mm above it: the planner crosses
+    // the wall, the build and the guard accept the crossing at exactly Sd.
+    for (ceiling, least) in [("1030", 30.0), ("1030.001", 30.001)] {
+        let out = format!("out-{ceiling}");
+        let o = plan(dir, &tile, &cps, ceiling, &out);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "plan at AL {ceiling}: {}{}",
+            support::stdout(&o),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let j = json(&dir.join(&out).join("plan.json"));
+        assert_eq!(j["utility"]["f4"], 0, "AL {ceiling}");
+        let conservative = j["min_clearance_conservative_m"].as_f64().unwrap();
+        // The path crosses the wall: its least clearance is over the wall's posts.
+        assert!(
+            (conservative - least).abs() < 1e-6,
+            "AL {ceiling}: least clearance {conservative} over the wall, expected {least}"
+        );
+        let mission = dir.join(&out).join("mission.plan");
+        for m in [mission.clone(), dir.join(&out).join("mission.waypoints")] {
+            assert_eq!(check(dir, &m, &tile, &cps, SD), 0, "check {m:?} at Sd 30");
+        }
+        if ceiling == "1030" {
+            // The same mission against a clearance 1 mm larger: 1 mm short, refused (exit 1),
+            // as the planner refuses that problem (below); 1 mm smaller: safe.
+            assert_eq!(check(dir, &mission, &tile, &cps, "30.001"), 1);
+            assert_eq!(check(dir, &mission, &tile, &cps, "29.999"), 0);
+        }
+    }
+
+    // AL - Sd 1 mm below the wall's top: no collision-free path joins the two groups. The
+    // planner refuses (exit 4), names the cut-off checkpoints, and writes nothing.
+    let o = plan(dir, &tile, &cps, "1029.999", "out-low");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(err.contains("cut off"), "{err}");
+    assert!(!dir.join("out-low").join("mission.plan").exists());
+}
+
+#[test]
+fn random_checkpoints_at_the_limit_are_always_planned() {
+    // `checkpoints random` at AL 1030, Sd 30 keeps only ground at most AL - Sd less the
+    // tolerance, in a 3 km box across the wall; `checkpoints check` and `plan` accept them all.
+    let tmp = support::tempdir();
+    let dir = tmp.path();
+    let tile = write_tile(dir);
+    let t = tile.to_str().unwrap();
+    let o = support::run_in(
+        dir,
+        &[
+            "checkpoints",
+            "random",
+            "--dem",
+            t,
+            "--count",
+            "8",
+            "--ceiling",
+            "1030",
+            "--clearance",
+            SD,
+            "--seed",
+            "5",
+            "--margin",
+            "53000",
+            "--out",
+            "random.csv",
+        ],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let cps = dir.join("random.csv");
+    let o = support::run_in(
+        dir,
+        &[
+            "checkpoints",
+            "check",
+            cps.to_str().unwrap(),
+            "--dem",
+            t,
+            "--ceiling",
+            "1030",
+            "--clearance",
+            SD,
+        ],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let o = plan(dir, &tile, &cps, "1030", "out");
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}{}",
+        support::stdout(&o),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let mission = dir.join("out").join("mission.plan");
+    assert_eq!(check(dir, &mission, &tile, &cps, SD), 0);
+}
