@@ -745,12 +745,14 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
         Some(agl) => terrain_follow_altitudes(route, &xy, agl.max(need), opts)?,
     };
 
-    // Check every airborne leg once more with the final altitudes (constant or sloped).
+    // Check every airborne leg once more with the final altitudes (constant or sloped), by
+    // the discretisation's rule: Sd within half the guard's tolerance (the planner's own
+    // segments are held to Sd, not Sd + margin, issue #13.5).
     let mut min_clearance = f64::INFINITY;
     for k in 0..xy.len() - 1 {
         let c = leg_clearance(terrain, xy[k], xy[k + 1], alts[k], alts[k + 1]);
         match c {
-            Some(c) if c >= need => min_clearance = min_clearance.min(c),
+            Some(c) if c >= sd - 0.5 * TOLERANCE_M => min_clearance = min_clearance.min(c),
             other => {
                 // Invariant: the altitudes above were made safe leg by leg.
                 return Err(BuildError::Infeasible {
