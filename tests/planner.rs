@@ -806,11 +806,13 @@ fn pruning_drops_the_inserted_points_the_path_does_not_need() {
     assert_eq!(evaluations, 4);
 }
 
-/// In the default mode GA_5's baseline is polished by the pattern search before the GA:
-/// never worse than without, and its evaluations are counted (at most half the post-GA
-/// budget, plus the start).
+/// GA_5's baseline is polished by the pattern search before the GA only with
+/// `polish_every_start` (the experiment's like-for-like protocol): never worse than without,
+/// and its evaluations are counted (at most half the post-GA budget, plus the start). By
+/// default (`plan`, issue #13.3) the GA starts from the repaired baseline unpolished and the
+/// search runs after the GA: the budget costs nothing before it.
 #[test]
-fn ga5s_baseline_is_polished_before_the_ga_and_the_evaluations_count() {
+fn ga5s_baseline_is_polished_before_the_ga_only_when_asked() {
     let (t, cps, s) = hills_problem(40, 21);
     let s = s.with_population(6).with_local_search(600);
     let go = |s: &Settings| {
@@ -824,10 +826,17 @@ fn ga5s_baseline_is_polished_before_the_ga_and_the_evaluations_count() {
         let mut ws = utility::Workspace::default();
         (ev.evaluate_points(&i.baseline, &mut ws).f, i.evaluations)
     };
-    let (polished, n1) = go(&s);
-    let (plain, n0) = go(&s.clone().with_local_search(0));
+    let all = s.clone().with_polish_every_start(true);
+    let (polished, n1) = go(&all);
+    let (plain, n0) = go(&all.clone().with_local_search(0));
     assert!(polished < plain, "polish {polished} vs {plain}");
     assert!(n1 > n0 && n1 <= n0 + 300 + 1, "{n1} vs {n0}");
+    let (default, n) = go(&s);
+    assert_eq!(
+        (default, n),
+        (plain, n0),
+        "no search before the GA by default"
+    );
 }
 
 /// The ablation `polish_every_start`: GA_2..GA_4's starts are polished like GA_5's (their
@@ -866,7 +875,10 @@ fn every_aco_start_is_polished_only_when_asked() {
         assert_eq!(go(&paper, m), go(&base, m), "{m}: paper mode");
     }
     assert_eq!(go(&s, Method::Ga1), go(&all, Method::Ga1));
-    assert_eq!(go(&s, Method::Ga5), go(&all, Method::Ga5));
+    // GA_5's start too, only when asked (issue #13.3: by default the GA improves it).
+    let (plain, n0, _) = go(&s, Method::Ga5);
+    let (polished, n1, _) = go(&all, Method::Ga5);
+    assert!(polished.unwrap() < plain.unwrap() && n1 > n0);
 }
 
 #[test]
