@@ -806,11 +806,13 @@ fn pruning_drops_the_inserted_points_the_path_does_not_need() {
     assert_eq!(evaluations, 4);
 }
 
-/// In the default mode GA_5's baseline is polished by the pattern search before the GA:
-/// never worse than without, and its evaluations are counted (at most half the post-GA
-/// budget, plus the start).
+/// GA_5's baseline is polished by the pattern search before the GA only with
+/// `polish_every_start` (the experiment's like-for-like protocol): never worse than without,
+/// and its evaluations are counted (at most half the post-GA budget, plus the start). By
+/// default (`plan`, issue #13.3) the GA starts from the repaired baseline unpolished and the
+/// search runs after the GA: the budget costs nothing before it.
 #[test]
-fn ga5s_baseline_is_polished_before_the_ga_and_the_evaluations_count() {
+fn ga5s_baseline_is_polished_before_the_ga_only_when_asked() {
     let (t, cps, s) = hills_problem(40, 21);
     let s = s.with_population(6).with_local_search(600);
     let go = |s: &Settings| {
@@ -824,10 +826,17 @@ fn ga5s_baseline_is_polished_before_the_ga_and_the_evaluations_count() {
         let mut ws = utility::Workspace::default();
         (ev.evaluate_points(&i.baseline, &mut ws).f, i.evaluations)
     };
-    let (polished, n1) = go(&s);
-    let (plain, n0) = go(&s.clone().with_local_search(0));
+    let all = s.clone().with_polish_every_start(true);
+    let (polished, n1) = go(&all);
+    let (plain, n0) = go(&all.clone().with_local_search(0));
     assert!(polished < plain, "polish {polished} vs {plain}");
     assert!(n1 > n0 && n1 <= n0 + 300 + 1, "{n1} vs {n0}");
+    let (default, n) = go(&s);
+    assert_eq!(
+        (default, n),
+        (plain, n0),
+        "no search before the GA by default"
+    );
 }
 
 /// The ablation `polish_every_start`: GA_2..GA_4's starts are polished like GA_5's (their
@@ -866,7 +875,10 @@ fn every_aco_start_is_polished_only_when_asked() {
         assert_eq!(go(&paper, m), go(&base, m), "{m}: paper mode");
     }
     assert_eq!(go(&s, Method::Ga1), go(&all, Method::Ga1));
-    assert_eq!(go(&s, Method::Ga5), go(&all, Method::Ga5));
+    // GA_5's start too, only when asked (issue #13.3: by default the GA improves it).
+    let (plain, n0, _) = go(&s, Method::Ga5);
+    let (polished, n1, _) = go(&all, Method::Ga5);
+    assert!(polished.unwrap() < plain.unwrap() && n1 > n0);
 }
 
 #[test]
@@ -1603,4 +1615,71 @@ fn checkpoints_cut_off_by_high_ground_are_refused_with_the_needed_ceiling() {
         settings: s.with_paper(true),
     };
     assert!(plan::run(&p, Method::Ga2, 1, &mut |_| {}).is_ok());
+}
+
+/// Issue #13.6: with stderr not a terminal (piped here), `plan` prints progress lines with the
+/// generation, evaluations, best f, the best path's length and its collided points;
+/// `TERRAPLAN_PROGRESS_EVERY=0` asks for one every generation (no timing is asserted). plan.json
+/// reports the GA's start, its end and the final path (issue #13.3), and the summary says what
+/// the GA gained.
+#[test]
+fn piped_plan_prints_progress_lines_and_reports_the_ga_gain() {
+    let dir = support::tempdir();
+    let out = dir.path().join("out");
+    let o = std::process::Command::new(support::bin())
+        .current_dir(support::root())
+        .env("TERRAPLAN_PROGRESS_EVERY", "0")
+        .args(["plan", "--generations", "30", "--seed", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = support::stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let lines: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("planning ga5: generation "))
+        .collect();
+    assert!(lines.len() >= 30, "one line per generation: {err}");
+    let mut last_gen = None;
+    for l in &lines {
+        // planning ga5: generation G/30, E evaluations, best f F (fitness X), length L km,
+        // C collided points, T s
+        let rest = l.strip_prefix("planning ga5: generation ").unwrap();
+        let (gen, rest) = rest.split_once("/30, ").expect(l);
+        let gen: usize = gen.parse().expect(l);
+        let (evals, rest) = rest.split_once(" evaluations, best f ").expect(l);
+        let _: u64 = evals.parse().expect(l);
+        let (f, rest) = rest.split_once(" (fitness ").expect(l);
+        let f: f64 = f.parse().expect(l);
+        let (fit, rest) = rest.split_once("), length ").expect(l);
+        let fit: f64 = fit.parse().expect(l);
+        assert!((f * fit - 1.0).abs() < 1e-3, "{l}");
+        let (km, rest) = rest.split_once(" km, ").expect(l);
+        let km: f64 = km.parse().expect(l);
+        assert!(
+            km > 100.0 && km < 400.0,
+            "the bundled survey is about 200 km: {l}"
+        );
+        let (collided, rest) = rest.split_once(" collided points, ").expect(l);
+        let _: usize = collided.parse().expect(l);
+        let secs = rest.strip_suffix(" s").expect(l);
+        let _: f64 = secs.parse().expect(l);
+        assert!(
+            last_gen.is_none_or(|g| gen > g),
+            "generations increase: {l}"
+        );
+        last_gen = Some(gen);
+    }
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plan.json")).unwrap()).unwrap();
+    for k in ["start", "evolved", "final"] {
+        for t in ["f", "f1", "f2", "f3", "f4", "f5", "fitness", "length_m"] {
+            assert!(j[k][t].is_number(), "plan.json {k}.{t}");
+        }
+        assert_eq!(j[k]["f1"], j[k]["length_m"]);
+    }
+    assert_eq!(j["final"]["f"], j["utility"]["f"]);
+    let summary = support::stdout(&o);
+    assert!(summary.contains("GA: fitness "), "{summary}");
+    assert!(summary.contains(" km; after polish"), "{summary}");
 }

@@ -666,6 +666,15 @@ fn discretise(
             let clear = leg_clearance(terrain, q[i], q[j], alt, alt);
             // The guard's rule, within half its tolerance (issue #13.5; the other half is for
             // the guard walking the leg in lat/lon): float noise at exactly Sd is not a refusal.
+            // A leg between consecutive samples is a segment of the planned path itself, which
+            // the planner judged by the same rule at Sd: it is held to Sd, not Sd + margin
+            // (the margin is for the longer legs the build makes up), so a path the planner
+            // calls safe is never refused here.
+            let need = if j == i + 1 {
+                need.min(route.clearance)
+            } else {
+                need
+            };
             let safe = matches!(clear, Some(c) if c >= need - 0.5 * TOLERANCE_M);
             let covers = assigned.iter().enumerate().all(|(k, &(m, _))| {
                 !(i <= m && m < j)
@@ -837,12 +846,14 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
         Some(agl) => terrain_follow_altitudes(route, &xy, agl.max(need), opts)?,
     };
 
-    // Check every airborne leg once more with the final altitudes (constant or sloped).
+    // Check every airborne leg once more with the final altitudes (constant or sloped), by
+    // the discretisation's rule: Sd within half the guard's tolerance (the planner's own
+    // segments are held to Sd, not Sd + margin, issue #13.5).
     let mut min_clearance = f64::INFINITY;
     for k in 0..xy.len() - 1 {
         let c = leg_clearance(terrain, xy[k], xy[k + 1], alts[k], alts[k + 1]);
         match c {
-            Some(c) if c >= need => min_clearance = min_clearance.min(c),
+            Some(c) if c >= sd - 0.5 * TOLERANCE_M => min_clearance = min_clearance.min(c),
             other => {
                 // Invariant: the altitudes above were made safe leg by leg.
                 return Err(BuildError::Infeasible {
