@@ -14,15 +14,18 @@
 //! evaluations including the search, ranking) describe the plans after that step.
 //!
 //! # Environments and units
-//! * `rural-1..3`: Bezier surfaces ([`crate::terrain::bezier`]) over `[0, 20]^2` units,
-//!   Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1, theta_S 60 deg, AL 20).
+//! Every environment is a preset geometry scaled horizontally by [`calibrated_scale`] and,
+//! for the synthetic terrains, in height by [`calibrated_relief`] (issue 15.1's calibration on
+//! GA_2 in paper mode, `docs/experiment.md`):
+//! * `rural-1..3`: Bezier surfaces ([`crate::terrain::bezier`]) over `[0, 20 k]^2` units
+//!   (k = 0.4, 0.4, 0.3), Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1,
+//!   theta_S 60 deg, AL 20).
 //! * `rural-4`: the San Francisco South USGS DEM (`sanfranciscos.dem`), Table 2 settings
 //!   (pop 20, a = (10, 750, 1, 1000, 100), Rc 3, Sd 1, AL 600). Heights stay in **feet**, as
 //!   in the file and the paper (AL = 600 ft, Sd = 1 ft); horizontal coordinates are in units
-//!   of **100 m** from the grid's south-west corner (Rc = 3 units = 300 m), see
-//!   [`load_rural4`].
-//! * `urban-1`, `urban-2`: 160 prisms ([`crate::terrain::urban`]) over `[0, 40]^2` units,
-//!   Table 2 settings with AL 6 units and vibrational mutation amplitude 0.25.
+//!   of **100 m / k** from the grid's south-west corner, see [`load_rural4`].
+//! * `urban-1`, `urban-2`: 160 prisms ([`crate::terrain::urban`]) over `[0, 40 k]^2` units
+//!   (k = 0.5, 0.35), Table 2 settings with AL 6 units and vibrational mutation amplitude 0.25.
 
 mod plot;
 pub mod scaled;
@@ -35,8 +38,8 @@ use rand_pcg::Pcg64;
 use rayon::prelude::*;
 
 use crate::plan::{self, GenerationRecord, Method, PlanResult, Problem, Sampling, Settings};
-use crate::terrain::bezier::BezierTerrain;
-use crate::terrain::urban::UrbanTerrain;
+use crate::terrain::bezier::{BezierSpec, BezierTerrain};
+use crate::terrain::urban::{UrbanSpec, UrbanTerrain};
 use crate::terrain::Terrain;
 
 pub use plot::write_plot;
@@ -140,6 +143,14 @@ pub struct Environment {
     pub mutation_amplitude: f64,
     /// Control-point dimension the paper reports for GA_5 on this case (for reference).
     pub paper_dimension: usize,
+    /// Horizontal scale applied to the preset geometry (terrain extent, footprints,
+    /// checkpoint spacing; rural-4: `1 unit = 100 m / scale`), [`calibrated_scale`] unless
+    /// overridden (`--scale`, the calibration sweep of issue 15.1).
+    pub scale: f64,
+    /// Multiplier of the synthetic terrain's heights (Bezier control heights `z_max`, prism
+    /// height limit `h`; 1 for rural-4, whose heights are the DEM's), [`calibrated_relief`]
+    /// unless overridden (`--relief`).
+    pub relief: f64,
 }
 
 impl std::fmt::Debug for Environment {
@@ -283,14 +294,66 @@ pub fn generate_checkpoints(
     Ok(out)
 }
 
-/// Metres of the San Francisco South grid per horizontal `rural-4` unit.
+/// Metres of the San Francisco South grid per horizontal `rural-4` unit at scale 1 (the
+/// calibrated unit is this divided by [`calibrated_scale`]`("rural-4")`).
 pub const RURAL4_METRES_PER_UNIT: f64 = 100.0;
+
+/// The calibrated horizontal scale of each environment (issue 15.1, `docs/experiment.md`).
+///
+/// Every environment is its preset geometry (Bezier surface over `[0, 20]^2`, 160 prisms over
+/// `[0, 40]^2`, the DEM at 100 m per unit, and the checkpoint draw) with every horizontal
+/// length multiplied by this factor; heights, Rc, Sd, AL, the path sampling step and the GA
+/// settings stay the paper's. The value was chosen by `bench/experiment/calibrate.sh`: paper
+/// mode, GA_2 alone, 6 runs / best 4, the factor whose GA_2 final fitness is nearest (in log
+/// ratio) the paper's GA_2 value for the case. GA_5 is not run in the sweep.
+pub fn calibrated_scale(name: &str) -> f64 {
+    match name {
+        "rural-1" | "rural-2" => 0.4,
+        "rural-3" => 0.3,
+        "rural-4" => RURAL4_SCALE,
+        "urban-1" => 0.5,
+        "urban-2" => 0.35,
+        _ => 1.0,
+    }
+}
+
+/// The calibrated `rural-4` scale: 1 unit = 100 m / this.
+const RURAL4_SCALE: f64 = 0.25;
+
+/// The calibrated height multiplier of each synthetic environment (issue 15.1, chosen with
+/// [`calibrated_scale`] by the same sweep): the preset's control heights (rural-1..3) or
+/// prism height limit (urban) times this. rural-4 keeps the DEM's heights (1).
+pub fn calibrated_relief(name: &str) -> f64 {
+    match name {
+        "rural-1" => 0.9,
+        "rural-3" => 0.85,
+        "urban-1" => 0.7,
+        "urban-2" => 0.6,
+        _ => 1.0,
+    }
+}
+
+/// The smallest and largest `--scale` accepted.
+pub const SCALE_RANGE: (f64, f64) = (0.05, 20.0);
+
+/// The smallest and largest `--relief` accepted.
+pub const RELIEF_RANGE: (f64, f64) = (0.1, 10.0);
 
 /// Load the `rural-4` terrain: the San Francisco South USGS DEM on its native UTM grid
 /// ([`crate::dem::GridTerrain`]), heights kept in **feet** (the file's unit, as in the paper),
-/// horizontal coordinates in units of [`RURAL4_METRES_PER_UNIT`] metres from the grid's
-/// south-west corner (so Rc = 3 units = 300 m, and the ~11 x 14 km quad is ~110 x 140 units).
+/// horizontal coordinates in units of `metres_per_unit` metres from the grid's south-west
+/// corner (at [`RURAL4_METRES_PER_UNIT`], Rc = 3 units = 300 m and the ~11 x 14 km quad is
+/// ~110 x 140 units).
 pub fn load_rural4(path: &Path) -> Result<Arc<dyn Terrain>, ExperimentError> {
+    load_rural4_scaled(path, RURAL4_METRES_PER_UNIT)
+}
+
+/// [`load_rural4`] at `metres_per_unit` metres per horizontal unit (the experiment's
+/// `rural-4` uses `RURAL4_METRES_PER_UNIT / k`, k its [`calibrated_scale`]).
+pub fn load_rural4_scaled(
+    path: &Path,
+    metres_per_unit: f64,
+) -> Result<Arc<dyn Terrain>, ExperimentError> {
     let grid =
         crate::dem::GridTerrain::open(path, crate::dem::HeightUnit::Native).map_err(|e| {
             ExperimentError::Dem {
@@ -309,7 +372,7 @@ pub fn load_rural4(path: &Path) -> Result<Arc<dyn Terrain>, ExperimentError> {
     }
     Ok(Arc::new(scaled::ScaledTerrain::new(
         grid,
-        RURAL4_METRES_PER_UNIT,
+        metres_per_unit,
         "units",
     )))
 }
@@ -329,8 +392,41 @@ pub fn paper_ga1_dimension(name: &str) -> usize {
     }
 }
 
-/// Build the environment `name` (`dem` is used by `rural-4` only).
+/// Build the environment `name` (`dem` is used by `rural-4` only) at its
+/// [`calibrated_scale`].
 pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, ExperimentError> {
+    environment_scaled(name, dem, None, None)
+}
+
+/// Build the environment `name` with every horizontal length of its preset geometry
+/// multiplied by `scale` (`None`: [`calibrated_scale`]) and its synthetic heights by
+/// `relief` (`None`: [`calibrated_relief`]). Out-of-range values ([`SCALE_RANGE`],
+/// [`RELIEF_RANGE`]) and a relief other than 1 on rural-4 are refused.
+pub fn environment_scaled(
+    name: &str,
+    dem: Option<&Path>,
+    scale: Option<f64>,
+    relief: Option<f64>,
+) -> Result<Environment, ExperimentError> {
+    let k = scale.unwrap_or_else(|| calibrated_scale(name));
+    if !(k.is_finite() && k >= SCALE_RANGE.0 && k <= SCALE_RANGE.1) {
+        return Err(ExperimentError::BadParameters(format!(
+            "--scale must be between {} and {}, got {k}",
+            SCALE_RANGE.0, SCALE_RANGE.1
+        )));
+    }
+    let z = relief.unwrap_or_else(|| calibrated_relief(name));
+    if !(z.is_finite() && z >= RELIEF_RANGE.0 && z <= RELIEF_RANGE.1) {
+        return Err(ExperimentError::BadParameters(format!(
+            "--relief must be between {} and {}, got {z}",
+            RELIEF_RANGE.0, RELIEF_RANGE.1
+        )));
+    }
+    if name == "rural-4" && z != 1.0 {
+        return Err(ExperimentError::BadParameters(format!(
+            "--relief applies to the synthetic terrains only; rural-4 keeps the DEM's heights (got {z})"
+        )));
+    }
     let seed = name_seed(name);
     let (terrain, settings, amp, dim, keep_out, min_sep): (
         Arc<dyn Terrain>,
@@ -341,7 +437,13 @@ pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, Experi
         f64,
     ) = match name {
         "rural-1" | "rural-2" | "rural-3" => {
-            let t = BezierTerrain::preset(name)
+            let t = crate::terrain::bezier::preset(name)
+                .map(|s| {
+                    BezierTerrain::new(BezierSpec {
+                        z_max: s.z_max * z,
+                        ..s.scaled(k)
+                    })
+                })
                 .ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
             let dim = match name {
                 "rural-1" => 44,
@@ -352,7 +454,7 @@ pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, Experi
             let s = table1_settings()
                 .with_sampling(Sampling::Spacing(0.1))
                 .with_ga1_dimension(Some(paper_ga1_dimension(name)));
-            (Arc::new(t), s, 0.5, dim, 0.1, 1.0)
+            (Arc::new(t), s, 0.5, dim, 0.1 * k, 1.0 * k)
         }
         "rural-4" => {
             let path = dem
@@ -360,17 +462,31 @@ pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, Experi
                 .unwrap_or_else(default_rural4_dem);
             // Half a unit = 50 m (the grid is 30 m): ~1200 samples on a ~600-unit path.
             let s = table2_settings().with_sampling(Sampling::Spacing(0.5));
-            (load_rural4(&path)?, s, 0.5, 46, 0.3, 3.0)
+            let unit = RURAL4_METRES_PER_UNIT / k;
+            (
+                load_rural4_scaled(&path, unit)?,
+                s,
+                0.5,
+                46,
+                0.3 * k,
+                3.0 * k,
+            )
         }
         "urban-1" | "urban-2" => {
-            let t = UrbanTerrain::preset(name)
+            let t = crate::terrain::urban::preset(name)
+                .map(|s| {
+                    UrbanTerrain::new(UrbanSpec {
+                        max_height: s.max_height * z,
+                        ..s.scaled(k)
+                    })
+                })
                 .ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
             let s = table2_settings()
                 .with_ceiling(6.0)
                 .with_mutation_amplitude(0.25)
                 .with_sampling(Sampling::Spacing(0.25));
             let dim = if name == "urban-1" { 53 } else { 47 };
-            (Arc::new(t), s, 0.25, dim, 0.75, 3.0)
+            (Arc::new(t), s, 0.25, dim, 0.75 * k, 3.0 * k)
         }
         _ => return Err(ExperimentError::UnknownEnv(name.to_string())),
     };
@@ -390,6 +506,8 @@ pub fn environment(name: &str, dem: Option<&Path>) -> Result<Environment, Experi
         settings,
         mutation_amplitude: amp,
         paper_dimension: dim,
+        scale: k,
+        relief: z,
     })
 }
 
@@ -437,10 +555,10 @@ impl Protocol {
              method's post-GA search is outside the curves"
                 .into()
         } else {
-            "same place for every ACO-based method: GA_2..GA_5's starts are pruned and polished \
-             (pattern search) before the GA, inside the curves, and GA_5's also gets the detour \
-             repair of its collided sections (its type-2 insertion step); GA_1 (no ACO start) \
-             none; every method's post-GA search is outside the curves"
+            "same extras at the same place for every ACO-based method: GA_2..GA_5's starts get \
+             the detour repair of their collided sections, are pruned and polished (pattern \
+             search) before the GA, inside the curves; GA_1 (no ACO start) none; every \
+             method's post-GA search is outside the curves"
                 .into()
         }
     }
@@ -508,6 +626,9 @@ pub struct RunOutcome {
     pub utility: plan::Utility,
     /// Convergence history.
     pub history: Vec<GenerationRecord>,
+    /// The returned path (closed, terrain units; for `path.png`, not serialised).
+    #[serde(skip)]
+    pub path: Vec<[f64; 2]>,
 }
 
 /// Averaged results of one method.
@@ -604,6 +725,18 @@ pub struct Summary {
     pub mutation_amplitude: f64,
     /// Terrain units.
     pub units: String,
+    /// Horizontal scale of the environment's preset geometry ([`Environment::scale`]).
+    #[serde(default = "one")]
+    pub scale: f64,
+    /// Height multiplier of the environment's synthetic terrain ([`Environment::relief`]).
+    #[serde(default = "one")]
+    pub relief: f64,
+    /// Width and height of the environment's domain, terrain units.
+    #[serde(default)]
+    pub domain: [f64; 2],
+    /// The environment's 40 checkpoints (terrain units, exact: serde writes f64 round-trip).
+    #[serde(default)]
+    pub checkpoints: Vec<[f64; 2]>,
     /// Mean fitness of the best runs at the GA's last generation (the end of the convergence
     /// curve, the paper's measure), per method name.
     pub final_fitness: std::collections::BTreeMap<String, f64>,
@@ -639,6 +772,10 @@ pub struct Summary {
     /// bogomips; empty where that is not available), so that wall times can be compared.
     #[serde(default)]
     pub cpu: String,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// The processor's model name and bogomips from `/proc/cpuinfo` (Linux), e.g.
@@ -789,6 +926,7 @@ pub fn run_experiment(
                 dimension: res.control_points.len(),
                 utility: res.utility,
                 history: res.history,
+                path: res.path,
             })
         })
         .collect();
@@ -901,6 +1039,10 @@ pub fn summarise(
         settings: settings.clone(),
         mutation_amplitude: env.mutation_amplitude,
         units: env.terrain.units().to_string(),
+        scale: env.scale,
+        relief: env.relief,
+        domain: [env.terrain.bounds().width(), env.terrain.bounds().height()],
+        checkpoints: env.checkpoints.clone(),
         final_fitness,
         final_evaluations,
         searched_fitness,
@@ -942,7 +1084,85 @@ pub fn convergence_csv(curves: &[MethodCurve]) -> String {
     s
 }
 
-/// Write `convergence.csv`, `summary.json`, `convergence.png` and `convergence.svg` into `dir`.
+/// The run whose path `path.png` draws: GA_5's best run by final fitness (the paper's Figs.
+/// 9-14(b) show a GA_5 path), or the best run of the best-ranked method when GA_5 was not
+/// run. `None` when no run kept a path.
+pub fn best_path_run<'a>(curves: &'a [MethodCurve]) -> Option<(Method, &'a RunOutcome)> {
+    let pick = |c: &'a MethodCurve| -> Option<(Method, &'a RunOutcome)> {
+        c.best_runs
+            .first()
+            .map(|&i| &c.runs[i])
+            .filter(|r| !r.path.is_empty())
+            .map(|r| (c.method, r))
+    };
+    curves
+        .iter()
+        .find(|c| c.method == Method::Ga5)
+        .and_then(pick)
+        .or_else(|| {
+            curves
+                .iter()
+                .filter_map(pick)
+                .max_by(|a, b| a.1.final_fitness.total_cmp(&b.1.final_fitness))
+        })
+}
+
+/// Draw `path.png`: the terrain (shaded, ground above AL - Sd marked), the checkpoints with
+/// their Rc circles and the path of [`best_path_run`], like the paper's Figs. 9-14(b)
+/// (drawn with [`crate::render::map::map_png`]). Collided path samples are marked.
+pub fn write_path_plot(
+    path: &Path,
+    env: &Environment,
+    curves: &[MethodCurve],
+) -> Result<bool, ExperimentError> {
+    let Some((method, run)) = best_path_run(curves) else {
+        return Ok(false);
+    };
+    let s = &env.settings;
+    let violations: Vec<[f64; 2]> = run
+        .path
+        .iter()
+        .copied()
+        .filter(|p| {
+            env.terrain
+                .height(p[0], p[1])
+                .is_none_or(|h| s.ceiling - h < s.clearance)
+        })
+        .collect();
+    let title = format!(
+        "{}: best {} run (seed {}), fitness {:.3e}, {}, {} collided samples",
+        env.name,
+        method_name(method).to_uppercase().replace("GA", "GA_"),
+        run.seed,
+        run.final_fitness,
+        if run.visits_all {
+            "visits all checkpoints"
+        } else {
+            "misses checkpoints"
+        },
+        violations.len()
+    );
+    let input = crate::render::map::MapInput {
+        terrain: env.terrain.as_ref(),
+        ceiling: s.ceiling,
+        clearance: s.clearance,
+        radius: s.radius,
+        checkpoints: &env.checkpoints,
+        spline: &run.path,
+        legs: &[],
+        home: None,
+        violations: &violations,
+        title,
+    };
+    crate::render::map::map_png(path, &input).map_err(|e| ExperimentError::Output {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    Ok(true)
+}
+
+/// Write `convergence.csv`, `summary.json`, `convergence.png` and `convergence.svg` into `dir`
+/// (and `path.png` with [`write_path_plot`], which needs the environment).
 pub fn write_outputs(
     dir: &Path,
     curves: &[MethodCurve],
@@ -993,6 +1213,7 @@ mod tests {
                     best_fitness: f,
                 })
                 .collect(),
+            path: Vec::new(),
         }
     }
 

@@ -539,9 +539,13 @@ fn environments_respect_the_altitude_limit_and_their_tours_collide() {
             lo >= -1.0 && (1300.0..1320.0).contains(&hi),
             "heights in feet: {lo}..{hi}"
         );
+        // The ~11 x 14 km quad at 1 unit = 100 m / scale.
+        let k = experiment::calibrated_scale("rural-4");
+        approx::assert_relative_eq!(env.scale, k);
         let b = env.terrain.bounds();
         assert!(
-            (100.0..130.0).contains(&b.width()) && (120.0..160.0).contains(&b.height()),
+            (100.0 * k..130.0 * k).contains(&b.width())
+                && (120.0 * k..160.0 * k).contains(&b.height()),
             "{b:?}"
         );
         let order = reference_tour(&env.checkpoints);
@@ -763,7 +767,33 @@ fn experiment_cli_refuses_bad_input() {
     let dir = crate::support::tempdir();
     let out = dir.path().join("out");
     let out_s = out.to_str().unwrap();
-    let cases: [(&[&str], i32, &str); 5] = [
+    let cases: [(&[&str], i32, &str); 7] = [
+        (
+            &[
+                "experiment",
+                "--env",
+                "rural-1",
+                "--scale",
+                "0",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--scale must be between",
+        ),
+        (
+            &[
+                "experiment",
+                "--env",
+                "urban-1",
+                "--scale",
+                "NaN",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--scale must be between",
+        ),
         (
             &["experiment", "--env", "rural-9", "--out", out_s],
             2,
@@ -955,6 +985,22 @@ fn experiment_smoke_run_writes_csv_summary_and_plot() {
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let svg = std::fs::read_to_string(out.join("convergence.svg")).unwrap();
     assert!(svg.contains("<svg") && svg.contains("GA_5"));
+    // The best GA_5 path over the terrain (paper Figs. 9-14(b)): a real PNG, decoded.
+    let map = std::fs::read(out.join("path.png")).unwrap();
+    assert_eq!(&map[..8], b"\x89PNG\r\n\x1a\n");
+    let w = u32::from_be_bytes(map[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(map[20..24].try_into().unwrap());
+    assert!(w > 400 && h > 300, "{w} x {h}");
+    // A shaded terrain raster, not an empty canvas.
+    assert!(map.len() > 50_000, "path.png is only {} bytes", map.len());
+    // The environment's scale and domain are recorded.
+    let k = s["scale"].as_f64().unwrap();
+    approx::assert_relative_eq!(k, experiment::calibrated_scale("rural-1"));
+    approx::assert_relative_eq!(
+        s["domain"][0].as_f64().unwrap(),
+        20.0 * k,
+        max_relative = 1e-12
+    );
     // Same seed, same numbers.
     let out2 = dir.path().join("exp2");
     let o2 = crate::support::run(&[
@@ -1196,6 +1242,7 @@ fn generation_savings_on_a_hand_made_curve() {
                 best_fitness: b,
             })
             .collect(),
+        path: Vec::new(),
     };
     // 10 generations; GA_2 ends at 2.0; GA_5's curve first reaches 2.0 at generation 3, but
     // its evaluations are higher (a pre-GA repair: 200 evaluations at generation 0).

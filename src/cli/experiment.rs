@@ -50,6 +50,16 @@ pub struct ExperimentArgs {
     /// The rural-4 DEM (default ../shared/dem/sanfranciscos.dem).
     #[arg(long)]
     pub dem: Option<PathBuf>,
+    /// Calibration: multiply every horizontal length of the environment's preset geometry
+    /// (domain, footprints, checkpoint spacing; rural-4: 1 unit = 100 m / SCALE) by SCALE,
+    /// 0.05..20 (default: the environment's calibrated scale, docs/experiment.md).
+    #[arg(long)]
+    pub scale: Option<f64>,
+    /// Calibration: multiply the synthetic terrain's heights (Bezier control heights, prism
+    /// height limit) by RELIEF, 0.1..10 (default: the environment's calibrated relief;
+    /// rural-4 accepts only 1).
+    #[arg(long)]
+    pub relief: Option<f64>,
 }
 
 fn exit_of(e: &ExperimentError) -> Exit {
@@ -87,7 +97,9 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
         polish_ga5_only: args.polish_ga5_only,
     };
     protocol.validate().map_err(fail)?;
-    let env = experiment::environment(&args.env, args.dem.as_deref()).map_err(fail)?;
+    let env =
+        experiment::environment_scaled(&args.env, args.dem.as_deref(), args.scale, args.relief)
+            .map_err(fail)?;
     let tty = std::io::stderr().is_terminal();
     let progress = move |k: usize, n: usize| {
         if tty {
@@ -99,9 +111,15 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
     };
     let (curves, summary) = experiment::run_experiment(&env, &protocol, &progress).map_err(fail)?;
     experiment::write_outputs(&args.out, &curves, &summary).map_err(fail)?;
+    experiment::write_path_plot(&args.out.join("path.png"), &env, &curves).map_err(fail)?;
     println!(
-        "{}: {} methods x {} runs (best {} averaged), {} generations, {:.1} s wall on {} threads",
+        "{} (scale {}, relief {}, domain {:.1} x {:.1} {}): {} methods x {} runs (best {} averaged), {} generations, {:.1} s wall on {} threads",
         summary.env,
+        summary.scale,
+        summary.relief,
+        summary.domain[0],
+        summary.domain[1],
+        summary.units,
         protocol.methods.len(),
         protocol.runs,
         protocol.best,

@@ -326,7 +326,9 @@ pub fn initial_population(
     let polished = s.improvements().is_some_and(|i| {
         i.detour && (method == Method::Ga5 || (i.polish_every_start && method != Method::Ga1))
     });
-    let (baseline, layout) = if method == Method::Ga5 && polished {
+    // With `polish_every_start` (the experiment's like-for-like default, issue 15.3) every
+    // ACO-based start gets the same detour repair as GA_5's, at the same place.
+    let (baseline, layout) = if polished {
         let (b, l) = reroute_baseline(
             problem,
             s,
@@ -337,8 +339,6 @@ pub fn initial_population(
             &mut evaluations,
         );
         prune_inserted(eval, b, l, &mut ws, &mut evaluations)
-    } else if polished {
-        prune_inserted(eval, baseline, layout, &mut ws, &mut evaluations)
     } else {
         (baseline, layout)
     };

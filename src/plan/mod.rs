@@ -168,7 +168,7 @@ pub struct Improvements {
     pub anchor_checkpoints: bool,
     /// Every ACO-based start (GA_2..GA_4 as well as GA_5) loses the inserted points it does not
     /// need and is polished like GA_5's before the GA (with `detour` and `local_search`; not in
-    /// the paper). Only GA_5's gets the detour repair, which is part of its insertion.
+    /// the paper). Each gets the same detour repair as GA_5's, before the GA (issue 15.3).
     pub polish_every_start: bool,
 }
 

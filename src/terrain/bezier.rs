@@ -77,6 +77,18 @@ pub fn preset(name: &str) -> Option<BezierSpec> {
     }
 }
 
+impl BezierSpec {
+    /// The same surface with its horizontal extent multiplied by `k` (`size * k`; control
+    /// heights, degrees and seed unchanged): the preset's hills, `k` times as wide. Used by the
+    /// experiment's calibration (issue 15.1, `docs/experiment.md`).
+    pub fn scaled(self, k: f64) -> Self {
+        BezierSpec {
+            size: self.size * k,
+            ..self
+        }
+    }
+}
+
 /// A random Bezier-surface terrain (paper eq. 3).
 #[derive(Debug, Clone)]
 pub struct BezierTerrain {

@@ -77,6 +77,21 @@ pub fn preset(name: &str) -> Option<UrbanSpec> {
     }
 }
 
+impl UrbanSpec {
+    /// The same city with every horizontal length multiplied by `k` (domain side and the
+    /// footprint sides; heights, prism count and seed unchanged): the same random draws give
+    /// the same layout, `k` times as large. Used by the experiment's calibration (issue 15.1,
+    /// `docs/experiment.md`).
+    pub fn scaled(self, k: f64) -> Self {
+        UrbanSpec {
+            size: self.size * k,
+            min_width: self.min_width * k,
+            max_width: self.max_width * k,
+            ..self
+        }
+    }
+}
+
 /// A random city of rectangular prisms (paper eq. 4).
 #[derive(Debug, Clone)]
 pub struct UrbanTerrain {
