@@ -520,8 +520,10 @@ fn environments_respect_the_altitude_limit_and_their_tours_collide() {
             "{name}: tour length {:.1}, {legs} of 40 legs and {secs} spline sections collide",
             closed_len(&env.checkpoints, &order)
         );
+        // At least one: the calibration on the paper's GA_2 (issue 15.1) leaves little ground
+        // above AL (rural-1: one collided section), as the paper's GA_2 values imply.
         assert!(
-            secs >= 2,
+            secs >= 1,
             "{name}: the ordered spline must really collide (got {secs} sections)"
         );
         assert!(
@@ -555,7 +557,7 @@ fn environments_respect_the_altitude_limit_and_their_tours_collide() {
             closed_len(&env.checkpoints, &order)
         );
         assert!(
-            secs >= 2,
+            secs >= 1,
             "rural-4: the ordered spline must really collide (got {secs})"
         );
         for c in &env.checkpoints {
