@@ -422,7 +422,7 @@ pub fn environment_scaled(
             RELIEF_RANGE.0, RELIEF_RANGE.1
         )));
     }
-    if name == "rural-4" && z != 1.0 {
+    if name == "rural-4" && (z - 1.0).abs() > 1e-12 {
         return Err(ExperimentError::BadParameters(format!(
             "--relief applies to the synthetic terrains only; rural-4 keeps the DEM's heights (got {z})"
         )));

@@ -1288,7 +1288,12 @@ fn generation_savings_on_a_hand_made_curve() {
         ..protocol.clone()
     };
     assert!(d.polish_every_start());
-    assert!(d.curve_extras().starts_with("same place"));
+    assert!(d
+        .curve_extras()
+        .starts_with("same extras at the same place"));
+    assert!(d
+        .curve_extras()
+        .contains("GA_2..GA_5's starts get the detour repair"));
     let ab = experiment::Protocol {
         polish_ga5_only: true,
         ..d.clone()
