@@ -167,10 +167,11 @@ pub struct Improvements {
     /// so every checkpoint is visited by construction (not in the paper).
     pub anchor_checkpoints: bool,
     /// Every ACO-based start (GA_2..GA_4 as well as GA_5) loses the inserted points it does not
-    /// need and is polished by the pattern search before the GA (with `detour` and
-    /// `local_search`; not in the paper; the experiment's default-mode protocol). Off (`plan`):
-    /// GA_5's start is pruned but not polished, the GA improves it and the pattern search runs
-    /// after the GA. Only GA_5's gets the detour repair, which is part of its insertion.
+    /// need, gets the same detour repair as GA_5's and is polished by the pattern search before
+    /// the GA (with `detour` and `local_search`; not in the paper; the experiment's default-mode
+    /// protocol, issue 15.3). Off (`plan`): GA_5's start is pruned but not polished, the GA
+    /// improves it and the pattern search runs after the GA; only GA_5's start gets the detour
+    /// repair, which is part of its insertion.
     pub polish_every_start: bool,
 }
 
