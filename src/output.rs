@@ -244,11 +244,21 @@ impl OutputSet {
 
     /// The staged path of `name`, recorded as part of the set: write it there (e.g. through a
     /// library writer that takes a path).
+    ///
+    /// A name may hold a sub-directory (`sortie-01/mission.plan`): it is created in the staging
+    /// directory here, and in the target when the set is published.
     pub fn path(&mut self, name: &str) -> PathBuf {
         if !self.names.iter().any(|n| n == name) {
             self.names.push(name.to_string());
         }
-        self.stage.join(name)
+        let p = self.stage.join(name);
+        if let Some(d) = p.parent() {
+            if d != self.stage {
+                // A failure shows as the write's own error, naming the file.
+                let _ = std::fs::create_dir_all(d);
+            }
+        }
+        p
     }
 
     /// Where `name` will be once published (for messages).
@@ -285,6 +295,11 @@ impl OutputSet {
         }
         for n in &self.names {
             let fin = self.final_path(n);
+            if let Some(d) = fin.parent() {
+                if d != self.target {
+                    std::fs::create_dir_all(d).map_err(oerr(d))?;
+                }
+            }
             std::fs::rename(self.stage.join(n), &fin).map_err(oerr(&fin))?;
         }
         for m in managed {
@@ -292,6 +307,12 @@ impl OutputSet {
                 let p = self.final_path(m);
                 if p.exists() {
                     std::fs::remove_file(&p).map_err(oerr(&p))?;
+                }
+                // A managed sub-directory left empty (an older set's sortie) goes too.
+                if let Some(d) = p.parent() {
+                    if d != self.target && d.starts_with(&self.target) {
+                        let _ = std::fs::remove_dir(d);
+                    }
                 }
             }
         }
@@ -400,6 +421,40 @@ mod tests {
             std::fs::read_to_string(out.join("notes.txt")).unwrap(),
             "mine"
         );
+    }
+
+    #[test]
+    fn sub_directories_are_staged_published_and_emptied() {
+        let d = tempfile::tempdir().unwrap();
+        let out = d.path().join("out");
+        // Fresh: one rename.
+        let mut s = OutputSet::begin(&out).unwrap();
+        s.write("plan.json", b"1").unwrap();
+        s.write("sortie-01/mission.plan", b"a").unwrap();
+        s.write("sortie-02/mission.plan", b"b").unwrap();
+        s.publish(&["plan.json"]).unwrap();
+        assert_eq!(listing(&out), ["plan.json", "sortie-01", "sortie-02"]);
+        // Existing: a set with one sortie replaces both, removing the stale sortie-02.
+        let managed = [
+            "plan.json",
+            "mission.plan",
+            "sortie-01/mission.plan",
+            "sortie-02/mission.plan",
+        ];
+        let mut s = OutputSet::begin(&out).unwrap();
+        s.write("plan.json", b"2").unwrap();
+        s.write("sortie-01/mission.plan", b"c").unwrap();
+        s.publish(&managed).unwrap();
+        assert_eq!(listing(&out), ["plan.json", "sortie-01"]);
+        assert_eq!(
+            std::fs::read_to_string(out.join("sortie-01/mission.plan")).unwrap(),
+            "c"
+        );
+        // And a single-tour set removes the sorties.
+        let mut s = OutputSet::begin(&out).unwrap();
+        s.write("mission.plan", b"d").unwrap();
+        s.publish(&managed).unwrap();
+        assert_eq!(listing(&out), ["mission.plan"]);
     }
 
     #[test]

@@ -69,9 +69,9 @@ pub fn build_and_check(
 }
 
 /// A failure with the places (local metres) to mark on the map.
-type Refusal = (AppError, Vec<[f64; 2]>);
+pub(crate) type Refusal = (AppError, Vec<[f64; 2]>);
 
-fn build_and_check_at(
+pub(crate) fn build_and_check_at(
     route: &PlannedRoute,
     base: &BuildOptions,
 ) -> Result<(Built, check::CheckReport), Refusal> {
@@ -215,8 +215,23 @@ pub fn stage_mission(
         ));
     }
 
+    stage_built(route, &built, &report, set, "", true)
+}
+
+/// Stage an already built and checked mission (`report.ok()`) with its files under `prefix`
+/// (`""`, or a sub-directory such as `"sortie-01/"`), read them back and check them, and draw
+/// its profile and, when `with_map`, its map.
+pub fn stage_built(
+    route: &PlannedRoute,
+    built: &Built,
+    report: &check::CheckReport,
+    set: &mut OutputSet,
+    prefix: &str,
+    with_map: bool,
+) -> Result<Staged, Refused> {
+    let refuse = |error: AppError, map_staged: bool| Refused { error, map_staged };
     let mission = built.mission.clone();
-    stage_checked(route, &mission, set).map_err(|e| refuse(e, false))?;
+    stage_checked(route, &mission, set, prefix).map_err(|e| refuse(e, false))?;
     let notes = built.climb_out.iter().map(|c| c.describe()).collect();
 
     let min = report
@@ -224,14 +239,18 @@ pub fn stage_mission(
         .as_ref()
         .map(|w| w.clearance_m)
         .unwrap_or(f64::NAN);
-    let (map_path, profile_path) = (set.path("map.png"), set.path("profile.png"));
+    let map_path = with_map.then(|| set.path(&format!("{prefix}map.png")));
+    let profile_path = set.path(&format!("{prefix}profile.png"));
     // The two pictures at once.
     let map = || {
+        let Some(map_path) = &map_path else {
+            return Ok(());
+        };
         draw_map(
             route,
-            Some(&built),
+            Some(built),
             &[],
-            &map_path,
+            map_path,
             format!(
                 "{} waypoints, min clearance {min:.1} m (required {:.1} m), ceiling {:.0} m",
                 built.tour.len(),
@@ -269,9 +288,10 @@ fn stage_checked(
     route: &PlannedRoute,
     mission: &Mission,
     set: &mut OutputSet,
+    prefix: &str,
 ) -> Result<(), AppError> {
     for name in MISSION_FILES {
-        let p = set.path(name);
+        let p = set.path(&format!("{prefix}{name}"));
         crate::mission::io::write_mission(&p, mission)
             .map_err(|e| AppError::new(Exit::Output, e))?;
     }
@@ -283,13 +303,13 @@ fn stage_checked(
         clearance: route.clearance,
         ..Default::default()
     };
-    let staged = |name: &str| set.staging().join(name);
+    let staged = |name: &str| set.staging().join(format!("{prefix}{name}"));
     // Both files read back and checked at once (each check follows every leg over the DEM).
     let verify = |name: &str| -> Result<(), AppError> {
         let back = crate::mission::io::read_mission(&staged(name)).map_err(|e| {
             AppError::new(
                 Exit::Internal,
-                anyhow!("reading back the {name} just written failed: {e}"),
+                anyhow!("reading back the {prefix}{name} just written failed: {e}"),
             )
         })?;
         let rep = check::check(&back, &geo, &copts).map_err(|e| {

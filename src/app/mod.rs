@@ -16,6 +16,7 @@ pub mod convert;
 pub mod flight;
 pub mod limits;
 pub mod plan;
+pub mod sortie;
 pub mod upload;
 
 /// Why a command failed: the error chain to print and the documented exit code.

@@ -7,12 +7,14 @@ use std::time::Instant;
 use anyhow::{anyhow, Context};
 
 use super::flight::{self, MISSION_FILES, PICTURES};
+use super::sortie::{self, Costs, SortieInputs, SortieOptions, Sorties};
 use super::AppError;
 use crate::checkpoints::{self, Checkpoint};
 use crate::dem::{LocalDem, TileSet};
 use crate::error::{Exit, WithExit};
 use crate::geodesy::LocalFrame;
 use crate::mission::build::BuildOptions;
+use crate::mission::endurance::{self, FlightTime, Limits, Model, Verdict};
 use crate::mission::{Mission, PlannedRoute};
 use crate::output::OutputSet;
 use crate::plan::{self, GenerationRecord, Method, PlanResult, Problem, Settings};
@@ -49,6 +51,58 @@ pub struct PlanConfig {
     pub length_unit_from_dem: bool,
     /// How the planned route becomes a mission (validated).
     pub build: BuildOptions,
+    /// Endurance limits and `--sorties` (issue #16): none by default (one tour).
+    pub sorties: SortieOptions,
+}
+
+/// The files of one sortie, under `sortie-NN/`.
+pub const SORTIE_FILES: [&str; 6] = [
+    MISSION_FILES[0],
+    MISSION_FILES[1],
+    MISSION_FILES[2],
+    MISSION_FILES[3],
+    PICTURES[1],
+    "convergence.csv",
+];
+
+/// The directory of sortie `k` (1-based) in a `plan --out` set: `sortie-01`, `sortie-02`, ...
+pub fn sortie_dir(k: usize) -> String {
+    format!("sortie-{k:02}")
+}
+
+/// Every name a `plan --out` set into `out` may replace or remove: [`PLAN_FILES`] and the files
+/// of `count` sorties, and of every `sortie-NN` directory an earlier set left in `out`.
+pub fn managed_names(out: &Path, count: usize) -> Vec<String> {
+    let mut most = count;
+    if let Ok(rd) = std::fs::read_dir(out) {
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if let Some(k) = name
+                .strip_prefix("sortie-")
+                .and_then(|n| n.parse::<usize>().ok())
+            {
+                most = most.max(k);
+            }
+        }
+    }
+    let mut v: Vec<String> = PLAN_FILES.iter().map(|s| s.to_string()).collect();
+    for k in 1..=most {
+        for f in SORTIE_FILES {
+            v.push(format!("{}/{f}", sortie_dir(k)));
+        }
+    }
+    v
+}
+
+/// The flight-time model of a build: its speeds and climb rate (descents at the climb rate).
+pub fn flight_model(b: &BuildOptions) -> Model {
+    Model {
+        default_hover_speed: b.hover_speed,
+        default_cruise_speed: b.cruise_speed,
+        speed_override: None,
+        climb_rate: b.climb_rate,
+        descent_rate: b.climb_rate,
+    }
 }
 
 /// A finished `plan`.
@@ -63,6 +117,9 @@ pub struct PlanOutcome {
     /// Set when the best path still collides: the plan files were handled as the error says,
     /// no mission was built, and the command fails with this error after the summary.
     pub refused: Option<AppError>,
+    /// When the plan was split into sorties: each sortie's mission, in order (`mission` is
+    /// then `None`).
+    pub sortie_missions: Vec<Mission>,
 }
 
 /// [`plan_mission_with`] without a progress observer.
@@ -134,6 +191,38 @@ pub fn plan_mission_with(
         checkpoints: local.clone(),
         settings: settings.clone(),
     };
+    let sopts = &cfg.sorties;
+    sopts.validate()?;
+    let limits = sopts.limits;
+    let model = flight_model(&cfg.build);
+    let ctx = Ctx {
+        cfg,
+        settings: &settings,
+        cps: &cps,
+        frame: &frame,
+        dem: &dem,
+        local: &local,
+        model: &model,
+        started,
+    };
+    // Endurance or --sorties: the reference costs decide whether one tour can fit at all.
+    let mut costs: Option<(Costs, [f64; 2])> = None;
+    if !sopts.inactive() {
+        let (c, home) = ctx.costs()?;
+        let split = match sopts.force {
+            Some(1) => false,
+            Some(_) => true,
+            None => {
+                let (t, d) = c.reference();
+                !(limits.usable_s().is_none_or(|u| t <= u)
+                    && limits.usable_m().is_none_or(|u| d <= u))
+            }
+        };
+        if split {
+            return ctx.sorties(c, home, observe);
+        }
+        costs = Some((c, home));
+    }
     let result = plan::run(&problem, cfg.method, cfg.seed, observe)
         .map_err(|e| plan_failure(e, &cps, cfg))?;
     let elapsed = started.elapsed().as_secs_f64();
@@ -141,11 +230,8 @@ pub fn plan_mission_with(
     let mut set = OutputSet::begin(&cfg.out)
         .context("creating the output directory")
         .exit(Exit::Output)?;
-    let json = plan_json(cfg, &settings, &result, &cps, &frame, &dem, elapsed);
-    let text = serde_json::to_string_pretty(&json)
-        .context("encoding plan.json")
-        .exit(Exit::Internal)?;
-    set.write("plan.json", text.as_bytes()).exit(Exit::Output)?;
+    let managed_owned = managed_names(&cfg.out, 0);
+    let managed: Vec<&str> = managed_owned.iter().map(String::as_str).collect();
     let mut csv = String::from("generation,evaluations,best_fitness\n");
     for r in &result.history {
         csv.push_str(&format!(
@@ -155,12 +241,24 @@ pub fn plan_mission_with(
     }
     set.write("convergence.csv", csv.as_bytes())
         .exit(Exit::Output)?;
+    let stage_json = |set: &mut OutputSet, flight: Option<(&FlightTime, &Verdict)>| {
+        let mut json = plan_json(cfg, &settings, &result, &cps, &frame, &dem, elapsed);
+        if let Some((t, v)) = flight {
+            json["flight_time_s"] = serde_json::json!(t.total_s);
+            json["flight_time"] = serde_json::json!(t);
+            json["endurance"] = endurance_json(&limits, v);
+        }
+        let text = serde_json::to_string_pretty(&json)
+            .context("encoding plan.json")
+            .exit(Exit::Internal)?;
+        set.write("plan.json", text.as_bytes()).exit(Exit::Output)
+    };
 
     let route = PlannedRoute {
         terrain: &dem,
         frame: &frame,
         path: result.path.clone(),
-        checkpoints: local,
+        checkpoints: local.clone(),
         order: result.order.clone(),
         ceiling: settings.ceiling,
         clearance: settings.clearance,
@@ -168,7 +266,7 @@ pub fn plan_mission_with(
     };
     // No flyable mission from a path that still collides.
     let collided = result.utility.f4 > 0;
-    let (mission, notes, refused, wrote) = if collided {
+    let (mission, notes, refused, wrote, flight) = if collided {
         // Best effort: show the path and mark its pieces that come too close to the terrain.
         let limit = settings.ceiling - settings.clearance;
         let n = route.path.len();
@@ -198,26 +296,412 @@ pub fn plan_mission_with(
             ),
         );
         let refusal = flight::Refused { error, map_staged };
-        let wrote = flight::refusal_publishes(&set, &refusal, &PLAN_FILES);
-        let error = flight::settle_refusal(set, refusal, &PLAN_FILES);
-        (None, Vec::new(), Some(error), wrote)
+        stage_json(&mut set, None)?;
+        let wrote = flight::refusal_publishes(&set, &refusal, &managed);
+        let error = flight::settle_refusal(set, refusal, &managed);
+        (None, Vec::new(), Some(error), wrote, None)
     } else {
-        match flight::stage_mission(&route, &cfg.build, &mut set) {
-            Ok(staged) => {
-                set.publish(&PLAN_FILES).exit(Exit::Output)?;
-                (Some(staged.mission), staged.notes, None, true)
+        match flight::build_and_check_at(&route, &cfg.build) {
+            Ok((built, report)) if report.ok() => {
+                let t = endurance::estimate(&built.mission, &model);
+                let v = limits.verdict(&t);
+                if limits.any() && !v.fits {
+                    drop(set);
+                    if sopts.force.is_none() {
+                        // One tour is over the limit: split it.
+                        let (c, home) = match costs {
+                            Some(c) => c,
+                            None => ctx.costs()?,
+                        };
+                        return ctx.sorties(c, home, &mut |_| {});
+                    }
+                    return Err(AppError::new(
+                        Exit::Infeasible,
+                        anyhow!(
+                            "--sorties 1: the one tour does not fit: {}; nothing was written",
+                            v.reasons.join("; ")
+                        ),
+                    ));
+                }
+                stage_json(&mut set, Some((&t, &v)))?;
+                match flight::stage_built(&route, &built, &report, &mut set, "", true) {
+                    Ok(staged) => {
+                        set.publish(&managed).exit(Exit::Output)?;
+                        (Some(staged.mission), staged.notes, None, true, Some((t, v)))
+                    }
+                    Err(r) => return Err(flight::settle_refusal(set, r, &managed)),
+                }
             }
-            Err(r) => return Err(flight::settle_refusal(set, r, &PLAN_FILES)),
+            // The refusal (unsafe or impossible build) with its map, as before.
+            _ => {
+                stage_json(&mut set, None)?;
+                match flight::stage_mission(&route, &cfg.build, &mut set) {
+                    Ok(staged) => {
+                        set.publish(&managed).exit(Exit::Output)?;
+                        (Some(staged.mission), staged.notes, None, true, None)
+                    }
+                    Err(r) => return Err(flight::settle_refusal(set, r, &managed)),
+                }
+            }
         }
     };
 
-    let summary = summary(cfg, &settings, &result, &cps, elapsed, wrote);
+    let mut summary = summary(cfg, &settings, &result, &cps, elapsed, wrote);
+    if let Some((t, v)) = &flight {
+        summary.push(' ');
+        summary.push_str(&flight_sentence(t, v, &limits));
+    }
     Ok(PlanOutcome {
         summary,
         notes,
         mission,
         refused,
+        sortie_missions: Vec::new(),
     })
+}
+
+/// One sentence on a flight's time and its verdict.
+fn flight_sentence(t: &FlightTime, v: &Verdict, limits: &Limits) -> String {
+    let mut s = format!("The mission's {}", endurance::describe(t));
+    if limits.any() {
+        if v.fits {
+            s.push_str(&format!(
+                "; within the usable {} (reserve {}%)",
+                usable_text(v),
+                limits.reserve_pct
+            ));
+        } else {
+            s.push_str(&format!("; OVER: {}", v.reasons.join("; ")));
+        }
+    }
+    s.push('.');
+    s
+}
+
+fn usable_text(v: &Verdict) -> String {
+    let mut parts = Vec::new();
+    if let Some(s) = v.usable_s {
+        parts.push(endurance::fmt_duration(s));
+    }
+    if let Some(m) = v.usable_m {
+        parts.push(format!("{:.2} km", m / 1000.0));
+    }
+    parts.join(" and ")
+}
+
+fn endurance_json(limits: &Limits, v: &Verdict) -> serde_json::Value {
+    serde_json::json!({
+        "endurance_s": limits.endurance_s,
+        "max_distance_m": limits.max_distance_m,
+        "reserve_pct": limits.reserve_pct,
+        "usable_s": v.usable_s,
+        "usable_m": v.usable_m,
+        "fits": v.fits,
+        "reasons": v.reasons,
+    })
+}
+
+/// What the sortie steps share.
+struct Ctx<'a> {
+    cfg: &'a PlanConfig,
+    settings: &'a Settings,
+    cps: &'a [Checkpoint],
+    frame: &'a LocalFrame,
+    dem: &'a LocalDem,
+    local: &'a [[f64; 2]],
+    model: &'a Model,
+    started: Instant,
+}
+
+impl Ctx<'_> {
+    /// The sorties' home (local metres): `--home`, else the checkpoint nearest the centre of
+    /// the set among those whose ground is at least two clearances below the limit (room for
+    /// the climb and the legs around it), else the nearest of all.
+    fn home(&self) -> [f64; 2] {
+        if let Some((lat, lon)) = self.cfg.build.home {
+            return self.frame.to_local(lat, lon);
+        }
+        let n = self.local.len() as f64;
+        let c = self
+            .local
+            .iter()
+            .fold([0.0, 0.0], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n]);
+        let d = |p: &[f64; 2]| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2);
+        let low = self.settings.ceiling - 3.0 * self.settings.clearance;
+        let nearest = |low_only: bool| {
+            self.local
+                .iter()
+                .filter(|p| !low_only || self.dem.height(p[0], p[1]).is_some_and(|h| h <= low))
+                .min_by(|a, b| d(a).total_cmp(&d(b)))
+                .copied()
+        };
+        nearest(true).or_else(|| nearest(false)).unwrap_or(c)
+    }
+
+    fn costs(&self) -> Result<(Costs, [f64; 2]), AppError> {
+        let home = self.home();
+        let ground = self.dem.height(home[0], home[1]).ok_or_else(|| {
+            let (lat, lon) = self.frame.to_geo(home);
+            AppError::new(
+                Exit::BadInput,
+                anyhow!("home ({lat:.6}, {lon:.6}) is outside the DEM or over a void; give --home"),
+            )
+        })?;
+        let speed = match self.cfg.build.vehicle {
+            crate::mission::Vehicle::Copter => self.cfg.build.hover_speed,
+            _ => self.cfg.build.cruise_speed,
+        };
+        let hold = 0.0;
+        let c = sortie::safe_costs(
+            self.dem,
+            self.local,
+            home,
+            self.settings,
+            self.model,
+            hold,
+            speed,
+            ground,
+            self.cfg.seed,
+        )
+        .unwrap_or_else(|| {
+            sortie::straight_costs(
+                self.local,
+                home,
+                self.settings,
+                self.model,
+                hold,
+                speed,
+                ground,
+                self.cfg.seed,
+            )
+        });
+        Ok((c, home))
+    }
+
+    /// Plan, stage and publish the sorties.
+    fn sorties(
+        &self,
+        costs: Costs,
+        home: [f64; 2],
+        _observe: &mut dyn FnMut(&GenerationRecord),
+    ) -> Result<PlanOutcome, AppError> {
+        let cfg = self.cfg;
+        let (hlat, hlon) = self.frame.to_geo(home);
+        let build = BuildOptions {
+            home: Some((hlat, hlon)),
+            ..cfg.build.clone()
+        };
+        let inputs = SortieInputs {
+            terrain: self.dem,
+            frame: self.frame,
+            checkpoints: self.local,
+            home,
+            settings: self.settings,
+            method: cfg.method,
+            seed: cfg.seed,
+            build: &build,
+            model: self.model,
+            options: &cfg.sorties,
+        };
+        let lower = sortie::lower_bound(&costs, &cfg.sorties.limits);
+        let planned = sortie::plan_sorties(&inputs, costs)?;
+        let elapsed = self.started.elapsed().as_secs_f64();
+        self.publish_sorties(&planned, home, lower, elapsed)
+    }
+
+    fn publish_sorties(
+        &self,
+        p: &Sorties,
+        home: [f64; 2],
+        lower: usize,
+        elapsed: f64,
+    ) -> Result<PlanOutcome, AppError> {
+        let cfg = self.cfg;
+        let limits = cfg.sorties.limits;
+        let mut set = OutputSet::begin(&cfg.out)
+            .context("creating the output directory")
+            .exit(Exit::Output)?;
+        let managed_owned = managed_names(&cfg.out, p.sorties.len());
+        let managed: Vec<&str> = managed_owned.iter().map(String::as_str).collect();
+        let mut notes = Vec::new();
+        let mut missions = Vec::new();
+        let mut rows = Vec::new();
+        let mut total = 0.0;
+        for (k, s) in p.sorties.iter().enumerate() {
+            let dir = sortie_dir(k + 1);
+            let route = PlannedRoute {
+                terrain: self.dem,
+                frame: self.frame,
+                path: s.result.path.clone(),
+                checkpoints: s.points.clone(),
+                order: s.result.order.clone(),
+                ceiling: self.settings.ceiling,
+                clearance: self.settings.clearance,
+                radius: self.settings.radius,
+            };
+            let staged = flight::stage_built(
+                &route,
+                &s.built,
+                &s.report,
+                &mut set,
+                &format!("{dir}/"),
+                false,
+            )
+            .map_err(|r| r.error)?;
+            let mut csv = String::from("generation,evaluations,best_fitness\n");
+            for r in &s.result.history {
+                csv.push_str(&format!(
+                    "{},{},{:e}\n",
+                    r.generation, r.evaluations, r.best_fitness
+                ));
+            }
+            set.write(&format!("{dir}/convergence.csv"), csv.as_bytes())
+                .exit(Exit::Output)?;
+            let v = limits.verdict(&s.flight);
+            total += s.flight.total_s;
+            notes.push(format!(
+                "sortie {}: {} checkpoints, {}{}",
+                k + 1,
+                s.checkpoints.len(),
+                endurance::describe(&s.flight),
+                if limits.any() {
+                    if v.fits {
+                        " - fits".to_string()
+                    } else {
+                        format!(" - OVER: {}", v.reasons.join("; "))
+                    }
+                } else {
+                    String::new()
+                }
+            ));
+            notes.extend(
+                staged
+                    .notes
+                    .iter()
+                    .map(|n| format!("sortie {}: {n}", k + 1)),
+            );
+            rows.push(serde_json::json!({
+                "sortie": k + 1,
+                "dir": dir,
+                "checkpoints": s.checkpoints,
+                "names": s.checkpoints.iter().map(|&c| self.cps[c].name.clone()).collect::<Vec<_>>(),
+                "seed": s.seed,
+                "path_length_m": path_length(&s.result.path),
+                "mission_distance_m": s.flight.distance_m,
+                "flight_time_s": s.flight.total_s,
+                "flight_time": s.flight,
+                "estimated_s": s.estimated_s,
+                "endurance": endurance_json(&limits, &v),
+                "utility": s.result.utility,
+                "unvisited": s.result.unvisited.iter().filter(|&&i| i < s.checkpoints.len()).map(|&i| self.cps[s.checkpoints[i]].name.clone()).collect::<Vec<_>>(),
+                "min_clearance_m": s.report.min_clearance.as_ref().map(|w| w.clearance_m),
+                "evaluations": s.result.evaluations,
+                "generations": s.result.generations,
+                "items": s.built.mission.items.len(),
+            }));
+            missions.push(staged.mission);
+        }
+        // One map, each sortie in its colour.
+        let legs: Vec<Vec<[f64; 2]>> = p
+            .sorties
+            .iter()
+            .map(|s| s.built.flown.iter().map(|f| f.xy).collect())
+            .collect();
+        let map_path = set.path("map.png");
+        crate::render::map::sorties_map_png(
+            &map_path,
+            &crate::render::map::MapInput {
+                terrain: self.dem,
+                ceiling: self.settings.ceiling,
+                clearance: self.settings.clearance,
+                radius: self.settings.radius,
+                checkpoints: self.local,
+                spline: &[],
+                legs: &[],
+                home: Some(home),
+                violations: &[],
+                title: format!(
+                    "{} sorties from home, {} checkpoints, total flight time {}",
+                    p.sorties.len(),
+                    self.cps.len(),
+                    endurance::fmt_duration(total)
+                ),
+            },
+            &legs,
+        )
+        .map_err(|e| AppError::new(Exit::Output, e))?;
+        let (ref_s, ref_m) = p.costs.reference();
+        let geo_home = {
+            let (lat, lon) = self.frame.to_geo(home);
+            [
+                lat,
+                lon,
+                self.dem.height(home[0], home[1]).unwrap_or(f64::NAN),
+            ]
+        };
+        let json = serde_json::json!({
+            "method": cfg.method,
+            "seed": cfg.seed,
+            "settings": self.settings,
+            "dem": cfg.dem.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+            "dem_cell_m": self.dem.cell_size(),
+            "checkpoints_file": cfg.checkpoints.display().to_string(),
+            "frame": {"lat0": self.frame.lat0, "lon0": self.frame.lon0},
+            "checkpoints": self.cps.iter().map(|c| serde_json::json!({"name": c.name, "lat": c.lat, "lon": c.lon})).collect::<Vec<_>>(),
+            "home": geo_home,
+            "endurance": {
+                "endurance_s": limits.endurance_s,
+                "max_distance_m": limits.max_distance_m,
+                "reserve_pct": limits.reserve_pct,
+                "usable_s": limits.usable_s(),
+                "usable_m": limits.usable_m(),
+                "fits": p.sorties.iter().all(|s| limits.verdict(&s.flight).fits),
+            },
+            "model": self.model,
+            "split": {
+                "approach": "route-first/split: the safe tour order cut by dynamic programming (fewest sorties, then least estimated time), each run planned as its own closed tour from home",
+                "forced": cfg.sorties.force,
+                "reference_tour_order": p.costs.order,
+                "reference_tour_m": ref_m,
+                "reference_tour_s": ref_s,
+                "lower_bound": lower,
+                "inflation": sortie::ALPHA,
+                "first_split": p.first_split.groups.len(),
+                "resplits": p.resplits,
+            },
+            "sortie_count": p.sorties.len(),
+            "sorties": rows,
+            "flight_time_s": total,
+            "elapsed_s": elapsed,
+        });
+        let text = serde_json::to_string_pretty(&json)
+            .context("encoding plan.json")
+            .exit(Exit::Internal)?;
+        set.write("plan.json", text.as_bytes()).exit(Exit::Output)?;
+        set.publish(&managed).exit(Exit::Output)?;
+        let summary = format!(
+            "Planned {} checkpoints in {} sorties from home ({:.6}, {:.6}) with {} (seed {}): total estimated flight time {}; lower bound {} sorties (reference tour {} over the usable {}); {:.2} s. Wrote {}.",
+            self.cps.len(),
+            p.sorties.len(),
+            geo_home[0],
+            geo_home[1],
+            cfg.method,
+            cfg.seed,
+            endurance::fmt_duration(total),
+            lower,
+            endurance::fmt_duration(ref_s),
+            limits.usable_s().map_or("(no time limit)".into(), endurance::fmt_duration),
+            elapsed,
+            cfg.out.join("plan.json").display()
+        );
+        Ok(PlanOutcome {
+            summary,
+            notes,
+            mission: None,
+            refused: None,
+            sortie_missions: missions,
+        })
+    }
 }
 
 fn plan_failure(e: plan::PlanError, cps: &[Checkpoint], cfg: &PlanConfig) -> AppError {

@@ -37,3 +37,35 @@ pub fn upload_mission(
     })
     .map_err(|e: LinkError| AppError::new(e.exit(), e))
 }
+
+/// One vehicle's upload in [`upload_fleet`].
+pub struct FleetJob<'a> {
+    /// What to call it in messages (`sortie 2 -> udpout:...`).
+    pub label: String,
+    /// The mission to send.
+    pub mission: &'a Mission,
+    /// Where and how.
+    pub cfg: UploadConfig,
+}
+
+/// Upload and verify every job at once (one thread and connection each); the results are in
+/// the jobs' order, one per vehicle, so a failure on one link never hides the others.
+pub fn upload_fleet(jobs: &[FleetJob]) -> Vec<Result<link::UploadReport, AppError>> {
+    std::thread::scope(|s| {
+        let handles: Vec<_> = jobs
+            .iter()
+            .map(|j| s.spawn(move || upload_mission(j.mission, &j.cfg, &mut |_, _, _| {})))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or_else(|_| {
+                    Err(AppError::new(
+                        Exit::Internal,
+                        anyhow::anyhow!("an upload thread panicked"),
+                    ))
+                })
+            })
+            .collect()
+    })
+}

@@ -5,9 +5,11 @@ use std::path::PathBuf;
 
 use clap::Args;
 
+use crate::app::check::EnduranceCheck;
 use crate::app::{self, check::CheckConfig, limits};
 use crate::error::{CmdResult, Exit, Failure, WithExit};
 use crate::mission::check::{self, CheckReport};
+use crate::mission::endurance::{self, Limits, Model};
 
 /// `terraplan check`
 #[derive(Debug, Args)]
@@ -29,6 +31,46 @@ pub struct CheckArgs {
     /// Print a machine-readable JSON report instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Horizontal speed of the flight-time estimate, m/s [default: the mission's hoverSpeed for
+    /// a copter, cruiseSpeed otherwise; 5 / 15 when the file has none].
+    #[arg(long, value_name = "M/S")]
+    pub speed: Option<f64>,
+    /// Climb and descent rate of the flight-time estimate, m/s [default: 3].
+    #[arg(long, value_name = "M/S")]
+    pub climb_rate: Option<f64>,
+    /// Endurance and flight-time options (issue #16.1).
+    #[command(flatten)]
+    pub endurance: EnduranceArgs,
+}
+
+/// `--endurance`, `--max-distance`, `--reserve` and the speeds of the flight-time estimate,
+/// shared by `check` and `plan`.
+#[derive(Debug, Args, Clone, Default)]
+pub struct EnduranceArgs {
+    /// Endurance of one battery, minutes: the estimated flight time must fit it less --reserve
+    /// (`check`: exit 1 otherwise; `plan`: split into sorties that do).
+    #[arg(long, value_name = "MIN")]
+    pub endurance: Option<f64>,
+    /// Largest distance per flight, km (less --reserve), like --endurance.
+    #[arg(long, value_name = "KM")]
+    pub max_distance: Option<f64>,
+    /// Part of --endurance / --max-distance kept in reserve, percent [default: 20].
+    #[arg(long, value_name = "PCT")]
+    pub reserve: Option<f64>,
+}
+
+impl EnduranceArgs {
+    /// The limits these flags give (exit 2 naming the flag when a number is bad).
+    pub fn limits(&self) -> Result<Limits, Failure> {
+        let l = Limits {
+            endurance_s: self.endurance.map(|m| m * 60.0),
+            max_distance_m: self.max_distance.map(|k| k * 1000.0),
+            reserve_pct: self.reserve.unwrap_or(endurance::DEFAULT_RESERVE_PCT),
+        };
+        l.validate()
+            .map_err(|e| Failure::new(Exit::Usage, anyhow::anyhow!(e)))?;
+        Ok(l)
+    }
 }
 
 /// The JSON report: the inputs plus the check result.
@@ -39,6 +81,8 @@ struct JsonReport<'a> {
     ok: bool,
     #[serde(flatten)]
     report: &'a CheckReport,
+    /// The flight-time estimate and the endurance verdict.
+    endurance: &'a EnduranceCheck,
 }
 
 /// Turn the flags into a validated [`CheckConfig`].
@@ -54,31 +98,91 @@ pub fn construct_config(args: &CheckArgs) -> Result<CheckConfig, Failure> {
     })
 }
 
-/// Run `check`. Exit 0 when safe and covered, 1 otherwise, 2 on bad flags, 3 on bad input.
+/// The flight-time model of `check`'s flags.
+fn model(args: &CheckArgs) -> Result<Model, Failure> {
+    for (flag, v) in [("--speed", args.speed), ("--climb-rate", args.climb_rate)] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0 && v <= 1000.0) {
+                return Err(Failure::new(
+                    Exit::Usage,
+                    anyhow::anyhow!(
+                        "{flag} {v}: need a finite number of m/s above 0 and at most 1000"
+                    ),
+                ));
+            }
+        }
+    }
+    let d = Model::default();
+    Ok(Model {
+        speed_override: args.speed,
+        climb_rate: args.climb_rate.unwrap_or(d.climb_rate),
+        descent_rate: args.climb_rate.unwrap_or(d.descent_rate),
+        ..d
+    })
+}
+
+/// Run `check`. Exit 0 when safe, covered and within the endurance, 1 otherwise, 2 on bad
+/// flags, 3 on bad input.
 pub fn run(args: CheckArgs) -> CmdResult {
-    let report = app::check::check_mission(&construct_config(&args)?)?;
+    let limits = args.endurance.limits()?;
+    let model = model(&args)?;
+    let (report, flight) =
+        app::check::check_mission_with(&construct_config(&args)?, &limits, &model)?;
     let name = args.mission.display().to_string();
     let out = if args.json {
         let j = JsonReport {
             mission: name,
             dem: args.dem.iter().map(|p| p.display().to_string()).collect(),
-            ok: report.ok(),
+            ok: report.ok() && flight.ok(),
             report: &report,
+            endurance: &flight,
         };
         let mut s = serde_json::to_string_pretty(&j).exit(Exit::Internal)?;
         s.push('\n');
         s
     } else {
-        check::render_text(&report, &name)
+        let mut s = check::render_text(&report, &name);
+        if !s.ends_with('\n') {
+            s.push('\n');
+        }
+        s.push_str(&format!(
+            "{}: {}\n",
+            name,
+            endurance::describe(&flight.flight_time)
+        ));
+        match &flight.verdict {
+            Some(v) if v.fits => s.push_str(&format!(
+                "{name}: ENDURANCE OK: within the usable {}\n",
+                usable(v)
+            )),
+            Some(v) => {
+                for r in &v.reasons {
+                    s.push_str(&format!("{name}: OVER ENDURANCE: {r}\n"));
+                }
+            }
+            None => {}
+        }
+        s
     };
     let mut stdout = std::io::stdout().lock();
     stdout
         .write_all(out.as_bytes())
         .and_then(|_| stdout.flush())
         .exit(Exit::Output)?;
-    Ok(if report.ok() {
+    Ok(if report.ok() && flight.ok() {
         Exit::Ok
     } else {
         Exit::Findings
     })
+}
+
+fn usable(v: &endurance::Verdict) -> String {
+    let mut parts = Vec::new();
+    if let Some(s) = v.usable_s {
+        parts.push(endurance::fmt_duration(s));
+    }
+    if let Some(m) = v.usable_m {
+        parts.push(format!("{:.2} km", m / 1000.0));
+    }
+    parts.join(" and ")
 }

@@ -118,6 +118,16 @@ impl LinkArgs {
         })
     }
 
+    /// The link options of these flags (validated).
+    pub fn link_options(&self) -> Result<LinkOptions, Failure> {
+        self.options()
+    }
+
+    /// The transfer options of these flags.
+    pub fn transfer_options(&self) -> TransferOptions {
+        self.transfer()
+    }
+
     fn transfer(&self) -> TransferOptions {
         TransferOptions {
             restarts: self.link_restarts,
@@ -137,8 +147,11 @@ impl UploadOpts {
     /// Check the `--upload` address and the link flags before planning, so a bad flag costs
     /// nothing (exit 2) instead of failing after the files are written.
     pub fn validate(&self) -> Result<(), Failure> {
-        if let Some(url) = &self.upload {
-            parse_url(url)?;
+        if let Some(urls) = &self.upload {
+            // Several vehicles: URL1,URL2,... (one sortie each).
+            for url in urls.split(',') {
+                parse_url(url.trim())?;
+            }
             self.link.validate()?;
             if let Some(k) = &self.link.signing_key {
                 parse_signing_key(k).exit(Exit::Usage)?;
@@ -173,9 +186,13 @@ pub struct UploadArgs {
     /// Mission file (.plan, .waypoints) or a `plan --out` directory.
     pub mission: std::path::PathBuf,
     /// Connection, e.g. `udpin:127.0.0.1:14550`, `udpout:HOST:PORT`, `tcpout:HOST:5760`,
-    /// `serial:/dev/ttyUSB0:57600`.
-    #[arg(long)]
-    pub url: String,
+    /// `serial:/dev/ttyUSB0:57600`. Repeat it to send the sorties of a `plan --out` directory
+    /// to several vehicles at once (sortie K to the K-th --url).
+    #[arg(long, required = true)]
+    pub url: Vec<String>,
+    /// Send sortie K of a `plan --out` directory (`sortie-0K/mission.plan`).
+    #[arg(long, value_name = "K")]
+    pub sortie: Option<usize>,
     /// Connection and protocol flags.
     #[command(flatten)]
     pub link: LinkArgs,
@@ -333,11 +350,23 @@ pub fn mission_path(p: &Path) -> PathBuf {
 /// Run `upload`.
 pub fn run_upload(args: UploadArgs) -> CmdResult {
     // Check the address and the flags before reading the file, so a typo costs nothing.
-    parse_url(&args.url)?;
+    for u in &args.url {
+        parse_url(u)?;
+    }
     args.link.validate()?;
-    let path = mission_path(&args.mission);
-    let mission = crate::mission::io::read_mission(&path).exit(Exit::BadInput)?;
-    upload_mission(&mission, &args.url, &args.link)
+    let missions = super::plan::missions_of(&args.mission, args.sortie)?;
+    match (args.url.as_slice(), missions.as_slice()) {
+        ([url], [(_, mission)]) => upload_mission(mission, url, &args.link),
+        ([_], _) => Err(Failure::new(
+            Exit::Usage,
+            anyhow::anyhow!(
+                "{} holds {} sorties: give --sortie K, or one --url per sortie",
+                args.mission.display(),
+                missions.len()
+            ),
+        )),
+        (urls, _) => super::plan::upload_fleet(&missions, urls, &args.link),
+    }
 }
 
 /// Run `download`.

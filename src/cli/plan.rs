@@ -14,6 +14,7 @@ use clap::Args;
 use super::link::UploadOpts;
 use crate::app::{self, limits, plan::PlanConfig};
 use crate::error::{CmdResult, Exit, Failure, WithExit};
+use crate::mission::Mission;
 use crate::plan::{self, Method, Sampling, Settings};
 
 /// `terraplan plan` (clap flags; [`construct_config`] turns them into an [`app::plan::PlanConfig`])
@@ -97,6 +98,13 @@ pub struct PlanArgs {
     /// Options for uploading the mission after planning.
     #[command(flatten)]
     pub upload: super::link::UploadOpts,
+    // --- Endurance and sorties (issue #16; wt-sortie's block of flags) ---
+    /// Endurance, distance and reserve limits: a tour that does not fit is split into sorties.
+    #[command(flatten)]
+    pub endurance: super::check::EnduranceArgs,
+    /// Split into exactly this many sorties (each a closed tour from home).
+    #[arg(long, value_name = "N")]
+    pub sorties: Option<usize>,
 }
 
 fn parse_method(s: &str) -> Result<Method, String> {
@@ -191,6 +199,11 @@ pub fn construct_config(mut args: PlanArgs) -> Result<(PlanConfig, UploadOpts), 
     settings.validate().exit(Exit::Usage)?;
     let build = args.flight.build_options()?;
     build.validate().exit(Exit::Usage)?;
+    let sorties = app::sortie::SortieOptions {
+        limits: args.endurance.limits()?,
+        force: args.sorties,
+    };
+    sorties.validate()?;
     // An upload that cannot start is refused before planning, not after the files.
     args.upload.validate()?;
     let cfg = PlanConfig {
@@ -202,6 +215,7 @@ pub fn construct_config(mut args: PlanArgs) -> Result<(PlanConfig, UploadOpts), 
         out: args.out,
         settings,
         build,
+        sorties,
     };
     Ok((cfg, args.upload))
 }
@@ -255,7 +269,25 @@ pub fn run(args: PlanArgs) -> CmdResult {
     if let Some(refused) = outcome.refused {
         return Err(refused);
     }
-    if upload.upload.is_some() {
+    if let Some(urls) = &upload.upload {
+        let urls: Vec<String> = urls.split(',').map(|u| u.trim().to_string()).collect();
+        if !outcome.sortie_missions.is_empty() || urls.len() > 1 {
+            let missions: Vec<(String, Mission)> = if outcome.sortie_missions.is_empty() {
+                outcome
+                    .mission
+                    .into_iter()
+                    .map(|m| ("the mission".to_string(), m))
+                    .collect()
+            } else {
+                outcome
+                    .sortie_missions
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, m)| (format!("sortie {}", k + 1), m))
+                    .collect()
+            };
+            return upload_fleet(&missions, &urls, &upload.link);
+        }
         let Some(mission) = outcome.mission else {
             return Err(Failure::new(
                 Exit::Internal,
@@ -265,4 +297,127 @@ pub fn run(args: PlanArgs) -> CmdResult {
         return super::link::upload_after_plan(&mission, &upload);
     }
     Ok(Exit::Ok)
+}
+
+/// The missions `upload PATH` sends: the file itself; a `plan --out` directory's
+/// `mission.plan`; or its sorties (`--sortie K`: that one; otherwise all, in order).
+pub fn missions_of(path: &Path, sortie: Option<usize>) -> Result<Vec<(String, Mission)>, Failure> {
+    let read = |p: &Path| crate::mission::io::read_mission(p).exit(Exit::BadInput);
+    if !path.is_dir() {
+        if sortie.is_some() {
+            return Err(Failure::new(
+                Exit::Usage,
+                anyhow::anyhow!(
+                    "--sortie needs a `plan --out` directory, not the file {}",
+                    path.display()
+                ),
+            ));
+        }
+        return Ok(vec![(path.display().to_string(), read(path)?)]);
+    }
+    let sortie_plan = |k: usize| path.join(app::plan::sortie_dir(k)).join("mission.plan");
+    if let Some(k) = sortie {
+        let p = sortie_plan(k);
+        if !p.exists() {
+            return Err(Failure::new(
+                Exit::BadInput,
+                anyhow::anyhow!("--sortie {k}: {} does not exist", p.display()),
+            ));
+        }
+        return Ok(vec![(format!("sortie {k}"), read(&p)?)]);
+    }
+    let single = path.join("mission.plan");
+    if single.exists() {
+        return Ok(vec![(single.display().to_string(), read(&single)?)]);
+    }
+    let mut v = Vec::new();
+    let mut k = 1;
+    while sortie_plan(k).exists() {
+        v.push((format!("sortie {k}"), read(&sortie_plan(k))?));
+        k += 1;
+    }
+    if v.is_empty() {
+        return Err(Failure::new(
+            Exit::BadInput,
+            anyhow::anyhow!(
+                "{} holds no mission.plan and no sortie-01/mission.plan",
+                path.display()
+            ),
+        ));
+    }
+    Ok(v)
+}
+
+/// Upload mission `k` to vehicle `k` (URL `k`), all at once, each verified by read-back; one
+/// line per vehicle. A failure on one link is reported for that vehicle and the others still
+/// finish; the exit code is then the first failed vehicle's (6, 7, 8, ...). Missions beyond
+/// the URLs are not sent (named in a note); URLs beyond the missions are an error (exit 2).
+pub fn upload_fleet(
+    missions: &[(String, Mission)],
+    urls: &[String],
+    link: &super::link::LinkArgs,
+) -> CmdResult {
+    if urls.len() > missions.len() {
+        return Err(Failure::new(
+            Exit::Usage,
+            anyhow::anyhow!(
+                "{} vehicle URLs for {} mission(s): give one URL per sortie",
+                urls.len(),
+                missions.len()
+            ),
+        ));
+    }
+    let opts = link.link_options()?;
+    let mut jobs = Vec::new();
+    for (u, (label, m)) in urls.iter().zip(missions) {
+        let url = crate::link::url::LinkUrl::parse(u).map_err(|e| Failure::new(Exit::Usage, e))?;
+        jobs.push(app::upload::FleetJob {
+            label: format!("{label} -> {u}"),
+            mission: m,
+            cfg: app::upload::UploadConfig {
+                url,
+                link: opts.clone(),
+                transfer: link.transfer_options(),
+            },
+        });
+    }
+    let results = app::upload::upload_fleet(&jobs);
+    let mut out = std::io::stdout().lock();
+    let mut first_fail: Option<Exit> = None;
+    for (j, r) in jobs.iter().zip(&results) {
+        let line = match r {
+            Ok(rep) => {
+                for w in &rep.warnings {
+                    eprintln!("terraplan: warning: {}: {w}", j.label);
+                }
+                format!("{}: OK: {}", j.label, rep.summary())
+            }
+            Err(e) => {
+                first_fail.get_or_insert(e.exit);
+                format!("{}: FAILED (exit {}): {:#}", j.label, e.exit as u8, e.error)
+            }
+        };
+        writeln!(out, "{line}").exit(Exit::Output)?;
+    }
+    if missions.len() > urls.len() {
+        let rest: Vec<&str> = missions[urls.len()..]
+            .iter()
+            .map(|m| m.0.as_str())
+            .collect();
+        eprintln!(
+            "terraplan: note: not uploaded (no vehicle URL for them): {}",
+            rest.join(", ")
+        );
+    }
+    match first_fail {
+        None => Ok(Exit::Ok),
+        Some(exit) => Err(Failure::new(
+            exit,
+            anyhow::anyhow!(
+                "{} of {} uploads failed (see the lines above)",
+                results.iter().filter(|r| r.is_err()).count(),
+                results.len()
+            ),
+        )),
+    }
 }

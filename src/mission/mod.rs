@@ -19,6 +19,7 @@
 
 pub mod build;
 pub mod check;
+pub mod endurance;
 pub mod export;
 pub mod geojson;
 pub mod io;

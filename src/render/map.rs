@@ -67,10 +67,47 @@ fn blend(a: RGBColor, b: RGBColor, w: f64) -> RGBColor {
 
 /// Draw the map into `path` (PNG).
 pub fn map_png(path: &Path, input: &MapInput) -> Result<(), RenderError> {
-    draw_atomic(path, |tmp| draw(tmp, input).map_err(|e| e.to_string()))
+    draw_atomic(path, |tmp| draw(tmp, input, &[]).map_err(|e| e.to_string()))
 }
 
-fn draw(path: &Path, m: &MapInput) -> Result<(), Box<dyn std::error::Error>> {
+/// The colour of sortie `k` (0-based) on the map: a fixed palette, repeating after 12.
+pub fn sortie_colour(k: usize) -> RGBColor {
+    const P: [(u8, u8, u8); 12] = [
+        (230, 25, 75),
+        (0, 130, 200),
+        (60, 180, 75),
+        (245, 130, 48),
+        (145, 30, 180),
+        (0, 128, 128),
+        (240, 50, 230),
+        (128, 0, 0),
+        (0, 0, 128),
+        (128, 128, 0),
+        (170, 110, 40),
+        (0, 0, 0),
+    ];
+    let (r, g, b) = P[k % P.len()];
+    RGBColor(r, g, b)
+}
+
+/// Draw the map of several sorties into `path` (PNG): the terrain, every checkpoint and home of
+/// `input` (its `spline` and `legs` are drawn too when not empty), and the legs flown by each
+/// sortie (home first and last) in its own colour ([`sortie_colour`]).
+pub fn sorties_map_png(
+    path: &Path,
+    input: &MapInput,
+    sorties: &[Vec<[f64; 2]>],
+) -> Result<(), RenderError> {
+    draw_atomic(path, |tmp| {
+        draw(tmp, input, sorties).map_err(|e| e.to_string())
+    })
+}
+
+fn draw(
+    path: &Path,
+    m: &MapInput,
+    sorties: &[Vec<[f64; 2]>],
+) -> Result<(), Box<dyn std::error::Error>> {
     // View: the terrain bounds, shrunk to the mission's surroundings when the DEM is much bigger.
     let b = m.terrain.bounds();
     let mut xs: Vec<f64> = Vec::new();
@@ -79,6 +116,7 @@ fn draw(path: &Path, m: &MapInput) -> Result<(), Box<dyn std::error::Error>> {
         .spline
         .iter()
         .chain(m.legs)
+        .chain(sorties.iter().flatten())
         .chain(m.checkpoints)
         .chain(m.home.iter())
     {
@@ -236,6 +274,10 @@ fn draw(path: &Path, m: &MapInput) -> Result<(), Box<dyn std::error::Error>> {
             4,
             cp_col.stroke_width(2),
         )))?;
+        if m.checkpoints.len() > 100 {
+            // Numbers would cover the map.
+            continue;
+        }
         chart.draw_series(std::iter::once(Text::new(
             format!("{}", k + 1),
             (c[0] + m.radius * 0.75, c[1] + m.radius * 0.75),
@@ -270,6 +312,18 @@ fn draw(path: &Path, m: &MapInput) -> Result<(), Box<dyn std::error::Error>> {
             .label("waypoints and the straight legs flown")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.stroke_width(1)));
         chart.draw_series(lg.iter().map(|&p| Circle::new(p, 3, BLACK.filled())))?;
+    }
+    // Each sortie in its own colour (the legend names the first twelve).
+    for (k, legs) in sorties.iter().enumerate() {
+        let col = sortie_colour(k);
+        let lg: Vec<(f64, f64)> = legs.iter().map(|p| (p[0], p[1])).collect();
+        let s = chart.draw_series(LineSeries::new(lg.clone(), col.stroke_width(2)))?;
+        if k < 12 {
+            s.label(format!("sortie {}", k + 1)).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 15, y)], col.stroke_width(2))
+            });
+        }
+        chart.draw_series(lg.iter().map(|&p| Circle::new(p, 2, col.filled())))?;
     }
     if let Some(h) = m.home {
         chart

@@ -1,0 +1,964 @@
+//! Sorties (issue #16.2): when one closed tour does not fit the endurance, split the checkpoints
+//! into sorties, each a closed tour from home planned with the configured method (GA_5 by
+//! default) through the same planner, built and checked the same way, each within the
+//! endurance with the reserve.
+//!
+//! The approach is **route-first / split**:
+//!
+//! 1. **Reference tour.** The obstacle-aware ordering of the planner ([`safe_tour`]: Ant
+//!    System + 2-opt/Or-opt on the shortest *safe* distances at the ceiling) orders all the
+//!    checkpoints in one closed tour. The distance from home to every checkpoint is a
+//!    Dijkstra search on the same safe-cell map ([`SafeMap`], 8-connected, a grid path: at
+//!    most 8% longer than the shortest safe way).
+//! 2. **Split.** The tour is cut into consecutive runs, each flown as home -> run -> home. A
+//!    dynamic programme over every rotation of the cyclic tour picks the cuts with the fewest
+//!    sorties and, among those, the least total estimated time ([`estimate_run`]: takeoff and
+//!    landing, the legs at the horizontal speed times an inflation [`ALPHA`] for the GA's spline
+//!    and the waypoint legs, hold times). `--sorties N` instead asks for exactly N runs with the
+//!    smallest longest run.
+//! 3. **Plan each.** Every run is planned as its own problem (its checkpoints plus home as a
+//!    point the tour must pass) with a sub-seed of the one `--seed` ([`sub_seed`]), built and
+//!    checked as flown ([`flight::build_and_check_at`]), and its flight time estimated from the
+//!    built mission's items ([`endurance::estimate`]). A sortie over the limit is split in two
+//!    (the same programme on its own checkpoints) and both halves planned again, until every
+//!    sortie fits.
+//!
+//! The lower bound reported with the split is `ceil(T_ref / usable)`, where `T_ref` is the
+//! estimate of one closed tour from home through all checkpoints along the reference order
+//! (the safe tour's length plus the cheapest detour through home, no inflation, one takeoff and
+//! one landing) and `usable` the endurance less the reserve (the same with the distance limit;
+//! the larger count is the bound).
+
+use anyhow::anyhow;
+use rayon::prelude::*;
+
+use super::flight;
+use super::AppError;
+use crate::error::Exit;
+use crate::geodesy::LocalFrame;
+use crate::mission::build::{BuildOptions, Built};
+use crate::mission::check::CheckReport;
+use crate::mission::endurance::{self, FlightTime, Limits, Model};
+use crate::mission::PlannedRoute;
+use crate::plan::geodesic::SafeMap;
+use crate::plan::safe_tour::{self, safe_tour};
+use crate::plan::{self, Method, PlanResult, Problem, Settings};
+use crate::terrain::Terrain;
+
+/// Inflation of the reference distances in the split's estimate: the planned spline and the
+/// waypoint legs are longer than the safe polyline (measured on the benchmark; a sortie over
+/// the limit after planning is split again, so this only steers the first cut).
+pub const ALPHA: f64 = 1.15;
+/// Extra clearance each sortie is planned with (when its points allow), metres.
+pub const PLAN_MARGIN_M: f64 = 2.0;
+/// Rounds of re-splitting sorties that came out over the limit.
+pub const MAX_ROUNDS: usize = 6;
+/// Largest `--sorties`.
+pub const MAX_SORTIES: usize = 999;
+
+/// What `plan` does about endurance and sorties.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SortieOptions {
+    /// The endurance / distance limits (none: one tour, never split unless `force`).
+    pub limits: Limits,
+    /// `--sorties N`: exactly this many sorties.
+    pub force: Option<usize>,
+}
+
+impl Default for SortieOptions {
+    fn default() -> Self {
+        SortieOptions {
+            limits: Limits::none(),
+            force: None,
+        }
+    }
+}
+
+impl SortieOptions {
+    /// True when no limit and no forced count is given: plan one tour, as without this feature.
+    pub fn inactive(&self) -> bool {
+        !self.limits.any() && self.force.is_none()
+    }
+    /// Check the numbers.
+    pub fn validate(&self) -> Result<(), AppError> {
+        self.limits
+            .validate()
+            .map_err(|e| AppError::new(Exit::Usage, anyhow!(e)))?;
+        if let Some(n) = self.force {
+            if !(1..=MAX_SORTIES).contains(&n) {
+                return Err(AppError::new(
+                    Exit::Usage,
+                    anyhow!("--sorties {n}: need a number from 1 to {MAX_SORTIES}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The sub-seed of sortie `k` in re-split round `round` (splitmix64 of the one seed, the round
+/// and the index): the same `--seed` gives the same sorties.
+pub fn sub_seed(seed: u64, round: usize, k: usize) -> u64 {
+    let mut z = seed
+        ^ (0x5EED_0000_0000_0000u64)
+            .wrapping_add((round as u64) << 32)
+            .wrapping_add(k as u64)
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The costs the split works on.
+#[derive(Debug, Clone)]
+pub struct Costs {
+    /// The reference tour (checkpoint indices).
+    pub order: Vec<usize>,
+    /// `leg[k]`: safe distance from `order[k]` to `order[k + 1]` (cyclic), metres.
+    pub leg: Vec<f64>,
+    /// Safe distance from home to each checkpoint (by checkpoint index), metres.
+    pub home: Vec<f64>,
+    /// Horizontal speed, m/s.
+    pub speed: f64,
+    /// Takeoff and landing of one sortie, seconds.
+    pub overhead_s: f64,
+    /// Hold time at each checkpoint, seconds.
+    pub hold_s: f64,
+}
+
+impl Costs {
+    /// The estimated flight time and distance of a sortie flying `dist` metres of reference
+    /// distance through `count` checkpoints, with the inflation `alpha`.
+    pub fn estimate(&self, dist: f64, count: usize, alpha: f64) -> (f64, f64) {
+        let d = alpha * dist;
+        (
+            self.overhead_s + d / self.speed + self.hold_s * count as f64,
+            d,
+        )
+    }
+
+    /// The reference tour: one closed tour from home through all checkpoints (the tour plus
+    /// its cheapest detour through home), estimated without inflation: `(seconds, metres)`.
+    pub fn reference(&self) -> (f64, f64) {
+        let n = self.order.len();
+        let tour: f64 = self.leg.iter().sum();
+        let detour = (0..n)
+            .map(|k| self.home[self.order[k]] + self.home[self.order[(k + 1) % n]] - self.leg[k])
+            .fold(f64::INFINITY, f64::min);
+        self.estimate(tour + detour.max(0.0), n, 1.0)
+    }
+}
+
+/// The lower bound on the sortie count: `ceil(T_ref / usable)` (and the same for distance).
+pub fn lower_bound(costs: &Costs, limits: &Limits) -> usize {
+    let (t, d) = costs.reference();
+    let by_t = limits.usable_s().map_or(1, |u| (t / u).ceil() as usize);
+    let by_d = limits.usable_m().map_or(1, |u| (d / u).ceil() as usize);
+    by_t.max(by_d).max(1)
+}
+
+/// The reference costs of `checkpoints` (local metres) from `home` at the settings' ceiling
+/// and clearance. `None` when the obstacle-aware ordering finds no safe tour (the caller
+/// falls back to the straight-line costs, [`straight_costs`]).
+pub fn safe_costs(
+    terrain: &dyn Terrain,
+    checkpoints: &[[f64; 2]],
+    home: [f64; 2],
+    settings: &Settings,
+    model: &Model,
+    hold_s: f64,
+    speed: f64,
+    home_ground: f64,
+    seed: u64,
+) -> Option<Costs> {
+    let mut all = checkpoints.to_vec();
+    all.push(home);
+    let domain = plan::ga::domain(terrain, &all, settings);
+    let limit = settings.ceiling - settings.clearance;
+    let mut aco = settings.aco.clone();
+    aco.polish = true;
+    if checkpoints.len() > 200 {
+        // The split only needs a good order, not the paper's full colony on a large set.
+        aco.iterations = aco.iterations.min(20);
+    }
+    let mut rng = plan::substream(seed, 0x50_52_54);
+    let st = safe_tour(terrain, checkpoints, domain, limit, &aco, &mut rng)?;
+    // Leg lengths from the safe polyline.
+    let mut leg = vec![0.0; st.order.len()];
+    let mut k = 0usize;
+    let m = st.corners.len();
+    for i in 0..m {
+        if st.layout[i].is_some() && i > 0 {
+            k += 1;
+        }
+        let (a, b) = (st.corners[i], st.corners[(i + 1) % m]);
+        let last = leg.len() - 1;
+        leg[k.min(last)] += dist(a, b);
+    }
+    let map = SafeMap::new(
+        terrain,
+        domain,
+        terrain.cell_size(),
+        limit,
+        safe_tour::MAX_CELLS,
+    );
+    let home_d = grid_distances_from(&map, home, checkpoints)?;
+    Some(Costs {
+        order: st.order,
+        leg,
+        home: home_d,
+        speed,
+        overhead_s: overhead(settings.ceiling, home_ground, model),
+        hold_s,
+    })
+}
+
+/// Straight-line costs (the fallback) along the straight-line Ant System order.
+pub fn straight_costs(
+    checkpoints: &[[f64; 2]],
+    home: [f64; 2],
+    settings: &Settings,
+    model: &Model,
+    hold_s: f64,
+    speed: f64,
+    home_ground: f64,
+    seed: u64,
+) -> Costs {
+    let mut rng = plan::substream(seed, 0x50_52_54);
+    let mut aco = settings.aco.clone();
+    aco.polish = true;
+    if checkpoints.len() > 200 {
+        aco.iterations = aco.iterations.min(20);
+    }
+    let order = plan::aco::order(checkpoints, &aco, &mut rng);
+    let n = order.len();
+    let leg = (0..n)
+        .map(|k| dist(checkpoints[order[k]], checkpoints[order[(k + 1) % n]]))
+        .collect();
+    Costs {
+        order,
+        leg,
+        home: checkpoints.iter().map(|&c| dist(home, c)).collect(),
+        speed,
+        overhead_s: overhead(settings.ceiling, home_ground, model),
+        hold_s,
+    }
+}
+
+fn overhead(ceiling: f64, home_ground: f64, model: &Model) -> f64 {
+    let h = (ceiling - home_ground).max(0.0);
+    h / model.climb_rate + h / model.descent_rate
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Grid distances (8-connected, a diagonal step needs both side cells free) from `from` to
+/// every point of `to` over the free cells of `map`, plus the offsets from each point to its
+/// cell centre. `None` when `from` or a point has no free cell nearby or cannot be reached.
+fn grid_distances_from(map: &SafeMap, from: [f64; 2], to: &[[f64; 2]]) -> Option<Vec<f64>> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let (nx, ny) = map.dims();
+    let start = map.attach(from)?;
+    let step = map.step();
+    let mut g = vec![f64::INFINITY; nx * ny];
+    let mut heap = BinaryHeap::new();
+    g[start] = 0.0;
+    // Non-negative f64 order through their bits.
+    heap.push(Reverse((0u64, start)));
+    while let Some(Reverse((bits, k))) = heap.pop() {
+        let d = f64::from_bits(bits);
+        if d > g[k] {
+            continue;
+        }
+        let (i, j) = ((k % nx) as i64, (k / nx) as i64);
+        for (di, dj) in [
+            (1i64, 0i64),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+        ] {
+            let (a, b) = (i + di, j + dj);
+            if a < 0 || b < 0 || a >= nx as i64 || b >= ny as i64 {
+                continue;
+            }
+            let (a, b) = (a as usize, b as usize);
+            if !map.is_free(a, b) {
+                continue;
+            }
+            if di != 0 && dj != 0 && !(map.is_free(a, j as usize) && map.is_free(i as usize, b)) {
+                continue;
+            }
+            let w = if di != 0 && dj != 0 {
+                step * std::f64::consts::SQRT_2
+            } else {
+                step
+            };
+            let q = b * nx + a;
+            let nd = d + w;
+            if nd < g[q] {
+                g[q] = nd;
+                heap.push(Reverse((nd.to_bits(), q)));
+            }
+        }
+    }
+    let off_home = dist(from, map.centre_of(start));
+    to.iter()
+        .map(|&p| {
+            let c = map.attach(p)?;
+            let d = g[c];
+            d.is_finite()
+                .then(|| d + off_home + dist(p, map.centre_of(c)))
+        })
+        .collect()
+}
+
+/// A split: runs of checkpoint indices (each in flying order) and their estimates, seconds.
+#[derive(Debug, Clone)]
+pub struct Split {
+    /// The runs.
+    pub groups: Vec<Vec<usize>>,
+    /// Each run's estimated flight time, seconds.
+    pub estimate_s: Vec<f64>,
+}
+
+/// The estimate of one run `seq` (checkpoint indices in flying order), with `legs[k]` from
+/// `seq[k]` to `seq[k + 1]`: `(seconds, metres)`.
+pub fn estimate_run(c: &Costs, seq: &[usize], legs: &[f64], alpha: f64) -> (f64, f64) {
+    let inner: f64 = legs[..seq.len().saturating_sub(1)].iter().sum();
+    let d = c.home[seq[0]] + inner + c.home[seq[seq.len() - 1]];
+    c.estimate(d, seq.len(), alpha)
+}
+
+fn fits(limits: &Limits, t: (f64, f64)) -> bool {
+    limits.usable_s().is_none_or(|u| t.0 <= u) && limits.usable_m().is_none_or(|u| t.1 <= u)
+}
+
+/// Split the cyclic sequence `seq` (with `legs[k]` from `seq[k]` to `seq[(k + 1) % n]`; not
+/// cyclic when `cyclic` is false) into runs that fit `limits`: the fewest runs, then the least
+/// total time, over every rotation. `None` when some checkpoint cannot be flown within the
+/// limits even alone.
+pub fn split_min(
+    c: &Costs,
+    seq: &[usize],
+    legs: &[f64],
+    cyclic: bool,
+    limits: &Limits,
+    alpha: f64,
+) -> Option<Split> {
+    let n = seq.len();
+    let rotations = if cyclic { n } else { 1 };
+    let mut best: Option<(usize, f64, Vec<(usize, usize)>, usize)> = None;
+    let mut s = vec![0usize; n];
+    let mut l = vec![0.0f64; n];
+    for r in 0..rotations {
+        for p in 0..n {
+            s[p] = seq[(r + p) % n];
+            l[p] = legs[(r + p) % n];
+        }
+        // dp[j]: (runs, total time, start of the last run) for the first j checkpoints.
+        let mut dp: Vec<(usize, f64, usize)> = vec![(usize::MAX, f64::INFINITY, 0); n + 1];
+        dp[0] = (0, 0.0, 0);
+        for i in 0..n {
+            if dp[i].0 == usize::MAX {
+                continue;
+            }
+            let mut inner = 0.0;
+            for j in i..n {
+                if j > i {
+                    inner += l[j - 1];
+                }
+                let open = c.estimate(c.home[s[i]] + inner, j - i + 1, alpha);
+                if !fits(limits, open) {
+                    break;
+                }
+                let t = c.estimate(c.home[s[i]] + inner + c.home[s[j]], j - i + 1, alpha);
+                if !fits(limits, t) {
+                    continue;
+                }
+                let cand = (dp[i].0 + 1, dp[i].1 + t.0);
+                if cand.0 < dp[j + 1].0 || (cand.0 == dp[j + 1].0 && cand.1 < dp[j + 1].1) {
+                    dp[j + 1] = (cand.0, cand.1, i);
+                }
+            }
+        }
+        let (cnt, tot, _) = dp[n];
+        if cnt == usize::MAX {
+            continue;
+        }
+        if best
+            .as_ref()
+            .is_none_or(|b| cnt < b.0 || (cnt == b.0 && tot < b.1 - 1e-9))
+        {
+            let mut runs = Vec::new();
+            let mut j = n;
+            while j > 0 {
+                let i = dp[j].2;
+                runs.push((i, j));
+                j = i;
+            }
+            runs.reverse();
+            best = Some((cnt, tot, runs, r));
+        }
+    }
+    let (_, _, runs, r) = best?;
+    Some(make_split(c, seq, legs, &runs, r, alpha))
+}
+
+/// Split into exactly `k` runs with the smallest longest estimated run (over a few rotations).
+pub fn split_exact(
+    c: &Costs,
+    seq: &[usize],
+    legs: &[f64],
+    cyclic: bool,
+    k: usize,
+    alpha: f64,
+) -> Option<Split> {
+    let n = seq.len();
+    if k == 0 || k > n {
+        return None;
+    }
+    let tries = if cyclic { n.min(8) } else { 1 };
+    let mut best: Option<(f64, Vec<(usize, usize)>, usize)> = None;
+    let mut s = vec![0usize; n];
+    let mut l = vec![0.0f64; n];
+    for t in 0..tries {
+        let r = t * n / tries;
+        for p in 0..n {
+            s[p] = seq[(r + p) % n];
+            l[p] = legs[(r + p) % n];
+        }
+        // prefix sums of legs.
+        let mut pre = vec![0.0; n + 1];
+        for p in 0..n {
+            pre[p + 1] = pre[p] + l[p];
+        }
+        let run = |i: usize, j: usize| -> f64 {
+            // checkpoints i..=j
+            c.estimate(
+                c.home[s[i]] + (pre[j] - pre[i]) + c.home[s[j]],
+                j - i + 1,
+                alpha,
+            )
+            .0
+        };
+        // f[q][j]: smallest longest run covering the first j checkpoints with q runs.
+        let mut f = vec![vec![(f64::INFINITY, 0usize); n + 1]; k + 1];
+        f[0][0] = (0.0, 0);
+        for q in 1..=k {
+            for j in q..=n {
+                let mut b = (f64::INFINITY, 0usize);
+                for i in (q - 1)..j {
+                    let prev = f[q - 1][i].0;
+                    if !prev.is_finite() {
+                        continue;
+                    }
+                    let v = prev.max(run(i, j - 1));
+                    if v < b.0 {
+                        b = (v, i);
+                    }
+                }
+                f[q][j] = b;
+            }
+        }
+        let v = f[k][n].0;
+        if v.is_finite() && best.as_ref().is_none_or(|b| v < b.0 - 1e-9) {
+            let mut runs = Vec::new();
+            let (mut q, mut j) = (k, n);
+            while q > 0 {
+                let i = f[q][j].1;
+                runs.push((i, j));
+                j = i;
+                q -= 1;
+            }
+            runs.reverse();
+            best = Some((v, runs, r));
+        }
+    }
+    let (_, runs, r) = best?;
+    Some(make_split(c, seq, legs, &runs, r, alpha))
+}
+
+fn make_split(
+    c: &Costs,
+    seq: &[usize],
+    legs: &[f64],
+    runs: &[(usize, usize)],
+    r: usize,
+    alpha: f64,
+) -> Split {
+    let n = seq.len();
+    let mut groups = Vec::new();
+    let mut est = Vec::new();
+    for &(i, j) in runs {
+        let g: Vec<usize> = (i..j).map(|p| seq[(r + p) % n]).collect();
+        let lg: Vec<f64> = (i..j).map(|p| legs[(r + p) % n]).collect();
+        est.push(estimate_run(c, &g, &lg, alpha).0);
+        groups.push(g);
+    }
+    Split {
+        groups,
+        estimate_s: est,
+    }
+}
+
+/// One planned, built and checked sortie.
+pub struct Sortie {
+    /// Its checkpoints (indices into the whole set), in the order the split gave.
+    pub checkpoints: Vec<usize>,
+    /// The points of its planning problem (its checkpoints, then home and helper points).
+    pub points: Vec<[f64; 2]>,
+    /// The planner's result.
+    pub result: PlanResult,
+    /// The built mission.
+    pub built: Built,
+    /// The check of the built mission as flown.
+    pub report: CheckReport,
+    /// Its flight-time estimate (from the built mission's items).
+    pub flight: FlightTime,
+    /// The seed it was planned with.
+    pub seed: u64,
+    /// The split's estimate, seconds.
+    pub estimated_s: f64,
+}
+
+/// Inputs of [`plan_sorties`].
+pub struct SortieInputs<'a> {
+    /// The ground (local metres).
+    pub terrain: &'a dyn Terrain,
+    /// The local frame.
+    pub frame: &'a LocalFrame,
+    /// All checkpoints (local metres).
+    pub checkpoints: &'a [[f64; 2]],
+    /// Home (local metres).
+    pub home: [f64; 2],
+    /// The GA settings.
+    pub settings: &'a Settings,
+    /// The method (GA_5 by default).
+    pub method: Method,
+    /// The one seed.
+    pub seed: u64,
+    /// Build options (home set to the sorties' home).
+    pub build: &'a BuildOptions,
+    /// Flight-time model.
+    pub model: &'a Model,
+    /// Limits and the forced count.
+    pub options: &'a SortieOptions,
+}
+
+/// The outcome of [`plan_sorties`].
+pub struct Sorties {
+    /// The sorties, in order.
+    pub sorties: Vec<Sortie>,
+    /// The first split's estimates and groups.
+    pub first_split: Split,
+    /// The reference costs.
+    pub costs: Costs,
+    /// Sorties split again after planning.
+    pub resplits: usize,
+}
+
+/// Plan every sortie (see the module documentation).
+pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppError> {
+    let limits = &inp.options.limits;
+    let n = inp.checkpoints.len();
+    let seq = costs.order.clone();
+    let first = match inp.options.force {
+        Some(k) => {
+            let s =
+                split_exact(&costs, &seq, &costs.leg, true, k.min(n), ALPHA).ok_or_else(|| {
+                    AppError::new(
+                        Exit::Usage,
+                        anyhow!("--sorties {k}: cannot split {n} checkpoints into {k} sorties"),
+                    )
+                })?;
+            if limits.any() {
+                if let Some(min) = split_min(&costs, &seq, &costs.leg, true, limits, ALPHA) {
+                    if min.groups.len() > k {
+                        return Err(AppError::new(
+                            Exit::Infeasible,
+                            anyhow!(
+                                "--sorties {k}: the checkpoints need at least {} sorties within the \
+                                 limits (estimated; nothing was written)",
+                                min.groups.len()
+                            ),
+                        ));
+                    }
+                }
+            }
+            s
+        }
+        None => split_min(&costs, &seq, &costs.leg, true, limits, ALPHA).ok_or_else(|| {
+            AppError::new(
+                Exit::Infeasible,
+                anyhow!(
+                    "some checkpoint cannot be reached and flown back to home within the limits \
+                     even alone (a longer --endurance or --max-distance, a smaller --reserve, or \
+                     another --home); nothing was written"
+                ),
+            )
+        })?,
+    };
+    let leg_of = |g: &[usize]| -> Vec<f64> {
+        // Reference legs between consecutive checkpoints of a group (tour neighbours, else
+        // straight lines).
+        let pos: std::collections::HashMap<usize, usize> =
+            seq.iter().enumerate().map(|(k, &c)| (c, k)).collect();
+        (0..g.len())
+            .map(|k| {
+                let (a, b) = (g[k], g[(k + 1) % g.len()]);
+                let (pa, pb) = (pos[&a], pos[&b]);
+                if (pa + 1) % n == pb {
+                    costs.leg[pa]
+                } else if (pb + 1) % n == pa {
+                    costs.leg[pb]
+                } else {
+                    dist(inp.checkpoints[a], inp.checkpoints[b])
+                }
+            })
+            .collect()
+    };
+
+    // Pending groups: (checkpoints, estimate).
+    let mut pending: Vec<(Vec<usize>, f64)> = first
+        .groups
+        .iter()
+        .cloned()
+        .zip(first.estimate_s.iter().copied())
+        .collect();
+    let mut resplits = 0;
+    let mut done: Vec<Option<Sortie>> = Vec::new();
+    for round in 0..=MAX_ROUNDS {
+        let planned: Vec<Result<Sortie, AppError>> = pending
+            .par_iter()
+            .enumerate()
+            .map(|(k, (g, est))| plan_retrying(inp, g, sub_seed(inp.seed, round, k), *est))
+            .collect();
+        let mut next: Vec<(Vec<usize>, f64)> = Vec::new();
+        let mut order_slots: Vec<Option<Sortie>> = Vec::new();
+        for (p, (g, _)) in planned.into_iter().zip(pending.iter()) {
+            let s = p?;
+            let verdict = limits.verdict(&s.flight);
+            if verdict.fits || g.len() == 1 || inp.options.force.is_some() && !limits.any() {
+                order_slots.push(Some(s));
+                continue;
+            }
+            if round == MAX_ROUNDS {
+                return Err(AppError::new(
+                    Exit::Infeasible,
+                    anyhow!(
+                        "a sortie of {} checkpoints is still over the limits after {MAX_ROUNDS} \
+                         re-splits: {}; nothing was written",
+                        g.len(),
+                        verdict.reasons.join("; ")
+                    ),
+                ));
+            }
+            // Over: split it in two and plan both again.
+            resplits += 1;
+            let legs = leg_of(g);
+            let halves = split_exact(&costs, g, &legs, false, 2, ALPHA).ok_or_else(|| {
+                AppError::new(Exit::Internal, anyhow!("splitting a sortie in two failed"))
+            })?;
+            for (h, e) in halves.groups.into_iter().zip(halves.estimate_s) {
+                next.push((h, e));
+            }
+            order_slots.push(None);
+        }
+        // Keep the order: re-split sorties take their place, after the others of this round.
+        for s in order_slots.into_iter().flatten() {
+            done.push(Some(s));
+        }
+        if next.is_empty() {
+            break;
+        }
+        pending = next;
+    }
+    let sorties: Vec<Sortie> = done.into_iter().flatten().collect();
+    // Every checkpoint in exactly one sortie (an invariant of the split).
+    let mut seen = vec![0usize; n];
+    for s in &sorties {
+        for &c in &s.checkpoints {
+            seen[c] += 1;
+        }
+    }
+    if let Some(c) = seen.iter().position(|&k| k != 1) {
+        return Err(AppError::new(
+            Exit::Internal,
+            anyhow!(
+                "checkpoint #{} is in {} sorties (want exactly one)",
+                c + 1,
+                seen[c]
+            ),
+        ));
+    }
+    if let Some(k) = inp.options.force {
+        if sorties.len() != k.min(n) {
+            return Err(AppError::new(
+                Exit::Infeasible,
+                anyhow!(
+                    "--sorties {k}: the planned sorties did not fit the limits; {} were needed \
+                     (nothing was written)",
+                    sorties.len()
+                ),
+            ));
+        }
+    }
+    Ok(Sorties {
+        sorties,
+        first_split: first,
+        costs,
+        resplits,
+    })
+}
+
+/// The points of a sortie's problem: its checkpoints, home (unless within 1 m of one), and
+/// helper points half a camera radius beside the first checkpoint while fewer than 3.
+fn sortie_points(inp: &SortieInputs, g: &[usize]) -> Vec<[f64; 2]> {
+    let mut pts: Vec<[f64; 2]> = g.iter().map(|&c| inp.checkpoints[c]).collect();
+    if !pts.iter().any(|&p| dist(p, inp.home) < 1.0) {
+        pts.push(inp.home);
+    }
+    let limit = inp.settings.ceiling - inp.settings.clearance;
+    let r = 0.5 * inp.settings.radius;
+    let base = pts[0];
+    for dir in [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]] {
+        if pts.len() >= 3 {
+            break;
+        }
+        let p = [base[0] + r * dir[0], base[1] + r * dir[1]];
+        if inp
+            .terrain
+            .max_height_on_segment(base, p)
+            .is_some_and(|h| h <= limit)
+        {
+            pts.push(p);
+        }
+    }
+    pts
+}
+
+/// Attempts per sortie: a sortie whose path or mission is refused (exit 4) is planned again
+/// with the next sub-seed.
+pub const ATTEMPTS: usize = 3;
+
+fn plan_retrying(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sortie, AppError> {
+    let mut last = None;
+    for a in 0..ATTEMPTS {
+        let s = if a == 0 { seed } else { sub_seed(seed, a, 0) };
+        match plan_one(inp, g, s, est) {
+            Ok(v) => return Ok(v),
+            Err(e) if e.exit == Exit::Infeasible => last = Some(e),
+            Err(e) => return Err(e),
+        }
+    }
+    Err(last
+        .map(|e| {
+            AppError::new(
+                e.exit,
+                e.error.context(format!(
+                    "after {ATTEMPTS} attempts with different sub-seeds"
+                )),
+            )
+        })
+        .unwrap_or_else(|| AppError::new(Exit::Internal, anyhow!("no attempt was made"))))
+}
+
+fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sortie, AppError> {
+    let points = sortie_points(inp, g);
+    // Plan with a little more clearance than the mission needs when every point allows it, so
+    // that a path hugging the planner's limit still leaves the build its margin (the build
+    // demands the clearance plus its margin over the highest post of every cell crossed).
+    let extra = inp.settings.clearance + PLAN_MARGIN_M;
+    let roomy = points.iter().all(|p| {
+        inp.terrain
+            .height(p[0], p[1])
+            .is_some_and(|h| h <= inp.settings.ceiling - extra - 1.0)
+    });
+    let settings = if roomy {
+        inp.settings.clone().with_clearance(extra)
+    } else {
+        inp.settings.clone()
+    };
+    let problem = Problem {
+        terrain: inp.terrain,
+        checkpoints: points.clone(),
+        settings,
+    };
+    let names = || {
+        g.iter()
+            .map(|c| format!("#{}", c + 1))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let result = plan::run(&problem, inp.method, seed, &mut |_| {}).map_err(|e| {
+        let exit = if e.is_infeasible() {
+            Exit::Infeasible
+        } else {
+            Exit::BadInput
+        };
+        AppError::new(
+            exit,
+            anyhow::Error::new(e)
+                .context(format!("planning the sortie of checkpoints {}", names())),
+        )
+    })?;
+    if !result.unvisited.is_empty() {
+        let what: Vec<String> = result
+            .unvisited
+            .iter()
+            .map(|&i| match g.get(i) {
+                Some(c) => format!("checkpoint #{}", c + 1),
+                None if points.get(i) == Some(&inp.home) => "home".to_string(),
+                None => "a helper point".to_string(),
+            })
+            .collect();
+        return Err(AppError::new(
+            Exit::Infeasible,
+            anyhow!(
+                "the sortie of checkpoints {} leaves {} farther than the camera radius from its                  path (try more --generations or another --seed); nothing was written",
+                names(),
+                what.join(", ")
+            ),
+        ));
+    }
+    if result.utility.f4 > 0 {
+        return Err(AppError::new(
+            Exit::Infeasible,
+            anyhow!(
+                "the sortie of checkpoints {} still comes closer than {} m to the terrain at {} \
+                 of its points (try more --generations, a higher --ceiling, or another --seed); \
+                 nothing was written",
+                names(),
+                inp.settings.clearance,
+                result.utility.f4
+            ),
+        ));
+    }
+    let route = PlannedRoute {
+        terrain: inp.terrain,
+        frame: inp.frame,
+        path: result.path.clone(),
+        checkpoints: points.clone(),
+        order: result.order.clone(),
+        ceiling: inp.settings.ceiling,
+        clearance: inp.settings.clearance,
+        radius: inp.settings.radius,
+    };
+    let (built, report) = flight::build_and_check_at(&route, inp.build).map_err(|(e, _)| {
+        AppError::new(
+            e.exit,
+            e.error
+                .context(format!("building the sortie of checkpoints {}", names())),
+        )
+    })?;
+    if !report.ok() {
+        return Err(AppError::new(
+            Exit::Infeasible,
+            anyhow!(
+                "the sortie of checkpoints {} failed its final check; nothing was written:\n{}",
+                names(),
+                crate::mission::check::render_text(&report, "mission")
+            ),
+        ));
+    }
+    let flight = endurance::estimate(&built.mission, inp.model);
+    Ok(Sortie {
+        checkpoints: g.to_vec(),
+        points,
+        result,
+        built,
+        report,
+        flight,
+        seed,
+        estimated_s: est,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Checkpoints on a line east of home, 1 km apart: run times by hand.
+    fn line(n: usize) -> Costs {
+        Costs {
+            order: (0..n).collect(),
+            leg: (0..n)
+                .map(|k| {
+                    if k + 1 < n {
+                        1000.0
+                    } else {
+                        1000.0 * (n - 1) as f64
+                    }
+                })
+                .collect(),
+            home: (0..n).map(|k| 1000.0 * (k + 1) as f64).collect(),
+            speed: 10.0,
+            overhead_s: 20.0,
+            hold_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn estimate_run_by_hand() {
+        let c = line(4);
+        // home -> 1 km -> 2 km -> 3 km -> home: 1 + 1 + 1 + 3 = 6 km at 10 m/s + 20 s.
+        let (t, d) = estimate_run(&c, &[0, 1, 2], &c.leg[..2], 1.0);
+        approx::assert_abs_diff_eq!(d, 6000.0, epsilon = 1e-9);
+        approx::assert_abs_diff_eq!(t, 620.0, epsilon = 1e-9);
+        // Reference: the tour 1+1+1+3 = 6 km, detour through home: cheapest at the 3 km leg
+        // from the last back to the first (4 + 1 - 3 = 2 km): 8 km, 820 s.
+        let (t, d) = c.reference();
+        approx::assert_abs_diff_eq!(d, 8000.0, epsilon = 1e-9);
+        approx::assert_abs_diff_eq!(t, 820.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn split_is_minimal_and_exact_balances() {
+        let c = line(4);
+        // Usable 620 s: a run to 3 km (620 s) fits, a run to 4 km (820 s) does not; the 4 km
+        // checkpoint alone is 8 km = 820 s: infeasible.
+        let lim = |s: f64| Limits {
+            endurance_s: Some(s / 0.8),
+            max_distance_m: None,
+            reserve_pct: 20.0,
+        };
+        assert!(split_min(&c, &c.order, &c.leg, true, &lim(620.0), 1.0).is_none());
+        // 820 s: everything in one run (home, 1, 2, 3, 4 km, home = 8 km).
+        let s = split_min(&c, &c.order, &c.leg, true, &lim(820.0), 1.0).unwrap();
+        assert_eq!(s.groups.len(), 1);
+        // 819 s: the 4 km point alone (8 km, 820 s) does not fit.
+        let s = split_min(&c, &c.order, &c.leg, true, &lim(820.0 - 1.0), 1.0);
+        assert!(s.is_none(), "{s:?}");
+        let c5 = Costs {
+            home: vec![1000.0, 2000.0, 3000.0, 2000.0],
+            leg: vec![1000.0, 1000.0, 1000.0, 1000.0],
+            ..line(4)
+        };
+        let s = split_min(&c5, &c5.order, &c5.leg, true, &lim(620.0), 1.0).unwrap();
+        assert_eq!(s.groups.len(), 2, "{s:?}");
+        let mut all: Vec<usize> = s.groups.concat();
+        all.sort();
+        assert_eq!(all, [0, 1, 2, 3]);
+        for t in &s.estimate_s {
+            assert!(*t <= 620.0 + 1e-9, "{s:?}");
+        }
+        let e = split_exact(&c5, &c5.order, &c5.leg, true, 3, 1.0).unwrap();
+        assert_eq!(e.groups.len(), 3);
+        assert_eq!(e.groups.concat().len(), 4);
+    }
+
+    #[test]
+    fn sub_seeds_differ_and_repeat() {
+        assert_eq!(sub_seed(1, 0, 0), sub_seed(1, 0, 0));
+        assert_ne!(sub_seed(1, 0, 0), sub_seed(1, 0, 1));
+        assert_ne!(sub_seed(1, 0, 0), sub_seed(1, 1, 0));
+        assert_ne!(sub_seed(1, 0, 0), sub_seed(2, 0, 0));
+    }
+}

@@ -1,0 +1,395 @@
+//! Issue #16.2 and #16.3: sorties within an endurance, and several vehicles.
+//!
+//! Real runs of the binary on the bundled RMNP tile: a set that fits one battery is never
+//! split; a set that does not is split into sorties each within the limit, every checkpoint in
+//! exactly one, each sortie's files read back by the project's reader and by Python's own JSON
+//! parser and passing `terraplan check --endurance`; then two sorties go to two MAVSDK
+//! autopilots at once, each verified, and one failing link is reported without hiding the
+//! other.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use terraplan::mission::endurance::{self, Model};
+
+use crate::support;
+
+/// Short GA runs: the sortie machinery is under test, not the GA's convergence.
+const FAST: [&str; 6] = [
+    "--generations",
+    "40",
+    "--local-search",
+    "200",
+    "--aco-iterations",
+    "30",
+];
+
+fn plan(out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args: Vec<String> = vec![
+        "plan".into(),
+        "--dem".into(),
+        support::bundled_tile().display().to_string(),
+        "--checkpoints".into(),
+        support::root()
+            .join("missions/rmnp-40.csv")
+            .display()
+            .to_string(),
+        "--seed".into(),
+        "3".into(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    args.extend(FAST.iter().map(|s| s.to_string()));
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let a: Vec<&str> = args.iter().map(String::as_str).collect();
+    support::run(&a)
+}
+
+fn read_json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).expect("read")).expect("JSON")
+}
+
+#[test]
+fn a_set_that_fits_one_battery_is_never_split() {
+    let dir = support::tempdir();
+    let out = dir.path().join("one");
+    // 100 hours: the one tour fits.
+    let o = plan(&out, &["--endurance", "6000"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    assert!(out.join("mission.plan").exists());
+    assert!(!out.join("sortie-01").exists(), "never split");
+    let j = read_json(&out.join("plan.json"));
+    assert_eq!(j["endurance"]["fits"], true, "{}", j["endurance"]);
+    let total = j["flight_time_s"].as_f64().unwrap();
+    // The estimate in plan.json is the estimate of the mission file as written.
+    let m = terraplan::mission::io::read_mission(&out.join("mission.plan")).unwrap();
+    let t = endurance::estimate(&m, &Model::default());
+    assert!(
+        (t.total_s - total).abs() < 1e-6 * total,
+        "{} vs {total}",
+        t.total_s
+    );
+    assert!(support::stdout(&o).contains("estimated flight time"));
+}
+
+fn check_sortie(plan: &Path, endurance_min: f64) -> std::process::Output {
+    support::run(&[
+        "check",
+        &plan.display().to_string(),
+        "--dem",
+        &support::bundled_tile().display().to_string(),
+        "--clearance",
+        "50",
+        "--endurance",
+        &format!("{endurance_min}"),
+    ])
+}
+
+/// Plan rmnp-40 with a 3-hour battery (the one tour is about 12 hours): sorties.
+fn split_plan(out: &Path) -> Value {
+    let o = plan(out, &["--endurance", "180"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    read_json(&out.join("plan.json"))
+}
+
+#[test]
+fn a_set_that_does_not_fit_is_split_into_sorties_each_within_the_limit() {
+    let dir = support::tempdir();
+    let out = dir.path().join("split");
+    let j = split_plan(&out);
+    let sorties = j["sorties"].as_array().expect("sorties listed");
+    assert!(sorties.len() >= 2, "{}", j["split"]);
+    assert_eq!(j["sortie_count"].as_u64().unwrap() as usize, sorties.len());
+    assert!(!out.join("mission.plan").exists(), "no single-tour files");
+    assert!(out.join("map.png").exists());
+    let usable = j["endurance"]["usable_s"].as_f64().unwrap();
+    assert!((usable - 180.0 * 60.0 * 0.8).abs() < 1e-9);
+    // Every checkpoint in exactly one sortie.
+    let mut seen = vec![0usize; 40];
+    for s in sorties {
+        for c in s["checkpoints"].as_array().unwrap() {
+            seen[c.as_u64().unwrap() as usize] += 1;
+        }
+    }
+    assert!(seen.iter().all(|&k| k == 1), "{seen:?}");
+    // The lower bound is stated, and the count is within 1 of it... or reported honestly.
+    let lower = j["split"]["lower_bound"].as_u64().unwrap() as usize;
+    assert!(lower >= 1 && sorties.len() >= lower, "{}", j["split"]);
+    let py = support::python_or_skip("sorties_python_json");
+    for (k, s) in sorties.iter().enumerate() {
+        let d = out.join(format!("sortie-{:02}", k + 1));
+        assert_eq!(s["dir"].as_str().unwrap(), format!("sortie-{:02}", k + 1));
+        for f in [
+            "mission.plan",
+            "mission.waypoints",
+            "mission.geojson",
+            "mission.kml",
+            "profile.png",
+        ] {
+            assert!(d.join(f).exists(), "{}", d.join(f).display());
+        }
+        // Within the limit, as written: the project's reader and the estimate.
+        let ft = s["flight_time_s"].as_f64().unwrap();
+        assert!(ft <= usable, "sortie {}: {ft} > {usable}", k + 1);
+        for f in ["mission.plan", "mission.waypoints"] {
+            let m = terraplan::mission::io::read_mission(&d.join(f)).unwrap();
+            let t = endurance::estimate(&m, &Model::default());
+            assert!(t.total_s <= usable, "{f}: {} > {usable}", t.total_s);
+            assert_eq!(m.items.len() as u64, s["items"].as_u64().unwrap());
+        }
+        // Independently: Python's json module reads the .plan and counts the same items.
+        if let Some(py) = &py {
+            let o = Command::new(py)
+                .args([
+                    "-c",
+                    "import json,sys; d=json.load(open(sys.argv[1])); print(len(d['mission']['items']))",
+                ])
+                .arg(d.join("mission.plan"))
+                .output()
+                .unwrap();
+            assert!(o.status.success());
+            let n: u64 = String::from_utf8_lossy(&o.stdout).trim().parse().unwrap();
+            assert_eq!(n, s["items"].as_u64().unwrap());
+        }
+        // `terraplan check` passes each sortie: safe and within the endurance.
+        let o = check_sortie(&d.join("mission.plan"), 180.0);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "sortie {}: {}",
+            k + 1,
+            support::stdout(&o)
+        );
+    }
+    // Same seed, same sorties.
+    let again = dir.path().join("again");
+    let j2 = split_plan(&again);
+    assert_eq!(j2["sorties"].as_array().unwrap().len(), sorties.len());
+    for (a, b) in sorties.iter().zip(j2["sorties"].as_array().unwrap()) {
+        assert_eq!(a["checkpoints"], b["checkpoints"]);
+        assert_eq!(a["seed"], b["seed"]);
+    }
+    assert_eq!(
+        std::fs::read(out.join("sortie-01/mission.plan")).unwrap(),
+        std::fs::read(again.join("sortie-01/mission.plan")).unwrap()
+    );
+    // A later single-tour plan into the same directory removes the sorties.
+    let o = plan(&out, &[]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    assert!(out.join("mission.plan").exists());
+    assert!(!out.join("sortie-01").exists(), "stale sorties removed");
+}
+
+#[test]
+fn forced_sorties_and_impossible_limits() {
+    let dir = support::tempdir();
+    let out = dir.path().join("forced");
+    let o = plan(&out, &["--sorties", "3"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let j = read_json(&out.join("plan.json"));
+    assert_eq!(j["sorties"].as_array().unwrap().len(), 3);
+    assert!(out.join("sortie-03/mission.plan").exists());
+    // An endurance no checkpoint can be flown in: exit 4, nothing written.
+    let none = dir.path().join("none");
+    let o = plan(&none, &["--endurance", "1"]);
+    assert_eq!(o.status.code(), Some(4), "{}", support::stderr(&o));
+    assert!(!none.exists());
+    // Bad flags: exit 2.
+    let o = plan(&none, &["--sorties", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = plan(&none, &["--endurance", "60", "--reserve", "-5"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+// ------------------------------------------------------------------ several vehicles (#16.3)
+
+/// MAVSDK's MissionRawServer in a child process (killed on drop); as in tests/link_transfer.rs.
+struct MavsdkPeer {
+    child: Child,
+    _stdin: ChildStdin,
+    lines: std::sync::mpsc::Receiver<String>,
+    port: u16,
+    _tmp: tempfile::TempDir,
+}
+
+impl MavsdkPeer {
+    fn start(test: &str) -> Option<MavsdkPeer> {
+        let py = support::python_or_skip(test)?;
+        let script = support::root().join("tests/peers/mavsdk_autopilot.py");
+        let tmp = tempfile::tempdir().expect("peer temp dir");
+        let mut child = Command::new(py)
+            .arg(script)
+            .env("TMPDIR", tmp.path())
+            .args(["--lifetime", "300"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start MAVSDK peer");
+        let stdin = child.stdin.take().unwrap();
+        let out = child.stdout.take().unwrap();
+        let (tx, lines) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for l in BufReader::new(out).lines().map_while(Result::ok) {
+                if tx.send(l).is_err() {
+                    break;
+                }
+            }
+        });
+        let first = lines
+            .recv_timeout(Duration::from_secs(30))
+            .expect("MAVSDK peer did not start");
+        let port = first
+            .strip_prefix("PORT ")
+            .and_then(|p| p.trim().parse().ok())
+            .unwrap_or_else(|| panic!("unexpected first line {first:?}"));
+        Some(MavsdkPeer {
+            child,
+            _stdin: stdin,
+            lines,
+            port,
+            _tmp: tmp,
+        })
+    }
+
+    fn url(&self) -> String {
+        format!("udpout:127.0.0.1:{}", self.port)
+    }
+
+    fn received(&self, within: Duration) -> Option<Value> {
+        self.lines
+            .recv_timeout(within)
+            .ok()
+            .map(|l| serde_json::from_str(&l).expect("peer JSON"))
+    }
+}
+
+impl Drop for MavsdkPeer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn run_with_deadline(cmd: &mut Command, within: Duration) -> std::process::Output {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let start = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if start.elapsed() > within {
+            let _ = child.kill();
+            panic!("{cmd:?} exceeded {within:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn two_sorties(dir: &Path) -> PathBuf {
+    let out = dir.join("two");
+    let o = plan(&out, &["--sorties", "2"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    out
+}
+
+#[test]
+fn two_sorties_to_two_mavsdk_autopilots_at_once() {
+    let Some(a) = MavsdkPeer::start("two_sorties_to_two_mavsdk_a") else {
+        return;
+    };
+    let Some(b) = MavsdkPeer::start("two_sorties_to_two_mavsdk_b") else {
+        return;
+    };
+    let dir = support::tempdir();
+    let out = two_sorties(dir.path());
+    let o = run_with_deadline(
+        Command::new(support::bin()).arg("upload").arg(&out).args([
+            "--url",
+            &a.url(),
+            "--url",
+            &b.url(),
+        ]),
+        Duration::from_secs(120),
+    );
+    let so = support::stdout(&o);
+    assert!(o.status.success(), "{so}\n{}", support::stderr(&o));
+    for (k, peer) in [(1, &a), (2, &b)] {
+        let m =
+            terraplan::mission::io::read_mission(&out.join(format!("sortie-{k:02}/mission.plan")))
+                .unwrap();
+        let line = so
+            .lines()
+            .find(|l| l.starts_with(&format!("sortie {k} -> {}", peer.url())))
+            .unwrap_or_else(|| panic!("no line for sortie {k}: {so}"));
+        assert!(line.contains(": OK: verified"), "{line}");
+        let got = peer
+            .received(Duration::from_secs(10))
+            .expect("MAVSDK got it");
+        assert_eq!(
+            got["items"].as_array().unwrap().len(),
+            m.items.len(),
+            "sortie {k} on its own vehicle"
+        );
+    }
+    // `--sortie 2` sends that one alone.
+    let o = run_with_deadline(
+        Command::new(support::bin()).arg("upload").arg(&out).args([
+            "--sortie",
+            "2",
+            "--url",
+            &a.url(),
+        ]),
+        Duration::from_secs(60),
+    );
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let m2 = terraplan::mission::io::read_mission(&out.join("sortie-02/mission.plan")).unwrap();
+    let got = a.received(Duration::from_secs(10)).expect("MAVSDK got it");
+    assert_eq!(got["items"].as_array().unwrap().len(), m2.items.len());
+    // One URL for a directory of two sorties without --sortie: exit 2, nothing sent.
+    let o = support::run(&["upload", &out.display().to_string(), "--url", &a.url()]);
+    assert_eq!(o.status.code(), Some(2), "{}", support::stderr(&o));
+}
+
+#[test]
+fn one_failing_link_does_not_hide_the_other_vehicle() {
+    let Some(a) = MavsdkPeer::start("one_failing_link_a") else {
+        return;
+    };
+    // A UDP port nobody answers on: that vehicle times out (exit 7).
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let dead = format!("udpout:127.0.0.1:{}", silent.local_addr().unwrap().port());
+    let dir = support::tempdir();
+    let out = two_sorties(dir.path());
+    let o = run_with_deadline(
+        Command::new(support::bin()).arg("upload").arg(&out).args([
+            "--url",
+            &a.url(),
+            "--url",
+            &dead,
+            "--heartbeat-timeout",
+            "2",
+        ]),
+        Duration::from_secs(120),
+    );
+    let so = support::stdout(&o);
+    assert_eq!(o.status.code(), Some(7), "{so}\n{}", support::stderr(&o));
+    assert!(
+        so.lines()
+            .any(|l| l.starts_with("sortie 1 -> ") && l.contains(": OK: verified")),
+        "{so}"
+    );
+    assert!(
+        so.lines()
+            .any(|l| l.starts_with("sortie 2 -> ") && l.contains("FAILED (exit 7)")),
+        "{so}"
+    );
+    assert!(a.received(Duration::from_secs(10)).is_some());
+}
