@@ -88,9 +88,9 @@ fn check_sortie(plan: &Path, endurance_min: f64) -> std::process::Output {
     ])
 }
 
-/// Plan rmnp-40 with a 3-hour battery (the one tour is about 12 hours): sorties.
+/// Plan rmnp-40 with a 5-hour battery (the one tour is about 12 hours at 5 m/s): sorties.
 fn split_plan(out: &Path) -> Value {
-    let o = plan(out, &["--endurance", "180"]);
+    let o = plan(out, &["--endurance", "300"]);
     assert!(o.status.success(), "{}", support::stderr(&o));
     read_json(&out.join("plan.json"))
 }
@@ -106,7 +106,7 @@ fn a_set_that_does_not_fit_is_split_into_sorties_each_within_the_limit() {
     assert!(!out.join("mission.plan").exists(), "no single-tour files");
     assert!(out.join("map.png").exists());
     let usable = j["endurance"]["usable_s"].as_f64().unwrap();
-    assert!((usable - 180.0 * 60.0 * 0.8).abs() < 1e-9);
+    assert!((usable - 300.0 * 60.0 * 0.8).abs() < 1e-9);
     // Every checkpoint in exactly one sortie.
     let mut seen = vec![0usize; 40];
     for s in sorties {
@@ -155,7 +155,7 @@ fn a_set_that_does_not_fit_is_split_into_sorties_each_within_the_limit() {
             assert_eq!(n, s["items"].as_u64().unwrap());
         }
         // `terraplan check` passes each sortie: safe and within the endurance.
-        let o = check_sortie(&d.join("mission.plan"), 180.0);
+        let o = check_sortie(&d.join("mission.plan"), 300.0);
         assert_eq!(
             o.status.code(),
             Some(0),

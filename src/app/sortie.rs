@@ -160,6 +160,7 @@ pub fn lower_bound(costs: &Costs, limits: &Limits) -> usize {
 /// The reference costs of `checkpoints` (local metres) from `home` at the settings' ceiling
 /// and clearance. `None` when the obstacle-aware ordering finds no safe tour (the caller
 /// falls back to the straight-line costs, [`straight_costs`]).
+#[allow(clippy::too_many_arguments)]
 pub fn safe_costs(
     terrain: &dyn Terrain,
     checkpoints: &[[f64; 2]],
@@ -214,6 +215,7 @@ pub fn safe_costs(
 }
 
 /// Straight-line costs (the fallback) along the straight-line Ant System order.
+#[allow(clippy::too_many_arguments)]
 pub fn straight_costs(
     checkpoints: &[[f64; 2]],
     home: [f64; 2],
@@ -344,6 +346,7 @@ fn fits(limits: &Limits, t: (f64, f64)) -> bool {
 /// cyclic when `cyclic` is false) into runs that fit `limits`: the fewest runs, then the least
 /// total time, over every rotation. `None` when some checkpoint cannot be flown within the
 /// limits even alone.
+#[allow(clippy::type_complexity, clippy::needless_range_loop)]
 pub fn split_min(
     c: &Costs,
     seq: &[usize],
@@ -412,6 +415,7 @@ pub fn split_min(
 }
 
 /// Split into exactly `k` runs with the smallest longest estimated run (over a few rotations).
+#[allow(clippy::type_complexity, clippy::needless_range_loop)]
 pub fn split_exact(
     c: &Costs,
     seq: &[usize],
@@ -936,9 +940,11 @@ mod tests {
         // 819 s: the 4 km point alone (8 km, 820 s) does not fit.
         let s = split_min(&c, &c.order, &c.leg, true, &lim(820.0 - 1.0), 1.0);
         assert!(s.is_none(), "{s:?}");
+        // Four checkpoints 1 km from home and 2 km apart: a run of k is 2 + 2(k - 1) km, so
+        // three fit in 6 km (620 s) and four do not: two sorties.
         let c5 = Costs {
-            home: vec![1000.0, 2000.0, 3000.0, 2000.0],
-            leg: vec![1000.0, 1000.0, 1000.0, 1000.0],
+            home: vec![1000.0; 4],
+            leg: vec![2000.0; 4],
             ..line(4)
         };
         let s = split_min(&c5, &c5.order, &c5.leg, true, &lim(620.0), 1.0).unwrap();
