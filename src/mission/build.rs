@@ -608,6 +608,9 @@ fn discretise(
     Ok(chosen)
 }
 
+/// Path samples, nearest home first, tried as the tour's start ([`build`]).
+const HOME_JOIN_CANDIDATES: usize = 4096;
+
 /// Turn a planned route into a flyable mission whose every leg is checked.
 pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildError> {
     validate(route, opts)?;
@@ -617,17 +620,44 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
     let ceiling = route.ceiling;
     let need = sd + opts.margin;
 
-    // Home: --home, else the first checkpoint of the tour.
+    // The path sample nearest `home` whose straight leg from home clears the terrain, among the
+    // closest ones.
+    let join = |home: [f64; 2]| -> Option<usize> {
+        let mut by_distance: Vec<usize> = (0..route.path.len()).collect();
+        by_distance
+            .sort_by(|&a, &b| dist(route.path[a], home).total_cmp(&dist(route.path[b], home)));
+        by_distance
+            .into_iter()
+            .take(HOME_JOIN_CANDIDATES)
+            .find(|&m| {
+                leg_clearance(terrain, home, route.path[m], ceiling, ceiling)
+                    .is_some_and(|c| c >= need - 0.5 * TOLERANCE_M)
+            })
+    };
+    // Home: --home, else the first checkpoint of the tour from which the tour can be joined
+    // by a safe straight leg (the first checkpoint when none can; the checks below refuse it).
     let home_xy = match opts.home {
         Some((lat, lon)) => fr.to_local(lat, lon),
-        None => match route.order.first().or(if route.checkpoints.is_empty() {
-            None
-        } else {
-            Some(&0)
-        }) {
-            Some(&k) => route.checkpoints[k],
-            None => route.path[0],
-        },
+        None => {
+            let first = match route.order.first().or(if route.checkpoints.is_empty() {
+                None
+            } else {
+                Some(&0)
+            }) {
+                Some(&k) => route.checkpoints[k],
+                None => route.path[0],
+            };
+            if join(first).is_some() {
+                first
+            } else {
+                route
+                    .order
+                    .iter()
+                    .map(|&k| route.checkpoints[k])
+                    .find(|&c| join(c).is_some())
+                    .unwrap_or(first)
+            }
+        }
     };
     let (home_lat, home_lon) = geo(fr, home_xy);
     let home_ground =
@@ -649,10 +679,16 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
         });
     }
 
-    // The closed tour starting and ending at the sample nearest home.
+    // The closed tour starting and ending at the sample nearest home whose straight leg from
+    // home clears the terrain (the nearest one when none of the closest does; the leg check
+    // below then refuses it).
     let n = route.path.len();
-    let s = (0..n)
-        .min_by(|&a, &b| dist(route.path[a], home_xy).total_cmp(&dist(route.path[b], home_xy)))
+    let s = join(home_xy)
+        .or_else(|| {
+            (0..n).min_by(|&a, &b| {
+                dist(route.path[a], home_xy).total_cmp(&dist(route.path[b], home_xy))
+            })
+        })
         .unwrap_or(0);
     let q: Vec<[f64; 2]> = (0..=n).map(|m| route.path[(s + m) % n]).collect();
 

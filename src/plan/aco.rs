@@ -90,6 +90,18 @@ pub fn order_matrix(d: &[f64], n: usize, s: &AcoSettings, rng: &mut Pcg64) -> Ve
         .map(|&x| if x.is_finite() { x } else { big })
         .collect();
     let floored: Vec<f64> = exact.iter().map(|&x| x.max(1e-12)).collect();
+    if n > FULL_COLONY_UP_TO {
+        // Large sets: candidate lists, the candidate-list colony and neighbour-list moves
+        // ([`super::tsp`]; issue #13.4).
+        let cand = super::tsp::candidates(&exact, n, super::tsp::CANDIDATES);
+        let mut best = super::tsp::colony(&floored, n, &cand, s, rng);
+        if s.polish {
+            super::tsp::polish(&exact, n, &mut best, &cand);
+            super::tsp::iterated_local_search(&exact, n, &mut best, &cand, KICKS, rng);
+        }
+        rotate_to_zero(&mut best);
+        return best;
+    }
     let mut best = colony(&floored, n, s, rng);
     if s.polish {
         polish_d(&exact, n, &mut best);
@@ -99,14 +111,25 @@ pub fn order_matrix(d: &[f64], n: usize, s: &AcoSettings, rng: &mut Pcg64) -> Ve
     best
 }
 
+/// Checkpoint sets up to this size get the full Ant System and polish of the paper's scale
+/// ([`order_matrix`], [`polish_matrix`]); larger ones the candidate-list versions of
+/// [`super::tsp`] (every ant scanning every checkpoint costs `iterations x n^3`).
+pub const FULL_COLONY_UP_TO: usize = 100;
+
 /// Length of the closed tour `order` by the matrix `d` of `n` points.
 pub fn tour_length_matrix(d: &[f64], n: usize, order: &[usize]) -> f64 {
     tour_len_d(d, n, order)
 }
 
 /// [`polish`] on a distance matrix (row-major `n x n`).
-pub fn polish_matrix(d: &[f64], n: usize, t: &mut [usize]) {
-    polish_d(d, n, t);
+pub fn polish_matrix(d: &[f64], n: usize, t: &mut Vec<usize>) {
+    if t.len() > FULL_COLONY_UP_TO {
+        let cand = super::tsp::candidates(d, n, super::tsp::CANDIDATES);
+        super::tsp::polish(d, n, t, &cand);
+        rotate_to_zero(t);
+    } else {
+        polish_d(d, n, t);
+    }
 }
 
 /// The Ant System's best tour on the floored matrix `d` (eqs. 12-15).

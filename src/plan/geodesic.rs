@@ -37,6 +37,8 @@ pub struct SafeMap {
     free: Vec<bool>,
     nx: usize,
     ny: usize,
+    /// Blocked cells were grown ([`Self::grown`]): segments must also keep to free cells.
+    grown: bool,
 }
 
 impl SafeMap {
@@ -67,7 +69,28 @@ impl SafeMap {
             free,
             nx,
             ny,
+            grown: false,
         }
+    }
+
+    /// The same map with every cell that touches a blocked cell (3 x 3) blocked too, so that
+    /// its safe ways keep at least half a cell from high ground (checkpoints in a grown cell
+    /// still attach to the nearest free one, [`Self::attach`]).
+    pub fn grown(mut self) -> Self {
+        let (nx, ny) = (self.nx, self.ny);
+        let old = self.free.clone();
+        for j in 0..ny {
+            for i in 0..nx {
+                if !old[j * nx + i] {
+                    continue;
+                }
+                let ok = (j.saturating_sub(1)..(j + 2).min(ny))
+                    .all(|b| (i.saturating_sub(1)..(i + 2).min(nx)).all(|a| old[b * nx + a]));
+                self.free[j * nx + i] = ok;
+            }
+        }
+        self.grown = true;
+        self
     }
 
     /// The ground limit `AL - Sd`.
@@ -98,9 +121,23 @@ impl SafeMap {
     /// The straight segment `a -> b` passes only over ground at most `AL - Sd` (every cell of
     /// the grid it touches); false when it leaves the grid or meets a void.
     pub fn segment_safe(&self, a: [f64; 2], b: [f64; 2]) -> bool {
-        self.grid
+        let low = self
+            .grid
             .max_on_segment(a, b)
-            .is_some_and(|h| h <= self.limit)
+            .is_some_and(|h| h <= self.limit);
+        if !low || !self.grown {
+            return low;
+        }
+        // A grown map: every cell met at a quarter-cell walk must be free as well.
+        let len = dist(a, b);
+        let steps = ((len / (0.25 * self.grid.step())).ceil() as usize).max(1);
+        (0..=steps).all(|k| {
+            let t = k as f64 / steps as f64;
+            let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+            self.grid
+                .cell_of(q)
+                .is_some_and(|(i, j)| self.free[j * self.nx + i])
+        })
     }
 
     /// The free cell a search from `p` starts at: `p`'s own cell when free, else the free cell

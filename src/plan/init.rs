@@ -44,6 +44,9 @@ pub struct Initial {
     pub layout: Vec<Option<usize>>,
     /// The checkpoint anchoring used (default mode, ACO-based methods).
     pub anchors: Option<super::ga::Anchors>,
+    /// The obstacle-aware tour the ordering built, when it did ([`super::safe_tour`]; the
+    /// safe-tour splice after the GA uses its legs).
+    pub safe: Option<super::safe_tour::SafeTour>,
 }
 
 /// The collided points of each section of the closed spline through `ctrl`, grouped by the index
@@ -411,7 +414,7 @@ pub fn initial_population(
             utility: Utility::default(),
         });
     }
-    finish(
+    let mut out = finish(
         eval,
         population,
         evaluations,
@@ -419,7 +422,9 @@ pub fn initial_population(
         baseline,
         layout,
         anchors,
-    )
+    );
+    out.safe = safe;
+    out
 }
 
 /// Whether the checkpoints are ordered by shortest safe distance ([`super::safe_tour`]):
@@ -585,5 +590,6 @@ fn finish(
         baseline,
         layout,
         anchors,
+        safe: None,
     }
 }

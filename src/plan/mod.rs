@@ -25,7 +25,9 @@ pub mod init;
 pub mod progress;
 pub mod reach;
 pub mod safe_tour;
+pub mod splice;
 pub mod spline;
+pub mod tsp;
 pub mod utility;
 pub mod voronoi;
 
@@ -240,6 +242,11 @@ pub enum Step {
     /// still collides gets its collided stretches rerouted around the high ground, is
     /// polished, and is kept when better. Listed as run only when the path still collided.
     Detour,
+    /// Safe-tour splice (improved mode with the obstacle-aware ordering): a best path that
+    /// still collides, or comes within [`splice::MARGIN_M`] of `Sd`, gets the safe tour's
+    /// string-pulled legs, densified until clean, in place of those checkpoint-to-checkpoint
+    /// spans ([`splice`]); kept when it has fewer such points. Listed as run only then.
+    Splice,
     /// The final utility and clearances on the terrain itself (not the caches).
     Report,
 }
@@ -252,6 +259,7 @@ impl Step {
             Step::Evolve => "evolve",
             Step::Polish => "polish",
             Step::Detour => "detour",
+            Step::Splice => "splice",
             Step::Report => "report",
         }
     }
@@ -509,6 +517,9 @@ impl Settings {
             if i.detour {
                 steps.push(Step::Detour);
             }
+        }
+        if init::geodesic_ordering(self) {
+            steps.push(Step::Splice);
         }
         steps.push(Step::Report);
         steps
@@ -787,6 +798,18 @@ pub enum PlanError {
     /// Fewer than three checkpoints.
     #[error("need at least 3 checkpoints, got {0}")]
     TooFewCheckpoints(usize),
+    /// More checkpoints than one plan takes ([`MAX_CHECKPOINTS`]).
+    #[error(
+        "{count} checkpoints are more than one plan takes ({max} at most: the ordering's distance \
+         matrices grow with the square of the count); split them into sorties (--sorties N / \
+         --endurance) or into several checkpoint files"
+    )]
+    TooManyCheckpoints {
+        /// Checkpoints given.
+        count: usize,
+        /// The limit.
+        max: usize,
+    },
     /// A checkpoint coordinate is not a finite number.
     #[error("checkpoint #{} has a non-finite coordinate ({x}, {y})", index + 1)]
     BadCheckpoint {
@@ -888,12 +911,22 @@ pub fn substream(seed: u64, tag: u64) -> Pcg64 {
     Pcg64::seed_from_u64(z)
 }
 
+/// The most checkpoints one plan takes (README "Limits"): the obstacle-aware ordering keeps
+/// `n x n` distance and pheromone matrices (about 33 bytes per pair, 130 MB at this limit).
+pub const MAX_CHECKPOINTS: usize = 2000;
+
 /// Refuse infeasible input (checked before any GA runs).
 pub fn validate(problem: &Problem) -> Result<(), PlanError> {
     problem.settings.validate()?;
     let cps = &problem.checkpoints;
     if cps.len() < 3 {
         return Err(PlanError::TooFewCheckpoints(cps.len()));
+    }
+    if cps.len() > MAX_CHECKPOINTS {
+        return Err(PlanError::TooManyCheckpoints {
+            count: cps.len(),
+            max: MAX_CHECKPOINTS,
+        });
     }
     let b = problem.terrain.bounds();
     if !(b.width() > 0.0 && b.height() > 0.0) {
@@ -1000,6 +1033,28 @@ pub(crate) fn finished_path(spline: &spline::ClosedSpline, terrain: &dyn Terrain
     spline.sample_max_step(half, utility::MAX_SAMPLES * 4)
 }
 
+/// Checkpoint sets up to this size run the GA and the pattern searches with the settings as
+/// given; larger ones with [`scaled_for`]'s budgets.
+pub const FULL_BUDGET_UP_TO: usize = 100;
+
+/// The settings a run on `n` checkpoints uses (improved mode; paper mode unchanged): beyond
+/// [`FULL_BUDGET_UP_TO`] checkpoints the generations and the pattern-search evaluations shrink
+/// in proportion, `G x 60 / n` (at least 50; 200 at 300 checkpoints, 60 at 1,000) and
+/// `local_search x 100 / n`, since one evaluation costs in proportion to the path's length and
+/// the start is already the safe tour, repaired and polished. plan.json's `generations` and
+/// `evaluations` say what ran.
+pub fn scaled_for(settings: &Settings, n: usize) -> Settings {
+    let mut s = settings.clone();
+    if n <= FULL_BUDGET_UP_TO || s.is_paper() {
+        return s;
+    }
+    s.generations = s.generations.min((s.generations * 60 / n).max(50));
+    if let Mode::Improved(i) = &mut s.mode {
+        i.local_search = i.local_search * FULL_BUDGET_UP_TO as u64 / n as u64;
+    }
+    s
+}
+
 fn run_prepared(
     problem: &Problem,
     settings: &Settings,
@@ -1008,6 +1063,8 @@ fn run_prepared(
     seed: u64,
     observer: &mut dyn FnMut(&GenerationRecord),
 ) -> Result<PlanResult, PlanError> {
+    let scaled = scaled_for(settings, problem.checkpoints.len());
+    let settings = &scaled;
     let init = init::initial_population(problem, settings, eval, method, seed);
     let mut rng = substream(seed, stream::GA);
     // Beyond the paper, when f4 counts points (not pieces): a path that is clean on the
@@ -1031,6 +1088,8 @@ fn run_prepared(
         eval,
         fine,
         anchors: init.anchors.clone(),
+        layout: init.layout.clone(),
+        safe: init.safe.clone(),
         search: ga::search_steps(eval, problem.terrain),
         local_search,
         ws: utility::Workspace::default(),
@@ -1048,6 +1107,7 @@ fn run_prepared(
                 true
             }
             Step::Detour => run.detour(settings.radius),
+            Step::Splice => run.splice(),
         };
         if ran {
             steps.push(step);
@@ -1104,6 +1164,10 @@ struct Repair<'r, 'p> {
     fine: init::FineCheck<'r>,
     /// Checkpoint anchors, grown with the inserted points.
     anchors: Option<ga::Anchors>,
+    /// Which checkpoint each control point of the best path is (`None`: a free point).
+    layout: Vec<Option<usize>>,
+    /// The obstacle-aware tour the start was built from, when there is one.
+    safe: Option<safe_tour::SafeTour>,
     /// Pattern-search start and smallest step.
     search: (f64, f64),
     /// The pattern-search budget.
@@ -1149,6 +1213,7 @@ impl Repair<'_, '_> {
             self.evaluations += 1;
             let mut new_ctrl = Vec::with_capacity(ctrl.len() + sections.len());
             let mut new_centres = Vec::with_capacity(ctrl.len() + sections.len());
+            let mut new_layout = Vec::with_capacity(ctrl.len() + sections.len());
             for (j, p) in ctrl.iter().enumerate() {
                 new_ctrl.push(*p);
                 new_centres.push(
@@ -1156,11 +1221,14 @@ impl Repair<'_, '_> {
                         .as_ref()
                         .and_then(|a| a.centres.get(j).copied().flatten()),
                 );
+                new_layout.push(self.layout.get(j).copied().flatten());
                 if let Some((_, pts)) = sections.iter().find(|(s, _)| *s == j) {
                     new_ctrl.push(fcm::mean(pts));
                     new_centres.push(None);
+                    new_layout.push(None);
                 }
             }
+            self.layout = new_layout;
             let genome = eval.normalise(&new_ctrl);
             let u = eval.evaluate(&genome, &mut self.ws);
             self.evaluations += 1;
@@ -1184,8 +1252,14 @@ impl Repair<'_, '_> {
         let eval = self.eval;
         let mut ctrl = Vec::new();
         eval.denormalise(&self.out.best, &mut ctrl);
-        let centres: Vec<Option<[f64; 2]>> = match self.anchors.as_ref() {
-            Some(a) => a.centres.clone(),
+        // Each anchored point's tag: its normalised centre and its checkpoint.
+        let centres: Vec<Option<([f64; 2], usize)>> = match self.anchors.as_ref() {
+            Some(a) => (0..ctrl.len())
+                .map(|j| {
+                    let c = a.centres.get(j).copied().flatten();
+                    c.zip(self.layout.get(j).copied().flatten())
+                })
+                .collect(),
             None => vec![None; ctrl.len()],
         };
         let anchor_radius = self
@@ -1194,7 +1268,8 @@ impl Repair<'_, '_> {
             .map(|a| (a.rx * eval.bounds.width()).min(a.ry * eval.bounds.height()))
             .unwrap_or(0.9 * radius);
         let b = eval.bounds;
-        let to_local = |c: [f64; 2]| [b.x_min + c[0] * b.width(), b.y_min + c[1] * b.height()];
+        let to_local =
+            |(c, _): ([f64; 2], usize)| [b.x_min + c[0] * b.width(), b.y_min + c[1] * b.height()];
         if let Some((new_ctrl, new_centres)) = detour::reroute(
             eval,
             self.problem.terrain,
@@ -1207,8 +1282,10 @@ impl Repair<'_, '_> {
         ) {
             let mut genome = eval.normalise(&new_ctrl);
             let mut new_anchors = self.anchors.clone();
+            let new_layout: Vec<Option<usize>> =
+                new_centres.iter().map(|t| t.map(|(_, i)| i)).collect();
             if let Some(a) = new_anchors.as_mut() {
-                a.centres = new_centres;
+                a.centres = new_centres.iter().map(|t| t.map(|(c, _)| c)).collect();
                 a.project(&mut genome);
             }
             let mut u = eval.evaluate(&genome, &mut self.ws);
@@ -1228,7 +1305,67 @@ impl Repair<'_, '_> {
                 self.repaired += new_ctrl.len().saturating_sub(ctrl.len());
                 self.out.best = genome;
                 self.out.best_utility = u;
+                self.anchors = new_anchors;
+                self.layout = new_layout;
             }
+        }
+        true
+    }
+
+    /// [`Step::Splice`]: when the best path still collides, splice the safe tour's legs into
+    /// its collided spans ([`splice::splice`]) and keep the result when it has fewer collided
+    /// points. False when the path was clean or there is no safe tour (the step did not run).
+    fn splice(&mut self) -> bool {
+        let Some(tour) = self.safe.as_ref() else {
+            return false;
+        };
+        let eval = self.eval;
+        let mut ctrl = Vec::new();
+        eval.denormalise(&self.out.best, &mut ctrl);
+        let mut layout = self.layout.clone();
+        layout.resize(ctrl.len(), None);
+        let before = self.evaluations;
+        let Some(s) = splice::splice(
+            eval,
+            self.problem.terrain,
+            tour,
+            &self.problem.checkpoints,
+            &ctrl,
+            &layout,
+            self.problem.terrain.cell_size(),
+            &mut self.ws,
+            &mut self.evaluations,
+        ) else {
+            // Ran when it evaluated more than the clean check.
+            return self.evaluations > before + 1;
+        };
+        let mut genome = eval.normalise(&s.ctrl);
+        let r = self.anchors.as_ref().map(|a| (a.rx, a.ry));
+        let anchors = r.map(|(rx, ry)| ga::Anchors {
+            centres: s
+                .layout
+                .iter()
+                .map(|l| {
+                    l.map(|i| {
+                        let g = eval.normalise(&[self.problem.checkpoints[i]]);
+                        [g[0], g[1]]
+                    })
+                })
+                .collect(),
+            rx,
+            ry,
+        });
+        if let Some(a) = anchors.as_ref() {
+            a.project(&mut genome);
+        }
+        let u = eval.evaluate(&genome, &mut self.ws);
+        self.evaluations += 1;
+        if u.f2 <= self.out.best_utility.f2 {
+            self.repaired += s.ctrl.len().saturating_sub(ctrl.len());
+            self.out.best = genome;
+            self.out.best_utility = u;
+            self.anchors = anchors;
+            self.layout = s.layout;
         }
         true
     }

@@ -1,0 +1,338 @@
+//! Safe-tour splice (beyond the paper; default mode; issue #13): the repair of last resort.
+//!
+//! The string-pulled safe tour ([`super::safe_tour`]) is a closed polyline of straight pieces
+//! over safe cells only. When the GA and the repairs before this step still leave collided
+//! points, every checkpoint-to-checkpoint span of the design that holds one has its control
+//! points replaced by that span's leg of the safe tour: its corners, with points added along
+//! each straight piece at distances `delta, 2 delta, 4 delta, ...` from both ends (so the
+//! spline through them bends only near the corners and stays close to the polyline there). A
+//! span that still collides is densified again with `delta` halved, and a span next to one
+//! that cannot be cleared is spliced too, for [`ROUNDS`] rounds at most. Spans that did not
+//! collide keep the GA's control points. Here "collides" is judged with [`MARGIN_M`] to
+//! spare, the margin the mission build adds to `Sd`, so that the spliced path is one the build
+//! accepts; the step also runs on a path that is clean by the utility but within that margin.
+//! The result is kept only when it has fewer such points (and no more unvisited checkpoints)
+//! than the path it repairs; an unnecessary added point is then dropped when the path stays
+//! clean without it.
+
+use super::geodesic::{Geodesic, SafeMap};
+use super::safe_tour::{SafeTour, MAX_CELLS};
+use super::utility::{Evaluator, Workspace};
+use super::Utility;
+use crate::terrain::Terrain;
+
+/// Densification rounds at most.
+pub const ROUNDS: usize = 8;
+/// The splice judges a path piece collided when its highest ground is above
+/// `AL - Sd - MARGIN_M`: the mission build demands `Sd` plus its own margin (0.5 m by default)
+/// on every flown leg, so a path the splice calls clean is one the build accepts.
+pub const MARGIN_M: f64 = 1.0;
+
+/// Evaluate `ctrl` and count the path pieces whose highest ground (the evaluator's rule) is
+/// above `AL - Sd - MARGIN_M`; also the control-point indices that start those pieces.
+fn strict(eval: &Evaluator, ctrl: &[[f64; 2]], ws: &mut Workspace) -> (Utility, usize, Vec<usize>) {
+    let u = eval.evaluate_points(ctrl, ws);
+    let limit = eval.ceiling - eval.clearance - MARGIN_M;
+    let n = ws.path.len();
+    let src = ws.spline.source_indices();
+    let mut count = 0;
+    let mut at = Vec::new();
+    for k in 0..n {
+        let h = eval.heights.piece_height(ws.path[k], ws.path[(k + 1) % n]);
+        if h.is_none_or(|h| h > limit || h.is_nan()) {
+            count += 1;
+            let j = src.get(ws.piece[k] as usize).copied().unwrap_or(0);
+            if at.last() != Some(&j) {
+                at.push(j);
+            }
+        }
+    }
+    (u, count, at)
+}
+/// `delta` of the first round, in terrain cells.
+const FIRST_DELTA_CELLS: f64 = 4.0;
+
+/// The outcome of a splice.
+pub struct Spliced {
+    /// The new control points (local coordinates).
+    pub ctrl: Vec<[f64; 2]>,
+    /// Which checkpoint each one is (`None`: a free point).
+    pub layout: Vec<Option<usize>>,
+    /// Its utility (the evaluator's).
+    pub utility: Utility,
+    /// Spans replaced by the safe tour's leg.
+    pub spans: usize,
+    /// Path pieces above `AL - Sd - MARGIN_M`.
+    pub strict: usize,
+    /// For each control point, whether the splice added it.
+    added: Vec<bool>,
+}
+
+/// The corner points of the safe tour's leg after checkpoint `a` (to the next checkpoint),
+/// for every checkpoint.
+fn legs(tour: &SafeTour, n: usize) -> Vec<Vec<[f64; 2]>> {
+    let mut out = vec![Vec::new(); n];
+    let mut cur: Option<usize> = None;
+    for (p, l) in tour.corners.iter().zip(&tour.layout) {
+        match l {
+            Some(i) => cur = Some(*i),
+            None => {
+                if let Some(c) = cur {
+                    out[c].push(*p);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Points along `a -> b` (exclusive of both) at `delta, 2 delta, 4 delta, ...` from each end.
+fn graded(a: [f64; 2], b: [f64; 2], delta: f64, out: &mut Vec<[f64; 2]>) {
+    let l = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+    let at = |s: f64| [a[0] + s / l * (b[0] - a[0]), a[1] + s / l * (b[1] - a[1])];
+    if l.is_nan() || l <= 2.0 * delta {
+        if l > delta {
+            out.push(at(0.5 * l));
+        }
+        return;
+    }
+    let mut ds = Vec::new();
+    let mut s = delta;
+    while s < 0.5 * l - 0.25 * delta {
+        ds.push(s);
+        s *= 2.0;
+    }
+    out.extend(ds.iter().map(|&s| at(s)));
+    out.extend(ds.iter().rev().map(|&s| at(l - s)));
+}
+
+/// Splice the safe tour's legs into the collided spans of `ctrl` (see the module docs).
+/// `layout[j]` names the checkpoint of control point `j`; the checkpoints must come in the
+/// safe tour's cyclic order (else every span is taken from the tour). `None` when nothing
+/// improves on `ctrl`.
+#[allow(clippy::too_many_arguments)]
+pub fn splice(
+    eval: &Evaluator,
+    terrain: &dyn Terrain,
+    tour: &SafeTour,
+    checkpoints: &[[f64; 2]],
+    ctrl: &[[f64; 2]],
+    layout: &[Option<usize>],
+    cell: f64,
+    ws: &mut Workspace,
+    evaluations: &mut u64,
+) -> Option<Spliced> {
+    let n = checkpoints.len();
+    let (before, before_strict, _) = strict(eval, ctrl, ws);
+    *evaluations += 1;
+    if before_strict == 0 {
+        return None;
+    }
+    let legs = legs(tour, n);
+    let limit = eval.ceiling - eval.clearance;
+    // Where the splice puts each checkpoint's control point: the checkpoint itself, or, when
+    // the step from it into the strict map's nearest free cell is not safe there (its cell
+    // touches high ground), that cell's centre (within 0.9 Rc).
+    let near = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]) <= 0.9 * eval.radius;
+    // The strict map: ground at most AL - Sd - MARGIN_M, obstacles grown by one cell.
+    let map = SafeMap::new(terrain, eval.bounds, cell, limit - MARGIN_M, MAX_CELLS).grown();
+    let seat: Vec<[f64; 2]> = (0..n)
+        .map(|c| {
+            let p = checkpoints[c];
+            match map.attach(p).map(|k| map.centre_of(k)) {
+                Some(q) if near(p, q) && !map.segment_safe(p, q) => q,
+                _ => p,
+            }
+        })
+        .collect();
+    // The design's checkpoints in order, with the free points after each.
+    let mut seq: Vec<usize> = Vec::new();
+    let mut free: Vec<Vec<[f64; 2]>> = Vec::new();
+    let mut at: Vec<[f64; 2]> = Vec::new();
+    let mut lead: Vec<[f64; 2]> = Vec::new();
+    for (p, l) in ctrl.iter().zip(layout) {
+        match l {
+            Some(i) => {
+                seq.push(*i);
+                at.push(*p);
+                free.push(Vec::new());
+            }
+            None => match free.last_mut() {
+                Some(f) => f.push(*p),
+                None => lead.push(*p),
+            },
+        }
+    }
+    if let Some(f) = free.last_mut() {
+        f.extend(lead);
+    }
+    let k = seq.len();
+    let start = seq
+        .first()
+        .and_then(|&s| tour.order.iter().position(|&o| o == s));
+    let in_order =
+        k == n && start.is_some_and(|st| (0..k).all(|s| tour.order[(st + s) % n] == seq[s]));
+    let mut level = vec![0usize; n];
+    if !in_order {
+        // Take the whole tour.
+        seq.clone_from(&tour.order);
+        at = seq.iter().map(|&i| checkpoints[i]).collect();
+        free = vec![Vec::new(); n];
+        level.iter_mut().for_each(|l| *l = 1);
+    }
+    let k = seq.len();
+    let mut strict_legs: Vec<Option<Vec<[f64; 2]>>> = vec![None; k];
+    let mut best: Option<Spliced> = None;
+    let mut new_ctrl = Vec::new();
+    let mut new_layout = Vec::new();
+    let mut span_of = Vec::new();
+    let mut added_flag = Vec::new();
+    for _ in 0..ROUNDS {
+        new_ctrl.clear();
+        new_layout.clear();
+        span_of.clear();
+        added_flag.clear();
+        for s in 0..k {
+            let c = seq[s];
+            let spliced = level[s] > 0 || level[(s + k - 1) % k] > 0;
+            new_ctrl.push(if spliced { seat[c] } else { at[s] });
+            new_layout.push(Some(c));
+            span_of.push(s);
+            added_flag.push(false);
+            if level[s] == 0 {
+                for p in &free[s] {
+                    new_ctrl.push(*p);
+                    new_layout.push(None);
+                    span_of.push(s);
+                    added_flag.push(false);
+                }
+                continue;
+            }
+            let delta = cell * FIRST_DELTA_CELLS / (1u64 << (level[s] - 1).min(30)) as f64;
+            let d = seat[seq[(s + 1) % k]];
+            if strict_legs[s].is_none() {
+                // The span's way on the strict map (ground at most AL - Sd - MARGIN_M, obstacles
+                // grown by one cell), else the safe tour's own leg.
+                let leg = Geodesic::new(&map, &[seat[c], d], 1)
+                    .ok()
+                    .filter(|g| g.dist(0, 1).is_finite())
+                    .and_then(|g| g.leg(0, 1));
+                strict_legs[s] = Some(match leg {
+                    Some(l) => l,
+                    None => {
+                        let mut l = vec![seat[c]];
+                        l.extend_from_slice(&legs[c]);
+                        l.push(d);
+                        l
+                    }
+                });
+            }
+            let mut pts = vec![seat[c]];
+            pts.extend(
+                strict_legs[s]
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .filter(|&q| (q[0] - seat[c][0]).abs() + (q[1] - seat[c][1]).abs() > 1e-9),
+            );
+            if pts
+                .last()
+                .is_none_or(|q| (q[0] - d[0]).abs() + (q[1] - d[1]).abs() > 1e-9)
+            {
+                pts.push(d);
+            }
+            pts.dedup();
+            let mut added = Vec::new();
+            for w in pts.windows(2) {
+                graded(w[0], w[1], delta, &mut added);
+                added.push(w[1]);
+            }
+            added.pop();
+            for p in added {
+                new_ctrl.push(p);
+                new_layout.push(None);
+                span_of.push(s);
+                added_flag.push(true);
+            }
+        }
+        let (u, strict_count, strict_at) = strict(eval, &new_ctrl, ws);
+        *evaluations += 1;
+        let spans = level.iter().filter(|&&l| l > 0).count();
+        if best
+            .as_ref()
+            .is_none_or(|b| (u.f2, strict_count) < (b.utility.f2, b.strict))
+        {
+            best = Some(Spliced {
+                ctrl: new_ctrl.clone(),
+                layout: new_layout.clone(),
+                utility: u,
+                spans,
+                strict: strict_count,
+                added: added_flag.clone(),
+            });
+        }
+        if strict_count == 0 {
+            break;
+        }
+        let mut hit = vec![false; k];
+        for j in &strict_at {
+            if let Some(&s) = span_of.get(*j) {
+                hit[s] = true;
+            }
+        }
+        for s in 0..k {
+            if !hit[s] {
+                continue;
+            }
+            if level[s] == 0 {
+                level[s] = 1;
+            } else {
+                level[s] += 1;
+                // A spliced span that still collides: its neighbours' control points
+                // bend the spline into it; splice them too.
+                for t in [(s + k - 1) % k, (s + 1) % k] {
+                    if level[t] == 0 {
+                        level[t] = 1;
+                    }
+                }
+            }
+        }
+    }
+    let mut best = best?;
+    if (best.utility.f2, best.strict) >= (before.f2, before_strict) {
+        return None;
+    }
+    if best.strict == 0 && best.utility.f2 == 0 {
+        prune(eval, &mut best, ws, evaluations);
+    }
+    Some(best)
+}
+
+/// Trials of [`prune`] at most.
+const PRUNE_TRIALS: usize = 600;
+
+/// Drop points the splice added while the path stays clean, every checkpoint visited, and
+/// the utility no worse; one pass, last point first, at most [`PRUNE_TRIALS`] trials.
+fn prune(eval: &Evaluator, s: &mut Spliced, ws: &mut Workspace, evaluations: &mut u64) {
+    let mut trial = Vec::with_capacity(s.ctrl.len());
+    let mut i = s.ctrl.len();
+    let mut trials = 0;
+    while i > 0 && trials < PRUNE_TRIALS {
+        i -= 1;
+        if !s.added[i] || s.ctrl.len() <= 3 {
+            continue;
+        }
+        trials += 1;
+        trial.clear();
+        trial.extend_from_slice(&s.ctrl[..i]);
+        trial.extend_from_slice(&s.ctrl[i + 1..]);
+        let (u, strict_count, _) = strict(eval, &trial, ws);
+        *evaluations += 1;
+        if strict_count == 0 && u.f2 == 0 && u.f <= s.utility.f {
+            s.ctrl.remove(i);
+            s.layout.remove(i);
+            s.added.remove(i);
+            s.utility = u;
+        }
+    }
+}
