@@ -451,7 +451,9 @@ impl Ctx<'_> {
             crate::mission::Vehicle::Copter => self.cfg.build.hover_speed,
             _ => self.cfg.build.cruise_speed,
         };
-        let hold = 0.0;
+        // `--hover S` holds S seconds at every checkpoint's photo waypoint (NAV_WAYPOINT param1),
+        // so the split counts it per checkpoint, as the final check of each sortie does.
+        let hold = self.cfg.build.hover;
         let c = sortie::safe_costs(
             self.dem,
             self.local,
