@@ -836,6 +836,16 @@ fn ap_store(
             out.param3 = p.param3.trunc();
             false
         }
+        // MAV_CMD_IMAGE_START_CAPTURE: image_start_capture_Command (AP_Mission.h) keeps
+        // uint8_t instance, float interval_s, uint16_t total_num_images, uint16_t start_seq;
+        // no location (AP_Mission::mavlink_int_to_mission_cmd / mission_cmd_to_mavlink_int).
+        2000 => {
+            out.param1 = p.param1.trunc().clamp(0.0, 255.0);
+            out.param2 = p.param2;
+            out.param3 = u16c(p.param3);
+            out.param4 = u16c(p.param4);
+            false
+        }
         _ => return Err(MAV_MISSION_UNSUPPORTED),
     };
     if location {
