@@ -244,7 +244,7 @@ fn agrees_with_gdal(
         worst_deg < 1e-6,
         "{code}: coordinates differ from gdaltransform by {worst_deg:e} deg"
     );
-    // Round trip lat/lon -> CRS -> lat/lon (5 mm with a +towgs84 shift, see below).
+    // Round trip lat/lon -> CRS -> lat/lon within 1 mm.
     let ProjCrsOf(p) = ProjCrsOf::of(t);
     let mut worst_mm = 0.0f64;
     for _ in 0..200 {
@@ -255,15 +255,8 @@ fn agrees_with_gdal(
         let d = ((la - lat) * 111_320.0).hypot((lo - lon) * 111_320.0 * lat.to_radians().cos());
         worst_mm = worst_mm.max(d * 1e3);
     }
-    // proj4rs's geocentric inverse (for a non-zero +towgs84 shift) stops iterating at a few
-    // millimetres (7 mm measured for the 3-parameter shift below): 10 mm then, else 1 mm.
-    let shifted = p.definition.split_whitespace().any(|w| {
-        w.starts_with("+towgs84=")
-            && w.trim_start_matches("+towgs84=")
-                .split(',')
-                .any(|v| v.parse::<f64>() != Ok(0.0))
-    });
-    let limit_mm = if shifted { 10.0 } else { 1.0 };
+    // 1 mm for every CRS, +towgs84 shifts included (done exactly by ProjCrs).
+    let limit_mm = 1.0;
     assert!(
         worst_mm < limit_mm,
         "{code}: round trip off by {worst_mm} mm (limit {limit_mm} mm)"
@@ -430,16 +423,8 @@ fn proj_round_trip_within_a_millimetre() {
             let d = ((la - lat) * 111_320.0).hypot((lo - lon) * 111_320.0 * lat.to_radians().cos());
             worst = worst.max(d);
         }
-        // proj4rs applies a +towgs84 Helmert shift through geocentric coordinates and back,
-        // whose iteration stops at about a millimetre: CRSs with a non-zero shift get 5 mm,
-        // all others 1 mm.
-        let shifted = p.definition.split_whitespace().any(|w| {
-            w.starts_with("+towgs84=")
-                && w.trim_start_matches("+towgs84=")
-                    .split(',')
-                    .any(|v| v.parse::<f64>() != Ok(0.0))
-        });
-        let limit = if shifted { 5e-3 } else { 1e-3 };
+        // 1 mm for every code, those with a +towgs84 shift included.
+        let limit = 1e-3;
         report.push(format!(
             "EPSG:{code} {:.3} mm (limit {} mm)",
             worst * 1e3,
