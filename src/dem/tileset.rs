@@ -1369,6 +1369,29 @@ fn clip(a: [f64; 2], b: [f64; 2], hull: [f64; 2]) -> Option<(f64, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The Helmert's inverse is exact, and the exact path agrees with proj4rs's own shift
+    /// (same convention and parameters) to its millimetres, for a 3- and a 7-parameter shift.
+    #[test]
+    fn exact_shift_matches_proj4rs_convention() {
+        let h = Helmert::parse("446.448,-125.157,542.060,0.1502,0.2470,0.8421,-20.4894").unwrap();
+        let x = crate::geodesy::Ellipsoid::WGS84.to_ecef(52.5, -1.5, 0.0);
+        let b = h.forward(h.backward(x));
+        assert!((0..3).all(|i| (b[i] - x[i]).abs() < 1e-8), "{b:?} vs {x:?}");
+        assert!(Helmert::parse("0,0,0").is_none() && Helmert::parse("1,2").is_none());
+        for (code, lat, lon) in [(27700u16, 52.5f64, -1.5f64), (2056, 46.5, 7.5)] {
+            let p = ProjCrs::from_epsg(code).unwrap();
+            assert!(p.shift.is_some(), "EPSG:{code} takes the exact path");
+            let theirs = proj4rs::proj::Proj::from_proj_string(&p.definition).unwrap();
+            let mut q = (lon.to_radians(), lat.to_radians(), 0.0);
+            proj4rs::transform::transform(wgs84_proj(), &theirs, &mut q).unwrap();
+            let (x, y) = p.forward(lat, lon);
+            let d = (x - q.0).hypot(y - q.1);
+            assert!(d < 0.01, "EPSG:{code}: {d} m from proj4rs's own shift");
+        }
+        // No shift: proj4rs does everything as before.
+        assert!(ProjCrs::from_epsg(25832).unwrap().shift.is_none());
+    }
     use crate::dem::grid::Samples;
 
     fn utm_tile() -> Tile {
