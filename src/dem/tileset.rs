@@ -154,6 +154,24 @@ impl PartialEq for ProjCrs {
     }
 }
 
+/// The words of a proj string that name its datum: ellipsoid, datum, shift to WGS84 (`+datum=`,
+/// `+ellps=`, `+towgs84=`, `+a=`, `+b=`, `+rf=`, `+nadgrids=`).
+pub(crate) fn datum_words(definition: &str) -> Vec<&str> {
+    const KEYS: [&str; 7] = [
+        "+datum=",
+        "+ellps=",
+        "+towgs84=",
+        "+a=",
+        "+b=",
+        "+rf=",
+        "+nadgrids=",
+    ];
+    definition
+        .split_whitespace()
+        .filter(|w| KEYS.iter().any(|k| w.starts_with(k)))
+        .collect()
+}
+
 fn wgs84_proj() -> &'static proj4rs::proj::Proj {
     static P: std::sync::OnceLock<proj4rs::proj::Proj> = std::sync::OnceLock::new();
     P.get_or_init(|| {
@@ -416,23 +434,7 @@ impl Crs {
             Crs::Geographic(d) => d.name().to_string(),
             Crs::Utm { datum, .. } => datum.name().to_string(),
             Crs::Proj(p) => {
-                let parts: Vec<&str> = p
-                    .definition
-                    .split_whitespace()
-                    .filter(|w| {
-                        [
-                            "+datum=",
-                            "+ellps=",
-                            "+towgs84=",
-                            "+a=",
-                            "+b=",
-                            "+rf=",
-                            "+nadgrids=",
-                        ]
-                        .iter()
-                        .any(|k| w.starts_with(k))
-                    })
-                    .collect();
+                let parts = datum_words(&p.definition);
                 if p.shift.is_some() {
                     format!("{} (exact Helmert shift to WGS84)", parts.join(" "))
                 } else {

@@ -193,16 +193,7 @@ fn colony(d: &[f64], n: usize, s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
                 best = tour.clone();
             }
         }
-        // eq. 12: evaporation, then eq. 13: every ant deposits 1/L_k on its edges.
-        tau.iter_mut().for_each(|t| *t *= 1.0 - s.rho);
-        for (tour, &l) in tours.iter().zip(&lens) {
-            let dep = 1.0 / l;
-            for i in 0..n {
-                let (a, b) = (tour[i], tour[(i + 1) % n]);
-                tau[a * n + b] += dep;
-                tau[b * n + a] += dep;
-            }
-        }
+        update_pheromone(&mut tau, n, s.rho, &tours, &lens);
     }
     best
 }
@@ -261,7 +252,29 @@ fn iterated_local_search_d(
     }
 }
 
-fn tour_len_d(d: &[f64], n: usize, t: &[usize]) -> f64 {
+/// Eq. 12: evaporation by `rho`, then eq. 13: every ant deposits 1/L_k on its tour's edges
+/// (symmetric `n x n` pheromone matrix). The full colony and the candidate-list colony of
+/// [`super::tsp`] share it.
+pub(super) fn update_pheromone(
+    tau: &mut [f64],
+    n: usize,
+    rho: f64,
+    tours: &[Vec<usize>],
+    lens: &[f64],
+) {
+    tau.iter_mut().for_each(|t| *t *= 1.0 - rho);
+    for (tour, &l) in tours.iter().zip(lens) {
+        let dep = 1.0 / l;
+        for i in 0..n {
+            let (a, b) = (tour[i], tour[(i + 1) % n]);
+            tau[a * n + b] += dep;
+            tau[b * n + a] += dep;
+        }
+    }
+}
+
+/// Length of the closed tour `t` on the row-major `n x n` matrix `d`.
+pub(super) fn tour_len_d(d: &[f64], n: usize, t: &[usize]) -> f64 {
     (0..t.len())
         .map(|i| d[t[i] * n + t[(i + 1) % t.len()]])
         .sum()

@@ -23,6 +23,8 @@
 use rand::Rng;
 use rand_pcg::Pcg64;
 
+use super::aco::tour_len_d as tour_len;
+
 /// Candidates per checkpoint.
 pub const CANDIDATES: usize = 12;
 /// Ants of the candidate-list colony.
@@ -52,12 +54,6 @@ pub fn candidates(d: &[f64], n: usize, k: usize) -> Vec<Vec<usize>> {
             c
         })
         .collect()
-}
-
-fn tour_len(d: &[f64], n: usize, t: &[usize]) -> f64 {
-    (0..t.len())
-        .map(|i| d[t[i] * n + t[(i + 1) % t.len()]])
-        .sum()
 }
 
 /// The candidate-list Ant System's best tour on the floored matrix `d` (eqs. 12-15 with the
@@ -133,16 +129,7 @@ pub fn colony(
                 best.clone_from(tour);
             }
         }
-        // eq. 12, then eq. 13.
-        tau.iter_mut().for_each(|t| *t *= 1.0 - s.rho);
-        for (tour, &l) in tours.iter().zip(&lens) {
-            let dep = 1.0 / l;
-            for i in 0..n {
-                let (a, b) = (tour[i], tour[(i + 1) % n]);
-                tau[a * n + b] += dep;
-                tau[b * n + a] += dep;
-            }
-        }
+        super::aco::update_pheromone(&mut tau, n, s.rho, &tours, &lens);
     }
     best
 }

@@ -393,23 +393,7 @@ fn gcs_words(code: u16) -> Option<String> {
     if !def.proj4.contains("+proj=longlat") {
         return None;
     }
-    let words: Vec<&str> = def
-        .proj4
-        .split_whitespace()
-        .filter(|w| {
-            [
-                "+datum=",
-                "+ellps=",
-                "+towgs84=",
-                "+a=",
-                "+b=",
-                "+rf=",
-                "+nadgrids=",
-            ]
-            .iter()
-            .any(|k| w.starts_with(k))
-        })
-        .collect();
+    let words = crate::dem::tileset::datum_words(def.proj4);
     (!words.is_empty()).then(|| words.join(" "))
 }
 
