@@ -1392,9 +1392,17 @@ impl Repair<'_, '_> {
         if let Some(a) = anchors.as_ref() {
             a.project(&mut genome);
         }
+        // The keep rule of the splice itself ([`splice::better`]: collided pieces by the
+        // terrain's own rule, then unvisited checkpoints, then f), on the anchored result
+        // against the path before it.
+        let terrain = self.problem.terrain;
+        let (_, before_strict) = splice::strict_count(eval, terrain, &ctrl, &mut self.ws);
+        let mut projected = Vec::new();
+        eval.denormalise(&genome, &mut projected);
+        let (_, after_strict) = splice::strict_count(eval, terrain, &projected, &mut self.ws);
         let u = eval.evaluate(&genome, &mut self.ws);
-        self.evaluations += 1;
-        if u.f2 <= self.out.best_utility.f2 {
+        self.evaluations += 3;
+        if splice::better((after_strict, &u), (before_strict, &self.out.best_utility)) {
             self.repaired += s.ctrl.len().saturating_sub(ctrl.len());
             self.out.best = genome;
             self.out.best_utility = u;

@@ -28,9 +28,17 @@ pub const ROUNDS: usize = 8;
 /// on every flown leg, so a path the splice calls clean is one the build accepts.
 pub const MARGIN_M: f64 = 1.0;
 
-/// Evaluate `ctrl` and count the path pieces whose highest ground (the evaluator's rule) is
-/// above `AL - Sd - MARGIN_M`; also the control-point indices that start those pieces.
-fn strict(eval: &Evaluator, ctrl: &[[f64; 2]], ws: &mut Workspace) -> (Utility, usize, Vec<usize>) {
+/// Evaluate `ctrl` and count the path pieces whose highest ground is above
+/// `AL - Sd - MARGIN_M` by the terrain's own rule ([`Terrain::max_height_on_segment`], the
+/// rule of the final report, the mission build and `terraplan check`; the evaluator's height
+/// cache, which the GA uses, can differ from it by several metres on a geographic DEM); also
+/// the control-point indices that start those pieces.
+fn strict(
+    eval: &Evaluator,
+    terrain: &dyn Terrain,
+    ctrl: &[[f64; 2]],
+    ws: &mut Workspace,
+) -> (Utility, usize, Vec<usize>) {
     let u = eval.evaluate_points(ctrl, ws);
     let limit = eval.ceiling - eval.clearance - MARGIN_M;
     let n = ws.path.len();
@@ -38,7 +46,7 @@ fn strict(eval: &Evaluator, ctrl: &[[f64; 2]], ws: &mut Workspace) -> (Utility, 
     let mut count = 0;
     let mut at = Vec::new();
     for k in 0..n {
-        let h = eval.heights.piece_height(ws.path[k], ws.path[(k + 1) % n]);
+        let h = terrain.max_height_on_segment(ws.path[k], ws.path[(k + 1) % n]);
         if h.is_none_or(|h| h > limit || h.is_nan()) {
             count += 1;
             let j = src.get(ws.piece[k] as usize).copied().unwrap_or(0);
@@ -49,6 +57,70 @@ fn strict(eval: &Evaluator, ctrl: &[[f64; 2]], ws: &mut Workspace) -> (Utility, 
     }
     (u, count, at)
 }
+
+/// The path pieces of `ctrl`'s spline above `AL - Sd - MARGIN_M` by the terrain's own rule
+/// (what [`splice`] minimises), with the evaluator's utility.
+pub fn strict_count(
+    eval: &Evaluator,
+    terrain: &dyn Terrain,
+    ctrl: &[[f64; 2]],
+    ws: &mut Workspace,
+) -> (Utility, usize) {
+    let (u, c, _) = strict(eval, terrain, ctrl, ws);
+    (u, c)
+}
+
+/// The keep rule of the splice (and of [`super::Step::Splice`]): fewer collided pieces first,
+/// then fewer unvisited checkpoints, then the smaller utility `f`.
+pub fn better(a: (usize, &Utility), b: (usize, &Utility)) -> bool {
+    (a.0, a.1.f2) < (b.0, b.1.f2) || ((a.0, a.1.f2) == (b.0, b.1.f2) && a.1.f < b.1.f)
+}
+
+/// Where the splice puts checkpoint `p`'s control point: `p` itself when its ground and the
+/// step into the strict map's free cell it attaches to are clean by the terrain's own rule;
+/// else the nearest point within `0.9 Rc` (on a grid of a quarter map cell) that is, so
+/// that a checkpoint whose own terrain cell holds a post above the limit is passed from a
+/// clean point beside it instead of flown over; `p` when there is none.
+fn seat(map: &SafeMap, terrain: &dyn Terrain, p: [f64; 2], within: f64, limit: f64) -> [f64; 2] {
+    let clean = |a: [f64; 2], b: [f64; 2]| {
+        terrain
+            .max_height_on_segment(a, b)
+            .is_some_and(|h| h <= limit)
+    };
+    let fits = |q: [f64; 2]| {
+        clean(q, q)
+            && map
+                .attach(q)
+                .map(|k| map.centre_of(k))
+                .is_some_and(|c| clean(q, c))
+    };
+    if fits(p) {
+        return p;
+    }
+    let step = 0.25 * map.step();
+    let m = ((within / step).floor() as i64).clamp(0, 40);
+    let mut cands: Vec<(f64, [f64; 2])> = Vec::new();
+    for dj in -m..=m {
+        for di in -m..=m {
+            let q = [p[0] + di as f64 * step, p[1] + dj as f64 * step];
+            let d = (q[0] - p[0]).hypot(q[1] - p[1]);
+            if d <= within && d > 0.0 {
+                cands.push((d, q));
+            }
+        }
+    }
+    cands.sort_by(|a, b| {
+        a.0.total_cmp(&b.0)
+            .then(a.1[1].total_cmp(&b.1[1]))
+            .then(a.1[0].total_cmp(&b.1[0]))
+    });
+    cands
+        .into_iter()
+        .map(|(_, q)| q)
+        .find(|&q| fits(q))
+        .unwrap_or(p)
+}
+
 /// `delta` of the first round, in terrain cells.
 const FIRST_DELTA_CELLS: f64 = 4.0;
 
@@ -123,26 +195,25 @@ pub fn splice(
     evaluations: &mut u64,
 ) -> Option<Spliced> {
     let n = checkpoints.len();
-    let (before, before_strict, _) = strict(eval, ctrl, ws);
+    let (before, before_strict, _) = strict(eval, terrain, ctrl, ws);
     *evaluations += 1;
     if before_strict == 0 {
         return None;
     }
     let legs = legs(tour, n);
     let limit = eval.ceiling - eval.clearance;
-    // Where the splice puts each checkpoint's control point: the checkpoint itself, or, when
-    // the step from it into the strict map's nearest free cell is not safe there (its cell
-    // touches high ground), that cell's centre (within 0.9 Rc).
-    let near = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]) <= 0.9 * eval.radius;
     // The strict map: ground at most AL - Sd - MARGIN_M, obstacles grown by one cell.
     let map = SafeMap::new(terrain, eval.bounds, cell, limit - MARGIN_M, MAX_CELLS).grown();
+    // Where the splice puts each checkpoint's control point ([`seat`]).
     let seat: Vec<[f64; 2]> = (0..n)
         .map(|c| {
-            let p = checkpoints[c];
-            match map.attach(p).map(|k| map.centre_of(k)) {
-                Some(q) if near(p, q) && !map.segment_safe(p, q) => q,
-                _ => p,
-            }
+            seat(
+                &map,
+                terrain,
+                checkpoints[c],
+                0.9 * eval.radius,
+                limit - MARGIN_M,
+            )
         })
         .collect();
     // The design's checkpoints in order, with the free points after each.
@@ -255,12 +326,12 @@ pub fn splice(
                 added_flag.push(true);
             }
         }
-        let (u, strict_count, strict_at) = strict(eval, &new_ctrl, ws);
+        let (u, strict_count, strict_at) = strict(eval, terrain, &new_ctrl, ws);
         *evaluations += 1;
         let spans = level.iter().filter(|&&l| l > 0).count();
         if best
             .as_ref()
-            .is_none_or(|b| (u.f2, strict_count) < (b.utility.f2, b.strict))
+            .is_none_or(|b| better((strict_count, &u), (b.strict, &b.utility)))
         {
             best = Some(Spliced {
                 ctrl: new_ctrl.clone(),
@@ -299,25 +370,34 @@ pub fn splice(
         }
     }
     let mut best = best?;
-    if (best.utility.f2, best.strict) >= (before.f2, before_strict) {
+    if !better((best.strict, &best.utility), (before_strict, &before)) {
         return None;
     }
     if best.strict == 0 && best.utility.f2 == 0 {
-        prune(eval, &mut best, ws, evaluations);
+        prune(eval, terrain, &mut best, n, ws, evaluations);
     }
     Some(best)
 }
 
-/// Trials of [`prune`] at most.
+/// Trials of [`prune`] at most, up to 100 checkpoints (`PRUNE_TRIALS x 100 / n` beyond, as
+/// the other budgets of large sets shrink: each trial is one evaluation of the whole path).
 const PRUNE_TRIALS: usize = 600;
 
 /// Drop points the splice added while the path stays clean, every checkpoint visited, and
 /// the utility no worse; one pass, last point first, at most [`PRUNE_TRIALS`] trials.
-fn prune(eval: &Evaluator, s: &mut Spliced, ws: &mut Workspace, evaluations: &mut u64) {
+fn prune(
+    eval: &Evaluator,
+    terrain: &dyn Terrain,
+    s: &mut Spliced,
+    n: usize,
+    ws: &mut Workspace,
+    evaluations: &mut u64,
+) {
     let mut trial = Vec::with_capacity(s.ctrl.len());
     let mut i = s.ctrl.len();
     let mut trials = 0;
-    while i > 0 && trials < PRUNE_TRIALS {
+    let max_trials = PRUNE_TRIALS * 100 / n.max(100);
+    while i > 0 && trials < max_trials {
         i -= 1;
         if !s.added[i] || s.ctrl.len() <= 3 {
             continue;
@@ -326,7 +406,7 @@ fn prune(eval: &Evaluator, s: &mut Spliced, ws: &mut Workspace, evaluations: &mu
         trial.clear();
         trial.extend_from_slice(&s.ctrl[..i]);
         trial.extend_from_slice(&s.ctrl[i + 1..]);
-        let (u, strict_count, _) = strict(eval, &trial, ws);
+        let (u, strict_count, _) = strict(eval, terrain, &trial, ws);
         *evaluations += 1;
         if strict_count == 0 && u.f2 == 0 && u.f <= s.utility.f {
             s.ctrl.remove(i);
