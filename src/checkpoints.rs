@@ -100,6 +100,32 @@ pub enum CheckpointError {
         /// The clearance, metres.
         clearance: f64,
     },
+    /// The checkpoint's own ground clears, but its DEM cell holds a post above
+    /// `ceiling - clearance` (the conservative cell rule of the planner, the mission build and
+    /// `terraplan check`: a leg over the point is judged by the highest post of every cell it
+    /// crosses), and no point within 0.9 x the camera radius clears by that rule either: no
+    /// safe path can pass it (`plan` exits 4).
+    #[error("{file}: checkpoint {name:?} (#{number}, {lat}, {lon}): its DEM cell holds a post at {post:.1} m AMSL, above {:.1} m (ceiling {ceiling} - clearance {clearance}), and no point within {within:.0} m of it (0.9 x the camera radius) clears that rule: no safe path can pass it", ceiling - clearance)]
+    CellTooHigh {
+        /// The checkpoint file.
+        file: String,
+        /// The checkpoint's name.
+        name: String,
+        /// 1-based position in the file.
+        number: usize,
+        /// Latitude.
+        lat: f64,
+        /// Longitude.
+        lon: f64,
+        /// The highest post of its cell, metres AMSL.
+        post: f64,
+        /// The ceiling, metres AMSL.
+        ceiling: f64,
+        /// The clearance, metres.
+        clearance: f64,
+        /// How far a clean point was looked for (0.9 Rc), metres.
+        within: f64,
+    },
     /// Fewer than three checkpoints.
     #[error("{file}: {count} checkpoint(s); a closed survey path needs at least 3")]
     TooFew {
@@ -114,7 +140,10 @@ impl CheckpointError {
     /// True for a well-formed checkpoint set that cannot be flown at this ceiling and clearance
     /// (exit 4 in `plan`); false for bad input (exit 3).
     pub fn is_infeasible(&self) -> bool {
-        matches!(self, CheckpointError::TooHigh { .. })
+        matches!(
+            self,
+            CheckpointError::TooHigh { .. } | CheckpointError::CellTooHigh { .. }
+        )
     }
 }
 
@@ -350,14 +379,16 @@ pub fn save(path: &Path, cps: &[Checkpoint]) -> Result<(), CheckpointError> {
 
 /// Validate checkpoints for planning over `tiles` at `ceiling` (metres AMSL) with
 /// `clearance` (metres): finite coordinates, inside the DEM, not on a void, terrain at most
-/// `ceiling - clearance`, no duplicates (closer than [`DUPLICATE_M`]), at least 3.
+/// `ceiling - clearance` at the point and by the conservative cell rule (the highest post of
+/// its DEM cell), no duplicates (closer than [`DUPLICATE_M`]), at least 3. This is
+/// [`validate_within`] with a camera radius of 0: the checkpoint itself must be flyable over.
 pub fn validate(
     cps: &[Checkpoint],
     tiles: &TileSet,
     ceiling: f64,
     clearance: f64,
 ) -> Result<(), CheckpointError> {
-    validate_named("checkpoints", cps, tiles, ceiling, clearance)
+    validate_named("checkpoints", cps, tiles, ceiling, clearance, 0.0)
 }
 
 /// [`validate`] with the checkpoint file's name for the messages.
@@ -368,7 +399,79 @@ pub fn validate_file(
     ceiling: f64,
     clearance: f64,
 ) -> Result<(), CheckpointError> {
-    validate_named(&file.display().to_string(), cps, tiles, ceiling, clearance)
+    validate_named(
+        &file.display().to_string(),
+        cps,
+        tiles,
+        ceiling,
+        clearance,
+        0.0,
+    )
+}
+
+/// [`validate_file`] for a camera radius `radius` (metres, `plan --radius`): a checkpoint
+/// whose DEM cell holds a post above `ceiling - clearance` is accepted when some point within
+/// `0.9 x radius` of it (the planner's anchor radius) clears the cell rule, since the path only
+/// has to pass within the radius (the planner then passes it from such a point).
+pub fn validate_file_within(
+    file: &Path,
+    cps: &[Checkpoint],
+    tiles: &TileSet,
+    ceiling: f64,
+    clearance: f64,
+    radius: f64,
+) -> Result<(), CheckpointError> {
+    validate_named(
+        &file.display().to_string(),
+        cps,
+        tiles,
+        ceiling,
+        clearance,
+        radius,
+    )
+}
+
+/// The highest post of the DEM cell holding `(lat, lon)` (the cell rule of the mission check,
+/// [`TileSet::max_along`] over a point); `None` over a void or outside.
+fn cell_post(tiles: &TileSet, lat: f64, lon: f64) -> Option<f64> {
+    tiles
+        .max_along((lat, lon), (lat, lon))
+        .filter(|h| h.is_finite())
+}
+
+/// Whether some point within `within` metres of `(lat, lon)` (on a grid of a quarter DEM cell,
+/// nearest first) has a cell whose highest post is at most `limit`.
+fn clean_point_within(tiles: &TileSet, lat: f64, lon: f64, within: f64, limit: f64) -> bool {
+    if within <= 0.0 {
+        return false;
+    }
+    let cell = tiles
+        .tiles()
+        .first()
+        .map(|t| {
+            let (dx, dy) = t.spacing_m();
+            dx.min(dy)
+        })
+        .filter(|c| c.is_finite() && *c > 0.0)
+        .unwrap_or(within);
+    let step = (0.25 * cell).max(within / 40.0);
+    let m = (within / step).floor() as i64;
+    let frame = LocalFrame::new(lat, lon);
+    let mut cands: Vec<(f64, [f64; 2])> = Vec::new();
+    for dj in -m..=m {
+        for di in -m..=m {
+            let q = [di as f64 * step, dj as f64 * step];
+            let d = q[0].hypot(q[1]);
+            if d <= within && d > 0.0 {
+                cands.push((d, q));
+            }
+        }
+    }
+    cands.sort_by(|a, b| a.0.total_cmp(&b.0));
+    cands.iter().any(|(_, q)| {
+        let (la, lo) = frame.to_geo(*q);
+        cell_post(tiles, la, lo).is_some_and(|h| h <= limit)
+    })
 }
 
 fn validate_named(
@@ -377,6 +480,7 @@ fn validate_named(
     tiles: &TileSet,
     ceiling: f64,
     clearance: f64,
+    radius: f64,
 ) -> Result<(), CheckpointError> {
     let ext = tiles.extent();
     let bad = |i: usize, c: &Checkpoint, reason: String| CheckpointError::Checkpoint {
@@ -428,6 +532,23 @@ fn validate_named(
                 ground: h,
                 ceiling,
                 clearance,
+            });
+        }
+        // The conservative cell rule (issue #13): the highest post of the checkpoint's cell,
+        // or, when that breaks the limit, a clean point within 0.9 Rc (the planner's anchor).
+        let limit = ceiling - clearance;
+        let post = cell_post(tiles, c.lat, c.lon).unwrap_or(f64::INFINITY);
+        if post > limit && !clean_point_within(tiles, c.lat, c.lon, 0.9 * radius, limit) {
+            return Err(CheckpointError::CellTooHigh {
+                file: file.to_string(),
+                name: c.name.clone(),
+                number: i + 1,
+                lat: c.lat,
+                lon: c.lon,
+                post,
+                ceiling,
+                clearance,
+                within: 0.9 * radius,
             });
         }
     }
@@ -521,6 +642,13 @@ pub fn random(tiles: &TileSet, opts: &RandomOptions) -> Result<Vec<Checkpoint>, 
             // when it clears the ceiling by the clearance plus that tolerance, so the planner's
             // own test (`AL - ground >= Sd`, in its local frame) can never refuse it.
             Some(h) if opts.ceiling - h >= opts.clearance + crate::mission::check::TOLERANCE_M => {}
+            _ => continue,
+        }
+        // And by the conservative cell rule (the highest post of its DEM cell), with the
+        // splice's margin to spare, so that a leg can fly over the checkpoint itself.
+        let cell_margin = crate::plan::splice::MARGIN_M.max(crate::mission::check::TOLERANCE_M);
+        match cell_post(tiles, lat, lon) {
+            Some(h) if opts.ceiling - h >= opts.clearance + cell_margin => {}
             _ => continue,
         }
         xy.push(p);

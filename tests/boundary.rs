@@ -219,3 +219,109 @@ fn random_checkpoints_at_the_limit_are_always_planned() {
     let mission = dir.join("out").join("mission.plan");
     assert_eq!(check(dir, &mission, &tile, &cps, SD), 0);
 }
+
+/// `N10E010.hgt` at `LOW` everywhere but one post of 1200 m at latitude 10.5, longitude 10.5
+/// (row 600, column 600): the four cells around it hold a post above `AL - Sd` (1000 m at AL
+/// 1030, Sd 30) although most of their ground, by bilinear interpolation, is far below.
+fn write_spike_tile(dir: &Path) -> PathBuf {
+    let n = 1201usize;
+    let mut bytes = Vec::with_capacity(n * n * 2);
+    for r in 0..n {
+        for c in 0..n {
+            let h: i16 = if r == 600 && c == 600 { 1200 } else { LOW };
+            bytes.extend_from_slice(&h.to_be_bytes());
+        }
+    }
+    let p = dir.join("N10E010.hgt");
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+fn checkpoints_check(dir: &Path, tile: &Path, cps: &Path, radius: Option<&str>) -> (i32, String) {
+    let mut args = vec![
+        "checkpoints",
+        "check",
+        cps.to_str().unwrap(),
+        "--dem",
+        tile.to_str().unwrap(),
+        "--ceiling",
+        "1030",
+        "--clearance",
+        SD,
+    ];
+    if let Some(r) = radius {
+        args.extend(["--radius", r]);
+    }
+    let o = support::run_in(dir, &args);
+    (o.status.code().unwrap_or(-1), support::stderr(&o))
+}
+
+#[test]
+fn a_checkpoint_in_a_cell_with_a_high_post_is_judged_by_the_cell_rule() {
+    // Issue #13.3: the checkpoint sits 0.8 of a cell from the 1200 m post, where the ground is
+    // about 528 m, so the point rule accepted it; the guard's rule (the highest post of every
+    // cell a leg crosses) cannot fly over it. `checkpoints check` without a radius refuses it
+    // (naming it and the post); with the camera radius (and `plan`) it is accepted, since
+    // the path may pass within 0.9 Rc, and `plan` then plans it, passing it from the side:
+    // exit 0 and `check` exit 0. A checkpoint accepted by `checkpoints check` never gives exit 4.
+    let tmp = support::tempdir();
+    let dir = tmp.path();
+    let tile = write_spike_tile(dir);
+    let d = 0.8 / 1200.0;
+    let mut s = String::from("lat,lon,name\n");
+    s.push_str(&format!("{},{},spiky\n", 10.5 - d, 10.5 + d));
+    for (k, (lat, lon)) in [(10.49, 10.49), (10.49, 10.51), (10.51, 10.5)]
+        .iter()
+        .enumerate()
+    {
+        s.push_str(&format!("{lat},{lon},cp{}\n", k + 1));
+    }
+    let cps = dir.join("cps.csv");
+    std::fs::write(&cps, s).unwrap();
+    let (code, err) = checkpoints_check(dir, &tile, &cps, None);
+    assert_eq!(code, 3, "{err}");
+    assert!(
+        err.contains("\"spiky\"") && err.contains("post at 1200.0 m"),
+        "{err}"
+    );
+    let (code, err) = checkpoints_check(dir, &tile, &cps, Some(RC));
+    assert_eq!(code, 0, "{err}");
+    let o = plan(dir, &tile, &cps, "1030", "out");
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}{}",
+        support::stdout(&o),
+        support::stderr(&o)
+    );
+    let mission = dir.join("out").join("mission.plan");
+    assert_eq!(check(dir, &mission, &tile, &cps, SD), 0);
+    // The generator keeps to the cell rule: random checkpoints around the post are all
+    // accepted without a radius.
+    let o = support::run_in(
+        dir,
+        &[
+            "checkpoints",
+            "random",
+            "--dem",
+            tile.to_str().unwrap(),
+            "--count",
+            "40",
+            "--ceiling",
+            "1030",
+            "--clearance",
+            SD,
+            "--seed",
+            "2",
+            "--margin",
+            "54500",
+            "--min-separation",
+            "20",
+            "--out",
+            "random.csv",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", support::stderr(&o));
+    let (code, err) = checkpoints_check(dir, &tile, &dir.join("random.csv"), None);
+    assert_eq!(code, 0, "{err}");
+}

@@ -17,4 +17,5 @@ mod mission_check;
 mod mission_files;
 mod mission_values;
 mod planner;
+mod planner_scale;
 mod sorties;

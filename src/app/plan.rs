@@ -145,16 +145,22 @@ pub fn load_checkpoints(
     let cps = checkpoints::load(path)
         .with_context(|| format!("reading checkpoints {}", path.display()))
         .exit(Exit::BadInput)?;
-    checkpoints::validate_file(path, &cps, tiles, settings.ceiling, settings.clearance).map_err(
-        |e| {
-            let exit = if e.is_infeasible() {
-                Exit::Infeasible
-            } else {
-                Exit::BadInput
-            };
-            AppError::new(exit, e)
-        },
-    )?;
+    checkpoints::validate_file_within(
+        path,
+        &cps,
+        tiles,
+        settings.ceiling,
+        settings.clearance,
+        settings.radius,
+    )
+    .map_err(|e| {
+        let exit = if e.is_infeasible() {
+            Exit::Infeasible
+        } else {
+            Exit::BadInput
+        };
+        AppError::new(exit, e)
+    })?;
     Ok(cps)
 }
 

@@ -38,6 +38,11 @@ pub struct CheckArgs {
     /// Clearance SD, metres.
     #[arg(long, default_value_t = 50.0)]
     pub clearance: f64,
+    /// Camera radius Rc, metres (as `plan --radius`): a checkpoint whose DEM cell holds a post
+    /// above AL - SD is accepted when a point within 0.9 Rc clears that cell rule. Without it
+    /// the checkpoint's own cell must clear.
+    #[arg(long)]
+    pub radius: Option<f64>,
 }
 
 /// `checkpoints random`
@@ -82,7 +87,10 @@ fn check(a: CheckArgs) -> CmdResult {
     limits::CLEARANCE.check(a.clearance)?;
     let list = cps::load(&a.file).exit(Exit::BadInput)?;
     let tiles = TileSet::open_path(&a.dem).exit(Exit::BadInput)?;
-    cps::validate_file(&a.file, &list, &tiles, a.ceiling, a.clearance).exit(Exit::BadInput)?;
+    limits::CHECK_RADIUS.check_opt(a.radius)?;
+    let radius = a.radius.unwrap_or(0.0);
+    cps::validate_file_within(&a.file, &list, &tiles, a.ceiling, a.clearance, radius)
+        .exit(Exit::BadInput)?;
     println!(
         "{}: {} checkpoints valid over {} (terrain <= {} m AMSL)",
         a.file.display(),

@@ -416,3 +416,130 @@ fn prune(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::{ga, safe_tour, AcoSettings, Settings};
+    use crate::terrain::Rect;
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64;
+
+    /// A wall at x in [20, 21) across the whole box but for a gap at y in [4, 7).
+    struct Wall;
+    impl Terrain for Wall {
+        fn bounds(&self) -> Rect {
+            Rect {
+                x_min: 0.0,
+                y_min: 0.0,
+                x_max: 40.0,
+                y_max: 30.0,
+            }
+        }
+        fn height(&self, x: f64, y: f64) -> Option<f64> {
+            if !self.bounds().contains(x, y) {
+                return None;
+            }
+            let wall = (20.0..21.0).contains(&x) && !(4.0..7.0).contains(&y);
+            Some(if wall { 100.0 } else { 0.0 })
+        }
+        fn cell_size(&self) -> f64 {
+            0.5
+        }
+        fn height_range(&self) -> (f64, f64) {
+            (0.0, 100.0)
+        }
+    }
+
+    #[test]
+    fn the_splice_never_keeps_more_collided_pieces_than_it_started_with() {
+        let mut rng = Pcg64::seed_from_u64(7);
+        let mut pts = Vec::new();
+        for _ in 0..8 {
+            pts.push([rng.random_range(2.0..17.0), rng.random_range(12.0..28.0)]);
+            pts.push([rng.random_range(24.0..38.0), rng.random_range(12.0..28.0)]);
+        }
+        let settings = Settings::default()
+            .with_ceiling(60.0)
+            .with_clearance(5.0)
+            .with_radius(1.0);
+        let eval = ga::make_evaluator(&Wall, &pts, &settings, true);
+        let tour = safe_tour::safe_tour(
+            &Wall,
+            &pts,
+            Wall.bounds(),
+            55.0,
+            &AcoSettings::default(),
+            &mut rng,
+        )
+        .expect("a safe tour");
+        let mut ws = Workspace::default();
+        let mut cleared = 0;
+        for trial in 0..6 {
+            // The checkpoints in the tour's order, straight across the wall, with noise
+            // growing with the trial (and, from trial 3, a free point in the wall).
+            let amp = 0.2 * trial as f64;
+            let mut ctrl = Vec::new();
+            let mut layout = Vec::new();
+            for &i in &tour.order {
+                let c = pts[i];
+                ctrl.push([
+                    c[0] + amp * rng.random_range(-1.0..1.0),
+                    c[1] + amp * rng.random_range(-1.0..1.0),
+                ]);
+                layout.push(Some(i));
+                if trial >= 3 && layout.len() == 4 {
+                    ctrl.push([20.5, 20.0]);
+                    layout.push(None);
+                }
+            }
+            let (before_u, before) = strict_count(&eval, &Wall, &ctrl, &mut ws);
+            assert!(before > 0, "the straight path crosses the wall");
+            let mut evaluations = 0;
+            let out = splice(
+                &eval,
+                &Wall,
+                &tour,
+                &pts,
+                &ctrl,
+                &layout,
+                0.5,
+                &mut ws,
+                &mut evaluations,
+            );
+            if let Some(s) = out {
+                let (u, after) = strict_count(&eval, &Wall, &s.ctrl, &mut ws);
+                assert_eq!(
+                    after, s.strict,
+                    "trial {trial}: the reported count is the count"
+                );
+                assert!(
+                    better((after, &u), (before, &before_u)),
+                    "trial {trial}: kept {after} collided / {} unvisited against {before} / {}",
+                    u.f2,
+                    before_u.f2
+                );
+                assert!(after <= before, "trial {trial}: {after} > {before}");
+                cleared += usize::from(after == 0 && u.f2 == 0);
+            }
+        }
+        assert!(
+            cleared > 0,
+            "the splice clears the wall crossings at least once"
+        );
+    }
+
+    #[test]
+    fn the_keep_rule_orders_by_collided_then_unvisited_then_f() {
+        let u = |f2: usize, f: f64| Utility {
+            f,
+            f2,
+            ..Utility::default()
+        };
+        assert!(better((1, &u(5, 9.0)), (2, &u(0, 1.0))));
+        assert!(!better((2, &u(0, 1.0)), (1, &u(5, 9.0))));
+        assert!(better((1, &u(0, 9.0)), (1, &u(1, 1.0))));
+        assert!(better((1, &u(1, 1.0)), (1, &u(1, 2.0))));
+        assert!(!better((1, &u(1, 2.0)), (1, &u(1, 2.0))));
+    }
+}
