@@ -534,23 +534,6 @@ fn validate_named(
                 clearance,
             });
         }
-        // The conservative cell rule (issue #13): the highest post of the checkpoint's cell,
-        // or, when that breaks the limit, a clean point within 0.9 Rc (the planner's anchor).
-        let limit = ceiling - clearance;
-        let post = cell_post(tiles, c.lat, c.lon).unwrap_or(f64::INFINITY);
-        if post > limit && !clean_point_within(tiles, c.lat, c.lon, 0.9 * radius, limit) {
-            return Err(CheckpointError::CellTooHigh {
-                file: file.to_string(),
-                name: c.name.clone(),
-                number: i + 1,
-                lat: c.lat,
-                lon: c.lon,
-                post,
-                ceiling,
-                clearance,
-                within: 0.9 * radius,
-            });
-        }
     }
     if let Some(first) = cps.first() {
         let frame = LocalFrame::new(first.lat, first.lon);
@@ -574,6 +557,26 @@ fn validate_named(
             file: file.to_string(),
             count: cps.len(),
         });
+    }
+    // The conservative cell rule (issue #13), after the checks of bad input (exit 3 comes
+    // before the infeasible exit 4): the highest post of the checkpoint's cell, or, when that
+    // breaks the limit, a clean point within 0.9 Rc (the planner's anchor).
+    let limit = ceiling - clearance;
+    for (i, c) in cps.iter().enumerate() {
+        let post = cell_post(tiles, c.lat, c.lon).unwrap_or(f64::INFINITY);
+        if post > limit && !clean_point_within(tiles, c.lat, c.lon, 0.9 * radius, limit) {
+            return Err(CheckpointError::CellTooHigh {
+                file: file.to_string(),
+                name: c.name.clone(),
+                number: i + 1,
+                lat: c.lat,
+                lon: c.lon,
+                post,
+                ceiling,
+                clearance,
+                within: 0.9 * radius,
+            });
+        }
     }
     Ok(())
 }
