@@ -24,6 +24,7 @@ fn snapshot(d: &Path) -> BTreeMap<String, Vec<u8>> {
             let mut j: serde_json::Value =
                 serde_json::from_slice(&bytes).expect("plan.json parses");
             j.as_object_mut().unwrap().remove("elapsed_s");
+            j.as_object_mut().unwrap().remove("step_seconds");
             bytes = serde_json::to_vec(&j).unwrap();
         }
         m.insert(name, bytes);

@@ -1443,6 +1443,8 @@ fn bare_plan_on_the_bundled_tile_writes_a_consistent_plan() {
     let mut j1 = j.clone();
     j1["elapsed_s"] = serde_json::Value::Null;
     j2["elapsed_s"] = serde_json::Value::Null;
+    j1["step_seconds"] = serde_json::Value::Null;
+    j2["step_seconds"] = serde_json::Value::Null;
     assert_eq!(j1, j2);
 }
 

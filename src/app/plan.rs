@@ -903,6 +903,7 @@ fn plan_json(
         "evaluations": r.evaluations,
         "local_search_evaluations": r.local_search_evaluations,
         "steps": r.steps,
+        "step_seconds": r.step_seconds,
         "start": stage_json(&r.start),
         "evolved": stage_json(&r.evolved),
         "final": stage_json(&r.utility),

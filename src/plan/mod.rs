@@ -796,6 +796,10 @@ pub struct PlanResult {
     /// The pipeline steps that ran, in order ([`Settings::steps`]).
     #[serde(default)]
     pub steps: Vec<Step>,
+    /// Wall seconds of each step of [`PlanResult::steps`] (same order; plan.json's
+    /// `step_seconds`). Not serialised with the result (it differs between runs of one seed).
+    #[serde(skip)]
+    pub step_seconds: Vec<f64>,
     /// The GA's start: the best individual of the initial population (generation 0), evaluated
     /// on the terrain itself as [`PlanResult::utility`] is.
     #[serde(default)]
@@ -1085,7 +1089,9 @@ fn run_prepared(
 ) -> Result<PlanResult, PlanError> {
     let scaled = scaled_for(settings, problem.checkpoints.len());
     let settings = &scaled;
+    let clock = std::time::Instant::now();
     let init = init::initial_population(problem, settings, eval, method, seed);
+    let initialise_s = clock.elapsed().as_secs_f64();
     let mut rng = substream(seed, stream::GA);
     // Beyond the paper, when f4 counts points (not pieces): a path that is clean on the
     // terrain itself at half a cell (the check the finished path gets) is replaced, in the GA
@@ -1111,6 +1117,7 @@ fn run_prepared(
         observer,
         &mut |g| fine.clean(eval, g),
     );
+    let evolve_s = clock.elapsed().as_secs_f64() - initialise_s;
     let evolved_genome = out.best.clone();
     let local_search = settings.improvements().map_or(0, |i| i.local_search);
     let mut run = Repair {
@@ -1128,7 +1135,9 @@ fn run_prepared(
         repaired: 0,
     };
     let mut steps = Vec::new();
+    let mut step_seconds = Vec::new();
     for step in settings.steps() {
+        let began = clock.elapsed().as_secs_f64();
         let ran = match step {
             // Run above: the GA needs the initial population's anchors, and `fine` borrows.
             Step::Initialise | Step::Evolve | Step::Report => true,
@@ -1141,8 +1150,16 @@ fn run_prepared(
         };
         if ran {
             steps.push(step);
+            step_seconds.push(match step {
+                Step::Initialise => initialise_s,
+                Step::Evolve => evolve_s,
+                // Measured below.
+                Step::Report => 0.0,
+                _ => clock.elapsed().as_secs_f64() - began,
+            });
         }
     }
+    let report_began = clock.elapsed().as_secs_f64();
     let Repair {
         mut out,
         evaluations: local_search_evaluations,
@@ -1169,6 +1186,9 @@ fn run_prepared(
                 .map(|h| settings.ceiling - h)
         })
         .try_fold(f64::INFINITY, |m, c| c.map(|c| m.min(c)));
+    if let Some(i) = steps.iter().position(|&s| s == Step::Report) {
+        step_seconds[i] = clock.elapsed().as_secs_f64() - report_began;
+    }
     Ok(PlanResult {
         method,
         seed,
@@ -1186,6 +1206,7 @@ fn run_prepared(
         generations: out.generations,
         history: out.history,
         steps,
+        step_seconds,
         start,
         evolved,
     })
