@@ -26,6 +26,7 @@ use terraplan::link::{self, TransferOptions};
 use terraplan::mission::{cmd, frame, Mission, MissionItem};
 
 #[path = "../tests/link_lossy.rs"]
+#[allow(dead_code)]
 mod lossy;
 
 const N: usize = 200;
@@ -91,14 +92,27 @@ impl Drop for Peer {
 }
 
 fn start_peer(py: &PathBuf) -> Peer {
+    start_peer_logged(py, None)
+}
+
+/// [`start_peer`], with MAVSDK's mission-transfer debugging on and its log in `log` if given.
+fn start_peer_logged(py: &PathBuf, log: Option<&std::path::Path>) -> Peer {
     let tmp = tempfile::tempdir().expect("peer temp dir");
+    let stderr = match log {
+        Some(p) => Stdio::from(std::fs::File::create(p).expect("peer log file")),
+        None => Stdio::null(),
+    };
     let mut child = Command::new(py)
         .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/peers/mavsdk_autopilot.py"))
         .env("TMPDIR", tmp.path())
+        .env(
+            "MAVSDK_MISSION_TRANSFER_DEBUGGING",
+            if log.is_some() { "1" } else { "0" },
+        )
         .args(["--lifetime", "7200"])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(stderr)
         .spawn()
         .expect("start MAVSDK peer");
     let out = child.stdout.take().unwrap();
@@ -437,7 +451,20 @@ mod campaign {
             .split(',')
             .map(|r| r.trim().parse::<u64>().expect("--rates"))
         {
-            let peers: Vec<Rc<Peer>> = (0..workers).map(|_| Rc::new(start_peer(py))).collect();
+            // LOSSY_TRACE_DIR=D: MAVSDK's transfer log per peer (D/peer-R-W.log) and, for every
+            // run that did not verify, the proxy's trace of that run (D/fail-R-K.txt).
+            let trace_dir = std::env::var_os("LOSSY_TRACE_DIR").map(PathBuf::from);
+            if let Some(d) = &trace_dir {
+                std::fs::create_dir_all(d).expect("LOSSY_TRACE_DIR");
+            }
+            let peers: Vec<Rc<Peer>> = (0..workers)
+                .map(|w| {
+                    let log = trace_dir
+                        .as_ref()
+                        .map(|d| d.join(format!("peer-{rate}-{w}.log")));
+                    Rc::new(start_peer_logged(py, log.as_deref()))
+                })
+                .collect();
             let t0 = Instant::now();
             let local = tokio::task::LocalSet::new();
             let results = local.block_on(&rt, async {
@@ -452,11 +479,39 @@ mod campaign {
                     let pseed = seed
                         .wrapping_mul(1_000_003)
                         .wrapping_add(rate * 1000 + w as u64);
+                    let trace_dir = trace_dir.clone();
                     tasks.push(tokio::task::spawn_local(async move {
-                        let port = lossy::lossy_proxy(peer.port, pseed, imp).await;
+                        let trace = trace_dir.as_ref().map(|_| lossy::Trace::default());
+                        let port = lossy::lossy_proxy_traced(
+                            peer.port,
+                            pseed,
+                            imp,
+                            Default::default(),
+                            trace.clone(),
+                        )
+                        .await;
                         let mut out = Vec::new();
                         for k in (w..uploads).step_by(workers) {
+                            if let Some(t) = &trace {
+                                t.lock().unwrap().clear();
+                            }
+                            let start = std::time::SystemTime::now();
                             let (o, dt) = once(port, &peer, k, items, t).await;
+                            if let (Some(d), Some(tr)) = (&trace_dir, &trace) {
+                                if !matches!(o, Outcome::Verified) {
+                                    let mut text = format!(
+                                        "upload {k} worker {w} started {:?} (unix), {dt:.2} s: {o:?}\n",
+                                        start
+                                            .duration_since(std::time::UNIX_EPOCH)
+                                            .unwrap_or_default()
+                                    );
+                                    for l in tr.lock().unwrap().iter() {
+                                        text += l;
+                                        text.push('\n');
+                                    }
+                                    let _ = std::fs::write(d.join(format!("fail-{rate}-{k}.txt")), text);
+                                }
+                            }
                             out.push((k, o, dt));
                         }
                         out

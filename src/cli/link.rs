@@ -37,9 +37,13 @@ pub struct LinkArgs {
     /// Retries per protocol step before giving up.
     #[arg(long, value_name = "N", default_value_t = 5)]
     pub link_retries: u32,
-    /// Whole-transfer restarts when the vehicle gives up mid-way.
-    #[arg(long, value_name = "N", default_value_t = 2)]
+    /// Restarts when the vehicle gives up mid-way: upload restarts in place (MISSION_COUNT
+    /// re-sent), whole-upload restarts, read-back restarts; each kind at most N times.
+    #[arg(long, value_name = "N", default_value_t = link::DEFAULT_RESTARTS)]
     pub link_restarts: u32,
+    /// No restart begins after this many seconds per list (plus 0.5 s per item).
+    #[arg(long, value_name = "S", default_value_t = 120.0)]
+    pub link_patience: f64,
 }
 
 impl Default for LinkArgs {
@@ -53,7 +57,8 @@ impl Default for LinkArgs {
             link_timeout_ms: 1500,
             item_timeout_ms: 250,
             link_retries: 5,
-            link_restarts: 2,
+            link_restarts: link::DEFAULT_RESTARTS,
+            link_patience: 120.0,
         }
     }
 }
@@ -64,6 +69,9 @@ impl LinkArgs {
             timeout: Duration::from_millis(self.link_timeout_ms),
             item_timeout: Duration::from_millis(self.item_timeout_ms),
             retries: self.link_retries,
+            recounts: self.link_restarts,
+            patience: Duration::try_from_secs_f64(self.link_patience)
+                .unwrap_or(crate::link::proto::DEFAULT_PATIENCE),
             ..Config::default()
         }
     }
@@ -76,6 +84,13 @@ impl LinkArgs {
         if !(h.is_finite() && h > 0.0 && h <= MAX_HEARTBEAT_TIMEOUT_S) {
             return usage(format!(
                 "--heartbeat-timeout {h}: must be a number of seconds above 0 and at most \
+                 {MAX_HEARTBEAT_TIMEOUT_S}"
+            ));
+        }
+        let p = self.link_patience;
+        if !(p.is_finite() && p >= 0.0 && p <= MAX_HEARTBEAT_TIMEOUT_S) {
+            return usage(format!(
+                "--link-patience {p}: must be a number of seconds from 0 to \
                  {MAX_HEARTBEAT_TIMEOUT_S}"
             ));
         }

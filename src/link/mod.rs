@@ -163,7 +163,8 @@ impl LinkError {
 /// Retry policy around the protocol machines.
 #[derive(Debug, Clone, Copy)]
 pub struct TransferOptions {
-    /// Whole-transfer restarts after the vehicle gave up mid-way (bounded).
+    /// Whole-transfer restarts after the vehicle gave up mid-way, per list and per read-back;
+    /// also bounded by [`proto::Config::patience_for`]: none begins after it.
     pub restarts: u32,
     /// Retries of an upload refused with `MAV_MISSION_NO_SPACE` before any item was requested
     /// (ArduPilot refuses for ~2 s after boot).
@@ -175,12 +176,15 @@ pub struct TransferOptions {
 impl Default for TransferOptions {
     fn default() -> Self {
         TransferOptions {
-            restarts: 2,
+            restarts: DEFAULT_RESTARTS,
             no_space_retries: 3,
             no_space_backoff: Duration::from_millis(500),
         }
     }
 }
+
+/// Default [`TransferOptions::restarts`] (the CLI's `--link-restarts`).
+pub const DEFAULT_RESTARTS: u32 = 10;
 
 /// What an upload achieved.
 #[derive(Debug, Clone)]
@@ -254,6 +258,7 @@ fn sum(a: &mut UploadStats, b: UploadStats) {
     a.counts_sent += b.counts_sent;
     a.timeouts += b.timeouts;
     a.ignored += b.ignored;
+    a.recounts += b.recounts;
 }
 
 fn restartable(e: &TransferError) -> bool {
@@ -348,6 +353,8 @@ pub async fn upload_and_verify(
             wire::mission_to_wire(mission, kind, fw, target).map_err(|e| fail(kind, e, 0))?;
         let mut restarts = 0;
         let mut no_space = 0;
+        // No restart begins after this (a vehicle that keeps abandoning is not retried forever).
+        let give_up = link.now() + cfg.patience_for(items.len());
         loop {
             link.drain();
             let mut up = Upload::new(link.now(), target, kind, items.clone(), cfg);
@@ -389,7 +396,7 @@ pub async fn upload_and_verify(
                     tokio::time::sleep(wait).await;
                     continue;
                 }
-                Err(e) if restartable(&e) && restarts < opts.restarts => {
+                Err(e) if restartable(&e) && restarts < opts.restarts && link.now() < give_up => {
                     restarts += 1;
                     report.restarts += 1;
                     report
@@ -438,9 +445,13 @@ pub async fn upload_and_verify(
             }
             if !acked {
                 // The vehicle gave up before completing: treat as the timeout it was.
-                if restarts < opts.restarts {
+                if restarts < opts.restarts && link.now() < give_up {
                     restarts += 1;
                     report.restarts += 1;
+                    report.warnings.push(format!(
+                        "{} upload restarted: not acknowledged and the read-back differs",
+                        kind.name()
+                    ));
                     continue;
                 }
                 return Err(fail(
@@ -471,6 +482,7 @@ async fn read_back(
     progress: Progress<'_>,
 ) -> Result<Vec<mavlink::dialects::ardupilotmega::MISSION_ITEM_INT_DATA>, LinkError> {
     let mut attempts = 0;
+    let give_up = link.now() + cfg.patience_for(0);
     loop {
         link.drain();
         let target = link.vehicle().address;
@@ -483,7 +495,9 @@ async fn read_back(
         let phase = format!("verify {}", kind.name());
         match link.run(&mut d, &mut |a, t| progress(&phase, a, t)).await? {
             Ok(items) => return Ok(items),
-            Err(e) if restartable(&e) && attempts < opts.restarts => attempts += 1,
+            Err(e) if restartable(&e) && attempts < opts.restarts && link.now() < give_up => {
+                attempts += 1
+            }
             Err(error) => {
                 return Err(LinkError::Transfer {
                     op: Op::Download,

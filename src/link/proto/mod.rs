@@ -51,7 +51,22 @@ pub struct Config {
     pub max_download: u16,
     /// Item requests a download keeps in flight (1 = one at a time; falls back to 1 on loss).
     pub window: u16,
+    /// In-place restarts of an upload (the `MISSION_COUNT` re-sent) after the vehicle's
+    /// requests stopped mid-transfer, i.e. the vehicle abandoned it (MAVSDK gives up after 5
+    /// requests for one item, silently). Also bounded by [`Config::patience`].
+    pub recounts: u32,
+    /// How long a transfer may keep restarting: no restart (in place or whole) and no answer
+    /// to a repeated request begins after `patience` plus [`PATIENCE_PER_ITEM`] per item
+    /// since the transfer began.
+    pub patience: Duration,
 }
+
+/// Default [`Config::recounts`].
+pub const DEFAULT_RECOUNTS: u32 = 10;
+/// Default [`Config::patience`] (plus [`PATIENCE_PER_ITEM`] per item).
+pub const DEFAULT_PATIENCE: Duration = Duration::from_secs(120);
+/// What each item adds to [`Config::patience`].
+pub const PATIENCE_PER_ITEM: Duration = Duration::from_millis(500);
 
 /// Item-level retries are this many times [`Config::retries`] (see [`Config::item_retries`]).
 pub const ITEM_RETRY_FACTOR: u32 = 4;
@@ -66,6 +81,12 @@ impl Config {
     pub fn item_retries(&self) -> u32 {
         self.retries.saturating_mul(ITEM_RETRY_FACTOR)
     }
+
+    /// [`Config::patience`] for a list of `items` items.
+    pub fn patience_for(&self, items: usize) -> Duration {
+        let per = PATIENCE_PER_ITEM.saturating_mul(u32::try_from(items).unwrap_or(u32::MAX));
+        self.patience.saturating_add(per)
+    }
 }
 
 impl Default for Config {
@@ -76,6 +97,8 @@ impl Default for Config {
             retries: MAX_RETRIES,
             max_download: DEFAULT_MAX_DOWNLOAD,
             window: 1,
+            recounts: DEFAULT_RECOUNTS,
+            patience: DEFAULT_PATIENCE,
         }
     }
 }

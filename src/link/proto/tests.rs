@@ -200,13 +200,118 @@ fn upload_count_timeout_reports_count_step() {
 }
 
 #[test]
-fn upload_waits_for_rerequest_on_item_timeout_then_gives_up() {
+fn upload_recounts_when_the_vehicle_goes_silent_then_gives_up() {
+    // MAVSDK abandons an upload silently after 5 requests for one item: silence mid-transfer
+    // re-sends MISSION_COUNT (never an item unprompted), one per timeout, until `retries`
+    // silent timeouts in a row.
     let mut u = Upload::new(
         T0,
         VEHICLE,
         MissionKind::Mission,
         items(3),
         Config::default(),
+    );
+    drain(&mut u);
+    u.handle_message(T0, VEHICLE, &req(0));
+    drain(&mut u);
+    let mut now = T0;
+    let mut sent = Vec::new();
+    let r = loop {
+        now += DEFAULT_TIMEOUT.mul_f64(1.1);
+        u.handle_timeout(now);
+        sent.extend(drain(&mut u));
+        if let Some(r) = u.poll_result() {
+            break r;
+        }
+    };
+    assert_eq!(sent.len(), MAX_RETRIES as usize);
+    assert!(
+        sent.iter()
+            .all(|m| matches!(m, MavMessage::MISSION_COUNT(c) if c.count == 3)),
+        "only counts are re-sent: {sent:?}"
+    );
+    assert_eq!(
+        r,
+        Err(TransferError::Timeout {
+            step: Step::Count,
+            retries: MAX_RETRIES
+        })
+    );
+    assert_eq!(u.stats().recounts, 1);
+}
+
+#[test]
+fn upload_restarted_by_the_vehicle_after_a_recount_completes() {
+    // The vehicle gives up at item 1, we re-send the count, it starts over from 0.
+    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(3), Config::default());
+    drain(&mut u);
+    u.handle_message(ms(10), VEHICLE, &req(0));
+    u.handle_message(ms(20), VEHICLE, &req(1));
+    drain(&mut u);
+    u.handle_timeout(ms(1600));
+    let out = drain(&mut u);
+    assert!(matches!(&out[..], [MavMessage::MISSION_COUNT(_)]), "{out:?}");
+    // Busy PX4: MAV_MISSION_ERROR to the re-sent count is not the end.
+    u.handle_message(ms(1610), VEHICLE, &ack(MavMissionResult::MAV_MISSION_ERROR));
+    assert_eq!(u.poll_result(), None);
+    for (t, s) in [(1620, 0), (1630, 1), (1640, 2)] {
+        u.handle_message(ms(t), VEHICLE, &req(s));
+        let out = drain(&mut u);
+        assert!(
+            matches!(&out[..], [MavMessage::MISSION_ITEM_INT(i)] if i.seq == s),
+            "{out:?}"
+        );
+    }
+    u.handle_message(ms(1650), VEHICLE, &ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+    assert_eq!(u.poll_result(), Some(Ok(())));
+}
+
+#[test]
+fn upload_recount_bounded_by_patience_and_recounts() {
+    for cfg in [
+        Config {
+            recounts: 0,
+            ..Config::default()
+        },
+        Config {
+            patience: Duration::ZERO,
+            ..Config::default()
+        },
+    ] {
+        // 0 items of patience: patience_for(3) is 1.5 s, so start the silence after it.
+        let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(3), cfg);
+        drain(&mut u);
+        u.handle_message(ms(1), VEHICLE, &req(0));
+        u.handle_message(ms(1600), VEHICLE, &req(1));
+        drain(&mut u);
+        let mut now = ms(1600);
+        let r = loop {
+            now += DEFAULT_TIMEOUT.mul_f64(1.1);
+            u.handle_timeout(now);
+            assert!(drain(&mut u).is_empty(), "no recount past the bound");
+            if let Some(r) = u.poll_result() {
+                break r;
+            }
+        };
+        assert!(
+            matches!(r, Err(TransferError::Timeout { step: Step::Item { seq: 1 }, .. })),
+            "{r:?}"
+        );
+        assert_eq!(u.stats().recounts, 0);
+    }
+}
+
+#[test]
+fn upload_waits_for_rerequest_without_recounts_then_gives_up() {
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config {
+            recounts: 0,
+            ..Config::default()
+        },
     );
     drain(&mut u);
     u.handle_message(T0, VEHICLE, &req(0));

@@ -4,14 +4,19 @@
 //! Behaviour (after MAVSDK's `UploadWorkItem` and the spec):
 //! * The count is re-sent on each [`Config::timeout`] until the first request, at most
 //!   [`Config::retries`] times.
-//! * A request for the next new item sends it and resets the retry counter; a request for an
-//!   item already sent is answered again (the item was lost) and counts as a retry, at most
-//!   [`Config::item_retries`] in a row; a request
-//!   beyond the next item, for another mission type, or from another system is ignored.
-//! * While items flow we never send unprompted (a duplicate item makes ArduPilot answer
-//!   `MAV_MISSION_INVALID_SEQUENCE`); the vehicle re-requests on its own timer, so we wait
-//!   [`Config::timeout`] (refreshed by every valid request) and a silent timeout counts as a
-//!   retry. ([`Config::item_timeout`] is the re-request timer of downloads, where we ask.)
+//! * A request for the next new item sends it; a request for an item already sent is answered
+//!   again (the item was lost, or the vehicle restarted the transfer). Requests for one item
+//!   in a row are bounded by [`Config::item_retries`]; a request beyond the next item, for
+//!   another mission type, or from another system is ignored.
+//! * While items flow we never send items unprompted (a duplicate item makes ArduPilot answer
+//!   `MAV_MISSION_INVALID_SEQUENCE`); the vehicle re-requests on its own timer (MAVSDK every
+//!   0.5 s), so we wait [`Config::timeout`], refreshed by every valid request.
+//! * Silence mid-transfer means the vehicle abandoned it (MAVSDK stops after 5 requests for one
+//!   item without a word): the `MISSION_COUNT` is re-sent at once, so the vehicle starts over
+//!   (ArduPilot restarts on a count from the same GCS; a busy PX4 answers `MAV_MISSION_ERROR`,
+//!   which is then ignored). At most [`Config::recounts`] times and only within
+//!   [`Config::patience_for`]; [`Config::retries`] silent timeouts in a row end the upload.
+//!   ([`Config::item_timeout`] is the re-request timer of downloads, where we ask.)
 //! * `MAV_MISSION_INVALID_SEQUENCE` during the transfer is a warning (ArduPilot keeps going);
 //!   any other non-accepted `MISSION_ACK` ends the upload with its own error; an accepted ack
 //!   before the last item was sent is a protocol error.
@@ -27,6 +32,8 @@ use super::{Address, Config, MissionKind, Step, Time, Transfer, TransferError};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum State {
     SendCount,
+    /// The count re-sent after the vehicle went silent mid-transfer.
+    Recount,
     /// NO_SPACE before any request: waiting [`NO_SPACE_GRACE`] for ArduPilot's
     /// "Only N items are supported" STATUSTEXT, which says the mission is simply too long.
     NoSpace,
@@ -40,6 +47,10 @@ enum State {
 /// `send_mission_ack(NO_SPACE)` then `GCS_SEND_TEXT("Only %u items are supported")`). The
 /// NO_SPACE ArduPilot answers just after boot comes without it.
 pub const NO_SPACE_GRACE: std::time::Duration = std::time::Duration::from_millis(400);
+
+/// Silent [`Config::timeout`]s after the last item before the upload ends with
+/// `Timeout { step: Ack }` and the read-back decides (at most [`Config::retries`]).
+pub const WAIT_ACK_RETRIES: u32 = 2;
 
 /// The `N` of ArduPilot's "Only N items are supported".
 pub fn parse_only_n_items(text: &str) -> Option<u16> {
@@ -64,6 +75,8 @@ pub struct UploadStats {
     pub timeouts: usize,
     /// Messages ignored (other systems, stale or out-of-range requests).
     pub ignored: usize,
+    /// In-place restarts (count re-sent after the vehicle abandoned the transfer).
+    pub recounts: usize,
 }
 
 /// The upload state machine for one mission list.
@@ -76,7 +89,15 @@ pub struct Upload {
     state: State,
     /// Number of distinct items sent so far (the next new request is `next`).
     next: usize,
+    /// Count re-sends before the first request (SendCount), or silent timeouts in a row.
     retries: u32,
+    /// The item last requested, and how many requests for it came in a row after the first.
+    last_request: Option<usize>,
+    same_requests: u32,
+    /// In-place restarts made.
+    recounts: u32,
+    /// After this, no restart and no answer to a repeated request ([`Config::patience_for`]).
+    patience_until: Time,
     deadline: Option<Time>,
     outbox: std::collections::VecDeque<MavMessage>,
     result: Option<Result<(), TransferError>>,
@@ -106,6 +127,10 @@ impl Upload {
             state: State::SendCount,
             next: 0,
             retries: 0,
+            last_request: None,
+            same_requests: 0,
+            recounts: 0,
+            patience_until: now + config.patience_for(0),
             deadline: None,
             outbox: Default::default(),
             result: None,
@@ -114,6 +139,7 @@ impl Upload {
             late_error: None,
             vehicle_max: None,
         };
+        u.patience_until = now + config.patience_for(u.items.len());
         if let Some(reason) = u.validate() {
             u.finish(Err(TransferError::InvalidMission { reason }));
         } else {
@@ -181,21 +207,28 @@ impl Upload {
             self.stats.ignored += 1;
             return;
         }
+        // The vehicle is there: silence so far is forgiven.
+        self.retries = 0;
+        if self.last_request == Some(seq) {
+            self.same_requests += 1;
+        } else {
+            self.same_requests = 0;
+        }
+        self.last_request = Some(seq);
         if seq == self.next {
             self.send_item(seq);
             self.next += 1;
-            self.retries = 0;
         } else {
-            // A repeated request: our item (or their earlier request) was lost. The vehicle
-            // is there and retrying on its own timer, so allow item_retries in a row.
-            if self.retries >= self.config.item_retries() {
+            // A repeated request: our item (or their earlier request) was lost, or the vehicle
+            // started over. It is there and retrying on its own timer, so allow item_retries
+            // requests for one item in a row, and none past the patience.
+            if self.same_requests > self.config.item_retries() || now >= self.patience_until {
                 self.finish(Err(TransferError::Timeout {
                     step: Step::Item { seq: seq as u16 },
-                    retries: self.retries,
+                    retries: self.same_requests,
                 }));
                 return;
             }
-            self.retries += 1;
             self.stats.resends += 1;
             self.send_item(seq);
         }
@@ -228,9 +261,12 @@ impl Upload {
             None => {
                 if self.next == self.items.len() {
                     self.finish(Ok(()));
-                } else if self.state == State::SendCount && self.next == 0 && self.retries > 0 {
+                } else if (self.state == State::SendCount && self.next == 0 && self.retries > 0)
+                    || self.state == State::Recount
+                {
                     // An accepted ack right after a re-sent count of a non-empty mission is
-                    // most likely the ack of an earlier transfer: ignore it.
+                    // most likely the ack of an earlier transfer: ignore it (the read-back
+                    // decides in any case).
                     self.stats.ignored += 1;
                 } else {
                     self.finish(Err(TransferError::Protocol {
@@ -264,6 +300,15 @@ impl Upload {
                     self.state = State::NoSpace;
                     self.deadline = Some(now + NO_SPACE_GRACE);
                 }
+            }
+            // A vehicle still busy with the abandoned-looking transfer (PX4: "Mission upload
+            // busy, already receiving seq", MAV_MISSION_ERROR): keep re-sending the count.
+            Some(e @ (TransferError::Error | TransferError::InvalidSequence))
+                if self.state == State::Recount =>
+            {
+                self.warnings.push(format!(
+                    "vehicle answered \"{e}\" to the re-sent MISSION_COUNT (still busy?)"
+                ));
             }
             Some(TransferError::InvalidSequence) if self.state != State::SendCount => {
                 self.warnings.push(format!(
@@ -336,14 +381,21 @@ impl Transfer for Upload {
         }
         let step = match self.state {
             State::NoSpace => Step::Count,
-            State::SendCount => Step::Count,
+            State::SendCount | State::Recount => Step::Count,
             State::SendItems => Step::Item {
                 seq: (self.next - 1) as u16,
             },
             State::WaitAck => Step::Ack,
             State::Done => return,
         };
-        if self.retries >= self.config.retries {
+        // After the last item a silent vehicle either holds the mission (its ack was lost)
+        // or abandoned on the last item; the read-back tells, so do not wait long.
+        let limit = if self.state == State::WaitAck {
+            self.config.retries.min(WAIT_ACK_RETRIES)
+        } else {
+            self.config.retries
+        };
+        if self.retries >= limit {
             self.finish(Err(TransferError::Timeout {
                 step,
                 retries: self.retries,
@@ -352,7 +404,25 @@ impl Transfer for Upload {
         }
         self.retries += 1;
         match self.state {
-            State::SendCount => self.send_count(now),
+            State::SendCount | State::Recount => self.send_count(now),
+            State::SendItems
+                if self.recounts < self.config.recounts && now < self.patience_until =>
+            {
+                // The vehicle's requests stopped mid-transfer: it gave up. Start over.
+                self.recounts += 1;
+                self.stats.recounts += 1;
+                self.warnings.push(format!(
+                    "the vehicle stopped requesting {} items after item {}; MISSION_COUNT \
+                     re-sent (restart {} in place)",
+                    self.kind.name(),
+                    self.next - 1,
+                    self.recounts
+                ));
+                self.state = State::Recount;
+                self.last_request = None;
+                self.same_requests = 0;
+                self.send_count(now);
+            }
             _ => self.deadline = Some(now + self.config.timeout),
         }
     }
