@@ -2420,3 +2420,130 @@ async fn download_stores_ardupilot_only_commands_and_refuses_unset_latitudes() {
     assert!(support::stderr(&out).contains("latitude"));
     assert!(!file.exists(), "nothing written");
 }
+
+/// Issue 14.9: a mission item whose command is outside the compiled dialect (the mavlink crate
+/// refuses the whole message) is downloaded verbatim: pymavlink uploads it to MAVSDK's
+/// MissionRawServer (which stores any number), `terraplan download` fetches it from MAVSDK
+/// over UDP and writes command, frame, params 1-7 into .plan and .waypoints (checked by
+/// serde_json and by pymavlink's own .waypoints loader); `check` skips it with a note.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn download_keeps_a_command_outside_the_dialect_verbatim() {
+    use num_traits::FromPrimitive;
+    const ODD: u16 = 45123;
+    assert!(
+        MavCmd::from_u16(ODD).is_none(),
+        "{ODD} must be outside the dialect for this test"
+    );
+    let Some(peer) = MavsdkPeer::start("download_keeps_unknown_command") else {
+        return;
+    };
+    let py = support::python_or_skip("download_keeps_unknown_command").unwrap();
+    let dir = support::tempdir();
+    let json = dir.path().join("items.json");
+    let item = |command: u16, frame: u8, p: [f64; 4], x: i64, y: i64, z: f64| {
+        serde_json::json!({"frame": frame, "command": command, "param1": p[0], "param2": p[1],
+            "param3": p[2], "param4": p[3], "x": x, "y": y, "z": z, "autocontinue": 1})
+    };
+    let items = serde_json::json!([
+        item(22, 3, [0.0; 4], 402_500_000, -1_056_100_000, 60.0),
+        item(
+            16,
+            3,
+            [0.0, 2.0, 0.0, 0.0],
+            402_510_000,
+            -1_056_110_000,
+            80.0
+        ),
+        item(ODD, 2, [1.5, -2.25, 3.0, 4.0], 17, -5, 6.5),
+        item(
+            16,
+            3,
+            [0.0, 2.0, 0.0, 0.0],
+            402_520_000,
+            -1_056_120_000,
+            90.0
+        ),
+    ]);
+    std::fs::write(&json, items.to_string()).unwrap();
+    let out = run_with_deadline(
+        Command::new(&py)
+            .arg(support::root().join("tests/peers/pymavlink_gcs.py"))
+            .args(["--url", &peer.url(), "upload"])
+            .arg(&json),
+        Duration::from_secs(60),
+    );
+    assert!(
+        out.status.success(),
+        "pymavlink upload: {}",
+        support::stderr(&out)
+    );
+    let held = peer
+        .received(Duration::from_secs(10))
+        .expect("MAVSDK report");
+    assert_eq!(held["items"][2]["command"], ODD, "MAVSDK holds it: {held}");
+
+    let plan = dir.path().join("got.plan");
+    let wpl = dir.path().join("got.waypoints");
+    for f in [&plan, &wpl] {
+        let out = run_cli(vec![
+            "download".into(),
+            "--url".into(),
+            peer.url(),
+            "--out".into(),
+            f.display().to_string(),
+        ])
+        .await;
+        assert!(out.status.success(), "{}", support::stderr(&out));
+    }
+    // .plan: the item as QGC stores it, read with serde_json.
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+    let odd = &v["mission"]["items"][2];
+    assert_eq!(odd["command"], ODD, "{odd}");
+    assert_eq!(odd["frame"], 2, "{odd}");
+    let params: Vec<f64> = odd["params"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_f64().unwrap())
+        .collect();
+    assert_eq!(params, vec![1.5, -2.25, 3.0, 4.0, 17.0, -5.0, 6.5], "{odd}");
+    // .waypoints: pymavlink's loader (seq 0 is the home row).
+    let out = run_with_deadline(
+        Command::new(&py)
+            .arg(support::root().join("tests/peers/pymavlink_wp.py"))
+            .arg(&wpl),
+        Duration::from_secs(60),
+    );
+    assert!(out.status.success(), "{}", support::stdout(&out));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let row = v["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r[2] == ODD)
+        .unwrap_or_else(|| panic!("no row with command {ODD}: {v}"));
+    assert_eq!(row[1], 2);
+    let nums: Vec<f64> = (5..12).map(|i| row[i].as_f64().unwrap()).collect();
+    assert_eq!(nums, vec![1.5, -2.25, 3.0, 4.0, 17.0, -5.0, 6.5], "{row}");
+    // check: the rest is checked, the odd item skipped with a note naming it.
+    for f in [&plan, &wpl] {
+        let out = run_cli(vec![
+            "check".into(),
+            f.display().to_string(),
+            "--dem".into(),
+            support::root()
+                .join("dem/rmnp-dem.tif")
+                .display()
+                .to_string(),
+            "--clearance".into(),
+            "10".into(),
+        ])
+        .await;
+        let all = format!("{}{}", support::stdout(&out), support::stderr(&out));
+        assert!(
+            all.contains(&format!("{ODD}")) && all.contains("not checked"),
+            "{}: {all}",
+            f.display()
+        );
+    }
+}

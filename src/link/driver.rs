@@ -14,6 +14,7 @@ use num_traits::ToPrimitive;
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
+use super::proto::wire::{RawItem, MISSION_ITEM_INT_ID};
 use super::proto::{Address, Config, Time, Transfer, TransferError};
 use super::url::LinkUrl;
 use super::LinkError;
@@ -88,15 +89,37 @@ pub struct LinkStats {
 }
 
 /// What the reader task passes on.
-// Boxing every parsed message to shrink the rare UnknownCommand would cost an allocation per
+// Boxing every parsed message to shrink the rare RawItem would cost an allocation per
 // message for nothing.
 #[allow(clippy::large_enum_variant)]
 enum Incoming {
     /// A parsed message.
     Msg(MavHeader, MavMessage),
-    /// A CRC-valid message that names a MAV_CMD outside the ardupilotmega dialect (the crate
-    /// cannot parse it; in a download it is an item we cannot store).
-    UnknownCommand(u64),
+    /// A CRC-valid `MISSION_ITEM_INT` the typed parser refused (a MAV_CMD or MAV_FRAME outside
+    /// the ardupilotmega dialect), decoded field by field so a download keeps it verbatim.
+    RawItem(Address, RawItem),
+}
+
+/// Parse one raw frame: the typed message, or for a `MISSION_ITEM_INT` the typed parser
+/// refuses, its fields as numbers; `None` for anything else that does not parse.
+fn parse_raw(raw: &mavlink::MAVLinkMessageRaw) -> Option<Incoming> {
+    use mavlink::Message;
+    let header = MavHeader {
+        system_id: raw.system_id(),
+        component_id: raw.component_id(),
+        sequence: raw.sequence(),
+    };
+    match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
+        Ok(m) => Some(Incoming::Msg(header, m)),
+        Err(_) if raw.message_id() == MISSION_ITEM_INT_ID => Some(Incoming::RawItem(
+            Address {
+                system: raw.system_id().min(255) as u8,
+                component: raw.component_id(),
+            },
+            RawItem::decode(raw.payload()),
+        )),
+        Err(_) => None,
+    }
 }
 
 /// An open link to one vehicle.
@@ -222,19 +245,14 @@ impl Link {
             let conn = conn.clone();
             tokio::spawn(async move {
                 loop {
-                    match conn.recv().await {
-                        Ok((h, m)) => {
-                            if tx.send(Incoming::Msg(h, m)).await.is_err() {
-                                break;
-                            }
-                        }
-                        Err(mavlink::error::MessageReadError::Parse(
-                            mavlink::error::ParserError::InvalidEnum {
-                                enum_type: "MavCmd",
-                                value,
-                            },
-                        )) => {
-                            if tx.send(Incoming::UnknownCommand(value)).await.is_err() {
+                    // Raw frames (CRC and signature checked by the crate), parsed here, so a
+                    // mission item naming a command outside the dialect is not lost.
+                    match conn.recv_raw().await {
+                        Ok(raw) => {
+                            let Some(incoming) = parse_raw(&raw) else {
+                                continue;
+                            };
+                            if tx.send(incoming).await.is_err() {
                                 break;
                             }
                         }
@@ -325,7 +343,7 @@ impl Link {
                     })
                 }
                 Ok(Some(Incoming::Msg(h, m))) => (h, m),
-                Ok(Some(Incoming::UnknownCommand(_))) => continue,
+                Ok(Some(Incoming::RawItem(..))) => continue,
             };
             let MavMessage::HEARTBEAT(hb) = msg else {
                 continue;
@@ -420,8 +438,11 @@ impl Link {
             let sleep = tokio::time::sleep_until((self.epoch + deadline).into());
             tokio::select! {
                 m = self.rx.recv() => match m {
-                    Some(Incoming::UnknownCommand(c)) => {
-                        t.handle_unknown_command(self.epoch.elapsed(), c);
+                    Some(Incoming::RawItem(from, item)) => {
+                        if from == self.vehicle.address {
+                            self.stats.received += 1;
+                        }
+                        t.handle_raw_item(self.epoch.elapsed(), from, &item);
                     }
                     Some(Incoming::Msg(h, msg)) => {
                         let from = Address {

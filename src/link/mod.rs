@@ -480,7 +480,7 @@ async fn read_back(
     cfg: proto::Config,
     opts: &TransferOptions,
     progress: Progress<'_>,
-) -> Result<Vec<mavlink::dialects::ardupilotmega::MISSION_ITEM_INT_DATA>, LinkError> {
+) -> Result<Vec<wire::RawItem>, LinkError> {
     let mut attempts = 0;
     let give_up = link.now() + cfg.patience_for(0);
     loop {

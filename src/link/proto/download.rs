@@ -10,13 +10,16 @@
 //! to a late duplicate of the previous upload), any other non-accepted ack ends the download. A count above
 //! [`Config::max_download`] is refused (answered with `MAV_MISSION_NO_SPACE`) before anything is
 //! allocated. Items with an unexpected `seq`, another mission type or from another system are
-//! ignored.
+//! ignored. Items come as [`RawItem`]s, so a command outside the compiled dialect (which the
+//! driver decodes from the raw frame, [`Transfer::handle_raw_item`]) is kept verbatim.
 
 use mavlink::dialects::ardupilotmega::{
-    MavMessage, MavMissionResult, MISSION_ACK_DATA, MISSION_ITEM_INT_DATA,
-    MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
+    MavMessage, MavMissionResult, MISSION_ACK_DATA, MISSION_REQUEST_INT_DATA,
+    MISSION_REQUEST_LIST_DATA,
 };
+use num_traits::ToPrimitive;
 
+use super::wire::{RawItem, ToRaw};
 use super::{Address, Config, MissionKind, Step, Time, Transfer, TransferError};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,7 +38,7 @@ pub struct Download {
     state: State,
     count: u16,
     /// Items by seq (`None` until received); allocated once the count is accepted.
-    items: Vec<Option<MISSION_ITEM_INT_DATA>>,
+    items: Vec<Option<RawItem>>,
     /// Which seqs have been requested since the last timeout.
     requested: Vec<bool>,
     received: usize,
@@ -48,7 +51,7 @@ pub struct Download {
     retries: u32,
     deadline: Option<Time>,
     outbox: std::collections::VecDeque<MavMessage>,
-    result: Option<Result<Vec<MISSION_ITEM_INT_DATA>, TransferError>>,
+    result: Option<Result<Vec<RawItem>, TransferError>>,
     requests_sent: usize,
     ignored_acks: usize,
 }
@@ -141,7 +144,7 @@ impl Download {
             }));
     }
 
-    fn finish(&mut self, r: Result<Vec<MISSION_ITEM_INT_DATA>, TransferError>) {
+    fn finish(&mut self, r: Result<Vec<RawItem>, TransferError>) {
         self.state = State::Done;
         self.deadline = None;
         self.result = Some(r);
@@ -172,7 +175,7 @@ impl Download {
         self.refill(now);
     }
 
-    fn on_item(&mut self, now: Time, item: &MISSION_ITEM_INT_DATA) {
+    fn on_item(&mut self, now: Time, item: &RawItem) {
         let seq = item.seq as usize;
         if self.state != State::Items || seq >= self.items.len() || self.items[seq].is_some() {
             return;
@@ -201,7 +204,7 @@ impl Download {
 }
 
 impl Transfer for Download {
-    type Output = Vec<MISSION_ITEM_INT_DATA>;
+    type Output = Vec<RawItem>;
 
     fn handle_message(&mut self, now: Time, from: Address, msg: &MavMessage) {
         if self.state == State::Done || from != self.target {
@@ -210,7 +213,9 @@ impl Transfer for Download {
         let kind = self.kind.mav();
         match msg {
             MavMessage::MISSION_COUNT(c) if c.mission_type == kind => self.on_count(now, c.count),
-            MavMessage::MISSION_ITEM_INT(i) if i.mission_type == kind => self.on_item(now, i),
+            MavMessage::MISSION_ITEM_INT(i) if i.mission_type == kind => {
+                self.on_item(now, &i.raw())
+            }
             MavMessage::MISSION_ACK(a) if a.mission_type == kind => {
                 match TransferError::from_result(a.mavtype) {
                     // ArduPilot's answer to a late duplicate item of the upload before this
@@ -227,10 +232,14 @@ impl Transfer for Download {
         }
     }
 
-    fn handle_unknown_command(&mut self, _now: Time, command: u64) {
-        if self.state == State::Items {
-            self.finish(Err(TransferError::UnknownCommand { command }));
+    fn handle_raw_item(&mut self, now: Time, from: Address, item: &RawItem) {
+        if self.state == State::Done
+            || from != self.target
+            || Some(item.mission_type) != self.kind.mav().to_u8()
+        {
+            return;
         }
+        self.on_item(now, item);
     }
 
     fn handle_timeout(&mut self, now: Time) {

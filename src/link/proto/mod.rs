@@ -264,12 +264,6 @@ pub enum TransferError {
         /// The ack received.
         ack: Box<TransferError>,
     },
-    /// A downloaded item names a command outside the ardupilotmega dialect.
-    #[error("the vehicle sent a mission item with command {command}, which is not in the MAVLink ardupilotmega dialect (which includes common), so terraplan cannot store it")]
-    UnknownCommand {
-        /// The MAV_CMD number.
-        command: u64,
-    },
     /// The mission cannot be sent as it is (checked before any byte is sent).
     #[error("invalid mission: {reason}")]
     InvalidMission {
@@ -324,9 +318,10 @@ pub trait Transfer {
     type Output;
     /// A message from `from` arrived at `now`. Messages from other systems are ignored.
     fn handle_message(&mut self, now: Time, from: Address, msg: &MavMessage);
-    /// A message arrived that names MAV_CMD `command`, which is outside the dialect (it could
-    /// not be parsed). Ignored unless the transfer expects items (a download).
-    fn handle_unknown_command(&mut self, _now: Time, _command: u64) {}
+    /// A `MISSION_ITEM_INT` from `from` that the typed parser refused (its command or frame is
+    /// outside the compiled dialect), decoded field by field. Ignored unless the transfer
+    /// expects items (a download).
+    fn handle_raw_item(&mut self, _now: Time, _from: Address, _item: &wire::RawItem) {}
     /// The clock reached `now`; acts only if the deadline has passed.
     fn handle_timeout(&mut self, now: Time);
     /// The next message to send to the target, if any.

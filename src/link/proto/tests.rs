@@ -51,6 +51,10 @@ fn drain<T: Transfer>(t: &mut T) -> Vec<MavMessage> {
     std::iter::from_fn(|| t.poll_transmit()).collect()
 }
 
+fn raws(v: &[MISSION_ITEM_INT_DATA]) -> Vec<wire::RawItem> {
+    v.iter().map(wire::ToRaw::raw).collect()
+}
+
 fn req(seq: u16) -> MavMessage {
     MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
         seq,
@@ -243,14 +247,23 @@ fn upload_recounts_when_the_vehicle_goes_silent_then_gives_up() {
 #[test]
 fn upload_restarted_by_the_vehicle_after_a_recount_completes() {
     // The vehicle gives up at item 1, we re-send the count, it starts over from 0.
-    let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(3), Config::default());
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
     drain(&mut u);
     u.handle_message(ms(10), VEHICLE, &req(0));
     u.handle_message(ms(20), VEHICLE, &req(1));
     drain(&mut u);
     u.handle_timeout(ms(1600));
     let out = drain(&mut u);
-    assert!(matches!(&out[..], [MavMessage::MISSION_COUNT(_)]), "{out:?}");
+    assert!(
+        matches!(&out[..], [MavMessage::MISSION_COUNT(_)]),
+        "{out:?}"
+    );
     // Busy PX4: MAV_MISSION_ERROR to the re-sent count is not the end.
     u.handle_message(ms(1610), VEHICLE, &ack(MavMissionResult::MAV_MISSION_ERROR));
     assert_eq!(u.poll_result(), None);
@@ -262,7 +275,11 @@ fn upload_restarted_by_the_vehicle_after_a_recount_completes() {
             "{out:?}"
         );
     }
-    u.handle_message(ms(1650), VEHICLE, &ack(MavMissionResult::MAV_MISSION_ACCEPTED));
+    u.handle_message(
+        ms(1650),
+        VEHICLE,
+        &ack(MavMissionResult::MAV_MISSION_ACCEPTED),
+    );
     assert_eq!(u.poll_result(), Some(Ok(())));
 }
 
@@ -294,7 +311,13 @@ fn upload_recount_bounded_by_patience_and_recounts() {
             }
         };
         assert!(
-            matches!(r, Err(TransferError::Timeout { step: Step::Item { seq: 1 }, .. })),
+            matches!(
+                r,
+                Err(TransferError::Timeout {
+                    step: Step::Item { seq: 1 },
+                    ..
+                })
+            ),
             "{r:?}"
         );
         assert_eq!(u.stats().recounts, 0);
@@ -599,7 +622,7 @@ fn download_requests_each_item_once_and_acks() {
     assert!(
         matches!(out.as_slice(), [MavMessage::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED)
     );
-    assert_eq!(d.poll_result(), Some(Ok(its)));
+    assert_eq!(d.poll_result(), Some(Ok(raws(&its))));
     assert_eq!(d.requests_sent(), 3);
 }
 
@@ -661,7 +684,7 @@ fn download_rerequests_a_lost_item_and_ignores_duplicates_and_strangers() {
     d.handle_message(ms(280), VEHICLE, &item_msg(&its[0]));
     d.handle_message(ms(281), VEHICLE, &item_msg(&its[0])); // duplicate: ignored
     d.handle_message(ms(290), VEHICLE, &item_msg(&its[1]));
-    assert_eq!(d.poll_result(), Some(Ok(its)));
+    assert_eq!(d.poll_result(), Some(Ok(raws(&its))));
 }
 
 #[test]
@@ -1105,7 +1128,7 @@ proptest! {
         let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, Config::default());
         let (r, _) = simulate(&mut d, &mut v, seed, drop, dup);
         match r {
-            Ok(got) => prop_assert_eq!(got, its),
+            Ok(got) => prop_assert_eq!(got, raws(&its)),
             Err(e) => prop_assert!(matches!(e, TransferError::Timeout { .. }), "{:?}", e),
         }
     }
@@ -1275,7 +1298,7 @@ fn download_keeps_a_window_of_requests_and_falls_back_to_one_on_loss() {
         d.handle_message(t + ms(1), VEHICLE, &item_msg(&its[i]));
         drain(&mut d);
     }
-    assert_eq!(d.poll_result(), Some(Ok(its)));
+    assert_eq!(d.poll_result(), Some(Ok(raws(&its))));
 }
 
 #[test]
@@ -1293,7 +1316,7 @@ fn download_ignores_error_acks_of_late_upload_duplicates() {
     for it in &its {
         d.handle_message(ms(3), VEHICLE, &item_msg(it));
     }
-    assert_eq!(d.poll_result(), Some(Ok(its)));
+    assert_eq!(d.poll_result(), Some(Ok(raws(&its))));
     assert_eq!(d.ignored_acks(), 2);
 }
 
@@ -1415,7 +1438,7 @@ proptest! {
                 if let Ok(got) = r {
                     for (i, it) in got.iter().enumerate() {
                         prop_assert_eq!(it.seq as usize, i);
-                        prop_assert!(seen.contains(it), "an item never received");
+                        prop_assert!(seen.iter().any(|s| wire::ToRaw::raw(s) == *it), "an item never received");
                     }
                 }
                 break;
@@ -1425,15 +1448,63 @@ proptest! {
 }
 
 #[test]
-fn download_refuses_an_item_with_a_command_outside_the_dialect() {
+fn download_keeps_an_item_with_a_command_outside_the_dialect_verbatim() {
     let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, Config::default());
     drain(&mut d);
-    d.handle_unknown_command(T0, 50000);
+    let mut odd = wire::RawItem {
+        params: [1.5, -2.0, f32::NAN, 4.25],
+        x: 402_512_345,
+        y: -1_056_123_456,
+        z: 77.5,
+        seq: 1,
+        command: 50000,
+        target_system: 255,
+        target_component: 190,
+        frame: 3,
+        current: 0,
+        autocontinue: 1,
+        mission_type: 0,
+    };
+    d.handle_raw_item(T0, VEHICLE, &odd);
     assert_eq!(d.poll_result(), None, "not while waiting for the count");
-    d.handle_message(ms(1), VEHICLE, &count(3));
-    d.handle_unknown_command(ms(2), 50000);
-    assert_eq!(
-        d.poll_result(),
-        Some(Err(TransferError::UnknownCommand { command: 50000 }))
-    );
+    d.handle_message(ms(1), VEHICLE, &count(2));
+    drain(&mut d);
+    let its = items(2);
+    d.handle_message(ms(2), VEHICLE, &item_msg(&its[0]));
+    // From another system, or of another list: ignored.
+    d.handle_raw_item(ms(3), OTHER, &odd);
+    odd.mission_type = 1;
+    d.handle_raw_item(ms(3), VEHICLE, &odd);
+    assert_eq!(d.poll_result(), None);
+    odd.mission_type = 0;
+    d.handle_raw_item(ms(4), VEHICLE, &odd);
+    let got = d.poll_result().expect("finished").expect("downloaded");
+    assert_eq!(got.len(), 2);
+    assert_eq!(got[1].command, 50000);
+    assert_eq!(got[1].x, 402_512_345);
+    let item = wire::from_wire(&got[1]);
+    assert_eq!(item.command, 50000);
+    assert_eq!(item.frame, 3);
+    assert_eq!(item.params[0], 1.5);
+    assert!(item.params[2].is_nan());
+    assert!((item.lat() - 40.2512345).abs() < 1e-9);
+    assert!((item.lon() + 105.6123456).abs() < 1e-9);
+    assert_eq!(item.alt(), 77.5);
+}
+
+#[test]
+fn raw_item_decode_matches_the_typed_parser() {
+    use mavlink::Message;
+    for it in items(4) {
+        let mut buf = [0u8; 255];
+        let msg = MavMessage::MISSION_ITEM_INT(it.clone());
+        let n = msg.ser(mavlink::MavlinkVersion::V2, &mut buf);
+        // MAVLink 2 trims trailing zeros: decode both the full and the trimmed payload.
+        let mut trimmed = &buf[..n];
+        while let [rest @ .., 0] = trimmed {
+            trimmed = rest;
+        }
+        assert_eq!(wire::RawItem::decode(&buf[..n]), wire::ToRaw::raw(&it));
+        assert_eq!(wire::RawItem::decode(trimmed), wire::ToRaw::raw(&it));
+    }
 }

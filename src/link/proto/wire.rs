@@ -173,18 +173,113 @@ pub fn to_wire(
     })
 }
 
-/// A received `MISSION_ITEM_INT` as a mission item.
-pub fn from_wire(w: &MISSION_ITEM_INT_DATA) -> MissionItem {
-    let f = w.frame.to_u8().unwrap_or(u8::MAX);
-    let s = scale(f);
+/// A received `MISSION_ITEM_INT` with every field as its plain number, so that an item whose
+/// command (or frame) is outside the compiled dialect is kept verbatim: the mavlink crate
+/// refuses to parse such a message at all, so the driver decodes it from the raw frame
+/// ([`RawItem::decode`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawItem {
+    /// param1..param4.
+    pub params: [f32; 4],
+    /// x (latitude × 10⁷ in global frames).
+    pub x: i32,
+    /// y.
+    pub y: i32,
+    /// z.
+    pub z: f32,
+    /// Sequence number.
+    pub seq: u16,
+    /// MAV_CMD number.
+    pub command: u16,
+    /// Target system.
+    pub target_system: u8,
+    /// Target component.
+    pub target_component: u8,
+    /// MAV_FRAME number.
+    pub frame: u8,
+    /// Current flag.
+    pub current: u8,
+    /// Autocontinue flag.
+    pub autocontinue: u8,
+    /// MAV_MISSION_TYPE number.
+    pub mission_type: u8,
+}
+
+/// The MAVLink message id of `MISSION_ITEM_INT`.
+pub const MISSION_ITEM_INT_ID: u32 = 73;
+
+impl RawItem {
+    /// Decode a `MISSION_ITEM_INT` payload (CRC already checked by the reader). MAVLink 2
+    /// trims trailing zero bytes, so missing bytes read as 0; bytes past the 38 of the
+    /// message are ignored.
+    pub fn decode(payload: &[u8]) -> RawItem {
+        let mut b = [0u8; 38];
+        let n = payload.len().min(b.len());
+        b[..n].copy_from_slice(&payload[..n]);
+        let f32at = |i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+        let i32at = |i: usize| i32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+        let u16at = |i: usize| u16::from_le_bytes([b[i], b[i + 1]]);
+        RawItem {
+            params: [f32at(0), f32at(4), f32at(8), f32at(12)],
+            x: i32at(16),
+            y: i32at(20),
+            z: f32at(24),
+            seq: u16at(28),
+            command: u16at(30),
+            target_system: b[32],
+            target_component: b[33],
+            frame: b[34],
+            current: b[35],
+            autocontinue: b[36],
+            mission_type: b[37],
+        }
+    }
+}
+
+/// Anything that reads as a [`RawItem`] (the typed message, or a raw one).
+pub trait ToRaw {
+    /// The item's fields as plain numbers.
+    fn raw(&self) -> RawItem;
+}
+
+impl ToRaw for RawItem {
+    fn raw(&self) -> RawItem {
+        *self
+    }
+}
+
+impl ToRaw for MISSION_ITEM_INT_DATA {
+    fn raw(&self) -> RawItem {
+        RawItem {
+            params: [self.param1, self.param2, self.param3, self.param4],
+            x: self.x,
+            y: self.y,
+            z: self.z,
+            seq: self.seq,
+            command: self.command.to_u16().unwrap_or(u16::MAX),
+            target_system: self.target_system,
+            target_component: self.target_component,
+            frame: self.frame.to_u8().unwrap_or(u8::MAX),
+            current: self.current,
+            autocontinue: self.autocontinue,
+            mission_type: self.mission_type.to_u8().unwrap_or(u8::MAX),
+        }
+    }
+}
+
+/// A received `MISSION_ITEM_INT` as a mission item (command and frame kept as numbers, so a
+/// command outside the dialect survives verbatim).
+pub fn from_wire(w: &impl ToRaw) -> MissionItem {
+    let w = w.raw();
+    let s = scale(w.frame);
     MissionItem {
-        command: w.command.to_u16().unwrap_or(u16::MAX),
-        frame: f,
+        command: w.command,
+        frame: w.frame,
         params: [
-            w.param1 as f64,
-            w.param2 as f64,
-            w.param3 as f64,
-            w.param4 as f64,
+            w.params[0] as f64,
+            w.params[1] as f64,
+            w.params[2] as f64,
+            w.params[3] as f64,
             from_int(w.x, s),
             from_int(w.y, s),
             w.z as f64,
@@ -273,7 +368,7 @@ pub fn wire_into_mission(
     mission: &mut Mission,
     kind: MissionKind,
     firmware: Firmware,
-    items: &[MISSION_ITEM_INT_DATA],
+    items: &[impl ToRaw],
 ) {
     let shift = -jump_shift(firmware, kind);
     let mut items: Vec<MissionItem> = items
