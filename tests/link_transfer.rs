@@ -2525,6 +2525,25 @@ async fn download_keeps_a_command_outside_the_dialect_verbatim() {
     assert_eq!(row[1], 2);
     let nums: Vec<f64> = (5..12).map(|i| row[i].as_f64().unwrap()).collect();
     assert_eq!(nums, vec![1.5, -2.25, 3.0, 4.0, 17.0, -5.0, 6.5], "{row}");
+    // convert keeps it both ways (.plan -> .waypoints -> .plan).
+    let wpl2 = dir.path().join("conv.waypoints");
+    let plan2 = dir.path().join("conv.plan");
+    for (from, to) in [(&plan, &wpl2), (&wpl2, &plan2)] {
+        let out = run_cli(vec![
+            "convert".into(),
+            from.display().to_string(),
+            to.display().to_string(),
+        ])
+        .await;
+        assert!(out.status.success(), "{}", support::stderr(&out));
+    }
+    let back = terraplan::mission::io::read_mission(&plan2).unwrap();
+    assert_eq!(back.items[2].command, ODD);
+    assert_eq!(back.items[2].frame, 2);
+    assert_eq!(
+        back.items[2].params,
+        [1.5, -2.25, 3.0, 4.0, 17.0, -5.0, 6.5]
+    );
     // check: the rest is checked, the odd item skipped with a note naming it.
     for f in [&plan, &wpl] {
         let out = run_cli(vec![

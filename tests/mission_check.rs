@@ -902,11 +902,20 @@ fn check_cli_reads_every_reference_mission() {
 mod agreement {
     use super::*;
     use proptest::prelude::*;
+
+    /// `PROPTEST_CASES` when set (to run longer), else `default` (kept small for CI);
+    /// `ProptestConfig::with_cases` alone would ignore the variable.
+    fn proptest_cases(default: u32) -> u32 {
+        std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(default)
+    }
     use terraplan::mission::build::{self, AltFrame, BuildOptions};
     use terraplan::mission::Firmware;
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(32))]
+        #![proptest_config(ProptestConfig::with_cases(proptest_cases(32)))]
         /// Whatever the build accepts, the independent geographic check accepts too (every
         /// frame, constant altitude or terrain following), and every checkpoint is covered.
         /// (About 29 of 32 cases build; the rest are refused, which this test does not judge.)

@@ -1256,6 +1256,15 @@ mod roundtrip_props {
     use super::*;
     use proptest::prelude::*;
 
+    /// `PROPTEST_CASES` when set (to run longer), else `default` (kept small for CI);
+    /// `ProptestConfig::with_cases` alone would ignore the variable.
+    fn proptest_cases(default: u32) -> u32 {
+        std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(default)
+    }
+
     fn param() -> impl Strategy<Value = f64> {
         prop_oneof![
             4 => -10_000.0f64..10_000.0,
@@ -1315,7 +1324,7 @@ mod roundtrip_props {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(200))]
+        #![proptest_config(ProptestConfig::with_cases(proptest_cases(200)))]
 
         #[test]
         fn plan_write_read_is_exact(m in mission()) {

@@ -314,6 +314,14 @@ pub fn flown_path(
             }
             return finish(pts, notes, saw_spline);
         }
+        if !in_dialect(c) {
+            notes.push(format!(
+                "item {n}: MAV_CMD {c} is not in the MAVLink ardupilotmega dialect (kept \
+                 verbatim from the file or vehicle); skipped: if it moves the vehicle, that \
+                 leg is not checked"
+            ));
+            continue;
+        }
         if !cmd::has_position(c)
             || c == cmd::NAV_FENCE_POLYGON_VERTEX_INCLUSION
             || c == cmd::NAV_RALLY_POINT
@@ -1039,6 +1047,13 @@ pub fn render_text(r: &CheckReport, mission_name: &str) -> String {
         }
     }
     s
+}
+
+/// True when `command` is a MAV_CMD of the MAVLink ardupilotmega dialect (which includes
+/// common); others are kept verbatim in files but cannot be interpreted.
+pub fn in_dialect(command: u16) -> bool {
+    use num_traits::FromPrimitive;
+    mavlink::dialects::ardupilotmega::MavCmd::from_u16(command).is_some()
 }
 
 #[cfg(test)]

@@ -51,6 +51,15 @@ fn drain<T: Transfer>(t: &mut T) -> Vec<MavMessage> {
     std::iter::from_fn(|| t.poll_transmit()).collect()
 }
 
+/// Proptest cases: `PROPTEST_CASES` when set (to run longer), else `default` (kept small for
+/// CI). `ProptestConfig::with_cases` alone would ignore the variable.
+fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
 fn raws(v: &[MISSION_ITEM_INT_DATA]) -> Vec<wire::RawItem> {
     v.iter().map(wire::ToRaw::raw).collect()
 }
@@ -1098,7 +1107,7 @@ fn upload_at_ten_percent_loss_succeeds_with_the_exact_mission() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    #![proptest_config(ProptestConfig::with_cases(cases(48)))]
 
     /// Random drop/duplicate/reorder: the upload ends in bounded steps with Ok (and the vehicle
     /// holds exactly the mission) or with an error; never a hang, a panic or a wrong Ok.
@@ -1365,7 +1374,7 @@ fn arb_message() -> impl Strategy<Value = MavMessage> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(ProptestConfig::with_cases(cases(64)))]
 
     /// Arbitrary message sequences (any order, any senders, any time steps) into the upload:
     /// no panic, a bounded outbox, and Ok only after every item was requested by the vehicle
@@ -1404,6 +1413,7 @@ proptest! {
             u.handle_message(now, from, &m);
             u.handle_timeout(now);
             prop_assert!(drain(&mut u).len() <= 2, "bounded output per event");
+            prop_assert!(u.warnings().len() <= super::upload::MAX_WARNINGS + 1, "bounded warnings");
             if let Some(r) = u.poll_result() {
                 result = Some(r);
                 break;
@@ -1421,15 +1431,25 @@ proptest! {
     fn arbitrary_sequences_never_make_the_download_return_unseen_items(
         window in 1u16..10,
         msgs in proptest::collection::vec((arb_message(), 0u64..400), 0..400),
+        raw_items in proptest::collection::vec((proptest::collection::vec(any::<u8>(), 0..48), any::<bool>()), 0..60),
     ) {
         let cfg = Config { window, max_download: 60, ..Config::default() };
         let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, cfg);
         let mut now = T0;
-        let mut seen: Vec<MISSION_ITEM_INT_DATA> = Vec::new();
-        for (m, dt) in msgs {
+        let mut seen: Vec<wire::RawItem> = Vec::new();
+        for ((m, dt), raw) in msgs.into_iter().zip(raw_items.into_iter().map(Some).chain(std::iter::repeat(None))) {
             now += ms(dt);
             if let MavMessage::MISSION_ITEM_INT(it) = &m {
-                seen.push(it.clone());
+                seen.push(wire::ToRaw::raw(it));
+            }
+            // Items the typed parser refused, decoded from arbitrary bytes.
+            if let Some((bytes, from_vehicle)) = raw {
+                let it = wire::RawItem::decode(&bytes);
+                let from = if from_vehicle { VEHICLE } else { OTHER };
+                if from_vehicle {
+                    seen.push(it);
+                }
+                d.handle_raw_item(now, from, &it);
             }
             d.handle_message(now, VEHICLE, &m);
             d.handle_timeout(now);
@@ -1438,7 +1458,8 @@ proptest! {
                 if let Ok(got) = r {
                     for (i, it) in got.iter().enumerate() {
                         prop_assert_eq!(it.seq as usize, i);
-                        prop_assert!(seen.iter().any(|s| wire::ToRaw::raw(s) == *it), "an item never received");
+                        // Bitwise: NaN params from arbitrary bytes compare unequal otherwise.
+                        prop_assert!(seen.iter().any(|s| format!("{s:?}") == format!("{it:?}")), "an item never received");
                     }
                 }
                 break;
@@ -1506,5 +1527,58 @@ fn raw_item_decode_matches_the_typed_parser() {
         }
         assert_eq!(wire::RawItem::decode(&buf[..n]), wire::ToRaw::raw(&it));
         assert_eq!(wire::RawItem::decode(trimmed), wire::ToRaw::raw(&it));
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(cases(256)))]
+
+    /// Bytes from the wire: the typed parser and the raw item decoder never panic on any
+    /// message id and payload (the driver feeds every CRC-valid frame through both), and a
+    /// parsed MISSION_ITEM_INT decodes to the same fields raw.
+    #[test]
+    fn arbitrary_payloads_never_panic_the_parsers(
+        id in prop_oneof![Just(73u32), Just(44), Just(47), Just(51), Just(0), Just(253), 0u32..300],
+        payload in proptest::collection::vec(any::<u8>(), 0..260),
+    ) {
+        use mavlink::Message;
+        let raw = wire::RawItem::decode(&payload);
+        for v in [mavlink::MavlinkVersion::V1, mavlink::MavlinkVersion::V2] {
+            if let (Ok(MavMessage::MISSION_ITEM_INT(it)), 73) = (MavMessage::parse(v, id, &payload), id) {
+                prop_assert_eq!(format!("{:?}", wire::ToRaw::raw(&it)), format!("{raw:?}"));
+            }
+        }
+    }
+
+    /// Arbitrary sequences into the clear: no panic, bounded output, and Ok only after a
+    /// MAV_MISSION_ACCEPTED from the vehicle for this list.
+    #[test]
+    fn arbitrary_sequences_never_make_the_clear_claim_success_wrongly(
+        msgs in proptest::collection::vec((arb_message(), any::<bool>(), 0u64..2000), 0..200),
+    ) {
+        let mut c = Clear::new(T0, VEHICLE, MissionKind::Mission, Config::default());
+        let mut now = T0;
+        let mut accepted = false;
+        for (m, foreign, dt) in msgs {
+            now += ms(dt);
+            let from = if foreign { OTHER } else { VEHICLE };
+            if let MavMessage::MISSION_ACK(a) = &m {
+                if !foreign
+                    && a.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
+                    && a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED
+                {
+                    accepted = true;
+                }
+            }
+            c.handle_message(now, from, &m);
+            c.handle_timeout(now);
+            prop_assert!(drain(&mut c).len() <= 2, "bounded output per event");
+            if let Some(r) = c.poll_result() {
+                if r.is_ok() {
+                    prop_assert!(accepted, "Ok without an ACCEPTED");
+                }
+                break;
+            }
+        }
     }
 }

@@ -48,6 +48,9 @@ enum State {
 /// NO_SPACE ArduPilot answers just after boot comes without it.
 pub const NO_SPACE_GRACE: std::time::Duration = std::time::Duration::from_millis(400);
 
+/// Warnings an upload keeps (see `Upload::warn`).
+pub const MAX_WARNINGS: usize = 16;
+
 /// Silent [`Config::timeout`]s after the last item before the upload ends with
 /// `Timeout { step: Ack }` and the read-back decides (at most [`Config::retries`]).
 pub const WAIT_ACK_RETRIES: u32 = 2;
@@ -103,6 +106,7 @@ pub struct Upload {
     result: Option<Result<(), TransferError>>,
     stats: UploadStats,
     warnings: Vec<String>,
+    dropped_warnings: usize,
     /// A non-accepted ack (ERROR, INVALID_SEQUENCE) received after the last item was sent.
     late_error: Option<TransferError>,
     /// The largest list the vehicle said it can store (ArduPilot's STATUSTEXT).
@@ -136,6 +140,7 @@ impl Upload {
             result: None,
             stats: UploadStats::default(),
             warnings: Vec::new(),
+            dropped_warnings: 0,
             late_error: None,
             vehicle_max: None,
         };
@@ -174,6 +179,22 @@ impl Upload {
     /// Non-fatal oddities seen (e.g. INVALID_SEQUENCE acks mid-transfer).
     pub fn warnings(&self) -> &[String] {
         &self.warnings
+    }
+
+    /// Record a warning; at most [`MAX_WARNINGS`] are kept (a vehicle spamming error acks
+    /// must not grow memory), then one line says how many more were dropped.
+    fn warn(&mut self, w: String) {
+        if self.warnings.len() < MAX_WARNINGS {
+            self.warnings.push(w);
+        } else {
+            self.dropped_warnings += 1;
+            let more = format!("... and {} more warnings", self.dropped_warnings);
+            if self.warnings.len() == MAX_WARNINGS {
+                self.warnings.push(more);
+            } else if let Some(last) = self.warnings.last_mut() {
+                *last = more;
+            }
+        }
     }
 
     fn send_count(&mut self, now: Time) {
@@ -287,7 +308,7 @@ impl Upload {
             Some(e @ (TransferError::Error | TransferError::InvalidSequence))
                 if self.state == State::WaitAck =>
             {
-                self.warnings.push(format!(
+                self.warn(format!(
                     "vehicle answered \"{e}\" after the last item (a late duplicate?); \
                      the read-back decides"
                 ));
@@ -306,12 +327,12 @@ impl Upload {
             Some(e @ (TransferError::Error | TransferError::InvalidSequence))
                 if self.state == State::Recount =>
             {
-                self.warnings.push(format!(
+                self.warn(format!(
                     "vehicle answered \"{e}\" to the re-sent MISSION_COUNT (still busy?)"
                 ));
             }
             Some(TransferError::InvalidSequence) if self.state != State::SendCount => {
-                self.warnings.push(format!(
+                self.warn(format!(
                     "vehicle answered MAV_MISSION_INVALID_SEQUENCE after item {}",
                     self.next.saturating_sub(1)
                 ));
@@ -411,7 +432,7 @@ impl Transfer for Upload {
                 // The vehicle's requests stopped mid-transfer: it gave up. Start over.
                 self.recounts += 1;
                 self.stats.recounts += 1;
-                self.warnings.push(format!(
+                self.warn(format!(
                     "the vehicle stopped requesting {} items after item {}; MISSION_COUNT \
                      re-sent (restart {} in place)",
                     self.kind.name(),
