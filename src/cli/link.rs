@@ -88,7 +88,7 @@ impl LinkArgs {
             ));
         }
         let p = self.link_patience;
-        if !(p.is_finite() && p >= 0.0 && p <= MAX_HEARTBEAT_TIMEOUT_S) {
+        if !(p.is_finite() && (0.0..=MAX_HEARTBEAT_TIMEOUT_S).contains(&p)) {
             return usage(format!(
                 "--link-patience {p}: must be a number of seconds from 0 to \
                  {MAX_HEARTBEAT_TIMEOUT_S}"

@@ -183,7 +183,7 @@ impl Download {
         if self.requested[seq] {
             self.outstanding -= 1;
         }
-        self.items[seq] = Some(item.clone());
+        self.items[seq] = Some(*item);
         self.received += 1;
         self.retries = 0;
         if self.received == self.items.len() {

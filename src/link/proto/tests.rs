@@ -1506,11 +1506,11 @@ fn download_keeps_an_item_with_a_command_outside_the_dialect_verbatim() {
     let item = wire::from_wire(&got[1]);
     assert_eq!(item.command, 50000);
     assert_eq!(item.frame, 3);
-    assert_eq!(item.params[0], 1.5);
+    assert!((item.params[0] - 1.5).abs() < 1e-12);
     assert!(item.params[2].is_nan());
     assert!((item.lat() - 40.2512345).abs() < 1e-9);
     assert!((item.lon() + 105.6123456).abs() < 1e-9);
-    assert_eq!(item.alt(), 77.5);
+    assert!((item.alt() - 77.5).abs() < 1e-9);
 }
 
 #[test]
