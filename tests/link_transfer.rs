@@ -1558,16 +1558,25 @@ async fn a_vehicle_giving_up_mid_way_triggers_a_bounded_restart() {
     let r = upload(&url, &o, &m, &TransferOptions::default())
         .await
         .expect("upload after restart");
-    assert_eq!(r.restarts, 1);
+    // Restarted in place: the count re-sent after one timeout of silence.
+    assert_eq!((r.restarts, r.stats.recounts), (0, 1));
     assert_eq!(st.lock().unwrap().completed, 1);
     assert_eq!(st.lock().unwrap().counts, 2);
 
-    // With restarts disabled the same stall is a timeout (exit 7) naming the item.
+    // With restarts disabled (`--link-restarts 0` sets both) the same stall is a timeout
+    // (exit 7) naming the item.
     let (url, _st) = fake_vehicle(FakeCfg {
         stall_once_after: Some(7),
         ..FakeCfg::default()
     })
     .await;
+    let o = LinkOptions {
+        config: Config {
+            recounts: 0,
+            ..o.config
+        },
+        ..o
+    };
     let e = upload(
         &url,
         &o,
