@@ -358,6 +358,7 @@ pub async fn upload_and_verify(
         loop {
             link.drain();
             let mut up = Upload::new(link.now(), target, kind, items.clone(), cfg);
+            up.limit_patience(give_up);
             let phase = format!("upload {}", kind.name());
             let r = link
                 .run(&mut up, &mut |d, t| progress(&phase, d, t))
@@ -407,7 +408,7 @@ pub async fn upload_and_verify(
                 Err(e) => return Err(fail(kind, e, up.stats().items_sent)),
             };
             // Verify by reading back.
-            let got = match read_back(link, kind, cfg, opts, progress).await {
+            let got = match read_back(link, kind, cfg, opts, progress, Some(give_up)).await {
                 Ok(g) => g,
                 Err(LinkError::Transfer { error, .. }) => {
                     return Err(LinkError::Transfer {
@@ -480,9 +481,11 @@ async fn read_back(
     cfg: proto::Config,
     opts: &TransferOptions,
     progress: Progress<'_>,
+    give_up: Option<proto::Time>,
 ) -> Result<Vec<wire::RawItem>, LinkError> {
     let mut attempts = 0;
-    let give_up = link.now() + cfg.patience_for(0);
+    // No restart after this: the upload's deadline for a verification, else its own.
+    let give_up = give_up.unwrap_or_else(|| link.now() + cfg.patience_for(0));
     loop {
         link.drain();
         let target = link.vehicle().address;
@@ -525,7 +528,7 @@ pub async fn download(
         ..Mission::default()
     };
     for &kind in kinds {
-        let items = read_back(link, kind, cfg, opts, progress)
+        let items = read_back(link, kind, cfg, opts, progress, None)
             .await
             .map_err(|e| match e {
                 LinkError::Transfer {
@@ -607,6 +610,7 @@ pub async fn clear(
             cfg,
             &TransferOptions::default(),
             &mut |_, _, _| {},
+            None,
         )
         .await
         .map_err(|e| match e {

@@ -1582,3 +1582,28 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_restarted_upload_shares_the_first_attempts_patience() {
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
+    u.limit_patience(ms(100));
+    drain(&mut u);
+    u.handle_message(ms(10), VEHICLE, &req(0));
+    u.handle_message(ms(50), VEHICLE, &req(0));
+    assert_eq!(
+        drain(&mut u).len(),
+        2,
+        "a repeat within the patience is answered"
+    );
+    u.handle_message(ms(200), VEHICLE, &req(0));
+    assert!(matches!(
+        u.poll_result(),
+        Some(Err(TransferError::Timeout { .. }))
+    ));
+}

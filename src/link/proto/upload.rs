@@ -171,6 +171,12 @@ impl Upload {
         None
     }
 
+    /// End the patience at `until` if that is sooner ([`Config::patience_for`] counts from
+    /// this upload's start; a restarted upload shares the deadline of the first attempt).
+    pub fn limit_patience(&mut self, until: Time) {
+        self.patience_until = self.patience_until.min(until);
+    }
+
     /// Counters so far.
     pub fn stats(&self) -> UploadStats {
         self.stats
