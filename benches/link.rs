@@ -13,7 +13,9 @@
 //! MissionRawServer, `--workers` peers at once. Each outcome is classified against what MAVSDK
 //! itself reports holding: verified (our verify said yes and MAVSDK holds exactly that mission),
 //! failed cleanly (a documented non-zero exit), or FALSE SUCCESS (we said verified but MAVSDK
-//! holds something else). Prints counts and median/p95 wall time.
+//! holds something else). Prints counts and median/p95 wall time. `LOSSY_TRACE_DIR=D` also writes
+//! MAVSDK's mission-transfer log per peer (D/peer-R-W.log) and the proxy's trace of every run that
+//! did not verify (D/fail-R-K.txt: one line per datagram, direction, message and seq, fate).
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
