@@ -51,8 +51,9 @@ pub const NO_SPACE_GRACE: std::time::Duration = std::time::Duration::from_millis
 /// Warnings an upload keeps (see `Upload::warn`).
 pub const MAX_WARNINGS: usize = 16;
 
-/// Silent [`Config::timeout`]s after the last item before the upload ends with
-/// `Timeout { step: Ack }` and the read-back decides (at most [`Config::retries`]).
+/// Retries of the silent wait after the last item (so this + 1 [`Config::timeout`]s, 4.5 s by
+/// default) before the upload ends with `Timeout { step: Ack }` and the read-back decides (at
+/// most [`Config::retries`]).
 pub const WAIT_ACK_RETRIES: u32 = 2;
 
 /// The `N` of ArduPilot's "Only N items are supported".
