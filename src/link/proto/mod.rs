@@ -51,7 +51,22 @@ pub struct Config {
     pub max_download: u16,
     /// Item requests a download keeps in flight (1 = one at a time; falls back to 1 on loss).
     pub window: u16,
+    /// In-place restarts of an upload (the `MISSION_COUNT` re-sent) after the vehicle's
+    /// requests stopped mid-transfer, i.e. the vehicle abandoned it (MAVSDK gives up after 5
+    /// requests for one item, silently). Also bounded by [`Config::patience`].
+    pub recounts: u32,
+    /// How long a transfer may keep restarting: no restart (in place or whole) and no answer
+    /// to a repeated request begins after `patience` plus [`PATIENCE_PER_ITEM`] per item
+    /// since the transfer began.
+    pub patience: Duration,
 }
+
+/// Default [`Config::recounts`].
+pub const DEFAULT_RECOUNTS: u32 = 10;
+/// Default [`Config::patience`] (plus [`PATIENCE_PER_ITEM`] per item).
+pub const DEFAULT_PATIENCE: Duration = Duration::from_secs(120);
+/// What each item adds to [`Config::patience`].
+pub const PATIENCE_PER_ITEM: Duration = Duration::from_millis(500);
 
 /// Item-level retries are this many times [`Config::retries`] (see [`Config::item_retries`]).
 pub const ITEM_RETRY_FACTOR: u32 = 4;
@@ -66,6 +81,12 @@ impl Config {
     pub fn item_retries(&self) -> u32 {
         self.retries.saturating_mul(ITEM_RETRY_FACTOR)
     }
+
+    /// [`Config::patience`] for a list of `items` items.
+    pub fn patience_for(&self, items: usize) -> Duration {
+        let per = PATIENCE_PER_ITEM.saturating_mul(u32::try_from(items).unwrap_or(u32::MAX));
+        self.patience.saturating_add(per)
+    }
 }
 
 impl Default for Config {
@@ -76,6 +97,8 @@ impl Default for Config {
             retries: MAX_RETRIES,
             max_download: DEFAULT_MAX_DOWNLOAD,
             window: 1,
+            recounts: DEFAULT_RECOUNTS,
+            patience: DEFAULT_PATIENCE,
         }
     }
 }
@@ -241,12 +264,6 @@ pub enum TransferError {
         /// The ack received.
         ack: Box<TransferError>,
     },
-    /// A downloaded item names a command outside the ardupilotmega dialect.
-    #[error("the vehicle sent a mission item with command {command}, which is not in the MAVLink ardupilotmega dialect (which includes common), so terraplan cannot store it")]
-    UnknownCommand {
-        /// The MAV_CMD number.
-        command: u64,
-    },
     /// The mission cannot be sent as it is (checked before any byte is sent).
     #[error("invalid mission: {reason}")]
     InvalidMission {
@@ -301,9 +318,10 @@ pub trait Transfer {
     type Output;
     /// A message from `from` arrived at `now`. Messages from other systems are ignored.
     fn handle_message(&mut self, now: Time, from: Address, msg: &MavMessage);
-    /// A message arrived that names MAV_CMD `command`, which is outside the dialect (it could
-    /// not be parsed). Ignored unless the transfer expects items (a download).
-    fn handle_unknown_command(&mut self, _now: Time, _command: u64) {}
+    /// A `MISSION_ITEM_INT` from `from` that the typed parser refused (its command or frame is
+    /// outside the compiled dialect), decoded field by field. Ignored unless the transfer
+    /// expects items (a download).
+    fn handle_raw_item(&mut self, _now: Time, _from: Address, _item: &wire::RawItem) {}
     /// The clock reached `now`; acts only if the deadline has passed.
     fn handle_timeout(&mut self, now: Time);
     /// The next message to send to the target, if any.

@@ -51,6 +51,19 @@ fn drain<T: Transfer>(t: &mut T) -> Vec<MavMessage> {
     std::iter::from_fn(|| t.poll_transmit()).collect()
 }
 
+/// Proptest cases: `PROPTEST_CASES` when set (to run longer), else `default` (kept small for
+/// CI). `ProptestConfig::with_cases` alone would ignore the variable.
+fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn raws(v: &[MISSION_ITEM_INT_DATA]) -> Vec<wire::RawItem> {
+    v.iter().map(wire::ToRaw::raw).collect()
+}
+
 fn req(seq: u16) -> MavMessage {
     MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
         seq,
@@ -200,13 +213,137 @@ fn upload_count_timeout_reports_count_step() {
 }
 
 #[test]
-fn upload_waits_for_rerequest_on_item_timeout_then_gives_up() {
+fn upload_recounts_when_the_vehicle_goes_silent_then_gives_up() {
+    // MAVSDK abandons an upload silently after 5 requests for one item: silence mid-transfer
+    // re-sends MISSION_COUNT (never an item unprompted), one per timeout, until `retries`
+    // silent timeouts in a row.
     let mut u = Upload::new(
         T0,
         VEHICLE,
         MissionKind::Mission,
         items(3),
         Config::default(),
+    );
+    drain(&mut u);
+    u.handle_message(T0, VEHICLE, &req(0));
+    drain(&mut u);
+    let mut now = T0;
+    let mut sent = Vec::new();
+    let r = loop {
+        now += DEFAULT_TIMEOUT.mul_f64(1.1);
+        u.handle_timeout(now);
+        sent.extend(drain(&mut u));
+        if let Some(r) = u.poll_result() {
+            break r;
+        }
+    };
+    assert_eq!(sent.len(), MAX_RETRIES as usize);
+    assert!(
+        sent.iter()
+            .all(|m| matches!(m, MavMessage::MISSION_COUNT(c) if c.count == 3)),
+        "only counts are re-sent: {sent:?}"
+    );
+    assert_eq!(
+        r,
+        Err(TransferError::Timeout {
+            step: Step::Count,
+            retries: MAX_RETRIES
+        })
+    );
+    assert_eq!(u.stats().recounts, 1);
+}
+
+#[test]
+fn upload_restarted_by_the_vehicle_after_a_recount_completes() {
+    // The vehicle gives up at item 1, we re-send the count, it starts over from 0.
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
+    );
+    drain(&mut u);
+    u.handle_message(ms(10), VEHICLE, &req(0));
+    u.handle_message(ms(20), VEHICLE, &req(1));
+    drain(&mut u);
+    u.handle_timeout(ms(1600));
+    let out = drain(&mut u);
+    assert!(
+        matches!(&out[..], [MavMessage::MISSION_COUNT(_)]),
+        "{out:?}"
+    );
+    // Busy PX4: MAV_MISSION_ERROR to the re-sent count is not the end.
+    u.handle_message(ms(1610), VEHICLE, &ack(MavMissionResult::MAV_MISSION_ERROR));
+    assert_eq!(u.poll_result(), None);
+    for (t, s) in [(1620, 0), (1630, 1), (1640, 2)] {
+        u.handle_message(ms(t), VEHICLE, &req(s));
+        let out = drain(&mut u);
+        assert!(
+            matches!(&out[..], [MavMessage::MISSION_ITEM_INT(i)] if i.seq == s),
+            "{out:?}"
+        );
+    }
+    u.handle_message(
+        ms(1650),
+        VEHICLE,
+        &ack(MavMissionResult::MAV_MISSION_ACCEPTED),
+    );
+    assert_eq!(u.poll_result(), Some(Ok(())));
+}
+
+#[test]
+fn upload_recount_bounded_by_patience_and_recounts() {
+    for cfg in [
+        Config {
+            recounts: 0,
+            ..Config::default()
+        },
+        Config {
+            patience: Duration::ZERO,
+            ..Config::default()
+        },
+    ] {
+        // 0 items of patience: patience_for(3) is 1.5 s, so start the silence after it.
+        let mut u = Upload::new(T0, VEHICLE, MissionKind::Mission, items(3), cfg);
+        drain(&mut u);
+        u.handle_message(ms(1), VEHICLE, &req(0));
+        u.handle_message(ms(1600), VEHICLE, &req(1));
+        drain(&mut u);
+        let mut now = ms(1600);
+        let r = loop {
+            now += DEFAULT_TIMEOUT.mul_f64(1.1);
+            u.handle_timeout(now);
+            assert!(drain(&mut u).is_empty(), "no recount past the bound");
+            if let Some(r) = u.poll_result() {
+                break r;
+            }
+        };
+        assert!(
+            matches!(
+                r,
+                Err(TransferError::Timeout {
+                    step: Step::Item { seq: 1 },
+                    ..
+                })
+            ),
+            "{r:?}"
+        );
+        assert_eq!(u.stats().recounts, 0);
+    }
+}
+
+#[test]
+fn upload_waits_for_rerequest_without_recounts_then_gives_up() {
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config {
+            recounts: 0,
+            ..Config::default()
+        },
     );
     drain(&mut u);
     u.handle_message(T0, VEHICLE, &req(0));
@@ -494,7 +631,7 @@ fn download_requests_each_item_once_and_acks() {
     assert!(
         matches!(out.as_slice(), [MavMessage::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED)
     );
-    assert_eq!(d.poll_result(), Some(Ok(its)));
+    assert_eq!(d.poll_result(), Some(Ok(raws(&its))));
     assert_eq!(d.requests_sent(), 3);
 }
 
@@ -556,7 +693,7 @@ fn download_rerequests_a_lost_item_and_ignores_duplicates_and_strangers() {
     d.handle_message(ms(280), VEHICLE, &item_msg(&its[0]));
     d.handle_message(ms(281), VEHICLE, &item_msg(&its[0])); // duplicate: ignored
     d.handle_message(ms(290), VEHICLE, &item_msg(&its[1]));
-    assert_eq!(d.poll_result(), Some(Ok(its)));
+    assert_eq!(d.poll_result(), Some(Ok(raws(&its))));
 }
 
 #[test]
@@ -970,7 +1107,7 @@ fn upload_at_ten_percent_loss_succeeds_with_the_exact_mission() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    #![proptest_config(ProptestConfig::with_cases(cases(48)))]
 
     /// Random drop/duplicate/reorder: the upload ends in bounded steps with Ok (and the vehicle
     /// holds exactly the mission) or with an error; never a hang, a panic or a wrong Ok.
@@ -1000,7 +1137,7 @@ proptest! {
         let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, Config::default());
         let (r, _) = simulate(&mut d, &mut v, seed, drop, dup);
         match r {
-            Ok(got) => prop_assert_eq!(got, its),
+            Ok(got) => prop_assert_eq!(got, raws(&its)),
             Err(e) => prop_assert!(matches!(e, TransferError::Timeout { .. }), "{:?}", e),
         }
     }
@@ -1170,7 +1307,7 @@ fn download_keeps_a_window_of_requests_and_falls_back_to_one_on_loss() {
         d.handle_message(t + ms(1), VEHICLE, &item_msg(&its[i]));
         drain(&mut d);
     }
-    assert_eq!(d.poll_result(), Some(Ok(its)));
+    assert_eq!(d.poll_result(), Some(Ok(raws(&its))));
 }
 
 #[test]
@@ -1188,7 +1325,7 @@ fn download_ignores_error_acks_of_late_upload_duplicates() {
     for it in &its {
         d.handle_message(ms(3), VEHICLE, &item_msg(it));
     }
-    assert_eq!(d.poll_result(), Some(Ok(its)));
+    assert_eq!(d.poll_result(), Some(Ok(raws(&its))));
     assert_eq!(d.ignored_acks(), 2);
 }
 
@@ -1237,7 +1374,7 @@ fn arb_message() -> impl Strategy<Value = MavMessage> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(ProptestConfig::with_cases(cases(64)))]
 
     /// Arbitrary message sequences (any order, any senders, any time steps) into the upload:
     /// no panic, a bounded outbox, and Ok only after every item was requested by the vehicle
@@ -1276,6 +1413,7 @@ proptest! {
             u.handle_message(now, from, &m);
             u.handle_timeout(now);
             prop_assert!(drain(&mut u).len() <= 2, "bounded output per event");
+            prop_assert!(u.warnings().len() <= super::upload::MAX_WARNINGS + 1, "bounded warnings");
             if let Some(r) = u.poll_result() {
                 result = Some(r);
                 break;
@@ -1293,15 +1431,25 @@ proptest! {
     fn arbitrary_sequences_never_make_the_download_return_unseen_items(
         window in 1u16..10,
         msgs in proptest::collection::vec((arb_message(), 0u64..400), 0..400),
+        raw_items in proptest::collection::vec((proptest::collection::vec(any::<u8>(), 0..48), any::<bool>()), 0..60),
     ) {
         let cfg = Config { window, max_download: 60, ..Config::default() };
         let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, cfg);
         let mut now = T0;
-        let mut seen: Vec<MISSION_ITEM_INT_DATA> = Vec::new();
-        for (m, dt) in msgs {
+        let mut seen: Vec<wire::RawItem> = Vec::new();
+        for ((m, dt), raw) in msgs.into_iter().zip(raw_items.into_iter().map(Some).chain(std::iter::repeat(None))) {
             now += ms(dt);
             if let MavMessage::MISSION_ITEM_INT(it) = &m {
-                seen.push(it.clone());
+                seen.push(wire::ToRaw::raw(it));
+            }
+            // Items the typed parser refused, decoded from arbitrary bytes.
+            if let Some((bytes, from_vehicle)) = raw {
+                let it = wire::RawItem::decode(&bytes);
+                let from = if from_vehicle { VEHICLE } else { OTHER };
+                if from_vehicle {
+                    seen.push(it);
+                }
+                d.handle_raw_item(now, from, &it);
             }
             d.handle_message(now, VEHICLE, &m);
             d.handle_timeout(now);
@@ -1310,7 +1458,8 @@ proptest! {
                 if let Ok(got) = r {
                     for (i, it) in got.iter().enumerate() {
                         prop_assert_eq!(it.seq as usize, i);
-                        prop_assert!(seen.contains(it), "an item never received");
+                        // Bitwise: NaN params from arbitrary bytes compare unequal otherwise.
+                        prop_assert!(seen.iter().any(|s| format!("{s:?}") == format!("{it:?}")), "an item never received");
                     }
                 }
                 break;
@@ -1320,15 +1469,141 @@ proptest! {
 }
 
 #[test]
-fn download_refuses_an_item_with_a_command_outside_the_dialect() {
+fn download_keeps_an_item_with_a_command_outside_the_dialect_verbatim() {
     let mut d = Download::new(T0, VEHICLE, MissionKind::Mission, Config::default());
     drain(&mut d);
-    d.handle_unknown_command(T0, 50000);
+    let mut odd = wire::RawItem {
+        params: [1.5, -2.0, f32::NAN, 4.25],
+        x: 402_512_345,
+        y: -1_056_123_456,
+        z: 77.5,
+        seq: 1,
+        command: 50000,
+        target_system: 255,
+        target_component: 190,
+        frame: 3,
+        current: 0,
+        autocontinue: 1,
+        mission_type: 0,
+    };
+    d.handle_raw_item(T0, VEHICLE, &odd);
     assert_eq!(d.poll_result(), None, "not while waiting for the count");
-    d.handle_message(ms(1), VEHICLE, &count(3));
-    d.handle_unknown_command(ms(2), 50000);
-    assert_eq!(
-        d.poll_result(),
-        Some(Err(TransferError::UnknownCommand { command: 50000 }))
+    d.handle_message(ms(1), VEHICLE, &count(2));
+    drain(&mut d);
+    let its = items(2);
+    d.handle_message(ms(2), VEHICLE, &item_msg(&its[0]));
+    // From another system, or of another list: ignored.
+    d.handle_raw_item(ms(3), OTHER, &odd);
+    odd.mission_type = 1;
+    d.handle_raw_item(ms(3), VEHICLE, &odd);
+    assert_eq!(d.poll_result(), None);
+    odd.mission_type = 0;
+    d.handle_raw_item(ms(4), VEHICLE, &odd);
+    let got = d.poll_result().expect("finished").expect("downloaded");
+    assert_eq!(got.len(), 2);
+    assert_eq!(got[1].command, 50000);
+    assert_eq!(got[1].x, 402_512_345);
+    let item = wire::from_wire(&got[1]);
+    assert_eq!(item.command, 50000);
+    assert_eq!(item.frame, 3);
+    assert!((item.params[0] - 1.5).abs() < 1e-12);
+    assert!(item.params[2].is_nan());
+    assert!((item.lat() - 40.2512345).abs() < 1e-9);
+    assert!((item.lon() + 105.6123456).abs() < 1e-9);
+    assert!((item.alt() - 77.5).abs() < 1e-9);
+}
+
+#[test]
+fn raw_item_decode_matches_the_typed_parser() {
+    use mavlink::Message;
+    for it in items(4) {
+        let mut buf = [0u8; 255];
+        let msg = MavMessage::MISSION_ITEM_INT(it.clone());
+        let n = msg.ser(mavlink::MavlinkVersion::V2, &mut buf);
+        // MAVLink 2 trims trailing zeros: decode both the full and the trimmed payload.
+        let mut trimmed = &buf[..n];
+        while let [rest @ .., 0] = trimmed {
+            trimmed = rest;
+        }
+        assert_eq!(wire::RawItem::decode(&buf[..n]), wire::ToRaw::raw(&it));
+        assert_eq!(wire::RawItem::decode(trimmed), wire::ToRaw::raw(&it));
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(cases(256)))]
+
+    /// Bytes from the wire: the typed parser and the raw item decoder never panic on any
+    /// message id and payload (the driver feeds every CRC-valid frame through both), and a
+    /// parsed MISSION_ITEM_INT decodes to the same fields raw.
+    #[test]
+    fn arbitrary_payloads_never_panic_the_parsers(
+        id in prop_oneof![Just(73u32), Just(44), Just(47), Just(51), Just(0), Just(253), 0u32..300],
+        payload in proptest::collection::vec(any::<u8>(), 0..260),
+    ) {
+        use mavlink::Message;
+        let raw = wire::RawItem::decode(&payload);
+        for v in [mavlink::MavlinkVersion::V1, mavlink::MavlinkVersion::V2] {
+            if let (Ok(MavMessage::MISSION_ITEM_INT(it)), 73) = (MavMessage::parse(v, id, &payload), id) {
+                prop_assert_eq!(format!("{:?}", wire::ToRaw::raw(&it)), format!("{raw:?}"));
+            }
+        }
+    }
+
+    /// Arbitrary sequences into the clear: no panic, bounded output, and Ok only after a
+    /// MAV_MISSION_ACCEPTED from the vehicle for this list.
+    #[test]
+    fn arbitrary_sequences_never_make_the_clear_claim_success_wrongly(
+        msgs in proptest::collection::vec((arb_message(), any::<bool>(), 0u64..2000), 0..200),
+    ) {
+        let mut c = Clear::new(T0, VEHICLE, MissionKind::Mission, Config::default());
+        let mut now = T0;
+        let mut accepted = false;
+        for (m, foreign, dt) in msgs {
+            now += ms(dt);
+            let from = if foreign { OTHER } else { VEHICLE };
+            if let MavMessage::MISSION_ACK(a) = &m {
+                if !foreign
+                    && a.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
+                    && a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED
+                {
+                    accepted = true;
+                }
+            }
+            c.handle_message(now, from, &m);
+            c.handle_timeout(now);
+            prop_assert!(drain(&mut c).len() <= 2, "bounded output per event");
+            if let Some(r) = c.poll_result() {
+                if r.is_ok() {
+                    prop_assert!(accepted, "Ok without an ACCEPTED");
+                }
+                break;
+            }
+        }
+    }
+}
+
+#[test]
+fn a_restarted_upload_shares_the_first_attempts_patience() {
+    let mut u = Upload::new(
+        T0,
+        VEHICLE,
+        MissionKind::Mission,
+        items(3),
+        Config::default(),
     );
+    u.limit_patience(ms(100));
+    drain(&mut u);
+    u.handle_message(ms(10), VEHICLE, &req(0));
+    u.handle_message(ms(50), VEHICLE, &req(0));
+    assert_eq!(
+        drain(&mut u).len(),
+        2,
+        "a repeat within the patience is answered"
+    );
+    u.handle_message(ms(200), VEHICLE, &req(0));
+    assert!(matches!(
+        u.poll_result(),
+        Some(Err(TransferError::Timeout { .. }))
+    ));
 }
