@@ -55,6 +55,23 @@ pub fn draw_map(
     )
 }
 
+/// The number of `NAV_WAYPOINT` items of a mission: the waypoints it flies (the photo stops,
+/// the detour corners, the legs to and from the tour; not the takeoff or the landing).
+pub fn nav_waypoints(m: &crate::mission::Mission) -> usize {
+    m.items
+        .iter()
+        .filter(|it| it.command == crate::mission::cmd::NAV_WAYPOINT)
+        .count()
+}
+
+/// The map's title: what the mission flies (its `NAV_WAYPOINT` count) and its clearance.
+pub fn map_title(m: &crate::mission::Mission, min: f64, clearance: f64, ceiling: f64) -> String {
+    format!(
+        "{} waypoints, min clearance {min:.1} m (required {clearance:.1} m), ceiling {ceiling:.0} m",
+        nav_waypoints(m)
+    )
+}
+
 /// Build the mission for `route` and check it as flown, without writing anything.
 ///
 /// The check runs on the mission items (after altitude-frame conversion) against the route's
@@ -251,12 +268,7 @@ pub fn stage_built(
             Some(built),
             &[],
             map_path,
-            format!(
-                "{} waypoints, min clearance {min:.1} m (required {:.1} m), ceiling {:.0} m",
-                built.tour.len(),
-                route.clearance,
-                route.ceiling
-            ),
+            map_title(&built.mission, min, route.clearance, route.ceiling),
         )
     };
     let profile = || {
@@ -402,5 +414,27 @@ pub fn after_plan(
             Ok(Some(staged.mission))
         }
         Err(r) => Err(settle_refusal(set, r, &managed)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_map_title_counts_the_missions_nav_waypoints() {
+        // home, TAKEOFF, three NAV_WAYPOINTs, a camera item, LAND: 3 waypoints.
+        let text = "QGC WPL 110\n\
+0\t1\t0\t16\t0\t0\t0\t0\t40.0\t-105.0\t2500.0\t1\n\
+1\t0\t3\t22\t0\t0\t0\t0\t40.0\t-105.0\t100.0\t1\n\
+2\t0\t3\t16\t0\t0\t0\t0\t40.001\t-105.0\t100.0\t1\n\
+3\t0\t3\t203\t0\t0\t0\t0\t0\t0\t0\t1\n\
+4\t0\t3\t16\t0\t0\t0\t0\t40.002\t-105.0\t100.0\t1\n\
+5\t0\t3\t16\t0\t0\t0\t0\t40.0\t-105.0\t100.0\t1\n\
+6\t0\t3\t21\t0\t0\t0\t0\t40.0\t-105.0\t0.0\t1\n";
+        let m = crate::mission::wpl::parse(text).unwrap();
+        assert_eq!(nav_waypoints(&m), 3);
+        let t = map_title(&m, 61.25, 50.0, 3700.0);
+        assert!(t.starts_with("3 waypoints, min clearance 61.2 m"), "{t}");
     }
 }

@@ -505,7 +505,13 @@ impl Ctx<'_> {
             model: self.model,
             options: &cfg.sorties,
         };
-        let lower = sortie::lower_bound(&costs, &cfg.sorties.limits);
+        let lower = sortie::lower_bound(
+            self.local,
+            home,
+            self.settings.radius,
+            &costs,
+            &cfg.sorties.limits,
+        );
         let planned = sortie::plan_sorties(&inputs, costs)?;
         let elapsed = self.started.elapsed().as_secs_f64();
         self.publish_sorties(&planned, home, lower, elapsed)
@@ -515,7 +521,7 @@ impl Ctx<'_> {
         &self,
         p: &Sorties,
         home: [f64; 2],
-        lower: usize,
+        lower: sortie::LowerBound,
         elapsed: f64,
     ) -> Result<PlanOutcome, AppError> {
         let cfg = self.cfg;
@@ -600,6 +606,8 @@ impl Ctx<'_> {
                 "evaluations": s.result.evaluations,
                 "generations": s.result.generations,
                 "items": s.built.mission.items.len(),
+                "attempts": s.attempts,
+                "timings": {"plan_s": s.plan_s, "build_check_s": s.build_s},
             }));
             missions.push(staged.mission);
         }
@@ -666,7 +674,8 @@ impl Ctx<'_> {
                 "reference_tour_order": p.costs.order,
                 "reference_tour_m": ref_m,
                 "reference_tour_s": ref_s,
-                "lower_bound": lower,
+                "lower_bound": lower.count,
+                "lower_bound_parts": lower,
                 "inflation": sortie::ALPHA,
                 "first_split": p.first_split.groups.len(),
                 "resplits": p.resplits,
@@ -675,6 +684,14 @@ impl Ctx<'_> {
             "sorties": rows,
             "flight_time_s": total,
             "elapsed_s": elapsed,
+            "timings": {
+                "ordering_s": p.costs.timings.ordering_s,
+                "home_distances_s": p.costs.timings.home_distances_s,
+                "straight_fallback": p.costs.timings.straight_fallback,
+                "split_s": p.split_s,
+                "planning_rounds_s": p.rounds_s,
+                "total_s": elapsed,
+            },
         });
         let text = serde_json::to_string_pretty(&json)
             .context("encoding plan.json")
@@ -690,7 +707,7 @@ impl Ctx<'_> {
             cfg.method,
             cfg.seed,
             endurance::fmt_duration(total),
-            lower,
+            lower.count,
             endurance::fmt_duration(ref_s),
             limits.usable_s().map_or("(no time limit)".into(), endurance::fmt_duration),
             elapsed,

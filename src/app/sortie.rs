@@ -48,9 +48,7 @@ use crate::terrain::Terrain;
 /// Inflation of the reference distances in the split's estimate: the planned spline and the
 /// waypoint legs are longer than the safe polyline (measured on the benchmark; a sortie over
 /// the limit after planning is split again, so this only steers the first cut).
-pub const ALPHA: f64 = 1.15;
-/// Extra clearance each sortie is planned with (when its points allow), metres.
-pub const PLAN_MARGIN_M: f64 = 2.0;
+pub const ALPHA: f64 = 1.0;
 /// Rounds of re-splitting sorties that came out over the limit.
 pub const MAX_ROUNDS: usize = 6;
 /// Largest `--sorties`.
@@ -124,6 +122,19 @@ pub struct Costs {
     pub overhead_s: f64,
     /// Hold time at each checkpoint, seconds.
     pub hold_s: f64,
+    /// Wall time of the reference ordering and of the home distances, seconds.
+    pub timings: CostTimings,
+}
+
+/// Wall times of [`safe_costs`] / [`straight_costs`], seconds.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct CostTimings {
+    /// The reference tour (obstacle-aware ordering, or the straight-line Ant System).
+    pub ordering_s: f64,
+    /// The safe map and the Dijkstra search from home.
+    pub home_distances_s: f64,
+    /// True when the straight-line fallback was used.
+    pub straight_fallback: bool,
 }
 
 impl Costs {
@@ -149,12 +160,215 @@ impl Costs {
     }
 }
 
-/// The lower bound on the sortie count: `ceil(T_ref / usable)` (and the same for distance).
-pub fn lower_bound(costs: &Costs, limits: &Limits) -> usize {
-    let (t, d) = costs.reference();
-    let by_t = limits.usable_s().map_or(1, |u| (t / u).ceil() as usize);
-    let by_d = limits.usable_m().map_or(1, |u| (d / u).ceil() as usize);
-    by_t.max(by_d).max(1)
+/// A lower bound on the number of sorties that holds for **every** split of the checkpoints
+/// into closed sorties from home (not only ours), with its parts for `plan.json`.
+///
+/// Within the mission model (each sortie takes off from home, climbs to the flight altitude,
+/// flies its legs at the horizontal speed `v`, holds `hold` seconds at each of its
+/// checkpoints, and lands at home: the unavoidable per-sortie overhead `o` is the climb and the
+/// descent), with `U` the usable endurance (endurance less the reserve), `U_m` the usable
+/// distance, `n` checkpoints, `Rc` the camera radius:
+///
+/// * **by length**: the union of the `k` sorties is one closed walk through home that passes
+///   within `Rc` of every checkpoint, so the sum of their horizontal lengths is at least
+///   `D = HK - 2 n Rc`, where `HK` is a Held-Karp (1-tree, subgradient) lower bound on the
+///   shortest closed tour through home and the checkpoints in straight lines (any flown path,
+///   detours included, is at least as long; a walk passing within `Rc` of a point is at most
+///   `2 Rc` shorter than one through it). The `k` sorties together take at least
+///   `k o + n hold + D / v`, which is at most `k U`, so `k >= (n hold + D / v) / (U - o)`; and
+///   `k >= D / U_m` for the distance limit.
+/// * **by far points**: two checkpoints `a`, `b` cannot share a sortie when the shortest such
+///   sortie, `o + 2 hold + (|ha| + |ab| + |bh| - 4 Rc) / v` (straight lines), is over `U` (or
+///   its length over `U_m`); the checkpoints of a set that pairwise cannot share (a clique of
+///   that conflict graph, found greedily from the farthest) each need their own sortie.
+///
+/// The bound is the larger of the two (and at least 1).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LowerBound {
+    /// The bound.
+    pub count: usize,
+    /// The length bound `ceil((n hold + D / v) / (U - o))` (and `ceil(D / U_m)`).
+    pub by_length: usize,
+    /// The far-points bound (size of the clique found).
+    pub by_far_points: usize,
+    /// `HK`, metres.
+    pub tour_lower_m: f64,
+    /// `2 n Rc`, metres.
+    pub radius_slack_m: f64,
+    /// Per-sortie overhead `o` (climb and descent), seconds.
+    pub overhead_s: f64,
+    /// The checkpoints of the clique (indices).
+    pub far_points: Vec<usize>,
+    /// `ceil(T_ref / U)` with `T_ref` the reference tour's estimate: not a bound (the
+    /// reference tour is a heuristic), kept for comparison with earlier reports.
+    pub reference_ratio: usize,
+    /// The formula in words.
+    pub formula: &'static str,
+}
+
+/// The formula of [`LowerBound`] in one line.
+pub const BOUND_FORMULA: &str = "max(ceil((n*hold + (HK - 2*n*Rc)/v) / (U - o)), ceil((HK - 2*n*Rc)/U_m), \
+     greedy clique of checkpoints that pairwise cannot share a sortie: o + 2*hold + (|ha|+|ab|+|bh| - 4*Rc)/v > U); \
+     HK = Held-Karp 1-tree bound of the straight-line tour through home and all checkpoints, o = climb + descent, \
+     U = endurance less reserve";
+
+/// The lower bound on the sortie count (see [`LowerBound`]).
+pub fn lower_bound(
+    checkpoints: &[[f64; 2]],
+    home: [f64; 2],
+    radius: f64,
+    costs: &Costs,
+    limits: &Limits,
+) -> LowerBound {
+    let n = checkpoints.len();
+    let mut pts = Vec::with_capacity(n + 1);
+    pts.push(home);
+    pts.extend_from_slice(checkpoints);
+    let hk = held_karp(&pts);
+    let slack = 2.0 * radius * n as f64;
+    let d = (hk - slack).max(0.0);
+    let (o, hold, v) = (costs.overhead_s, costs.hold_s, costs.speed);
+    let by_t = limits.usable_s().map_or(1, |u| {
+        let need = n as f64 * hold + d / v;
+        if u - o <= 0.0 {
+            n.max(1)
+        } else {
+            (need / (u - o) - 1e-9).ceil().max(1.0) as usize
+        }
+    });
+    let by_d = limits
+        .usable_m()
+        .map_or(1, |u| (d / u - 1e-9).ceil().max(1.0) as usize);
+    // Far points: greedy clique of the conflict graph, farthest first.
+    let conflict = |a: usize, b: usize| -> bool {
+        let len = (dist(home, checkpoints[a])
+            + dist(checkpoints[a], checkpoints[b])
+            + dist(checkpoints[b], home)
+            - 4.0 * radius)
+            .max(0.0);
+        limits
+            .usable_s()
+            .is_some_and(|u| o + 2.0 * hold + len / v > u)
+            || limits.usable_m().is_some_and(|u| len > u)
+    };
+    let mut by_far: Vec<usize> = (0..n).collect();
+    by_far.sort_by(|&a, &b| {
+        dist(home, checkpoints[b])
+            .total_cmp(&dist(home, checkpoints[a]))
+            .then(a.cmp(&b))
+    });
+    let mut clique: Vec<usize> = Vec::new();
+    if limits.any() {
+        for &c in &by_far {
+            if clique.iter().all(|&q| conflict(q, c)) {
+                clique.push(c);
+            }
+        }
+    }
+    let (t_ref, _) = costs.reference();
+    let reference_ratio = limits
+        .usable_s()
+        .map_or(1, |u| (t_ref / u).ceil().max(1.0) as usize);
+    LowerBound {
+        count: by_t.max(by_d).max(clique.len()).max(1),
+        by_length: by_t.max(by_d),
+        by_far_points: clique.len(),
+        tour_lower_m: hk,
+        radius_slack_m: slack,
+        overhead_s: o,
+        far_points: clique,
+        reference_ratio,
+        formula: BOUND_FORMULA,
+    }
+}
+
+/// Held-Karp lower bound on the shortest closed tour through `pts` (straight lines): the best
+/// 1-tree bound over a subgradient ascent on the node penalties (node 0 is the special node).
+/// Every value it returns is a valid lower bound (the best 1-tree found).
+pub fn held_karp(pts: &[[f64; 2]]) -> f64 {
+    let m = pts.len();
+    if m < 2 {
+        return 0.0;
+    }
+    if m == 2 {
+        return 2.0 * dist(pts[0], pts[1]);
+    }
+    let iterations = if m <= 200 { 200 } else { 60 };
+    let mut pi = vec![0.0f64; m];
+    let mut best = 0.0f64;
+    // Step size from an upper estimate of the tour (nearest-neighbour-free: the bounding box
+    // perimeter scaled by sqrt(m) is unnecessary; the first 1-tree sets the scale).
+    let mut t_scale = 0.0;
+    let mut key = vec![0.0f64; m];
+    let mut parent = vec![0usize; m];
+    let mut in_tree = vec![false; m];
+    let mut deg = vec![0i64; m];
+    for it in 0..iterations {
+        // MST over nodes 1..m with costs d + pi_i + pi_j (Prim, O(m^2)).
+        let w = |i: usize, j: usize, pi: &[f64]| dist(pts[i], pts[j]) + pi[i] + pi[j];
+        key.iter_mut().for_each(|k| *k = f64::INFINITY);
+        in_tree.iter_mut().for_each(|b| *b = false);
+        deg.iter_mut().for_each(|d| *d = 0);
+        key[1] = 0.0;
+        let mut total = 0.0;
+        for _ in 1..m {
+            let mut u = 0;
+            let mut bu = f64::INFINITY;
+            for (i, &k) in key.iter().enumerate().skip(1) {
+                if !in_tree[i] && k < bu {
+                    bu = k;
+                    u = i;
+                }
+            }
+            in_tree[u] = true;
+            total += bu;
+            if u != 1 {
+                deg[u] += 1;
+                deg[parent[u]] += 1;
+            }
+            for i in 1..m {
+                if !in_tree[i] {
+                    let c = w(u, i, &pi);
+                    if c < key[i] {
+                        key[i] = c;
+                        parent[i] = u;
+                    }
+                }
+            }
+        }
+        // The two cheapest edges of node 0.
+        let (mut e1, mut e2) = ((f64::INFINITY, 0usize), (f64::INFINITY, 0usize));
+        for i in 1..m {
+            let c = w(0, i, &pi);
+            if c < e1.0 {
+                e2 = e1;
+                e1 = (c, i);
+            } else if c < e2.0 {
+                e2 = (c, i);
+            }
+        }
+        total += e1.0 + e2.0;
+        deg[0] = 2;
+        deg[e1.1] += 1;
+        deg[e2.1] += 1;
+        let value = total - 2.0 * pi.iter().sum::<f64>();
+        best = best.max(value);
+        let g2: i64 = deg.iter().map(|&d| (d - 2) * (d - 2)).sum();
+        if g2 == 0 {
+            // The 1-tree is a tour: the bound is exact.
+            break;
+        }
+        if it == 0 {
+            t_scale = value;
+        }
+        // Polyak-like step with a target 1.05x above the best bound, decreasing.
+        let lambda = 2.0 * (1.0 - it as f64 / iterations as f64).max(0.05);
+        let step = lambda * (0.05 * t_scale.max(best)) / g2 as f64;
+        for i in 0..m {
+            pi[i] += step * (deg[i] - 2) as f64;
+        }
+    }
+    best
 }
 
 /// The reference costs of `checkpoints` (local metres) from `home` at the settings' ceiling
@@ -183,7 +397,10 @@ pub fn safe_costs(
         aco.iterations = aco.iterations.min(20);
     }
     let mut rng = plan::substream(seed, 0x50_52_54);
+    let t0 = std::time::Instant::now();
     let st = safe_tour(terrain, checkpoints, domain, limit, &aco, &mut rng)?;
+    let ordering_s = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
     // Leg lengths from the safe polyline.
     let mut leg = vec![0.0; st.order.len()];
     let mut k = 0usize;
@@ -211,6 +428,11 @@ pub fn safe_costs(
         speed,
         overhead_s: overhead(settings.ceiling, home_ground, model),
         hold_s,
+        timings: CostTimings {
+            ordering_s,
+            home_distances_s: t1.elapsed().as_secs_f64(),
+            straight_fallback: false,
+        },
     })
 }
 
@@ -232,7 +454,9 @@ pub fn straight_costs(
     if checkpoints.len() > 200 {
         aco.iterations = aco.iterations.min(20);
     }
+    let t0 = std::time::Instant::now();
     let order = plan::aco::order(checkpoints, &aco, &mut rng);
+    let ordering_s = t0.elapsed().as_secs_f64();
     let n = order.len();
     let leg = (0..n)
         .map(|k| dist(checkpoints[order[k]], checkpoints[order[(k + 1) % n]]))
@@ -244,6 +468,11 @@ pub fn straight_costs(
         speed,
         overhead_s: overhead(settings.ceiling, home_ground, model),
         hold_s,
+        timings: CostTimings {
+            ordering_s,
+            home_distances_s: 0.0,
+            straight_fallback: true,
+        },
     }
 }
 
@@ -530,6 +759,12 @@ pub struct Sortie {
     pub seed: u64,
     /// The split's estimate, seconds.
     pub estimated_s: f64,
+    /// Wall time of its planning (`plan::run`), seconds.
+    pub plan_s: f64,
+    /// Wall time of its build and check, seconds.
+    pub build_s: f64,
+    /// Attempts it took (1 when the first sub-seed planned).
+    pub attempts: usize,
 }
 
 /// Inputs of [`plan_sorties`].
@@ -566,6 +801,10 @@ pub struct Sorties {
     pub costs: Costs,
     /// Sorties split again after planning.
     pub resplits: usize,
+    /// Wall time of the first split (the dynamic programme), seconds.
+    pub split_s: f64,
+    /// Wall time of each planning round (all its sorties in parallel), seconds.
+    pub rounds_s: Vec<f64>,
 }
 
 /// Plan every sortie (see the module documentation).
@@ -573,6 +812,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
     let limits = &inp.options.limits;
     let n = inp.checkpoints.len();
     let seq = costs.order.clone();
+    let t_split = std::time::Instant::now();
     let first = match inp.options.force {
         Some(k) => {
             let s =
@@ -599,16 +839,34 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
             s
         }
         None => split_min(&costs, &seq, &costs.leg, true, limits, ALPHA).ok_or_else(|| {
+            // Name the farthest checkpoint (the longest out-and-back) and what it needs.
+            let (worst, (t, d)) = (0..n)
+                .map(|c| (c, estimate_run(&costs, &[c], &[], ALPHA)))
+                .max_by(|a, b| a.1 .0.total_cmp(&b.1 .0))
+                .unwrap_or((0, (0.0, 0.0)));
             AppError::new(
                 Exit::Infeasible,
                 anyhow!(
-                    "some checkpoint cannot be reached and flown back to home within the limits \
-                     even alone (a longer --endurance or --max-distance, a smaller --reserve, or \
-                     another --home); nothing was written"
+                    "checkpoint #{} cannot be reached and flown back to home within the limits \
+                     even alone: its out-and-back is estimated at {} over {:.2} km (usable {}{}; \
+                     climb and descent {}); a longer --endurance or --max-distance, a smaller \
+                     --reserve, or another --home; nothing was written",
+                    worst + 1,
+                    endurance::fmt_duration(t),
+                    d / 1000.0,
+                    limits
+                        .usable_s()
+                        .map_or("no time limit".into(), endurance::fmt_duration),
+                    limits
+                        .usable_m()
+                        .map_or(String::new(), |m| format!(", {:.2} km", m / 1000.0)),
+                    endurance::fmt_duration(costs.overhead_s),
                 ),
             )
         })?,
     };
+    let split_s = t_split.elapsed().as_secs_f64();
+    let mut rounds_s = Vec::new();
     let leg_of = |g: &[usize]| -> Vec<f64> {
         // Reference legs between consecutive checkpoints of a group (tour neighbours, else
         // straight lines).
@@ -639,11 +897,13 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
     let mut resplits = 0;
     let mut done: Vec<Option<Sortie>> = Vec::new();
     for round in 0..=MAX_ROUNDS {
+        let t_round = std::time::Instant::now();
         let planned: Vec<Result<Sortie, AppError>> = pending
             .par_iter()
             .enumerate()
             .map(|(k, (g, est))| plan_retrying(inp, g, sub_seed(inp.seed, round, k), *est))
             .collect();
+        rounds_s.push(t_round.elapsed().as_secs_f64());
         let mut next: Vec<(Vec<usize>, f64)> = Vec::new();
         let mut order_slots: Vec<Option<Sortie>> = Vec::new();
         for (p, (g, _)) in planned.into_iter().zip(pending.iter()) {
@@ -719,6 +979,8 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         first_split: first,
         costs,
         resplits,
+        split_s,
+        rounds_s,
     })
 }
 
@@ -757,7 +1019,10 @@ fn plan_retrying(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result
     for a in 0..ATTEMPTS {
         let s = if a == 0 { seed } else { sub_seed(seed, a, 0) };
         match plan_one(inp, g, s, est) {
-            Ok(v) => return Ok(v),
+            Ok(mut v) => {
+                v.attempts = a + 1;
+                return Ok(v);
+            }
             Err(e) if e.exit == Exit::Infeasible => last = Some(e),
             Err(e) => return Err(e),
         }
@@ -776,24 +1041,10 @@ fn plan_retrying(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result
 
 fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sortie, AppError> {
     let points = sortie_points(inp, g);
-    // Plan with a little more clearance than the mission needs when every point allows it, so
-    // that a path hugging the planner's limit still leaves the build its margin (the build
-    // demands the clearance plus its margin over the highest post of every cell crossed).
-    let extra = inp.settings.clearance + PLAN_MARGIN_M;
-    let roomy = points.iter().all(|p| {
-        inp.terrain
-            .height(p[0], p[1])
-            .is_some_and(|h| h <= inp.settings.ceiling - extra - 1.0)
-    });
-    let settings = if roomy {
-        inp.settings.clone().with_clearance(extra)
-    } else {
-        inp.settings.clone()
-    };
     let problem = Problem {
         terrain: inp.terrain,
         checkpoints: points.clone(),
-        settings,
+        settings: inp.settings.clone(),
     };
     let names = || {
         g.iter()
@@ -801,6 +1052,7 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
             .collect::<Vec<_>>()
             .join(", ")
     };
+    let t_plan = std::time::Instant::now();
     let result = plan::run(&problem, inp.method, seed, &mut |_| {}).map_err(|e| {
         let exit = if e.is_infeasible() {
             Exit::Infeasible
@@ -855,6 +1107,8 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
         clearance: inp.settings.clearance,
         radius: inp.settings.radius,
     };
+    let plan_s = t_plan.elapsed().as_secs_f64();
+    let t_build = std::time::Instant::now();
     let (built, report) = flight::build_and_check_at(&route, inp.build).map_err(|(e, _)| {
         AppError::new(
             e.exit,
@@ -882,6 +1136,9 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
         flight,
         seed,
         estimated_s: est,
+        plan_s,
+        build_s: t_build.elapsed().as_secs_f64(),
+        attempts: 1,
     })
 }
 
@@ -906,6 +1163,7 @@ mod tests {
             speed: 10.0,
             overhead_s: 20.0,
             hold_s: 0.0,
+            timings: CostTimings::default(),
         }
     }
 
@@ -958,6 +1216,102 @@ mod tests {
         let e = split_exact(&c5, &c5.order, &c5.leg, true, 3, 1.0).unwrap();
         assert_eq!(e.groups.len(), 3);
         assert_eq!(e.groups.concat().len(), 4);
+    }
+
+    /// Brute force: the shortest closed tour through all points (point 0 first).
+    fn optimal_tour(p: &[[f64; 2]]) -> f64 {
+        fn go(
+            p: &[[f64; 2]],
+            used: &mut [bool],
+            last: usize,
+            left: usize,
+            acc: f64,
+            best: &mut f64,
+        ) {
+            if acc >= *best {
+                return;
+            }
+            if left == 0 {
+                *best = best.min(acc + dist(p[last], p[0]));
+                return;
+            }
+            for i in 1..p.len() {
+                if !used[i] {
+                    used[i] = true;
+                    go(p, used, i, left - 1, acc + dist(p[last], p[i]), best);
+                    used[i] = false;
+                }
+            }
+        }
+        let mut used = vec![false; p.len()];
+        let mut best = f64::INFINITY;
+        go(p, &mut used, 0, p.len() - 1, 0.0, &mut best);
+        best
+    }
+
+    #[test]
+    fn held_karp_is_a_lower_bound_and_tight_on_a_square() {
+        // A square: the 1-tree with no penalties is already the tour (4 km).
+        let sq = [[0.0, 0.0], [1000.0, 0.0], [1000.0, 1000.0], [0.0, 1000.0]];
+        approx::assert_abs_diff_eq!(held_karp(&sq), 4000.0, epsilon = 1e-6);
+        // Random sets of 8 points: never above the optimum, and close to it.
+        let mut x = 12345u64;
+        let mut r = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 10_000.0
+        };
+        for _ in 0..20 {
+            let p: Vec<[f64; 2]> = (0..8).map(|_| [r(), r()]).collect();
+            let (hk, opt) = (held_karp(&p), optimal_tour(&p));
+            assert!(hk <= opt + 1e-6, "HK {hk} above the optimum {opt}");
+            assert!(hk >= 0.85 * opt, "HK {hk} far below the optimum {opt}");
+        }
+    }
+
+    #[test]
+    fn lower_bound_by_length_and_by_far_points() {
+        let lim = |u: f64| Limits {
+            endurance_s: Some(u / 0.8),
+            max_distance_m: None,
+            reserve_pct: 20.0,
+        };
+        // Four checkpoints 10 km north, east, south and west of home, Rc 0, 10 m/s, 100 s of
+        // climb and descent: any sortie through two of them is at least 10 + 14.1 + 10 km =
+        // 3514 s; one alone is 2100 s. With 3000 s usable no two can share: 4 sorties.
+        let cps = [
+            [0.0, 10_000.0],
+            [10_000.0, 0.0],
+            [0.0, -10_000.0],
+            [-10_000.0, 0.0],
+        ];
+        let c = Costs {
+            order: vec![0, 1, 2, 3],
+            leg: vec![14_142.0; 4],
+            home: vec![10_000.0; 4],
+            speed: 10.0,
+            overhead_s: 100.0,
+            hold_s: 0.0,
+            timings: CostTimings::default(),
+        };
+        let b = lower_bound(&cps, [0.0, 0.0], 0.0, &c, &lim(3000.0));
+        assert_eq!(b.by_far_points, 4, "{b:?}");
+        assert_eq!(b.count, 4);
+        // The optimal tour through home and the four is 10 + 3 x 14.14 + 10 km = 62.4 km; HK
+        // is at most that. With 4000 s usable two neighbours share (home-N-E-home is 34.1 km,
+        // 3514 s) but two opposite ones do not (40 km, 4100 s): the greedy clique is {N, S};
+        // by length (62.4 km / 10 m/s) / (4000 - 100) = 1.6 -> 2.
+        let b = lower_bound(&cps, [0.0, 0.0], 0.0, &c, &lim(4000.0));
+        assert!(b.tour_lower_m <= 62_427.0, "{b:?}");
+        assert!(b.tour_lower_m >= 0.9 * 62_427.0, "{b:?}");
+        assert_eq!(b.far_points, [0, 2], "{b:?}");
+        assert_eq!(b.by_length, 2, "{b:?}");
+        assert_eq!(b.count, 2);
+        // The camera radius loosens both: Rc 5 km takes 2 n Rc = 40 km off the tour.
+        let b = lower_bound(&cps, [0.0, 0.0], 5000.0, &c, &lim(3000.0));
+        assert_eq!(b.radius_slack_m, 40_000.0);
+        assert!(b.by_far_points < 4, "{b:?}");
     }
 
     #[test]
