@@ -22,8 +22,8 @@ SHARED = os.path.join(REPO, "..", "shared", "dem")
 # key: (dem, ceiling, clearance, radius, margin, speed m/s, endurances in minutes)
 CASES = {
     "rmnp": (os.path.join(REPO, "dem", "rmnp-dem.tif"), 3700.0, 50.0, 250.0, None, 5.0, [300, 250]),
-    "n44": (os.path.join(SHARED, "N44W072.hgt"), 800.0, 30.0, 150.0, 30000.0, 5.0, [240, 150]),
-    "n22": (os.path.join(SHARED, "N22W160.hgt"), 700.0, 30.0, 150.0, 500.0, 15.0, [240, 150]),
+    "n44": (os.path.join(SHARED, "N44W072.hgt"), 800.0, 30.0, 150.0, 30000.0, 12.0, [180, 120]),
+    "n22": (os.path.join(SHARED, "N22W160.hgt"), 700.0, 30.0, 150.0, 500.0, 15.0, [300, 240]),
 }
 FAST = ["--generations", "40", "--local-search", "200", "--aco-iterations", "30"]
 

@@ -118,6 +118,35 @@ fn a_set_that_does_not_fit_is_split_into_sorties_each_within_the_limit() {
     // The lower bound is stated, and the count is within 1 of it... or reported honestly.
     let lower = j["split"]["lower_bound"].as_u64().unwrap() as usize;
     assert!(lower >= 1 && sorties.len() >= lower, "{}", j["split"]);
+    // Issue #16's target on this set: within 1 of the bound (5 sorties, bound 4 at seed 3).
+    assert!(
+        sorties.len() <= lower + 1,
+        "{} sorties, bound {lower}: {}",
+        sorties.len(),
+        j["split"]
+    );
+    let parts = &j["split"]["lower_bound_parts"];
+    assert!(parts["formula"]
+        .as_str()
+        .is_some_and(|f| f.contains("Held-Karp")));
+    // The bound's tour length is below every planned tour (a valid bound, not an estimate).
+    let hk = parts["tour_lower_m"].as_f64().unwrap();
+    let flown: f64 = sorties
+        .iter()
+        .map(|s| s["mission_distance_m"].as_f64().unwrap())
+        .sum();
+    assert!(
+        hk - parts["radius_slack_m"].as_f64().unwrap() <= flown,
+        "{hk} vs {flown}"
+    );
+    // Per-step timings are recorded.
+    for k in ["ordering_s", "home_distances_s", "split_s", "total_s"] {
+        assert!(
+            j["timings"][k].as_f64().is_some_and(|t| t >= 0.0),
+            "{k}: {}",
+            j["timings"]
+        );
+    }
     let py = support::python_or_skip("sorties_python_json");
     for (k, s) in sorties.iter().enumerate() {
         let d = out.join(format!("sortie-{:02}", k + 1));

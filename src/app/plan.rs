@@ -678,6 +678,7 @@ impl Ctx<'_> {
                 "lower_bound_parts": lower,
                 "inflation": sortie::ALPHA,
                 "first_split": p.first_split.groups.len(),
+                "calibration": p.calibration,
                 "resplits": p.resplits,
             },
             "sortie_count": p.sorties.len(),

@@ -805,6 +805,8 @@ pub struct Sorties {
     pub split_s: f64,
     /// Wall time of each planning round (all its sorties in parallel), seconds.
     pub rounds_s: Vec<f64>,
+    /// The calibration from the built missions.
+    pub calibration: Calibration,
 }
 
 /// Plan every sortie (see the module documentation).
@@ -865,86 +867,72 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
             )
         })?,
     };
-    let split_s = t_split.elapsed().as_secs_f64();
-    let mut rounds_s = Vec::new();
-    let leg_of = |g: &[usize]| -> Vec<f64> {
-        // Reference legs between consecutive checkpoints of a group (tour neighbours, else
-        // straight lines).
-        let pos: std::collections::HashMap<usize, usize> =
-            seq.iter().enumerate().map(|(k, &c)| (c, k)).collect();
-        (0..g.len())
-            .map(|k| {
-                let (a, b) = (g[k], g[(k + 1) % g.len()]);
-                let (pa, pb) = (pos[&a], pos[&b]);
-                if (pa + 1) % n == pb {
-                    costs.leg[pa]
-                } else if (pb + 1) % n == pa {
-                    costs.leg[pb]
-                } else {
-                    dist(inp.checkpoints[a], inp.checkpoints[b])
-                }
-            })
-            .collect()
+    let first = if inp.options.force.is_none() && limits.any() {
+        merge_runs(inp, &costs, first, ALPHA)
+    } else {
+        first
     };
-
-    // Pending groups: (checkpoints, estimate).
-    let mut pending: Vec<(Vec<usize>, f64)> = first
+    let split_s = t_split.elapsed().as_secs_f64();
+    let pending: Vec<(Vec<usize>, f64)> = first
         .groups
         .iter()
         .cloned()
         .zip(first.estimate_s.iter().copied())
         .collect();
-    let mut resplits = 0;
-    let mut done: Vec<Option<Sortie>> = Vec::new();
-    for round in 0..=MAX_ROUNDS {
-        let t_round = std::time::Instant::now();
-        let planned: Vec<Result<Sortie, AppError>> = pending
-            .par_iter()
-            .enumerate()
-            .map(|(k, (g, est))| plan_retrying(inp, g, sub_seed(inp.seed, round, k), *est))
-            .collect();
-        rounds_s.push(t_round.elapsed().as_secs_f64());
-        let mut next: Vec<(Vec<usize>, f64)> = Vec::new();
-        let mut order_slots: Vec<Option<Sortie>> = Vec::new();
-        for (p, (g, _)) in planned.into_iter().zip(pending.iter()) {
-            let s = p?;
-            let verdict = limits.verdict(&s.flight);
-            if verdict.fits || g.len() == 1 || inp.options.force.is_some() && !limits.any() {
-                order_slots.push(Some(s));
-                continue;
+    let (mut sorties, mut resplits, mut rounds_s) = plan_groups(inp, &costs, pending, ALPHA, 0)?;
+    // Calibration from the built missions: the largest ratio of a built sortie's flown
+    // distance to its reference distance. When it is below the split's inflation, the split
+    // was too cautious: cut again with that ratio, and plan that split when it has fewer
+    // sorties (its sorties over the limit are split again as before); keep it only when it
+    // ends with fewer sorties.
+    let ratio = sorties
+        .iter()
+        .map(|s| {
+            let (_, d) = estimate_run(
+                &costs,
+                &s.checkpoints,
+                &group_legs(inp, &costs, &s.checkpoints),
+                1.0,
+            );
+            s.flight.distance_m / d.max(1.0)
+        })
+        .fold(0.0f64, f64::max);
+    let mut calibration = Calibration {
+        ratio,
+        alpha: None,
+        split: None,
+        planned: None,
+        taken: false,
+        note: None,
+    };
+    if inp.options.force.is_none() && limits.any() && ratio > 0.0 && ratio < ALPHA - 0.01 {
+        if let Some(again) = split_min(&costs, &seq, &costs.leg, true, limits, ratio)
+            .map(|a| merge_runs(inp, &costs, a, ratio))
+        {
+            calibration.alpha = Some(ratio);
+            calibration.split = Some(again.groups.len());
+            if again.groups.len() < sorties.len() {
+                let pending: Vec<(Vec<usize>, f64)> = again
+                    .groups
+                    .iter()
+                    .cloned()
+                    .zip(again.estimate_s.iter().copied())
+                    .collect();
+                match plan_groups(inp, &costs, pending, ratio, CALIBRATED_ROUND) {
+                    Ok((s2, r2, t2)) => {
+                        calibration.planned = Some(s2.len());
+                        rounds_s.extend(t2);
+                        if s2.len() < sorties.len() {
+                            sorties = s2;
+                            resplits = r2;
+                            calibration.taken = true;
+                        }
+                    }
+                    Err(e) => calibration.note = Some(format!("{:#}", e.error)),
+                }
             }
-            if round == MAX_ROUNDS {
-                return Err(AppError::new(
-                    Exit::Infeasible,
-                    anyhow!(
-                        "a sortie of {} checkpoints is still over the limits after {MAX_ROUNDS} \
-                         re-splits: {}; nothing was written",
-                        g.len(),
-                        verdict.reasons.join("; ")
-                    ),
-                ));
-            }
-            // Over: split it in two and plan both again.
-            resplits += 1;
-            let legs = leg_of(g);
-            let halves = split_exact(&costs, g, &legs, false, 2, ALPHA).ok_or_else(|| {
-                AppError::new(Exit::Internal, anyhow!("splitting a sortie in two failed"))
-            })?;
-            for (h, e) in halves.groups.into_iter().zip(halves.estimate_s) {
-                next.push((h, e));
-            }
-            order_slots.push(None);
         }
-        // Keep the order: re-split sorties take their place, after the others of this round.
-        for s in order_slots.into_iter().flatten() {
-            done.push(Some(s));
-        }
-        if next.is_empty() {
-            break;
-        }
-        pending = next;
     }
-    let sorties: Vec<Sortie> = done.into_iter().flatten().collect();
     // Every checkpoint in exactly one sortie (an invariant of the split).
     let mut seen = vec![0usize; n];
     for s in &sorties {
@@ -981,7 +969,158 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         resplits,
         split_s,
         rounds_s,
+        calibration,
     })
+}
+
+/// Merge runs of a split that are not neighbours in the tour: while two runs flown one after
+/// the other (each forwards or backwards, joined by their tour leg or a straight line) fit the
+/// limits at the inflation `alpha`, merge the pair that adds the least time. The re-split of
+/// [`plan_sorties`] still splits a merged sortie that comes out over the limits.
+pub fn merge_runs(inp: &SortieInputs, costs: &Costs, split: Split, alpha: f64) -> Split {
+    let limits = &inp.options.limits;
+    let mut groups = split.groups;
+    let est = |g: &[usize]| estimate_run(costs, g, &group_legs(inp, costs, g), alpha);
+    let mut times: Vec<f64> = groups.iter().map(|g| est(g).0).collect();
+    loop {
+        let mut best: Option<(f64, usize, usize, Vec<usize>, f64)> = None;
+        for i in 0..groups.len() {
+            for j in i + 1..groups.len() {
+                for (ra, rb) in [(false, false), (false, true), (true, false), (true, true)] {
+                    let mut m: Vec<usize> = groups[i].clone();
+                    if ra {
+                        m.reverse();
+                    }
+                    let mut b = groups[j].clone();
+                    if rb {
+                        b.reverse();
+                    }
+                    m.extend(b);
+                    let t = est(&m);
+                    if !fits(limits, t) {
+                        continue;
+                    }
+                    let added = t.0 - times[i] - times[j];
+                    if best.as_ref().is_none_or(|b| added < b.0 - 1e-9) {
+                        best = Some((added, i, j, m, t.0));
+                    }
+                }
+            }
+        }
+        let Some((_, i, j, m, t)) = best else { break };
+        groups[i] = m;
+        times[i] = t;
+        groups.remove(j);
+        times.remove(j);
+    }
+    Split {
+        groups,
+        estimate_s: times,
+    }
+}
+
+/// The first re-split round of the calibrated split (its sub-seeds differ from the first's).
+pub const CALIBRATED_ROUND: usize = 100;
+
+/// The calibration of the split from the built missions (see [`plan_sorties`]).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Calibration {
+    /// The largest flown / reference distance ratio of the first split's built sorties.
+    pub ratio: f64,
+    /// The inflation of the calibrated split, when one was made.
+    pub alpha: Option<f64>,
+    /// Its sortie count before planning.
+    pub split: Option<usize>,
+    /// Its sortie count after planning (with re-splits), when planned.
+    pub planned: Option<usize>,
+    /// True when its sorties were taken (fewer than the first split's).
+    pub taken: bool,
+    /// Why the calibrated split was not taken, when it failed.
+    pub note: Option<String>,
+}
+
+/// Reference legs between consecutive checkpoints of a group `g` (tour neighbours, else
+/// straight lines), `legs[k]` from `g[k]` to `g[(k + 1) % len]`.
+fn group_legs(inp: &SortieInputs, costs: &Costs, g: &[usize]) -> Vec<f64> {
+    let n = costs.order.len();
+    let mut pos = vec![usize::MAX; inp.checkpoints.len()];
+    for (k, &c) in costs.order.iter().enumerate() {
+        pos[c] = k;
+    }
+    (0..g.len())
+        .map(|k| {
+            let (a, b) = (g[k], g[(k + 1) % g.len()]);
+            let (pa, pb) = (pos[a], pos[b]);
+            if (pa + 1) % n == pb {
+                costs.leg[pa]
+            } else if (pb + 1) % n == pa {
+                costs.leg[pb]
+            } else {
+                dist(inp.checkpoints[a], inp.checkpoints[b])
+            }
+        })
+        .collect()
+}
+
+/// Plan the groups `pending` (checkpoints, estimate) in parallel, each with its sub-seed of
+/// round `round0 + r`; a sortie over the limits is split in two (inflation `alpha`) and both
+/// planned again, for up to [`MAX_ROUNDS`] rounds. Returns the sorties, the re-split count and
+/// each round's wall time.
+#[allow(clippy::type_complexity)]
+fn plan_groups(
+    inp: &SortieInputs,
+    costs: &Costs,
+    mut pending: Vec<(Vec<usize>, f64)>,
+    alpha: f64,
+    round0: usize,
+) -> Result<(Vec<Sortie>, usize, Vec<f64>), AppError> {
+    let limits = &inp.options.limits;
+    let mut rounds_s = Vec::new();
+    let mut resplits = 0;
+    let mut done: Vec<Sortie> = Vec::new();
+    for round in 0..=MAX_ROUNDS {
+        let t_round = std::time::Instant::now();
+        let planned: Vec<Result<Sortie, AppError>> = pending
+            .par_iter()
+            .enumerate()
+            .map(|(k, (g, est))| plan_retrying(inp, g, sub_seed(inp.seed, round0 + round, k), *est))
+            .collect();
+        rounds_s.push(t_round.elapsed().as_secs_f64());
+        let mut next: Vec<(Vec<usize>, f64)> = Vec::new();
+        for (p, (g, _)) in planned.into_iter().zip(pending.iter()) {
+            let s = p?;
+            let verdict = limits.verdict(&s.flight);
+            if verdict.fits || g.len() == 1 || inp.options.force.is_some() && !limits.any() {
+                done.push(s);
+                continue;
+            }
+            if round == MAX_ROUNDS {
+                return Err(AppError::new(
+                    Exit::Infeasible,
+                    anyhow!(
+                        "a sortie of {} checkpoints is still over the limits after {MAX_ROUNDS} \
+                         re-splits: {}; nothing was written",
+                        g.len(),
+                        verdict.reasons.join("; ")
+                    ),
+                ));
+            }
+            // Over: split it in two and plan both again (they come after this round's others).
+            resplits += 1;
+            let legs = group_legs(inp, costs, g);
+            let halves = split_exact(costs, g, &legs, false, 2, alpha).ok_or_else(|| {
+                AppError::new(Exit::Internal, anyhow!("splitting a sortie in two failed"))
+            })?;
+            for (h, e) in halves.groups.into_iter().zip(halves.estimate_s) {
+                next.push((h, e));
+            }
+        }
+        if next.is_empty() {
+            break;
+        }
+        pending = next;
+    }
+    Ok((done, resplits, rounds_s))
 }
 
 /// The points of a sortie's problem: its checkpoints, home (unless within 1 m of one), and
