@@ -1449,7 +1449,7 @@ mod tests {
         assert_eq!(b.count, 2);
         // The camera radius loosens both: Rc 5 km takes 2 n Rc = 40 km off the tour.
         let b = lower_bound(&cps, [0.0, 0.0], 5000.0, &c, &lim(3000.0));
-        assert_eq!(b.radius_slack_m, 40_000.0);
+        approx::assert_abs_diff_eq!(b.radius_slack_m, 40_000.0, epsilon = 1e-9);
         assert!(b.by_far_points < 4, "{b:?}");
     }
 
