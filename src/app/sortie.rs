@@ -176,7 +176,10 @@ impl Costs {
 ///   detours included, is at least as long; a walk passing within `Rc` of a point is at most
 ///   `2 Rc` shorter than one through it). The `k` sorties together take at least
 ///   `k o + n hold + D / v`, which is at most `k U`, so `k >= (n hold + D / v) / (U - o)`; and
-///   `k >= D / U_m` for the distance limit.
+///   `k >= D / U_m` for the distance limit. Tighter: with home taken `k` times (copies that
+///   no edge joins), `k` sorties are one Hamiltonian cycle of that graph, so their lengths sum
+///   to at least `D_k = HK_k - 2 n Rc` (every sortie's out-and-back counts); the least `k` with
+///   `k (U - o) >= n hold + D_k / v` (and `k U_m >= D_k`) is at most the optimum's count.
 /// * **by far points**: two checkpoints `a`, `b` cannot share a sortie when the shortest such
 ///   sortie, `o + 2 hold + (|ha| + |ab| + |bh| - 4 Rc) / v` (straight lines), is over `U` (or
 ///   its length over `U_m`); the checkpoints of a set that pairwise cannot share (a clique of
@@ -189,6 +192,10 @@ pub struct LowerBound {
     pub count: usize,
     /// The length bound `ceil((n hold + D / v) / (U - o))` (and `ceil(D / U_m)`).
     pub by_length: usize,
+    /// The length bound with one home (`D = HK - 2 n Rc` for every `k`).
+    pub by_length_one_home: usize,
+    /// `HK_k` at the bound's `k` (home taken `k` times), metres.
+    pub tour_lower_k_m: f64,
     /// The far-points bound (size of the clique found).
     pub by_far_points: usize,
     /// `HK`, metres.
@@ -207,10 +214,10 @@ pub struct LowerBound {
 }
 
 /// The formula of [`LowerBound`] in one line.
-pub const BOUND_FORMULA: &str = "max(ceil((n*hold + (HK - 2*n*Rc)/v) / (U - o)), ceil((HK - 2*n*Rc)/U_m), \
+pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + (HK_k - 2*n*Rc)/v and k*U_m >= HK_k - 2*n*Rc, \
      greedy clique of checkpoints that pairwise cannot share a sortie: o + 2*hold + (|ha|+|ab|+|bh| - 4*Rc)/v > U); \
-     HK = Held-Karp 1-tree bound of the straight-line tour through home and all checkpoints, o = climb + descent, \
-     U = endurance less reserve";
+     HK_k = Held-Karp 1-tree bound of the straight-line tour through k copies of home (never joined to each other) \
+     and all checkpoints, o = climb + descent, U = endurance less reserve";
 
 /// The lower bound on the sortie count (see [`LowerBound`]).
 pub fn lower_bound(
@@ -228,17 +235,33 @@ pub fn lower_bound(
     let slack = 2.0 * radius * n as f64;
     let d = (hk - slack).max(0.0);
     let (o, hold, v) = (costs.overhead_s, costs.hold_s, costs.speed);
-    let by_t = limits.usable_s().map_or(1, |u| {
-        let need = n as f64 * hold + d / v;
-        if u - o <= 0.0 {
-            n.max(1)
-        } else {
-            (need / (u - o) - 1e-9).ceil().max(1.0) as usize
+    let holds = n as f64 * hold;
+    // k sorties fit only if k (U - o) >= n hold + D_k / v and k U_m >= D_k.
+    let fits_k = |k: usize, d: f64| -> bool {
+        limits
+            .usable_s()
+            .is_none_or(|u| k as f64 * (u - o) >= holds + d / v - 1e-9)
+            && limits.usable_m().is_none_or(|u| k as f64 * u >= d - 1e-9)
+    };
+    let mut by_one = 1usize;
+    while by_one < n.max(1) && !fits_k(by_one, d) {
+        by_one += 1;
+    }
+    // With k copies of home: D_k = HK_k - 2 n Rc grows with the out-and-backs; the least k for
+    // which k sorties could hold D_k is a bound too (the optimum's count satisfies it).
+    let mut by_homes = by_one;
+    let mut tour_k = hk;
+    if limits.any() && n > 1 {
+        while by_homes < n {
+            tour_k = held_karp_homes(&pts, by_homes);
+            if fits_k(by_homes, (tour_k - slack).max(0.0)) {
+                break;
+            }
+            by_homes += 1;
         }
-    });
-    let by_d = limits
-        .usable_m()
-        .map_or(1, |u| (d / u - 1e-9).ceil().max(1.0) as usize);
+    }
+    let by_t = by_one.max(by_homes);
+    let by_d = 1;
     // Far points: greedy clique of the conflict graph, farthest first.
     let conflict = |a: usize, b: usize| -> bool {
         let len = (dist(home, checkpoints[a])
@@ -272,6 +295,8 @@ pub fn lower_bound(
     LowerBound {
         count: by_t.max(by_d).max(clique.len()).max(1),
         by_length: by_t.max(by_d),
+        by_length_one_home: by_one,
+        tour_lower_k_m: tour_k,
         by_far_points: clique.len(),
         tour_lower_m: hk,
         radius_slack_m: slack,
@@ -286,14 +311,35 @@ pub fn lower_bound(
 /// 1-tree bound over a subgradient ascent on the node penalties (node 0 is the special node).
 /// Every value it returns is a valid lower bound (the best 1-tree found).
 pub fn held_karp(pts: &[[f64; 2]]) -> f64 {
+    held_karp_homes(pts, 1)
+}
+
+/// [`held_karp`] with point 0 (home) taken `homes` times: `homes` copies of it that no edge
+/// joins to each other. `k` closed sorties from home, each through at least one checkpoint,
+/// are one Hamiltonian cycle of this graph of the same length, so the value is a lower bound on
+/// the sum of the lengths of any `k` sorties through all the points.
+pub fn held_karp_homes(points: &[[f64; 2]], homes: usize) -> f64 {
+    let homes = homes.max(1);
+    let mut pts = vec![points.first().copied().unwrap_or([0.0, 0.0]); homes - 1];
+    pts.extend_from_slice(points);
+    let pts = &pts[..];
     let m = pts.len();
-    if m < 2 {
+    if points.len() < 2 {
         return 0.0;
     }
     if m == 2 {
         return 2.0 * dist(pts[0], pts[1]);
     }
-    let iterations = if m <= 200 { 200 } else { 60 };
+    // Copies of home never join each other.
+    const APART: f64 = 1e12;
+    let base = |i: usize, j: usize| {
+        if i < homes && j < homes {
+            APART
+        } else {
+            dist(pts[i], pts[j])
+        }
+    };
+    let iterations = if m <= 200 { 200 } else { 40 };
     let mut pi = vec![0.0f64; m];
     let mut best = 0.0f64;
     // Step size from an upper estimate of the tour (nearest-neighbour-free: the bounding box
@@ -305,7 +351,7 @@ pub fn held_karp(pts: &[[f64; 2]]) -> f64 {
     let mut deg = vec![0i64; m];
     for it in 0..iterations {
         // MST over nodes 1..m with costs d + pi_i + pi_j (Prim, O(m^2)).
-        let w = |i: usize, j: usize, pi: &[f64]| dist(pts[i], pts[j]) + pi[i] + pi[j];
+        let w = |i: usize, j: usize, pi: &[f64]| base(i, j) + pi[i] + pi[j];
         key.iter_mut().for_each(|k| *k = f64::INFINITY);
         in_tree.iter_mut().for_each(|b| *b = false);
         deg.iter_mut().for_each(|d| *d = 0);
@@ -1407,6 +1453,27 @@ mod tests {
             assert!(hk <= opt + 1e-6, "HK {hk} above the optimum {opt}");
             assert!(hk >= 0.85 * opt, "HK {hk} far below the optimum {opt}");
         }
+    }
+
+    #[test]
+    fn held_karp_with_home_copies_counts_the_out_and_backs() {
+        // Home and four checkpoints 10 km N, E, S, W: one tour is 62.4 km; the best two
+        // sorties (N-E and S-W) are 2 x 34.1 = 68.3 km; four sorties are 80 km.
+        let p = [
+            [0.0, 0.0],
+            [0.0, 10_000.0],
+            [10_000.0, 0.0],
+            [0.0, -10_000.0],
+            [-10_000.0, 0.0],
+        ];
+        let (one, two, four) = (
+            held_karp(&p),
+            held_karp_homes(&p, 2),
+            held_karp_homes(&p, 4),
+        );
+        assert!(one <= 62_427.0 && one >= 0.95 * 62_427.0, "{one}");
+        assert!(two <= 68_285.0 && two > one, "{two} vs {one}");
+        assert!(four <= 80_000.0 + 1e-6 && four >= 0.99 * 80_000.0, "{four}");
     }
 
     #[test]
