@@ -13,21 +13,25 @@
 //! 2. **Split.** The tour is cut into consecutive runs, each flown as home -> run -> home. A
 //!    dynamic programme over every rotation of the cyclic tour picks the cuts with the fewest
 //!    sorties and, among those, the least total estimated time ([`estimate_run`]: takeoff and
-//!    landing, the legs at the horizontal speed times an inflation [`ALPHA`] for the GA's spline
-//!    and the waypoint legs, hold times). `--sorties N` instead asks for exactly N runs with the
-//!    smallest longest run.
+//!    landing, the legs at the horizontal speed times an inflation [`ALPHA`] = 1.0, hold
+//!    times). Runs that are not tour neighbours are then merged while two of them, flown one
+//!    after the other, fit ([`merge_runs`]). `--sorties N` instead asks for exactly N runs with
+//!    the smallest longest run.
 //! 3. **Plan each.** Every run is planned as its own problem (its checkpoints plus home as a
 //!    point the tour must pass) with a sub-seed of the one `--seed` ([`sub_seed`]), built and
 //!    checked as flown ([`flight::build_and_check_at`]), and its flight time estimated from the
 //!    built mission's items ([`endurance::estimate`]). A sortie over the limit is split in two
 //!    (the same programme on its own checkpoints) and both halves planned again, until every
 //!    sortie fits.
+//! 4. **Calibrate.** The largest ratio of a built sortie's flown distance to its reference
+//!    distance is the inflation the split could have used; when it is below [`ALPHA`] the split
+//!    is cut again with it, and that split is planned (step 3) and kept when it ends with fewer
+//!    sorties ([`Calibration`] in `plan.json`).
 //!
-//! The lower bound reported with the split is `ceil(T_ref / usable)`, where `T_ref` is the
-//! estimate of one closed tour from home through all checkpoints along the reference order
-//! (the safe tour's length plus the cheapest detour through home, no inflation, one takeoff and
-//! one landing) and `usable` the endurance less the reserve (the same with the distance limit;
-//! the larger count is the bound).
+//! The lower bound reported with the split ([`LowerBound`]) holds for every split into closed
+//! sorties from home, not only this one: a Held-Karp bound of the straight-line tour through
+//! `k` copies of home and all checkpoints, less `2 n Rc`, against `k` usable endurances less
+//! each sortie's climb and descent, and the checkpoints that pairwise cannot share a sortie.
 
 use anyhow::anyhow;
 use rayon::prelude::*;
