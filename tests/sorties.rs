@@ -422,3 +422,83 @@ fn one_failing_link_does_not_hide_the_other_vehicle() {
     );
     assert!(a.received(Duration::from_secs(10)).is_some());
 }
+
+/// Run a Python peer script on files; its JSON lines.
+fn peer_rows(py: &Path, script: &str, files: &[PathBuf]) -> Vec<Value> {
+    let tmp = support::tempdir();
+    let o = run_with_deadline(
+        Command::new(py)
+            .arg(support::root().join("tests/peers").join(script))
+            .args(files)
+            .env("TERRAPLAN_PEER_DEADLINE", "90")
+            .env("TMPDIR", tmp.path()),
+        Duration::from_secs(120),
+    );
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "{script}: {out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let rows: Vec<Value> = out
+        .lines()
+        .filter(|l| l.starts_with('{'))
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), files.len(), "{script}: {out}");
+    rows
+}
+
+#[test]
+fn gimbal_item_once_after_takeoff_loads_everywhere_and_check_skips_it() {
+    let dir = support::tempdir();
+    for (fw, command) in [("ardupilot", 205u64), ("px4", 1000u64)] {
+        let out = dir.path().join(fw);
+        let o = plan(&out, &["--gimbal-pitch", "-90", "--firmware", fw]);
+        assert!(o.status.success(), "{}", support::stderr(&o));
+        let files = [out.join("mission.plan"), out.join("mission.waypoints")];
+        // Our readers: the item right after the takeoff, pitch -90, and only once.
+        for f in &files {
+            let m = terraplan::mission::io::read_mission(f).unwrap();
+            assert_eq!(m.items[0].command, terraplan::mission::cmd::NAV_TAKEOFF);
+            assert_eq!(m.items[1].command as u64, command, "{}", f.display());
+            assert!((m.items[1].params[0] + 90.0).abs() < 1e-6);
+            assert_eq!(
+                m.items
+                    .iter()
+                    .filter(|i| i.command as u64 == command)
+                    .count(),
+                1
+            );
+        }
+        // `check` skips it: the mission is still safe.
+        let c = support::run(&[
+            "check",
+            &files[0].display().to_string(),
+            "--dem",
+            &support::bundled_tile().display().to_string(),
+            "--clearance",
+            "50",
+        ]);
+        assert_eq!(c.status.code(), Some(0), "{}", support::stderr(&c));
+        // Independent readers: MAVSDK's importers (both files) and pymavlink's mavwp.
+        let Some(py) = support::python_or_skip("gimbal_item_peers") else {
+            continue;
+        };
+        let count = |rows: &[Value]| {
+            rows.iter()
+                .filter(|r| r[2].as_u64() == Some(command))
+                .count()
+        };
+        for row in peer_rows(&py, "mavsdk_import.py", &files) {
+            assert_eq!(row["ok"], true, "{row}");
+            assert_eq!(count(row["mission"].as_array().unwrap()), 1, "{row}");
+        }
+        let rows = peer_rows(&py, "pymavlink_wp.py", &files[1..]);
+        assert_eq!(rows[0]["ok"], true, "{}", rows[0]);
+        let items = rows[0]["items"].as_array().unwrap();
+        assert_eq!(count(items), 1, "{}", rows[0]);
+        // Home is pymavlink's item 0, the takeoff 1, the gimbal item 2.
+        assert_eq!(items[2][2].as_u64(), Some(command));
+    }
+}

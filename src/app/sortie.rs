@@ -1475,9 +1475,12 @@ mod tests {
             held_karp_homes(&p, 2),
             held_karp_homes(&p, 4),
         );
-        assert!(one <= 62_427.0 && one >= 0.95 * 62_427.0, "{one}");
+        assert!((0.95 * 62_427.0..=62_427.0).contains(&one), "{one}");
         assert!(two <= 68_285.0 && two > one, "{two} vs {one}");
-        assert!(four <= 80_000.0 + 1e-6 && four >= 0.99 * 80_000.0, "{four}");
+        assert!(
+            (0.99 * 80_000.0..=80_000.0 + 1e-6).contains(&four),
+            "{four}"
+        );
     }
 
     #[test]

@@ -113,6 +113,11 @@ pub struct PlanArgs {
     /// photo is taken when the hold ends; 0 = fly through).
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     pub hover: f64,
+    /// Point the gimbal at this pitch once after the takeoff, degrees (-90 = straight down):
+    /// MAV_CMD_DO_MOUNT_CONTROL for `--firmware ardupilot`, MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW
+    /// otherwise. No gimbal item without it.
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
+    pub gimbal_pitch: Option<f64>,
     /// Options for uploading the mission after planning.
     #[command(flatten)]
     pub upload: super::link::UploadOpts,
@@ -221,6 +226,7 @@ pub fn construct_config(mut args: PlanArgs) -> Result<(PlanConfig, UploadOpts), 
         CameraArg::None => crate::mission::build::CameraAction::None,
     };
     build.hover = args.hover;
+    build.gimbal_pitch = args.gimbal_pitch;
     build.validate().exit(Exit::Usage)?;
     let sorties = app::sortie::SortieOptions {
         limits: args.endurance.limits()?,

@@ -136,6 +136,33 @@ fn camera_item(seq: usize) -> MissionItem {
     }
 }
 
+/// The gimbal item after the takeoff (`--gimbal-pitch DEG`).
+///
+/// * ArduPilot: MAV_CMD_DO_MOUNT_CONTROL with param1 the pitch, roll and yaw 0 and param7
+///   MAV_MOUNT_MODE_MAVLINK_TARGETING (2); ArduPilot's mission list has DO_MOUNT_CONTROL
+///   ("Mission command to control a camera or antenna mount"), and its gimbal page
+///   (ardupilot.org/dev/docs/mavlink-gimbal-mount.html) sets the mode through param7.
+/// * PX4 and generic: MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW (the MAVLink Gimbal v2 command that
+///   superseded DO_MOUNT_CONTROL in 2020; PX4's gimbal manager runs it in missions) with
+///   param1 the pitch, param2 yaw 0, rates NaN (not set), flags 0, param7 0 (the primary
+///   gimbal).
+pub fn gimbal_item(firmware: Firmware, pitch_deg: f64) -> MissionItem {
+    match firmware {
+        Firmware::ArduPilot => MissionItem {
+            command: cmd::DO_MOUNT_CONTROL,
+            frame: frame::MISSION,
+            params: [pitch_deg, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0],
+            autocontinue: true,
+        },
+        _ => MissionItem {
+            command: cmd::DO_GIMBAL_MANAGER_PITCHYAW,
+            frame: frame::MISSION,
+            params: [pitch_deg, 0.0, f64::NAN, f64::NAN, 0.0, 0.0, 0.0],
+            autocontinue: true,
+        },
+    }
+}
+
 /// What the mission does at each checkpoint (`--camera`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CameraAction {
@@ -187,6 +214,10 @@ pub struct BuildOptions {
     /// Hold time at each checkpoint's waypoint, seconds (NAV_WAYPOINT param1, copters only;
     /// 0 = fly through).
     pub hover: f64,
+    /// Gimbal pitch set once after the takeoff, degrees (-90 = straight down; `None` = no
+    /// gimbal item): MAV_CMD_DO_MOUNT_CONTROL for ArduPilot, else
+    /// MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW ([`gimbal_item`]).
+    pub gimbal_pitch: Option<f64>,
 }
 
 impl Default for BuildOptions {
@@ -208,6 +239,7 @@ impl Default for BuildOptions {
             margin: 0.5,
             camera: CameraAction::Photo,
             hover: 0.0,
+            gimbal_pitch: None,
         }
     }
 }
@@ -218,6 +250,13 @@ impl BuildOptions {
     /// them too.
     pub fn validate(&self) -> Result<(), BuildError> {
         let bad = |reason: String| Err(BuildError::BadInput { reason });
+        if let Some(p) = self.gimbal_pitch {
+            if !(p.is_finite() && (-90.0..=90.0).contains(&p)) {
+                return bad(format!(
+                    "--gimbal-pitch must be between -90 (down) and 90 degrees, got {p}"
+                ));
+            }
+        }
         if !(self.max_deviation.is_finite() && self.max_deviation > 0.0) {
             return bad(format!(
                 "--max-deviation must be > 0, got {}",
@@ -1036,6 +1075,9 @@ fn layout(
         takeoff.params[0] = opts.takeoff_pitch;
     }
     items.push(takeoff);
+    if let Some(p) = opts.gimbal_pitch {
+        items.push(gimbal_item(opts.firmware, p));
+    }
 
     // The tour, then the waypoint back above home, with each checkpoint's photo stop: a
     // waypoint at the point of the path nearest the checkpoint (an existing one within
@@ -1455,6 +1497,46 @@ mod tests {
         approx::assert_abs_diff_eq!(it[0].params[0], 15.0, epsilon = 1e-12);
         assert_eq!(it[it.len() - 1].command, cmd::NAV_RETURN_TO_LAUNCH);
         assert_eq!(b.mission.vehicle, Vehicle::Plane);
+    }
+
+    #[test]
+    fn gimbal_item_once_after_the_takeoff_per_firmware() {
+        let t = flat();
+        let r = route(&t, circle(1000.0, 400), vec![[1000.0, 0.0]]);
+        let plain = build(&r, &Default::default()).unwrap();
+        for (fw, command) in [
+            (Firmware::ArduPilot, cmd::DO_MOUNT_CONTROL),
+            (Firmware::Px4, cmd::DO_GIMBAL_MANAGER_PITCHYAW),
+            (Firmware::Generic, cmd::DO_GIMBAL_MANAGER_PITCHYAW),
+        ] {
+            let b = build(
+                &r,
+                &BuildOptions {
+                    firmware: fw,
+                    gimbal_pitch: Some(-90.0),
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let it = &b.mission.items;
+            assert_eq!(it[0].command, cmd::NAV_TAKEOFF);
+            assert_eq!(it[1].command, command, "{fw:?}");
+            approx::assert_abs_diff_eq!(it[1].params[0], -90.0, epsilon = 1e-12);
+            assert!(!it[1].is_positional());
+            assert_eq!(it.iter().filter(|i| i.command == command).count(), 1);
+            // Nothing else moves: the same items without it.
+            assert_eq!(it.len(), plain.mission.items.len() + 1);
+            if fw == Firmware::ArduPilot {
+                approx::assert_abs_diff_eq!(it[1].params[6], 2.0, epsilon = 1e-12);
+            }
+        }
+        for bad in [-91.0, 90.5, f64::NAN] {
+            let o = BuildOptions {
+                gimbal_pitch: Some(bad),
+                ..Default::default()
+            };
+            assert!(o.validate().is_err(), "{bad}");
+        }
     }
 
     #[test]

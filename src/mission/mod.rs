@@ -57,6 +57,11 @@ pub mod cmd {
     pub const DO_JUMP: u16 = 177;
     /// MAV_CMD_DO_CHANGE_SPEED.
     pub const DO_CHANGE_SPEED: u16 = 178;
+    /// MAV_CMD_DO_MOUNT_CONTROL (param1 pitch deg, param2 roll, param3 yaw, param7 mount mode).
+    pub const DO_MOUNT_CONTROL: u16 = 205;
+    /// MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW (param1 pitch deg, param2 yaw, param3/4 rates,
+    /// param5 flags, param7 gimbal device id).
+    pub const DO_GIMBAL_MANAGER_PITCHYAW: u16 = 1000;
     /// MAV_CMD_IMAGE_START_CAPTURE (param1 camera id, 0 = all; param2 interval s; param3
     /// number of images; param4 capture sequence number for a single image).
     pub const IMAGE_START_CAPTURE: u16 = 2000;
@@ -90,6 +95,8 @@ pub mod cmd {
             DO_JUMP => "DO_JUMP",
             DO_CHANGE_SPEED => "DO_CHANGE_SPEED",
             IMAGE_START_CAPTURE => "IMAGE_START_CAPTURE",
+            DO_MOUNT_CONTROL => "DO_MOUNT_CONTROL",
+            DO_GIMBAL_MANAGER_PITCHYAW => "DO_GIMBAL_MANAGER_PITCHYAW",
             NAV_FENCE_POLYGON_VERTEX_INCLUSION => "NAV_FENCE_POLYGON_VERTEX_INCLUSION",
             NAV_FENCE_POLYGON_VERTEX_EXCLUSION => "NAV_FENCE_POLYGON_VERTEX_EXCLUSION",
             NAV_FENCE_CIRCLE_INCLUSION => "NAV_FENCE_CIRCLE_INCLUSION",
