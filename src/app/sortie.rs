@@ -13,21 +13,25 @@
 //! 2. **Split.** The tour is cut into consecutive runs, each flown as home -> run -> home. A
 //!    dynamic programme over every rotation of the cyclic tour picks the cuts with the fewest
 //!    sorties and, among those, the least total estimated time ([`estimate_run`]: takeoff and
-//!    landing, the legs at the horizontal speed times an inflation [`ALPHA`] for the GA's spline
-//!    and the waypoint legs, hold times). `--sorties N` instead asks for exactly N runs with the
-//!    smallest longest run.
+//!    landing, the legs at the horizontal speed times an inflation [`ALPHA`] = 1.0, hold
+//!    times). Runs that are not tour neighbours are then merged while two of them, flown one
+//!    after the other, fit ([`merge_runs`]). `--sorties N` instead asks for exactly N runs with
+//!    the smallest longest run.
 //! 3. **Plan each.** Every run is planned as its own problem (its checkpoints plus home as a
 //!    point the tour must pass) with a sub-seed of the one `--seed` ([`sub_seed`]), built and
 //!    checked as flown ([`flight::build_and_check_at`]), and its flight time estimated from the
 //!    built mission's items ([`endurance::estimate`]). A sortie over the limit is split in two
 //!    (the same programme on its own checkpoints) and both halves planned again, until every
 //!    sortie fits.
+//! 4. **Calibrate.** The largest ratio of a built sortie's flown distance to its reference
+//!    distance is the inflation the split could have used; when it is below [`ALPHA`] the split
+//!    is cut again with it, and that split is planned (step 3) and kept when it ends with fewer
+//!    sorties ([`Calibration`] in `plan.json`).
 //!
-//! The lower bound reported with the split is `ceil(T_ref / usable)`, where `T_ref` is the
-//! estimate of one closed tour from home through all checkpoints along the reference order
-//! (the safe tour's length plus the cheapest detour through home, no inflation, one takeoff and
-//! one landing) and `usable` the endurance less the reserve (the same with the distance limit;
-//! the larger count is the bound).
+//! The lower bound reported with the split ([`LowerBound`]) holds for every split into closed
+//! sorties from home, not only this one: a Held-Karp bound of the straight-line tour through
+//! `k` copies of home and all checkpoints, less `2 n Rc`, against `k` usable endurances less
+//! each sortie's climb and descent, and the checkpoints that pairwise cannot share a sortie.
 
 use anyhow::anyhow;
 use rayon::prelude::*;
@@ -48,9 +52,7 @@ use crate::terrain::Terrain;
 /// Inflation of the reference distances in the split's estimate: the planned spline and the
 /// waypoint legs are longer than the safe polyline (measured on the benchmark; a sortie over
 /// the limit after planning is split again, so this only steers the first cut).
-pub const ALPHA: f64 = 1.15;
-/// Extra clearance each sortie is planned with (when its points allow), metres.
-pub const PLAN_MARGIN_M: f64 = 2.0;
+pub const ALPHA: f64 = 1.0;
 /// Rounds of re-splitting sorties that came out over the limit.
 pub const MAX_ROUNDS: usize = 6;
 /// Largest `--sorties`.
@@ -124,6 +126,19 @@ pub struct Costs {
     pub overhead_s: f64,
     /// Hold time at each checkpoint, seconds.
     pub hold_s: f64,
+    /// Wall time of the reference ordering and of the home distances, seconds.
+    pub timings: CostTimings,
+}
+
+/// Wall times of [`safe_costs`] / [`straight_costs`], seconds.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct CostTimings {
+    /// The reference tour (obstacle-aware ordering, or the straight-line Ant System).
+    pub ordering_s: f64,
+    /// The safe map and the Dijkstra search from home.
+    pub home_distances_s: f64,
+    /// True when the straight-line fallback was used.
+    pub straight_fallback: bool,
 }
 
 impl Costs {
@@ -149,12 +164,261 @@ impl Costs {
     }
 }
 
-/// The lower bound on the sortie count: `ceil(T_ref / usable)` (and the same for distance).
-pub fn lower_bound(costs: &Costs, limits: &Limits) -> usize {
-    let (t, d) = costs.reference();
-    let by_t = limits.usable_s().map_or(1, |u| (t / u).ceil() as usize);
-    let by_d = limits.usable_m().map_or(1, |u| (d / u).ceil() as usize);
-    by_t.max(by_d).max(1)
+/// A lower bound on the number of sorties that holds for **every** split of the checkpoints
+/// into closed sorties from home (not only ours), with its parts for `plan.json`.
+///
+/// Within the mission model (each sortie takes off from home, climbs to the flight altitude,
+/// flies its legs at the horizontal speed `v`, holds `hold` seconds at each of its
+/// checkpoints, and lands at home: the unavoidable per-sortie overhead `o` is the climb and the
+/// descent), with `U` the usable endurance (endurance less the reserve), `U_m` the usable
+/// distance, `n` checkpoints, `Rc` the camera radius:
+///
+/// * **by length**: the union of the `k` sorties is one closed walk through home that passes
+///   within `Rc` of every checkpoint, so the sum of their horizontal lengths is at least
+///   `D = HK - 2 n Rc`, where `HK` is a Held-Karp (1-tree, subgradient) lower bound on the
+///   shortest closed tour through home and the checkpoints in straight lines (any flown path,
+///   detours included, is at least as long; a walk passing within `Rc` of a point is at most
+///   `2 Rc` shorter than one through it). The `k` sorties together take at least
+///   `k o + n hold + D / v`, which is at most `k U`, so `k >= (n hold + D / v) / (U - o)`; and
+///   `k >= D / U_m` for the distance limit. Tighter: with home taken `k` times (copies that
+///   no edge joins), `k` sorties are one Hamiltonian cycle of that graph, so their lengths sum
+///   to at least `D_k = HK_k - 2 n Rc` (every sortie's out-and-back counts); the least `k` with
+///   `k (U - o) >= n hold + D_k / v` (and `k U_m >= D_k`) is at most the optimum's count.
+/// * **by far points**: two checkpoints `a`, `b` cannot share a sortie when the shortest such
+///   sortie, `o + 2 hold + (|ha| + |ab| + |bh| - 4 Rc) / v` (straight lines), is over `U` (or
+///   its length over `U_m`); the checkpoints of a set that pairwise cannot share (a clique of
+///   that conflict graph, found greedily from the farthest) each need their own sortie.
+///
+/// The bound is the larger of the two (and at least 1).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LowerBound {
+    /// The bound.
+    pub count: usize,
+    /// The length bound `ceil((n hold + D / v) / (U - o))` (and `ceil(D / U_m)`).
+    pub by_length: usize,
+    /// The length bound with one home (`D = HK - 2 n Rc` for every `k`).
+    pub by_length_one_home: usize,
+    /// `HK_k` at the bound's `k` (home taken `k` times), metres.
+    pub tour_lower_k_m: f64,
+    /// The far-points bound (size of the clique found).
+    pub by_far_points: usize,
+    /// `HK`, metres.
+    pub tour_lower_m: f64,
+    /// `2 n Rc`, metres.
+    pub radius_slack_m: f64,
+    /// Per-sortie overhead `o` (climb and descent), seconds.
+    pub overhead_s: f64,
+    /// The checkpoints of the clique (indices).
+    pub far_points: Vec<usize>,
+    /// `ceil(T_ref / U)` with `T_ref` the reference tour's estimate: not a bound (the
+    /// reference tour is a heuristic), kept for comparison with earlier reports.
+    pub reference_ratio: usize,
+    /// The formula in words.
+    pub formula: &'static str,
+}
+
+/// The formula of [`LowerBound`] in one line.
+pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + (HK_k - 2*n*Rc)/v and k*U_m >= HK_k - 2*n*Rc, \
+     greedy clique of checkpoints that pairwise cannot share a sortie: o + 2*hold + (|ha|+|ab|+|bh| - 4*Rc)/v > U); \
+     HK_k = Held-Karp 1-tree bound of the straight-line tour through k copies of home (never joined to each other) \
+     and all checkpoints, o = climb + descent, U = endurance less reserve";
+
+/// The lower bound on the sortie count (see [`LowerBound`]).
+pub fn lower_bound(
+    checkpoints: &[[f64; 2]],
+    home: [f64; 2],
+    radius: f64,
+    costs: &Costs,
+    limits: &Limits,
+) -> LowerBound {
+    let n = checkpoints.len();
+    let mut pts = Vec::with_capacity(n + 1);
+    pts.push(home);
+    pts.extend_from_slice(checkpoints);
+    let hk = held_karp(&pts);
+    let slack = 2.0 * radius * n as f64;
+    let d = (hk - slack).max(0.0);
+    let (o, hold, v) = (costs.overhead_s, costs.hold_s, costs.speed);
+    let holds = n as f64 * hold;
+    // k sorties fit only if k (U - o) >= n hold + D_k / v and k U_m >= D_k.
+    let fits_k = |k: usize, d: f64| -> bool {
+        limits
+            .usable_s()
+            .is_none_or(|u| k as f64 * (u - o) >= holds + d / v - 1e-9)
+            && limits.usable_m().is_none_or(|u| k as f64 * u >= d - 1e-9)
+    };
+    let mut by_one = 1usize;
+    while by_one < n.max(1) && !fits_k(by_one, d) {
+        by_one += 1;
+    }
+    // With k copies of home: D_k = HK_k - 2 n Rc grows with the out-and-backs; the least k for
+    // which k sorties could hold D_k is a bound too (the optimum's count satisfies it).
+    let mut by_homes = by_one;
+    let mut tour_k = hk;
+    if limits.any() && n > 1 {
+        while by_homes < n {
+            tour_k = held_karp_homes(&pts, by_homes);
+            if fits_k(by_homes, (tour_k - slack).max(0.0)) {
+                break;
+            }
+            by_homes += 1;
+        }
+    }
+    let by_t = by_one.max(by_homes);
+    let by_d = 1;
+    // Far points: greedy clique of the conflict graph, farthest first.
+    let conflict = |a: usize, b: usize| -> bool {
+        let len = (dist(home, checkpoints[a])
+            + dist(checkpoints[a], checkpoints[b])
+            + dist(checkpoints[b], home)
+            - 4.0 * radius)
+            .max(0.0);
+        limits
+            .usable_s()
+            .is_some_and(|u| o + 2.0 * hold + len / v > u)
+            || limits.usable_m().is_some_and(|u| len > u)
+    };
+    let mut by_far: Vec<usize> = (0..n).collect();
+    by_far.sort_by(|&a, &b| {
+        dist(home, checkpoints[b])
+            .total_cmp(&dist(home, checkpoints[a]))
+            .then(a.cmp(&b))
+    });
+    let mut clique: Vec<usize> = Vec::new();
+    if limits.any() {
+        for &c in &by_far {
+            if clique.iter().all(|&q| conflict(q, c)) {
+                clique.push(c);
+            }
+        }
+    }
+    let (t_ref, _) = costs.reference();
+    let reference_ratio = limits
+        .usable_s()
+        .map_or(1, |u| (t_ref / u).ceil().max(1.0) as usize);
+    LowerBound {
+        count: by_t.max(by_d).max(clique.len()).max(1),
+        by_length: by_t.max(by_d),
+        by_length_one_home: by_one,
+        tour_lower_k_m: tour_k,
+        by_far_points: clique.len(),
+        tour_lower_m: hk,
+        radius_slack_m: slack,
+        overhead_s: o,
+        far_points: clique,
+        reference_ratio,
+        formula: BOUND_FORMULA,
+    }
+}
+
+/// Held-Karp lower bound on the shortest closed tour through `pts` (straight lines): the best
+/// 1-tree bound over a subgradient ascent on the node penalties (node 0 is the special node).
+/// Every value it returns is a valid lower bound (the best 1-tree found).
+pub fn held_karp(pts: &[[f64; 2]]) -> f64 {
+    held_karp_homes(pts, 1)
+}
+
+/// [`held_karp`] with point 0 (home) taken `homes` times: `homes` copies of it that no edge
+/// joins to each other. `k` closed sorties from home, each through at least one checkpoint,
+/// are one Hamiltonian cycle of this graph of the same length, so the value is a lower bound on
+/// the sum of the lengths of any `k` sorties through all the points.
+pub fn held_karp_homes(points: &[[f64; 2]], homes: usize) -> f64 {
+    let homes = homes.max(1);
+    let mut pts = vec![points.first().copied().unwrap_or([0.0, 0.0]); homes - 1];
+    pts.extend_from_slice(points);
+    let pts = &pts[..];
+    let m = pts.len();
+    if points.len() < 2 {
+        return 0.0;
+    }
+    if m == 2 {
+        return 2.0 * dist(pts[0], pts[1]);
+    }
+    // Copies of home never join each other.
+    const APART: f64 = 1e12;
+    let base = |i: usize, j: usize| {
+        if i < homes && j < homes {
+            APART
+        } else {
+            dist(pts[i], pts[j])
+        }
+    };
+    let iterations = if m <= 200 { 200 } else { 40 };
+    let mut pi = vec![0.0f64; m];
+    let mut best = 0.0f64;
+    // Step size from an upper estimate of the tour (nearest-neighbour-free: the bounding box
+    // perimeter scaled by sqrt(m) is unnecessary; the first 1-tree sets the scale).
+    let mut t_scale = 0.0;
+    let mut key = vec![0.0f64; m];
+    let mut parent = vec![0usize; m];
+    let mut in_tree = vec![false; m];
+    let mut deg = vec![0i64; m];
+    for it in 0..iterations {
+        // MST over nodes 1..m with costs d + pi_i + pi_j (Prim, O(m^2)).
+        let w = |i: usize, j: usize, pi: &[f64]| base(i, j) + pi[i] + pi[j];
+        key.iter_mut().for_each(|k| *k = f64::INFINITY);
+        in_tree.iter_mut().for_each(|b| *b = false);
+        deg.iter_mut().for_each(|d| *d = 0);
+        key[1] = 0.0;
+        let mut total = 0.0;
+        for _ in 1..m {
+            let mut u = 0;
+            let mut bu = f64::INFINITY;
+            for (i, &k) in key.iter().enumerate().skip(1) {
+                if !in_tree[i] && k < bu {
+                    bu = k;
+                    u = i;
+                }
+            }
+            in_tree[u] = true;
+            total += bu;
+            if u != 1 {
+                deg[u] += 1;
+                deg[parent[u]] += 1;
+            }
+            for i in 1..m {
+                if !in_tree[i] {
+                    let c = w(u, i, &pi);
+                    if c < key[i] {
+                        key[i] = c;
+                        parent[i] = u;
+                    }
+                }
+            }
+        }
+        // The two cheapest edges of node 0.
+        let (mut e1, mut e2) = ((f64::INFINITY, 0usize), (f64::INFINITY, 0usize));
+        for i in 1..m {
+            let c = w(0, i, &pi);
+            if c < e1.0 {
+                e2 = e1;
+                e1 = (c, i);
+            } else if c < e2.0 {
+                e2 = (c, i);
+            }
+        }
+        total += e1.0 + e2.0;
+        deg[0] = 2;
+        deg[e1.1] += 1;
+        deg[e2.1] += 1;
+        let value = total - 2.0 * pi.iter().sum::<f64>();
+        best = best.max(value);
+        let g2: i64 = deg.iter().map(|&d| (d - 2) * (d - 2)).sum();
+        if g2 == 0 {
+            // The 1-tree is a tour: the bound is exact.
+            break;
+        }
+        if it == 0 {
+            t_scale = value;
+        }
+        // Polyak-like step with a target 1.05x above the best bound, decreasing.
+        let lambda = 2.0 * (1.0 - it as f64 / iterations as f64).max(0.05);
+        let step = lambda * (0.05 * t_scale.max(best)) / g2 as f64;
+        for i in 0..m {
+            pi[i] += step * (deg[i] - 2) as f64;
+        }
+    }
+    best
 }
 
 /// The reference costs of `checkpoints` (local metres) from `home` at the settings' ceiling
@@ -183,7 +447,10 @@ pub fn safe_costs(
         aco.iterations = aco.iterations.min(20);
     }
     let mut rng = plan::substream(seed, 0x50_52_54);
+    let t0 = std::time::Instant::now();
     let st = safe_tour(terrain, checkpoints, domain, limit, &aco, &mut rng)?;
+    let ordering_s = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
     // Leg lengths from the safe polyline.
     let mut leg = vec![0.0; st.order.len()];
     let mut k = 0usize;
@@ -211,6 +478,11 @@ pub fn safe_costs(
         speed,
         overhead_s: overhead(settings.ceiling, home_ground, model),
         hold_s,
+        timings: CostTimings {
+            ordering_s,
+            home_distances_s: t1.elapsed().as_secs_f64(),
+            straight_fallback: false,
+        },
     })
 }
 
@@ -232,7 +504,9 @@ pub fn straight_costs(
     if checkpoints.len() > 200 {
         aco.iterations = aco.iterations.min(20);
     }
+    let t0 = std::time::Instant::now();
     let order = plan::aco::order(checkpoints, &aco, &mut rng);
+    let ordering_s = t0.elapsed().as_secs_f64();
     let n = order.len();
     let leg = (0..n)
         .map(|k| dist(checkpoints[order[k]], checkpoints[order[(k + 1) % n]]))
@@ -244,6 +518,11 @@ pub fn straight_costs(
         speed,
         overhead_s: overhead(settings.ceiling, home_ground, model),
         hold_s,
+        timings: CostTimings {
+            ordering_s,
+            home_distances_s: 0.0,
+            straight_fallback: true,
+        },
     }
 }
 
@@ -530,6 +809,12 @@ pub struct Sortie {
     pub seed: u64,
     /// The split's estimate, seconds.
     pub estimated_s: f64,
+    /// Wall time of its planning (`plan::run`), seconds.
+    pub plan_s: f64,
+    /// Wall time of its build and check, seconds.
+    pub build_s: f64,
+    /// Attempts it took (1 when the first sub-seed planned).
+    pub attempts: usize,
 }
 
 /// Inputs of [`plan_sorties`].
@@ -566,6 +851,12 @@ pub struct Sorties {
     pub costs: Costs,
     /// Sorties split again after planning.
     pub resplits: usize,
+    /// Wall time of the first split (the dynamic programme), seconds.
+    pub split_s: f64,
+    /// Wall time of each planning round (all its sorties in parallel), seconds.
+    pub rounds_s: Vec<f64>,
+    /// The calibration from the built missions.
+    pub calibration: Calibration,
 }
 
 /// Plan every sortie (see the module documentation).
@@ -573,6 +864,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
     let limits = &inp.options.limits;
     let n = inp.checkpoints.len();
     let seq = costs.order.clone();
+    let t_split = std::time::Instant::now();
     let first = match inp.options.force {
         Some(k) => {
             let s =
@@ -599,92 +891,98 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
             s
         }
         None => split_min(&costs, &seq, &costs.leg, true, limits, ALPHA).ok_or_else(|| {
+            // Name the farthest checkpoint (the longest out-and-back) and what it needs.
+            let (worst, (t, d)) = (0..n)
+                .map(|c| (c, estimate_run(&costs, &[c], &[], ALPHA)))
+                .max_by(|a, b| a.1 .0.total_cmp(&b.1 .0))
+                .unwrap_or((0, (0.0, 0.0)));
             AppError::new(
                 Exit::Infeasible,
                 anyhow!(
-                    "some checkpoint cannot be reached and flown back to home within the limits \
-                     even alone (a longer --endurance or --max-distance, a smaller --reserve, or \
-                     another --home); nothing was written"
+                    "checkpoint #{} cannot be reached and flown back to home within the limits \
+                     even alone: its out-and-back is estimated at {} over {:.2} km (usable {}{}; \
+                     climb and descent {}); a longer --endurance or --max-distance, a smaller \
+                     --reserve, or another --home; nothing was written",
+                    worst + 1,
+                    endurance::fmt_duration(t),
+                    d / 1000.0,
+                    limits
+                        .usable_s()
+                        .map_or("no time limit".into(), endurance::fmt_duration),
+                    limits
+                        .usable_m()
+                        .map_or(String::new(), |m| format!(", {:.2} km", m / 1000.0)),
+                    endurance::fmt_duration(costs.overhead_s),
                 ),
             )
         })?,
     };
-    let leg_of = |g: &[usize]| -> Vec<f64> {
-        // Reference legs between consecutive checkpoints of a group (tour neighbours, else
-        // straight lines).
-        let pos: std::collections::HashMap<usize, usize> =
-            seq.iter().enumerate().map(|(k, &c)| (c, k)).collect();
-        (0..g.len())
-            .map(|k| {
-                let (a, b) = (g[k], g[(k + 1) % g.len()]);
-                let (pa, pb) = (pos[&a], pos[&b]);
-                if (pa + 1) % n == pb {
-                    costs.leg[pa]
-                } else if (pb + 1) % n == pa {
-                    costs.leg[pb]
-                } else {
-                    dist(inp.checkpoints[a], inp.checkpoints[b])
-                }
-            })
-            .collect()
+    let first = if inp.options.force.is_none() && limits.any() {
+        merge_runs(inp, &costs, first, ALPHA)
+    } else {
+        first
     };
-
-    // Pending groups: (checkpoints, estimate).
-    let mut pending: Vec<(Vec<usize>, f64)> = first
+    let split_s = t_split.elapsed().as_secs_f64();
+    let pending: Vec<(Vec<usize>, f64)> = first
         .groups
         .iter()
         .cloned()
         .zip(first.estimate_s.iter().copied())
         .collect();
-    let mut resplits = 0;
-    let mut done: Vec<Option<Sortie>> = Vec::new();
-    for round in 0..=MAX_ROUNDS {
-        let planned: Vec<Result<Sortie, AppError>> = pending
-            .par_iter()
-            .enumerate()
-            .map(|(k, (g, est))| plan_retrying(inp, g, sub_seed(inp.seed, round, k), *est))
-            .collect();
-        let mut next: Vec<(Vec<usize>, f64)> = Vec::new();
-        let mut order_slots: Vec<Option<Sortie>> = Vec::new();
-        for (p, (g, _)) in planned.into_iter().zip(pending.iter()) {
-            let s = p?;
-            let verdict = limits.verdict(&s.flight);
-            if verdict.fits || g.len() == 1 || inp.options.force.is_some() && !limits.any() {
-                order_slots.push(Some(s));
-                continue;
+    let (mut sorties, mut resplits, mut rounds_s) = plan_groups(inp, &costs, pending, ALPHA, 0)?;
+    // Calibration from the built missions: the largest ratio of a built sortie's flown
+    // distance to its reference distance. When it is below the split's inflation, the split
+    // was too cautious: cut again with that ratio, and plan that split when it has fewer
+    // sorties (its sorties over the limit are split again as before); keep it only when it
+    // ends with fewer sorties.
+    let ratio = sorties
+        .iter()
+        .map(|s| {
+            let (_, d) = estimate_run(
+                &costs,
+                &s.checkpoints,
+                &group_legs(inp, &costs, &s.checkpoints),
+                1.0,
+            );
+            s.flight.distance_m / d.max(1.0)
+        })
+        .fold(0.0f64, f64::max);
+    let mut calibration = Calibration {
+        ratio,
+        alpha: None,
+        split: None,
+        planned: None,
+        taken: false,
+        note: None,
+    };
+    if inp.options.force.is_none() && limits.any() && ratio > 0.0 && ratio < ALPHA - 0.01 {
+        if let Some(again) = split_min(&costs, &seq, &costs.leg, true, limits, ratio)
+            .map(|a| merge_runs(inp, &costs, a, ratio))
+        {
+            calibration.alpha = Some(ratio);
+            calibration.split = Some(again.groups.len());
+            if again.groups.len() < sorties.len() {
+                let pending: Vec<(Vec<usize>, f64)> = again
+                    .groups
+                    .iter()
+                    .cloned()
+                    .zip(again.estimate_s.iter().copied())
+                    .collect();
+                match plan_groups(inp, &costs, pending, ratio, CALIBRATED_ROUND) {
+                    Ok((s2, r2, t2)) => {
+                        calibration.planned = Some(s2.len());
+                        rounds_s.extend(t2);
+                        if s2.len() < sorties.len() {
+                            sorties = s2;
+                            resplits = r2;
+                            calibration.taken = true;
+                        }
+                    }
+                    Err(e) => calibration.note = Some(format!("{:#}", e.error)),
+                }
             }
-            if round == MAX_ROUNDS {
-                return Err(AppError::new(
-                    Exit::Infeasible,
-                    anyhow!(
-                        "a sortie of {} checkpoints is still over the limits after {MAX_ROUNDS} \
-                         re-splits: {}; nothing was written",
-                        g.len(),
-                        verdict.reasons.join("; ")
-                    ),
-                ));
-            }
-            // Over: split it in two and plan both again.
-            resplits += 1;
-            let legs = leg_of(g);
-            let halves = split_exact(&costs, g, &legs, false, 2, ALPHA).ok_or_else(|| {
-                AppError::new(Exit::Internal, anyhow!("splitting a sortie in two failed"))
-            })?;
-            for (h, e) in halves.groups.into_iter().zip(halves.estimate_s) {
-                next.push((h, e));
-            }
-            order_slots.push(None);
         }
-        // Keep the order: re-split sorties take their place, after the others of this round.
-        for s in order_slots.into_iter().flatten() {
-            done.push(Some(s));
-        }
-        if next.is_empty() {
-            break;
-        }
-        pending = next;
     }
-    let sorties: Vec<Sortie> = done.into_iter().flatten().collect();
     // Every checkpoint in exactly one sortie (an invariant of the split).
     let mut seen = vec![0usize; n];
     for s in &sorties {
@@ -719,7 +1017,160 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         first_split: first,
         costs,
         resplits,
+        split_s,
+        rounds_s,
+        calibration,
     })
+}
+
+/// Merge runs of a split that are not neighbours in the tour: while two runs flown one after
+/// the other (each forwards or backwards, joined by their tour leg or a straight line) fit the
+/// limits at the inflation `alpha`, merge the pair that adds the least time. The re-split of
+/// [`plan_sorties`] still splits a merged sortie that comes out over the limits.
+pub fn merge_runs(inp: &SortieInputs, costs: &Costs, split: Split, alpha: f64) -> Split {
+    let limits = &inp.options.limits;
+    let mut groups = split.groups;
+    let est = |g: &[usize]| estimate_run(costs, g, &group_legs(inp, costs, g), alpha);
+    let mut times: Vec<f64> = groups.iter().map(|g| est(g).0).collect();
+    loop {
+        let mut best: Option<(f64, usize, usize, Vec<usize>, f64)> = None;
+        for i in 0..groups.len() {
+            for j in i + 1..groups.len() {
+                for (ra, rb) in [(false, false), (false, true), (true, false), (true, true)] {
+                    let mut m: Vec<usize> = groups[i].clone();
+                    if ra {
+                        m.reverse();
+                    }
+                    let mut b = groups[j].clone();
+                    if rb {
+                        b.reverse();
+                    }
+                    m.extend(b);
+                    let t = est(&m);
+                    if !fits(limits, t) {
+                        continue;
+                    }
+                    let added = t.0 - times[i] - times[j];
+                    if best.as_ref().is_none_or(|b| added < b.0 - 1e-9) {
+                        best = Some((added, i, j, m, t.0));
+                    }
+                }
+            }
+        }
+        let Some((_, i, j, m, t)) = best else { break };
+        groups[i] = m;
+        times[i] = t;
+        groups.remove(j);
+        times.remove(j);
+    }
+    Split {
+        groups,
+        estimate_s: times,
+    }
+}
+
+/// The first re-split round of the calibrated split (its sub-seeds differ from the first's).
+pub const CALIBRATED_ROUND: usize = 100;
+
+/// The calibration of the split from the built missions (see [`plan_sorties`]).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Calibration {
+    /// The largest flown / reference distance ratio of the first split's built sorties.
+    pub ratio: f64,
+    /// The inflation of the calibrated split, when one was made.
+    pub alpha: Option<f64>,
+    /// Its sortie count before planning.
+    pub split: Option<usize>,
+    /// Its sortie count after planning (with re-splits), when planned.
+    pub planned: Option<usize>,
+    /// True when its sorties were taken (fewer than the first split's).
+    pub taken: bool,
+    /// Why the calibrated split was not taken, when it failed.
+    pub note: Option<String>,
+}
+
+/// Reference legs between consecutive checkpoints of a group `g` (tour neighbours, else
+/// straight lines), `legs[k]` from `g[k]` to `g[(k + 1) % len]`.
+fn group_legs(inp: &SortieInputs, costs: &Costs, g: &[usize]) -> Vec<f64> {
+    let n = costs.order.len();
+    let mut pos = vec![usize::MAX; inp.checkpoints.len()];
+    for (k, &c) in costs.order.iter().enumerate() {
+        pos[c] = k;
+    }
+    (0..g.len())
+        .map(|k| {
+            let (a, b) = (g[k], g[(k + 1) % g.len()]);
+            let (pa, pb) = (pos[a], pos[b]);
+            if (pa + 1) % n == pb {
+                costs.leg[pa]
+            } else if (pb + 1) % n == pa {
+                costs.leg[pb]
+            } else {
+                dist(inp.checkpoints[a], inp.checkpoints[b])
+            }
+        })
+        .collect()
+}
+
+/// Plan the groups `pending` (checkpoints, estimate) in parallel, each with its sub-seed of
+/// round `round0 + r`; a sortie over the limits is split in two (inflation `alpha`) and both
+/// planned again, for up to [`MAX_ROUNDS`] rounds. Returns the sorties, the re-split count and
+/// each round's wall time.
+#[allow(clippy::type_complexity)]
+fn plan_groups(
+    inp: &SortieInputs,
+    costs: &Costs,
+    mut pending: Vec<(Vec<usize>, f64)>,
+    alpha: f64,
+    round0: usize,
+) -> Result<(Vec<Sortie>, usize, Vec<f64>), AppError> {
+    let limits = &inp.options.limits;
+    let mut rounds_s = Vec::new();
+    let mut resplits = 0;
+    let mut done: Vec<Sortie> = Vec::new();
+    for round in 0..=MAX_ROUNDS {
+        let t_round = std::time::Instant::now();
+        let planned: Vec<Result<Sortie, AppError>> = pending
+            .par_iter()
+            .enumerate()
+            .map(|(k, (g, est))| plan_retrying(inp, g, sub_seed(inp.seed, round0 + round, k), *est))
+            .collect();
+        rounds_s.push(t_round.elapsed().as_secs_f64());
+        let mut next: Vec<(Vec<usize>, f64)> = Vec::new();
+        for (p, (g, _)) in planned.into_iter().zip(pending.iter()) {
+            let s = p?;
+            let verdict = limits.verdict(&s.flight);
+            if verdict.fits || g.len() == 1 || inp.options.force.is_some() && !limits.any() {
+                done.push(s);
+                continue;
+            }
+            if round == MAX_ROUNDS {
+                return Err(AppError::new(
+                    Exit::Infeasible,
+                    anyhow!(
+                        "a sortie of {} checkpoints is still over the limits after {MAX_ROUNDS} \
+                         re-splits: {}; nothing was written",
+                        g.len(),
+                        verdict.reasons.join("; ")
+                    ),
+                ));
+            }
+            // Over: split it in two and plan both again (they come after this round's others).
+            resplits += 1;
+            let legs = group_legs(inp, costs, g);
+            let halves = split_exact(costs, g, &legs, false, 2, alpha).ok_or_else(|| {
+                AppError::new(Exit::Internal, anyhow!("splitting a sortie in two failed"))
+            })?;
+            for (h, e) in halves.groups.into_iter().zip(halves.estimate_s) {
+                next.push((h, e));
+            }
+        }
+        if next.is_empty() {
+            break;
+        }
+        pending = next;
+    }
+    Ok((done, resplits, rounds_s))
 }
 
 /// The points of a sortie's problem: its checkpoints, home (unless within 1 m of one), and
@@ -757,7 +1208,10 @@ fn plan_retrying(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result
     for a in 0..ATTEMPTS {
         let s = if a == 0 { seed } else { sub_seed(seed, a, 0) };
         match plan_one(inp, g, s, est) {
-            Ok(v) => return Ok(v),
+            Ok(mut v) => {
+                v.attempts = a + 1;
+                return Ok(v);
+            }
             Err(e) if e.exit == Exit::Infeasible => last = Some(e),
             Err(e) => return Err(e),
         }
@@ -776,24 +1230,10 @@ fn plan_retrying(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result
 
 fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sortie, AppError> {
     let points = sortie_points(inp, g);
-    // Plan with a little more clearance than the mission needs when every point allows it, so
-    // that a path hugging the planner's limit still leaves the build its margin (the build
-    // demands the clearance plus its margin over the highest post of every cell crossed).
-    let extra = inp.settings.clearance + PLAN_MARGIN_M;
-    let roomy = points.iter().all(|p| {
-        inp.terrain
-            .height(p[0], p[1])
-            .is_some_and(|h| h <= inp.settings.ceiling - extra - 1.0)
-    });
-    let settings = if roomy {
-        inp.settings.clone().with_clearance(extra)
-    } else {
-        inp.settings.clone()
-    };
     let problem = Problem {
         terrain: inp.terrain,
         checkpoints: points.clone(),
-        settings,
+        settings: inp.settings.clone(),
     };
     let names = || {
         g.iter()
@@ -801,6 +1241,7 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
             .collect::<Vec<_>>()
             .join(", ")
     };
+    let t_plan = std::time::Instant::now();
     let result = plan::run(&problem, inp.method, seed, &mut |_| {}).map_err(|e| {
         let exit = if e.is_infeasible() {
             Exit::Infeasible
@@ -855,6 +1296,8 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
         clearance: inp.settings.clearance,
         radius: inp.settings.radius,
     };
+    let plan_s = t_plan.elapsed().as_secs_f64();
+    let t_build = std::time::Instant::now();
     let (built, report) = flight::build_and_check_at(&route, inp.build).map_err(|(e, _)| {
         AppError::new(
             e.exit,
@@ -882,6 +1325,9 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
         flight,
         seed,
         estimated_s: est,
+        plan_s,
+        build_s: t_build.elapsed().as_secs_f64(),
+        attempts: 1,
     })
 }
 
@@ -906,6 +1352,7 @@ mod tests {
             speed: 10.0,
             overhead_s: 20.0,
             hold_s: 0.0,
+            timings: CostTimings::default(),
         }
     }
 
@@ -958,6 +1405,126 @@ mod tests {
         let e = split_exact(&c5, &c5.order, &c5.leg, true, 3, 1.0).unwrap();
         assert_eq!(e.groups.len(), 3);
         assert_eq!(e.groups.concat().len(), 4);
+    }
+
+    /// Brute force: the shortest closed tour through all points (point 0 first).
+    fn optimal_tour(p: &[[f64; 2]]) -> f64 {
+        fn go(
+            p: &[[f64; 2]],
+            used: &mut [bool],
+            last: usize,
+            left: usize,
+            acc: f64,
+            best: &mut f64,
+        ) {
+            if acc >= *best {
+                return;
+            }
+            if left == 0 {
+                *best = best.min(acc + dist(p[last], p[0]));
+                return;
+            }
+            for i in 1..p.len() {
+                if !used[i] {
+                    used[i] = true;
+                    go(p, used, i, left - 1, acc + dist(p[last], p[i]), best);
+                    used[i] = false;
+                }
+            }
+        }
+        let mut used = vec![false; p.len()];
+        let mut best = f64::INFINITY;
+        go(p, &mut used, 0, p.len() - 1, 0.0, &mut best);
+        best
+    }
+
+    #[test]
+    fn held_karp_is_a_lower_bound_and_tight_on_a_square() {
+        // A square: the 1-tree with no penalties is already the tour (4 km).
+        let sq = [[0.0, 0.0], [1000.0, 0.0], [1000.0, 1000.0], [0.0, 1000.0]];
+        approx::assert_abs_diff_eq!(held_karp(&sq), 4000.0, epsilon = 1e-6);
+        // Random sets of 8 points: never above the optimum, and close to it.
+        let mut x = 12345u64;
+        let mut r = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 10_000.0
+        };
+        for _ in 0..20 {
+            let p: Vec<[f64; 2]> = (0..8).map(|_| [r(), r()]).collect();
+            let (hk, opt) = (held_karp(&p), optimal_tour(&p));
+            assert!(hk <= opt + 1e-6, "HK {hk} above the optimum {opt}");
+            assert!(hk >= 0.85 * opt, "HK {hk} far below the optimum {opt}");
+        }
+    }
+
+    #[test]
+    fn held_karp_with_home_copies_counts_the_out_and_backs() {
+        // Home and four checkpoints 10 km N, E, S, W: one tour is 62.4 km; the best two
+        // sorties (N-E and S-W) are 2 x 34.1 = 68.3 km; four sorties are 80 km.
+        let p = [
+            [0.0, 0.0],
+            [0.0, 10_000.0],
+            [10_000.0, 0.0],
+            [0.0, -10_000.0],
+            [-10_000.0, 0.0],
+        ];
+        let (one, two, four) = (
+            held_karp(&p),
+            held_karp_homes(&p, 2),
+            held_karp_homes(&p, 4),
+        );
+        assert!((0.95 * 62_427.0..=62_427.0).contains(&one), "{one}");
+        assert!(two <= 68_285.0 && two > one, "{two} vs {one}");
+        assert!(
+            (0.99 * 80_000.0..=80_000.0 + 1e-6).contains(&four),
+            "{four}"
+        );
+    }
+
+    #[test]
+    fn lower_bound_by_length_and_by_far_points() {
+        let lim = |u: f64| Limits {
+            endurance_s: Some(u / 0.8),
+            max_distance_m: None,
+            reserve_pct: 20.0,
+        };
+        // Four checkpoints 10 km north, east, south and west of home, Rc 0, 10 m/s, 100 s of
+        // climb and descent: any sortie through two of them is at least 10 + 14.1 + 10 km =
+        // 3514 s; one alone is 2100 s. With 3000 s usable no two can share: 4 sorties.
+        let cps = [
+            [0.0, 10_000.0],
+            [10_000.0, 0.0],
+            [0.0, -10_000.0],
+            [-10_000.0, 0.0],
+        ];
+        let c = Costs {
+            order: vec![0, 1, 2, 3],
+            leg: vec![14_142.0; 4],
+            home: vec![10_000.0; 4],
+            speed: 10.0,
+            overhead_s: 100.0,
+            hold_s: 0.0,
+            timings: CostTimings::default(),
+        };
+        let b = lower_bound(&cps, [0.0, 0.0], 0.0, &c, &lim(3000.0));
+        assert_eq!(b.by_far_points, 4, "{b:?}");
+        assert_eq!(b.count, 4);
+        // The optimal tour through home and the four is 10 + 3 x 14.14 + 10 km = 62.4 km; HK
+        // is at most that. With 4000 s usable two neighbours share (home-N-E-home is 34.1 km,
+        // 3514 s) but two opposite ones do not (40 km, 4100 s): the greedy clique is {N, S};
+        // by length (62.4 km / 10 m/s) / (4000 - 100) = 1.6 -> 2.
+        let b = lower_bound(&cps, [0.0, 0.0], 0.0, &c, &lim(4000.0));
+        assert!(b.tour_lower_m <= 62_427.0, "{b:?}");
+        assert!(b.tour_lower_m >= 0.9 * 62_427.0, "{b:?}");
+        assert_eq!(b.far_points, [0, 2], "{b:?}");
+        assert_eq!(b.by_length, 2, "{b:?}");
+        assert_eq!(b.count, 2);
+        // The camera radius loosens both: Rc 5 km takes 2 n Rc = 40 km off the tour.
+        let b = lower_bound(&cps, [0.0, 0.0], 5000.0, &c, &lim(3000.0));
+        approx::assert_abs_diff_eq!(b.radius_slack_m, 40_000.0, epsilon = 1e-9);
+        assert!(b.by_far_points < 4, "{b:?}");
     }
 
     #[test]
