@@ -618,8 +618,15 @@ pub struct RunOutcome {
     pub evaluations: u64,
     /// Independent check: every checkpoint within Rc of the path polyline.
     pub visits_all: bool,
-    /// Independent check: every path sample at least Sd above the ground.
+    /// Independent check: every segment of the path polyline at least Sd below AL along its
+    /// whole length (the continuous check of [`check_path_detail`], in paper mode too).
     pub no_collided_point: bool,
+    /// Checkpoints the path misses ([`PathCheck::missed_checkpoints`]).
+    #[serde(default)]
+    pub missed_checkpoints: usize,
+    /// Path segments that collide ([`PathCheck::collided_segments`]).
+    #[serde(default)]
+    pub collided_segments: usize,
     /// Control points of the final path.
     pub dimension: usize,
     /// Final utility terms (the planner's own report).
@@ -679,10 +686,47 @@ impl MethodCurve {
             .count();
         ok as f64 / self.runs.len().max(1) as f64
     }
+    /// Why runs fail: see [`Failures`].
+    pub fn failures(&self) -> Failures {
+        let count = |f: &dyn Fn(&RunOutcome) -> bool| self.runs.iter().filter(|r| f(r)).count();
+        Failures {
+            runs: self.runs.len(),
+            succeeded: count(&|r| r.visits_all && r.no_collided_point),
+            missed_only: count(&|r| !r.visits_all && r.no_collided_point),
+            collided_only: count(&|r| r.visits_all && !r.no_collided_point),
+            both: count(&|r| !r.visits_all && !r.no_collided_point),
+            best_runs_succeeded: self
+                .best_runs
+                .iter()
+                .filter(|&&i| self.runs[i].visits_all && self.runs[i].no_collided_point)
+                .count(),
+            best_runs: self.best_runs.len(),
+        }
+    }
     /// First point of the averaged curve whose fitness reaches `target` (>=).
     pub fn first_reaching(&self, target: f64) -> Option<(usize, f64, f64)> {
         self.points.iter().copied().find(|p| p.2 >= target)
     }
+}
+
+/// Which condition the runs of one method fail (the success analysis, issue 15): a run
+/// succeeds when its path visits every checkpoint and no segment collides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Failures {
+    /// Runs.
+    pub runs: usize,
+    /// Runs that succeed.
+    pub succeeded: usize,
+    /// Runs that miss a checkpoint but collide nowhere.
+    pub missed_only: usize,
+    /// Runs that visit every checkpoint but collide.
+    pub collided_only: usize,
+    /// Runs that miss a checkpoint and collide.
+    pub both: usize,
+    /// The best runs (the averaged ones).
+    pub best_runs: usize,
+    /// Of those, the ones that succeed.
+    pub best_runs_succeeded: usize,
 }
 
 /// How fast GA_5 reaches a rival's final value (paper section 4).
@@ -751,6 +795,9 @@ pub struct Summary {
     pub searched_ranking: Vec<String>,
     /// Success rate over all runs, per method name.
     pub success_rate: std::collections::BTreeMap<String, f64>,
+    /// Why runs fail, per method name ([`Failures`]).
+    #[serde(default)]
+    pub failures: std::collections::BTreeMap<String, Failures>,
     /// Mean control-point dimension of the final paths, per method name.
     pub mean_dimension: std::collections::BTreeMap<String, f64>,
     /// Mean final utility terms `[f, f1, f2, f3, f4, f5]` of the best runs, per method name.
@@ -803,7 +850,8 @@ pub fn cpu_description() -> String {
 }
 
 /// Independent feasibility check of a final path (closed polyline of `path`):
-/// `(every checkpoint within Rc, every sample at least Sd above ground)`.
+/// `(every checkpoint within Rc, every segment at least Sd below AL along its whole length)`;
+/// see [`check_path_detail`].
 pub fn check_path(
     terrain: &dyn Terrain,
     checkpoints: &[[f64; 2]],
@@ -813,19 +861,56 @@ pub fn check_path(
     if path.is_empty() {
         return (false, false);
     }
+    let c = check_path_detail(terrain, checkpoints, settings, path);
+    (c.missed_checkpoints == 0, c.collided_segments == 0)
+}
+
+/// What [`check_path_detail`] finds wrong with a final path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct PathCheck {
+    /// Checkpoints farther than Rc from every segment of the closed polyline.
+    pub missed_checkpoints: usize,
+    /// Segments of the closed polyline along which the ground comes within Sd of AL anywhere
+    /// (the continuous check, [`Terrain::max_height_on_segment`]: for the urban prisms exact,
+    /// for a DEM or a Bezier grid the highest post of every cell crossed), or which leave the
+    /// terrain or cross a void.
+    pub collided_segments: usize,
+}
+
+/// Independent feasibility check of a final path, counted: the checkpoints it misses and the
+/// segments that collide. It judges the *segments* of the polyline (continuously), in paper
+/// mode too, where the planner's own `f4` counts eq. 22's points: a run succeeds only when
+/// the path it returns is safe between its points as well.
+pub fn check_path_detail(
+    terrain: &dyn Terrain,
+    checkpoints: &[[f64; 2]],
+    settings: &Settings,
+    path: &[[f64; 2]],
+) -> PathCheck {
+    if path.is_empty() {
+        return PathCheck {
+            missed_checkpoints: checkpoints.len(),
+            collided_segments: 1,
+        };
+    }
     let n = path.len();
-    let visits_all = checkpoints.iter().all(|&c| {
-        (0..n).any(|i| {
-            crate::mission::build::point_segment_distance(c, path[i], path[(i + 1) % n])
-                <= settings.radius
+    let missed_checkpoints = checkpoints
+        .iter()
+        .filter(|&&c| {
+            !(0..n).any(|i| {
+                crate::mission::build::point_segment_distance(c, path[i], path[(i + 1) % n])
+                    <= settings.radius
+            })
         })
-    });
-    let safe = path.iter().all(|p| {
-        terrain
-            .height(p[0], p[1])
-            .is_some_and(|h| settings.ceiling - h >= settings.clearance)
-    });
-    (visits_all, safe)
+        .count();
+    let limit = settings.ceiling - settings.clearance;
+    let collided_segments = (0..n)
+        .filter(|&i| terrain.rises_above_on_segment(path[i], path[(i + 1) % n], limit))
+        .count();
+    PathCheck {
+        missed_checkpoints,
+        collided_segments,
+    }
 }
 
 /// Average the best runs of one method.
@@ -912,8 +997,8 @@ pub fn run_experiment(
                         seed,
                         source: Box::new(e),
                     })?;
-            let (visits_all, no_collided_point) =
-                check_path(env.terrain.as_ref(), &env.checkpoints, &settings, &res.path);
+            let check =
+                check_path_detail(env.terrain.as_ref(), &env.checkpoints, &settings, &res.path);
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress(k, total);
             Ok(RunOutcome {
@@ -921,8 +1006,10 @@ pub fn run_experiment(
                 seed,
                 final_fitness: res.utility.fitness,
                 evaluations: res.evaluations,
-                visits_all,
-                no_collided_point,
+                visits_all: check.missed_checkpoints == 0,
+                no_collided_point: check.collided_segments == 0,
+                missed_checkpoints: check.missed_checkpoints,
+                collided_segments: check.collided_segments,
                 dimension: res.control_points.len(),
                 utility: res.utility,
                 history: res.history,
@@ -980,6 +1067,10 @@ pub fn summarise(
     by_search.sort_by(|a, b| b.searched_fitness().total_cmp(&a.searched_fitness()));
     let searched_ranking = by_search.iter().map(|c| name(c.method)).collect();
     let success_rate = per_method(MethodCurve::success_rate);
+    let failures = curves
+        .iter()
+        .map(|c| (name(c.method), c.failures()))
+        .collect();
     let mean_dimension = curves
         .iter()
         .map(|c| {
@@ -1049,6 +1140,7 @@ pub fn summarise(
         searched_evaluations,
         searched_ranking,
         success_rate,
+        failures,
         mean_dimension,
         mean_terms,
         ga5_reach,
@@ -1202,6 +1294,8 @@ mod tests {
             evaluations: curve.last().unwrap().0,
             visits_all: run % 2 == 0,
             no_collided_point: true,
+            missed_checkpoints: usize::from(run % 2 != 0),
+            collided_segments: 0,
             dimension: 40 + run,
             utility: plan::Utility::default(),
             history: curve
@@ -1235,6 +1329,13 @@ mod tests {
         approx::assert_abs_diff_eq!(c.points[2].2, 4.0);
         approx::assert_abs_diff_eq!(c.points[2].1, 25.0);
         approx::assert_abs_diff_eq!(c.success_rate(), 2.0 / 3.0);
+        let f = c.failures();
+        assert_eq!(
+            (f.runs, f.succeeded, f.missed_only, f.collided_only, f.both),
+            (3, 2, 1, 0, 0)
+        );
+        // Best runs 1 (misses a checkpoint) and 0 (succeeds).
+        assert_eq!((f.best_runs, f.best_runs_succeeded), (2, 1));
         // After the local search: the runs' own final values (here the curves' last points,
         // but a run's plan can beat its GA curve), averaged over the same best runs.
         let mut runs = c.runs.clone();
@@ -1348,5 +1449,52 @@ mod tests {
         let (_, safe) = check_path(e.terrain.as_ref(), &[], s, &[[top[0], top[1]], c]);
         assert!(!safe);
         assert_eq!(check_path(e.terrain.as_ref(), &[], s, &[]), (false, false));
+    }
+
+    /// A thin wall of ground above AL between two clear points: both points are safe, the
+    /// segment between them is not. The success check judges segments.
+    #[test]
+    fn check_path_judges_segments_not_points() {
+        struct Wall;
+        impl Terrain for Wall {
+            fn bounds(&self) -> crate::terrain::Rect {
+                crate::terrain::Rect {
+                    x_min: 0.0,
+                    y_min: 0.0,
+                    x_max: 10.0,
+                    y_max: 10.0,
+                }
+            }
+            fn height(&self, x: f64, y: f64) -> Option<f64> {
+                self.bounds()
+                    .contains(x, y)
+                    .then_some(if (4.9..=5.1).contains(&x) { 100.0 } else { 0.0 })
+            }
+            fn cell_size(&self) -> f64 {
+                0.1
+            }
+            fn height_range(&self) -> (f64, f64) {
+                (0.0, 100.0)
+            }
+        }
+        let s = env().settings;
+        let (a, b, c) = ([4.0, 5.0], [6.0, 5.0], [6.0, 6.0]);
+        let across = check_path_detail(&Wall, &[a, b], &s, &[a, b]);
+        // The closed polyline a -> b -> a crosses the wall twice; both ends are clear.
+        assert!(s.ceiling - Wall.height(a[0], a[1]).unwrap() >= s.clearance);
+        assert_eq!(across.collided_segments, 2);
+        assert_eq!(across.missed_checkpoints, 0);
+        assert_eq!(check_path(&Wall, &[a], &s, &[a, b]), (true, false));
+        let beside = check_path_detail(&Wall, &[a, [9.0, 9.0]], &s, &[b, c]);
+        assert_eq!(beside.collided_segments, 0);
+        assert_eq!(beside.missed_checkpoints, 2);
+        let path: Vec<[f64; 2]> = vec![];
+        assert_eq!(
+            check_path_detail(&Wall, &[a], &s, &path),
+            PathCheck {
+                missed_checkpoints: 1,
+                collided_segments: 1
+            }
+        );
     }
 }

@@ -871,10 +871,6 @@ fn experiment_cli_refuses_bad_input() {
 /// densely, is judged exactly against the prisms (`max_height_on_segment`), not at points: the
 /// planner must not graze walls between its own samples.
 #[test]
-#[ignore = "wt-ga 2026-12-17: fails since the default-mode GA improves on its start (urban-2 seed 1 \
-            touches an 8.89-unit building between samples): the finished path merges the control \
-            points into the utility's samples, so its segments are not the ones f4 judged; fix: \
-            judge the finished path's own segments in f4 (issue #13.5 follow-up)"]
 fn urban_ga5_paths_clear_every_wall_between_samples() {
     use terraplan::plan::{self, Method, Problem};
     for name in URBAN {
@@ -1237,6 +1233,8 @@ fn generation_savings_on_a_hand_made_curve() {
         evaluations: 10 * f.len() as u64,
         visits_all: true,
         no_collided_point: true,
+        missed_checkpoints: 0,
+        collided_segments: 0,
         dimension: 40,
         utility: terraplan::plan::Utility::default(),
         history: f

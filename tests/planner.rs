@@ -315,6 +315,14 @@ fn evaluator<'a>(t: &'a dyn Terrain, cps: &[[f64; 2]], s: &Settings) -> utility:
     plan::ga::make_evaluator(t, cps, s, false)
 }
 
+/// Control points beyond `x` that are not already one of the samples (default mode merges
+/// them into the path).
+fn knots_beyond(ctrl: &[[f64; 2]], samples: &[plan::spline::SplinePoint], x: f64) -> usize {
+    ctrl.iter()
+        .filter(|c| c[0] > x && !samples.iter().any(|s| s.p == **c))
+        .count()
+}
+
 #[test]
 fn a_path_through_a_wall_counts_its_collided_points() {
     let t = Wall { wall_x: 800.0 };
@@ -326,7 +334,10 @@ fn a_path_through_a_wall_counts_its_collided_points() {
     let u = ev.evaluate_points(&ctrl, &mut ws);
     let spline = ClosedSpline::new(&ctrl);
     let samples = spline.sample_vec(2000);
-    let expected = samples.iter().filter(|p| p.p[0] > 800.0).count();
+    // Default mode merges the control points into the samples (the finished path's own
+    // points, issue #13): those beyond the wall count too.
+    let expected =
+        samples.iter().filter(|p| p.p[0] > 800.0).count() + knots_beyond(&ctrl, &samples, 800.0);
     assert!(expected > 100, "the test geometry must collide");
     assert_eq!(u.f4, expected);
     // Independently: the arc of a circle beyond x = 800 is 2*acos(300/350)/(2 pi) of it.
@@ -358,7 +369,9 @@ fn the_conservative_f4_counts_every_piece_that_touches_the_wall() {
         .with_sampling(Sampling::Points(2000));
     let ctrl = ring(24, [500.0, 500.0], 350.0);
     let samples = ClosedSpline::new(&ctrl).sample_vec(2000);
-    let points = samples.iter().filter(|p| p.p[0] > 800.0).count();
+    // The samples and the control points merged into them (default mode).
+    let points =
+        samples.iter().filter(|p| p.p[0] > 800.0).count() + knots_beyond(&ctrl, &samples, 800.0);
     let mut ws = utility::Workspace::default();
     let exact = plan::ga::make_evaluator(&t, &ctrl, &base, false).evaluate_points(&ctrl, &mut ws);
     assert_eq!(

@@ -167,6 +167,7 @@ pub fn make_evaluator<'a>(
         cos_turn: s.max_turn_deg.to_radians().cos(),
         turns_from: usize::from(s.is_paper()),
         sampling,
+        knots: improved.is_some(),
         safe: Default::default(),
     }
 }

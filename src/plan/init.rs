@@ -544,15 +544,14 @@ pub fn prune_inserted(
     (ctrl, layout)
 }
 
-/// Whether a genome's finished path ([`super::finished_path`]) clears the ground on the
+/// Whether a genome's finished path ([`Evaluator::finished_path`]) clears the ground on the
 /// terrain itself ([`Evaluator::clear_on_terrain`]), as the finished path is checked. Beyond
 /// the paper; off (every path passes) in paper mode and where f4 judges path pieces, which
 /// already bounds the ground along every piece.
 pub(crate) struct FineCheck<'a> {
     terrain: &'a dyn crate::terrain::Terrain,
     on: bool,
-    ctrl: Vec<[f64; 2]>,
-    spline: super::spline::ClosedSpline,
+    ws: Workspace,
 }
 
 impl<'a> FineCheck<'a> {
@@ -560,8 +559,7 @@ impl<'a> FineCheck<'a> {
         FineCheck {
             terrain: problem.terrain,
             on: !s.is_paper() && !eval.heights.conservative(),
-            ctrl: Vec::new(),
-            spline: Default::default(),
+            ws: Workspace::default(),
         }
     }
 
@@ -569,12 +567,12 @@ impl<'a> FineCheck<'a> {
         if !self.on {
             return true;
         }
-        eval.denormalise(genome, &mut self.ctrl);
-        self.spline.rebuild(&self.ctrl);
-        eval.clear_on_terrain(
-            self.terrain,
-            &super::finished_path(&self.spline, self.terrain),
-        )
+        let mut ctrl = std::mem::take(&mut self.ws.ctrl);
+        eval.denormalise(genome, &mut ctrl);
+        self.ws.spline.rebuild(&ctrl);
+        self.ws.ctrl = ctrl;
+        let path = eval.finished_path(&mut self.ws, super::half_cell(self.terrain));
+        eval.clear_on_terrain(self.terrain, &path)
     }
 
     /// The acceptance test of a search from `start`: a clean start stays clean (only clean

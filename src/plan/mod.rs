@@ -1048,9 +1048,14 @@ impl<'p> Prepared<'p> {
 
 /// The finished path: the spline at most half a terrain cell between points, as a plan reports
 /// it and the checks follow it.
+/// (Paper mode; in default mode the finished path is [`utility::Evaluator::finished_path`].)
 pub(crate) fn finished_path(spline: &spline::ClosedSpline, terrain: &dyn Terrain) -> Vec<[f64; 2]> {
-    let half = (terrain.cell_size() * 0.5).max(f64::MIN_POSITIVE);
-    spline.sample_max_step(half, utility::MAX_SAMPLES * 4)
+    spline.sample_max_step(half_cell(terrain), utility::MAX_SAMPLES * 4)
+}
+
+/// Half a terrain cell, the finished path's largest step.
+pub(crate) fn half_cell(terrain: &dyn Terrain) -> f64 {
+    (terrain.cell_size() * 0.5).max(f64::MIN_POSITIVE)
 }
 
 /// Checkpoint sets up to this size run the GA and the pattern searches with the settings as
@@ -1157,7 +1162,13 @@ fn run_prepared(
     let evolved = exact.evaluate(&evolved_genome, &mut ws);
     let utility = exact.evaluate(&out.best, &mut ws);
     let control_points = ws.ctrl.clone();
-    let path = finished_path(&ws.spline, problem.terrain);
+    // Default mode: the samples the final utility's f4 judged, knots merged (split to half a
+    // cell along the same segments); paper mode: the spline resampled at half a cell.
+    let path = if exact.knots {
+        exact.finished_path(&mut ws, half_cell(problem.terrain))
+    } else {
+        finished_path(&ws.spline, problem.terrain)
+    };
     let (order, unvisited) = visit_order(&problem.checkpoints, &path, settings.radius);
     let min_clearance_conservative = min_clearance(problem.terrain, &path, settings.ceiling);
     let min_clearance = path

@@ -12,6 +12,11 @@
 //!   [`Terrain::max_height_on_segment`] (for a DEM: the highest post of every cell crossed),
 //!   which is the rule the mission build and `terraplan check` apply to the flown legs. Point
 //!   samples alone miss ridges between samples on coarse DEMs.
+//!   Default mode also merges the control points into the samples ([`Evaluator::knots`]):
+//!   the samples are then the finished path's own points ([`Evaluator::finished_path`]), so
+//!   `f4` judges exactly the segments the plan reports and flies (issue #13: the finished
+//!   path used to merge the control points after the judgement, and its segments through
+//!   them could graze a wall `f4` never saw). Paper mode keeps eq. 22's `dn` points.
 //! * `f5` (eq. 23): number of control points where the control polygon turns sharper than
 //!   `theta_S`, i.e. where the angle between the segments to the previous and the next control
 //!   point is below `theta_S` (a straight pass is 180 degrees). The polygon is closed, so every
@@ -100,6 +105,11 @@ pub struct Evaluator<'a> {
     pub turns_from: usize,
     /// Discretisation (resolved: `HalfCell` is turned into a spacing).
     pub sampling: Sampling,
+    /// Whether the control points are merged into the samples (default mode): the samples are
+    /// then the finished path's own points ([`Evaluator::finished_path`]), so `f4` judges
+    /// exactly the segments the plan reports and flies. Off in paper mode (eq. 22 judges the
+    /// `dn` points of eq. 19's discretisation).
+    pub knots: bool,
     /// The detour repair's safe cells, built on first use and then shared by every run on
     /// this evaluator.
     pub safe: SafeCache,
@@ -118,6 +128,9 @@ pub struct Workspace {
     pub piece: Vec<u32>,
     /// Whether each sample is collided (eq. 22); filled by [`Evaluator::mark_collisions`].
     pub hit: Vec<bool>,
+    /// Scratch for merging the control points into the samples.
+    merged: Vec<[f64; 2]>,
+    merged_piece: Vec<u32>,
     boxes: Vec<[f64; 4]>,
     supers: Vec<[f64; 4]>,
     marks: Vec<u32>,
@@ -194,9 +207,9 @@ impl Evaluator<'_> {
         u
     }
 
-    /// Evaluate control points given in local coordinates (closed curve in this order).
-    pub fn evaluate_points(&self, ctrl: &[[f64; 2]], ws: &mut Workspace) -> Utility {
-        ws.spline.rebuild(ctrl);
+    /// Discretise `ws.spline` into `ws.path` / `ws.piece` as the utility judges it: eq. 19's
+    /// samples, with the control points merged in when [`Evaluator::knots`] is set.
+    pub fn discretise(&self, ws: &mut Workspace) {
         let len = ws.spline.length();
         let count = match self.sampling {
             Sampling::Points(n) => n,
@@ -212,6 +225,25 @@ impl Evaluator<'_> {
         ws.hit.clear();
         ws.spline
             .sample_into(count, &mut ws.marks, &mut ws.path, &mut ws.piece);
+        if self.knots {
+            merge_knots(ws);
+        }
+    }
+
+    /// The path a plan reports, flies and checks, in default mode: the samples `f4` judged
+    /// ([`Evaluator::discretise`] of `ws.spline`, control points merged), with any segment
+    /// longer than `max_step` split into equal parts along itself. The split points lie on the
+    /// judged segments, so the polyline is the same one and every one of its pieces lies
+    /// within a segment `f4` cleared. Leaves `ws.path` as the judged samples.
+    pub fn finished_path(&self, ws: &mut Workspace, max_step: f64) -> Vec<[f64; 2]> {
+        self.discretise(ws);
+        split_long(&ws.path, max_step)
+    }
+
+    /// Evaluate control points given in local coordinates (closed curve in this order).
+    pub fn evaluate_points(&self, ctrl: &[[f64; 2]], ws: &mut Workspace) -> Utility {
+        ws.spline.rebuild(ctrl);
+        self.discretise(ws);
         let n = ws.path.len();
         // eq. 19 (length of the discretised closed curve) and the pruning boxes, in one pass.
         let mut f1 = 0.0;
@@ -325,6 +357,59 @@ impl Evaluator<'_> {
             fitness: if f > 0.0 { 1.0 / f } else { f64::INFINITY },
         }
     }
+}
+
+/// Merge the spline's control points (knots) into `ws.path` / `ws.piece`: knot `i` starts
+/// piece `i`, so it goes before the first sample of piece `i` or later (and is left out when
+/// that sample is the knot itself).
+fn merge_knots(ws: &mut Workspace) {
+    let pts = ws.spline.points();
+    let m = pts.len();
+    let mut out = std::mem::take(&mut ws.merged);
+    let mut out_piece = std::mem::take(&mut ws.merged_piece);
+    out.clear();
+    out_piece.clear();
+    let mut knot = 0;
+    for (&p, &pc) in ws.path.iter().zip(&ws.piece) {
+        while knot < m && knot <= pc as usize {
+            // The same bits: the sample is the knot itself.
+            let same = p[0].to_bits() == pts[knot][0].to_bits()
+                && p[1].to_bits() == pts[knot][1].to_bits();
+            if knot != pc as usize || !same {
+                out.push(pts[knot]);
+                out_piece.push(knot as u32);
+            }
+            knot += 1;
+        }
+        out.push(p);
+        out_piece.push(pc);
+    }
+    for (k, &p) in pts.iter().enumerate().skip(knot) {
+        out.push(p);
+        out_piece.push(k as u32);
+    }
+    ws.merged = std::mem::replace(&mut ws.path, out);
+    ws.merged_piece = std::mem::replace(&mut ws.piece, out_piece);
+}
+
+/// The closed polyline `path` with every segment (the closing one included) longer than
+/// `max_step` split into equal parts along itself; the last point does not repeat the first.
+pub fn split_long(path: &[[f64; 2]], max_step: f64) -> Vec<[f64; 2]> {
+    let n = path.len();
+    let mut out = Vec::with_capacity(n + n / 8);
+    for (k, &a) in path.iter().enumerate() {
+        let b = path[next(k, n)];
+        out.push(a);
+        let d = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        if max_step > 0.0 && d > max_step {
+            let parts = ((d / max_step).ceil() as usize).min(MAX_SAMPLES);
+            for j in 1..parts {
+                let t = j as f64 / parts as f64;
+                out.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
+            }
+        }
+    }
+    out
 }
 
 /// The sample ranges of the `CHUNK`-sample stretches (of `n` samples, boxed by `boxes`) whose
