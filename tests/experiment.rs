@@ -1309,3 +1309,55 @@ fn generation_savings_on_a_hand_made_curve() {
     };
     assert!(bad.validate().is_err());
 }
+
+/// Paper mode (eqs. 25, 36): every individual of GA_2's and GA_5's initial population is the
+/// baseline perturbed, `x (1 + amp (0.5 - rand))`, i = 1..p; none is the baseline itself.
+/// Default mode keeps the start as individual 0.
+#[test]
+fn paper_initial_population_perturbs_every_individual() {
+    use terraplan::plan::{ga, init, Method, Problem};
+    let env = experiment::environment("rural-1", None).unwrap();
+    for paper in [true, false] {
+        let s = env.settings.clone().with_paper(paper).with_population(10);
+        let problem = Problem {
+            terrain: env.terrain.as_ref(),
+            checkpoints: env.checkpoints.clone(),
+            settings: s.clone(),
+        };
+        let eval = ga::make_evaluator(env.terrain.as_ref(), &env.checkpoints, &s, false);
+        for m in [Method::Ga2, Method::Ga5] {
+            let i = init::initial_population(&problem, &s, &eval, m, 3);
+            assert_eq!(i.population.len(), 10);
+            let base = eval.normalise(&i.baseline);
+            let copies = i
+                .population
+                .iter()
+                .filter(|ind| {
+                    ind.genome.len() == base.len()
+                        && ind
+                            .genome
+                            .iter()
+                            .zip(&base)
+                            .all(|(x, b)| (x - b).abs() < 1e-12)
+                })
+                .count();
+            if !paper {
+                assert!(copies >= 1, "{m}: default mode keeps the start");
+                continue;
+            }
+            assert_eq!(copies, 0, "{m}: paper mode perturbs every individual");
+            let half = 0.5 * s.init_amplitude;
+            for ind in &i.population {
+                assert_eq!(ind.genome.len(), base.len());
+                for (&x, &b) in ind.genome.iter().zip(&base) {
+                    let lo = (b * (1.0 - half)).clamp(0.0, 1.0);
+                    let hi = (b * (1.0 + half)).clamp(0.0, 1.0);
+                    assert!(
+                        x >= lo - 1e-12 && x <= hi + 1e-12,
+                        "{m}: {x} outside [{lo}, {hi}]"
+                    );
+                }
+            }
+        }
+    }
+}

@@ -4,7 +4,8 @@
 //! * Design vector: the control points in domain-normalised coordinates (`[0, 1]` over the
 //!   terrain's bounding box, the paper's positive "units"), `[u0, v0, u1, v1, ...]`. The altitude
 //!   is AL for every control point and is not a gene.
-//! * Elitism: the best `elites` individuals pass unchanged (and are not re-evaluated).
+//! * Elitism: the best `elites` individuals pass unchanged (and are not re-evaluated); in
+//!   paper mode the first elite is the best so far (eq. 17 vibrates the elites too).
 //! * Proportional fitness scaling: selection probability `fitness_i / sum fitness`, with
 //!   `fitness = 1/f`; roulette-wheel selection of a male and a female.
 //! * BLX-alpha crossover (eq. 16): each gene of the two children is drawn uniformly from
@@ -460,6 +461,15 @@ pub fn evolve(
             *f = ind.utility.fitness;
         }
         let total: f64 = fitness.iter().sum();
+        // Paper mode: the elite is the best so far (issue 15.2's reading of "elitism is applied
+        // in each generation to make sure that the population is on the right path"): eq. 17
+        // vibrates the whole population, elites included, so the population's own best after
+        // a vibration is a mutated copy; without this the best path left the population every
+        // `fr` generations and the GA restarted from noise (docs/experiment.md).
+        if s.is_paper() && elites > 0 {
+            next[0].genome.clone_from(&best.genome);
+            next[0].utility = best.utility;
+        }
         let mut k = elites;
         while k < p {
             // Default mode: binary tournaments (the roulette on 1/f barely prefers a path

@@ -401,10 +401,14 @@ pub fn initial_population(
         eval.denormalise(&base_genome, &mut baseline);
     }
     let mut population = Vec::with_capacity(p);
-    population.push(Individual {
-        genome: base_genome.clone(),
-        utility: Utility::default(),
-    });
+    // Paper mode: eqs. 25 and 34-36 perturb every individual, i = 1..p (the baseline itself
+    // is not one of them; issue 15.2). Default mode keeps the start unperturbed.
+    if !s.is_paper() {
+        population.push(Individual {
+            genome: base_genome.clone(),
+            utility: Utility::default(),
+        });
+    }
     // Default mode: the start with a few control points moved at the scale of the camera
     // radius ([`super::ga::LocalMutation`]); eq. 25's `x (1 + amp (0.5 - rand))` moves every
     // coordinate by up to 5% of the design box (kilometres on a DEM survey), and nearly every
