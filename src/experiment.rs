@@ -6,7 +6,8 @@
 //! method by final fitness, and averages their best-so-far fitness per generation.
 //! [`Summary`] holds what the paper's section 4 reports: final fitness per method, the
 //! evaluations GA_5 needs to reach each rival's final value and the resulting savings, plus the
-//! success rate (runs whose final path visits every checkpoint with no collided point).
+//! success rate (runs whose final path visits every checkpoint with no collided segment, by the
+//! continuous check of [`check_path_detail`]).
 //!
 //! The convergence curves, `final_fitness`, the ranking and the savings are the GA's (the
 //! paper's comparison). The planner then polishes every method's best path (pattern search,
@@ -18,7 +19,7 @@
 //! for the synthetic terrains, in height by [`calibrated_relief`] (issue 15.1's calibration on
 //! GA_2 in paper mode, `docs/experiment.md`):
 //! * `rural-1..3`: Bezier surfaces ([`crate::terrain::bezier`]) over `[0, 20 k]^2` units
-//!   (k = 0.4, 0.4, 0.3), Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1,
+//!   (k = 0.4, 0.75, 0.3), Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1,
 //!   theta_S 60 deg, AL 20).
 //! * `rural-4`: the San Francisco South USGS DEM (`sanfranciscos.dem`), Table 2 settings
 //!   (pop 20, a = (10, 750, 1, 1000, 100), Rc 3, Sd 1, AL 600). Heights stay in **feet**, as
@@ -308,7 +309,8 @@ pub const RURAL4_METRES_PER_UNIT: f64 = 100.0;
 /// ratio) the paper's GA_2 value for the case. GA_5 is not run in the sweep.
 pub fn calibrated_scale(name: &str) -> f64 {
     match name {
-        "rural-1" | "rural-2" => 0.4,
+        "rural-1" => 0.4,
+        "rural-2" => 0.75,
         "rural-3" => 0.3,
         "rural-4" => RURAL4_SCALE,
         "urban-1" => 0.5,
@@ -318,17 +320,17 @@ pub fn calibrated_scale(name: &str) -> f64 {
 }
 
 /// The calibrated `rural-4` scale: 1 unit = 100 m / this.
-const RURAL4_SCALE: f64 = 0.25;
+const RURAL4_SCALE: f64 = 0.3;
 
 /// The calibrated height multiplier of each synthetic environment (issue 15.1, chosen with
 /// [`calibrated_scale`] by the same sweep): the preset's control heights (rural-1..3) or
 /// prism height limit (urban) times this. rural-4 keeps the DEM's heights (1).
 pub fn calibrated_relief(name: &str) -> f64 {
     match name {
-        "rural-1" => 0.9,
-        "rural-3" => 0.85,
-        "urban-1" => 0.7,
-        "urban-2" => 0.6,
+        "rural-1" => 0.95,
+        "rural-3" => 0.9,
+        "urban-1" => 1.0,
+        "urban-2" => 0.7,
         _ => 1.0,
     }
 }
@@ -677,7 +679,7 @@ impl MethodCurve {
     pub fn final_evaluations(&self) -> f64 {
         self.points.last().map(|p| p.1).unwrap_or(f64::NAN)
     }
-    /// Fraction of all runs whose final path visits every checkpoint with no collided point.
+    /// Fraction of all runs whose final path visits every checkpoint with no collided segment.
     pub fn success_rate(&self) -> f64 {
         let ok = self
             .runs
@@ -1222,7 +1224,7 @@ pub fn write_path_plot(
         })
         .collect();
     let title = format!(
-        "{}: best {} run (seed {}), fitness {:.3e}, {}, {} collided samples",
+        "{}: best {} run (seed {}), fitness {:.3e}, {}, {} collided samples, {} collided segments",
         env.name,
         method_name(method).to_uppercase().replace("GA", "GA_"),
         run.seed,
@@ -1232,7 +1234,8 @@ pub fn write_path_plot(
         } else {
             "misses checkpoints"
         },
-        violations.len()
+        violations.len(),
+        run.collided_segments
     );
     let input = crate::render::map::MapInput {
         terrain: env.terrain.as_ref(),
