@@ -401,10 +401,14 @@ pub fn initial_population(
         eval.denormalise(&base_genome, &mut baseline);
     }
     let mut population = Vec::with_capacity(p);
-    population.push(Individual {
-        genome: base_genome.clone(),
-        utility: Utility::default(),
-    });
+    // Paper mode: eqs. 25 and 34-36 perturb every individual, i = 1..p (the baseline itself
+    // is not one of them; issue 15.2). Default mode keeps the start unperturbed.
+    if !s.is_paper() {
+        population.push(Individual {
+            genome: base_genome.clone(),
+            utility: Utility::default(),
+        });
+    }
     // Default mode: the start with a few control points moved at the scale of the camera
     // radius ([`super::ga::LocalMutation`]); eq. 25's `x (1 + amp (0.5 - rand))` moves every
     // coordinate by up to 5% of the design box (kilometres on a DEM survey), and nearly every
@@ -544,15 +548,14 @@ pub fn prune_inserted(
     (ctrl, layout)
 }
 
-/// Whether a genome's finished path ([`super::finished_path`]) clears the ground on the
+/// Whether a genome's finished path ([`Evaluator::finished_path`]) clears the ground on the
 /// terrain itself ([`Evaluator::clear_on_terrain`]), as the finished path is checked. Beyond
 /// the paper; off (every path passes) in paper mode and where f4 judges path pieces, which
 /// already bounds the ground along every piece.
 pub(crate) struct FineCheck<'a> {
     terrain: &'a dyn crate::terrain::Terrain,
     on: bool,
-    ctrl: Vec<[f64; 2]>,
-    spline: super::spline::ClosedSpline,
+    ws: Workspace,
 }
 
 impl<'a> FineCheck<'a> {
@@ -560,8 +563,7 @@ impl<'a> FineCheck<'a> {
         FineCheck {
             terrain: problem.terrain,
             on: !s.is_paper() && !eval.heights.conservative(),
-            ctrl: Vec::new(),
-            spline: Default::default(),
+            ws: Workspace::default(),
         }
     }
 
@@ -569,12 +571,12 @@ impl<'a> FineCheck<'a> {
         if !self.on {
             return true;
         }
-        eval.denormalise(genome, &mut self.ctrl);
-        self.spline.rebuild(&self.ctrl);
-        eval.clear_on_terrain(
-            self.terrain,
-            &super::finished_path(&self.spline, self.terrain),
-        )
+        let mut ctrl = std::mem::take(&mut self.ws.ctrl);
+        eval.denormalise(genome, &mut ctrl);
+        self.ws.spline.rebuild(&ctrl);
+        self.ws.ctrl = ctrl;
+        let path = eval.finished_path(&mut self.ws, super::half_cell(self.terrain));
+        eval.clear_on_terrain(self.terrain, &path)
     }
 
     /// The acceptance test of a search from `start`: a clean start stays clean (only clean
