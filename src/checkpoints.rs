@@ -105,7 +105,7 @@ pub enum CheckpointError {
     /// `terraplan check`: a leg over the point is judged by the highest post of every cell it
     /// crosses), and no point within 0.9 x the camera radius clears by that rule either: no
     /// safe path can pass it (`plan` exits 4).
-    #[error("{file}: checkpoint {name:?} (#{number}, {lat}, {lon}): its DEM cell holds a post at {post:.1} m AMSL, above {:.1} m (ceiling {ceiling} - clearance {clearance}), and no point within {within:.0} m of it (0.9 x the camera radius) clears that rule: no safe path can pass it", ceiling - clearance)]
+    #[error("{file}: checkpoint {name:?} (#{number}, {lat}, {lon}): its DEM cell holds a post at {post:.1} m AMSL, above {:.1} m (ceiling {ceiling} - clearance {clearance}), {}", ceiling - clearance, cell_too_high_tail(*within))]
     CellTooHigh {
         /// The checkpoint file.
         file: String,
@@ -662,4 +662,19 @@ pub fn random(tiles: &TileSet, opts: &RandomOptions) -> Result<Vec<Checkpoint>, 
         });
     }
     Ok(out)
+}
+
+/// The end of [`CheckpointError::CellTooHigh`]'s message: with a camera radius, no point within
+/// 0.9 Rc clears either; without one (`checkpoints check` without `--radius`), say how to give it.
+fn cell_too_high_tail(within: f64) -> String {
+    if within > 0.0 {
+        format!(
+            "and no point within {within:.0} m of it (0.9 x the camera radius) clears that rule: \
+             no safe path can pass it"
+        )
+    } else {
+        "so no leg can pass over the point itself; `plan` also accepts a clean point within 0.9 x \
+         the camera radius (give `--radius RC` to `checkpoints check` to apply that rule)"
+            .to_string()
+    }
 }

@@ -284,6 +284,11 @@ fn a_checkpoint_in_a_cell_with_a_high_post_is_judged_by_the_cell_rule() {
         err.contains("\"spiky\"") && err.contains("post at 1200.0 m"),
         "{err}"
     );
+    // Without a radius the message says how to apply the planner's 0.9 Rc rule (not "within 0 m").
+    assert!(
+        err.contains("--radius") && !err.contains("within 0 m"),
+        "{err}"
+    );
     let (code, err) = checkpoints_check(dir, &tile, &cps, Some(RC));
     assert_eq!(code, 0, "{err}");
     let o = plan(dir, &tile, &cps, "1030", "out");

@@ -1590,7 +1590,9 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(48))]
+        #![proptest_config(ProptestConfig::with_cases(
+            std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(48)
+        ))]
         #[test]
         fn discretisation_is_safe_or_justly_refused(
             hills in proptest::collection::vec((-1500.0..1500.0f64, -1500.0..1500.0f64, 50.0..600.0f64, 40.0..400.0f64), 0..6),
