@@ -116,17 +116,20 @@ pub const ENV_NAMES: [&str; 6] = [
 /// Number of checkpoints in every test case (paper section 2.2).
 pub const CHECKPOINTS: usize = 40;
 
-/// The paper's Table 1 settings (rural-1..3), from [`Settings::table1`]. The study counts
-/// collided path points as eq. 22 does (no conservative piece check, which `terraplan plan`
-/// uses for flyable paths), so that its numbers compare with the paper's.
+/// The paper's Table 1 settings (rural-1..3), from [`Settings::table1`]. In default mode the
+/// study plans with the planner's conservative f4 (every path piece judged against the
+/// highest ground along it, as `terraplan plan` does), the same rule its success check
+/// ([`check_path_detail`]) applies, so a run the planner calls collision-free is judged so
+/// (issue 15). Paper mode (`--paper`, [`Settings::with_paper`]) turns every improvement off
+/// and counts eq. 22's collided points, as the paper does.
 pub fn table1_settings() -> Settings {
-    Settings::table1().with_conservative(false)
+    Settings::table1().with_conservative(true)
 }
 
 /// The paper's Table 2 settings (rural-4; urban with `ceiling` 6), from [`Settings::table2`],
-/// with eq. 22's point count as in [`table1_settings`].
+/// with the conservative f4 in default mode as in [`table1_settings`].
 pub fn table2_settings() -> Settings {
-    Settings::table2().with_conservative(false)
+    Settings::table2().with_conservative(true)
 }
 
 /// One test case: terrain, checkpoints, settings.
