@@ -1361,3 +1361,68 @@ fn paper_initial_population_perturbs_every_individual() {
         }
     }
 }
+
+// ---- Issue 15 (default mode): plan with the rule the success check uses ----
+
+/// Default mode plans the rural cases with the conservative f4 (each path piece against the
+/// highest ground along it), the rule of the experiment's success check
+/// ([`experiment::check_path_detail`], `max_height_on_segment`); paper mode keeps eq. 22's
+/// point count. So in default mode a GA_5 run the planner calls collision-free (f4 = 0) also
+/// passes the success check's segment test. Short runs (few generations) through
+/// `run_experiment` itself, so the check is the one the study reports.
+#[test]
+fn default_mode_rural_ga5_f4_free_runs_pass_the_success_check() {
+    use terraplan::plan::ga;
+    for name in ["rural-1", "rural-3"] {
+        let env = experiment::environment(name, None).unwrap();
+        // The planning rule, per mode, as the evaluator the runs use.
+        let t = env.terrain.as_ref();
+        let default = env.settings.clone().with_paper(false);
+        let paper = env.settings.clone().with_paper(true);
+        assert!(
+            default.improvements().is_some_and(|i| i.conservative),
+            "{name}: default mode must plan with the conservative f4"
+        );
+        assert!(
+            ga::make_evaluator(t, &env.checkpoints, &default, false)
+                .heights
+                .conservative(),
+            "{name}: the default-mode evaluator must judge pieces"
+        );
+        assert!(
+            !ga::make_evaluator(t, &env.checkpoints, &paper, false)
+                .heights
+                .conservative(),
+            "{name}: paper mode keeps eq. 22's point count"
+        );
+        let protocol = experiment::Protocol {
+            methods: vec![terraplan::plan::Method::Ga5],
+            runs: 4,
+            best: 2,
+            seed: 1,
+            generations: Some(8),
+            paper: false,
+            polish_all_starts: false,
+            polish_ga5_only: false,
+        };
+        let (curves, _) = experiment::run_experiment(&env, &protocol, &|_, _| {}).unwrap();
+        let runs = &curves[0].runs;
+        let free: Vec<_> = runs.iter().filter(|r| r.utility.f4 == 0).collect();
+        assert!(
+            !free.is_empty(),
+            "{name}: no GA_5 run came out collision-free by f4: {:?}",
+            runs.iter().map(|r| r.utility.f4).collect::<Vec<_>>()
+        );
+        for r in &free {
+            assert_eq!(
+                r.collided_segments, 0,
+                "{name} run {}: f4 = 0 but the success check finds {} collided segments",
+                r.run, r.collided_segments
+            );
+            assert!(r.no_collided_point, "{name} run {}", r.run);
+            // And the independent check, called directly on the returned path.
+            let c = experiment::check_path_detail(t, &env.checkpoints, &env.settings, &r.path);
+            assert_eq!(c.collided_segments, 0, "{name} run {}", r.run);
+        }
+    }
+}
