@@ -381,7 +381,7 @@ pub fn save(path: &Path, cps: &[Checkpoint]) -> Result<(), CheckpointError> {
 /// `clearance` (metres): finite coordinates, inside the DEM, not on a void, terrain at most
 /// `ceiling - clearance` at the point and by the conservative cell rule (the highest post of
 /// its DEM cell), no duplicates (closer than [`DUPLICATE_M`]), at least 3. This is
-/// [`validate_within`] with a camera radius of 0: the checkpoint itself must be flyable over.
+/// [`validate_file_within`] with a camera radius of 0: the checkpoint itself must be flyable over.
 pub fn validate(
     cps: &[Checkpoint],
     tiles: &TileSet,
@@ -399,14 +399,7 @@ pub fn validate_file(
     ceiling: f64,
     clearance: f64,
 ) -> Result<(), CheckpointError> {
-    validate_named(
-        &file.display().to_string(),
-        cps,
-        tiles,
-        ceiling,
-        clearance,
-        0.0,
-    )
+    validate_file_within(file, cps, tiles, ceiling, clearance, 0.0)
 }
 
 /// [`validate_file`] for a camera radius `radius` (metres, `plan --radius`): a checkpoint

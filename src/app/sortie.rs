@@ -5,7 +5,7 @@
 //!
 //! The approach is **route-first / split**:
 //!
-//! 1. **Reference tour.** The obstacle-aware ordering of the planner ([`safe_tour`]: Ant
+//! 1. **Reference tour.** The obstacle-aware ordering of the planner ([`safe_tour::safe_tour`]: Ant
 //!    System + 2-opt/Or-opt on the shortest *safe* distances at the ceiling) orders all the
 //!    checkpoints in one closed tour. The distance from home to every checkpoint is a
 //!    Dijkstra search on the same safe-cell map ([`SafeMap`], 8-connected, a grid path: at
@@ -45,7 +45,7 @@ use crate::mission::check::CheckReport;
 use crate::mission::endurance::{self, FlightTime, Limits, Model};
 use crate::mission::PlannedRoute;
 use crate::plan::geodesic::SafeMap;
-use crate::plan::safe_tour::{self, safe_tour};
+use crate::plan::safe_tour;
 use crate::plan::{self, Method, PlanResult, Problem, Settings};
 use crate::terrain::Terrain;
 
@@ -133,9 +133,10 @@ pub struct Costs {
 /// Wall times of [`safe_costs`] / [`straight_costs`], seconds.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
 pub struct CostTimings {
-    /// The reference tour (obstacle-aware ordering, or the straight-line Ant System).
+    /// The safe-cell map and the reference tour (obstacle-aware ordering, or the
+    /// straight-line Ant System).
     pub ordering_s: f64,
-    /// The safe map and the Dijkstra search from home.
+    /// The Dijkstra search from home on that map.
     pub home_distances_s: f64,
     /// True when the straight-line fallback was used.
     pub straight_fallback: bool,
@@ -421,6 +422,18 @@ pub fn held_karp_homes(points: &[[f64; 2]], homes: usize) -> f64 {
     best
 }
 
+/// The Ant System settings of the split's reference tour over `n` checkpoints: the plan's,
+/// polished, with at most 20 iterations above 200 checkpoints (the split only needs a good
+/// order, not the paper's full colony on a large set).
+fn split_aco(settings: &Settings, n: usize) -> plan::AcoSettings {
+    let mut aco = settings.aco.clone();
+    aco.polish = true;
+    if n > 200 {
+        aco.iterations = aco.iterations.min(20);
+    }
+    aco
+}
+
 /// The reference costs of `checkpoints` (local metres) from `home` at the settings' ceiling
 /// and clearance. `None` when the obstacle-aware ordering finds no safe tour (the caller
 /// falls back to the straight-line costs, [`straight_costs`]).
@@ -440,15 +453,18 @@ pub fn safe_costs(
     all.push(home);
     let domain = plan::ga::domain(terrain, &all, settings);
     let limit = settings.ceiling - settings.clearance;
-    let mut aco = settings.aco.clone();
-    aco.polish = true;
-    if checkpoints.len() > 200 {
-        // The split only needs a good order, not the paper's full colony on a large set.
-        aco.iterations = aco.iterations.min(20);
-    }
+    let aco = split_aco(settings, checkpoints.len());
     let mut rng = plan::substream(seed, 0x50_52_54);
     let t0 = std::time::Instant::now();
-    let st = safe_tour(terrain, checkpoints, domain, limit, &aco, &mut rng)?;
+    // One safe-cell map for the ordering and the distances from home.
+    let map = SafeMap::new(
+        terrain,
+        domain,
+        terrain.cell_size(),
+        limit,
+        safe_tour::MAX_CELLS,
+    );
+    let st = safe_tour::safe_tour_on(&map, checkpoints, &aco, &mut rng)?;
     let ordering_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     // Leg lengths from the safe polyline.
@@ -463,13 +479,6 @@ pub fn safe_costs(
         let last = leg.len() - 1;
         leg[k.min(last)] += dist(a, b);
     }
-    let map = SafeMap::new(
-        terrain,
-        domain,
-        terrain.cell_size(),
-        limit,
-        safe_tour::MAX_CELLS,
-    );
     let home_d = grid_distances_from(&map, home, checkpoints)?;
     Some(Costs {
         order: st.order,
@@ -499,11 +508,7 @@ pub fn straight_costs(
     seed: u64,
 ) -> Costs {
     let mut rng = plan::substream(seed, 0x50_52_54);
-    let mut aco = settings.aco.clone();
-    aco.polish = true;
-    if checkpoints.len() > 200 {
-        aco.iterations = aco.iterations.min(20);
-    }
+    let aco = split_aco(settings, checkpoints.len());
     let t0 = std::time::Instant::now();
     let order = plan::aco::order(checkpoints, &aco, &mut rng);
     let ordering_s = t0.elapsed().as_secs_f64();

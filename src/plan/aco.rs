@@ -310,7 +310,7 @@ pub fn polish(pts: &[[f64; 2]], t: &mut [usize]) {
 
 /// The exact distance matrix of `pts` (row-major, `n x n`; no floor, unlike the colony's), so
 /// that the polish's and the iterated search's sums are bit-identical to [`tour_length`]'s.
-fn distances(pts: &[[f64; 2]]) -> Vec<f64> {
+pub(super) fn distances(pts: &[[f64; 2]]) -> Vec<f64> {
     let n = pts.len();
     (0..n * n).map(|k| dist(pts[k / n], pts[k % n])).collect()
 }
@@ -396,7 +396,7 @@ fn move_segment(t: &mut [usize], i: usize, len: usize, k: usize, reverse: bool) 
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use rand::SeedableRng;
 
@@ -423,13 +423,13 @@ mod tests {
         best
     }
 
-    fn random_pts(rng: &mut Pcg64, n: usize) -> Vec<[f64; 2]> {
+    pub(in crate::plan) fn random_pts(rng: &mut Pcg64, n: usize) -> Vec<[f64; 2]> {
         (0..n)
             .map(|_| [rng.random::<f64>() * 100.0, rng.random::<f64>() * 100.0])
             .collect()
     }
 
-    fn is_perm(t: &[usize], n: usize) -> bool {
+    pub(in crate::plan) fn is_perm(t: &[usize], n: usize) -> bool {
         let mut s = t.to_vec();
         s.sort_unstable();
         s == (0..n).collect::<Vec<_>>()

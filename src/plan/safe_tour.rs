@@ -48,21 +48,35 @@ pub fn safe_tour(
     settings: &AcoSettings,
     rng: &mut Pcg64,
 ) -> Option<SafeTour> {
+    if checkpoints.len() < 3 {
+        return None;
+    }
+    let map = SafeMap::new(terrain, domain, terrain.cell_size(), limit, MAX_CELLS);
+    safe_tour_on(&map, checkpoints, settings, rng)
+}
+
+/// [`safe_tour`] on a safe-cell map the caller already holds (the sortie split also needs
+/// the map for its distances from home, so it builds it once).
+pub fn safe_tour_on(
+    map: &SafeMap,
+    checkpoints: &[[f64; 2]],
+    settings: &AcoSettings,
+    rng: &mut Pcg64,
+) -> Option<SafeTour> {
     let n = checkpoints.len();
     if n < 3 {
         return None;
     }
-    let map = SafeMap::new(terrain, domain, terrain.cell_size(), limit, MAX_CELLS);
     let k = if n <= FULL_MATRIX_UP_TO {
         n - 1
     } else {
         CANDIDATES
     };
-    let mut geo = Geodesic::new(&map, checkpoints, k).ok()?;
+    let mut geo = Geodesic::new(map, checkpoints, k).ok()?;
     let mut order = aco::order_matrix(geo.matrix(), n, settings, rng);
     let mut refined = 0;
     for _ in 0..ROUNDS {
-        let r = geo.refine_tour(&map, &order);
+        let r = geo.refine_tour(map, &order);
         refined += r;
         if r == 0 {
             break;
@@ -71,7 +85,7 @@ pub fn safe_tour(
             aco::polish_matrix(geo.matrix(), n, &mut order);
         }
     }
-    refined += geo.refine_tour(&map, &order);
+    refined += geo.refine_tour(map, &order);
     if !(0..n).all(|i| geo.dist(order[i], order[(i + 1) % n]).is_finite()) {
         return None;
     }
@@ -129,12 +143,13 @@ pub fn matrix(
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// A wall at x in [20, 21) across the whole box but for a gap at y in [4, 7).
-    struct Wall;
+    /// A wall at x in [20, 21) across the whole box but for a gap at y in [4, 7) (also the
+    /// splice's test terrain).
+    pub(in crate::plan) struct Wall;
     impl Terrain for Wall {
         fn bounds(&self) -> Rect {
             Rect {

@@ -420,36 +420,10 @@ fn prune(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plan::safe_tour::tests::Wall;
     use crate::plan::{ga, safe_tour, AcoSettings, Settings};
-    use crate::terrain::Rect;
     use rand::{Rng, SeedableRng};
     use rand_pcg::Pcg64;
-
-    /// A wall at x in [20, 21) across the whole box but for a gap at y in [4, 7).
-    struct Wall;
-    impl Terrain for Wall {
-        fn bounds(&self) -> Rect {
-            Rect {
-                x_min: 0.0,
-                y_min: 0.0,
-                x_max: 40.0,
-                y_max: 30.0,
-            }
-        }
-        fn height(&self, x: f64, y: f64) -> Option<f64> {
-            if !self.bounds().contains(x, y) {
-                return None;
-            }
-            let wall = (20.0..21.0).contains(&x) && !(4.0..7.0).contains(&y);
-            Some(if wall { 100.0 } else { 0.0 })
-        }
-        fn cell_size(&self) -> f64 {
-            0.5
-        }
-        fn height_range(&self) -> (f64, f64) {
-            (0.0, 100.0)
-        }
-    }
 
     #[test]
     fn the_splice_never_keeps_more_collided_pieces_than_it_started_with() {

@@ -374,27 +374,9 @@ pub fn iterated_local_search(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plan::aco::distances as matrix;
+    use crate::plan::aco::tests::{is_perm, random_pts as pts};
     use rand::SeedableRng;
-
-    fn pts(rng: &mut Pcg64, n: usize) -> Vec<[f64; 2]> {
-        (0..n)
-            .map(|_| [rng.random::<f64>() * 100.0, rng.random::<f64>() * 100.0])
-            .collect()
-    }
-    fn matrix(p: &[[f64; 2]]) -> Vec<f64> {
-        let n = p.len();
-        (0..n * n)
-            .map(|k| {
-                let (a, b) = (p[k / n], p[k % n]);
-                ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
-            })
-            .collect()
-    }
-    fn is_perm(t: &[usize], n: usize) -> bool {
-        let mut s = t.to_vec();
-        s.sort_unstable();
-        s == (0..n).collect::<Vec<_>>()
-    }
 
     #[test]
     fn polish_keeps_a_permutation_and_never_lengthens() {
