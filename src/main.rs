@@ -1,7 +1,8 @@
 //! The `terraplan` command: parse the arguments, run, map the outcome to an exit code.
 //!
 //! Two process-wide guards are installed first: a panic is reported as an internal error
-//! (exit 70, never a Rust panic message and its 101), and SIGINT/SIGTERM remove the temporary
+//! (exit 70, never a Rust panic message and its 101; a closed stdout, `| head`, ends quietly with
+//! exit 0), and SIGINT/SIGTERM remove the temporary
 //! files and staging directories of an unfinished write before exiting 130/143
 //! ([`terraplan::output`]), so an interrupted `plan` leaves its old outputs as they were.
 
@@ -22,6 +23,13 @@ fn main() -> ExitCode {
             .or_else(|| info.payload().downcast_ref::<String>().cloned())
             .unwrap_or_else(|| "panic".into());
         terraplan::output::cleanup_all();
+        // `print!`/`println!` panic when stdout is closed (`terraplan ... | head`): that is
+        // the reader's choice, not an internal error, and ends as the fallible writers do
+        // (exit 0, nothing on stderr). Every write to disk is committed or rolled back
+        // before the summary lines are printed, and the cleanup above removes temporaries.
+        if what.starts_with("failed printing to stdout") && what.contains("Broken pipe") {
+            std::process::exit(0);
+        }
         eprintln!("terraplan: internal error, please report: {what}{at}");
         std::process::exit(terraplan::error::Exit::Internal as i32);
     }));
