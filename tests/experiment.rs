@@ -1426,3 +1426,77 @@ fn default_mode_rural_ga5_f4_free_runs_pass_the_success_check() {
         }
     }
 }
+
+/// Issue 15 (the lead's lead on GA_5's dimension): in paper mode GA_5's baseline is the ordered
+/// tour with one type-2 centre per collided section of its spline (so GA_3, GA_4 and GA_5 share
+/// the dimension, as in the paper's Tables 1-2), each the mean of that section's collided
+/// points (FCM with one cluster), inserted right after the section's first control point.
+/// Checked against an independent rebuild from GA_2's baseline (the same Ant System tour for
+/// the same seed), for the experiment's first 10 run seeds on every case. Prints, per case, the
+/// mean number of inserted centres (the paper: 4 / 7 / 5 / 6 / 13 / 7), how many centres stand
+/// on ground above AL - Sd, and the baselines' f4 (collided points) before and after insertion.
+#[test]
+fn paper_ga5_inserts_one_type2_centre_per_collided_section_at_its_hit_mean() {
+    use terraplan::plan::utility::Workspace;
+    use terraplan::plan::{ga, init, Method, Problem};
+    for name in [
+        "rural-1", "rural-2", "rural-3", "rural-4", "urban-1", "urban-2",
+    ] {
+        let env = experiment::environment(name, None).unwrap();
+        let s = env.settings.clone().with_paper(true);
+        let problem = Problem {
+            terrain: env.terrain.as_ref(),
+            checkpoints: env.checkpoints.clone(),
+            settings: s.clone(),
+        };
+        let eval = ga::make_evaluator(env.terrain.as_ref(), &env.checkpoints, &s, false);
+        let limit = s.ceiling - s.clearance;
+        let mut ws = Workspace::default();
+        let runs = 10;
+        let (mut inserted, mut on_high, mut f4_ga2, mut f4_ga5) = (0, 0, 0, 0);
+        for r in 0..runs {
+            let seed = experiment::run_seed(1, r);
+            let ga2 = init::initial_population(&problem, &s, &eval, Method::Ga2, seed);
+            let ga5 = init::initial_population(&problem, &s, &eval, Method::Ga5, seed);
+            assert_eq!(ga2.aco_order, ga5.aco_order, "{name} run {r}: same tour");
+            let secs = init::collided_sections(&eval, &ga2.baseline, &mut ws);
+            let mut expected = Vec::new();
+            for (j, p) in ga2.baseline.iter().enumerate() {
+                expected.push(*p);
+                if let Some((_, pts)) = secs.iter().find(|(k, _)| *k == j) {
+                    let n = pts.len() as f64;
+                    let m = [
+                        pts.iter().map(|q| q[0]).sum::<f64>() / n,
+                        pts.iter().map(|q| q[1]).sum::<f64>() / n,
+                    ];
+                    if env.terrain.height(m[0], m[1]).is_some_and(|h| h > limit) {
+                        on_high += 1;
+                    }
+                    expected.push(m);
+                }
+            }
+            assert_eq!(ga5.inserted, secs.len(), "{name} run {r}: one per section");
+            assert_eq!(ga5.baseline.len(), expected.len(), "{name} run {r}");
+            for (k, (a, b)) in ga5.baseline.iter().zip(&expected).enumerate() {
+                assert!(
+                    (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9,
+                    "{name} run {r}: control point {k} is {a:?}, expected {b:?}"
+                );
+            }
+            inserted += secs.len();
+            f4_ga2 += eval.evaluate_points(&ga2.baseline, &mut ws).f4;
+            f4_ga5 += eval.evaluate_points(&ga5.baseline, &mut ws).f4;
+        }
+        let per = |v: usize| v as f64 / runs as f64;
+        eprintln!(
+            "{name}: {:.1} type-2 centres per run (dimension {:.1}, paper {}); {on_high} of \
+             {inserted} centres on ground above AL - Sd; baseline f4 (collided points) GA_2 {:.1}, \
+             GA_5 {:.1}",
+            per(inserted),
+            env.checkpoints.len() as f64 + per(inserted),
+            env.paper_dimension,
+            per(f4_ga2),
+            per(f4_ga5)
+        );
+    }
+}
