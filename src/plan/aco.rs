@@ -37,6 +37,11 @@ impl Default for AcoSettings {
 
 /// Double-bridge kicks of the iterated local search after the colony (with `polish`).
 pub const KICKS: usize = 400;
+/// Above [`FULL_COLONY_UP_TO`] checkpoints the candidate-list search gets this many kicks per
+/// checkpoint (each is windowed and cheap), between [`KICKS`] and [`LARGE_KICKS`].
+pub const LARGE_KICKS_PER_POINT: usize = 10;
+/// The most kicks of the candidate-list search.
+pub const LARGE_KICKS: usize = 3000;
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
@@ -97,7 +102,8 @@ pub fn order_matrix(d: &[f64], n: usize, s: &AcoSettings, rng: &mut Pcg64) -> Ve
         let mut best = super::tsp::colony(&floored, n, &cand, s, rng);
         if s.polish {
             super::tsp::polish(&exact, n, &mut best, &cand);
-            super::tsp::iterated_local_search(&exact, n, &mut best, &cand, KICKS, rng);
+            let kicks = (LARGE_KICKS_PER_POINT * n).clamp(KICKS, LARGE_KICKS);
+            super::tsp::iterated_local_search(&exact, n, &mut best, &cand, kicks, rng);
         }
         rotate_to_zero(&mut best);
         return best;

@@ -27,6 +27,13 @@ use super::voronoi::voronoi_vertices;
 use super::{aco, stream, substream, AcoSettings, Method, Problem, Settings, Utility};
 use crate::terrain::Rect;
 
+/// GA_5's start from [`super::safe_tour::use_slack`]: points and what each is.
+type Slackened = (Vec<[f64; 2]>, Vec<Option<usize>>);
+
+/// How far (x Rc) [`super::safe_tour::use_slack`] may move a checkpoint's point of GA_5's
+/// start from the checkpoint (inside the GA's anchor radius, 0.9 Rc).
+pub const SLACK_RC: f64 = 0.8;
+
 /// An initial population and what building it cost.
 #[derive(Debug, Clone)]
 pub struct Initial {
@@ -246,16 +253,35 @@ pub fn initial_population(
     // Beyond the paper (default mode, with the conservative f4 and the detour repair): the
     // Ant System and its polish run on shortest safe distances, not straight lines
     // ([`super::safe_tour`]); the straight-line order when that cannot be built.
+    // GA_5 starts from that tour's polyline with the camera radius's slack used
+    // ([`super::safe_tour::use_slack`]: each checkpoint's point moved toward the chord of its
+    // neighbours within SLACK_RC x Rc, corners its neighbours see past dropped).
+    let mut slack: Option<Slackened> = None;
     let safe = (geodesic_ordering(s))
         .then(|| {
-            super::safe_tour::safe_tour(
+            let map = super::geodesic::SafeMap::new(
                 problem.terrain,
-                &problem.checkpoints,
                 eval.bounds,
+                problem.terrain.cell_size(),
                 s.ceiling - s.clearance,
+                super::safe_tour::MAX_CELLS,
+            );
+            let t = super::safe_tour::safe_tour_on(
+                &map,
+                &problem.checkpoints,
                 &aco_settings,
                 &mut aco_rng,
-            )
+            )?;
+            if method == Method::Ga5 {
+                slack = Some(super::safe_tour::use_slack(
+                    &map,
+                    &t.corners,
+                    &t.layout,
+                    &problem.checkpoints,
+                    SLACK_RC * s.radius,
+                ));
+            }
+            Some(t)
         })
         .flatten();
     let order = match &safe {
@@ -299,10 +325,10 @@ pub fn initial_population(
         Method::Ga5 => {
             // Beyond the paper: from the safe tour's corners (string-pulled legs), so the
             // paper's insertion below only has what still collides to fix.
-            let start = match &safe {
-                Some(t) => {
-                    input_layout.clone_from(&t.layout);
-                    t.corners.clone()
+            let start = match slack {
+                Some((pts, lay)) => {
+                    input_layout = lay;
+                    pts
                 }
                 None => tour,
             };

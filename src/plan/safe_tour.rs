@@ -113,6 +113,95 @@ pub fn safe_tour_on(
     })
 }
 
+/// Passes of [`use_slack`] at most.
+pub const SLACK_PASSES: usize = 12;
+
+/// Use the camera radius's slack on the closed safe polyline `corners` (with `layout` as in
+/// [`SafeTour`]; beyond the paper, issue #13): a checkpoint only has to be passed within Rc, so
+/// each checkpoint's point moves toward the chord between its neighbours, as far as the
+/// nearest point of that chord or `within` metres from the checkpoint, whichever is nearer,
+/// when both new pieces stay over safe cells ([`SafeMap::segment_safe`]; halved up to three
+/// times when the full move is not safe); and a corner whose neighbours see each other is
+/// dropped (string pulling again, the checkpoints having moved). Gauss-Seidel passes until
+/// nothing moves by more than a thousandth of a map cell, at most [`SLACK_PASSES`].
+/// Deterministic; never lengthens the polyline and keeps every piece safe.
+pub fn use_slack(
+    map: &SafeMap,
+    corners: &[[f64; 2]],
+    layout: &[Option<usize>],
+    checkpoints: &[[f64; 2]],
+    within: f64,
+) -> (Vec<[f64; 2]>, Vec<Option<usize>>) {
+    let mut pts = corners.to_vec();
+    let mut lay = layout.to_vec();
+    if within <= 0.0 || pts.len() < 4 {
+        return (pts, lay);
+    }
+    let tiny = 1e-3 * map.step();
+    let d = |a: [f64; 2], b: [f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+    for _ in 0..SLACK_PASSES {
+        let mut moved = false;
+        let mut i = 0;
+        while i < pts.len() && pts.len() >= 4 {
+            let n = pts.len();
+            let (a, b) = (pts[(i + n - 1) % n], pts[(i + 1) % n]);
+            match lay[i] {
+                None => {
+                    if map.segment_safe(a, b) {
+                        pts.remove(i);
+                        lay.remove(i);
+                        moved = true;
+                        continue;
+                    }
+                }
+                Some(c) => {
+                    let centre = checkpoints[c];
+                    // The point of the chord a-b nearest the checkpoint, then within reach.
+                    let (ux, uy) = (b[0] - a[0], b[1] - a[1]);
+                    let l2 = ux * ux + uy * uy;
+                    let t = if l2 > 0.0 {
+                        (((centre[0] - a[0]) * ux + (centre[1] - a[1]) * uy) / l2).clamp(0.0, 1.0)
+                    } else {
+                        0.0
+                    };
+                    let proj = [a[0] + t * ux, a[1] + t * uy];
+                    let off = d(proj, centre);
+                    let mut goal = if off <= within {
+                        proj
+                    } else {
+                        let s = within / off;
+                        [
+                            centre[0] + s * (proj[0] - centre[0]),
+                            centre[1] + s * (proj[1] - centre[1]),
+                        ]
+                    };
+                    let cur = pts[i];
+                    let old = d(a, cur) + d(cur, b);
+                    for _ in 0..4 {
+                        let far_enough = d(goal, a) > tiny && d(goal, b) > tiny;
+                        if far_enough
+                            && d(goal, cur) > tiny
+                            && d(a, goal) + d(goal, b) < old - tiny
+                            && map.segment_safe(a, goal)
+                            && map.segment_safe(goal, b)
+                        {
+                            pts[i] = goal;
+                            moved = true;
+                            break;
+                        }
+                        goal = [0.5 * (goal[0] + cur[0]), 0.5 * (goal[1] + cur[1])];
+                    }
+                }
+            }
+            i += 1;
+        }
+        if !moved {
+            break;
+        }
+    }
+    (pts, lay)
+}
+
 /// The straight-line length of the closed polyline `pts`.
 pub fn closed_length(pts: &[[f64; 2]]) -> f64 {
     let n = pts.len();
@@ -172,6 +261,48 @@ pub(super) mod tests {
         fn height_range(&self) -> (f64, f64) {
             (0.0, 100.0)
         }
+    }
+
+    #[test]
+    fn slack_shortens_the_polyline_within_the_radius_and_keeps_it_safe() {
+        let mut rng = Pcg64::seed_from_u64(11);
+        let mut pts = Vec::new();
+        for _ in 0..12 {
+            pts.push([rng.random_range(2.0..17.0), rng.random_range(2.0..28.0)]);
+            pts.push([rng.random_range(24.0..38.0), rng.random_range(2.0..28.0)]);
+        }
+        let t = safe_tour(
+            &Wall,
+            &pts,
+            Wall.bounds(),
+            50.0,
+            &AcoSettings::default(),
+            &mut rng,
+        )
+        .expect("a safe tour");
+        let map = SafeMap::new(&Wall, Wall.bounds(), 0.5, 50.0, MAX_CELLS);
+        let within = 1.5;
+        let (s, lay) = use_slack(&map, &t.corners, &t.layout, &pts, within);
+        assert_eq!(s.len(), lay.len());
+        // Every checkpoint keeps exactly one point, in tour order, within reach of it.
+        let order: Vec<usize> = lay.iter().flatten().copied().collect();
+        assert_eq!(order, t.order);
+        for (p, l) in s.iter().zip(&lay) {
+            if let Some(c) = l {
+                let d = ((p[0] - pts[*c][0]).powi(2) + (p[1] - pts[*c][1]).powi(2)).sqrt();
+                assert!(d <= within + 1e-9, "checkpoint {c} moved {d}");
+            }
+        }
+        let n = s.len();
+        for i in 0..n {
+            assert!(map.segment_safe(s[i], s[(i + 1) % n]), "piece {i} unsafe");
+        }
+        // Random points 1.5 m from a 24-point tour's corners: the slack must shorten it.
+        let (before, after) = (closed_length(&t.corners), closed_length(&s));
+        assert!(after < before - 1.0, "{after} vs {before}");
+        // No slack: unchanged.
+        let (z, _) = use_slack(&map, &t.corners, &t.layout, &pts, 0.0);
+        assert_eq!(z, t.corners);
     }
 
     #[test]
