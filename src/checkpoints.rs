@@ -126,6 +126,27 @@ pub enum CheckpointError {
         /// How far a clean point was looked for (0.9 Rc), metres.
         within: f64,
     },
+    /// Some checkpoints lie in a region of safe ground (at most `ceiling - clearance`, by the
+    /// planner's reachability grid, `plan::reach::SafetyGrid`, over the whole DEM) that no safe
+    /// way joins to the region holding most checkpoints: a valley enclosed by higher ground
+    /// (`plan` exits 4, `checkpoints check` 3; no safe closed path exists at this ceiling).
+    #[error("{file}: checkpoint(s) {list} are enclosed by ground above {limit:.1} m AMSL (ceiling {ceiling} - clearance {clearance}; ground sampled every {step:.1} m over the DEM, the reachability check of `plan`): they lie in a valley or region that no safe path joins to the other checkpoints, so no safe closed path exists; raise the ceiling, or move or drop them")]
+    Enclosed {
+        /// The checkpoint file.
+        file: String,
+        /// The enclosed checkpoints: `name (#number, lat, lon)`, comma separated.
+        list: String,
+        /// Their names.
+        names: Vec<String>,
+        /// `ceiling - clearance`, metres AMSL.
+        limit: f64,
+        /// The ceiling, metres AMSL.
+        ceiling: f64,
+        /// The clearance, metres.
+        clearance: f64,
+        /// The reachability grid's step, metres.
+        step: f64,
+    },
     /// Fewer than three checkpoints.
     #[error("{file}: {count} checkpoint(s); a closed survey path needs at least 3")]
     TooFew {
@@ -142,7 +163,9 @@ impl CheckpointError {
     pub fn is_infeasible(&self) -> bool {
         matches!(
             self,
-            CheckpointError::TooHigh { .. } | CheckpointError::CellTooHigh { .. }
+            CheckpointError::TooHigh { .. }
+                | CheckpointError::CellTooHigh { .. }
+                | CheckpointError::Enclosed { .. }
         )
     }
 }
@@ -571,7 +594,46 @@ fn validate_named(
             });
         }
     }
+    // Reachability (issue #13): the planner's own test (`plan::reach::SafetyGrid`, the
+    // check `plan` refuses by), over the whole DEM.
+    let dem = LocalDem::centred(tiles.clone());
+    let xy: Vec<[f64; 2]> = cps
+        .iter()
+        .map(|c| dem.frame().to_local(c.lat, c.lon))
+        .collect();
+    let grid = reach_grid(&dem, &xy);
+    let enclosed = if grid.connected(limit) {
+        Vec::new()
+    } else {
+        grid.cut_off(limit)
+    };
+    if !enclosed.is_empty() {
+        let list = enclosed
+            .iter()
+            .map(|&i| {
+                let c = &cps[i];
+                format!("{} (#{}, {}, {})", c.name, i + 1, c.lat, c.lon)
+            })
+            .collect::<Vec<_>>()
+            .join(", ");
+        return Err(CheckpointError::Enclosed {
+            file: file.to_string(),
+            list,
+            names: enclosed.iter().map(|&i| cps[i].name.clone()).collect(),
+            limit,
+            ceiling,
+            clearance,
+            step: grid.step,
+        });
+    }
     Ok(())
+}
+
+/// The planner's reachability grid ([`crate::plan::reach::SafetyGrid`]: ground sampled at
+/// half a DEM cell, at most 4,000,000 nodes, as `plan` builds it) over the whole DEM, with
+/// the points `xy` (local metres) as its checkpoints.
+fn reach_grid(dem: &LocalDem, xy: &[[f64; 2]]) -> crate::plan::reach::SafetyGrid {
+    crate::plan::reach::SafetyGrid::new(dem, dem.bounds(), xy, 0.5 * dem.cell_size(), 4_000_000)
 }
 
 /// Options for [`random`].
@@ -607,6 +669,21 @@ pub fn random(tiles: &TileSet, opts: &RandomOptions) -> Result<Vec<Checkpoint>, 
     let sep = opts
         .min_separation
         .unwrap_or(0.3 * ((x1 - x0) * (y1 - y0) / opts.count.max(1) as f64).sqrt());
+    // Reachability (issue #13): only points in the largest region of safe cells, so that
+    // `plan` never refuses a set for a point in an enclosed valley. A point outside it is
+    // rejected like any other, inside the same loop: sets with no such point are unchanged.
+    let limit = opts.ceiling - opts.clearance;
+    let grid = reach_grid(&dem, &[]);
+    let (labels, sizes) = grid.labels(limit);
+    let main = (0..sizes.len()).max_by(|&a, &b| sizes[a].cmp(&sizes[b]).then(b.cmp(&a)));
+    let main = main.map(|m| m as u32);
+    let domain = dem.bounds();
+    // A point's node joins the safe nodes around it (`plan` lowers a checkpoint's node to
+    // its own ground), so it is in the main region when its node or a neighbour is.
+    let in_main = |p: [f64; 2]| {
+        let k = grid.node(p, &domain);
+        main.is_some_and(|m| labels[k] == m || grid.around(k).any(|q| labels[q] == m))
+    };
     let mut rng = rand_pcg::Pcg64::seed_from_u64(opts.seed);
     let mut xy: Vec<[f64; 2]> = Vec::new();
     let mut out = Vec::new();
@@ -646,6 +723,9 @@ pub fn random(tiles: &TileSet, opts: &RandomOptions) -> Result<Vec<Checkpoint>, 
         match cell_post(tiles, lat, lon) {
             Some(h) if opts.ceiling - h >= opts.clearance + cell_margin => {}
             _ => continue,
+        }
+        if !in_main(p) {
+            continue;
         }
         xy.push(p);
         out.push(Checkpoint {

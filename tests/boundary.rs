@@ -148,7 +148,7 @@ fn ground_exactly_at_the_limit_plans_builds_and_checks_and_one_mm_more_is_refuse
     let o = plan(dir, &tile, &cps, "1029.999", "out-low");
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(4), "{err}");
-    assert!(err.contains("cut off"), "{err}");
+    assert!(err.contains("enclosed"), "{err}");
     assert!(!dir.join("out-low").join("mission.plan").exists());
 }
 
@@ -329,4 +329,139 @@ fn a_checkpoint_in_a_cell_with_a_high_post_is_judged_by_the_cell_rule() {
     assert_eq!(o.status.code(), Some(0), "{}", support::stderr(&o));
     let (code, err) = checkpoints_check(dir, &tile, &dir.join("random.csv"), None);
     assert_eq!(code, 0, "{err}");
+}
+
+/// `N20E020.hgt` (SRTM3): `LOW` everywhere but a square ring of `WALL` posts, five posts
+/// thick, whose outer edge is at rows/columns 300 and 900: a valley of about 50 x 50 km (a
+/// quarter of the tile) that only a path over the ring can reach.
+fn write_valley_tile(dir: &Path) -> PathBuf {
+    let n = 1201usize;
+    let ring = |r: usize, c: usize| {
+        let inside = |k: usize| (300..=900).contains(&k);
+        let edge = |k: usize| (300..305).contains(&k) || (896..=900).contains(&k);
+        inside(r) && inside(c) && (edge(r) || edge(c))
+    };
+    let mut bytes = Vec::with_capacity(n * n * 2);
+    for r in 0..n {
+        for c in 0..n {
+            let h = if ring(r, c) { WALL } else { LOW };
+            bytes.extend_from_slice(&h.to_be_bytes());
+        }
+    }
+    let p = dir.join("N20E020.hgt");
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+/// Whether (lat, lon) lies inside the ring of [`write_valley_tile`] (rows/columns 305..896).
+fn in_valley(lat: f64, lon: f64) -> bool {
+    let r = (21.0 - lat) * 1200.0;
+    let c = (lon - 20.0) * 1200.0;
+    (305.0..896.0).contains(&r) && (305.0..896.0).contains(&c)
+}
+
+#[test]
+fn an_enclosed_valley_is_never_generated_and_is_refused_by_name() {
+    // Issue #13: at AL 1029.999 (AL - Sd 1 mm below the ring's top) the valley is enclosed.
+    let tmp = support::tempdir();
+    let dir = tmp.path();
+    let tile = write_valley_tile(dir);
+    let t = tile.to_str().unwrap();
+    let random = |ceiling: &str, out: &str| {
+        let o = support::run_in(
+            dir,
+            &[
+                "checkpoints",
+                "random",
+                "--dem",
+                t,
+                "--count",
+                "40",
+                "--ceiling",
+                ceiling,
+                "--clearance",
+                SD,
+                "--seed",
+                "7",
+                "--margin",
+                "2000",
+                "--out",
+                out,
+            ],
+        );
+        assert_eq!(o.status.code(), Some(0), "{}", support::stderr(&o));
+        let text = std::fs::read_to_string(dir.join(out)).unwrap();
+        text.lines()
+            .skip(1)
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (
+                    f[0].parse::<f64>().unwrap(),
+                    f[1].parse::<f64>().unwrap(),
+                    f[2].to_string(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let check = |cps: &str, ceiling: &str| {
+        support::run_in(
+            dir,
+            &[
+                "checkpoints",
+                "check",
+                cps,
+                "--dem",
+                t,
+                "--ceiling",
+                ceiling,
+                "--clearance",
+                SD,
+                "--radius",
+                RC,
+            ],
+        )
+    };
+    // With the ring passable (its top exactly at AL - Sd) the same seed puts checkpoints in
+    // the valley (a quarter of the tile), so the rule below has something to reject.
+    let open = random("1030", "open.csv");
+    let inside: Vec<_> = open.iter().filter(|c| in_valley(c.0, c.1)).collect();
+    assert!(!inside.is_empty(), "no checkpoint in the valley at AL 1030");
+    assert_eq!(check("open.csv", "1030").status.code(), Some(0));
+
+    // Enclosed: none in the valley, and `checkpoints check` accepts the set.
+    let closed = random("1029.999", "closed.csv");
+    assert_eq!(closed.len(), 40);
+    let bad: Vec<_> = closed.iter().filter(|c| in_valley(c.0, c.1)).collect();
+    assert!(bad.is_empty(), "generated in the enclosed valley: {bad:?}");
+    let o = check("closed.csv", "1029.999");
+    assert_eq!(o.status.code(), Some(0), "{}", support::stderr(&o));
+    // Up to the first point the generator rejected, the two sets are the same draws.
+    let first_in = open.iter().position(|c| in_valley(c.0, c.1)).unwrap();
+    for k in 0..first_in {
+        assert_eq!(
+            (open[k].0, open[k].1),
+            (closed[k].0, closed[k].1),
+            "point {k}"
+        );
+    }
+
+    // The AL 1030 set at AL 1029.999: `checkpoints check` names the enclosed checkpoints
+    // (exit 3, bad checkpoint), `plan` refuses it (exit 4) naming them, writing nothing.
+    let o = check("open.csv", "1029.999");
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("enclosed"), "{err}");
+    for c in &inside {
+        assert!(
+            err.contains(&format!("{} (#", c.2)),
+            "{} not named: {err}",
+            c.2
+        );
+    }
+    let o = plan(dir, &tile, &dir.join("open.csv"), "1029.999", "out-valley");
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(err.contains("enclosed"), "{err}");
+    assert!(err.contains(&inside[0].2), "{err}");
+    assert!(!dir.join("out-valley").join("mission.plan").exists());
 }

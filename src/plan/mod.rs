@@ -870,7 +870,7 @@ pub enum PlanError {
     /// The checkpoints lie in different regions of safe ground: every closed path at the
     /// ceiling comes within Sd of the terrain somewhere ([`reach`]).
     #[error(
-        "no collision-free path can join all checkpoints at ceiling {ceiling:.1} with clearance {clearance:.1}: checkpoint(s) {} are cut off by ground above {:.1} (checked on a {step:.3} grid over the survey area){}",
+        "no collision-free path can join all checkpoints at ceiling {ceiling:.1} with clearance {clearance:.1}: checkpoint(s) {} are enclosed (cut off from the others) by ground above {:.1} (checked on a {step:.3} grid over the survey area){}",
         cut_off.iter().map(|i| format!("#{}", i + 1)).collect::<Vec<_>>().join(", "),
         ceiling - clearance,
         match needed { Some(c) => format!("; a ceiling of at least {:.0} would connect them", c.ceil()), None => String::new() }

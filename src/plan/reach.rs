@@ -65,6 +65,53 @@ impl SafetyGrid {
         }
     }
 
+    /// The grid node nearest the point `p` (as a checkpoint's node is found).
+    pub fn node(&self, p: [f64; 2], domain: &Rect) -> usize {
+        let i = (((p[0] - domain.x_min) / self.step).round().max(0.0) as usize).min(self.nx - 1);
+        let j = (((p[1] - domain.y_min) / self.step).round().max(0.0) as usize).min(self.ny - 1);
+        j * self.nx + i
+    }
+
+    /// The safe component of every node at ground limit `limit` (`u32::MAX` for an unsafe
+    /// node; 8-connected, as [`Self::components`]) and the node count of each component.
+    pub fn labels(&self, limit: f64) -> (Vec<u32>, Vec<usize>) {
+        let n = self.nx * self.ny;
+        let mut label = vec![u32::MAX; n];
+        let mut sizes = Vec::new();
+        let mut stack = Vec::new();
+        for start in 0..n {
+            if self.h[start] > limit || label[start] != u32::MAX {
+                continue;
+            }
+            let id = sizes.len() as u32;
+            let mut count = 0;
+            label[start] = id;
+            stack.push(start);
+            while let Some(k) = stack.pop() {
+                count += 1;
+                for q in self.around(k) {
+                    if label[q] == u32::MAX && self.h[q] <= limit {
+                        label[q] = id;
+                        stack.push(q);
+                    }
+                }
+            }
+            sizes.push(count);
+        }
+        (label, sizes)
+    }
+
+    /// The (up to 8) nodes next to node `k`.
+    pub fn around(&self, k: usize) -> impl Iterator<Item = usize> + '_ {
+        let (i, j) = ((k % self.nx) as i64, (k / self.nx) as i64);
+        (-1..=1i64)
+            .flat_map(move |dj| (-1..=1i64).map(move |di| (i + di, j + dj)))
+            .filter(move |&(a, b)| {
+                (a, b) != (i, j) && a >= 0 && b >= 0 && a < self.nx as i64 && b < self.ny as i64
+            })
+            .map(move |(a, b)| b as usize * self.nx + a as usize)
+    }
+
     /// Label of the safe component of every checkpoint at ground limit `limit` (`None` for a
     /// checkpoint whose own node is unsafe).
     pub fn components(&self, limit: f64) -> Vec<Option<u32>> {
