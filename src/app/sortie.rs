@@ -15,8 +15,10 @@
 //!    sorties and, among those, the least total estimated time ([`estimate_run`]: takeoff and
 //!    landing, the legs at the horizontal speed times an inflation [`ALPHA`] = 1.0, hold
 //!    times). Runs that are not tour neighbours are then merged while two of them, flown one
-//!    after the other, fit ([`merge_runs`]). `--sorties N` instead asks for exactly N runs with
-//!    the smallest longest run.
+//!    after the other, fit ([`merge_runs`]), and the split is improved by local search between
+//!    sorties on the safe distance matrix ([`improve_split`]: route elimination with
+//!    ejections, relocate, swap, 2-opt*, 2-opt / Or-opt within a sortie; deterministic).
+//!    `--sorties N` instead asks for exactly N runs with the smallest longest run.
 //! 3. **Plan each.** Every run is planned as its own problem (its checkpoints plus home as a
 //!    point the tour must pass) with a sub-seed of the one `--seed` ([`sub_seed`]), built and
 //!    checked as flown ([`flight::build_and_check_at`]), and its flight time estimated from the
@@ -25,8 +27,8 @@
 //!    sortie fits.
 //! 4. **Calibrate.** The largest ratio of a built sortie's flown distance to its reference
 //!    distance is the inflation the split could have used; when it is below [`ALPHA`] the split
-//!    is cut again with it, and that split is planned (step 3) and kept when it ends with fewer
-//!    sorties ([`Calibration`] in `plan.json`).
+//!    is cut again with it (else with [`TIGHT_ALPHA`]), and that split is planned (step 3) and
+//!    kept when it ends with fewer sorties ([`Calibration`] in `plan.json`).
 //!
 //! The lower bound reported with the split ([`LowerBound`]) holds for every split into closed
 //! sorties from home, not only this one: a Held-Karp bound of the straight-line tour through
@@ -53,6 +55,9 @@ use crate::terrain::Terrain;
 /// waypoint legs are longer than the safe polyline (measured on the benchmark; a sortie over
 /// the limit after planning is split again, so this only steers the first cut).
 pub const ALPHA: f64 = 1.0;
+/// The inflation of the second, tighter split tried when the built sorties flew at or above
+/// their estimates (see [`plan_sorties`]).
+pub const TIGHT_ALPHA: f64 = 0.97;
 /// Rounds of re-splitting sorties that came out over the limit.
 pub const MAX_ROUNDS: usize = 6;
 /// Largest `--sorties`.
@@ -126,6 +131,11 @@ pub struct Costs {
     pub overhead_s: f64,
     /// Hold time at each checkpoint, seconds.
     pub hold_s: f64,
+    /// Row-major `n x n` reference distances between checkpoints where known (the pulled safe
+    /// paths of each checkpoint's nearest others, or straight lines in the fallback), `+inf`
+    /// where not computed; empty when no matrix was computed (the improvement of the split,
+    /// [`improve_split`], then uses the tour legs and straight lines).
+    pub pair: Vec<f64>,
     /// Wall time of the reference ordering and of the home distances, seconds.
     pub timings: CostTimings,
 }
@@ -182,11 +192,15 @@ impl Costs {
 ///   `2 Rc` shorter than one through it). The `k` sorties together take at least
 ///   `k o + n hold + D / v`, which is at most `k U`, so `k >= (n hold + D / v) / (U - o)`; and
 ///   `k >= D / U_m` for the distance limit. Tighter: with home taken `k` times (copies that
-///   no edge joins), `k` sorties are one Hamiltonian cycle of that graph, so their lengths sum
-///   to at least `D_k = HK_k - 2 n Rc` (every sortie's out-and-back counts); the least `k` with
-///   `k (U - o) >= n hold + D_k / v` (and `k U_m >= D_k`) is at most the optimum's count.
+///   no edge joins), `k` sorties are one Hamiltonian cycle of that graph; on the camera-disk
+///   metric `d'(a, b) = max(0, |ab| - 2 Rc)`, `d'(h, a) = max(0, |ha| - Rc)` (the path between
+///   the closest approaches to `a` and `b` is at least the straight line between them, at
+///   least `|ab| - 2 Rc`; see [`held_karp_homes_r`]) their lengths sum to at least
+///   `D_k = max(HK'_k, HK - 2 n Rc)` (every sortie's out-and-back counts; `HK'_k >= HK_k - 2 n
+///   Rc` on any one cycle, and larger where checkpoints are closer than `2 Rc`); the least `k`
+///   with `k (U - o) >= n hold + D_k / v` (and `k U_m >= D_k`) is at most the optimum's count.
 /// * **by far points**: two checkpoints `a`, `b` cannot share a sortie when the shortest such
-///   sortie, `o + 2 hold + (|ha| + |ab| + |bh| - 4 Rc) / v` (straight lines), is over `U` (or
+///   sortie, `o + 2 hold + (d'(h, a) + d'(a, b) + d'(b, h)) / v` (straight lines), is over `U` (or
 ///   its length over `U_m`); the checkpoints of a set that pairwise cannot share (a clique of
 ///   that conflict graph, found greedily from the farthest) each need their own sortie.
 ///
@@ -199,13 +213,17 @@ pub struct LowerBound {
     pub by_length: usize,
     /// The length bound with one home (`D = HK - 2 n Rc` for every `k`).
     pub by_length_one_home: usize,
-    /// `HK_k` at the bound's `k` (home taken `k` times), metres.
+    /// `HK'_k` at the bound's `k` (home taken `k` times, camera-disk metric), metres.
     pub tour_lower_k_m: f64,
     /// The far-points bound (size of the clique found).
     pub by_far_points: usize,
     /// `HK`, metres.
     pub tour_lower_m: f64,
-    /// `2 n Rc`, metres.
+    /// `HK(d')`: the Held-Karp bound on the camera-disk metric `d'` with one home, metres
+    /// (at least `HK - 2 n Rc` on the same tour, larger where checkpoints are closer than
+    /// `2 Rc`).
+    pub tour_lower_disk_m: f64,
+    /// `2 n Rc`, metres (the slack of the older bound `HK - 2 n Rc`, kept for comparison).
     pub radius_slack_m: f64,
     /// Per-sortie overhead `o` (climb and descent), seconds.
     pub overhead_s: f64,
@@ -219,10 +237,11 @@ pub struct LowerBound {
 }
 
 /// The formula of [`LowerBound`] in one line.
-pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + (HK_k - 2*n*Rc)/v and k*U_m >= HK_k - 2*n*Rc, \
-     greedy clique of checkpoints that pairwise cannot share a sortie: o + 2*hold + (|ha|+|ab|+|bh| - 4*Rc)/v > U); \
-     HK_k = Held-Karp 1-tree bound of the straight-line tour through k copies of home (never joined to each other) \
-     and all checkpoints, o = climb + descent, U = endurance less reserve";
+pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + D_k/v and k*U_m >= D_k, \
+     greedy clique of checkpoints that pairwise cannot share a sortie: o + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U); \
+     D_k = max(HK'_k, HK - 2*n*Rc), HK'_k = Held-Karp 1-tree bound through k copies of home (never joined to each \
+     other) and all checkpoints on the camera-disk metric d'(a,b) = max(0, |ab| - 2*Rc), d'(h,a) = max(0, |ha| - Rc) \
+     (straight lines), HK = the same with one home at Rc = 0, o = climb + descent, U = endurance less reserve";
 
 /// The lower bound on the sortie count (see [`LowerBound`]).
 pub fn lower_bound(
@@ -238,7 +257,10 @@ pub fn lower_bound(
     pts.extend_from_slice(checkpoints);
     let hk = held_karp(&pts);
     let slack = 2.0 * radius * n as f64;
-    let d = (hk - slack).max(0.0);
+    // The camera-disk metric: a sortie passing within Rc of a and of b flies at least
+    // max(0, |ab| - 2 Rc) between its closest approaches (max(0, |ha| - Rc) from home).
+    let hk_disk = held_karp_homes_r(&pts, 1, radius);
+    let d = (hk - slack).max(hk_disk).max(0.0);
     let (o, hold, v) = (costs.overhead_s, costs.hold_s, costs.speed);
     let holds = n as f64 * hold;
     // k sorties fit only if k (U - o) >= n hold + D_k / v and k U_m >= D_k.
@@ -252,14 +274,15 @@ pub fn lower_bound(
     while by_one < n.max(1) && !fits_k(by_one, d) {
         by_one += 1;
     }
-    // With k copies of home: D_k = HK_k - 2 n Rc grows with the out-and-backs; the least k for
-    // which k sorties could hold D_k is a bound too (the optimum's count satisfies it).
+    // With k copies of home: D_k (the disk metric's Held-Karp bound through k copies of home)
+    // grows with the out-and-backs; the least k for which k sorties could hold D_k is a bound
+    // too (the optimum's count satisfies it).
     let mut by_homes = by_one;
-    let mut tour_k = hk;
+    let mut tour_k = hk_disk;
     if limits.any() && n > 1 {
         while by_homes < n {
-            tour_k = held_karp_homes(&pts, by_homes);
-            if fits_k(by_homes, (tour_k - slack).max(0.0)) {
+            tour_k = held_karp_homes_r(&pts, by_homes, radius);
+            if fits_k(by_homes, tour_k.max(d)) {
                 break;
             }
             by_homes += 1;
@@ -269,11 +292,9 @@ pub fn lower_bound(
     let by_d = 1;
     // Far points: greedy clique of the conflict graph, farthest first.
     let conflict = |a: usize, b: usize| -> bool {
-        let len = (dist(home, checkpoints[a])
-            + dist(checkpoints[a], checkpoints[b])
-            + dist(checkpoints[b], home)
-            - 4.0 * radius)
-            .max(0.0);
+        let len = (dist(home, checkpoints[a]) - radius).max(0.0)
+            + (dist(checkpoints[a], checkpoints[b]) - 2.0 * radius).max(0.0)
+            + (dist(checkpoints[b], home) - radius).max(0.0);
         limits
             .usable_s()
             .is_some_and(|u| o + 2.0 * hold + len / v > u)
@@ -304,6 +325,7 @@ pub fn lower_bound(
         tour_lower_k_m: tour_k,
         by_far_points: clique.len(),
         tour_lower_m: hk,
+        tour_lower_disk_m: hk_disk,
         radius_slack_m: slack,
         overhead_s: o,
         far_points: clique,
@@ -324,6 +346,18 @@ pub fn held_karp(pts: &[[f64; 2]]) -> f64 {
 /// are one Hamiltonian cycle of this graph of the same length, so the value is a lower bound on
 /// the sum of the lengths of any `k` sorties through all the points.
 pub fn held_karp_homes(points: &[[f64; 2]], homes: usize) -> f64 {
+    held_karp_homes_r(points, homes, 0.0)
+}
+
+/// [`held_karp_homes`] on the camera-disk metric of radius `rc`: `max(0, |ab| - 2 rc)` between
+/// two checkpoints, `max(0, |ha| - rc)` between home and a checkpoint. Any `k` closed sorties
+/// from home that pass within `rc` of every checkpoint (each checkpoint counted in one sortie,
+/// in the order the sortie first comes within `rc` of it) are at least as long as one
+/// Hamiltonian cycle of this graph, since the path between two closest approaches is at least
+/// the straight line between them, which is at least the centres' distance less both radii.
+/// So the value is a lower bound on their total length (the 1-tree bound holds for any
+/// weights; this metric need not obey the triangle inequality).
+pub fn held_karp_homes_r(points: &[[f64; 2]], homes: usize, rc: f64) -> f64 {
     let homes = homes.max(1);
     let mut pts = vec![points.first().copied().unwrap_or([0.0, 0.0]); homes - 1];
     pts.extend_from_slice(points);
@@ -333,15 +367,17 @@ pub fn held_karp_homes(points: &[[f64; 2]], homes: usize) -> f64 {
         return 0.0;
     }
     if m == 2 {
-        return 2.0 * dist(pts[0], pts[1]);
+        return 2.0 * (dist(pts[0], pts[1]) - rc).max(0.0);
     }
     // Copies of home never join each other.
     const APART: f64 = 1e12;
     let base = |i: usize, j: usize| {
         if i < homes && j < homes {
             APART
+        } else if i < homes || j < homes {
+            (dist(pts[i], pts[j]) - rc).max(0.0)
         } else {
-            dist(pts[i], pts[j])
+            (dist(pts[i], pts[j]) - 2.0 * rc).max(0.0)
         }
     };
     let iterations = if m <= 200 { 200 } else { 40 };
@@ -480,6 +516,28 @@ pub fn safe_costs(
         leg[k.min(last)] += dist(a, b);
     }
     let home_d = grid_distances_from(&map, home, checkpoints)?;
+    // The pairwise matrix for the improvement of the split: each checkpoint's nearest others
+    // (all of them up to FULL_MATRIX_UP_TO), the pulled safe lengths; the rest unknown.
+    let n = checkpoints.len();
+    let k = if n <= safe_tour::FULL_MATRIX_UP_TO {
+        n.saturating_sub(1)
+    } else {
+        PAIR_CANDIDATES
+    };
+    let pair = match plan::geodesic::Geodesic::new(&map, checkpoints, k) {
+        Ok(geo) => {
+            let mut m = vec![f64::INFINITY; n * n];
+            for a in 0..n {
+                for b in 0..n {
+                    if geo.is_exact(a, b) {
+                        m[a * n + b] = geo.dist(a, b);
+                    }
+                }
+            }
+            m
+        }
+        Err(_) => Vec::new(),
+    };
     Some(Costs {
         order: st.order,
         leg,
@@ -487,6 +545,7 @@ pub fn safe_costs(
         speed,
         overhead_s: overhead(settings.ceiling, home_ground, model),
         hold_s,
+        pair,
         timings: CostTimings {
             ordering_s,
             home_distances_s: t1.elapsed().as_secs_f64(),
@@ -516,6 +575,10 @@ pub fn straight_costs(
     let leg = (0..n)
         .map(|k| dist(checkpoints[order[k]], checkpoints[order[(k + 1) % n]]))
         .collect();
+    let pair = checkpoints
+        .iter()
+        .flat_map(|&a| checkpoints.iter().map(move |&b| dist(a, b)))
+        .collect();
     Costs {
         order,
         leg,
@@ -523,6 +586,7 @@ pub fn straight_costs(
         speed,
         overhead_s: overhead(settings.ceiling, home_ground, model),
         hold_s,
+        pair,
         timings: CostTimings {
             ordering_s,
             home_distances_s: 0.0,
@@ -923,7 +987,8 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         })?,
     };
     let first = if inp.options.force.is_none() && limits.any() {
-        merge_runs(inp, &costs, first, ALPHA)
+        let merged = merge_runs(inp, &costs, first, ALPHA);
+        improve_split(&costs, inp.checkpoints, merged, limits, ALPHA)
     } else {
         first
     };
@@ -960,11 +1025,21 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         taken: false,
         note: None,
     };
-    if inp.options.force.is_none() && limits.any() && ratio > 0.0 && ratio < ALPHA - 0.01 {
-        if let Some(again) = split_min(&costs, &seq, &costs.leg, true, limits, ratio)
-            .map(|a| merge_runs(inp, &costs, a, ratio))
+    // When the built sorties flew at or above their estimates, the split is still cut once
+    // more at TIGHT_ALPHA: the planner's own order and the camera radius often fly a sortie
+    // shorter than its reference estimate, so a tighter split may plan into fewer sorties;
+    // it is kept only when it does (after its own re-splits).
+    let alpha2 = if ratio < ALPHA - 0.01 {
+        ratio
+    } else {
+        TIGHT_ALPHA
+    };
+    if inp.options.force.is_none() && limits.any() && ratio > 0.0 {
+        if let Some(again) = split_min(&costs, &seq, &costs.leg, true, limits, alpha2)
+            .map(|a| merge_runs(inp, &costs, a, alpha2))
+            .map(|a| improve_split(&costs, inp.checkpoints, a, limits, alpha2))
         {
-            calibration.alpha = Some(ratio);
+            calibration.alpha = Some(alpha2);
             calibration.split = Some(again.groups.len());
             if again.groups.len() < sorties.len() {
                 let pending: Vec<(Vec<usize>, f64)> = again
@@ -973,7 +1048,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
                     .cloned()
                     .zip(again.estimate_s.iter().copied())
                     .collect();
-                match plan_groups(inp, &costs, pending, ratio, CALIBRATED_ROUND) {
+                match plan_groups(inp, &costs, pending, alpha2, CALIBRATED_ROUND) {
                     Ok((s2, r2, t2)) => {
                         calibration.planned = Some(s2.len());
                         rounds_s.extend(t2);
@@ -1074,6 +1149,481 @@ pub fn merge_runs(inp: &SortieInputs, costs: &Costs, split: Split, alpha: f64) -
     }
 }
 
+/// Candidates per checkpoint of the pairwise matrix above [`safe_tour::FULL_MATRIX_UP_TO`]
+/// checkpoints (each checkpoint's nearest others by safe distance).
+pub const PAIR_CANDIDATES: usize = 16;
+/// Factor on the straight line for a pair whose safe distance was not computed (the local
+/// search then avoids joining them unless it pays even at this price).
+pub const UNKNOWN_FACTOR: f64 = 1.5;
+/// Neighbours per checkpoint the inter-sortie moves try.
+const LS_NEIGHBOURS: usize = 16;
+/// Passes of the inter-sortie local search at most.
+const LS_PASSES: usize = 60;
+
+/// The metric of the split's improvement: tour legs and the pairwise matrix where known
+/// (safe distances), straight lines times [`UNKNOWN_FACTOR`] otherwise; node `n` is home.
+struct Metric<'a> {
+    c: &'a Costs,
+    pts: &'a [[f64; 2]],
+    pos: Vec<usize>,
+    n: usize,
+}
+
+impl<'a> Metric<'a> {
+    fn new(c: &'a Costs, pts: &'a [[f64; 2]]) -> Self {
+        let n = pts.len();
+        let mut pos = vec![usize::MAX; n];
+        for (k, &i) in c.order.iter().enumerate() {
+            pos[i] = k;
+        }
+        Metric { c, pts, pos, n }
+    }
+    fn d(&self, a: usize, b: usize) -> f64 {
+        let n = self.n;
+        if a == b {
+            return 0.0;
+        }
+        if a == n {
+            return self.c.home[b];
+        }
+        if b == n {
+            return self.c.home[a];
+        }
+        let m = self.c.order.len();
+        let (pa, pb) = (self.pos[a], self.pos[b]);
+        if pa < m && pb < m {
+            if (pa + 1) % m == pb {
+                return self.c.leg[pa];
+            }
+            if (pb + 1) % m == pa {
+                return self.c.leg[pb];
+            }
+        }
+        if self.c.pair.len() == n * n {
+            let v = self.c.pair[a * n + b];
+            if v.is_finite() {
+                return v;
+            }
+        }
+        UNKNOWN_FACTOR * dist(self.pts[a], self.pts[b])
+    }
+    /// Length of the closed route home -> r -> home.
+    fn route_len(&self, r: &[usize]) -> f64 {
+        if r.is_empty() {
+            return 0.0;
+        }
+        let mut l = self.d(self.n, r[0]) + self.d(r[r.len() - 1], self.n);
+        for w in r.windows(2) {
+            l += self.d(w[0], w[1]);
+        }
+        l
+    }
+    /// The route with home at both ends, and its prefix lengths.
+    fn full(&self, r: &[usize]) -> (Vec<usize>, Vec<f64>) {
+        let mut f = Vec::with_capacity(r.len() + 2);
+        f.push(self.n);
+        f.extend_from_slice(r);
+        f.push(self.n);
+        let mut pre = vec![0.0; f.len()];
+        for k in 1..f.len() {
+            pre[k] = pre[k - 1] + self.d(f[k - 1], f[k]);
+        }
+        (f, pre)
+    }
+    /// 2-opt and Or-opt (segments of 1-3) within one route until no move shortens it.
+    fn intra(&self, r: &mut Vec<usize>) {
+        if r.len() < 2 {
+            return;
+        }
+        let mut f: Vec<usize> = std::iter::once(self.n)
+            .chain(r.iter().copied())
+            .chain(std::iter::once(self.n))
+            .collect();
+        let d = |a: usize, b: usize| self.d(a, b);
+        for _ in 0..100 {
+            let mut better = false;
+            let m = f.len();
+            for i in 0..m - 2 {
+                for j in i + 2..m - 1 {
+                    let delta = d(f[i], f[j]) + d(f[i + 1], f[j + 1])
+                        - d(f[i], f[i + 1])
+                        - d(f[j], f[j + 1]);
+                    if delta < -1e-6 {
+                        f[i + 1..=j].reverse();
+                        better = true;
+                    }
+                }
+            }
+            for len in 1..=3usize {
+                let mut i = 1;
+                while i + len < m {
+                    // Segment f[i..i+len] moved between f[j] and f[j+1].
+                    let (a, s0, s1, b) = (f[i - 1], f[i], f[i + len - 1], f[i + len]);
+                    let gain = d(a, s0) + d(s1, b) - d(a, b);
+                    let mut best: Option<(f64, usize, bool)> = None;
+                    for j in 0..m - 1 {
+                        if j + 1 >= i && j < i + len {
+                            continue;
+                        }
+                        let (x, y) = (f[j], f[j + 1]);
+                        for rev in [false, true] {
+                            let (h, t) = if rev { (s1, s0) } else { (s0, s1) };
+                            let add = d(x, h) + d(t, y) - d(x, y);
+                            if add - gain < -1e-6 && best.is_none_or(|b| add - gain < b.0) {
+                                best = Some((add - gain, j, rev));
+                            }
+                        }
+                    }
+                    if let Some((_, j, rev)) = best {
+                        let mut seg: Vec<usize> = f.drain(i..i + len).collect();
+                        if rev {
+                            seg.reverse();
+                        }
+                        let at = if j < i { j + 1 } else { j + 1 - len };
+                        for (o, v) in seg.into_iter().enumerate() {
+                            f.insert(at + o, v);
+                        }
+                        better = true;
+                    }
+                    i += 1;
+                }
+            }
+            if !better {
+                break;
+            }
+        }
+        *r = f[1..f.len() - 1].to_vec();
+    }
+}
+
+/// Checkpoints up to which the route elimination of [`improve_split`] also tries ejections
+/// (a checkpoint of the removed sortie takes the place of one that moves to a third sortie)
+/// and re-orders a sortie that the cheapest insertion leaves over the limits.
+const EJECT_UP_TO: usize = 300;
+
+/// Cheapest insertion of `p` into `r` (length `len`): `(added length, position)`.
+fn cheapest_insertion(m: &Metric, r: &[usize], p: usize) -> (f64, usize) {
+    let n = m.n;
+    (0..=r.len())
+        .map(|j| {
+            let x = if j == 0 { n } else { r[j - 1] };
+            let y = if j == r.len() { n } else { r[j] };
+            (m.d(x, p) + m.d(p, y) - m.d(x, y), j)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+        .unwrap_or((f64::INFINITY, 0))
+}
+
+/// An ejection of [`eliminate`]: (added length, sortie X, X with the checkpoint in place of
+/// the ejected one, X's length, sortie Y, position in Y, length added to Y).
+type Ejection = (f64, usize, Vec<usize>, f64, usize, usize, f64);
+
+/// Remove sortie `e` by inserting each of its checkpoints (farthest from home first) into the
+/// others within the limits (`ok(length, count)`); with `deep`, a checkpoint that fits nowhere
+/// may go where the cheapest insertion and a re-ordering of that sortie fit, or take the
+/// place of one checkpoint of a sortie that then moves to a third sortie. `None` when some
+/// checkpoint cannot be placed.
+fn eliminate(
+    m: &Metric,
+    routes: &[Vec<usize>],
+    e: usize,
+    ok: &dyn Fn(f64, usize) -> bool,
+    deep: bool,
+) -> Option<Vec<Vec<usize>>> {
+    let mut trial: Vec<Vec<usize>> = routes.to_vec();
+    let mut lens: Vec<f64> = trial.iter().map(|r| m.route_len(r)).collect();
+    let mut pts_e = std::mem::take(&mut trial[e]);
+    lens[e] = 0.0;
+    pts_e.sort_by(|&a, &b| m.c.home[b].total_cmp(&m.c.home[a]).then(a.cmp(&b)));
+    for &p in &pts_e {
+        let mut best: Option<(f64, usize, usize)> = None;
+        for (k, r) in trial.iter().enumerate() {
+            if k == e {
+                continue;
+            }
+            let (add, j) = cheapest_insertion(m, r, p);
+            if best.is_none_or(|b| add < b.0) && ok(lens[k] + add, r.len() + 1) {
+                best = Some((add, k, j));
+            }
+        }
+        if let Some((add, k, j)) = best {
+            trial[k].insert(j, p);
+            lens[k] += add;
+            continue;
+        }
+        if !deep {
+            return None;
+        }
+        // Insert and re-order.
+        let mut placed = false;
+        let mut order: Vec<(f64, usize)> = (0..trial.len())
+            .filter(|&k| k != e)
+            .map(|k| (cheapest_insertion(m, &trial[k], p).0, k))
+            .collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for &(_, k) in order.iter().take(3) {
+            let (_, j) = cheapest_insertion(m, &trial[k], p);
+            let mut r = trial[k].clone();
+            r.insert(j, p);
+            m.intra(&mut r);
+            let l = m.route_len(&r);
+            if ok(l, r.len()) {
+                trial[k] = r;
+                lens[k] = l;
+                placed = true;
+                break;
+            }
+        }
+        if placed {
+            continue;
+        }
+        // Ejection: p into X in place of one of X's checkpoints r, r into a third sortie Y.
+        let mut eject: Option<Ejection> = None;
+        for x in 0..trial.len() {
+            if x == e {
+                continue;
+            }
+            for t in 0..trial[x].len() {
+                let r = trial[x][t];
+                let mut xr: Vec<usize> = trial[x].clone();
+                xr.remove(t);
+                let (add, j) = cheapest_insertion(m, &xr, p);
+                let lx = m.route_len(&xr) + add;
+                if !ok(lx, xr.len() + 1) {
+                    continue;
+                }
+                xr.insert(j, p);
+                for y in 0..trial.len() {
+                    if y == e || y == x {
+                        continue;
+                    }
+                    let (ay, jy) = cheapest_insertion(m, &trial[y], r);
+                    if !ok(lens[y] + ay, trial[y].len() + 1) {
+                        continue;
+                    }
+                    let cost = (lx - lens[x]) + ay;
+                    if eject.as_ref().is_none_or(|b| cost < b.0) {
+                        eject = Some((cost, x, xr.clone(), lx, y, jy, ay));
+                    }
+                }
+            }
+        }
+        let (_, x, xr, lx, y, jy, ay) = eject?;
+        let r = *trial[x].iter().find(|v| !xr.contains(v))?;
+        trial[x] = xr;
+        lens[x] = lx;
+        trial[y].insert(jy, r);
+        lens[y] += ay;
+    }
+    trial.remove(e);
+    for r in trial.iter_mut() {
+        m.intra(r);
+    }
+    Some(trial)
+}
+
+/// Improve a split by local search between its sorties on the reference metric (the safe tour
+/// legs and the safe pairwise matrix; see [`Metric`]): route elimination (every checkpoint of
+/// the smallest sortie inserted where it adds the least into the others, when all fit), then
+/// relocate, swap and 2-opt* moves between sorties and 2-opt / Or-opt within them, each taken
+/// when it lowers the total estimated time and keeps every sortie within `limits` at the
+/// inflation `alpha`. Deterministic (no random step). Returns the better of the input and
+/// the result by (sorties, total time).
+pub fn improve_split(
+    c: &Costs,
+    pts: &[[f64; 2]],
+    split: Split,
+    limits: &Limits,
+    alpha: f64,
+) -> Split {
+    let n = pts.len();
+    if split.groups.len() < 2 || n < 2 {
+        return split;
+    }
+    let m = Metric::new(c, pts);
+    let time = |len: f64, cnt: usize| -> f64 {
+        if cnt == 0 {
+            0.0
+        } else {
+            c.estimate(len, cnt, alpha).0
+        }
+    };
+    let ok = |len: f64, cnt: usize| cnt == 0 || fits(limits, c.estimate(len, cnt, alpha));
+    let mut routes: Vec<Vec<usize>> = split.groups.clone();
+    for r in routes.iter_mut() {
+        m.intra(r);
+    }
+    // Neighbour lists by the metric.
+    let neigh: Vec<Vec<usize>> = (0..n)
+        .map(|a| {
+            let mut v: Vec<(f64, usize)> =
+                (0..n).filter(|&b| b != a).map(|b| (m.d(a, b), b)).collect();
+            let k = LS_NEIGHBOURS.min(v.len());
+            if k < v.len() {
+                v.select_nth_unstable_by(k, |x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+                v.truncate(k);
+            }
+            v.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            v.into_iter().map(|x| x.1).collect()
+        })
+        .collect();
+    for _ in 0..LS_PASSES {
+        let mut changed = false;
+        // Route elimination, smallest first.
+        let mut by_size: Vec<usize> = (0..routes.len()).collect();
+        by_size.sort_by_key(|&k| (routes[k].len(), k));
+        for &e in &by_size {
+            if let Some(trial) = eliminate(&m, &routes, e, &ok, n <= EJECT_UP_TO) {
+                routes = trial;
+                changed = true;
+                break;
+            }
+        }
+        if changed {
+            continue;
+        }
+        // Inter-sortie moves, first improvement per checkpoint.
+        let mut fulls: Vec<(Vec<usize>, Vec<f64>)> = routes.iter().map(|r| m.full(r)).collect();
+        let mut at = vec![(0usize, 0usize); n];
+        let locate = |fulls: &[(Vec<usize>, Vec<f64>)], at: &mut Vec<(usize, usize)>| {
+            for (k, (f, _)) in fulls.iter().enumerate() {
+                for (i, &v) in f.iter().enumerate() {
+                    if v < n {
+                        at[v] = (k, i);
+                    }
+                }
+            }
+        };
+        locate(&fulls, &mut at);
+        for p in 0..n {
+            for &q in &neigh[p] {
+                let ((ka, i), (kb, j)) = (at[p], at[q]);
+                if ka == kb {
+                    continue;
+                }
+                let (fa, pa) = (&fulls[ka].0, &fulls[ka].1);
+                let (fb, pb) = (&fulls[kb].0, &fulls[kb].1);
+                let (la, lb) = (pa[pa.len() - 1], pb[pb.len() - 1]);
+                let (ca, cb) = (fa.len() - 2, fb.len() - 2);
+                let old = time(la, ca) + time(lb, cb);
+                // Candidates: (new A, new B) as full sequences, with lengths.
+                let mut cands: Vec<(f64, f64, usize, f64, usize, u8)> = Vec::new();
+                // Relocate p next to q (before or after).
+                let gain = m.d(fa[i - 1], p) + m.d(p, fa[i + 1]) - m.d(fa[i - 1], fa[i + 1]);
+                for (x, y, tag) in [(fb[j - 1], q, 0u8), (q, fb[j + 1], 1u8)] {
+                    let add = m.d(x, p) + m.d(p, y) - m.d(x, y);
+                    let (na, nb) = (la - gain, lb + add);
+                    cands.push((
+                        time(na, ca - 1) + time(nb, cb + 1),
+                        na,
+                        ca - 1,
+                        nb,
+                        cb + 1,
+                        tag,
+                    ));
+                }
+                // Swap p and q.
+                {
+                    let na = la - m.d(fa[i - 1], p) - m.d(p, fa[i + 1])
+                        + m.d(fa[i - 1], q)
+                        + m.d(q, fa[i + 1]);
+                    let nb = lb - m.d(fb[j - 1], q) - m.d(q, fb[j + 1])
+                        + m.d(fb[j - 1], p)
+                        + m.d(p, fb[j + 1]);
+                    cands.push((time(na, ca) + time(nb, cb), na, ca, nb, cb, 2));
+                }
+                // 2-opt*: tails exchanged after p and after q.
+                {
+                    let na = pa[i] + m.d(p, fb[j + 1]) + (lb - pb[j + 1]);
+                    let nb = pb[j] + m.d(q, fa[i + 1]) + (la - pa[i + 1]);
+                    let (xa, xb) = (i + (cb - j), j + (ca - i));
+                    cands.push((time(na, xa) + time(nb, xb), na, xa, nb, xb, 3));
+                    // p joined to q (B's head reversed), the two tails joined.
+                    let na = pa[i] + m.d(p, q) + pb[j];
+                    let nb = (la - pa[i + 1]) + m.d(fa[i + 1], fb[j + 1]) + (lb - pb[j + 1]);
+                    let (xa, xb) = (i + j, (ca - i) + (cb - j));
+                    cands.push((time(na, xa) + time(nb, xb), na, xa, nb, xb, 4));
+                }
+                let best = cands
+                    .into_iter()
+                    .filter(|x| x.0 < old - 1e-6 && ok(x.1, x.2) && ok(x.3, x.4))
+                    .min_by(|x, y| x.0.total_cmp(&y.0).then(x.5.cmp(&y.5)));
+                let Some((_, _, _, _, _, tag)) = best else {
+                    continue;
+                };
+                let a: Vec<usize> = fa[1..fa.len() - 1].to_vec();
+                let b: Vec<usize> = fb[1..fb.len() - 1].to_vec();
+                let (i0, j0) = (i - 1, j - 1);
+                let (na, nb): (Vec<usize>, Vec<usize>) = match tag {
+                    0 | 1 => {
+                        let mut a2 = a.clone();
+                        a2.remove(i0);
+                        let mut b2 = b.clone();
+                        b2.insert(if tag == 0 { j0 } else { j0 + 1 }, p);
+                        (a2, b2)
+                    }
+                    2 => {
+                        let (mut a2, mut b2) = (a.clone(), b.clone());
+                        a2[i0] = q;
+                        b2[j0] = p;
+                        (a2, b2)
+                    }
+                    3 => {
+                        let a2 = a[..=i0].iter().chain(b[j0 + 1..].iter()).copied().collect();
+                        let b2 = b[..=j0].iter().chain(a[i0 + 1..].iter()).copied().collect();
+                        (a2, b2)
+                    }
+                    _ => {
+                        let a2 = a[..=i0]
+                            .iter()
+                            .chain(b[..=j0].iter().rev())
+                            .copied()
+                            .collect();
+                        let b2 = a[i0 + 1..]
+                            .iter()
+                            .rev()
+                            .chain(b[j0 + 1..].iter())
+                            .copied()
+                            .collect();
+                        (a2, b2)
+                    }
+                };
+                routes[ka] = na;
+                routes[kb] = nb;
+                m.intra(&mut routes[ka]);
+                m.intra(&mut routes[kb]);
+                fulls[ka] = m.full(&routes[ka]);
+                fulls[kb] = m.full(&routes[kb]);
+                locate(&fulls, &mut at);
+                changed = true;
+                break;
+            }
+        }
+        routes.retain(|r| !r.is_empty());
+        if !changed {
+            break;
+        }
+    }
+    let total =
+        |gs: &[Vec<usize>]| -> f64 { gs.iter().map(|r| time(m.route_len(r), r.len())).sum() };
+    let (before, after) = (total(&split.groups), total(&routes));
+    let all_fit = routes.iter().all(|r| ok(m.route_len(r), r.len()));
+    if !all_fit
+        || routes.len() > split.groups.len()
+        || (routes.len() == split.groups.len() && after >= before - 1e-6)
+    {
+        return split;
+    }
+    let estimate_s = routes
+        .iter()
+        .map(|r| time(m.route_len(r), r.len()))
+        .collect();
+    Split {
+        groups: routes,
+        estimate_s,
+    }
+}
+
 /// The first re-split round of the calibrated split (its sub-seeds differ from the first's).
 pub const CALIBRATED_ROUND: usize = 100;
 
@@ -1094,26 +1644,13 @@ pub struct Calibration {
     pub note: Option<String>,
 }
 
-/// Reference legs between consecutive checkpoints of a group `g` (tour neighbours, else
-/// straight lines), `legs[k]` from `g[k]` to `g[(k + 1) % len]`.
+/// Reference legs between consecutive checkpoints of a group `g` (tour neighbours, else the
+/// pairwise safe matrix, else straight lines times [`UNKNOWN_FACTOR`]), `legs[k]` from `g[k]`
+/// to `g[(k + 1) % len]`.
 fn group_legs(inp: &SortieInputs, costs: &Costs, g: &[usize]) -> Vec<f64> {
-    let n = costs.order.len();
-    let mut pos = vec![usize::MAX; inp.checkpoints.len()];
-    for (k, &c) in costs.order.iter().enumerate() {
-        pos[c] = k;
-    }
+    let m = Metric::new(costs, inp.checkpoints);
     (0..g.len())
-        .map(|k| {
-            let (a, b) = (g[k], g[(k + 1) % g.len()]);
-            let (pa, pb) = (pos[a], pos[b]);
-            if (pa + 1) % n == pb {
-                costs.leg[pa]
-            } else if (pb + 1) % n == pa {
-                costs.leg[pb]
-            } else {
-                dist(inp.checkpoints[a], inp.checkpoints[b])
-            }
-        })
+        .map(|k| m.d(g[k], g[(k + 1) % g.len()]))
         .collect()
 }
 
@@ -1357,6 +1894,7 @@ mod tests {
             speed: 10.0,
             overhead_s: 20.0,
             hold_s: 0.0,
+            pair: Vec::new(),
             timings: CostTimings::default(),
         }
     }
@@ -1511,6 +2049,7 @@ mod tests {
             speed: 10.0,
             overhead_s: 100.0,
             hold_s: 0.0,
+            pair: Vec::new(),
             timings: CostTimings::default(),
         };
         let b = lower_bound(&cps, [0.0, 0.0], 0.0, &c, &lim(3000.0));
@@ -1530,6 +2069,114 @@ mod tests {
         let b = lower_bound(&cps, [0.0, 0.0], 5000.0, &c, &lim(3000.0));
         approx::assert_abs_diff_eq!(b.radius_slack_m, 40_000.0, epsilon = 1e-9);
         assert!(b.by_far_points < 4, "{b:?}");
+    }
+
+    #[test]
+    fn disk_metric_bound_is_below_the_disk_optimum_and_above_the_old_slack() {
+        // The optimum on d' (brute force) bounds every walk passing within Rc of each point;
+        // HK' must stay below it and at or above HK - 2 n Rc.
+        let mut x = 777u64;
+        let mut r = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 3000.0
+        };
+        for rc in [0.0, 150.0, 400.0] {
+            for _ in 0..10 {
+                let p: Vec<[f64; 2]> = (0..8).map(|_| [r(), r()]).collect();
+                let dd = |a: usize, b: usize| {
+                    let s = if a == 0 || b == 0 { rc } else { 2.0 * rc };
+                    (dist(p[a], p[b]) - s).max(0.0)
+                };
+                // Brute force over permutations of 1..8 on d'.
+                let mut idx: Vec<usize> = (1..p.len()).collect();
+                let mut best = f64::INFINITY;
+                permute(&mut idx, 0, &mut |o| {
+                    let mut l = dd(0, o[0]) + dd(o[o.len() - 1], 0);
+                    for w in o.windows(2) {
+                        l += dd(w[0], w[1]);
+                    }
+                    best = best.min(l);
+                });
+                let hk = held_karp_homes_r(&p, 1, rc);
+                assert!(
+                    hk <= best + 1e-6,
+                    "rc {rc}: HK' {hk} above the d' optimum {best}"
+                );
+                let old = held_karp(&p) - 2.0 * rc * (p.len() - 1) as f64;
+                assert!(hk >= 0.97 * old - 1e-6, "rc {rc}: HK' {hk} far below {old}");
+            }
+        }
+        // Every checkpoint within Rc of home: nothing need be flown.
+        let near = [[0.0, 0.0], [50.0, 0.0], [0.0, 60.0], [-40.0, -40.0]];
+        approx::assert_abs_diff_eq!(held_karp_homes_r(&near, 1, 100.0), 0.0, epsilon = 1e-9);
+    }
+
+    fn permute(v: &mut Vec<usize>, k: usize, f: &mut dyn FnMut(&[usize])) {
+        if k == v.len() {
+            f(v);
+            return;
+        }
+        for i in k..v.len() {
+            v.swap(k, i);
+            permute(v, k + 1, f);
+            v.swap(k, i);
+        }
+    }
+
+    #[test]
+    fn improve_split_regroups_a_tour_that_alternates_between_two_clusters() {
+        // Home at the origin, three checkpoints 10 km east and three 10 km west (100 m apart),
+        // and a reference tour that alternates east, west, east, ...: every consecutive run
+        // with both sides is over 40 km, so the tour's split flies each alone (6 sorties);
+        // two sorties (one per side, ~20.4 km each) fit 25 km.
+        let pts: Vec<[f64; 2]> = (0..6)
+            .map(|k| {
+                let side = if k % 2 == 0 { 10_000.0 } else { -10_000.0 };
+                [side, 100.0 * (k / 2) as f64]
+            })
+            .collect();
+        let n = pts.len();
+        let order: Vec<usize> = (0..n).collect();
+        let leg = (0..n).map(|k| dist(pts[k], pts[(k + 1) % n])).collect();
+        let c = Costs {
+            order: order.clone(),
+            leg,
+            home: pts.iter().map(|&p| dist([0.0, 0.0], p)).collect(),
+            speed: 10.0,
+            overhead_s: 0.0,
+            hold_s: 0.0,
+            pair: pts
+                .iter()
+                .flat_map(|&a| pts.iter().map(move |&b| dist(a, b)))
+                .collect(),
+            timings: CostTimings::default(),
+        };
+        let lim = Limits {
+            endurance_s: None,
+            max_distance_m: Some(25_000.0 / 0.8),
+            reserve_pct: 20.0,
+        };
+        let first = split_min(&c, &order, &c.leg, true, &lim, 1.0).unwrap();
+        assert_eq!(first.groups.len(), 6, "{first:?}");
+        let better = improve_split(&c, &pts, first.clone(), &lim, 1.0);
+        assert_eq!(better.groups.len(), 2, "{better:?}");
+        let mut all: Vec<usize> = better.groups.concat();
+        all.sort();
+        assert_eq!(all, (0..n).collect::<Vec<_>>());
+        for g in &better.groups {
+            let east = pts[g[0]][0] > 0.0;
+            assert!(g.iter().all(|&i| (pts[i][0] > 0.0) == east), "{better:?}");
+        }
+        for t in &better.estimate_s {
+            assert!(*t <= 2_500.0 + 1e-6, "{better:?}");
+        }
+        // Deterministic, and never worse than its input.
+        let again = improve_split(&c, &pts, first.clone(), &lim, 1.0);
+        assert_eq!(again.groups, better.groups);
+        let total = |s: &Split| s.estimate_s.iter().sum::<f64>();
+        assert!(total(&better) < total(&first));
     }
 
     #[test]

@@ -366,13 +366,127 @@ fn draw(
         ("sans-serif", 15).into_font(),
     )))?;
 
+    // The legend in the corner where it hides the fewest drawn points (the scale bar takes
+    // the lower left): its box is about 230 px wide and 19 px per entry high.
+    let entries = 6 + sorties.len().min(12);
+    let box_frac = (
+        (230.0 / plot_w).min(0.9),
+        ((entries as f64 * 19.0 + 16.0) / plot_h).min(0.9),
+    );
+    let mut lines: Vec<&[[f64; 2]]> = vec![m.spline, m.legs];
+    lines.extend(sorties.iter().map(|s| s.as_slice()));
+    let mut marks: Vec<[f64; 2]> = m.checkpoints.to_vec();
+    marks.extend(m.home);
+    let corner = emptiest_corner(&lines, &marks, [x0, x1, y0, y1], box_frac);
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(corner)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 13))
         .draw()?;
     root.present()?;
     Ok(())
+}
+
+/// The corner of the view `[x0, x1, y0, y1]` whose box of `frac` (width, height fractions of
+/// the view) holds the fewest drawn points: the polylines `lines` (densified to about 1/100 of
+/// the view, so a long leg across a corner counts) and the markers `marks`; ties go in the
+/// order upper right, upper left, lower right, lower left (the scale bar's corner, which
+/// counts as occupied).
+pub fn emptiest_corner(
+    lines: &[&[[f64; 2]]],
+    marks: &[[f64; 2]],
+    view: [f64; 4],
+    frac: (f64, f64),
+) -> SeriesLabelPosition {
+    let [x0, x1, y0, y1] = view;
+    let (bw, bh) = (frac.0 * (x1 - x0), frac.1 * (y1 - y0));
+    let step = 0.01 * (x1 - x0).max(y1 - y0).max(1e-9);
+    let mut dense: Vec<[f64; 2]> = marks.to_vec();
+    for line in lines {
+        for w in line.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+            let k = ((len / step).ceil() as usize).clamp(1, 200);
+            for i in 0..k {
+                let t = i as f64 / k as f64;
+                dense.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
+            }
+        }
+        dense.extend(line.last());
+    }
+    let count = |xa: f64, xb: f64, ya: f64, yb: f64| {
+        dense
+            .iter()
+            .filter(|p| p[0] >= xa && p[0] <= xb && p[1] >= ya && p[1] <= yb)
+            .count()
+    };
+    let corners = [
+        (
+            SeriesLabelPosition::UpperRight,
+            count(x1 - bw, x1, y1 - bh, y1),
+        ),
+        (
+            SeriesLabelPosition::UpperLeft,
+            count(x0, x0 + bw, y1 - bh, y1),
+        ),
+        (
+            SeriesLabelPosition::LowerRight,
+            count(x1 - bw, x1, y0, y0 + bh),
+        ),
+        (
+            SeriesLabelPosition::LowerLeft,
+            count(x0, x0 + bw, y0, y0 + bh) + 1,
+        ),
+    ];
+    corners
+        .into_iter()
+        .enumerate()
+        .min_by_key(|(i, (_, c))| (*c, *i))
+        .map(|(_, (p, _))| p)
+        .unwrap_or(SeriesLabelPosition::UpperRight)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn name(p: SeriesLabelPosition) -> &'static str {
+        match p {
+            SeriesLabelPosition::UpperRight => "upper right",
+            SeriesLabelPosition::UpperLeft => "upper left",
+            SeriesLabelPosition::LowerRight => "lower right",
+            SeriesLabelPosition::LowerLeft => "lower left",
+            _ => "other",
+        }
+    }
+
+    #[test]
+    fn legend_goes_to_the_emptiest_corner() {
+        let view = [0.0, 100.0, 0.0, 100.0];
+        // A path along the top edge: the upper corners are taken; lower right is empty.
+        let f = (0.3, 0.3);
+        let top: &[[f64; 2]] = &[[0.0, 95.0], [100.0, 95.0]];
+        assert_eq!(name(emptiest_corner(&[top], &[], view, f)), "lower right");
+        // A path along the right edge: upper left.
+        let right: &[[f64; 2]] = &[[95.0, 0.0], [95.0, 100.0]];
+        assert_eq!(name(emptiest_corner(&[right], &[], view, f)), "upper left");
+        // Nothing drawn: the usual upper right.
+        assert_eq!(name(emptiest_corner(&[], &[], view, f)), "upper right");
+        // One long leg through the upper-right box with no vertex inside it still counts.
+        let diag: &[[f64; 2]] = &[[40.0, 99.0], [99.0, 40.0]];
+        assert_ne!(name(emptiest_corner(&[diag], &[], view, f)), "upper right");
+        // Checkpoint markers count too (two in each corner but the lower left, which the
+        // scale bar's one weighs less than).
+        let marks = [
+            [90.0, 90.0],
+            [91.0, 91.0],
+            [10.0, 90.0],
+            [11.0, 91.0],
+            [90.0, 10.0],
+            [91.0, 11.0],
+        ];
+        assert_eq!(name(emptiest_corner(&[], &marks, view, f)), "lower left");
+    }
 }
