@@ -47,7 +47,7 @@ def main():
     ap.add_argument("--timeout", type=float, default=600)
     a = ap.parse_args()
     os.makedirs(a.work, exist_ok=True)
-    print("| case | endurance min | seed | sorties | lower bound (length, far points; old ratio) | total flight h | sortie min / usable | check exits | plan s | ordering / home / split / rounds s | load |")
+    print("| case | endurance min | seed | sorties | lower bound (length, far points; old ratio) | total flight h | sortie min / usable | check exits | plan s | ordering / home / pair matrix / split / rounds s | load |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for key in a.only.split(","):
         dem, al, sd, rc, margin, speed, endurances = CASES[key]
@@ -86,7 +86,7 @@ def main():
                 rounds = "+".join(f"{r:.1f}" for r in t["planning_rounds_s"])
                 print(f"| {key} | {end} | {seed} | {j['sortie_count']} | {lb['count']} ({lb['by_length']}, {lb['by_far_points']}; {lb['reference_ratio']}) "
                       f"| {j['flight_time_s'] / 3600:.2f} | {mins} / {usable / 60:.0f} | {' '.join(exits)} | {secs:.1f} "
-                      f"| {t['ordering_s']:.1f} / {t['home_distances_s']:.1f} / {t['split_s']:.2f} / {rounds} | {load:.1f} |", flush=True)
+                      f"| {t['ordering_s']:.1f} / {t['home_distances_s']:.1f} / {t.get('pair_matrix_s', 0.0):.1f} / {t['split_s']:.2f} / {rounds} | {load:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -139,6 +139,12 @@ fn a_set_that_does_not_fit_is_split_into_sorties_each_within_the_limit() {
         hk - parts["radius_slack_m"].as_f64().unwrap() <= flown,
         "{hk} vs {flown}"
     );
+    // So are the camera-disk bounds (one home, and k copies of home at the bound's k, which is
+    // at most the sortie count).
+    for k in ["tour_lower_disk_m", "tour_lower_k_m"] {
+        let v = parts[k].as_f64().unwrap();
+        assert!(v > 0.0 && v <= flown, "{k} {v} vs {flown}");
+    }
     // Per-step timings are recorded.
     for k in ["ordering_s", "home_distances_s", "split_s", "total_s"] {
         assert!(

@@ -675,7 +675,7 @@ impl Ctx<'_> {
             },
             "model": self.model,
             "split": {
-                "approach": "route-first/split: the safe tour order cut by dynamic programming (fewest sorties, then least estimated time), each run planned as its own closed tour from home",
+                "approach": "route-first/split: the safe tour order cut by dynamic programming (fewest sorties, then least estimated time), non-neighbour runs merged, then local search between sorties on the safe distance matrix (route elimination, relocate, swap, 2-opt*); each sortie planned as its own closed tour from home",
                 "forced": cfg.sorties.force,
                 "reference_tour_order": p.costs.order,
                 "reference_tour_m": ref_m,
@@ -694,6 +694,7 @@ impl Ctx<'_> {
             "timings": {
                 "ordering_s": p.costs.timings.ordering_s,
                 "home_distances_s": p.costs.timings.home_distances_s,
+                "pair_matrix_s": p.costs.timings.pair_matrix_s,
                 "straight_fallback": p.costs.timings.straight_fallback,
                 "split_s": p.split_s,
                 "planning_rounds_s": p.rounds_s,

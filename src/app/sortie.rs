@@ -27,8 +27,9 @@
 //!    sortie fits.
 //! 4. **Calibrate.** The largest ratio of a built sortie's flown distance to its reference
 //!    distance is the inflation the split could have used; when it is below [`ALPHA`] the split
-//!    is cut again with it (else with [`TIGHT_ALPHA`]), and that split is planned (step 3) and
-//!    kept when it ends with fewer sorties ([`Calibration`] in `plan.json`).
+//!    is cut again with it (else with [`TIGHT_ALPHA`]); when that split has fewer sorties than
+//!    the first split and than the planned sorties, it is planned (step 3) and kept when it ends
+//!    with fewer sorties ([`Calibration`] in `plan.json`).
 //!
 //! The lower bound reported with the split ([`LowerBound`]) holds for every split into closed
 //! sorties from home, not only this one: a Held-Karp bound of the straight-line tour through
@@ -148,6 +149,8 @@ pub struct CostTimings {
     pub ordering_s: f64,
     /// The Dijkstra search from home on that map.
     pub home_distances_s: f64,
+    /// The pairwise safe matrix for [`improve_split`] (each checkpoint's nearest others).
+    pub pair_matrix_s: f64,
     /// True when the straight-line fallback was used.
     pub straight_fallback: bool,
 }
@@ -516,6 +519,8 @@ pub fn safe_costs(
         leg[k.min(last)] += dist(a, b);
     }
     let home_d = grid_distances_from(&map, home, checkpoints)?;
+    let home_distances_s = t1.elapsed().as_secs_f64();
+    let t2 = std::time::Instant::now();
     // The pairwise matrix for the improvement of the split: each checkpoint's nearest others
     // (all of them up to FULL_MATRIX_UP_TO), the pulled safe lengths; the rest unknown.
     let n = checkpoints.len();
@@ -548,7 +553,8 @@ pub fn safe_costs(
         pair,
         timings: CostTimings {
             ordering_s,
-            home_distances_s: t1.elapsed().as_secs_f64(),
+            home_distances_s,
+            pair_matrix_s: t2.elapsed().as_secs_f64(),
             straight_fallback: false,
         },
     })
@@ -590,6 +596,7 @@ pub fn straight_costs(
         timings: CostTimings {
             ordering_s,
             home_distances_s: 0.0,
+            pair_matrix_s: 0.0,
             straight_fallback: true,
         },
     }
@@ -1041,7 +1048,10 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         {
             calibration.alpha = Some(alpha2);
             calibration.split = Some(again.groups.len());
-            if again.groups.len() < sorties.len() {
+            // Planned only when it cuts fewer sorties than the first split did (a split of
+            // the same count planned again is a second full planning round for, measured at
+            // 1,000 checkpoints, the same count).
+            if again.groups.len() < sorties.len().min(first.groups.len()) {
                 let pending: Vec<(Vec<usize>, f64)> = again
                     .groups
                     .iter()

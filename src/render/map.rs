@@ -142,8 +142,33 @@ fn draw(
     }
     // Equal scale in x and y: fix the plot width, derive the height.
     let plot_w = 900.0;
-    let aspect = ((y1 - y0) / (x1 - x0)).clamp(0.25, 4.0);
-    let plot_h = (plot_w * aspect).clamp(300.0, 1400.0);
+    let dims = |x0: f64, x1: f64, y0: f64, y1: f64| {
+        let aspect = ((y1 - y0) / (x1 - x0)).clamp(0.25, 4.0);
+        (plot_w * aspect).clamp(300.0, 1400.0)
+    };
+    let mut plot_h = dims(x0, x1, y0, y1);
+    // The legend in the corner where it hides the fewest drawn points (its box is about
+    // 270 px wide and 19 px per entry high); when every corner has some, the view is widened
+    // to the east by the legend's width so it sits beside the mission, hiding nothing.
+    let entries = 6 + sorties.len().min(12);
+    let legend_frac = |plot_h: f64| {
+        (
+            (270.0 / plot_w).min(0.9),
+            ((entries as f64 * 19.0 + 16.0) / plot_h).min(0.9),
+        )
+    };
+    let mut lines: Vec<&[[f64; 2]]> = vec![m.spline, m.legs];
+    lines.extend(sorties.iter().map(|s| s.as_slice()));
+    let mut marks: Vec<[f64; 2]> = m.checkpoints.to_vec();
+    marks.extend(m.home);
+    let (mut corner, hidden) =
+        emptiest_corner_count(&lines, &marks, [x0, x1, y0, y1], legend_frac(plot_h));
+    if hidden > 0 {
+        let f = legend_frac(plot_h).0;
+        x1 = x0 + (x1 - x0) / (1.0 - f);
+        plot_h = dims(x0, x1, y0, y1);
+        corner = SeriesLabelPosition::UpperRight;
+    }
     let (w, h) = ((plot_w + 140.0) as u32, (plot_h + 120.0) as u32);
 
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
@@ -347,7 +372,10 @@ fn draw(
             .legend(move |(x, y)| Cross::new((x + 7, y), 6, red.stroke_width(3)));
     }
 
-    // Scale bar: a round length near a fifth of the width, bottom-left.
+    // The scale bar in the lower corner the legend does not take.
+
+    // Scale bar: a round length near a fifth of the width, bottom-left (bottom-right when
+    // the legend is there).
     let target = (x1 - x0) / 5.0;
     let mag = 10f64.powf(target.log10().floor());
     let bar = [1.0, 2.0, 5.0, 10.0]
@@ -355,7 +383,12 @@ fn draw(
         .map(|f| f * mag)
         .filter(|l| *l <= target)
         .fold(mag, f64::max);
-    let (bx, by) = (x0 + 0.04 * (x1 - x0), y0 + 0.05 * (y1 - y0));
+    let bx = if matches!(corner, SeriesLabelPosition::LowerLeft) {
+        x1 - 0.04 * (x1 - x0) - bar
+    } else {
+        x0 + 0.04 * (x1 - x0)
+    };
+    let by = y0 + 0.05 * (y1 - y0);
     chart.draw_series(std::iter::once(Rectangle::new(
         [(bx, by), (bx + bar, by + 0.008 * (y1 - y0))],
         BLACK.filled(),
@@ -366,18 +399,6 @@ fn draw(
         ("sans-serif", 15).into_font(),
     )))?;
 
-    // The legend in the corner where it hides the fewest drawn points (the scale bar takes
-    // the lower left): its box is about 230 px wide and 19 px per entry high.
-    let entries = 6 + sorties.len().min(12);
-    let box_frac = (
-        (230.0 / plot_w).min(0.9),
-        ((entries as f64 * 19.0 + 16.0) / plot_h).min(0.9),
-    );
-    let mut lines: Vec<&[[f64; 2]]> = vec![m.spline, m.legs];
-    lines.extend(sorties.iter().map(|s| s.as_slice()));
-    let mut marks: Vec<[f64; 2]> = m.checkpoints.to_vec();
-    marks.extend(m.home);
-    let corner = emptiest_corner(&lines, &marks, [x0, x1, y0, y1], box_frac);
     chart
         .configure_series_labels()
         .position(corner)
@@ -392,14 +413,23 @@ fn draw(
 /// The corner of the view `[x0, x1, y0, y1]` whose box of `frac` (width, height fractions of
 /// the view) holds the fewest drawn points: the polylines `lines` (densified to about 1/100 of
 /// the view, so a long leg across a corner counts) and the markers `marks`; ties go in the
-/// order upper right, upper left, lower right, lower left (the scale bar's corner, which
-/// counts as occupied).
+/// order upper right, upper left, lower right, lower left.
 pub fn emptiest_corner(
     lines: &[&[[f64; 2]]],
     marks: &[[f64; 2]],
     view: [f64; 4],
     frac: (f64, f64),
 ) -> SeriesLabelPosition {
+    emptiest_corner_count(lines, marks, view, frac).0
+}
+
+/// [`emptiest_corner`] and how many drawn points its box holds.
+pub fn emptiest_corner_count(
+    lines: &[&[[f64; 2]]],
+    marks: &[[f64; 2]],
+    view: [f64; 4],
+    frac: (f64, f64),
+) -> (SeriesLabelPosition, usize) {
     let [x0, x1, y0, y1] = view;
     let (bw, bh) = (frac.0 * (x1 - x0), frac.1 * (y1 - y0));
     let step = 0.01 * (x1 - x0).max(y1 - y0).max(1e-9);
@@ -437,15 +467,15 @@ pub fn emptiest_corner(
         ),
         (
             SeriesLabelPosition::LowerLeft,
-            count(x0, x0 + bw, y0, y0 + bh) + 1,
+            count(x0, x0 + bw, y0, y0 + bh),
         ),
     ];
     corners
         .into_iter()
         .enumerate()
         .min_by_key(|(i, (_, c))| (*c, *i))
-        .map(|(_, (p, _))| p)
-        .unwrap_or(SeriesLabelPosition::UpperRight)
+        .map(|(_, pc)| pc)
+        .unwrap_or((SeriesLabelPosition::UpperRight, 0))
 }
 
 #[cfg(test)]
@@ -475,10 +505,9 @@ mod tests {
         // Nothing drawn: the usual upper right.
         assert_eq!(name(emptiest_corner(&[], &[], view, f)), "upper right");
         // One long leg through the upper-right box with no vertex inside it still counts.
-        let diag: &[[f64; 2]] = &[[40.0, 99.0], [99.0, 40.0]];
+        let diag: &[[f64; 2]] = &[[50.0, 99.0], [99.0, 50.0]];
         assert_ne!(name(emptiest_corner(&[diag], &[], view, f)), "upper right");
-        // Checkpoint markers count too (two in each corner but the lower left, which the
-        // scale bar's one weighs less than).
+        // Checkpoint markers count too (two in each corner but the lower left).
         let marks = [
             [90.0, 90.0],
             [91.0, 91.0],
