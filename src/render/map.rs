@@ -142,8 +142,33 @@ fn draw(
     }
     // Equal scale in x and y: fix the plot width, derive the height.
     let plot_w = 900.0;
-    let aspect = ((y1 - y0) / (x1 - x0)).clamp(0.25, 4.0);
-    let plot_h = (plot_w * aspect).clamp(300.0, 1400.0);
+    let dims = |x0: f64, x1: f64, y0: f64, y1: f64| {
+        let aspect = ((y1 - y0) / (x1 - x0)).clamp(0.25, 4.0);
+        (plot_w * aspect).clamp(300.0, 1400.0)
+    };
+    let mut plot_h = dims(x0, x1, y0, y1);
+    // The legend in the corner where it hides the fewest drawn points (its box is about
+    // 270 px wide and 19 px per entry high); when every corner has some, the view is widened
+    // to the east by the legend's width so it sits beside the mission, hiding nothing.
+    let entries = 6 + sorties.len().min(12);
+    let legend_frac = |plot_h: f64| {
+        (
+            (270.0 / plot_w).min(0.9),
+            ((entries as f64 * 19.0 + 16.0) / plot_h).min(0.9),
+        )
+    };
+    let mut lines: Vec<&[[f64; 2]]> = vec![m.spline, m.legs];
+    lines.extend(sorties.iter().map(|s| s.as_slice()));
+    let mut marks: Vec<[f64; 2]> = m.checkpoints.to_vec();
+    marks.extend(m.home);
+    let (mut corner, hidden) =
+        emptiest_corner_count(&lines, &marks, [x0, x1, y0, y1], legend_frac(plot_h));
+    if hidden > 0 {
+        let f = legend_frac(plot_h).0;
+        x1 = x0 + (x1 - x0) / (1.0 - f);
+        plot_h = dims(x0, x1, y0, y1);
+        corner = SeriesLabelPosition::UpperRight;
+    }
     let (w, h) = ((plot_w + 140.0) as u32, (plot_h + 120.0) as u32);
 
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
@@ -347,7 +372,10 @@ fn draw(
             .legend(move |(x, y)| Cross::new((x + 7, y), 6, red.stroke_width(3)));
     }
 
-    // Scale bar: a round length near a fifth of the width, bottom-left.
+    // The scale bar in the lower corner the legend does not take.
+
+    // Scale bar: a round length near a fifth of the width, bottom-left (bottom-right when
+    // the legend is there).
     let target = (x1 - x0) / 5.0;
     let mag = 10f64.powf(target.log10().floor());
     let bar = [1.0, 2.0, 5.0, 10.0]
@@ -355,7 +383,12 @@ fn draw(
         .map(|f| f * mag)
         .filter(|l| *l <= target)
         .fold(mag, f64::max);
-    let (bx, by) = (x0 + 0.04 * (x1 - x0), y0 + 0.05 * (y1 - y0));
+    let bx = if matches!(corner, SeriesLabelPosition::LowerLeft) {
+        x1 - 0.04 * (x1 - x0) - bar
+    } else {
+        x0 + 0.04 * (x1 - x0)
+    };
+    let by = y0 + 0.05 * (y1 - y0);
     chart.draw_series(std::iter::once(Rectangle::new(
         [(bx, by), (bx + bar, by + 0.008 * (y1 - y0))],
         BLACK.filled(),
@@ -368,11 +401,121 @@ fn draw(
 
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(corner)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 13))
         .draw()?;
     root.present()?;
     Ok(())
+}
+
+/// The corner of the view `[x0, x1, y0, y1]` whose box of `frac` (width, height fractions of
+/// the view) holds the fewest drawn points: the polylines `lines` (densified to about 1/100 of
+/// the view, so a long leg across a corner counts) and the markers `marks`; ties go in the
+/// order upper right, upper left, lower right, lower left.
+pub fn emptiest_corner(
+    lines: &[&[[f64; 2]]],
+    marks: &[[f64; 2]],
+    view: [f64; 4],
+    frac: (f64, f64),
+) -> SeriesLabelPosition {
+    emptiest_corner_count(lines, marks, view, frac).0
+}
+
+/// [`emptiest_corner`] and how many drawn points its box holds.
+pub fn emptiest_corner_count(
+    lines: &[&[[f64; 2]]],
+    marks: &[[f64; 2]],
+    view: [f64; 4],
+    frac: (f64, f64),
+) -> (SeriesLabelPosition, usize) {
+    let [x0, x1, y0, y1] = view;
+    let (bw, bh) = (frac.0 * (x1 - x0), frac.1 * (y1 - y0));
+    let step = 0.01 * (x1 - x0).max(y1 - y0).max(1e-9);
+    let mut dense: Vec<[f64; 2]> = marks.to_vec();
+    for line in lines {
+        for w in line.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+            let k = ((len / step).ceil() as usize).clamp(1, 200);
+            for i in 0..k {
+                let t = i as f64 / k as f64;
+                dense.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
+            }
+        }
+        dense.extend(line.last());
+    }
+    let count = |xa: f64, xb: f64, ya: f64, yb: f64| {
+        dense
+            .iter()
+            .filter(|p| p[0] >= xa && p[0] <= xb && p[1] >= ya && p[1] <= yb)
+            .count()
+    };
+    let corners = [
+        (
+            SeriesLabelPosition::UpperRight,
+            count(x1 - bw, x1, y1 - bh, y1),
+        ),
+        (
+            SeriesLabelPosition::UpperLeft,
+            count(x0, x0 + bw, y1 - bh, y1),
+        ),
+        (
+            SeriesLabelPosition::LowerRight,
+            count(x1 - bw, x1, y0, y0 + bh),
+        ),
+        (
+            SeriesLabelPosition::LowerLeft,
+            count(x0, x0 + bw, y0, y0 + bh),
+        ),
+    ];
+    corners
+        .into_iter()
+        .enumerate()
+        .min_by_key(|(i, (_, c))| (*c, *i))
+        .map(|(_, pc)| pc)
+        .unwrap_or((SeriesLabelPosition::UpperRight, 0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn name(p: SeriesLabelPosition) -> &'static str {
+        match p {
+            SeriesLabelPosition::UpperRight => "upper right",
+            SeriesLabelPosition::UpperLeft => "upper left",
+            SeriesLabelPosition::LowerRight => "lower right",
+            SeriesLabelPosition::LowerLeft => "lower left",
+            _ => "other",
+        }
+    }
+
+    #[test]
+    fn legend_goes_to_the_emptiest_corner() {
+        let view = [0.0, 100.0, 0.0, 100.0];
+        // A path along the top edge: the upper corners are taken; lower right is empty.
+        let f = (0.3, 0.3);
+        let top: &[[f64; 2]] = &[[0.0, 95.0], [100.0, 95.0]];
+        assert_eq!(name(emptiest_corner(&[top], &[], view, f)), "lower right");
+        // A path along the right edge: upper left.
+        let right: &[[f64; 2]] = &[[95.0, 0.0], [95.0, 100.0]];
+        assert_eq!(name(emptiest_corner(&[right], &[], view, f)), "upper left");
+        // Nothing drawn: the usual upper right.
+        assert_eq!(name(emptiest_corner(&[], &[], view, f)), "upper right");
+        // One long leg through the upper-right box with no vertex inside it still counts.
+        let diag: &[[f64; 2]] = &[[50.0, 99.0], [99.0, 50.0]];
+        assert_ne!(name(emptiest_corner(&[diag], &[], view, f)), "upper right");
+        // Checkpoint markers count too (two in each corner but the lower left).
+        let marks = [
+            [90.0, 90.0],
+            [91.0, 91.0],
+            [10.0, 90.0],
+            [11.0, 91.0],
+            [90.0, 10.0],
+            [91.0, 11.0],
+        ];
+        assert_eq!(name(emptiest_corner(&[], &marks, view, f)), "lower left");
+    }
 }
