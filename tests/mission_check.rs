@@ -603,6 +603,42 @@ fn check_cli_accepts_safe_mission_on_real_tile() {
     assert_eq!(c[1]["covered"], false);
     let d = c[1]["closest_m"].as_f64().unwrap();
     assert!((1100.0..1125.0).contains(&d), "{d}");
+
+    // The coverage boundary (COVER_TOLERANCE_M, 1 cm): the same mission covers "north" with a
+    // radius 5 mm short of its closest approach, and not with one 2 cm short.
+    let covered_at = |radius: f64| {
+        let r = format!("{radius:.4}");
+        let o = support::run(&[
+            "check",
+            m.to_str().unwrap(),
+            "--dem",
+            tile.to_str().unwrap(),
+            "--clearance",
+            "30",
+            "--checkpoints",
+            cps.to_str().unwrap(),
+            "--radius",
+            &r,
+            "--json",
+        ]);
+        let j: serde_json::Value = serde_json::from_str(&support::stdout(&o)).unwrap();
+        (
+            o.status.code(),
+            j["checkpoints"][1]["covered"].as_bool().unwrap(),
+        )
+    };
+    assert_eq!(
+        covered_at(d - 0.005),
+        (Some(0), true),
+        "radius {}",
+        d - 0.005
+    );
+    assert_eq!(
+        covered_at(d - 0.02),
+        (Some(1), false),
+        "radius {}",
+        d - 0.02
+    );
 }
 
 #[test]

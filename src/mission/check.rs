@@ -29,6 +29,15 @@ use crate::terrain::Terrain;
 /// planner judges `ground <= AL - Sd` exactly, the build accepts half of it, this check all.
 pub const TOLERANCE_M: f64 = 5e-4;
 
+/// A checkpoint counts as covered when the mission passes within the camera radius plus this
+/// (metres). One centimetre: the vehicle stores every waypoint as MAVLink's integer 1e-7 degree
+/// (up to 0.56 cm of rounding per axis), so a coverage judged finer than that is not one the
+/// flown mission can keep; and the planner's coverage test (its local frame, spline samples) and
+/// this one (the check's frame, straight lat/lon legs) differ by about a millimetre at exactly
+/// Rc, which refused a plan at 150.001 m against Rc 150 (BENCHMARKS.md, S16E166-100 seed 2).
+/// Clearance keeps [`TOLERANCE_M`]: coverage is about the picture, clearance about the vehicle.
+pub const COVER_TOLERANCE_M: f64 = 0.01;
+
 /// Elevation data addressed by latitude/longitude, as the check needs it.
 pub trait GeoTerrain {
     /// Ground elevation, metres AMSL; `None` over voids and outside the coverage.
@@ -850,7 +859,7 @@ pub fn check(
             lon: *lon,
             closest_m: best.0,
             leg: best.1,
-            covered: best.0 <= r + TOLERANCE_M,
+            covered: best.0 <= r + COVER_TOLERANCE_M,
         });
     }
 

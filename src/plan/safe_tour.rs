@@ -17,6 +17,25 @@ use crate::terrain::{Rect, Terrain};
 pub const FULL_MATRIX_UP_TO: usize = 60;
 /// Candidates per checkpoint beyond [`FULL_MATRIX_UP_TO`].
 pub const CANDIDATES: usize = 16;
+/// Candidates per checkpoint from [`FULL_MATRIX_UP_TO`] + 1 to [`MID_UP_TO`] checkpoints. With 16,
+/// the other pairs' lower bounds lure the ordering into a basin 4-4.4% above LKH's tour on the same
+/// map (S16E166 at 100 checkpoints, BENCHMARKS.md "Why S16E166-100 seeds 1/2 miss 1.05x"); 32 exact
+/// legs each cost about 1 s there and find tours at LKH's length. Above [`MID_UP_TO`] 32 was
+/// measured mixed (two of six 300-point cases 1.8-3.9% longer), so those keep [`CANDIDATES`].
+pub const MID_CANDIDATES: usize = 32;
+/// Largest checkpoint count that gets [`MID_CANDIDATES`].
+pub const MID_UP_TO: usize = 100;
+
+/// Exact legs per checkpoint in the safe ordering's matrix for `n` checkpoints.
+pub fn candidates_for(n: usize) -> usize {
+    if n <= FULL_MATRIX_UP_TO {
+        n.saturating_sub(1)
+    } else if n <= MID_UP_TO {
+        MID_CANDIDATES
+    } else {
+        CANDIDATES
+    }
+}
 /// Cells of the safe-cell map at most (the step grows beyond).
 pub const MAX_CELLS: usize = 1_000_000;
 /// Refine-and-polish rounds at most.
@@ -67,11 +86,7 @@ pub fn safe_tour_on(
     if n < 3 {
         return None;
     }
-    let k = if n <= FULL_MATRIX_UP_TO {
-        n - 1
-    } else {
-        CANDIDATES
-    };
+    let k = candidates_for(n);
     let mut geo = Geodesic::new(map, checkpoints, k).ok()?;
     let mut order = aco::order_matrix(geo.matrix(), n, settings, rng);
     let mut refined = 0;
@@ -222,11 +237,7 @@ pub fn matrix(
 ) -> Option<(SafeMap, Geodesic)> {
     let map = SafeMap::new(terrain, domain, terrain.cell_size(), limit, MAX_CELLS);
     let n = checkpoints.len();
-    let k = if n <= FULL_MATRIX_UP_TO {
-        n.saturating_sub(1)
-    } else {
-        CANDIDATES
-    };
+    let k = candidates_for(n);
     let geo = Geodesic::new(&map, checkpoints, k).ok()?;
     Some((map, geo))
 }
