@@ -600,7 +600,7 @@ impl Ctx<'_> {
                 "checkpoints": s.checkpoints,
                 "names": s.checkpoints.iter().map(|&c| self.cps[c].name.clone()).collect::<Vec<_>>(),
                 "seed": s.seed,
-                "path_length_m": path_length(&s.result.path),
+                "path_length_m": plan::geodesic::closed_length(&s.result.path),
                 "mission_distance_m": s.flight.distance_m,
                 "flight_time_s": s.flight.total_s,
                 "flight_time": s.flight,
@@ -777,7 +777,7 @@ fn summary(
     elapsed: f64,
     wrote: bool,
 ) -> String {
-    let length_km = path_length(&result.path) / 1000.0;
+    let length_km = plan::geodesic::closed_length(&result.path) / 1000.0;
     let unvisited: Vec<&str> = result
         .unvisited
         .iter()
@@ -865,16 +865,6 @@ fn centre(cps: &[Checkpoint]) -> (f64, f64) {
     (0.5 * (s + n), 0.5 * (w + e))
 }
 
-fn path_length(p: &[[f64; 2]]) -> f64 {
-    let n = p.len();
-    (0..n)
-        .map(|i| {
-            let (a, b) = (p[i], p[(i + 1) % n]);
-            ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt()
-        })
-        .sum()
-}
-
 fn geo(frame: &LocalFrame, xy: [f64; 2], alt: f64) -> [f64; 3] {
     let (lat, lon) = frame.to_geo(xy);
     [lat, lon, alt]
@@ -914,7 +904,7 @@ fn plan_json(
         "control_points": r.control_points.iter().map(|&p| geo(frame, p, al)).collect::<Vec<_>>(),
         "inserted": r.inserted,
         "path": r.path.iter().map(|&p| geo(frame, p, al)).collect::<Vec<_>>(),
-        "path_length_m": path_length(&r.path),
+        "path_length_m": plan::geodesic::closed_length(&r.path),
         "utility": r.utility,
         "unvisited": r.unvisited.iter().map(|&i| cps[i].name.clone()).collect::<Vec<_>>(),
         "min_clearance_m": r.min_clearance,

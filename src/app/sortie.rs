@@ -1998,12 +1998,7 @@ mod tests {
         approx::assert_abs_diff_eq!(held_karp(&sq), 4000.0, epsilon = 1e-6);
         // Random sets of 8 points: never above the optimum, and close to it.
         let mut x = 12345u64;
-        let mut r = || {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (x >> 11) as f64 / (1u64 << 53) as f64 * 10_000.0
-        };
+        let mut r = || crate::plan::geodesic::tests::lcg(&mut x) * 10_000.0;
         for _ in 0..20 {
             let p: Vec<[f64; 2]> = (0..8).map(|_| [r(), r()]).collect();
             let (hk, opt) = (held_karp(&p), optimal_tour(&p));
@@ -2086,12 +2081,7 @@ mod tests {
         // The optimum on d' (brute force) bounds every walk passing within Rc of each point;
         // HK' must stay below it and at or above HK - 2 n Rc.
         let mut x = 777u64;
-        let mut r = || {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (x >> 11) as f64 / (1u64 << 53) as f64 * 3000.0
-        };
+        let mut r = || crate::plan::geodesic::tests::lcg(&mut x) * 3000.0;
         for rc in [0.0, 150.0, 400.0] {
             for _ in 0..10 {
                 let p: Vec<[f64; 2]> = (0..8).map(|_| [r(), r()]).collect();

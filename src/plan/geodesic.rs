@@ -243,6 +243,12 @@ pub fn polyline_length(p: &[[f64; 2]]) -> f64 {
     p.windows(2).map(|w| dist(w[0], w[1])).sum()
 }
 
+/// Length of a closed polyline (the last point joined back to the first).
+pub fn closed_length(p: &[[f64; 2]]) -> f64 {
+    let n = p.len();
+    (0..n).map(|i| dist(p[i], p[(i + 1) % n])).sum()
+}
+
 /// A min-heap entry for `BinaryHeap` (smallest cost first, ties by index): the cost and the
 /// cell. Shared by this Dijkstra and the detour's A*.
 #[derive(PartialEq)]
@@ -596,7 +602,7 @@ fn leg_polyline(map: &SafeMap, pa: [f64; 2], pb: [f64; 2], grid: &[usize]) -> Ve
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// Blocks of constant height on unit cells: `h[j][i]` over `[i, i+1) x [j, j+1)`.
@@ -629,7 +635,9 @@ mod tests {
         }
     }
 
-    fn lcg(seed: &mut u64) -> f64 {
+    /// A 64-bit LCG in [0, 1): reproducible test data without an RNG crate (also the sortie
+    /// split's bound tests).
+    pub(crate) fn lcg(seed: &mut u64) -> f64 {
         *seed = seed
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);

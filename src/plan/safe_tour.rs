@@ -217,17 +217,6 @@ pub fn use_slack(
     (pts, lay)
 }
 
-/// The straight-line length of the closed polyline `pts`.
-pub fn closed_length(pts: &[[f64; 2]]) -> f64 {
-    let n = pts.len();
-    (0..n)
-        .map(|i| {
-            let (a, b) = (pts[i], pts[(i + 1) % n]);
-            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
-        })
-        .sum()
-}
-
 /// The geodesic matrix of `checkpoints` (for studies and tests): as [`safe_tour`] builds it.
 pub fn matrix(
     terrain: &dyn Terrain,
@@ -309,7 +298,10 @@ pub(super) mod tests {
             assert!(map.segment_safe(s[i], s[(i + 1) % n]), "piece {i} unsafe");
         }
         // Random points 1.5 m from a 24-point tour's corners: the slack must shorten it.
-        let (before, after) = (closed_length(&t.corners), closed_length(&s));
+        let (before, after) = (
+            crate::plan::geodesic::closed_length(&t.corners),
+            crate::plan::geodesic::closed_length(&s),
+        );
         assert!(after < before - 1.0, "{after} vs {before}");
         // No slack: unchanged.
         let (z, _) = use_slack(&map, &t.corners, &t.layout, &pts, 0.0);
@@ -353,7 +345,9 @@ pub(super) mod tests {
         }
         // The straight-line order would cross the wall more than twice or through it; the
         // safe one is no longer than the closed polyline says.
-        assert!((closed_length(&t.corners) - t.length).abs() < 1e-6 * t.length);
+        assert!(
+            (crate::plan::geodesic::closed_length(&t.corners) - t.length).abs() < 1e-6 * t.length
+        );
         let mut seen = t.order.clone();
         seen.sort_unstable();
         assert_eq!(seen, (0..pts.len()).collect::<Vec<_>>());
