@@ -4,6 +4,7 @@ use clap::{Args, Subcommand};
 
 use crate::app::limits;
 use crate::checkpoints::{self as cps, RandomOptions};
+use crate::cli::say;
 use crate::dem::TileSet;
 use crate::error::{CmdResult, Exit, Failure, WithExit};
 
@@ -91,13 +92,13 @@ fn check(a: CheckArgs) -> CmdResult {
     let radius = a.radius.unwrap_or(0.0);
     cps::validate_file_within(&a.file, &list, &tiles, a.ceiling, a.clearance, radius)
         .exit(Exit::BadInput)?;
-    println!(
+    say!(
         "{}: {} checkpoints valid over {} (terrain <= {} m AMSL)",
         a.file.display(),
         list.len(),
         a.dem.display(),
         a.ceiling - a.clearance
-    );
+    )?;
     Ok(Exit::Ok)
 }
 

@@ -9,6 +9,7 @@
 use clap::Args;
 
 use crate::app::{self, convert::ConvertConfig};
+use crate::cli::say;
 use crate::error::{CmdResult, Exit};
 
 /// `terraplan convert`
@@ -30,7 +31,7 @@ pub fn run(args: ConvertArgs) -> CmdResult {
         eprintln!("terraplan: note: {}: {n}", args.input.display());
     }
     let mission = &done.mission;
-    println!(
+    say!(
         "{} -> {} ({}): {} mission items, {} geofence items, {} rally points{}",
         args.input.display(),
         args.output.display(),
@@ -43,6 +44,6 @@ pub fn run(args: ConvertArgs) -> CmdResult {
         } else {
             ", no home"
         }
-    );
+    )?;
     Ok(Exit::Ok)
 }

@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use clap::Args;
 
+use crate::cli::say;
 use crate::error::{CmdResult, Exit, Failure, WithExit};
 use crate::link::driver::{Link, LinkOptions};
 use crate::link::proto::{Address, Config, MissionKind};
@@ -349,7 +350,7 @@ pub fn upload_mission(mission: &Mission, url: &str, args: &LinkArgs) -> CmdResul
     for w in &report.warnings {
         eprintln!("terraplan: warning: {w}");
     }
-    println!("{}", report.summary());
+    say!("{}", report.summary())?;
     Ok(Exit::Ok)
 }
 
@@ -413,7 +414,7 @@ pub fn run_download(args: DownloadArgs) -> CmdResult {
     bar.finish();
     let (mission, vehicle) = result.map_err(link_failure)?;
     crate::mission::io::write_mission(&args.out, &mission).exit(Exit::Output)?;
-    println!(
+    say!(
         "downloaded {} mission items{}{} from system {} ({}) to {}",
         mission.items.len(),
         if args.fence {
@@ -429,7 +430,7 @@ pub fn run_download(args: DownloadArgs) -> CmdResult {
         vehicle.address.system,
         link::firmware_name(vehicle.firmware),
         args.out.display()
-    );
+    )?;
     Ok(Exit::Ok)
 }
 
@@ -453,12 +454,12 @@ pub fn run_clear(args: ClearArgs) -> CmdResult {
         })
         .map_err(link_failure)?;
     let names: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
-    println!(
+    say!(
         "cleared {} on system {} ({})",
         names.join(", "),
         vehicle.address.system,
         link::firmware_name(vehicle.firmware)
-    );
+    )?;
     Ok(Exit::Ok)
 }
 

@@ -13,7 +13,7 @@ pub mod plan;
 
 use clap::{Parser, Subcommand};
 
-use crate::error::CmdResult;
+use crate::error::{CmdResult, Exit, Failure, WithExit};
 
 /// terraplan: plan terrain-safe UAV survey missions from real DEM tiles, check and convert
 /// mission files, and upload them over MAVLink with verification.
@@ -62,3 +62,25 @@ pub fn run(cli: Cli) -> CmdResult {
         Command::Experiment(a) => experiment::run(a),
     }
 }
+
+/// Print one line of a command's result on stdout. A closed stdout (`terraplan ... | head`)
+/// comes back as a [`Failure`] whose root cause is `BrokenPipe`, which `main` ends with exit 0
+/// and nothing on stderr; any other write error is exit [`Exit::Output`] naming stdout.
+pub(crate) fn say_line(line: std::fmt::Arguments<'_>) -> Result<(), Failure> {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(line)
+        .and_then(|()| out.write_all(b"\n"))
+        .and_then(|()| out.flush())
+        .map_err(anyhow::Error::from)
+        .map_err(|e| e.context("writing to stdout"))
+        .exit(Exit::Output)
+}
+
+/// `println!` that returns a [`Failure`] instead of panicking: `say!("...", x)?`.
+macro_rules! say {
+    ($($arg:tt)*) => {
+        $crate::cli::say_line(format_args!($($arg)*))
+    };
+}
+pub(crate) use say;
