@@ -18,4 +18,5 @@ mod mission_files;
 mod mission_values;
 mod planner;
 mod planner_scale;
+mod sortie_camera;
 mod sorties;

@@ -1850,7 +1850,12 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
     };
     let plan_s = t_plan.elapsed().as_secs_f64();
     let t_build = std::time::Instant::now();
-    let (built, report) = flight::build_and_check_at(&route, inp.build).map_err(|(e, _)| {
+    // Home and helper points are flown through, not photographed.
+    let build = BuildOptions {
+        photo_points: Some(g.len()),
+        ..inp.build.clone()
+    };
+    let (built, report) = flight::build_and_check_at(&route, &build).map_err(|(e, _)| {
         AppError::new(
             e.exit,
             e.error

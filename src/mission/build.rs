@@ -218,6 +218,10 @@ pub struct BuildOptions {
     /// gimbal item): MAV_CMD_DO_MOUNT_CONTROL for ArduPilot, else
     /// MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW ([`gimbal_item`]).
     pub gimbal_pitch: Option<f64>,
+    /// How many of the route's checkpoints (the first ones) get a photo stop; `None` = all.
+    /// A sortie's planning problem appends home and, for tiny sorties, helper points to its
+    /// checkpoints: they are flown through but not photographed.
+    pub photo_points: Option<usize>,
 }
 
 impl Default for BuildOptions {
@@ -240,6 +244,7 @@ impl Default for BuildOptions {
             camera: CameraAction::Photo,
             hover: 0.0,
             gimbal_pitch: None,
+            photo_points: None,
         }
     }
 }
@@ -1084,7 +1089,10 @@ fn layout(
     // STOP_SNAP_M, else a new one on the leg, which is straight and already checked, so the
     // geometry is unchanged), held `hover` s (copter), then the camera item.
     let stops = if opts.camera != CameraAction::None || opts.hover > 0.0 {
-        photo_stops(xy, &route.checkpoints)
+        let n = opts
+            .photo_points
+            .map_or(route.checkpoints.len(), |n| n.min(route.checkpoints.len()));
+        photo_stops(xy, &route.checkpoints[..n])
     } else {
         Vec::new()
     };
@@ -1248,6 +1256,53 @@ mod tests {
             hills: vec![],
             half: 3000.0,
         }
+    }
+
+    /// A sortie's appended points (home, helpers) are flown through but not photographed:
+    /// `photo_points` limits the photo stops (and holds) to the first checkpoints.
+    #[test]
+    fn photo_points_limit_the_camera_items_to_the_real_checkpoints() {
+        let t = flat();
+        // Two real checkpoints, then a home point that is not one.
+        let cps = vec![[0.0, 1000.0], [-1000.0, 0.0], [1000.0, 0.0]];
+        let r = route(&t, circle(1000.0, 400), cps);
+        let count = |o: &BuildOptions| {
+            let b = build(&r, o).unwrap();
+            let items = &b.mission.items;
+            let cams = items
+                .iter()
+                .filter(|i| i.command == cmd::IMAGE_START_CAPTURE)
+                .count();
+            let holds = items
+                .iter()
+                .filter(|i| i.command == cmd::NAV_WAYPOINT && i.params[0] > 0.0)
+                .count();
+            (cams, holds)
+        };
+        let home = Some(FRAME.to_geo([1000.0, 0.0]));
+        let all = BuildOptions {
+            home,
+            hover: 3.0,
+            ..BuildOptions::default()
+        };
+        // The stop at home is on the takeoff: a photo, no hold.
+        assert_eq!(count(&all), (3, 2));
+        let two = BuildOptions {
+            photo_points: Some(2),
+            ..all.clone()
+        };
+        assert_eq!(count(&two), (2, 2));
+        let none = BuildOptions {
+            photo_points: Some(0),
+            ..all.clone()
+        };
+        assert_eq!(count(&none), (0, 0));
+        // More than the route has is all of them.
+        let many = BuildOptions {
+            photo_points: Some(10),
+            ..all
+        };
+        assert_eq!(count(&many), (3, 2));
     }
 
     #[test]
