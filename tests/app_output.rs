@@ -429,6 +429,7 @@ fn plan_mission_runs_without_the_cli_and_publishes_the_whole_set() {
         length_unit_from_dem: true,
         build: terraplan::mission::build::BuildOptions::default(),
         sorties: Default::default(),
+        homes: Vec::new(),
     };
     let outcome = plan_mission(&cfg).expect("plans");
     let mut names: Vec<String> = snapshot(&out).into_keys().collect();

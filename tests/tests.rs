@@ -11,6 +11,7 @@ mod dem_products;
 mod dem_readers;
 mod endurance;
 mod experiment;
+mod homes;
 mod link_lossy;
 mod link_transfer;
 mod mission_check;

@@ -7,6 +7,7 @@
 //!   published at once ([`crate::output::OutputSet`]).
 //! * [`flight`]: a planned route -> a built, checked mission, staged with its pictures and
 //!   read back before anything is published.
+//! * [`homes`]: several launch points (`--home` repeated): the assignment, the bound.
 //! * [`check`], [`convert`], [`upload`]: the other commands.
 //! * [`limits`]: the documented bounds of every numeric setting, checked before anything is
 //!   allocated.
@@ -14,6 +15,7 @@
 pub mod check;
 pub mod convert;
 pub mod flight;
+pub mod homes;
 pub mod limits;
 pub mod plan;
 pub mod sortie;

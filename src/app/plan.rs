@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{anyhow, Context};
 
 use super::flight::{self, MISSION_FILES, PICTURES};
-use super::sortie::{self, Costs, SortieInputs, SortieOptions, Sorties};
+use super::sortie::{self, Costs, Sortie, SortieInputs, SortieOptions, Sorties};
 use super::AppError;
 use crate::checkpoints::{self, Checkpoint};
 use crate::dem::{LocalDem, TileSet};
@@ -53,6 +53,9 @@ pub struct PlanConfig {
     pub build: BuildOptions,
     /// Endurance limits and `--sorties` (issue #16): none by default (one tour).
     pub sorties: SortieOptions,
+    /// Every `--home` (LAT, LON) given. With one, `build.home` is that home and this list changes
+    /// nothing; with two or more, each checkpoint flies from its nearest home ([`super::homes`]).
+    pub homes: Vec<(f64, f64)>,
 }
 
 /// The files of one sortie, under `sortie-NN/`.
@@ -179,6 +182,7 @@ pub fn plan_mission_with(
     let mut settings = cfg.settings.clone();
     settings.validate().exit(Exit::Usage)?;
     cfg.build.validate().exit(Exit::Usage)?;
+    super::homes::validate(&cfg.homes, cfg.sorties.force)?;
 
     let tiles = TileSet::open(&cfg.dem)
         .with_context(|| format!("opening DEM {}", show_paths(&cfg.dem)))
@@ -211,6 +215,10 @@ pub fn plan_mission_with(
         model: &model,
         started,
     };
+    // Several homes: each checkpoint flies from its nearest home (with or without limits).
+    if cfg.homes.len() >= 2 {
+        return ctx.homes_sorties();
+    }
     // Endurance or --sorties: the reference costs decide whether one tour can fit at all.
     let mut costs: Option<(Costs, [f64; 2])> = None;
     if !sopts.inactive() {
@@ -407,6 +415,14 @@ fn endurance_json(limits: &Limits, v: &Verdict) -> serde_json::Value {
     })
 }
 
+/// The staged files of a list of sorties ([`Ctx::stage_sorties`]).
+struct StagedSorties {
+    rows: Vec<serde_json::Value>,
+    missions: Vec<Mission>,
+    notes: Vec<String>,
+    total: f64,
+}
+
 /// What the sortie steps share.
 struct Ctx<'a> {
     cfg: &'a PlanConfig,
@@ -523,26 +539,27 @@ impl Ctx<'_> {
         self.publish_sorties(&planned, home, lower, elapsed)
     }
 
-    fn publish_sorties(
+    /// Stage every sortie's files under `sortie-NN/` (numbered in the order of `list`) and
+    /// return their `plan.json` rows, missions, notes and total flight time. A sortie with a
+    /// home index (several homes) names it in its notes and gets a `home` entry in its row
+    /// (from `homes`: lat, lon, ground).
+    fn stage_sorties(
         &self,
-        p: &Sorties,
-        home: [f64; 2],
-        lower: sortie::LowerBound,
-        elapsed: f64,
-    ) -> Result<PlanOutcome, AppError> {
-        let cfg = self.cfg;
-        let limits = cfg.sorties.limits;
-        let mut set = OutputSet::begin(&cfg.out)
-            .context("creating the output directory")
-            .exit(Exit::Output)?;
-        let managed_owned = managed_names(&cfg.out, p.sorties.len());
-        let managed: Vec<&str> = managed_owned.iter().map(String::as_str).collect();
+        set: &mut OutputSet,
+        list: &[(&Sortie, Option<usize>)],
+        homes: &[[f64; 3]],
+    ) -> Result<StagedSorties, AppError> {
+        let limits = self.cfg.sorties.limits;
         let mut notes = Vec::new();
         let mut missions = Vec::new();
         let mut rows = Vec::new();
         let mut total = 0.0;
-        for (k, s) in p.sorties.iter().enumerate() {
+        for (k, &(s, home)) in list.iter().enumerate() {
             let dir = sortie_dir(k + 1);
+            let label = match home {
+                Some(h) => format!("sortie {} (home {})", k + 1, h + 1),
+                None => format!("sortie {}", k + 1),
+            };
             let route = PlannedRoute {
                 terrain: self.dem,
                 frame: self.frame,
@@ -553,15 +570,9 @@ impl Ctx<'_> {
                 clearance: self.settings.clearance,
                 radius: self.settings.radius,
             };
-            let staged = flight::stage_built(
-                &route,
-                &s.built,
-                &s.report,
-                &mut set,
-                &format!("{dir}/"),
-                false,
-            )
-            .map_err(|r| r.error)?;
+            let staged =
+                flight::stage_built(&route, &s.built, &s.report, set, &format!("{dir}/"), false)
+                    .map_err(|r| r.error)?;
             let mut csv = String::from("generation,evaluations,best_fitness\n");
             for r in &s.result.history {
                 csv.push_str(&format!(
@@ -574,8 +585,7 @@ impl Ctx<'_> {
             let v = limits.verdict(&s.flight);
             total += s.flight.total_s;
             notes.push(format!(
-                "sortie {}: {} checkpoints, {}{}",
-                k + 1,
+                "{label}: {} checkpoints, {}{}",
                 s.checkpoints.len(),
                 endurance::describe(&s.flight),
                 if limits.any() {
@@ -588,13 +598,8 @@ impl Ctx<'_> {
                     String::new()
                 }
             ));
-            notes.extend(
-                staged
-                    .notes
-                    .iter()
-                    .map(|n| format!("sortie {}: {n}", k + 1)),
-            );
-            rows.push(serde_json::json!({
+            notes.extend(staged.notes.iter().map(|n| format!("{label}: {n}")));
+            let mut row = serde_json::json!({
                 "sortie": k + 1,
                 "dir": dir,
                 "checkpoints": s.checkpoints,
@@ -614,9 +619,350 @@ impl Ctx<'_> {
                 "items": s.built.mission.items.len(),
                 "attempts": s.attempts,
                 "timings": {"plan_s": s.plan_s, "build_check_s": s.build_s},
-            }));
+            });
+            if let (Some(h), Some(g)) = (home, home.and_then(|h| homes.get(h))) {
+                row["home"] = serde_json::json!({
+                    "index": h + 1,
+                    "lat": g[0],
+                    "lon": g[1],
+                    "ground_m": g[2],
+                });
+            }
+            rows.push(row);
             missions.push(staged.mission);
         }
+        Ok(StagedSorties {
+            rows,
+            missions,
+            notes,
+            total,
+        })
+    }
+
+    /// Several homes (issue #16, `--home` repeated; see [`super::homes`]): each checkpoint to
+    /// its nearest home by safe distance, each home's checkpoints planned by the single-home
+    /// sortie machinery (without limits: one closed tour per home), numbered globally, home 1's
+    /// sorties first; one `plan.json`, one map, published at once.
+    fn homes_sorties(&self) -> Result<PlanOutcome, AppError> {
+        use super::homes;
+        let cfg = self.cfg;
+        let limits = cfg.sorties.limits;
+        let homes_xy: Vec<[f64; 2]> = cfg
+            .homes
+            .iter()
+            .map(|&(lat, lon)| self.frame.to_local(lat, lon))
+            .collect();
+        let grounds = homes::grounds(self.dem, self.frame, &homes_xy, self.settings)?;
+        let homes_geo: Vec<[f64; 3]> = cfg
+            .homes
+            .iter()
+            .zip(&grounds)
+            .map(|(&(lat, lon), &g)| [lat, lon, g])
+            .collect();
+        let t_assign = Instant::now();
+        let hd = homes::home_distances(self.dem, self.local, &homes_xy, self.settings);
+        let home_of = homes::assign(&hd);
+        let groups = homes::groups(&home_of, homes_xy.len());
+        let assign_s = t_assign.elapsed().as_secs_f64();
+        // Without limits: one closed tour per home (each home's checkpoints forced into one).
+        let opts = if cfg.sorties.inactive() {
+            SortieOptions {
+                limits,
+                force: Some(1),
+            }
+        } else {
+            cfg.sorties.clone()
+        };
+        let speed = match cfg.build.vehicle {
+            crate::mission::Vehicle::Copter => cfg.build.hover_speed,
+            _ => cfg.build.cruise_speed,
+        };
+        let hold = cfg.build.hover;
+        let mut planned: Vec<(usize, Sorties, sortie::LowerBound, u64)> = Vec::new();
+        let mut notes = Vec::new();
+        for (h, g) in groups.iter().enumerate() {
+            if g.is_empty() {
+                notes.push(format!(
+                    "home {} ({:.6}, {:.6}) is the nearest home of no checkpoint: no sortie flies from it",
+                    h + 1,
+                    homes_geo[h][0],
+                    homes_geo[h][1]
+                ));
+                continue;
+            }
+            let home = homes_xy[h];
+            let pts: Vec<[f64; 2]> = g.iter().map(|&c| self.local[c]).collect();
+            let seed = homes::home_seed(cfg.seed, h);
+            let costs = sortie::safe_costs(
+                self.dem,
+                &pts,
+                home,
+                self.settings,
+                self.model,
+                hold,
+                speed,
+                grounds[h],
+                seed,
+            )
+            .unwrap_or_else(|| {
+                sortie::straight_costs(
+                    &pts,
+                    home,
+                    self.settings,
+                    self.model,
+                    hold,
+                    speed,
+                    grounds[h],
+                    seed,
+                )
+            });
+            let lower = sortie::lower_bound(&pts, home, self.settings.radius, &costs, &limits);
+            let build = BuildOptions {
+                home: Some((homes_geo[h][0], homes_geo[h][1])),
+                ..cfg.build.clone()
+            };
+            let inputs = SortieInputs {
+                terrain: self.dem,
+                frame: self.frame,
+                checkpoints: &pts,
+                home,
+                settings: self.settings,
+                method: cfg.method,
+                seed,
+                build: &build,
+                model: self.model,
+                options: &opts,
+            };
+            let mut p = sortie::plan_sorties(&inputs, costs).map_err(|e| {
+                // The group's checkpoint numbers (#k) renumbered as the whole set's.
+                AppError::new(
+                    e.exit,
+                    anyhow!("{}", homes::renumber(&format!("{:#}", e.error), g)).context(format!(
+                        "the sorties of home {} ({:.6}, {:.6}), {} checkpoint(s)",
+                        h + 1,
+                        homes_geo[h][0],
+                        homes_geo[h][1],
+                        g.len()
+                    )),
+                )
+            })?;
+            // The group's indices back to the whole set's.
+            for s in &mut p.sorties {
+                for c in &mut s.checkpoints {
+                    *c = g[*c];
+                }
+            }
+            planned.push((h, p, lower, seed));
+        }
+        // The bound for any split from any of the homes (not only this assignment).
+        let overheads: Vec<f64> = grounds
+            .iter()
+            .map(|&g| homes::overhead_s(self.settings.ceiling, g, self.model))
+            .collect();
+        let bound = homes::lower_bound(
+            self.local,
+            &homes_xy,
+            &overheads,
+            hold,
+            speed,
+            self.settings.radius,
+            &limits,
+        );
+
+        let mut set = OutputSet::begin(&cfg.out)
+            .context("creating the output directory")
+            .exit(Exit::Output)?;
+        let list: Vec<(&Sortie, Option<usize>)> = planned
+            .iter()
+            .flat_map(|(h, p, _, _)| p.sorties.iter().map(move |s| (s, Some(*h))))
+            .collect();
+        let managed_owned = managed_names(&cfg.out, list.len());
+        let managed: Vec<&str> = managed_owned.iter().map(String::as_str).collect();
+        let staged = self.stage_sorties(&mut set, &list, &homes_geo)?;
+        notes.extend(staged.notes);
+        let total = staged.total;
+        let legs: Vec<Vec<[f64; 2]>> = list
+            .iter()
+            .map(|(s, _)| s.built.flown.iter().map(|f| f.xy).collect())
+            .collect();
+        let sortie_home: Vec<usize> = list.iter().map(|(_, h)| h.unwrap_or(0)).collect();
+        let map_path = set.path("map.png");
+        crate::render::map::sorties_homes_map_png(
+            &map_path,
+            &crate::render::map::MapInput {
+                terrain: self.dem,
+                ceiling: self.settings.ceiling,
+                clearance: self.settings.clearance,
+                radius: self.settings.radius,
+                checkpoints: self.local,
+                spline: &[],
+                legs: &[],
+                home: None,
+                violations: &[],
+                title: format!(
+                    "{} sorties from {} homes, {} checkpoints, total flight time {}",
+                    list.len(),
+                    homes_xy.len(),
+                    self.cps.len(),
+                    endurance::fmt_duration(total)
+                ),
+            },
+            &legs,
+            crate::render::map::Homes {
+                homes: &homes_xy,
+                sortie_home: &sortie_home,
+            },
+        )
+        .map_err(|e| AppError::new(Exit::Output, e))?;
+        // Per home: its checkpoints, sorties, seed, reference tour and the single-home bound of
+        // its own checkpoints (a bound for this assignment only).
+        let mut first = 1;
+        let per_home: Vec<serde_json::Value> = (0..homes_xy.len())
+            .map(|h| {
+                let g = &groups[h];
+                let entry = planned.iter().find(|(i, ..)| *i == h);
+                let count = entry.map_or(0, |(_, p, ..)| p.sorties.len());
+                let sorties: Vec<usize> = (first..first + count).collect();
+                first += count;
+                let mut v = serde_json::json!({
+                    "index": h + 1,
+                    "lat": homes_geo[h][0],
+                    "lon": homes_geo[h][1],
+                    "ground_m": homes_geo[h][2],
+                    "overhead_s": overheads[h],
+                    "checkpoints": g,
+                    "sorties": sorties,
+                });
+                if let Some((_, p, lower, seed)) = entry {
+                    let (ref_s, ref_m) = p.costs.reference();
+                    v["seed"] = serde_json::json!(seed);
+                    v["reference_tour_order"] =
+                        serde_json::json!(p.costs.order.iter().map(|&c| g[c]).collect::<Vec<_>>());
+                    v["reference_tour_m"] = serde_json::json!(ref_m);
+                    v["reference_tour_s"] = serde_json::json!(ref_s);
+                    v["lower_bound_own_checkpoints"] = serde_json::json!(lower.count);
+                    v["first_split"] = serde_json::json!(p.first_split.groups.len());
+                    v["resplits"] = serde_json::json!(p.resplits);
+                    v["calibration"] = serde_json::json!(p.calibration);
+                    v["timings"] = serde_json::json!({
+                        "ordering_s": p.costs.timings.ordering_s,
+                        "home_distances_s": p.costs.timings.home_distances_s,
+                        "pair_matrix_s": p.costs.timings.pair_matrix_s,
+                        "straight_fallback": p.costs.timings.straight_fallback,
+                        "split_s": p.split_s,
+                        "planning_rounds_s": p.rounds_s,
+                    });
+                }
+                v
+            })
+            .collect();
+        let elapsed = self.started.elapsed().as_secs_f64();
+        let json = serde_json::json!({
+            "method": cfg.method,
+            "seed": cfg.seed,
+            "settings": self.settings,
+            "dem": cfg.dem.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+            "dem_cell_m": self.dem.cell_size(),
+            "checkpoints_file": cfg.checkpoints.display().to_string(),
+            "frame": {"lat0": self.frame.lat0, "lon0": self.frame.lon0},
+            "checkpoints": self.cps.iter().map(|c| serde_json::json!({"name": c.name, "lat": c.lat, "lon": c.lon})).collect::<Vec<_>>(),
+            "homes": per_home,
+            "home_of": home_of.iter().map(|h| h + 1).collect::<Vec<_>>(),
+            "endurance": {
+                "endurance_s": limits.endurance_s,
+                "max_distance_m": limits.max_distance_m,
+                "reserve_pct": limits.reserve_pct,
+                "usable_s": limits.usable_s(),
+                "usable_m": limits.usable_m(),
+                "fits": list.iter().all(|(s, _)| limits.verdict(&s.flight).fits),
+            },
+            "model": self.model,
+            "split": {
+                "approach": "several homes: every checkpoint to the home with the least safe distance (grid Dijkstra over the safe cells from each home; ties to the lower index), then each home's checkpoints split and planned as the single-home sorties are (route-first/split from that home; without limits one closed tour per home); sorties numbered home 1's first",
+                "assignment_metric": hd.metric,
+                "lower_bound": bound.count,
+                "lower_bound_parts": bound,
+                "sum_of_own_bounds": planned.iter().map(|(_, _, l, _)| l.count).sum::<usize>(),
+            },
+            "sortie_count": list.len(),
+            "sorties": staged.rows,
+            "flight_time_s": total,
+            "elapsed_s": elapsed,
+            "timings": {
+                "assignment_s": assign_s,
+                "total_s": elapsed,
+            },
+        });
+        let text = serde_json::to_string_pretty(&json)
+            .context("encoding plan.json")
+            .exit(Exit::Internal)?;
+        set.write("plan.json", text.as_bytes()).exit(Exit::Output)?;
+        set.publish(&managed).exit(Exit::Output)?;
+        let per: Vec<String> = per_home
+            .iter()
+            .map(|v| {
+                let s: Vec<u64> = v["sorties"]
+                    .as_array()
+                    .map(|a| a.iter().filter_map(|x| x.as_u64()).collect())
+                    .unwrap_or_default();
+                let which = match s.as_slice() {
+                    [] => "no sortie".to_string(),
+                    [one] => format!("sortie {one}"),
+                    [a, .., b] => format!("sorties {a}-{b}"),
+                };
+                format!(
+                    "home {} ({:.6}, {:.6}): {}, {} checkpoints",
+                    v["index"],
+                    v["lat"].as_f64().unwrap_or(f64::NAN),
+                    v["lon"].as_f64().unwrap_or(f64::NAN),
+                    which,
+                    v["checkpoints"].as_array().map_or(0, Vec::len)
+                )
+            })
+            .collect();
+        let summary = format!(
+            "Planned {} checkpoints in {} sorties from {} homes with {} (seed {}): {}; total estimated flight time {}; lower bound {} sorties from any of the homes; {:.2} s. Wrote {}.",
+            self.cps.len(),
+            list.len(),
+            homes_xy.len(),
+            cfg.method,
+            cfg.seed,
+            per.join("; "),
+            endurance::fmt_duration(total),
+            bound.count,
+            elapsed,
+            cfg.out.join("plan.json").display()
+        );
+        Ok(PlanOutcome {
+            summary,
+            notes,
+            mission: None,
+            refused: None,
+            sortie_missions: staged.missions,
+        })
+    }
+
+    fn publish_sorties(
+        &self,
+        p: &Sorties,
+        home: [f64; 2],
+        lower: sortie::LowerBound,
+        elapsed: f64,
+    ) -> Result<PlanOutcome, AppError> {
+        let cfg = self.cfg;
+        let limits = cfg.sorties.limits;
+        let mut set = OutputSet::begin(&cfg.out)
+            .context("creating the output directory")
+            .exit(Exit::Output)?;
+        let managed_owned = managed_names(&cfg.out, p.sorties.len());
+        let managed: Vec<&str> = managed_owned.iter().map(String::as_str).collect();
+        let list: Vec<(&Sortie, Option<usize>)> = p.sorties.iter().map(|s| (s, None)).collect();
+        let StagedSorties {
+            rows,
+            missions,
+            notes,
+            total,
+        } = self.stage_sorties(&mut set, &list, &[])?;
         // One map, each sortie in its colour.
         let legs: Vec<Vec<[f64; 2]>> = p
             .sorties

@@ -614,7 +614,7 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 /// Grid distances (8-connected, a diagonal step needs both side cells free) from `from` to
 /// every point of `to` over the free cells of `map`, plus the offsets from each point to its
 /// cell centre. `None` when `from` or a point has no free cell nearby or cannot be reached.
-fn grid_distances_from(map: &SafeMap, from: [f64; 2], to: &[[f64; 2]]) -> Option<Vec<f64>> {
+pub fn grid_distances_from(map: &SafeMap, from: [f64; 2], to: &[[f64; 2]]) -> Option<Vec<f64>> {
     use std::cmp::Reverse;
     use std::collections::BinaryHeap;
     let (nx, ny) = map.dims();

@@ -53,9 +53,10 @@ pub enum EndArg {
 /// Options for the flyable mission written by `plan`.
 #[derive(Debug, Args, Clone, Default)]
 pub struct FlightOpts {
-    /// Launch point LAT,LON (degrees); default: the first checkpoint of the tour.
+    /// Launch point LAT,LON (degrees); default: the first checkpoint of the tour. Repeatable
+    /// (several launch points: each checkpoint flies from its nearest home, see README).
     #[arg(long, value_name = "LAT,LON", allow_hyphen_values = true)]
-    pub home: Option<String>,
+    pub home: Vec<String>,
     /// Vehicle type.
     #[arg(long, value_enum)]
     pub vehicle: Option<VehicleArg>,
@@ -111,6 +112,11 @@ fn parse_home(s: &str) -> Result<(f64, f64), Failure> {
 }
 
 impl FlightOpts {
+    /// Every `--home`, parsed, in the order given (exit 2 naming a bad one).
+    pub fn homes(&self) -> Result<Vec<(f64, f64)>, Failure> {
+        self.home.iter().map(|h| parse_home(h)).collect()
+    }
+
     /// The library options these flags mean; every number is checked against its documented
     /// limit (exit 2 naming the flag).
     pub fn build_options(&self) -> Result<BuildOptions, Failure> {
@@ -141,7 +147,11 @@ impl FlightOpts {
             ));
         }
         Ok(BuildOptions {
-            home: self.home.as_deref().map(parse_home).transpose()?,
+            // One `--home` is the mission's home; several are the plan's (`PlanConfig::homes`).
+            home: match self.homes()?.as_slice() {
+                [one] => Some(*one),
+                _ => None,
+            },
             vehicle: match self.vehicle {
                 Some(VehicleArg::Plane) => Vehicle::Plane,
                 _ => Vehicle::Copter,
@@ -251,7 +261,7 @@ mod tests {
         }
         for bad in ["40.1", "40.1,abc", "91,0", "nan,1", "1,2,3"] {
             let o = FlightOpts {
-                home: Some(bad.into()),
+                home: vec![bad.into()],
                 ..Default::default()
             };
             let e = o.build_options().unwrap_err();

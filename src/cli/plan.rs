@@ -235,8 +235,11 @@ pub fn construct_config(mut args: PlanArgs) -> Result<(PlanConfig, UploadOpts), 
     sorties.validate()?;
     // An upload that cannot start is refused before planning, not after the files.
     args.upload.validate()?;
+    let homes = args.flight.homes()?;
+    app::homes::validate(&homes, args.sorties)?;
     let cfg = PlanConfig {
         length_unit_from_dem: args.length_unit.is_none(),
+        homes,
         dem: args.dem,
         checkpoints: args.checkpoints,
         method: args.method,

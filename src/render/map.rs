@@ -67,7 +67,9 @@ fn blend(a: RGBColor, b: RGBColor, w: f64) -> RGBColor {
 
 /// Draw the map into `path` (PNG).
 pub fn map_png(path: &Path, input: &MapInput) -> Result<(), RenderError> {
-    draw_atomic(path, |tmp| draw(tmp, input, &[]).map_err(|e| e.to_string()))
+    draw_atomic(path, |tmp| {
+        draw(tmp, input, &[], &Homes::default()).map_err(|e| e.to_string())
+    })
 }
 
 /// The colour of sortie `k` (0-based) on the map: a fixed palette, repeating after 12.
@@ -99,7 +101,31 @@ pub fn sorties_map_png(
     sorties: &[Vec<[f64; 2]>],
 ) -> Result<(), RenderError> {
     draw_atomic(path, |tmp| {
-        draw(tmp, input, sorties).map_err(|e| e.to_string())
+        draw(tmp, input, sorties, &Homes::default()).map_err(|e| e.to_string())
+    })
+}
+
+/// Several launch points on a sorties map: each home marked and numbered (`H1`, `H2`, ...), and
+/// each sortie's legend entry naming its home.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Homes<'a> {
+    /// The homes (local metres), numbered from 1 in this order.
+    pub homes: &'a [[f64; 2]],
+    /// The home (0-based index into `homes`) of each sortie, in the sorties' order.
+    pub sortie_home: &'a [usize],
+}
+
+/// [`sorties_map_png`] for sorties from several homes: every home of `homes` is marked with its
+/// number, each sortie in its own colour, its legend entry naming its home (`input.home` is
+/// not drawn).
+pub fn sorties_homes_map_png(
+    path: &Path,
+    input: &MapInput,
+    sorties: &[Vec<[f64; 2]>],
+    homes: Homes,
+) -> Result<(), RenderError> {
+    draw_atomic(path, |tmp| {
+        draw(tmp, input, sorties, &homes).map_err(|e| e.to_string())
     })
 }
 
@@ -107,6 +133,7 @@ fn draw(
     path: &Path,
     m: &MapInput,
     sorties: &[Vec<[f64; 2]>],
+    homes: &Homes,
 ) -> Result<(), Box<dyn std::error::Error>> {
     // View: the terrain bounds, shrunk to the mission's surroundings when the DEM is much bigger.
     let b = m.terrain.bounds();
@@ -119,6 +146,7 @@ fn draw(
         .chain(sorties.iter().flatten())
         .chain(m.checkpoints)
         .chain(m.home.iter())
+        .chain(homes.homes)
     {
         xs.push(p[0]);
         ys.push(p[1]);
@@ -150,7 +178,7 @@ fn draw(
     // The legend in the corner where it hides the fewest drawn points (its box is about
     // 270 px wide and 19 px per entry high); when every corner has some, the view is widened
     // to the east by the legend's width so it sits beside the mission, hiding nothing.
-    let entries = 6 + sorties.len().min(12);
+    let entries = 6 + sorties.len().min(12) + usize::from(!homes.homes.is_empty());
     let legend_frac = |plot_h: f64| {
         (
             (270.0 / plot_w).min(0.9),
@@ -161,6 +189,7 @@ fn draw(
     lines.extend(sorties.iter().map(|s| s.as_slice()));
     let mut marks: Vec<[f64; 2]> = m.checkpoints.to_vec();
     marks.extend(m.home);
+    marks.extend_from_slice(homes.homes);
     let (mut corner, hidden) =
         emptiest_corner_count(&lines, &marks, [x0, x1, y0, y1], legend_frac(plot_h));
     if hidden > 0 {
@@ -344,7 +373,11 @@ fn draw(
         let lg: Vec<(f64, f64)> = legs.iter().map(|p| (p[0], p[1])).collect();
         let s = chart.draw_series(LineSeries::new(lg.clone(), col.stroke_width(2)))?;
         if k < 12 {
-            s.label(format!("sortie {}", k + 1)).legend(move |(x, y)| {
+            let label = match homes.sortie_home.get(k) {
+                Some(h) => format!("sortie {} (home {})", k + 1, h + 1),
+                None => format!("sortie {}", k + 1),
+            };
+            s.label(label).legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 15, y)], col.stroke_width(2))
             });
         }
@@ -359,6 +392,24 @@ fn draw(
             )))?
             .label("home")
             .legend(|(x, y)| TriangleMarker::new((x + 7, y), 6, MAGENTA.filled()));
+    }
+    if !homes.homes.is_empty() {
+        chart
+            .draw_series(
+                homes
+                    .homes
+                    .iter()
+                    .map(|h| TriangleMarker::new((h[0], h[1]), 9, MAGENTA.filled())),
+            )?
+            .label(format!("homes H1..H{}", homes.homes.len()))
+            .legend(|(x, y)| TriangleMarker::new((x + 7, y), 6, MAGENTA.filled()));
+        for (i, h) in homes.homes.iter().enumerate() {
+            chart.draw_series(std::iter::once(Text::new(
+                format!("H{}", i + 1),
+                (h[0] + 0.012 * (x1 - x0), h[1] - 0.012 * (y1 - y0)),
+                ("sans-serif", 16).into_font().color(&MAGENTA),
+            )))?;
+        }
     }
     if !m.violations.is_empty() {
         let red = RGBColor(230, 0, 0);

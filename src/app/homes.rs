@@ -1,0 +1,650 @@
+//! Several launch points (issue #16: `--home` repeated).
+//!
+//! With two or more `--home LAT,LON`, `plan` (with `--endurance` / `--max-distance`, or
+//! without: one closed tour per home) works in two steps:
+//!
+//! 1. **Assign.** Every checkpoint goes to the home with the least *safe* distance to it: a
+//!    Dijkstra search from each home over the same safe-cell map the sorties' split uses
+//!    ([`sortie::grid_distances_from`]: 8-connected cells whose ground is at most `ceiling -
+//!    clearance`), ties to the lower home index; when a home or a checkpoint has no safe cell
+//!    nearby the straight-line distance is used for all (`metric: "straight"`).
+//! 2. **Plan per home.** Each home's checkpoints are planned by the single-home sortie machinery
+//!    ([`sortie::plan_sorties`], its own reference tour from that home, split, planning and
+//!    checks), with the sub-seed [`home_seed`] of the one `--seed`; the sorties are numbered
+//!    globally, home 1's first. A home nearest to no checkpoint flies no sortie (a note says so).
+//!
+//! The lower bound ([`lower_bound`]) holds for every split into sorties that each take off
+//! from and land at one of the homes, not only for this assignment: the single-home bound of
+//! [`sortie::LowerBound`] with all homes contracted into one node (its distance to a checkpoint
+//! is the least over the homes, the homes are at zero distance from each other, so every
+//! multi-home split is a split of the contracted problem of no greater length), the least
+//! per-sortie climb and descent over the homes, and a far-points clique whose pairs cannot
+//! share a sortie from *any* home.
+
+use anyhow::anyhow;
+
+use super::sortie;
+use super::AppError;
+use crate::error::Exit;
+use crate::geodesy::LocalFrame;
+use crate::mission::endurance::{Limits, Model};
+use crate::plan::geodesic::SafeMap;
+use crate::plan::{self, safe_tour, Settings};
+use crate::terrain::Terrain;
+
+/// Two homes closer than this (metres) are the same home given twice (refused, exit 2).
+pub const SAME_HOME_M: f64 = 1.0;
+
+/// The round of [`sortie::sub_seed`] the homes' seeds are drawn from.
+pub const HOME_SEED_ROUND: usize = 7_000;
+
+/// The seed home `h` (0-based) plans its sorties with: one `--seed`, the same plan.
+pub fn home_seed(seed: u64, h: usize) -> u64 {
+    sortie::sub_seed(seed, HOME_SEED_ROUND, h)
+}
+
+/// Check a list of homes before anything is read: `--sorties` is refused with several
+/// homes (exit 2: how N sorties would be shared between the homes is not defined), and two homes
+/// within [`SAME_HOME_M`] of each other are a duplicate (exit 2).
+pub fn validate(homes: &[(f64, f64)], force: Option<usize>) -> Result<(), AppError> {
+    if homes.len() < 2 {
+        return Ok(());
+    }
+    if let Some(n) = force {
+        return Err(AppError::new(
+            Exit::Usage,
+            anyhow!(
+                "--sorties {n} with {} --home: a forced sortie count is for one home only \
+                 (give --endurance or --max-distance to split each home's checkpoints, or one --home)",
+                homes.len()
+            ),
+        ));
+    }
+    for (i, &(lat, lon)) in homes.iter().enumerate() {
+        if !(lat.is_finite() && lon.is_finite() && lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+            return Err(AppError::new(
+                Exit::Usage,
+                anyhow!(
+                    "--home #{} ({lat},{lon}) is not a valid latitude,longitude",
+                    i + 1
+                ),
+            ));
+        }
+        let f = LocalFrame::new(lat, lon);
+        for (j, &(la, lo)) in homes.iter().enumerate().take(i) {
+            let p = f.to_local(la, lo);
+            if p[0].hypot(p[1]) < SAME_HOME_M {
+                return Err(AppError::new(
+                    Exit::Usage,
+                    anyhow!(
+                        "--home #{} ({lat},{lon}) is the same place as --home #{} ({la},{lo}): \
+                         give each launch point once",
+                        i + 1,
+                        j + 1
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The ground at each home (local metres), checked: a home outside the DEM or over a void is
+/// exit 3, a home whose ground is above `ceiling - clearance` is exit 4 (the vehicle could not
+/// climb to the flight altitude and keep the clearance there), each naming the home.
+pub fn grounds(
+    terrain: &dyn Terrain,
+    frame: &LocalFrame,
+    homes: &[[f64; 2]],
+    settings: &Settings,
+) -> Result<Vec<f64>, AppError> {
+    let limit = settings.ceiling - settings.clearance;
+    homes
+        .iter()
+        .enumerate()
+        .map(|(i, &h)| {
+            let (lat, lon) = frame.to_geo(h);
+            let g = terrain.height(h[0], h[1]).ok_or_else(|| {
+                AppError::new(
+                    Exit::BadInput,
+                    anyhow!(
+                        "--home #{} ({lat:.6},{lon:.6}) is outside the DEM or over a void",
+                        i + 1
+                    ),
+                )
+            })?;
+            if g > limit {
+                return Err(AppError::new(
+                    Exit::Infeasible,
+                    anyhow!(
+                        "--home #{} ({lat:.6},{lon:.6}): the ground there, {g:.0} m AMSL, is above \
+                         the ceiling less the clearance ({limit:.0} m): no safe climb to the flight \
+                         altitude; move the home or raise --ceiling",
+                        i + 1
+                    ),
+                ));
+            }
+            Ok(g)
+        })
+        .collect()
+}
+
+/// The distances from every home to every checkpoint, `d[home][checkpoint]`, metres.
+#[derive(Debug, Clone)]
+pub struct HomeDistances {
+    /// `d[h][c]`.
+    pub d: Vec<Vec<f64>>,
+    /// `"safe"` (grid distances over the safe cells) or `"straight"` (the fallback).
+    pub metric: &'static str,
+}
+
+/// Safe distances from each home to each checkpoint over one safe-cell map of the whole area
+/// (checkpoints and homes), or straight lines when some home or checkpoint cannot be joined.
+pub fn home_distances(
+    terrain: &dyn Terrain,
+    checkpoints: &[[f64; 2]],
+    homes: &[[f64; 2]],
+    settings: &Settings,
+) -> HomeDistances {
+    let mut all = checkpoints.to_vec();
+    all.extend_from_slice(homes);
+    let domain = plan::ga::domain(terrain, &all, settings);
+    let map = SafeMap::new(
+        terrain,
+        domain,
+        terrain.cell_size(),
+        settings.ceiling - settings.clearance,
+        safe_tour::MAX_CELLS,
+    );
+    let safe: Option<Vec<Vec<f64>>> = homes
+        .iter()
+        .map(|&h| sortie::grid_distances_from(&map, h, checkpoints))
+        .collect();
+    match safe {
+        Some(d) => HomeDistances { d, metric: "safe" },
+        None => HomeDistances {
+            d: homes
+                .iter()
+                .map(|&h| checkpoints.iter().map(|&c| dist(h, c)).collect())
+                .collect(),
+            metric: "straight",
+        },
+    }
+}
+
+/// The home of every checkpoint: the least distance, ties to the lower home index.
+pub fn assign(d: &HomeDistances) -> Vec<usize> {
+    let n = d.d.first().map_or(0, Vec::len);
+    (0..n)
+        .map(|c| {
+            (0..d.d.len())
+                .min_by(|&a, &b| d.d[a][c].total_cmp(&d.d[b][c]).then(a.cmp(&b)))
+                .unwrap_or(0)
+        })
+        .collect()
+}
+
+/// The checkpoints of each home (indices, ascending), from [`assign`]'s output.
+pub fn groups(home_of: &[usize], homes: usize) -> Vec<Vec<usize>> {
+    let mut g = vec![Vec::new(); homes];
+    for (c, &h) in home_of.iter().enumerate() {
+        g[h].push(c);
+    }
+    g
+}
+
+/// `msg` with every checkpoint number `#k` of a home's group (1-based into `group`) replaced
+/// by the whole set's number (`#group[k - 1] + 1`), for the errors of a group's planning.
+pub fn renumber(msg: &str, group: &[usize]) -> String {
+    let mut out = String::with_capacity(msg.len());
+    let mut rest = msg;
+    while let Some(i) = rest.find('#') {
+        out.push_str(&rest[..=i]);
+        rest = &rest[i + 1..];
+        let digits = rest.bytes().take_while(u8::is_ascii_digit).count();
+        match rest[..digits].parse::<usize>() {
+            Ok(k) if (1..=group.len()).contains(&k) => {
+                out.push_str(&(group[k - 1] + 1).to_string())
+            }
+            _ => out.push_str(&rest[..digits]),
+        }
+        rest = &rest[digits..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// The per-sortie overhead (climb to the ceiling and descent) from a home whose ground is
+/// `ground`, seconds (the same as the single-home split's).
+pub fn overhead_s(ceiling: f64, ground: f64, model: &Model) -> f64 {
+    let h = (ceiling - ground).max(0.0);
+    h / model.climb_rate + h / model.descent_rate
+}
+
+/// The lower bound on the sortie count from several homes, with its parts for `plan.json`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct HomesBound {
+    /// The bound.
+    pub count: usize,
+    /// The length bound (contracted homes, `k` copies).
+    pub by_length: usize,
+    /// The far-points bound (size of the clique found).
+    pub by_far_points: usize,
+    /// The checkpoints of the clique.
+    pub far_points: Vec<usize>,
+    /// `D_k` at the bound's `k`, metres.
+    pub tour_lower_k_m: f64,
+    /// `HK` with one contracted home at `Rc = 0`, metres.
+    pub tour_lower_m: f64,
+    /// The least per-sortie climb and descent over the homes, seconds.
+    pub overhead_s: f64,
+    /// The formula in words.
+    pub formula: &'static str,
+}
+
+/// The formula of [`HomesBound`].
+pub const HOMES_BOUND_FORMULA: &str = "the single-home bound (Held-Karp 1-tree through k copies of home on the camera-disk \
+     metric, least k with k*(U - o) >= n*hold + D_k/v and k*U_m >= D_k; greedy clique of checkpoints that pairwise cannot \
+     share a sortie) with every home contracted into one node: d'(H,a) = max(0, min over homes |ha| - Rc), the homes at \
+     zero distance from each other, o = the least climb + descent over the homes; a and b conflict only when \
+     o_h + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U (or the length > U_m) from every home h";
+
+/// A lower bound on the number of sorties of **any** split of `checkpoints` into closed sorties
+/// each from one of `homes` (with the per-home overheads `overheads_s`), in the mission model
+/// of [`sortie::LowerBound`]: hold `hold_s` at each checkpoint, horizontal speed `speed`,
+/// camera radius `radius`.
+///
+/// Valid because contracting the homes into one node `H` (distance to `a` the least over the
+/// homes, zero between homes) maps every multi-home split to a split of the contracted problem
+/// that is no longer and has no more overhead per sortie than the least one, and the
+/// single-home argument holds there; a pair that cannot share a sortie from any home cannot
+/// share one at all.
+#[allow(clippy::too_many_arguments)]
+pub fn lower_bound(
+    checkpoints: &[[f64; 2]],
+    homes: &[[f64; 2]],
+    overheads_s: &[f64],
+    hold_s: f64,
+    speed: f64,
+    radius: f64,
+    limits: &Limits,
+) -> HomesBound {
+    let n = checkpoints.len();
+    let near = |a: usize| -> f64 {
+        homes
+            .iter()
+            .map(|&h| dist(h, checkpoints[a]))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let near_d: Vec<f64> = (0..n).map(near).collect();
+    let o = overheads_s.iter().copied().fold(f64::INFINITY, f64::min);
+    let o = if o.is_finite() { o } else { 0.0 };
+    // Node layout of `held_karp_matrix`: the copies of H first, then the checkpoints.
+    let hk_at = |copies: usize, rc: f64| -> f64 {
+        held_karp_matrix(
+            n,
+            copies,
+            &|i: Option<usize>, j: Option<usize>| match (i, j) {
+                (None, Some(b)) | (Some(b), None) => (near_d[b] - rc).max(0.0),
+                (Some(a), Some(b)) => (dist(checkpoints[a], checkpoints[b]) - 2.0 * rc).max(0.0),
+                (None, None) => f64::INFINITY,
+            },
+        )
+    };
+    let hk = hk_at(1, 0.0);
+    let slack = 2.0 * radius * n as f64;
+    let d = (hk - slack).max(hk_at(1, radius)).max(0.0);
+    let holds = n as f64 * hold_s;
+    let fits_k = |k: usize, d: f64| -> bool {
+        limits
+            .usable_s()
+            .is_none_or(|u| k as f64 * (u - o) >= holds + d / speed - 1e-9)
+            && limits.usable_m().is_none_or(|u| k as f64 * u >= d - 1e-9)
+    };
+    let mut k = 1usize;
+    let mut tour_k = d;
+    if limits.any() {
+        while k < n && !fits_k(k, d) {
+            k += 1;
+        }
+        while k < n {
+            tour_k = hk_at(k, radius).max(d);
+            if fits_k(k, tour_k) {
+                break;
+            }
+            k += 1;
+        }
+    }
+    // Far points: a and b conflict when no home can fly both in one sortie.
+    let conflict = |a: usize, b: usize| -> bool {
+        homes.iter().zip(overheads_s).all(|(&h, &oh)| {
+            let len = (dist(h, checkpoints[a]) - radius).max(0.0)
+                + (dist(checkpoints[a], checkpoints[b]) - 2.0 * radius).max(0.0)
+                + (dist(checkpoints[b], h) - radius).max(0.0);
+            limits
+                .usable_s()
+                .is_some_and(|u| oh + 2.0 * hold_s + len / speed > u)
+                || limits.usable_m().is_some_and(|u| len > u)
+        })
+    };
+    let mut by_far: Vec<usize> = (0..n).collect();
+    by_far.sort_by(|&a, &b| near_d[b].total_cmp(&near_d[a]).then(a.cmp(&b)));
+    let mut clique: Vec<usize> = Vec::new();
+    if limits.any() {
+        for &c in &by_far {
+            if clique.iter().all(|&q| conflict(q, c)) {
+                clique.push(c);
+            }
+        }
+    }
+    HomesBound {
+        count: k.max(clique.len()).max(1),
+        by_length: k,
+        by_far_points: clique.len(),
+        far_points: clique,
+        tour_lower_k_m: tour_k,
+        tour_lower_m: hk,
+        overhead_s: o,
+        formula: HOMES_BOUND_FORMULA,
+    }
+}
+
+/// Held-Karp 1-tree lower bound (subgradient ascent, best 1-tree kept) on the shortest
+/// Hamiltonian cycle of a graph of `copies` home nodes (`None`; never joined to each other)
+/// and `n` checkpoints (`Some(i)`), with edge weights `w`. `copies` closed sorties through all
+/// the checkpoints, each from the (contracted) home, are one such cycle, so the value bounds
+/// their total length from below. The 1-tree bound holds for any weights.
+pub fn held_karp_matrix(
+    n: usize,
+    copies: usize,
+    w: &dyn Fn(Option<usize>, Option<usize>) -> f64,
+) -> f64 {
+    let copies = copies.max(1);
+    if n == 0 {
+        return 0.0;
+    }
+    if n == 1 {
+        return 2.0 * w(None, Some(0));
+    }
+    let m = copies + n;
+    let node = |i: usize| (i >= copies).then(|| i - copies);
+    const APART: f64 = 1e12;
+    let mut base = vec![0.0f64; m * m];
+    for i in 0..m {
+        for j in 0..m {
+            base[i * m + j] = if i == j {
+                0.0
+            } else if i < copies && j < copies {
+                APART
+            } else {
+                w(node(i), node(j)).min(APART)
+            };
+        }
+    }
+    let iterations = if m <= 200 { 200 } else { 40 };
+    let mut pi = vec![0.0f64; m];
+    let mut best = 0.0f64;
+    let mut t_scale = 0.0;
+    let mut key = vec![0.0f64; m];
+    let mut parent = vec![0usize; m];
+    let mut in_tree = vec![false; m];
+    let mut deg = vec![0i64; m];
+    for it in 0..iterations {
+        let cost = |i: usize, j: usize, pi: &[f64]| base[i * m + j] + pi[i] + pi[j];
+        key.iter_mut().for_each(|k| *k = f64::INFINITY);
+        in_tree.iter_mut().for_each(|b| *b = false);
+        deg.iter_mut().for_each(|d| *d = 0);
+        key[1] = 0.0;
+        let mut total = 0.0;
+        // Minimum spanning tree over nodes 1..m (Prim), node 0 (a home copy) is special.
+        for _ in 1..m {
+            let mut u = 0;
+            let mut bu = f64::INFINITY;
+            for (i, &k) in key.iter().enumerate().skip(1) {
+                if !in_tree[i] && k < bu {
+                    bu = k;
+                    u = i;
+                }
+            }
+            in_tree[u] = true;
+            total += bu;
+            if u != 1 {
+                deg[u] += 1;
+                deg[parent[u]] += 1;
+            }
+            for i in 1..m {
+                if !in_tree[i] {
+                    let c = cost(u, i, &pi);
+                    if c < key[i] {
+                        key[i] = c;
+                        parent[i] = u;
+                    }
+                }
+            }
+        }
+        let (mut e1, mut e2) = ((f64::INFINITY, 0usize), (f64::INFINITY, 0usize));
+        for i in 1..m {
+            let c = cost(0, i, &pi);
+            if c < e1.0 {
+                e2 = e1;
+                e1 = (c, i);
+            } else if c < e2.0 {
+                e2 = (c, i);
+            }
+        }
+        total += e1.0 + e2.0;
+        deg[0] = 2;
+        deg[e1.1] += 1;
+        deg[e2.1] += 1;
+        let value = total - 2.0 * pi.iter().sum::<f64>();
+        best = best.max(value);
+        let g2: i64 = deg.iter().map(|&d| (d - 2) * (d - 2)).sum();
+        if g2 == 0 {
+            break;
+        }
+        if it == 0 {
+            t_scale = value;
+        }
+        let lambda = 2.0 * (1.0 - it as f64 / iterations as f64).max(0.05);
+        let step = lambda * (0.05 * t_scale.max(best)) / g2 as f64;
+        for i in 0..m {
+            pi[i] += step * (deg[i] - 2) as f64;
+        }
+    }
+    best
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small LCG for the brute-force instances (deterministic).
+    fn lcg(s: &mut u64) -> f64 {
+        *s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*s >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// The shortest closed tour from `h` through `pts` (all permutations).
+    fn best_tour(h: [f64; 2], pts: &[[f64; 2]]) -> f64 {
+        fn perm(h: [f64; 2], rest: &mut Vec<[f64; 2]>, at: [f64; 2], acc: f64, best: &mut f64) {
+            if acc >= *best {
+                return;
+            }
+            if rest.is_empty() {
+                *best = best.min(acc + dist(at, h));
+                return;
+            }
+            for i in 0..rest.len() {
+                let p = rest.remove(i);
+                perm(h, rest, p, acc + dist(at, p), best);
+                rest.insert(i, p);
+            }
+        }
+        let mut best = f64::INFINITY;
+        perm(h, &mut pts.to_vec(), h, 0.0, &mut best);
+        best
+    }
+
+    /// The true fewest sorties (each a closed tour from one home, straight lines, Rc = 0) by
+    /// exhaustive search over the subsets: `None` when some checkpoint fits no sortie.
+    #[allow(clippy::too_many_arguments)]
+    fn brute_force(
+        pts: &[[f64; 2]],
+        homes: &[[f64; 2]],
+        o: &[f64],
+        hold: f64,
+        v: f64,
+        limits: &Limits,
+    ) -> Option<usize> {
+        let n = pts.len();
+        let full = (1usize << n) - 1;
+        let feasible: Vec<bool> = (0..=full)
+            .map(|mask| {
+                if mask == 0 {
+                    return true;
+                }
+                let sub: Vec<[f64; 2]> = (0..n)
+                    .filter(|&i| mask >> i & 1 == 1)
+                    .map(|i| pts[i])
+                    .collect();
+                homes.iter().zip(o).any(|(&h, &oh)| {
+                    let len = best_tour(h, &sub);
+                    let t = oh + hold * sub.len() as f64 + len / v;
+                    limits.usable_s().is_none_or(|u| t <= u)
+                        && limits.usable_m().is_none_or(|u| len <= u)
+                })
+            })
+            .collect();
+        let mut best = vec![usize::MAX; full + 1];
+        best[0] = 0;
+        for mask in 1..=full {
+            let low = mask & mask.wrapping_neg();
+            let mut sub = mask;
+            while sub > 0 {
+                if sub & low != 0 && feasible[sub] && best[mask ^ sub] != usize::MAX {
+                    best[mask] = best[mask].min(best[mask ^ sub] + 1);
+                }
+                sub = (sub - 1) & mask;
+            }
+        }
+        (best[full] != usize::MAX).then_some(best[full])
+    }
+
+    #[test]
+    fn the_bound_never_exceeds_the_true_fewest_sorties_from_several_homes() {
+        let mut s = 0x4f4du64;
+        let mut above_one = 0;
+        let mut tight = 0;
+        let mut cases = 0;
+        for case in 0..60 {
+            let n = 3 + case % 4; // 3..6 checkpoints
+            let nh = 2 + case % 2; // 2 or 3 homes
+            let pts: Vec<[f64; 2]> = (0..n)
+                .map(|_| [lcg(&mut s) * 10_000.0, lcg(&mut s) * 10_000.0])
+                .collect();
+            let homes: Vec<[f64; 2]> = (0..nh)
+                .map(|_| [lcg(&mut s) * 10_000.0, lcg(&mut s) * 10_000.0])
+                .collect();
+            let o: Vec<f64> = (0..nh).map(|_| 60.0 + 120.0 * lcg(&mut s)).collect();
+            let hold = if case % 3 == 0 { 20.0 } else { 0.0 };
+            let v = 10.0;
+            let minutes = 15.0 + 40.0 * lcg(&mut s);
+            let limits = if case % 5 == 4 {
+                Limits {
+                    max_distance_m: Some(12_000.0 + 25_000.0 * lcg(&mut s)),
+                    ..Limits::none()
+                }
+            } else {
+                Limits {
+                    endurance_s: Some(minutes * 60.0),
+                    ..Limits::none()
+                }
+            };
+            let Some(opt) = brute_force(&pts, &homes, &o, hold, v, &limits) else {
+                continue;
+            };
+            cases += 1;
+            let b = lower_bound(&pts, &homes, &o, hold, v, 0.0, &limits);
+            assert!(
+                b.count <= opt,
+                "case {case}: bound {} > optimum {opt}: {b:?}",
+                b.count
+            );
+            // With a camera radius the bound only gets smaller (the flown sorties may be).
+            let br = lower_bound(&pts, &homes, &o, hold, v, 200.0, &limits);
+            assert!(br.count <= b.count, "case {case}");
+            above_one += usize::from(b.count > 1);
+            tight += usize::from(b.count == opt);
+        }
+        eprintln!("{cases} feasible cases, bound > 1 in {above_one}, exact in {tight}");
+        // Not vacuous: most instances are feasible, the bound is often above 1 and often exact.
+        assert!(cases >= 30, "{cases}");
+        assert!(above_one >= 10, "{above_one} of {cases}");
+        assert!(tight >= cases / 3, "{tight} of {cases}");
+    }
+
+    #[test]
+    fn a_home_far_from_everything_does_not_lower_the_bound_below_the_one_home_bound() {
+        // Contracting adds a home: the bound may only fall (or stay), never rise; and a home
+        // so far away that it helps nobody leaves the bound of the near home alone.
+        let pts: Vec<[f64; 2]> = (0..6)
+            .map(|i| [1000.0 * i as f64, 500.0 * (i % 2) as f64])
+            .collect();
+        let near = [[0.0, 0.0]];
+        let far = [[0.0, 0.0], [1e7, 1e7]];
+        let limits = Limits {
+            endurance_s: Some(600.0),
+            ..Limits::none()
+        };
+        let a = lower_bound(&pts, &near, &[60.0], 0.0, 10.0, 0.0, &limits);
+        let b = lower_bound(&pts, &far, &[60.0, 60.0], 0.0, 10.0, 0.0, &limits);
+        assert!(a.count >= 2, "{a:?}");
+        assert_eq!(a.count, b.count, "{a:?} {b:?}");
+    }
+
+    #[test]
+    fn a_groups_checkpoint_numbers_become_the_whole_sets() {
+        let g = [4, 9, 30];
+        assert_eq!(
+            renumber("checkpoint #2 and #3, #12 and #x", &g),
+            "checkpoint #10 and #31, #12 and #x"
+        );
+        assert_eq!(renumber("none", &g), "none");
+    }
+
+    #[test]
+    fn every_checkpoint_goes_to_its_nearest_home_ties_to_the_first() {
+        let d = HomeDistances {
+            d: vec![vec![1.0, 5.0, 3.0], vec![2.0, 4.0, 3.0]],
+            metric: "safe",
+        };
+        assert_eq!(assign(&d), [0, 1, 0]);
+        assert_eq!(groups(&assign(&d), 3), [vec![0, 2], vec![1], vec![]]);
+    }
+
+    #[test]
+    fn duplicated_or_bad_homes_and_forced_counts_are_usage_errors() {
+        let two = [(40.2, -105.6), (40.5, -105.8)];
+        assert!(validate(&two, None).is_ok());
+        assert!(validate(&two[..1], Some(3)).is_ok(), "one home: as before");
+        let e = validate(&two, Some(3)).unwrap_err();
+        assert_eq!(e.exit, Exit::Usage);
+        assert!(format!("{:#}", e.error).contains("--sorties 3"));
+        let dup = [(40.2, -105.6), (40.5, -105.8), (40.2, -105.600_000_1)];
+        let e = validate(&dup, None).unwrap_err();
+        assert_eq!(e.exit, Exit::Usage);
+        let msg = format!("{:#}", e.error);
+        assert!(
+            msg.contains("--home #3") && msg.contains("--home #1"),
+            "{msg}"
+        );
+        let e = validate(&[(40.2, -105.6), (f64::NAN, 1.0)], None).unwrap_err();
+        assert_eq!(e.exit, Exit::Usage);
+    }
+}
