@@ -2,7 +2,7 @@
 //!
 //! Real runs of the binary on the bundled RMNP tile (dem/rmnp-dem.tif, a real USGS DEM) with
 //! two homes about 20 km apart: every checkpoint in exactly one sortie, each sortie from the
-//! home the rule assigns (its checkpoints' nearest home by safe distance), its mission file
+//! home the rule assigns (the nearest by safe distance, or a kept boundary move), its mission file
 //! starting and ending there (read by Python's own JSON parser and by our reader), each passing
 //! `terraplan check --endurance` with its checkpoints covered; bad homes are clear errors with
 //! a non-zero exit and nothing written; the same seed gives the same plan.
@@ -167,6 +167,15 @@ fn two_far_apart_homes_each_sortie_from_its_home_each_passing_check() {
         assert!(!listed[k]["sorties"].as_array().unwrap().is_empty());
     }
     assert_eq!(j["split"]["assignment_metric"], "safe");
+    // Boundary moves are kept only when they planned into no more sorties (then less time).
+    let a = &j["split"]["assignment"];
+    if a["kept"] == "moved" {
+        let (n, m) = (&a["planned_nearest"], &a["planned_moved"]);
+        assert!(m[0].as_u64().unwrap() <= n[0].as_u64().unwrap(), "{a}");
+        assert_eq!(m[0].as_u64().unwrap() as usize, sorties.len(), "{a}");
+    } else {
+        assert_eq!(a["kept"], "nearest", "{a}");
+    }
     // The rule, checked independently where the answer is clear: a checkpoint less than 0.4
     // times as far (straight line) from one home as from the other flies from that home (the
     // safe distance is at least the straight one, and these are not behind a ridge).

@@ -184,6 +184,234 @@ pub fn assign(d: &HomeDistances) -> Vec<usize> {
         .collect()
 }
 
+/// Checkpoints at most this many times as far from another home as from their own are the
+/// boundary the refinement ([`refine`]) tries to move.
+pub const BOUNDARY: f64 = 1.5;
+/// [`refine`] runs up to this many checkpoints (its estimate orders each group by nearest
+/// neighbour and 2-opt per trial move).
+pub const REFINE_UP_TO: usize = 200;
+/// Passes of [`refine`] over the checkpoints.
+pub const REFINE_PASSES: usize = 4;
+
+/// What [`refine`] did, for `plan.json`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Refinement {
+    /// `"nearest home"` (no move lowered the estimate, or refinement skipped) or `"nearest home,
+    /// then boundary moves"`.
+    pub rule: &'static str,
+    /// Moves kept: `[checkpoint, from home, to home]` (0-based checkpoint, 1-based homes).
+    pub moved: Vec<[usize; 3]>,
+    /// The split's estimate at the nearest-home assignment: sorties, seconds.
+    pub before: (usize, f64),
+    /// ... and after the moves.
+    pub after: (usize, f64),
+    /// Why it did not run, when it did not.
+    pub skipped: Option<String>,
+    /// When a move was kept: the nearest-home assignment as planned (sorties, flight seconds;
+    /// `None` when it failed).
+    pub planned_nearest: Option<(usize, f64)>,
+    /// ... and the moved assignment as planned.
+    pub planned_moved: Option<(usize, f64)>,
+    /// The assignment published: `"nearest"` or `"moved"` (fewer planned sorties, then less
+    /// flight time; the nearest one on a tie).
+    pub kept: &'static str,
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// Improve the nearest-home assignment `home_of` (in place) by moving boundary checkpoints
+/// (at most [`BOUNDARY`] times as far from the other home) between homes while the split's
+/// estimate of the sortie count, then of the total time, goes down. Each home group is
+/// estimated as the single-home split does ([`sortie::split_min`] at [`sortie::ALPHA`] on a
+/// closed order of the group: nearest neighbour from home, then 2-opt) on the safe distances
+/// (`home_d`, and the safe pair matrix `pair(a, b)`). Deterministic (checkpoints in index
+/// order, homes in index order, first improving move kept).
+#[allow(clippy::too_many_arguments)]
+#[allow(clippy::needless_range_loop)]
+pub fn refine(
+    home_of: &mut [usize],
+    home_d: &HomeDistances,
+    pair: &dyn Fn(usize, usize) -> f64,
+    overheads_s: &[f64],
+    hold_s: f64,
+    speed: f64,
+    limits: &Limits,
+) -> Refinement {
+    let t0 = std::time::Instant::now();
+    let n = home_of.len();
+    let nh = home_d.d.len();
+    let eval = |h: usize, g: &[usize]| -> (usize, f64) {
+        if g.is_empty() {
+            return (0, 0.0);
+        }
+        let order = group_order(g, &home_d.d[h], pair);
+        let m = order.len();
+        let leg: Vec<f64> = (0..m).map(|k| pair(order[k], order[(k + 1) % m])).collect();
+        let costs = sortie::Costs {
+            order: order.clone(),
+            leg: leg.clone(),
+            home: home_d.d[h].clone(),
+            speed,
+            overhead_s: overheads_s[h],
+            hold_s,
+            pair: Vec::new(),
+            timings: Default::default(),
+        };
+        match sortie::split_min(&costs, &order, &leg, true, limits, sortie::ALPHA) {
+            Some(s) => (s.groups.len(), s.estimate_s.iter().sum()),
+            None => (usize::MAX / 4, f64::INFINITY),
+        }
+    };
+    let mut gs = groups(home_of, nh);
+    let mut score: Vec<(usize, f64)> = (0..nh).map(|h| eval(h, &gs[h])).collect();
+    let total = |sc: &[(usize, f64)]| {
+        sc.iter()
+            .fold((0usize, 0.0f64), |a, s| (a.0 + s.0, a.1 + s.1))
+    };
+    let before = total(&score);
+    let mut out = Refinement {
+        rule: "nearest home",
+        moved: Vec::new(),
+        before,
+        after: before,
+        skipped: None,
+        seconds: 0.0,
+        planned_nearest: None,
+        planned_moved: None,
+        kept: "nearest",
+    };
+    if !limits.any() {
+        out.skipped = Some("no endurance or distance limit: one tour per home".into());
+        out.seconds = t0.elapsed().as_secs_f64();
+        return out;
+    }
+    if n > REFINE_UP_TO {
+        out.skipped = Some(format!("more than {REFINE_UP_TO} checkpoints"));
+        out.seconds = t0.elapsed().as_secs_f64();
+        return out;
+    }
+    for _ in 0..REFINE_PASSES {
+        let mut improved = false;
+        for c in 0..n {
+            let a = home_of[c];
+            for b in 0..nh {
+                if b == a || home_d.d[b][c] > BOUNDARY * home_d.d[a][c] {
+                    continue;
+                }
+                let ga: Vec<usize> = gs[a].iter().copied().filter(|&x| x != c).collect();
+                let mut gb = gs[b].clone();
+                gb.push(c);
+                gb.sort_unstable();
+                let (sa, sb) = (eval(a, &ga), eval(b, &gb));
+                let old = (score[a].0 + score[b].0, score[a].1 + score[b].1);
+                let new = (sa.0 + sb.0, sa.1 + sb.1);
+                if new.0 < old.0 || (new.0 == old.0 && new.1 < old.1 - 1.0) {
+                    home_of[c] = b;
+                    gs[a] = ga;
+                    gs[b] = gb;
+                    score[a] = sa;
+                    score[b] = sb;
+                    out.moved.push([c, a + 1, b + 1]);
+                    improved = true;
+                    break;
+                }
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    out.after = total(&score);
+    if !out.moved.is_empty() {
+        out.rule = "nearest home, then boundary moves";
+    }
+    out.seconds = t0.elapsed().as_secs_f64();
+    out
+}
+
+/// A closed order of the group `g` from a home at distances `home_d`: nearest neighbour from
+/// the checkpoint nearest home, then 2-opt on `pair`.
+fn group_order(g: &[usize], home_d: &[f64], pair: &dyn Fn(usize, usize) -> f64) -> Vec<usize> {
+    let m = g.len();
+    let mut left: Vec<usize> = g.to_vec();
+    let first = (0..m)
+        .min_by(|&i, &j| home_d[left[i]].total_cmp(&home_d[left[j]]).then(i.cmp(&j)))
+        .unwrap_or(0);
+    let mut order = vec![left.swap_remove(first)];
+    while !left.is_empty() {
+        let at = order[order.len() - 1];
+        let k = (0..left.len())
+            .min_by(|&i, &j| {
+                pair(at, left[i])
+                    .total_cmp(&pair(at, left[j]))
+                    .then(i.cmp(&j))
+            })
+            .unwrap_or(0);
+        order.push(left.swap_remove(k));
+    }
+    if m < 4 {
+        return order;
+    }
+    for _ in 0..50 {
+        let mut better = false;
+        for i in 0..m - 1 {
+            for j in i + 2..m {
+                if i == 0 && j == m - 1 {
+                    continue;
+                }
+                let (a, b, c, d) = (order[i], order[i + 1], order[j], order[(j + 1) % m]);
+                if pair(a, c) + pair(b, d) < pair(a, b) + pair(c, d) - 1e-6 {
+                    order[i + 1..=j].reverse();
+                    better = true;
+                }
+            }
+        }
+        if !better {
+            break;
+        }
+    }
+    order
+}
+
+/// The safe pairwise distances of the checkpoints (the pulled safe lengths, exact up to
+/// [`safe_tour::FULL_MATRIX_UP_TO`] checkpoints, else each one's nearest
+/// [`sortie::PAIR_CANDIDATES`]), `m[a * n + b]`; unknown pairs are straight lines times
+/// [`sortie::UNKNOWN_FACTOR`], as the split's local search does. Straight lines when no safe
+/// matrix can be built.
+pub fn pair_matrix(
+    terrain: &dyn Terrain,
+    checkpoints: &[[f64; 2]],
+    settings: &Settings,
+) -> Vec<f64> {
+    let n = checkpoints.len();
+    let domain = plan::ga::domain(terrain, checkpoints, settings);
+    let map = SafeMap::new(
+        terrain,
+        domain,
+        terrain.cell_size(),
+        settings.ceiling - settings.clearance,
+        safe_tour::MAX_CELLS,
+    );
+    let k = if n <= safe_tour::FULL_MATRIX_UP_TO {
+        n.saturating_sub(1)
+    } else {
+        sortie::PAIR_CANDIDATES
+    };
+    let geo = plan::geodesic::Geodesic::new(&map, checkpoints, k).ok();
+    let mut m = vec![0.0; n * n];
+    for a in 0..n {
+        for b in 0..n {
+            let straight = dist(checkpoints[a], checkpoints[b]);
+            m[a * n + b] = match &geo {
+                Some(g) if g.is_exact(a, b) => g.dist(a, b),
+                Some(_) => straight * sortie::UNKNOWN_FACTOR,
+                None => straight,
+            };
+        }
+    }
+    m
+}
+
 /// The checkpoints of each home (indices, ascending), from [`assign`]'s output.
 pub fn groups(home_of: &[usize], homes: usize) -> Vec<Vec<usize>> {
     let mut g = vec![Vec::new(); homes];

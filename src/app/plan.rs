@@ -661,9 +661,42 @@ impl Ctx<'_> {
             .collect();
         let t_assign = Instant::now();
         let hd = homes::home_distances(self.dem, self.local, &homes_xy, self.settings);
-        let home_of = homes::assign(&hd);
-        let groups = homes::groups(&home_of, homes_xy.len());
+        let nearest = homes::assign(&hd);
         let assign_s = t_assign.elapsed().as_secs_f64();
+        let speed = match cfg.build.vehicle {
+            crate::mission::Vehicle::Copter => cfg.build.hover_speed,
+            _ => cfg.build.cruise_speed,
+        };
+        let hold = cfg.build.hover;
+        let overheads: Vec<f64> = grounds
+            .iter()
+            .map(|&g| homes::overhead_s(self.settings.ceiling, g, self.model))
+            .collect();
+        // Boundary checkpoints moved between homes while the split's estimate improves.
+        let mut moved = nearest.clone();
+        let mut refinement = if limits.any() && self.local.len() <= homes::REFINE_UP_TO {
+            let n = self.local.len();
+            let m = homes::pair_matrix(self.dem, self.local, self.settings);
+            homes::refine(
+                &mut moved,
+                &hd,
+                &|a, b| m[a * n + b],
+                &overheads,
+                hold,
+                speed,
+                &limits,
+            )
+        } else {
+            homes::refine(
+                &mut moved,
+                &hd,
+                &|_, _| 0.0,
+                &overheads,
+                hold,
+                speed,
+                &limits,
+            )
+        };
         // Without limits: one closed tour per home (each home's checkpoints forced into one).
         let opts = if cfg.sorties.inactive() {
             SortieOptions {
@@ -673,39 +706,18 @@ impl Ctx<'_> {
         } else {
             cfg.sorties.clone()
         };
-        let speed = match cfg.build.vehicle {
-            crate::mission::Vehicle::Copter => cfg.build.hover_speed,
-            _ => cfg.build.cruise_speed,
-        };
-        let hold = cfg.build.hover;
-        let mut planned: Vec<(usize, Sorties, sortie::LowerBound, u64)> = Vec::new();
-        let mut notes = Vec::new();
-        for (h, g) in groups.iter().enumerate() {
-            if g.is_empty() {
-                notes.push(format!(
-                    "home {} ({:.6}, {:.6}) is the nearest home of no checkpoint: no sortie flies from it",
-                    h + 1,
-                    homes_geo[h][0],
-                    homes_geo[h][1]
-                ));
-                continue;
-            }
-            let home = homes_xy[h];
-            let pts: Vec<[f64; 2]> = g.iter().map(|&c| self.local[c]).collect();
-            let seed = homes::home_seed(cfg.seed, h);
-            let costs = sortie::safe_costs(
-                self.dem,
-                &pts,
-                home,
-                self.settings,
-                self.model,
-                hold,
-                speed,
-                grounds[h],
-                seed,
-            )
-            .unwrap_or_else(|| {
-                sortie::straight_costs(
+        type Planned = Vec<(usize, Sorties, sortie::LowerBound, u64)>;
+        let plan_all = |groups: &[Vec<usize>]| -> Result<Planned, AppError> {
+            let mut planned: Planned = Vec::new();
+            for (h, g) in groups.iter().enumerate() {
+                if g.is_empty() {
+                    continue;
+                }
+                let home = homes_xy[h];
+                let pts: Vec<[f64; 2]> = g.iter().map(|&c| self.local[c]).collect();
+                let seed = homes::home_seed(cfg.seed, h);
+                let costs = sortie::safe_costs(
+                    self.dem,
                     &pts,
                     home,
                     self.settings,
@@ -715,50 +727,109 @@ impl Ctx<'_> {
                     grounds[h],
                     seed,
                 )
-            });
-            let lower = sortie::lower_bound(&pts, home, self.settings.radius, &costs, &limits);
-            let build = BuildOptions {
-                home: Some((homes_geo[h][0], homes_geo[h][1])),
-                ..cfg.build.clone()
-            };
-            let inputs = SortieInputs {
-                terrain: self.dem,
-                frame: self.frame,
-                checkpoints: &pts,
-                home,
-                settings: self.settings,
-                method: cfg.method,
-                seed,
-                build: &build,
-                model: self.model,
-                options: &opts,
-            };
-            let mut p = sortie::plan_sorties(&inputs, costs).map_err(|e| {
-                // The group's checkpoint numbers (#k) renumbered as the whole set's.
-                AppError::new(
-                    e.exit,
-                    anyhow!("{}", homes::renumber(&format!("{:#}", e.error), g)).context(format!(
-                        "the sorties of home {} ({:.6}, {:.6}), {} checkpoint(s)",
-                        h + 1,
-                        homes_geo[h][0],
-                        homes_geo[h][1],
-                        g.len()
-                    )),
-                )
-            })?;
-            // The group's indices back to the whole set's.
-            for s in &mut p.sorties {
-                for c in &mut s.checkpoints {
-                    *c = g[*c];
+                .unwrap_or_else(|| {
+                    sortie::straight_costs(
+                        &pts,
+                        home,
+                        self.settings,
+                        self.model,
+                        hold,
+                        speed,
+                        grounds[h],
+                        seed,
+                    )
+                });
+                let lower = sortie::lower_bound(&pts, home, self.settings.radius, &costs, &limits);
+                let build = BuildOptions {
+                    home: Some((homes_geo[h][0], homes_geo[h][1])),
+                    ..cfg.build.clone()
+                };
+                let inputs = SortieInputs {
+                    terrain: self.dem,
+                    frame: self.frame,
+                    checkpoints: &pts,
+                    home,
+                    settings: self.settings,
+                    method: cfg.method,
+                    seed,
+                    build: &build,
+                    model: self.model,
+                    options: &opts,
+                };
+                let mut p = sortie::plan_sorties(&inputs, costs).map_err(|e| {
+                    // The group's checkpoint numbers (#k) renumbered as the whole set's.
+                    AppError::new(
+                        e.exit,
+                        anyhow!("{}", homes::renumber(&format!("{:#}", e.error), g)).context(
+                            format!(
+                                "the sorties of home {} ({:.6}, {:.6}), {} checkpoint(s)",
+                                h + 1,
+                                homes_geo[h][0],
+                                homes_geo[h][1],
+                                g.len()
+                            ),
+                        ),
+                    )
+                })?;
+                // The group's indices back to the whole set's.
+                for s in &mut p.sorties {
+                    for c in &mut s.checkpoints {
+                        *c = g[*c];
+                    }
                 }
+                planned.push((h, p, lower, seed));
             }
-            planned.push((h, p, lower, seed));
+            Ok(planned)
+        };
+        let score = |p: &Planned| -> (usize, f64) {
+            p.iter()
+                .flat_map(|(_, s, ..)| &s.sorties)
+                .fold((0, 0.0), |a, s| (a.0 + 1, a.1 + s.flight.total_s))
+        };
+        // The nearest-home assignment is planned; the moved one too when it differs, and kept
+        // only when it plans into fewer sorties, or as many in less flight time.
+        let first = plan_all(&homes::groups(&nearest, homes_xy.len()));
+        let (home_of, planned) = if refinement.moved.is_empty() {
+            (nearest, first?)
+        } else {
+            let second = plan_all(&homes::groups(&moved, homes_xy.len()));
+            refinement.planned_nearest = first.as_ref().ok().map(score);
+            refinement.planned_moved = second.as_ref().ok().map(score);
+            match (first, second) {
+                (Ok(a), Ok(b)) => {
+                    let (sa, sb) = (score(&a), score(&b));
+                    if sb.0 < sa.0 || (sb.0 == sa.0 && sb.1 < sa.1) {
+                        refinement.kept = "moved";
+                        (moved, b)
+                    } else {
+                        refinement.kept = "nearest";
+                        (nearest, a)
+                    }
+                }
+                (Ok(a), Err(_)) => {
+                    refinement.kept = "nearest";
+                    (nearest, a)
+                }
+                (Err(_), Ok(b)) => {
+                    refinement.kept = "moved";
+                    (moved, b)
+                }
+                (Err(e), Err(_)) => return Err(e),
+            }
+        };
+        let groups = homes::groups(&home_of, homes_xy.len());
+        let mut notes = Vec::new();
+        for (h, g) in groups.iter().enumerate() {
+            if g.is_empty() {
+                notes.push(format!(
+                    "home {} ({:.6}, {:.6}) is the nearest home of no checkpoint: no sortie flies from it",
+                    h + 1,
+                    homes_geo[h][0],
+                    homes_geo[h][1]
+                ));
+            }
         }
         // The bound for any split from any of the homes (not only this assignment).
-        let overheads: Vec<f64> = grounds
-            .iter()
-            .map(|&g| homes::overhead_s(self.settings.ceiling, g, self.model))
-            .collect();
         let bound = homes::lower_bound(
             self.local,
             &homes_xy,
@@ -880,6 +951,7 @@ impl Ctx<'_> {
             "split": {
                 "approach": "several homes: every checkpoint to the home with the least safe distance (grid Dijkstra over the safe cells from each home; ties to the lower index), then each home's checkpoints split and planned as the single-home sorties are (route-first/split from that home; without limits one closed tour per home); sorties numbered home 1's first",
                 "assignment_metric": hd.metric,
+                "assignment": refinement,
                 "lower_bound": bound.count,
                 "lower_bound_parts": bound,
                 "sum_of_own_bounds": planned.iter().map(|(_, _, l, _)| l.count).sum::<usize>(),
