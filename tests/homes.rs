@@ -325,6 +325,11 @@ fn several_homes_without_limits_fly_one_closed_tour_per_home() {
     let h: Vec<&str> = homes.iter().map(String::as_str).collect();
     let o = plan(&out, &h, &[]);
     assert!(o.status.success(), "{}", support::stderr(&o));
+    assert!(
+        support::stdout(&o).contains("one closed tour per home"),
+        "{}",
+        support::stdout(&o)
+    );
     let j = read_json(&out.join("plan.json"));
     assert_eq!(j["sortie_count"], 2, "{}", j["split"]);
     assert!(!out.join("mission.plan").exists());

@@ -993,7 +993,7 @@ impl Ctx<'_> {
             })
             .collect();
         let summary = format!(
-            "Planned {} checkpoints in {} sorties from {} homes with {} (seed {}): {}; total estimated flight time {}; lower bound {} sorties from any of the homes; {:.2} s. Wrote {}.",
+            "Planned {} checkpoints in {} sorties from {} homes with {} (seed {}): {}; total estimated flight time {}; {}; {:.2} s. Wrote {}.",
             self.cps.len(),
             list.len(),
             homes_xy.len(),
@@ -1001,7 +1001,11 @@ impl Ctx<'_> {
             cfg.seed,
             per.join("; "),
             endurance::fmt_duration(total),
-            bound.count,
+            if limits.any() {
+                format!("lower bound {} sorties from any of the homes", bound.count)
+            } else {
+                "one closed tour per home (no --endurance or --max-distance)".to_string()
+            },
             elapsed,
             cfg.out.join("plan.json").display()
         );
