@@ -1006,7 +1006,9 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         .cloned()
         .zip(first.estimate_s.iter().copied())
         .collect();
-    let (mut sorties, mut resplits, mut rounds_s) = plan_groups(inp, &costs, pending, ALPHA, 0)?;
+    let mut learned = Learned::default();
+    let (mut sorties, mut resplits, mut rounds_s) =
+        plan_groups(inp, &costs, pending, ALPHA, 0, &mut learned)?;
     // Calibration from the built missions: the largest ratio of a built sortie's flown
     // distance to its reference distance. When it is below the split's inflation, the split
     // was too cautious: cut again with that ratio, and plan that split when it has fewer
@@ -1031,6 +1033,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         planned: None,
         taken: false,
         note: None,
+        after_planning: Learned::default(),
     };
     // When the built sorties flew at or above their estimates, the split is still cut once
     // more at TIGHT_ALPHA: the planner's own order and the camera radius often fly a sortie
@@ -1058,7 +1061,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
                     .cloned()
                     .zip(again.estimate_s.iter().copied())
                     .collect();
-                match plan_groups(inp, &costs, pending, alpha2, CALIBRATED_ROUND) {
+                match plan_groups(inp, &costs, pending, alpha2, CALIBRATED_ROUND, &mut learned) {
                     Ok((s2, r2, t2)) => {
                         calibration.planned = Some(s2.len());
                         rounds_s.extend(t2);
@@ -1073,6 +1076,22 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
             }
         }
     }
+    // What planning taught: dissolve the shortest sorties into the others by the planned
+    // sorties' calibrated estimates, each kept only when all the touched sorties fit.
+    if inp.options.force.is_none() && limits.any() {
+        sorties = eliminate_planned(inp, &costs, sorties, &mut learned, &mut rounds_s);
+    }
+    // The split's order against the planner's (issue #16: the local search minimises the
+    // split's estimate, the planner flies its own order).
+    {
+        let m = Metric::new(&costs, inp.checkpoints);
+        for s in &sorties {
+            learned.split_order_m += m.route_len(&s.checkpoints);
+            learned.flown_order_m += m.route_len(&flown_route(inp, s));
+            learned.flown_m += s.flight.distance_m;
+        }
+    }
+    calibration.after_planning = learned;
     // Every checkpoint in exactly one sortie (an invariant of the split).
     let mut seen = vec![0usize; n];
     for s in &sorties {
@@ -1329,15 +1348,15 @@ fn cheapest_insertion(m: &Metric, r: &[usize], p: usize) -> (f64, usize) {
 type Ejection = (f64, usize, Vec<usize>, f64, usize, usize, f64);
 
 /// Remove sortie `e` by inserting each of its checkpoints (farthest from home first) into the
-/// others within the limits (`ok(length, count)`); with `deep`, a checkpoint that fits nowhere
-/// may go where the cheapest insertion and a re-ordering of that sortie fit, or take the
-/// place of one checkpoint of a sortie that then moves to a third sortie. `None` when some
-/// checkpoint cannot be placed.
+/// others within the limits (`ok(sortie, length, count)`, the sortie by its index in
+/// `routes`); with `deep`, a checkpoint that fits nowhere may go where the cheapest insertion
+/// and a re-ordering of that sortie fit, or take the place of one checkpoint of a sortie that
+/// then moves to a third sortie. `None` when some checkpoint cannot be placed.
 fn eliminate(
     m: &Metric,
     routes: &[Vec<usize>],
     e: usize,
-    ok: &dyn Fn(f64, usize) -> bool,
+    ok: &dyn Fn(usize, f64, usize) -> bool,
     deep: bool,
 ) -> Option<Vec<Vec<usize>>> {
     let mut trial: Vec<Vec<usize>> = routes.to_vec();
@@ -1352,7 +1371,7 @@ fn eliminate(
                 continue;
             }
             let (add, j) = cheapest_insertion(m, r, p);
-            if best.is_none_or(|b| add < b.0) && ok(lens[k] + add, r.len() + 1) {
+            if best.is_none_or(|b| add < b.0) && ok(k, lens[k] + add, r.len() + 1) {
                 best = Some((add, k, j));
             }
         }
@@ -1377,7 +1396,7 @@ fn eliminate(
             r.insert(j, p);
             m.intra(&mut r);
             let l = m.route_len(&r);
-            if ok(l, r.len()) {
+            if ok(k, l, r.len()) {
                 trial[k] = r;
                 lens[k] = l;
                 placed = true;
@@ -1399,7 +1418,7 @@ fn eliminate(
                 xr.remove(t);
                 let (add, j) = cheapest_insertion(m, &xr, p);
                 let lx = m.route_len(&xr) + add;
-                if !ok(lx, xr.len() + 1) {
+                if !ok(x, lx, xr.len() + 1) {
                     continue;
                 }
                 xr.insert(j, p);
@@ -1408,7 +1427,7 @@ fn eliminate(
                         continue;
                     }
                     let (ay, jy) = cheapest_insertion(m, &trial[y], r);
-                    if !ok(lens[y] + ay, trial[y].len() + 1) {
+                    if !ok(y, lens[y] + ay, trial[y].len() + 1) {
                         continue;
                     }
                     let cost = (lx - lens[x]) + ay;
@@ -1483,7 +1502,7 @@ pub fn improve_split(
         let mut by_size: Vec<usize> = (0..routes.len()).collect();
         by_size.sort_by_key(|&k| (routes[k].len(), k));
         for &e in &by_size {
-            if let Some(trial) = eliminate(&m, &routes, e, &ok, n <= EJECT_UP_TO) {
+            if let Some(trial) = eliminate(&m, &routes, e, &|_, l, c| ok(l, c), n <= EJECT_UP_TO) {
                 routes = trial;
                 changed = true;
                 break;
@@ -1652,6 +1671,8 @@ pub struct Calibration {
     pub taken: bool,
     /// Why the calibrated split was not taken, when it failed.
     pub note: Option<String>,
+    /// The repairs and eliminations after planning ([`Learned`]).
+    pub after_planning: Learned,
 }
 
 /// Reference legs between consecutive checkpoints of a group `g` (tour neighbours, else the
@@ -1665,9 +1686,11 @@ fn group_legs(inp: &SortieInputs, costs: &Costs, g: &[usize]) -> Vec<f64> {
 }
 
 /// Plan the groups `pending` (checkpoints, estimate) in parallel, each with its sub-seed of
-/// round `round0 + r`; a sortie over the limits is split in two (inflation `alpha`) and both
-/// planned again, for up to [`MAX_ROUNDS`] rounds. Returns the sorties, the re-split count and
-/// each round's wall time.
+/// round `round0 + r`; a sortie over the limits is first repaired ([`repair`]: its cheapest
+/// checkpoints moved into sorties with slack by the planned sorties' calibrated estimates, the
+/// touched sorties planned again, kept when all fit), else split in two (inflation `alpha`) and
+/// both planned again, for up to [`MAX_ROUNDS`] rounds. Returns the sorties, the re-split count
+/// and each round's wall time.
 #[allow(clippy::type_complexity)]
 fn plan_groups(
     inp: &SortieInputs,
@@ -1675,6 +1698,7 @@ fn plan_groups(
     mut pending: Vec<(Vec<usize>, f64)>,
     alpha: f64,
     round0: usize,
+    learned: &mut Learned,
 ) -> Result<(Vec<Sortie>, usize, Vec<f64>), AppError> {
     let limits = &inp.options.limits;
     let mut rounds_s = Vec::new();
@@ -1689,6 +1713,7 @@ fn plan_groups(
             .collect();
         rounds_s.push(t_round.elapsed().as_secs_f64());
         let mut next: Vec<(Vec<usize>, f64)> = Vec::new();
+        let mut over: Vec<Sortie> = Vec::new();
         for (p, (g, _)) in planned.into_iter().zip(pending.iter()) {
             let s = p?;
             let verdict = limits.verdict(&s.flight);
@@ -1707,8 +1732,29 @@ fn plan_groups(
                     ),
                 ));
             }
+            over.push(s);
+        }
+        for s in over {
+            // Repair first: move its cheapest checkpoints into sorties with slack.
+            if limits.any() {
+                let t_repair = std::time::Instant::now();
+                let tried = learned.repairs_tried;
+                let tag = REPAIR_ROUND + round0 + tried;
+                let fixed = repair(inp, costs, &done, &s, tag, learned);
+                if learned.repairs_tried > tried {
+                    rounds_s.push(t_repair.elapsed().as_secs_f64());
+                }
+                if let Some((mine, theirs)) = fixed {
+                    for (k, t) in theirs {
+                        done[k] = t;
+                    }
+                    done.push(mine);
+                    continue;
+                }
+            }
             // Over: split it in two and plan both again (they come after this round's others).
             resplits += 1;
+            let g = &s.checkpoints;
             let legs = group_legs(inp, costs, g);
             let halves = split_exact(costs, g, &legs, false, 2, alpha).ok_or_else(|| {
                 AppError::new(Exit::Internal, anyhow!("splitting a sortie in two failed"))
@@ -1723,6 +1769,348 @@ fn plan_groups(
         pending = next;
     }
     Ok((done, resplits, rounds_s))
+}
+
+/// The first sub-seed round of the repairs of sorties over the limits ([`repair`]).
+pub const REPAIR_ROUND: usize = 1000;
+/// The first sub-seed round of the eliminations after planning ([`eliminate_planned`]).
+pub const ELIMINATE_ROUND: usize = 2000;
+/// Margin below the usable endurance (and distance) that a repaired or eliminated sortie's
+/// calibrated estimate must keep: the GA of a changed set does not fly exactly the estimate.
+pub const LEARNED_MARGIN: f64 = 0.005;
+/// Failed eliminations after planning at most (each costs a planning of the touched sorties).
+pub const MAX_ELIMINATION_FAILS: usize = 2;
+/// Checkpoints planned again by the eliminations after planning at most, as a multiple of the
+/// checkpoint count (one more planning round's worth): the bound on their time.
+pub const ELIMINATION_WORK: f64 = 1.0;
+
+/// What planning taught the split (see [`repair`] and [`eliminate_planned`]), for `plan.json`.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Learned {
+    /// Sorties over the limits for which a repair was planned.
+    pub repairs_tried: usize,
+    /// Repairs kept (every touched sortie fitted after planning).
+    pub repairs_kept: usize,
+    /// Checkpoints moved by the kept repairs.
+    pub repair_moves: usize,
+    /// Eliminations of a planned sortie tried (planned).
+    pub eliminations_tried: usize,
+    /// Eliminations kept (one sortie fewer each).
+    pub eliminations_kept: usize,
+    /// Checkpoints planned again by the eliminations.
+    pub eliminations_replanned: usize,
+    /// Sum over the final sorties of the reference length of the order the split gave them
+    /// (the safe matrix, from home and back), metres.
+    pub split_order_m: f64,
+    /// The same for the order the planner flew (by the path's closest approaches), metres.
+    pub flown_order_m: f64,
+    /// The flown distance of the final sorties, metres.
+    pub flown_m: f64,
+    /// Why attempts failed (planning errors), in order.
+    pub notes: Vec<String>,
+}
+
+/// The checkpoints of a planned sortie in the order its path passes them, starting from home
+/// (the planner's `order` over the sortie's points, rotated to home and with home and the
+/// helper points left out); the split's order when that is not a permutation.
+fn flown_route(inp: &SortieInputs, s: &Sortie) -> Vec<usize> {
+    let g = &s.checkpoints;
+    let order = &s.result.order;
+    if order.is_empty() {
+        return g.clone();
+    }
+    let home_at = s
+        .points
+        .iter()
+        .enumerate()
+        .skip(g.len())
+        .find(|(_, &p)| dist(p, inp.home) < 1.0)
+        .map(|(i, _)| i)
+        .or_else(|| (0..g.len()).find(|&i| dist(s.points[i], inp.home) < 1.0));
+    let start = home_at
+        .and_then(|h| order.iter().position(|&i| i == h))
+        .unwrap_or(0);
+    let mut seen = vec![false; g.len()];
+    let mut r = Vec::with_capacity(g.len());
+    for k in 0..order.len() {
+        let i = order[(start + k) % order.len()];
+        if i < g.len() && !seen[i] {
+            seen[i] = true;
+            r.push(g[i]);
+        }
+    }
+    if r.len() != g.len() {
+        return g.clone();
+    }
+    r
+}
+
+/// A planned sortie as the calibrated estimate sees it: its flown order's reference length
+/// `len`, the flown / reference distance ratio `q`, the built mission's flight time `t` and
+/// distance `d`. A changed checkpoint set `(len', cnt')` is estimated as
+/// `t + q (len' - len) / v + hold (cnt' - cnt)` and `d + q (len' - len)`.
+#[derive(Debug, Clone)]
+struct Known {
+    route: Vec<usize>,
+    len: f64,
+    q: f64,
+    t: f64,
+    d: f64,
+}
+
+impl Known {
+    fn new(inp: &SortieInputs, m: &Metric, s: &Sortie) -> Known {
+        let route = flown_route(inp, s);
+        let len = m.route_len(&route);
+        let q = if len > 1.0 && s.flight.distance_m.is_finite() {
+            s.flight.distance_m / len
+        } else {
+            1.0
+        };
+        Known {
+            route,
+            len,
+            q,
+            t: s.flight.total_s,
+            d: s.flight.distance_m,
+        }
+    }
+    fn predict(&self, c: &Costs, len: f64, cnt: usize) -> (f64, f64) {
+        let dd = self.q * (len - self.len);
+        (
+            self.t + dd / c.speed + c.hold_s * (cnt as f64 - self.route.len() as f64),
+            self.d + dd,
+        )
+    }
+}
+
+/// `t` within the limits less [`LEARNED_MARGIN`].
+fn fits_learned(limits: &Limits, t: (f64, f64)) -> bool {
+    let f = 1.0 - LEARNED_MARGIN;
+    limits.usable_s().is_none_or(|u| t.0 <= f * u) && limits.usable_m().is_none_or(|u| t.1 <= f * u)
+}
+
+/// Plan `groups` in parallel with the sub-seeds of round `tag` and keep them only when every
+/// one plans and fits the limits; `None` (with the reason in `learned.notes`) otherwise.
+fn plan_all_fitting(
+    inp: &SortieInputs,
+    costs: &Costs,
+    groups: &[Vec<usize>],
+    tag: usize,
+    learned: &mut Learned,
+) -> Option<Vec<Sortie>> {
+    let limits = &inp.options.limits;
+    let planned: Vec<Result<Sortie, AppError>> = groups
+        .par_iter()
+        .enumerate()
+        .map(|(k, g)| {
+            let est = estimate_run(costs, g, &group_legs(inp, costs, g), ALPHA).0;
+            plan_retrying(inp, g, sub_seed(inp.seed, tag, k), est)
+        })
+        .collect();
+    let mut out = Vec::with_capacity(groups.len());
+    for p in planned {
+        match p {
+            Ok(s) if limits.verdict(&s.flight).fits => out.push(s),
+            Ok(s) => {
+                learned.notes.push(format!(
+                    "round {tag}: a sortie of {} checkpoints came out at {} over the limits",
+                    s.checkpoints.len(),
+                    endurance::fmt_duration(s.flight.total_s)
+                ));
+                return None;
+            }
+            Err(e) => {
+                learned.notes.push(format!("round {tag}: {:#}", e.error));
+                return None;
+            }
+        }
+    }
+    Some(out)
+}
+
+/// Repair a planned sortie `over` that came out over the limits before it is split in two:
+/// move its cheapest checkpoints (the least added reference length in a receiver less the
+/// length saved in `over`, each scaled by that sortie's flown / reference ratio) into the
+/// planned sorties `done` that have slack by their calibrated estimates ([`Known`]), until
+/// `over`'s own calibrated estimate fits; then plan `over` and the touched sorties again
+/// (sub-seeds of round `tag`) and return them (`over`'s new sortie, and each replaced sortie
+/// of `done` by its index) when every one fits. `None` when no such move set exists or the
+/// planned sorties do not all fit.
+fn repair(
+    inp: &SortieInputs,
+    costs: &Costs,
+    done: &[Sortie],
+    over: &Sortie,
+    tag: usize,
+    learned: &mut Learned,
+) -> Option<(Sortie, Vec<(usize, Sortie)>)> {
+    let limits = &inp.options.limits;
+    if done.is_empty() || over.checkpoints.len() < 2 {
+        return None;
+    }
+    let m = Metric::new(costs, inp.checkpoints);
+    let me = Known::new(inp, &m, over);
+    let others: Vec<Known> = done.iter().map(|s| Known::new(inp, &m, s)).collect();
+    let mut mine = me.route.clone();
+    let mut theirs: Vec<Vec<usize>> = others.iter().map(|k| k.route.clone()).collect();
+    let mut touched = vec![false; done.len()];
+    let mut moves = 0;
+    let max_moves = (over.checkpoints.len() / 2).max(1);
+    loop {
+        if fits_learned(limits, me.predict(costs, m.route_len(&mine), mine.len())) {
+            break;
+        }
+        if moves >= max_moves || mine.len() < 2 {
+            return None;
+        }
+        // Every move of one of mine into a receiver that keeps its calibrated estimate within
+        // the limits: (net cost, saved in mine, position in mine, receiver, position in it).
+        let len_mine = m.route_len(&mine);
+        let mut cands: Vec<(f64, f64, usize, usize, usize)> = Vec::new();
+        for (i, &p) in mine.iter().enumerate() {
+            let x = if i == 0 { m.n } else { mine[i - 1] };
+            let y = if i + 1 == mine.len() {
+                m.n
+            } else {
+                mine[i + 1]
+            };
+            let save = m.d(x, p) + m.d(p, y) - m.d(x, y);
+            if save <= 0.0 {
+                continue;
+            }
+            for (k, r) in theirs.iter().enumerate() {
+                let (add, j) = cheapest_insertion(&m, r, p);
+                let len_r = m.route_len(r) + add;
+                if !fits_learned(limits, others[k].predict(costs, len_r, r.len() + 1)) {
+                    continue;
+                }
+                cands.push((others[k].q * add - me.q * save, save, i, k, j));
+            }
+        }
+        // A move that makes mine fit, the cheapest; else the least cost per metre saved.
+        let completes = |c: &(f64, f64, usize, usize, usize)| {
+            fits_learned(limits, me.predict(costs, len_mine - c.1, mine.len() - 1))
+        };
+        let order = |a: &(f64, f64, usize, usize, usize), b: &(f64, f64, usize, usize, usize)| {
+            a.0.total_cmp(&b.0).then((a.2, a.3).cmp(&(b.2, b.3)))
+        };
+        let best = cands
+            .iter()
+            .filter(|c| completes(c))
+            .min_by(|a, b| order(a, b))
+            .or_else(|| {
+                cands.iter().min_by(|a, b| {
+                    (a.0.max(0.0) / a.1)
+                        .total_cmp(&(b.0.max(0.0) / b.1))
+                        .then(order(a, b))
+                })
+            })
+            .copied();
+        let (_, _, i, k, j) = best?;
+        let p = mine.remove(i);
+        theirs[k].insert(j, p);
+        touched[k] = true;
+        moves += 1;
+    }
+    if moves == 0 {
+        return None;
+    }
+    m.intra(&mut mine);
+    let idx: Vec<usize> = (0..done.len()).filter(|&k| touched[k]).collect();
+    let mut groups = vec![mine];
+    for &k in &idx {
+        let mut r = theirs[k].clone();
+        m.intra(&mut r);
+        groups.push(r);
+    }
+    learned.repairs_tried += 1;
+    let mut planned = plan_all_fitting(inp, costs, &groups, tag, learned)?.into_iter();
+    let mine = planned.next()?;
+    learned.repairs_kept += 1;
+    learned.repair_moves += moves;
+    Some((mine, idx.into_iter().zip(planned).collect()))
+}
+
+/// Elimination after planning: with each planned sortie's calibrated estimate ([`Known`]),
+/// dissolve the sortie of the shortest flight time into the others ([`eliminate`], the split's
+/// route elimination, its insertions judged by the receivers' calibrated estimates), plan the
+/// touched sorties again (sub-seeds of round [`ELIMINATE_ROUND`] + attempt) and keep the result
+/// when every one fits; repeat while that succeeds, trying the two shortest sorties each time,
+/// for at most [`MAX_ELIMINATION_FAILS`] failed plannings and [`ELIMINATION_WORK`] x n
+/// checkpoints planned again. Deterministic from the seed.
+fn eliminate_planned(
+    inp: &SortieInputs,
+    costs: &Costs,
+    mut sorties: Vec<Sortie>,
+    learned: &mut Learned,
+    rounds_s: &mut Vec<f64>,
+) -> Vec<Sortie> {
+    let limits = &inp.options.limits;
+    let n = inp.checkpoints.len();
+    let budget = (ELIMINATION_WORK * n as f64).ceil() as usize;
+    let mut fails = 0;
+    let m = Metric::new(costs, inp.checkpoints);
+    'outer: while sorties.len() >= 2 {
+        let known: Vec<Known> = sorties.iter().map(|s| Known::new(inp, &m, s)).collect();
+        let routes: Vec<Vec<usize>> = known.iter().map(|k| k.route.clone()).collect();
+        let ok = |k: usize, len: f64, cnt: usize| {
+            cnt == 0 || fits_learned(limits, known[k].predict(costs, len, cnt))
+        };
+        let mut by_time: Vec<usize> = (0..sorties.len()).collect();
+        by_time.sort_by(|&a, &b| {
+            sorties[a]
+                .flight
+                .total_s
+                .total_cmp(&sorties[b].flight.total_s)
+                .then(a.cmp(&b))
+        });
+        for &e in by_time.iter().take(2) {
+            if fails >= MAX_ELIMINATION_FAILS {
+                break 'outer;
+            }
+            let Some(trial) = eliminate(&m, &routes, e, &ok, n <= EJECT_UP_TO) else {
+                continue;
+            };
+            // trial[j] is routes[j] (j < e) or routes[j + 1] with checkpoints added.
+            let orig = |j: usize| if j < e { j } else { j + 1 };
+            let same = |a: &[usize], b: &[usize]| {
+                let (mut x, mut y) = (a.to_vec(), b.to_vec());
+                x.sort_unstable();
+                y.sort_unstable();
+                x == y
+            };
+            let touched: Vec<usize> = (0..trial.len())
+                .filter(|&j| !same(&trial[j], &routes[orig(j)]))
+                .collect();
+            let work: usize = touched.iter().map(|&j| trial[j].len()).sum();
+            if learned.eliminations_replanned + work > budget {
+                break 'outer;
+            }
+            let groups: Vec<Vec<usize>> = touched.iter().map(|&j| trial[j].clone()).collect();
+            let tag = ELIMINATE_ROUND + learned.eliminations_tried;
+            learned.eliminations_tried += 1;
+            learned.eliminations_replanned += work;
+            let t0 = std::time::Instant::now();
+            let planned = plan_all_fitting(inp, costs, &groups, tag, learned);
+            rounds_s.push(t0.elapsed().as_secs_f64());
+            let Some(planned) = planned else {
+                fails += 1;
+                continue;
+            };
+            // Sortie e goes; the touched ones are replaced by their new plans.
+            let mut slots: Vec<Option<Sortie>> = sorties.into_iter().map(Some).collect();
+            slots[e] = None;
+            for (&j, s) in touched.iter().zip(planned) {
+                slots[orig(j)] = Some(s);
+            }
+            sorties = slots.into_iter().flatten().collect();
+            learned.eliminations_kept += 1;
+            continue 'outer;
+        }
+        break;
+    }
+    sorties
 }
 
 /// The points of a sortie's problem: its checkpoints, home (unless within 1 m of one), and
