@@ -218,6 +218,64 @@ fn a_set_that_does_not_fit_is_split_into_sorties_each_within_the_limit() {
     assert!(!out.join("sortie-01").exists(), "stale sorties removed");
 }
 
+/// rmnp-40 at seed 3 with a 260-minute battery (208 usable): the first split cuts 7 sorties;
+/// after planning, one sortie comes out over and is repaired (a checkpoint moved into a planned
+/// sortie with slack) instead of being split, and the shortest sortie is dissolved into the
+/// others by their calibrated estimates: 6 sorties (main at a5e05c3 flew 7). Checked on the real
+/// output: every checkpoint once, each sortie within the endurance by `terraplan check`.
+#[test]
+fn planning_repairs_an_overrun_and_eliminates_a_sortie() {
+    let dir = support::tempdir();
+    let out = dir.path().join("learned");
+    let o = plan(&out, &["--endurance", "260"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let j = read_json(&out.join("plan.json"));
+    let learned = &j["split"]["calibration"]["after_planning"];
+    let sorties = j["sorties"].as_array().expect("sorties listed");
+    let first = j["split"]["first_split"].as_u64().unwrap() as usize;
+    assert!(
+        learned["repairs_kept"].as_u64().unwrap() >= 1,
+        "no repair kept: {learned}"
+    );
+    assert!(
+        learned["eliminations_kept"].as_u64().unwrap() >= 1,
+        "no elimination kept: {learned}"
+    );
+    assert!(
+        sorties.len() < first,
+        "{} sorties from a first split of {first}: {learned}",
+        sorties.len()
+    );
+    let mut seen = vec![0usize; 40];
+    for s in sorties {
+        for c in s["checkpoints"].as_array().unwrap() {
+            seen[c.as_u64().unwrap() as usize] += 1;
+        }
+    }
+    assert!(seen.iter().all(|&k| k == 1), "{seen:?}");
+    let usable = j["endurance"]["usable_s"].as_f64().unwrap();
+    for k in 1..=sorties.len() {
+        let f = out.join(format!("sortie-{k:02}/mission.plan"));
+        let m = terraplan::mission::io::read_mission(&f).unwrap();
+        let t = endurance::estimate(&m, &Model::default());
+        assert!(t.total_s <= usable, "sortie {k}: {} > {usable}", t.total_s);
+        let o = check_sortie(&f, 260.0);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "sortie {k}: {}",
+            support::stdout(&o)
+        );
+    }
+    // The split's order against the planner's, measured.
+    for k in ["split_order_m", "flown_order_m", "flown_m"] {
+        assert!(
+            learned[k].as_f64().is_some_and(|v| v > 0.0),
+            "{k}: {learned}"
+        );
+    }
+}
+
 #[test]
 fn forced_sorties_and_impossible_limits() {
     let dir = support::tempdir();

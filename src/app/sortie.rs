@@ -205,7 +205,8 @@ impl Costs {
 /// * **by far points**: two checkpoints `a`, `b` cannot share a sortie when the shortest such
 ///   sortie, `o + 2 hold + (d'(h, a) + d'(a, b) + d'(b, h)) / v` (straight lines), is over `U` (or
 ///   its length over `U_m`); the checkpoints of a set that pairwise cannot share (a clique of
-///   that conflict graph, found greedily from the farthest) each need their own sortie.
+///   that conflict graph: greedily from the farthest, then the maximum clique by branch and
+///   bound, [`max_clique`]) each need their own sortie.
 ///
 /// The bound is the larger of the two (and at least 1).
 #[derive(Debug, Clone, serde::Serialize)]
@@ -220,6 +221,9 @@ pub struct LowerBound {
     pub tour_lower_k_m: f64,
     /// The far-points bound (size of the clique found).
     pub by_far_points: usize,
+    /// True when the clique is proven a maximum clique of the conflict graph (the branch and
+    /// bound finished within [`CLIQUE_NODES`] nodes); either way it is a valid bound.
+    pub far_points_proven: bool,
     /// `HK`, metres.
     pub tour_lower_m: f64,
     /// `HK(d')`: the Held-Karp bound on the camera-disk metric `d'` with one home, metres
@@ -241,7 +245,7 @@ pub struct LowerBound {
 
 /// The formula of [`LowerBound`] in one line.
 pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + D_k/v and k*U_m >= D_k, \
-     greedy clique of checkpoints that pairwise cannot share a sortie: o + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U); \
+     maximum clique (branch and bound from the greedy one) of checkpoints that pairwise cannot share a sortie: o + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U); \
      D_k = max(HK'_k, HK - 2*n*Rc), HK'_k = Held-Karp 1-tree bound through k copies of home (never joined to each \
      other) and all checkpoints on the camera-disk metric d'(a,b) = max(0, |ab| - 2*Rc), d'(h,a) = max(0, |ha| - Rc) \
      (straight lines), HK = the same with one home at Rc = 0, o = climb + descent, U = endurance less reserve";
@@ -310,12 +314,19 @@ pub fn lower_bound(
             .then(a.cmp(&b))
     });
     let mut clique: Vec<usize> = Vec::new();
+    let mut proven = true;
     if limits.any() {
         for &c in &by_far {
             if clique.iter().all(|&q| conflict(q, c)) {
                 clique.push(c);
             }
         }
+        // The greedy clique is a start; the exact maximum clique (branch and bound, at most
+        // CLIQUE_NODES nodes) can only be larger. Any clique found is a valid bound.
+        let adj = Bits::graph(n, conflict);
+        let (exact, done) = max_clique(&adj, n, clique.clone(), CLIQUE_NODES);
+        clique = exact;
+        proven = done;
     }
     let (t_ref, _) = costs.reference();
     let reference_ratio = limits
@@ -327,6 +338,7 @@ pub fn lower_bound(
         by_length_one_home: by_one,
         tour_lower_k_m: tour_k,
         by_far_points: clique.len(),
+        far_points_proven: proven,
         tour_lower_m: hk,
         tour_lower_disk_m: hk_disk,
         radius_slack_m: slack,
@@ -335,6 +347,109 @@ pub fn lower_bound(
         reference_ratio,
         formula: BOUND_FORMULA,
     }
+}
+
+/// Nodes of the maximum-clique branch and bound at most ([`max_clique`]).
+pub const CLIQUE_NODES: usize = 200_000;
+
+/// Adjacency rows as bitsets.
+struct Bits {
+    words: usize,
+    rows: Vec<u64>,
+}
+
+impl Bits {
+    fn graph(n: usize, edge: impl Fn(usize, usize) -> bool) -> Bits {
+        let words = n.div_ceil(64).max(1);
+        let mut rows = vec![0u64; n * words];
+        for a in 0..n {
+            for b in a + 1..n {
+                if edge(a, b) {
+                    rows[a * words + b / 64] |= 1 << (b % 64);
+                    rows[b * words + a / 64] |= 1 << (a % 64);
+                }
+            }
+        }
+        Bits { words, rows }
+    }
+    fn row(&self, v: usize) -> &[u64] {
+        &self.rows[v * self.words..(v + 1) * self.words]
+    }
+}
+
+/// A maximum clique of the graph `adj` on `n` vertices, by branch and bound with a greedy
+/// colouring bound (Tomita and Seki's MCQ), starting from the clique `start`; at most
+/// `node_limit` search nodes. Returns the largest clique found (never smaller than `start`)
+/// and whether the search finished (then it is a maximum clique).
+fn max_clique(adj: &Bits, n: usize, start: Vec<usize>, node_limit: usize) -> (Vec<usize>, bool) {
+    struct Search<'a> {
+        adj: &'a Bits,
+        best: Vec<usize>,
+        nodes: usize,
+        limit: usize,
+        aborted: bool,
+    }
+    fn expand(s: &mut Search, r: &mut Vec<usize>, p: Vec<u64>) {
+        s.nodes += 1;
+        if s.nodes > s.limit {
+            s.aborted = true;
+            return;
+        }
+        // Greedy colouring of p: vertices in colour order with their colour numbers.
+        let words = p.len();
+        let mut uncol = p.clone();
+        let mut order: Vec<(usize, usize)> = Vec::new();
+        let mut colour = 0;
+        while uncol.iter().any(|&w| w != 0) {
+            colour += 1;
+            let mut q = uncol.clone();
+            while let Some(wi) = q.iter().position(|&w| w != 0) {
+                let v = wi * 64 + q[wi].trailing_zeros() as usize;
+                q[wi] &= !(1u64 << (v % 64));
+                uncol[wi] &= !(1u64 << (v % 64));
+                let row = s.adj.row(v);
+                for k in 0..words {
+                    q[k] &= !row[k];
+                }
+                order.push((v, colour));
+            }
+        }
+        let mut p = p;
+        for &(v, c) in order.iter().rev() {
+            if r.len() + c <= s.best.len() || s.aborted {
+                return;
+            }
+            r.push(v);
+            let row = s.adj.row(v);
+            let np: Vec<u64> = p.iter().zip(row).map(|(a, b)| a & b).collect();
+            if np.iter().all(|&w| w == 0) {
+                if r.len() > s.best.len() {
+                    s.best = r.clone();
+                }
+            } else {
+                expand(s, r, np);
+            }
+            r.pop();
+            p[v / 64] &= !(1u64 << (v % 64));
+        }
+    }
+    let mut all = vec![0u64; adj.words];
+    for v in 0..n {
+        all[v / 64] |= 1 << (v % 64);
+    }
+    let mut s = Search {
+        adj,
+        best: start,
+        nodes: 0,
+        limit: node_limit,
+        aborted: false,
+    };
+    if n > 0 {
+        expand(&mut s, &mut Vec::new(), all);
+    }
+    let mut best = s.best;
+    best.sort_unstable();
+    (best, !s.aborted)
 }
 
 /// Held-Karp lower bound on the shortest closed tour through `pts` (straight lines): the best
@@ -2036,7 +2151,7 @@ fn repair(
 /// dissolve the sortie of the shortest flight time into the others ([`eliminate`], the split's
 /// route elimination, its insertions judged by the receivers' calibrated estimates), plan the
 /// touched sorties again (sub-seeds of round [`ELIMINATE_ROUND`] + attempt) and keep the result
-/// when every one fits; repeat while that succeeds, trying the two shortest sorties each time,
+/// when every one fits; repeat while that succeeds, trying the sorties shortest first each time,
 /// for at most [`MAX_ELIMINATION_FAILS`] failed plannings and [`ELIMINATION_WORK`] x n
 /// checkpoints planned again. Deterministic from the seed.
 fn eliminate_planned(
@@ -2065,7 +2180,7 @@ fn eliminate_planned(
                 .total_cmp(&sorties[b].flight.total_s)
                 .then(a.cmp(&b))
         });
-        for &e in by_time.iter().take(2) {
+        for &e in &by_time {
             if fails >= MAX_ELIMINATION_FAILS {
                 break 'outer;
             }
@@ -2499,6 +2614,38 @@ mod tests {
         // Every checkpoint within Rc of home: nothing need be flown.
         let near = [[0.0, 0.0], [50.0, 0.0], [0.0, 60.0], [-40.0, -40.0]];
         approx::assert_abs_diff_eq!(held_karp_homes_r(&near, 1, 100.0), 0.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn max_clique_matches_brute_force_and_extends_the_greedy_start() {
+        let mut x = 4242u64;
+        let mut r = || crate::plan::geodesic::tests::lcg(&mut x);
+        for case in 0..60 {
+            let n = 4 + case % 11;
+            let density = 0.2 + 0.7 * r();
+            let mut e = vec![vec![false; n]; n];
+            for (a, b) in (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))) {
+                let on = r() < density;
+                e[a][b] = on;
+                e[b][a] = on;
+            }
+            let adj = Bits::graph(n, |a, b| e[a][b]);
+            // Brute force over every subset.
+            let mut best = 0;
+            for mask in 0u32..(1 << n) {
+                let v: Vec<usize> = (0..n).filter(|&i| mask >> i & 1 == 1).collect();
+                if v.len() > best && v.iter().all(|&a| v.iter().all(|&b| a == b || e[a][b])) {
+                    best = v.len();
+                }
+            }
+            let (c, proven) = max_clique(&adj, n, vec![0], CLIQUE_NODES);
+            assert!(proven);
+            assert_eq!(c.len(), best, "case {case}");
+            assert!(c.iter().all(|&a| c.iter().all(|&b| a == b || e[a][b])));
+            // With a node limit of 1 the start (or better) comes back, unproven.
+            let (c1, p1) = max_clique(&adj, n, vec![0], 1);
+            assert!(!c1.is_empty() && (!p1 || c1.len() == best));
+        }
     }
 
     fn permute(v: &mut Vec<usize>, k: usize, f: &mut dyn FnMut(&[usize])) {
