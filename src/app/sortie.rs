@@ -618,7 +618,7 @@ pub fn safe_costs(
         limit,
         safe_tour::MAX_CELLS,
     );
-    let st = safe_tour::safe_tour_on(&map, checkpoints, &aco, &mut rng)?;
+    let (st, geo) = safe_tour::safe_tour_with_distances(&map, checkpoints, &aco, &mut rng)?;
     let ordering_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     // Leg lengths from the safe polyline.
@@ -636,28 +636,19 @@ pub fn safe_costs(
     let home_d = grid_distances_from(&map, home, checkpoints)?;
     let home_distances_s = t1.elapsed().as_secs_f64();
     let t2 = std::time::Instant::now();
-    // The pairwise matrix for the improvement of the split: each checkpoint's nearest others
-    // (all of them up to FULL_MATRIX_UP_TO), the pulled safe lengths; the rest unknown.
+    // The pairwise matrix for the improvement of the split: the ordering's own safe
+    // distances (each checkpoint's nearest others, all of them up to FULL_MATRIX_UP_TO, and
+    // every tour leg), the pulled safe lengths; the rest unknown.
     let n = checkpoints.len();
-    let k = if n <= safe_tour::FULL_MATRIX_UP_TO {
-        n.saturating_sub(1)
-    } else {
-        PAIR_CANDIDATES
-    };
-    let pair = match plan::geodesic::Geodesic::new(&map, checkpoints, k) {
-        Ok(geo) => {
-            let mut m = vec![f64::INFINITY; n * n];
-            for a in 0..n {
-                for b in 0..n {
-                    if geo.is_exact(a, b) {
-                        m[a * n + b] = geo.dist(a, b);
-                    }
-                }
+    let mut pair = vec![f64::INFINITY; n * n];
+    for a in 0..n {
+        for b in 0..n {
+            if geo.is_exact(a, b) {
+                pair[a * n + b] = geo.dist(a, b);
             }
-            m
         }
-        Err(_) => Vec::new(),
-    };
+    }
+    drop(geo);
     Some(Costs {
         order: st.order,
         leg,
@@ -1293,9 +1284,6 @@ pub fn merge_runs(inp: &SortieInputs, costs: &Costs, split: Split, alpha: f64) -
     }
 }
 
-/// Candidates per checkpoint of the pairwise matrix above [`safe_tour::FULL_MATRIX_UP_TO`]
-/// checkpoints (each checkpoint's nearest others by safe distance).
-pub const PAIR_CANDIDATES: usize = 16;
 /// Factor on the straight line for a pair whose safe distance was not computed (the local
 /// search then avoids joining them unless it pays even at this price).
 pub const UNKNOWN_FACTOR: f64 = 1.5;

@@ -82,6 +82,18 @@ pub fn safe_tour_on(
     settings: &AcoSettings,
     rng: &mut Pcg64,
 ) -> Option<SafeTour> {
+    safe_tour_with_distances(map, checkpoints, settings, rng).map(|(t, _)| t)
+}
+
+/// [`safe_tour_on`] that also returns its safe distances ([`candidates_for`] exact legs per
+/// checkpoint and every leg of the tour), which the sortie split reuses instead of computing
+/// them again.
+pub fn safe_tour_with_distances(
+    map: &SafeMap,
+    checkpoints: &[[f64; 2]],
+    settings: &AcoSettings,
+    rng: &mut Pcg64,
+) -> Option<(SafeTour, Geodesic)> {
     let n = checkpoints.len();
     if n < 3 {
         return None;
@@ -119,13 +131,14 @@ pub fn safe_tour_on(
             layout.push(None);
         }
     }
-    Some(SafeTour {
+    let tour = SafeTour {
         length: geo.tour_length(&order),
         order,
         corners,
         layout,
         refined,
-    })
+    };
+    Some((tour, geo))
 }
 
 /// Passes of [`use_slack`] at most.
