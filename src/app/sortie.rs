@@ -974,6 +974,7 @@ fn make_split(
 }
 
 /// One planned, built and checked sortie.
+#[derive(Clone)]
 pub struct Sortie {
     /// Its checkpoints (indices into the whole set), in the order the split gave.
     pub checkpoints: Vec<usize>,
@@ -1881,6 +1882,9 @@ pub const ELIMINATE_ROUND: usize = 2000;
 /// Margin below the usable endurance (and distance) that a repaired or eliminated sortie's
 /// calibrated estimate must keep: the GA of a changed set does not fly exactly the estimate.
 pub const LEARNED_MARGIN: f64 = 0.005;
+/// Sub-seeds a repaired or eliminated sortie is planned with at most, while it comes out
+/// over the limits (see [`plan_all`]).
+pub const LEARNED_SEEDS: usize = 3;
 /// Failed eliminations after planning at most (each costs a planning of the touched sorties).
 pub const MAX_ELIMINATION_FAILS: usize = 2;
 /// Checkpoints planned again by the eliminations after planning at most, as a multiple of the
@@ -1993,9 +1997,10 @@ fn fits_learned(limits: &Limits, t: (f64, f64)) -> bool {
     limits.usable_s().is_none_or(|u| t.0 <= f * u) && limits.usable_m().is_none_or(|u| t.1 <= f * u)
 }
 
-/// Plan `groups` in parallel with the sub-seeds of round `tag` and keep them only when every
-/// one plans and fits the limits; `None` (with the reason in `learned.notes`) otherwise.
-fn plan_all_fitting(
+/// Plan `groups` in parallel with the sub-seeds of round `tag` (a group that comes out over
+/// the limits with up to [`LEARNED_SEEDS`] sub-seeds, the shortest kept); `None` (with the
+/// reason in `learned.notes`) when one does not plan.
+fn plan_all(
     inp: &SortieInputs,
     costs: &Costs,
     groups: &[Vec<usize>],
@@ -2008,26 +2013,51 @@ fn plan_all_fitting(
         .enumerate()
         .map(|(k, g)| {
             let est = estimate_run(costs, g, &group_legs(inp, costs, g), ALPHA).0;
-            plan_retrying(inp, g, sub_seed(inp.seed, tag, k), est)
+            // A sortie that comes out over is planned again with the next sub-seeds (the
+            // GA's spread is about the margin), the shortest kept.
+            let mut best = plan_retrying(inp, g, sub_seed(inp.seed, tag, k), est)?;
+            for a in 1..LEARNED_SEEDS {
+                if limits.verdict(&best.flight).fits {
+                    break;
+                }
+                let s = plan_retrying(inp, g, sub_seed(sub_seed(inp.seed, tag, k), a, 1), est)?;
+                if s.flight.total_s < best.flight.total_s {
+                    best = s;
+                }
+            }
+            Ok(best)
         })
         .collect();
     let mut out = Vec::with_capacity(groups.len());
     for p in planned {
         match p {
-            Ok(s) if limits.verdict(&s.flight).fits => out.push(s),
-            Ok(s) => {
-                learned.notes.push(format!(
-                    "round {tag}: a sortie of {} checkpoints came out at {} over the limits",
-                    s.checkpoints.len(),
-                    endurance::fmt_duration(s.flight.total_s)
-                ));
-                return None;
-            }
+            Ok(s) => out.push(s),
             Err(e) => {
                 learned.notes.push(format!("round {tag}: {:#}", e.error));
                 return None;
             }
         }
+    }
+    Some(out)
+}
+
+/// [`plan_all`], kept only when every planned sortie fits the limits.
+fn plan_all_fitting(
+    inp: &SortieInputs,
+    costs: &Costs,
+    groups: &[Vec<usize>],
+    tag: usize,
+    learned: &mut Learned,
+) -> Option<Vec<Sortie>> {
+    let limits = &inp.options.limits;
+    let out = plan_all(inp, costs, groups, tag, learned)?;
+    if let Some(s) = out.iter().find(|s| !limits.verdict(&s.flight).fits) {
+        learned.notes.push(format!(
+            "round {tag}: a sortie of {} checkpoints came out at {} over the limits",
+            s.checkpoints.len(),
+            endurance::fmt_duration(s.flight.total_s)
+        ));
+        return None;
     }
     Some(out)
 }
@@ -2195,19 +2225,61 @@ fn eliminate_planned(
             learned.eliminations_tried += 1;
             learned.eliminations_replanned += work;
             let t0 = std::time::Instant::now();
-            let planned = plan_all_fitting(inp, costs, &groups, tag, learned);
+            let planned = plan_all(inp, costs, &groups, tag, learned);
             rounds_s.push(t0.elapsed().as_secs_f64());
             let Some(planned) = planned else {
                 fails += 1;
                 continue;
             };
-            // Sortie e goes; the touched ones are replaced by their new plans.
-            let mut slots: Vec<Option<Sortie>> = sorties.into_iter().map(Some).collect();
-            slots[e] = None;
-            for (&j, s) in touched.iter().zip(planned) {
-                slots[orig(j)] = Some(s);
+            // Sortie e goes; the touched ones are replaced by their new plans; a touched
+            // sortie that came out over is repaired by the others ([`repair`]) or the
+            // elimination fails.
+            let mut fitting: Vec<Sortie> = Vec::with_capacity(trial.len());
+            let mut over: Vec<Sortie> = Vec::new();
+            let mut planned = planned.into_iter();
+            for j in 0..trial.len() {
+                let s = if touched.contains(&j) {
+                    planned.next()
+                } else {
+                    Some(sorties[orig(j)].clone())
+                };
+                match s {
+                    Some(s) if limits.verdict(&s.flight).fits => fitting.push(s),
+                    Some(s) => over.push(s),
+                    None => {}
+                }
             }
-            sorties = slots.into_iter().flatten().collect();
+            let mut repaired = true;
+            for s in over {
+                learned.notes.push(format!(
+                    "round {tag}: a sortie of {} checkpoints came out at {} over the limits",
+                    s.checkpoints.len(),
+                    endurance::fmt_duration(s.flight.total_s)
+                ));
+                let tag = REPAIR_ROUND + ELIMINATE_ROUND + learned.repairs_tried;
+                let t1 = std::time::Instant::now();
+                let fixed = repair(inp, costs, &fitting, &s, tag, learned);
+                rounds_s.push(t1.elapsed().as_secs_f64());
+                match fixed {
+                    Some((mine, theirs)) => {
+                        learned.eliminations_replanned += mine.checkpoints.len()
+                            + theirs.iter().map(|t| t.1.checkpoints.len()).sum::<usize>();
+                        for (k, t) in theirs {
+                            fitting[k] = t;
+                        }
+                        fitting.push(mine);
+                    }
+                    None => {
+                        repaired = false;
+                        break;
+                    }
+                }
+            }
+            if !repaired {
+                fails += 1;
+                continue;
+            }
+            sorties = fitting;
             learned.eliminations_kept += 1;
             continue 'outer;
         }
