@@ -47,8 +47,8 @@ def main():
     ap.add_argument("--timeout", type=float, default=600)
     a = ap.parse_args()
     os.makedirs(a.work, exist_ok=True)
-    print("| case | endurance min | seed | sorties | lower bound (length, far points; old ratio) | total flight h | sortie min / usable | check exits | plan s | ordering / home / pair matrix / split / rounds s | load |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| case | endurance min | seed | sorties | lower bound (length, far points; old ratio) | total flight h | sortie min / usable | check exits | plan s | ordering / home / pair matrix / split / rounds s | after planning | load |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for key in a.only.split(","):
         dem, al, sd, rc, margin, speed, endurances = CASES[key]
         if margin is None:
@@ -84,9 +84,15 @@ def main():
                 mins = ", ".join(f"{s['flight_time_s'] / 60:.0f}" for s in j["sorties"])
                 t = j["timings"]
                 rounds = "+".join(f"{r:.1f}" for r in t["planning_rounds_s"])
+                # What planning taught (#16): first split, repairs and eliminations kept/tried,
+                # whether the clique is proven maximum, the split's vs the flown order (km).
+                lp = j["split"].get("calibration", {}).get("after_planning")
+                learned = (f"first split {j['split']['first_split']}; repairs {lp['repairs_kept']}/{lp['repairs_tried']}, "
+                           f"eliminations {lp['eliminations_kept']}/{lp['eliminations_tried']}; clique proven {lb.get('far_points_proven')}; "
+                           f"order split/flown {lp['split_order_m'] / 1000:.1f}/{lp['flown_order_m'] / 1000:.1f} km") if lp else "-"
                 print(f"| {key} | {end} | {seed} | {j['sortie_count']} | {lb['count']} ({lb['by_length']}, {lb['by_far_points']}; {lb['reference_ratio']}) "
                       f"| {j['flight_time_s'] / 3600:.2f} | {mins} / {usable / 60:.0f} | {' '.join(exits)} | {secs:.1f} "
-                      f"| {t['ordering_s']:.1f} / {t['home_distances_s']:.1f} / {t.get('pair_matrix_s', 0.0):.1f} / {t['split_s']:.2f} / {rounds} | {load:.1f} |", flush=True)
+                      f"| {t['ordering_s']:.1f} / {t['home_distances_s']:.1f} / {t.get('pair_matrix_s', 0.0):.1f} / {t['split_s']:.2f} / {rounds} | {learned} | {load:.1f} |", flush=True)
 
 
 if __name__ == "__main__":
