@@ -22,14 +22,21 @@
 //! 3. **Plan each.** Every run is planned as its own problem (its checkpoints plus home as a
 //!    point the tour must pass) with a sub-seed of the one `--seed` ([`sub_seed`]), built and
 //!    checked as flown ([`flight::build_and_check_at`]), and its flight time estimated from the
-//!    built mission's items ([`endurance::estimate`]). A sortie over the limit is split in two
-//!    (the same programme on its own checkpoints) and both halves planned again, until every
-//!    sortie fits.
+//!    built mission's items ([`endurance::estimate`]). A sortie over the limit is first
+//!    repaired ([`repair`]: its cheapest checkpoints moved into planned sorties that have slack
+//!    by their calibrated estimates, the touched sorties planned again, kept when all fit),
+//!    else split in two (the same programme on its own checkpoints) and both halves planned
+//!    again, until every sortie fits.
 //! 4. **Calibrate.** The largest ratio of a built sortie's flown distance to its reference
 //!    distance is the inflation the split could have used; when it is below [`ALPHA`] the split
 //!    is cut again with it (else with [`TIGHT_ALPHA`]); when that split has fewer sorties than
 //!    the first split and than the planned sorties, it is planned (step 3) and kept when it ends
 //!    with fewer sorties ([`Calibration`] in `plan.json`).
+//! 5. **Eliminate after planning.** With each planned sortie's calibrated estimate (its flown
+//!    distance over the reference length of the order it flew), the shortest sorties are
+//!    dissolved into the others ([`eliminate_planned`]), the touched sorties planned again and
+//!    kept when all fit, within fixed bounds on failures and re-planned checkpoints
+//!    ([`Learned`] in `plan.json`).
 //!
 //! The lower bound reported with the split ([`LowerBound`]) holds for every split into closed
 //! sorties from home, not only this one: a Held-Karp bound of the straight-line tour through
@@ -2674,6 +2681,35 @@ mod tests {
         // Every checkpoint within Rc of home: nothing need be flown.
         let near = [[0.0, 0.0], [50.0, 0.0], [0.0, 60.0], [-40.0, -40.0]];
         approx::assert_abs_diff_eq!(held_karp_homes_r(&near, 1, 100.0), 0.0, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn calibrated_estimate_by_hand() {
+        // A planned sortie flew 12 km (its order's reference length 10 km: q = 1.2) in 1,400 s
+        // at 10 m/s with 2 checkpoints held 30 s each. One more checkpoint adding 1 km of
+        // reference length: 1,400 + 1.2 x 1000 / 10 + 30 = 1,550 s over 13.2 km.
+        let c = Costs {
+            hold_s: 30.0,
+            ..line(3)
+        };
+        let k = Known {
+            route: vec![0, 1],
+            len: 10_000.0,
+            q: 1.2,
+            t: 1_400.0,
+            d: 12_000.0,
+        };
+        let (t, d) = k.predict(&c, 11_000.0, 3);
+        approx::assert_abs_diff_eq!(t, 1_550.0, epsilon = 1e-9);
+        approx::assert_abs_diff_eq!(d, 13_200.0, epsilon = 1e-9);
+        // The margin: 1,550 s fits 1,558 s usable (0.5% margin: 1,550.2) and not 1,555 s.
+        let lim = |u: f64| Limits {
+            endurance_s: Some(u / 0.8),
+            max_distance_m: None,
+            reserve_pct: 20.0,
+        };
+        assert!(fits_learned(&lim(1_558.0), (t, d)));
+        assert!(!fits_learned(&lim(1_555.0), (t, d)));
     }
 
     #[test]
