@@ -228,6 +228,9 @@ pub struct LowerBound {
     pub tour_lower_k_m: f64,
     /// The far-points bound (size of the clique found).
     pub by_far_points: usize,
+    /// The clique bound raised by one when the other checkpoints cannot all join the clique's
+    /// sorties ([`clique_packing`]).
+    pub by_clique_packing: usize,
     /// True when the clique is proven a maximum clique of the conflict graph (the branch and
     /// bound finished within [`CLIQUE_NODES`] nodes); either way it is a valid bound.
     pub far_points_proven: bool,
@@ -252,7 +255,7 @@ pub struct LowerBound {
 
 /// The formula of [`LowerBound`] in one line.
 pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + D_k/v and k*U_m >= D_k, \
-     maximum clique (branch and bound from the greedy one) of checkpoints that pairwise cannot share a sortie: o + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U); \
+     maximum clique (branch and bound from the greedy one) of checkpoints that pairwise cannot share a sortie, plus one when the others cannot all join its sorties (a member's sortie takes at most one other when no triple with it fits): o + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U); \
      D_k = max(HK'_k, HK - 2*n*Rc), HK'_k = Held-Karp 1-tree bound through k copies of home (never joined to each \
      other) and all checkpoints on the camera-disk metric d'(a,b) = max(0, |ab| - 2*Rc), d'(h,a) = max(0, |ha| - Rc) \
      (straight lines), HK = the same with one home at Rc = 0, o = climb + descent, U = endurance less reserve";
@@ -335,12 +338,29 @@ pub fn lower_bound(
         clique = exact;
         proven = done;
     }
+    // The clique's sorties and the other checkpoints (see clique_packing).
+    let dh = |a: usize| (dist(home, checkpoints[a]) - radius).max(0.0);
+    let dd = |a: usize, b: usize| (dist(checkpoints[a], checkpoints[b]) - 2.0 * radius).max(0.0);
+    let triple_fits = |a: usize, b: usize, c: usize| -> bool {
+        let walk = |x: usize, y: usize, z: usize| dh(x) + dd(x, y) + dd(y, z) + dh(z);
+        let len = walk(a, b, c).min(walk(b, a, c)).min(walk(a, c, b));
+        limits
+            .usable_s()
+            .is_none_or(|u| o + 3.0 * hold + len / v <= u)
+            && limits.usable_m().is_none_or(|u| len <= u)
+    };
+    let packing = if limits.any() {
+        clique_packing(n, &clique, &|a, b| !conflict(a, b), &triple_fits)
+    } else {
+        clique.len()
+    };
     let (t_ref, _) = costs.reference();
     let reference_ratio = limits
         .usable_s()
         .map_or(1, |u| (t_ref / u).ceil().max(1.0) as usize);
     LowerBound {
-        count: by_t.max(by_d).max(clique.len()).max(1),
+        count: by_t.max(by_d).max(clique.len()).max(packing).max(1),
+        by_clique_packing: packing,
         by_length: by_t.max(by_d),
         by_length_one_home: by_one,
         tour_lower_k_m: tour_k,
@@ -354,6 +374,93 @@ pub fn lower_bound(
         reference_ratio,
         formula: BOUND_FORMULA,
     }
+}
+
+/// The clique bound, raised by one when the other checkpoints cannot all be placed into the
+/// clique's sorties: `clique.len() + 1` or `clique.len()`.
+///
+/// Valid (every split into exactly `m = clique.len()` sorties is ruled out): in such a split
+/// each sortie holds exactly one clique member `c_i` (no two share one). A checkpoint `p` in
+/// `c_i`'s sortie makes the pair `{c_i, p}` fit (`pair_fits`: a sortie through a superset of
+/// points is at least the least walk through the subset, on the camera-disk metric, and holds
+/// at least as long). Two checkpoints `p`, `q` in it make the triple `{c_i, p, q}` fit
+/// (`triple_fits`, the same argument). So when no triple with `c_i` fits, `c_i`'s sortie holds
+/// at most one other checkpoint; when one does it may hold any number (no limit is assumed).
+/// If even that relaxation cannot place every other checkpoint (a bipartite matching into the
+/// one-place sorties after those that may hold any number take every checkpoint they can),
+/// no split into `m` sorties exists, so at least `m + 1` are needed.
+pub fn clique_packing(
+    n: usize,
+    clique: &[usize],
+    pair_fits: &dyn Fn(usize, usize) -> bool,
+    triple_fits: &dyn Fn(usize, usize, usize) -> bool,
+) -> usize {
+    let m = clique.len();
+    if m == 0 {
+        return 0;
+    }
+    let mut in_c = vec![false; n];
+    for &c in clique {
+        in_c[c] = true;
+    }
+    let rest: Vec<usize> = (0..n).filter(|&p| !in_c[p]).collect();
+    // Who may join each member's sortie, and whether it may hold two or more.
+    let join: Vec<Vec<usize>> = clique
+        .iter()
+        .map(|&c| rest.iter().copied().filter(|&p| pair_fits(c, p)).collect())
+        .collect();
+    let many: Vec<bool> = clique
+        .iter()
+        .zip(&join)
+        .map(|(&c, a)| {
+            a.iter()
+                .enumerate()
+                .any(|(k, &p)| a[k + 1..].iter().any(|&q| triple_fits(c, p, q)))
+        })
+        .collect();
+    // Checkpoints no many-sortie takes must each have their own place in a one-place sortie.
+    let mut left: Vec<Vec<usize>> = Vec::new();
+    for &p in &rest {
+        let taken = (0..m).any(|i| many[i] && join[i].contains(&p));
+        if taken {
+            continue;
+        }
+        let opts: Vec<usize> = (0..m).filter(|&i| join[i].contains(&p)).collect();
+        if opts.is_empty() {
+            return m + 1;
+        }
+        left.push(opts);
+    }
+    if left.len() > m {
+        return m + 1;
+    }
+    // Kuhn's augmenting paths: points of `left` into the one-place sorties.
+    fn augment(
+        p: usize,
+        left: &[Vec<usize>],
+        owner: &mut [Option<usize>],
+        seen: &mut [bool],
+    ) -> bool {
+        for &i in &left[p] {
+            if seen[i] {
+                continue;
+            }
+            seen[i] = true;
+            if owner[i].is_none_or(|q| augment(q, left, owner, seen)) {
+                owner[i] = Some(p);
+                return true;
+            }
+        }
+        false
+    }
+    let mut owner: Vec<Option<usize>> = vec![None; m];
+    for p in 0..left.len() {
+        let mut seen = vec![false; m];
+        if !augment(p, &left, &mut owner, &mut seen) {
+            return m + 1;
+        }
+    }
+    m
 }
 
 /// Nodes of the maximum-clique branch and bound at most ([`max_clique`]).
@@ -2681,6 +2788,107 @@ mod tests {
         // Every checkpoint within Rc of home: nothing need be flown.
         let near = [[0.0, 0.0], [50.0, 0.0], [0.0, 60.0], [-40.0, -40.0]];
         approx::assert_abs_diff_eq!(held_karp_homes_r(&near, 1, 100.0), 0.0, epsilon = 1e-9);
+    }
+
+    /// The least count of sorties of the mission model (straight lines; at `rc` 0 exact)
+    /// by brute force over every partition of the checkpoints into sorties, each flown in its
+    /// best order: `None` when one checkpoint alone does not fit.
+    fn optimum_count(cps: &[[f64; 2]], rc: f64, c: &Costs, lim: &Limits) -> Option<usize> {
+        let n = cps.len();
+        let d_h = |a: usize| (dist([0.0, 0.0], cps[a]) - rc).max(0.0);
+        let d_d = |a: usize, b: usize| (dist(cps[a], cps[b]) - 2.0 * rc).max(0.0);
+        let fits_set = |set: &[usize]| -> bool {
+            let mut v = set.to_vec();
+            let mut best = f64::INFINITY;
+            permute(&mut v, 0, &mut |o| {
+                let mut l = d_h(o[0]) + d_h(o[o.len() - 1]);
+                for w in o.windows(2) {
+                    l += d_d(w[0], w[1]);
+                }
+                best = best.min(l);
+            });
+            fits(lim, c.estimate(best, set.len(), 1.0))
+        };
+        // Every subset's feasibility, then the least cover by a DP over subsets.
+        let full = (1usize << n) - 1;
+        let ok: Vec<bool> = (0..=full)
+            .map(|m| {
+                let set: Vec<usize> = (0..n).filter(|&i| m >> i & 1 == 1).collect();
+                !set.is_empty() && fits_set(&set)
+            })
+            .collect();
+        let mut f = vec![usize::MAX; full + 1];
+        f[0] = 0;
+        for m in 1..=full {
+            let low = m & m.wrapping_neg();
+            let mut sub = m;
+            while sub > 0 {
+                if sub & low != 0 && ok[sub] && f[m ^ sub] != usize::MAX {
+                    f[m] = f[m].min(f[m ^ sub] + 1);
+                }
+                sub = (sub - 1) & m;
+            }
+        }
+        (f[full] != usize::MAX).then_some(f[full])
+    }
+
+    #[test]
+    fn lower_bound_never_exceeds_the_brute_force_optimum() {
+        // Tiny instances of the bound's own model: home at the origin, 7 checkpoints, random
+        // overhead, hold and limits. The bound (length, exact clique, clique packing) must never
+        // exceed the exhaustive optimum; count how often the packing raises the clique.
+        let mut x = 99u64;
+        let mut r = || crate::plan::geodesic::tests::lcg(&mut x);
+        let (mut cases, mut raised, mut tight) = (0, 0, 0);
+        for _ in 0..400 {
+            let n = 7;
+            let cps: Vec<[f64; 2]> = (0..n)
+                .map(|_| [(r() - 0.5) * 20_000.0, (r() - 0.5) * 20_000.0])
+                .collect();
+            // Rc = 0: the model is then the plane with straight legs, where the least walk
+            // through a set is exact and grows with the set, so the brute force below is the
+            // optimum. (With Rc > 0 the disk metric's walk is only a lower bound on a real
+            // walk, and a brute force over it is no optimum: the radius case is tested on
+            // Held-Karp above, and the clique arguments are the same at any Rc.)
+            let rc = 0.0;
+            let order: Vec<usize> = (0..n).collect();
+            let c = Costs {
+                order: order.clone(),
+                leg: (0..n).map(|k| dist(cps[k], cps[(k + 1) % n])).collect(),
+                home: cps.iter().map(|&p| dist([0.0, 0.0], p)).collect(),
+                speed: 10.0,
+                overhead_s: 100.0 * r(),
+                hold_s: 60.0 * r(),
+                pair: Vec::new(),
+                timings: CostTimings::default(),
+            };
+            let u = 1_500.0 + 4_000.0 * r();
+            let lim = Limits {
+                endurance_s: Some(u / 0.8),
+                max_distance_m: None,
+                reserve_pct: 20.0,
+            };
+            let Some(opt) = optimum_count(&cps, rc, &c, &lim) else {
+                continue;
+            };
+            let b = lower_bound(&cps, [0.0, 0.0], rc, &c, &lim);
+            assert!(
+                b.count <= opt,
+                "bound {} above the optimum {opt}: {b:?}",
+                b.count
+            );
+            assert!(b.by_clique_packing <= opt && b.by_clique_packing >= b.by_far_points);
+            cases += 1;
+            raised += usize::from(b.by_clique_packing > b.by_far_points);
+            tight += usize::from(b.count == opt);
+        }
+        assert!(cases >= 50, "{cases} feasible instances");
+        // The packing must matter on some instances (else this test could not fail for it).
+        assert!(
+            raised >= 3,
+            "packing raised the clique on {raised} of {cases}"
+        );
+        assert!(tight >= cases / 3, "tight on {tight} of {cases}");
     }
 
     #[test]
