@@ -1997,7 +1997,7 @@ pub const ELIMINATE_ROUND: usize = 2000;
 /// calibrated estimate must keep: the GA of a changed set does not fly exactly the estimate.
 pub const LEARNED_MARGIN: f64 = 0.005;
 /// Sub-seeds a repaired or eliminated sortie is planned with at most, while it comes out
-/// over the limits (see [`plan_all`]).
+/// over the limits, for sets of up to [`EJECT_UP_TO`] checkpoints (see [`plan_all`]).
 pub const LEARNED_SEEDS: usize = 3;
 /// Failed eliminations after planning at most (each costs a planning of the touched sorties).
 pub const MAX_ELIMINATION_FAILS: usize = 2;
@@ -2130,7 +2130,14 @@ fn plan_all(
             // A sortie that comes out over is planned again with the next sub-seeds (the
             // GA's spread is about the margin), the shortest kept.
             let mut best = plan_retrying(inp, g, sub_seed(inp.seed, tag, k), est)?;
-            for a in 1..LEARNED_SEEDS {
+            // Above EJECT_UP_TO checkpoints one seed only: the re-planning must stay within
+            // the time budget of the large sets (a sortie there is 80-100 checkpoints).
+            let seeds = if inp.checkpoints.len() <= EJECT_UP_TO {
+                LEARNED_SEEDS
+            } else {
+                1
+            };
+            for a in 1..seeds {
                 if limits.verdict(&best.flight).fits {
                     break;
                 }
