@@ -22,14 +22,21 @@
 //! 3. **Plan each.** Every run is planned as its own problem (its checkpoints plus home as a
 //!    point the tour must pass) with a sub-seed of the one `--seed` ([`sub_seed`]), built and
 //!    checked as flown ([`flight::build_and_check_at`]), and its flight time estimated from the
-//!    built mission's items ([`endurance::estimate`]). A sortie over the limit is split in two
-//!    (the same programme on its own checkpoints) and both halves planned again, until every
-//!    sortie fits.
+//!    built mission's items ([`endurance::estimate`]). A sortie over the limit is first
+//!    repaired ([`repair`]: its cheapest checkpoints moved into planned sorties that have slack
+//!    by their calibrated estimates, the touched sorties planned again, kept when all fit),
+//!    else split in two (the same programme on its own checkpoints) and both halves planned
+//!    again, until every sortie fits.
 //! 4. **Calibrate.** The largest ratio of a built sortie's flown distance to its reference
 //!    distance is the inflation the split could have used; when it is below [`ALPHA`] the split
 //!    is cut again with it (else with [`TIGHT_ALPHA`]); when that split has fewer sorties than
 //!    the first split and than the planned sorties, it is planned (step 3) and kept when it ends
 //!    with fewer sorties ([`Calibration`] in `plan.json`).
+//! 5. **Eliminate after planning.** With each planned sortie's calibrated estimate (its flown
+//!    distance over the reference length of the order it flew), the shortest sorties are
+//!    dissolved into the others ([`eliminate_planned`]), the touched sorties planned again and
+//!    kept when all fit, within fixed bounds on failures and re-planned checkpoints
+//!    ([`Learned`] in `plan.json`).
 //!
 //! The lower bound reported with the split ([`LowerBound`]) holds for every split into closed
 //! sorties from home, not only this one: a Held-Karp bound of the straight-line tour through
@@ -205,7 +212,8 @@ impl Costs {
 /// * **by far points**: two checkpoints `a`, `b` cannot share a sortie when the shortest such
 ///   sortie, `o + 2 hold + (d'(h, a) + d'(a, b) + d'(b, h)) / v` (straight lines), is over `U` (or
 ///   its length over `U_m`); the checkpoints of a set that pairwise cannot share (a clique of
-///   that conflict graph, found greedily from the farthest) each need their own sortie.
+///   that conflict graph: greedily from the farthest, then the maximum clique by branch and
+///   bound, [`max_clique`]) each need their own sortie.
 ///
 /// The bound is the larger of the two (and at least 1).
 #[derive(Debug, Clone, serde::Serialize)]
@@ -220,6 +228,12 @@ pub struct LowerBound {
     pub tour_lower_k_m: f64,
     /// The far-points bound (size of the clique found).
     pub by_far_points: usize,
+    /// The clique bound raised by one when the other checkpoints cannot all join the clique's
+    /// sorties ([`clique_packing`]).
+    pub by_clique_packing: usize,
+    /// True when the clique is proven a maximum clique of the conflict graph (the branch and
+    /// bound finished within [`CLIQUE_NODES`] nodes); either way it is a valid bound.
+    pub far_points_proven: bool,
     /// `HK`, metres.
     pub tour_lower_m: f64,
     /// `HK(d')`: the Held-Karp bound on the camera-disk metric `d'` with one home, metres
@@ -241,7 +255,7 @@ pub struct LowerBound {
 
 /// The formula of [`LowerBound`] in one line.
 pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + D_k/v and k*U_m >= D_k, \
-     greedy clique of checkpoints that pairwise cannot share a sortie: o + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U); \
+     maximum clique (branch and bound from the greedy one) of checkpoints that pairwise cannot share a sortie, plus one when the others cannot all join its sorties (a member's sortie takes at most one other when no triple with it fits): o + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U); \
      D_k = max(HK'_k, HK - 2*n*Rc), HK'_k = Held-Karp 1-tree bound through k copies of home (never joined to each \
      other) and all checkpoints on the camera-disk metric d'(a,b) = max(0, |ab| - 2*Rc), d'(h,a) = max(0, |ha| - Rc) \
      (straight lines), HK = the same with one home at Rc = 0, o = climb + descent, U = endurance less reserve";
@@ -310,23 +324,48 @@ pub fn lower_bound(
             .then(a.cmp(&b))
     });
     let mut clique: Vec<usize> = Vec::new();
+    let mut proven = true;
     if limits.any() {
         for &c in &by_far {
             if clique.iter().all(|&q| conflict(q, c)) {
                 clique.push(c);
             }
         }
+        // The greedy clique is a start; the exact maximum clique (branch and bound, at most
+        // CLIQUE_NODES nodes) can only be larger. Any clique found is a valid bound.
+        let adj = Bits::graph(n, conflict);
+        let (exact, done) = max_clique(&adj, n, clique.clone(), CLIQUE_NODES);
+        clique = exact;
+        proven = done;
     }
+    // The clique's sorties and the other checkpoints (see clique_packing).
+    let dh = |a: usize| (dist(home, checkpoints[a]) - radius).max(0.0);
+    let dd = |a: usize, b: usize| (dist(checkpoints[a], checkpoints[b]) - 2.0 * radius).max(0.0);
+    let triple_fits = |a: usize, b: usize, c: usize| -> bool {
+        let walk = |x: usize, y: usize, z: usize| dh(x) + dd(x, y) + dd(y, z) + dh(z);
+        let len = walk(a, b, c).min(walk(b, a, c)).min(walk(a, c, b));
+        limits
+            .usable_s()
+            .is_none_or(|u| o + 3.0 * hold + len / v <= u)
+            && limits.usable_m().is_none_or(|u| len <= u)
+    };
+    let packing = if limits.any() {
+        clique_packing(n, &clique, &|a, b| !conflict(a, b), &triple_fits)
+    } else {
+        clique.len()
+    };
     let (t_ref, _) = costs.reference();
     let reference_ratio = limits
         .usable_s()
         .map_or(1, |u| (t_ref / u).ceil().max(1.0) as usize);
     LowerBound {
-        count: by_t.max(by_d).max(clique.len()).max(1),
+        count: by_t.max(by_d).max(clique.len()).max(packing).max(1),
+        by_clique_packing: packing,
         by_length: by_t.max(by_d),
         by_length_one_home: by_one,
         tour_lower_k_m: tour_k,
         by_far_points: clique.len(),
+        far_points_proven: proven,
         tour_lower_m: hk,
         tour_lower_disk_m: hk_disk,
         radius_slack_m: slack,
@@ -335,6 +374,196 @@ pub fn lower_bound(
         reference_ratio,
         formula: BOUND_FORMULA,
     }
+}
+
+/// The clique bound, raised by one when the other checkpoints cannot all be placed into the
+/// clique's sorties: `clique.len() + 1` or `clique.len()`.
+///
+/// Valid (every split into exactly `m = clique.len()` sorties is ruled out): in such a split
+/// each sortie holds exactly one clique member `c_i` (no two share one). A checkpoint `p` in
+/// `c_i`'s sortie makes the pair `{c_i, p}` fit (`pair_fits`: a sortie through a superset of
+/// points is at least the least walk through the subset, on the camera-disk metric, and holds
+/// at least as long). Two checkpoints `p`, `q` in it make the triple `{c_i, p, q}` fit
+/// (`triple_fits`, the same argument). So when no triple with `c_i` fits, `c_i`'s sortie holds
+/// at most one other checkpoint; when one does it may hold any number (no limit is assumed).
+/// If even that relaxation cannot place every other checkpoint (a bipartite matching into the
+/// one-place sorties after those that may hold any number take every checkpoint they can),
+/// no split into `m` sorties exists, so at least `m + 1` are needed.
+pub fn clique_packing(
+    n: usize,
+    clique: &[usize],
+    pair_fits: &dyn Fn(usize, usize) -> bool,
+    triple_fits: &dyn Fn(usize, usize, usize) -> bool,
+) -> usize {
+    let m = clique.len();
+    if m == 0 {
+        return 0;
+    }
+    let mut in_c = vec![false; n];
+    for &c in clique {
+        in_c[c] = true;
+    }
+    let rest: Vec<usize> = (0..n).filter(|&p| !in_c[p]).collect();
+    // Who may join each member's sortie, and whether it may hold two or more.
+    let join: Vec<Vec<usize>> = clique
+        .iter()
+        .map(|&c| rest.iter().copied().filter(|&p| pair_fits(c, p)).collect())
+        .collect();
+    let many: Vec<bool> = clique
+        .iter()
+        .zip(&join)
+        .map(|(&c, a)| {
+            a.iter()
+                .enumerate()
+                .any(|(k, &p)| a[k + 1..].iter().any(|&q| triple_fits(c, p, q)))
+        })
+        .collect();
+    // Checkpoints no many-sortie takes must each have their own place in a one-place sortie.
+    let mut left: Vec<Vec<usize>> = Vec::new();
+    for &p in &rest {
+        let taken = (0..m).any(|i| many[i] && join[i].contains(&p));
+        if taken {
+            continue;
+        }
+        let opts: Vec<usize> = (0..m).filter(|&i| join[i].contains(&p)).collect();
+        if opts.is_empty() {
+            return m + 1;
+        }
+        left.push(opts);
+    }
+    if left.len() > m {
+        return m + 1;
+    }
+    // Kuhn's augmenting paths: points of `left` into the one-place sorties.
+    fn augment(
+        p: usize,
+        left: &[Vec<usize>],
+        owner: &mut [Option<usize>],
+        seen: &mut [bool],
+    ) -> bool {
+        for &i in &left[p] {
+            if seen[i] {
+                continue;
+            }
+            seen[i] = true;
+            if owner[i].is_none_or(|q| augment(q, left, owner, seen)) {
+                owner[i] = Some(p);
+                return true;
+            }
+        }
+        false
+    }
+    let mut owner: Vec<Option<usize>> = vec![None; m];
+    for p in 0..left.len() {
+        let mut seen = vec![false; m];
+        if !augment(p, &left, &mut owner, &mut seen) {
+            return m + 1;
+        }
+    }
+    m
+}
+
+/// Nodes of the maximum-clique branch and bound at most ([`max_clique`]).
+pub const CLIQUE_NODES: usize = 200_000;
+
+/// Adjacency rows as bitsets.
+struct Bits {
+    words: usize,
+    rows: Vec<u64>,
+}
+
+impl Bits {
+    fn graph(n: usize, edge: impl Fn(usize, usize) -> bool) -> Bits {
+        let words = n.div_ceil(64).max(1);
+        let mut rows = vec![0u64; n * words];
+        for a in 0..n {
+            for b in a + 1..n {
+                if edge(a, b) {
+                    rows[a * words + b / 64] |= 1 << (b % 64);
+                    rows[b * words + a / 64] |= 1 << (a % 64);
+                }
+            }
+        }
+        Bits { words, rows }
+    }
+    fn row(&self, v: usize) -> &[u64] {
+        &self.rows[v * self.words..(v + 1) * self.words]
+    }
+}
+
+/// A maximum clique of the graph `adj` on `n` vertices, by branch and bound with a greedy
+/// colouring bound (Tomita and Seki's MCQ), starting from the clique `start`; at most
+/// `node_limit` search nodes. Returns the largest clique found (never smaller than `start`)
+/// and whether the search finished (then it is a maximum clique).
+fn max_clique(adj: &Bits, n: usize, start: Vec<usize>, node_limit: usize) -> (Vec<usize>, bool) {
+    struct Search<'a> {
+        adj: &'a Bits,
+        best: Vec<usize>,
+        nodes: usize,
+        limit: usize,
+        aborted: bool,
+    }
+    fn expand(s: &mut Search, r: &mut Vec<usize>, p: Vec<u64>) {
+        s.nodes += 1;
+        if s.nodes > s.limit {
+            s.aborted = true;
+            return;
+        }
+        // Greedy colouring of p: vertices in colour order with their colour numbers.
+        let words = p.len();
+        let mut uncol = p.clone();
+        let mut order: Vec<(usize, usize)> = Vec::new();
+        let mut colour = 0;
+        while uncol.iter().any(|&w| w != 0) {
+            colour += 1;
+            let mut q = uncol.clone();
+            while let Some(wi) = q.iter().position(|&w| w != 0) {
+                let v = wi * 64 + q[wi].trailing_zeros() as usize;
+                q[wi] &= !(1u64 << (v % 64));
+                uncol[wi] &= !(1u64 << (v % 64));
+                let row = s.adj.row(v);
+                for k in 0..words {
+                    q[k] &= !row[k];
+                }
+                order.push((v, colour));
+            }
+        }
+        let mut p = p;
+        for &(v, c) in order.iter().rev() {
+            if r.len() + c <= s.best.len() || s.aborted {
+                return;
+            }
+            r.push(v);
+            let row = s.adj.row(v);
+            let np: Vec<u64> = p.iter().zip(row).map(|(a, b)| a & b).collect();
+            if np.iter().all(|&w| w == 0) {
+                if r.len() > s.best.len() {
+                    s.best = r.clone();
+                }
+            } else {
+                expand(s, r, np);
+            }
+            r.pop();
+            p[v / 64] &= !(1u64 << (v % 64));
+        }
+    }
+    let mut all = vec![0u64; adj.words];
+    for v in 0..n {
+        all[v / 64] |= 1 << (v % 64);
+    }
+    let mut s = Search {
+        adj,
+        best: start,
+        nodes: 0,
+        limit: node_limit,
+        aborted: false,
+    };
+    if n > 0 {
+        expand(&mut s, &mut Vec::new(), all);
+    }
+    let mut best = s.best;
+    best.sort_unstable();
+    (best, !s.aborted)
 }
 
 /// Held-Karp lower bound on the shortest closed tour through `pts` (straight lines): the best
@@ -503,7 +732,7 @@ pub fn safe_costs(
         limit,
         safe_tour::MAX_CELLS,
     );
-    let st = safe_tour::safe_tour_on(&map, checkpoints, &aco, &mut rng)?;
+    let (st, geo) = safe_tour::safe_tour_with_distances(&map, checkpoints, &aco, &mut rng)?;
     let ordering_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     // Leg lengths from the safe polyline.
@@ -521,28 +750,19 @@ pub fn safe_costs(
     let home_d = grid_distances_from(&map, home, checkpoints)?;
     let home_distances_s = t1.elapsed().as_secs_f64();
     let t2 = std::time::Instant::now();
-    // The pairwise matrix for the improvement of the split: each checkpoint's nearest others
-    // (all of them up to FULL_MATRIX_UP_TO), the pulled safe lengths; the rest unknown.
+    // The pairwise matrix for the improvement of the split: the ordering's own safe
+    // distances (each checkpoint's nearest others, all of them up to FULL_MATRIX_UP_TO, and
+    // every tour leg), the pulled safe lengths; the rest unknown.
     let n = checkpoints.len();
-    let k = if n <= safe_tour::FULL_MATRIX_UP_TO {
-        n.saturating_sub(1)
-    } else {
-        PAIR_CANDIDATES
-    };
-    let pair = match plan::geodesic::Geodesic::new(&map, checkpoints, k) {
-        Ok(geo) => {
-            let mut m = vec![f64::INFINITY; n * n];
-            for a in 0..n {
-                for b in 0..n {
-                    if geo.is_exact(a, b) {
-                        m[a * n + b] = geo.dist(a, b);
-                    }
-                }
+    let mut pair = vec![f64::INFINITY; n * n];
+    for a in 0..n {
+        for b in 0..n {
+            if geo.is_exact(a, b) {
+                pair[a * n + b] = geo.dist(a, b);
             }
-            m
         }
-        Err(_) => Vec::new(),
-    };
+    }
+    drop(geo);
     Some(Costs {
         order: st.order,
         leg,
@@ -868,6 +1088,7 @@ fn make_split(
 }
 
 /// One planned, built and checked sortie.
+#[derive(Clone)]
 pub struct Sortie {
     /// Its checkpoints (indices into the whole set), in the order the split gave.
     pub checkpoints: Vec<usize>,
@@ -1006,7 +1227,9 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         .cloned()
         .zip(first.estimate_s.iter().copied())
         .collect();
-    let (mut sorties, mut resplits, mut rounds_s) = plan_groups(inp, &costs, pending, ALPHA, 0)?;
+    let mut learned = Learned::default();
+    let (mut sorties, mut resplits, mut rounds_s) =
+        plan_groups(inp, &costs, pending, ALPHA, 0, &mut learned)?;
     // Calibration from the built missions: the largest ratio of a built sortie's flown
     // distance to its reference distance. When it is below the split's inflation, the split
     // was too cautious: cut again with that ratio, and plan that split when it has fewer
@@ -1031,6 +1254,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         planned: None,
         taken: false,
         note: None,
+        after_planning: Learned::default(),
     };
     // When the built sorties flew at or above their estimates, the split is still cut once
     // more at TIGHT_ALPHA: the planner's own order and the camera radius often fly a sortie
@@ -1058,7 +1282,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
                     .cloned()
                     .zip(again.estimate_s.iter().copied())
                     .collect();
-                match plan_groups(inp, &costs, pending, alpha2, CALIBRATED_ROUND) {
+                match plan_groups(inp, &costs, pending, alpha2, CALIBRATED_ROUND, &mut learned) {
                     Ok((s2, r2, t2)) => {
                         calibration.planned = Some(s2.len());
                         rounds_s.extend(t2);
@@ -1073,6 +1297,22 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
             }
         }
     }
+    // What planning taught: dissolve the shortest sorties into the others by the planned
+    // sorties' calibrated estimates, each kept only when all the touched sorties fit.
+    if inp.options.force.is_none() && limits.any() {
+        sorties = eliminate_planned(inp, &costs, sorties, &mut learned, &mut rounds_s);
+    }
+    // The split's order against the planner's (issue #16: the local search minimises the
+    // split's estimate, the planner flies its own order).
+    {
+        let m = Metric::new(&costs, inp.checkpoints);
+        for s in &sorties {
+            learned.split_order_m += m.route_len(&s.checkpoints);
+            learned.flown_order_m += m.route_len(&flown_route(inp, s));
+            learned.flown_m += s.flight.distance_m;
+        }
+    }
+    calibration.after_planning = learned;
     // Every checkpoint in exactly one sortie (an invariant of the split).
     let mut seen = vec![0usize; n];
     for s in &sorties {
@@ -1159,9 +1399,6 @@ pub fn merge_runs(inp: &SortieInputs, costs: &Costs, split: Split, alpha: f64) -
     }
 }
 
-/// Candidates per checkpoint of the pairwise matrix above [`safe_tour::FULL_MATRIX_UP_TO`]
-/// checkpoints (each checkpoint's nearest others by safe distance).
-pub const PAIR_CANDIDATES: usize = 16;
 /// Factor on the straight line for a pair whose safe distance was not computed (the local
 /// search then avoids joining them unless it pays even at this price).
 pub const UNKNOWN_FACTOR: f64 = 1.5;
@@ -1329,15 +1566,15 @@ fn cheapest_insertion(m: &Metric, r: &[usize], p: usize) -> (f64, usize) {
 type Ejection = (f64, usize, Vec<usize>, f64, usize, usize, f64);
 
 /// Remove sortie `e` by inserting each of its checkpoints (farthest from home first) into the
-/// others within the limits (`ok(length, count)`); with `deep`, a checkpoint that fits nowhere
-/// may go where the cheapest insertion and a re-ordering of that sortie fit, or take the
-/// place of one checkpoint of a sortie that then moves to a third sortie. `None` when some
-/// checkpoint cannot be placed.
+/// others within the limits (`ok(sortie, length, count)`, the sortie by its index in
+/// `routes`); with `deep`, a checkpoint that fits nowhere may go where the cheapest insertion
+/// and a re-ordering of that sortie fit, or take the place of one checkpoint of a sortie that
+/// then moves to a third sortie. `None` when some checkpoint cannot be placed.
 fn eliminate(
     m: &Metric,
     routes: &[Vec<usize>],
     e: usize,
-    ok: &dyn Fn(f64, usize) -> bool,
+    ok: &dyn Fn(usize, f64, usize) -> bool,
     deep: bool,
 ) -> Option<Vec<Vec<usize>>> {
     let mut trial: Vec<Vec<usize>> = routes.to_vec();
@@ -1352,7 +1589,7 @@ fn eliminate(
                 continue;
             }
             let (add, j) = cheapest_insertion(m, r, p);
-            if best.is_none_or(|b| add < b.0) && ok(lens[k] + add, r.len() + 1) {
+            if best.is_none_or(|b| add < b.0) && ok(k, lens[k] + add, r.len() + 1) {
                 best = Some((add, k, j));
             }
         }
@@ -1377,7 +1614,7 @@ fn eliminate(
             r.insert(j, p);
             m.intra(&mut r);
             let l = m.route_len(&r);
-            if ok(l, r.len()) {
+            if ok(k, l, r.len()) {
                 trial[k] = r;
                 lens[k] = l;
                 placed = true;
@@ -1399,7 +1636,7 @@ fn eliminate(
                 xr.remove(t);
                 let (add, j) = cheapest_insertion(m, &xr, p);
                 let lx = m.route_len(&xr) + add;
-                if !ok(lx, xr.len() + 1) {
+                if !ok(x, lx, xr.len() + 1) {
                     continue;
                 }
                 xr.insert(j, p);
@@ -1408,7 +1645,7 @@ fn eliminate(
                         continue;
                     }
                     let (ay, jy) = cheapest_insertion(m, &trial[y], r);
-                    if !ok(lens[y] + ay, trial[y].len() + 1) {
+                    if !ok(y, lens[y] + ay, trial[y].len() + 1) {
                         continue;
                     }
                     let cost = (lx - lens[x]) + ay;
@@ -1483,7 +1720,7 @@ pub fn improve_split(
         let mut by_size: Vec<usize> = (0..routes.len()).collect();
         by_size.sort_by_key(|&k| (routes[k].len(), k));
         for &e in &by_size {
-            if let Some(trial) = eliminate(&m, &routes, e, &ok, n <= EJECT_UP_TO) {
+            if let Some(trial) = eliminate(&m, &routes, e, &|_, l, c| ok(l, c), n <= EJECT_UP_TO) {
                 routes = trial;
                 changed = true;
                 break;
@@ -1652,6 +1889,8 @@ pub struct Calibration {
     pub taken: bool,
     /// Why the calibrated split was not taken, when it failed.
     pub note: Option<String>,
+    /// The repairs and eliminations after planning ([`Learned`]).
+    pub after_planning: Learned,
 }
 
 /// Reference legs between consecutive checkpoints of a group `g` (tour neighbours, else the
@@ -1665,9 +1904,11 @@ fn group_legs(inp: &SortieInputs, costs: &Costs, g: &[usize]) -> Vec<f64> {
 }
 
 /// Plan the groups `pending` (checkpoints, estimate) in parallel, each with its sub-seed of
-/// round `round0 + r`; a sortie over the limits is split in two (inflation `alpha`) and both
-/// planned again, for up to [`MAX_ROUNDS`] rounds. Returns the sorties, the re-split count and
-/// each round's wall time.
+/// round `round0 + r`; a sortie over the limits is first repaired ([`repair`]: its cheapest
+/// checkpoints moved into sorties with slack by the planned sorties' calibrated estimates, the
+/// touched sorties planned again, kept when all fit), else split in two (inflation `alpha`) and
+/// both planned again, for up to [`MAX_ROUNDS`] rounds. Returns the sorties, the re-split count
+/// and each round's wall time.
 #[allow(clippy::type_complexity)]
 fn plan_groups(
     inp: &SortieInputs,
@@ -1675,6 +1916,7 @@ fn plan_groups(
     mut pending: Vec<(Vec<usize>, f64)>,
     alpha: f64,
     round0: usize,
+    learned: &mut Learned,
 ) -> Result<(Vec<Sortie>, usize, Vec<f64>), AppError> {
     let limits = &inp.options.limits;
     let mut rounds_s = Vec::new();
@@ -1689,6 +1931,7 @@ fn plan_groups(
             .collect();
         rounds_s.push(t_round.elapsed().as_secs_f64());
         let mut next: Vec<(Vec<usize>, f64)> = Vec::new();
+        let mut over: Vec<Sortie> = Vec::new();
         for (p, (g, _)) in planned.into_iter().zip(pending.iter()) {
             let s = p?;
             let verdict = limits.verdict(&s.flight);
@@ -1707,8 +1950,29 @@ fn plan_groups(
                     ),
                 ));
             }
+            over.push(s);
+        }
+        for s in over {
+            // Repair first: move its cheapest checkpoints into sorties with slack.
+            if limits.any() {
+                let t_repair = std::time::Instant::now();
+                let tried = learned.repairs_tried;
+                let tag = REPAIR_ROUND + round0 + tried;
+                let fixed = repair(inp, costs, &done, &s, tag, learned);
+                if learned.repairs_tried > tried {
+                    rounds_s.push(t_repair.elapsed().as_secs_f64());
+                }
+                if let Some((mine, theirs)) = fixed {
+                    for (k, t) in theirs {
+                        done[k] = t;
+                    }
+                    done.push(mine);
+                    continue;
+                }
+            }
             // Over: split it in two and plan both again (they come after this round's others).
             resplits += 1;
+            let g = &s.checkpoints;
             let legs = group_legs(inp, costs, g);
             let halves = split_exact(costs, g, &legs, false, 2, alpha).ok_or_else(|| {
                 AppError::new(Exit::Internal, anyhow!("splitting a sortie in two failed"))
@@ -1723,6 +1987,426 @@ fn plan_groups(
         pending = next;
     }
     Ok((done, resplits, rounds_s))
+}
+
+/// The first sub-seed round of the repairs of sorties over the limits ([`repair`]).
+pub const REPAIR_ROUND: usize = 1000;
+/// The first sub-seed round of the eliminations after planning ([`eliminate_planned`]).
+pub const ELIMINATE_ROUND: usize = 2000;
+/// Margin below the usable endurance (and distance) that a repaired or eliminated sortie's
+/// calibrated estimate must keep: the GA of a changed set does not fly exactly the estimate.
+pub const LEARNED_MARGIN: f64 = 0.005;
+/// Sub-seeds a repaired or eliminated sortie is planned with at most, while it comes out
+/// over the limits, for sets of up to [`EJECT_UP_TO`] checkpoints (see [`plan_all`]).
+pub const LEARNED_SEEDS: usize = 3;
+/// Failed eliminations after planning at most (each costs a planning of the touched sorties).
+pub const MAX_ELIMINATION_FAILS: usize = 2;
+/// Checkpoints planned again by the eliminations after planning at most, as a multiple of the
+/// checkpoint count (one more planning round's worth): the bound on their time.
+pub const ELIMINATION_WORK: f64 = 1.0;
+
+/// What planning taught the split (see [`repair`] and [`eliminate_planned`]), for `plan.json`.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Learned {
+    /// Sorties over the limits for which a repair was planned.
+    pub repairs_tried: usize,
+    /// Repairs kept (every touched sortie fitted after planning).
+    pub repairs_kept: usize,
+    /// Checkpoints moved by the kept repairs.
+    pub repair_moves: usize,
+    /// Eliminations of a planned sortie tried (planned).
+    pub eliminations_tried: usize,
+    /// Eliminations kept (one sortie fewer each).
+    pub eliminations_kept: usize,
+    /// Checkpoints planned again by the eliminations.
+    pub eliminations_replanned: usize,
+    /// Sum over the final sorties of the reference length of the order the split gave them
+    /// (the safe matrix, from home and back), metres.
+    pub split_order_m: f64,
+    /// The same for the order the planner flew (by the path's closest approaches), metres.
+    pub flown_order_m: f64,
+    /// The flown distance of the final sorties, metres.
+    pub flown_m: f64,
+    /// Why attempts failed (planning errors), in order.
+    pub notes: Vec<String>,
+}
+
+/// The checkpoints of a planned sortie in the order its path passes them, starting from home
+/// (the planner's `order` over the sortie's points, rotated to home and with home and the
+/// helper points left out); the split's order when that is not a permutation.
+fn flown_route(inp: &SortieInputs, s: &Sortie) -> Vec<usize> {
+    let g = &s.checkpoints;
+    let order = &s.result.order;
+    if order.is_empty() {
+        return g.clone();
+    }
+    let home_at = s
+        .points
+        .iter()
+        .enumerate()
+        .skip(g.len())
+        .find(|(_, &p)| dist(p, inp.home) < 1.0)
+        .map(|(i, _)| i)
+        .or_else(|| (0..g.len()).find(|&i| dist(s.points[i], inp.home) < 1.0));
+    let start = home_at
+        .and_then(|h| order.iter().position(|&i| i == h))
+        .unwrap_or(0);
+    let mut seen = vec![false; g.len()];
+    let mut r = Vec::with_capacity(g.len());
+    for k in 0..order.len() {
+        let i = order[(start + k) % order.len()];
+        if i < g.len() && !seen[i] {
+            seen[i] = true;
+            r.push(g[i]);
+        }
+    }
+    if r.len() != g.len() {
+        return g.clone();
+    }
+    r
+}
+
+/// A planned sortie as the calibrated estimate sees it: its flown order's reference length
+/// `len`, the flown / reference distance ratio `q`, the built mission's flight time `t` and
+/// distance `d`. A changed checkpoint set `(len', cnt')` is estimated as
+/// `t + q (len' - len) / v + hold (cnt' - cnt)` and `d + q (len' - len)`.
+#[derive(Debug, Clone)]
+struct Known {
+    route: Vec<usize>,
+    len: f64,
+    q: f64,
+    t: f64,
+    d: f64,
+}
+
+impl Known {
+    fn new(inp: &SortieInputs, m: &Metric, s: &Sortie) -> Known {
+        let route = flown_route(inp, s);
+        let len = m.route_len(&route);
+        let q = if len > 1.0 && s.flight.distance_m.is_finite() {
+            s.flight.distance_m / len
+        } else {
+            1.0
+        };
+        Known {
+            route,
+            len,
+            q,
+            t: s.flight.total_s,
+            d: s.flight.distance_m,
+        }
+    }
+    fn predict(&self, c: &Costs, len: f64, cnt: usize) -> (f64, f64) {
+        let dd = self.q * (len - self.len);
+        (
+            self.t + dd / c.speed + c.hold_s * (cnt as f64 - self.route.len() as f64),
+            self.d + dd,
+        )
+    }
+}
+
+/// `t` within the limits less [`LEARNED_MARGIN`].
+fn fits_learned(limits: &Limits, t: (f64, f64)) -> bool {
+    let f = 1.0 - LEARNED_MARGIN;
+    limits.usable_s().is_none_or(|u| t.0 <= f * u) && limits.usable_m().is_none_or(|u| t.1 <= f * u)
+}
+
+/// Plan `groups` in parallel with the sub-seeds of round `tag` (a group that comes out over
+/// the limits with up to [`LEARNED_SEEDS`] sub-seeds, the shortest kept); `None` (with the
+/// reason in `learned.notes`) when one does not plan.
+fn plan_all(
+    inp: &SortieInputs,
+    costs: &Costs,
+    groups: &[Vec<usize>],
+    tag: usize,
+    learned: &mut Learned,
+) -> Option<Vec<Sortie>> {
+    let limits = &inp.options.limits;
+    let planned: Vec<Result<Sortie, AppError>> = groups
+        .par_iter()
+        .enumerate()
+        .map(|(k, g)| {
+            let est = estimate_run(costs, g, &group_legs(inp, costs, g), ALPHA).0;
+            // A sortie that comes out over is planned again with the next sub-seeds (the
+            // GA's spread is about the margin), the shortest kept.
+            let mut best = plan_retrying(inp, g, sub_seed(inp.seed, tag, k), est)?;
+            // Above EJECT_UP_TO checkpoints one seed only: the re-planning must stay within
+            // the time budget of the large sets (a sortie there is 80-100 checkpoints).
+            let seeds = if inp.checkpoints.len() <= EJECT_UP_TO {
+                LEARNED_SEEDS
+            } else {
+                1
+            };
+            for a in 1..seeds {
+                if limits.verdict(&best.flight).fits {
+                    break;
+                }
+                let s = plan_retrying(inp, g, sub_seed(sub_seed(inp.seed, tag, k), a, 1), est)?;
+                if s.flight.total_s < best.flight.total_s {
+                    best = s;
+                }
+            }
+            Ok(best)
+        })
+        .collect();
+    let mut out = Vec::with_capacity(groups.len());
+    for p in planned {
+        match p {
+            Ok(s) => out.push(s),
+            Err(e) => {
+                learned.notes.push(format!("round {tag}: {:#}", e.error));
+                return None;
+            }
+        }
+    }
+    Some(out)
+}
+
+/// [`plan_all`], kept only when every planned sortie fits the limits.
+fn plan_all_fitting(
+    inp: &SortieInputs,
+    costs: &Costs,
+    groups: &[Vec<usize>],
+    tag: usize,
+    learned: &mut Learned,
+) -> Option<Vec<Sortie>> {
+    let limits = &inp.options.limits;
+    let out = plan_all(inp, costs, groups, tag, learned)?;
+    if let Some(s) = out.iter().find(|s| !limits.verdict(&s.flight).fits) {
+        learned.notes.push(format!(
+            "round {tag}: a sortie of {} checkpoints came out at {} over the limits",
+            s.checkpoints.len(),
+            endurance::fmt_duration(s.flight.total_s)
+        ));
+        return None;
+    }
+    Some(out)
+}
+
+/// Repair a planned sortie `over` that came out over the limits before it is split in two:
+/// move its cheapest checkpoints (the least added reference length in a receiver less the
+/// length saved in `over`, each scaled by that sortie's flown / reference ratio) into the
+/// planned sorties `done` that have slack by their calibrated estimates ([`Known`]), until
+/// `over`'s own calibrated estimate fits; then plan `over` and the touched sorties again
+/// (sub-seeds of round `tag`) and return them (`over`'s new sortie, and each replaced sortie
+/// of `done` by its index) when every one fits. `None` when no such move set exists or the
+/// planned sorties do not all fit.
+fn repair(
+    inp: &SortieInputs,
+    costs: &Costs,
+    done: &[Sortie],
+    over: &Sortie,
+    tag: usize,
+    learned: &mut Learned,
+) -> Option<(Sortie, Vec<(usize, Sortie)>)> {
+    let limits = &inp.options.limits;
+    if done.is_empty() || over.checkpoints.len() < 2 {
+        return None;
+    }
+    let m = Metric::new(costs, inp.checkpoints);
+    let me = Known::new(inp, &m, over);
+    let others: Vec<Known> = done.iter().map(|s| Known::new(inp, &m, s)).collect();
+    let mut mine = me.route.clone();
+    let mut theirs: Vec<Vec<usize>> = others.iter().map(|k| k.route.clone()).collect();
+    let mut touched = vec![false; done.len()];
+    let mut moves = 0;
+    let max_moves = (over.checkpoints.len() / 2).max(1);
+    loop {
+        if fits_learned(limits, me.predict(costs, m.route_len(&mine), mine.len())) {
+            break;
+        }
+        if moves >= max_moves || mine.len() < 2 {
+            return None;
+        }
+        // Every move of one of mine into a receiver that keeps its calibrated estimate within
+        // the limits: (net cost, saved in mine, position in mine, receiver, position in it).
+        let len_mine = m.route_len(&mine);
+        let mut cands: Vec<(f64, f64, usize, usize, usize)> = Vec::new();
+        for (i, &p) in mine.iter().enumerate() {
+            let x = if i == 0 { m.n } else { mine[i - 1] };
+            let y = if i + 1 == mine.len() {
+                m.n
+            } else {
+                mine[i + 1]
+            };
+            let save = m.d(x, p) + m.d(p, y) - m.d(x, y);
+            if save <= 0.0 {
+                continue;
+            }
+            for (k, r) in theirs.iter().enumerate() {
+                let (add, j) = cheapest_insertion(&m, r, p);
+                let len_r = m.route_len(r) + add;
+                if !fits_learned(limits, others[k].predict(costs, len_r, r.len() + 1)) {
+                    continue;
+                }
+                cands.push((others[k].q * add - me.q * save, save, i, k, j));
+            }
+        }
+        // A move that makes mine fit, the cheapest; else the least cost per metre saved.
+        let completes = |c: &(f64, f64, usize, usize, usize)| {
+            fits_learned(limits, me.predict(costs, len_mine - c.1, mine.len() - 1))
+        };
+        let order = |a: &(f64, f64, usize, usize, usize), b: &(f64, f64, usize, usize, usize)| {
+            a.0.total_cmp(&b.0).then((a.2, a.3).cmp(&(b.2, b.3)))
+        };
+        let best = cands
+            .iter()
+            .filter(|c| completes(c))
+            .min_by(|a, b| order(a, b))
+            .or_else(|| {
+                cands.iter().min_by(|a, b| {
+                    (a.0.max(0.0) / a.1)
+                        .total_cmp(&(b.0.max(0.0) / b.1))
+                        .then(order(a, b))
+                })
+            })
+            .copied();
+        let (_, _, i, k, j) = best?;
+        let p = mine.remove(i);
+        theirs[k].insert(j, p);
+        touched[k] = true;
+        moves += 1;
+    }
+    if moves == 0 {
+        return None;
+    }
+    m.intra(&mut mine);
+    let idx: Vec<usize> = (0..done.len()).filter(|&k| touched[k]).collect();
+    let mut groups = vec![mine];
+    for &k in &idx {
+        let mut r = theirs[k].clone();
+        m.intra(&mut r);
+        groups.push(r);
+    }
+    learned.repairs_tried += 1;
+    let mut planned = plan_all_fitting(inp, costs, &groups, tag, learned)?.into_iter();
+    let mine = planned.next()?;
+    learned.repairs_kept += 1;
+    learned.repair_moves += moves;
+    Some((mine, idx.into_iter().zip(planned).collect()))
+}
+
+/// Elimination after planning: with each planned sortie's calibrated estimate ([`Known`]),
+/// dissolve the sortie of the shortest flight time into the others ([`eliminate`], the split's
+/// route elimination, its insertions judged by the receivers' calibrated estimates), plan the
+/// touched sorties again (sub-seeds of round [`ELIMINATE_ROUND`] + attempt) and keep the result
+/// when every one fits; repeat while that succeeds, trying the sorties shortest first each time,
+/// for at most [`MAX_ELIMINATION_FAILS`] failed plannings and [`ELIMINATION_WORK`] x n
+/// checkpoints planned again. Deterministic from the seed.
+fn eliminate_planned(
+    inp: &SortieInputs,
+    costs: &Costs,
+    mut sorties: Vec<Sortie>,
+    learned: &mut Learned,
+    rounds_s: &mut Vec<f64>,
+) -> Vec<Sortie> {
+    let limits = &inp.options.limits;
+    let n = inp.checkpoints.len();
+    let budget = (ELIMINATION_WORK * n as f64).ceil() as usize;
+    let mut fails = 0;
+    let m = Metric::new(costs, inp.checkpoints);
+    'outer: while sorties.len() >= 2 {
+        let known: Vec<Known> = sorties.iter().map(|s| Known::new(inp, &m, s)).collect();
+        let routes: Vec<Vec<usize>> = known.iter().map(|k| k.route.clone()).collect();
+        let ok = |k: usize, len: f64, cnt: usize| {
+            cnt == 0 || fits_learned(limits, known[k].predict(costs, len, cnt))
+        };
+        let mut by_time: Vec<usize> = (0..sorties.len()).collect();
+        by_time.sort_by(|&a, &b| {
+            sorties[a]
+                .flight
+                .total_s
+                .total_cmp(&sorties[b].flight.total_s)
+                .then(a.cmp(&b))
+        });
+        for &e in &by_time {
+            if fails >= MAX_ELIMINATION_FAILS {
+                break 'outer;
+            }
+            let Some(trial) = eliminate(&m, &routes, e, &ok, n <= EJECT_UP_TO) else {
+                continue;
+            };
+            // trial[j] is routes[j] (j < e) or routes[j + 1] with checkpoints added.
+            let orig = |j: usize| if j < e { j } else { j + 1 };
+            let same = |a: &[usize], b: &[usize]| {
+                let (mut x, mut y) = (a.to_vec(), b.to_vec());
+                x.sort_unstable();
+                y.sort_unstable();
+                x == y
+            };
+            let touched: Vec<usize> = (0..trial.len())
+                .filter(|&j| !same(&trial[j], &routes[orig(j)]))
+                .collect();
+            let work: usize = touched.iter().map(|&j| trial[j].len()).sum();
+            if learned.eliminations_replanned + work > budget {
+                break 'outer;
+            }
+            let groups: Vec<Vec<usize>> = touched.iter().map(|&j| trial[j].clone()).collect();
+            let tag = ELIMINATE_ROUND + learned.eliminations_tried;
+            learned.eliminations_tried += 1;
+            learned.eliminations_replanned += work;
+            let t0 = std::time::Instant::now();
+            let planned = plan_all(inp, costs, &groups, tag, learned);
+            rounds_s.push(t0.elapsed().as_secs_f64());
+            let Some(planned) = planned else {
+                fails += 1;
+                continue;
+            };
+            // Sortie e goes; the touched ones are replaced by their new plans; a touched
+            // sortie that came out over is repaired by the others ([`repair`]) or the
+            // elimination fails.
+            let mut fitting: Vec<Sortie> = Vec::with_capacity(trial.len());
+            let mut over: Vec<Sortie> = Vec::new();
+            let mut planned = planned.into_iter();
+            for j in 0..trial.len() {
+                let s = if touched.contains(&j) {
+                    planned.next()
+                } else {
+                    Some(sorties[orig(j)].clone())
+                };
+                match s {
+                    Some(s) if limits.verdict(&s.flight).fits => fitting.push(s),
+                    Some(s) => over.push(s),
+                    None => {}
+                }
+            }
+            let mut repaired = true;
+            for s in over {
+                learned.notes.push(format!(
+                    "round {tag}: a sortie of {} checkpoints came out at {} over the limits",
+                    s.checkpoints.len(),
+                    endurance::fmt_duration(s.flight.total_s)
+                ));
+                let tag = REPAIR_ROUND + ELIMINATE_ROUND + learned.repairs_tried;
+                let t1 = std::time::Instant::now();
+                let fixed = repair(inp, costs, &fitting, &s, tag, learned);
+                rounds_s.push(t1.elapsed().as_secs_f64());
+                match fixed {
+                    Some((mine, theirs)) => {
+                        learned.eliminations_replanned += mine.checkpoints.len()
+                            + theirs.iter().map(|t| t.1.checkpoints.len()).sum::<usize>();
+                        for (k, t) in theirs {
+                            fitting[k] = t;
+                        }
+                        fitting.push(mine);
+                    }
+                    None => {
+                        repaired = false;
+                        break;
+                    }
+                }
+            }
+            if !repaired {
+                fails += 1;
+                continue;
+            }
+            sorties = fitting;
+            learned.eliminations_kept += 1;
+            continue 'outer;
+        }
+        break;
+    }
+    sorties
 }
 
 /// The points of a sortie's problem: its checkpoints, home (unless within 1 m of one), and
@@ -2116,6 +2800,168 @@ mod tests {
         // Every checkpoint within Rc of home: nothing need be flown.
         let near = [[0.0, 0.0], [50.0, 0.0], [0.0, 60.0], [-40.0, -40.0]];
         approx::assert_abs_diff_eq!(held_karp_homes_r(&near, 1, 100.0), 0.0, epsilon = 1e-9);
+    }
+
+    /// The least count of sorties of the mission model (straight lines; at `rc` 0 exact)
+    /// by brute force over every partition of the checkpoints into sorties, each flown in its
+    /// best order: `None` when one checkpoint alone does not fit.
+    fn optimum_count(cps: &[[f64; 2]], rc: f64, c: &Costs, lim: &Limits) -> Option<usize> {
+        let n = cps.len();
+        let d_h = |a: usize| (dist([0.0, 0.0], cps[a]) - rc).max(0.0);
+        let d_d = |a: usize, b: usize| (dist(cps[a], cps[b]) - 2.0 * rc).max(0.0);
+        let fits_set = |set: &[usize]| -> bool {
+            let mut v = set.to_vec();
+            let mut best = f64::INFINITY;
+            permute(&mut v, 0, &mut |o| {
+                let mut l = d_h(o[0]) + d_h(o[o.len() - 1]);
+                for w in o.windows(2) {
+                    l += d_d(w[0], w[1]);
+                }
+                best = best.min(l);
+            });
+            fits(lim, c.estimate(best, set.len(), 1.0))
+        };
+        // Every subset's feasibility, then the least cover by a DP over subsets.
+        let full = (1usize << n) - 1;
+        let ok: Vec<bool> = (0..=full)
+            .map(|m| {
+                let set: Vec<usize> = (0..n).filter(|&i| m >> i & 1 == 1).collect();
+                !set.is_empty() && fits_set(&set)
+            })
+            .collect();
+        let mut f = vec![usize::MAX; full + 1];
+        f[0] = 0;
+        for m in 1..=full {
+            let low = m & m.wrapping_neg();
+            let mut sub = m;
+            while sub > 0 {
+                if sub & low != 0 && ok[sub] && f[m ^ sub] != usize::MAX {
+                    f[m] = f[m].min(f[m ^ sub] + 1);
+                }
+                sub = (sub - 1) & m;
+            }
+        }
+        (f[full] != usize::MAX).then_some(f[full])
+    }
+
+    #[test]
+    fn lower_bound_never_exceeds_the_brute_force_optimum() {
+        // Tiny instances of the bound's own model: home at the origin, 7 checkpoints, random
+        // overhead, hold and limits. The bound (length, exact clique, clique packing) must never
+        // exceed the exhaustive optimum; count how often the packing raises the clique.
+        let mut x = 99u64;
+        let mut r = || crate::plan::geodesic::tests::lcg(&mut x);
+        let (mut cases, mut raised, mut tight) = (0, 0, 0);
+        for _ in 0..400 {
+            let n = 7;
+            let cps: Vec<[f64; 2]> = (0..n)
+                .map(|_| [(r() - 0.5) * 20_000.0, (r() - 0.5) * 20_000.0])
+                .collect();
+            // Rc = 0: the model is then the plane with straight legs, where the least walk
+            // through a set is exact and grows with the set, so the brute force below is the
+            // optimum. (With Rc > 0 the disk metric's walk is only a lower bound on a real
+            // walk, and a brute force over it is no optimum: the radius case is tested on
+            // Held-Karp above, and the clique arguments are the same at any Rc.)
+            let rc = 0.0;
+            let order: Vec<usize> = (0..n).collect();
+            let c = Costs {
+                order: order.clone(),
+                leg: (0..n).map(|k| dist(cps[k], cps[(k + 1) % n])).collect(),
+                home: cps.iter().map(|&p| dist([0.0, 0.0], p)).collect(),
+                speed: 10.0,
+                overhead_s: 100.0 * r(),
+                hold_s: 60.0 * r(),
+                pair: Vec::new(),
+                timings: CostTimings::default(),
+            };
+            let u = 1_500.0 + 4_000.0 * r();
+            let lim = Limits {
+                endurance_s: Some(u / 0.8),
+                max_distance_m: None,
+                reserve_pct: 20.0,
+            };
+            let Some(opt) = optimum_count(&cps, rc, &c, &lim) else {
+                continue;
+            };
+            let b = lower_bound(&cps, [0.0, 0.0], rc, &c, &lim);
+            assert!(
+                b.count <= opt,
+                "bound {} above the optimum {opt}: {b:?}",
+                b.count
+            );
+            assert!(b.by_clique_packing <= opt && b.by_clique_packing >= b.by_far_points);
+            cases += 1;
+            raised += usize::from(b.by_clique_packing > b.by_far_points);
+            tight += usize::from(b.count == opt);
+        }
+        assert!(cases >= 50, "{cases} feasible instances");
+        // The packing must matter on some instances (else this test could not fail for it).
+        assert!(
+            raised >= 3,
+            "packing raised the clique on {raised} of {cases}"
+        );
+        assert!(tight >= cases / 3, "tight on {tight} of {cases}");
+    }
+
+    #[test]
+    fn calibrated_estimate_by_hand() {
+        // A planned sortie flew 12 km (its order's reference length 10 km: q = 1.2) in 1,400 s
+        // at 10 m/s with 2 checkpoints held 30 s each. One more checkpoint adding 1 km of
+        // reference length: 1,400 + 1.2 x 1000 / 10 + 30 = 1,550 s over 13.2 km.
+        let c = Costs {
+            hold_s: 30.0,
+            ..line(3)
+        };
+        let k = Known {
+            route: vec![0, 1],
+            len: 10_000.0,
+            q: 1.2,
+            t: 1_400.0,
+            d: 12_000.0,
+        };
+        let (t, d) = k.predict(&c, 11_000.0, 3);
+        approx::assert_abs_diff_eq!(t, 1_550.0, epsilon = 1e-9);
+        approx::assert_abs_diff_eq!(d, 13_200.0, epsilon = 1e-9);
+        // The margin: 1,550 s fits 1,558 s usable (0.5% margin: 1,550.2) and not 1,555 s.
+        let lim = |u: f64| Limits {
+            endurance_s: Some(u / 0.8),
+            max_distance_m: None,
+            reserve_pct: 20.0,
+        };
+        assert!(fits_learned(&lim(1_558.0), (t, d)));
+        assert!(!fits_learned(&lim(1_555.0), (t, d)));
+    }
+
+    #[test]
+    fn max_clique_matches_brute_force_and_extends_the_greedy_start() {
+        let mut x = 4242u64;
+        let mut r = || crate::plan::geodesic::tests::lcg(&mut x);
+        for case in 0..60 {
+            let n = 4 + case % 11;
+            let density = 0.2 + 0.7 * r();
+            let mut e = vec![vec![false; n]; n];
+            for (a, b) in (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))) {
+                let on = r() < density;
+                e[a][b] = on;
+                e[b][a] = on;
+            }
+            let adj = Bits::graph(n, |a, b| e[a][b]);
+            // Brute force over every subset.
+            let mut best = 0;
+            for mask in 0u32..(1 << n) {
+                let v: Vec<usize> = (0..n).filter(|&i| mask >> i & 1 == 1).collect();
+                if v.len() > best && v.iter().all(|&a| v.iter().all(|&b| a == b || e[a][b])) {
+                    best = v.len();
+                }
+            }
+            let (c, proven) = max_clique(&adj, n, vec![0], CLIQUE_NODES);
+            assert!(proven);
+            assert_eq!(c.len(), best, "case {case}");
+            assert!(c.iter().all(|&a| c.iter().all(|&b| a == b || e[a][b])));
+            // With a node limit of 1 the start (or better) comes back, unproven.
+            let (c1, p1) = max_clique(&adj, n, vec![0], 1);
+            assert!(!c1.is_empty() && (!p1 || c1.len() == best));
+        }
     }
 
     fn permute(v: &mut Vec<usize>, k: usize, f: &mut dyn FnMut(&[usize])) {
