@@ -375,7 +375,7 @@ fn group_order(g: &[usize], home_d: &[f64], pair: &dyn Fn(usize, usize) -> f64) 
 
 /// The safe pairwise distances of the checkpoints (the pulled safe lengths, exact up to
 /// [`safe_tour::FULL_MATRIX_UP_TO`] checkpoints, else each one's nearest
-/// [`sortie::PAIR_CANDIDATES`]), `m[a * n + b]`; unknown pairs are straight lines times
+/// [`safe_tour::candidates_for`], as the ordering's own matrix), `m[a * n + b]`; unknown pairs are straight lines times
 /// [`sortie::UNKNOWN_FACTOR`], as the split's local search does. Straight lines when no safe
 /// matrix can be built.
 pub fn pair_matrix(
@@ -392,11 +392,7 @@ pub fn pair_matrix(
         settings.ceiling - settings.clearance,
         safe_tour::MAX_CELLS,
     );
-    let k = if n <= safe_tour::FULL_MATRIX_UP_TO {
-        n.saturating_sub(1)
-    } else {
-        sortie::PAIR_CANDIDATES
-    };
+    let k = safe_tour::candidates_for(n);
     let geo = plan::geodesic::Geodesic::new(&map, checkpoints, k).ok();
     let mut m = vec![0.0; n * n];
     for a in 0..n {
