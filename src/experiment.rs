@@ -1037,6 +1037,84 @@ pub fn run_experiment(
     Ok((curves, summary))
 }
 
+/// The ordered tour's collided sections per run, paper mode, without the GA (issue 15's
+/// second calibration target): for each of `runs` run seeds ([`run_seed`]`(seed, r)`, the
+/// experiment's), the Ant System tour GA_2..GA_5 start from, the closed spline through it, and
+/// the number of its sections (control point to control point) with a path point whose ground
+/// is above AL - Sd (eq. 22). That is the number of points GA_3, GA_4 and GA_5 insert, so the
+/// paper's GA_3/4/5 dimension minus 40 (4 / 7 / 5 / 6 / 13 / 7) is its value there.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TourSections {
+    /// Environment name.
+    pub env: String,
+    /// Horizontal scale ([`Environment::scale`]).
+    pub scale: f64,
+    /// Height multiplier ([`Environment::relief`]).
+    pub relief: f64,
+    /// Terrain extent `[width, height]` in units.
+    pub domain: [f64; 2],
+    /// Base seed.
+    pub seed: u64,
+    /// Collided sections of each run's ordered tour (run order).
+    pub sections: Vec<usize>,
+    /// Collided path points (eq. 22's f4) of each run's ordered tour.
+    pub collided_points: Vec<usize>,
+    /// Mean of `sections`.
+    pub mean_sections: f64,
+    /// The paper's GA_5 dimension minus the checkpoints: the inserted count it reports.
+    pub paper_sections: usize,
+}
+
+/// Count the ordered tour's collided sections for `runs` run seeds of `seed` (paper mode; see
+/// [`TourSections`]). Runs no GA: one Ant System tour and one evaluation per run.
+pub fn tour_sections(
+    env: &Environment,
+    seed: u64,
+    runs: usize,
+) -> Result<TourSections, ExperimentError> {
+    let settings = env.settings.clone().with_paper(true);
+    let problem = Problem {
+        terrain: env.terrain.as_ref(),
+        checkpoints: env.checkpoints.clone(),
+        settings: settings.clone(),
+    };
+    // The same validation as a study's.
+    plan::Prepared::new(&problem).map_err(|e| ExperimentError::Problem {
+        env: env.name.clone(),
+        source: Box::new(e),
+    })?;
+    let eval = plan::ga::make_evaluator(env.terrain.as_ref(), &env.checkpoints, &settings, false);
+    let per_run: Vec<(usize, usize)> = (0..runs)
+        .into_par_iter()
+        .map(|r| {
+            let mut ws = plan::utility::Workspace::default();
+            let init = plan::init::initial_population(
+                &problem,
+                &settings,
+                &eval,
+                Method::Ga2,
+                run_seed(seed, r),
+            );
+            let f4 = eval.evaluate_points(&init.baseline, &mut ws).f4;
+            let secs = plan::init::collided_sections(&eval, &init.baseline, &mut ws);
+            (secs.len(), f4)
+        })
+        .collect();
+    let sections: Vec<usize> = per_run.iter().map(|p| p.0).collect();
+    let b = env.terrain.bounds();
+    Ok(TourSections {
+        env: env.name.clone(),
+        scale: env.scale,
+        relief: env.relief,
+        domain: [b.x_max - b.x_min, b.y_max - b.y_min],
+        seed,
+        mean_sections: sections.iter().sum::<usize>() as f64 / runs.max(1) as f64,
+        collided_points: per_run.iter().map(|p| p.1).collect(),
+        sections,
+        paper_sections: env.paper_dimension.saturating_sub(env.checkpoints.len()),
+    })
+}
+
 /// The paper's generation-based savings `1 - g / G` (section 4): GA_5 reaches the rival's
 /// final value at generation `g` of `G`. `G = 0` gives 0.
 pub fn generation_savings(g: usize, total: usize) -> f64 {

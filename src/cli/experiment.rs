@@ -60,6 +60,11 @@ pub struct ExperimentArgs {
     /// rural-4 accepts only 1).
     #[arg(long)]
     pub relief: Option<f64>,
+    /// Calibration (issue 15): run no GA; for each of the --runs run seeds count the collided
+    /// sections of the ordered (Ant System) tour's spline in paper mode, the points GA_3..GA_5
+    /// insert, and write OUT/tour.json. --methods, --best, --generations are not used.
+    #[arg(long)]
+    pub tour_only: bool,
 }
 
 fn exit_of(e: &ExperimentError) -> Exit {
@@ -100,6 +105,35 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
     let env =
         experiment::environment_scaled(&args.env, args.dem.as_deref(), args.scale, args.relief)
             .map_err(fail)?;
+    if args.tour_only {
+        let t = experiment::tour_sections(&env, args.seed, args.runs).map_err(fail)?;
+        let json = serde_json::to_string_pretty(&t).map_err(|e| {
+            fail(ExperimentError::Output {
+                path: args.out.join("tour.json"),
+                reason: e.to_string(),
+            })
+        })?;
+        std::fs::create_dir_all(&args.out).map_err(|e| {
+            fail(ExperimentError::Output {
+                path: args.out.clone(),
+                reason: e.to_string(),
+            })
+        })?;
+        experiment::write_atomic(&args.out.join("tour.json"), json.as_bytes()).map_err(fail)?;
+        println!(
+            "{} (scale {}, relief {}, domain {:.1} x {:.1}): ordered tour's collided sections, mean {:.2} over {} runs (paper {}); wrote {}",
+            t.env,
+            t.scale,
+            t.relief,
+            t.domain[0],
+            t.domain[1],
+            t.mean_sections,
+            args.runs,
+            t.paper_sections,
+            args.out.join("tour.json").display()
+        );
+        return Ok(Exit::Ok);
+    }
     let tty = std::io::stderr().is_terminal();
     let progress = move |k: usize, n: usize| {
         if tty {
