@@ -1072,6 +1072,11 @@ pub fn tour_sections(
     seed: u64,
     runs: usize,
 ) -> Result<TourSections, ExperimentError> {
+    if runs == 0 {
+        return Err(ExperimentError::BadParameters(
+            "--runs must be at least 1".into(),
+        ));
+    }
     let settings = env.settings.clone().with_paper(true);
     let problem = Problem {
         terrain: env.terrain.as_ref(),

@@ -1500,3 +1500,85 @@ fn paper_ga5_inserts_one_type2_centre_per_collided_section_at_its_hit_mean() {
         );
     }
 }
+
+/// `experiment --tour-only`'s count (issue 15's second calibration target) is the number of
+/// points GA_5 inserts in paper mode, run seed by run seed, and agrees with an independent
+/// periodic spline through the same Ant System tour.
+#[test]
+fn tour_sections_count_what_ga5_inserts_per_run_seed() {
+    use terraplan::plan::{ga, init, Method, Problem};
+    for name in ["rural-1", "urban-2"] {
+        let env = experiment::environment(name, None).unwrap();
+        let runs = 6;
+        let t = experiment::tour_sections(&env, 1, runs).unwrap();
+        assert_eq!(t.sections.len(), runs);
+        assert_eq!(t.paper_sections, env.paper_dimension - 40);
+        let s = env.settings.clone().with_paper(true);
+        let problem = Problem {
+            terrain: env.terrain.as_ref(),
+            checkpoints: env.checkpoints.clone(),
+            settings: s.clone(),
+        };
+        let eval = ga::make_evaluator(env.terrain.as_ref(), &env.checkpoints, &s, false);
+        let mut independent = 0usize;
+        for r in 0..runs {
+            let seed = experiment::run_seed(1, r);
+            let ga5 = init::initial_population(&problem, &s, &eval, Method::Ga5, seed);
+            assert_eq!(t.sections[r], ga5.inserted, "{name} run {r}");
+            independent += collided_sections(
+                env.terrain.as_ref(),
+                &env.checkpoints,
+                &ga5.aco_order,
+                s.ceiling,
+                s.clearance,
+            );
+        }
+        let ours: usize = t.sections.iter().sum();
+        eprintln!(
+            "{name}: {ours} collided sections in {runs} runs, independent spline {independent}"
+        );
+        assert!(ours > 0, "{name}: the ordered tours must collide");
+        assert!(
+            ours.abs_diff(independent) <= runs,
+            "{name}: {ours} against the independent spline's {independent}"
+        );
+        let again = experiment::tour_sections(&env, 1, runs).unwrap();
+        assert_eq!(again, t, "{name}: deterministic");
+    }
+}
+
+/// `terraplan experiment --tour-only` runs no GA and writes tour.json with the library's count.
+#[test]
+fn experiment_cli_tour_only_writes_the_sections_per_run() {
+    let dir = crate::support::tempdir();
+    let out = dir.path().join("tour");
+    let o = crate::support::run(&[
+        "experiment",
+        "--env",
+        "urban-2",
+        "--tour-only",
+        "--runs",
+        "4",
+        "--seed",
+        "3",
+        "--relief",
+        "0.65",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", crate::support::stderr(&o));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tour.json")).unwrap()).unwrap();
+    let env = experiment::environment_scaled("urban-2", None, None, Some(0.65)).unwrap();
+    let t = experiment::tour_sections(&env, 3, 4).unwrap();
+    let secs: Vec<usize> = j["sections"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap() as usize)
+        .collect();
+    assert_eq!(secs, t.sections);
+    approx::assert_relative_eq!(j["relief"].as_f64().unwrap(), 0.65);
+    approx::assert_relative_eq!(j["mean_sections"].as_f64().unwrap(), t.mean_sections);
+    assert!(!out.join("summary.json").exists(), "no study was run");
+}

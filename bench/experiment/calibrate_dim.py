@@ -19,7 +19,12 @@ Rule (fixed before any row was measured):
      (|log10(ours / paper)| <= log10 2) is chosen.
   3. None within 2x among those tried: the current calibration (k0, r0) is kept.
 
-usage: calibrate_dim.py OUT.tsv ENV...     (appends rows; env TERRAPLAN_BIN, MAX_GA2=4)
+Pass 2 (same rule, after pass 1 showed that k does not change the count, which moves with r
+in steps, not monotonically, and that GA_2 6/4 costs 2-5 s): PASS=2 GRID_K="..." GRID_R="..."
+MAX_GA2=30 (the grid and the budget only; nothing else changes).
+
+usage: calibrate_dim.py OUT.tsv ENV...     (appends rows; env TERRAPLAN_BIN, MAX_GA2=4, PASS=1,
+                                            GRID_K / GRID_R: space-separated grid override)
 """
 import json
 import math
@@ -49,7 +54,12 @@ GRID = {
     "urban-1": [(k, r) for k in URBAN_K for r in URBAN_R],
     "urban-2": [(k, r) for k in URBAN_K for r in URBAN_R],
 }
-COLS = ["env", "stage", "scale", "relief", "domain_w", "domain_h", "mean_sections", "paper_sections",
+PASS = os.environ.get("PASS", "1")
+if os.environ.get("GRID_K"):
+    _ks = [float(v) for v in os.environ["GRID_K"].split()]
+    _rs = [float(v) for v in os.environ.get("GRID_R", "1").split()]
+    GRID = {e: [(k, r) for k in _ks for r in (_rs if e != "rural-4" else [1.0])] for e in GRID}
+COLS = ["pass", "env", "stage", "scale", "relief", "domain_w", "domain_h", "mean_sections", "paper_sections",
         "dim_err", "ga2_runs/best", "ga2_final", "paper_ga2", "log10_ratio", "f1", "f2", "f4", "f5",
         "ga2_success", "wall_s", "note"]
 
@@ -85,6 +95,7 @@ def main():
     tmp = tempfile.mkdtemp(prefix="calib-dim-")
 
     def row(**v):
+        v["pass"] = PASS
         f.write("\t".join(str(v.get(c, "")) for c in COLS) + "\n")
         f.flush()
 

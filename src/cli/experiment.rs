@@ -101,7 +101,10 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
         polish_all_starts: args.polish_all_starts,
         polish_ga5_only: args.polish_ga5_only,
     };
-    protocol.validate().map_err(fail)?;
+    if !args.tour_only {
+        // --best and --methods are not used by --tour-only.
+        protocol.validate().map_err(fail)?;
+    }
     let env =
         experiment::environment_scaled(&args.env, args.dem.as_deref(), args.scale, args.relief)
             .map_err(fail)?;
