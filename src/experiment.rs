@@ -16,17 +16,17 @@
 //!
 //! # Environments and units
 //! Every environment is a preset geometry scaled horizontally by [`calibrated_scale`] and,
-//! for the synthetic terrains, in height by [`calibrated_relief`] (issue 15.1's calibration on
-//! GA_2 in paper mode, `docs/experiment.md`):
+//! for the synthetic terrains, in height by [`calibrated_relief`] (issue 15's two-target
+//! calibration: the ordered tour's collided sections and GA_2 in paper mode, `docs/experiment.md`):
 //! * `rural-1..3`: Bezier surfaces ([`crate::terrain::bezier`]) over `[0, 20 k]^2` units
-//!   (k = 0.4, 0.75, 0.3), Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1,
+//!   (k = 0.4, 0.4, 0.25), Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1,
 //!   theta_S 60 deg, AL 20).
 //! * `rural-4`: the San Francisco South USGS DEM (`sanfranciscos.dem`), Table 2 settings
 //!   (pop 20, a = (10, 750, 1, 1000, 100), Rc 3, Sd 1, AL 600). Heights stay in **feet**, as
 //!   in the file and the paper (AL = 600 ft, Sd = 1 ft); horizontal coordinates are in units
 //!   of **100 m / k** from the grid's south-west corner, see [`load_rural4`].
 //! * `urban-1`, `urban-2`: 160 prisms ([`crate::terrain::urban`]) over `[0, 40 k]^2` units
-//!   (k = 0.5, 0.35), Table 2 settings with AL 6 units and vibrational mutation amplitude 0.25.
+//!   (k = 0.6, 0.5), Table 2 settings with AL 6 units and vibrational mutation amplitude 0.25.
 
 mod plot;
 pub mod scaled;
@@ -302,22 +302,25 @@ pub fn generate_checkpoints(
 /// calibrated unit is this divided by [`calibrated_scale`]`("rural-4")`).
 pub const RURAL4_METRES_PER_UNIT: f64 = 100.0;
 
-/// The calibrated horizontal scale of each environment (issue 15.1, `docs/experiment.md`).
+/// The calibrated horizontal scale of each environment (issue 15, `docs/experiment.md`).
 ///
 /// Every environment is its preset geometry (Bezier surface over `[0, 20]^2`, 160 prisms over
 /// `[0, 40]^2`, the DEM at 100 m per unit, and the checkpoint draw) with every horizontal
 /// length multiplied by this factor; heights, Rc, Sd, AL, the path sampling step and the GA
-/// settings stay the paper's. The value was chosen by `bench/experiment/calibrate.sh`: paper
-/// mode, GA_2 alone, 6 runs / best 4, the factor whose GA_2 final fitness is nearest (in log
-/// ratio) the paper's GA_2 value for the case. GA_5 is not run in the sweep.
+/// settings stay the paper's. Chosen with [`calibrated_relief`] by the two-target calibration
+/// (`bench/experiment/calibrate_dim.py`, `calibration-dim.tsv`): the ordered tour's collided
+/// sections ([`tour_sections`]) nearest the paper's GA_3/4/5 dimension minus 40, subject to
+/// GA_2 alone (paper mode, 6 runs / best 4) within 2x of the paper's GA_2 value. GA_5 is
+/// never run in the sweep. rural-4 keeps the earlier GA_2-only calibration (it already had the
+/// grid's largest count).
 pub fn calibrated_scale(name: &str) -> f64 {
     match name {
         "rural-1" => 0.4,
-        "rural-2" => 0.75,
-        "rural-3" => 0.3,
+        "rural-2" => 0.4,
+        "rural-3" => 0.25,
         "rural-4" => RURAL4_SCALE,
-        "urban-1" => 0.5,
-        "urban-2" => 0.35,
+        "urban-1" => 0.6,
+        "urban-2" => 0.5,
         _ => 1.0,
     }
 }
@@ -330,10 +333,11 @@ const RURAL4_SCALE: f64 = 0.3;
 /// prism height limit (urban) times this. rural-4 keeps the DEM's heights (1).
 pub fn calibrated_relief(name: &str) -> f64 {
     match name {
-        "rural-1" => 0.95,
-        "rural-3" => 0.9,
-        "urban-1" => 1.0,
-        "urban-2" => 0.7,
+        "rural-1" => 0.97,
+        "rural-2" => 1.03,
+        "rural-3" => 0.93,
+        "urban-1" => 1.5,
+        "urban-2" => 0.64,
         _ => 1.0,
     }
 }

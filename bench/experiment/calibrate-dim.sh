@@ -21,4 +21,6 @@ for e in rural-3 rural-2 rural-1; do
   GRID_K="0.3 0.4 0.5 0.75" GRID_R="$(seqr 0.90 1.15 0.01)" python3 $py "$T" $e
 done
 GRID_K="0.4 0.5 0.6" GRID_R="1.1 1.2 1.3 1.4 1.5" python3 $py "$T" urban-1
+# Pass 3: smaller scales where pass 2 found no GA_2 within 2x (GA_2 collided less at smaller k).
+PASS=3 GRID_K="0.15 0.2 0.25" GRID_R="$(seqr 0.90 1.10 0.01)" python3 $py "$T" rural-3
 echo "wrote $T"

@@ -21,7 +21,9 @@ Rule (fixed before any row was measured):
 
 Pass 2 (same rule, after pass 1 showed that k does not change the count, which moves with r
 in steps, not monotonically, and that GA_2 6/4 costs 2-5 s): PASS=2 GRID_K="..." GRID_R="..."
-MAX_GA2=30 (the grid and the budget only; nothing else changes).
+MAX_GA2=30 (the grid and the budget only; nothing else changes). Pass 3 (PASS=3): the same on
+rural-3 at k 0.15-0.25, where pass 2's 30 studies found none within 2x. Over the passes, the
+choice with the smaller e is taken (calibrate-dim.sh reruns all three).
 
 usage: calibrate_dim.py OUT.tsv ENV...     (appends rows; env TERRAPLAN_BIN, MAX_GA2=4, PASS=1,
                                             GRID_K / GRID_R: space-separated grid override)
