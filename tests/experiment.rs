@@ -520,8 +520,9 @@ fn environments_respect_the_altitude_limit_and_their_tours_collide() {
             "{name}: tour length {:.1}, {legs} of 40 legs and {secs} spline sections collide",
             closed_len(&env.checkpoints, &order)
         );
-        // At least one: the calibration on the paper's GA_2 (issue 15.1) leaves little ground
-        // above AL (rural-1: one collided section), as the paper's GA_2 values imply.
+        // At least one (the 2-opt tour here; rural-1..3 have 2-4 at the two-target
+        // calibration): the paper's tours collide too (Figs. 4(f), 7(a)); how often the Ant
+        // System tours collide is a calibration target (experiment::tour_sections).
         assert!(
             secs >= 1,
             "{name}: the ordered spline must really collide (got {secs} sections)"
