@@ -566,3 +566,70 @@ fn gimbal_item_once_after_takeoff_loads_everywhere_and_check_skips_it() {
         assert_eq!(items[2][2].as_u64(), Some(command));
     }
 }
+
+/// Several homes (`--home` twice, no limit: one closed tour per home) uploaded to two MAVSDK
+/// autopilots at once: each vehicle gets its own sortie, verified, and that sortie's takeoff is
+/// at its own home as MAVSDK received it.
+#[test]
+fn two_homes_sorties_to_two_mavsdk_autopilots_each_taking_off_at_its_home() {
+    let Some(a) = MavsdkPeer::start("two_homes_to_two_mavsdk_a") else {
+        return;
+    };
+    let Some(b) = MavsdkPeer::start("two_homes_to_two_mavsdk_b") else {
+        return;
+    };
+    let dir = support::tempdir();
+    let out = dir.path().join("homes");
+    let o = plan(
+        &out,
+        &["--home", "40.4578,-105.7690", "--home", "40.3035,-105.6285"],
+    );
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let j = read_json(&out.join("plan.json"));
+    let sorties = j["sorties"].as_array().expect("sorties");
+    assert_eq!(sorties.len(), 2, "one closed tour per home");
+    let o = run_with_deadline(
+        Command::new(support::bin()).arg("upload").arg(&out).args([
+            "--url",
+            &a.url(),
+            "--url",
+            &b.url(),
+        ]),
+        Duration::from_secs(120),
+    );
+    let so = support::stdout(&o);
+    assert!(o.status.success(), "{so}\n{}", support::stderr(&o));
+    for (k, peer) in [(1usize, &a), (2, &b)] {
+        let line = so
+            .lines()
+            .find(|l| l.starts_with(&format!("sortie {k} -> {}", peer.url())))
+            .unwrap_or_else(|| panic!("no line for sortie {k}: {so}"));
+        assert!(line.contains(": OK: verified"), "{line}");
+        let home = &sorties[k - 1]["home"];
+        assert_eq!(
+            home["index"].as_u64(),
+            Some(k as u64),
+            "home {k} flies sortie {k}"
+        );
+        let got = peer
+            .received(Duration::from_secs(10))
+            .expect("MAVSDK got it");
+        let items = got["items"].as_array().unwrap();
+        let m =
+            terraplan::mission::io::read_mission(&out.join(format!("sortie-{k:02}/mission.plan")))
+                .unwrap();
+        assert_eq!(items.len(), m.items.len(), "sortie {k} on its own vehicle");
+        // MAV_CMD_NAV_TAKEOFF (22) at the home, in MAVLink's integer 1e-7 degrees.
+        let takeoff = items
+            .iter()
+            .find(|i| i["command"].as_u64() == Some(22))
+            .expect("a takeoff item");
+        let lat = takeoff["x"].as_f64().unwrap() / 1e7;
+        let lon = takeoff["y"].as_f64().unwrap() / 1e7;
+        assert!(
+            (lat - home["lat"].as_f64().unwrap()).abs() < 1e-6
+                && (lon - home["lon"].as_f64().unwrap()).abs() < 1e-6,
+            "sortie {k} takes off at ({lat}, {lon}), home {home}"
+        );
+    }
+}
