@@ -19,6 +19,7 @@ pub mod homes;
 pub mod limits;
 pub mod plan;
 pub mod sortie;
+pub mod sortie_bound;
 pub mod upload;
 
 /// Why a command failed: the error chain to print and the documented exit code.

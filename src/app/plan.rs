@@ -527,12 +527,18 @@ impl Ctx<'_> {
             model: self.model,
             options: &cfg.sorties,
         };
-        let lower = sortie::lower_bound(
+        let terrain = cfg
+            .sorties
+            .limits
+            .any()
+            .then(|| super::sortie_bound::for_plan(self.dem, self.local, home, self.settings));
+        let lower = sortie::lower_bound_with(
             self.local,
             home,
             self.settings.radius,
             &costs,
             &cfg.sorties.limits,
+            terrain.as_ref(),
         );
         let planned = sortie::plan_sorties(&inputs, costs)?;
         let elapsed = self.started.elapsed().as_secs_f64();

@@ -47,6 +47,7 @@ use anyhow::anyhow;
 use rayon::prelude::*;
 
 use super::flight;
+use super::sortie_bound::TerrainDistances;
 use super::AppError;
 use crate::error::Exit;
 use crate::geodesy::LocalFrame;
@@ -218,8 +219,20 @@ impl Costs {
 /// The bound is the larger of the two (and at least 1).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct LowerBound {
-    /// The bound.
+    /// The bound: the larger of [`LowerBound::count_straight`] and the terrain-aware count.
     pub count: usize,
+    /// The bound with straight lines only (all the other fields below but `terrain`).
+    pub count_straight: usize,
+    /// The far-points clique on the terrain metric (`None` without it).
+    pub by_far_points_terrain: Option<usize>,
+    /// The length bound on the terrain metric (`None` without it).
+    pub by_length_terrain: Option<usize>,
+    /// Wall time of the terrain metric (grid and Dijkstra searches), seconds.
+    pub terrain_metric_s: Option<f64>,
+    /// Wall time of the whole bound (terrain metric included), seconds.
+    pub bound_s: f64,
+    /// The terrain-aware parts ([`lower_bound_with`]).
+    pub terrain: Option<TerrainBound>,
     /// The length bound `ceil((n hold + D / v) / (U - o))` (and `ceil(D / U_m)`).
     pub by_length: usize,
     /// The length bound with one home (`D = HK - 2 n Rc` for every `k`).
@@ -253,6 +266,45 @@ pub struct LowerBound {
     pub formula: &'static str,
 }
 
+/// The parts of [`LowerBound`] on the terrain metric ([`lower_bound_with`]).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TerrainBound {
+    /// The terrain-aware bound: the largest of the three below.
+    pub count: usize,
+    /// Least `k` with `k (U - o) >= n hold + D_k / v` on the terrain metric's Held-Karp
+    /// bounds (the straight-line one when not every pair was searched).
+    pub by_length: usize,
+    /// The Held-Karp bound with one home on the terrain-and-disk metric, metres.
+    pub tour_lower_m: Option<f64>,
+    /// The clique of checkpoints that pairwise cannot share a sortie on the terrain metric.
+    pub by_far_points: usize,
+    /// That clique raised by one when the others cannot all join its sorties.
+    pub by_clique_packing: usize,
+    /// True when that clique is a proven maximum clique.
+    pub far_points_proven: bool,
+    /// Its checkpoints.
+    pub far_points: Vec<usize>,
+    /// Blocks of the grid (its free ring included), free ones, and the block side, metres.
+    pub blocks: usize,
+    /// Free blocks.
+    pub free_blocks: usize,
+    /// Block side, metres.
+    pub block_m: f64,
+    /// `R`, blocks.
+    pub reach_blocks: usize,
+    /// Checkpoints with their own Dijkstra search (every one up to
+    /// [`ALL_PAIRS_UP_TO`](super::sortie_bound::ALL_PAIRS_UP_TO), else the farthest).
+    pub searched_checkpoints: usize,
+    /// True when every pair is known (the Held-Karp bound then uses the terrain metric).
+    pub all_pairs: bool,
+    /// True when the Held-Karp bound used the terrain metric.
+    pub held_karp_on_terrain: bool,
+    /// Wall time of the grid, seconds.
+    pub grid_s: f64,
+    /// Wall time of the Dijkstra searches, seconds.
+    pub searches_s: f64,
+}
+
 /// The formula of [`LowerBound`] in one line.
 pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + D_k/v and k*U_m >= D_k, \
      maximum clique (branch and bound from the greedy one) of checkpoints that pairwise cannot share a sortie, plus one when the others cannot all join its sorties (a member's sortie takes at most one other when no triple with it fits): o + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U); \
@@ -260,7 +312,7 @@ pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + D_k/v an
      other) and all checkpoints on the camera-disk metric d'(a,b) = max(0, |ab| - 2*Rc), d'(h,a) = max(0, |ha| - Rc) \
      (straight lines), HK = the same with one home at Rc = 0, o = climb + descent, U = endurance less reserve";
 
-/// The lower bound on the sortie count (see [`LowerBound`]).
+/// The lower bound on the sortie count (see [`LowerBound`]), straight lines only.
 pub fn lower_bound(
     checkpoints: &[[f64; 2]],
     home: [f64; 2],
@@ -268,6 +320,24 @@ pub fn lower_bound(
     costs: &Costs,
     limits: &Limits,
 ) -> LowerBound {
+    lower_bound_with(checkpoints, home, radius, costs, limits, None)
+}
+
+/// [`lower_bound`], raised by the terrain distances where given ([`TerrainBound`]): every
+/// straight-line distance of the bound is replaced by the larger of it and the terrain lower
+/// bound on the flown distance ([`sortie_bound`](super::sortie_bound)), in the far-point
+/// conflict test, the clique packing's triples, and (when every pair is known) the Held-Karp
+/// bounds with one and with `k` homes. Each part stays a valid lower bound (larger valid lower
+/// bounds on each flown piece), so the count is the larger of the straight one and these.
+pub fn lower_bound_with(
+    checkpoints: &[[f64; 2]],
+    home: [f64; 2],
+    radius: f64,
+    costs: &Costs,
+    limits: &Limits,
+    terrain: Option<&TerrainDistances>,
+) -> LowerBound {
+    let started = std::time::Instant::now();
     let n = checkpoints.len();
     let mut pts = Vec::with_capacity(n + 1);
     pts.push(home);
@@ -358,8 +428,105 @@ pub fn lower_bound(
     let reference_ratio = limits
         .usable_s()
         .map_or(1, |u| (t_ref / u).ceil().max(1.0) as usize);
+    let count_straight = by_t.max(by_d).max(clique.len()).max(packing).max(1);
+    let terrain_part = terrain.filter(|t| t.home.len() == n).map(|t| {
+        let dh_t = |a: usize| dh(a).max(t.home[a]);
+        let dd_t = |a: usize, b: usize| dd(a, b).max(t.pair[a * n + b]);
+        let pair_len = |a: usize, b: usize| dh_t(a) + dd_t(a, b) + dh_t(b);
+        let conflict_t = |a: usize, b: usize| -> bool {
+            let len = pair_len(a, b);
+            limits
+                .usable_s()
+                .is_some_and(|u| o + 2.0 * hold + len / v > u)
+                || limits.usable_m().is_some_and(|u| len > u)
+        };
+        let (mut clique_t, mut proven_t) = (Vec::new(), true);
+        if limits.any() {
+            let mut far: Vec<usize> = (0..n).collect();
+            far.sort_by(|&a, &b| dh_t(b).total_cmp(&dh_t(a)).then(a.cmp(&b)));
+            for &c in &far {
+                if clique_t.iter().all(|&q| conflict_t(q, c)) {
+                    clique_t.push(c);
+                }
+            }
+            let adj = Bits::graph(n, conflict_t);
+            let (exact, done) = max_clique(&adj, n, clique_t.clone(), CLIQUE_NODES);
+            clique_t = exact;
+            proven_t = done;
+        }
+        let triple_t = |a: usize, b: usize, c: usize| -> bool {
+            let walk = |x: usize, y: usize, z: usize| dh_t(x) + dd_t(x, y) + dd_t(y, z) + dh_t(z);
+            let len = walk(a, b, c).min(walk(b, a, c)).min(walk(a, c, b));
+            limits
+                .usable_s()
+                .is_none_or(|u| o + 3.0 * hold + len / v <= u)
+                && limits.usable_m().is_none_or(|u| len <= u)
+        };
+        let packing_t = if limits.any() {
+            clique_packing(n, &clique_t, &|a, b| !conflict_t(a, b), &triple_t)
+        } else {
+            clique_t.len()
+        };
+        // Held-Karp on the terrain-and-disk metric (every pair known only).
+        let (mut by_len_t, mut hk_t) = (by_t, None);
+        if t.all_pairs && limits.any() && n > 1 {
+            let w = |i: usize, j: usize| -> f64 {
+                match (i, j) {
+                    (0, 0) => 0.0,
+                    (0, b) | (b, 0) => dh_t(b - 1),
+                    (a, b) => dd_t(a - 1, b - 1),
+                }
+            };
+            let one = held_karp_weights(n + 1, 1, &w);
+            hk_t = Some(one);
+            let d1 = d.max(one);
+            let mut k = by_t.max(1);
+            while k < n {
+                let dk = if k == 1 {
+                    d1
+                } else {
+                    held_karp_weights(n + 1, k, &w)
+                        .max(held_karp_homes_r(&pts, k, radius))
+                        .max(d1)
+                };
+                if fits_k(k, dk) {
+                    break;
+                }
+                k += 1;
+            }
+            by_len_t = k;
+        }
+        TerrainBound {
+            count: by_len_t.max(clique_t.len()).max(packing_t).max(1),
+            by_length: by_len_t,
+            tour_lower_m: hk_t,
+            by_far_points: clique_t.len(),
+            by_clique_packing: packing_t,
+            far_points_proven: proven_t,
+            far_points: clique_t,
+            blocks: t.blocks,
+            free_blocks: t.free_blocks,
+            block_m: t.block_m,
+            reach_blocks: super::sortie_bound::REACH as usize,
+            searched_checkpoints: t.sources,
+            all_pairs: t.all_pairs,
+            held_karp_on_terrain: hk_t.is_some(),
+            grid_s: t.build_s,
+            searches_s: t.search_s,
+        }
+    });
+    let count = count_straight.max(terrain_part.as_ref().map_or(1, |t| t.count));
     LowerBound {
-        count: by_t.max(by_d).max(clique.len()).max(packing).max(1),
+        count,
+        count_straight,
+        by_far_points_terrain: terrain_part.as_ref().map(|t| t.by_far_points),
+        by_length_terrain: terrain_part.as_ref().map(|t| t.by_length),
+        terrain_metric_s: terrain_part.as_ref().map(|t| t.grid_s + t.searches_s),
+        bound_s: started.elapsed().as_secs_f64()
+            + terrain_part
+                .as_ref()
+                .map_or(0.0, |t| t.grid_s + t.searches_s),
+        terrain: terrain_part,
         by_clique_packing: packing,
         by_length: by_t.max(by_d),
         by_length_one_home: by_one,
@@ -590,26 +757,40 @@ pub fn held_karp_homes(points: &[[f64; 2]], homes: usize) -> f64 {
 /// So the value is a lower bound on their total length (the 1-tree bound holds for any
 /// weights; this metric need not obey the triangle inequality).
 pub fn held_karp_homes_r(points: &[[f64; 2]], homes: usize, rc: f64) -> f64 {
+    let w = |i: usize, j: usize| {
+        if i == 0 || j == 0 {
+            (dist(points[i], points[j]) - rc).max(0.0)
+        } else {
+            (dist(points[i], points[j]) - 2.0 * rc).max(0.0)
+        }
+    };
+    held_karp_weights(points.len(), homes, &w)
+}
+
+/// [`held_karp_homes_r`] on any symmetric non-negative weights `w(i, j)` between `count`
+/// points (point 0 is home, taken `homes` times; the copies never join each other). The
+/// 1-tree bound holds for any weights: it is a lower bound on the least Hamiltonian cycle of
+/// the graph, so on the total length of any `homes` sorties through all the points when
+/// `w` is a lower bound on the flown distance between each pair (the terrain metric of
+/// [`sortie_bound`](super::sortie_bound) with the camera-disk metric, in [`lower_bound_with`]).
+pub fn held_karp_weights(count: usize, homes: usize, w: &dyn Fn(usize, usize) -> f64) -> f64 {
     let homes = homes.max(1);
-    let mut pts = vec![points.first().copied().unwrap_or([0.0, 0.0]); homes - 1];
-    pts.extend_from_slice(points);
-    let pts = &pts[..];
-    let m = pts.len();
-    if points.len() < 2 {
+    // Node `i` of the graph is point `orig(i)`.
+    let orig = |i: usize| if i < homes { 0 } else { i + 1 - homes };
+    let m = count + homes - 1;
+    if count < 2 {
         return 0.0;
     }
     if m == 2 {
-        return 2.0 * (dist(pts[0], pts[1]) - rc).max(0.0);
+        return 2.0 * w(0, 1);
     }
     // Copies of home never join each other.
     const APART: f64 = 1e12;
     let base = |i: usize, j: usize| {
         if i < homes && j < homes {
             APART
-        } else if i < homes || j < homes {
-            (dist(pts[i], pts[j]) - rc).max(0.0)
         } else {
-            (dist(pts[i], pts[j]) - 2.0 * rc).max(0.0)
+            w(orig(i), orig(j))
         }
     };
     let iterations = if m <= 200 { 200 } else { 40 };
