@@ -633,3 +633,71 @@ fn two_homes_sorties_to_two_mavsdk_autopilots_each_taking_off_at_its_home() {
         );
     }
 }
+
+/// Issue #16's bound on the terrain metric (`src/app/sortie_bound.rs`): at a 250-minute battery
+/// the Rockies' peaks above the 3,700 m ceiling force detours. The terrain-aware bound is
+/// recorded beside the straight-line one, is never below it, never above the planned count,
+/// and its Held-Karp tour length on the terrain metric is below the distance the sorties fly.
+#[test]
+fn terrain_aware_bound_is_valid_on_the_rockies() {
+    let dir = support::tempdir();
+    let out = dir.path().join("terrain-bound");
+    let o = plan(&out, &["--endurance", "250"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let j = read_json(&out.join("plan.json"));
+    let sorties = j["sorties"].as_array().expect("sorties listed");
+    let parts = &j["split"]["lower_bound_parts"];
+    let count = parts["count"].as_u64().unwrap() as usize;
+    let straight = parts["count_straight"].as_u64().unwrap() as usize;
+    let t = &parts["terrain"];
+    assert!(t.is_object(), "terrain parts recorded: {parts}");
+    assert!(count >= straight, "{parts}");
+    assert_eq!(count, j["split"]["lower_bound"].as_u64().unwrap() as usize);
+    assert!(
+        count <= sorties.len(),
+        "bound {count} > {} sorties",
+        sorties.len()
+    );
+    assert!(t["blocks"].as_u64().unwrap() > 1000, "{t}");
+    assert!(t["free_blocks"].as_u64().unwrap() < t["blocks"].as_u64().unwrap());
+    assert_eq!(t["all_pairs"], true, "40 checkpoints: every pair searched");
+    assert!(parts["terrain_metric_s"].as_f64().is_some_and(|s| s > 0.0));
+    let flown: f64 = sorties
+        .iter()
+        .map(|s| s["mission_distance_m"].as_f64().unwrap())
+        .sum();
+    let hk_t = t["tour_lower_m"].as_f64().unwrap();
+    let hk_disk = parts["tour_lower_disk_m"].as_f64().unwrap();
+    assert!(hk_t >= hk_disk - 1e-6, "{hk_t} vs straight {hk_disk}");
+    assert!(
+        hk_t <= flown,
+        "terrain tour bound {hk_t} above the flown {flown}"
+    );
+    // The clique's members pairwise cannot share: they are in different sorties.
+    let far: Vec<u64> = t["far_points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let sortie_of = |c: u64| {
+        sorties
+            .iter()
+            .position(|s| {
+                s["checkpoints"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|v| v.as_u64() == Some(c))
+            })
+            .unwrap()
+    };
+    let mut homes: Vec<usize> = far.iter().map(|&c| sortie_of(c)).collect();
+    homes.sort_unstable();
+    homes.dedup();
+    assert_eq!(
+        homes.len(),
+        far.len(),
+        "clique members share a sortie: {far:?}"
+    );
+}

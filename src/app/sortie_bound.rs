@@ -52,7 +52,7 @@ use crate::dem::LocalDem;
 use crate::terrain::{Rect, Terrain};
 
 /// `R`: a block is joined to the free blocks at Chebyshev offset at most `R + 1`.
-pub const REACH: i64 = 8;
+pub const REACH: i64 = 16;
 /// Most blocks in the grid (the block side grows until the rectangle fits).
 pub const MAX_BLOCKS: usize = 40_000;
 /// At most this many checkpoints get their own Dijkstra search (all pairs, and the Held-Karp
