@@ -215,8 +215,17 @@ impl Costs {
 ///   its length over `U_m`); the checkpoints of a set that pairwise cannot share (a clique of
 ///   that conflict graph: greedily from the farthest, then the maximum clique by branch and
 ///   bound, [`max_clique`]) each need their own sortie.
+/// * **on the terrain metric** ([`lower_bound_with`], [`TerrainBound`]): every straight-line
+///   distance above (home to a checkpoint's disk, between two disks) is raised to the larger
+///   of it and the terrain lower bound of [`sortie_bound`](super::sortie_bound) (a Dijkstra
+///   search on a grid of blocks whose free region holds every point where the ground is not
+///   above the ceiling less the clearance; the proof is in that module), in the far-point
+///   conflict test, the packing's triples and, up to
+///   [`ALL_PAIRS_UP_TO`](super::sortie_bound::ALL_PAIRS_UP_TO) checkpoints, the Held-Karp
+///   bounds; above that only the [`FAR_SOURCES`](super::sortie_bound::FAR_SOURCES) farthest
+///   checkpoints get their own search (the conflict test uses it for their pairs).
 ///
-/// The bound is the larger of the two (and at least 1).
+/// The bound is the largest of these (and at least 1).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct LowerBound {
     /// The bound: the larger of [`LowerBound::count_straight`] and the terrain-aware count.
@@ -310,7 +319,9 @@ pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + D_k/v an
      maximum clique (branch and bound from the greedy one) of checkpoints that pairwise cannot share a sortie, plus one when the others cannot all join its sorties (a member's sortie takes at most one other when no triple with it fits): o + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U); \
      D_k = max(HK'_k, HK - 2*n*Rc), HK'_k = Held-Karp 1-tree bound through k copies of home (never joined to each \
      other) and all checkpoints on the camera-disk metric d'(a,b) = max(0, |ab| - 2*Rc), d'(h,a) = max(0, |ha| - Rc) \
-     (straight lines), HK = the same with one home at Rc = 0, o = climb + descent, U = endurance less reserve";
+     (straight lines), HK = the same with one home at Rc = 0, o = climb + descent, U = endurance less reserve; \
+     then the same parts with every straight distance raised to the terrain lower bound (Dijkstra on free blocks, \
+     blocks above ceiling - clearance at every post removed) where computed (`terrain`)";
 
 /// The lower bound on the sortie count (see [`LowerBound`]), straight lines only.
 pub fn lower_bound(
@@ -2898,6 +2909,73 @@ mod tests {
         assert!(
             (0.99 * 80_000.0..=80_000.0 + 1e-6).contains(&four),
             "{four}"
+        );
+    }
+
+    #[test]
+    fn terrain_distances_raise_the_bound_and_never_lower_it() {
+        let lim = Limits {
+            endurance_s: Some(4000.0 / 0.8),
+            max_distance_m: None,
+            reserve_pct: 20.0,
+        };
+        // As in the test below: N, E, S, W at 10 km, 4000 s usable: straight, neighbours
+        // share (3514 s), so the bound is 2.
+        let cps = [
+            [0.0, 10_000.0],
+            [10_000.0, 0.0],
+            [0.0, -10_000.0],
+            [-10_000.0, 0.0],
+        ];
+        let c = Costs {
+            order: vec![0, 1, 2, 3],
+            leg: vec![14_142.0; 4],
+            home: vec![10_000.0; 4],
+            speed: 10.0,
+            overhead_s: 100.0,
+            hold_s: 0.0,
+            pair: Vec::new(),
+            timings: CostTimings::default(),
+        };
+        let straight = lower_bound(&cps, [0.0, 0.0], 0.0, &c, &lim);
+        assert_eq!(straight.count, 2);
+        assert!(straight.terrain.is_none());
+        // A ridge between neighbours: the terrain forces 20 km between any two of them, so no
+        // two share (10 + 20 + 10 km = 4100 s > 4000): 4 sorties.
+        let n = cps.len();
+        let mut pair = vec![20_000.0; n * n];
+        for a in 0..n {
+            pair[a * n + a] = 0.0;
+        }
+        let t = TerrainDistances {
+            home: vec![10_000.0; n],
+            pair,
+            all_pairs: true,
+            sources: n,
+            blocks: 1,
+            free_blocks: 1,
+            block_m: 1.0,
+            build_s: 0.0,
+            search_s: 0.0,
+        };
+        let b = lower_bound_with(&cps, [0.0, 0.0], 0.0, &c, &lim, Some(&t));
+        assert_eq!(b.count_straight, 2, "{b:?}");
+        assert_eq!(b.by_far_points_terrain, Some(4), "{b:?}");
+        assert_eq!(b.count, 4, "{b:?}");
+        let tb = b.terrain.as_ref().unwrap();
+        assert!(tb.tour_lower_m.unwrap() > straight.tour_lower_disk_m);
+        // Terrain values below the straight lines change nothing (the larger one is used).
+        let low = TerrainDistances {
+            home: vec![1.0; n],
+            pair: vec![1.0; n * n],
+            ..t
+        };
+        let b = lower_bound_with(&cps, [0.0, 0.0], 0.0, &c, &lim, Some(&low));
+        assert_eq!(b.count, 2, "{b:?}");
+        approx::assert_abs_diff_eq!(
+            b.terrain.unwrap().tour_lower_m.unwrap(),
+            straight.tour_lower_disk_m,
+            epsilon = 1e-6
         );
     }
 

@@ -15,28 +15,37 @@
 //! lengthen a path; the points it moves land on the ring), so paths leaving the rectangle are
 //! covered too.
 //!
-//! **Graph.** Each free block is joined to every free block at Chebyshev offset
-//! `(dx, dy)` with `max(|dx|, |dy|) <= R + 1` ([`REACH`] = `R`) by an edge of weight
-//! `h sqrt(max(0, |dx| - 1)^2 + max(0, |dy| - 1)^2)`, the least Euclidean distance between the
-//! two closed squares.
+//! **Graph.** Each free block `b` is joined to every free block `c` at Chebyshev offset
+//! `(dx, dy)` with `max(|dx|, |dy|)` equal to `R` or `R + 1` ([`REACH`] = `R`) that is connected
+//! to `b` through free blocks (8-connected: closed squares that touch) inside `b`'s window of
+//! offsets up to `R + 1`, by an edge of weight
+//! `h max(R, sqrt(max(0, |dx| - 1)^2 + max(0, |dy| - 1)^2))`.
 //!
 //! **Claim.** Any continuous path in `F` from a point of free block `s` to a point of free
-//! block `t` is at least as long as the Dijkstra distance `D(s, t)` on that graph.
+//! block `t` is at least as long as `D(s, t)`: the least, over the blocks `u` at offset at most
+//! `R + 1` from `t` and connected to it in `u`'s window, of the Dijkstra distance from `s` to
+//! `u` plus the least distance between the squares `u` and `t` ([`TerrainMetric::least`]).
 //! *Proof.* Put `b_0 = s` and `t_0 = 0`. Given the breakpoint `t_i` in block `b_i`, let
-//! `t_{i+1}` be the first time after `t_i` that the path is on the boundary of the union of the
-//! blocks at Chebyshev offset `<= R` from `b_i` (its "R-box") and outside its interior, and
-//! `b_{i+1}` a free block holding that point (one exists: the point is in `F`); the blocks that
-//! hold a point of the R-box's boundary are at offset `R` or `R + 1` from `b_i`, so `b_i b_{i+1}`
-//! is an edge. The piece of the path from `t_i` to `t_{i+1}` joins a point of `b_i` to a point
-//! of `b_{i+1}`, so it is at least their least distance, the edge's weight. The last piece
-//! (which never leaves the R-box of the last breakpoint's block) ends in `t`, at offset at most
-//! `R + 1` from it, so it too is at least an edge's weight (or 0 when it is the same block).
-//! Each breakpoint leaves a box of side at least `h`, so there are finitely many for a path of
-//! finite length. Summing, the path is at least the length of a walk in the graph from `s` to
-//! `t`, which is at least `D(s, t)`. With several sources and targets (the blocks meeting a
-//! disk of radius `Rc` around a checkpoint, or the block holding home), the multi-source
-//! distance is at most the distance between the blocks that hold the actual end points, so it
-//! bounds every path in `F` between a point of one disk and a point of the other.
+//! `t_{i+1}` be the first time after `t_i` that the path reaches the boundary of the union of
+//! the blocks at Chebyshev offset `<= R` from `b_i` (its "R-box"), and `b_{i+1}` a free block
+//! holding that point (one exists: the point is in `F`). The blocks that hold a point of the
+//! R-box's boundary are at offset `R` or `R + 1` from `b_i`; the piece between the two
+//! breakpoints stays in the closed R-box, every point of which lies in a block of `b_i`'s
+//! window, and it is a path in `F`, so in the union of the window's free blocks: `b_{i+1}` is
+//! connected to `b_i` there, and `b_i b_{i+1}` is an edge. The piece joins a point of `b_i` to
+//! a point of the R-box's boundary, which is at Chebyshev distance `R h` (so at Euclidean
+//! distance at least `R h`) from every point of `b_i`, and to a point of `b_{i+1}`: it is
+//! at least `R h` and at least the squares' least distance, the edge's weight. The last piece,
+//! which never reaches the boundary of the R-box of the last breakpoint's block `u`, ends in
+//! `t`, a block of `u`'s window connected to `u` in it; it is at least the squares' least
+//! distance. Each piece but the last is at least `R h > 0` long, so a path of finite length has
+//! finitely many. Summing, the path is at least `D(s, t)`. With several sources and targets
+//! (the blocks meeting a disk of radius `Rc` around a checkpoint, or the blocks holding home),
+//! the multi-source value is at most the one between the blocks that hold the actual end
+//! points, so it bounds every path in `F` between a point of one disk and a point of the other.
+//! The discretisation costs at most a factor `R / (R + 1)` on a straight run (a piece of
+//! `R + 1` blocks counts `R h`), and obstacles smaller than the window (`(2R + 3) h`) are
+//! only seen as far as they disconnect it.
 //!
 //! So a sortie, which flies in `F` at or below the ceiling, flies at least the terrain distance
 //! between home and its closest approach to a checkpoint (`Rc` disk), and between the closest
