@@ -308,6 +308,10 @@ pub struct TerrainBound {
     pub all_pairs: bool,
     /// True when the Held-Karp bound used the terrain metric.
     pub held_karp_on_terrain: bool,
+    /// Checkpoints whose terrain distance from home is above the straight-line one.
+    pub home_raised: usize,
+    /// Pairs of checkpoints whose terrain distance is above the straight-line (disk) one.
+    pub pairs_raised: usize,
     /// Wall time of the grid, seconds.
     pub grid_s: f64,
     /// Wall time of the Dijkstra searches, seconds.
@@ -441,6 +445,11 @@ pub fn lower_bound_with(
         .map_or(1, |u| (t_ref / u).ceil().max(1.0) as usize);
     let count_straight = by_t.max(by_d).max(clique.len()).max(packing).max(1);
     let terrain_part = terrain.filter(|t| t.home.len() == n).map(|t| {
+        let home_raised = (0..n).filter(|&a| t.home[a] > dh(a)).count();
+        let pairs_raised = (0..n)
+            .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
+            .filter(|&(a, b)| t.pair[a * n + b] > dd(a, b))
+            .count();
         let dh_t = |a: usize| dh(a).max(t.home[a]);
         let dd_t = |a: usize, b: usize| dd(a, b).max(t.pair[a * n + b]);
         let pair_len = |a: usize, b: usize| dh_t(a) + dd_t(a, b) + dh_t(b);
@@ -522,6 +531,8 @@ pub fn lower_bound_with(
             searched_checkpoints: t.sources,
             all_pairs: t.all_pairs,
             held_karp_on_terrain: hk_t.is_some(),
+            home_raised,
+            pairs_raised,
             grid_s: t.build_s,
             searches_s: t.search_s,
         }
