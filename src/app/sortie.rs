@@ -527,7 +527,7 @@ pub fn lower_bound_with(
             blocks: t.blocks,
             free_blocks: t.free_blocks,
             block_m: t.block_m,
-            reach_blocks: super::sortie_bound::REACH as usize,
+            reach_blocks: t.reach,
             searched_checkpoints: t.sources,
             all_pairs: t.all_pairs,
             held_karp_on_terrain: hk_t.is_some(),
@@ -2966,6 +2966,7 @@ mod tests {
             blocks: 1,
             free_blocks: 1,
             block_m: 1.0,
+            reach: 16,
             build_s: 0.0,
             search_s: 0.0,
         };

@@ -90,17 +90,25 @@ pub struct TerrainMetric {
     /// Per block, `words` words: the window blocks connected to it within the window.
     reach: Vec<u64>,
     words: usize,
+    /// `R`, blocks.
+    r: i64,
     /// Wall time of building the grid, seconds.
     pub build_s: f64,
 }
+
+/// Index tolerance of [`dem_min_in_rect`], posts: the corners' indices come from the tile's own
+/// mapping, the image of a block (at most a few kilometres) is a parallelogram to within
+/// `L^2 / (4 R_earth)` (under 0.1 m for 1 km), and [`LocalDem`]'s fast mapping in `height` is
+/// within 0.02 m of the exact one: a quarter post (at least 2.5 m on any DEM of 10 m posts or
+/// coarser) covers both with a wide margin.
+pub const MAP_TOL: f64 = 0.25;
 
 /// The least height of the DEM posts of every cell of `dem` that can meet the local rectangle
 /// `r`, in metres: `Some(f64::NEG_INFINITY)` when one of them is a void, `None` when no tile
 /// covers any part of it. For each tile, the fractional post indices of the rectangle's four
 /// corners (through the tile's own mapping) span an index box; every cell that meets the
-/// rectangle's image lies within that box widened by two posts on each side (the image of a
-/// block of at most a few kilometres is a parallelogram to well within a post; the fast mapping
-/// of [`LocalDem`]'s `height` is within a metre of it).
+/// rectangle's image has its corner posts within that box widened by [`MAP_TOL`] posts and
+/// rounded out to whole posts.
 pub fn dem_min_in_rect(dem: &LocalDem, r: [f64; 4]) -> Option<f64> {
     let frame = dem.frame();
     let corners = [[r[0], r[1]], [r[2], r[1]], [r[0], r[3]], [r[2], r[3]]];
@@ -124,10 +132,12 @@ pub fn dem_min_in_rect(dem: &LocalDem, r: [f64; 4]) -> Option<f64> {
             continue;
         }
         let (rows, cols) = (t.grid.rows as f64, t.grid.cols as f64);
-        let lo_c = (c0.floor() - 2.0).max(0.0);
-        let hi_c = (c1.ceil() + 2.0).min(cols - 1.0);
-        let lo_r = (r0.floor() - 2.0).max(0.0);
-        let hi_r = (r1.ceil() + 2.0).min(rows - 1.0);
+        // The cells meeting the image have their posts at floor(min)..ceil(max) of the
+        // corners' indices, widened by MAP_TOL posts for the mapping's error.
+        let lo_c = (c0 - MAP_TOL).floor().max(0.0);
+        let hi_c = (c1 + MAP_TOL).ceil().min(cols - 1.0);
+        let lo_r = (r0 - MAP_TOL).floor().max(0.0);
+        let hi_r = (r1 + MAP_TOL).ceil().min(rows - 1.0);
         if lo_c > hi_c || lo_r > hi_r {
             continue;
         }
@@ -155,9 +165,27 @@ impl TerrainMetric {
         limit: f64,
         min_in: &(dyn Fn([f64; 4]) -> Option<f64> + Sync),
     ) -> TerrainMetric {
+        Self::build_with(rect, min_side, limit, min_in, MAX_BLOCKS, REACH)
+    }
+
+    /// [`TerrainMetric::build`] with at most about `max_blocks` blocks and `R = reach`
+    /// (at least 1).
+    pub fn build_with(
+        rect: Rect,
+        min_side: f64,
+        limit: f64,
+        min_in: &(dyn Fn([f64; 4]) -> Option<f64> + Sync),
+        max_blocks: usize,
+        reach: i64,
+    ) -> TerrainMetric {
         let t0 = std::time::Instant::now();
+        let reach = reach.max(1);
+        let r_keep = reach;
         let (w, hgt) = (rect.width().max(1e-6), rect.height().max(1e-6));
-        let h = (w * hgt / MAX_BLOCKS as f64).sqrt().max(min_side).max(1e-6);
+        let h = (w * hgt / max_blocks.max(1) as f64)
+            .sqrt()
+            .max(min_side)
+            .max(1e-6);
         let cx = (w / h).ceil() as usize;
         let cy = (hgt / h).ceil() as usize;
         let (nx, ny) = (cx + 2, cy + 2);
@@ -183,7 +211,7 @@ impl TerrainMetric {
         // point of b_i to the boundary of its R-box); `last`: every offset up to R + 1.
         let mut nbr = Vec::new();
         let mut last = Vec::new();
-        let q = REACH + 1;
+        let q = reach + 1;
         let side = 2 * q + 1;
         for dy in -q..=q {
             for dx in -q..=q {
@@ -192,8 +220,8 @@ impl TerrainMetric {
                 let gap = (ex * ex + ey * ey).sqrt();
                 let bit = ((dy + q) * side + dx + q) as usize;
                 last.push((dx, dy, h * gap, bit));
-                if dx.abs().max(dy.abs()) >= REACH {
-                    nbr.push((dx, dy, h * gap.max(REACH as f64), bit));
+                if dx.abs().max(dy.abs()) >= reach {
+                    nbr.push((dx, dy, h * gap.max(reach as f64), bit));
                 }
             }
         }
@@ -258,6 +286,7 @@ impl TerrainMetric {
             last,
             reach,
             words,
+            r: r_keep,
             build_s: t0.elapsed().as_secs_f64(),
         }
     }
@@ -267,6 +296,10 @@ impl TerrainMetric {
         Self::build(rect, dem.cell_size(), limit, &|r| dem_min_in_rect(dem, r))
     }
 
+    /// `R`, blocks.
+    pub fn reach(&self) -> usize {
+        self.r as usize
+    }
     /// Block side, metres.
     pub fn block_m(&self) -> f64 {
         self.h
@@ -397,6 +430,8 @@ pub struct TerrainDistances {
     pub free_blocks: usize,
     /// Block side, metres.
     pub block_m: f64,
+    /// `R`, blocks.
+    pub reach: usize,
     /// Wall time: grid, searches (seconds).
     pub build_s: f64,
     /// Wall time of the Dijkstra searches, seconds.
@@ -472,6 +507,7 @@ pub fn terrain_distances(
         blocks: metric.blocks(),
         free_blocks: metric.free_blocks(),
         block_m: metric.block_m(),
+        reach: metric.reach(),
         build_s: metric.build_s,
         search_s: t0.elapsed().as_secs_f64(),
     }
