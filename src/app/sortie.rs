@@ -47,6 +47,7 @@ use anyhow::anyhow;
 use rayon::prelude::*;
 
 use super::flight;
+use super::sortie_bound::TerrainDistances;
 use super::AppError;
 use crate::error::Exit;
 use crate::geodesy::LocalFrame;
@@ -214,12 +215,33 @@ impl Costs {
 ///   its length over `U_m`); the checkpoints of a set that pairwise cannot share (a clique of
 ///   that conflict graph: greedily from the farthest, then the maximum clique by branch and
 ///   bound, [`max_clique`]) each need their own sortie.
+/// * **on the terrain metric** ([`lower_bound_with`], [`TerrainBound`]): every straight-line
+///   distance above (home to a checkpoint's disk, between two disks) is raised to the larger
+///   of it and the terrain lower bound of [`sortie_bound`](super::sortie_bound) (a Dijkstra
+///   search on a grid of blocks whose free region holds every point where the ground is not
+///   above the ceiling less the clearance; the proof is in that module), in the far-point
+///   conflict test, the packing's triples and, up to
+///   [`ALL_PAIRS_UP_TO`](super::sortie_bound::ALL_PAIRS_UP_TO) checkpoints, the Held-Karp
+///   bounds; above that only the [`FAR_SOURCES`](super::sortie_bound::FAR_SOURCES) farthest
+///   checkpoints get their own search (the conflict test uses it for their pairs).
 ///
-/// The bound is the larger of the two (and at least 1).
+/// The bound is the largest of these (and at least 1).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct LowerBound {
-    /// The bound.
+    /// The bound: the larger of [`LowerBound::count_straight`] and the terrain-aware count.
     pub count: usize,
+    /// The bound with straight lines only (all the other fields below but `terrain`).
+    pub count_straight: usize,
+    /// The far-points clique on the terrain metric (`None` without it).
+    pub by_far_points_terrain: Option<usize>,
+    /// The length bound on the terrain metric (`None` without it).
+    pub by_length_terrain: Option<usize>,
+    /// Wall time of the terrain metric (grid and Dijkstra searches), seconds.
+    pub terrain_metric_s: Option<f64>,
+    /// Wall time of the whole bound (terrain metric included), seconds.
+    pub bound_s: f64,
+    /// The terrain-aware parts ([`lower_bound_with`]).
+    pub terrain: Option<TerrainBound>,
     /// The length bound `ceil((n hold + D / v) / (U - o))` (and `ceil(D / U_m)`).
     pub by_length: usize,
     /// The length bound with one home (`D = HK - 2 n Rc` for every `k`).
@@ -253,14 +275,59 @@ pub struct LowerBound {
     pub formula: &'static str,
 }
 
+/// The parts of [`LowerBound`] on the terrain metric ([`lower_bound_with`]).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TerrainBound {
+    /// The terrain-aware bound: the largest of the three below.
+    pub count: usize,
+    /// Least `k` with `k (U - o) >= n hold + D_k / v` on the terrain metric's Held-Karp
+    /// bounds (the straight-line one when not every pair was searched).
+    pub by_length: usize,
+    /// The Held-Karp bound with one home on the terrain-and-disk metric, metres.
+    pub tour_lower_m: Option<f64>,
+    /// The clique of checkpoints that pairwise cannot share a sortie on the terrain metric.
+    pub by_far_points: usize,
+    /// That clique raised by one when the others cannot all join its sorties.
+    pub by_clique_packing: usize,
+    /// True when that clique is a proven maximum clique.
+    pub far_points_proven: bool,
+    /// Its checkpoints.
+    pub far_points: Vec<usize>,
+    /// Blocks of the grid (its free ring included), free ones, and the block side, metres.
+    pub blocks: usize,
+    /// Free blocks.
+    pub free_blocks: usize,
+    /// Block side, metres.
+    pub block_m: f64,
+    /// `R`, blocks.
+    pub reach_blocks: usize,
+    /// Checkpoints with their own Dijkstra search (every one up to
+    /// [`ALL_PAIRS_UP_TO`](super::sortie_bound::ALL_PAIRS_UP_TO), else the farthest).
+    pub searched_checkpoints: usize,
+    /// True when every pair is known (the Held-Karp bound then uses the terrain metric).
+    pub all_pairs: bool,
+    /// True when the Held-Karp bound used the terrain metric.
+    pub held_karp_on_terrain: bool,
+    /// Checkpoints whose terrain distance from home is above the straight-line one.
+    pub home_raised: usize,
+    /// Pairs of checkpoints whose terrain distance is above the straight-line (disk) one.
+    pub pairs_raised: usize,
+    /// Wall time of the grid, seconds.
+    pub grid_s: f64,
+    /// Wall time of the Dijkstra searches, seconds.
+    pub searches_s: f64,
+}
+
 /// The formula of [`LowerBound`] in one line.
 pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + D_k/v and k*U_m >= D_k, \
      maximum clique (branch and bound from the greedy one) of checkpoints that pairwise cannot share a sortie, plus one when the others cannot all join its sorties (a member's sortie takes at most one other when no triple with it fits): o + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U); \
      D_k = max(HK'_k, HK - 2*n*Rc), HK'_k = Held-Karp 1-tree bound through k copies of home (never joined to each \
      other) and all checkpoints on the camera-disk metric d'(a,b) = max(0, |ab| - 2*Rc), d'(h,a) = max(0, |ha| - Rc) \
-     (straight lines), HK = the same with one home at Rc = 0, o = climb + descent, U = endurance less reserve";
+     (straight lines), HK = the same with one home at Rc = 0, o = climb + descent, U = endurance less reserve; \
+     then the same parts with every straight distance raised to the terrain lower bound (Dijkstra on free blocks, \
+     blocks above ceiling - clearance at every post removed) where computed (`terrain`)";
 
-/// The lower bound on the sortie count (see [`LowerBound`]).
+/// The lower bound on the sortie count (see [`LowerBound`]), straight lines only.
 pub fn lower_bound(
     checkpoints: &[[f64; 2]],
     home: [f64; 2],
@@ -268,6 +335,24 @@ pub fn lower_bound(
     costs: &Costs,
     limits: &Limits,
 ) -> LowerBound {
+    lower_bound_with(checkpoints, home, radius, costs, limits, None)
+}
+
+/// [`lower_bound`], raised by the terrain distances where given ([`TerrainBound`]): every
+/// straight-line distance of the bound is replaced by the larger of it and the terrain lower
+/// bound on the flown distance ([`sortie_bound`](super::sortie_bound)), in the far-point
+/// conflict test, the clique packing's triples, and (when every pair is known) the Held-Karp
+/// bounds with one and with `k` homes. Each part stays a valid lower bound (larger valid lower
+/// bounds on each flown piece), so the count is the larger of the straight one and these.
+pub fn lower_bound_with(
+    checkpoints: &[[f64; 2]],
+    home: [f64; 2],
+    radius: f64,
+    costs: &Costs,
+    limits: &Limits,
+    terrain: Option<&TerrainDistances>,
+) -> LowerBound {
+    let started = std::time::Instant::now();
     let n = checkpoints.len();
     let mut pts = Vec::with_capacity(n + 1);
     pts.push(home);
@@ -358,8 +443,112 @@ pub fn lower_bound(
     let reference_ratio = limits
         .usable_s()
         .map_or(1, |u| (t_ref / u).ceil().max(1.0) as usize);
+    let count_straight = by_t.max(by_d).max(clique.len()).max(packing).max(1);
+    let terrain_part = terrain.filter(|t| t.home.len() == n).map(|t| {
+        let home_raised = (0..n).filter(|&a| t.home[a] > dh(a)).count();
+        let pairs_raised = (0..n)
+            .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
+            .filter(|&(a, b)| t.pair[a * n + b] > dd(a, b))
+            .count();
+        let dh_t = |a: usize| dh(a).max(t.home[a]);
+        let dd_t = |a: usize, b: usize| dd(a, b).max(t.pair[a * n + b]);
+        let pair_len = |a: usize, b: usize| dh_t(a) + dd_t(a, b) + dh_t(b);
+        let conflict_t = |a: usize, b: usize| -> bool {
+            let len = pair_len(a, b);
+            limits
+                .usable_s()
+                .is_some_and(|u| o + 2.0 * hold + len / v > u)
+                || limits.usable_m().is_some_and(|u| len > u)
+        };
+        let (mut clique_t, mut proven_t) = (Vec::new(), true);
+        if limits.any() {
+            let mut far: Vec<usize> = (0..n).collect();
+            far.sort_by(|&a, &b| dh_t(b).total_cmp(&dh_t(a)).then(a.cmp(&b)));
+            for &c in &far {
+                if clique_t.iter().all(|&q| conflict_t(q, c)) {
+                    clique_t.push(c);
+                }
+            }
+            let adj = Bits::graph(n, conflict_t);
+            let (exact, done) = max_clique(&adj, n, clique_t.clone(), CLIQUE_NODES);
+            clique_t = exact;
+            proven_t = done;
+        }
+        let triple_t = |a: usize, b: usize, c: usize| -> bool {
+            let walk = |x: usize, y: usize, z: usize| dh_t(x) + dd_t(x, y) + dd_t(y, z) + dh_t(z);
+            let len = walk(a, b, c).min(walk(b, a, c)).min(walk(a, c, b));
+            limits
+                .usable_s()
+                .is_none_or(|u| o + 3.0 * hold + len / v <= u)
+                && limits.usable_m().is_none_or(|u| len <= u)
+        };
+        let packing_t = if limits.any() {
+            clique_packing(n, &clique_t, &|a, b| !conflict_t(a, b), &triple_t)
+        } else {
+            clique_t.len()
+        };
+        // Held-Karp on the terrain-and-disk metric (every pair known only).
+        let (mut by_len_t, mut hk_t) = (by_t, None);
+        if t.all_pairs && limits.any() && n > 1 {
+            let w = |i: usize, j: usize| -> f64 {
+                match (i, j) {
+                    (0, 0) => 0.0,
+                    (0, b) | (b, 0) => dh_t(b - 1),
+                    (a, b) => dd_t(a - 1, b - 1),
+                }
+            };
+            let one = held_karp_weights(n + 1, 1, &w);
+            hk_t = Some(one);
+            let d1 = d.max(one);
+            let mut k = by_t.max(1);
+            while k < n {
+                let dk = if k == 1 {
+                    d1
+                } else {
+                    held_karp_weights(n + 1, k, &w)
+                        .max(held_karp_homes_r(&pts, k, radius))
+                        .max(d1)
+                };
+                if fits_k(k, dk) {
+                    break;
+                }
+                k += 1;
+            }
+            by_len_t = k;
+        }
+        TerrainBound {
+            count: by_len_t.max(clique_t.len()).max(packing_t).max(1),
+            by_length: by_len_t,
+            tour_lower_m: hk_t,
+            by_far_points: clique_t.len(),
+            by_clique_packing: packing_t,
+            far_points_proven: proven_t,
+            far_points: clique_t,
+            blocks: t.blocks,
+            free_blocks: t.free_blocks,
+            block_m: t.block_m,
+            reach_blocks: t.reach,
+            searched_checkpoints: t.sources,
+            all_pairs: t.all_pairs,
+            held_karp_on_terrain: hk_t.is_some(),
+            home_raised,
+            pairs_raised,
+            grid_s: t.build_s,
+            searches_s: t.search_s,
+        }
+    });
+    let count = count_straight.max(terrain_part.as_ref().map_or(1, |t| t.count));
     LowerBound {
-        count: by_t.max(by_d).max(clique.len()).max(packing).max(1),
+        count,
+        count_straight,
+        by_far_points_terrain: terrain_part.as_ref().map(|t| t.by_far_points),
+        by_length_terrain: terrain_part.as_ref().map(|t| t.by_length),
+        terrain_metric_s: terrain_part.as_ref().map(|t| t.grid_s + t.searches_s),
+        bound_s: started.elapsed().as_secs_f64()
+            + terrain_part
+                .as_ref()
+                .map_or(0.0, |t| t.grid_s + t.searches_s),
+        terrain: terrain_part,
         by_clique_packing: packing,
         by_length: by_t.max(by_d),
         by_length_one_home: by_one,
@@ -590,26 +779,40 @@ pub fn held_karp_homes(points: &[[f64; 2]], homes: usize) -> f64 {
 /// So the value is a lower bound on their total length (the 1-tree bound holds for any
 /// weights; this metric need not obey the triangle inequality).
 pub fn held_karp_homes_r(points: &[[f64; 2]], homes: usize, rc: f64) -> f64 {
+    let w = |i: usize, j: usize| {
+        if i == 0 || j == 0 {
+            (dist(points[i], points[j]) - rc).max(0.0)
+        } else {
+            (dist(points[i], points[j]) - 2.0 * rc).max(0.0)
+        }
+    };
+    held_karp_weights(points.len(), homes, &w)
+}
+
+/// [`held_karp_homes_r`] on any symmetric non-negative weights `w(i, j)` between `count`
+/// points (point 0 is home, taken `homes` times; the copies never join each other). The
+/// 1-tree bound holds for any weights: it is a lower bound on the least Hamiltonian cycle of
+/// the graph, so on the total length of any `homes` sorties through all the points when
+/// `w` is a lower bound on the flown distance between each pair (the terrain metric of
+/// [`sortie_bound`](super::sortie_bound) with the camera-disk metric, in [`lower_bound_with`]).
+pub fn held_karp_weights(count: usize, homes: usize, w: &dyn Fn(usize, usize) -> f64) -> f64 {
     let homes = homes.max(1);
-    let mut pts = vec![points.first().copied().unwrap_or([0.0, 0.0]); homes - 1];
-    pts.extend_from_slice(points);
-    let pts = &pts[..];
-    let m = pts.len();
-    if points.len() < 2 {
+    // Node `i` of the graph is point `orig(i)`.
+    let orig = |i: usize| if i < homes { 0 } else { i + 1 - homes };
+    let m = count + homes - 1;
+    if count < 2 {
         return 0.0;
     }
     if m == 2 {
-        return 2.0 * (dist(pts[0], pts[1]) - rc).max(0.0);
+        return 2.0 * w(0, 1);
     }
     // Copies of home never join each other.
     const APART: f64 = 1e12;
     let base = |i: usize, j: usize| {
         if i < homes && j < homes {
             APART
-        } else if i < homes || j < homes {
-            (dist(pts[i], pts[j]) - rc).max(0.0)
         } else {
-            (dist(pts[i], pts[j]) - 2.0 * rc).max(0.0)
+            w(orig(i), orig(j))
         }
     };
     let iterations = if m <= 200 { 200 } else { 40 };
@@ -2717,6 +2920,74 @@ mod tests {
         assert!(
             (0.99 * 80_000.0..=80_000.0 + 1e-6).contains(&four),
             "{four}"
+        );
+    }
+
+    #[test]
+    fn terrain_distances_raise_the_bound_and_never_lower_it() {
+        let lim = Limits {
+            endurance_s: Some(4000.0 / 0.8),
+            max_distance_m: None,
+            reserve_pct: 20.0,
+        };
+        // As in the test below: N, E, S, W at 10 km, 4000 s usable: straight, neighbours
+        // share (3514 s), so the bound is 2.
+        let cps = [
+            [0.0, 10_000.0],
+            [10_000.0, 0.0],
+            [0.0, -10_000.0],
+            [-10_000.0, 0.0],
+        ];
+        let c = Costs {
+            order: vec![0, 1, 2, 3],
+            leg: vec![14_142.0; 4],
+            home: vec![10_000.0; 4],
+            speed: 10.0,
+            overhead_s: 100.0,
+            hold_s: 0.0,
+            pair: Vec::new(),
+            timings: CostTimings::default(),
+        };
+        let straight = lower_bound(&cps, [0.0, 0.0], 0.0, &c, &lim);
+        assert_eq!(straight.count, 2);
+        assert!(straight.terrain.is_none());
+        // A ridge between neighbours: the terrain forces 20 km between any two of them, so no
+        // two share (10 + 20 + 10 km = 4100 s > 4000): 4 sorties.
+        let n = cps.len();
+        let mut pair = vec![20_000.0; n * n];
+        for a in 0..n {
+            pair[a * n + a] = 0.0;
+        }
+        let t = TerrainDistances {
+            home: vec![10_000.0; n],
+            pair,
+            all_pairs: true,
+            sources: n,
+            blocks: 1,
+            free_blocks: 1,
+            block_m: 1.0,
+            reach: 16,
+            build_s: 0.0,
+            search_s: 0.0,
+        };
+        let b = lower_bound_with(&cps, [0.0, 0.0], 0.0, &c, &lim, Some(&t));
+        assert_eq!(b.count_straight, 2, "{b:?}");
+        assert_eq!(b.by_far_points_terrain, Some(4), "{b:?}");
+        assert_eq!(b.count, 4, "{b:?}");
+        let tb = b.terrain.as_ref().unwrap();
+        assert!(tb.tour_lower_m.unwrap() > straight.tour_lower_disk_m);
+        // Terrain values below the straight lines change nothing (the larger one is used).
+        let low = TerrainDistances {
+            home: vec![1.0; n],
+            pair: vec![1.0; n * n],
+            ..t
+        };
+        let b = lower_bound_with(&cps, [0.0, 0.0], 0.0, &c, &lim, Some(&low));
+        assert_eq!(b.count, 2, "{b:?}");
+        approx::assert_abs_diff_eq!(
+            b.terrain.unwrap().tour_lower_m.unwrap(),
+            straight.tour_lower_disk_m,
+            epsilon = 1e-6
         );
     }
 
