@@ -129,6 +129,13 @@ fn a_set_that_does_not_fit_is_split_into_sorties_each_within_the_limit() {
     assert!(parts["formula"]
         .as_str()
         .is_some_and(|f| f.contains("Held-Karp")));
+    // Within 1 of the straight-line bound: the costly terrain-aware bound is not computed
+    // (it could not change the verdict); the straight count is the bound.
+    let straight = parts["count_straight"].as_u64().unwrap() as usize;
+    if sorties.len() <= straight + 1 {
+        assert!(parts["terrain"].is_null(), "{parts}");
+        assert_eq!(parts["count"].as_u64(), Some(straight as u64), "{parts}");
+    }
     // The bound's tour length is below every planned tour (a valid bound, not an estimate).
     let hk = parts["tour_lower_m"].as_f64().unwrap();
     let flown: f64 = sorties

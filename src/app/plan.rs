@@ -527,20 +527,33 @@ impl Ctx<'_> {
             model: self.model,
             options: &cfg.sorties,
         };
-        let terrain = cfg
-            .sorties
-            .limits
-            .any()
-            .then(|| super::sortie_bound::for_plan(self.dem, self.local, home, self.settings));
-        let lower = sortie::lower_bound_with(
+        // The straight-line bound first (cheap). The terrain-aware one costs 1.5-4 s (grid and
+        // one Dijkstra per checkpoint) and can only change the verdict "within 1 of the bound"
+        // when the planned count is more than one above the straight-line bound: it is computed
+        // after planning, and only then (plan.json's `lower_bound_parts.terrain` is null
+        // otherwise).
+        let straight = sortie::lower_bound(
             self.local,
             home,
             self.settings.radius,
             &costs,
             &cfg.sorties.limits,
-            terrain.as_ref(),
         );
+        let bound_costs = costs.clone();
         let planned = sortie::plan_sorties(&inputs, costs)?;
+        let lower = if cfg.sorties.limits.any() && planned.sorties.len() > straight.count + 1 {
+            let terrain = super::sortie_bound::for_plan(self.dem, self.local, home, self.settings);
+            sortie::lower_bound_with(
+                self.local,
+                home,
+                self.settings.radius,
+                &bound_costs,
+                &cfg.sorties.limits,
+                Some(&terrain),
+            )
+        } else {
+            straight
+        };
         let elapsed = self.started.elapsed().as_secs_f64();
         self.publish_sorties(&planned, home, lower, elapsed)
     }
