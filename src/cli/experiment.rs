@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::app::limits;
+use crate::cli::say;
 use crate::error::{CmdResult, Exit, Failure};
 use crate::experiment::{self, ExperimentError, Protocol};
 
@@ -123,7 +124,7 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
             })
         })?;
         experiment::write_atomic(&args.out.join("tour.json"), json.as_bytes()).map_err(fail)?;
-        println!(
+        say!(
             "{} (scale {}, relief {}, domain {:.1} x {:.1}): ordered tour's collided sections, mean {:.2} over {} runs (paper {}); wrote {}",
             t.env,
             t.scale,
@@ -134,7 +135,7 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
             args.runs,
             t.paper_sections,
             args.out.join("tour.json").display()
-        );
+        )?;
         return Ok(Exit::Ok);
     }
     let tty = std::io::stderr().is_terminal();
@@ -149,7 +150,7 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
     let (curves, summary) = experiment::run_experiment(&env, &protocol, &progress).map_err(fail)?;
     experiment::write_outputs(&args.out, &curves, &summary).map_err(fail)?;
     experiment::write_path_plot(&args.out.join("path.png"), &env, &curves).map_err(fail)?;
-    println!(
+    say!(
         "{} (scale {}, relief {}, domain {:.1} x {:.1} {}): {} methods x {} runs (best {} averaged), {} generations, {:.1} s wall on {} threads",
         summary.env,
         summary.scale,
@@ -163,40 +164,40 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
         summary.generations,
         summary.wall_seconds,
         summary.threads
-    );
+    )?;
     for c in &curves {
         let name = experiment::method_name(c.method);
-        println!(
+        say!(
             "  {name}: final fitness {:.4e}, {:.0} evaluations (GA); {:.4e}, {:.0} after local search; success {:.0}%",
             c.final_fitness(),
             c.final_evaluations(),
             c.searched_fitness(),
             c.searched_evaluations(),
             100.0 * c.success_rate()
-        );
+        )?;
     }
-    println!(
+    say!(
         "  ranking (GA): {}; after local search: {}",
         summary.ranking.join(" > "),
         summary.searched_ranking.join(" > ")
-    );
-    println!("  curves' extras: {}", summary.curve_extras);
+    )?;
+    say!("  curves' extras: {}", summary.curve_extras)?;
     for r in &summary.ga5_reach {
         match (r.ga5_generation, r.savings, r.generation_savings) {
-            (Some(g), Some(s), Some(gs)) => println!(
+            (Some(g), Some(s), Some(gs)) => say!(
                 "  ga5 reaches {}'s final {:.4e} at generation {g}: {:.0}% fewer generations (paper's 1 - g/G), {:.0}% fewer evaluations",
                 experiment::method_name(r.rival),
                 r.rival_final_fitness,
                 100.0 * gs,
                 100.0 * s
-            ),
-            _ => println!(
+            )?,
+            _ => say!(
                 "  ga5 never reaches {}'s final {:.4e}",
                 experiment::method_name(r.rival),
                 r.rival_final_fitness
-            ),
+            )?,
         }
     }
-    println!("  wrote {}", args.out.display());
+    say!("  wrote {}", args.out.display())?;
     Ok(Exit::Ok)
 }
