@@ -583,99 +583,17 @@ pub fn held_karp_matrix(
     copies: usize,
     w: &dyn Fn(Option<usize>, Option<usize>) -> f64,
 ) -> f64 {
-    let copies = copies.max(1);
     if n == 0 {
         return 0.0;
     }
     if n == 1 {
         return 2.0 * w(None, Some(0));
     }
-    let m = copies + n;
-    let node = |i: usize| (i >= copies).then(|| i - copies);
+    // sortie's 1-tree ascent with point 0 the contracted home (taken `copies` times) and
+    // point i + 1 checkpoint i; weights capped where the copies' own separation is.
     const APART: f64 = 1e12;
-    let mut base = vec![0.0f64; m * m];
-    for i in 0..m {
-        for j in 0..m {
-            base[i * m + j] = if i == j {
-                0.0
-            } else if i < copies && j < copies {
-                APART
-            } else {
-                w(node(i), node(j)).min(APART)
-            };
-        }
-    }
-    let iterations = if m <= 200 { 200 } else { 40 };
-    let mut pi = vec![0.0f64; m];
-    let mut best = 0.0f64;
-    let mut t_scale = 0.0;
-    let mut key = vec![0.0f64; m];
-    let mut parent = vec![0usize; m];
-    let mut in_tree = vec![false; m];
-    let mut deg = vec![0i64; m];
-    for it in 0..iterations {
-        let cost = |i: usize, j: usize, pi: &[f64]| base[i * m + j] + pi[i] + pi[j];
-        key.iter_mut().for_each(|k| *k = f64::INFINITY);
-        in_tree.iter_mut().for_each(|b| *b = false);
-        deg.iter_mut().for_each(|d| *d = 0);
-        key[1] = 0.0;
-        let mut total = 0.0;
-        // Minimum spanning tree over nodes 1..m (Prim), node 0 (a home copy) is special.
-        for _ in 1..m {
-            let mut u = 0;
-            let mut bu = f64::INFINITY;
-            for (i, &k) in key.iter().enumerate().skip(1) {
-                if !in_tree[i] && k < bu {
-                    bu = k;
-                    u = i;
-                }
-            }
-            in_tree[u] = true;
-            total += bu;
-            if u != 1 {
-                deg[u] += 1;
-                deg[parent[u]] += 1;
-            }
-            for i in 1..m {
-                if !in_tree[i] {
-                    let c = cost(u, i, &pi);
-                    if c < key[i] {
-                        key[i] = c;
-                        parent[i] = u;
-                    }
-                }
-            }
-        }
-        let (mut e1, mut e2) = ((f64::INFINITY, 0usize), (f64::INFINITY, 0usize));
-        for i in 1..m {
-            let c = cost(0, i, &pi);
-            if c < e1.0 {
-                e2 = e1;
-                e1 = (c, i);
-            } else if c < e2.0 {
-                e2 = (c, i);
-            }
-        }
-        total += e1.0 + e2.0;
-        deg[0] = 2;
-        deg[e1.1] += 1;
-        deg[e2.1] += 1;
-        let value = total - 2.0 * pi.iter().sum::<f64>();
-        best = best.max(value);
-        let g2: i64 = deg.iter().map(|&d| (d - 2) * (d - 2)).sum();
-        if g2 == 0 {
-            break;
-        }
-        if it == 0 {
-            t_scale = value;
-        }
-        let lambda = 2.0 * (1.0 - it as f64 / iterations as f64).max(0.05);
-        let step = lambda * (0.05 * t_scale.max(best)) / g2 as f64;
-        for i in 0..m {
-            pi[i] += step * (deg[i] - 2) as f64;
-        }
-    }
-    best
+    let node = |i: usize| (i > 0).then(|| i - 1);
+    sortie::held_karp_weights(n + 1, copies, &|i, j| w(node(i), node(j)).min(APART))
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
