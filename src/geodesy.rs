@@ -20,6 +20,12 @@ pub struct LocalFrame {
     pub lon0: f64,
 }
 
+/// Straight-line distance between two points of the local frame (east, north metres). The one
+/// planar distance of the planner, the sortie split and the mission builder.
+pub fn planar_dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
 /// Geodetic (degrees, metres above the WGS84 ellipsoid) to ECEF metres
 /// ([`Ellipsoid::to_ecef`] on WGS84: the one conversion).
 pub fn geodetic_to_ecef(lat: f64, lon: f64, h: f64) -> [f64; 3] {

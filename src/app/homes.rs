@@ -26,6 +26,7 @@ use anyhow::anyhow;
 use super::sortie;
 use super::AppError;
 use crate::error::Exit;
+use crate::geodesy::planar_dist as dist;
 use crate::geodesy::LocalFrame;
 use crate::mission::endurance::{Limits, Model};
 use crate::plan::geodesic::SafeMap;
@@ -594,10 +595,6 @@ pub fn held_karp_matrix(
     const APART: f64 = 1e12;
     let node = |i: usize| (i > 0).then(|| i - 1);
     sortie::held_karp_weights(n + 1, copies, &|i, j| w(node(i), node(j)).min(APART))
-}
-
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
 #[cfg(test)]

@@ -50,6 +50,7 @@ use super::flight;
 use super::sortie_bound::TerrainDistances;
 use super::AppError;
 use crate::error::Exit;
+use crate::geodesy::planar_dist as dist;
 use crate::geodesy::LocalFrame;
 use crate::mission::build::{BuildOptions, Built};
 use crate::mission::check::CheckReport;
@@ -1028,10 +1029,6 @@ pub fn straight_costs(
 fn overhead(ceiling: f64, home_ground: f64, model: &Model) -> f64 {
     let h = (ceiling - home_ground).max(0.0);
     h / model.climb_rate + h / model.descent_rate
-}
-
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
 /// Grid distances (8-connected, a diagonal step needs both side cells free) from `from` to

@@ -31,6 +31,7 @@
 //! Not implemented: MAV_CMD_NAV_SPLINE_WAYPOINT (refused, because the curve ArduPilot flies
 //! between spline waypoints is not modelled and so could not be checked).
 
+use crate::geodesy::planar_dist as dist;
 use crate::geodesy::LocalFrame;
 use crate::mission::check::TOLERANCE_M;
 use crate::mission::{cmd, frame, Firmware, GeoPoint, Mission, MissionItem, PlannedRoute, Vehicle};
@@ -517,10 +518,6 @@ pub fn climb_out_on(
 
 fn mid(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]
-}
-
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
 /// Horizontal distance from `p` to the segment `a -> b`.

@@ -4,6 +4,8 @@
 use rand::Rng;
 use rand_pcg::Pcg64;
 
+use crate::geodesy::planar_dist as dist;
+
 /// Ant System parameters.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AcoSettings {
@@ -42,10 +44,6 @@ pub const KICKS: usize = 400;
 pub const LARGE_KICKS_PER_POINT: usize = 10;
 /// The most kicks of the candidate-list search.
 pub const LARGE_KICKS: usize = 3000;
-
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
-}
 
 /// Length of the closed tour `order` through `pts`.
 pub fn tour_length(pts: &[[f64; 2]], order: &[usize]) -> f64 {

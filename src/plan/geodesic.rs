@@ -24,6 +24,7 @@ use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 
 use super::cache::CellMaxGrid;
+use crate::geodesy::planar_dist as dist;
 use crate::terrain::{Rect, Terrain};
 
 /// The longest an 8-connected grid path can be relative to the straight line in free space
@@ -232,10 +233,6 @@ impl SafeMap {
         }
         out
     }
-}
-
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
 /// Length of an open polyline.
