@@ -72,9 +72,47 @@ pub fn map_png(path: &Path, input: &MapInput) -> Result<(), RenderError> {
     })
 }
 
-/// The colour of sortie `k` (0-based) on the map: a fixed palette, repeating after 12.
+/// The sorties the legend names one by one (the palette's length); the others are numbered on
+/// the map only.
+pub const LEGEND_SORTIES: usize = 12;
+
+/// The colour of pixels with no height (voids, or outside the loaded DEM).
+const NO_DATA: RGBColor = RGBColor(200, 200, 230);
+
+/// Widen the view `[x0, x1]` so that the legend, `f` of the new width, sits beside the mission
+/// rather than over it, inside the terrain's extent `[b0, b1]` where there is room: to the east
+/// (legend upper right) when the east has room, else to the west (legend upper left) when the
+/// west has, else to the side with more room (the strip beyond the DEM drawn as no data).
+pub fn widen_for_legend(
+    view: [f64; 2],
+    bounds: [f64; 2],
+    f: f64,
+) -> (f64, f64, SeriesLabelPosition) {
+    let [x0, x1] = view;
+    let extra = (x1 - x0) / (1.0 - f) - (x1 - x0);
+    if x1 + extra <= bounds[1] || x0 - extra < bounds[0] && bounds[1] - x1 >= x0 - bounds[0] {
+        (x0, x1 + extra, SeriesLabelPosition::UpperRight)
+    } else {
+        (x0 - extra, x1, SeriesLabelPosition::UpperLeft)
+    }
+}
+
+/// Where sortie `legs`' number goes on the map: its point farthest from home `from` (the first
+/// point when there is no home), so that sorties fanning out from one home are numbered at
+/// their far ends, apart from each other; `None` for an empty sortie.
+pub fn sortie_label_point(legs: &[[f64; 2]], from: Option<[f64; 2]>) -> Option<[f64; 2]> {
+    let o = from.or_else(|| legs.first().copied())?;
+    legs.iter().copied().max_by(|a, b| {
+        let da = (a[0] - o[0]).powi(2) + (a[1] - o[1]).powi(2);
+        let db = (b[0] - o[0]).powi(2) + (b[1] - o[1]).powi(2);
+        da.total_cmp(&db)
+    })
+}
+
+/// The colour of sortie `k` (0-based) on the map: a fixed palette, repeating after
+/// [`LEGEND_SORTIES`].
 pub fn sortie_colour(k: usize) -> RGBColor {
-    const P: [(u8, u8, u8); 12] = [
+    const P: [(u8, u8, u8); LEGEND_SORTIES] = [
         (230, 25, 75),
         (0, 130, 200),
         (60, 180, 75),
@@ -178,7 +216,13 @@ fn draw(
     // The legend in the corner where it hides the fewest drawn points (its box is about
     // 270 px wide and 19 px per entry high); when every corner has some, the view is widened
     // to the east by the legend's width so it sits beside the mission, hiding nothing.
-    let entries = 6 + sorties.len().min(12) + usize::from(!homes.homes.is_empty());
+    // (One entry more than needed for the sorties past the twelfth and for the no-data pixels,
+    // which are known only once the raster is drawn.)
+    let entries = 6
+        + sorties.len().min(LEGEND_SORTIES)
+        + usize::from(sorties.len() > LEGEND_SORTIES)
+        + usize::from(!homes.homes.is_empty())
+        + 1;
     let legend_frac = |plot_h: f64| {
         (
             (270.0 / plot_w).min(0.9),
@@ -194,9 +238,9 @@ fn draw(
         emptiest_corner_count(&lines, &marks, [x0, x1, y0, y1], legend_frac(plot_h));
     if hidden > 0 {
         let f = legend_frac(plot_h).0;
-        x1 = x0 + (x1 - x0) / (1.0 - f);
+        let (wx0, wx1, side) = widen_for_legend([x0, x1], [b.x_min, b.x_max], f);
+        (x0, x1, corner) = (wx0, wx1, side);
         plot_h = dims(x0, x1, y0, y1);
-        corner = SeriesLabelPosition::UpperRight;
     }
     let (w, h) = ((plot_w + 140.0) as u32, (plot_h + 120.0) as u32);
 
@@ -226,6 +270,7 @@ fn draw(
     );
     let spec = chart.as_coord_spec().clone();
     let mut hs = vec![f64::NAN; pw * ph];
+    let mut no_data = false;
     for j in 0..ph {
         for i in 0..pw {
             if let Some((x, y)) =
@@ -253,7 +298,8 @@ fn draw(
             let v = hs[j * pw + i];
             let px = (pxr.start + i as i32, pyr.start + j as i32);
             if !v.is_finite() {
-                root.draw_pixel(px, &RGBColor(200, 200, 230))?;
+                no_data = true;
+                root.draw_pixel(px, &NO_DATA)?;
                 continue;
             }
             let at = |ii: usize, jj: usize| {
@@ -281,6 +327,12 @@ fn draw(
     }
 
     // Legend entries for the terrain shading.
+    if no_data {
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+            .label("no elevation data (a void, or outside the loaded DEM)")
+            .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], NO_DATA.filled()));
+    }
     chart
         .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
         .label(format!(
@@ -367,12 +419,13 @@ fn draw(
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.stroke_width(1)));
         chart.draw_series(lg.iter().map(|&p| Circle::new(p, 3, BLACK.filled())))?;
     }
-    // Each sortie in its own colour (the legend names the first twelve).
+    // Each sortie in its own colour (the legend names the first twelve; the palette repeats
+    // after them, so every sortie also carries its number on the map).
     for (k, legs) in sorties.iter().enumerate() {
         let col = sortie_colour(k);
         let lg: Vec<(f64, f64)> = legs.iter().map(|p| (p[0], p[1])).collect();
         let s = chart.draw_series(LineSeries::new(lg.clone(), col.stroke_width(2)))?;
-        if k < 12 {
+        if k < LEGEND_SORTIES {
             let label = match homes.sortie_home.get(k) {
                 Some(h) => format!("sortie {} (home {})", k + 1, h + 1),
                 None => format!("sortie {}", k + 1),
@@ -382,6 +435,36 @@ fn draw(
             });
         }
         chart.draw_series(lg.iter().map(|&p| Circle::new(p, 2, col.filled())))?;
+    }
+    if sorties.len() > LEGEND_SORTIES {
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+            .label(format!(
+                "sorties {}-{}: colours repeat, see the numbers",
+                LEGEND_SORTIES + 1,
+                sorties.len()
+            ));
+    }
+    if sorties.len() > 1 {
+        let from = m.home.or_else(|| homes.homes.first().copied());
+        for (k, legs) in sorties.iter().enumerate() {
+            let Some(p) = sortie_label_point(legs, from) else {
+                continue;
+            };
+            let col = sortie_colour(k);
+            let text = format!("{}", k + 1);
+            let half = 4 + 4 * text.len() as i32;
+            chart.draw_series(std::iter::once(
+                EmptyElement::at((p[0], p[1]))
+                    + Rectangle::new([(-half, -9), (half, 9)], WHITE.mix(0.85).filled())
+                    + Rectangle::new([(-half, -9), (half, 9)], col.stroke_width(2))
+                    + Text::new(
+                        text,
+                        (-half + 4, -7),
+                        ("sans-serif", 14).into_font().color(&col),
+                    ),
+            ))?;
+        }
     }
     if let Some(h) = m.home {
         chart
@@ -541,6 +624,37 @@ mod tests {
             SeriesLabelPosition::LowerLeft => "lower left",
             _ => "other",
         }
+    }
+
+    #[test]
+    fn the_view_widens_for_the_legend_inside_the_dem_where_it_can() {
+        // Room to the east: east, legend upper right.
+        let (a, b, c) = widen_for_legend([0.0, 75.0], [-100.0, 200.0], 0.25);
+        assert_eq!((a, b, name(c)), (0.0, 100.0, "upper right"));
+        // The view already at the DEM's east edge (the no-data strip of the 1,000-point map):
+        // west, legend upper left, nothing outside the DEM.
+        let (a, b, c) = widen_for_legend([0.0, 75.0], [-100.0, 75.0], 0.25);
+        assert_eq!((a, b, name(c)), (-25.0, 75.0, "upper left"));
+        // No room either side: the side with more room.
+        let (a, b, c) = widen_for_legend([0.0, 75.0], [-5.0, 85.0], 0.25);
+        assert_eq!((a, b, name(c)), (0.0, 100.0, "upper right"));
+        let (a, b, c) = widen_for_legend([0.0, 75.0], [-15.0, 80.0], 0.25);
+        assert_eq!((a, b, name(c)), (-25.0, 75.0, "upper left"));
+    }
+
+    #[test]
+    fn sortie_numbers_go_at_the_far_end_from_home() {
+        let legs = [[0.0, 0.0], [5.0, 1.0], [9.0, 9.0], [1.0, 4.0], [0.0, 0.0]];
+        assert_eq!(
+            sortie_label_point(&legs, Some([0.0, 0.0])),
+            Some([9.0, 9.0])
+        );
+        assert_eq!(
+            sortie_label_point(&legs, Some([9.0, 9.0])),
+            Some([0.0, 0.0])
+        );
+        assert_eq!(sortie_label_point(&legs, None), Some([9.0, 9.0]));
+        assert_eq!(sortie_label_point(&[], Some([0.0, 0.0])), None);
     }
 
     #[test]
