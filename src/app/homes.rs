@@ -455,6 +455,11 @@ pub struct HomesBound {
     pub by_length: usize,
     /// The far-points bound (size of the clique found).
     pub by_far_points: usize,
+    /// The clique bound raised by one when the other checkpoints cannot all join the clique's
+    /// sorties from any home ([`sortie::clique_packing`]); 0 without limits.
+    pub by_clique_packing: usize,
+    /// True when the clique is proven a maximum clique of the conflict graph.
+    pub far_points_proven: bool,
     /// The checkpoints of the clique.
     pub far_points: Vec<usize>,
     /// `D_k` at the bound's `k`, metres.
@@ -469,8 +474,9 @@ pub struct HomesBound {
 
 /// The formula of [`HomesBound`].
 pub const HOMES_BOUND_FORMULA: &str = "the single-home bound (Held-Karp 1-tree through k copies of home on the camera-disk \
-     metric, least k with k*(U - o) >= n*hold + D_k/v and k*U_m >= D_k; greedy clique of checkpoints that pairwise cannot \
-     share a sortie) with every home contracted into one node: d'(H,a) = max(0, min over homes |ha| - Rc), the homes at \
+     metric, least k with k*(U - o) >= n*hold + D_k/v and k*U_m >= D_k; clique of checkpoints that pairwise cannot \
+     share a sortie, made a maximum clique by branch and bound, plus one when the others cannot all join its sorties from \
+     any home) with every home contracted into one node: d'(H,a) = max(0, min over homes |ha| - Rc), the homes at \
      zero distance from each other, o = the least climb + descent over the homes; a and b conflict only when \
      o_h + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U (or the length > U_m) from every home h";
 
@@ -555,17 +561,46 @@ pub fn lower_bound(
     let mut by_far: Vec<usize> = (0..n).collect();
     by_far.sort_by(|&a, &b| near_d[b].total_cmp(&near_d[a]).then(a.cmp(&b)));
     let mut clique: Vec<usize> = Vec::new();
+    let mut proven = true;
+    let mut packing = 0;
     if limits.any() {
         for &c in &by_far {
             if clique.iter().all(|&q| conflict(q, c)) {
                 clique.push(c);
             }
         }
+        // The greedy clique is the start of the exact maximum clique (as in the single-home
+        // bound); any clique found is a valid bound.
+        let adj = sortie::Bits::graph(n, conflict);
+        let (exact, done) = sortie::max_clique(&adj, n, clique.clone(), sortie::CLIQUE_NODES);
+        clique = exact;
+        proven = done;
+        // The clique packing of the single-home bound, with "fits" meaning "fits from some
+        // home": in a split into exactly `clique.len()` sorties, each member's sortie flies
+        // from one home, and from that home the member with any one or two of its other
+        // checkpoints fits, so the argument of `sortie::clique_packing` holds unchanged.
+        let triple_fits = |a: usize, b: usize, c: usize| -> bool {
+            homes.iter().zip(overheads_s).any(|(&h, &oh)| {
+                let dh = |x: usize| (dist(h, checkpoints[x]) - radius).max(0.0);
+                let dd = |x: usize, y: usize| {
+                    (dist(checkpoints[x], checkpoints[y]) - 2.0 * radius).max(0.0)
+                };
+                let walk = |x: usize, y: usize, z: usize| dh(x) + dd(x, y) + dd(y, z) + dh(z);
+                let len = walk(a, b, c).min(walk(b, a, c)).min(walk(a, c, b));
+                limits
+                    .usable_s()
+                    .is_none_or(|u| oh + 3.0 * hold_s + len / speed <= u)
+                    && limits.usable_m().is_none_or(|u| len <= u)
+            })
+        };
+        packing = sortie::clique_packing(n, &clique, &|a, b| !conflict(a, b), &triple_fits);
     }
     HomesBound {
-        count: k.max(clique.len()).max(1),
+        count: k.max(clique.len()).max(packing).max(1),
         by_length: k,
         by_far_points: clique.len(),
+        by_clique_packing: packing,
+        far_points_proven: proven,
         far_points: clique,
         tour_lower_k_m: tour_k,
         tour_lower_m: hk,
@@ -680,6 +715,7 @@ mod tests {
         let mut s = 0x4f4du64;
         let mut above_one = 0;
         let mut tight = 0;
+        let mut raised_by_packing = 0;
         let mut cases = 0;
         for case in 0..60 {
             let n = 3 + case % 4; // 3..6 checkpoints
@@ -720,12 +756,19 @@ mod tests {
             assert!(br.count <= b.count, "case {case}");
             above_one += usize::from(b.count > 1);
             tight += usize::from(b.count == opt);
+            raised_by_packing +=
+                usize::from(b.by_clique_packing > b.by_far_points.max(b.by_length));
         }
-        eprintln!("{cases} feasible cases, bound > 1 in {above_one}, exact in {tight}");
+        eprintln!(
+            "{cases} feasible cases, bound > 1 in {above_one}, exact in {tight}, \
+             raised by the clique packing in {raised_by_packing}"
+        );
         // Not vacuous: most instances are feasible, the bound is often above 1 and often exact.
         assert!(cases >= 30, "{cases}");
         assert!(above_one >= 10, "{above_one} of {cases}");
         assert!(tight >= cases / 3, "{tight} of {cases}");
+        // The packing part is exercised (and so checked against the optimum) at least once.
+        assert!(raised_by_packing >= 1, "{raised_by_packing}");
     }
 
     #[test]

@@ -657,13 +657,13 @@ pub fn clique_packing(
 pub const CLIQUE_NODES: usize = 200_000;
 
 /// Adjacency rows as bitsets.
-struct Bits {
+pub(crate) struct Bits {
     words: usize,
     rows: Vec<u64>,
 }
 
 impl Bits {
-    fn graph(n: usize, edge: impl Fn(usize, usize) -> bool) -> Bits {
+    pub(crate) fn graph(n: usize, edge: impl Fn(usize, usize) -> bool) -> Bits {
         let words = n.div_ceil(64).max(1);
         let mut rows = vec![0u64; n * words];
         for a in 0..n {
@@ -685,7 +685,12 @@ impl Bits {
 /// colouring bound (Tomita and Seki's MCQ), starting from the clique `start`; at most
 /// `node_limit` search nodes. Returns the largest clique found (never smaller than `start`)
 /// and whether the search finished (then it is a maximum clique).
-fn max_clique(adj: &Bits, n: usize, start: Vec<usize>, node_limit: usize) -> (Vec<usize>, bool) {
+pub(crate) fn max_clique(
+    adj: &Bits,
+    n: usize,
+    start: Vec<usize>,
+    node_limit: usize,
+) -> (Vec<usize>, bool) {
     struct Search<'a> {
         adj: &'a Bits,
         best: Vec<usize>,
