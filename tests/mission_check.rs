@@ -1393,3 +1393,147 @@ fn plan_cli_camera_none_hover_and_a_plane_that_cannot_hover() {
     assert!(support::stderr(&r).contains("--hover"));
     assert!(!bad.exists());
 }
+
+/// `check DIR`: every sortie of a `plan` output is checked on one DEM, leg by leg and against
+/// the endurance, and the checkpoints' coverage is judged over the set (a sortie alone covers
+/// only its own); a damaged directory is exit 3 naming the sortie.
+#[test]
+fn check_dir_checks_every_sortie_and_the_sets_coverage() {
+    let dir = support::tempdir();
+    let out = dir.path().join("s");
+    let cps = support::root().join("missions/rmnp-40.csv");
+    let (cps_s, out_s) = (cps.display().to_string(), out.display().to_string());
+    let tile = support::bundled_tile().display().to_string();
+    let o = support::run(&[
+        "plan",
+        "--dem",
+        &tile,
+        "--checkpoints",
+        &cps_s,
+        "--seed",
+        "3",
+        "--out",
+        &out_s,
+        "--generations",
+        "40",
+        "--local-search",
+        "200",
+        "--aco-iterations",
+        "30",
+        "--endurance",
+        "300",
+    ]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("plan.json")).unwrap()).unwrap();
+    let sorties = plan["sorties"].as_array().expect("sorties").clone();
+    assert!(
+        sorties.len() >= 2,
+        "expected a split, got {}",
+        sorties.len()
+    );
+    let radius = plan["settings"]["radius"]
+        .as_f64()
+        .expect("settings.radius");
+    let clearance = plan["settings"]["clearance"]
+        .as_f64()
+        .expect("settings.clearance");
+    let (r_s, c_s) = (format!("{radius}"), format!("{clearance}"));
+    let check = |target: &str, extra: &[&str]| {
+        let mut a = vec![
+            "check",
+            target,
+            "--dem",
+            &tile,
+            "--clearance",
+            &c_s,
+            "--checkpoints",
+            &cps_s,
+            "--radius",
+            &r_s,
+        ];
+        a.extend_from_slice(extra);
+        support::run(&a)
+    };
+
+    // The whole output: every sortie safe and within 300 min, every checkpoint covered.
+    let o = check(&out_s, &["--endurance", "300"]);
+    let text = support::stdout(&o);
+    assert_eq!(o.status.code(), Some(0), "{text}{}", support::stderr(&o));
+    for k in 1..=sorties.len() {
+        assert!(
+            text.contains(&format!("sortie-{k:02}/mission.plan: SAFE (")),
+            "sortie {k}: {text}"
+        );
+    }
+    assert!(!text.contains("INCOMPLETE"), "{text}");
+    assert!(text.contains("40 of 40 within"), "{text}");
+    assert!(
+        text.contains(&format!("{} mission(s)", sorties.len())),
+        "{text}"
+    );
+    assert!(text.trim_end().ends_with("ALL OK"), "{text}");
+
+    // JSON: each checkpoint's covering missions include the sortie plan.json assigned it.
+    let o = check(&out_s, &["--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", support::stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["missions"].as_array().unwrap().len(), sorties.len());
+    let cov = j["coverage"].as_array().unwrap();
+    assert_eq!(cov.len(), 40);
+    for (k, s) in sorties.iter().enumerate() {
+        for i in s["checkpoints"].as_array().expect("sortie checkpoints") {
+            let i = i.as_u64().unwrap() as usize;
+            let by: Vec<u64> = cov[i]["covered_by"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_u64().unwrap())
+                .collect();
+            assert!(
+                by.contains(&(k as u64)),
+                "checkpoint {i} of sortie {k}: {by:?}"
+            );
+        }
+    }
+
+    // A tighter endurance: over the limits, exit 1, naming the sorties.
+    let o = check(&out_s, &["--endurance", "20"]);
+    let text = support::stdout(&o);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("NOT OK: over the limits: sortie-01"),
+        "{text}"
+    );
+
+    // One sortie missing: its checkpoints are not covered, exit 1 naming them.
+    std::fs::rename(out.join("sortie-02"), dir.path().join("moved-02")).unwrap();
+    let o = check(&out_s, &[]);
+    let text = support::stdout(&o);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(text.contains("NOT COVERED"), "{text}");
+    assert!(text.contains("checkpoint(s) not covered"), "{text}");
+    std::fs::rename(dir.path().join("moved-02"), out.join("sortie-02")).unwrap();
+
+    // A sortie directory without its mission.plan: exit 3 naming it, nothing judged.
+    std::fs::remove_file(out.join("sortie-01/mission.plan")).unwrap();
+    let o = check(&out_s, &[]);
+    assert_eq!(o.status.code(), Some(3), "{}", support::stdout(&o));
+    assert!(
+        support::stderr(&o).contains("sortie-01: a sortie directory without its mission.plan"),
+        "{}",
+        support::stderr(&o)
+    );
+    assert!(support::stdout(&o).is_empty());
+
+    // A directory with no mission at all: exit 3.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let o = check(&empty.display().to_string(), &[]);
+    assert_eq!(o.status.code(), Some(3), "{}", support::stdout(&o));
+    assert!(
+        support::stderr(&o).contains("no mission.plan"),
+        "{}",
+        support::stderr(&o)
+    );
+}

@@ -1,7 +1,7 @@
 //! `check`: any `.plan`/`.waypoints` mission against a DEM, leg by leg, and its flight-time
 //! estimate against an endurance ([`crate::mission::endurance`]).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
@@ -63,7 +63,21 @@ pub fn check_mission_with(
         .map_err(|e| AppError::new(Exit::Usage, anyhow::anyhow!(e)))?;
     let mission = crate::mission::io::read_mission(&cfg.mission).exit(Exit::BadInput)?;
     let dem = crate::dem::TileSet::open(&cfg.dem).exit(Exit::BadInput)?;
-    let checkpoints = match &cfg.checkpoints {
+    let checkpoints = load_checkpoints(cfg)?;
+    check_one(
+        &cfg.mission,
+        &mission,
+        &dem,
+        cfg,
+        checkpoints,
+        limits,
+        model,
+    )
+}
+
+/// The checkpoints of `cfg` as `(name, lat, lon)` (none without `--checkpoints`).
+fn load_checkpoints(cfg: &CheckConfig) -> Result<Vec<(String, f64, f64)>, AppError> {
+    Ok(match &cfg.checkpoints {
         Some(p) => crate::checkpoints::load(p)
             .with_context(|| format!("{}", p.display()))
             .exit(Exit::BadInput)?
@@ -71,23 +85,35 @@ pub fn check_mission_with(
             .map(|c| (c.name, c.lat, c.lon))
             .collect(),
         None => Vec::new(),
-    };
+    })
+}
+
+/// Check the mission file `path` on the open `dem`.
+fn check_one(
+    path: &Path,
+    mission: &crate::mission::Mission,
+    dem: &crate::dem::TileSet,
+    cfg: &CheckConfig,
+    checkpoints: Vec<(String, f64, f64)>,
+    limits: &Limits,
+    model: &Model,
+) -> Result<(CheckReport, EnduranceCheck), AppError> {
     let opts = CheckOptions {
         clearance: cfg.clearance,
         checkpoints,
         radius: cfg.radius,
     };
-    let report = check::check(&mission, &dem, &opts).map_err(|e| {
+    let report = check::check(mission, dem, &opts).map_err(|e| {
         let exit = match e {
             CheckError::Options(_) => Exit::Usage,
             _ => Exit::BadInput,
         };
         AppError::new(
             exit,
-            anyhow::Error::new(e).context(format!("{}", cfg.mission.display())),
+            anyhow::Error::new(e).context(format!("{}", path.display())),
         )
     })?;
-    let flight_time = endurance::estimate(&mission, model);
+    let flight_time = endurance::estimate(mission, model);
     let verdict = limits.any().then(|| limits.verdict(&flight_time));
     Ok((
         report,
@@ -96,4 +122,170 @@ pub fn check_mission_with(
             verdict,
         },
     ))
+}
+
+/// The missions of a directory `terraplan plan` wrote, in order: every `sortie-NN/mission.plan`
+/// when it has sorties, else its `mission.plan`. A sortie directory without its `mission.plan`
+/// (a damaged output), or a directory with neither, is exit 3 naming it.
+pub fn missions_in(dir: &Path) -> Result<Vec<PathBuf>, AppError> {
+    let entries = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list the directory", dir.display()))
+        .exit(Exit::BadInput)?;
+    let mut sorties: Vec<PathBuf> = Vec::new();
+    for e in entries {
+        let e = e
+            .with_context(|| format!("{}: cannot list the directory", dir.display()))
+            .exit(Exit::BadInput)?;
+        let name = e.file_name().to_string_lossy().to_string();
+        if name.starts_with("sortie-") && e.path().is_dir() {
+            sorties.push(e.path());
+        }
+    }
+    sorties.sort();
+    if sorties.is_empty() {
+        let m = dir.join("mission.plan");
+        if m.is_file() {
+            return Ok(vec![m]);
+        }
+        return Err(AppError::new(
+            Exit::BadInput,
+            anyhow::anyhow!(
+                "{}: a directory with no mission.plan and no sortie-NN/mission.plan (give a mission \
+                 file, or a directory `terraplan plan` wrote)",
+                dir.display()
+            ),
+        ));
+    }
+    sorties
+        .into_iter()
+        .map(|d| {
+            let m = d.join("mission.plan");
+            if m.is_file() {
+                Ok(m)
+            } else {
+                Err(AppError::new(
+                    Exit::BadInput,
+                    anyhow::anyhow!(
+                        "{}: a sortie directory without its mission.plan (a damaged or partial \
+                         output; plan again)",
+                        d.display()
+                    ),
+                ))
+            }
+        })
+        .collect()
+}
+
+/// One checkpoint's coverage over the missions of a directory.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SetCoverage {
+    /// Name.
+    pub name: String,
+    /// Latitude, degrees.
+    pub lat: f64,
+    /// Longitude, degrees.
+    pub lon: f64,
+    /// The missions (0-based, in [`DirReport::missions`] order) that pass within the radius.
+    pub covered_by: Vec<usize>,
+    /// The closest approach over all the missions, metres, and the mission of it.
+    pub closest_m: f64,
+    /// The mission of the closest approach.
+    pub closest_mission: usize,
+}
+
+/// `check DIR`: every mission of the directory, and the checkpoints' coverage by the set.
+#[derive(Debug, Clone)]
+pub struct DirReport {
+    /// The mission files, in order.
+    pub missions: Vec<PathBuf>,
+    /// Each mission's check (its own `covered` judged against every checkpoint, which a
+    /// sortie alone does not cover: see `coverage`) and endurance.
+    pub reports: Vec<(CheckReport, EnduranceCheck)>,
+    /// Per checkpoint, which missions cover it (empty without checkpoints).
+    pub coverage: Vec<SetCoverage>,
+}
+
+impl DirReport {
+    /// Every mission safe.
+    pub fn safe(&self) -> bool {
+        self.reports.iter().all(|(r, _)| r.safe)
+    }
+    /// Every mission within the limits.
+    pub fn within_limits(&self) -> bool {
+        self.reports.iter().all(|(_, e)| e.ok())
+    }
+    /// Every checkpoint covered by at least one mission.
+    pub fn covered(&self) -> bool {
+        self.coverage.iter().all(|c| !c.covered_by.is_empty())
+    }
+    /// Safe, within the limits and covered.
+    pub fn ok(&self) -> bool {
+        self.safe() && self.within_limits() && self.covered()
+    }
+}
+
+/// Check every mission of the directory `cfg.mission` ([`missions_in`]) on one open DEM, each
+/// leg by leg and against `limits`, and the checkpoints' coverage by the set of missions.
+pub fn check_directory(
+    cfg: &CheckConfig,
+    limits: &Limits,
+    model: &Model,
+) -> Result<DirReport, AppError> {
+    limits
+        .validate()
+        .map_err(|e| AppError::new(Exit::Usage, anyhow::anyhow!(e)))?;
+    model
+        .validate()
+        .map_err(|e| AppError::new(Exit::Usage, anyhow::anyhow!(e)))?;
+    let missions = missions_in(&cfg.mission)?;
+    let read: Vec<crate::mission::Mission> = missions
+        .iter()
+        .map(|m| crate::mission::io::read_mission(m).exit(Exit::BadInput))
+        .collect::<Result<_, _>>()?;
+    let dem = crate::dem::TileSet::open(&cfg.dem).exit(Exit::BadInput)?;
+    let checkpoints = load_checkpoints(cfg)?;
+    let mut reports = Vec::with_capacity(missions.len());
+    for (m, mission) in missions.iter().zip(&read) {
+        reports.push(check_one(
+            m,
+            mission,
+            &dem,
+            cfg,
+            checkpoints.clone(),
+            limits,
+            model,
+        )?);
+    }
+    let coverage = checkpoints
+        .iter()
+        .enumerate()
+        .map(|(i, (name, lat, lon))| {
+            let mut covered_by = Vec::new();
+            let (mut closest_m, mut closest_mission) = (f64::INFINITY, 0);
+            for (k, (r, _)) in reports.iter().enumerate() {
+                let Some(c) = r.checkpoints.get(i) else {
+                    continue;
+                };
+                if c.covered {
+                    covered_by.push(k);
+                }
+                if c.closest_m < closest_m {
+                    (closest_m, closest_mission) = (c.closest_m, k);
+                }
+            }
+            SetCoverage {
+                name: name.clone(),
+                lat: *lat,
+                lon: *lon,
+                covered_by,
+                closest_m,
+                closest_mission,
+            }
+        })
+        .collect();
+    Ok(DirReport {
+        missions,
+        reports,
+        coverage,
+    })
 }

@@ -14,7 +14,9 @@ use crate::mission::endurance::{self, Limits, Model};
 /// `terraplan check`
 #[derive(Debug, Args)]
 pub struct CheckArgs {
-    /// Mission file (.plan or .waypoints/.txt).
+    /// Mission file (.plan or .waypoints/.txt), or a directory `terraplan plan` wrote: every
+    /// sortie's mission.plan (or its one mission.plan) is checked, and the checkpoints' coverage
+    /// by the set.
     pub mission: PathBuf,
     /// DEM tile file(s) or directories (SRTM .hgt, GeoTIFF, USGS DEM).
     #[arg(long, required = true, num_args = 1..)]
@@ -126,6 +128,9 @@ fn model(args: &CheckArgs) -> Result<Model, Failure> {
 pub fn run(args: CheckArgs) -> CmdResult {
     let limits = args.endurance.limits()?;
     let model = model(&args)?;
+    if args.mission.is_dir() {
+        return run_dir(&args, &limits, &model);
+    }
     let (report, flight) =
         app::check::check_mission_with(&construct_config(&args)?, &limits, &model)?;
     let name = args.mission.display().to_string();
@@ -142,26 +147,7 @@ pub fn run(args: CheckArgs) -> CmdResult {
         s
     } else {
         let mut s = check::render_text(&report, &name);
-        if !s.ends_with('\n') {
-            s.push('\n');
-        }
-        s.push_str(&format!(
-            "{}: {}\n",
-            name,
-            endurance::describe(&flight.flight_time)
-        ));
-        match &flight.verdict {
-            Some(v) if v.fits => s.push_str(&format!(
-                "{name}: ENDURANCE OK: within the usable {}\n",
-                usable(v)
-            )),
-            Some(v) => {
-                for r in &v.reasons {
-                    s.push_str(&format!("{name}: OVER ENDURANCE: {r}\n"));
-                }
-            }
-            None => {}
-        }
+        push_endurance(&mut s, &name, &flight);
         s
     };
     let mut stdout = std::io::stdout().lock();
@@ -174,6 +160,184 @@ pub fn run(args: CheckArgs) -> CmdResult {
     } else {
         Exit::Findings
     })
+}
+
+/// The flight-time estimate and the endurance verdict lines of mission `name`.
+fn push_endurance(s: &mut String, name: &str, flight: &EnduranceCheck) {
+    if !s.ends_with('\n') {
+        s.push('\n');
+    }
+    s.push_str(&format!(
+        "{}: {}\n",
+        name,
+        endurance::describe(&flight.flight_time)
+    ));
+    match &flight.verdict {
+        Some(v) if v.fits => s.push_str(&format!(
+            "{name}: ENDURANCE OK: within the usable {}\n",
+            usable(v)
+        )),
+        Some(v) => {
+            for r in &v.reasons {
+                s.push_str(&format!("{name}: OVER ENDURANCE: {r}\n"));
+            }
+        }
+        None => {}
+    }
+}
+
+/// One mission of `check DIR --json` (its per-checkpoint list is the set's `coverage`).
+#[derive(serde::Serialize)]
+struct JsonMission<'a> {
+    mission: String,
+    ok: bool,
+    #[serde(flatten)]
+    report: &'a CheckReport,
+    endurance: &'a EnduranceCheck,
+}
+
+/// `check DIR --json`.
+#[derive(serde::Serialize)]
+struct JsonDir<'a> {
+    directory: String,
+    dem: Vec<String>,
+    ok: bool,
+    safe: bool,
+    within_limits: bool,
+    covered: bool,
+    missions: Vec<JsonMission<'a>>,
+    coverage: &'a [app::check::SetCoverage],
+}
+
+/// `check DIR`: every mission of a directory `terraplan plan` wrote (each sortie's
+/// `mission.plan`, or its one `mission.plan`), each leg by leg and against the limits, and the
+/// checkpoints covered by the set. Exit 0 when all are safe, within the limits and every
+/// checkpoint is covered by some mission; 1 otherwise; 3 on a damaged directory.
+fn run_dir(args: &CheckArgs, limits: &Limits, model: &Model) -> CmdResult {
+    let cfg = construct_config(args)?;
+    let d = app::check::check_directory(&cfg, limits, model)?;
+    let dir = args.mission.display().to_string();
+    let names: Vec<String> = d.missions.iter().map(|m| m.display().to_string()).collect();
+    // A sortie alone does not cover the whole set: its own report is shown for safety and
+    // endurance, the coverage for the set.
+    let own: Vec<CheckReport> = d
+        .reports
+        .iter()
+        .map(|(r, _)| CheckReport {
+            checkpoints: Vec::new(),
+            covered: true,
+            ..r.clone()
+        })
+        .collect();
+    let out = if args.json {
+        let j = JsonDir {
+            directory: dir,
+            dem: args.dem.iter().map(|p| p.display().to_string()).collect(),
+            ok: d.ok(),
+            safe: d.safe(),
+            within_limits: d.within_limits(),
+            covered: d.covered(),
+            missions: own
+                .iter()
+                .zip(&d.reports)
+                .zip(&names)
+                .map(|((r, (_, e)), n)| JsonMission {
+                    mission: n.clone(),
+                    ok: r.safe && e.ok(),
+                    report: r,
+                    endurance: e,
+                })
+                .collect(),
+            coverage: &d.coverage,
+        };
+        let mut s = serde_json::to_string_pretty(&j).exit(Exit::Internal)?;
+        s.push('\n');
+        s
+    } else {
+        let mut s = String::new();
+        for ((r, (_, e)), n) in own.iter().zip(&d.reports).zip(&names) {
+            s.push_str(&check::render_text_with(r, n, false));
+            push_endurance(&mut s, n, e);
+            s.push('\n');
+        }
+        let short = |k: usize| {
+            d.missions[k]
+                .strip_prefix(&args.mission)
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|_| names[k].clone())
+        };
+        let unsafe_: Vec<String> = (0..own.len())
+            .filter(|&k| !own[k].safe)
+            .map(short)
+            .collect();
+        let over: Vec<String> = (0..own.len())
+            .filter(|&k| !d.reports[k].1.ok())
+            .map(short)
+            .collect();
+        s.push_str(&format!(
+            "{dir}: {} mission(s): {} safe{}\n",
+            own.len(),
+            own.len() - unsafe_.len(),
+            if limits.any() {
+                format!(", {} within the limits", own.len() - over.len())
+            } else {
+                String::new()
+            }
+        ));
+        if !d.coverage.is_empty() {
+            let missed: Vec<&app::check::SetCoverage> = d
+                .coverage
+                .iter()
+                .filter(|c| c.covered_by.is_empty())
+                .collect();
+            let several = d.coverage.iter().filter(|c| c.covered_by.len() > 1).count();
+            s.push_str(&format!(
+                "{dir}: checkpoints: {} of {} within {} m of some mission ({} by exactly one, {several} by two or more)\n",
+                d.coverage.len() - missed.len(),
+                d.coverage.len(),
+                args.radius.unwrap_or(0.0),
+                d.coverage.len() - missed.len() - several,
+            ));
+            for c in missed {
+                s.push_str(&format!(
+                    "  NOT COVERED {} ({:.6}, {:.6}): closest approach {:.1} m ({})\n",
+                    c.name,
+                    c.lat,
+                    c.lon,
+                    c.closest_m,
+                    short(c.closest_mission)
+                ));
+            }
+        }
+        let mut problems = Vec::new();
+        if !unsafe_.is_empty() {
+            problems.push(format!("unsafe: {}", unsafe_.join(", ")));
+        }
+        if !over.is_empty() {
+            problems.push(format!("over the limits: {}", over.join(", ")));
+        }
+        if !d.covered() {
+            problems.push(format!(
+                "{} checkpoint(s) not covered",
+                d.coverage
+                    .iter()
+                    .filter(|c| c.covered_by.is_empty())
+                    .count()
+            ));
+        }
+        if problems.is_empty() {
+            s.push_str(&format!("{dir}: ALL OK\n"));
+        } else {
+            s.push_str(&format!("{dir}: NOT OK: {}\n", problems.join("; ")));
+        }
+        s
+    };
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_all(out.as_bytes())
+        .and_then(|_| stdout.flush())
+        .exit(Exit::Output)?;
+    Ok(if d.ok() { Exit::Ok } else { Exit::Findings })
 }
 
 fn usable(v: &endurance::Verdict) -> String {

@@ -930,6 +930,12 @@ fn exact(v: f64) -> String {
 
 /// The human-readable report: verdict first, then what to fix and where.
 pub fn render_text(r: &CheckReport, mission_name: &str) -> String {
+    render_text_with(r, mission_name, true)
+}
+
+/// [`render_text`], with the per-leg table only when `legs` (`check DIR` prints each mission's
+/// verdict, least clearance, violations, gaps and coverage, not its legs).
+pub fn render_text_with(r: &CheckReport, mission_name: &str, legs: bool) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let need = r.clearance_required_m;
@@ -1011,6 +1017,9 @@ pub fn render_text(r: &CheckReport, mission_name: &str) -> String {
                 c.leg
             );
         }
+    }
+    if !legs {
+        return s;
     }
     let _ = writeln!(s, "\nlegs:");
     for l in &r.legs {
