@@ -1537,3 +1537,158 @@ fn check_dir_checks_every_sortie_and_the_sets_coverage() {
         support::stderr(&o)
     );
 }
+
+/// `check`'s least clearance on every sortie of a real split agrees with an independent reader:
+/// `bench/verify-clearance.py` reads the `.waypoints` with pymavlink and the SRTM tile with
+/// numpy (bench/route-reference's reader), samples every leg at 1/16 cell under the same
+/// highest-post cell rule, and shares no code with terraplan. A mission lowered below the
+/// clearance is flagged by both, by the same amount.
+#[test]
+fn check_agrees_with_an_independent_reader_on_every_sortie() {
+    let test = "check_agrees_with_an_independent_reader_on_every_sortie";
+    let Some(hgt) = support::shared_or_skip(test, "dem/N44W072.hgt") else {
+        return;
+    };
+    let Some(py) = support::python_or_skip(test) else {
+        return;
+    };
+    let dir = support::tempdir();
+    let hgt_s = hgt.display().to_string();
+    let cps = dir.path().join("cps.csv");
+    let cps_s = cps.display().to_string();
+    let o = support::run(&[
+        "checkpoints",
+        "random",
+        "--dem",
+        &hgt_s,
+        "--count",
+        "40",
+        "--ceiling",
+        "800",
+        "--clearance",
+        "30",
+        "--seed",
+        "1",
+        "--margin",
+        "30000",
+        "--out",
+        &cps_s,
+    ]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let out = dir.path().join("s");
+    let out_s = out.display().to_string();
+    let o = support::run(&[
+        "plan",
+        "--dem",
+        &hgt_s,
+        "--checkpoints",
+        &cps_s,
+        "--ceiling",
+        "800",
+        "--clearance",
+        "30",
+        "--radius",
+        "150",
+        "--hover-speed",
+        "12",
+        "--endurance",
+        "120",
+        "--seed",
+        "1",
+        "--out",
+        &out_s,
+        "--generations",
+        "40",
+        "--local-search",
+        "200",
+        "--aco-iterations",
+        "30",
+    ]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let verify = |target: &std::path::Path| {
+        let v = std::process::Command::new(&py)
+            .arg(support::root().join("bench/verify-clearance.py"))
+            .arg(target)
+            .args(["--dem", &hgt_s, "--clearance", "30", "--json"])
+            .output()
+            .expect("run verify-clearance.py");
+        let j: serde_json::Value = serde_json::from_slice(&v.stdout).unwrap_or_else(|e| {
+            panic!(
+                "{e}: {}{}",
+                String::from_utf8_lossy(&v.stdout),
+                String::from_utf8_lossy(&v.stderr)
+            )
+        });
+        (v.status.code(), j)
+    };
+    let ours = support::run(&[
+        "check",
+        &out_s,
+        "--dem",
+        &hgt_s,
+        "--clearance",
+        "30",
+        "--json",
+    ]);
+    assert_eq!(ours.status.code(), Some(0), "{}", support::stdout(&ours));
+    let ours: serde_json::Value = serde_json::from_slice(&ours.stdout).unwrap();
+    let (code, theirs) = verify(&out);
+    assert_eq!(code, Some(0), "{theirs}");
+    let (ours, theirs) = (
+        ours["missions"].as_array().unwrap(),
+        theirs.as_array().unwrap(),
+    );
+    assert!(ours.len() >= 2, "expected a split, got {}", ours.len());
+    assert_eq!(ours.len(), theirs.len());
+    for (a, b) in ours.iter().zip(theirs) {
+        let (ca, cb) = (
+            a["min_clearance"]["clearance_m"].as_f64().unwrap(),
+            b["min"]["clearance_m"].as_f64().unwrap(),
+        );
+        // Sampling can only miss a clipped cell corner, so the reader reads at most ours higher.
+        assert!(
+            cb >= ca - 0.01 && cb <= ca + 0.5,
+            "{}: ours {ca}, reader {cb}",
+            a["mission"]
+        );
+    }
+
+    // Lower every airborne item of sortie 1 by (its clearance - 30) + 20 m: 20 m too low for
+    // both, by the same amount.
+    let ca = ours[0]["min_clearance"]["clearance_m"].as_f64().unwrap();
+    let drop = ca - 30.0 + 20.0;
+    let src = std::fs::read_to_string(out.join("sortie-01/mission.waypoints")).unwrap();
+    let mut lowered = String::new();
+    for (i, line) in src.lines().enumerate() {
+        let mut f: Vec<String> = line.split('\t').map(str::to_string).collect();
+        if i >= 2 && f.len() == 12 && (f[3] == "16" || f[3] == "22") {
+            let alt: f64 = f[10].parse().unwrap();
+            f[10] = format!("{:.6}", alt - drop);
+        }
+        lowered.push_str(&f.join("\t"));
+        lowered.push('\n');
+    }
+    let low = dir.path().join("low.waypoints");
+    std::fs::write(&low, lowered).unwrap();
+    let low_s = low.display().to_string();
+    let o = support::run(&[
+        "check",
+        &low_s,
+        "--dem",
+        &hgt_s,
+        "--clearance",
+        "30",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", support::stdout(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let ours_low = j["min_clearance"]["clearance_m"].as_f64().unwrap();
+    let (code, theirs) = verify(&low);
+    assert_eq!(code, Some(1), "{theirs}");
+    let theirs_low = theirs[0]["min"]["clearance_m"].as_f64().unwrap();
+    assert!((ours_low - 10.0).abs() < 0.6, "ours {ours_low}");
+    assert!(
+        theirs_low >= ours_low - 0.01 && theirs_low <= ours_low + 0.5,
+        "{ours_low} {theirs_low}"
+    );
+}
