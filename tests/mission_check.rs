@@ -1506,14 +1506,35 @@ fn check_dir_checks_every_sortie_and_the_sets_coverage() {
         "{text}"
     );
 
-    // One sortie missing: its checkpoints are not covered, exit 1 naming them.
-    std::fs::rename(out.join("sortie-02"), dir.path().join("moved-02")).unwrap();
+    // The last sortie missing: its checkpoints are not covered, exit 1 naming them.
+    let last = format!("sortie-{:02}", sorties.len());
+    std::fs::rename(out.join(&last), dir.path().join("moved")).unwrap();
     let o = check(&out_s, &[]);
     let text = support::stdout(&o);
     assert_eq!(o.status.code(), Some(1), "{text}");
     assert!(text.contains("NOT COVERED"), "{text}");
     assert!(text.contains("checkpoint(s) not covered"), "{text}");
-    std::fs::rename(dir.path().join("moved-02"), out.join("sortie-02")).unwrap();
+    std::fs::rename(dir.path().join("moved"), out.join(&last)).unwrap();
+
+    // A gap in the numbering (sortie-01 gone, others kept): a damaged output, exit 3 naming
+    // the missing sortie, for `check` and for `upload` (which would otherwise send a shorter
+    // fleet; it stops before opening any link).
+    std::fs::rename(out.join("sortie-01"), dir.path().join("moved")).unwrap();
+    let o = check(&out_s, &[]);
+    assert_eq!(o.status.code(), Some(3), "{}", support::stdout(&o));
+    assert!(
+        support::stderr(&o).contains("sortie-01: missing"),
+        "{}",
+        support::stderr(&o)
+    );
+    let o = support::run(&["upload", &out_s, "--url", "udpout:127.0.0.1:9"]);
+    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+    assert!(
+        support::stderr(&o).contains("sortie-01: missing"),
+        "{}",
+        support::stderr(&o)
+    );
+    std::fs::rename(dir.path().join("moved"), out.join("sortie-01")).unwrap();
 
     // A sortie directory without its mission.plan: exit 3 naming it, nothing judged.
     std::fs::remove_file(out.join("sortie-01/mission.plan")).unwrap();

@@ -124,56 +124,75 @@ fn check_one(
     ))
 }
 
-/// The missions of a directory `terraplan plan` wrote, in order: every `sortie-NN/mission.plan`
-/// when it has sorties, else its `mission.plan`. A sortie directory without its `mission.plan`
-/// (a damaged output), or a directory with neither, is exit 3 naming it.
+/// The missions of a directory `terraplan plan` wrote, in order: its sorties'
+/// `sortie-01/mission.plan`, `sortie-02/mission.plan`, ... when it has sorties, else its one
+/// `mission.plan`. A damaged output is exit 3 naming what is wrong, never a silently shorter
+/// list: a sortie directory without its `mission.plan`, a gap in the numbering, both a
+/// `mission.plan` and sorties, or neither. (`check DIR` and `upload DIR` both use this.)
 pub fn missions_in(dir: &Path) -> Result<Vec<PathBuf>, AppError> {
+    let bad = |msg: String| AppError::new(Exit::BadInput, anyhow::anyhow!(msg));
     let entries = std::fs::read_dir(dir)
         .with_context(|| format!("{}: cannot list the directory", dir.display()))
         .exit(Exit::BadInput)?;
-    let mut sorties: Vec<PathBuf> = Vec::new();
+    let mut numbers: Vec<usize> = Vec::new();
     for e in entries {
         let e = e
             .with_context(|| format!("{}: cannot list the directory", dir.display()))
             .exit(Exit::BadInput)?;
         let name = e.file_name().to_string_lossy().to_string();
-        if name.starts_with("sortie-") && e.path().is_dir() {
-            sorties.push(e.path());
-        }
-    }
-    sorties.sort();
-    if sorties.is_empty() {
-        let m = dir.join("mission.plan");
-        if m.is_file() {
-            return Ok(vec![m]);
-        }
-        return Err(AppError::new(
-            Exit::BadInput,
-            anyhow::anyhow!(
-                "{}: a directory with no mission.plan and no sortie-NN/mission.plan (give a mission \
-                 file, or a directory `terraplan plan` wrote)",
-                dir.display()
-            ),
-        ));
-    }
-    sorties
-        .into_iter()
-        .map(|d| {
-            let m = d.join("mission.plan");
-            if m.is_file() {
-                Ok(m)
-            } else {
-                Err(AppError::new(
-                    Exit::BadInput,
-                    anyhow::anyhow!(
-                        "{}: a sortie directory without its mission.plan (a damaged or partial \
-                         output; plan again)",
-                        d.display()
-                    ),
-                ))
+        if let Some(k) = name.strip_prefix("sortie-") {
+            if e.path().is_dir() {
+                match k.parse::<usize>() {
+                    Ok(k) if k >= 1 && name == super::plan::sortie_dir(k) => numbers.push(k),
+                    _ => {
+                        return Err(bad(format!(
+                            "{}: {name} is not a sortie directory name (sortie-01, sortie-02, ...)",
+                            dir.display()
+                        )))
+                    }
+                }
             }
-        })
-        .collect()
+        }
+    }
+    numbers.sort_unstable();
+    let single = dir.join("mission.plan");
+    if numbers.is_empty() {
+        if single.is_file() {
+            return Ok(vec![single]);
+        }
+        return Err(bad(format!(
+            "{}: a directory with no mission.plan and no sortie-01/mission.plan (give a mission \
+             file, or a directory `terraplan plan` wrote)",
+            dir.display()
+        )));
+    }
+    if single.exists() {
+        return Err(bad(format!(
+            "{}: holds both a mission.plan and sortie directories (a damaged output; plan again)",
+            dir.display()
+        )));
+    }
+    let mut out = Vec::with_capacity(numbers.len());
+    for (i, &k) in numbers.iter().enumerate() {
+        let d = dir.join(super::plan::sortie_dir(i + 1));
+        if k != i + 1 {
+            return Err(bad(format!(
+                "{}: missing (the sorties go up to {}; a damaged or partial output; plan again)",
+                d.display(),
+                numbers.last().copied().unwrap_or(k)
+            )));
+        }
+        let m = d.join("mission.plan");
+        if !m.is_file() {
+            return Err(bad(format!(
+                "{}: a sortie directory without its mission.plan (a damaged or partial output; \
+                 plan again)",
+                d.display()
+            )));
+        }
+        out.push(m);
+    }
+    Ok(out)
 }
 
 /// One checkpoint's coverage over the missions of a directory.

@@ -358,26 +358,22 @@ pub fn missions_of(path: &Path, sortie: Option<usize>) -> Result<Vec<(String, Mi
         }
         return Ok(vec![(format!("sortie {k}"), read(&p)?)]);
     }
-    let single = path.join("mission.plan");
-    if single.exists() {
-        return Ok(vec![(single.display().to_string(), read(&single)?)]);
-    }
-    let mut v = Vec::new();
-    let mut k = 1;
-    while sortie_plan(k).exists() {
-        v.push((format!("sortie {k}"), read(&sortie_plan(k))?));
-        k += 1;
-    }
-    if v.is_empty() {
-        return Err(Failure::new(
-            Exit::BadInput,
-            anyhow::anyhow!(
-                "{} holds no mission.plan and no sortie-01/mission.plan",
-                path.display()
-            ),
-        ));
-    }
-    Ok(v)
+    // Every sortie, or the one mission; a damaged directory (a sortie without its mission.plan,
+    // a gap) is an error rather than a shorter fleet.
+    let files = app::check::missions_in(path)?;
+    let single = files.len() == 1 && files[0] == path.join("mission.plan");
+    files
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let label = if single {
+                p.display().to_string()
+            } else {
+                format!("sortie {}", i + 1)
+            };
+            Ok((label, read(p)?))
+        })
+        .collect()
 }
 
 /// Upload mission `k` to vehicle `k` (URL `k`), all at once, each verified by read-back; one
