@@ -155,6 +155,9 @@ pub struct Environment {
     /// height limit `h`; 1 for rural-4, whose heights are the DEM's), [`calibrated_relief`]
     /// unless overridden (`--relief`).
     pub relief: f64,
+    /// Degree `n = m` of the Bezier surface (rural-1..3; [`calibrated_degree`] unless
+    /// overridden by `--degree`, the shape sweep of issue 15); `None` on rural-4 and urban.
+    pub degree: Option<usize>,
 }
 
 impl std::fmt::Debug for Environment {
@@ -342,6 +345,21 @@ pub fn calibrated_relief(name: &str) -> f64 {
     }
 }
 
+/// The Bezier degree `n = m` of each rural preset (rural-1..3; `None` elsewhere): the
+/// invented shape parameter of issue 15's shape sweep (`bench/experiment/calibrate_shape.py`,
+/// `docs/experiment.md`). The paper says only "randomly generated" Bezier surfaces (eq. 3).
+pub fn calibrated_degree(name: &str) -> Option<usize> {
+    match name {
+        "rural-1" => Some(10),
+        "rural-2" => Some(8),
+        "rural-3" => Some(10),
+        _ => None,
+    }
+}
+
+/// The smallest and largest `--degree` accepted.
+pub const DEGREE_RANGE: (usize, usize) = (2, 40);
+
 /// The smallest and largest `--scale` accepted.
 pub const SCALE_RANGE: (f64, f64) = (0.05, 20.0);
 
@@ -417,6 +435,34 @@ pub fn environment_scaled(
     scale: Option<f64>,
     relief: Option<f64>,
 ) -> Result<Environment, ExperimentError> {
+    environment_shaped(name, dem, scale, relief, None)
+}
+
+/// [`environment_scaled`] with the Bezier degree `n = m` of rural-1..3 set to `degree`
+/// (`None`: [`calibrated_degree`]; the same control-height law `rand[0, z_max]` and seed, so
+/// a different degree is a different draw: more, smaller hills as it grows). A degree
+/// outside [`DEGREE_RANGE`], or any degree on rural-4 and urban, is refused.
+pub fn environment_shaped(
+    name: &str,
+    dem: Option<&Path>,
+    scale: Option<f64>,
+    relief: Option<f64>,
+    degree: Option<usize>,
+) -> Result<Environment, ExperimentError> {
+    if let Some(n) = degree {
+        if calibrated_degree(name).is_none() {
+            return Err(ExperimentError::BadParameters(format!(
+                "--degree applies to the Bezier terrains rural-1..3 only (got {n} on {name})"
+            )));
+        }
+        if !(DEGREE_RANGE.0..=DEGREE_RANGE.1).contains(&n) {
+            return Err(ExperimentError::BadParameters(format!(
+                "--degree must be between {} and {}, got {n}",
+                DEGREE_RANGE.0, DEGREE_RANGE.1
+            )));
+        }
+    }
+    let degree = degree.or_else(|| calibrated_degree(name));
     let k = scale.unwrap_or_else(|| calibrated_scale(name));
     if !(k.is_finite() && k >= SCALE_RANGE.0 && k <= SCALE_RANGE.1) {
         return Err(ExperimentError::BadParameters(format!(
@@ -448,8 +494,11 @@ pub fn environment_scaled(
         "rural-1" | "rural-2" | "rural-3" => {
             let t = crate::terrain::bezier::preset(name)
                 .map(|s| {
+                    let n = degree.unwrap_or(s.degree_u);
                     BezierTerrain::new(BezierSpec {
                         z_max: s.z_max * z,
+                        degree_u: n,
+                        degree_v: n,
                         ..s.scaled(k)
                     })
                 })
@@ -517,6 +566,7 @@ pub fn environment_scaled(
         paper_dimension: dim,
         scale: k,
         relief: z,
+        degree,
     })
 }
 
@@ -784,6 +834,9 @@ pub struct Summary {
     /// Height multiplier of the environment's synthetic terrain ([`Environment::relief`]).
     #[serde(default = "one")]
     pub relief: f64,
+    /// Bezier degree `n = m` of rural-1..3 ([`Environment::degree`]); absent elsewhere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub degree: Option<usize>,
     /// Width and height of the environment's domain, terrain units.
     #[serde(default)]
     pub domain: [f64; 2],
@@ -1055,6 +1108,9 @@ pub struct TourSections {
     pub scale: f64,
     /// Height multiplier ([`Environment::relief`]).
     pub relief: f64,
+    /// Bezier degree ([`Environment::degree`]; absent on rural-4 and urban).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub degree: Option<usize>,
     /// Terrain extent `[width, height]` in units.
     pub domain: [f64; 2],
     /// Base seed.
@@ -1115,6 +1171,7 @@ pub fn tour_sections(
         env: env.name.clone(),
         scale: env.scale,
         relief: env.relief,
+        degree: env.degree,
         domain: [b.x_max - b.x_min, b.y_max - b.y_min],
         seed,
         mean_sections: sections.iter().sum::<usize>() as f64 / runs.max(1) as f64,
@@ -1224,6 +1281,7 @@ pub fn summarise(
         units: env.terrain.units().to_string(),
         scale: env.scale,
         relief: env.relief,
+        degree: env.degree,
         domain: [env.terrain.bounds().width(), env.terrain.bounds().height()],
         checkpoints: env.checkpoints.clone(),
         final_fitness,

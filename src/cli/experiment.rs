@@ -61,6 +61,10 @@ pub struct ExperimentArgs {
     /// rural-4 accepts only 1).
     #[arg(long)]
     pub relief: Option<f64>,
+    /// Shape sweep (issue 15): the Bezier degree n = m of rural-1..3, 2..40 (default: the
+    /// environment's calibrated degree, docs/experiment.md); refused on rural-4 and urban.
+    #[arg(long)]
+    pub degree: Option<usize>,
     /// Calibration (issue 15): run no GA; for each of the --runs run seeds count the collided
     /// sections of the ordered (Ant System) tour's spline in paper mode, the points GA_3..GA_5
     /// insert, and write OUT/tour.json. --methods, --best, --generations are not used.
@@ -106,9 +110,18 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
         // --best and --methods are not used by --tour-only.
         protocol.validate().map_err(fail)?;
     }
-    let env =
-        experiment::environment_scaled(&args.env, args.dem.as_deref(), args.scale, args.relief)
-            .map_err(fail)?;
+    let env = experiment::environment_shaped(
+        &args.env,
+        args.dem.as_deref(),
+        args.scale,
+        args.relief,
+        args.degree,
+    )
+    .map_err(fail)?;
+    let degree = env
+        .degree
+        .map(|n| format!(", degree {n}"))
+        .unwrap_or_default();
     if args.tour_only {
         let t = experiment::tour_sections(&env, args.seed, args.runs).map_err(fail)?;
         let json = serde_json::to_string_pretty(&t).map_err(|e| {
@@ -125,7 +138,7 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
         })?;
         experiment::write_atomic(&args.out.join("tour.json"), json.as_bytes()).map_err(fail)?;
         say!(
-            "{} (scale {}, relief {}, domain {:.1} x {:.1}): ordered tour's collided sections, mean {:.2} over {} runs (paper {}); wrote {}",
+            "{} (scale {}, relief {}{degree}, domain {:.1} x {:.1}): ordered tour's collided sections, mean {:.2} over {} runs (paper {}); wrote {}",
             t.env,
             t.scale,
             t.relief,
@@ -151,7 +164,7 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
     experiment::write_outputs(&args.out, &curves, &summary).map_err(fail)?;
     experiment::write_path_plot(&args.out.join("path.png"), &env, &curves).map_err(fail)?;
     say!(
-        "{} (scale {}, relief {}, domain {:.1} x {:.1} {}): {} methods x {} runs (best {} averaged), {} generations, {:.1} s wall on {} threads",
+        "{} (scale {}, relief {}{degree}, domain {:.1} x {:.1} {}): {} methods x {} runs (best {} averaged), {} generations, {:.1} s wall on {} threads",
         summary.env,
         summary.scale,
         summary.relief,
