@@ -19,7 +19,8 @@
 //! for the synthetic terrains, in height by [`calibrated_relief`] (issue 15's two-target
 //! calibration: the ordered tour's collided sections and GA_2 in paper mode, `docs/experiment.md`):
 //! * `rural-1..3`: Bezier surfaces ([`crate::terrain::bezier`]) over `[0, 20 k]^2` units
-//!   (k = 0.4, 0.4, 0.25), Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1,
+//!   (k = 0.4, 0.4, 0.25), degree [`calibrated_degree`] (16, 8, 14: issue 15's shape sweep),
+//!   Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1,
 //!   theta_S 60 deg, AL 20).
 //! * `rural-4`: the San Francisco South USGS DEM (`sanfranciscos.dem`), Table 2 settings
 //!   (pop 20, a = (10, 750, 1, 1000, 100), Rc 3, Sd 1, AL 600). Heights stay in **feet**, as
@@ -332,27 +333,32 @@ pub fn calibrated_scale(name: &str) -> f64 {
 const RURAL4_SCALE: f64 = 0.3;
 
 /// The calibrated height multiplier of each synthetic environment (issue 15.1, chosen with
-/// [`calibrated_scale`] by the same sweep): the preset's control heights (rural-1..3) or
+/// [`calibrated_scale`] by the same sweep; rural-1 and rural-3 re-chosen with
+/// [`calibrated_degree`] by the shape sweep): the preset's control heights (rural-1..3) or
 /// prism height limit (urban) times this. rural-4 keeps the DEM's heights (1).
 pub fn calibrated_relief(name: &str) -> f64 {
     match name {
-        "rural-1" => 0.97,
+        "rural-1" => 0.92,
         "rural-2" => 1.03,
-        "rural-3" => 0.93,
+        "rural-3" => 0.96,
         "urban-1" => 1.5,
         "urban-2" => 0.64,
         _ => 1.0,
     }
 }
 
-/// The Bezier degree `n = m` of each rural preset (rural-1..3; `None` elsewhere): the
+/// The Bezier degree `n = m` of each rural environment (rural-1..3; `None` elsewhere): the
 /// invented shape parameter of issue 15's shape sweep (`bench/experiment/calibrate_shape.py`,
-/// `docs/experiment.md`). The paper says only "randomly generated" Bezier surfaces (eq. 3).
+/// `calibration-shape.tsv`, `docs/experiment.md`; the paper says only "randomly generated"
+/// Bezier surfaces, eq. 3). Chosen with [`calibrated_relief`] by the sweep's rule: rural-1
+/// 16 (preset 10), rural-3 14 (preset 10); rural-2 keeps its preset's 8 (no degree of the
+/// grid made its tour collide in more sections). The presets stay reproducible with
+/// `--degree 10 --relief 0.97` (rural-1) and `--degree 10 --relief 0.93` (rural-3).
 pub fn calibrated_degree(name: &str) -> Option<usize> {
     match name {
-        "rural-1" => Some(10),
+        "rural-1" => Some(16),
         "rural-2" => Some(8),
-        "rural-3" => Some(10),
+        "rural-3" => Some(14),
         _ => None,
     }
 }

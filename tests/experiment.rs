@@ -770,7 +770,33 @@ fn experiment_cli_refuses_bad_input() {
     let dir = crate::support::tempdir();
     let out = dir.path().join("out");
     let out_s = out.to_str().unwrap();
-    let cases: [(&[&str], i32, &str); 7] = [
+    let cases: [(&[&str], i32, &str); 9] = [
+        (
+            &[
+                "experiment",
+                "--env",
+                "urban-1",
+                "--degree",
+                "12",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--degree applies to the Bezier terrains",
+        ),
+        (
+            &[
+                "experiment",
+                "--env",
+                "rural-1",
+                "--degree",
+                "1",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--degree must be between",
+        ),
         (
             &[
                 "experiment",
@@ -1582,4 +1608,115 @@ fn experiment_cli_tour_only_writes_the_sections_per_run() {
     approx::assert_relative_eq!(j["relief"].as_f64().unwrap(), 0.65);
     approx::assert_relative_eq!(j["mean_sections"].as_f64().unwrap(), t.mean_sections);
     assert!(!out.join("summary.json").exists(), "no study was run");
+}
+
+/// `--degree N` (issue 15's shape sweep) sets the Bezier degree n = m of rural-1..3: the
+/// default is the calibrated degree (the presets stay reproducible), another degree is
+/// another surface drawn from the same seed with more, smaller hills, the same degree gives
+/// the same terrain and checkpoints, and the CLI records it in tour.json.
+#[test]
+fn experiment_degree_sets_the_bezier_degree_reproducibly() {
+    for name in RURAL {
+        let n0 = experiment::calibrated_degree(name).unwrap();
+        let def = experiment::environment(name, None).unwrap();
+        assert_eq!(def.degree, Some(n0), "{name}");
+        let same = experiment::environment_shaped(name, None, None, None, Some(n0)).unwrap();
+        assert_eq!(
+            same.checkpoints, def.checkpoints,
+            "{name}: explicit default degree"
+        );
+        let hi = experiment::environment_shaped(name, None, None, None, Some(20)).unwrap();
+        let again = experiment::environment_shaped(name, None, None, None, Some(20)).unwrap();
+        assert_eq!(hi.degree, Some(20));
+        assert_eq!(hi.checkpoints, again.checkpoints, "{name}: deterministic");
+        assert_ne!(hi.checkpoints, def.checkpoints, "{name}: another surface");
+        // The degree reaches the surface: compare against eq. 3 evaluated directly with the
+        // preset's control-height draw at degree 20.
+        let b = hi.terrain.bounds();
+        let spec = BezierSpec {
+            degree_u: 20,
+            degree_v: 20,
+            z_max: terraplan::terrain::bezier::preset(name).unwrap().z_max * hi.relief,
+            ..terraplan::terrain::bezier::preset(name)
+                .unwrap()
+                .scaled(hi.scale)
+        };
+        let mut rng = Pcg64::seed_from_u64(spec.seed);
+        let ctrl: Vec<f64> = (0..21 * 21)
+            .map(|_| rng.random::<f64>() * spec.z_max)
+            .collect();
+        for &(fx, fy) in &[(0.3, 0.7), (0.55, 0.25), (0.81, 0.5)] {
+            let (x, y) = (b.x_min + fx * b.width(), b.y_min + fy * b.height());
+            let bu = bernstein_all(20, fx);
+            let bv = bernstein_all(20, fy);
+            let mut z = 0.0;
+            for i in 0..=20 {
+                for j in 0..=20 {
+                    z += bu[i] * bv[j] * ctrl[i * 21 + j];
+                }
+            }
+            let h = hi.terrain.height(x, y).unwrap();
+            assert!(
+                (h - z).abs() < 0.02,
+                "{name} ({x}, {y}): {h} against eq. 3's {z}"
+            );
+        }
+        // More, smaller hills: more local maxima on a 64 x 64 sample of the surface.
+        let peaks = |e: &Environment| {
+            let b = e.terrain.bounds();
+            let m = 64;
+            let h = |i: usize, j: usize| {
+                e.terrain
+                    .height(
+                        b.x_min + b.width() * i as f64 / m as f64,
+                        b.y_min + b.height() * j as f64 / m as f64,
+                    )
+                    .unwrap()
+            };
+            let mut c = 0;
+            for i in 1..m {
+                for j in 1..m {
+                    let z = h(i, j);
+                    if z > h(i - 1, j) && z > h(i + 1, j) && z > h(i, j - 1) && z > h(i, j + 1) {
+                        c += 1;
+                    }
+                }
+            }
+            c
+        };
+        let lo = experiment::environment_shaped(name, None, None, None, Some(8)).unwrap();
+        assert!(
+            peaks(&hi) > peaks(&lo),
+            "{name}: degree 20 has {} peaks, degree 8 {}",
+            peaks(&hi),
+            peaks(&lo)
+        );
+    }
+    let dir = crate::support::tempdir();
+    let out = dir.path().join("tour");
+    let o = crate::support::run(&[
+        "experiment",
+        "--env",
+        "rural-2",
+        "--degree",
+        "14",
+        "--tour-only",
+        "--runs",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", crate::support::stderr(&o));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tour.json")).unwrap()).unwrap();
+    assert_eq!(j["degree"].as_u64(), Some(14));
+    let env = experiment::environment_shaped("rural-2", None, None, None, Some(14)).unwrap();
+    let t = experiment::tour_sections(&env, 1, 3).unwrap();
+    let secs: Vec<usize> = j["sections"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap() as usize)
+        .collect();
+    assert_eq!(secs, t.sections);
 }
