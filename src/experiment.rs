@@ -159,6 +159,9 @@ pub struct Environment {
     /// Degree `n = m` of the Bezier surface (rural-1..3; [`calibrated_degree`] unless
     /// overridden by `--degree`, the shape sweep of issue 15); `None` on rural-4 and urban.
     pub degree: Option<usize>,
+    /// Multiplier of the urban prisms' footprint sides (urban-1, urban-2;
+    /// [`calibrated_footprint`] unless overridden by `--footprint`); `None` elsewhere.
+    pub footprint: Option<f64>,
 }
 
 impl std::fmt::Debug for Environment {
@@ -363,6 +366,20 @@ pub fn calibrated_degree(name: &str) -> Option<usize> {
     }
 }
 
+/// The multiplier of the urban prisms' footprint sides (urban-1, urban-2; `None` elsewhere):
+/// the sides are `rand[w_min f, w_max f]` (the preset's `[1, 3]` / `[1.2, 3.2]`, scaled by
+/// `k`). The paper does not give the footprint (eq. 4 gives centres and heights only), so it
+/// is an invented shape parameter (issue 15's shape sweep, `docs/experiment.md`).
+pub fn calibrated_footprint(name: &str) -> Option<f64> {
+    match name {
+        "urban-1" | "urban-2" => Some(1.0),
+        _ => None,
+    }
+}
+
+/// The smallest and largest `--footprint` accepted.
+pub const FOOTPRINT_RANGE: (f64, f64) = (0.1, 10.0);
+
 /// The smallest and largest `--degree` accepted.
 pub const DEGREE_RANGE: (usize, usize) = (2, 40);
 
@@ -441,20 +458,37 @@ pub fn environment_scaled(
     scale: Option<f64>,
     relief: Option<f64>,
 ) -> Result<Environment, ExperimentError> {
-    environment_shaped(name, dem, scale, relief, None)
+    environment_shaped(name, dem, scale, relief, None, None)
 }
 
 /// [`environment_scaled`] with the Bezier degree `n = m` of rural-1..3 set to `degree`
 /// (`None`: [`calibrated_degree`]; the same control-height law `rand[0, z_max]` and seed, so
 /// a different degree is a different draw: more, smaller hills as it grows). A degree
-/// outside [`DEGREE_RANGE`], or any degree on rural-4 and urban, is refused.
+/// outside [`DEGREE_RANGE`], or any degree on rural-4 and urban, is refused. `footprint`
+/// multiplies the urban prisms' footprint sides (`None`: [`calibrated_footprint`]); outside
+/// [`FOOTPRINT_RANGE`] or on a non-urban case it is refused.
 pub fn environment_shaped(
     name: &str,
     dem: Option<&Path>,
     scale: Option<f64>,
     relief: Option<f64>,
     degree: Option<usize>,
+    footprint: Option<f64>,
 ) -> Result<Environment, ExperimentError> {
+    if let Some(f) = footprint {
+        if calibrated_footprint(name).is_none() {
+            return Err(ExperimentError::BadParameters(format!(
+                "--footprint applies to the urban terrains urban-1, urban-2 only (got {f} on {name})"
+            )));
+        }
+        if !(f.is_finite() && f >= FOOTPRINT_RANGE.0 && f <= FOOTPRINT_RANGE.1) {
+            return Err(ExperimentError::BadParameters(format!(
+                "--footprint must be between {} and {}, got {f}",
+                FOOTPRINT_RANGE.0, FOOTPRINT_RANGE.1
+            )));
+        }
+    }
+    let footprint = footprint.or_else(|| calibrated_footprint(name));
     if let Some(n) = degree {
         if calibrated_degree(name).is_none() {
             return Err(ExperimentError::BadParameters(format!(
@@ -539,9 +573,13 @@ pub fn environment_shaped(
         "urban-1" | "urban-2" => {
             let t = crate::terrain::urban::preset(name)
                 .map(|s| {
+                    let f = footprint.unwrap_or(1.0);
+                    let s = s.scaled(k);
                     UrbanTerrain::new(UrbanSpec {
                         max_height: s.max_height * z,
-                        ..s.scaled(k)
+                        min_width: s.min_width * f,
+                        max_width: s.max_width * f,
+                        ..s
                     })
                 })
                 .ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
@@ -573,6 +611,7 @@ pub fn environment_shaped(
         scale: k,
         relief: z,
         degree,
+        footprint,
     })
 }
 
@@ -843,6 +882,9 @@ pub struct Summary {
     /// Bezier degree `n = m` of rural-1..3 ([`Environment::degree`]); absent elsewhere.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub degree: Option<usize>,
+    /// Urban footprint multiplier ([`Environment::footprint`]); absent elsewhere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub footprint: Option<f64>,
     /// Width and height of the environment's domain, terrain units.
     #[serde(default)]
     pub domain: [f64; 2],
@@ -1117,6 +1159,9 @@ pub struct TourSections {
     /// Bezier degree ([`Environment::degree`]; absent on rural-4 and urban).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub degree: Option<usize>,
+    /// Urban footprint multiplier ([`Environment::footprint`]; absent elsewhere).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub footprint: Option<f64>,
     /// Terrain extent `[width, height]` in units.
     pub domain: [f64; 2],
     /// Base seed.
@@ -1178,6 +1223,7 @@ pub fn tour_sections(
         scale: env.scale,
         relief: env.relief,
         degree: env.degree,
+        footprint: env.footprint,
         domain: [b.x_max - b.x_min, b.y_max - b.y_min],
         seed,
         mean_sections: sections.iter().sum::<usize>() as f64 / runs.max(1) as f64,
@@ -1288,6 +1334,7 @@ pub fn summarise(
         scale: env.scale,
         relief: env.relief,
         degree: env.degree,
+        footprint: env.footprint,
         domain: [env.terrain.bounds().width(), env.terrain.bounds().height()],
         checkpoints: env.checkpoints.clone(),
         final_fitness,

@@ -770,7 +770,33 @@ fn experiment_cli_refuses_bad_input() {
     let dir = crate::support::tempdir();
     let out = dir.path().join("out");
     let out_s = out.to_str().unwrap();
-    let cases: [(&[&str], i32, &str); 9] = [
+    let cases: [(&[&str], i32, &str); 11] = [
+        (
+            &[
+                "experiment",
+                "--env",
+                "rural-3",
+                "--footprint",
+                "2",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--footprint applies to the urban terrains",
+        ),
+        (
+            &[
+                "experiment",
+                "--env",
+                "urban-2",
+                "--footprint",
+                "0",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--footprint must be between",
+        ),
         (
             &[
                 "experiment",
@@ -1620,13 +1646,13 @@ fn experiment_degree_sets_the_bezier_degree_reproducibly() {
         let n0 = experiment::calibrated_degree(name).unwrap();
         let def = experiment::environment(name, None).unwrap();
         assert_eq!(def.degree, Some(n0), "{name}");
-        let same = experiment::environment_shaped(name, None, None, None, Some(n0)).unwrap();
+        let same = experiment::environment_shaped(name, None, None, None, Some(n0), None).unwrap();
         assert_eq!(
             same.checkpoints, def.checkpoints,
             "{name}: explicit default degree"
         );
-        let hi = experiment::environment_shaped(name, None, None, None, Some(20)).unwrap();
-        let again = experiment::environment_shaped(name, None, None, None, Some(20)).unwrap();
+        let hi = experiment::environment_shaped(name, None, None, None, Some(20), None).unwrap();
+        let again = experiment::environment_shaped(name, None, None, None, Some(20), None).unwrap();
         assert_eq!(hi.degree, Some(20));
         assert_eq!(hi.checkpoints, again.checkpoints, "{name}: deterministic");
         assert_ne!(hi.checkpoints, def.checkpoints, "{name}: another surface");
@@ -1684,7 +1710,7 @@ fn experiment_degree_sets_the_bezier_degree_reproducibly() {
             }
             c
         };
-        let lo = experiment::environment_shaped(name, None, None, None, Some(8)).unwrap();
+        let lo = experiment::environment_shaped(name, None, None, None, Some(8), None).unwrap();
         assert!(
             peaks(&hi) > peaks(&lo),
             "{name}: degree 20 has {} peaks, degree 8 {}",
@@ -1710,7 +1736,7 @@ fn experiment_degree_sets_the_bezier_degree_reproducibly() {
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("tour.json")).unwrap()).unwrap();
     assert_eq!(j["degree"].as_u64(), Some(14));
-    let env = experiment::environment_shaped("rural-2", None, None, None, Some(14)).unwrap();
+    let env = experiment::environment_shaped("rural-2", None, None, None, Some(14), None).unwrap();
     let t = experiment::tour_sections(&env, 1, 3).unwrap();
     let secs: Vec<usize> = j["sections"]
         .as_array()
@@ -1719,4 +1745,74 @@ fn experiment_degree_sets_the_bezier_degree_reproducibly() {
         .map(|v| v.as_u64().unwrap() as usize)
         .collect();
     assert_eq!(secs, t.sections);
+}
+
+/// `--footprint F` (issue 15's shape sweep) multiplies the urban prisms' footprint sides: the
+/// default (1) is the preset, the same F gives the same prisms and checkpoints, and every
+/// prism's sides are F times the default draw's (same centres and heights).
+#[test]
+fn experiment_footprint_scales_the_prism_sides_reproducibly() {
+    for name in URBAN {
+        let spec = terraplan::terrain::urban::preset(name)
+            .unwrap()
+            .scaled(experiment::calibrated_scale(name));
+        let h = spec.max_height * experiment::calibrated_relief(name);
+        let def = UrbanTerrain::new(UrbanSpec {
+            max_height: h,
+            ..spec
+        });
+        let wide = UrbanTerrain::new(UrbanSpec {
+            max_height: h,
+            min_width: spec.min_width * 1.5,
+            max_width: spec.max_width * 1.5,
+            ..spec
+        });
+        let env = experiment::environment(name, None).unwrap();
+        assert_eq!(env.footprint, Some(1.0));
+        let e15 = experiment::environment_shaped(name, None, None, None, None, Some(1.5)).unwrap();
+        let again =
+            experiment::environment_shaped(name, None, None, None, None, Some(1.5)).unwrap();
+        assert_eq!(e15.footprint, Some(1.5));
+        assert_eq!(e15.checkpoints, again.checkpoints, "{name}: deterministic");
+        assert_ne!(
+            e15.checkpoints, env.checkpoints,
+            "{name}: wider prisms move checkpoints"
+        );
+        // Same centres and heights, sides 1.5 times the default draw's (where not clipped by
+        // the domain's edge).
+        let mut unclipped = 0;
+        for (a, b) in def.prisms().iter().zip(wide.prisms()) {
+            approx::assert_relative_eq!(b.height, a.height);
+            let edge = |r: &Rect| {
+                r.x_min <= 0.0 || r.y_min <= 0.0 || r.x_max >= spec.size || r.y_max >= spec.size
+            };
+            if !edge(&b.footprint) {
+                unclipped += 1;
+                approx::assert_relative_eq!(
+                    b.footprint.width(),
+                    1.5 * a.footprint.width(),
+                    max_relative = 1e-9
+                );
+                approx::assert_relative_eq!(
+                    b.footprint.x_min + b.footprint.x_max,
+                    a.footprint.x_min + a.footprint.x_max,
+                    max_relative = 1e-9
+                );
+            }
+        }
+        assert!(unclipped > 100, "{name}: {unclipped}");
+        // The environment's ground is the wide terrain's, not the default's.
+        let mut rng = Pcg64::seed_from_u64(5);
+        let mut differs = 0;
+        for _ in 0..2000 {
+            let x = rng.random::<f64>() * spec.size;
+            let y = rng.random::<f64>() * spec.size;
+            let g = e15.terrain.height(x, y).unwrap();
+            assert_eq!(g, wide.height(x, y).unwrap(), "{name} ({x}, {y})");
+            if g != def.height(x, y).unwrap() {
+                differs += 1;
+            }
+        }
+        assert!(differs > 50, "{name}: only {differs} of 2000 points differ");
+    }
 }

@@ -35,7 +35,19 @@ Rule (fixed before any row was measured):
   4. Adoption (item 3 of the brief): the chosen shape becomes the default only if, in
      addition, GA_2 at the paper's protocol (30 runs / best 20) stays within 2x of the paper.
 
-usage: calibrate_shape.py OUT.tsv ENV...   (appends rows; env TERRAPLAN_BIN, MAX_GA2=8)
+Pass 2 (rule fixed after pass 1's rows, before any pass-2 row was measured; PASS=2):
+  - rural-2, the one rural case pass 1 left unchanged: degrees 8..24 again plus 28, 32, 40
+    (pass 1 showed the count rising at n = 24 on rural-1), the same relief grid.
+  - urban-1, urban-2: the prism footprint, the urban shape parameter the paper does not give
+    (eq. 4 gives centres and heights only): the sides' multiplier f (`--footprint F`) in
+    FOOTPRINTS x the relief r0 x RELIEF_FACTORS, at the current scale.
+  - Candidates as pass 1 (e < e0), widened when the current environment fails (c) (GA_2's
+    f4 > 2 in its "current" row): then e < e0 + ln 1.25 (a count up to 25% further from the
+    paper's, traded for the second property). The pick, the budget (8 GA_2 studies per case)
+    and the adoption rule are pass 1's.
+
+usage: calibrate_shape.py OUT.tsv ENV...   (appends rows; env TERRAPLAN_BIN, MAX_GA2=8, PASS=1,
+                                           DEGREES: space-separated override)
 """
 import json
 import math
@@ -52,19 +64,31 @@ F4_MAX = 2.0
 PAPER_GA2 = {"rural-1": 1.1e-3, "rural-2": 0.58e-3, "rural-3": 1.25e-3}
 # The current calibration (two-target, 18b05a3): (k0, r0, n0).
 CURRENT = {"rural-1": (0.4, 0.97, 10), "rural-2": (0.4, 1.03, 8), "rural-3": (0.25, 0.93, 10)}
-DEGREES = [8, 10, 12, 14, 16, 20, 24]
+DEGREES = [int(v) for v in os.environ.get("DEGREES", "8 10 12 14 16 20 24").split()]
+PASS = os.environ.get("PASS", "1")
+# Pass 2, urban: (k0, r0, f0).
+CURRENT.update({"urban-1": (0.6, 1.5, 1.0), "urban-2": (0.5, 0.64, 1.0)})
+PAPER_GA2.update({"urban-1": 2.6e-4, "urban-2": 0.58e-3})
+FOOTPRINTS = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0]
+RELIEF_FACTORS = [0.8, 0.9, 1.0, 1.1, 1.25]
 RELIEFS = [round(0.90 + 0.02 * i, 2) for i in range(16)]  # 0.90 .. 1.20
 COLS = ["env", "stage", "scale", "relief", "degree", "domain_w", "domain_h", "mean_sections",
         "paper_sections", "dim_err", "ga2_runs/best", "ga2_final", "paper_ga2", "log10_ratio",
-        "f1", "f2", "f4", "f5", "ga2_success", "wall_s", "note"]
+        "f1", "f2", "f4", "f5", "ga2_success", "wall_s", "note", "pass", "footprint"]
 
 
 def run(args):
     return subprocess.run(["nice", "-n", "10", BIN, "experiment", *args], capture_output=True, text=True)
 
 
+def urban(env):
+    return env.startswith("urban")
+
+
 def shape(env, k, r, n):
-    return ["--env", env, "--scale", str(k), "--relief", str(r), "--degree", str(n)]
+    # n is the Bezier degree on rural-1..3 and the footprint multiplier on urban.
+    return ["--env", env, "--scale", str(k), "--relief", str(r),
+            "--footprint" if urban(env) else "--degree", str(n)]
 
 
 def tour(env, k, r, n, tmp):
@@ -93,6 +117,9 @@ def main():
     tmp = tempfile.mkdtemp(prefix="calib-shape-")
 
     def row(**v):
+        v["pass"] = PASS
+        if urban(v.get("env", "")) and v.get("degree", "") != "":
+            v["footprint"], v["degree"] = v["degree"], ""
         f.write("\t".join(str(v.get(c, "")) for c in COLS) + "\n")
         f.flush()
 
@@ -118,8 +145,14 @@ def main():
         k0, r0, n0 = CURRENT[env]
         cands = []
         e0, t0row = None, None
-        for n in DEGREES:
-            for r in RELIEFS + ([r0] if n == n0 and r0 not in RELIEFS else []):
+        if urban(env):
+            grid = [(fp, round(r0 * a, 3)) for fp in FOOTPRINTS for a in RELIEF_FACTORS]
+        else:
+            grid = [(n, r) for n in DEGREES for r in RELIEFS]
+        if (n0, r0) not in grid:
+            grid.insert(0, (n0, r0))
+        for n, r in grid:
+            if True:
                 t0 = time.time()
                 t, err = tour(env, k0, r, n, tmp)
                 if t is None:
@@ -136,8 +169,10 @@ def main():
                     e0, t0row = e, t
                 else:
                     cands.append((e, abs(n - n0), abs(r - r0), r, n, t))
-        ga2_row(env, "current", k0, r0, n0, t0row, e0, "current meets (b) and (c)")
-        cands = [c for c in cands if math.isfinite(c[0]) and c[0] < e0]
+        cur_ok = ga2_row(env, "current", k0, r0, n0, t0row, e0, "current meets (b) and (c)")
+        # Pass 2: widened when the current environment fails (c) (or (b)).
+        bound = e0 if (PASS == "1" or cur_ok) else e0 + math.log(1.25)
+        cands = [c for c in cands if math.isfinite(c[0]) and c[0] < bound]
         cands.sort(key=lambda c: (round(c[0] / 0.01), c[1], c[2]))
         chosen = None
         for e, _, _, r, n, t in cands[:MAX_GA2]:
@@ -146,7 +181,7 @@ def main():
                 break
         if chosen is None:
             row(env=env, stage="choice", scale=k0, relief=r0, degree=n0,
-                note=f"{len(cands)} candidates with e < {e0:.3f}; none of the first {MAX_GA2} meets (b) and (c): current kept")
+                note=f"{len(cands)} candidates with e < {bound:.3f}; none of the first {MAX_GA2} meets (b) and (c): current kept")
         print(env, "chosen", chosen or (k0, r0, n0), flush=True)
 
 

@@ -65,6 +65,11 @@ pub struct ExperimentArgs {
     /// environment's calibrated degree, docs/experiment.md); refused on rural-4 and urban.
     #[arg(long)]
     pub degree: Option<usize>,
+    /// Shape sweep (issue 15): multiply the urban prisms' footprint sides by FOOTPRINT,
+    /// 0.1..10 (default: the environment's calibrated footprint, docs/experiment.md); refused
+    /// on rural-1..4.
+    #[arg(long)]
+    pub footprint: Option<f64>,
     /// Calibration (issue 15): run no GA; for each of the --runs run seeds count the collided
     /// sections of the ordered (Ant System) tour's spline in paper mode, the points GA_3..GA_5
     /// insert, and write OUT/tour.json. --methods, --best, --generations are not used.
@@ -116,11 +121,13 @@ pub fn run(args: ExperimentArgs) -> CmdResult {
         args.scale,
         args.relief,
         args.degree,
+        args.footprint,
     )
     .map_err(fail)?;
     let degree = env
         .degree
         .map(|n| format!(", degree {n}"))
+        .or_else(|| env.footprint.map(|f| format!(", footprint {f}")))
         .unwrap_or_default();
     if args.tour_only {
         let t = experiment::tour_sections(&env, args.seed, args.runs).map_err(fail)?;
