@@ -19,7 +19,7 @@
 //! for the synthetic terrains, in height by [`calibrated_relief`] (issue 15's two-target
 //! calibration: the ordered tour's collided sections and GA_2 in paper mode, `docs/experiment.md`):
 //! * `rural-1..3`: Bezier surfaces ([`crate::terrain::bezier`]) over `[0, 20 k]^2` units
-//!   (k = 0.4, 0.4, 0.25), degree [`calibrated_degree`] (16, 8, 14: issue 15's shape sweep),
+//!   (k = 0.4, 0.4, 0.25), degree [`calibrated_degree`] (16, 28, 14: issue 15's shape sweep),
 //!   Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1,
 //!   theta_S 60 deg, AL 20).
 //! * `rural-4`: the San Francisco South USGS DEM (`sanfranciscos.dem`), Table 2 settings
@@ -27,7 +27,7 @@
 //!   in the file and the paper (AL = 600 ft, Sd = 1 ft); horizontal coordinates are in units
 //!   of **100 m / k** from the grid's south-west corner, see [`load_rural4`].
 //! * `urban-1`, `urban-2`: 160 prisms ([`crate::terrain::urban`]) over `[0, 40 k]^2` units
-//!   (k = 0.6, 0.5), Table 2 settings with AL 6 units and vibrational mutation amplitude 0.25.
+//!   (k = 0.6, 0.5), footprint sides times [`calibrated_footprint`] (0.75, 1.25), Table 2 settings with AL 6 units and vibrational mutation amplitude 0.25.
 
 mod plot;
 pub mod scaled;
@@ -336,15 +336,15 @@ pub fn calibrated_scale(name: &str) -> f64 {
 const RURAL4_SCALE: f64 = 0.3;
 
 /// The calibrated height multiplier of each synthetic environment (issue 15.1, chosen with
-/// [`calibrated_scale`] by the same sweep; rural-1 and rural-3 re-chosen with
-/// [`calibrated_degree`] by the shape sweep): the preset's control heights (rural-1..3) or
+/// [`calibrated_scale`] by the same sweep; rural-1..3 re-chosen with [`calibrated_degree`]
+/// and urban-1 with [`calibrated_footprint`] by the shape sweep): the preset's control heights (rural-1..3) or
 /// prism height limit (urban) times this. rural-4 keeps the DEM's heights (1).
 pub fn calibrated_relief(name: &str) -> f64 {
     match name {
         "rural-1" => 0.92,
-        "rural-2" => 1.03,
+        "rural-2" => 0.98,
         "rural-3" => 0.96,
-        "urban-1" => 1.5,
+        "urban-1" => 1.875,
         "urban-2" => 0.64,
         _ => 1.0,
     }
@@ -354,13 +354,13 @@ pub fn calibrated_relief(name: &str) -> f64 {
 /// invented shape parameter of issue 15's shape sweep (`bench/experiment/calibrate_shape.py`,
 /// `calibration-shape.tsv`, `docs/experiment.md`; the paper says only "randomly generated"
 /// Bezier surfaces, eq. 3). Chosen with [`calibrated_relief`] by the sweep's rule: rural-1
-/// 16 (preset 10), rural-3 14 (preset 10); rural-2 keeps its preset's 8 (no degree of the
-/// grid made its tour collide in more sections). The presets stay reproducible with
-/// `--degree 10 --relief 0.97` (rural-1) and `--degree 10 --relief 0.93` (rural-3).
+/// 16 (preset 10), rural-3 14 (preset 10) in pass 1, rural-2 28 (preset 8) in pass 2. The
+/// presets stay reproducible with `--degree 10 --relief 0.97` (rural-1), `--degree 8
+/// --relief 1.03` (rural-2) and `--degree 10 --relief 0.93` (rural-3).
 pub fn calibrated_degree(name: &str) -> Option<usize> {
     match name {
         "rural-1" => Some(16),
-        "rural-2" => Some(8),
+        "rural-2" => Some(28),
         "rural-3" => Some(14),
         _ => None,
     }
@@ -369,10 +369,13 @@ pub fn calibrated_degree(name: &str) -> Option<usize> {
 /// The multiplier of the urban prisms' footprint sides (urban-1, urban-2; `None` elsewhere):
 /// the sides are `rand[w_min f, w_max f]` (the preset's `[1, 3]` / `[1.2, 3.2]`, scaled by
 /// `k`). The paper does not give the footprint (eq. 4 gives centres and heights only), so it
-/// is an invented shape parameter (issue 15's shape sweep, `docs/experiment.md`).
+/// is an invented shape parameter, chosen with [`calibrated_relief`] by pass 2 of issue 15's
+/// shape sweep (`docs/experiment.md`): urban-1 0.75, urban-2 1.25. The presets stay
+/// reproducible with `--footprint 1` (and `--relief 1.5` on urban-1).
 pub fn calibrated_footprint(name: &str) -> Option<f64> {
     match name {
-        "urban-1" | "urban-2" => Some(1.0),
+        "urban-1" => Some(0.75),
+        "urban-2" => Some(1.25),
         _ => None,
     }
 }

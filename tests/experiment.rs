@@ -1748,8 +1748,8 @@ fn experiment_degree_sets_the_bezier_degree_reproducibly() {
 }
 
 /// `--footprint F` (issue 15's shape sweep) multiplies the urban prisms' footprint sides: the
-/// default (1) is the preset, the same F gives the same prisms and checkpoints, and every
-/// prism's sides are F times the default draw's (same centres and heights).
+/// default is the calibrated multiplier, the same F gives the same prisms and checkpoints,
+/// and every prism's sides are F times the preset draw's (same centres and heights).
 #[test]
 fn experiment_footprint_scales_the_prism_sides_reproducibly() {
     for name in URBAN {
@@ -1768,7 +1768,8 @@ fn experiment_footprint_scales_the_prism_sides_reproducibly() {
             ..spec
         });
         let env = experiment::environment(name, None).unwrap();
-        assert_eq!(env.footprint, Some(1.0));
+        assert_eq!(env.footprint, experiment::calibrated_footprint(name));
+        assert!(env.footprint.is_some());
         let e15 = experiment::environment_shaped(name, None, None, None, None, Some(1.5)).unwrap();
         let again =
             experiment::environment_shaped(name, None, None, None, None, Some(1.5)).unwrap();

@@ -19,7 +19,7 @@ PAPER = {  # GA_2 final, GA_4 final, GA_5 final, g where GA_5 reaches GA_2, savi
     "urban-1": (2.6e-4, 4.2e-4, 5.8e-4, 260, 0.74),
     "urban-2": (0.58e-3, 7.26e-4, 1.28e-3, 200, 0.80),
 }
-print("| case | protocol | scale / relief / degree | GA_2 ours | paper | ratio | GA_4 ours | GA_5 ours | paper | ranking | GA_5 first | g (paper) | savings vs GA_2 (paper) | within 15 pts | GA_5 success | GA_5 fails: missed / collided / both; best runs ok | GA_2 terms f1/f2/f4/f5 | GA_5 terms f1/f2/f4/f5 |")
+print("| case | protocol | scale / relief / degree or footprint | GA_2 ours | paper | ratio | GA_4 ours | GA_5 ours | paper | ranking | GA_5 first | g (paper) | savings vs GA_2 (paper) | within 15 pts | GA_5 success | GA_5 fails: missed / collided / both; best runs ok | GA_2 terms f1/f2/f4/f5 | GA_5 terms f1/f2/f4/f5 |")
 print("| --- " * 18 + "|")
 for p in sys.argv[1:]:
     s = json.load(open(p))
@@ -37,7 +37,7 @@ for p in sys.argv[1:]:
     fl = s.get("failures", {}).get("ga5")
     fails = "-" if fl is None else (f"{fl['missed_only']} / {fl['collided_only']} / {fl['both']} of {fl['runs']}; "
                                     f"{fl['best_runs_succeeded']}/{fl['best_runs']}")
-    print(f"| {e} | {pr['runs']}/{pr['best']} {','.join(pr['methods'])} | {s.get('scale', 1):g} / {s.get('relief', 1):g} / {s.get('degree') or '-'} "
+    print(f"| {e} | {pr['runs']}/{pr['best']} {','.join(pr['methods'])} | {s.get('scale', 1):g} / {s.get('relief', 1):g} / {s.get('degree') or ('F ' + format(s['footprint'], 'g') if s.get('footprint') else '-')} "
           f"| {fmt(g2)} | {g2p:.3g} | {(g2 or float('nan')) / g2p:.2f} | {fmt(g4)} | {fmt(g5)} | {g5p:.3g} "
           f"| {' > '.join(s['ranking'])} | {'yes' if s['ranking'][0] == 'ga5' else 'no'} "
           f"| {g if g is not None else 'never'} ({gp}) | {'-' if sv is None else f'{100 * sv:.0f}%'} ({100 * svp:.0f}%) "
