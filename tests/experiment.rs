@@ -1817,3 +1817,33 @@ fn experiment_footprint_scales_the_prism_sides_reproducibly() {
         assert!(differs > 50, "{name}: only {differs} of 2000 points differ");
     }
 }
+
+/// The shape sweep's claims (docs/experiment.md, `bench/experiment/calibration-shape.tsv`):
+/// the calibrated environments' ordered tours collide in the counted number of sections
+/// (the paper's GA_5 dimension minus 40 is 4 / 7 / 5 / 13 / 7), and the environments before
+/// the sweep stay reproducible from the flags the docs give (their recorded counts).
+#[test]
+fn shape_sweep_environments_give_their_recorded_tour_sections() {
+    let cases: [(&str, Option<f64>, Option<usize>, Option<f64>, f64); 10] = [
+        ("rural-1", None, None, None, 4.00),
+        ("rural-2", None, None, None, 6.80),
+        ("rural-3", None, None, None, 3.87),
+        ("urban-1", None, None, None, 12.93),
+        ("urban-2", None, None, None, 6.97),
+        ("rural-1", Some(0.97), Some(10), None, 2.90),
+        ("rural-2", Some(1.03), Some(8), None, 3.87),
+        ("rural-3", Some(0.93), Some(10), None, 2.63),
+        ("urban-1", Some(1.5), None, Some(1.0), 11.77),
+        ("urban-2", None, None, Some(1.0), 7.27),
+    ];
+    for (name, relief, degree, footprint, want) in cases {
+        let env =
+            experiment::environment_shaped(name, None, None, relief, degree, footprint).unwrap();
+        let t = experiment::tour_sections(&env, 1, 30).unwrap();
+        assert!(
+            (t.mean_sections - want).abs() < 0.005,
+            "{name} relief {relief:?} degree {degree:?} footprint {footprint:?}: {} sections, recorded {want}",
+            t.mean_sections
+        );
+    }
+}
