@@ -1824,7 +1824,9 @@ fn experiment_footprint_scales_the_prism_sides_reproducibly() {
 /// the sweep stay reproducible from the flags the docs give (their recorded counts).
 #[test]
 fn shape_sweep_environments_give_their_recorded_tour_sections() {
-    let cases: [(&str, Option<f64>, Option<usize>, Option<f64>, f64); 10] = [
+    // (env, --relief, --degree, --footprint, recorded mean sections)
+    type Case = (&'static str, Option<f64>, Option<usize>, Option<f64>, f64);
+    let cases: [Case; 10] = [
         ("rural-1", None, None, None, 4.00),
         ("rural-2", None, None, None, 6.80),
         ("rural-3", None, None, None, 3.87),
