@@ -19,14 +19,15 @@
 //! for the synthetic terrains, in height by [`calibrated_relief`] (issue 15's two-target
 //! calibration: the ordered tour's collided sections and GA_2 in paper mode, `docs/experiment.md`):
 //! * `rural-1..3`: Bezier surfaces ([`crate::terrain::bezier`]) over `[0, 20 k]^2` units
-//!   (k = 0.4, 0.4, 0.25), Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1,
+//!   (k = 0.4, 0.4, 0.25), degree [`calibrated_degree`] (16, 28, 14: issue 15's shape sweep),
+//!   Table 1 settings (pop 10, a = (10, 500, 1, 500, 100), Rc 1, Sd 1,
 //!   theta_S 60 deg, AL 20).
 //! * `rural-4`: the San Francisco South USGS DEM (`sanfranciscos.dem`), Table 2 settings
 //!   (pop 20, a = (10, 750, 1, 1000, 100), Rc 3, Sd 1, AL 600). Heights stay in **feet**, as
 //!   in the file and the paper (AL = 600 ft, Sd = 1 ft); horizontal coordinates are in units
 //!   of **100 m / k** from the grid's south-west corner, see [`load_rural4`].
 //! * `urban-1`, `urban-2`: 160 prisms ([`crate::terrain::urban`]) over `[0, 40 k]^2` units
-//!   (k = 0.6, 0.5), Table 2 settings with AL 6 units and vibrational mutation amplitude 0.25.
+//!   (k = 0.6, 0.5), footprint sides times [`calibrated_footprint`] (0.75, 1.25), Table 2 settings with AL 6 units and vibrational mutation amplitude 0.25.
 
 mod plot;
 pub mod scaled;
@@ -155,6 +156,12 @@ pub struct Environment {
     /// height limit `h`; 1 for rural-4, whose heights are the DEM's), [`calibrated_relief`]
     /// unless overridden (`--relief`).
     pub relief: f64,
+    /// Degree `n = m` of the Bezier surface (rural-1..3; [`calibrated_degree`] unless
+    /// overridden by `--degree`, the shape sweep of issue 15); `None` on rural-4 and urban.
+    pub degree: Option<usize>,
+    /// Multiplier of the urban prisms' footprint sides (urban-1, urban-2;
+    /// [`calibrated_footprint`] unless overridden by `--footprint`); `None` elsewhere.
+    pub footprint: Option<f64>,
 }
 
 impl std::fmt::Debug for Environment {
@@ -329,18 +336,55 @@ pub fn calibrated_scale(name: &str) -> f64 {
 const RURAL4_SCALE: f64 = 0.3;
 
 /// The calibrated height multiplier of each synthetic environment (issue 15.1, chosen with
-/// [`calibrated_scale`] by the same sweep): the preset's control heights (rural-1..3) or
+/// [`calibrated_scale`] by the same sweep; rural-1..3 re-chosen with [`calibrated_degree`]
+/// and urban-1 with [`calibrated_footprint`] by the shape sweep): the preset's control heights (rural-1..3) or
 /// prism height limit (urban) times this. rural-4 keeps the DEM's heights (1).
 pub fn calibrated_relief(name: &str) -> f64 {
     match name {
-        "rural-1" => 0.97,
-        "rural-2" => 1.03,
-        "rural-3" => 0.93,
-        "urban-1" => 1.5,
+        "rural-1" => 0.92,
+        "rural-2" => 0.98,
+        "rural-3" => 0.96,
+        "urban-1" => 1.875,
         "urban-2" => 0.64,
         _ => 1.0,
     }
 }
+
+/// The Bezier degree `n = m` of each rural environment (rural-1..3; `None` elsewhere): the
+/// invented shape parameter of issue 15's shape sweep (`bench/experiment/calibrate_shape.py`,
+/// `calibration-shape.tsv`, `docs/experiment.md`; the paper says only "randomly generated"
+/// Bezier surfaces, eq. 3). Chosen with [`calibrated_relief`] by the sweep's rule: rural-1
+/// 16 (preset 10), rural-3 14 (preset 10) in pass 1, rural-2 28 (preset 8) in pass 2. The
+/// presets stay reproducible with `--degree 10 --relief 0.97` (rural-1), `--degree 8
+/// --relief 1.03` (rural-2) and `--degree 10 --relief 0.93` (rural-3).
+pub fn calibrated_degree(name: &str) -> Option<usize> {
+    match name {
+        "rural-1" => Some(16),
+        "rural-2" => Some(28),
+        "rural-3" => Some(14),
+        _ => None,
+    }
+}
+
+/// The multiplier of the urban prisms' footprint sides (urban-1, urban-2; `None` elsewhere):
+/// the sides are `rand[w_min f, w_max f]` (the preset's `[1, 3]` / `[1.2, 3.2]`, scaled by
+/// `k`). The paper does not give the footprint (eq. 4 gives centres and heights only), so it
+/// is an invented shape parameter, chosen with [`calibrated_relief`] by pass 2 of issue 15's
+/// shape sweep (`docs/experiment.md`): urban-1 0.75, urban-2 1.25. The presets stay
+/// reproducible with `--footprint 1` (and `--relief 1.5` on urban-1).
+pub fn calibrated_footprint(name: &str) -> Option<f64> {
+    match name {
+        "urban-1" => Some(0.75),
+        "urban-2" => Some(1.25),
+        _ => None,
+    }
+}
+
+/// The smallest and largest `--footprint` accepted.
+pub const FOOTPRINT_RANGE: (f64, f64) = (0.1, 10.0);
+
+/// The smallest and largest `--degree` accepted.
+pub const DEGREE_RANGE: (usize, usize) = (2, 40);
 
 /// The smallest and largest `--scale` accepted.
 pub const SCALE_RANGE: (f64, f64) = (0.05, 20.0);
@@ -417,6 +461,51 @@ pub fn environment_scaled(
     scale: Option<f64>,
     relief: Option<f64>,
 ) -> Result<Environment, ExperimentError> {
+    environment_shaped(name, dem, scale, relief, None, None)
+}
+
+/// [`environment_scaled`] with the Bezier degree `n = m` of rural-1..3 set to `degree`
+/// (`None`: [`calibrated_degree`]; the same control-height law `rand[0, z_max]` and seed, so
+/// a different degree is a different draw: more, smaller hills as it grows). A degree
+/// outside [`DEGREE_RANGE`], or any degree on rural-4 and urban, is refused. `footprint`
+/// multiplies the urban prisms' footprint sides (`None`: [`calibrated_footprint`]); outside
+/// [`FOOTPRINT_RANGE`] or on a non-urban case it is refused.
+pub fn environment_shaped(
+    name: &str,
+    dem: Option<&Path>,
+    scale: Option<f64>,
+    relief: Option<f64>,
+    degree: Option<usize>,
+    footprint: Option<f64>,
+) -> Result<Environment, ExperimentError> {
+    if let Some(f) = footprint {
+        if calibrated_footprint(name).is_none() {
+            return Err(ExperimentError::BadParameters(format!(
+                "--footprint applies to the urban terrains urban-1, urban-2 only (got {f} on {name})"
+            )));
+        }
+        if !(f.is_finite() && f >= FOOTPRINT_RANGE.0 && f <= FOOTPRINT_RANGE.1) {
+            return Err(ExperimentError::BadParameters(format!(
+                "--footprint must be between {} and {}, got {f}",
+                FOOTPRINT_RANGE.0, FOOTPRINT_RANGE.1
+            )));
+        }
+    }
+    let footprint = footprint.or_else(|| calibrated_footprint(name));
+    if let Some(n) = degree {
+        if calibrated_degree(name).is_none() {
+            return Err(ExperimentError::BadParameters(format!(
+                "--degree applies to the Bezier terrains rural-1..3 only (got {n} on {name})"
+            )));
+        }
+        if !(DEGREE_RANGE.0..=DEGREE_RANGE.1).contains(&n) {
+            return Err(ExperimentError::BadParameters(format!(
+                "--degree must be between {} and {}, got {n}",
+                DEGREE_RANGE.0, DEGREE_RANGE.1
+            )));
+        }
+    }
+    let degree = degree.or_else(|| calibrated_degree(name));
     let k = scale.unwrap_or_else(|| calibrated_scale(name));
     if !(k.is_finite() && k >= SCALE_RANGE.0 && k <= SCALE_RANGE.1) {
         return Err(ExperimentError::BadParameters(format!(
@@ -448,8 +537,11 @@ pub fn environment_scaled(
         "rural-1" | "rural-2" | "rural-3" => {
             let t = crate::terrain::bezier::preset(name)
                 .map(|s| {
+                    let n = degree.unwrap_or(s.degree_u);
                     BezierTerrain::new(BezierSpec {
                         z_max: s.z_max * z,
+                        degree_u: n,
+                        degree_v: n,
                         ..s.scaled(k)
                     })
                 })
@@ -484,9 +576,13 @@ pub fn environment_scaled(
         "urban-1" | "urban-2" => {
             let t = crate::terrain::urban::preset(name)
                 .map(|s| {
+                    let f = footprint.unwrap_or(1.0);
+                    let s = s.scaled(k);
                     UrbanTerrain::new(UrbanSpec {
                         max_height: s.max_height * z,
-                        ..s.scaled(k)
+                        min_width: s.min_width * f,
+                        max_width: s.max_width * f,
+                        ..s
                     })
                 })
                 .ok_or_else(|| ExperimentError::UnknownEnv(name.into()))?;
@@ -517,6 +613,8 @@ pub fn environment_scaled(
         paper_dimension: dim,
         scale: k,
         relief: z,
+        degree,
+        footprint,
     })
 }
 
@@ -784,6 +882,12 @@ pub struct Summary {
     /// Height multiplier of the environment's synthetic terrain ([`Environment::relief`]).
     #[serde(default = "one")]
     pub relief: f64,
+    /// Bezier degree `n = m` of rural-1..3 ([`Environment::degree`]); absent elsewhere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub degree: Option<usize>,
+    /// Urban footprint multiplier ([`Environment::footprint`]); absent elsewhere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub footprint: Option<f64>,
     /// Width and height of the environment's domain, terrain units.
     #[serde(default)]
     pub domain: [f64; 2],
@@ -1055,6 +1159,12 @@ pub struct TourSections {
     pub scale: f64,
     /// Height multiplier ([`Environment::relief`]).
     pub relief: f64,
+    /// Bezier degree ([`Environment::degree`]; absent on rural-4 and urban).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub degree: Option<usize>,
+    /// Urban footprint multiplier ([`Environment::footprint`]; absent elsewhere).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub footprint: Option<f64>,
     /// Terrain extent `[width, height]` in units.
     pub domain: [f64; 2],
     /// Base seed.
@@ -1115,6 +1225,8 @@ pub fn tour_sections(
         env: env.name.clone(),
         scale: env.scale,
         relief: env.relief,
+        degree: env.degree,
+        footprint: env.footprint,
         domain: [b.x_max - b.x_min, b.y_max - b.y_min],
         seed,
         mean_sections: sections.iter().sum::<usize>() as f64 / runs.max(1) as f64,
@@ -1224,6 +1336,8 @@ pub fn summarise(
         units: env.terrain.units().to_string(),
         scale: env.scale,
         relief: env.relief,
+        degree: env.degree,
+        footprint: env.footprint,
         domain: [env.terrain.bounds().width(), env.terrain.bounds().height()],
         checkpoints: env.checkpoints.clone(),
         final_fitness,

@@ -770,7 +770,59 @@ fn experiment_cli_refuses_bad_input() {
     let dir = crate::support::tempdir();
     let out = dir.path().join("out");
     let out_s = out.to_str().unwrap();
-    let cases: [(&[&str], i32, &str); 7] = [
+    let cases: [(&[&str], i32, &str); 11] = [
+        (
+            &[
+                "experiment",
+                "--env",
+                "rural-3",
+                "--footprint",
+                "2",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--footprint applies to the urban terrains",
+        ),
+        (
+            &[
+                "experiment",
+                "--env",
+                "urban-2",
+                "--footprint",
+                "0",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--footprint must be between",
+        ),
+        (
+            &[
+                "experiment",
+                "--env",
+                "urban-1",
+                "--degree",
+                "12",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--degree applies to the Bezier terrains",
+        ),
+        (
+            &[
+                "experiment",
+                "--env",
+                "rural-1",
+                "--degree",
+                "1",
+                "--out",
+                out_s,
+            ],
+            2,
+            "--degree must be between",
+        ),
         (
             &[
                 "experiment",
@@ -1582,4 +1634,218 @@ fn experiment_cli_tour_only_writes_the_sections_per_run() {
     approx::assert_relative_eq!(j["relief"].as_f64().unwrap(), 0.65);
     approx::assert_relative_eq!(j["mean_sections"].as_f64().unwrap(), t.mean_sections);
     assert!(!out.join("summary.json").exists(), "no study was run");
+}
+
+/// `--degree N` (issue 15's shape sweep) sets the Bezier degree n = m of rural-1..3: the
+/// default is the calibrated degree (the presets stay reproducible), another degree is
+/// another surface drawn from the same seed with more, smaller hills, the same degree gives
+/// the same terrain and checkpoints, and the CLI records it in tour.json.
+#[test]
+fn experiment_degree_sets_the_bezier_degree_reproducibly() {
+    for name in RURAL {
+        let n0 = experiment::calibrated_degree(name).unwrap();
+        let def = experiment::environment(name, None).unwrap();
+        assert_eq!(def.degree, Some(n0), "{name}");
+        let same = experiment::environment_shaped(name, None, None, None, Some(n0), None).unwrap();
+        assert_eq!(
+            same.checkpoints, def.checkpoints,
+            "{name}: explicit default degree"
+        );
+        let hi = experiment::environment_shaped(name, None, None, None, Some(20), None).unwrap();
+        let again = experiment::environment_shaped(name, None, None, None, Some(20), None).unwrap();
+        assert_eq!(hi.degree, Some(20));
+        assert_eq!(hi.checkpoints, again.checkpoints, "{name}: deterministic");
+        assert_ne!(hi.checkpoints, def.checkpoints, "{name}: another surface");
+        // The degree reaches the surface: compare against eq. 3 evaluated directly with the
+        // preset's control-height draw at degree 20.
+        let b = hi.terrain.bounds();
+        let spec = BezierSpec {
+            degree_u: 20,
+            degree_v: 20,
+            z_max: terraplan::terrain::bezier::preset(name).unwrap().z_max * hi.relief,
+            ..terraplan::terrain::bezier::preset(name)
+                .unwrap()
+                .scaled(hi.scale)
+        };
+        let mut rng = Pcg64::seed_from_u64(spec.seed);
+        let ctrl: Vec<f64> = (0..21 * 21)
+            .map(|_| rng.random::<f64>() * spec.z_max)
+            .collect();
+        for &(fx, fy) in &[(0.3, 0.7), (0.55, 0.25), (0.81, 0.5)] {
+            let (x, y) = (b.x_min + fx * b.width(), b.y_min + fy * b.height());
+            let bu = bernstein_all(20, fx);
+            let bv = bernstein_all(20, fy);
+            let mut z = 0.0;
+            for i in 0..=20 {
+                for j in 0..=20 {
+                    z += bu[i] * bv[j] * ctrl[i * 21 + j];
+                }
+            }
+            let h = hi.terrain.height(x, y).unwrap();
+            assert!(
+                (h - z).abs() < 0.02,
+                "{name} ({x}, {y}): {h} against eq. 3's {z}"
+            );
+        }
+        // More, smaller hills: more local maxima on a 64 x 64 sample of the surface.
+        let peaks = |e: &Environment| {
+            let b = e.terrain.bounds();
+            let m = 64;
+            let h = |i: usize, j: usize| {
+                e.terrain
+                    .height(
+                        b.x_min + b.width() * i as f64 / m as f64,
+                        b.y_min + b.height() * j as f64 / m as f64,
+                    )
+                    .unwrap()
+            };
+            let mut c = 0;
+            for i in 1..m {
+                for j in 1..m {
+                    let z = h(i, j);
+                    if z > h(i - 1, j) && z > h(i + 1, j) && z > h(i, j - 1) && z > h(i, j + 1) {
+                        c += 1;
+                    }
+                }
+            }
+            c
+        };
+        let lo = experiment::environment_shaped(name, None, None, None, Some(8), None).unwrap();
+        assert!(
+            peaks(&hi) > peaks(&lo),
+            "{name}: degree 20 has {} peaks, degree 8 {}",
+            peaks(&hi),
+            peaks(&lo)
+        );
+    }
+    let dir = crate::support::tempdir();
+    let out = dir.path().join("tour");
+    let o = crate::support::run(&[
+        "experiment",
+        "--env",
+        "rural-2",
+        "--degree",
+        "14",
+        "--tour-only",
+        "--runs",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", crate::support::stderr(&o));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tour.json")).unwrap()).unwrap();
+    assert_eq!(j["degree"].as_u64(), Some(14));
+    let env = experiment::environment_shaped("rural-2", None, None, None, Some(14), None).unwrap();
+    let t = experiment::tour_sections(&env, 1, 3).unwrap();
+    let secs: Vec<usize> = j["sections"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap() as usize)
+        .collect();
+    assert_eq!(secs, t.sections);
+}
+
+/// `--footprint F` (issue 15's shape sweep) multiplies the urban prisms' footprint sides: the
+/// default is the calibrated multiplier, the same F gives the same prisms and checkpoints,
+/// and every prism's sides are F times the preset draw's (same centres and heights).
+#[test]
+fn experiment_footprint_scales_the_prism_sides_reproducibly() {
+    for name in URBAN {
+        let spec = terraplan::terrain::urban::preset(name)
+            .unwrap()
+            .scaled(experiment::calibrated_scale(name));
+        let h = spec.max_height * experiment::calibrated_relief(name);
+        let def = UrbanTerrain::new(UrbanSpec {
+            max_height: h,
+            ..spec
+        });
+        let wide = UrbanTerrain::new(UrbanSpec {
+            max_height: h,
+            min_width: spec.min_width * 1.5,
+            max_width: spec.max_width * 1.5,
+            ..spec
+        });
+        let env = experiment::environment(name, None).unwrap();
+        assert_eq!(env.footprint, experiment::calibrated_footprint(name));
+        assert!(env.footprint.is_some());
+        let e15 = experiment::environment_shaped(name, None, None, None, None, Some(1.5)).unwrap();
+        let again =
+            experiment::environment_shaped(name, None, None, None, None, Some(1.5)).unwrap();
+        assert_eq!(e15.footprint, Some(1.5));
+        assert_eq!(e15.checkpoints, again.checkpoints, "{name}: deterministic");
+        assert_ne!(
+            e15.checkpoints, env.checkpoints,
+            "{name}: wider prisms move checkpoints"
+        );
+        // Same centres and heights, sides 1.5 times the default draw's (where not clipped by
+        // the domain's edge).
+        let mut unclipped = 0;
+        for (a, b) in def.prisms().iter().zip(wide.prisms()) {
+            approx::assert_relative_eq!(b.height, a.height);
+            let edge = |r: &Rect| {
+                r.x_min <= 0.0 || r.y_min <= 0.0 || r.x_max >= spec.size || r.y_max >= spec.size
+            };
+            if !edge(&b.footprint) {
+                unclipped += 1;
+                approx::assert_relative_eq!(
+                    b.footprint.width(),
+                    1.5 * a.footprint.width(),
+                    max_relative = 1e-9
+                );
+                approx::assert_relative_eq!(
+                    b.footprint.x_min + b.footprint.x_max,
+                    a.footprint.x_min + a.footprint.x_max,
+                    max_relative = 1e-9
+                );
+            }
+        }
+        assert!(unclipped > 100, "{name}: {unclipped}");
+        // The environment's ground is the wide terrain's, not the default's.
+        let mut rng = Pcg64::seed_from_u64(5);
+        let mut differs = 0;
+        for _ in 0..2000 {
+            let x = rng.random::<f64>() * spec.size;
+            let y = rng.random::<f64>() * spec.size;
+            let g = e15.terrain.height(x, y).unwrap();
+            assert_eq!(g, wide.height(x, y).unwrap(), "{name} ({x}, {y})");
+            if g != def.height(x, y).unwrap() {
+                differs += 1;
+            }
+        }
+        assert!(differs > 50, "{name}: only {differs} of 2000 points differ");
+    }
+}
+
+/// The shape sweep's claims (docs/experiment.md, `bench/experiment/calibration-shape.tsv`):
+/// the calibrated environments' ordered tours collide in the counted number of sections
+/// (the paper's GA_5 dimension minus 40 is 4 / 7 / 5 / 13 / 7), and the environments before
+/// the sweep stay reproducible from the flags the docs give (their recorded counts).
+#[test]
+fn shape_sweep_environments_give_their_recorded_tour_sections() {
+    // (env, --relief, --degree, --footprint, recorded mean sections)
+    type Case = (&'static str, Option<f64>, Option<usize>, Option<f64>, f64);
+    let cases: [Case; 10] = [
+        ("rural-1", None, None, None, 4.00),
+        ("rural-2", None, None, None, 6.80),
+        ("rural-3", None, None, None, 3.87),
+        ("urban-1", None, None, None, 12.93),
+        ("urban-2", None, None, None, 6.97),
+        ("rural-1", Some(0.97), Some(10), None, 2.90),
+        ("rural-2", Some(1.03), Some(8), None, 3.87),
+        ("rural-3", Some(0.93), Some(10), None, 2.63),
+        ("urban-1", Some(1.5), None, Some(1.0), 11.77),
+        ("urban-2", None, None, Some(1.0), 7.27),
+    ];
+    for (name, relief, degree, footprint, want) in cases {
+        let env =
+            experiment::environment_shaped(name, None, None, relief, degree, footprint).unwrap();
+        let t = experiment::tour_sections(&env, 1, 30).unwrap();
+        assert!(
+            (t.mean_sections - want).abs() < 0.005,
+            "{name} relief {relief:?} degree {degree:?} footprint {footprint:?}: {} sections, recorded {want}",
+            t.mean_sections
+        );
+    }
 }
