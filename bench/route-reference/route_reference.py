@@ -180,84 +180,110 @@ def reference(dem, cps, ceiling, clearance, margin_cells=None):
         return _reference(dem, cps, ceiling, clearance, margin_cells, False)
 
 
-def _reference(dem, cps, ceiling, clearance, margin_cells, grow):
-    from skimage.graph import MCP_Geometric
-    import elkai
+class SafeGrid:
+    """Steps 1-2 for the points `cps` (lat, lon): the crop, the (grown) obstacles, each point's
+    start cell, and the shortest safe 8-connected grid distances between the points (complete
+    up to FULL_MATRIX_UP_TO points, bounded searches beyond). Also used by
+    ../sortie-reference/sortie_reference.py (home as one more point)."""
 
-    limit = ceiling - clearance
-    rcs = [dem.rc(lat, lon) for lat, lon in cps]
-    rows = [r for r, _ in rcs]
-    cols = [c for _, c in rcs]
-    nr, nc = dem.h.shape
-    span = max(max(rows) - min(rows), max(cols) - min(cols))
-    m = margin_cells if margin_cells is not None else max(20, int(0.25 * span))
-    r_lo = max(0, int(math.floor(min(rows))) - m)
-    r_hi = min(nr - 1, int(math.ceil(max(rows))) + m)
-    c_lo = max(0, int(math.floor(min(cols))) - m)
-    c_hi = min(nc - 1, int(math.ceil(max(cols))) + m)
-    h = dem.h[r_lo : r_hi + 1, c_lo : c_hi + 1]
-    # Cell (i, j) spans posts i..i+1, j..j+1 of the crop.
-    corners = np.stack([h[:-1, :-1], h[:-1, 1:], h[1:, :-1], h[1:, 1:]])
-    with np.errstate(invalid="ignore"):
-        cellmax = np.max(corners, axis=0)
-    blocked = ~(cellmax <= limit)  # NaN (void) is blocked
-    grown = blocked.copy()
-    g = blocked if grow else np.zeros_like(blocked)
-    grown[1:, :] |= g[:-1, :]
-    grown[:-1, :] |= g[1:, :]
-    grown[:, 1:] |= g[:, :-1]
-    grown[:, :-1] |= g[:, 1:]
-    grown[1:, 1:] |= g[:-1, :-1]
-    grown[:-1, :-1] |= g[1:, 1:]
-    grown[1:, :-1] |= g[:-1, 1:]
-    grown[:-1, 1:] |= g[1:, :-1]
-    ncr, ncc = blocked.shape
-    cp_cells = []
-    for r, c in rcs:
-        i = min(ncr - 1, max(0, int(math.floor(r)) - r_lo))
-        j = min(ncc - 1, max(0, int(math.floor(c)) - c_lo))
-        cp_cells.append((i, j))
-        for di in (-1, 0, 1):
-            for dj in (-1, 0, 1):
-                a, b = i + di, j + dj
-                if 0 <= a < ncr and 0 <= b < ncc and not blocked[a, b]:
-                    grown[a, b] = False
-    free = ~grown
-    # A checkpoint whose own cell is an obstacle (its cell's highest post is above the limit
-    # though its own ground is not) starts from the nearest free cell, linked straight.
-    starts = []
-    for k, (i, j) in enumerate(cp_cells):
-        if free[i, j]:
-            starts.append((i, j))
-            continue
-        best = None
-        for rad in range(1, 9):
-            for a in range(i - rad, i + rad + 1):
-                for b in range(j - rad, j + rad + 1):
-                    if 0 <= a < ncr and 0 <= b < ncc and free[a, b]:
-                        d = (a - i) ** 2 + (b - j) ** 2
-                        if best is None or d < best[0]:
-                            best = (d, (a, b))
-            if best:
-                break
-        if best is None:
-            raise SystemExit(f"checkpoint #{k + 1}: no free cell within 8 cells")
-        starts.append(best[1])
-    # Metric spacing of the cells at the crop's mid latitude (MCP's sampling).
-    latm = dem.latlon(0.5 * (r_lo + r_hi), 0)[0]
-    mm, nn = radii(latm)
-    dy = math.radians(dem.dlat) * mm
-    dx = math.radians(dem.dlon) * nn * math.cos(math.radians(latm))
-    costs = np.where(free, 1.0, np.inf)
-    n = len(cps)
-    D = np.zeros((n, n))
-    t0 = time.time()
-    mcp = MCP_Geometric(costs, fully_connected=True, sampling=(dy, dx))
-    # Metric positions of the checkpoints (for the search radius only).
-    xy = np.array([[c * dx, r * dy] for r, c in rcs])
-    exact = np.zeros(n, dtype=bool)  # row a holds exact distances to every checkpoint
+    def __init__(self, dem, cps, ceiling, clearance, margin_cells=None, grow=True):
+        from skimage.graph import MCP_Geometric
 
-    def search(a, radius):
+        self.dem = dem
+        self.grow = grow
+        limit = ceiling - clearance
+        self.limit = limit
+        rcs = [dem.rc(lat, lon) for lat, lon in cps]
+        self.rcs = rcs
+        rows = [r for r, _ in rcs]
+        cols = [c for _, c in rcs]
+        nr, nc = dem.h.shape
+        span = max(max(rows) - min(rows), max(cols) - min(cols))
+        m = margin_cells if margin_cells is not None else max(20, int(0.25 * span))
+        r_lo = max(0, int(math.floor(min(rows))) - m)
+        r_hi = min(nr - 1, int(math.ceil(max(rows))) + m)
+        c_lo = max(0, int(math.floor(min(cols))) - m)
+        c_hi = min(nc - 1, int(math.ceil(max(cols))) + m)
+        self.r_lo, self.c_lo = r_lo, c_lo
+        h = dem.h[r_lo : r_hi + 1, c_lo : c_hi + 1]
+        # Cell (i, j) spans posts i..i+1, j..j+1 of the crop.
+        corners = np.stack([h[:-1, :-1], h[:-1, 1:], h[1:, :-1], h[1:, 1:]])
+        with np.errstate(invalid="ignore"):
+            cellmax = np.max(corners, axis=0)
+        blocked = ~(cellmax <= limit)  # NaN (void) is blocked
+        grown = blocked.copy()
+        g = blocked if grow else np.zeros_like(blocked)
+        grown[1:, :] |= g[:-1, :]
+        grown[:-1, :] |= g[1:, :]
+        grown[:, 1:] |= g[:, :-1]
+        grown[:, :-1] |= g[:, 1:]
+        grown[1:, 1:] |= g[:-1, :-1]
+        grown[:-1, :-1] |= g[1:, 1:]
+        grown[1:, :-1] |= g[:-1, 1:]
+        grown[:-1, 1:] |= g[1:, :-1]
+        ncr, ncc = blocked.shape
+        self.ncr, self.ncc = ncr, ncc
+        cp_cells = []
+        for r, c in rcs:
+            i = min(ncr - 1, max(0, int(math.floor(r)) - r_lo))
+            j = min(ncc - 1, max(0, int(math.floor(c)) - c_lo))
+            cp_cells.append((i, j))
+            for di in (-1, 0, 1):
+                for dj in (-1, 0, 1):
+                    a, b = i + di, j + dj
+                    if 0 <= a < ncr and 0 <= b < ncc and not blocked[a, b]:
+                        grown[a, b] = False
+        self.cp_cells = cp_cells
+        free = ~grown
+        self.free = free
+        self.blocked_cells = int(blocked.sum())
+        self.grown_cells = int(grown.sum())
+        # A checkpoint whose own cell is an obstacle (its cell's highest post is above the limit
+        # though its own ground is not) starts from the nearest free cell, linked straight.
+        starts = []
+        for k, (i, j) in enumerate(cp_cells):
+            if free[i, j]:
+                starts.append((i, j))
+                continue
+            best = None
+            for rad in range(1, 9):
+                for a in range(i - rad, i + rad + 1):
+                    for b in range(j - rad, j + rad + 1):
+                        if 0 <= a < ncr and 0 <= b < ncc and free[a, b]:
+                            d = (a - i) ** 2 + (b - j) ** 2
+                            if best is None or d < best[0]:
+                                best = (d, (a, b))
+                if best:
+                    break
+            if best is None:
+                raise SystemExit(f"checkpoint #{k + 1}: no free cell within 8 cells")
+            starts.append(best[1])
+        self.starts = starts
+        # Metric spacing of the cells at the crop's mid latitude (MCP's sampling).
+        latm = dem.latlon(0.5 * (r_lo + r_hi), 0)[0]
+        mm, nn = radii(latm)
+        dy = math.radians(dem.dlat) * mm
+        dx = math.radians(dem.dlon) * nn * math.cos(math.radians(latm))
+        costs = np.where(free, 1.0, np.inf)
+        n = len(cps)
+        self.n = n
+        self.D = np.zeros((n, n))
+        t0 = time.time()
+        self.mcp = MCP_Geometric(costs, fully_connected=True, sampling=(dy, dx))
+        # Metric positions of the checkpoints (for the search radius only).
+        xy = np.array([[c * dx, r * dy] for r, c in rcs])
+        self.exact = np.zeros(n, dtype=bool)  # row a holds exact distances to every checkpoint
+        for a in range(n):
+            radius = None
+            if n > FULL_MATRIX_UP_TO:
+                e = np.sort(np.hypot(*(xy - xy[a]).T))
+                radius = RADIUS_FACTOR * e[min(n - 1, RADIUS_NEIGHBOUR)]
+            self.D[a] = self.search(a, radius)
+        self.t_matrix = time.time() - t0
+        # D[a, b] < 0: only the lower bound -D[a, b] is known (from a's search; b's may know it).
+
+    def search(self, a, radius):
+        n, starts, mcp = self.n, self.starts, self.mcp
         ends = [starts[b] for b in range(n) if b != a]
         if radius is None:
             cum, _ = mcp.find_costs([starts[a]], ends=ends, find_all_ends=True)
@@ -268,36 +294,90 @@ def _reference(dem, cps, ceiling, clearance, margin_cells, grow):
                                         max_cumulative_cost=radius)
         row = np.array([0.0 if b == a else cum[starts[b]] for b in range(n)])
         if radius is None:
-            exact[a] = True
+            self.exact[a] = True
             return row
         # Not reached within the radius: the radius is a lower bound of the distance.
         return np.where(np.isfinite(row) & (row <= radius), row, -radius)
 
-    for a in range(n):
-        radius = None
-        if n > FULL_MATRIX_UP_TO:
-            e = np.sort(np.hypot(*(xy - xy[a]).T))
-            radius = RADIUS_FACTOR * e[min(n - 1, RADIUS_NEIGHBOUR)]
-        D[a] = search(a, radius)
-    t_matrix = time.time() - t0
-    # D[a, b] < 0: only the lower bound -D[a, b] is known (from a's search; b's may know it).
+    def exact_row(self, a):
+        """Make row `a` exact (a full search from `a`)."""
+        if not self.exact[a]:
+            self.D[a] = self.search(a, None)
 
-    def merged():
+    def merged(self):
+        """(distances, known): exact values where known from either end, else the larger
+        lower bound; `known` says which."""
+        D = self.D
         M = np.where(D >= 0, D, np.inf)
         M = np.minimum(M, M.T)  # an exact value from either end
         L = np.maximum(np.abs(D), np.abs(D).T)  # lower bound from both ends
         known = np.isfinite(M)
         return np.where(known, M, L), known
 
+    def unreachable(self, full):
+        """The points outside the largest group of mutually reachable ones (1-based)."""
+        reach = np.isfinite(full)
+        main = int(np.argmax(reach.sum(axis=1)))
+        return [b + 1 for b in range(self.n) if not reach[main, b]]
+
+    def seg_free(self, p, q, skip):
+        """p, q in fractional crop cell coordinates; samples at 1/8 cell must be free,
+        except inside the cells listed in `skip` (a checkpoint's own cell)."""
+        free, ncr, ncc = self.free, self.ncr, self.ncc
+        steps = max(1, int(math.ceil(8 * max(abs(q[0] - p[0]), abs(q[1] - p[1])))))
+        for s in range(steps + 1):
+            t = s / steps
+            a = int(math.floor(p[0] + t * (q[0] - p[0])))
+            b = int(math.floor(p[1] + t * (q[1] - p[1])))
+            if not (0 <= a < ncr and 0 <= b < ncc):
+                return False
+            if (a, b) in skip:
+                continue
+            if not free[a, b]:
+                return False
+        return True
+
+    def pull(self, a, b, searched=False):
+        """Step 4 for the leg a -> b: the grid path string-pulled into straight segments over
+        free cells, as crop fractional (row, col) vertices from a to b (both included).
+        `searched`: the MCP already holds a search from a (find_costs from a's start)."""
+        rcs, starts, mcp = self.rcs, self.starts, self.mcp
+        r_lo, c_lo = self.r_lo, self.c_lo
+        if not searched:
+            mcp.find_costs([starts[a]], ends=[starts[b]], find_all_ends=True)
+        cells = mcp.traceback(starts[b])
+        pa = (rcs[a][0] - r_lo, rcs[a][1] - c_lo)
+        pb = (rcs[b][0] - r_lo, rcs[b][1] - c_lo)
+        pts = [pa] + [(i + 0.5, j + 0.5) for i, j in cells] + [pb]
+        skip = {self.cp_cells[a], self.cp_cells[b]}
+        out = [pts[0]]
+        i = 0
+        while i < len(pts) - 1:
+            j = i + 1
+            while j + 1 < len(pts) and self.seg_free(pts[i], pts[j + 1], skip):
+                j += 1
+            out.append(pts[j])
+            i = j
+        return out
+
+    def latlon(self, p):
+        """lat, lon of a crop fractional (row, col)."""
+        return self.dem.latlon(self.r_lo + p[0], self.c_lo + p[1])
+
+
+def _reference(dem, cps, ceiling, clearance, margin_cells, grow):
+    import elkai
+
+    grid = SafeGrid(dem, cps, ceiling, clearance, margin_cells, grow)
+    n = grid.n
+    limit = grid.limit
+    t_matrix = grid.t_matrix
     scale = 10.0  # LKH on integer decimetres
     rounds = 0
     while True:
-        full, known = merged()
+        full, known = grid.merged()
         if np.any(full == np.inf):
-            # The checkpoints outside the largest group of mutually reachable ones.
-            reach = np.isfinite(full)
-            main = int(np.argmax(reach.sum(axis=1)))
-            bad = [b + 1 for b in range(n) if not reach[main, b]]
+            bad = grid.unreachable(full)
             if grow:
                 raise Unreachable()
             raise SystemExit(f"no safe grid path to checkpoint(s) {bad} at limit {limit:.1f}")
@@ -313,64 +393,30 @@ def _reference(dem, cps, ceiling, clearance, margin_cells, grow):
             break
         # The tour uses pairs known only by a lower bound: compute them exactly and re-solve.
         for a, _ in unknown:
-            if not exact[a]:
-                D[a] = search(a, None)
-    capped = int((~merged()[1]).sum())
+            grid.exact_row(a)
+    capped = int((~grid.merged()[1]).sum())
     t_lkh = time.time() - t0
     grid_full = full
-
-    def cell_latlon(i, j):
-        return dem.latlon(r_lo + i + 0.5, c_lo + j + 0.5)
-
-    def seg_free(p, q, skip):
-        """p, q in fractional crop cell coordinates; samples at 1/8 cell must be free,
-        except inside the cells listed in `skip` (a checkpoint's own cell)."""
-        steps = max(1, int(math.ceil(8 * max(abs(q[0] - p[0]), abs(q[1] - p[1])))))
-        for s in range(steps + 1):
-            t = s / steps
-            a = int(math.floor(p[0] + t * (q[0] - p[0])))
-            b = int(math.floor(p[1] + t * (q[1] - p[1])))
-            if not (0 <= a < ncr and 0 <= b < ncc):
-                return False
-            if (a, b) in skip:
-                continue
-            if not free[a, b]:
-                return False
-        return True
 
     vertices = []
     t0 = time.time()
     for k in range(n):
         a, b = tour[k], tour[(k + 1) % n]
-        mcp.find_costs([starts[a]], ends=[starts[b]], find_all_ends=True)
-        cells = mcp.traceback(starts[b])
-        pa = (rcs[a][0] - r_lo, rcs[a][1] - c_lo)
-        pb = (rcs[b][0] - r_lo, rcs[b][1] - c_lo)
-        pts = [pa] + [(i + 0.5, j + 0.5) for i, j in cells] + [pb]
-        skip = {cp_cells[a], cp_cells[b]}
-        out = [pts[0]]
-        i = 0
-        while i < len(pts) - 1:
-            j = i + 1
-            while j + 1 < len(pts) and seg_free(pts[i], pts[j + 1], skip):
-                j += 1
-            out.append(pts[j])
-            i = j
-        vertices.extend(out[:-1])
+        vertices.extend(grid.pull(a, b)[:-1])
     t_pull = time.time() - t0
-    ll = [dem.latlon(r_lo + p[0], c_lo + p[1]) for p in vertices]
+    ll = [grid.latlon(p) for p in vertices]
     grid_km = sum(grid_full[tour[k], tour[(k + 1) % n]] for k in range(n)) / 1000.0
     return {
         "length_km": closed_length(ll) / 1000.0,
         "grid_length_km": grid_km,
         "tour": [int(t) for t in tour],
         "vertices": [[round(a, 7), round(b, 7)] for a, b in ll],
-        "cells": [int(ncr), int(ncc)],
+        "cells": [int(grid.ncr), int(grid.ncc)],
         "pairs_bounded_only": capped,
         "grown": grow,
         "lkh_rounds": rounds,
-        "blocked_cells": int(blocked.sum()),
-        "grown_cells": int(grown.sum()),
+        "blocked_cells": grid.blocked_cells,
+        "grown_cells": grid.grown_cells,
         "seconds": {"matrix": round(t_matrix, 2), "lkh": round(t_lkh, 2), "pull": round(t_pull, 2)},
     }
 
