@@ -304,6 +304,28 @@ fn forced_sorties_and_impossible_limits() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+#[test]
+fn a_single_checkpoint_sortie_over_the_limits_is_refused() {
+    // `--sorties 40` puts every checkpoint of rmnp-40 alone; 10 minutes (8 usable) fit none of
+    // them. The split's own refusal does not apply to a forced count, so each single-checkpoint
+    // sortie is planned and comes out over the limit: that must be exit 4 naming the checkpoint
+    // and its out-and-back against the usable endurance, with nothing written (it used to be
+    // accepted, a plan.json with `endurance.fits` false).
+    let dir = support::tempdir();
+    let out = dir.path().join("alone");
+    let o = plan(&out, &["--sorties", "40", "--endurance", "10"]);
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains("cannot be flown alone within the limits")
+            && err.contains("checkpoint #")
+            && err.contains("usable 8 min 00 s")
+            && err.contains("nothing was written"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing may be written");
+}
+
 // ------------------------------------------------------------------ several vehicles (#16.3)
 
 /// MAVSDK's MissionRawServer in a child process (killed on drop); as in tests/link_transfer.rs.

@@ -267,6 +267,10 @@ pub struct LowerBound {
     pub radius_slack_m: f64,
     /// Per-sortie overhead `o` (climb and descent), seconds.
     pub overhead_s: f64,
+    /// The horizontal speed `v` of the time model, m/s.
+    pub speed_m_s: f64,
+    /// The hold `hold` at each checkpoint of the time model (`--hover`), seconds.
+    pub hold_s: f64,
     /// The checkpoints of the clique (indices).
     pub far_points: Vec<usize>,
     /// `ceil(T_ref / U)` with `T_ref` the reference tour's estimate: not a bound (the
@@ -560,6 +564,8 @@ pub fn lower_bound_with(
         tour_lower_disk_m: hk_disk,
         radius_slack_m: slack,
         overhead_s: o,
+        speed_m_s: v,
+        hold_s: hold,
         far_points: clique,
         reference_ratio,
         formula: BOUND_FORMULA,
@@ -1448,6 +1454,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         })
         .fold(0.0f64, f64::max);
     let mut calibration = Calibration {
+        first_split_s: first.estimate_s.iter().sum(),
         ratio,
         alpha: None,
         split: None,
@@ -2077,6 +2084,9 @@ pub const CALIBRATED_ROUND: usize = 100;
 /// The calibration of the split from the built missions (see [`plan_sorties`]).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Calibration {
+    /// The first split's total estimated flight time before planning (the sum of its runs'
+    /// estimates at [`ALPHA`], merged and improved), seconds.
+    pub first_split_s: f64,
     /// The largest flown / reference distance ratio of the first split's built sorties.
     pub ratio: f64,
     /// The inflation of the calibrated split, when one was made.
@@ -2132,12 +2142,18 @@ fn plan_groups(
         rounds_s.push(t_round.elapsed().as_secs_f64());
         let mut next: Vec<(Vec<usize>, f64)> = Vec::new();
         let mut over: Vec<Sortie> = Vec::new();
-        for (p, (g, _)) in planned.into_iter().zip(pending.iter()) {
+        for (p, (g, est)) in planned.into_iter().zip(pending.iter()) {
             let s = p?;
             let verdict = limits.verdict(&s.flight);
-            if verdict.fits || g.len() == 1 || inp.options.force.is_some() && !limits.any() {
+            if verdict.fits || inp.options.force.is_some() && !limits.any() {
                 done.push(s);
                 continue;
+            }
+            if g.len() == 1 {
+                // One checkpoint alone, planned and built, is over the limits (its estimate
+                // fitted, else the split refused it): nothing to split or move; an explicit
+                // refusal naming it rather than a plan whose `endurance.fits` is false.
+                return Err(alone_over_limits(inp, g[0], &s, *est));
             }
             if round == MAX_ROUNDS {
                 return Err(AppError::new(
@@ -2187,6 +2203,33 @@ fn plan_groups(
         pending = next;
     }
     Ok((done, resplits, rounds_s))
+}
+
+/// The refusal of a sortie of one checkpoint `c` that is over the limits after planning
+/// (exit 4, nothing written): the checkpoint, its planned out-and-back against the usable
+/// endurance (and distance), and the split's estimate `est_s` that had let it through.
+fn alone_over_limits(inp: &SortieInputs, c: usize, s: &Sortie, est_s: f64) -> AppError {
+    let limits = &inp.options.limits;
+    let (lat, lon) = inp.frame.to_geo(inp.checkpoints[c]);
+    AppError::new(
+        Exit::Infeasible,
+        anyhow!(
+            "checkpoint #{} ({lat:.6}, {lon:.6}) cannot be flown alone within the limits: its \
+             planned out-and-back flies {} over {:.2} km against the usable {}{} (the split's \
+             estimate was {}); a longer --endurance or --max-distance, a smaller --reserve, \
+             or another --home; nothing was written",
+            c + 1,
+            endurance::fmt_duration(s.flight.total_s),
+            s.flight.distance_m / 1000.0,
+            limits
+                .usable_s()
+                .map_or("no time limit".into(), endurance::fmt_duration),
+            limits
+                .usable_m()
+                .map_or(String::new(), |m| format!(", {:.2} km", m / 1000.0)),
+            endurance::fmt_duration(est_s),
+        ),
+    )
 }
 
 /// The first sub-seed round of the repairs of sorties over the limits ([`repair`]).
