@@ -322,20 +322,23 @@ class SafeGrid:
 
     def seg_free(self, p, q, skip):
         """p, q in fractional crop cell coordinates; samples at 1/8 cell must be free,
-        except inside the cells listed in `skip` (a checkpoint's own cell)."""
+        except inside the cells listed in `skip` (a checkpoint's own cell). (Vectorised; the
+        same samples and the same answer as the loop it replaced.)"""
         free, ncr, ncc = self.free, self.ncr, self.ncc
         steps = max(1, int(math.ceil(8 * max(abs(q[0] - p[0]), abs(q[1] - p[1])))))
-        for s in range(steps + 1):
-            t = s / steps
-            a = int(math.floor(p[0] + t * (q[0] - p[0])))
-            b = int(math.floor(p[1] + t * (q[1] - p[1])))
-            if not (0 <= a < ncr and 0 <= b < ncc):
-                return False
-            if (a, b) in skip:
-                continue
-            if not free[a, b]:
-                return False
-        return True
+        t = np.arange(steps + 1) / steps
+        a = np.floor(p[0] + t * (q[0] - p[0])).astype(np.int64)
+        b = np.floor(p[1] + t * (q[1] - p[1])).astype(np.int64)
+        inside = (a >= 0) & (a < ncr) & (b >= 0) & (b < ncc)
+        keep = np.ones(a.shape, dtype=bool)
+        for i, j in skip:
+            keep &= ~((a == i) & (b == j))
+        # Outside the crop fails unless the sample is in a skipped cell (never: skipped cells
+        # are inside the crop).
+        if not np.all(inside | ~keep):
+            return False
+        a, b = a[keep], b[keep]
+        return bool(np.all(free[a, b]))
 
     def pull(self, a, b, searched=False):
         """Step 4 for the leg a -> b: the grid path string-pulled into straight segments over
