@@ -13,7 +13,8 @@ ceil(T_ref / U), and the load average.
 
 Usage: compare.py TERRAPLAN WORKDIR [--only rmnp,n44,n22,k1000] [--reuse] [--iterations N]
        [--time-limit S] [--seed S]
-`--reuse` keeps a case's plan output when WORKDIR already has its plan.json.
+`--reuse` keeps a case's plan output and reference JSON when WORKDIR already has them;
+`--relaxed` adds the reference on the relaxed model (sortie_reference.py --relax-radius).
 Needs the venv of this directory (bash setup-venv) for the reference.
 """
 import argparse
@@ -89,13 +90,16 @@ def main():
     ap.add_argument("--ref-seed", default="1")
     ap.add_argument("--iterations", default="20000")
     ap.add_argument("--time-limit", default="120")
+    ap.add_argument("--relaxed", action="store_true",
+                    help="also the reference on the relaxed model (--relax-radius), its own column")
     a = ap.parse_args()
     os.makedirs(a.work, exist_ok=True)
     only = a.only.split(",")
+    relaxed = " relaxed reference (pass within Rc) sorties / h (longest / usable; feasible) |" if a.relaxed else ""
     print("| case | terraplan sorties / flight h | split before planning: sorties / est. h | "
-          "reference sorties / flight h (longest / usable min; feasible) | valid bound | old ratio | "
+          f"reference sorties / flight h (longest / usable min; feasible) |{relaxed} valid bound | old ratio | "
           "check exits | plan s / ref s | load |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("|" + " --- |" * (10 if a.relaxed else 9))
     for label, key, dem, cps, args, sd, end in cases(a.work, a.terraplan):
         if key not in only:
             continue
@@ -116,20 +120,27 @@ def main():
             c, _, _, _ = run([a.terraplan, "check", os.path.join(out, s["dir"], "mission.plan"),
                               "--dem", dem, "--clearance", str(sd), "--endurance", str(end)], 300)
             exits.append(str(c))
-        ref_json = os.path.join(out, "reference.json")
-        code, ref_s, stdout, err = run([PY, os.path.join(HERE, "sortie_reference.py"), "--plan",
-                                        os.path.join(out, "plan.json"), "--dem", dem,
-                                        "--checkpoints", cps, "--json", ref_json, "--seed",
-                                        a.ref_seed, "--iterations", a.iterations,
-                                        "--time-limit", a.time_limit], 3600)
-        if code not in (0, 1):
-            ref = f"reference exit {code}: {err.strip()[-200:]}"
-        else:
+        refs, ref_s = [], 0.0
+        for tag, extra in [("reference", [])] + ([("reference-relaxed", ["--relax-radius"])] if a.relaxed else []):
+            ref_json = os.path.join(out, f"{tag}.json")
+            code = 0
+            if not (a.reuse and os.path.exists(ref_json)):
+                code, secs, _, err = run([PY, os.path.join(HERE, "sortie_reference.py"), "--plan",
+                                          os.path.join(out, "plan.json"), "--dem", dem,
+                                          "--checkpoints", cps, "--json", ref_json, "--seed",
+                                          a.ref_seed, "--iterations", a.iterations,
+                                          "--time-limit", a.time_limit, "--stop-at-bound"]
+                                         + extra, 7200)
+                ref_s += secs
+            if code not in (0, 1):
+                refs.append(f"{tag} exit {code}: {err.strip()[-200:]}")
+                continue
             r = json.load(open(ref_json))
             hit = any(s.get("time_limit_hit") for s in r["solves"])
-            ref = (f"{r['sorties']} / {r['total_flight_s'] / 3600:.2f} ({max(r['route_s']) / 60:.1f} / "
-                   f"{j['endurance']['usable_s'] / 60:.0f}; {'yes' if r['feasible'] else 'NO'}"
-                   f"{'; time limit hit' if hit else ''})")
+            refs.append(f"{r['sorties']} / {r['total_flight_s'] / 3600:.2f} ({max(r['route_s']) / 60:.1f} / "
+                        f"{j['endurance']['usable_s'] / 60:.0f}; {'yes' if r['feasible'] else 'NO'}"
+                        f"{'; time limit hit' if hit else ''})")
+        ref = " | ".join(refs)
         sp = j["split"]
         lb = sp["lower_bound_parts"]
         first_s = sp.get("calibration", {}).get("first_split_s")

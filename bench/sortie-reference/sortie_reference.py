@@ -98,6 +98,7 @@ class Distances:
         g.exact_row(0)  # home's row exact: every route starts and ends there
         self.pulled = {}  # (a, b) with a < b -> metres
         self.pull_s = 0.0
+        self.relax = 0.0  # --relax-radius: Rc taken off at each checkpoint end of a pair
 
     def pull_near(self, per_node):
         """Pull, before any solve, every pair up to 61 nodes, else each node's `per_node`
@@ -119,6 +120,13 @@ class Distances:
         full = full.copy()
         for (a, b), d in self.pulled.items():
             full[a, b] = full[b, a] = min(d, full[a, b])
+        if self.relax > 0:
+            # Passing within Rc of each checkpoint instead of through it: at most Rc shorter
+            # at each checkpoint end (home is flown through).
+            ends = np.full(full.shape[0], self.relax)
+            ends[0] = 0.0
+            full = np.maximum(0.0, full - ends[:, None] - ends[None, :])
+            np.fill_diagonal(full, 0.0)
         return full, known
 
     def exact(self, pairs):
@@ -223,6 +231,8 @@ def settle(dist, c, vehicles, seed, iterations, time_limit, pull_rounds, log, ro
                                             time_limit, routes)
         log.append({"vehicles": vehicles, "routes": len(routes), "feasible": feas,
                     "iterations": it, "seconds": round(secs, 2), "time_limit_hit": hit})
+        print(f"  solve: {vehicles} vehicles -> {len(routes)} routes, feasible {feas}, "
+              f"{it} iterations, {secs:.1f} s", file=sys.stderr, flush=True)
         if not feas:
             return routes, False
         used = pairs_of(routes)
@@ -248,6 +258,13 @@ def main():
     ap.add_argument("--pull-rounds", type=int, default=4)
     ap.add_argument("--pull-near", type=int, default=10,
                     help="above 61 nodes, pairs pulled before solving per node (nearest)")
+    ap.add_argument("--relax-radius", action="store_true",
+                    help="the relaxed model: each pair Rc shorter at each checkpoint end "
+                         "(passing within the camera radius Rc, as terraplan may, taken at its "
+                         "most favourable); the result is then no flyable plan, a yardstick")
+    ap.add_argument("--stop-at-bound", action="store_true",
+                    help="try no count below plan.json's valid lower bound (saves the solves "
+                         "that cannot succeed; uses nothing of terraplan's split)")
     ap.add_argument("--tries", type=int, default=2,
                     help="seeds tried for each count below the best before giving up")
     a = ap.parse_args()
@@ -259,7 +276,11 @@ def main():
     nodes = [c["home"]] + cps
     dist = Distances(dem, nodes, c["ceiling"], c["clearance"])
     t_matrix = time.time() - t_start
+    print(f"  matrix {t_matrix:.1f} s", file=sys.stderr, flush=True)
     prepulled = dist.pull_near(a.pull_near)
+    print(f"  pulled {prepulled} pairs, {dist.pull_s:.1f} s", file=sys.stderr, flush=True)
+    if a.relax_radius:
+        dist.relax = c["radius"]
     n = len(cps)
     log = []
     # Phase 1: as many vehicles as checkpoints, the fixed cost minimises their number.
@@ -269,7 +290,10 @@ def main():
                          "usable endurance?)")
     # Phase 2: one vehicle less, warm-started from the best, until that fails.
     k = len(routes)
-    while k > 1:
+    # --stop-at-bound: below terraplan's valid lower bound (plan.json split.lower_bound, which
+    # holds for this model too: it flies through the checkpoints) no count is tried.
+    floor = max(1, int(plan["split"]["lower_bound"])) if a.stop_at_bound else 1
+    while k > floor:
         # Warm start: the best without its route of fewest checkpoints (PyVRP inserts them).
         drop = min(range(k), key=lambda i: (len(routes[i]), i))
         start = [r for i, r in enumerate(routes) if i != drop]
@@ -311,10 +335,12 @@ def main():
         "routes": [[x - 1 for x in r] for r in routes],  # checkpoint indices (0-based)
         "constants": {k2: v for k2, v in c.items() if k2 != "home"} | {"home": list(c["home"])},
         "grown": dist.g.grow,
+        "relaxed_radius_m": dist.relax,
         "pairs_pulled": len(dist.pulled),
         "pairs_pulled_before_solving": prepulled,
         "solves": log,
         "seed": a.seed,
+        "stop_at_bound": a.stop_at_bound,
         "iterations": a.iterations,
         "time_limit_s": a.time_limit,
         "seconds": {"matrix": round(t_matrix, 2), "pull": round(dist.pull_s, 2),
