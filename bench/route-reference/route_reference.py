@@ -186,7 +186,7 @@ class SafeGrid:
     up to FULL_MATRIX_UP_TO points, bounded searches beyond). Also used by
     ../sortie-reference/sortie_reference.py (home as one more point)."""
 
-    def __init__(self, dem, cps, ceiling, clearance, margin_cells=None, grow=True):
+    def __init__(self, dem, cps, ceiling, clearance, margin_cells=None, grow=True, matrix=None):
         from skimage.graph import MCP_Geometric
 
         self.dem = dem
@@ -271,15 +271,27 @@ class SafeGrid:
         t0 = time.time()
         self.mcp = MCP_Geometric(costs, fully_connected=True, sampling=(dy, dx))
         # Metric positions of the checkpoints (for the search radius only).
-        xy = np.array([[c * dx, r * dy] for r, c in rcs])
+        self.xy = np.array([[c * dx, r * dy] for r, c in rcs])
         self.exact = np.zeros(n, dtype=bool)  # row a holds exact distances to every checkpoint
+        if matrix is None:
+            self.fill()
+        elif isinstance(matrix, tuple):
+            # A matrix computed earlier on the same grid (sortie_reference's --cache).
+            self.D, self.exact = matrix[0].copy(), matrix[1].copy()
+        # else ("later"): the caller fills the rows (fill()) when it wants them.
+        self.t_matrix = time.time() - t0
+
+    def fill(self):
+        """Every row not exact yet: complete up to FULL_MATRIX_UP_TO points, else bounded."""
+        n, xy = self.n, self.xy
         for a in range(n):
+            if self.exact[a]:
+                continue
             radius = None
             if n > FULL_MATRIX_UP_TO:
                 e = np.sort(np.hypot(*(xy - xy[a]).T))
                 radius = RADIUS_FACTOR * e[min(n - 1, RADIUS_NEIGHBOUR)]
             self.D[a] = self.search(a, radius)
-        self.t_matrix = time.time() - t0
         # D[a, b] < 0: only the lower bound -D[a, b] is known (from a's search; b's may know it).
 
     def search(self, a, radius):

@@ -115,6 +115,8 @@ def main():
                       flush=True)
                 continue
         j = json.load(open(os.path.join(out, "plan.json")))
+        if plan_s != plan_s:  # reused: the plan's own wall time
+            plan_s = j["elapsed_s"]
         exits = []
         for s in j["sorties"]:
             c, _, _, _ = run([a.terraplan, "check", os.path.join(out, s["dir"], "mission.plan"),
@@ -129,7 +131,8 @@ def main():
                                           os.path.join(out, "plan.json"), "--dem", dem,
                                           "--checkpoints", cps, "--json", ref_json, "--seed",
                                           a.ref_seed, "--iterations", a.iterations,
-                                          "--time-limit", a.time_limit, "--stop-at-bound"]
+                                          "--time-limit", a.time_limit, "--stop-at-bound",
+                                          "--cache", os.path.join(out, "grid-cache.npz")]
                                          + extra, 7200)
                 ref_s += secs
             if code not in (0, 1):

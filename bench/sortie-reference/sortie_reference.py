@@ -85,20 +85,37 @@ class Distances:
     """Node 0 = home, node k = checkpoint k - 1. Exact grid distances where known (else a lower
     bound), replaced by pulled lengths for the pairs pulled so far."""
 
-    def __init__(self, dem, nodes, ceiling, clearance):
-        for grow in (True, False):
-            g = rr.SafeGrid(dem, nodes, ceiling, clearance, None, grow)
+    def __init__(self, dem, nodes, ceiling, clearance, cache=None):
+        saved = None
+        if cache and os.path.exists(cache):
+            z = np.load(cache)
+            saved = (bool(z["grow"]), z["D"], z["exact"], z["pulled"])
+        # As route_reference: obstacles grown by one cell, unless that cuts a checkpoint off
+        # from home (home's row is exact: every route starts and ends there), then ungrown.
+        for grow in (True, False) if saved is None else (saved[0],):
+            g = rr.SafeGrid(dem, nodes, ceiling, clearance, None, grow,
+                            "later" if saved is None else (saved[1], saved[2]))
+            g.exact_row(0)
+            if not np.all(np.isfinite(g.D[0])):
+                continue
+            g.fill()
             full, _ = g.merged()
             if not np.any(full == np.inf):
                 break
         else:
-            raise SystemExit(f"no safe grid path to node(s) {g.unreachable(full)} "
-                             f"(1 = home) at limit {g.limit:.1f}")
+            cut = [b for b in range(1, len(nodes)) if not np.isfinite(g.D[0, b])]
+            raise SystemExit(f"no safe grid path from home to checkpoint(s) {cut} "
+                             f"at limit {g.limit:.1f}")
         self.g = g
-        g.exact_row(0)  # home's row exact: every route starts and ends there
         self.pulled = {}  # (a, b) with a < b -> metres
         self.pull_s = 0.0
         self.relax = 0.0  # --relax-radius: Rc taken off at each checkpoint end of a pair
+        if saved is not None:
+            self.pulled = {(int(a), int(b)): float(d) for a, b, d in saved[3]}
+
+    def save(self, cache):
+        pulled = np.array([[a, b, d] for (a, b), d in sorted(self.pulled.items())]).reshape(-1, 3)
+        np.savez(cache, grow=self.g.grow, D=self.g.D, exact=self.g.exact, pulled=pulled)
 
     def pull_near(self, per_node):
         """Pull, before any solve, every pair up to 61 nodes, else each node's `per_node`
@@ -136,8 +153,8 @@ class Distances:
         for a in todo:
             self.g.exact_row(a)
         full, _ = self.g.merged()
-        if np.any(full == np.inf):
-            raise SystemExit(f"no safe grid path to node(s) {self.g.unreachable(full)} (1 = home)")
+        if np.any(full == np.inf):  # cannot be: every node is reachable from home
+            raise SystemExit("no safe grid path between two checkpoints both reachable from home")
         return len(todo)
 
     def pull(self, pairs):
@@ -174,12 +191,54 @@ def build_data(full, c, vehicles):
         kw["shift_duration"] = max(0, shift)
     if c["usable_m"]:
         kw["max_distance"] = int(math.floor(c["usable_m"] * DIST_SCALE))
-    # A fixed cost per vehicle above any total distance: the fewest routes first.
-    big = int(dist.sum()) + 1
+    # A fixed cost per vehicle of one full sortie's length (the most a route can fly): one
+    # route fewer is worth any added distance a feasible merge can cost, while the duration
+    # penalties stay on the scale of the costs (with a fixed cost above the whole distance,
+    # HGS at 1,000 clients settled on one route with a huge time warp).
+    if c["usable_s"]:
+        big = int(c["speed_m_s"] * max(0.0, c["usable_s"] - c["overhead_s"]) * DIST_SCALE) + 1
+    else:
+        big = int(c["usable_m"] * DIST_SCALE) + 1
+    if c["usable_m"]:
+        big = min(big, int(c["usable_m"] * DIST_SCALE) + 1)
     vt = VehicleType(num_available=vehicles, fixed_cost=big, **kw)
     locs = [Location(0, 0) for _ in range(n1)]
     clients = [Client(location=k, service_duration=hold) for k in range(1, n1)]
     return ProblemData(locs, clients, [Depot(location=0)], [vt], [dist], [dur])
+
+
+def greedy(full, c):
+    """A feasible start of our own: routes opened at the farthest unrouted checkpoint from home,
+    filled by cheapest insertion while the route fits (vectorised over the candidates)."""
+    n1 = full.shape[0]
+    left = np.ones(n1, dtype=bool)
+    left[0] = False
+    routes = []
+    u = c["usable_s"] if c["usable_s"] else float("inf")
+    um = c["usable_m"] if c["usable_m"] else float("inf")
+    while left.any():
+        cand = np.flatnonzero(left)
+        first = int(cand[np.argmax(full[0, cand])])
+        r = [first]
+        left[first] = False
+        length = full[0, first] + full[first, 0]
+        while left.any():
+            cand = np.flatnonzero(left)
+            seq = [0] + r + [0]
+            p, q = np.array(seq[:-1]), np.array(seq[1:])
+            add = full[p][:, cand] + full[cand][:, q].T - full[p, q][:, None]
+            pos = np.argmin(add, axis=0)
+            best = add[pos, np.arange(len(cand))]
+            t = c["overhead_s"] + (length + best) / c["speed_m_s"] + c["hold_s"] * (len(r) + 1)
+            ok = (t <= u) & (length + best <= um)
+            if not ok.any():
+                break
+            k = int(np.argmin(np.where(ok, best, np.inf)))
+            r.insert(int(pos[k]), int(cand[k]))
+            length += best[k]
+            left[cand[k]] = False
+        routes.append(r)
+    return routes
 
 
 def routes_of(sol):
@@ -262,6 +321,8 @@ def main():
                     help="the relaxed model: each pair Rc shorter at each checkpoint end "
                          "(passing within the camera radius Rc, as terraplan may, taken at its "
                          "most favourable); the result is then no flyable plan, a yardstick")
+    ap.add_argument("--cache", help="an .npz keeping the matrix and the pulled pairs between runs "
+                                    "on the same DEM, checkpoints, home, ceiling and clearance")
     ap.add_argument("--stop-at-bound", action="store_true",
                     help="try no count below plan.json's valid lower bound (saves the solves "
                          "that cannot succeed; uses nothing of terraplan's split)")
@@ -274,17 +335,23 @@ def main():
     dem = rr.Dem(a.dem)
     cps = rr.read_checkpoints(a.checkpoints)
     nodes = [c["home"]] + cps
-    dist = Distances(dem, nodes, c["ceiling"], c["clearance"])
+    dist = Distances(dem, nodes, c["ceiling"], c["clearance"], a.cache)
     t_matrix = time.time() - t_start
     print(f"  matrix {t_matrix:.1f} s", file=sys.stderr, flush=True)
     prepulled = dist.pull_near(a.pull_near)
+    if a.cache:
+        dist.save(a.cache)
     print(f"  pulled {prepulled} pairs, {dist.pull_s:.1f} s", file=sys.stderr, flush=True)
     if a.relax_radius:
         dist.relax = c["radius"]
     n = len(cps)
     log = []
-    # Phase 1: as many vehicles as checkpoints, the fixed cost minimises their number.
-    routes, feas = settle(dist, c, n, a.seed, a.iterations, a.time_limit, a.pull_rounds, log)
+    # Phase 1: from our greedy start, as many vehicles as it uses; the fixed cost minimises
+    # their number.
+    start = greedy(dist.matrix()[0], c)
+    log.append({"greedy_routes": len(start)})
+    routes, feas = settle(dist, c, len(start), a.seed, a.iterations, a.time_limit,
+                          a.pull_rounds, log, start)
     if not feas:
         raise SystemExit("PyVRP found no feasible solution (a checkpoint's out-and-back over the "
                          "usable endurance?)")
