@@ -57,6 +57,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "route-reference"))
 import route_reference as rr  # noqa: E402
 
+UNREACHED_M = 1.0e7  # metres, for a pair with no grid path found
 DIST_SCALE = 10.0  # PyVRP distances in integer decimetres
 TIME_SCALE = 10.0  # PyVRP durations in integer deciseconds
 
@@ -98,7 +99,8 @@ class Distances:
             g.exact_row(0)
             if not np.all(np.isfinite(g.D[0])):
                 continue
-            g.fill()
+            if saved is None:
+                g.fill()
             full, _ = g.merged()
             if not np.any(full == np.inf):
                 break
@@ -134,7 +136,10 @@ class Distances:
 
     def matrix(self):
         full, known = self.g.merged()
-        full = full.copy()
+        # A pair with no grid path found (seen at 1,000 points between two checkpoints that
+        # both reach home; not understood) gets a prohibitive length: a solution using it
+        # fails the final check.
+        full = np.where(np.isfinite(full), full, UNREACHED_M)
         for (a, b), d in self.pulled.items():
             full[a, b] = full[b, a] = min(d, full[a, b])
         if self.relax > 0:
@@ -152,9 +157,6 @@ class Distances:
         todo = sorted({a for a, b in pairs if not known[a, b]})
         for a in todo:
             self.g.exact_row(a)
-        full, _ = self.g.merged()
-        if np.any(full == np.inf):  # cannot be: every node is reachable from home
-            raise SystemExit("no safe grid path between two checkpoints both reachable from home")
         return len(todo)
 
     def pull(self, pairs):
@@ -385,7 +387,7 @@ def main():
         lengths.append(L)
     checks = {
         "every_checkpoint_once": seen == list(range(1, n + 1)),
-        "all_used_pairs_exact": all(bool(known[p]) for p in used),
+        "all_used_pairs_exact": all(bool(known[p]) and full[p] < UNREACHED_M for p in used),
         "all_used_pairs_pulled": all((min(p), max(p)) in dist.pulled for p in used if p[0] != p[1]),
         "each_route_within_usable_s": c["usable_s"] is None or all(t <= c["usable_s"] + 1e-6 for t in times),
         "each_route_within_usable_m": c["usable_m"] is None or all(L <= c["usable_m"] + 1e-6 for L in lengths),
@@ -393,6 +395,7 @@ def main():
     feasible = checks["every_checkpoint_once"] and checks["all_used_pairs_exact"] and \
         checks["each_route_within_usable_s"] and checks["each_route_within_usable_m"]
     out = {
+        "pairs_unreached": int((full >= UNREACHED_M).sum()),
         "sorties": len(routes),
         "feasible": feasible,
         "checks": checks,
