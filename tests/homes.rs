@@ -14,16 +14,6 @@ use serde_json::Value;
 
 use crate::support;
 
-/// Short GA runs: the multi-home machinery is under test, not the GA's convergence.
-const FAST: [&str; 6] = [
-    "--generations",
-    "40",
-    "--local-search",
-    "200",
-    "--aco-iterations",
-    "30",
-];
-
 /// Two homes on low ground about 20 km apart (north-west and south-east of the set's centre).
 const HOMES: [(f64, f64); 2] = [(40.4578, -105.7690), (40.3035, -105.6285)];
 
@@ -45,26 +35,13 @@ fn home_args(homes: &[&str]) -> Vec<String> {
         .collect()
 }
 
+/// The rmnp-40 plan with short GA runs (the multi-home machinery is under test, not the GA)
+/// from `homes`, plus `extra`.
 fn plan(out: &Path, homes: &[&str], extra: &[&str]) -> std::process::Output {
-    let mut args: Vec<String> = vec![
-        "plan".into(),
-        "--dem".into(),
-        support::bundled_tile().display().to_string(),
-        "--checkpoints".into(),
-        support::root()
-            .join("missions/rmnp-40.csv")
-            .display()
-            .to_string(),
-        "--seed".into(),
-        "3".into(),
-        "--out".into(),
-        out.display().to_string(),
-    ];
-    args.extend(FAST.iter().map(|s| s.to_string()));
-    args.extend(home_args(homes));
+    let mut args = home_args(homes);
     args.extend(extra.iter().map(|s| s.to_string()));
     let a: Vec<&str> = args.iter().map(String::as_str).collect();
-    support::run(&a)
+    support::plan_rmnp_fast(out, &a)
 }
 
 fn two_homes() -> Vec<String> {

@@ -1404,25 +1404,7 @@ fn check_dir_checks_every_sortie_and_the_sets_coverage() {
     let cps = support::root().join("missions/rmnp-40.csv");
     let (cps_s, out_s) = (cps.display().to_string(), out.display().to_string());
     let tile = support::bundled_tile().display().to_string();
-    let o = support::run(&[
-        "plan",
-        "--dem",
-        &tile,
-        "--checkpoints",
-        &cps_s,
-        "--seed",
-        "3",
-        "--out",
-        &out_s,
-        "--generations",
-        "40",
-        "--local-search",
-        "200",
-        "--aco-iterations",
-        "30",
-        "--endurance",
-        "300",
-    ]);
+    let o = support::plan_rmnp_fast(&out, &["--endurance", "300"]);
     assert!(o.status.success(), "{}", support::stderr(&o));
     let plan: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("plan.json")).unwrap()).unwrap();
@@ -1598,7 +1580,7 @@ fn check_agrees_with_an_independent_reader_on_every_sortie() {
     assert!(o.status.success(), "{}", support::stderr(&o));
     let out = dir.path().join("s");
     let out_s = out.display().to_string();
-    let o = support::run(&[
+    let mut args = vec![
         "plan",
         "--dem",
         &hgt_s,
@@ -1618,13 +1600,9 @@ fn check_agrees_with_an_independent_reader_on_every_sortie() {
         "1",
         "--out",
         &out_s,
-        "--generations",
-        "40",
-        "--local-search",
-        "200",
-        "--aco-iterations",
-        "30",
-    ]);
+    ];
+    args.extend_from_slice(&support::FAST_PLAN);
+    let o = support::run(&args);
     assert!(o.status.success(), "{}", support::stderr(&o));
     let verify = |target: &std::path::Path| {
         let v = std::process::Command::new(&py)

@@ -16,27 +16,7 @@ fn every_sortie_photographs_exactly_its_own_checkpoints() {
     let dir = support::tempdir();
     let out = dir.path().join("s");
     let cps = support::root().join("missions/rmnp-40.csv");
-    let (cps_s, out_s) = (cps.display().to_string(), out.display().to_string());
-    let tile = support::bundled_tile().display().to_string();
-    let o = support::run(&[
-        "plan",
-        "--dem",
-        &tile,
-        "--checkpoints",
-        &cps_s,
-        "--seed",
-        "3",
-        "--out",
-        &out_s,
-        "--generations",
-        "40",
-        "--local-search",
-        "200",
-        "--aco-iterations",
-        "30",
-        "--endurance",
-        "300",
-    ]);
+    let o = support::plan_rmnp_fast(&out, &["--endurance", "300"]);
     assert!(o.status.success(), "{}", support::stderr(&o));
     let j: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("plan.json")).unwrap()).unwrap();

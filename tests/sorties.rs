@@ -17,35 +17,9 @@ use terraplan::mission::endurance::{self, Model};
 
 use crate::support;
 
-/// Short GA runs: the sortie machinery is under test, not the GA's convergence.
-const FAST: [&str; 6] = [
-    "--generations",
-    "40",
-    "--local-search",
-    "200",
-    "--aco-iterations",
-    "30",
-];
-
+/// The rmnp-40 plan with short GA runs (the sortie machinery is under test, not the GA).
 fn plan(out: &Path, extra: &[&str]) -> std::process::Output {
-    let mut args: Vec<String> = vec![
-        "plan".into(),
-        "--dem".into(),
-        support::bundled_tile().display().to_string(),
-        "--checkpoints".into(),
-        support::root()
-            .join("missions/rmnp-40.csv")
-            .display()
-            .to_string(),
-        "--seed".into(),
-        "3".into(),
-        "--out".into(),
-        out.display().to_string(),
-    ];
-    args.extend(FAST.iter().map(|s| s.to_string()));
-    args.extend(extra.iter().map(|s| s.to_string()));
-    let a: Vec<&str> = args.iter().map(String::as_str).collect();
-    support::run(&a)
+    support::plan_rmnp_fast(out, extra)
 }
 
 fn read_json(p: &Path) -> Value {

@@ -89,6 +89,41 @@ pub fn run(args: &[&str]) -> Output {
     run_in(&root(), args)
 }
 
+/// Short GA runs, for tests of the machinery around the GA (sorties, homes, checks), not of
+/// its convergence.
+pub const FAST_PLAN: [&str; 6] = [
+    "--generations",
+    "40",
+    "--local-search",
+    "200",
+    "--aco-iterations",
+    "30",
+];
+
+/// `plan` of the bundled tile and missions/rmnp-40.csv at seed 3 with [`FAST_PLAN`] into
+/// `out`, plus `extra` flags.
+pub fn plan_rmnp_fast(out: &Path, extra: &[&str]) -> Output {
+    let (tile, cps, out) = (
+        bundled_tile().display().to_string(),
+        root().join("missions/rmnp-40.csv").display().to_string(),
+        out.display().to_string(),
+    );
+    let mut args = vec![
+        "plan",
+        "--dem",
+        &tile,
+        "--checkpoints",
+        &cps,
+        "--seed",
+        "3",
+        "--out",
+        &out,
+    ];
+    args.extend_from_slice(&FAST_PLAN);
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
 /// stdout as text.
 pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
