@@ -55,12 +55,7 @@ pub fn check_mission_with(
     limits: &Limits,
     model: &Model,
 ) -> Result<(CheckReport, EnduranceCheck), AppError> {
-    limits
-        .validate()
-        .map_err(|e| AppError::new(Exit::Usage, anyhow::anyhow!(e)))?;
-    model
-        .validate()
-        .map_err(|e| AppError::new(Exit::Usage, anyhow::anyhow!(e)))?;
+    validate(limits, model)?;
     let mission = crate::mission::io::read_mission(&cfg.mission).exit(Exit::BadInput)?;
     let dem = crate::dem::TileSet::open(&cfg.dem).exit(Exit::BadInput)?;
     let checkpoints = load_checkpoints(cfg)?;
@@ -73,6 +68,16 @@ pub fn check_mission_with(
         limits,
         model,
     )
+}
+
+/// The limits and the flight-time model, checked (exit 2 naming the bad number).
+fn validate(limits: &Limits, model: &Model) -> Result<(), AppError> {
+    limits
+        .validate()
+        .map_err(|e| AppError::new(Exit::Usage, anyhow::anyhow!(e)))?;
+    model
+        .validate()
+        .map_err(|e| AppError::new(Exit::Usage, anyhow::anyhow!(e)))
 }
 
 /// The checkpoints of `cfg` as `(name, lat, lon)` (none without `--checkpoints`).
@@ -250,12 +255,7 @@ pub fn check_directory(
     limits: &Limits,
     model: &Model,
 ) -> Result<DirReport, AppError> {
-    limits
-        .validate()
-        .map_err(|e| AppError::new(Exit::Usage, anyhow::anyhow!(e)))?;
-    model
-        .validate()
-        .map_err(|e| AppError::new(Exit::Usage, anyhow::anyhow!(e)))?;
+    validate(limits, model)?;
     let missions = missions_in(&cfg.mission)?;
     let read: Vec<crate::mission::Mission> = missions
         .iter()

@@ -29,7 +29,6 @@ use crate::error::Exit;
 use crate::geodesy::planar_dist as dist;
 use crate::geodesy::LocalFrame;
 use crate::mission::endurance::{Limits, Model};
-use crate::plan::geodesic::SafeMap;
 use crate::plan::{self, safe_tour, Settings};
 use crate::terrain::Terrain;
 
@@ -150,13 +149,7 @@ pub fn home_distances(
     let mut all = checkpoints.to_vec();
     all.extend_from_slice(homes);
     let domain = plan::ga::domain(terrain, &all, settings);
-    let map = SafeMap::new(
-        terrain,
-        domain,
-        terrain.cell_size(),
-        settings.ceiling - settings.clearance,
-        safe_tour::MAX_CELLS,
-    );
+    let map = safe_tour::ordering_map(terrain, domain, settings.ceiling - settings.clearance);
     let safe: Option<Vec<Vec<f64>>> = homes
         .iter()
         .map(|&h| sortie::grid_distances_from(&map, h, checkpoints))
@@ -386,13 +379,7 @@ pub fn pair_matrix(
 ) -> Vec<f64> {
     let n = checkpoints.len();
     let domain = plan::ga::domain(terrain, checkpoints, settings);
-    let map = SafeMap::new(
-        terrain,
-        domain,
-        terrain.cell_size(),
-        settings.ceiling - settings.clearance,
-        safe_tour::MAX_CELLS,
-    );
+    let map = safe_tour::ordering_map(terrain, domain, settings.ceiling - settings.clearance);
     let k = safe_tour::candidates_for(n);
     let geo = plan::geodesic::Geodesic::new(&map, checkpoints, k).ok();
     let mut m = vec![0.0; n * n];

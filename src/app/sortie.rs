@@ -940,13 +940,7 @@ pub fn safe_costs(
     let mut rng = plan::substream(seed, 0x50_52_54);
     let t0 = std::time::Instant::now();
     // One safe-cell map for the ordering and the distances from home.
-    let map = SafeMap::new(
-        terrain,
-        domain,
-        terrain.cell_size(),
-        limit,
-        safe_tour::MAX_CELLS,
-    );
+    let map = safe_tour::ordering_map(terrain, domain, limit);
     let (st, geo) = safe_tour::safe_tour_with_distances(&map, checkpoints, &aco, &mut rng)?;
     let ordering_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();

@@ -56,6 +56,13 @@ pub struct SafeTour {
     pub refined: usize,
 }
 
+/// The safe-cell map the ordering works on: over `domain` at the terrain's cell size (coarser
+/// beyond [`MAX_CELLS`]), for the ground limit `limit = AL - Sd`. The sortie split and the
+/// several-homes assignment use the same map, so their distances are the ordering's.
+pub fn ordering_map(terrain: &dyn Terrain, domain: Rect, limit: f64) -> SafeMap {
+    SafeMap::new(terrain, domain, terrain.cell_size(), limit, MAX_CELLS)
+}
+
 /// Order `checkpoints` by shortest safe distance at ground limit `limit = AL - Sd` over
 /// `domain`; `None` when some checkpoint has no free cell nearby or some tour leg has no safe
 /// way at all (the caller falls back to the straight-line order).
@@ -70,7 +77,7 @@ pub fn safe_tour(
     if checkpoints.len() < 3 {
         return None;
     }
-    let map = SafeMap::new(terrain, domain, terrain.cell_size(), limit, MAX_CELLS);
+    let map = ordering_map(terrain, domain, limit);
     safe_tour_on(&map, checkpoints, settings, rng)
 }
 
@@ -237,7 +244,7 @@ pub fn matrix(
     domain: Rect,
     limit: f64,
 ) -> Option<(SafeMap, Geodesic)> {
-    let map = SafeMap::new(terrain, domain, terrain.cell_size(), limit, MAX_CELLS);
+    let map = ordering_map(terrain, domain, limit);
     let n = checkpoints.len();
     let k = candidates_for(n);
     let geo = Geodesic::new(&map, checkpoints, k).ok()?;
