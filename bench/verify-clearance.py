@@ -43,18 +43,22 @@ AMSL_FRAMES = {0, 5, 6}
 RELATIVE_FRAMES = {3}
 
 
-def bilinear(dem, lat, lon):
-    """Vectorised bilinear heights (NaN outside the DEM or next to a void)."""
+def cells_of(dem, lat, lon):
+    """The DEM cell under each point: its north-west post (row, col), the fractions within it,
+    and which points have a whole cell inside the DEM."""
     r, c = dem.rc(lat, lon)
     r0 = np.floor(r).astype(np.int64)
     c0 = np.floor(c).astype(np.int64)
     rows, cols = dem.h.shape
     inside = (r0 >= 0) & (c0 >= 0) & (r0 + 1 < rows) & (c0 + 1 < cols)
-    out = np.full(lat.shape, np.nan)
-    if not inside.any():
-        return out
     r0i, c0i = r0[inside], c0[inside]
-    fr, fc = r[inside] - r0i, c[inside] - c0i
+    return r0i, c0i, r[inside] - r0i, c[inside] - c0i, inside
+
+
+def bilinear(dem, lat, lon):
+    """Vectorised bilinear heights (NaN outside the DEM or next to a void)."""
+    r0i, c0i, fr, fc, inside = cells_of(dem, lat, lon)
+    out = np.full(lat.shape, np.nan)
     h = dem.h
     out[inside] = (h[r0i, c0i] * (1 - fr) * (1 - fc) + h[r0i, c0i + 1] * (1 - fr) * fc
                    + h[r0i + 1, c0i] * fr * (1 - fc) + h[r0i + 1, c0i + 1] * fr * fc)
@@ -63,13 +67,8 @@ def bilinear(dem, lat, lon):
 
 def cell_max(dem, lat, lon):
     """The highest of the four posts of the DEM cell under each point (NaN outside / a void)."""
-    r, c = dem.rc(lat, lon)
-    r0 = np.floor(r).astype(np.int64)
-    c0 = np.floor(c).astype(np.int64)
-    rows, cols = dem.h.shape
-    inside = (r0 >= 0) & (c0 >= 0) & (r0 + 1 < rows) & (c0 + 1 < cols)
+    r0i, c0i, _, _, inside = cells_of(dem, lat, lon)
     out = np.full(lat.shape, np.nan)
-    r0i, c0i = r0[inside], c0[inside]
     h = dem.h
     four = np.stack([h[r0i, c0i], h[r0i, c0i + 1], h[r0i + 1, c0i], h[r0i + 1, c0i + 1]])
     out[inside] = np.max(four, axis=0)  # NaN when any post is a void
