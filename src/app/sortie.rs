@@ -2962,15 +2962,9 @@ mod tests {
         );
     }
 
-    #[test]
-    fn terrain_distances_raise_the_bound_and_never_lower_it() {
-        let lim = Limits {
-            endurance_s: Some(4000.0 / 0.8),
-            max_distance_m: None,
-            reserve_pct: 20.0,
-        };
-        // As in the test below: N, E, S, W at 10 km, 4000 s usable: straight, neighbours
-        // share (3514 s), so the bound is 2.
+    /// Four checkpoints 10 km north, east, south and west of home (at the origin), their
+    /// costs at 10 m/s with 100 s of climb and descent and no hold.
+    fn compass() -> ([[f64; 2]; 4], Costs) {
         let cps = [
             [0.0, 10_000.0],
             [10_000.0, 0.0],
@@ -2987,6 +2981,19 @@ mod tests {
             pair: Vec::new(),
             timings: CostTimings::default(),
         };
+        (cps, c)
+    }
+
+    #[test]
+    fn terrain_distances_raise_the_bound_and_never_lower_it() {
+        let lim = Limits {
+            endurance_s: Some(4000.0 / 0.8),
+            max_distance_m: None,
+            reserve_pct: 20.0,
+        };
+        // As in the test below: N, E, S, W at 10 km, 4000 s usable: straight, neighbours
+        // share (3514 s), so the bound is 2.
+        let (cps, c) = compass();
         let straight = lower_bound(&cps, [0.0, 0.0], 0.0, &c, &lim);
         assert_eq!(straight.count, 2);
         assert!(straight.terrain.is_none());
@@ -3040,22 +3047,7 @@ mod tests {
         // Four checkpoints 10 km north, east, south and west of home, Rc 0, 10 m/s, 100 s of
         // climb and descent: any sortie through two of them is at least 10 + 14.1 + 10 km =
         // 3514 s; one alone is 2100 s. With 3000 s usable no two can share: 4 sorties.
-        let cps = [
-            [0.0, 10_000.0],
-            [10_000.0, 0.0],
-            [0.0, -10_000.0],
-            [-10_000.0, 0.0],
-        ];
-        let c = Costs {
-            order: vec![0, 1, 2, 3],
-            leg: vec![14_142.0; 4],
-            home: vec![10_000.0; 4],
-            speed: 10.0,
-            overhead_s: 100.0,
-            hold_s: 0.0,
-            pair: Vec::new(),
-            timings: CostTimings::default(),
-        };
+        let (cps, c) = compass();
         let b = lower_bound(&cps, [0.0, 0.0], 0.0, &c, &lim(3000.0));
         assert_eq!(b.by_far_points, 4, "{b:?}");
         assert_eq!(b.count, 4);
