@@ -529,3 +529,53 @@ fn a_panic_is_reported_as_an_internal_error_never_as_a_rust_panic() {
     }
     assert!(!out.exists());
 }
+
+/// The RGB pixels of a PNG (8-bit RGB or RGBA), with its width and height.
+fn rgb_pixels(p: &Path) -> (u32, u32, Vec<[u8; 3]>) {
+    let dec = png::Decoder::new(std::fs::File::open(p).unwrap());
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert_eq!(info.bit_depth, png::BitDepth::Eight, "{p:?}");
+    let step = match info.color_type {
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+        c => panic!("{p:?}: colour type {c:?}"),
+    };
+    let px = buf[..info.buffer_size()]
+        .chunks(step)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    (info.width, info.height, px)
+}
+
+/// On the bundled tile the view is the whole DEM and every corner has some of the mission, so
+/// the legend goes in a column right of the map, not over a strip east of the DEM drawn as "no
+/// elevation data" (the tile has no voids: not one pixel may have that colour), and the
+/// column holds the legend's box (its black border) beside the map.
+#[test]
+fn the_bundled_map_has_its_legend_beside_it_and_no_no_data_strip() {
+    if !have_bundled_inputs("the_bundled_map_has_its_legend_beside_it_and_no_no_data_strip") {
+        return;
+    }
+    let dir = support::tempdir();
+    let out = dir.path().join("out");
+    let o = support::plan_rmnp_fast(&out, &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", support::stderr(&o));
+    let (w, h, px) = rgb_pixels(&out.join("map.png"));
+    const NO_DATA: [u8; 3] = [200, 200, 230];
+    let no_data = px.iter().filter(|&&c| c == NO_DATA).count();
+    assert_eq!(
+        no_data, 0,
+        "{no_data} no-data pixels on a tile without voids"
+    );
+    // The plot is 900 px wide plus its axes (1040 px); the column adds the legend's width.
+    assert!(w > 1200, "{w}x{h}: no legend column");
+    let border = (1040..w as usize)
+        .filter(|&x| (0..h as usize).any(|y| px[y * w as usize + x] == [0, 0, 0]))
+        .count();
+    assert!(
+        border > 200,
+        "{border} columns with the legend's border right of the map"
+    );
+}

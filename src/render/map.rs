@@ -65,6 +65,59 @@ fn blend(a: RGBColor, b: RGBColor, w: f64) -> RGBColor {
     RGBColor(m(a.0, b.0), m(a.1, b.1), m(a.2, b.2))
 }
 
+/// The mark beside a legend entry.
+#[derive(Debug, Clone, Copy)]
+enum Mark {
+    /// A filled swatch (terrain classes, no data).
+    Swatch(RGBColor),
+    /// A ring (checkpoint and its camera radius).
+    Ring(RGBColor),
+    /// A line of this width.
+    Line(RGBColor, u32),
+    /// A filled triangle (home).
+    Triangle(RGBColor),
+    /// A cross (violation).
+    Cross(RGBColor),
+    /// No mark (a note).
+    Nothing,
+}
+
+/// Add the legend entries (`&[(String, Mark)]`) to a chart, in order, as empty series that
+/// carry only their label and mark, so that whichever chart holds the legend (the map's own,
+/// or the column beside it) draws the same entries. (A macro: each mark's closure has its own
+/// type, which a generic function over the chart's lifetimes cannot box.)
+macro_rules! add_legend {
+    ($chart:expr, $entries:expr) => {
+        for (label, mark) in $entries.iter() {
+            let s = $chart
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+                .label(label.as_str());
+            match *mark {
+                Mark::Swatch(c) => {
+                    s.legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled())
+                    });
+                }
+                Mark::Ring(c) => {
+                    s.legend(move |(x, y)| Circle::new((x + 7, y), 5, c.stroke_width(2)));
+                }
+                Mark::Line(c, w) => {
+                    s.legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 15, y)], c.stroke_width(w))
+                    });
+                }
+                Mark::Triangle(c) => {
+                    s.legend(move |(x, y)| TriangleMarker::new((x + 7, y), 6, c.filled()));
+                }
+                Mark::Cross(c) => {
+                    s.legend(move |(x, y)| Cross::new((x + 7, y), 6, c.stroke_width(3)));
+                }
+                Mark::Nothing => {}
+            }
+        }
+    };
+}
+
 /// Draw the map into `path` (PNG).
 pub fn map_png(path: &Path, input: &MapInput) -> Result<(), RenderError> {
     draw_atomic(path, |tmp| {
@@ -80,22 +133,29 @@ pub const LEGEND_SORTIES: usize = 12;
 const NO_DATA: RGBColor = RGBColor(200, 200, 230);
 
 /// Widen the view `[x0, x1]` so that the legend, `f` of the new width, sits beside the mission
-/// rather than over it, inside the terrain's extent `[b0, b1]` where there is room: to the east
-/// (legend upper right) when the east has room, else to the west (legend upper left) when the
-/// west has, else to the side with more room (the strip beyond the DEM drawn as no data).
+/// rather than over it, inside the terrain's extent `[b0, b1]`: to the east (legend upper
+/// right) when the east has room, else to the west (legend upper left) when the west has;
+/// `None` when neither has (the legend then goes outside the plot, to its right, rather than
+/// over a strip beyond the DEM that has no data to show).
 pub fn widen_for_legend(
     view: [f64; 2],
     bounds: [f64; 2],
     f: f64,
-) -> (f64, f64, SeriesLabelPosition) {
+) -> Option<(f64, f64, SeriesLabelPosition)> {
     let [x0, x1] = view;
     let extra = (x1 - x0) / (1.0 - f) - (x1 - x0);
-    if x1 + extra <= bounds[1] || x0 - extra < bounds[0] && bounds[1] - x1 >= x0 - bounds[0] {
-        (x0, x1 + extra, SeriesLabelPosition::UpperRight)
+    if x1 + extra <= bounds[1] {
+        Some((x0, x1 + extra, SeriesLabelPosition::UpperRight))
+    } else if x0 - extra >= bounds[0] {
+        Some((x0 - extra, x1, SeriesLabelPosition::UpperLeft))
     } else {
-        (x0 - extra, x1, SeriesLabelPosition::UpperLeft)
+        None
     }
 }
+
+/// Width in pixels of the legend's column beside the plot when it goes outside
+/// ([`widen_for_legend`] `None`): its box is about 270 px wide.
+const LEGEND_COLUMN_PX: f64 = 290.0;
 
 /// Where sortie `legs`' number goes on the map: its point farthest from home `from` (the first
 /// point when there is no home), so that sorties fanning out from one home are numbered at
@@ -236,18 +296,27 @@ fn draw(
     marks.extend_from_slice(homes.homes);
     let (mut corner, hidden) =
         emptiest_corner_count(&lines, &marks, [x0, x1, y0, y1], legend_frac(plot_h));
+    // Extra image width on the right for a legend outside the plot.
+    let mut column = 0.0;
     if hidden > 0 {
         let f = legend_frac(plot_h).0;
-        let (wx0, wx1, side) = widen_for_legend([x0, x1], [b.x_min, b.x_max], f);
-        (x0, x1, corner) = (wx0, wx1, side);
-        plot_h = dims(x0, x1, y0, y1);
+        match widen_for_legend([x0, x1], [b.x_min, b.x_max], f) {
+            Some((wx0, wx1, side)) => {
+                (x0, x1, corner) = (wx0, wx1, side);
+                plot_h = dims(x0, x1, y0, y1);
+            }
+            None => column = LEGEND_COLUMN_PX,
+        }
     }
-    let (w, h) = ((plot_w + 140.0) as u32, (plot_h + 120.0) as u32);
+    let (w, h) = ((plot_w + 140.0 + column) as u32, (plot_h + 120.0) as u32);
 
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     root.fill(&WHITE)?;
+    // The map on the left part; the legend's column (when outside) on the right.
+    let (map_part, column_part) = root.split_horizontally(w - column as u32);
     let units = m.terrain.units();
-    let mut chart = ChartBuilder::on(&root)
+    let mut legend: Vec<(String, Mark)> = Vec::new();
+    let mut chart = ChartBuilder::on(&map_part)
         .caption(&m.title, ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(45)
@@ -328,35 +397,22 @@ fn draw(
 
     // Legend entries for the terrain shading.
     if no_data {
-        chart
-            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
-            .label("no elevation data (a void, or outside the loaded DEM)")
-            .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], NO_DATA.filled()));
+        legend.push((
+            "no elevation data (a void, or outside the loaded DEM)".into(),
+            Mark::Swatch(NO_DATA),
+        ));
     }
-    chart
-        .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
-        .label(format!(
-            "terrain above the flight altitude {:.0} {units}",
-            m.ceiling
-        ))
-        .legend(|(x, y)| {
-            Rectangle::new(
-                [(x, y - 5), (x + 15, y + 5)],
-                RGBColor(200, 40, 30).filled(),
-            )
-        });
-    chart
-        .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
-        .label(format!(
+    legend.push((
+        format!("terrain above the flight altitude {:.0} {units}", m.ceiling),
+        Mark::Swatch(RGBColor(200, 40, 30)),
+    ));
+    legend.push((
+        format!(
             "terrain within the clearance {:.0} {units} of it",
             m.clearance
-        ))
-        .legend(|(x, y)| {
-            Rectangle::new(
-                [(x, y - 5), (x + 15, y + 5)],
-                RGBColor(240, 140, 40).filled(),
-            )
-        });
+        ),
+        Mark::Swatch(RGBColor(240, 140, 40)),
+    ));
 
     // Checkpoint circles (camera radius).
     let cp_col = RGBColor(0, 90, 200);
@@ -367,13 +423,15 @@ fn draw(
                 (c[0] + m.radius * a.cos(), c[1] + m.radius * a.sin())
             })
             .collect();
-        let s = chart.draw_series(std::iter::once(PathElement::new(
+        chart.draw_series(std::iter::once(PathElement::new(
             ring,
             cp_col.stroke_width(2),
         )))?;
         if k == 0 {
-            s.label(format!("checkpoint, camera radius {:.0} {units}", m.radius))
-                .legend(move |(x, y)| Circle::new((x + 7, y), 5, cp_col.stroke_width(2)));
+            legend.push((
+                format!("checkpoint, camera radius {:.0} {units}", m.radius),
+                Mark::Ring(cp_col),
+            ));
         }
         chart.draw_series(std::iter::once(Cross::new(
             (c[0], c[1]),
@@ -399,24 +457,21 @@ fn draw(
             .chain(m.spline.first())
             .map(|p| (p[0], p[1]))
             .collect();
-        chart
-            .draw_series(LineSeries::new(sp, RGBColor(0, 170, 255).stroke_width(2)))?
-            .label("planned spline")
-            .legend(|(x, y)| {
-                PathElement::new(
-                    vec![(x, y), (x + 15, y)],
-                    RGBColor(0, 170, 255).stroke_width(2),
-                )
-            });
+        chart.draw_series(LineSeries::new(sp, RGBColor(0, 170, 255).stroke_width(2)))?;
+        legend.push((
+            "planned spline".into(),
+            Mark::Line(RGBColor(0, 170, 255), 2),
+        ));
     }
 
     // The legs as flown, with their waypoints.
     if !m.legs.is_empty() {
         let lg: Vec<(f64, f64)> = m.legs.iter().map(|p| (p[0], p[1])).collect();
-        chart
-            .draw_series(LineSeries::new(lg.clone(), BLACK.stroke_width(1)))?
-            .label("waypoints and the straight legs flown")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], BLACK.stroke_width(1)));
+        chart.draw_series(LineSeries::new(lg.clone(), BLACK.stroke_width(1)))?;
+        legend.push((
+            "waypoints and the straight legs flown".into(),
+            Mark::Line(BLACK, 1),
+        ));
         chart.draw_series(lg.iter().map(|&p| Circle::new(p, 3, BLACK.filled())))?;
     }
     // Each sortie in its own colour (the legend names the first twelve; the palette repeats
@@ -424,26 +479,25 @@ fn draw(
     for (k, legs) in sorties.iter().enumerate() {
         let col = sortie_colour(k);
         let lg: Vec<(f64, f64)> = legs.iter().map(|p| (p[0], p[1])).collect();
-        let s = chart.draw_series(LineSeries::new(lg.clone(), col.stroke_width(2)))?;
+        chart.draw_series(LineSeries::new(lg.clone(), col.stroke_width(2)))?;
         if k < LEGEND_SORTIES {
             let label = match homes.sortie_home.get(k) {
                 Some(h) => format!("sortie {} (home {})", k + 1, h + 1),
                 None => format!("sortie {}", k + 1),
             };
-            s.label(label).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 15, y)], col.stroke_width(2))
-            });
+            legend.push((label, Mark::Line(col, 2)));
         }
         chart.draw_series(lg.iter().map(|&p| Circle::new(p, 2, col.filled())))?;
     }
     if sorties.len() > LEGEND_SORTIES {
-        chart
-            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
-            .label(format!(
+        legend.push((
+            format!(
                 "sorties {}-{}: colours repeat, see the numbers",
                 LEGEND_SORTIES + 1,
                 sorties.len()
-            ));
+            ),
+            Mark::Nothing,
+        ));
     }
     if sorties.len() > 1 {
         let from = m.home.or_else(|| homes.homes.first().copied());
@@ -467,25 +521,24 @@ fn draw(
         }
     }
     if let Some(h) = m.home {
-        chart
-            .draw_series(std::iter::once(TriangleMarker::new(
-                (h[0], h[1]),
-                9,
-                MAGENTA.filled(),
-            )))?
-            .label("home")
-            .legend(|(x, y)| TriangleMarker::new((x + 7, y), 6, MAGENTA.filled()));
+        chart.draw_series(std::iter::once(TriangleMarker::new(
+            (h[0], h[1]),
+            9,
+            MAGENTA.filled(),
+        )))?;
+        legend.push(("home".into(), Mark::Triangle(MAGENTA)));
     }
     if !homes.homes.is_empty() {
-        chart
-            .draw_series(
-                homes
-                    .homes
-                    .iter()
-                    .map(|h| TriangleMarker::new((h[0], h[1]), 9, MAGENTA.filled())),
-            )?
-            .label(format!("homes H1..H{}", homes.homes.len()))
-            .legend(|(x, y)| TriangleMarker::new((x + 7, y), 6, MAGENTA.filled()));
+        chart.draw_series(
+            homes
+                .homes
+                .iter()
+                .map(|h| TriangleMarker::new((h[0], h[1]), 9, MAGENTA.filled())),
+        )?;
+        legend.push((
+            format!("homes H1..H{}", homes.homes.len()),
+            Mark::Triangle(MAGENTA),
+        ));
         for (i, h) in homes.homes.iter().enumerate() {
             chart.draw_series(std::iter::once(Text::new(
                 format!("H{}", i + 1),
@@ -496,20 +549,18 @@ fn draw(
     }
     if !m.violations.is_empty() {
         let red = RGBColor(230, 0, 0);
-        chart
-            .draw_series(
-                m.violations
-                    .iter()
-                    .map(|p| Cross::new((p[0], p[1]), 12, red.stroke_width(4))),
-            )?
-            .label("clearance violation")
-            .legend(move |(x, y)| Cross::new((x + 7, y), 6, red.stroke_width(3)));
+        chart.draw_series(
+            m.violations
+                .iter()
+                .map(|p| Cross::new((p[0], p[1]), 12, red.stroke_width(4))),
+        )?;
+        legend.push(("clearance violation".into(), Mark::Cross(red)));
     }
 
     // The scale bar in the lower corner the legend does not take.
 
     // Scale bar: a round length near a fifth of the width, bottom-left (bottom-right when
-    // the legend is there).
+    // the legend is there, or when that is the emptiest corner and the legend is outside).
     let target = (x1 - x0) / 5.0;
     let mag = 10f64.powf(target.log10().floor());
     let bar = [1.0, 2.0, 5.0, 10.0]
@@ -517,7 +568,14 @@ fn draw(
         .map(|f| f * mag)
         .filter(|l| *l <= target)
         .fold(mag, f64::max);
-    let bx = if matches!(corner, SeriesLabelPosition::LowerLeft) {
+    // With the legend outside the plot, `corner` is only the emptiest corner: the bar goes
+    // there when that is a lower one.
+    let bar_right = if column > 0.0 {
+        matches!(corner, SeriesLabelPosition::LowerRight)
+    } else {
+        matches!(corner, SeriesLabelPosition::LowerLeft)
+    };
+    let bx = if bar_right {
         x1 - 0.04 * (x1 - x0) - bar
     } else {
         x0 + 0.04 * (x1 - x0)
@@ -533,13 +591,30 @@ fn draw(
         ("sans-serif", 15).into_font(),
     )))?;
 
-    chart
-        .configure_series_labels()
-        .position(corner)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()?;
+    if column > 0.0 {
+        // Outside: a chart of its own on the column, its top level with the map's.
+        let top = chart.plotting_area().get_pixel_range().1.start.max(0) as u32;
+        let mut side = ChartBuilder::on(&column_part)
+            .margin_top(top)
+            .margin_right(10)
+            .build_cartesian_2d(0f64..1f64, 0f64..1f64)?;
+        add_legend!(side, legend);
+        side.configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE)
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()?;
+    } else {
+        add_legend!(chart, legend);
+        chart
+            .configure_series_labels()
+            .position(corner)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()?;
+    }
     root.present()?;
     Ok(())
 }
@@ -628,18 +703,22 @@ mod tests {
 
     #[test]
     fn the_view_widens_for_the_legend_inside_the_dem_where_it_can() {
+        let w = |v, b| widen_for_legend(v, b, 0.25).map(|(a, b, c)| (a, b, name(c)));
         // Room to the east: east, legend upper right.
-        let (a, b, c) = widen_for_legend([0.0, 75.0], [-100.0, 200.0], 0.25);
-        assert_eq!((a, b, name(c)), (0.0, 100.0, "upper right"));
+        assert_eq!(
+            w([0.0, 75.0], [-100.0, 200.0]),
+            Some((0.0, 100.0, "upper right"))
+        );
         // The view already at the DEM's east edge (the no-data strip of the 1,000-point map):
         // west, legend upper left, nothing outside the DEM.
-        let (a, b, c) = widen_for_legend([0.0, 75.0], [-100.0, 75.0], 0.25);
-        assert_eq!((a, b, name(c)), (-25.0, 75.0, "upper left"));
-        // No room either side: the side with more room.
-        let (a, b, c) = widen_for_legend([0.0, 75.0], [-5.0, 85.0], 0.25);
-        assert_eq!((a, b, name(c)), (0.0, 100.0, "upper right"));
-        let (a, b, c) = widen_for_legend([0.0, 75.0], [-15.0, 80.0], 0.25);
-        assert_eq!((a, b, name(c)), (-25.0, 75.0, "upper left"));
+        assert_eq!(
+            w([0.0, 75.0], [-100.0, 75.0]),
+            Some((-25.0, 75.0, "upper left"))
+        );
+        // No room either side (the bundled tile's whole-DEM view): no widening, the legend
+        // goes outside the plot instead of over a no-data strip.
+        assert_eq!(w([0.0, 75.0], [-5.0, 85.0]), None);
+        assert_eq!(w([0.0, 75.0], [-15.0, 80.0]), None);
     }
 
     #[test]
