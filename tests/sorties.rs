@@ -676,6 +676,26 @@ fn terrain_aware_bound_is_valid_on_the_rockies() {
         hk_t <= flown,
         "terrain tour bound {hk_t} above the flown {flown}"
     );
+    // The set-partition bound: on the terrain metric (every pair known), within its caps on
+    // 40 checkpoints, proven (a cover of that size exists), at least the terrain clique and
+    // never above the planned count.
+    let p = &parts["partition"];
+    assert_eq!(p["metric"], "terrain", "{p}");
+    assert_eq!(p["proven"], true, "{p}");
+    assert!(p["capped"].is_null(), "{p}");
+    let by_partition = parts["by_partition"].as_u64().unwrap() as usize;
+    assert_eq!(by_partition, p["count"].as_u64().unwrap() as usize);
+    assert!(
+        by_partition <= count && by_partition <= sorties.len(),
+        "{p}"
+    );
+    assert!(by_partition >= t["by_far_points"].as_u64().unwrap() as usize);
+    let (sets, maximal) = (
+        p["admissible_sets"].as_u64().unwrap(),
+        p["maximal_sets"].as_u64().unwrap(),
+    );
+    assert!(sets > maximal && maximal > 0, "{p}");
+    assert!(p["max_set_size"].as_u64().unwrap() >= 2, "{p}");
     // The clique's members pairwise cannot share: they are in different sorties.
     let far: Vec<u64> = t["far_points"]
         .as_array()

@@ -12,7 +12,9 @@ metric d'(h,a) = max(0, |ha| - Rc), d'(a,b) = max(0, |ab| - 2 Rc):
   the least number of maximal members of F covering every checkpoint (exact search, iterative
   deepening), a valid lower bound on any split's sortie count.
 
-Usage: partition.py PLAN_DIR [PLAN_DIR ...] [--max-sets N] [--max-nodes N]
+Usage: partition.py PLAN_DIR [PLAN_DIR ...] [--max-sets N] [--max-nodes N] [--mip]
+(--mip: the cover by the HiGHS MIP solver, highspy from requirements.txt, as an independent
+check of the exact search)
 Prints one markdown row per plan. Independent of terraplan's Rust code (its own frame
 conversion, own DP and cover search).
 """
@@ -44,7 +46,28 @@ def to_local(lat0, lon0, lat, lon):
     return (sum(e[i] * d[i] for i in range(3)), sum(nn[i] * d[i] for i in range(3)))
 
 
-def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes):
+def cover_mip(n, maximal):
+    """The least number of the maximal sets covering 0..n-1, by HiGHS (an exact MIP solver,
+    independent of the search below): (count, proven optimal)."""
+    import highspy
+    import numpy as np
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    m = len(maximal)
+    inf = highspy.kHighsInf
+    h.addVars(m, np.zeros(m), np.ones(m))
+    h.changeColsIntegrality(m, np.arange(m, dtype=np.int32),
+                            np.array([highspy.HighsVarType.kInteger] * m))
+    h.changeColsCost(m, np.arange(m, dtype=np.int32), np.ones(m))
+    for e in range(n):
+        idx = np.array([i for i, s in enumerate(maximal) if (s >> e) & 1], dtype=np.int32)
+        h.addRow(1.0, inf, len(idx), idx, np.ones(len(idx)))
+    h.run()
+    ok = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
+    return round(h.getInfo().objective_function_value), ok
+
+
+def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes, mip=False):
     n = len(pts)
     dh = [max(0.0, math.dist(home, p) - rc) for p in pts]
     dd = [[max(0.0, math.dist(p, q) - 2 * rc) for q in pts] for p in pts]
@@ -139,6 +162,11 @@ def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes):
     if any(not containing[e] for e in range(n)):
         return dict(F=count, maxsize=sizes, maximal=len(maximal), bound=None, nodes=0, proven=False,
                     enum_s=enum_s, cover_s=0.0, note="a checkpoint fits no sortie")
+    if mip:
+        t1 = time.time()
+        k, status = cover_mip(n, maximal)
+        return dict(F=count, maxsize=sizes, maximal=len(maximal), bound=k, start="MIP", nodes=0,
+                    proven=status, enum_s=enum_s, cover_s=time.time() - t1, note="HiGHS set cover")
     t1 = time.time()
     print(f"  F {count}, max size {sizes}, maximal {len(maximal)}, enumerate {enum_s:.1f} s", file=sys.stderr, flush=True)
     nodes = [0]
@@ -193,6 +221,8 @@ def main():
     ap.add_argument("plans", nargs="+")
     ap.add_argument("--max-sets", type=int, default=3_000_000)
     ap.add_argument("--max-nodes", type=int, default=2_000_000)
+    ap.add_argument("--mip", action="store_true",
+                    help="cover by HiGHS (pip install -r requirements.txt) instead of the search")
     a = ap.parse_args()
     print("| plan | n | sorties | current bound | parts (length, clique, packing) | F | max set size | maximal | partition bound (from) | proven | nodes | enumerate s | cover s |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
@@ -204,7 +234,7 @@ def main():
         lb = j["split"]["lower_bound_parts"]
         rc = j["settings"]["radius"]
         r = bound(pts, home, rc, lb["overhead_s"], lb["speed_m_s"], lb["hold_s"],
-                  j["endurance"]["usable_s"], j["endurance"]["usable_m"], a.max_sets, a.max_nodes)
+                  j["endurance"]["usable_s"], j["endurance"]["usable_m"], a.max_sets, a.max_nodes, a.mip)
         print(f"| {os.path.basename(d.rstrip('/'))} | {len(pts)} | {j['sortie_count']} | {j['split']['lower_bound']} | "
               f"{lb['by_length']}, {lb['by_far_points']}, {lb['by_clique_packing']} | {r['F']} | {r['maxsize']} | "
               f"{r['maximal']} | {r['bound']} ({r.get('start')}) | {r['proven']} | {r['nodes']} | {r['enum_s']:.2f} | "

@@ -20,6 +20,7 @@ pub mod limits;
 pub mod plan;
 pub mod sortie;
 pub mod sortie_bound;
+pub mod sortie_partition;
 pub mod upload;
 
 /// Why a command failed: the error chain to print and the documented exit code.

@@ -48,6 +48,7 @@ use rayon::prelude::*;
 
 use super::flight;
 use super::sortie_bound::TerrainDistances;
+use super::sortie_partition::{partition_bound, PartitionBound};
 use super::AppError;
 use crate::error::Exit;
 use crate::geodesy::planar_dist as dist;
@@ -225,14 +226,28 @@ impl Costs {
 ///   [`ALL_PAIRS_UP_TO`](super::sortie_bound::ALL_PAIRS_UP_TO) checkpoints, the Held-Karp
 ///   bounds; above that only the [`FAR_SOURCES`](super::sortie_bound::FAR_SOURCES) farthest
 ///   checkpoints get their own search (the conflict test uses it for their pairs).
+/// * **by set partition** ([`sortie_partition`](super::sortie_partition)): a sortie's set `S`
+///   has every subset `T` admissible (`o + LB(T) / v + |T| hold <= U`, `LB(T)` the least walk
+///   home -> `T` -> home on `d'`), so the least number of such sets that cover every
+///   checkpoint is a bound: the exact optimum of the relaxation the three parts above relax
+///   further, computed up to 64 checkpoints within caps on the sets and the search (a capped
+///   run does not raise the bound past the other parts).
 ///
 /// The bound is the largest of these (and at least 1).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct LowerBound {
-    /// The bound: the larger of [`LowerBound::count_straight`] and the terrain-aware count.
+    /// The bound: the largest of [`LowerBound::count_straight`], the terrain-aware count and
+    /// the set-partition bound.
     pub count: usize,
-    /// The bound with straight lines only (all the other fields below but `terrain`).
+    /// The bound with straight lines only (all the other fields below but `terrain`, and the
+    /// set-partition bound when it is on straight lines).
     pub count_straight: usize,
+    /// The set-partition bound ([`sortie_partition`](super::sortie_partition)): the least
+    /// number of admissible sets covering every checkpoint, or where its caps stopped it
+    /// (1 without limits).
+    pub by_partition: usize,
+    /// How the set-partition bound was reached (`None` without limits).
+    pub partition: Option<PartitionBound>,
     /// The far-points clique on the terrain metric (`None` without it).
     pub by_far_points_terrain: Option<usize>,
     /// The length bound on the terrain metric (`None` without it).
@@ -330,7 +345,11 @@ pub const BOUND_FORMULA: &str = "max(least k with k*(U - o) >= n*hold + D_k/v an
      other) and all checkpoints on the camera-disk metric d'(a,b) = max(0, |ab| - 2*Rc), d'(h,a) = max(0, |ha| - Rc) \
      (straight lines), HK = the same with one home at Rc = 0, o = climb + descent, U = endurance less reserve; \
      then the same parts with every straight distance raised to the terrain lower bound (Dijkstra on free blocks, \
-     blocks above ceiling - clearance at every post removed) where computed (`terrain`)";
+     blocks above ceiling - clearance at every post removed) where computed (`terrain`); \
+     and the set-partition bound (`partition`): the least number of sets S of checkpoints covering all, each with \
+     every subset T admissible (o + LB(T)/v + |T|*hold <= U, LB(T) <= U_m; LB(T) = least walk home -> T -> home on d', \
+     Held-Karp path DP), by exact search over the maximal such sets (on the terrain metric when every pair is known); \
+     when a cap is hit it is not raised past the other parts";
 
 /// The lower bound on the sortie count (see [`LowerBound`]), straight lines only.
 pub fn lower_bound(
@@ -448,7 +467,7 @@ pub fn lower_bound_with(
     let reference_ratio = limits
         .usable_s()
         .map_or(1, |u| (t_ref / u).ceil().max(1.0) as usize);
-    let count_straight = by_t.max(by_d).max(clique.len()).max(packing).max(1);
+    let parts_straight = by_t.max(by_d).max(clique.len()).max(packing).max(1);
     let terrain_part = terrain.filter(|t| t.home.len() == n).map(|t| {
         let home_raised = (0..n).filter(|&a| t.home[a] > dh(a)).count();
         let pairs_raised = (0..n)
@@ -542,10 +561,59 @@ pub fn lower_bound_with(
             searches_s: t.search_s,
         }
     });
-    let count = count_straight.max(terrain_part.as_ref().map_or(1, |t| t.count));
+    // The set-partition bound (sortie_partition): the exact optimum of the relaxation the parts
+    // above relax further, on the terrain-raised metric when every pair of it is known, else on
+    // straight lines; started from the other parts on the same metric.
+    let partition = limits.any().then(|| {
+        let terrain_all = terrain.filter(|t| t.home.len() == n && t.all_pairs);
+        let (pdh, pdd, metric): (Vec<f64>, Vec<f64>, &'static str) = match terrain_all {
+            Some(t) => (
+                (0..n).map(|a| dh(a).max(t.home[a])).collect(),
+                (0..n * n)
+                    .map(|k| dd(k / n, k % n).max(t.pair[k]))
+                    .collect(),
+                "terrain",
+            ),
+            None => (
+                (0..n).map(dh).collect(),
+                (0..n * n).map(|k| dd(k / n, k % n)).collect(),
+                "straight",
+            ),
+        };
+        let start = match (metric, terrain_part.as_ref()) {
+            ("terrain", Some(t)) => parts_straight.max(t.count),
+            _ => parts_straight,
+        };
+        let fits = |len: f64, size: usize| -> bool {
+            limits
+                .usable_s()
+                .is_none_or(|u| o + len / v + size as f64 * hold <= u + 1e-9)
+                && limits.usable_m().is_none_or(|u| len <= u + 1e-9)
+        };
+        partition_bound(
+            n,
+            &pdh,
+            &pdd,
+            &fits,
+            start,
+            PARTITION_SETS,
+            PARTITION_NODES,
+            metric,
+        )
+    });
+    let by_partition = partition.as_ref().map_or(1, |p| p.count);
+    let count_straight = match partition.as_ref() {
+        Some(p) if p.metric == "straight" => parts_straight.max(by_partition),
+        _ => parts_straight,
+    };
+    let count = count_straight
+        .max(terrain_part.as_ref().map_or(1, |t| t.count))
+        .max(by_partition);
     LowerBound {
         count,
         count_straight,
+        by_partition,
+        partition,
         by_far_points_terrain: terrain_part.as_ref().map(|t| t.by_far_points),
         by_length_terrain: terrain_part.as_ref().map(|t| t.by_length),
         terrain_metric_s: terrain_part.as_ref().map(|t| t.grid_s + t.searches_s),
@@ -661,6 +729,12 @@ pub fn clique_packing(
 
 /// Nodes of the maximum-clique branch and bound at most ([`max_clique`]).
 pub const CLIQUE_NODES: usize = 200_000;
+/// Caps of the set-partition bound in [`lower_bound_with`]: admissible sets enumerated and
+/// nodes of the cover search ([`sortie_partition`](super::sortie_partition)); when one is hit
+/// the bound is not raised further (`lower_bound_parts.partition.capped` says why).
+pub const PARTITION_SETS: usize = super::sortie_partition::MAX_SETS;
+/// See [`PARTITION_SETS`].
+pub const PARTITION_NODES: usize = super::sortie_partition::MAX_NODES;
 
 /// Adjacency rows as bitsets.
 pub(crate) struct Bits {
@@ -3108,6 +3182,19 @@ mod tests {
     /// by brute force over every partition of the checkpoints into sorties, each flown in its
     /// best order: `None` when one checkpoint alone does not fit.
     fn optimum_count(cps: &[[f64; 2]], rc: f64, c: &Costs, lim: &Limits) -> Option<usize> {
+        optimum_count_of(cps, rc, c, lim, false)
+    }
+
+    /// [`optimum_count`] with sets admitted only when every subset is (`closed`): the exact
+    /// optimum of the set-partition bound's relaxation (the same as [`optimum_count`] at `rc`
+    /// 0, where the least walk grows with the set).
+    fn optimum_count_of(
+        cps: &[[f64; 2]],
+        rc: f64,
+        c: &Costs,
+        lim: &Limits,
+        closed: bool,
+    ) -> Option<usize> {
         let n = cps.len();
         let d_h = |a: usize| (dist([0.0, 0.0], cps[a]) - rc).max(0.0);
         let d_d = |a: usize, b: usize| (dist(cps[a], cps[b]) - 2.0 * rc).max(0.0);
@@ -3125,12 +3212,22 @@ mod tests {
         };
         // Every subset's feasibility, then the least cover by a DP over subsets.
         let full = (1usize << n) - 1;
-        let ok: Vec<bool> = (0..=full)
+        let mut ok: Vec<bool> = (0..=full)
             .map(|m| {
                 let set: Vec<usize> = (0..n).filter(|&i| m >> i & 1 == 1).collect();
                 !set.is_empty() && fits_set(&set)
             })
             .collect();
+        if closed {
+            // In increasing order of masks every subset comes first.
+            for m in 1..=full {
+                if ok[m] && m.count_ones() > 1 {
+                    ok[m] = (0..n)
+                        .filter(|&i| m >> i & 1 == 1)
+                        .all(|i| ok[m ^ (1 << i)]);
+                }
+            }
+        }
         let mut f = vec![usize::MAX; full + 1];
         f[0] = 0;
         for m in 1..=full {
@@ -3204,6 +3301,130 @@ mod tests {
         );
         assert!(tight >= cases / 3, "tight on {tight} of {cases}");
     }
+
+    /// A random instance of the bound's model for the partition tests: `n` checkpoints in a
+    /// 20 km square around home, a random overhead, hold and usable endurance.
+    fn random_instance(r: &mut dyn FnMut() -> f64, n: usize) -> (Vec<[f64; 2]>, Costs, Limits) {
+        let cps: Vec<[f64; 2]> = (0..n)
+            .map(|_| [(r() - 0.5) * 20_000.0, (r() - 0.5) * 20_000.0])
+            .collect();
+        let c = Costs {
+            order: (0..n).collect(),
+            leg: (0..n).map(|k| dist(cps[k], cps[(k + 1) % n])).collect(),
+            home: cps.iter().map(|&p| dist([0.0, 0.0], p)).collect(),
+            speed: 10.0,
+            overhead_s: 100.0 * r(),
+            hold_s: 60.0 * r(),
+            pair: Vec::new(),
+            timings: CostTimings::default(),
+        };
+        let u = 1_500.0 + 4_000.0 * r();
+        let lim = Limits {
+            endurance_s: Some(u / 0.8),
+            max_distance_m: None,
+            reserve_pct: 20.0,
+        };
+        (cps, c, lim)
+    }
+
+    /// The partition bound straight from [`partition_bound`](super::super::sortie_partition)
+    /// on the camera-disk metric of an instance, from `start`, with the given caps.
+    fn partition_of(
+        cps: &[[f64; 2]],
+        rc: f64,
+        c: &Costs,
+        lim: &Limits,
+        start: usize,
+        caps: (usize, usize),
+    ) -> PartitionBound {
+        let n = cps.len();
+        let dh: Vec<f64> = cps
+            .iter()
+            .map(|&p| (dist([0.0, 0.0], p) - rc).max(0.0))
+            .collect();
+        let dd: Vec<f64> = (0..n * n)
+            .map(|k| (dist(cps[k / n], cps[k % n]) - 2.0 * rc).max(0.0))
+            .collect();
+        let fits = |len: f64, size: usize| fits(lim, c.estimate(len, size, 1.0));
+        partition_bound(n, &dh, &dd, &fits, start, caps.0, caps.1, "straight")
+    }
+
+    #[test]
+    fn partition_bound_is_the_exact_optimum_of_its_relaxation() {
+        // Tiny instances (7 checkpoints, Rc 0 or up to 1.5 km): the set-partition bound equals
+        // the brute-force optimum of its relaxation (every subset admissible), is never above
+        // the brute-force optimum of the real split (Rc 0, where the model is exact), is at
+        // least the length, clique and packing parts on the same metric, strictly above them
+        // on some instances; the same from start 1 as from the other parts; deterministic;
+        // capped runs never give more.
+        let mut x = 4242u64;
+        let mut r = || crate::plan::geodesic::tests::lcg(&mut x);
+        let (mut cases, mut above, mut capped_runs) = (0, 0, 0);
+        for i in 0..300 {
+            let n = 7;
+            let rc = if i % 2 == 0 { 0.0 } else { 1_500.0 * r() };
+            let (cps, c, lim) = random_instance(&mut r, n);
+            let Some(relaxed) = optimum_count_of(&cps, rc, &c, &lim, true) else {
+                continue;
+            };
+            let b = lower_bound(&cps, [0.0, 0.0], rc, &c, &lim);
+            let p = b
+                .partition
+                .clone()
+                .expect("limits given: partition computed");
+            assert!(p.proven && p.capped.is_none(), "{p:?}");
+            assert_eq!(p.count, relaxed, "rc {rc}: {p:?} vs brute force {relaxed}");
+            assert_eq!(b.by_partition, relaxed);
+            // Every other part relaxes the same relaxation further: the bound is its optimum.
+            assert_eq!(b.count, relaxed, "{b:?}");
+            if rc == 0.0 {
+                let real = optimum_count(&cps, rc, &c, &lim).expect("feasible");
+                assert_eq!(relaxed, real, "rc 0: the relaxation is the model");
+                assert!(
+                    b.count <= real,
+                    "bound {} above the optimum {real}",
+                    b.count
+                );
+            }
+            // From start 1 (its own pruning only): the same optimum, at least every other part.
+            let own = partition_of(&cps, rc, &c, &lim, 1, (MAX_SETS_T, MAX_NODES_T));
+            assert!(own.proven);
+            assert_eq!(own.count, relaxed);
+            let others = b.by_length.max(b.by_far_points).max(b.by_clique_packing);
+            assert!(own.count >= others, "{own:?} below the parts {b:?}");
+            above += usize::from(own.count > others);
+            // Deterministic.
+            let again = partition_of(&cps, rc, &c, &lim, 1, (MAX_SETS_T, MAX_NODES_T));
+            assert_eq!(
+                (
+                    again.count,
+                    again.admissible_sets,
+                    again.maximal_sets,
+                    again.nodes
+                ),
+                (own.count, own.admissible_sets, own.maximal_sets, own.nodes)
+            );
+            // Caps: too few sets, or too few nodes, never a larger bound.
+            for caps in [(own.admissible_sets / 2, MAX_NODES_T), (MAX_SETS_T, 1)] {
+                let cut = partition_of(&cps, rc, &c, &lim, 1, caps);
+                assert!(cut.count <= relaxed, "capped {cut:?} above {relaxed}");
+                if cut.capped.is_some() {
+                    assert!(!cut.proven);
+                    capped_runs += 1;
+                }
+            }
+            cases += 1;
+        }
+        assert!(cases >= 100, "{cases} feasible instances");
+        assert!(
+            above >= 5,
+            "partition above the other parts on {above} of {cases}"
+        );
+        assert!(capped_runs >= cases, "caps hit on {capped_runs} runs");
+    }
+
+    const MAX_SETS_T: usize = super::super::sortie_partition::MAX_SETS;
+    const MAX_NODES_T: usize = super::super::sortie_partition::MAX_NODES;
 
     #[test]
     fn calibrated_estimate_by_hand() {
