@@ -596,7 +596,13 @@ pub fn lower_bound_with(
             &pdd,
             &fits,
             start,
-            PARTITION_SETS,
+            // With the terrain metric (computed only when the plan is more than one above the
+            // straight bound: where a larger bound can change the verdict) the larger cap.
+            if terrain.is_some() {
+                PARTITION_SETS_TERRAIN
+            } else {
+                PARTITION_SETS
+            },
             PARTITION_NODES,
             metric,
         )
@@ -733,6 +739,9 @@ pub const CLIQUE_NODES: usize = 200_000;
 /// nodes of the cover search ([`sortie_partition`](super::sortie_partition)); when one is hit
 /// the bound is not raised further (`lower_bound_parts.partition.capped` says why).
 pub const PARTITION_SETS: usize = super::sortie_partition::MAX_SETS;
+/// The cap on admissible sets when the bound is computed with the terrain metric (after
+/// planning, only when the planned count is more than one above the straight-line bound).
+pub const PARTITION_SETS_TERRAIN: usize = 3_000_000;
 /// See [`PARTITION_SETS`].
 pub const PARTITION_NODES: usize = super::sortie_partition::MAX_NODES;
 
