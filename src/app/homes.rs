@@ -455,6 +455,10 @@ pub struct HomesBound {
     pub tour_lower_m: f64,
     /// The least per-sortie climb and descent over the homes, seconds.
     pub overhead_s: f64,
+    /// The set-partition bound on the contracted homes ([`super::sortie_partition`]).
+    pub by_partition: usize,
+    /// How it was reached (`None` without limits).
+    pub partition: Option<super::sortie_partition::PartitionBound>,
     /// The formula in words.
     pub formula: &'static str,
 }
@@ -465,7 +469,9 @@ pub const HOMES_BOUND_FORMULA: &str = "the single-home bound (Held-Karp 1-tree t
      share a sortie, made a maximum clique by branch and bound, plus one when the others cannot all join its sorties from \
      any home) with every home contracted into one node: d'(H,a) = max(0, min over homes |ha| - Rc), the homes at \
      zero distance from each other, o = the least climb + descent over the homes; a and b conflict only when \
-     o_h + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U (or the length > U_m) from every home h";
+     o_h + 2*hold + (d'(h,a)+d'(a,b)+d'(b,h))/v > U (or the length > U_m) from every home h; and the set-partition \
+     bound on the contracted homes (the least number of sets covering all, each with every subset's least walk H -> T -> H \
+     within o + LB/v + |T|*hold <= U)";
 
 /// A lower bound on the number of sorties of **any** split of `checkpoints` into closed sorties
 /// each from one of `homes` (with the per-home overheads `overheads_s`), in the mission model
@@ -582,8 +588,35 @@ pub fn lower_bound(
         };
         packing = sortie::clique_packing(n, &clique, &|a, b| !conflict(a, b), &triple_fits);
     }
+    // The set-partition bound on the contracted homes: a sortie from home h flies every
+    // subset's walk at least on the contracted metric, with at least the least overhead.
+    let partition = limits.any().then(|| {
+        let dh: Vec<f64> = near_d.iter().map(|&x| (x - radius).max(0.0)).collect();
+        let dd: Vec<f64> = (0..n * n)
+            .map(|q| (dist(checkpoints[q / n], checkpoints[q % n]) - 2.0 * radius).max(0.0))
+            .collect();
+        let fits = |len: f64, size: usize| -> bool {
+            limits
+                .usable_s()
+                .is_none_or(|u| o + len / speed + size as f64 * hold_s <= u + 1e-9)
+                && limits.usable_m().is_none_or(|u| len <= u + 1e-9)
+        };
+        super::sortie_partition::partition_bound(
+            n,
+            &dh,
+            &dd,
+            &fits,
+            k.max(clique.len()).max(packing).max(1),
+            sortie::PARTITION_SETS,
+            sortie::PARTITION_NODES,
+            "straight",
+        )
+    });
+    let by_partition = partition.as_ref().map_or(1, |p| p.count);
     HomesBound {
-        count: k.max(clique.len()).max(packing).max(1),
+        count: k.max(clique.len()).max(packing).max(by_partition).max(1),
+        by_partition,
+        partition,
         by_length: k,
         by_far_points: clique.len(),
         by_clique_packing: packing,
@@ -703,6 +736,7 @@ mod tests {
         let mut above_one = 0;
         let mut tight = 0;
         let mut raised_by_packing = 0;
+        let mut raised_by_partition = 0;
         let mut cases = 0;
         for case in 0..60 {
             let n = 3 + case % 4; // 3..6 checkpoints
@@ -745,10 +779,14 @@ mod tests {
             tight += usize::from(b.count == opt);
             raised_by_packing +=
                 usize::from(b.by_clique_packing > b.by_far_points.max(b.by_length));
+            raised_by_partition += usize::from(
+                b.by_partition > b.by_clique_packing.max(b.by_far_points).max(b.by_length),
+            );
         }
         eprintln!(
             "{cases} feasible cases, bound > 1 in {above_one}, exact in {tight}, \
-             raised by the clique packing in {raised_by_packing}"
+             raised by the clique packing in {raised_by_packing}, by the partition in \
+             {raised_by_partition}"
         );
         // Not vacuous: most instances are feasible, the bound is often above 1 and often exact.
         assert!(cases >= 30, "{cases}");
