@@ -40,7 +40,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 /// admissible sets grows too fast for an exact enumeration well before).
 pub const MAX_CHECKPOINTS: usize = 64;
 /// Cap on the number of admissible sets enumerated; above it the bound is not raised.
-pub const MAX_SETS: usize = 500_000;
+pub const MAX_SETS: usize = 1_000_000;
 /// Cap on the nodes of the cover search (all `k` together); above it the bound stays at the
 /// last `k` not refuted.
 pub const MAX_NODES: usize = 2_000_000;
