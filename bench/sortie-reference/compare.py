@@ -11,7 +11,7 @@ case: terraplan's sorties and total flight time, its split's estimate before pla
 total time, longest route and feasibility, the valid lower bound and the old ratio
 ceil(T_ref / U), and the load average.
 
-Usage: compare.py TERRAPLAN WORKDIR [--only rmnp,n44,n22,k1000] [--reuse] [--iterations N]
+Usage: compare.py TERRAPLAN WORKDIR [--only rmnp,n44,n22,k1000|rmnp:250,...] [--reuse] [--iterations N]
        [--time-limit S] [--seed S]
 `--reuse` keeps a case's plan output and reference JSON when WORKDIR already has them;
 `--relaxed` adds the reference on the relaxed model (sortie_reference.py --relax-radius).
@@ -94,6 +94,7 @@ def main():
                     help="also the reference on the relaxed model (--relax-radius), its own column")
     a = ap.parse_args()
     os.makedirs(a.work, exist_ok=True)
+    # An item is a case key (all its endurances) or KEY:MIN (one endurance), e.g. rmnp:250.
     only = a.only.split(",")
     relaxed = " relaxed reference (pass within Rc) sorties / h (longest / usable; feasible) |" if a.relaxed else ""
     print("| case | terraplan sorties / flight h | split before planning: sorties / est. h | "
@@ -101,7 +102,7 @@ def main():
           "check exits | plan s / ref s | load |")
     print("|" + " --- |" * (10 if a.relaxed else 9))
     for label, key, dem, cps, args, sd, end in cases(a.work, a.terraplan):
-        if key not in only:
+        if key not in only and f"{key}:{end}" not in only:
             continue
         out = os.path.join(a.work, f"{key}-e{end}-s{a.seed}")
         load = os.getloadavg()[0]
