@@ -115,6 +115,19 @@ class Distances:
         if saved is not None:
             self.pulled = {(int(a), int(b)): float(d) for a, b, d in saved[3]}
 
+    def exact_all(self, cache=None, every=100):
+        """Every row exact (a full search from every node), saving the cache every `every`
+        rows so that a restart keeps them. Returns the number of rows searched."""
+        todo = [a for a in range(self.g.n) if not self.g.exact[a]]
+        for k, a in enumerate(todo):
+            self.g.exact_row(a)
+            if cache and (k + 1) % every == 0:
+                self.save(cache)
+                print(f"  exact rows {k + 1} / {len(todo)}", file=sys.stderr, flush=True)
+        if cache and todo:
+            self.save(cache)
+        return len(todo)
+
     def save(self, cache):
         pulled = np.array([[a, b, d] for (a, b), d in sorted(self.pulled.items())]).reshape(-1, 3)
         np.savez(cache, grow=self.g.grow, D=self.g.D, exact=self.g.exact, pulled=pulled)
@@ -283,9 +296,11 @@ def solve(dist, c, vehicles, seed, iterations, time_limit, routes=None):
             float(res.runtime), res.num_iterations < iterations)
 
 
-def settle(dist, c, vehicles, seed, iterations, time_limit, pull_rounds, log, routes=None):
+def settle(dist, c, vehicles, seed, iterations, time_limit, pull_rounds, log, routes=None,
+           cache=None):
     """Solve, then make every used pair exact and pulled, re-solving until the solution uses
-    only exact (and, within pull_rounds, pulled) pairs. Returns (routes, feasible)."""
+    only exact (and, within pull_rounds, pulled) pairs. Returns (routes, feasible). With a
+    cache, the rows made exact and the pairs pulled are saved after each round."""
     rounds = 0
     while True:
         routes, feas, it, secs, hit = solve(dist, c, vehicles, seed + rounds, iterations,
@@ -300,8 +315,16 @@ def settle(dist, c, vehicles, seed, iterations, time_limit, pull_rounds, log, ro
         made_exact = dist.exact(used)
         pulled = dist.pull(used) if rounds < pull_rounds else 0
         log[-1].update({"made_exact": made_exact, "pulled": pulled})
+        print(f"    used pairs made exact: {made_exact} rows, pulled {pulled}", file=sys.stderr,
+              flush=True)
+        if cache and (made_exact or pulled):
+            dist.save(cache)
         rounds += 1
         if made_exact == 0 and pulled == 0:
+            full, _ = dist.matrix()
+            longest = max(route_cost(r, full, c)[0] for r in routes)
+            print(f"    settled: {len(routes)} routes on exact, pulled pairs only; longest "
+                  f"{longest:.1f} s", file=sys.stderr, flush=True)
             return routes, True
         if rounds > pull_rounds + 20:
             return routes, True  # checked below on the lengths it uses
@@ -328,6 +351,10 @@ def main():
     ap.add_argument("--stop-at-bound", action="store_true",
                     help="try no count below plan.json's valid lower bound (saves the solves "
                          "that cannot succeed; uses nothing of terraplan's split)")
+    ap.add_argument("--exact-all", action="store_true",
+                    help="make every row of the matrix exact (a full search from every node) "
+                         "before solving, so that no solve uses a pair known only by a lower "
+                         "bound (above 61 nodes; with --cache, saved as it goes)")
     ap.add_argument("--tries", type=int, default=2,
                     help="seeds tried for each count below the best before giving up")
     a = ap.parse_args()
@@ -338,8 +365,9 @@ def main():
     cps = rr.read_checkpoints(a.checkpoints)
     nodes = [c["home"]] + cps
     dist = Distances(dem, nodes, c["ceiling"], c["clearance"], a.cache)
+    exact_rows = dist.exact_all(a.cache) if a.exact_all else 0
     t_matrix = time.time() - t_start
-    print(f"  matrix {t_matrix:.1f} s", file=sys.stderr, flush=True)
+    print(f"  matrix {t_matrix:.1f} s ({exact_rows} rows made exact)", file=sys.stderr, flush=True)
     prepulled = dist.pull_near(a.pull_near)
     if a.cache:
         dist.save(a.cache)
@@ -353,7 +381,10 @@ def main():
     start = greedy(dist.matrix()[0], c)
     log.append({"greedy_routes": len(start)})
     routes, feas = settle(dist, c, len(start), a.seed, a.iterations, a.time_limit,
-                          a.pull_rounds, log, start)
+                          a.pull_rounds, log, start, a.cache)
+    if a.json:  # the best so far, in case the run is stopped before the end
+        with open(a.json + ".partial", "w") as f:
+            json.dump({"routes": [[x - 1 for x in r] for r in routes], "feasible": feas}, f)
     if not feas:
         raise SystemExit("PyVRP found no feasible solution (a checkpoint's out-and-back over the "
                          "usable endurance?)")
@@ -369,13 +400,17 @@ def main():
         found = None
         for t in range(a.tries):
             trial, ok = settle(dist, c, k - 1, a.seed + 1000 * (k - 1) + 100 * t, a.iterations,
-                               a.time_limit, a.pull_rounds, log, start if t == 0 else None)
+                               a.time_limit, a.pull_rounds, log, start if t == 0 else None,
+                               a.cache)
             if ok and len(trial) <= k - 1:
                 found = trial
                 break
         if found is None:
             break
         routes, k = found, len(found)
+        if a.json:
+            with open(a.json + ".partial", "w") as f:
+                json.dump({"routes": [[x - 1 for x in r] for r in routes], "feasible": True}, f)
     # Check the final solution in floating point on the lengths it uses.
     full, known = dist.matrix()
     used = pairs_of(routes)
@@ -411,6 +446,8 @@ def main():
         "solves": log,
         "seed": a.seed,
         "stop_at_bound": a.stop_at_bound,
+        "exact_all": a.exact_all,
+        "rows_made_exact_before_solving": exact_rows,
         "iterations": a.iterations,
         "time_limit_s": a.time_limit,
         "seconds": {"matrix": round(t_matrix, 2), "pull": round(dist.pull_s, 2),
