@@ -86,7 +86,7 @@ class Distances:
     """Node 0 = home, node k = checkpoint k - 1. Exact grid distances where known (else a lower
     bound), replaced by pulled lengths for the pairs pulled so far."""
 
-    def __init__(self, dem, nodes, ceiling, clearance, cache=None):
+    def __init__(self, dem, nodes, ceiling, clearance, cache=None, exact_all=False):
         saved = None
         if cache and os.path.exists(cache):
             z = np.load(cache)
@@ -100,7 +100,11 @@ class Distances:
             if not np.all(np.isfinite(g.D[0])):
                 continue
             if saved is None:
-                g.fill()
+                if exact_all:  # every row by a full search (no bounded searches first)
+                    for a in range(1, len(nodes)):
+                        g.exact_row(a)
+                else:
+                    g.fill()
             full, _ = g.merged()
             if not np.any(full == np.inf):
                 break
@@ -364,7 +368,7 @@ def main():
     dem = rr.Dem(a.dem)
     cps = rr.read_checkpoints(a.checkpoints)
     nodes = [c["home"]] + cps
-    dist = Distances(dem, nodes, c["ceiling"], c["clearance"], a.cache)
+    dist = Distances(dem, nodes, c["ceiling"], c["clearance"], a.cache, a.exact_all)
     exact_rows = dist.exact_all(a.cache) if a.exact_all else 0
     t_matrix = time.time() - t_start
     print(f"  matrix {t_matrix:.1f} s ({exact_rows} rows made exact)", file=sys.stderr, flush=True)
