@@ -10,7 +10,9 @@ raised to their flyable leg lengths (as sortie_reference.py makes used pairs exa
 value only grows), warm-started from the last solution, seed --seed, then every route evaluated
 again. The answer is "flyable solution with K sorties found" (its routes and times) or "none
 found in N rounds" with the closest round (its longest route's time over U). When the rounds
-find none, a flyable local search of its own (`Repair`: relocations and swaps out of the
+find none, rounds on partly relaxed models (`--alphas`: every pair alpha Rc shorter at each
+checkpoint end, PyVRP with the same count from the relaxed solution) are evaluated the same
+way; when they find none either, a flyable local search of its own (`Repair`: relocations and swaps out of the
 longest route that does not fit, each evaluated with flyable.py) runs from the relaxed
 solution and from the closest round (relocations, moves within a route and swaps around
 the longest route, screened on the relaxed matrix, each kept one evaluated with flyable.py).
@@ -149,6 +151,8 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--iterations", type=int, default=20000)
     ap.add_argument("--time-limit", type=float, default=120.0)
+    ap.add_argument("--alphas", default="0.8,0.6,0.5,0.4",
+                    help="then rounds on a partly relaxed model (alpha Rc off each checkpoint end)")
     ap.add_argument("--json")
     a = ap.parse_args()
     t0 = time.time()
@@ -223,14 +227,45 @@ def main():
             for (p, q), leg in zip(zip(seq[:-1], seq[1:]), e["leg_m"]):
                 key = (min(p, q), max(p, q))
                 raised[key] = max(raised.get(key, 0.0), leg)
+    # Rounds on a partly relaxed model: every pair alpha Rc shorter at each checkpoint end
+    # (alpha = 1 is the relaxed model, 0 the through-point one), K vehicles, warm-started from
+    # the relaxed solution; each solution evaluated with flyable.py.
+    dist.matrix = base_matrix
+    for alpha in ([float(x) for x in a.alphas.split(",")] if a.alphas and found is None else []):
+        dist.relax = alpha * c["radius"]
+        info = {"round": f"alpha {alpha:g}"}
+        new, feas, it, secs, hit = sr.solve(dist, c, k, a.seed, a.iterations, a.time_limit,
+                                            [[k2 + 1 for k2 in e["checkpoints"]] for e in rounds[0]["routes"]])
+        info["solve"] = {"feasible": feas, "routes": len(new), "iterations": it,
+                         "seconds": round(secs, 1), "time_limit_hit": hit}
+        if not feas or len(new) > k:
+            info["stop"] = f"PyVRP found no feasible solution with {k} vehicles at alpha {alpha:g}"
+            rounds.append(info)
+            print(f"alpha {alpha:g}: PyVRP infeasible with {k} vehicles", flush=True)
+            break
+        ev = fl.evaluate(flyer, new, c, limit)
+        s = summary(ev, u)
+        info.update(s)
+        info["routes"] = ev
+        rounds.append(info)
+        print(f"alpha {alpha:g}: {s['over']} of {len(ev)} routes over; longest flyable "
+              f"{s['longest_flyable_s'] / 60:.2f} of {u / 60:.1f} min ({s['longest_over_u_s']:+.1f} s)",
+              flush=True)
+        if s["longest_flyable_s"] < closest["longest_flyable_s"]:
+            closest = {"round": info["round"], **s}
+        if s["all_fit"]:
+            found = info["round"]
+            break
+    dist.relax = c["radius"]
     if found is None:
         # The flyable local search, from the relaxed reference's own solution and from the
         # closest round's.
         dist.matrix = base_matrix
         rep = Repair(flyer, c, base_matrix()[0])
-        starts = [0] + ([closest["round"]] if closest["round"] != 0 else [])
+        by_name = {str(r["round"]): r for r in rounds}
+        starts = ["0"] + ([str(closest["round"])] if str(closest["round"]) != "0" else [])
         for st in starts:
-            start = [[k2 + 1 for k2 in e["checkpoints"]] for e in rounds[st]["routes"]]
+            start = [[k2 + 1 for k2 in e["checkpoints"]] for e in by_name[st]["routes"]]
             log = []
             print(f"repair from round {st}:", flush=True)
             fixed = rep.run(start, log=log)
