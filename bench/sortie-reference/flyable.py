@@ -335,14 +335,19 @@ class Flyer:
         return (p_old[0] + lo * (p_new[0] - p_old[0]), p_old[1] + lo * (p_new[1] - p_old[1]))
 
     # --- a route ---------------------------------------------------------------------------
-    def route(self, route_nodes, max_iter=50):
+    def route(self, route_nodes, max_iter=50, start=None):
         """route_nodes: checkpoint nodes (>= 1) in flying order; home is node 0 at both ends.
-        Returns a dict with the through length, the flyable length, the touch points, legs."""
+        `start`: touch points to start from (lat/lon, one per checkpoint; default the
+        checkpoints themselves). Returns a dict with the through length, the flyable length,
+        the touch points, legs."""
         nodes = [0] + list(route_nodes) + [0]
         P = [self.nodes_ll[k] for k in nodes]
         legs = [self.leg(P[k], nodes[k], P[k + 1], nodes[k + 1]) for k in range(len(P) - 1)]
         through = sum(lg.length for lg in legs)
-        total = through
+        if start is not None:
+            P = [P[0]] + [self.make_free(k, self.nodes_ll[k], q) for k, q in zip(route_nodes, start)] + [P[-1]]
+            legs = [self.leg(P[k], nodes[k], P[k + 1], nodes[k + 1]) for k in range(len(P) - 1)]
+        total = sum(lg.length for lg in legs)
         rounds = 0
         m = len(route_nodes)
         for rounds in range(1, max_iter + 1):
@@ -401,12 +406,26 @@ class Flyer:
                 "samples_over_obstacles": bad}
 
 
-def evaluate(flyer, routes, c, limit, max_iter=50):
-    """Every route (lists of checkpoint nodes) evaluated; times by the plan.json model."""
+def evaluate(flyer, routes, c, limit, max_iter=50, restarts=0, seed=1):
+    """Every route (lists of checkpoint nodes) evaluated; times by the plan.json model.
+    `restarts`: also that many starts from random touch points (uniform in 0.95 Rc, `seed`),
+    the shortest kept (a check of the optimisation's local optima)."""
+    import random
+
+    rnd = random.Random(seed)
     out = []
     for r in routes:
         t0 = time.time()
         res = flyer.route(r, max_iter)
+        first = res["flyable_m"]
+        for _ in range(restarts):
+            st = []
+            for k in r:
+                ang, rad = rnd.uniform(0.0, 2.0 * math.pi), 0.95 * flyer.radius * math.sqrt(rnd.random())
+                st.append(flyer.offset(k, rad * math.cos(ang), rad * math.sin(ang)))
+            alt = flyer.route(r, max_iter, start=st)
+            if alt["flyable_m"] < res["flyable_m"]:
+                res = alt
         chk = flyer.check(res, limit)
         t = c["overhead_s"] + res["flyable_m"] / c["speed_m_s"] + c["hold_s"] * len(r)
         t_through = c["overhead_s"] + res["through_m"] / c["speed_m_s"] + c["hold_s"] * len(r)
@@ -418,6 +437,7 @@ def evaluate(flyer, routes, c, limit, max_iter=50):
             "flyable_s": round(t, 1),
             "fits": t <= c["usable_s"] + 1e-6 and (not c["usable_m"] or res["flyable_m"] <= c["usable_m"]),
             "rounds": res["rounds"],
+            "restarts_saved_m": round(first - res["flyable_m"], 2),
             "seconds": round(time.time() - t0, 2),
             "check": chk,
             "touch": [[round(p[0], 8), round(p[1], 8)] for p in res["touch"][1:-1]],
@@ -447,13 +467,15 @@ def main():
     ap.add_argument("--json")
     ap.add_argument("--cache", help="sortie_reference.py's --cache (read only here)")
     ap.add_argument("--max-iter", type=int, default=50)
+    ap.add_argument("--restarts", type=int, default=0,
+                    help="also N starts per route from random touch points (seed 1)")
     a = ap.parse_args()
     t0 = time.time()
     plan, c, dist, nodes = load_problem(a.plan, a.dem, a.checkpoints, a.cache)
     ref = json.load(open(a.ref))
     flyer = Flyer(dist.g, nodes, c["radius"])
     routes = [[k + 1 for k in r] for r in ref["routes"]]
-    ev = evaluate(flyer, routes, c, dist.g.limit, a.max_iter)
+    ev = evaluate(flyer, routes, c, dist.g.limit, a.max_iter, a.restarts)
     out = {"ref": os.path.abspath(a.ref), "ref_relaxed_radius_m": ref.get("relaxed_radius_m"),
            "sorties": len(ev), "all_fit": all(e["fits"] for e in ev),
            "usable_s": c["usable_s"], "radius_m": c["radius"], "grown": dist.g.grow,
@@ -467,7 +489,8 @@ def main():
         print(f"route {k + 1}: {len(e['checkpoints'])} checkpoints, through {e['through_m'] / 1000:.3f} km "
               f"-> flyable {e['flyable_m'] / 1000:.3f} km, {e['flyable_s'] / 60:.1f} of "
               f"{c['usable_s'] / 60:.1f} min ({'fits' if e['fits'] else 'OVER'}; max offset "
-              f"{e['check']['max_touch_offset_m']:.1f} m, {e['check']['samples_over_obstacles']} samples over obstacles)")
+              f"{e['check']['max_touch_offset_m']:.1f} m, {e['check']['samples_over_obstacles']} samples over obstacles"
+              f"{'; random restarts saved %.1f m' % e['restarts_saved_m'] if a.restarts else ''})")
     print(f"all fit: {out['all_fit']}; {out['seconds']:.1f} s")
     return 0
 
