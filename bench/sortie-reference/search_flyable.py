@@ -153,6 +153,8 @@ def main():
     ap.add_argument("--time-limit", type=float, default=120.0)
     ap.add_argument("--alphas", default="0.8,0.6,0.5,0.4",
                     help="then rounds on a partly relaxed model (alpha Rc off each checkpoint end)")
+    ap.add_argument("--screen", type=int, default=16,
+                    help="local search: candidate moves evaluated with flyable.py per move")
     ap.add_argument("--json")
     a = ap.parse_args()
     t0 = time.time()
@@ -164,7 +166,8 @@ def main():
     flyer = fl.Flyer(dist.g, nodes, c["radius"])
     u = c["usable_s"]
     out = {"ref": os.path.abspath(a.ref), "usable_s": u, "radius_m": c["radius"],
-           "sorties": ref["sorties"], "seed": a.seed, "iterations": a.iterations}
+           "sorties": ref["sorties"], "seed": a.seed, "iterations": a.iterations,
+           "alphas": a.alphas, "screen": a.screen}
     if a.through:
         th = json.load(open(a.through))
         ev = fl.evaluate(flyer, [[k + 1 for k in r] for r in th["routes"]], c, limit)
@@ -261,7 +264,7 @@ def main():
         # The flyable local search, from the relaxed reference's own solution and from the
         # closest round's.
         dist.matrix = base_matrix
-        rep = Repair(flyer, c, base_matrix()[0])
+        rep = Repair(flyer, c, base_matrix()[0], a.screen)
         by_name = {str(r["round"]): r for r in rounds}
         starts = ["0"] + ([str(closest["round"])] if str(closest["round"]) != "0" else [])
         for st in starts:
