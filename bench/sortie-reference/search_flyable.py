@@ -151,7 +151,7 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--iterations", type=int, default=20000)
     ap.add_argument("--time-limit", type=float, default=120.0)
-    ap.add_argument("--alphas", default="0.8,0.6,0.5,0.4",
+    ap.add_argument("--alphas", default="0.9,0.8,0.75,0.7,0.65,0.6,0.5",
                     help="then rounds on a partly relaxed model (alpha Rc off each checkpoint end)")
     ap.add_argument("--screen", type=int, default=16,
                     help="local search: candidate moves evaluated with flyable.py per move")
@@ -265,8 +265,14 @@ def main():
         # closest round's.
         dist.matrix = base_matrix
         rep = Repair(flyer, c, base_matrix()[0], a.screen)
-        by_name = {str(r["round"]): r for r in rounds}
-        starts = ["0"] + ([str(closest["round"])] if str(closest["round"]) != "0" else [])
+        by_name = {str(r["round"]): r for r in rounds if "routes" in r}
+        # From the relaxed solution, the round with the shortest longest route, and the round
+        # with the least total time over U.
+        least = min(by_name.values(), key=lambda r: sum(max(0.0, t - u) for t in r["flyable_s"]))
+        starts = []
+        for st in ("0", str(closest["round"]), str(least["round"])):
+            if st not in starts:
+                starts.append(st)
         for st in starts:
             start = [[k2 + 1 for k2 in e["checkpoints"]] for e in by_name[st]["routes"]]
             log = []
