@@ -153,7 +153,7 @@ def main():
     ap.add_argument("--time-limit", type=float, default=120.0)
     ap.add_argument("--alphas", default="0.9,0.8,0.75,0.7,0.65,0.6,0.5",
                     help="then rounds on a partly relaxed model (alpha Rc off each checkpoint end)")
-    ap.add_argument("--screen", type=int, default=16,
+    ap.add_argument("--screen", type=int, default=24,
                     help="local search: candidate moves evaluated with flyable.py per move")
     ap.add_argument("--json")
     a = ap.parse_args()
