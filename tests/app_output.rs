@@ -563,8 +563,9 @@ fn the_bundled_map_has_its_legend_beside_it_and_no_no_data_strip() {
     let o = support::plan_rmnp_fast(&out, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", support::stderr(&o));
     let (w, h, px) = rgb_pixels(&out.join("map.png"));
-    const NO_DATA: [u8; 3] = [200, 200, 230];
-    let no_data = px.iter().filter(|&&c| c == NO_DATA).count();
+    let c = terraplan::render::map::NO_DATA;
+    let no_data_rgb = [c.0, c.1, c.2];
+    let no_data = px.iter().filter(|&&p| p == no_data_rgb).count();
     assert_eq!(
         no_data, 0,
         "{no_data} no-data pixels on a tile without voids"

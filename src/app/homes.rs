@@ -595,17 +595,11 @@ pub fn lower_bound(
         let dd: Vec<f64> = (0..n * n)
             .map(|q| (dist(checkpoints[q / n], checkpoints[q % n]) - 2.0 * radius).max(0.0))
             .collect();
-        let fits = |len: f64, size: usize| -> bool {
-            limits
-                .usable_s()
-                .is_none_or(|u| o + len / speed + size as f64 * hold_s <= u + 1e-9)
-                && limits.usable_m().is_none_or(|u| len <= u + 1e-9)
-        };
         super::sortie_partition::partition_bound(
             n,
             &dh,
             &dd,
-            &fits,
+            &sortie::partition_fits(limits, o, speed, hold_s),
             k.max(clique.len()).max(packing).max(1),
             sortie::PARTITION_SETS,
             sortie::PARTITION_NODES,

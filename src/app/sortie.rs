@@ -584,17 +584,11 @@ pub fn lower_bound_with(
             ("terrain", Some(t)) => parts_straight.max(t.count),
             _ => parts_straight,
         };
-        let fits = |len: f64, size: usize| -> bool {
-            limits
-                .usable_s()
-                .is_none_or(|u| o + len / v + size as f64 * hold <= u + 1e-9)
-                && limits.usable_m().is_none_or(|u| len <= u + 1e-9)
-        };
         partition_bound(
             n,
             &pdh,
             &pdd,
-            &fits,
+            &partition_fits(limits, o, v, hold),
             start,
             // With the terrain metric (computed only when the plan is more than one above the
             // straight bound: where a larger bound can change the verdict) the larger cap.
@@ -744,6 +738,24 @@ pub const PARTITION_SETS: usize = super::sortie_partition::MAX_SETS;
 pub const PARTITION_SETS_TERRAIN: usize = 3_000_000;
 /// See [`PARTITION_SETS`].
 pub const PARTITION_NODES: usize = super::sortie_partition::MAX_NODES;
+
+/// Admissibility in the set-partition bound ([`sortie_partition`](super::sortie_partition)):
+/// a set of `size` checkpoints whose least walk is `len` metres fits the limits at overhead `o`,
+/// speed `v` and hold `hold` (with 1e-9 of slack toward admitting: the safe side of a bound).
+/// The one rule of the single-home bound and of the several-homes one.
+pub fn partition_fits(
+    limits: &Limits,
+    o: f64,
+    v: f64,
+    hold: f64,
+) -> impl Fn(f64, usize) -> bool + '_ {
+    move |len, size| {
+        limits
+            .usable_s()
+            .is_none_or(|u| o + len / v + size as f64 * hold <= u + 1e-9)
+            && limits.usable_m().is_none_or(|u| len <= u + 1e-9)
+    }
+}
 
 /// Adjacency rows as bitsets.
 pub(crate) struct Bits {
@@ -3261,33 +3273,13 @@ mod tests {
         let mut r = || crate::plan::geodesic::tests::lcg(&mut x);
         let (mut cases, mut raised, mut tight) = (0, 0, 0);
         for _ in 0..400 {
-            let n = 7;
-            let cps: Vec<[f64; 2]> = (0..n)
-                .map(|_| [(r() - 0.5) * 20_000.0, (r() - 0.5) * 20_000.0])
-                .collect();
+            let (cps, c, lim) = random_instance(&mut r, 7);
             // Rc = 0: the model is then the plane with straight legs, where the least walk
             // through a set is exact and grows with the set, so the brute force below is the
             // optimum. (With Rc > 0 the disk metric's walk is only a lower bound on a real
             // walk, and a brute force over it is no optimum: the radius case is tested on
             // Held-Karp above, and the clique arguments are the same at any Rc.)
             let rc = 0.0;
-            let order: Vec<usize> = (0..n).collect();
-            let c = Costs {
-                order: order.clone(),
-                leg: (0..n).map(|k| dist(cps[k], cps[(k + 1) % n])).collect(),
-                home: cps.iter().map(|&p| dist([0.0, 0.0], p)).collect(),
-                speed: 10.0,
-                overhead_s: 100.0 * r(),
-                hold_s: 60.0 * r(),
-                pair: Vec::new(),
-                timings: CostTimings::default(),
-            };
-            let u = 1_500.0 + 4_000.0 * r();
-            let lim = Limits {
-                endurance_s: Some(u / 0.8),
-                max_distance_m: None,
-                reserve_pct: 20.0,
-            };
             let Some(opt) = optimum_count(&cps, rc, &c, &lim) else {
                 continue;
             };
@@ -3311,8 +3303,8 @@ mod tests {
         assert!(tight >= cases / 3, "tight on {tight} of {cases}");
     }
 
-    /// A random instance of the bound's model for the partition tests: `n` checkpoints in a
-    /// 20 km square around home, a random overhead, hold and usable endurance.
+    /// A random instance of the bound's model for the bound tests: `n` checkpoints in a 20 km
+    /// square around home, a random overhead, hold and usable endurance (drawn in that order).
     fn random_instance(r: &mut dyn FnMut() -> f64, n: usize) -> (Vec<[f64; 2]>, Costs, Limits) {
         let cps: Vec<[f64; 2]> = (0..n)
             .map(|_| [(r() - 0.5) * 20_000.0, (r() - 0.5) * 20_000.0])
@@ -3396,14 +3388,14 @@ mod tests {
                 );
             }
             // From start 1 (its own pruning only): the same optimum, at least every other part.
-            let own = partition_of(&cps, rc, &c, &lim, 1, (MAX_SETS_T, MAX_NODES_T));
+            let own = partition_of(&cps, rc, &c, &lim, 1, (PARTITION_SETS, PARTITION_NODES));
             assert!(own.proven);
             assert_eq!(own.count, relaxed);
             let others = b.by_length.max(b.by_far_points).max(b.by_clique_packing);
             assert!(own.count >= others, "{own:?} below the parts {b:?}");
             above += usize::from(own.count > others);
             // Deterministic.
-            let again = partition_of(&cps, rc, &c, &lim, 1, (MAX_SETS_T, MAX_NODES_T));
+            let again = partition_of(&cps, rc, &c, &lim, 1, (PARTITION_SETS, PARTITION_NODES));
             assert_eq!(
                 (
                     again.count,
@@ -3414,7 +3406,10 @@ mod tests {
                 (own.count, own.admissible_sets, own.maximal_sets, own.nodes)
             );
             // Caps: too few sets, or too few nodes, never a larger bound.
-            for caps in [(own.admissible_sets / 2, MAX_NODES_T), (MAX_SETS_T, 1)] {
+            for caps in [
+                (own.admissible_sets / 2, PARTITION_NODES),
+                (PARTITION_SETS, 1),
+            ] {
                 let cut = partition_of(&cps, rc, &c, &lim, 1, caps);
                 assert!(cut.count <= relaxed, "capped {cut:?} above {relaxed}");
                 if cut.capped.is_some() {
@@ -3431,9 +3426,6 @@ mod tests {
         );
         assert!(capped_runs >= cases, "caps hit on {capped_runs} runs");
     }
-
-    const MAX_SETS_T: usize = super::super::sortie_partition::MAX_SETS;
-    const MAX_NODES_T: usize = super::super::sortie_partition::MAX_NODES;
 
     #[test]
     fn calibrated_estimate_by_hand() {

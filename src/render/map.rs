@@ -82,12 +82,13 @@ enum Mark {
     Nothing,
 }
 
-/// Add the legend entries (`&[(String, Mark)]`) to a chart, in order, as empty series that
-/// carry only their label and mark, so that whichever chart holds the legend (the map's own,
-/// or the column beside it) draws the same entries. (A macro: each mark's closure has its own
-/// type, which a generic function over the chart's lifetimes cannot box.)
-macro_rules! add_legend {
-    ($chart:expr, $entries:expr) => {
+/// Draw the legend entries (`&[(String, Mark)]`) on a chart, in order, at `$position` on a
+/// `$background` box: each entry an empty series that carries only its label and mark, so that
+/// whichever chart holds the legend (the map's own, or the column beside it) draws the same
+/// entries. (A macro: each mark's closure has its own type, which a generic function over the
+/// chart's lifetimes cannot box.)
+macro_rules! draw_legend {
+    ($chart:expr, $entries:expr, $position:expr, $background:expr) => {
         for (label, mark) in $entries.iter() {
             let s = $chart
                 .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
@@ -115,6 +116,13 @@ macro_rules! add_legend {
                 Mark::Nothing => {}
             }
         }
+        $chart
+            .configure_series_labels()
+            .position($position)
+            .background_style($background)
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()?;
     };
 }
 
@@ -130,7 +138,7 @@ pub fn map_png(path: &Path, input: &MapInput) -> Result<(), RenderError> {
 pub const LEGEND_SORTIES: usize = 12;
 
 /// The colour of pixels with no height (voids, or outside the loaded DEM).
-const NO_DATA: RGBColor = RGBColor(200, 200, 230);
+pub const NO_DATA: RGBColor = RGBColor(200, 200, 230);
 
 /// Widen the view `[x0, x1]` so that the legend, `f` of the new width, sits beside the mission
 /// rather than over it, inside the terrain's extent `[b0, b1]`: to the east (legend upper
@@ -598,22 +606,9 @@ fn draw(
             .margin_top(top)
             .margin_right(10)
             .build_cartesian_2d(0f64..1f64, 0f64..1f64)?;
-        add_legend!(side, legend);
-        side.configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE)
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()?;
+        draw_legend!(side, legend, SeriesLabelPosition::UpperLeft, WHITE);
     } else {
-        add_legend!(chart, legend);
-        chart
-            .configure_series_labels()
-            .position(corner)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()?;
+        draw_legend!(chart, legend, corner, WHITE.mix(0.85));
     }
     root.present()?;
     Ok(())
