@@ -364,7 +364,11 @@ class SafeGrid:
         pa = (rcs[a][0] - r_lo, rcs[a][1] - c_lo)
         pb = (rcs[b][0] - r_lo, rcs[b][1] - c_lo)
         pts = [pa] + [(i + 0.5, j + 0.5) for i, j in cells] + [pb]
-        skip = {self.cp_cells[a], self.cp_cells[b]}
+        return self.string_pull(pts, {self.cp_cells[a], self.cp_cells[b]})
+
+    def string_pull(self, pts, skip):
+        """The polyline `pts` (crop fractional (row, col)) pulled greedily: from each kept
+        vertex, straight to the farthest later one that `seg_free` reaches (`skip` as there)."""
         out = [pts[0]]
         i = 0
         while i < len(pts) - 1:

@@ -23,7 +23,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 BENCH = os.path.dirname(HERE)
@@ -42,13 +41,7 @@ def load(name, path):
 study = load("sorties_study", os.path.join(BENCH, "sorties-study.py"))
 
 
-def run(cmd, timeout):
-    t0 = time.time()
-    try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-        return p.returncode, time.time() - t0, p.stdout, p.stderr
-    except subprocess.TimeoutExpired:
-        return "timeout", time.time() - t0, "", ""
+run = study.run  # (code, seconds, stdout, stderr), "timeout" as the code
 
 
 def cases(work, tp):

@@ -139,15 +139,7 @@ class Flyer:
         ra, rb = self.crop_rc(pa), self.crop_rc(pb)
         pts = [ra] + [(i + 0.5, j + 0.5) for i, j in cells] + [rb]
         skip = {ka, kb}
-        out = [pts[0]]
-        i = 0
-        while i < len(pts) - 1:
-            j = i + 1
-            while j + 1 < len(pts) and g.seg_free(pts[i], pts[j + 1], skip):
-                j += 1
-            out.append(pts[j])
-            i = j
-        out = self.tighten(out, skip)
+        out = self.tighten(g.string_pull(pts, skip), skip)
         ll = [pa] + [g.latlon(p) for p in out[1:-1]] + [pb]
         return Leg(ll, sum(rr.seg_len(ll[k], ll[k + 1]) for k in range(len(ll) - 1)))
 

@@ -192,6 +192,23 @@ def main():
     routes = [[k + 1 for k in r] for r in ref["routes"]]
     k = len(routes)
     rounds, found, closest = [], None, None
+
+    def record(info, label, routes):
+        """Evaluate `routes` with flyable.py into the round `info` (appended to `rounds`),
+        print its line, and keep it as `closest` when its longest route is the shortest yet."""
+        nonlocal closest
+        ev = fl.evaluate(flyer, routes, c, limit)
+        s = summary(ev, u)
+        info.update(s)
+        info["routes"] = ev
+        rounds.append(info)
+        print(f"{label}: {s['over']} of {len(ev)} routes over; longest flyable "
+              f"{s['longest_flyable_s'] / 60:.2f} of {u / 60:.1f} min ({s['longest_over_u_s']:+.1f} s)",
+              flush=True)
+        if closest is None or s["longest_flyable_s"] < closest["longest_flyable_s"]:
+            closest = {"round": info["round"], **s}
+        return ev, s
+
     for rnd in range(a.rounds + 1):
         info = {"round": rnd}
         if rnd > 0:
@@ -210,16 +227,7 @@ def main():
                       f"({time.time() - ts:.0f} s)", flush=True)
                 break
             routes = new
-        ev = fl.evaluate(flyer, routes, c, limit)
-        s = summary(ev, u)
-        info.update(s)
-        info["routes"] = ev
-        rounds.append(info)
-        print(f"round {rnd}: {s['over']} of {len(ev)} routes over; longest flyable "
-              f"{s['longest_flyable_s'] / 60:.2f} of {u / 60:.1f} min ({s['longest_over_u_s']:+.1f} s)",
-              flush=True)
-        if closest is None or s["longest_flyable_s"] < closest["longest_flyable_s"]:
-            closest = {"round": rnd, **s}
+        ev, s = record(info, f"round {rnd}", routes)
         if s["all_fit"]:
             found = rnd
             break
@@ -246,16 +254,7 @@ def main():
             rounds.append(info)
             print(f"alpha {alpha:g}: PyVRP infeasible with {k} vehicles", flush=True)
             break
-        ev = fl.evaluate(flyer, new, c, limit)
-        s = summary(ev, u)
-        info.update(s)
-        info["routes"] = ev
-        rounds.append(info)
-        print(f"alpha {alpha:g}: {s['over']} of {len(ev)} routes over; longest flyable "
-              f"{s['longest_flyable_s'] / 60:.2f} of {u / 60:.1f} min ({s['longest_over_u_s']:+.1f} s)",
-              flush=True)
-        if s["longest_flyable_s"] < closest["longest_flyable_s"]:
-            closest = {"round": info["round"], **s}
+        _, s = record(info, f"alpha {alpha:g}", new)
         if s["all_fit"]:
             found = info["round"]
             break
