@@ -343,7 +343,7 @@ fn a_bad_home_is_a_clear_error_and_nothing_is_written() {
     }
     let dir = support::tempdir();
     let good = format!("{},{}", HOMES[0].0, HOMES[0].1);
-    let cases: [BadHome; 6] = [
+    let cases: [BadHome; 7] = [
         // North of the tile.
         (
             "outside",
@@ -380,6 +380,20 @@ fn a_bad_home_is_a_clear_error_and_nothing_is_written() {
             &["--sorties", "3"],
             2,
             "--sorties 3 with 2 --home",
+        ),
+        // Two homes at the set's corners (cp01, cp02) at 250 min: checkpoint #36 and 12 others
+        // fit from neither (their safe out-and-back is longer than the usable 3 h 20 min), and
+        // the error names them all with each one's least estimate, not only home 1's #36.
+        (
+            "unreachable",
+            vec![
+                "40.1714113,-105.5671584".into(),
+                "40.5414978,-105.8592339".into(),
+            ],
+            &["--endurance", "250"],
+            4,
+            "13 checkpoints fit from no home (the least out-and-back estimate on safe distances, \
+             and its home): #8 ",
         ),
         (
             "malformed",

@@ -166,6 +166,58 @@ pub fn home_distances(
     }
 }
 
+/// For the error of a home's sorties that a checkpoint fits in no sortie of (exit 4): the
+/// checkpoints of `among` whose out-and-back fits the limits from no home on the estimate
+/// `overhead + 2 d / v + hold` (`d` the home distance), each with its least estimate and that
+/// home, as one sentence; `None` when every checkpoint fits from some home. A checkpoint named
+/// here is not helped by assigning it to another home, only by longer limits or a nearer home.
+pub fn unreachable_from_every_home(
+    among: &[usize],
+    home_d: &HomeDistances,
+    overheads_s: &[f64],
+    hold_s: f64,
+    speed: f64,
+    limits: &Limits,
+) -> Option<String> {
+    let est = |h: usize, c: usize| {
+        let d = 2.0 * home_d.d[h][c];
+        (overheads_s[h] + d / speed + hold_s, d)
+    };
+    let over = |(t, d): (f64, f64)| {
+        limits.usable_s().is_some_and(|u| t > u) || limits.usable_m().is_some_and(|u| d > u)
+    };
+    let nh = home_d.d.len();
+    let lines: Vec<String> = among
+        .iter()
+        .filter(|&&c| (0..nh).all(|h| over(est(h, c))))
+        .map(|&c| {
+            let h = (0..nh)
+                .min_by(|&a, &b| est(a, c).0.total_cmp(&est(b, c).0).then(a.cmp(&b)))
+                .unwrap_or(0);
+            let (t, d) = est(h, c);
+            format!(
+                "#{} {} over {:.2} km (home {})",
+                c + 1,
+                crate::mission::endurance::fmt_duration(t),
+                d / 1000.0,
+                h + 1
+            )
+        })
+        .collect();
+    (!lines.is_empty()).then(|| {
+        format!(
+            "{} from no home (the least out-and-back estimate on {} distances, and its home): {}",
+            if lines.len() == 1 {
+                "one checkpoint fits".to_string()
+            } else {
+                format!("{} checkpoints fit", lines.len())
+            },
+            home_d.metric,
+            lines.join(", ")
+        )
+    })
+}
+
 /// The home of every checkpoint: the least distance, ties to the lower home index.
 pub fn assign(d: &HomeDistances) -> Vec<usize> {
     let n = d.d.first().map_or(0, Vec::len);

@@ -776,18 +776,27 @@ impl Ctx<'_> {
                     options: &opts,
                 };
                 let mut p = sortie::plan_sorties(&inputs, costs).map_err(|e| {
-                    // The group's checkpoint numbers (#k) renumbered as the whole set's.
+                    // The group's checkpoint numbers (#k) renumbered as the whole set's; a
+                    // the checkpoints (of the whole set) that fit from no home are named.
+                    let every = (e.exit == Exit::Infeasible)
+                        .then(|| {
+                            let all: Vec<usize> = (0..self.local.len()).collect();
+                            homes::unreachable_from_every_home(
+                                &all, &hd, &overheads, hold, speed, &limits,
+                            )
+                        })
+                        .flatten()
+                        .map_or(String::new(), |s| format!("; {s}"));
                     AppError::new(
                         e.exit,
-                        anyhow!("{}", homes::renumber(&format!("{:#}", e.error), g)).context(
-                            format!(
+                        anyhow!("{}{every}", homes::renumber(&format!("{:#}", e.error), g))
+                            .context(format!(
                                 "the sorties of home {} ({:.6}, {:.6}), {} checkpoint(s)",
                                 h + 1,
                                 homes_geo[h][0],
                                 homes_geo[h][1],
                                 g.len()
-                            ),
-                        ),
+                            )),
                     )
                 })?;
                 // The group's indices back to the whole set's.
