@@ -343,7 +343,7 @@ fn a_bad_home_is_a_clear_error_and_nothing_is_written() {
     }
     let dir = support::tempdir();
     let good = format!("{},{}", HOMES[0].0, HOMES[0].1);
-    let cases: [BadHome; 7] = [
+    let cases: [BadHome; 8] = [
         // North of the tile.
         (
             "outside",
@@ -394,6 +394,15 @@ fn a_bad_home_is_a_clear_error_and_nothing_is_written() {
             4,
             "13 checkpoints fit from no home (the least out-and-back estimate on safe distances, \
              and its home): #8 ",
+        ),
+        // One home at cp01 at 380 min: the farthest checkpoint is named with its estimate,
+        // and the five others that do not fit alone either.
+        (
+            "one home, far checkpoints",
+            vec!["40.1714113,-105.5671584".into()],
+            &["--endurance", "380"],
+            4,
+            "checkpoint #34 (5 others cannot either: #2, #6, #14, #20, #38) cannot be reached",
         ),
         (
             "malformed",

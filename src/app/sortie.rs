@@ -1488,18 +1488,36 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
             s
         }
         None => split_min(&costs, &seq, &costs.leg, true, limits, ALPHA).ok_or_else(|| {
-            // Name the farthest checkpoint (the longest out-and-back) and what it needs.
-            let (worst, (t, d)) = (0..n)
+            // Name the farthest checkpoint (the longest out-and-back) and what it needs, and
+            // the others that do not fit alone either.
+            let alone: Vec<(usize, (f64, f64))> = (0..n)
                 .map(|c| (c, estimate_run(&costs, &[c], &[], ALPHA)))
+                .collect();
+            let (worst, (t, d)) = alone
+                .iter()
+                .copied()
                 .max_by(|a, b| a.1 .0.total_cmp(&b.1 .0))
                 .unwrap_or((0, (0.0, 0.0)));
+            let others: Vec<String> = alone
+                .iter()
+                .filter(|&&(c, e)| c != worst && !fits(limits, e))
+                .map(|&(c, _)| format!("#{}", c + 1))
+                .collect();
+            let others = match others.len() {
+                0 => String::new(),
+                k => format!(
+                    " ({k} other{} cannot either: {})",
+                    if k == 1 { "" } else { "s" },
+                    others.join(", ")
+                ),
+            };
             AppError::new(
                 Exit::Infeasible,
                 anyhow!(
-                    "checkpoint #{} cannot be reached and flown back to home within the limits \
-                     even alone: its out-and-back is estimated at {} over {:.2} km (usable {}{}; \
-                     climb and descent {}); a longer --endurance or --max-distance, a smaller \
-                     --reserve, or another --home; nothing was written",
+                    "checkpoint #{}{others} cannot be reached and flown back to home within the \
+                     limits even alone: its out-and-back is estimated at {} over {:.2} km (usable \
+                     {}{}; climb and descent {}); a longer --endurance or --max-distance, a \
+                     smaller --reserve, or another --home; nothing was written",
                     worst + 1,
                     endurance::fmt_duration(t),
                     d / 1000.0,
