@@ -60,6 +60,10 @@ impl Failure {
     pub fn is_broken_pipe(&self) -> bool {
         self.error.chain().any(|c| {
             c.downcast_ref::<std::io::Error>()
+                .or_else(|| {
+                    c.downcast_ref::<crate::output::OutputError>()
+                        .map(|e| &e.source)
+                })
                 .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
         })
     }

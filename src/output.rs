@@ -19,14 +19,23 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard};
 
 /// A write failed; names the file or directory.
-#[derive(Debug, thiserror::Error)]
-#[error("{path}: {source}")]
+#[derive(Debug)]
 pub struct OutputError {
     /// The file or directory being written.
     pub path: PathBuf,
     /// The I/O error.
     pub source: std::io::Error,
 }
+
+impl std::fmt::Display for OutputError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.path.display(), self.source)
+    }
+}
+
+/// No `source()`: the message already holds the I/O error, which a `{:#}` chain would
+/// otherwise print twice ("Is a directory (os error 21): Is a directory (os error 21)").
+impl std::error::Error for OutputError {}
 
 fn oerr(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
     move |source| OutputError {
@@ -182,7 +191,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
 /// * The target is an existing directory: the set is staged in `TARGET/.staging-PID-N` (same
 ///   file system) and published by renaming each file into place under the cleanup lock; the
 ///   files of `managed` that the new set lacks are removed, so no stale file of an older set
-///   stays. Other files in the target are never touched.
+///   stays. Other files in the target are never touched. The files replaced or removed are
+///   first moved aside into the staging directory; a publish that fails part-way (a directory
+///   where a file goes, a rename refused) moves the new files back out and the earlier ones
+///   back in, so the target then holds the earlier set whole and the error says so.
 ///
 /// Dropping an unpublished set removes the staging directory: the target is left exactly as it
 /// was.
@@ -293,23 +305,116 @@ impl OutputSet {
         if self.fresh {
             return std::fs::rename(&self.stage, &self.target).map_err(oerr(&self.target));
         }
+        let unchanged = |path: PathBuf, what: String| OutputError {
+            path,
+            source: std::io::Error::other(format!(
+                "{what}; nothing was published: {} is as it was",
+                self.target.display()
+            )),
+        };
+        // Before anything moves: a name of the new set must land on a file or on nothing, in
+        // directories (a directory or a file in the way would fail the publish half-way).
         for n in &self.names {
             let fin = self.final_path(n);
-            if let Some(d) = fin.parent() {
-                if d != self.target {
-                    std::fs::create_dir_all(d).map_err(oerr(d))?;
+            let mut p = fin.as_path();
+            while p != self.target {
+                let in_the_way = if p == fin {
+                    p.symlink_metadata().is_ok_and(|m| m.is_dir())
+                } else {
+                    p.metadata().is_ok_and(|m| !m.is_dir())
+                };
+                if in_the_way {
+                    let what = if p == fin {
+                        "is a directory where this set writes a file"
+                    } else {
+                        "is a file where this set needs a directory"
+                    };
+                    return Err(unchanged(p.to_path_buf(), format!("{what}; move it away")));
+                }
+                match p.parent() {
+                    Some(q) => p = q,
+                    None => break,
                 }
             }
-            std::fs::rename(self.stage.join(n), &fin).map_err(oerr(&fin))?;
         }
+        // Move every file the publish replaces or removes aside (same file system: renames),
+        // so a failure part-way can put the earlier set back whole.
+        let old = self.stage.join(".replaced");
+        std::fs::create_dir(&old).map_err(oerr(&old))?;
+        let mut all: Vec<&str> = self.names.iter().map(String::as_str).collect();
+        for m in managed {
+            if !all.contains(m) {
+                all.push(m);
+            }
+        }
+        let mut moved: Vec<&str> = Vec::new();
+        let mut placed: Vec<&str> = Vec::new();
+        let mut made: Vec<PathBuf> = Vec::new();
+        let result: Result<(), OutputError> = (|| {
+            for &n in &all {
+                let fin = self.final_path(n);
+                if fin.symlink_metadata().is_ok_and(|m| !m.is_dir()) {
+                    let to = old.join(n);
+                    if let Some(d) = to.parent() {
+                        std::fs::create_dir_all(d).map_err(oerr(d))?;
+                    }
+                    std::fs::rename(&fin, &to).map_err(oerr(&fin))?;
+                    moved.push(n);
+                }
+            }
+            for n in &self.names {
+                let fin = self.final_path(n);
+                if let Some(d) = fin.parent() {
+                    let mut missing: Vec<PathBuf> = d
+                        .ancestors()
+                        .take_while(|a| *a != self.target && !a.exists())
+                        .map(Path::to_path_buf)
+                        .collect();
+                    std::fs::create_dir_all(d).map_err(oerr(d))?;
+                    missing.reverse();
+                    made.extend(missing);
+                }
+                std::fs::rename(self.stage.join(n), &fin).map_err(oerr(&fin))?;
+                placed.push(n);
+            }
+            Ok(())
+        })();
+        if let Err(e) = result {
+            // Undo: the new files back out, the earlier ones back in, new directories gone.
+            let mut lost = Vec::new();
+            for &n in placed.iter().rev() {
+                let _ = std::fs::rename(self.final_path(n), self.stage.join(n));
+            }
+            for &n in moved.iter().rev() {
+                if std::fs::rename(old.join(n), self.final_path(n)).is_err() {
+                    lost.push(n);
+                }
+            }
+            for d in made.iter().rev() {
+                let _ = std::fs::remove_dir(d);
+            }
+            if lost.is_empty() {
+                return Err(unchanged(e.path, e.source.to_string()));
+            }
+            // Keep what could not be put back where the user can find it.
+            let keep = self.target.join(format!(".{}", unique("replaced")));
+            let kept = std::fs::rename(&old, &keep).is_ok();
+            return Err(OutputError {
+                path: e.path,
+                source: std::io::Error::other(format!(
+                    "{}; the publish was undone but {} earlier file(s) could not be put back ({}): \
+                     they are in {}",
+                    e.source,
+                    lost.len(),
+                    lost.join(", "),
+                    if kept { keep.display() } else { old.display() }
+                )),
+            });
+        }
+        // Done: an older set's managed sub-directory left empty (its sortie) goes too.
         for m in managed {
             if !self.names.iter().any(|n| n == m) {
-                let p = self.final_path(m);
-                if p.exists() {
-                    std::fs::remove_file(&p).map_err(oerr(&p))?;
-                }
-                // A managed sub-directory left empty (an older set's sortie) goes too.
-                if let Some(d) = p.parent() {
+                if let Some(d) = self.final_path(m).parent() {
                     if d != self.target && d.starts_with(&self.target) {
                         let _ = std::fs::remove_dir(d);
                     }
@@ -464,5 +569,70 @@ mod tests {
         std::fs::write(&f, "x").unwrap();
         let e = OutputSet::begin(&f).err().expect("refused");
         assert!(e.to_string().contains("not a directory"), "{e}");
+    }
+
+    #[test]
+    fn a_publish_that_fails_part_way_puts_the_earlier_set_back() {
+        let d = tempfile::tempdir().unwrap();
+        let out = d.path().join("out");
+        let mut s = OutputSet::begin(&out).unwrap();
+        s.write("plan.json", b"old").unwrap();
+        s.write("sortie-01/mission.plan", b"old1").unwrap();
+        s.write("sortie-02/mission.plan", b"old2").unwrap();
+        s.publish(&[]).unwrap();
+        std::fs::write(out.join("notes.txt"), "mine").unwrap();
+        let managed = [
+            "plan.json",
+            "sortie-01/mission.plan",
+            "sortie-02/mission.plan",
+            "sortie-03/mission.plan",
+        ];
+        let same = |out: &Path| {
+            assert_eq!(
+                listing(out),
+                ["notes.txt", "plan.json", "sortie-01", "sortie-02"]
+            );
+            for (n, v) in [
+                ("plan.json", "old"),
+                ("sortie-01/mission.plan", "old1"),
+                ("sortie-02/mission.plan", "old2"),
+                ("notes.txt", "mine"),
+            ] {
+                assert_eq!(std::fs::read_to_string(out.join(n)).unwrap(), v, "{n}");
+            }
+        };
+        // A rename that fails after two files are in place (the third staged file is missing):
+        // the new files go back out, the earlier ones back in, the new sortie-03 directory goes.
+        let mut s = OutputSet::begin(&out).unwrap();
+        s.write("plan.json", b"new").unwrap();
+        s.write("sortie-01/mission.plan", b"new1").unwrap();
+        s.write("sortie-03/mission.plan", b"new3").unwrap();
+        let _ = s.path("sortie-02/mission.plan");
+        let e = s.publish(&managed).unwrap_err();
+        assert!(e.to_string().contains("as it was"), "{e}");
+        same(&out);
+        // A directory where the new set puts a file: refused before anything moves.
+        std::fs::create_dir_all(out.join("sortie-02/profile.png/x")).unwrap();
+        let mut s = OutputSet::begin(&out).unwrap();
+        s.write("plan.json", b"new").unwrap();
+        s.write("sortie-01/mission.plan", b"new1").unwrap();
+        s.write("sortie-02/profile.png", b"png").unwrap();
+        let e = s.publish(&managed).unwrap_err();
+        assert!(e.to_string().contains("is a directory"), "{e}");
+        assert!(
+            e.path.ends_with("sortie-02/profile.png"),
+            "{}",
+            e.path.display()
+        );
+        std::fs::remove_dir_all(out.join("sortie-02/profile.png")).unwrap();
+        same(&out);
+        // A file where the new set needs a directory: the same.
+        std::fs::write(out.join("sortie-03"), "x").unwrap();
+        let mut s = OutputSet::begin(&out).unwrap();
+        s.write("sortie-03/mission.plan", b"new3").unwrap();
+        let e = s.publish(&managed).unwrap_err();
+        assert!(e.to_string().contains("is a file"), "{e}");
+        std::fs::remove_file(out.join("sortie-03")).unwrap();
+        same(&out);
     }
 }
