@@ -35,6 +35,9 @@ use crate::mission::{cmd, frame, Mission, Vehicle};
 pub const EARTH_RADIUS_M: f64 = 6_371_008.8;
 /// A point within this many metres of home (horizontally) is "above home".
 pub const AT_HOME_M: f64 = 5.0;
+/// A mission with an item farther than this from latitude 0, longitude 0 reads 0,0 as "where
+/// the vehicle is" (an unset home, ArduPilot's takeoff or land here), metres.
+pub const NULL_ISLAND_M: f64 = 100_000.0;
 /// `--reserve` default, percent.
 pub const DEFAULT_RESERVE_PCT: f64 = 20.0;
 
@@ -149,8 +152,27 @@ struct Pos {
 /// Estimate the flight time of `m` (see the module documentation for what is counted).
 pub fn estimate(m: &Mission, model: &Model) -> FlightTime {
     let mut speed = model.speed_for(m);
-    let first = m.items.iter().find(|it| it.is_positional());
-    let (home, home_alt) = match (m.home, first) {
+    // Latitude and longitude 0,0 (or unset) mean "where the vehicle is": ArduPilot writes a
+    // takeoff or a land so, and a home of 0,0 is "not set" (Mission Planner), as `check`'s
+    // walk reads them. Only a mission that itself lies near 0,0 (every item within
+    // [`NULL_ISLAND_M`]) is taken literally there.
+    let zero =
+        |lat: f64, lon: f64| !(lat.is_finite() && lon.is_finite()) || (lat == 0.0 && lon == 0.0);
+    let real_home = m.home.filter(|h| !zero(h.lat, h.lon));
+    let far = m.items.iter().any(|it| {
+        it.is_positional()
+            && it.lat().is_finite()
+            && it.lon().is_finite()
+            && distance_m(0.0, 0.0, it.lat(), it.lon()) > NULL_ISLAND_M
+    });
+    let zero_is_here = real_home.is_some() || far;
+    let here = |lat: f64, lon: f64| zero_is_here && zero(lat, lon);
+    let first = m
+        .items
+        .iter()
+        .find(|it| it.is_positional() && !here(it.lat(), it.lon()));
+    let set_home = m.home.filter(|h| !here(h.lat, h.lon));
+    let (home, home_alt) = match (set_home, first) {
         (Some(h), _) => (
             Pos {
                 lat: h.lat,
@@ -247,10 +269,14 @@ pub fn estimate(m: &Mission, model: &Model) -> FlightTime {
         } else {
             at.h
         };
-        let to = Pos {
-            lat: it.lat(),
-            lon: it.lon(),
-            h,
+        let to = if here(it.lat(), it.lon()) {
+            Pos { h, ..at }
+        } else {
+            Pos {
+                lat: it.lat(),
+                lon: it.lon(),
+                h,
+            }
         };
         match it.command {
             cmd::NAV_TAKEOFF | cmd::NAV_VTOL_TAKEOFF => {
@@ -530,5 +556,51 @@ mod tests {
         };
         let t = estimate(&m, &Model::default());
         assert!(t.unbounded && t.total_s.is_infinite());
+    }
+
+    /// ArduPilot's takeoff and land at 0,0 ("here") and Mission Planner's home of 0,0 ("not
+    /// set"), on a mission far from 0,0: no leg to latitude 0, longitude 0 (it was 1888 h).
+    #[test]
+    fn zero_zero_means_here_on_a_mission_away_from_it() {
+        let mut lt = MissionItem::nav(cmd::NAV_LOITER_TIME, 3, 40.36, -105.67, 800.0);
+        lt.params[0] = 60.0;
+        let items = vec![
+            MissionItem::nav(cmd::NAV_TAKEOFF, 3, 0.0, 0.0, 800.0),
+            MissionItem::nav(cmd::NAV_WAYPOINT, 3, 40.36, -105.68, 800.0),
+            lt,
+            MissionItem::nav(cmd::NAV_LAND, 3, 0.0, 0.0, 0.0),
+        ];
+        let leg = distance_m(40.35, -105.68, 40.36, -105.68);
+        let leg2 = distance_m(40.36, -105.68, 40.36, -105.67);
+        for home in [(40.35, -105.68), (0.0, 0.0)] {
+            let mut m = Mission {
+                home: Some(GeoPoint {
+                    lat: home.0,
+                    lon: home.1,
+                    alt: 2800.0,
+                }),
+                items: items.clone(),
+                ..Default::default()
+            };
+            if home.0 == 0.0 {
+                // Home not set: the vehicle launches at the first item with a position.
+                m.items.remove(0);
+                m.items.insert(
+                    0,
+                    MissionItem::nav(cmd::NAV_TAKEOFF, 3, 40.35, -105.68, 800.0),
+                );
+            }
+            let t = estimate(&m, &Model::default());
+            assert!(t.distance_m < 5_000.0, "{home:?}: {t:?}");
+            // Lands where it is (the loiter's centre), then nothing added: no return leg.
+            let want = leg + leg2;
+            assert!(
+                (t.distance_m - want).abs() < 1e-6,
+                "{home:?}: {} vs {want}",
+                t.distance_m
+            );
+            assert!(!t.implied_return, "{home:?}");
+            approx::assert_abs_diff_eq!(t.hover_s, 60.0, epsilon = 1e-9);
+        }
     }
 }
