@@ -165,9 +165,8 @@ impl UploadOpts {
     pub fn validate(&self) -> Result<(), Failure> {
         if let Some(urls) = &self.upload {
             // Several vehicles: URL1,URL2,... (one sortie each).
-            for url in urls.split(',') {
-                parse_url(url.trim())?;
-            }
+            let list: Vec<&str> = urls.split(',').map(str::trim).collect();
+            distinct_urls(&list, "--upload URL")?;
             self.link.validate()?;
             if let Some(k) = &self.link.signing_key {
                 parse_signing_key(k).exit(Exit::Usage)?;
@@ -280,6 +279,30 @@ fn parse_url(url: &str) -> Result<LinkUrl, Failure> {
     LinkUrl::parse(url).map_err(|e| Failure::new(Exit::Usage, e))
 }
 
+/// Parse every vehicle URL and refuse the same connection twice (exit 2, before anything is
+/// read or sent): one vehicle holds one mission, so two sorties sent to it at once would
+/// overwrite each other.
+pub fn distinct_urls(urls: &[&str], what: &str) -> Result<Vec<LinkUrl>, Failure> {
+    let mut parsed: Vec<LinkUrl> = Vec::with_capacity(urls.len());
+    for (i, u) in urls.iter().enumerate() {
+        let url = parse_url(u)?;
+        if let Some(j) = parsed.iter().position(|p| *p == url) {
+            return Err(Failure::new(
+                Exit::Usage,
+                anyhow::anyhow!(
+                    "{what} #{} ({u}) is the same connection as #{} ({}): one vehicle holds one \
+                     mission, so each sortie needs its own vehicle (refused before anything is planned or sent)",
+                    i + 1,
+                    j + 1,
+                    urls[j]
+                ),
+            ));
+        }
+        parsed.push(url);
+    }
+    Ok(parsed)
+}
+
 struct Bar(Option<indicatif::ProgressBar>);
 
 impl Bar {
@@ -366,9 +389,8 @@ pub fn mission_path(p: &Path) -> PathBuf {
 /// Run `upload`.
 pub fn run_upload(args: UploadArgs) -> CmdResult {
     // Check the address and the flags before reading the file, so a typo costs nothing.
-    for u in &args.url {
-        parse_url(u)?;
-    }
+    let urls: Vec<&str> = args.url.iter().map(String::as_str).collect();
+    distinct_urls(&urls, "--url")?;
     args.link.validate()?;
     let missions = super::plan::missions_of(&args.mission, args.sortie)?;
     match (args.url.as_slice(), missions.as_slice()) {

@@ -351,9 +351,27 @@ pub fn missions_of(path: &Path, sortie: Option<usize>) -> Result<Vec<(String, Mi
     if let Some(k) = sortie {
         let p = sortie_plan(k);
         if !p.exists() {
+            // A sortie directory without its mission is a damaged output (exit 3); a number
+            // the directory does not hold is a bad flag (exit 2) saying what it holds.
+            if k >= 1 && p.parent().is_some_and(Path::is_dir) {
+                return Err(Failure::new(
+                    Exit::BadInput,
+                    anyhow::anyhow!(
+                        "--sortie {k}: {} does not exist (a damaged or partial output; plan again)",
+                        p.display()
+                    ),
+                ));
+            }
+            let holds = match app::check::missions_in(path) {
+                Ok(f) if f.len() == 1 && f[0] == path.join("mission.plan") => {
+                    "one mission (mission.plan), no sorties: upload it without --sortie".to_string()
+                }
+                Ok(f) => format!("sorties 1 to {}", f.len()),
+                Err(e) => format!("no complete set of sorties ({:#})", e.error),
+            };
             return Err(Failure::new(
-                Exit::BadInput,
-                anyhow::anyhow!("--sortie {k}: {} does not exist", p.display()),
+                Exit::Usage,
+                anyhow::anyhow!("--sortie {k}: {} holds {holds}", path.display()),
             ));
         }
         return Ok(vec![(format!("sortie {k}"), read(&p)?)]);
