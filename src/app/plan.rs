@@ -97,6 +97,40 @@ pub fn managed_names(out: &Path, count: usize) -> Vec<String> {
     v
 }
 
+/// Sortie directories beyond `count` that a publish into `out` left behind because they hold
+/// files terraplan did not write (an older set's own files were removed): one note each, since
+/// `check DIR` and `upload DIR` refuse the directory as a damaged set until it is moved.
+fn kept_sortie_dirs(out: &Path, count: usize) -> Vec<String> {
+    let mut kept: Vec<(usize, String)> = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(out) {
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let k = name
+                .strip_prefix("sortie-")
+                .and_then(|n| n.parse::<usize>().ok());
+            if let Some(k) = k.filter(|&k| k > count && e.path().is_dir()) {
+                let mut files: Vec<String> = std::fs::read_dir(e.path())
+                    .map(|r| {
+                        r.flatten()
+                            .map(|f| f.file_name().to_string_lossy().into_owned())
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                files.sort();
+                kept.push((k, format!(
+                    "warning: {} was kept: it holds files this plan did not write ({}); `check` and \
+                     `upload` of {} refuse the directory as a damaged set until it is moved away",
+                    e.path().display(),
+                    files.join(", "),
+                    out.display()
+                )));
+            }
+        }
+    }
+    kept.sort();
+    kept.into_iter().map(|(_, s)| s).collect()
+}
+
 /// The flight-time model of a build: its speeds and climb rate (descents at the climb rate).
 pub fn flight_model(b: &BuildOptions) -> Model {
     Model {
@@ -196,6 +230,14 @@ pub fn plan_mission_with(
     if cfg.length_unit_from_dem {
         settings = settings.with_length_unit(dem.cell_size());
     }
+    // One --home is refused before any planning, as several are ([`super::homes::grounds`]):
+    // outside the DEM or over a void exit 3, ground above the ceiling less the clearance exit 4
+    // (it was found only after the GA, or, with sorties, reported as a checkpoint too far).
+    if cfg.homes.len() < 2 {
+        if let Some((lat, lon)) = cfg.build.home {
+            super::homes::grounds(&dem, &frame, &[frame.to_local(lat, lon)], &settings)?;
+        }
+    }
     let problem = Problem {
         terrain: &dem,
         checkpoints: local.clone(),
@@ -233,7 +275,17 @@ pub fn plan_mission_with(
             }
         };
         if split {
-            return ctx.sorties(c, home, observe);
+            let mut o = ctx.sorties(c, home, observe)?;
+            // More sorties than checkpoints: one checkpoint each, said rather than silent.
+            if let Some(k) = sopts.force.filter(|&k| k > cps.len()) {
+                o.notes.push(format!(
+                    "note: --sorties {k}: there are only {} checkpoints, so {} sorties \
+                     of one checkpoint each were planned",
+                    cps.len(),
+                    o.sortie_missions.len()
+                ));
+            }
+            return Ok(o);
         }
         costs = Some((c, home));
     }
@@ -341,7 +393,9 @@ pub fn plan_mission_with(
                 match flight::stage_built(&route, &built, &report, &mut set, "", true) {
                     Ok(staged) => {
                         set.publish(&managed).exit(Exit::Output)?;
-                        (Some(staged.mission), staged.notes, None, true, Some((t, v)))
+                        let mut notes = staged.notes;
+                        notes.extend(kept_sortie_dirs(&cfg.out, 0));
+                        (Some(staged.mission), notes, None, true, Some((t, v)))
                     }
                     Err(r) => return Err(flight::settle_refusal(set, r, &managed)),
                 }
@@ -352,7 +406,9 @@ pub fn plan_mission_with(
                 match flight::stage_mission(&route, &cfg.build, &mut set) {
                     Ok(staged) => {
                         set.publish(&managed).exit(Exit::Output)?;
-                        (Some(staged.mission), staged.notes, None, true, None)
+                        let mut notes = staged.notes;
+                        notes.extend(kept_sortie_dirs(&cfg.out, 0));
+                        (Some(staged.mission), notes, None, true, None)
                     }
                     Err(r) => return Err(flight::settle_refusal(set, r, &managed)),
                 }
@@ -989,6 +1045,7 @@ impl Ctx<'_> {
             .exit(Exit::Internal)?;
         set.write("plan.json", text.as_bytes()).exit(Exit::Output)?;
         set.publish(&managed).exit(Exit::Output)?;
+        notes.extend(kept_sortie_dirs(&cfg.out, list.len()));
         let per: Vec<String> = per_home
             .iter()
             .map(|v| {
@@ -1147,6 +1204,8 @@ impl Ctx<'_> {
             .exit(Exit::Internal)?;
         set.write("plan.json", text.as_bytes()).exit(Exit::Output)?;
         set.publish(&managed).exit(Exit::Output)?;
+        let mut notes = notes;
+        notes.extend(kept_sortie_dirs(&cfg.out, p.sorties.len()));
         let summary = format!(
             "Planned {} checkpoints in {} sorties from home ({:.6}, {:.6}) with {} (seed {}): total estimated flight time {}; lower bound {} sorties (reference tour {} over the usable {}); {:.2} s. Wrote {}.",
             self.cps.len(),
