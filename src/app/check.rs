@@ -161,6 +161,19 @@ pub fn missions_in(dir: &Path) -> Result<Vec<PathBuf>, AppError> {
     }
     numbers.sort_unstable();
     let single = dir.join("mission.plan");
+    // The set's own plan.json says how many sorties it wrote: a directory that holds fewer
+    // (the last ones deleted or never copied) or more is damaged, not a shorter fleet.
+    if let Some(listed) = listed_sorties(dir) {
+        if listed != numbers.len() {
+            return Err(bad(format!(
+                "{}: its plan.json lists {listed} sorties but the directory holds {} sortie \
+                 director{}; a damaged or partial output; plan again",
+                dir.display(),
+                numbers.len(),
+                if numbers.len() == 1 { "y" } else { "ies" }
+            )));
+        }
+    }
     if numbers.is_empty() {
         if single.is_file() {
             return Ok(vec![single]);
@@ -198,6 +211,14 @@ pub fn missions_in(dir: &Path) -> Result<Vec<PathBuf>, AppError> {
         out.push(m);
     }
     Ok(out)
+}
+
+/// `sortie_count` of the directory's `plan.json`, when it has one that says (a plan written
+/// with sorties); `None` for a single tour, or a plan.json that is missing or not terraplan's.
+fn listed_sorties(dir: &Path) -> Option<usize> {
+    let text = std::fs::read_to_string(dir.join("plan.json")).ok()?;
+    let j: serde_json::Value = serde_json::from_str(&text).ok()?;
+    j.get("sortie_count")?.as_u64().map(|n| n as usize)
 }
 
 /// One checkpoint's coverage over the missions of a directory.
