@@ -12,6 +12,7 @@ mod dem_readers;
 mod endurance;
 mod experiment;
 mod homes;
+mod hostile_sorties;
 mod link_lossy;
 mod link_transfer;
 mod mission_check;

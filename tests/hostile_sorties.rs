@@ -1,0 +1,329 @@
+//! Issue #16, attacked as a hostile or careless user would (docs/hostile-sorties.md): bad
+//! homes, forced sortie counts, vehicle URLs and sortie numbers, output directories that are
+//! in the way, and mission files that use ArduPilot's 0,0 "here". Real runs of the binary on
+//! the bundled RMNP tile and ../shared/dem/S16E166.hgt (which has voids); each test failed
+//! before its fix (the commit is named in the doc).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::support;
+
+fn plan(out: &Path, extra: &[&str]) -> std::process::Output {
+    support::plan_rmnp_fast(out, extra)
+}
+
+/// Every file under `dir` (relative path -> bytes).
+fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    fn walk(base: &Path, d: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
+        for e in std::fs::read_dir(d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(base, &p, out);
+            } else {
+                let rel = p.strip_prefix(base).unwrap().display().to_string();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    let mut m = BTreeMap::new();
+    walk(dir, dir, &mut m);
+    m
+}
+
+/// A plan that fails while publishing (a directory where the new set writes a sortie's
+/// profile.png) leaves the earlier sortie plan exactly as it was and says so. Before the fix
+/// (e536407) the renames stopped half-way: exit 5 with the new plan's sortie-01 beside the old
+/// plan's sortie-03 and plan.json, a set no split ever made.
+#[test]
+fn a_failed_publish_leaves_the_earlier_sortie_plan_whole() {
+    let dir = support::tempdir();
+    let out = dir.path().join("fleet");
+    let o = plan(&out, &["--sorties", "3"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    std::fs::remove_file(out.join("sortie-02/profile.png")).unwrap();
+    std::fs::create_dir_all(out.join("sortie-02/profile.png/mine")).unwrap();
+    let before = snapshot(&out);
+    assert!(
+        before.contains_key("sortie-03/mission.plan"),
+        "{:?}",
+        before.keys()
+    );
+    // Another split (2 sorties) into the same directory.
+    let o = plan(&out, &["--sorties", "2"]);
+    assert_eq!(o.status.code(), Some(5), "{}", support::stderr(&o));
+    let err = support::stderr(&o);
+    assert!(
+        err.contains("sortie-02/profile.png") && err.contains("as it was"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("(os error 21): Is a directory"),
+        "said twice: {err}"
+    );
+    assert_eq!(snapshot(&out), before, "the earlier set changed");
+    let left: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(left.is_empty(), "staging left behind: {left:?}");
+}
+
+/// One `--home` over a void (S16E166.hgt) or on a peak above the ceiling less the clearance
+/// is refused naming the home, before planning, as several homes are. Before the fix
+/// (7290537) the void home was found after the GA, and the peak home with `--endurance` was
+/// reported as "checkpoint #34 cannot be reached ... climb and descent 0 min 00 s".
+#[test]
+fn one_home_on_a_void_or_a_peak_is_refused_naming_the_home() {
+    let dir = support::tempdir();
+    // The peak: Longs Peak, 4227 m on the DEM, above 3700 - 50.
+    let out = dir.path().join("peak");
+    let o = plan(&out, &["--home", "40.2549,-105.6160", "--endurance", "300"]);
+    assert_eq!(o.status.code(), Some(4), "{}", support::stderr(&o));
+    let err = support::stderr(&o);
+    assert!(
+        err.contains("--home #1 (40.254900,-105.616000)") && err.contains("ceiling"),
+        "{err}"
+    );
+    assert!(!err.contains("checkpoint #"), "{err}");
+    assert!(!out.exists(), "nothing written");
+    // The void.
+    let Some(tile) = support::shared_or_skip("one_home_on_a_void", "dem/S16E166.hgt") else {
+        return;
+    };
+    let tile = tile.display().to_string();
+    let void = "-15.358333,166.766667";
+    let s = support::run(&["dem", "sample", &tile, "--at", void]);
+    assert!(
+        support::stdout(&s).contains("none"),
+        "not a void: {}",
+        support::stdout(&s)
+    );
+    let cps = dir.path().join("s16.csv").display().to_string();
+    let c = support::run(&[
+        "checkpoints",
+        "random",
+        "--dem",
+        &tile,
+        "--count",
+        "5",
+        "--ceiling",
+        "1500",
+        "--clearance",
+        "50",
+        "--seed",
+        "5",
+        "--out",
+        &cps,
+    ]);
+    assert!(c.status.success(), "{}", support::stderr(&c));
+    let out = dir.path().join("void");
+    let (c, o) = (cps.clone(), out.display().to_string());
+    let mut a = vec![
+        "plan",
+        "--dem",
+        &tile,
+        "--checkpoints",
+        &c,
+        "--ceiling",
+        "1500",
+        "--out",
+        &o,
+        "--home",
+        void,
+    ];
+    a.extend_from_slice(&support::FAST_PLAN);
+    let o = support::run(&a);
+    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+    let err = support::stderr(&o);
+    assert!(
+        err.contains("--home #1") && err.contains("outside the DEM or over a void"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written");
+}
+
+/// The same vehicle twice (`upload DIR --url X --url X`, `plan --upload X,X`) is exit 2
+/// before anything is read, planned or sent; `--sortie K` that the directory does not hold
+/// is exit 2 saying what it holds. Before the fix (4bca756) three sorties went to one vehicle
+/// at once, and `--sortie 0`/`99`/`1` (on a single tour) were exit 3 "does not exist".
+#[test]
+fn vehicle_urls_and_sortie_numbers_are_checked_before_anything_is_sent() {
+    let dir = support::tempdir();
+    let two = dir.path().join("two");
+    let o = plan(&two, &["--sorties", "2"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    // A port nobody answers on: a refusal must come before any heartbeat wait.
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let url = format!("udpout:127.0.0.1:{}", silent.local_addr().unwrap().port());
+    let d = two.display().to_string();
+    let o = support::run(&["upload", &d, "--url", &url, "--url", &url]);
+    assert_eq!(o.status.code(), Some(2), "{}", support::stderr(&o));
+    assert!(
+        support::stderr(&o).contains("--url #2") && support::stdout(&o).is_empty(),
+        "{}",
+        support::stderr(&o)
+    );
+    let fresh = dir.path().join("fresh");
+    let o = plan(
+        &fresh,
+        &["--sorties", "2", "--upload", &format!("{url},{url}")],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", support::stderr(&o));
+    assert!(!fresh.exists(), "refused before planning");
+    for (k, want) in [("0", "holds sorties 1 to 2"), ("3", "holds sorties 1 to 2")] {
+        let o = support::run(&["upload", &d, "--sortie", k, "--url", &url]);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "--sortie {k}: {}",
+            support::stderr(&o)
+        );
+        assert!(
+            support::stderr(&o).contains(want),
+            "{}",
+            support::stderr(&o)
+        );
+    }
+    // A single tour has no sorties.
+    let one = dir.path().join("one");
+    let o = plan(&one, &[]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let o = support::run(&[
+        "upload",
+        &one.display().to_string(),
+        "--sortie",
+        "1",
+        "--url",
+        &url,
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", support::stderr(&o));
+    assert!(
+        support::stderr(&o).contains("one mission (mission.plan), no sorties"),
+        "{}",
+        support::stderr(&o)
+    );
+    // A sortie directory without its mission is a damaged output: still exit 3.
+    std::fs::remove_file(two.join("sortie-02/mission.plan")).unwrap();
+    let o = support::run(&["upload", &d, "--sortie", "2", "--url", &url]);
+    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+}
+
+/// `--sorties` above the checkpoint count plans one sortie per checkpoint and says so (it was
+/// silent); a sortie directory an older set left because it holds the user's own file is named
+/// with a warning (check and upload of the directory refuse it until it is moved).
+#[test]
+fn what_a_plan_could_not_do_as_asked_is_said() {
+    let dir = support::tempdir();
+    let cps = dir.path().join("three.csv");
+    let all = std::fs::read_to_string(support::root().join("missions/rmnp-40.csv")).unwrap();
+    let head: Vec<&str> = all.lines().take(4).collect();
+    std::fs::write(&cps, head.join("\n") + "\n").unwrap();
+    let out = dir.path().join("out");
+    let tile = support::bundled_tile().display().to_string();
+    let run = |extra: &[&str]| {
+        let (c, o) = (cps.display().to_string(), out.display().to_string());
+        let mut a = vec!["plan", "--dem", &tile, "--checkpoints", &c, "--out", &o];
+        a.extend_from_slice(&support::FAST_PLAN);
+        a.extend_from_slice(extra);
+        support::run(&a)
+    };
+    let o = run(&["--sorties", "5"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    assert!(out.join("sortie-03/mission.plan").exists());
+    assert!(!out.join("sortie-04").exists());
+    assert!(
+        support::stderr(&o).contains("--sorties 5: there are only 3 checkpoints"),
+        "{}",
+        support::stderr(&o)
+    );
+    std::fs::write(out.join("sortie-03/notes.txt"), "mine").unwrap();
+    let o = run(&["--sorties", "2"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let err = support::stderr(&o);
+    assert!(
+        err.contains("sortie-03 was kept") && err.contains("notes.txt"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("sortie-03/notes.txt")).unwrap(),
+        "mine"
+    );
+    assert!(!out.join("sortie-03/mission.plan").exists());
+}
+
+/// A hand-written ArduPilot mission far from 0,0 whose takeoff and land are at 0,0 ("here",
+/// as ArduPilot writes them) and which loiters 60 s: `check --endurance` estimates the 3 km
+/// it flies, not a trip to latitude 0, longitude 0 (1888 h before 3376f78).
+#[test]
+fn check_endurance_reads_zero_zero_as_here() {
+    let dir = support::tempdir();
+    let f = dir.path().join("hand.waypoints");
+    let rows = [
+        "0\t1\t0\t16\t0\t0\t0\t0\t40.35\t-105.68\t3000\t1",
+        "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t800\t1",
+        "2\t0\t3\t16\t0\t0\t0\t0\t40.36\t-105.68\t800\t1",
+        "3\t0\t3\t2000\t0\t0\t1\t1\t0\t0\t0\t1",
+        "4\t0\t3\t19\t60\t0\t0\t0\t40.36\t-105.67\t800\t1",
+        "5\t0\t3\t21\t0\t0\t0\t0\t0\t0\t0\t1",
+    ];
+    std::fs::write(&f, format!("QGC WPL 110\n{}\n", rows.join("\n"))).unwrap();
+    let o = support::run(&[
+        "check",
+        &f.display().to_string(),
+        "--dem",
+        &support::bundled_tile().display().to_string(),
+        "--clearance",
+        "50",
+        "--endurance",
+        "30",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", support::stdout(&o));
+    let j: serde_json::Value = serde_json::from_str(&support::stdout(&o)).unwrap();
+    let t = &j["endurance"]["flight_time"];
+    let d = t["distance_m"].as_f64().unwrap();
+    // 0.01 deg north then 0.01 deg east: about 1.11 + 0.85 km, landing at the loiter.
+    assert!((1_900.0..2_000.0).contains(&d), "{d} m: {t}");
+    assert!((t["hover_s"].as_f64().unwrap() - 60.0).abs() < 1e-9, "{t}");
+    assert_eq!(t["implied_return"], false, "{t}");
+}
+
+/// A plan directory whose last sortie was deleted (or never copied) is damaged: `check DIR`
+/// and `upload DIR` refuse it (exit 3) by its plan.json's `sortie_count`, before any link is
+/// opened. Before the fix `check DIR` said ALL OK for the rest and `upload DIR` sent a
+/// shorter fleet: that sortie's checkpoints were never flown and nothing said so.
+#[test]
+fn a_directory_missing_its_last_sortie_is_damaged() {
+    let dir = support::tempdir();
+    let out = dir.path().join("fleet");
+    let o = plan(&out, &["--sorties", "3"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let d = out.display().to_string();
+    let tile = support::bundled_tile().display().to_string();
+    let check = || support::run(&["check", &d, "--dem", &tile, "--clearance", "50"]);
+    assert_eq!(check().status.code(), Some(0));
+    std::fs::remove_dir_all(out.join("sortie-03")).unwrap();
+    let o = check();
+    assert_eq!(o.status.code(), Some(3), "{}", support::stdout(&o));
+    assert!(
+        support::stderr(&o).contains("plan.json lists 3 sorties but the directory holds 2"),
+        "{}",
+        support::stderr(&o)
+    );
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = silent.local_addr().unwrap().port();
+    let (a, b) = (
+        format!("udpout:127.0.0.1:{port}"),
+        format!("udpout:127.0.0.1:{}", port.wrapping_add(1).max(1024)),
+    );
+    let o = support::run(&["upload", &d, "--url", &a, "--url", &b]);
+    assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
+    assert!(
+        support::stdout(&o).is_empty(),
+        "nothing sent: {}",
+        support::stdout(&o)
+    );
+}
