@@ -173,6 +173,17 @@ fn vehicle_urls_and_sortie_numbers_are_checked_before_anything_is_sent() {
     );
     assert_eq!(o.status.code(), Some(2), "{}", support::stderr(&o));
     assert!(!fresh.exists(), "refused before planning");
+    // More vehicles than a forced count of sorties: refused before planning too (it planned
+    // and wrote the set, then said exit 2).
+    let urls3 = format!("{url},udpout:127.0.0.1:9,udpout:127.0.0.1:10");
+    let o = plan(&fresh, &["--sorties", "2", "--upload", &urls3]);
+    assert_eq!(o.status.code(), Some(2), "{}", support::stderr(&o));
+    assert!(
+        support::stderr(&o).contains("3 vehicle URLs for at most 2"),
+        "{}",
+        support::stderr(&o)
+    );
+    assert!(!fresh.exists(), "refused before planning");
     for (k, want) in [("0", "holds sorties 1 to 2"), ("3", "holds sorties 1 to 2")] {
         let o = support::run(&["upload", &d, "--sortie", k, "--url", &url]);
         assert_eq!(
@@ -294,7 +305,7 @@ fn check_endurance_reads_zero_zero_as_here() {
 /// A plan directory whose last sortie was deleted (or never copied) is damaged: `check DIR`
 /// and `upload DIR` refuse it (exit 3) by its plan.json's `sortie_count`, before any link is
 /// opened. Before the fix `check DIR` said ALL OK for the rest and `upload DIR` sent a
-/// shorter fleet: that sortie's checkpoints were never flown and nothing said so.
+/// shorter fleet: that sortie's checkpoints were never flown and nothing said so (94a3096).
 #[test]
 fn a_directory_missing_its_last_sortie_is_damaged() {
     let dir = support::tempdir();

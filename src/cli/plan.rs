@@ -237,6 +237,35 @@ pub fn construct_config(mut args: PlanArgs) -> Result<(PlanConfig, UploadOpts), 
     args.upload.validate()?;
     let homes = args.flight.homes()?;
     app::homes::validate(&homes, args.sorties)?;
+    // More vehicles than the plan can have sorties, when that is known before planning (a
+    // forced count; one tour; one tour per home without limits): refused now, not after it.
+    if let Some(urls) = &args.upload.upload {
+        let n = urls.split(',').count();
+        let most = match (args.sorties, sorties.limits.any()) {
+            (Some(k), _) => Some((k, format!("--sorties {k}"))),
+            (None, false) if homes.len() >= 2 => Some((
+                homes.len(),
+                format!(
+                    "{} homes without --endurance or --max-distance",
+                    homes.len()
+                ),
+            )),
+            (None, false) => Some((
+                1,
+                "one tour (no --endurance, --max-distance or --sorties)".into(),
+            )),
+            (None, true) => None,
+        };
+        if let Some((k, why)) = most.filter(|(k, _)| n > *k) {
+            return Err(Failure::new(
+                Exit::Usage,
+                anyhow::anyhow!(
+                    "--upload: {n} vehicle URLs for at most {k} mission(s) ({why}): give one URL \
+                     per sortie (refused before planning)"
+                ),
+            ));
+        }
+    }
     let cfg = PlanConfig {
         length_unit_from_dem: args.length_unit.is_none(),
         homes,
