@@ -38,6 +38,20 @@ pub const AT_HOME_M: f64 = 5.0;
 /// A mission with an item farther than this from latitude 0, longitude 0 reads 0,0 as "where
 /// the vehicle is" (an unset home, ArduPilot's takeoff or land here), metres.
 pub const NULL_ISLAND_M: f64 = 100_000.0;
+/// Largest `--endurance`, minutes (about 694 days: beyond any solar UAV's record; 1e300 was
+/// taken and printed as a 16-digit number of hours).
+pub const MAX_ENDURANCE_MIN: f64 = 1_000_000.0;
+/// A flag's value for a message: `1e300`, not 301 digits.
+fn show(v: f64) -> String {
+    if v.is_finite() && v.abs() >= 1e9 {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// Largest `--max-distance`, km.
+pub const MAX_DISTANCE_KM: f64 = 1_000_000.0;
 /// `--reserve` default, percent.
 pub const DEFAULT_RESERVE_PCT: f64 = 20.0;
 
@@ -393,18 +407,20 @@ impl Limits {
     /// Check the numbers: endurance and distance finite above 0, reserve in [0, 100).
     pub fn validate(&self) -> Result<(), String> {
         if let Some(e) = self.endurance_s {
-            if !(e.is_finite() && e > 0.0) {
+            if !(e.is_finite() && e > 0.0 && e <= MAX_ENDURANCE_MIN * 60.0) {
                 return Err(format!(
-                    "--endurance {}: need a finite number of minutes above 0",
-                    e / 60.0
+                    "--endurance {}: need a finite number of minutes above 0 and at most \
+                     {MAX_ENDURANCE_MIN}",
+                    show(e / 60.0)
                 ));
             }
         }
         if let Some(d) = self.max_distance_m {
-            if !(d.is_finite() && d > 0.0) {
+            if !(d.is_finite() && d > 0.0 && d <= MAX_DISTANCE_KM * 1000.0) {
                 return Err(format!(
-                    "--max-distance {}: need a finite number of km above 0",
-                    d / 1000.0
+                    "--max-distance {}: need a finite number of km above 0 and at most \
+                     {MAX_DISTANCE_KM}",
+                    show(d / 1000.0)
                 ));
             }
         }
@@ -533,6 +549,14 @@ mod tests {
             },
             Limits {
                 max_distance_m: Some(f64::INFINITY),
+                ..ok
+            },
+            Limits {
+                endurance_s: Some(1e300 * 60.0),
+                ..ok
+            },
+            Limits {
+                max_distance_m: Some(2e9),
                 ..ok
             },
         ] {
