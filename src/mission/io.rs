@@ -144,17 +144,26 @@ pub fn read_mission(path: &Path) -> Result<Mission, MissionFileError> {
 /// Like [`read_mission`], also returning notes on what was read differently from the file
 /// (e.g. a survey expanded into simple items, a line 0 taken as home), for the user to see.
 pub fn read_mission_with_notes(path: &Path) -> Result<(Mission, Vec<String>), MissionFileError> {
-    let format = Format::for_path(path)?;
+    let io = |error| MissionFileError::Io {
+        path: path.to_path_buf(),
+        error,
+    };
+    // A path without any extension that does not exist says so (the `--out` directory of a
+    // plan that failed was reported as an "unknown mission file extension").
+    let format = Format::for_path(path).map_err(|e| match std::fs::metadata(path) {
+        Err(error)
+            if error.kind() == std::io::ErrorKind::NotFound && path.extension().is_none() =>
+        {
+            io(error)
+        }
+        _ => e,
+    })?;
     if !format.is_readable() {
         return Err(MissionFileError::WriteOnly {
             path: path.to_path_buf(),
             format: format.name(),
         });
     }
-    let io = |error| MissionFileError::Io {
-        path: path.to_path_buf(),
-        error,
-    };
     let len = std::fs::metadata(path).map_err(io)?.len();
     if len > MAX_FILE_BYTES {
         return Err(MissionFileError::Invalid {
@@ -306,6 +315,25 @@ mod tests {
         );
         assert_eq!(Format::from_path(Path::new("x.json")), None);
         assert_eq!(Format::from_path(Path::new("plan")), None);
+    }
+
+    #[test]
+    fn a_missing_path_says_it_does_not_exist_whatever_its_name() {
+        let d = tempfile::tempdir().unwrap();
+        for name in ["out", "m.plan"] {
+            let e = read_mission(&d.path().join(name)).unwrap_err();
+            let msg = e.to_string();
+            assert!(
+                matches!(e, MissionFileError::Io { .. }) && msg.contains("No such file"),
+                "{name}: {msg}"
+            );
+        }
+        let p = d.path().join("plan");
+        std::fs::write(&p, "x").unwrap();
+        assert!(read_mission(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("unknown mission file extension"));
     }
 
     #[test]
