@@ -223,7 +223,7 @@ fn vehicle_urls_and_sortie_numbers_are_checked_before_anything_is_sent() {
 }
 
 /// `--sorties` above the checkpoint count plans one sortie per checkpoint and says so (it was
-/// silent); a sortie directory an older set left because it holds the user's own file is named
+/// silent), as does a `--reserve` without a limit; a sortie directory an older set left because it holds the user's own file is named
 /// with a warning (check and upload of the directory refuse it until it is moved).
 #[test]
 fn what_a_plan_could_not_do_as_asked_is_said() {
@@ -241,12 +241,18 @@ fn what_a_plan_could_not_do_as_asked_is_said() {
         a.extend_from_slice(extra);
         support::run(&a)
     };
-    let o = run(&["--sorties", "5"]);
+    let o = run(&["--sorties", "5", "--reserve", "50"]);
     assert!(o.status.success(), "{}", support::stderr(&o));
     assert!(out.join("sortie-03/mission.plan").exists());
     assert!(!out.join("sortie-04").exists());
     assert!(
         support::stderr(&o).contains("--sorties 5: there are only 3 checkpoints"),
+        "{}",
+        support::stderr(&o)
+    );
+    // A reserve without a limit to keep it from did nothing, silently.
+    assert!(
+        support::stderr(&o).contains("--reserve 50 has no effect without --endurance"),
         "{}",
         support::stderr(&o)
     );

@@ -71,6 +71,11 @@ impl EnduranceArgs {
         };
         l.validate()
             .map_err(|e| Failure::new(Exit::Usage, anyhow::anyhow!(e)))?;
+        if let (Some(r), false) = (self.reserve, l.any()) {
+            eprintln!(
+                "terraplan: note: --reserve {r} has no effect without --endurance or --max-distance"
+            );
+        }
         Ok(l)
     }
 }
