@@ -1488,14 +1488,18 @@ fn check_dir_checks_every_sortie_and_the_sets_coverage() {
         "{text}"
     );
 
-    // The last sortie missing: its checkpoints are not covered, exit 1 naming them.
+    // The last sortie missing: fewer sorties than plan.json lists is a damaged output, exit 3
+    // (it was exit 1 NOT COVERED with --checkpoints, and ALL OK without them:
+    // tests/hostile_sorties.rs).
     let last = format!("sortie-{:02}", sorties.len());
     std::fs::rename(out.join(&last), dir.path().join("moved")).unwrap();
     let o = check(&out_s, &[]);
-    let text = support::stdout(&o);
-    assert_eq!(o.status.code(), Some(1), "{text}");
-    assert!(text.contains("NOT COVERED"), "{text}");
-    assert!(text.contains("checkpoint(s) not covered"), "{text}");
+    assert_eq!(o.status.code(), Some(3), "{}", support::stdout(&o));
+    assert!(
+        support::stderr(&o).contains(&format!("plan.json lists {} sorties", sorties.len())),
+        "{}",
+        support::stderr(&o)
+    );
     std::fs::rename(dir.path().join("moved"), out.join(&last)).unwrap();
 
     // A gap in the numbering (sortie-01 gone, others kept): a damaged output, exit 3 naming

@@ -161,20 +161,15 @@ pub fn missions_in(dir: &Path) -> Result<Vec<PathBuf>, AppError> {
     }
     numbers.sort_unstable();
     let single = dir.join("mission.plan");
-    // The set's own plan.json says how many sorties it wrote: a directory that holds fewer
-    // (the last ones deleted or never copied) or more is damaged, not a shorter fleet.
-    if let Some(listed) = listed_sorties(dir) {
-        if listed != numbers.len() {
+    let listed = listed_sorties(dir);
+    if numbers.is_empty() {
+        if let Some(n) = listed.filter(|&n| n > 0) {
             return Err(bad(format!(
-                "{}: its plan.json lists {listed} sorties but the directory holds {} sortie \
-                 director{}; a damaged or partial output; plan again",
-                dir.display(),
-                numbers.len(),
-                if numbers.len() == 1 { "y" } else { "ies" }
+                "{}: its plan.json lists {n} sorties but the directory holds no sortie directory; \
+                 a damaged or partial output; plan again",
+                dir.display()
             )));
         }
-    }
-    if numbers.is_empty() {
         if single.is_file() {
             return Ok(vec![single]);
         }
@@ -209,6 +204,19 @@ pub fn missions_in(dir: &Path) -> Result<Vec<PathBuf>, AppError> {
             )));
         }
         out.push(m);
+    }
+    // The set's own plan.json says how many sorties it wrote: a directory that holds fewer
+    // (the last ones deleted or never copied) or more is damaged, not a shorter fleet.
+    if let Some(listed) = listed {
+        if listed != numbers.len() {
+            return Err(bad(format!(
+                "{}: its plan.json lists {listed} sorties but the directory holds {} sortie \
+                 director{}; a damaged or partial output; plan again",
+                dir.display(),
+                numbers.len(),
+                if numbers.len() == 1 { "y" } else { "ies" }
+            )));
+        }
     }
     Ok(out)
 }
