@@ -344,3 +344,66 @@ fn a_directory_missing_its_last_sortie_is_damaged() {
         support::stdout(&o)
     );
 }
+
+/// A mission that loops with DO_JUMP: `check` follows the jump once, so its leg back (here
+/// from the east side of Longs Peak, descending, back to the west side at 4500 m) is checked
+/// and found to cross the peak; `--endurance` counts every repeat. Before the fix `check` said
+/// SAFE ("DO_JUMP is not followed") and the estimate counted the loop once, so a loop of 20
+/// repeats "fit" a battery it could fly a twentieth of.
+#[test]
+fn check_follows_do_jump_for_clearance_and_endurance() {
+    let dir = support::tempdir();
+    let write = |name: &str, repeat: u32, jump_alt: f64| {
+        let f = dir.path().join(name);
+        let rows = [
+            "0\t1\t0\t16\t0\t0\t0\t0\t40.33\t-105.615\t2786\t1".to_string(),
+            "1\t0\t0\t22\t0\t0\t0\t0\t0\t0\t4500\t1".to_string(),
+            "2\t0\t0\t16\t0\t0\t0\t0\t40.2549\t-105.70\t4500\t1".to_string(),
+            "3\t0\t0\t16\t0\t0\t0\t0\t40.33\t-105.615\t4500\t1".to_string(),
+            format!("4\t0\t0\t16\t0\t0\t0\t0\t40.2549\t-105.53\t{jump_alt}\t1"),
+            format!("5\t0\t0\t177\t2\t{repeat}\t0\t0\t0\t0\t0\t1"),
+            "6\t0\t0\t16\t0\t0\t0\t0\t40.33\t-105.615\t4500\t1".to_string(),
+            "7\t0\t0\t21\t0\t0\t0\t0\t40.33\t-105.615\t0\t1".to_string(),
+        ];
+        std::fs::write(&f, format!("QGC WPL 110\n{}\n", rows.join("\n"))).unwrap();
+        f
+    };
+    let tile = support::bundled_tile().display().to_string();
+    let check = |f: &Path, extra: &[&str]| {
+        let f = f.display().to_string();
+        let mut a = vec!["check", &f, "--dem", &tile, "--clearance", "50", "--json"];
+        a.extend_from_slice(extra);
+        let o = support::run(&a);
+        let j: serde_json::Value = serde_json::from_str(&support::stdout(&o))
+            .unwrap_or_else(|e| panic!("{e}: {}", support::stderr(&o)));
+        (o.status.code(), j)
+    };
+    // Descending to 3500 m at the east end: the leg back to 4500 m in the west crosses Longs
+    // Peak (4227 m) at about 4000 m.
+    let low = write("low.waypoints", 1, 3500.0);
+    let (code, j) = check(&low, &[]);
+    assert_eq!(code, Some(1), "{j}");
+    assert_eq!(j["safe"], false, "{j}");
+    // The same loop at 4500 m throughout is safe, and its repeats are flown.
+    let once = write("once.waypoints", 0, 4500.0);
+    let (code, j0) = check(&once, &[]);
+    assert_eq!(code, Some(0), "{j0}");
+    let twenty = write("twenty.waypoints", 20, 4500.0);
+    let (code, j20) = check(&twenty, &[]);
+    assert_eq!(code, Some(0), "{j20}");
+    let d0 = j0["endurance"]["flight_time"]["distance_m"]
+        .as_f64()
+        .unwrap();
+    let d20 = j20["endurance"]["flight_time"]["distance_m"]
+        .as_f64()
+        .unwrap();
+    // Each repeat flies back west, north-east and south-east again: 20 more loops.
+    assert!(d20 > 15.0 * d0, "{d20} vs {d0}");
+    // And an endurance the single pass fits is exceeded by the 20 repeats.
+    let t0 = j0["endurance"]["flight_time"]["total_s"].as_f64().unwrap();
+    let minutes = format!("{}", (t0 / 60.0 * 2.0).ceil());
+    let (code, _) = check(&once, &["--endurance", &minutes, "--reserve", "0"]);
+    assert_eq!(code, Some(0));
+    let (code, j) = check(&twenty, &["--endurance", &minutes, "--reserve", "0"]);
+    assert_eq!(code, Some(1), "{}", j["endurance"]);
+}

@@ -12,7 +12,8 @@
 //! path does not pass within the camera radius.
 //!
 //! Modelling choices (stated in every report's `notes`): legs are straight in latitude and
-//! longitude with altitude varying linearly; DO_JUMP is not followed; spline waypoints are
+//! longitude with altitude varying linearly; a repeating DO_JUMP is followed once (its leg back
+//! to the target is checked; repeats fly the same legs); spline waypoints are
 //! checked as straight legs; the vertical climb after takeoff and the descent of a landing are
 //! not counted as legs; RTL is assumed to hold the current altitude until above home.
 
@@ -295,13 +296,32 @@ pub fn flown_path(
         );
     }
     let mut saw_spline = false;
-    for (idx, it) in mission.items.iter().enumerate() {
+    // A DO_JUMP that repeats is followed once: its leg back to the target is flown (and was
+    // not checked before), and every later repeat flies the same legs again.
+    let count = mission.items.len();
+    let mut jumped = vec![false; count];
+    let mut next = 0usize;
+    while next < count {
+        let idx = next;
+        next += 1;
+        let it = &mission.items[idx];
         let n = idx + 1;
         let c = it.command;
         if c == cmd::DO_JUMP {
-            notes.push(format!(
-                "item {n}: DO_JUMP is not followed; items are checked in order"
-            ));
+            let (target, repeat) = (it.params[0], it.params[1]);
+            let valid = target.fract() == 0.0 && target >= 1.0 && target <= count as f64;
+            if !valid {
+                notes.push(format!(
+                    "item {n}: DO_JUMP to {target}, which is no item: not followed"
+                ));
+            } else if repeat != 0.0 && !jumped[idx] {
+                jumped[idx] = true;
+                next = target as usize - 1;
+                notes.push(format!(
+                    "item {n}: DO_JUMP to item {target} followed once (its leg back is checked; \
+                     each repeat flies the same legs)"
+                ));
+            }
             continue;
         }
         if c == cmd::NAV_RETURN_TO_LAUNCH {

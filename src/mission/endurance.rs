@@ -52,6 +52,8 @@ fn show(v: f64) -> String {
 
 /// Largest `--max-distance`, km.
 pub const MAX_DISTANCE_KM: f64 = 1_000_000.0;
+/// Items visited, DO_JUMP loops included, beyond which the estimate is unbounded.
+pub const MAX_VISITS: u64 = 10_000_000;
 /// `--reserve` default, percent.
 pub const DEFAULT_RESERVE_PCT: f64 = 20.0;
 
@@ -251,11 +253,38 @@ pub fn estimate(m: &Mission, model: &Model) -> FlightTime {
         let d = distance_m(a.lat, a.lon, b.lat, b.lon);
         ((d / speed).max(vertical(b.h - a.h)), d)
     };
-    for it in &m.items {
+    // DO_JUMP is followed as the autopilots do (ArduPilot's AP_Mission, PX4's mission: jump
+    // to item param1 (1-based) while the jump has run fewer than param2 times; -1 forever).
+    let n = m.items.len();
+    let mut runs = vec![0u64; n];
+    let mut pc = 0usize;
+    let mut visits = 0u64;
+    while pc < n {
+        let it = &m.items[pc];
+        pc += 1;
+        visits += 1;
         if ended {
             break;
         }
+        if visits > MAX_VISITS {
+            // A loop this long is as good as unbounded for an endurance.
+            t.unbounded = true;
+            break;
+        }
         match it.command {
+            cmd::DO_JUMP => {
+                let (target, repeat) = (it.params[0], it.params[1]);
+                let valid = target.fract() == 0.0 && target >= 1.0 && target <= n as f64;
+                if valid && repeat < 0.0 {
+                    t.unbounded = true;
+                    break;
+                }
+                if valid && (runs[pc - 1] as f64) < repeat {
+                    runs[pc - 1] += 1;
+                    pc = target as usize - 1;
+                }
+                continue;
+            }
             cmd::DO_CHANGE_SPEED => {
                 let v = it.params[1];
                 if v.is_finite() && v > 0.0 {
@@ -626,5 +655,49 @@ mod tests {
             assert!(!t.implied_return, "{home:?}");
             approx::assert_abs_diff_eq!(t.hover_s, 60.0, epsilon = 1e-9);
         }
+    }
+
+    /// DO_JUMP back 20 times flies the loop 21 times (it was counted once: "fits" for a
+    /// mission 20 times longer); -1 repeats forever.
+    #[test]
+    fn do_jump_loops_are_flown_as_many_times_as_they_repeat() {
+        let jump = |target: f64, repeat: f64| MissionItem {
+            command: cmd::DO_JUMP,
+            frame: crate::mission::frame::MISSION,
+            params: [target, repeat, 0.0, 0.0, 0.0, 0.0, 0.0],
+            autocontinue: true,
+        };
+        let mission = |j: MissionItem| Mission {
+            home: Some(GeoPoint {
+                lat: 40.35,
+                lon: -105.68,
+                alt: 2800.0,
+            }),
+            items: vec![
+                MissionItem::nav(cmd::NAV_TAKEOFF, 3, 40.35, -105.68, 100.0),
+                MissionItem::nav(cmd::NAV_WAYPOINT, 3, 40.36, -105.68, 100.0),
+                MissionItem::nav(cmd::NAV_WAYPOINT, 3, 40.36, -105.60, 100.0),
+                j,
+                MissionItem::nav(cmd::NAV_LAND, 3, 40.36, -105.60, 0.0),
+            ],
+            ..Default::default()
+        };
+        let up = distance_m(40.35, -105.68, 40.36, -105.68);
+        let across = distance_m(40.36, -105.68, 40.36, -105.60);
+        let once = estimate(&mission(jump(2.0, 0.0)), &Model::default());
+        approx::assert_relative_eq!(once.distance_m, up + across, max_relative = 1e-9);
+        let t = estimate(&mission(jump(2.0, 20.0)), &Model::default());
+        // 20 jumps from the far end back to item 2, each flying across again.
+        approx::assert_relative_eq!(
+            t.distance_m,
+            up + across + 20.0 * 2.0 * across,
+            max_relative = 1e-9
+        );
+        assert!(!t.unbounded);
+        let forever = estimate(&mission(jump(2.0, -1.0)), &Model::default());
+        assert!(forever.unbounded && forever.total_s.is_infinite());
+        // A jump to no item is not followed.
+        let bad = estimate(&mission(jump(9.0, 5.0)), &Model::default());
+        approx::assert_relative_eq!(bad.distance_m, up + across, max_relative = 1e-9);
     }
 }
