@@ -250,6 +250,16 @@ fn what_a_plan_could_not_do_as_asked_is_said() {
         "{}",
         support::stderr(&o)
     );
+    // The summary: one sortie of one checkpoint reads "1 checkpoint", and without a limit no
+    // "lower bound 1 sorties ... over the usable (no time limit)".
+    let so = support::stdout(&o);
+    assert!(
+        support::stderr(&o).contains("sortie 1: 1 checkpoint, "),
+        "{}",
+        support::stderr(&o)
+    );
+    assert!(so.contains("no endurance or distance limit"), "{so}");
+    assert!(!so.contains("(no time limit)"), "{so}");
     // A reserve without a limit to keep it from did nothing, silently.
     assert!(
         support::stderr(&o).contains("--reserve 50 has no effect without --endurance"),
@@ -257,6 +267,14 @@ fn what_a_plan_could_not_do_as_asked_is_said() {
         support::stderr(&o)
     );
     std::fs::write(out.join("sortie-03/notes.txt"), "mine").unwrap();
+    // A bad build flag names the flag first (it read "invalid input: --hover ...").
+    let o = run(&["--hover=-1"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        support::stderr(&o).starts_with("terraplan: error: --hover"),
+        "{}",
+        support::stderr(&o)
+    );
     let o = run(&["--sorties", "2"]);
     assert!(o.status.success(), "{}", support::stderr(&o));
     let err = support::stderr(&o);

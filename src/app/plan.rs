@@ -660,8 +660,9 @@ impl Ctx<'_> {
             let v = limits.verdict(&s.flight);
             total += s.flight.total_s;
             notes.push(format!(
-                "{label}: {} checkpoints, {}{}",
+                "{label}: {} checkpoint{}, {}{}",
                 s.checkpoints.len(),
+                if s.checkpoints.len() == 1 { "" } else { "s" },
                 endurance::describe(&s.flight),
                 if limits.any() {
                     if v.fits {
@@ -1207,7 +1208,7 @@ impl Ctx<'_> {
         let mut notes = notes;
         notes.extend(kept_sortie_dirs(&cfg.out, p.sorties.len()));
         let summary = format!(
-            "Planned {} checkpoints in {} sorties from home ({:.6}, {:.6}) with {} (seed {}): total estimated flight time {}; lower bound {} sorties (reference tour {} over the usable {}); {:.2} s. Wrote {}.",
+            "Planned {} checkpoints in {} sorties from home ({:.6}, {:.6}) with {} (seed {}): total estimated flight time {}; {}; {:.2} s. Wrote {}.",
             self.cps.len(),
             p.sorties.len(),
             geo_home[0],
@@ -1215,9 +1216,32 @@ impl Ctx<'_> {
             cfg.method,
             cfg.seed,
             endurance::fmt_duration(total),
-            lower.count,
-            endurance::fmt_duration(ref_s),
-            limits.usable_s().map_or("(no time limit)".into(), endurance::fmt_duration),
+            {
+                // The reference tour in the limits' own units (time, distance or both).
+                let (mut reference, mut usable) = (Vec::new(), Vec::new());
+                if let Some(u) = limits.usable_s() {
+                    reference.push(endurance::fmt_duration(ref_s));
+                    usable.push(endurance::fmt_duration(u));
+                }
+                if let Some(u) = limits.usable_m() {
+                    reference.push(format!("{:.2} km", ref_m / 1000.0));
+                    usable.push(format!("{:.2} km", u / 1000.0));
+                }
+                if usable.is_empty() {
+                    // No limit: the bound (1) says nothing; the count was forced.
+                    format!(
+                        "no endurance or distance limit (reference tour {})",
+                        endurance::fmt_duration(ref_s)
+                    )
+                } else {
+                    format!(
+                        "lower bound {} sorties (reference tour {} over the usable {})",
+                        lower.count,
+                        reference.join(", "),
+                        usable.join(" and ")
+                    )
+                }
+            },
             elapsed,
             cfg.out.join("plan.json").display()
         );

@@ -327,7 +327,7 @@ pub enum BuildError {
         at: Vec<[f64; 2]>,
     },
     /// The route or the options are invalid (NaN, too few samples, home off the DEM, ...).
-    #[error("invalid input: {reason}")]
+    #[error("{reason}")]
     BadInput {
         /// What is wrong.
         reason: String,
