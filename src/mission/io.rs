@@ -156,6 +156,12 @@ pub fn read_mission_with_notes(path: &Path) -> Result<(Mission, Vec<String>), Mi
         {
             io(error)
         }
+        Ok(m) if m.is_dir() => MissionFileError::Invalid {
+            path: path.to_path_buf(),
+            reason: "a directory, not a mission file (a plan's missions are its mission.plan or \
+                     sortie-NN/mission.plan)"
+                .into(),
+        },
         _ => e,
     })?;
     if !format.is_readable() {
@@ -328,6 +334,8 @@ mod tests {
                 "{name}: {msg}"
             );
         }
+        let e = read_mission(d.path()).unwrap_err().to_string();
+        assert!(e.contains("a directory, not a mission file"), "{e}");
         let p = d.path().join("plan");
         std::fs::write(&p, "x").unwrap();
         assert!(read_mission(&p)
