@@ -9,9 +9,10 @@
 //! complete new one, never a mix, and no `.tmp-*`/`.staging-*` entry is left behind.
 //!
 //! Limits (stated, not hidden): a SIGKILL or a power cut can still leave a temporary file or a
-//! staging directory (named `.tmp-*`/`.staging-*`, safe to delete), and when the target
-//! directory already exists its files are replaced by one rename each, a few microseconds
-//! apart, inside the locked section.
+//! staging directory (named `.tmp-*`/`.staging-*`; after a kill during a publish, the files it
+//! was replacing are in its `.replaced/`), and when the target directory already exists its
+//! files are moved aside and the new ones renamed in, a few microseconds apart, inside the
+//! locked section (another process reading the directory at that instant can miss a file).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
