@@ -161,7 +161,15 @@ pub fn missions_in(dir: &Path) -> Result<Vec<PathBuf>, AppError> {
     }
     numbers.sort_unstable();
     let single = dir.join("mission.plan");
+    let listed = listed_sorties(dir);
     if numbers.is_empty() {
+        if let Some(n) = listed.filter(|&n| n > 0) {
+            return Err(bad(format!(
+                "{}: its plan.json lists {n} sorties but the directory holds no sortie directory; \
+                 a damaged or partial output; plan again",
+                dir.display()
+            )));
+        }
         if single.is_file() {
             return Ok(vec![single]);
         }
@@ -197,7 +205,28 @@ pub fn missions_in(dir: &Path) -> Result<Vec<PathBuf>, AppError> {
         }
         out.push(m);
     }
+    // The set's own plan.json says how many sorties it wrote: a directory that holds fewer
+    // (the last ones deleted or never copied) or more is damaged, not a shorter fleet.
+    if let Some(listed) = listed {
+        if listed != numbers.len() {
+            return Err(bad(format!(
+                "{}: its plan.json lists {listed} sorties but the directory holds {} sortie \
+                 director{}; a damaged or partial output; plan again",
+                dir.display(),
+                numbers.len(),
+                if numbers.len() == 1 { "y" } else { "ies" }
+            )));
+        }
+    }
     Ok(out)
+}
+
+/// `sortie_count` of the directory's `plan.json`, when it has one that says (a plan written
+/// with sorties); `None` for a single tour, or a plan.json that is missing or not terraplan's.
+fn listed_sorties(dir: &Path) -> Option<usize> {
+    let text = std::fs::read_to_string(dir.join("plan.json")).ok()?;
+    let j: serde_json::Value = serde_json::from_str(&text).ok()?;
+    j.get("sortie_count")?.as_u64().map(|n| n as usize)
 }
 
 /// One checkpoint's coverage over the missions of a directory.

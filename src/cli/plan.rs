@@ -237,6 +237,35 @@ pub fn construct_config(mut args: PlanArgs) -> Result<(PlanConfig, UploadOpts), 
     args.upload.validate()?;
     let homes = args.flight.homes()?;
     app::homes::validate(&homes, args.sorties)?;
+    // More vehicles than the plan can have sorties, when that is known before planning (a
+    // forced count; one tour; one tour per home without limits): refused now, not after it.
+    if let Some(urls) = &args.upload.upload {
+        let n = urls.split(',').count();
+        let most = match (args.sorties, sorties.limits.any()) {
+            (Some(k), _) => Some((k, format!("--sorties {k}"))),
+            (None, false) if homes.len() >= 2 => Some((
+                homes.len(),
+                format!(
+                    "{} homes without --endurance or --max-distance",
+                    homes.len()
+                ),
+            )),
+            (None, false) => Some((
+                1,
+                "one tour (no --endurance, --max-distance or --sorties)".into(),
+            )),
+            (None, true) => None,
+        };
+        if let Some((k, why)) = most.filter(|(k, _)| n > *k) {
+            return Err(Failure::new(
+                Exit::Usage,
+                anyhow::anyhow!(
+                    "--upload: {n} vehicle URLs for at most {k} mission(s) ({why}): give one URL \
+                     per sortie (refused before planning)"
+                ),
+            ));
+        }
+    }
     let cfg = PlanConfig {
         length_unit_from_dem: args.length_unit.is_none(),
         homes,
@@ -351,9 +380,27 @@ pub fn missions_of(path: &Path, sortie: Option<usize>) -> Result<Vec<(String, Mi
     if let Some(k) = sortie {
         let p = sortie_plan(k);
         if !p.exists() {
+            // A sortie directory without its mission is a damaged output (exit 3); a number
+            // the directory does not hold is a bad flag (exit 2) saying what it holds.
+            if k >= 1 && p.parent().is_some_and(Path::is_dir) {
+                return Err(Failure::new(
+                    Exit::BadInput,
+                    anyhow::anyhow!(
+                        "--sortie {k}: {} does not exist (a damaged or partial output; plan again)",
+                        p.display()
+                    ),
+                ));
+            }
+            let holds = match app::check::missions_in(path) {
+                Ok(f) if f.len() == 1 && f[0] == path.join("mission.plan") => {
+                    "one mission (mission.plan), no sorties: upload it without --sortie".to_string()
+                }
+                Ok(f) => format!("sorties 1 to {}", f.len()),
+                Err(e) => format!("no complete set of sorties ({:#})", e.error),
+            };
             return Err(Failure::new(
-                Exit::BadInput,
-                anyhow::anyhow!("--sortie {k}: {} does not exist", p.display()),
+                Exit::Usage,
+                anyhow::anyhow!("--sortie {k}: {} holds {holds}", path.display()),
             ));
         }
         return Ok(vec![(format!("sortie {k}"), read(&p)?)]);

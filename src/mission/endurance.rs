@@ -35,6 +35,25 @@ use crate::mission::{cmd, frame, Mission, Vehicle};
 pub const EARTH_RADIUS_M: f64 = 6_371_008.8;
 /// A point within this many metres of home (horizontally) is "above home".
 pub const AT_HOME_M: f64 = 5.0;
+/// A mission with an item farther than this from latitude 0, longitude 0 reads 0,0 as "where
+/// the vehicle is" (an unset home, ArduPilot's takeoff or land here), metres.
+pub const NULL_ISLAND_M: f64 = 100_000.0;
+/// Largest `--endurance`, minutes (about 694 days: beyond any solar UAV's record; 1e300 was
+/// taken and printed as a 16-digit number of hours).
+pub const MAX_ENDURANCE_MIN: f64 = 1_000_000.0;
+/// A flag's value for a message: `1e300`, not 301 digits.
+fn show(v: f64) -> String {
+    if v.is_finite() && v.abs() >= 1e9 {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// Largest `--max-distance`, km.
+pub const MAX_DISTANCE_KM: f64 = 1_000_000.0;
+/// Items visited, DO_JUMP loops included, beyond which the estimate is unbounded.
+pub const MAX_VISITS: u64 = 10_000_000;
 /// `--reserve` default, percent.
 pub const DEFAULT_RESERVE_PCT: f64 = 20.0;
 
@@ -149,8 +168,27 @@ struct Pos {
 /// Estimate the flight time of `m` (see the module documentation for what is counted).
 pub fn estimate(m: &Mission, model: &Model) -> FlightTime {
     let mut speed = model.speed_for(m);
-    let first = m.items.iter().find(|it| it.is_positional());
-    let (home, home_alt) = match (m.home, first) {
+    // Latitude and longitude 0,0 (or unset) mean "where the vehicle is": ArduPilot writes a
+    // takeoff or a land so, and a home of 0,0 is "not set" (Mission Planner), as `check`'s
+    // walk reads them. Only a mission that itself lies near 0,0 (every item within
+    // [`NULL_ISLAND_M`]) is taken literally there.
+    let zero =
+        |lat: f64, lon: f64| !(lat.is_finite() && lon.is_finite()) || (lat == 0.0 && lon == 0.0);
+    let real_home = m.home.filter(|h| !zero(h.lat, h.lon));
+    let far = m.items.iter().any(|it| {
+        it.is_positional()
+            && it.lat().is_finite()
+            && it.lon().is_finite()
+            && distance_m(0.0, 0.0, it.lat(), it.lon()) > NULL_ISLAND_M
+    });
+    let zero_is_here = real_home.is_some() || far;
+    let here = |lat: f64, lon: f64| zero_is_here && zero(lat, lon);
+    let first = m
+        .items
+        .iter()
+        .find(|it| it.is_positional() && !here(it.lat(), it.lon()));
+    let set_home = m.home.filter(|h| !here(h.lat, h.lon));
+    let (home, home_alt) = match (set_home, first) {
         (Some(h), _) => (
             Pos {
                 lat: h.lat,
@@ -215,11 +253,38 @@ pub fn estimate(m: &Mission, model: &Model) -> FlightTime {
         let d = distance_m(a.lat, a.lon, b.lat, b.lon);
         ((d / speed).max(vertical(b.h - a.h)), d)
     };
-    for it in &m.items {
+    // DO_JUMP is followed as the autopilots do (ArduPilot's AP_Mission, PX4's mission: jump
+    // to item param1 (1-based) while the jump has run fewer than param2 times; -1 forever).
+    let n = m.items.len();
+    let mut runs = vec![0u64; n];
+    let mut pc = 0usize;
+    let mut visits = 0u64;
+    while pc < n {
+        let it = &m.items[pc];
+        pc += 1;
+        visits += 1;
         if ended {
             break;
         }
+        if visits > MAX_VISITS {
+            // A loop this long is as good as unbounded for an endurance.
+            t.unbounded = true;
+            break;
+        }
         match it.command {
+            cmd::DO_JUMP => {
+                let (target, repeat) = (it.params[0], it.params[1]);
+                let valid = target.fract() == 0.0 && target >= 1.0 && target <= n as f64;
+                if valid && repeat < 0.0 {
+                    t.unbounded = true;
+                    break;
+                }
+                if valid && (runs[pc - 1] as f64) < repeat {
+                    runs[pc - 1] += 1;
+                    pc = target as usize - 1;
+                }
+                continue;
+            }
             cmd::DO_CHANGE_SPEED => {
                 let v = it.params[1];
                 if v.is_finite() && v > 0.0 {
@@ -247,10 +312,14 @@ pub fn estimate(m: &Mission, model: &Model) -> FlightTime {
         } else {
             at.h
         };
-        let to = Pos {
-            lat: it.lat(),
-            lon: it.lon(),
-            h,
+        let to = if here(it.lat(), it.lon()) {
+            Pos { h, ..at }
+        } else {
+            Pos {
+                lat: it.lat(),
+                lon: it.lon(),
+                h,
+            }
         };
         match it.command {
             cmd::NAV_TAKEOFF | cmd::NAV_VTOL_TAKEOFF => {
@@ -367,18 +436,20 @@ impl Limits {
     /// Check the numbers: endurance and distance finite above 0, reserve in [0, 100).
     pub fn validate(&self) -> Result<(), String> {
         if let Some(e) = self.endurance_s {
-            if !(e.is_finite() && e > 0.0) {
+            if !(e.is_finite() && e > 0.0 && e <= MAX_ENDURANCE_MIN * 60.0) {
                 return Err(format!(
-                    "--endurance {}: need a finite number of minutes above 0",
-                    e / 60.0
+                    "--endurance {}: need a finite number of minutes above 0 and at most \
+                     {MAX_ENDURANCE_MIN}",
+                    show(e / 60.0)
                 ));
             }
         }
         if let Some(d) = self.max_distance_m {
-            if !(d.is_finite() && d > 0.0) {
+            if !(d.is_finite() && d > 0.0 && d <= MAX_DISTANCE_KM * 1000.0) {
                 return Err(format!(
-                    "--max-distance {}: need a finite number of km above 0",
-                    d / 1000.0
+                    "--max-distance {}: need a finite number of km above 0 and at most \
+                     {MAX_DISTANCE_KM}",
+                    show(d / 1000.0)
                 ));
             }
         }
@@ -509,6 +580,14 @@ mod tests {
                 max_distance_m: Some(f64::INFINITY),
                 ..ok
             },
+            Limits {
+                endurance_s: Some(1e300 * 60.0),
+                ..ok
+            },
+            Limits {
+                max_distance_m: Some(2e9),
+                ..ok
+            },
         ] {
             assert!(bad.validate().is_err(), "{bad:?}");
         }
@@ -530,5 +609,95 @@ mod tests {
         };
         let t = estimate(&m, &Model::default());
         assert!(t.unbounded && t.total_s.is_infinite());
+    }
+
+    /// ArduPilot's takeoff and land at 0,0 ("here") and Mission Planner's home of 0,0 ("not
+    /// set"), on a mission far from 0,0: no leg to latitude 0, longitude 0 (it was 1888 h).
+    #[test]
+    fn zero_zero_means_here_on_a_mission_away_from_it() {
+        let mut lt = MissionItem::nav(cmd::NAV_LOITER_TIME, 3, 40.36, -105.67, 800.0);
+        lt.params[0] = 60.0;
+        let items = vec![
+            MissionItem::nav(cmd::NAV_TAKEOFF, 3, 0.0, 0.0, 800.0),
+            MissionItem::nav(cmd::NAV_WAYPOINT, 3, 40.36, -105.68, 800.0),
+            lt,
+            MissionItem::nav(cmd::NAV_LAND, 3, 0.0, 0.0, 0.0),
+        ];
+        let leg = distance_m(40.35, -105.68, 40.36, -105.68);
+        let leg2 = distance_m(40.36, -105.68, 40.36, -105.67);
+        for home in [(40.35, -105.68), (0.0, 0.0)] {
+            let mut m = Mission {
+                home: Some(GeoPoint {
+                    lat: home.0,
+                    lon: home.1,
+                    alt: 2800.0,
+                }),
+                items: items.clone(),
+                ..Default::default()
+            };
+            if home.0 == 0.0 {
+                // Home not set: the vehicle launches at the first item with a position.
+                m.items.remove(0);
+                m.items.insert(
+                    0,
+                    MissionItem::nav(cmd::NAV_TAKEOFF, 3, 40.35, -105.68, 800.0),
+                );
+            }
+            let t = estimate(&m, &Model::default());
+            assert!(t.distance_m < 5_000.0, "{home:?}: {t:?}");
+            // Lands where it is (the loiter's centre), then nothing added: no return leg.
+            let want = leg + leg2;
+            assert!(
+                (t.distance_m - want).abs() < 1e-6,
+                "{home:?}: {} vs {want}",
+                t.distance_m
+            );
+            assert!(!t.implied_return, "{home:?}");
+            approx::assert_abs_diff_eq!(t.hover_s, 60.0, epsilon = 1e-9);
+        }
+    }
+
+    /// DO_JUMP back 20 times flies the loop 21 times (it was counted once: "fits" for a
+    /// mission 20 times longer); -1 repeats forever.
+    #[test]
+    fn do_jump_loops_are_flown_as_many_times_as_they_repeat() {
+        let jump = |target: f64, repeat: f64| MissionItem {
+            command: cmd::DO_JUMP,
+            frame: crate::mission::frame::MISSION,
+            params: [target, repeat, 0.0, 0.0, 0.0, 0.0, 0.0],
+            autocontinue: true,
+        };
+        let mission = |j: MissionItem| Mission {
+            home: Some(GeoPoint {
+                lat: 40.35,
+                lon: -105.68,
+                alt: 2800.0,
+            }),
+            items: vec![
+                MissionItem::nav(cmd::NAV_TAKEOFF, 3, 40.35, -105.68, 100.0),
+                MissionItem::nav(cmd::NAV_WAYPOINT, 3, 40.36, -105.68, 100.0),
+                MissionItem::nav(cmd::NAV_WAYPOINT, 3, 40.36, -105.60, 100.0),
+                j,
+                MissionItem::nav(cmd::NAV_LAND, 3, 40.36, -105.60, 0.0),
+            ],
+            ..Default::default()
+        };
+        let up = distance_m(40.35, -105.68, 40.36, -105.68);
+        let across = distance_m(40.36, -105.68, 40.36, -105.60);
+        let once = estimate(&mission(jump(2.0, 0.0)), &Model::default());
+        approx::assert_relative_eq!(once.distance_m, up + across, max_relative = 1e-9);
+        let t = estimate(&mission(jump(2.0, 20.0)), &Model::default());
+        // 20 jumps from the far end back to item 2, each flying across again.
+        approx::assert_relative_eq!(
+            t.distance_m,
+            up + across + 20.0 * 2.0 * across,
+            max_relative = 1e-9
+        );
+        assert!(!t.unbounded);
+        let forever = estimate(&mission(jump(2.0, -1.0)), &Model::default());
+        assert!(forever.unbounded && forever.total_s.is_infinite());
+        // A jump to no item is not followed.
+        let bad = estimate(&mission(jump(9.0, 5.0)), &Model::default());
+        approx::assert_relative_eq!(bad.distance_m, up + across, max_relative = 1e-9);
     }
 }
