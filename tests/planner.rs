@@ -1174,6 +1174,64 @@ fn infeasible_input_is_refused_before_any_ga_runs() {
     }
 }
 
+/// A plain at height 0 with a 100 m barrier across `y` in [400, 450] from `x` = 0 to 900: the
+/// way from south to north is round its east end.
+struct Barrier;
+
+impl Terrain for Barrier {
+    fn bounds(&self) -> Rect {
+        square(1000.0)
+    }
+    fn height(&self, x: f64, y: f64) -> Option<f64> {
+        if !self.bounds().contains(x, y) {
+            return None;
+        }
+        Some(if (400.0..=450.0).contains(&y) && x <= 900.0 {
+            100.0
+        } else {
+            0.0
+        })
+    }
+    fn cell_size(&self) -> f64 {
+        5.0
+    }
+    fn height_range(&self) -> (f64, f64) {
+        (0.0, 100.0)
+    }
+}
+
+/// `Settings::domain` is the design area when given: points whose own box (with its margin)
+/// the barrier cuts in two are refused as disconnected, and plan over the whole terrain, which
+/// holds the way round (what a sortie whose box cuts its home off is planned again over).
+#[test]
+fn a_given_domain_joins_points_their_own_box_cuts_off() {
+    let t = Barrier;
+    let s = Settings::table2()
+        .with_ceiling(50.0)
+        .with_clearance(10.0)
+        .with_radius(5.0)
+        .with_generations(5);
+    let cps = vec![
+        [300.0, 200.0],
+        [250.0, 600.0],
+        [350.0, 650.0],
+        [300.0, 700.0],
+    ];
+    let e = refuse(&t, cps.clone(), s.clone());
+    assert!(matches!(e, PlanError::Disconnected { .. }), "{e}");
+    let mut wide = s.clone();
+    wide.domain = Some(square(1000.0));
+    assert_eq!(plan::ga::domain(&t, &cps, &wide), square(1000.0));
+    let p = Problem {
+        terrain: &t,
+        checkpoints: cps,
+        settings: wide,
+    };
+    let r = plan::run(&p, Method::Ga5, 1, &mut |_| {}).expect("planned over the given domain");
+    assert!(r.unvisited.is_empty(), "{:?}", r.unvisited);
+    assert_eq!(r.utility.f4, 0, "the path goes round the barrier's end");
+}
+
 // ---------------------------------------------------------------- the `plan` command
 
 use crate::support;

@@ -2833,7 +2833,25 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
             .join(", ")
     };
     let t_plan = std::time::Instant::now();
-    let result = plan::run(&problem, inp.method, seed, &mut |_| {}).map_err(|e| {
+    let result = match plan::run(&problem, inp.method, seed, &mut |_| {}) {
+        // The sortie's own box (its points and a margin) can cut home off from its
+        // checkpoints where the whole set's tour goes round outside it: plan again over the
+        // whole set's area, which the split's safe distances crossed.
+        Err(plan::PlanError::Disconnected { .. }) if inp.settings.domain.is_none() => {
+            let mut all = inp.checkpoints.to_vec();
+            all.push(inp.home);
+            let mut settings = inp.settings.clone();
+            settings.domain = Some(plan::ga::domain(inp.terrain, &all, inp.settings));
+            let wide = Problem {
+                terrain: inp.terrain,
+                checkpoints: points.clone(),
+                settings,
+            };
+            plan::run(&wide, inp.method, seed, &mut |_| {})
+        }
+        r => r,
+    }
+    .map_err(|e| {
         let exit = if e.is_infeasible() {
             Exit::Infeasible
         } else {

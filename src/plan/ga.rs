@@ -176,11 +176,23 @@ pub fn make_evaluator<'a>(
 /// The design box the genes are normalised over. Paper mode: the terrain's bounding box (the
 /// paper's eq. 24 draws from the terrain's bounds). Otherwise the checkpoints' bounding box
 /// grown by a quarter of its size (at least 20 terrain cells) on every side, clipped to the
-/// terrain, so a large DEM around a small survey does not dilute the search.
+/// terrain, so a large DEM around a small survey does not dilute the search; `s.domain`
+/// instead when given (clipped to the terrain).
 pub fn domain(terrain: &dyn Terrain, checkpoints: &[[f64; 2]], s: &Settings) -> Rect {
     let tb = terrain.bounds();
     if s.is_paper() || checkpoints.is_empty() {
         return tb;
+    }
+    if let Some(d) = s.domain {
+        let r = Rect {
+            x_min: d.x_min.max(tb.x_min),
+            y_min: d.y_min.max(tb.y_min),
+            x_max: d.x_max.min(tb.x_max),
+            y_max: d.y_max.min(tb.y_max),
+        };
+        if r.width() > 0.0 && r.height() > 0.0 {
+            return r;
+        }
     }
     let mut b = Rect {
         x_min: f64::INFINITY,

@@ -316,6 +316,11 @@ pub struct Settings {
     /// Paper mode, or which improvements beyond the paper are on ([`Mode`]). Every decision
     /// that differs from the paper reads this one value, in one place.
     pub mode: Mode,
+    /// The design area, when it is not the checkpoints' box with its margin
+    /// ([`ga::domain`]): a sortie whose own box cuts its home off from its checkpoints is
+    /// planned again over the whole set's (which the split's safe distances crossed). Clipped
+    /// to the terrain; not serialised (a run's area, not a setting a user gives).
+    pub domain: Option<crate::terrain::Rect>,
 }
 
 /// The flat serialised form of [`Settings`] (plan.json's and summary.json's `settings`): the
@@ -433,6 +438,7 @@ mod wire {
                 aco: w.aco,
                 sampling: w.sampling,
                 mode,
+                domain: None,
             }
         }
     }
@@ -481,6 +487,7 @@ impl Settings {
             aco: AcoSettings::default(),
             sampling: Sampling::HalfCell,
             mode: Mode::default(),
+            domain: None,
         }
     }
 
