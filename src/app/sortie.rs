@@ -2857,10 +2857,31 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
         } else {
             Exit::BadInput
         };
+        // The planner numbers the sortie's own points (its checkpoints, then home and helper
+        // points): say which of the whole set's they are.
+        let which = match &e {
+            plan::PlanError::Disconnected { cut_off, .. } => {
+                let w: Vec<String> = cut_off
+                    .iter()
+                    .map(|&i| match g.get(i) {
+                        Some(c) => format!("#{} is checkpoint #{}", i + 1, c + 1),
+                        None if points.get(i) == Some(&inp.home) => format!("#{} is home", i + 1),
+                        None => format!("#{} is a helper point", i + 1),
+                    })
+                    .collect();
+                format!(
+                    " (of this sortie's points, {}; cut off over the whole set's area too)",
+                    w.join(", ")
+                )
+            }
+            _ => String::new(),
+        };
         AppError::new(
             exit,
-            anyhow::Error::new(e)
-                .context(format!("planning the sortie of checkpoints {}", names())),
+            anyhow::Error::new(e).context(format!(
+                "planning the sortie of checkpoints {}{which}",
+                names()
+            )),
         )
     })?;
     if !result.unvisited.is_empty() {
