@@ -1174,11 +1174,10 @@ fn infeasible_input_is_refused_before_any_ga_runs() {
     }
 }
 
-/// A plain at height 0 with a 100 m barrier across `y` in [400, 450] from `x` = 0 to 900: the
-/// way from south to north is round its east end.
-struct Barrier;
+/// The 1000 m square plain at height 0 with ground 100 m high where the predicate holds.
+struct HighGround(fn(f64, f64) -> bool);
 
-impl Terrain for Barrier {
+impl Terrain for HighGround {
     fn bounds(&self) -> Rect {
         square(1000.0)
     }
@@ -1186,11 +1185,7 @@ impl Terrain for Barrier {
         if !self.bounds().contains(x, y) {
             return None;
         }
-        Some(if (400.0..=450.0).contains(&y) && x <= 900.0 {
-            100.0
-        } else {
-            0.0
-        })
+        Some(if (self.0)(x, y) { 100.0 } else { 0.0 })
     }
     fn cell_size(&self) -> f64 {
         5.0
@@ -1200,12 +1195,16 @@ impl Terrain for Barrier {
     }
 }
 
+/// A barrier across `y` in [400, 450] from `x` = 0 to 900: the way from south to north is
+/// round its east end.
+const BARRIER: HighGround = HighGround(|x, y| (400.0..=450.0).contains(&y) && x <= 900.0);
+
 /// `Settings::domain` is the design area when given: points whose own box (with its margin)
 /// the barrier cuts in two are refused as disconnected, and plan over the whole terrain, which
 /// holds the way round (what a sortie whose box cuts its home off is planned again over).
 #[test]
 fn a_given_domain_joins_points_their_own_box_cuts_off() {
-    let t = Barrier;
+    let t = BARRIER;
     let s = Settings::table2()
         .with_ceiling(50.0)
         .with_clearance(10.0)
@@ -1626,32 +1625,11 @@ fn smart_insertion_reduces_the_baseline_collisions() {
     assert!(smart.evaluations > plain.evaluations, "trials are counted");
 }
 
-/// A plain at 0 with a ring-shaped ridge of height 100 between radii 300 and 350 around
-/// (500, 500).
-struct Ring;
-
-impl Terrain for Ring {
-    fn bounds(&self) -> Rect {
-        square(1000.0)
-    }
-    fn height(&self, x: f64, y: f64) -> Option<f64> {
-        if !self.bounds().contains(x, y) {
-            return None;
-        }
-        let r = ((x - 500.0).powi(2) + (y - 500.0).powi(2)).sqrt();
-        Some(if (300.0..=350.0).contains(&r) {
-            100.0
-        } else {
-            0.0
-        })
-    }
-    fn cell_size(&self) -> f64 {
-        5.0
-    }
-    fn height_range(&self) -> (f64, f64) {
-        (0.0, 100.0)
-    }
-}
+/// A ring-shaped ridge between radii 300 and 350 around (500, 500).
+const RING: HighGround = HighGround(|x, y| {
+    let r = ((x - 500.0).powi(2) + (y - 500.0).powi(2)).sqrt();
+    (300.0..=350.0).contains(&r)
+});
 
 #[test]
 fn checkpoints_cut_off_by_high_ground_are_refused_with_the_needed_ceiling() {
@@ -1662,7 +1640,7 @@ fn checkpoints_cut_off_by_high_ground_are_refused_with_the_needed_ceiling() {
         .with_radius(5.0)
         .with_generations(5)
         .with_population(4);
-    let e = refuse(&Ring, cps.clone(), s.clone());
+    let e = refuse(&RING, cps.clone(), s.clone());
     match &e {
         PlanError::Disconnected {
             cut_off, needed, ..
@@ -1677,13 +1655,13 @@ fn checkpoints_cut_off_by_high_ground_are_refused_with_the_needed_ceiling() {
     assert!(e.to_string().contains("#1"), "{e}");
     // High enough, or in paper mode, it plans.
     let p = Problem {
-        terrain: &Ring,
+        terrain: &RING,
         checkpoints: cps.clone(),
         settings: s.clone().with_ceiling(115.0),
     };
     assert!(plan::run(&p, Method::Ga2, 1, &mut |_| {}).is_ok());
     let p = Problem {
-        terrain: &Ring,
+        terrain: &RING,
         checkpoints: cps,
         settings: s.with_paper(true),
     };
