@@ -67,11 +67,9 @@ def cover_mip(n, maximal):
     return round(h.getInfo().objective_function_value), ok
 
 
-def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes, mip=False):
-    n = len(pts)
-    dh = [max(0.0, math.dist(home, p) - rc) for p in pts]
-    dd = [[max(0.0, math.dist(p, q) - 2 * rc) for q in pts] for p in pts]
-
+def admissible(o, v, hold, u, um):
+    """adm(length, size): a set of `size` checkpoints whose least walk is `length` fits
+    (o + length / v + size hold <= u, length <= um; None = no such limit)."""
     def adm(length, size):
         ok = True
         if u is not None:
@@ -79,6 +77,24 @@ def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes, mip=False):
         if um is not None:
             ok = ok and length <= um + 1e-9
         return ok
+    return adm
+
+
+def load(plan_dir):
+    """A plan's plan.json with its checkpoints and home in the local frame and the bound's
+    time model: (plan, checkpoints, home, lower_bound_parts, camera radius)."""
+    j = json.load(open(os.path.join(plan_dir, "plan.json")))
+    fr = j["frame"]
+    pts = [to_local(fr["lat0"], fr["lon0"], c["lat"], c["lon"]) for c in j["checkpoints"]]
+    home = to_local(fr["lat0"], fr["lon0"], j["home"][0], j["home"][1])
+    return j, pts, home, j["split"]["lower_bound_parts"], j["settings"]["radius"]
+
+
+def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes, mip=False):
+    n = len(pts)
+    dh = [max(0.0, math.dist(home, p) - rc) for p in pts]
+    dd = [[max(0.0, math.dist(p, q) - 2 * rc) for q in pts] for p in pts]
+    adm = admissible(o, v, hold, u, um)
 
     t0 = time.time()
     # level 1: g[mask] = {j: best path length home -> ... -> j through mask}
@@ -227,12 +243,7 @@ def main():
     print("| plan | n | sorties | current bound | parts (length, clique, packing) | F | max set size | maximal | partition bound (from) | proven | nodes | enumerate s | cover s |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for d in a.plans:
-        j = json.load(open(os.path.join(d, "plan.json")))
-        fr = j["frame"]
-        pts = [to_local(fr["lat0"], fr["lon0"], c["lat"], c["lon"]) for c in j["checkpoints"]]
-        home = to_local(fr["lat0"], fr["lon0"], j["home"][0], j["home"][1])
-        lb = j["split"]["lower_bound_parts"]
-        rc = j["settings"]["radius"]
+        j, pts, home, lb, rc = load(d)
         r = bound(pts, home, rc, lb["overhead_s"], lb["speed_m_s"], lb["hold_s"],
                   j["endurance"]["usable_s"], j["endurance"]["usable_m"], a.max_sets, a.max_nodes, a.mip)
         print(f"| {os.path.basename(d.rstrip('/'))} | {len(pts)} | {j['sortie_count']} | {j['split']['lower_bound']} | "

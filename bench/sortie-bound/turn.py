@@ -18,7 +18,6 @@ when both LB (partition.py, d') and LBt fit, so it is at least partition.py's bo
 Usage: turn.py PLAN_DIR [PLAN_DIR ...] [--max-sets N] [--no-turn] [--rc M]
 """
 import argparse
-import json
 import math
 import os
 import sys
@@ -28,7 +27,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import partition  # noqa: E402
 
 
-def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes, turn=True, samples=0):
+def bound(pts, home, rc, o, v, hold, u, um, max_sets, turn=True, samples=0):
     n = len(pts)
     P = list(pts) + [home]  # index n is home
     H = n
@@ -68,13 +67,7 @@ def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes, turn=True, samp
         y = W[i][a][1] + W[i][b][1]
         return rc * math.hypot(x, y)
 
-    def adm(length, size):
-        ok = True
-        if u is not None:
-            ok = ok and o + length / v + size * hold <= u + 1e-9
-        if um is not None:
-            ok = ok and length <= um + 1e-9
-        return ok
+    adm = partition.admissible(o, v, hold, u, um)
 
     t0 = time.time()
     # level: mask -> (g: {j: d' walk}, t: {(j, i): turn walk ending i -> j, j's saving pending})
@@ -181,14 +174,10 @@ def main():
     print("| plan | n | sorties | current bound | F | max size | maximal | cut by turn | bound | proven | s |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for d in a.plans:
-        j = json.load(open(os.path.join(d, "plan.json")))
-        fr = j["frame"]
-        pts = [partition.to_local(fr["lat0"], fr["lon0"], c["lat"], c["lon"]) for c in j["checkpoints"]]
-        home = partition.to_local(fr["lat0"], fr["lon0"], j["home"][0], j["home"][1])
-        lb = j["split"]["lower_bound_parts"]
-        rc = j["settings"]["radius"] if a.rc is None else a.rc
+        j, pts, home, lb, rc = partition.load(d)
+        rc = rc if a.rc is None else a.rc
         r = bound(pts, home, rc, lb["overhead_s"], lb["speed_m_s"], lb["hold_s"],
-                  j["endurance"]["usable_s"], j["endurance"]["usable_m"], a.max_sets, 0, not a.no_turn, a.samples)
+                  j["endurance"]["usable_s"], j["endurance"]["usable_m"], a.max_sets, not a.no_turn, a.samples)
         print(f"| {os.path.basename(d.rstrip('/'))} | {len(pts)} | {j['sortie_count']} | {j['split']['lower_bound']} | "
               f"{r['F']} | {r['maxsize']} | {r.get('maximal')} | {r['cut']} | {r['bound']} | {r['proven']} | "
               f"{r['enum_s']:.1f} | {r['note']}", flush=True)
