@@ -183,13 +183,10 @@ pub fn unreachable_from_every_home(
         let d = 2.0 * home_d.d[h][c];
         (overheads_s[h] + d / speed + hold_s, d)
     };
-    let over = |(t, d): (f64, f64)| {
-        limits.usable_s().is_some_and(|u| t > u) || limits.usable_m().is_some_and(|u| d > u)
-    };
     let nh = home_d.d.len();
     let lines: Vec<String> = among
         .iter()
-        .filter(|&&c| (0..nh).all(|h| over(est(h, c))))
+        .filter(|&&c| (0..nh).all(|h| !sortie::fits(limits, est(h, c))))
         .map(|&c| {
             let h = (0..nh)
                 .min_by(|&a, &b| est(a, c).0.total_cmp(&est(b, c).0).then(a.cmp(&b)))

@@ -1213,7 +1213,8 @@ pub fn estimate_run(c: &Costs, seq: &[usize], legs: &[f64], alpha: f64) -> (f64,
     c.estimate(d, seq.len(), alpha)
 }
 
-fn fits(limits: &Limits, t: (f64, f64)) -> bool {
+/// `t = (seconds, metres)` within the usable endurance and distance.
+pub(crate) fn fits(limits: &Limits, t: (f64, f64)) -> bool {
     limits.usable_s().is_none_or(|u| t.0 <= u) && limits.usable_m().is_none_or(|u| t.1 <= u)
 }
 
