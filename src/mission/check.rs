@@ -139,7 +139,7 @@ fn cmd_name(c: u16) -> String {
 /// True when an item's lat/lon mean "here" (0,0 as ArduPilot writes for takeoff; an unset
 /// latitude or longitude is refused by [`flown_path`] before this is asked).
 fn no_position(it: &MissionItem) -> bool {
-    !it.lat().is_finite() || !it.lon().is_finite() || (it.lat() == 0.0 && it.lon() == 0.0)
+    crate::mission::means_here(it.lat(), it.lon())
 }
 
 /// Convert an item's altitude to AMSL at `(lat, lon)`.
@@ -218,7 +218,7 @@ pub fn flown_path(
     // vehicle arms at the first item with a position, as it would when launched there.
     let home = match mission
         .home
-        .filter(|h| h.lat.is_finite() && h.lon.is_finite() && !(h.lat == 0.0 && h.lon == 0.0))
+        .filter(|h| !crate::mission::means_here(h.lat, h.lon))
     {
         Some(h) => Some(h),
         None => {

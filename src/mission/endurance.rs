@@ -172,8 +172,7 @@ pub fn estimate(m: &Mission, model: &Model) -> FlightTime {
     // takeoff or a land so, and a home of 0,0 is "not set" (Mission Planner), as `check`'s
     // walk reads them. Only a mission that itself lies near 0,0 (every item within
     // [`NULL_ISLAND_M`]) is taken literally there.
-    let zero =
-        |lat: f64, lon: f64| !(lat.is_finite() && lon.is_finite()) || (lat == 0.0 && lon == 0.0);
+    let zero = crate::mission::means_here;
     let real_home = m.home.filter(|h| !zero(h.lat, h.lon));
     let far = m.items.iter().any(|it| {
         it.is_positional()

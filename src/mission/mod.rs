@@ -248,6 +248,13 @@ impl Vehicle {
     }
 }
 
+/// True when a latitude/longitude pair means "where the vehicle is" rather than a place: 0,0
+/// (ArduPilot's takeoff or land here, a home that is not set) or unset (non-finite). The one
+/// rule of `check`'s walk and of the flight-time estimate.
+pub fn means_here(lat: f64, lon: f64) -> bool {
+    !(lat.is_finite() && lon.is_finite()) || (lat == 0.0 && lon == 0.0)
+}
+
 /// A geographic position with an altitude in metres AMSL.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GeoPoint {
