@@ -309,18 +309,19 @@ pub fn flown_path(
         let c = it.command;
         if c == cmd::DO_JUMP {
             let (target, repeat) = (it.params[0], it.params[1]);
-            let valid = target.fract() == 0.0 && target >= 1.0 && target <= count as f64;
-            if !valid {
-                notes.push(format!(
+            match it.jump_target(count) {
+                None => notes.push(format!(
                     "item {n}: DO_JUMP to {target}, which is no item: not followed"
-                ));
-            } else if repeat != 0.0 && !jumped[idx] {
-                jumped[idx] = true;
-                next = target as usize - 1;
-                notes.push(format!(
-                    "item {n}: DO_JUMP to item {target} followed once (its leg back is checked; \
-                     each repeat flies the same legs)"
-                ));
+                )),
+                Some(to) if repeat != 0.0 && !jumped[idx] => {
+                    jumped[idx] = true;
+                    next = to;
+                    notes.push(format!(
+                        "item {n}: DO_JUMP to item {target} followed once (its leg back is \
+                         checked; each repeat flies the same legs)"
+                    ));
+                }
+                Some(_) => {}
             }
             continue;
         }

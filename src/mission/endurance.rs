@@ -272,15 +272,16 @@ pub fn estimate(m: &Mission, model: &Model) -> FlightTime {
         }
         match it.command {
             cmd::DO_JUMP => {
-                let (target, repeat) = (it.params[0], it.params[1]);
-                let valid = target.fract() == 0.0 && target >= 1.0 && target <= n as f64;
-                if valid && repeat < 0.0 {
-                    t.unbounded = true;
-                    break;
-                }
-                if valid && (runs[pc - 1] as f64) < repeat {
-                    runs[pc - 1] += 1;
-                    pc = target as usize - 1;
+                let repeat = it.params[1];
+                if let Some(to) = it.jump_target(n) {
+                    if repeat < 0.0 {
+                        t.unbounded = true;
+                        break;
+                    }
+                    if (runs[pc - 1] as f64) < repeat {
+                        runs[pc - 1] += 1;
+                        pc = to;
+                    }
                 }
                 continue;
             }

@@ -302,6 +302,12 @@ impl MissionItem {
     pub fn alt(&self) -> f64 {
         self.params[6]
     }
+    /// A DO_JUMP's target as a 0-based index into a mission of `count` items (param1 is the
+    /// 1-based item number), `None` when param1 names no item.
+    pub fn jump_target(&self, count: usize) -> Option<usize> {
+        let t = self.params[0];
+        (t.fract() == 0.0 && t >= 1.0 && t <= count as f64).then(|| t as usize - 1)
+    }
     /// True when the item is a position the vehicle flies to (and lat/lon are set).
     pub fn is_positional(&self) -> bool {
         cmd::has_position(self.command)
