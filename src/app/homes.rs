@@ -167,12 +167,11 @@ pub fn home_distances(
 }
 
 /// For the error of a home's sorties that a checkpoint fits in no sortie of (exit 4): the
-/// checkpoints of `among` whose out-and-back fits the limits from no home on the estimate
+/// checkpoints whose out-and-back fits the limits from no home on the estimate
 /// `overhead + 2 d / v + hold` (`d` the home distance), each with its least estimate and that
 /// home, as one sentence; `None` when every checkpoint fits from some home. A checkpoint named
 /// here is not helped by assigning it to another home, only by longer limits or a nearer home.
 pub fn unreachable_from_every_home(
-    among: &[usize],
     home_d: &HomeDistances,
     overheads_s: &[f64],
     hold_s: f64,
@@ -184,10 +183,10 @@ pub fn unreachable_from_every_home(
         (overheads_s[h] + d / speed + hold_s, d)
     };
     let nh = home_d.d.len();
-    let lines: Vec<String> = among
-        .iter()
-        .filter(|&&c| (0..nh).all(|h| !sortie::fits(limits, est(h, c))))
-        .map(|&c| {
+    let n = home_d.d.first().map_or(0, Vec::len);
+    let lines: Vec<String> = (0..n)
+        .filter(|&c| (0..nh).all(|h| !sortie::fits(limits, est(h, c))))
+        .map(|c| {
             let h = (0..nh)
                 .min_by(|&a, &b| est(a, c).0.total_cmp(&est(b, c).0).then(a.cmp(&b)))
                 .unwrap_or(0);

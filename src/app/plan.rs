@@ -833,13 +833,12 @@ impl Ctx<'_> {
                     options: &opts,
                 };
                 let mut p = sortie::plan_sorties(&inputs, costs).map_err(|e| {
-                    // The group's checkpoint numbers (#k) renumbered as the whole set's; a
-                    // the checkpoints (of the whole set) that fit from no home are named.
+                    // The group's checkpoint numbers (#k) renumbered as the whole set's; the
+                    // checkpoints of the whole set that fit from no home are named.
                     let every = (e.exit == Exit::Infeasible)
                         .then(|| {
-                            let all: Vec<usize> = (0..self.local.len()).collect();
                             homes::unreachable_from_every_home(
-                                &all, &hd, &overheads, hold, speed, &limits,
+                                &hd, &overheads, hold, speed, &limits,
                             )
                         })
                         .flatten()
