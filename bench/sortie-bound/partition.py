@@ -90,6 +90,29 @@ def load(plan_dir):
     return j, pts, home, j["split"]["lower_bound_parts"], j["settings"]["radius"]
 
 
+def bits(s):
+    """The members of the set mask `s`, lowest first."""
+    while s:
+        b = s & -s
+        s ^= b
+        yield b.bit_length() - 1
+
+
+def candidates(level, n):
+    """The sets one larger than the members of `level` (a dict keyed by set mask) whose every
+    one-smaller subset is in `level`, each once (from the subset without its highest member)."""
+    for m in level:
+        for j in range(m.bit_length(), n):
+            s = m | (1 << j)
+            if all((s ^ (1 << b)) in level for b in bits(s)):
+                yield s
+
+
+def maximal_sets(fam, n):
+    """The members of the family `fam` (set masks) that no one-larger member contains."""
+    return [s for s in fam if all((s >> j) & 1 or (s | (1 << j)) not in fam for j in range(n))]
+
+
 def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes, mip=False):
     n = len(pts)
     dh = [max(0.0, math.dist(home, p) - rc) for p in pts]
@@ -109,43 +132,19 @@ def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes, mip=False):
     while level:
         nxt = {}
         keys = level  # members of F of the current size
-        for m in keys:
-            top = m.bit_length() - 1
-            for j in range(top + 1, n):
-                if not (1 << j) & 0 or (1 << j) & m:
-                    pass
-                s = m | (1 << j)
-                if s in nxt:
-                    continue
-                # every one-smaller subset must be in F
-                ok = True
-                r = s
-                while r:
-                    b = r & -r
-                    r ^= b
-                    if (s ^ b) not in keys:
-                        ok = False
-                        break
-                if not ok:
-                    continue
-                g = {}
-                r = s
-                while r:
-                    b = r & -r
-                    r ^= b
-                    jj = b.bit_length() - 1
-                    prev = keys[s ^ b]
-                    g[jj] = min(gi + dd[i][jj] for i, gi in prev.items())
-                size = bin(s).count("1")
-                lb = min(gj + dh[jj] for jj, gj in g.items())
-                if adm(lb, size):
-                    nxt[s] = g
-                    count += 1
-                    if count > max_sets:
-                        capped = True
-                        break
-            if capped:
-                break
+        for s in candidates(keys, n):
+            g = {}
+            for jj in bits(s):
+                prev = keys[s ^ (1 << jj)]
+                g[jj] = min(gi + dd[i][jj] for i, gi in prev.items())
+            size = bin(s).count("1")
+            lb = min(gj + dh[jj] for jj, gj in g.items())
+            if adm(lb, size):
+                nxt[s] = g
+                count += 1
+                if count > max_sets:
+                    capped = True
+                    break
         if capped:
             break
         if nxt:
@@ -156,17 +155,7 @@ def bound(pts, home, rc, o, v, hold, u, um, max_sets, max_nodes, mip=False):
     if capped:
         return dict(F=count, maxsize=sizes, maximal=None, bound=None, nodes=0, proven=False,
                     enum_s=enum_s, cover_s=0.0, note="F capped")
-    # maximal members
-    members = list(fam.keys())
-    maximal = []
-    for s in members:
-        ismax = True
-        for j in range(n):
-            if not (s >> j) & 1 and (s | (1 << j)) in fam:
-                ismax = False
-                break
-        if ismax:
-            maximal.append(s)
+    maximal = maximal_sets(fam, n)
     # co-admissible pairs
     pair = [[False] * n for _ in range(n)]
     for a in range(n):

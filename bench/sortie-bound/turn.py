@@ -85,62 +85,43 @@ def bound(pts, home, rc, o, v, hold, u, um, max_sets, turn=True, samples=0):
     capped = False
     while level:
         nxt = {}
-        for m in level:
-            top = m.bit_length() - 1
-            for j in range(top + 1, n):
-                s = m | (1 << j)
-                ok = True
-                r = s
-                while r:
-                    b = r & -r
-                    r ^= b
-                    if (s ^ b) not in level:
-                        ok = False
-                        break
-                if not ok:
-                    continue
-                g = {}
-                t = {}
-                q = {}
-                r = s
-                while r:
-                    b = r & -r
-                    r ^= b
-                    jj = b.bit_length() - 1
-                    pg, pt, pq = level[s ^ b]
-                    g[jj] = min(gi + dd[i][jj] for i, gi in pg.items())
-                    if samples:
-                        ii = list(pq.keys())
-                        gq = np.stack([pq[i] for i in ii])  # m x K
-                        q[jj] = np.min(gq[:, :, None] + Dss[ii, :, jj, :], axis=(0, 1))
-                    if turn:
-                        best = {}
-                        for (i, h), val in pt.items():
-                            w = val + dist[i][jj] - save(i, h, jj)
-                            if w < best.get(i, math.inf):
-                                best[i] = w
-                        for i, w in best.items():
-                            t[(jj, i)] = w
-                size = bin(s).count("1")
-                lb = min(gj + dh[jj] for jj, gj in g.items())
-                if not adm(lb, size):
-                    continue
-                if turn:
-                    lbt = min(val + dist[jj][H] - save(jj, i, H) for (jj, i), val in t.items())
-                    if not adm(lbt, size):
-                        cut_by_turn += 1
-                        continue
+        for s in partition.candidates(level, n):
+            g = {}
+            t = {}
+            q = {}
+            for jj in partition.bits(s):
+                pg, pt, pq = level[s ^ (1 << jj)]
+                g[jj] = min(gi + dd[i][jj] for i, gi in pg.items())
                 if samples:
-                    lbs = min(float(np.min(qj + Dhs[jj])) for jj, qj in q.items()) - 2 * delta * size
-                    if not adm(lbs, size):
-                        cut_by_turn += 1
-                        continue
-                nxt[s] = (g, t, q if samples else None)
-                count += 1
-                if count > max_sets:
-                    capped = True
-                    break
-            if capped:
+                    ii = list(pq.keys())
+                    gq = np.stack([pq[i] for i in ii])  # m x K
+                    q[jj] = np.min(gq[:, :, None] + Dss[ii, :, jj, :], axis=(0, 1))
+                if turn:
+                    best = {}
+                    for (i, h), val in pt.items():
+                        w = val + dist[i][jj] - save(i, h, jj)
+                        if w < best.get(i, math.inf):
+                            best[i] = w
+                    for i, w in best.items():
+                        t[(jj, i)] = w
+            size = bin(s).count("1")
+            lb = min(gj + dh[jj] for jj, gj in g.items())
+            if not adm(lb, size):
+                continue
+            if turn:
+                lbt = min(val + dist[jj][H] - save(jj, i, H) for (jj, i), val in t.items())
+                if not adm(lbt, size):
+                    cut_by_turn += 1
+                    continue
+            if samples:
+                lbs = min(float(np.min(qj + Dhs[jj])) for jj, qj in q.items()) - 2 * delta * size
+                if not adm(lbs, size):
+                    cut_by_turn += 1
+                    continue
+            nxt[s] = (g, t, q if samples else None)
+            count += 1
+            if count > max_sets:
+                capped = True
                 break
         if capped:
             break
@@ -152,10 +133,7 @@ def bound(pts, home, rc, o, v, hold, u, um, max_sets, turn=True, samples=0):
     if capped:
         return dict(F=count, maxsize=sizes, bound=None, proven=False, enum_s=enum_s, cut=cut_by_turn,
                     note="F capped")
-    maximal = []
-    for s in fam:
-        if all((s >> j) & 1 or (s | (1 << j)) not in fam for j in range(n)):
-            maximal.append(s)
+    maximal = partition.maximal_sets(fam, n)
     k, proven = partition.cover_mip(n, maximal)
     return dict(F=count, maxsize=sizes, maximal=len(maximal), bound=k, proven=proven, enum_s=enum_s,
                 cut=cut_by_turn, note="HiGHS cover")
