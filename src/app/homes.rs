@@ -298,6 +298,7 @@ pub fn refine(
             hold_s,
             pair: Vec::new(),
             timings: Default::default(),
+            refiner: None,
         };
         match sortie::split_min(&costs, &order, &leg, true, limits, sortie::ALPHA) {
             Some(s) => (s.groups.len(), s.estimate_s.iter().sum()),

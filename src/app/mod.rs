@@ -21,6 +21,7 @@ pub mod plan;
 pub mod sortie;
 pub mod sortie_bound;
 pub mod sortie_partition;
+pub mod sortie_search;
 pub mod upload;
 
 /// Why a command failed: the error chain to print and the documented exit code.

@@ -999,6 +999,7 @@ impl Ctx<'_> {
                     v["first_split"] = serde_json::json!(p.first_split.groups.len());
                     v["resplits"] = serde_json::json!(p.resplits);
                     v["calibration"] = serde_json::json!(p.calibration);
+                    v["search"] = serde_json::json!(p.search);
                     v["timings"] = serde_json::json!({
                         "ordering_s": p.costs.timings.ordering_s,
                         "home_distances_s": p.costs.timings.home_distances_s,
@@ -1182,7 +1183,7 @@ impl Ctx<'_> {
             },
             "model": self.model,
             "split": {
-                "approach": "route-first/split: the safe tour order cut by dynamic programming (fewest sorties, then least estimated time), non-neighbour runs merged, then local search between sorties on the safe distance matrix (route elimination, relocate, swap, 2-opt*); each sortie planned as its own closed tour from home",
+                "approach": "route-first/split: the safe tour order cut by dynamic programming (fewest sorties, then least estimated time), non-neighbour runs merged, then local search between sorties on the safe distance matrix (route elimination, relocate, swap, 2-opt*), then ruin and recreate (SISR string removals with fleet minimisation) with the legs it uses computed exactly on the safe-cell map; each sortie planned as its own closed tour from home",
                 "forced": cfg.sorties.force,
                 "reference_tour_order": p.costs.order,
                 "reference_tour_m": ref_m,
@@ -1192,6 +1193,7 @@ impl Ctx<'_> {
                 "inflation": sortie::ALPHA,
                 "first_split": p.first_split.groups.len(),
                 "calibration": p.calibration,
+                "search": p.search,
                 "resplits": p.resplits,
             },
             "sortie_count": p.sorties.len(),

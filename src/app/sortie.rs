@@ -17,21 +17,29 @@
 //!    times). Runs that are not tour neighbours are then merged while two of them, flown one
 //!    after the other, fit ([`merge_runs`]), and the split is improved by local search between
 //!    sorties on the safe distance matrix ([`improve_split`]: route elimination with
-//!    ejections, relocate, swap, 2-opt*, 2-opt / Or-opt within a sortie; deterministic).
+//!    ejections, relocate, swap, 2-opt*, 2-opt / Or-opt within a sortie; deterministic), then
+//!    by ruin and recreate ([`search_exact`], [`super::sortie_search`]: string removals and
+//!    greedy reinsertion with blinks, annealed, with fleet minimisation; from the one seed).
+//!    The search's routes are then flown only on safe distances: every leg they use that the
+//!    matrix did not hold (its straight line times [`UNKNOWN_FACTOR`], which underestimates a
+//!    way round a ridge) is computed on the safe-cell map ([`refine_routes`]) and the search is
+//!    run again on the corrected matrix, up to [`EXACT_ROUNDS`] times.
 //!    `--sorties N` instead asks for exactly N runs with the smallest longest run.
 //! 3. **Plan each.** Every run is planned as its own problem (its checkpoints plus home as a
 //!    point the tour must pass) with a sub-seed of the one `--seed` ([`sub_seed`]), built and
 //!    checked as flown ([`flight::build_and_check_at`]), and its flight time estimated from the
-//!    built mission's items ([`endurance::estimate`]). A sortie over the limit is first
-//!    repaired ([`repair`]: its cheapest checkpoints moved into planned sorties that have slack
+//!    built mission's items ([`endurance::estimate`]). A sortie over the limit by at most
+//!    [`RESEED_OVER`] is planned again with up to [`RESEEDS`] other sub-seeds ([`reseed`]); one
+//!    still over is first repaired ([`repair`]: its cheapest checkpoints moved into planned sorties that have slack
 //!    by their calibrated estimates, the touched sorties planned again, kept when all fit),
 //!    else split in two (the same programme on its own checkpoints) and both halves planned
 //!    again, until every sortie fits.
 //! 4. **Calibrate.** The largest ratio of a built sortie's flown distance to its reference
 //!    distance is the inflation the split could have used; when it is below [`ALPHA`] the split
-//!    is cut again with it (else with [`TIGHT_ALPHA`]); when that split has fewer sorties than
-//!    the first split and than the planned sorties, it is planned (step 3) and kept when it ends
-//!    with fewer sorties ([`Calibration`] in `plan.json`).
+//!    is cut again with it raised by 2 and 1 times [`CALIBRATION_MARGIN`] and with it alone
+//!    (each at most [`TIGHT_ALPHA`]; else with [`TIGHT_ALPHA`]); the first of those splits with
+//!    fewer sorties than the first split and than the planned sorties is planned (step 3) and
+//!    kept when it ends with fewer sorties ([`Calibration`] in `plan.json`).
 //! 5. **Eliminate after planning.** With each planned sortie's calibrated estimate (its flown
 //!    distance over the reference length of the order it flew), the shortest sorties are
 //!    dissolved into the others ([`eliminate_planned`]), the touched sorties planned again and
@@ -69,6 +77,9 @@ pub const ALPHA: f64 = 1.0;
 /// The inflation of the second, tighter split tried when the built sorties flew at or above
 /// their estimates (see [`plan_sorties`]).
 pub const TIGHT_ALPHA: f64 = 0.97;
+/// The margin over the calibration ratio of the first calibrated inflation tried (twice it,
+/// then once, then none: see [`plan_sorties`]).
+pub const CALIBRATION_MARGIN: f64 = 0.02;
 /// Rounds of re-splitting sorties that came out over the limit.
 pub const MAX_ROUNDS: usize = 6;
 /// Largest `--sorties`.
@@ -149,6 +160,74 @@ pub struct Costs {
     pub pair: Vec<f64>,
     /// Wall time of the reference ordering and of the home distances, seconds.
     pub timings: CostTimings,
+    /// The safe-cell map and the ordering's safe distances, kept so that a pair the split's
+    /// routes use without a computed distance can be computed ([`refine_routes`]); `None` on
+    /// straight lines.
+    pub refiner: Option<std::sync::Arc<std::sync::Mutex<Refiner>>>,
+}
+
+/// See [`Costs::refiner`].
+pub struct Refiner {
+    map: SafeMap,
+    geo: crate::plan::geodesic::Geodesic,
+    sc: crate::plan::geodesic::Scratch,
+}
+
+impl std::fmt::Debug for Refiner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Refiner")
+            .field("checkpoints", &self.geo.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// The metric's length of a pair found not connected by [`refine_routes`] (finite, so that
+/// sums stay comparable; no route with it fits).
+pub const DISCONNECTED_M: f64 = 1e12;
+
+/// Compute the safe distance of every leg between two checkpoints of `routes` that the
+/// metric only knew by its straight-line fallback ([`UNKNOWN_FACTOR`]; issue #16: at 1,000
+/// checkpoints such legs were the sorties that flew 5-8% over their estimates, around the
+/// terrain the straight line crosses), and store it in `c.pair`; returns how many were computed.
+pub fn refine_routes(c: &mut Costs, routes: &[Vec<usize>]) -> usize {
+    let Some(refiner) = c.refiner.clone() else {
+        return 0;
+    };
+    let Ok(mut guard) = refiner.lock() else {
+        return 0;
+    };
+    let Refiner { map, geo, sc } = &mut *guard;
+    let n = c.home.len();
+    if c.pair.len() != n * n || geo.len() != n {
+        return 0;
+    }
+    let m = c.order.len();
+    let mut pos = vec![usize::MAX; n];
+    for (k, &i) in c.order.iter().enumerate() {
+        pos[i] = k;
+    }
+    let tour = |a: usize, b: usize| {
+        let (pa, pb) = (pos[a], pos[b]);
+        pa < m && pb < m && ((pa + 1) % m == pb || (pb + 1) % m == pa)
+    };
+    let mut count = 0;
+    for r in routes {
+        for w in r.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if a == b || tour(a, b) || c.pair[a * n + b].is_finite() {
+                continue;
+            }
+            let d = if geo.refine(map, a, b, sc) && geo.dist(a, b).is_finite() {
+                geo.dist(a, b)
+            } else {
+                DISCONNECTED_M
+            };
+            c.pair[a * n + b] = d;
+            c.pair[b * n + a] = d;
+            count += 1;
+        }
+    }
+    count
 }
 
 /// Wall times of [`safe_costs`] / [`straight_costs`], seconds.
@@ -1066,7 +1145,6 @@ pub fn safe_costs(
             }
         }
     }
-    drop(geo);
     Some(Costs {
         order: st.order,
         leg,
@@ -1081,6 +1159,11 @@ pub fn safe_costs(
             pair_matrix_s: t2.elapsed().as_secs_f64(),
             straight_fallback: false,
         },
+        refiner: Some(std::sync::Arc::new(std::sync::Mutex::new(Refiner {
+            map,
+            geo,
+            sc: crate::plan::geodesic::Scratch::default(),
+        }))),
     })
 }
 
@@ -1123,6 +1206,7 @@ pub fn straight_costs(
             pair_matrix_s: 0.0,
             straight_fallback: true,
         },
+        refiner: None,
     }
 }
 
@@ -1455,10 +1539,23 @@ pub struct Sorties {
     pub rounds_s: Vec<f64>,
     /// The calibration from the built missions.
     pub calibration: Calibration,
+    /// What the ruin-and-recreate searches of the two splits did ([`search_exact`]).
+    pub search: SearchLog,
+}
+
+/// The searches of [`plan_sorties`], each a list of [`search_exact`]'s rounds.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct SearchLog {
+    /// Iterations of the first round (a quarter of that for each later round).
+    pub iterations: usize,
+    /// On the first split (inflation [`ALPHA`]).
+    pub first: Vec<super::sortie_search::SearchReport>,
+    /// On the calibrated split.
+    pub calibrated: Vec<super::sortie_search::SearchReport>,
 }
 
 /// Plan every sortie (see the module documentation).
-pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppError> {
+pub fn plan_sorties(inp: &SortieInputs, mut costs: Costs) -> Result<Sorties, AppError> {
     let limits = &inp.options.limits;
     let n = inp.checkpoints.len();
     let seq = costs.order.clone();
@@ -1533,9 +1630,24 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
             )
         })?,
     };
+    let mut search = SearchLog {
+        iterations: (SEARCH_PER_POINT * n).clamp(SEARCH_MIN, SEARCH_MAX),
+        ..SearchLog::default()
+    };
     let first = if inp.options.force.is_none() && limits.any() {
         let merged = merge_runs(inp, &costs, first, ALPHA);
-        improve_split(&costs, inp.checkpoints, merged, limits, ALPHA)
+        let improved = improve_split(&costs, inp.checkpoints, merged, limits, ALPHA);
+        let (s, rep) = search_exact(
+            &mut costs,
+            inp.checkpoints,
+            improved,
+            limits,
+            ALPHA,
+            inp.seed,
+            0,
+        );
+        search.first = rep;
+        s
     } else {
         first
     };
@@ -1571,6 +1683,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         ratio,
         alpha: None,
         split: None,
+        tried: Vec::new(),
         planned: None,
         taken: false,
         note: None,
@@ -1580,41 +1693,73 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
     // more at TIGHT_ALPHA: the planner's own order and the camera radius often fly a sortie
     // shorter than its reference estimate, so a tighter split may plan into fewer sorties;
     // it is kept only when it does (after its own re-splits).
-    let alpha2 = if ratio < ALPHA - 0.01 {
-        ratio
+    // The calibrated inflations tried, largest first: the ratio with a margin for the
+    // planner's spread on a changed set, then less; the first whose split cuts fewer sorties
+    // than the first split and the planned sorties is planned (the largest such inflation
+    // leaves each sortie the most slack).
+    let alphas: Vec<f64> = if ratio < ALPHA - 0.01 {
+        [2.0, 1.0, 0.0]
+            .iter()
+            .map(|k| (ratio * (1.0 + k * CALIBRATION_MARGIN)).min(TIGHT_ALPHA))
+            .fold(Vec::new(), |mut v, a| {
+                if v.last().is_none_or(|&l: &f64| a < l - 1e-9) {
+                    v.push(a);
+                }
+                v
+            })
     } else {
-        TIGHT_ALPHA
+        vec![TIGHT_ALPHA]
     };
+    let target = sorties.len().min(first.groups.len());
+    let mut chosen: Option<(f64, Split)> = None;
     if inp.options.force.is_none() && limits.any() && ratio > 0.0 {
-        if let Some(again) = split_min(&costs, &seq, &costs.leg, true, limits, alpha2)
-            .map(|a| merge_runs(inp, &costs, a, alpha2))
-            .map(|a| improve_split(&costs, inp.checkpoints, a, limits, alpha2))
-        {
+        for &alpha2 in &alphas {
+            let Some(again) = split_min(&costs, &seq, &costs.leg, true, limits, alpha2)
+                .map(|a| merge_runs(inp, &costs, a, alpha2))
+                .map(|a| improve_split(&costs, inp.checkpoints, a, limits, alpha2))
+            else {
+                continue;
+            };
+            let (again, rep) = search_exact(
+                &mut costs,
+                inp.checkpoints,
+                again,
+                limits,
+                alpha2,
+                inp.seed,
+                1 + calibration.tried.len(),
+            );
+            search.calibrated = rep;
+            calibration.tried.push((alpha2, again.groups.len()));
             calibration.alpha = Some(alpha2);
             calibration.split = Some(again.groups.len());
             // Planned only when it cuts fewer sorties than the first split did (a split of
             // the same count planned again is a second full planning round for, measured at
             // 1,000 checkpoints, the same count).
-            if again.groups.len() < sorties.len().min(first.groups.len()) {
-                let pending: Vec<(Vec<usize>, f64)> = again
-                    .groups
-                    .iter()
-                    .cloned()
-                    .zip(again.estimate_s.iter().copied())
-                    .collect();
-                match plan_groups(inp, &costs, pending, alpha2, CALIBRATED_ROUND, &mut learned) {
-                    Ok((s2, r2, t2)) => {
-                        calibration.planned = Some(s2.len());
-                        rounds_s.extend(t2);
-                        if s2.len() < sorties.len() {
-                            sorties = s2;
-                            resplits = r2;
-                            calibration.taken = true;
-                        }
-                    }
-                    Err(e) => calibration.note = Some(format!("{:#}", e.error)),
+            if again.groups.len() < target {
+                chosen = Some((alpha2, again));
+                break;
+            }
+        }
+    }
+    if let Some((alpha2, again)) = chosen {
+        let pending: Vec<(Vec<usize>, f64)> = again
+            .groups
+            .iter()
+            .cloned()
+            .zip(again.estimate_s.iter().copied())
+            .collect();
+        match plan_groups(inp, &costs, pending, alpha2, CALIBRATED_ROUND, &mut learned) {
+            Ok((s2, r2, t2)) => {
+                calibration.planned = Some(s2.len());
+                rounds_s.extend(t2);
+                if s2.len() < sorties.len() {
+                    sorties = s2;
+                    resplits = r2;
+                    calibration.taken = true;
                 }
             }
+            Err(e) => calibration.note = Some(format!("{:#}", e.error)),
         }
     }
     // What planning taught: dissolve the shortest sorties into the others by the planned
@@ -1670,6 +1815,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         split_s,
         rounds_s,
         calibration,
+        search,
     })
 }
 
@@ -2191,6 +2337,160 @@ pub fn improve_split(
     }
 }
 
+/// Ruin-and-recreate iterations of [`search_split`] per checkpoint, and their bounds.
+pub const SEARCH_PER_POINT: usize = 20;
+pub const SEARCH_MIN: usize = 2_000;
+pub const SEARCH_MAX: usize = 20_000;
+/// Neighbours per checkpoint the search's ruin walks and its insertions try.
+const SEARCH_NEIGHBOURS: usize = 40;
+/// The sub-seed round of [`search_split`] (with the split's inflation's round as `k`).
+pub const SEARCH_ROUND: usize = 3000;
+
+/// Improve a split by ruin and recreate ([`super::sortie_search`]) on the reference metric
+/// ([`Metric`]) at the inflation `alpha`, for `iterations`, with the RNG of `seed`: the better
+/// (fewer sorties, then less estimated time) of the input, when it fits on the metric, and the
+/// search's result; `None` when neither fits (a route over the limits is trimmed and its
+/// checkpoints searched for a place).
+pub fn search_split(
+    c: &Costs,
+    pts: &[[f64; 2]],
+    split: &Split,
+    limits: &Limits,
+    alpha: f64,
+    iterations: usize,
+    seed: u64,
+) -> (Option<Split>, super::sortie_search::SearchReport) {
+    use rand::SeedableRng;
+    let n = pts.len();
+    let m = Metric::new(c, pts);
+    let time = |len: f64, cnt: usize| -> f64 {
+        if cnt == 0 {
+            0.0
+        } else {
+            c.estimate(len, cnt, alpha).0
+        }
+    };
+    let ok = |len: f64, cnt: usize| cnt == 0 || fits(limits, c.estimate(len, cnt, alpha));
+    // The metric as a dense matrix over the checkpoints and home (node n).
+    let w = n + 1;
+    let dense: Vec<f64> = (0..w * w).map(|k| m.d(k / w, k % w)).collect();
+    let d = |a: usize, b: usize| dense[a * w + b];
+    let neigh: Vec<Vec<usize>> = (0..n)
+        .map(|a| {
+            let mut v: Vec<(f64, usize)> = (0..n)
+                .filter(|&b| b != a)
+                .map(|b| (dense[a * w + b], b))
+                .collect();
+            let k = SEARCH_NEIGHBOURS.min(v.len());
+            if k < v.len() {
+                v.select_nth_unstable_by(k, |x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+                v.truncate(k);
+            }
+            v.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            v.into_iter().map(|x| x.1).collect()
+        })
+        .collect();
+    let p = super::sortie_search::Problem {
+        n,
+        d: &d,
+        time: &time,
+        ok: &ok,
+        neigh: &neigh,
+    };
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let (found, report) =
+        super::sortie_search::search(&p, split.groups.clone(), iterations, &mut rng);
+    let total =
+        |gs: &[Vec<usize>]| -> f64 { gs.iter().map(|r| time(m.route_len(r), r.len())).sum() };
+    let fit = |gs: &[Vec<usize>]| gs.iter().all(|r| ok(m.route_len(r), r.len()));
+    let once = |gs: &[Vec<usize>]| {
+        let mut seen = vec![0usize; n];
+        for r in gs {
+            for &v in r {
+                seen[v] += 1;
+            }
+        }
+        seen.iter().all(|&k| k == 1)
+    };
+    let found = found.map(|mut routes| {
+        for r in routes.iter_mut() {
+            m.intra(r);
+        }
+        routes
+    });
+    let input_ok = fit(&split.groups);
+    let pick = match found {
+        Some(r) if fit(&r) && once(&r) => {
+            let better = !input_ok
+                || r.len() < split.groups.len()
+                || (r.len() == split.groups.len() && total(&r) < total(&split.groups) - 1e-6);
+            Some(if better { r } else { split.groups.clone() })
+        }
+        _ => input_ok.then(|| split.groups.clone()),
+    };
+    let out = pick.map(|groups| Split {
+        estimate_s: groups
+            .iter()
+            .map(|r| time(m.route_len(r), r.len()))
+            .collect(),
+        groups,
+    });
+    (out, report)
+}
+
+/// Rounds of [`search_exact`] after the first search at most.
+pub const EXACT_ROUNDS: usize = 3;
+
+/// [`search_split`], then the legs its routes use without a computed safe distance computed
+/// ([`refine_routes`]) and the search run again (a quarter of the iterations) from its result on
+/// the corrected metric, until its routes use none or [`EXACT_ROUNDS`] rounds have run. The
+/// split's estimates are on the corrected metric; the input split (re-estimated) when no round
+/// finds routes that fit. `tag` separates the sub-seeds of the calls.
+pub fn search_exact(
+    c: &mut Costs,
+    pts: &[[f64; 2]],
+    split: Split,
+    limits: &Limits,
+    alpha: f64,
+    seed: u64,
+    tag: usize,
+) -> (Split, Vec<super::sortie_search::SearchReport>) {
+    let n = pts.len();
+    let full = (SEARCH_PER_POINT * n).clamp(SEARCH_MIN, SEARCH_MAX);
+    let mut reports = Vec::new();
+    let mut cur = split;
+    for round in 0..=EXACT_ROUNDS {
+        let iterations = if round == 0 { full } else { full / 4 };
+        let (found, mut rep) = search_split(
+            c,
+            pts,
+            &cur,
+            limits,
+            alpha,
+            iterations,
+            sub_seed(seed, SEARCH_ROUND + tag, round),
+        );
+        let Some(found) = found else {
+            reports.push(rep);
+            break;
+        };
+        rep.refined = refine_routes(c, &found.groups);
+        let refined = rep.refined;
+        reports.push(rep);
+        cur = found;
+        if refined == 0 {
+            break;
+        }
+    }
+    let m = Metric::new(c, pts);
+    cur.estimate_s = cur
+        .groups
+        .iter()
+        .map(|r| c.estimate(m.route_len(r), r.len(), alpha).0)
+        .collect();
+    (cur, reports)
+}
+
 /// The first re-split round of the calibrated split (its sub-seeds differ from the first's).
 pub const CALIBRATED_ROUND: usize = 100;
 
@@ -2202,10 +2502,13 @@ pub struct Calibration {
     pub first_split_s: f64,
     /// The largest flown / reference distance ratio of the first split's built sorties.
     pub ratio: f64,
-    /// The inflation of the calibrated split, when one was made.
+    /// The inflation of the calibrated split, when one was made (the last tried).
     pub alpha: Option<f64>,
     /// Its sortie count before planning.
     pub split: Option<usize>,
+    /// Every calibrated inflation tried, largest first, with its split's sortie count: the
+    /// first that cuts fewer sorties than the first split and its planned sorties is planned.
+    pub tried: Vec<(f64, usize)>,
     /// Its sortie count after planning (with re-splits), when planned.
     pub planned: Option<usize>,
     /// True when its sorties were taken (fewer than the first split's).
@@ -2281,6 +2584,18 @@ fn plan_groups(
             }
             over.push(s);
         }
+        // A sortie only a little over (the GA's spread on one set is a few percent) is planned
+        // again with other sub-seeds before it is repaired or split ([`reseed`]).
+        let over: Vec<Sortie> = over
+            .into_par_iter()
+            .enumerate()
+            .map(|(k, s)| reseed(inp, s, round0 + round, k))
+            .collect();
+        let (fitted, over): (Vec<Sortie>, Vec<Sortie>) = over
+            .into_iter()
+            .partition(|s| limits.verdict(&s.flight).fits);
+        learned.reseeds_kept += fitted.len();
+        done.extend(fitted);
         for s in over {
             // Repair first: move its cheapest checkpoints into sorties with slack.
             if limits.any() {
@@ -2316,6 +2631,47 @@ fn plan_groups(
         pending = next;
     }
     Ok((done, resplits, rounds_s))
+}
+
+/// Sub-seeds [`reseed`] tries at most.
+pub const RESEEDS: usize = 2;
+/// How far over the usable endurance (or distance) a planned sortie may be for [`reseed`]
+/// to plan it again, as a fraction.
+pub const RESEED_OVER: f64 = 0.03;
+/// The first sub-seed round of [`reseed`].
+pub const RESEED_ROUND: usize = 4000;
+
+/// A planned sortie `s` over the limits by at most [`RESEED_OVER`] planned again with up to
+/// [`RESEEDS`] other sub-seeds (of round `tag`, index `k`): the first plan that fits, else the
+/// shortest; `s` itself when it is further over or no other plan is shorter.
+fn reseed(inp: &SortieInputs, s: Sortie, tag: usize, k: usize) -> Sortie {
+    let limits = &inp.options.limits;
+    let over = |f: &FlightTime| {
+        let t = limits.usable_s().map_or(0.0, |u| f.total_s / u.max(1e-9));
+        let d = limits
+            .usable_m()
+            .map_or(0.0, |u| f.distance_m / u.max(1e-9));
+        t.max(d)
+    };
+    if s.checkpoints.len() < 2 || over(&s.flight).is_nan() || over(&s.flight) > 1.0 + RESEED_OVER {
+        return s;
+    }
+    let mut best = s;
+    for a in 0..RESEEDS {
+        let seed = sub_seed(sub_seed(inp.seed, RESEED_ROUND + tag, k), a, 2);
+        let g = best.checkpoints.clone();
+        let Ok(t) = plan_retrying(inp, &g, seed, best.estimated_s) else {
+            continue;
+        };
+        let fits = limits.verdict(&t.flight).fits;
+        if fits || over(&t.flight) < over(&best.flight) {
+            best = t;
+        }
+        if fits {
+            break;
+        }
+    }
+    best
 }
 
 /// The refusal of a sortie of one checkpoint `c` that is over the limits after planning
@@ -2370,6 +2726,9 @@ pub struct Learned {
     pub repairs_kept: usize,
     /// Checkpoints moved by the kept repairs.
     pub repair_moves: usize,
+    /// Sorties over the limits that fitted when planned again with another sub-seed
+    /// ([`reseed`]).
+    pub reseeds_kept: usize,
     /// Eliminations of a planned sortie tried (planned).
     pub eliminations_tried: usize,
     /// Eliminations kept (one sortie fewer each).
@@ -2990,6 +3349,7 @@ mod tests {
             hold_s: 0.0,
             pair: Vec::new(),
             timings: CostTimings::default(),
+            refiner: None,
         }
     }
 
@@ -3133,6 +3493,7 @@ mod tests {
             hold_s: 0.0,
             pair: Vec::new(),
             timings: CostTimings::default(),
+            refiner: None,
         };
         (cps, c)
     }
@@ -3376,6 +3737,7 @@ mod tests {
             hold_s: 60.0 * r(),
             pair: Vec::new(),
             timings: CostTimings::default(),
+            refiner: None,
         };
         let u = 1_500.0 + 4_000.0 * r();
         let lim = Limits {
@@ -3585,6 +3947,7 @@ mod tests {
                 .flat_map(|&a| pts.iter().map(move |&b| dist(a, b)))
                 .collect(),
             timings: CostTimings::default(),
+            refiner: None,
         };
         let lim = Limits {
             endurance_s: None,
@@ -3610,6 +3973,177 @@ mod tests {
         assert_eq!(again.groups, better.groups);
         let total = |s: &Split| s.estimate_s.iter().sum::<f64>();
         assert!(total(&better) < total(&first));
+    }
+
+    /// 300 random checkpoints on a plane, the tour order by nearest neighbour (a weak
+    /// reference tour, like the straight-line fallback's): the ruin and recreate never ends
+    /// with more sorties or more time than the local search it starts from, keeps every
+    /// checkpoint once and every sortie within the limits, repeats with its seed, and over
+    /// six instances removes sorties the local search cannot.
+    #[test]
+    fn search_split_packs_tighter_than_the_local_search_and_keeps_every_checkpoint_once() {
+        let mut fewer = 0;
+        for inst in 0..6u64 {
+            let mut state =
+                0x9E37_79B9_7F4A_7C15u64 ^ (inst + 1).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            let mut r = move || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let n = 300;
+            let (cps, mut c, lim) = random_instance(&mut r, n);
+            // Nearest-neighbour tour from checkpoint 0.
+            let mut order = vec![0usize];
+            let mut left: Vec<usize> = (1..n).collect();
+            while !left.is_empty() {
+                let last = cps[*order.last().unwrap()];
+                let (k, _) = left
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| dist(last, cps[*a.1]).total_cmp(&dist(last, cps[*b.1])))
+                    .unwrap();
+                order.push(left.swap_remove(k));
+            }
+            c.leg = (0..n)
+                .map(|k| dist(cps[order[k]], cps[order[(k + 1) % n]]))
+                .collect();
+            c.order = order.clone();
+            c.pair = cps
+                .iter()
+                .flat_map(|&a| cps.iter().map(move |&b| dist(a, b)))
+                .collect();
+            let Some(first) = split_min(&c, &order, &c.leg, true, &lim, 1.0) else {
+                continue;
+            };
+            let local = improve_split(&c, &cps, first, &lim, 1.0);
+            let (found, rep) = search_split(&c, &cps, &local, &lim, 1.0, 4_000, 7 + inst);
+            let found = found.expect("the local search's split fits, so the result does");
+            assert!(found.groups.len() <= local.groups.len(), "{rep:?}");
+            let total = |s: &Split| s.estimate_s.iter().sum::<f64>();
+            if found.groups.len() == local.groups.len() {
+                assert!(total(&found) <= total(&local) + 1e-6, "{rep:?}");
+            } else {
+                fewer += local.groups.len() - found.groups.len();
+            }
+            let mut all: Vec<usize> = found.groups.concat();
+            all.sort();
+            assert_eq!(all, (0..n).collect::<Vec<_>>());
+            let m = Metric::new(&c, &cps);
+            for (g, t) in found.groups.iter().zip(&found.estimate_s) {
+                let e = c.estimate(m.route_len(g), g.len(), 1.0);
+                assert!(fits(&lim, e), "{g:?}");
+                assert!((e.0 - t).abs() < 1e-6);
+            }
+            let (again, _) = search_split(&c, &cps, &local, &lim, 1.0, 4_000, 7 + inst);
+            assert_eq!(again.expect("same").groups, found.groups);
+        }
+        // Measured: one sortie fewer on instances 0 and 1 (7 -> 6, 10 -> 9), the same count and
+        // 2.2-7.3% less time on the others (14, 27 and 30 sorties; instance 3 has a checkpoint
+        // out of reach).
+        assert!(
+            fewer >= 2,
+            "the search removed only {fewer} sorties over six instances"
+        );
+    }
+
+    /// A 1000 m square plain with a wall 100 m high along x in [480, 520] from y = 0 to 300.
+    struct Wall;
+
+    impl Terrain for Wall {
+        fn bounds(&self) -> crate::terrain::Rect {
+            crate::terrain::Rect {
+                x_min: 0.0,
+                y_min: 0.0,
+                x_max: 1000.0,
+                y_max: 1000.0,
+            }
+        }
+        fn height(&self, x: f64, y: f64) -> Option<f64> {
+            if !self.bounds().contains(x, y) {
+                return None;
+            }
+            Some(if (480.0..=520.0).contains(&x) && y <= 300.0 {
+                100.0
+            } else {
+                0.0
+            })
+        }
+        fn cell_size(&self) -> f64 {
+            5.0
+        }
+        fn height_range(&self) -> (f64, f64) {
+            (0.0, 100.0)
+        }
+    }
+
+    /// Above 100 checkpoints the safe matrix holds only each checkpoint's nearest others, so a
+    /// pair across the wall is unknown and the metric takes 1.5 x its straight line; the
+    /// refinement computes it round the wall's north end (and leaves known legs alone).
+    #[test]
+    fn refine_routes_computes_a_leg_round_a_wall() {
+        // 60 checkpoints each side of the wall, in its southern part.
+        let mut cps = Vec::new();
+        for k in 0..120 {
+            let x = if k % 2 == 0 {
+                400.0 - (k % 6) as f64 * 20.0
+            } else {
+                600.0 + (k % 6) as f64 * 20.0
+            };
+            cps.push([x, 50.0 + 5.0 * (k / 2) as f64]);
+        }
+        let settings = Settings::table2()
+            .with_ceiling(50.0)
+            .with_clearance(10.0)
+            .with_radius(5.0);
+        let model = Model::default();
+        let mut c = safe_costs(
+            &Wall,
+            &cps,
+            [300.0, 20.0],
+            &settings,
+            &model,
+            0.0,
+            10.0,
+            0.0,
+            1,
+        )
+        .expect("safe costs");
+        assert!(c.refiner.is_some());
+        let n = cps.len();
+        // A west and an east checkpoint whose pair the matrix does not hold and that are not
+        // tour neighbours: the metric has 1.5 x their straight line.
+        let adjacent = |a: usize, b: usize| {
+            let k = c.order.iter().position(|&v| v == a).unwrap();
+            c.order[(k + 1) % n] == b || c.order[(k + n - 1) % n] == b
+        };
+        let (a, b) = (0..n)
+            .step_by(2)
+            .flat_map(|a| (1..n).step_by(2).map(move |b| (a, b)))
+            .find(|&(a, b)| !c.pair[a * n + b].is_finite() && !adjacent(a, b))
+            .expect("an unknown pair across the wall");
+        let straight = dist(cps[a], cps[b]);
+        assert!(straight < 400.0);
+        let m = Metric::new(&c, &cps);
+        assert!((m.d(a, b) - UNKNOWN_FACTOR * straight).abs() < 1e-9);
+        drop(m);
+        let known: Vec<usize> = (0..n)
+            .filter(|&j| j != a && c.pair[a * n + j].is_finite())
+            .collect();
+        assert!(!known.is_empty());
+        let kept = c.pair[a * n + known[0]];
+        let count = refine_routes(&mut c, &[vec![known[0], a, b]]);
+        assert_eq!(count, 1, "only the unknown leg is computed");
+        let d = c.pair[a * n + b];
+        assert_eq!(d.to_bits(), c.pair[b * n + a].to_bits());
+        // Round the north end: up to y = 300 and back down, at least.
+        let (ya, yb) = (cps[a][1], cps[b][1]);
+        assert!(d > (300.0 - ya) + (300.0 - yb), "{d} m");
+        assert!(d > UNKNOWN_FACTOR * straight);
+        assert_eq!(c.pair[a * n + known[0]].to_bits(), kept.to_bits());
+        // Computed once.
+        assert_eq!(refine_routes(&mut c, &[vec![a, b]]), 0);
     }
 
     #[test]
