@@ -222,6 +222,105 @@ fn vehicle_urls_and_sortie_numbers_are_checked_before_anything_is_sent() {
     assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
 }
 
+/// Fewer vehicle URLs than sorties, without `--sortie`, sends nothing (not even a heartbeat)
+/// and is exit 2, for `plan --upload` (the plan is written) and `upload DIR` alike; with a
+/// forced `--sorties N` it is refused before planning. `--sortie` repeated must match the
+/// `--url` count, and a sortie may not be chosen twice. Before the fix `plan --upload URL`
+/// sent sortie 1 of 4 (exit 0 on a vehicle), `upload DIR --url A --url B` sent sorties 1 and
+/// 2 of 4, and `--sortie` could not be repeated.
+#[test]
+fn fewer_vehicle_urls_than_sorties_send_nothing() {
+    let listen = || {
+        let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        s.set_nonblocking(true).unwrap();
+        let url = format!("udpout:127.0.0.1:{}", s.local_addr().unwrap().port());
+        (s, url)
+    };
+    let ((s1, u1), (s2, u2)) = (listen(), listen());
+    let dir = support::tempdir();
+    let out = dir.path().join("split");
+    let o = plan(
+        &out,
+        &[
+            "--endurance",
+            "300",
+            "--upload",
+            &u1,
+            "--heartbeat-timeout",
+            "1",
+        ],
+    );
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(out.join("plan.json").exists() && out.join("sortie-01/mission.plan").exists());
+    let d = out.display().to_string();
+    assert!(
+        err.contains("nothing was uploaded; the plan is written in")
+            && err.contains(&format!("terraplan upload {d} --sortie 1 --url {u1}\n")),
+        "{err}"
+    );
+    let runs: [(&[&str], &str); 5] = [
+        (
+            &["--url", &u1, "--url", &u2],
+            "--url gives 2 vehicle URLs: nothing was uploaded",
+        ),
+        (
+            &["--url", &u1],
+            "--url gives 1 vehicle URL: nothing was uploaded",
+        ),
+        (
+            &["--sortie", "1", "--url", &u1, "--url", &u2],
+            "1 --sortie for 2 --url",
+        ),
+        (
+            &["--sortie", "2", "--sortie", "1", "--url", &u1],
+            "2 --sortie for 1 --url",
+        ),
+        (
+            &["--sortie", "2", "--sortie", "2", "--url", &u1, "--url", &u2],
+            "--sortie 2 is given twice",
+        ),
+    ];
+    for (args, want) in runs {
+        let mut a = vec!["upload", d.as_str(), "--heartbeat-timeout", "1"];
+        a.extend_from_slice(args);
+        let o = support::run(&a);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            support::stderr(&o)
+        );
+        assert!(
+            support::stderr(&o).contains(want) && support::stdout(&o).is_empty(),
+            "{args:?}: {}",
+            support::stderr(&o)
+        );
+    }
+    // A forced count above the URLs: refused before planning, nothing written.
+    let fresh = dir.path().join("fresh");
+    let o = plan(
+        &fresh,
+        &["--sorties", "3", "--upload", &format!("{u1},{u2}")],
+    );
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--sorties 3 plans 3 sorties and --upload gives 2 vehicle URLs")
+            && err.contains("refused before planning"),
+        "{err}"
+    );
+    assert!(!fresh.exists(), "refused before planning");
+    let mut buf = [0u8; 512];
+    for (s, u) in [(&s1, &u1), (&s2, &u2)] {
+        let r = s.recv(&mut buf);
+        assert!(
+            matches!(&r, Err(e) if e.kind() == std::io::ErrorKind::WouldBlock),
+            "something was sent to {u}: {r:?}"
+        );
+    }
+}
+
 /// `--sorties` above the checkpoint count plans one sortie per checkpoint and says so (it was
 /// silent), as does a `--reserve` without a limit; a sortie directory an older set left because it holds the user's own file is named
 /// with a warning (check and upload of the directory refuse it until it is moved).

@@ -490,6 +490,162 @@ fn one_failing_link_does_not_hide_the_other_vehicle() {
     assert!(a.received(Duration::from_secs(10)).is_some());
 }
 
+/// What a MAVSDK peer received is `m`: as many items, the same commands, and each
+/// NAV_WAYPOINT at the same place (MAVLink's 1e-7 degree integers).
+fn is_mission(got: &Value, m: &terraplan::mission::Mission) -> bool {
+    let items = got["items"].as_array().unwrap();
+    items.len() == m.items.len()
+        && items.iter().zip(&m.items).all(|(g, i)| {
+            g["command"].as_u64() == Some(u64::from(i.command))
+                && (i.command != 16
+                    || (g["x"].as_i64() == Some((i.lat() * 1e7).round() as i64)
+                        && g["y"].as_i64() == Some((i.lon() * 1e7).round() as i64)))
+        })
+}
+
+/// The one rule for a split plan and fewer vehicle URLs than sorties (docs/hostile-sorties.md,
+/// "Follow-ups fixed"): `plan --upload URL` and `upload DIR --url ...` send nothing, exit 2,
+/// keep the plan on disk and print the commands that send it; the printed `--sortie 1`
+/// command then sends sortie 1, and `--sortie K` repeated with as many `--url` sends the
+/// chosen sorties, the K-th to the K-th vehicle. On the binary before the fix `plan --upload
+/// URL` sent sortie 1 of 4 to the vehicle and exited 0.
+#[test]
+fn fewer_vehicles_than_sorties_sends_nothing_and_says_how() {
+    let Some(a) = MavsdkPeer::start("fewer_vehicles_than_sorties_a") else {
+        return;
+    };
+    let Some(b) = MavsdkPeer::start("fewer_vehicles_than_sorties_b") else {
+        return;
+    };
+    let dir = support::tempdir();
+    let out = dir.path().join("split");
+    let o = plan(&out, &["--endurance", "300", "--upload", &a.url()]);
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    let j = read_json(&out.join("plan.json"));
+    let n = j["sortie_count"].as_u64().unwrap() as usize;
+    assert!(n >= 3, "{}", j["split"]);
+    for k in 1..=n {
+        assert!(
+            out.join(format!("sortie-{k:02}/mission.plan")).exists(),
+            "the plan stays on disk"
+        );
+    }
+    let d = out.display().to_string();
+    let one = format!("terraplan upload {d} --sortie 1 --url {}", a.url());
+    let all = format!("terraplan upload {d} --url {} --url URL2", a.url());
+    assert!(
+        err.contains(&format!("the plan came out as {n} sorties"))
+            && err.contains("nothing was uploaded")
+            && err.contains(&one)
+            && err.contains(&all),
+        "{err}"
+    );
+    assert!(
+        !support::stdout(&o).contains("OK:"),
+        "{}",
+        support::stdout(&o)
+    );
+    assert!(
+        a.received(Duration::from_secs(3)).is_none(),
+        "the vehicle got a mission"
+    );
+    // `upload DIR` with fewer URLs than sorties: the same rule (it sent the first ones).
+    let o = run_with_deadline(
+        Command::new(support::bin()).arg("upload").arg(&out).args([
+            "--url",
+            &a.url(),
+            "--url",
+            &b.url(),
+        ]),
+        Duration::from_secs(60),
+    );
+    let err2 = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err2}");
+    assert!(
+        err2.contains(&format!("holds {n} sorties and --url gives 2 vehicle URLs"))
+            && err2.contains(&format!(
+                "--sortie 1 --url {} --sortie 2 --url {}",
+                a.url(),
+                b.url()
+            )),
+        "{err2}"
+    );
+    assert!(a.received(Duration::from_secs(2)).is_none());
+    assert!(b.received(Duration::from_secs(1)).is_none());
+    // The printed command for sortie 1 works as printed.
+    let line = err
+        .lines()
+        .map(str::trim)
+        .find(|l| l.starts_with(&one))
+        .unwrap();
+    let words: Vec<&str> = line.split_whitespace().collect();
+    assert_eq!(words[0], "terraplan");
+    let o = run_with_deadline(
+        Command::new(support::bin()).args(&words[1..]),
+        Duration::from_secs(60),
+    );
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let sortie = |k: usize| {
+        terraplan::mission::io::read_mission(&out.join(format!("sortie-{k:02}/mission.plan")))
+            .unwrap()
+    };
+    let got = a.received(Duration::from_secs(10)).expect("MAVSDK got it");
+    assert!(is_mission(&got, &sortie(1)), "sortie 1 on the vehicle");
+    // An explicit choice: sortie 3 to the first vehicle, sortie 1 to the second.
+    let o = run_with_deadline(
+        Command::new(support::bin()).arg("upload").arg(&out).args([
+            "--sortie",
+            "3",
+            "--url",
+            &a.url(),
+            "--sortie",
+            "1",
+            "--url",
+            &b.url(),
+        ]),
+        Duration::from_secs(60),
+    );
+    let so = support::stdout(&o);
+    assert!(o.status.success(), "{so}\n{}", support::stderr(&o));
+    assert!(
+        so.contains(&format!("sortie 3 -> {}: OK: verified", a.url()))
+            && so.contains(&format!("sortie 1 -> {}: OK: verified", b.url())),
+        "{so}"
+    );
+    let got_a = a
+        .received(Duration::from_secs(10))
+        .expect("MAVSDK a got it");
+    let got_b = b
+        .received(Duration::from_secs(10))
+        .expect("MAVSDK b got it");
+    assert!(is_mission(&got_a, &sortie(3)) && !is_mission(&got_a, &sortie(1)));
+    assert!(is_mission(&got_b, &sortie(1)));
+}
+
+/// A plan that is not split, with one `--upload` URL, uploads and verifies as it always did.
+#[test]
+fn a_single_tour_plan_uploads_to_its_one_vehicle() {
+    let Some(a) = MavsdkPeer::start("a_single_tour_plan_uploads") else {
+        return;
+    };
+    let dir = support::tempdir();
+    let out = dir.path().join("one");
+    let o = plan(&out, &["--upload", &a.url()]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    assert!(
+        support::stdout(&o).starts_with("Planned ")
+            && support::stdout(&o).contains("\nverified: ")
+            && support::stdout(&o).contains("read back and match"),
+        "{}\n{}",
+        support::stdout(&o),
+        support::stderr(&o)
+    );
+    let m = terraplan::mission::io::read_mission(&out.join("mission.plan")).unwrap();
+    let got = a.received(Duration::from_secs(10)).expect("MAVSDK got it");
+    assert!(is_mission(&got, &m), "the mission on the vehicle");
+}
+
 /// Run a Python peer script on files; its JSON lines.
 fn peer_rows(py: &Path, script: &str, files: &[PathBuf]) -> Vec<Value> {
     let tmp = support::tempdir();

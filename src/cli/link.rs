@@ -205,9 +205,11 @@ pub struct UploadArgs {
     /// to several vehicles at once (sortie K to the K-th --url).
     #[arg(long, required = true)]
     pub url: Vec<String>,
-    /// Send sortie K of a `plan --out` directory (`sortie-0K/mission.plan`).
+    /// Send sortie K of a `plan --out` directory (`sortie-0K/mission.plan`). Repeat it with
+    /// as many --url, the K-th --sortie to the K-th --url. Without it, a directory of N
+    /// sorties needs N --url (fewer: nothing is sent, exit 2).
     #[arg(long, value_name = "K")]
-    pub sortie: Option<usize>,
+    pub sortie: Vec<usize>,
     /// Connection and protocol flags.
     #[command(flatten)]
     pub link: LinkArgs,
@@ -256,7 +258,9 @@ pub struct ClearArgs {
 /// Upload options of `plan`.
 #[derive(Debug, Args, Clone, Default)]
 pub struct UploadOpts {
-    /// Upload the planned mission to this connection after planning, and verify it.
+    /// Upload the planned mission to this connection after planning, and verify it; a plan
+    /// split into sorties needs one URL per sortie, comma separated (fewer: the plan is
+    /// written, nothing is sent, exit 2, and the `terraplan upload` commands are printed).
     #[arg(long = "upload", value_name = "URL")]
     pub upload: Option<String>,
     /// Connection and protocol flags for --upload.
@@ -392,18 +396,27 @@ pub fn run_upload(args: UploadArgs) -> CmdResult {
     let urls: Vec<&str> = args.url.iter().map(String::as_str).collect();
     distinct_urls(&urls, "--url")?;
     args.link.validate()?;
-    let missions = super::plan::missions_of(&args.mission, args.sortie)?;
-    match (args.url.as_slice(), missions.as_slice()) {
-        ([url], [(_, mission)]) => upload_mission(mission, url, &args.link),
-        ([_], _) => Err(Failure::new(
+    if !args.sortie.is_empty() && args.sortie.len() != args.url.len() {
+        return Err(Failure::new(
             Exit::Usage,
             anyhow::anyhow!(
-                "{} holds {} sorties: give --sortie K, or one --url per sortie",
-                args.mission.display(),
-                missions.len()
+                "{} --sortie for {} --url: give one --sortie per --url (the K-th --sortie goes \
+                 to the K-th --url), or no --sortie and one --url per sortie",
+                args.sortie.len(),
+                args.url.len()
             ),
-        )),
-        (urls, _) => super::plan::upload_fleet(&missions, urls, &args.link),
+        ));
+    }
+    let missions = super::plan::missions_chosen(&args.mission, &args.sortie)?;
+    match (args.url.as_slice(), missions.as_slice()) {
+        ([url], [(_, mission)]) => upload_mission(mission, url, &args.link),
+        (urls, _) => super::plan::upload_fleet(
+            &missions,
+            urls,
+            &args.link,
+            &args.mission,
+            super::plan::Stage::Upload,
+        ),
     }
 }
 

@@ -265,6 +265,17 @@ pub fn construct_config(mut args: PlanArgs) -> Result<(PlanConfig, UploadOpts), 
                 ),
             ));
         }
+        // Fewer vehicles than a forced count of sorties: the one rule (nothing is sent), said
+        // before planning rather than after it.
+        if let Some(k) = args.sorties.filter(|k| n < *k) {
+            let urls: Vec<String> = urls.split(',').map(|u| u.trim().to_string()).collect();
+            return Err(fewer_urls_than_sorties(
+                &args.out,
+                k,
+                &urls,
+                Stage::BeforePlan,
+            ));
+        }
     }
     let cfg = PlanConfig {
         length_unit_from_dem: args.length_unit.is_none(),
@@ -347,7 +358,7 @@ pub fn run(args: PlanArgs) -> CmdResult {
                     .map(|(k, m)| (format!("sortie {}", k + 1), m))
                     .collect()
             };
-            return upload_fleet(&missions, &urls, &upload.link);
+            return upload_fleet(&missions, &urls, &upload.link, &cfg.out, Stage::Planned);
         }
         let Some(mission) = outcome.mission else {
             return Err(Failure::new(
@@ -363,6 +374,38 @@ pub fn run(args: PlanArgs) -> CmdResult {
 /// The missions `upload PATH` sends: the file itself; a `plan --out` directory's
 /// `mission.plan`; or its sorties (`--sortie K`: that one; otherwise all, in order).
 pub fn missions_of(path: &Path, sortie: Option<usize>) -> Result<Vec<(String, Mission)>, Failure> {
+    let chosen: Vec<usize> = sortie.into_iter().collect();
+    missions_chosen(path, &chosen)
+}
+
+/// [`missions_of`] for any number of `--sortie K` (none: every sortie, or the one mission),
+/// in the order given; the same sortie twice is exit 2.
+pub fn missions_chosen(path: &Path, sorties: &[usize]) -> Result<Vec<(String, Mission)>, Failure> {
+    if let Some((i, k)) = sorties
+        .iter()
+        .enumerate()
+        .find(|(i, k)| sorties[..*i].contains(k))
+    {
+        return Err(Failure::new(
+            Exit::Usage,
+            anyhow::anyhow!(
+                "--sortie {k} is given twice (#{} and #{}): one vehicle per sortie",
+                sorties.iter().position(|s| s == k).unwrap_or(0) + 1,
+                i + 1
+            ),
+        ));
+    }
+    if sorties.is_empty() {
+        return missions_of_one(path, None);
+    }
+    let mut all = Vec::with_capacity(sorties.len());
+    for &k in sorties {
+        all.extend(missions_of_one(path, Some(k))?);
+    }
+    Ok(all)
+}
+
+fn missions_of_one(path: &Path, sortie: Option<usize>) -> Result<Vec<(String, Mission)>, Failure> {
     let read = |p: &Path| crate::mission::io::read_mission(p).exit(Exit::BadInput);
     if !path.is_dir() {
         if sortie.is_some() {
@@ -423,15 +466,117 @@ pub fn missions_of(path: &Path, sortie: Option<usize>) -> Result<Vec<(String, Mi
         .collect()
 }
 
+/// Where the one rule for fewer vehicle URLs than sorties is met, for its message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// `upload DIR`: the directory holds the sorties.
+    Upload,
+    /// `plan --upload`, after the plan was written into `--out`.
+    Planned,
+    /// `plan --sorties N --upload`, before planning.
+    BeforePlan,
+}
+
+/// A path or URL as one shell word (quoted when it holds anything but `[A-Za-z0-9_./:,@+=-]`).
+fn shell_word(s: &str) -> String {
+    let plain = !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_./:,@+=-".contains(c));
+    if plain {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
+/// The one rule for a set of `sorties` sorties given fewer vehicle URLs than that, and no
+/// `--sortie` choice, for `plan --upload` and `upload DIR` alike: nothing is sent (a vehicle
+/// holding sortie 1 of N holds part of the survey, and a pilot could take it for all of it);
+/// exit 2 (a usage error: these flags cannot send this set), with the commands that send it.
+pub fn fewer_urls_than_sorties(
+    dir: &Path,
+    sorties: usize,
+    urls: &[String],
+    stage: Stage,
+) -> Failure {
+    let n = sorties;
+    let m = urls.len();
+    let d = shell_word(&dir.display().to_string());
+    let given = if m == 1 {
+        "1 vehicle URL".to_string()
+    } else {
+        format!("{m} vehicle URLs")
+    };
+    let head = match stage {
+        Stage::Upload => {
+            format!("{d} holds {n} sorties and --url gives {given}: nothing was uploaded")
+        }
+        Stage::Planned => format!(
+            "the plan came out as {n} sorties and --upload gives {given}: nothing was \
+             uploaded; the plan is written in {d}"
+        ),
+        Stage::BeforePlan => format!(
+            "--sorties {n} plans {n} sorties and --upload gives {given}: refused before \
+             planning, nothing was written or sent"
+        ),
+    };
+    let all: Vec<String> = (0..n)
+        .map(|i| {
+            let u = urls
+                .get(i)
+                .map(|u| shell_word(u))
+                .unwrap_or_else(|| format!("URL{}", i + 1));
+            format!("--url {u}")
+        })
+        .collect();
+    let now: Vec<String> = urls
+        .iter()
+        .enumerate()
+        .map(|(i, u)| format!("--sortie {} --url {}", i + 1, shell_word(u)))
+        .collect();
+    let first = if stage == Stage::BeforePlan {
+        format!("plan without --upload (or with {n} URLs), then send every sortie at once, one vehicle each")
+    } else {
+        "send every sortie at once, one vehicle each".to_string()
+    };
+    let later = match n - m {
+        1 => format!("sortie {n}"),
+        2 => format!("sorties {} and {n}", m + 1),
+        _ => format!("sorties {} to {n}", m + 1),
+    };
+    let which = if m == 1 {
+        "sortie 1".to_string()
+    } else {
+        let to = if m == 2 { "and" } else { "to" };
+        format!("sorties 1 {to} {m} (the K-th --sortie to the K-th --url)")
+    };
+    Failure::new(
+        Exit::Usage,
+        anyhow::anyhow!(
+            "{head} (sortie 1 of {n} alone is not the survey).\n  {first}:\n    terraplan upload {d} {}\n  or send {which} now and \
+             {later} the same way (--sortie K, K = 1 to {n}) as vehicles come back:\n    \
+             terraplan upload {d} {}\n  (add the link flags you gave, if any)",
+            all.join(" "),
+            now.join(" ")
+        ),
+    )
+}
+
 /// Upload mission `k` to vehicle `k` (URL `k`), all at once, each verified by read-back; one
 /// line per vehicle. A failure on one link is reported for that vehicle and the others still
-/// finish; the exit code is then the first failed vehicle's (6, 7, 8, ...). Missions beyond
-/// the URLs are not sent (named in a note); URLs beyond the missions are an error (exit 2).
+/// finish; the exit code is then the first failed vehicle's (6, 7, 8, ...). Fewer URLs than
+/// missions (sorties of `dir`) is [`fewer_urls_than_sorties`]: nothing is sent, exit 2; URLs
+/// beyond the missions are exit 2 too.
 pub fn upload_fleet(
     missions: &[(String, Mission)],
     urls: &[String],
     link: &super::link::LinkArgs,
+    dir: &Path,
+    stage: Stage,
 ) -> CmdResult {
+    if missions.len() > urls.len() {
+        return Err(fewer_urls_than_sorties(dir, missions.len(), urls, stage));
+    }
     if urls.len() > missions.len() {
         return Err(Failure::new(
             Exit::Usage,
@@ -473,16 +618,6 @@ pub fn upload_fleet(
             }
         };
         writeln!(out, "{line}").exit(Exit::Output)?;
-    }
-    if missions.len() > urls.len() {
-        let rest: Vec<&str> = missions[urls.len()..]
-            .iter()
-            .map(|m| m.0.as_str())
-            .collect();
-        eprintln!(
-            "terraplan: note: not uploaded (no vehicle URL for them): {}",
-            rest.join(", ")
-        );
     }
     match first_fail {
         None => Ok(Exit::Ok),
