@@ -27,6 +27,31 @@ pub struct Checkpoint {
     pub lon: f64,
 }
 
+/// How messages name checkpoint `index` (0-based) named `name`: `#12 (mast-7)`, or `#12`
+/// alone when the name says no more than the number (`cp12`, made up for a file that gave
+/// none, or `cp012`).
+pub fn label(index: usize, name: &str) -> String {
+    let n = index + 1;
+    let just_the_number = name
+        .strip_prefix("cp")
+        .filter(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
+        .and_then(|d| d.parse::<usize>().ok())
+        == Some(n);
+    if just_the_number {
+        format!("#{n}")
+    } else {
+        format!("#{n} ({name})")
+    }
+}
+
+/// [`label`] of every checkpoint of a set.
+pub fn labels(cps: &[Checkpoint]) -> Vec<String> {
+    cps.iter()
+        .enumerate()
+        .map(|(i, c)| label(i, &c.name))
+        .collect()
+}
+
 /// Errors reading or validating checkpoints; each names the file and, where it applies, the checkpoint.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -749,5 +774,20 @@ fn cell_too_high_tail(within: f64) -> String {
         "so no leg can pass over the point itself; `plan` also accepts a clean point within 0.9 x \
          the camera radius (give `--radius RC` to `checkpoints check` to apply that rule)"
             .to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_label_is_the_number_and_the_name_unless_the_name_is_the_number() {
+        assert_eq!(label(11, "mast-7"), "#12 (mast-7)");
+        assert_eq!(label(11, "cp12"), "#12");
+        assert_eq!(label(11, "cp012"), "#12");
+        assert_eq!(label(11, "cp11"), "#12 (cp11)");
+        assert_eq!(label(0, "cp"), "#1 (cp)");
+        assert_eq!(label(0, "cp1x"), "#1 (cp1x)");
     }
 }

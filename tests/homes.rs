@@ -402,7 +402,8 @@ fn a_bad_home_is_a_clear_error_and_nothing_is_written() {
             vec!["40.1714113,-105.5671584".into()],
             &["--endurance", "380"],
             4,
-            "checkpoint #34 (5 others cannot either: #2, #6, #14, #20, #38) cannot be reached",
+            "checkpoint #34 cannot be reached and flown back to home within the limits even \
+             alone",
         ),
         (
             "malformed",

@@ -321,6 +321,130 @@ fn fewer_vehicle_urls_than_sorties_send_nothing() {
     }
 }
 
+/// Every checkpoint number `#N` in `err` (but `--home #N`) is followed by its file name,
+/// ` (mast-NN)`; returns how many were seen.
+fn every_checkpoint_named(err: &str) -> usize {
+    let mut seen = 0;
+    for (i, _) in err.match_indices('#') {
+        if err[..i].ends_with("--home ") {
+            continue;
+        }
+        let digits: String = err[i + 1..]
+            .chars()
+            .take_while(char::is_ascii_digit)
+            .collect();
+        let Ok(n) = digits.parse::<usize>() else {
+            continue;
+        };
+        let want = format!("#{n} (mast-{n:02})");
+        assert!(err[i..].starts_with(&want), "{want} at {i}: {err}");
+        seen += 1;
+    }
+    seen
+}
+
+/// The split's refusals name checkpoints by the file's name as well as their number
+/// (`#26 (mast-26)`): the "even alone" refusal (which says that a `--hover` hold is counted
+/// and suggests a shorter one), the several-homes "fits from no home" list, and a sortie that
+/// fails its planning. A file without names keeps the bare numbers. Before the fix they said
+/// "checkpoint #26", "#8 3 h 58 min ...", "the sortie of checkpoints #12, #13, ...".
+#[test]
+fn split_refusals_name_checkpoints_by_their_file_names() {
+    let dir = support::tempdir();
+    let text = std::fs::read_to_string(support::root().join("missions/rmnp-40.csv")).unwrap();
+    let masts: String = text.replace(",cp", ",mast-");
+    let f = dir.path().join("masts.csv");
+    std::fs::write(&f, masts).unwrap();
+    let f = f.display().to_string();
+    let tile = support::bundled_tile().display().to_string();
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let o_s = out.display().to_string();
+        let mut a = vec![
+            "plan",
+            "--dem",
+            &tile,
+            "--checkpoints",
+            &f,
+            "--seed",
+            "3",
+            "--out",
+            &o_s,
+        ];
+        // The tests' short GA, unless `extra` sets it.
+        if !extra.contains(&"--generations") {
+            a.extend_from_slice(&support::FAST_PLAN);
+        }
+        a.extend_from_slice(extra);
+        let o = support::run(&a);
+        let err = support::stderr(&o);
+        assert_eq!(o.status.code(), Some(4), "{name}: {err}");
+        assert!(!out.exists(), "{name}: nothing written");
+        err
+    };
+    // A one-hour hold at every checkpoint on a one-hour battery: the hold is counted.
+    let err = run("hover", &["--hover", "3600", "--endurance", "60"]);
+    assert!(
+        err.contains("even alone")
+            && err.contains("counting the --hover hold of 3600 s at it")
+            && err.contains("a shorter --hover"),
+        "{err}"
+    );
+    assert!(every_checkpoint_named(&err) >= 2, "{err}");
+    // One home at a corner: the farthest and the five others that do not fit alone either.
+    let corner = "40.1714113,-105.5671584";
+    let err = run("far", &["--home", corner, "--endurance", "380"]);
+    assert!(
+        err.contains("5 others cannot either: #2 (mast-02)") && !err.contains("--hover"),
+        "{err}"
+    );
+    assert_eq!(every_checkpoint_named(&err), 6, "{err}");
+    // Two homes: the checkpoints that fit from no home, named.
+    let err = run(
+        "homes",
+        &[
+            "--home",
+            corner,
+            "--home",
+            "40.5414978,-105.8592339",
+            "--endurance",
+            "250",
+        ],
+    );
+    assert!(err.contains("13 checkpoints fit from no home"), "{err}");
+    assert!(every_checkpoint_named(&err) >= 13, "{err}");
+    // A sortie whose planning fails (one generation, no detour repair) names its checkpoints.
+    let err = run(
+        "planning",
+        &[
+            "--sorties",
+            "3",
+            "--generations",
+            "1",
+            "--no-detour",
+            "--local-search",
+            "0",
+            "--stall",
+            "0",
+            "--aco-iterations",
+            "1",
+        ],
+    );
+    assert!(err.contains("the sortie of checkpoints #"), "{err}");
+    assert!(every_checkpoint_named(&err) >= 3, "{err}");
+    // The bundled file's names (cp01, ...) say no more than the numbers: not repeated.
+    let o = plan(
+        &dir.path().join("bare"),
+        &["--home", corner, "--endurance", "380"],
+    );
+    let err = support::stderr(&o);
+    assert!(
+        err.contains("checkpoint #34 cannot be reached")
+            && err.contains("5 others cannot either: #2, #6, #14, #20, #38;"),
+        "{err}"
+    );
+}
+
 /// `--sorties` above the checkpoint count plans one sortie per checkpoint and says so (it was
 /// silent), as does a `--reserve` without a limit; a sortie directory an older set left because it holds the user's own file is named
 /// with a warning (check and upload of the directory refuse it until it is moved).

@@ -171,12 +171,14 @@ pub fn home_distances(
 /// `overhead + 2 d / v + hold` (`d` the home distance), each with its least estimate and that
 /// home, as one sentence; `None` when every checkpoint fits from some home. A checkpoint named
 /// here is not helped by assigning it to another home, only by longer limits or a nearer home.
+/// `labels` name the checkpoints ([`crate::checkpoints::label`]; `#c+1` where missing).
 pub fn unreachable_from_every_home(
     home_d: &HomeDistances,
     overheads_s: &[f64],
     hold_s: f64,
     speed: f64,
     limits: &Limits,
+    labels: &[String],
 ) -> Option<String> {
     let est = |h: usize, c: usize| {
         let d = 2.0 * home_d.d[h][c];
@@ -192,8 +194,11 @@ pub fn unreachable_from_every_home(
                 .unwrap_or(0);
             let (t, d) = est(h, c);
             format!(
-                "#{} {} over {:.2} km (home {})",
-                c + 1,
+                "{} {} over {:.2} km (home {})",
+                labels
+                    .get(c)
+                    .cloned()
+                    .unwrap_or_else(|| format!("#{}", c + 1)),
                 crate::mission::endurance::fmt_duration(t),
                 d / 1000.0,
                 h + 1
@@ -202,13 +207,18 @@ pub fn unreachable_from_every_home(
         .collect();
     (!lines.is_empty()).then(|| {
         format!(
-            "{} from no home (the least out-and-back estimate on {} distances, and its home): {}",
+            "{} from no home (the least out-and-back estimate on {} distances{}, and its home): {}",
             if lines.len() == 1 {
                 "one checkpoint fits".to_string()
             } else {
                 format!("{} checkpoints fit", lines.len())
             },
             home_d.metric,
+            if hold_s > 0.0 {
+                format!(", counting the --hover hold of {hold_s} s")
+            } else {
+                String::new()
+            },
             lines.join(", ")
         )
     })
@@ -451,27 +461,6 @@ pub fn groups(home_of: &[usize], homes: usize) -> Vec<Vec<usize>> {
         g[h].push(c);
     }
     g
-}
-
-/// `msg` with every checkpoint number `#k` of a home's group (1-based into `group`) replaced
-/// by the whole set's number (`#group[k - 1] + 1`), for the errors of a group's planning.
-pub fn renumber(msg: &str, group: &[usize]) -> String {
-    let mut out = String::with_capacity(msg.len());
-    let mut rest = msg;
-    while let Some(i) = rest.find('#') {
-        out.push_str(&rest[..=i]);
-        rest = &rest[i + 1..];
-        let digits = rest.bytes().take_while(u8::is_ascii_digit).count();
-        match rest[..digits].parse::<usize>() {
-            Ok(k) if (1..=group.len()).contains(&k) => {
-                out.push_str(&(group[k - 1] + 1).to_string())
-            }
-            _ => out.push_str(&rest[..digits]),
-        }
-        rest = &rest[digits..];
-    }
-    out.push_str(rest);
-    out
 }
 
 /// The per-sortie overhead (climb to the ceiling and descent) from a home whose ground is
@@ -855,16 +844,6 @@ mod tests {
         let b = lower_bound(&pts, &far, &[60.0, 60.0], 0.0, 10.0, 0.0, &limits);
         assert!(a.count >= 2, "{a:?}");
         assert_eq!(a.count, b.count, "{a:?} {b:?}");
-    }
-
-    #[test]
-    fn a_groups_checkpoint_numbers_become_the_whole_sets() {
-        let g = [4, 9, 30];
-        assert_eq!(
-            renumber("checkpoint #2 and #3, #12 and #x", &g),
-            "checkpoint #10 and #31, #12 and #x"
-        );
-        assert_eq!(renumber("none", &g), "none");
     }
 
     #[test]

@@ -571,6 +571,7 @@ impl Ctx<'_> {
             home: Some((hlat, hlon)),
             ..cfg.build.clone()
         };
+        let labels = checkpoints::labels(self.cps);
         let inputs = SortieInputs {
             terrain: self.dem,
             frame: self.frame,
@@ -582,6 +583,7 @@ impl Ctx<'_> {
             build: &build,
             model: self.model,
             options: &cfg.sorties,
+            labels: &labels,
         };
         // The straight-line bound first (cheap). The terrain-aware one costs 1.5-4 s (grid and
         // one Dijkstra per checkpoint) and can only change the verdict "within 1 of the bound"
@@ -744,6 +746,7 @@ impl Ctx<'_> {
             _ => cfg.build.cruise_speed,
         };
         let hold = cfg.build.hover;
+        let labels = checkpoints::labels(self.cps);
         let overheads: Vec<f64> = grounds
             .iter()
             .map(|&g| homes::overhead_s(self.settings.ceiling, g, self.model))
@@ -820,6 +823,8 @@ impl Ctx<'_> {
                     home: Some((homes_geo[h][0], homes_geo[h][1])),
                     ..cfg.build.clone()
                 };
+                // The group's checkpoints named by the whole set's numbers and names.
+                let group_labels: Vec<String> = g.iter().map(|&c| labels[c].clone()).collect();
                 let inputs = SortieInputs {
                     terrain: self.dem,
                     frame: self.frame,
@@ -831,28 +836,27 @@ impl Ctx<'_> {
                     build: &build,
                     model: self.model,
                     options: &opts,
+                    labels: &group_labels,
                 };
                 let mut p = sortie::plan_sorties(&inputs, costs).map_err(|e| {
-                    // The group's checkpoint numbers (#k) renumbered as the whole set's; the
-                    // checkpoints of the whole set that fit from no home are named.
+                    // The checkpoints of the whole set that fit from no home are named.
                     let every = (e.exit == Exit::Infeasible)
                         .then(|| {
                             homes::unreachable_from_every_home(
-                                &hd, &overheads, hold, speed, &limits,
+                                &hd, &overheads, hold, speed, &limits, &labels,
                             )
                         })
                         .flatten()
                         .map_or(String::new(), |s| format!("; {s}"));
                     AppError::new(
                         e.exit,
-                        anyhow!("{}{every}", homes::renumber(&format!("{:#}", e.error), g))
-                            .context(format!(
-                                "the sorties of home {} ({:.6}, {:.6}), {} checkpoint(s)",
-                                h + 1,
-                                homes_geo[h][0],
-                                homes_geo[h][1],
-                                g.len()
-                            )),
+                        anyhow!("{:#}{every}", e.error).context(format!(
+                            "the sorties of home {} ({:.6}, {:.6}), {} checkpoint(s)",
+                            h + 1,
+                            homes_geo[h][0],
+                            homes_geo[h][1],
+                            g.len()
+                        )),
                     )
                 })?;
                 // The group's indices back to the whole set's.

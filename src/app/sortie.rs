@@ -1437,6 +1437,37 @@ pub struct SortieInputs<'a> {
     pub model: &'a Model,
     /// Limits and the forced count.
     pub options: &'a SortieOptions,
+    /// How messages name each checkpoint, by index into `checkpoints`: the whole set's
+    /// number and the file's name (`#12 (mast-7)`, [`crate::checkpoints::label`]).
+    pub labels: &'a [String],
+}
+
+impl SortieInputs<'_> {
+    /// How messages name checkpoint `c` ([`SortieInputs::labels`]; `#c+1` without one).
+    fn label(&self, c: usize) -> String {
+        self.labels
+            .get(c)
+            .cloned()
+            .unwrap_or_else(|| format!("#{}", c + 1))
+    }
+}
+
+/// `, counting the --hover hold of S s at it` when the sortie holds at its checkpoints.
+fn hold_counted(hold_s: f64) -> String {
+    if hold_s > 0.0 {
+        format!(", counting the --hover hold of {hold_s} s at it")
+    } else {
+        String::new()
+    }
+}
+
+/// `, a shorter --hover` when the hold is part of the problem.
+fn shorter_hover(hold_s: f64) -> &'static str {
+    if hold_s > 0.0 {
+        ", a shorter --hover"
+    } else {
+        ""
+    }
 }
 
 /// The outcome of [`plan_sorties`].
@@ -1502,12 +1533,12 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
             let others: Vec<String> = alone
                 .iter()
                 .filter(|&&(c, e)| c != worst && !fits(limits, e))
-                .map(|&(c, _)| format!("#{}", c + 1))
+                .map(|&(c, _)| inp.label(c))
                 .collect();
             let others = match others.len() {
                 0 => String::new(),
                 k => format!(
-                    " ({k} other{} cannot either: {})",
+                    "; {k} other{} cannot either: {}",
                     if k == 1 { "" } else { "s" },
                     others.join(", ")
                 ),
@@ -1515,13 +1546,15 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
             AppError::new(
                 Exit::Infeasible,
                 anyhow!(
-                    "checkpoint #{}{others} cannot be reached and flown back to home within the \
-                     limits even alone: its out-and-back is estimated at {} over {:.2} km (usable \
-                     {}{}; climb and descent {}); a longer --endurance or --max-distance, a \
-                     smaller --reserve, or another --home; nothing was written",
-                    worst + 1,
+                    "checkpoint {} cannot be reached and flown back to home within the limits \
+                     even alone: its out-and-back is estimated at {} over {:.2} km{} (usable \
+                     {}{}; climb and descent {}){others}; a longer --endurance or \
+                     --max-distance, a smaller --reserve{}, or another --home; nothing was \
+                     written",
+                    inp.label(worst),
                     endurance::fmt_duration(t),
                     d / 1000.0,
+                    hold_counted(costs.hold_s),
                     limits
                         .usable_s()
                         .map_or("no time limit".into(), endurance::fmt_duration),
@@ -1529,6 +1562,7 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
                         .usable_m()
                         .map_or(String::new(), |m| format!(", {:.2} km", m / 1000.0)),
                     endurance::fmt_duration(costs.overhead_s),
+                    shorter_hover(costs.hold_s),
                 ),
             )
         })?,
@@ -1644,8 +1678,8 @@ pub fn plan_sorties(inp: &SortieInputs, costs: Costs) -> Result<Sorties, AppErro
         return Err(AppError::new(
             Exit::Internal,
             anyhow!(
-                "checkpoint #{} is in {} sorties (want exactly one)",
-                c + 1,
+                "checkpoint {} is in {} sorties (want exactly one)",
+                inp.label(c),
                 seen[c]
             ),
         ));
@@ -2327,13 +2361,14 @@ fn alone_over_limits(inp: &SortieInputs, c: usize, s: &Sortie, est_s: f64) -> Ap
     AppError::new(
         Exit::Infeasible,
         anyhow!(
-            "checkpoint #{} ({lat:.6}, {lon:.6}) cannot be flown alone within the limits: its \
-             planned out-and-back flies {} over {:.2} km against the usable {}{} (the split's \
-             estimate was {}); a longer --endurance or --max-distance, a smaller --reserve, \
-             or another --home; nothing was written",
-            c + 1,
+            "checkpoint {} ({lat:.6}, {lon:.6}) cannot be flown alone within the limits: its \
+             planned out-and-back flies {} over {:.2} km{} against the usable {}{} (the \
+             split's estimate was {}); a longer --endurance or --max-distance, a smaller \
+             --reserve{}, or another --home; nothing was written",
+            inp.label(c),
             endurance::fmt_duration(s.flight.total_s),
             s.flight.distance_m / 1000.0,
+            hold_counted(inp.build.hover),
             limits
                 .usable_s()
                 .map_or("no time limit".into(), endurance::fmt_duration),
@@ -2341,6 +2376,7 @@ fn alone_over_limits(inp: &SortieInputs, c: usize, s: &Sortie, est_s: f64) -> Ap
                 .usable_m()
                 .map_or(String::new(), |m| format!(", {:.2} km", m / 1000.0)),
             endurance::fmt_duration(est_s),
+            shorter_hover(inp.build.hover),
         ),
     )
 }
@@ -2829,7 +2865,7 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
     };
     let names = || {
         g.iter()
-            .map(|c| format!("#{}", c + 1))
+            .map(|&c| inp.label(c))
             .collect::<Vec<_>>()
             .join(", ")
     };
@@ -2865,7 +2901,7 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
                 let w: Vec<String> = cut_off
                     .iter()
                     .map(|&i| match g.get(i) {
-                        Some(c) => format!("#{} is checkpoint #{}", i + 1, c + 1),
+                        Some(&c) => format!("#{} is checkpoint {}", i + 1, inp.label(c)),
                         None if points.get(i) == Some(&inp.home) => format!("#{} is home", i + 1),
                         None => format!("#{} is a helper point", i + 1),
                     })
@@ -2890,7 +2926,7 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
             .unvisited
             .iter()
             .map(|&i| match g.get(i) {
-                Some(c) => format!("checkpoint #{}", c + 1),
+                Some(&c) => format!("checkpoint {}", inp.label(c)),
                 None if points.get(i) == Some(&inp.home) => "home".to_string(),
                 None => "a helper point".to_string(),
             })
@@ -2898,7 +2934,8 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
         return Err(AppError::new(
             Exit::Infeasible,
             anyhow!(
-                "the sortie of checkpoints {} leaves {} farther than the camera radius from its                  path (try more --generations or another --seed); nothing was written",
+                "the sortie of checkpoints {} leaves {} farther than the camera radius from its \
+                 path (try more --generations or another --seed); nothing was written",
                 names(),
                 what.join(", ")
             ),
