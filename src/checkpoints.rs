@@ -93,7 +93,7 @@ pub enum CheckpointError {
         reason: String,
     },
     /// Two checkpoints coincide.
-    #[error("{file}: checkpoints {a:?} and {b:?} are duplicates ({dist:.3} m apart)")]
+    #[error("{file}: checkpoints {a:?} and {b:?} ({a_at} and {b_at}) are duplicates ({dist:.3} m apart)")]
     Duplicate {
         /// The checkpoint file.
         file: String,
@@ -101,6 +101,10 @@ pub enum CheckpointError {
         a: String,
         /// Second name.
         b: String,
+        /// Where the first is in the file.
+        a_at: Place,
+        /// Where the second is.
+        b_at: Place,
         /// Their distance in metres.
         dist: f64,
     },
@@ -198,6 +202,27 @@ impl CheckpointError {
 /// Checkpoints closer than this (metres) are duplicates.
 pub const DUPLICATE_M: f64 = 1.0;
 
+/// Where a checkpoint is in its file, for messages ([`load_located`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Place {
+    /// The 1-based line a CSV row starts on, as an editor numbers lines: `line 5`.
+    Line(usize),
+    /// The 1-based index in a GeoJSON `features` array: `feature 2`.
+    Feature(usize),
+    /// Only the 1-based position in the set is known: `#5`.
+    Number(usize),
+}
+
+impl std::fmt::Display for Place {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Place::Line(n) => write!(f, "line {n}"),
+            Place::Feature(n) => write!(f, "feature {n}"),
+            Place::Number(n) => write!(f, "#{n}"),
+        }
+    }
+}
+
 /// Largest checkpoint file terraplan reads (far more than any survey's checkpoints).
 pub const MAX_FILE_BYTES: u64 = 16 * 1024 * 1024;
 
@@ -205,6 +230,12 @@ pub const MAX_FILE_BYTES: u64 = 16 * 1024 * 1024;
 /// WGS84 latitude (-90..=90) and longitude (-180..=180); a file larger than
 /// [`MAX_FILE_BYTES`] is refused before it is read.
 pub fn load(path: &Path) -> Result<Vec<Checkpoint>, CheckpointError> {
+    load_located(path).map(|(cps, _)| cps)
+}
+
+/// [`load`], with where each checkpoint is in the file, for messages: `line 5` (CSV, the
+/// line its record starts on) or `feature 2` (GeoJSON, 1-based in `features`).
+pub fn load_located(path: &Path) -> Result<(Vec<Checkpoint>, Vec<Place>), CheckpointError> {
     let io = |error| CheckpointError::Io {
         path: path.to_path_buf(),
         error,
@@ -224,8 +255,8 @@ pub fn load(path: &Path) -> Result<Vec<Checkpoint>, CheckpointError> {
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
     match ext.as_str() {
-        "geojson" | "json" => parse_geojson(path, &text),
-        _ => parse_csv(path, &text),
+        "geojson" | "json" => parse_geojson_located(path, &text),
+        _ => parse_csv_located(path, &text),
     }
 }
 
@@ -238,12 +269,15 @@ fn perr(path: &Path, reason: impl Into<String>) -> CheckpointError {
 
 /// Parse CSV text (`path` only names the source in errors).
 pub fn parse_csv(path: &Path, text: &str) -> Result<Vec<Checkpoint>, CheckpointError> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .trim(csv::Trim::All)
-        .flexible(true)
-        .comment(Some(b'#'))
-        .from_reader(text.as_bytes());
+    parse_csv_located(path, text).map(|(cps, _)| cps)
+}
+
+/// [`parse_csv`] with each checkpoint's line (`line 5`).
+fn parse_csv_located(
+    path: &Path,
+    text: &str,
+) -> Result<(Vec<Checkpoint>, Vec<Place>), CheckpointError> {
+    let mut rdr = csv_reader(text, true);
     let headers = rdr
         .headers()
         .map_err(|e| perr(path, format!("cannot read the header: {e}")))?
@@ -266,9 +300,13 @@ pub fn parse_csv(path: &Path, text: &str) -> Result<Vec<Checkpoint>, CheckpointE
         ));
     };
     let iname = find(&["name"]);
+    let starts = record_lines(text);
     let mut out = Vec::new();
+    let mut at = Vec::new();
     for (k, rec) in rdr.records().enumerate() {
-        let line = k + 2;
+        // The line the record starts on ([`record_lines`] reads the same records, the header
+        // first; the fallback only if the two readers disagreed).
+        let line = starts.get(k + 1).copied().unwrap_or(k + 2);
         let rec = rec.map_err(|e| perr(path, format!("line {line}: {e}")))?;
         if rec.iter().all(|f| f.is_empty()) {
             continue;
@@ -288,8 +326,69 @@ pub fn parse_csv(path: &Path, text: &str) -> Result<Vec<Checkpoint>, CheckpointE
             .map(str::to_string)
             .unwrap_or_else(|| format!("cp{}", out.len() + 1));
         out.push(Checkpoint { name, lat, lon });
+        at.push(Place::Line(line));
     }
-    Ok(out)
+    Ok((out, at))
+}
+
+/// The CSV reader every checkpoint file is read with (fields trimmed, `#` comment lines, rows
+/// may be short); `headers`: the first record is the header line.
+fn csv_reader(text: &str, headers: bool) -> csv::Reader<&[u8]> {
+    csv::ReaderBuilder::new()
+        .has_headers(headers)
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes())
+}
+
+/// The 1-based line each CSV record (the header first) starts on, as an editor numbers lines
+/// (a line ends at `\n`, `\r\n` or a lone `\r`). The records are split by the same reader
+/// [`parse_csv`] uses, so a quoted field over several lines or a quote inside an unquoted
+/// field (`O"Brien`) is read as it reads them; the reader's own line count cannot be used, as
+/// a record's position is where the previous one ended, before the empty and `#` comment
+/// lines it skips.
+fn record_lines(text: &str) -> Vec<usize> {
+    let bytes = text.as_bytes();
+    let mut rdr = csv_reader(text, false);
+    let mut rec = csv::ByteRecord::new();
+    let mut starts = Vec::new();
+    // Line breaks counted before byte `seen`.
+    let (mut seen, mut line) = (0usize, 1usize);
+    loop {
+        let from = rdr.position().byte() as usize;
+        match rdr.read_byte_record(&mut rec) {
+            Ok(true) => {}
+            Ok(false) | Err(_) => break,
+        }
+        // Skip what the reader skipped before the record: a BOM at the start, empty lines, and
+        // comment lines (a `#` where a record would start, up to the next `\n`).
+        let mut p = from;
+        if p == 0 && bytes.starts_with(b"\xef\xbb\xbf") {
+            p = 3;
+        }
+        while p < bytes.len() {
+            match bytes[p] {
+                b'\r' | b'\n' => p += 1,
+                b'#' => {
+                    p = bytes[p..]
+                        .iter()
+                        .position(|&b| b == b'\n')
+                        .map_or(bytes.len(), |n| p + n + 1)
+                }
+                _ => break,
+            }
+        }
+        // `p` never splits a `\r\n` (no `\r` or `\n` is at `p`), nor goes back.
+        line += (seen..p)
+            .filter(|&i| {
+                bytes[i] == b'\n' || (bytes[i] == b'\r' && bytes.get(i + 1) != Some(&b'\n'))
+            })
+            .count();
+        seen = seen.max(p);
+        starts.push(line);
+    }
+    starts
 }
 
 /// A coordinate in degrees: finite and within `-lim..=lim`.
@@ -305,6 +404,14 @@ fn coordinate(v: f64, lim: f64) -> Result<f64, String> {
 
 /// Parse GeoJSON text (`path` only names the source in errors).
 pub fn parse_geojson(path: &Path, text: &str) -> Result<Vec<Checkpoint>, CheckpointError> {
+    parse_geojson_located(path, text).map(|(cps, _)| cps)
+}
+
+/// [`parse_geojson`] with each checkpoint's feature number (`feature 2`).
+fn parse_geojson_located(
+    path: &Path,
+    text: &str,
+) -> Result<(Vec<Checkpoint>, Vec<Place>), CheckpointError> {
     let v: serde_json::Value =
         serde_json::from_str(text).map_err(|e| perr(path, format!("not JSON: {e}")))?;
     if v.get("type").and_then(|t| t.as_str()) != Some("FeatureCollection") {
@@ -315,6 +422,7 @@ pub fn parse_geojson(path: &Path, text: &str) -> Result<Vec<Checkpoint>, Checkpo
         .and_then(|f| f.as_array())
         .ok_or_else(|| perr(path, "FeatureCollection without a features array"))?;
     let mut out = Vec::new();
+    let mut at = Vec::new();
     for (i, f) in feats.iter().enumerate() {
         let g = f.get("geometry");
         if g.and_then(|g| g.get("type")).and_then(|t| t.as_str()) != Some("Point") {
@@ -347,8 +455,9 @@ pub fn parse_geojson(path: &Path, text: &str) -> Result<Vec<Checkpoint>, Checkpo
             .map(str::to_string)
             .unwrap_or_else(|| format!("cp{}", i + 1));
         out.push(Checkpoint { name, lat, lon });
+        at.push(Place::Feature(i + 1));
     }
-    Ok(out)
+    Ok((out, at))
 }
 
 /// Write text via a temporary file in the same directory and a rename ([`crate::output`]).
@@ -436,7 +545,7 @@ pub fn validate(
     ceiling: f64,
     clearance: f64,
 ) -> Result<(), CheckpointError> {
-    validate_named("checkpoints", cps, tiles, ceiling, clearance, 0.0)
+    validate_named("checkpoints", cps, None, tiles, ceiling, clearance, 0.0)
 }
 
 /// [`validate`] with the checkpoint file's name for the messages.
@@ -465,6 +574,29 @@ pub fn validate_file_within(
     validate_named(
         &file.display().to_string(),
         cps,
+        None,
+        tiles,
+        ceiling,
+        clearance,
+        radius,
+    )
+}
+
+/// [`validate_file_within`] for checkpoints read by [`load_located`]: the messages say where
+/// in the file (`at[i]`, e.g. `line 5`) each named checkpoint is.
+pub fn validate_located(
+    file: &Path,
+    cps: &[Checkpoint],
+    at: &[Place],
+    tiles: &TileSet,
+    ceiling: f64,
+    clearance: f64,
+    radius: f64,
+) -> Result<(), CheckpointError> {
+    validate_named(
+        &file.display().to_string(),
+        cps,
+        Some(at),
         tiles,
         ceiling,
         clearance,
@@ -515,9 +647,11 @@ fn clean_point_within(tiles: &TileSet, lat: f64, lon: f64, within: f64, limit: f
     })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn validate_named(
     file: &str,
     cps: &[Checkpoint],
+    at: Option<&[Place]>,
     tiles: &TileSet,
     ceiling: f64,
     clearance: f64,
@@ -583,10 +717,17 @@ fn validate_named(
             for j in i + 1..cps.len() {
                 let d = ((xy[i][0] - xy[j][0]).powi(2) + (xy[i][1] - xy[j][1]).powi(2)).sqrt();
                 if d < DUPLICATE_M {
+                    let place = |k: usize| {
+                        at.and_then(|a| a.get(k))
+                            .copied()
+                            .unwrap_or(Place::Number(k + 1))
+                    };
                     return Err(CheckpointError::Duplicate {
                         file: file.to_string(),
                         a: cps[i].name.clone(),
                         b: cps[j].name.clone(),
+                        a_at: place(i),
+                        b_at: place(j),
                         dist: d,
                     });
                 }
@@ -789,5 +930,71 @@ mod tests {
         assert_eq!(label(11, "cp11"), "#12 (cp11)");
         assert_eq!(label(0, "cp"), "#1 (cp)");
         assert_eq!(label(0, "cp1x"), "#1 (cp1x)");
+    }
+
+    #[test]
+    fn csv_records_are_found_on_their_lines() {
+        // BOM, CRLF, a comment and an empty line between records, a quoted newline, a trailing
+        // empty line.
+        let text = "\u{feff}lat,lon,name\r\n1,2,a\r\n# note\r\n\r\n3,4,\"two\nlines\"\n5,6,c\n\n";
+        assert_eq!(record_lines(text), vec![1, 2, 5, 7]);
+        let (cps, at) = parse_csv_located(Path::new("t.csv"), text).unwrap();
+        assert_eq!(cps.len(), 3);
+        assert_eq!(cps[1].name, "two\nlines");
+        assert_eq!(at, [Place::Line(2), Place::Line(5), Place::Line(7)]);
+        assert_eq!(at[1].to_string(), "line 5");
+        let e = parse_csv(Path::new("t.csv"), "lat,lon\n# c\n\n1,x\n").unwrap_err();
+        assert_eq!(e.to_string(), "t.csv: line 4: lon \"x\" is not a number");
+    }
+
+    #[test]
+    fn record_lines_skip_comments_and_empty_lines_before_and_between_records() {
+        // Comments before the header and several in a row; a comment line ending in CRLF.
+        let text = "# survey 12\n#\nlat,lon\n\n\n# a\r\n# b\n1,2\n3,4\n";
+        assert_eq!(record_lines(text), vec![3, 8, 9]);
+        // Only `#` at a record's start begins a comment: in a field it is data.
+        assert_eq!(record_lines("lat,lon,name\n1,2,#3\n # x\n"), vec![1, 2, 3]);
+    }
+
+    #[test]
+    fn record_lines_count_every_line_ending() {
+        assert_eq!(record_lines("lat,lon\r\n1,2\r\n\r\n3,4\r\n"), vec![1, 2, 4]);
+        // Lone CR (classic Mac) ends a line too, as in an editor.
+        assert_eq!(record_lines("lat,lon\r1,2\r\r3,4"), vec![1, 2, 4]);
+        // Mixed, no final line break.
+        assert_eq!(record_lines("lat,lon\n\r\n1,2\r\r\n3,4"), vec![1, 3, 5]);
+        // A BOM is not a line, and a comment right after it is still a comment.
+        assert_eq!(record_lines("\u{feff}# c\nlat,lon\n1,2\n"), vec![2, 3]);
+    }
+
+    #[test]
+    fn record_lines_follow_the_readers_quoting() {
+        // Newlines (CRLF and LF) and a doubled quote inside quoted fields; the record after
+        // starts on the line after the closing quote.
+        let text = "lat,lon,name\r\n1,2,\"a\r\n\r\nb\"\r\n3,4,\"say \"\"hi\"\"\nthere\"\n5,6,c\n";
+        assert_eq!(record_lines(text), vec![1, 2, 5, 7]);
+        // A quote inside an unquoted field is data (O"Brien) and opens nothing; nor does a
+        // comment-looking line inside a quoted field start a comment.
+        let text = "lat,lon,name\n1,2,O\"Brien\n# x\n3,4,\"q\n# not a comment\"\n5,6,c\n";
+        assert_eq!(record_lines(text), vec![1, 2, 4, 6]);
+        let (cps, at) = parse_csv_located(Path::new("t.csv"), text).unwrap();
+        assert_eq!(cps[0].name, "O\"Brien");
+        assert_eq!(cps[1].name, "q\n# not a comment");
+        assert_eq!(at, [Place::Line(2), Place::Line(4), Place::Line(6)]);
+    }
+
+    #[test]
+    fn skipped_empty_rows_keep_the_others_lines() {
+        // A row of empty fields is no checkpoint; the ones after keep their own lines.
+        let (cps, at) = parse_csv_located(Path::new("t.csv"), "lat,lon\n1,2\n,\n3,4\n").unwrap();
+        assert_eq!(cps.len(), 2);
+        assert_eq!(at, [Place::Line(2), Place::Line(4)]);
+        let g = r#"{"type":"FeatureCollection","features":[
+            {"type":"Feature","geometry":{"type":"Point","coordinates":[2,1]},"properties":{}},
+            {"type":"Feature","geometry":{"type":"Point","coordinates":[4,3]},"properties":{}}]}"#;
+        let (_, at) = parse_geojson_located(Path::new("t.geojson"), g).unwrap();
+        assert_eq!(at, [Place::Feature(1), Place::Feature(2)]);
+        assert_eq!(at[1].to_string(), "feature 2");
+        assert_eq!(Place::Number(3).to_string(), "#3");
     }
 }

@@ -648,3 +648,57 @@ fn check_follows_do_jump_for_clearance_and_endurance() {
     let (code, j) = check(&twenty, &["--endurance", &minutes, "--reserve", "0"]);
     assert_eq!(code, Some(1), "{}", j["endurance"]);
 }
+
+/// A duplicate checkpoint is refused naming where both are in the file, counted as an editor
+/// counts lines: comment and empty lines before the header and between the rows, CRLF endings
+/// and a quoted name over two lines all count. `checkpoints check`, `plan` and `plan` with
+/// several `--home`s (refused before any planning) give the same lines. Before the fix main's
+/// binary said only `checkpoints "c" and "c-again" are duplicates (0.000 m apart)`, no line.
+#[test]
+fn a_duplicate_checkpoint_is_refused_with_both_lines_in_the_file() {
+    let dir = support::tempdir();
+    let f = dir.path().join("survey.csv");
+    let text = [
+        "# survey 12, flown 2026-12-01", // 1
+        "# columns: lat, lon, name",     // 2
+        "",                              // 3
+        "lat,lon,name",                  // 4
+        "40.1714113,-105.5671584,a",     // 5
+        "# the north ridge",             // 6
+        "40.3471289,-105.5472902,\"b",   // 7
+        "north\"",                       // 8
+        "40.35,-105.65,c",               // 9
+        "# re-shot after the storm",     // 10
+        "",                              // 11
+        "40.35,-105.65,c-again",         // 12
+        "40.2,-105.6,d",                 // 13
+    ]
+    .join("\r\n");
+    std::fs::write(&f, text).unwrap();
+    let (fs, tile) = (f.display().to_string(), support::bundled_tile());
+    let t = tile.to_str().unwrap();
+    let want = format!(
+        "{fs}: checkpoints \"c\" and \"c-again\" (line 9 and line 12) are duplicates (0.000 m apart)"
+    );
+    let out = dir.path().join("out");
+    let o = out.display().to_string();
+    let homes = ["--home", "40.4578,-105.7690", "--home", "40.3035,-105.6285"];
+    let plan = ["plan", "--dem", t, "--checkpoints", &fs, "--out", &o];
+    let runs = [
+        (
+            "checkpoints check",
+            support::run(&["checkpoints", "check", &fs, "--dem", t]),
+        ),
+        ("plan", support::run(&plan)),
+        (
+            "plan, 2 homes",
+            support::run(&[&plan[..], &homes[..]].concat()),
+        ),
+    ];
+    for (what, r) in runs {
+        let err = support::stderr(&r);
+        assert_eq!(r.status.code(), Some(3), "{what}: {err}");
+        assert!(err.contains(&want), "{what}: want {want:?} in {err}");
+    }
+    assert!(!out.exists(), "nothing written on refusal");
+}

@@ -172,19 +172,20 @@ fn show_paths(p: &[PathBuf]) -> String {
 }
 
 /// Read the checkpoints and validate them against the DEM, the ceiling and the clearance with
-/// the same function as `checkpoints check` ([`checkpoints::validate_file`]): finite, inside
+/// the same function as `checkpoints check` ([`checkpoints::validate_located`]): finite, inside
 /// the DEM, not on a void, no duplicates, at least 3, terrain at most `ceiling - clearance`.
 pub fn load_checkpoints(
     path: &Path,
     tiles: &TileSet,
     settings: &Settings,
 ) -> Result<Vec<Checkpoint>, AppError> {
-    let cps = checkpoints::load(path)
+    let (cps, at) = checkpoints::load_located(path)
         .with_context(|| format!("reading checkpoints {}", path.display()))
         .exit(Exit::BadInput)?;
-    checkpoints::validate_file_within(
+    checkpoints::validate_located(
         path,
         &cps,
+        &at,
         tiles,
         settings.ceiling,
         settings.clearance,

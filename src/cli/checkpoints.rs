@@ -86,11 +86,11 @@ pub fn run(cmd: CheckpointsCmd) -> CmdResult {
 fn check(a: CheckArgs) -> CmdResult {
     limits::CEILING.check(a.ceiling)?;
     limits::CLEARANCE.check(a.clearance)?;
-    let list = cps::load(&a.file).exit(Exit::BadInput)?;
+    let (list, at) = cps::load_located(&a.file).exit(Exit::BadInput)?;
     let tiles = TileSet::open_path(&a.dem).exit(Exit::BadInput)?;
     limits::CHECK_RADIUS.check_opt(a.radius)?;
     let radius = a.radius.unwrap_or(0.0);
-    cps::validate_file_within(&a.file, &list, &tiles, a.ceiling, a.clearance, radius)
+    cps::validate_located(&a.file, &list, &at, &tiles, a.ceiling, a.clearance, radius)
         .exit(Exit::BadInput)?;
     say!(
         "{}: {} checkpoints valid over {} (terrain <= {} m AMSL)",
