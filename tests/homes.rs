@@ -77,6 +77,150 @@ fn metres(a: (f64, f64), b: (f64, f64)) -> f64 {
     r * x.hypot(y)
 }
 
+/// Seconds of a duration as the summary prints it (`7 h 29 min 10 s`, `12 min 05 s`).
+fn seconds(text: &str) -> u64 {
+    let t: Vec<&str> = text.split_whitespace().collect();
+    assert!(t.len() % 2 == 0 && !t.is_empty(), "duration {text:?}");
+    t.chunks(2)
+        .map(|p| {
+            let n: u64 = p[0].parse().unwrap_or_else(|_| panic!("duration {text:?}"));
+            n * match p[1] {
+                "h" => 3600,
+                "min" => 60,
+                "s" => 1,
+                u => panic!("unit {u:?} in {text:?}"),
+            }
+        })
+        .sum()
+}
+
+/// One home's share as the several-homes summary states it.
+#[derive(Debug)]
+struct Share {
+    index: usize,
+    lat: f64,
+    lon: f64,
+    checkpoints: usize,
+    sorties: usize,
+    /// The sortie numbers it flies, first and last.
+    numbers: Option<(usize, usize)>,
+    flight_s: u64,
+}
+
+/// The several-homes summary read back: (checkpoints, sorties, total seconds) of its head and
+/// each home's share, in the order printed. The wording is the single-home one: "Planned N
+/// checkpoints in K sorties from H homes ...: total estimated flight time T; ... Home 1 (lat,
+/// lon): C checkpoints in S sorties (a-b), estimated flight time T; home 2 ...".
+fn read_summary(summary: &str) -> ((usize, usize, u64), Vec<Share>) {
+    let num = |s: &str| -> usize { s.parse().unwrap_or_else(|_| panic!("{s:?} in {summary}")) };
+    let head = summary.strip_prefix("Planned ").expect(summary);
+    let (n, rest) = head.split_once(" checkpoints in ").expect(summary);
+    let (k, rest) = rest.split_once(" sorties from ").expect(summary);
+    let (_, rest) = rest
+        .split_once(": total estimated flight time ")
+        .expect(summary);
+    let (total, rest) = rest.split_once("; ").expect(summary);
+    let (_, homes) = rest.split_once(". Home ").expect(summary);
+    let (homes, _) = homes.split_once(". Wrote ").expect(summary);
+    let shares = homes
+        .split("; home ")
+        .map(|h| {
+            let (index, rest) = h.split_once(" (").expect(h);
+            let (pos, rest) = rest.split_once("): ").expect(h);
+            let (lat, lon) = pos.split_once(", ").expect(h);
+            let (c, rest) = rest.split_once(" checkpoint").expect(h);
+            let (_, rest) = rest.split_once(" in ").expect(h);
+            let (what, time) = rest.split_once(", estimated flight time ").expect(h);
+            let (count, numbers) = what.split_once(' ').expect(h);
+            let numbers = match numbers {
+                "sorties" => None,
+                _ => {
+                    let r = numbers
+                        .split_once('(')
+                        .and_then(|(_, r)| r.strip_suffix(')'))
+                        .expect(h);
+                    let (a, b) = r.split_once('-').unwrap_or((r, r));
+                    Some((num(a), num(b)))
+                }
+            };
+            Share {
+                index: num(index),
+                lat: lat.parse().expect(h),
+                lon: lon.parse().expect(h),
+                checkpoints: num(c),
+                sorties: num(count),
+                numbers,
+                flight_s: seconds(time),
+            }
+        })
+        .collect();
+    ((num(n), num(k), seconds(total)), shares)
+}
+
+/// The summary's facts against plan.json: each home's position, checkpoints, sorties (count
+/// and numbers) and flight time (its sorties' times as each `sortie K (home H)` line prints
+/// them, whole seconds), and that the homes' shares add up to the totals it states.
+fn assert_summary_adds_up(summary: &str, j: &Value) {
+    let ((n, k, total), shares) = read_summary(summary);
+    let sorties = j["sorties"].as_array().unwrap();
+    assert_eq!(n, j["checkpoints"].as_array().unwrap().len(), "{summary}");
+    assert_eq!(k, sorties.len(), "{summary}");
+    let listed = j["homes"].as_array().unwrap();
+    assert_eq!(shares.len(), listed.len(), "{summary}");
+    for (s, h) in shares.iter().zip(listed) {
+        assert_eq!(s.index, h["index"].as_u64().unwrap() as usize, "{s:?}");
+        assert_eq!((s.lat, s.lon), (HOMES[s.index - 1].0, HOMES[s.index - 1].1));
+        assert_eq!(
+            s.checkpoints,
+            h["checkpoints"].as_array().unwrap().len(),
+            "{s:?}"
+        );
+        let own: Vec<usize> = h["sorties"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap() as usize)
+            .collect();
+        assert_eq!(s.sorties, own.len(), "{s:?}");
+        assert_eq!(
+            s.numbers,
+            own.first().map(|&a| (a, *own.last().unwrap())),
+            "{s:?}"
+        );
+        // Its sorties fly from it, carry its checkpoints, and their times make its time.
+        let mut cps = 0;
+        let mut time = 0;
+        for &q in &own {
+            let row = &sorties[q - 1];
+            assert_eq!(row["home"]["index"], s.index, "sortie {q}");
+            cps += row["checkpoints"].as_array().unwrap().len();
+            time += row["flight_time_s"].as_f64().unwrap().round() as u64;
+        }
+        assert_eq!(s.checkpoints, cps, "{s:?}");
+        assert_eq!(s.flight_s, time, "{s:?}");
+        let json_s = h["flight_time_s"].as_f64().unwrap();
+        assert!(
+            (json_s - s.flight_s as f64).abs() <= own.len() as f64,
+            "{json_s} {s:?}"
+        );
+    }
+    assert_eq!(
+        shares.iter().map(|s| s.checkpoints).sum::<usize>(),
+        n,
+        "{summary}"
+    );
+    assert_eq!(
+        shares.iter().map(|s| s.sorties).sum::<usize>(),
+        k,
+        "{summary}"
+    );
+    assert_eq!(
+        shares.iter().map(|s| s.flight_s).sum::<u64>(),
+        total,
+        "{summary}"
+    );
+}
+
 /// Home, first and last NAV item of a `.plan`, read by Python's `json` module (independent of
 /// our reader): `[home_lat, home_lon, first_cmd, first_lat, first_lon, last_cmd, last_lat,
 /// last_lon]`.
@@ -123,6 +267,9 @@ fn two_far_apart_homes_each_sortie_from_its_home_each_passing_check() {
         .unwrap()
         .starts_with(b"\x89PNG"));
     let j = read_json(&out.join("plan.json"));
+    // The summary's per-home facts (checkpoints, sorties, flight time) add up to its totals.
+    assert_summary_adds_up(&summary, &j);
+    assert!(summary.contains("; lower bound "), "{summary}");
     let sorties = j["sorties"].as_array().expect("sorties listed");
     assert_eq!(j["sortie_count"].as_u64().unwrap() as usize, sorties.len());
     let cps = checkpoints();
@@ -302,12 +449,13 @@ fn several_homes_without_limits_fly_one_closed_tour_per_home() {
     let h: Vec<&str> = homes.iter().map(String::as_str).collect();
     let o = plan(&out, &h, &[]);
     assert!(o.status.success(), "{}", support::stderr(&o));
+    let summary = support::stdout(&o);
     assert!(
-        support::stdout(&o).contains("one closed tour per home"),
-        "{}",
-        support::stdout(&o)
+        summary.contains("no endurance or distance limit: one closed tour per home"),
+        "{summary}"
     );
     let j = read_json(&out.join("plan.json"));
+    assert_summary_adds_up(&summary, &j);
     assert_eq!(j["sortie_count"], 2, "{}", j["split"]);
     assert!(!out.join("mission.plan").exists());
     for k in 0..2 {

@@ -941,6 +941,10 @@ impl Ctx<'_> {
         let staged = self.stage_sorties(&mut set, &list, &homes_geo)?;
         notes.extend(staged.notes);
         let total = staged.total;
+        // The total as the summary and the map state it: the sortie times each `sortie K` line
+        // prints (whole seconds) summed, so the homes' times in the summary add up to it.
+        let secs = |t: f64| if t.is_finite() { t.round() } else { t };
+        let shown_total: f64 = list.iter().map(|(s, _)| secs(s.flight.total_s)).sum();
         let legs: Vec<Vec<[f64; 2]>> = list
             .iter()
             .map(|(s, _)| s.built.flown.iter().map(|f| f.xy).collect())
@@ -964,7 +968,7 @@ impl Ctx<'_> {
                     list.len(),
                     homes_xy.len(),
                     self.cps.len(),
-                    endurance::fmt_duration(total)
+                    endurance::fmt_duration(shown_total)
                 ),
             },
             &legs,
@@ -992,6 +996,12 @@ impl Ctx<'_> {
                     "overhead_s": overheads[h],
                     "checkpoints": g,
                     "sorties": sorties,
+                    // Its sorties' estimated flight time (the homes' add up to `flight_time_s`).
+                    "flight_time_s": list
+                        .iter()
+                        .filter(|(_, hh)| *hh == Some(h))
+                        .map(|(s, _)| s.flight.total_s)
+                        .sum::<f64>(),
                 });
                 if let Some((_, p, lower, seed)) = entry {
                     let (ref_s, ref_m) = p.costs.reference();
@@ -1060,43 +1070,60 @@ impl Ctx<'_> {
         set.write("plan.json", text.as_bytes()).exit(Exit::Output)?;
         set.publish(&managed).exit(Exit::Output)?;
         notes.extend(kept_sortie_dirs(&cfg.out, list.len()));
+        // Each home's share, in the words of the single-home summary; its time is its sorties'
+        // as `sortie K (home H)` prints them (whole seconds) summed, so the homes' checkpoints,
+        // sorties and times add up to the totals shown.
         let per: Vec<String> = per_home
             .iter()
-            .map(|v| {
+            .enumerate()
+            .map(|(h, v)| {
                 let s: Vec<u64> = v["sorties"]
                     .as_array()
                     .map(|a| a.iter().filter_map(|x| x.as_u64()).collect())
                     .unwrap_or_default();
+                let n = v["checkpoints"].as_array().map_or(0, Vec::len);
                 let which = match s.as_slice() {
-                    [] => "no sortie".to_string(),
-                    [one] => format!("sortie {one}"),
-                    [a, .., b] => format!("sorties {a}-{b}"),
+                    [] => "0 sorties".to_string(),
+                    [one] => format!("1 sortie ({one})"),
+                    [a, .., b] => format!("{} sorties ({a}-{b})", s.len()),
                 };
+                let time: f64 = list
+                    .iter()
+                    .filter(|(_, hh)| *hh == Some(h))
+                    .map(|(s, _)| secs(s.flight.total_s))
+                    .sum();
                 format!(
-                    "home {} ({:.6}, {:.6}): {}, {} checkpoints",
+                    "home {} ({:.6}, {:.6}): {} checkpoint{} in {}, estimated flight time {}",
                     v["index"],
                     v["lat"].as_f64().unwrap_or(f64::NAN),
                     v["lon"].as_f64().unwrap_or(f64::NAN),
+                    n,
+                    if n == 1 { "" } else { "s" },
                     which,
-                    v["checkpoints"].as_array().map_or(0, Vec::len)
+                    endurance::fmt_duration(time)
                 )
             })
             .collect();
         let summary = format!(
-            "Planned {} checkpoints in {} sorties from {} homes with {} (seed {}): {}; total estimated flight time {}; {}; {:.2} s. Wrote {}.",
+            "Planned {} checkpoints in {} sorties from {} homes with {} (seed {}): total estimated flight time {}; {}; {:.2} s. {}. Wrote {}.",
             self.cps.len(),
             list.len(),
             homes_xy.len(),
             cfg.method,
             cfg.seed,
-            per.join("; "),
-            endurance::fmt_duration(total),
+            endurance::fmt_duration(shown_total),
             if limits.any() {
                 format!("lower bound {} sorties from any of the homes", bound.count)
             } else {
-                "one closed tour per home (no --endurance or --max-distance)".to_string()
+                "no endurance or distance limit: one closed tour per home".to_string()
             },
             elapsed,
+            {
+                // "Home 1 (...): ...; home 2 (...): ..."
+                let mut p = per.join("; ");
+                p.replace_range(..1, "H");
+                p
+            },
             cfg.out.join("plan.json").display()
         );
         Ok(PlanOutcome {
