@@ -222,6 +222,229 @@ fn vehicle_urls_and_sortie_numbers_are_checked_before_anything_is_sent() {
     assert_eq!(o.status.code(), Some(3), "{}", support::stderr(&o));
 }
 
+/// Fewer vehicle URLs than sorties, without `--sortie`, sends nothing (not even a heartbeat)
+/// and is exit 2, for `plan --upload` (the plan is written) and `upload DIR` alike; with a
+/// forced `--sorties N` it is refused before planning. `--sortie` repeated must match the
+/// `--url` count, and a sortie may not be chosen twice. Before the fix `plan --upload URL`
+/// sent sortie 1 of 4 (exit 0 on a vehicle), `upload DIR --url A --url B` sent sorties 1 and
+/// 2 of 4, and `--sortie` could not be repeated.
+#[test]
+fn fewer_vehicle_urls_than_sorties_send_nothing() {
+    let listen = || {
+        let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        s.set_nonblocking(true).unwrap();
+        let url = format!("udpout:127.0.0.1:{}", s.local_addr().unwrap().port());
+        (s, url)
+    };
+    let ((s1, u1), (s2, u2)) = (listen(), listen());
+    let dir = support::tempdir();
+    let out = dir.path().join("split");
+    let o = plan(
+        &out,
+        &[
+            "--endurance",
+            "300",
+            "--upload",
+            &u1,
+            "--heartbeat-timeout",
+            "1",
+        ],
+    );
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(out.join("plan.json").exists() && out.join("sortie-01/mission.plan").exists());
+    let d = out.display().to_string();
+    assert!(
+        err.contains("nothing was uploaded; the plan is written in")
+            && err.contains(&format!("terraplan upload {d} --sortie 1 --url {u1}\n")),
+        "{err}"
+    );
+    let runs: [(&[&str], &str); 5] = [
+        (
+            &["--url", &u1, "--url", &u2],
+            "--url gives 2 vehicle URLs: nothing was uploaded",
+        ),
+        (
+            &["--url", &u1],
+            "--url gives 1 vehicle URL: nothing was uploaded",
+        ),
+        (
+            &["--sortie", "1", "--url", &u1, "--url", &u2],
+            "1 --sortie for 2 --url",
+        ),
+        (
+            &["--sortie", "2", "--sortie", "1", "--url", &u1],
+            "2 --sortie for 1 --url",
+        ),
+        (
+            &["--sortie", "2", "--sortie", "2", "--url", &u1, "--url", &u2],
+            "--sortie 2 is given twice",
+        ),
+    ];
+    for (args, want) in runs {
+        let mut a = vec!["upload", d.as_str(), "--heartbeat-timeout", "1"];
+        a.extend_from_slice(args);
+        let o = support::run(&a);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            support::stderr(&o)
+        );
+        assert!(
+            support::stderr(&o).contains(want) && support::stdout(&o).is_empty(),
+            "{args:?}: {}",
+            support::stderr(&o)
+        );
+    }
+    // A forced count above the URLs: refused before planning, nothing written.
+    let fresh = dir.path().join("fresh");
+    let o = plan(
+        &fresh,
+        &["--sorties", "3", "--upload", &format!("{u1},{u2}")],
+    );
+    let err = support::stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--sorties 3 plans 3 sorties and --upload gives 2 vehicle URLs")
+            && err.contains("refused before planning"),
+        "{err}"
+    );
+    assert!(!fresh.exists(), "refused before planning");
+    let mut buf = [0u8; 512];
+    for (s, u) in [(&s1, &u1), (&s2, &u2)] {
+        let r = s.recv(&mut buf);
+        assert!(
+            matches!(&r, Err(e) if e.kind() == std::io::ErrorKind::WouldBlock),
+            "something was sent to {u}: {r:?}"
+        );
+    }
+}
+
+/// Every checkpoint number `#N` in `err` (but `--home #N`) is followed by its file name,
+/// ` (mast-NN)`; returns how many were seen.
+fn every_checkpoint_named(err: &str) -> usize {
+    let mut seen = 0;
+    for (i, _) in err.match_indices('#') {
+        if err[..i].ends_with("--home ") {
+            continue;
+        }
+        let digits: String = err[i + 1..]
+            .chars()
+            .take_while(char::is_ascii_digit)
+            .collect();
+        let Ok(n) = digits.parse::<usize>() else {
+            continue;
+        };
+        let want = format!("#{n} (mast-{n:02})");
+        assert!(err[i..].starts_with(&want), "{want} at {i}: {err}");
+        seen += 1;
+    }
+    seen
+}
+
+/// The split's refusals name checkpoints by the file's name as well as their number
+/// (`#26 (mast-26)`): the "even alone" refusal (which says that a `--hover` hold is counted
+/// and suggests a shorter one), the several-homes "fits from no home" list, and a sortie that
+/// fails its planning. A file without names keeps the bare numbers. Before the fix they said
+/// "checkpoint #26", "#8 3 h 58 min ...", "the sortie of checkpoints #12, #13, ...".
+#[test]
+fn split_refusals_name_checkpoints_by_their_file_names() {
+    let dir = support::tempdir();
+    let text = std::fs::read_to_string(support::root().join("missions/rmnp-40.csv")).unwrap();
+    let masts: String = text.replace(",cp", ",mast-");
+    let f = dir.path().join("masts.csv");
+    std::fs::write(&f, masts).unwrap();
+    let f = f.display().to_string();
+    let tile = support::bundled_tile().display().to_string();
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let o_s = out.display().to_string();
+        let mut a = vec![
+            "plan",
+            "--dem",
+            &tile,
+            "--checkpoints",
+            &f,
+            "--seed",
+            "3",
+            "--out",
+            &o_s,
+        ];
+        // The tests' short GA, unless `extra` sets it.
+        if !extra.contains(&"--generations") {
+            a.extend_from_slice(&support::FAST_PLAN);
+        }
+        a.extend_from_slice(extra);
+        let o = support::run(&a);
+        let err = support::stderr(&o);
+        assert_eq!(o.status.code(), Some(4), "{name}: {err}");
+        assert!(!out.exists(), "{name}: nothing written");
+        err
+    };
+    // A one-hour hold at every checkpoint on a one-hour battery: the hold is counted.
+    let err = run("hover", &["--hover", "3600", "--endurance", "60"]);
+    assert!(
+        err.contains("even alone")
+            && err.contains("counting the --hover hold of 3600 s at it")
+            && err.contains("a shorter --hover"),
+        "{err}"
+    );
+    assert!(every_checkpoint_named(&err) >= 2, "{err}");
+    // One home at a corner: the farthest and the five others that do not fit alone either.
+    let corner = "40.1714113,-105.5671584";
+    let err = run("far", &["--home", corner, "--endurance", "380"]);
+    assert!(
+        err.contains("5 others cannot either: #2 (mast-02)") && !err.contains("--hover"),
+        "{err}"
+    );
+    assert_eq!(every_checkpoint_named(&err), 6, "{err}");
+    // Two homes: the checkpoints that fit from no home, named.
+    let err = run(
+        "homes",
+        &[
+            "--home",
+            corner,
+            "--home",
+            "40.5414978,-105.8592339",
+            "--endurance",
+            "250",
+        ],
+    );
+    assert!(err.contains("13 checkpoints fit from no home"), "{err}");
+    assert!(every_checkpoint_named(&err) >= 13, "{err}");
+    // A sortie whose planning fails (one generation, no detour repair) names its checkpoints.
+    let err = run(
+        "planning",
+        &[
+            "--sorties",
+            "3",
+            "--generations",
+            "1",
+            "--no-detour",
+            "--local-search",
+            "0",
+            "--stall",
+            "0",
+            "--aco-iterations",
+            "1",
+        ],
+    );
+    assert!(err.contains("the sortie of checkpoints #"), "{err}");
+    assert!(every_checkpoint_named(&err) >= 3, "{err}");
+    // The bundled file's names (cp01, ...) say no more than the numbers: not repeated.
+    let o = plan(
+        &dir.path().join("bare"),
+        &["--home", corner, "--endurance", "380"],
+    );
+    let err = support::stderr(&o);
+    assert!(
+        err.contains("checkpoint #34 cannot be reached")
+            && err.contains("5 others cannot either: #2, #6, #14, #20, #38;"),
+        "{err}"
+    );
+}
+
 /// `--sorties` above the checkpoint count plans one sortie per checkpoint and says so (it was
 /// silent), as does a `--reserve` without a limit; a sortie directory an older set left because it holds the user's own file is named
 /// with a warning (check and upload of the directory refuse it until it is moved).
@@ -424,4 +647,58 @@ fn check_follows_do_jump_for_clearance_and_endurance() {
     assert_eq!(code, Some(0));
     let (code, j) = check(&twenty, &["--endurance", &minutes, "--reserve", "0"]);
     assert_eq!(code, Some(1), "{}", j["endurance"]);
+}
+
+/// A duplicate checkpoint is refused naming where both are in the file, counted as an editor
+/// counts lines: comment and empty lines before the header and between the rows, CRLF endings
+/// and a quoted name over two lines all count. `checkpoints check`, `plan` and `plan` with
+/// several `--home`s (refused before any planning) give the same lines. Before the fix main's
+/// binary said only `checkpoints "c" and "c-again" are duplicates (0.000 m apart)`, no line.
+#[test]
+fn a_duplicate_checkpoint_is_refused_with_both_lines_in_the_file() {
+    let dir = support::tempdir();
+    let f = dir.path().join("survey.csv");
+    let text = [
+        "# survey 12, flown 2026-12-01", // 1
+        "# columns: lat, lon, name",     // 2
+        "",                              // 3
+        "lat,lon,name",                  // 4
+        "40.1714113,-105.5671584,a",     // 5
+        "# the north ridge",             // 6
+        "40.3471289,-105.5472902,\"b",   // 7
+        "north\"",                       // 8
+        "40.35,-105.65,c",               // 9
+        "# re-shot after the storm",     // 10
+        "",                              // 11
+        "40.35,-105.65,c-again",         // 12
+        "40.2,-105.6,d",                 // 13
+    ]
+    .join("\r\n");
+    std::fs::write(&f, text).unwrap();
+    let (fs, tile) = (f.display().to_string(), support::bundled_tile());
+    let t = tile.to_str().unwrap();
+    let want = format!(
+        "{fs}: checkpoints \"c\" and \"c-again\" (line 9 and line 12) are duplicates (0.000 m apart)"
+    );
+    let out = dir.path().join("out");
+    let o = out.display().to_string();
+    let homes = ["--home", "40.4578,-105.7690", "--home", "40.3035,-105.6285"];
+    let plan = ["plan", "--dem", t, "--checkpoints", &fs, "--out", &o];
+    let runs = [
+        (
+            "checkpoints check",
+            support::run(&["checkpoints", "check", &fs, "--dem", t]),
+        ),
+        ("plan", support::run(&plan)),
+        (
+            "plan, 2 homes",
+            support::run(&[&plan[..], &homes[..]].concat()),
+        ),
+    ];
+    for (what, r) in runs {
+        let err = support::stderr(&r);
+        assert_eq!(r.status.code(), Some(3), "{what}: {err}");
+        assert!(err.contains(&want), "{what}: want {want:?} in {err}");
+    }
+    assert!(!out.exists(), "nothing written on refusal");
 }
