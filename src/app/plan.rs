@@ -58,6 +58,11 @@ pub struct PlanConfig {
     pub homes: Vec<(f64, f64)>,
 }
 
+/// From this many checkpoints (with limits) the terrain-aware sortie bound is computed beside
+/// the planning rather than after it (the 40-point studies plan in 1-50 s with both cores
+/// busy; at 1,000 checkpoints the bound's 5-7 s fill the cores the repair rounds leave idle).
+pub const SPECULATIVE_BOUND: usize = 200;
+
 /// The files of one sortie, under `sortie-NN/`.
 pub const SORTIE_FILES: [&str; 6] = [
     MISSION_FILES[0],
@@ -586,30 +591,35 @@ impl Ctx<'_> {
             options: &cfg.sorties,
             labels: &labels,
         };
-        // The straight-line bound first (cheap). The terrain-aware one costs 1.5-4 s (grid and
+        // The straight-line bound first (cheap). The terrain-aware one costs 1.5-7 s (grid and
         // one Dijkstra per checkpoint) and can only change the verdict "within 1 of the bound"
-        // when the planned count is more than one above the straight-line bound: it is computed
-        // after planning, and only then (plan.json's `lower_bound_parts.terrain` is null
-        // otherwise).
-        let straight = sortie::lower_bound(
-            self.local,
-            home,
-            self.settings.radius,
-            &costs,
-            &cfg.sorties.limits,
-        );
+        // when the planned count is more than one above the straight-line bound: it is kept
+        // only then (plan.json's `lower_bound_parts.terrain` is null otherwise). From
+        // [`SPECULATIVE_BOUND`] checkpoints it is computed beside the planning (`rayon::join`:
+        // the planning's rounds of one or two sorties leave a core idle, and at that size the
+        // planned count is far above the straight-line bound), else after it, when needed.
+        let limits = &cfg.sorties.limits;
+        let straight = sortie::lower_bound(self.local, home, self.settings.radius, &costs, limits);
         let bound_costs = costs.clone();
-        let planned = sortie::plan_sorties(&inputs, costs)?;
-        let lower = if cfg.sorties.limits.any() && planned.sorties.len() > straight.count + 1 {
+        let terrain_bound = || {
             let terrain = super::sortie_bound::for_plan(self.dem, self.local, home, self.settings);
             sortie::lower_bound_with(
                 self.local,
                 home,
                 self.settings.radius,
                 &bound_costs,
-                &cfg.sorties.limits,
+                limits,
                 Some(&terrain),
             )
+        };
+        let (planned, beside) = if limits.any() && self.local.len() >= SPECULATIVE_BOUND {
+            let (p, b) = rayon::join(|| sortie::plan_sorties(&inputs, costs), terrain_bound);
+            (p?, Some(b))
+        } else {
+            (sortie::plan_sorties(&inputs, costs)?, None)
+        };
+        let lower = if limits.any() && planned.sorties.len() > straight.count + 1 {
+            beside.unwrap_or_else(terrain_bound)
         } else {
             straight
         };

@@ -28,9 +28,8 @@
 //! 3. **Plan each.** Every run is planned as its own problem (its checkpoints plus home as a
 //!    point the tour must pass) with a sub-seed of the one `--seed` ([`sub_seed`]), built and
 //!    checked as flown ([`flight::build_and_check_at`]), and its flight time estimated from the
-//!    built mission's items ([`endurance::estimate`]). A sortie over the limit by at most
-//!    [`RESEED_OVER`] is planned again with up to [`RESEEDS`] other sub-seeds ([`reseed`]); one
-//!    still over is first repaired ([`repair`]: its cheapest checkpoints moved into planned sorties that have slack
+//!    built mission's items ([`endurance::estimate`]). A sortie over the limit is first
+//!    repaired ([`repair`]: its cheapest checkpoints moved into planned sorties that have slack
 //!    by their calibrated estimates, the touched sorties planned again, kept when all fit),
 //!    else split in two (the same programme on its own checkpoints) and both halves planned
 //!    again, until every sortie fits.
@@ -2618,18 +2617,6 @@ fn plan_groups(
             }
             over.push(s);
         }
-        // A sortie only a little over (the GA's spread on one set is a few percent) is planned
-        // again with other sub-seeds before it is repaired or split ([`reseed`]).
-        let over: Vec<Sortie> = over
-            .into_par_iter()
-            .enumerate()
-            .map(|(k, s)| reseed(inp, s, round0 + round, k))
-            .collect();
-        let (fitted, over): (Vec<Sortie>, Vec<Sortie>) = over
-            .into_iter()
-            .partition(|s| limits.verdict(&s.flight).fits);
-        learned.reseeds_kept += fitted.len();
-        done.extend(fitted);
         for s in over {
             // Repair first: move its cheapest checkpoints into sorties with slack.
             if limits.any() {
@@ -2665,47 +2652,6 @@ fn plan_groups(
         pending = next;
     }
     Ok((done, resplits, rounds_s))
-}
-
-/// Sub-seeds [`reseed`] tries at most.
-pub const RESEEDS: usize = 2;
-/// How far over the usable endurance (or distance) a planned sortie may be for [`reseed`]
-/// to plan it again, as a fraction.
-pub const RESEED_OVER: f64 = 0.03;
-/// The first sub-seed round of [`reseed`].
-pub const RESEED_ROUND: usize = 4000;
-
-/// A planned sortie `s` over the limits by at most [`RESEED_OVER`] planned again with up to
-/// [`RESEEDS`] other sub-seeds (of round `tag`, index `k`): the first plan that fits, else the
-/// shortest; `s` itself when it is further over or no other plan is shorter.
-fn reseed(inp: &SortieInputs, s: Sortie, tag: usize, k: usize) -> Sortie {
-    let limits = &inp.options.limits;
-    let over = |f: &FlightTime| {
-        let t = limits.usable_s().map_or(0.0, |u| f.total_s / u.max(1e-9));
-        let d = limits
-            .usable_m()
-            .map_or(0.0, |u| f.distance_m / u.max(1e-9));
-        t.max(d)
-    };
-    if s.checkpoints.len() < 2 || over(&s.flight).is_nan() || over(&s.flight) > 1.0 + RESEED_OVER {
-        return s;
-    }
-    let mut best = s;
-    for a in 0..RESEEDS {
-        let seed = sub_seed(sub_seed(inp.seed, RESEED_ROUND + tag, k), a, 2);
-        let g = best.checkpoints.clone();
-        let Ok(t) = plan_retrying(inp, &g, seed, best.estimated_s) else {
-            continue;
-        };
-        let fits = limits.verdict(&t.flight).fits;
-        if fits || over(&t.flight) < over(&best.flight) {
-            best = t;
-        }
-        if fits {
-            break;
-        }
-    }
-    best
 }
 
 /// The refusal of a sortie of one checkpoint `c` that is over the limits after planning
@@ -2762,9 +2708,6 @@ pub struct Learned {
     pub repairs_kept: usize,
     /// Checkpoints moved by the kept repairs.
     pub repair_moves: usize,
-    /// Sorties over the limits that fitted when planned again with another sub-seed
-    /// ([`reseed`]).
-    pub reseeds_kept: usize,
     /// Eliminations of a planned sortie tried (planned).
     pub eliminations_tried: usize,
     /// Eliminations kept (one sortie fewer each).
