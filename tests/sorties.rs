@@ -880,3 +880,97 @@ fn terrain_aware_bound_is_valid_on_the_rockies() {
         "clique members share a sortie: {far:?}"
     );
 }
+
+/// Issue #16 at scale: from `SPECULATIVE_BOUND` (200) checkpoints the terrain-aware bound is
+/// computed beside the planning (`rayon::join`, src/app/plan.rs). 220 random checkpoints on the
+/// bundled tile at a 5-hour battery, planned twice with one seed: the same sorties both times
+/// (the concurrent bound does not disturb the planning's sub-seeds), every checkpoint in exactly
+/// one sortie, and the recorded bound valid: at least the straight-line one, never above the
+/// planned count, its terrain parts present exactly when the count is more than one above the
+/// straight-line bound (the rule the sequential path keeps below 200).
+#[test]
+fn the_bound_beside_the_planning_at_220_checkpoints_is_valid_and_the_plan_repeats() {
+    let dir = support::tempdir();
+    let d = dir.path();
+    let tile = support::bundled_tile().display().to_string();
+    let cps = d.join("cps.csv");
+    let o = support::run(&[
+        "checkpoints",
+        "random",
+        "--dem",
+        &tile,
+        "--count",
+        "220",
+        "--ceiling",
+        "3700",
+        "--clearance",
+        "50",
+        "--margin",
+        "500",
+        "--seed",
+        "2",
+        "--out",
+        &cps.display().to_string(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", support::stderr(&o));
+    let run = |name: &str| -> Value {
+        let out = d.join(name);
+        let mut args = vec![
+            "plan",
+            "--dem",
+            &tile,
+            "--checkpoints",
+            cps.to_str().unwrap(),
+            "--seed",
+            "3",
+            "--endurance",
+            "300",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(&support::FAST_PLAN);
+        let o = support::run(&args);
+        assert!(o.status.success(), "{}", support::stderr(&o));
+        read_json(&out.join("plan.json"))
+    };
+    let (a, b) = (run("a"), run("b"));
+    let names = |j: &Value| -> Vec<Vec<String>> {
+        j["sorties"]
+            .as_array()
+            .expect("sorties listed")
+            .iter()
+            .map(|s| {
+                s["names"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|n| n.as_str().unwrap().to_string())
+                    .collect()
+            })
+            .collect()
+    };
+    let (na, nb) = (names(&a), names(&b));
+    assert!(na.len() >= 2, "split: {}", a["split"]);
+    assert_eq!(na, nb, "the same seed, the same sorties");
+    let mut all: Vec<&String> = na.iter().flatten().collect();
+    all.sort();
+    let len = all.len();
+    all.dedup();
+    assert_eq!((len, all.len()), (220, 220), "every checkpoint once");
+    for j in [&a, &b] {
+        let parts = &j["split"]["lower_bound_parts"];
+        let count = parts["count"].as_u64().unwrap() as usize;
+        let straight = parts["count_straight"].as_u64().unwrap() as usize;
+        assert_eq!(count, j["split"]["lower_bound"].as_u64().unwrap() as usize);
+        assert!(straight <= count && count <= na.len(), "{parts}");
+        assert_eq!(
+            parts["terrain"].is_object(),
+            na.len() > straight + 1,
+            "terrain parts kept exactly when needed: {parts}"
+        );
+    }
+    assert_eq!(
+        a["split"]["lower_bound_parts"]["count"],
+        b["split"]["lower_bound_parts"]["count"]
+    );
+}
