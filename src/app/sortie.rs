@@ -1812,12 +1812,7 @@ pub fn plan_sorties(inp: &SortieInputs, mut costs: Costs) -> Result<Sorties, App
     }
     calibration.after_planning = learned;
     // Every checkpoint in exactly one sortie (an invariant of the split).
-    let mut seen = vec![0usize; n];
-    for s in &sorties {
-        for &c in &s.checkpoints {
-            seen[c] += 1;
-        }
-    }
+    let seen = times_assigned(n, sorties.iter().map(|s| s.checkpoints.as_slice()));
     if let Some(c) = seen.iter().position(|&k| k != 1) {
         return Err(AppError::new(
             Exit::Internal,
@@ -2187,14 +2182,14 @@ pub fn improve_split(
         return split;
     }
     let m = Metric::new(c, pts);
-    let time = |len: f64, cnt: usize| -> f64 {
-        if cnt == 0 {
-            0.0
-        } else {
-            c.estimate(len, cnt, alpha).0
-        }
+    let rc = RouteCosts {
+        c,
+        m: &m,
+        limits,
+        alpha,
     };
-    let ok = |len: f64, cnt: usize| cnt == 0 || fits(limits, c.estimate(len, cnt, alpha));
+    let time = |len: f64, cnt: usize| rc.time(len, cnt);
+    let ok = |len: f64, cnt: usize| rc.ok(len, cnt);
     let mut routes: Vec<Vec<usize>> = split.groups.clone();
     for r in routes.iter_mut() {
         m.intra(r);
@@ -2350,23 +2345,74 @@ pub fn improve_split(
             break;
         }
     }
-    let total =
-        |gs: &[Vec<usize>]| -> f64 { gs.iter().map(|r| time(m.route_len(r), r.len())).sum() };
-    let (before, after) = (total(&split.groups), total(&routes));
-    let all_fit = routes.iter().all(|r| ok(m.route_len(r), r.len()));
-    if !all_fit
-        || routes.len() > split.groups.len()
-        || (routes.len() == split.groups.len() && after >= before - 1e-6)
-    {
+    if !(rc.fit(&routes) && rc.better(&routes, &split.groups)) {
         return split;
     }
-    let estimate_s = routes
-        .iter()
-        .map(|r| time(m.route_len(r), r.len()))
-        .collect();
-    Split {
-        groups: routes,
-        estimate_s,
+    rc.split(routes)
+}
+
+/// How many of `groups` hold each checkpoint `0..n` (1 for each when every checkpoint is in
+/// exactly one).
+fn times_assigned<'a>(n: usize, groups: impl IntoIterator<Item = &'a [usize]>) -> Vec<usize> {
+    let mut seen = vec![0usize; n];
+    for g in groups {
+        for &c in g {
+            seen[c] += 1;
+        }
+    }
+    seen
+}
+
+/// A split's routes as its searches see them: each route's estimated seconds and fit at
+/// inflation `alpha` on the metric `m` (an empty route takes no time and always fits).
+struct RouteCosts<'a> {
+    c: &'a Costs,
+    m: &'a Metric<'a>,
+    limits: &'a Limits,
+    alpha: f64,
+}
+
+impl RouteCosts<'_> {
+    /// Estimated seconds of a route of length `len` through `cnt` checkpoints.
+    fn time(&self, len: f64, cnt: usize) -> f64 {
+        if cnt == 0 {
+            0.0
+        } else {
+            self.c.estimate(len, cnt, self.alpha).0
+        }
+    }
+
+    /// Whether that route fits the limits.
+    fn ok(&self, len: f64, cnt: usize) -> bool {
+        cnt == 0 || fits(self.limits, self.c.estimate(len, cnt, self.alpha))
+    }
+
+    /// Estimated seconds of all routes.
+    fn total(&self, gs: &[Vec<usize>]) -> f64 {
+        gs.iter()
+            .map(|r| self.time(self.m.route_len(r), r.len()))
+            .sum()
+    }
+
+    /// Whether every route fits.
+    fn fit(&self, gs: &[Vec<usize>]) -> bool {
+        gs.iter().all(|r| self.ok(self.m.route_len(r), r.len()))
+    }
+
+    /// `a` better than `b`: fewer routes, or as many and less estimated time.
+    fn better(&self, a: &[Vec<usize>], b: &[Vec<usize>]) -> bool {
+        a.len() < b.len() || (a.len() == b.len() && self.total(a) < self.total(b) - 1e-6)
+    }
+
+    /// The routes as a split, with their estimates.
+    fn split(&self, groups: Vec<Vec<usize>>) -> Split {
+        Split {
+            estimate_s: groups
+                .iter()
+                .map(|r| self.time(self.m.route_len(r), r.len()))
+                .collect(),
+            groups,
+        }
     }
 }
 
@@ -2396,14 +2442,14 @@ pub fn search_split(
     use rand::SeedableRng;
     let n = pts.len();
     let m = Metric::new(c, pts);
-    let time = |len: f64, cnt: usize| -> f64 {
-        if cnt == 0 {
-            0.0
-        } else {
-            c.estimate(len, cnt, alpha).0
-        }
+    let rc = RouteCosts {
+        c,
+        m: &m,
+        limits,
+        alpha,
     };
-    let ok = |len: f64, cnt: usize| cnt == 0 || fits(limits, c.estimate(len, cnt, alpha));
+    let time = |len: f64, cnt: usize| rc.time(len, cnt);
+    let ok = |len: f64, cnt: usize| rc.ok(len, cnt);
     // The metric as a dense matrix over the checkpoints and home (node n).
     let w = n + 1;
     let dense: Vec<f64> = (0..w * w).map(|k| m.d(k / w, k % w)).collect();
@@ -2433,17 +2479,10 @@ pub fn search_split(
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     let (found, report) =
         super::sortie_search::search(&p, split.groups.clone(), iterations, &mut rng);
-    let total =
-        |gs: &[Vec<usize>]| -> f64 { gs.iter().map(|r| time(m.route_len(r), r.len())).sum() };
-    let fit = |gs: &[Vec<usize>]| gs.iter().all(|r| ok(m.route_len(r), r.len()));
     let once = |gs: &[Vec<usize>]| {
-        let mut seen = vec![0usize; n];
-        for r in gs {
-            for &v in r {
-                seen[v] += 1;
-            }
-        }
-        seen.iter().all(|&k| k == 1)
+        times_assigned(n, gs.iter().map(Vec::as_slice))
+            .iter()
+            .all(|&k| k == 1)
     };
     let found = found.map(|mut routes| {
         for r in routes.iter_mut() {
@@ -2451,24 +2490,15 @@ pub fn search_split(
         }
         routes
     });
-    let input_ok = fit(&split.groups);
+    let input_ok = rc.fit(&split.groups);
     let pick = match found {
-        Some(r) if fit(&r) && once(&r) => {
-            let better = !input_ok
-                || r.len() < split.groups.len()
-                || (r.len() == split.groups.len() && total(&r) < total(&split.groups) - 1e-6);
+        Some(r) if rc.fit(&r) && once(&r) => {
+            let better = !input_ok || rc.better(&r, &split.groups);
             Some(if better { r } else { split.groups.clone() })
         }
         _ => input_ok.then(|| split.groups.clone()),
     };
-    let out = pick.map(|groups| Split {
-        estimate_s: groups
-            .iter()
-            .map(|r| time(m.route_len(r), r.len()))
-            .collect(),
-        groups,
-    });
-    (out, report)
+    (pick.map(|groups| rc.split(groups)), report)
 }
 
 /// Rounds of [`search_exact`] after the first search at most.
