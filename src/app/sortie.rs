@@ -2546,12 +2546,13 @@ pub fn search_exact(
         }
     }
     let m = Metric::new(c, pts);
-    cur.estimate_s = cur
-        .groups
-        .iter()
-        .map(|r| c.estimate(m.route_len(r), r.len(), alpha).0)
-        .collect();
-    (cur, reports)
+    let rc = RouteCosts {
+        c,
+        m: &m,
+        limits,
+        alpha,
+    };
+    (rc.split(cur.groups), reports)
 }
 
 /// The first re-split round of the calibrated split (its sub-seeds differ from the first's).
