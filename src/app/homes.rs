@@ -149,7 +149,8 @@ pub fn home_distances(
     let mut all = checkpoints.to_vec();
     all.extend_from_slice(homes);
     let domain = plan::ga::domain(terrain, &all, settings);
-    let map = safe_tour::ordering_map(terrain, domain, settings.ceiling - settings.clearance);
+    let map = safe_tour::ordering_map(terrain, domain, settings.ceiling - settings.clearance)
+        .with_reach(settings.radius);
     let safe: Option<Vec<Vec<f64>>> = homes
         .iter()
         .map(|&h| sortie::grid_distances_from(&map, h, checkpoints))
@@ -438,7 +439,8 @@ pub fn pair_matrix(
 ) -> Vec<f64> {
     let n = checkpoints.len();
     let domain = plan::ga::domain(terrain, checkpoints, settings);
-    let map = safe_tour::ordering_map(terrain, domain, settings.ceiling - settings.clearance);
+    let map = safe_tour::ordering_map(terrain, domain, settings.ceiling - settings.clearance)
+        .with_reach(settings.radius);
     let k = safe_tour::candidates_for(n);
     let geo = plan::geodesic::Geodesic::new(&map, checkpoints, k).ok();
     let mut m = vec![0.0; n * n];

@@ -578,6 +578,7 @@ impl Ctx<'_> {
             ..cfg.build.clone()
         };
         let labels = checkpoints::labels(self.cps);
+        let lattice = sortie::plan_lattice(self.dem, self.local, &[home], self.settings);
         let inputs = SortieInputs {
             terrain: self.dem,
             frame: self.frame,
@@ -590,6 +591,7 @@ impl Ctx<'_> {
             model: self.model,
             options: &cfg.sorties,
             labels: &labels,
+            lattice: lattice.as_ref(),
         };
         // The straight-line bound first (cheap). The terrain-aware one costs 1.5-7 s (grid and
         // one Dijkstra per checkpoint) and can only change the verdict "within 1 of the bound"
@@ -797,6 +799,8 @@ impl Ctx<'_> {
             cfg.sorties.clone()
         };
         type Planned = Vec<(usize, Sorties, sortie::LowerBound, u64)>;
+        // One lattice over every home's area, which each home's sorties cut their caches from.
+        let lattice = sortie::plan_lattice(self.dem, self.local, &homes_xy, self.settings);
         let plan_all = |groups: &[Vec<usize>]| -> Result<Planned, AppError> {
             let mut planned: Planned = Vec::new();
             for (h, g) in groups.iter().enumerate() {
@@ -848,6 +852,7 @@ impl Ctx<'_> {
                     model: self.model,
                     options: &opts,
                     labels: &group_labels,
+                    lattice: lattice.as_ref(),
                 };
                 let mut p = sortie::plan_sorties(&inputs, costs).map_err(|e| {
                     // The checkpoints of the whole set that fit from no home are named.

@@ -64,10 +64,11 @@ use crate::mission::build::{BuildOptions, Built};
 use crate::mission::check::CheckReport;
 use crate::mission::endurance::{self, FlightTime, Limits, Model};
 use crate::mission::PlannedRoute;
+use crate::plan::cache::CellMaxLattice;
 use crate::plan::geodesic::SafeMap;
 use crate::plan::safe_tour;
 use crate::plan::{self, Method, PlanResult, Problem, Settings};
-use crate::terrain::Terrain;
+use crate::terrain::{Rect, Terrain};
 
 /// Inflation of the reference distances in the split's estimate: the planned spline and the
 /// waypoint legs are longer than the safe polyline (measured on the benchmark; a sortie over
@@ -1113,7 +1114,7 @@ pub fn safe_costs(
     let mut rng = plan::substream(seed, 0x50_52_54);
     let t0 = std::time::Instant::now();
     // One safe-cell map for the ordering and the distances from home.
-    let map = safe_tour::ordering_map(terrain, domain, limit);
+    let map = safe_tour::ordering_map(terrain, domain, limit).with_reach(settings.radius);
     let (st, geo) = safe_tour::safe_tour_with_distances(&map, checkpoints, &aco, &mut rng)?;
     let ordering_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
@@ -1129,7 +1130,13 @@ pub fn safe_costs(
         let last = leg.len() - 1;
         leg[k.min(last)] += dist(a, b);
     }
-    let home_d = grid_distances_from(&map, home, checkpoints)?;
+    // A checkpoint the ordering found cut off gets the same guess from home; a home cut off
+    // from more than those few gives up (the straight-line costs instead).
+    let (home_d, guessed) =
+        grid_distances_or_guess(&map, home, checkpoints, safe_tour::CUT_OFF_FACTOR)?;
+    if guessed > safe_tour::cut_off_allowed(checkpoints.len()) {
+        return None;
+    }
     let home_distances_s = t1.elapsed().as_secs_f64();
     let t2 = std::time::Instant::now();
     // The pairwise matrix for the improvement of the split: the ordering's own safe
@@ -1218,6 +1225,31 @@ fn overhead(ceiling: f64, home_ground: f64, model: &Model) -> f64 {
 /// every point of `to` over the free cells of `map`, plus the offsets from each point to its
 /// cell centre. `None` when `from` or a point has no free cell nearby or cannot be reached.
 pub fn grid_distances_from(map: &SafeMap, from: [f64; 2], to: &[[f64; 2]]) -> Option<Vec<f64>> {
+    grid_distances_each(map, from, to)?.into_iter().collect()
+}
+
+/// [`grid_distances_from`] with a guess, `factor` x the straight distance, for each point that
+/// cannot be reached ([`safe_tour::CUT_OFF_FACTOR`] for the ordering's cut-off checkpoints),
+/// and how many were guessed; `None` only when `from` has no free cell nearby.
+pub fn grid_distances_or_guess(
+    map: &SafeMap,
+    from: [f64; 2],
+    to: &[[f64; 2]],
+    factor: f64,
+) -> Option<(Vec<f64>, usize)> {
+    let each = grid_distances_each(map, from, to)?;
+    let guessed = each.iter().filter(|d| d.is_none()).count();
+    let d = each
+        .into_iter()
+        .zip(to)
+        .map(|(d, &p)| d.unwrap_or(factor * dist(from, p)))
+        .collect();
+    Some((d, guessed))
+}
+
+/// The distances of [`grid_distances_from`], each `None` where that point cannot be reached;
+/// `None` when `from` has no free cell nearby.
+fn grid_distances_each(map: &SafeMap, from: [f64; 2], to: &[[f64; 2]]) -> Option<Vec<Option<f64>>> {
     use std::cmp::Reverse;
     use std::collections::BinaryHeap;
     let (nx, ny) = map.dims();
@@ -1269,14 +1301,16 @@ pub fn grid_distances_from(map: &SafeMap, from: [f64; 2], to: &[[f64; 2]]) -> Op
         }
     }
     let off_home = dist(from, map.centre_of(start));
-    to.iter()
-        .map(|&p| {
-            let c = map.attach(p)?;
-            let d = g[c];
-            d.is_finite()
-                .then(|| d + off_home + dist(p, map.centre_of(c)))
-        })
-        .collect()
+    Some(
+        to.iter()
+            .map(|&p| {
+                let c = map.attach(p)?;
+                let d = g[c];
+                d.is_finite()
+                    .then(|| d + off_home + dist(p, map.centre_of(c)))
+            })
+            .collect(),
+    )
 }
 
 /// A split: runs of checkpoint indices (each in flying order) and their estimates, seconds.
@@ -1523,6 +1557,50 @@ pub struct SortieInputs<'a> {
     /// How messages name each checkpoint, by index into `checkpoints`: the whole set's
     /// number and the file's name (`#12 (mast-7)`, [`crate::checkpoints::label`]).
     pub labels: &'a [String],
+    /// The cell maxima over the whole plan's area ([`plan_lattice`]), which every sortie's
+    /// evaluator cache and safe-cell map are cut from instead of each building its own from
+    /// the terrain; `None`: each builds its own.
+    pub lattice: Option<&'a CellMaxLattice>,
+}
+
+/// Lattice cells at most for [`plan_lattice`] (8 bytes each: 128 MB); a larger area leaves
+/// each sortie to build its own caches.
+pub const LATTICE_MAX_CELLS: usize = 16_000_000;
+
+/// The cell maxima the sorties of a plan share ([`SortieInputs::lattice`]): over the region
+/// every sortie's evaluator cache covers at most (the design box of all checkpoints and homes,
+/// [`plan::ga::domain`], with the evaluator's 10% margin), at half a terrain cell, the
+/// evaluator's step. Each sortie's box lies inside the whole set's, so its caches are windows of
+/// this one. `None` where the planner uses no such cache (paper mode, no terrain cache, the
+/// point-sampled f4) or the area would exceed [`LATTICE_MAX_CELLS`].
+pub fn plan_lattice(
+    terrain: &dyn Terrain,
+    checkpoints: &[[f64; 2]],
+    homes: &[[f64; 2]],
+    settings: &Settings,
+) -> Option<CellMaxLattice> {
+    let imp = settings.improvements()?;
+    // The conservative cell-maximum cache, or the screened one of terrain with walls.
+    let cell_maxima = imp.conservative || !terrain.continuous();
+    if !imp.terrain_cache || !cell_maxima {
+        return None;
+    }
+    let mut all = checkpoints.to_vec();
+    all.extend_from_slice(homes);
+    let d = plan::ga::domain(terrain, &all, settings);
+    let (mx, my) = (0.1 * d.width(), 0.1 * d.height());
+    let region = Rect {
+        x_min: d.x_min - mx,
+        y_min: d.y_min - my,
+        x_max: d.x_max + mx,
+        y_max: d.y_max + my,
+    };
+    CellMaxLattice::new(
+        terrain,
+        region,
+        0.5 * terrain.cell_size(),
+        LATTICE_MAX_CELLS,
+    )
 }
 
 impl SortieInputs<'_> {
@@ -1699,7 +1777,7 @@ pub fn plan_sorties(inp: &SortieInputs, mut costs: Costs) -> Result<Sorties, App
     // was too cautious: cut again with that ratio, and plan that split when it has fewer
     // sorties (its sorties over the limit are split again as before); keep it only when it
     // ends with fewer sorties.
-    let ratio = sorties
+    let mut ratios: Vec<f64> = sorties
         .iter()
         .map(|s| {
             let (_, d) = estimate_run(
@@ -1710,10 +1788,14 @@ pub fn plan_sorties(inp: &SortieInputs, mut costs: Costs) -> Result<Sorties, App
             );
             s.flight.distance_m / d.max(1.0)
         })
-        .fold(0.0f64, f64::max);
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    let ratio = ratios.last().copied().unwrap_or(0.0);
+    let median_ratio = ratios.get(ratios.len() / 2).copied().unwrap_or(0.0);
     let mut calibration = Calibration {
         first_split_s: first.estimate_s.iter().sum(),
         ratio,
+        median_ratio,
         alpha: None,
         split: None,
         tried: Vec::new(),
@@ -2566,6 +2648,11 @@ pub struct Calibration {
     pub first_split_s: f64,
     /// The largest flown / reference distance ratio of the first split's built sorties.
     pub ratio: f64,
+    /// The median of those ratios (for the record: on N22W160 at 1,000 points it is 0.98-0.99,
+    /// so the split at 0.97 plans 26-30 sorties from 22-24 and is never kept; skipping it there
+    /// halved the time but its planned sorties taught the eliminations after it, and without
+    /// them 2 of 3 runs ended a sortie higher, BENCHMARKS.md).
+    pub median_ratio: f64,
     /// The inflation of the calibrated split, when one was made (the last tried).
     pub alpha: Option<f64>,
     /// Its sortie count before planning.
@@ -3203,7 +3290,10 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
             .join(", ")
     };
     let t_plan = std::time::Instant::now();
-    let result = match plan::run(&problem, inp.method, seed, &mut |_| {}) {
+    let run = |p: &Problem| {
+        plan::Prepared::new_on(inp.lattice, p).and_then(|p| p.run(inp.method, seed, &mut |_| {}))
+    };
+    let result = match run(&problem) {
         // The sortie's own box (its points and a margin) can cut home off from its
         // checkpoints where the whole set's tour goes round outside it: plan again over the
         // whole set's area, which the split's safe distances crossed.
@@ -3217,7 +3307,7 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
                 checkpoints: points.clone(),
                 settings,
             };
-            plan::run(&wide, inp.method, seed, &mut |_| {})
+            run(&wide)
         }
         r => r,
     }
@@ -4155,6 +4245,91 @@ mod tests {
         assert_eq!(c.pair[a * n + known[0]].to_bits(), kept.to_bits());
         // Computed once.
         assert_eq!(refine_routes(&mut c, &[vec![a, b]]), 0);
+    }
+
+    /// The sorties' caches are windows of the plan's lattice, not built again: a sortie's
+    /// evaluator cache (a group of the checkpoints with home, as [`plan_one`] plans it, and
+    /// the whole set's area of the wide re-plan) and its ordering's safe-cell map have the
+    /// lattice's step (twice it for the map) and start on a lattice line, and hold the
+    /// lattice's values.
+    #[test]
+    fn sortie_caches_are_windows_of_the_plan_lattice() {
+        use crate::plan::cache::{CellMaxGrid, Heights};
+        let settings = Settings::table2()
+            .with_ceiling(50.0)
+            .with_clearance(10.0)
+            .with_radius(5.0);
+        let cps: Vec<[f64; 2]> = (0..40)
+            .map(|k| {
+                [
+                    150.0 + 17.0 * (k % 8) as f64 * 5.0,
+                    200.0 + 90.0 * (k / 8) as f64,
+                ]
+            })
+            .collect();
+        let home = [300.0, 120.0];
+        let lat = plan_lattice(&Wall, &cps, &[home], &settings).expect("a lattice");
+        assert!((lat.step() - 2.5).abs() < 1e-12);
+        let on_lines = |g: &CellMaxGrid, step: f64| {
+            let (o, l) = (g.origin(), lat.origin());
+            let f = |v: f64| ((v / lat.step()).round() - v / lat.step()).abs() < 1e-6;
+            (g.step() - step).abs() < 1e-9 && f(o[0] - l[0]) && f(o[1] - l[1])
+        };
+        let mut wide = settings.clone();
+        let mut all = cps.clone();
+        all.push(home);
+        wide.domain = Some(plan::ga::domain(&Wall, &all, &settings));
+        let groups: [Vec<usize>; 3] = [
+            (0..10).collect(),
+            (0..40).step_by(3).collect(),
+            (0..40).collect(),
+        ];
+        for (k, g) in groups.iter().enumerate() {
+            let mut pts: Vec<[f64; 2]> = g.iter().map(|&c| cps[c]).collect();
+            pts.push(home);
+            for s in [&settings, &wide] {
+                let eval = plan::ga::make_evaluator_on(Some(&lat), &Wall, &pts, s, true);
+                let grid = match &eval.heights {
+                    Heights::CellMax(g) | Heights::Screened(g, _) => g,
+                    _ => panic!("group {k}: no cell-maximum cache"),
+                };
+                assert!(on_lines(grid, lat.step()), "group {k}: built, not cut");
+                let own = plan::ga::make_evaluator(&Wall, &pts, s, true);
+                let own = match &own.heights {
+                    Heights::CellMax(g) | Heights::Screened(g, _) => g,
+                    _ => panic!("group {k}"),
+                };
+                // The wall's cells are in both, at the same height.
+                let top = |g: &CellMaxGrid| {
+                    let (nx, ny) = g.dims();
+                    (0..ny)
+                        .flat_map(|j| (0..nx).map(move |i| (i, j)))
+                        .filter_map(|(i, j)| g.value(i, j))
+                        .fold(f64::NEG_INFINITY, f64::max)
+                };
+                assert_eq!(top(grid).to_bits(), top(own).to_bits(), "group {k}");
+                let map = SafeMap::new_from(
+                    eval.lattice,
+                    &Wall,
+                    eval.bounds,
+                    Wall.cell_size(),
+                    40.0,
+                    safe_tour::MAX_CELLS,
+                );
+                assert!(map.step() > 0.0);
+                let cut = CellMaxGrid::new_from(
+                    Some(&lat),
+                    &Wall,
+                    eval.bounds,
+                    Wall.cell_size(),
+                    safe_tour::MAX_CELLS,
+                );
+                assert!(
+                    on_lines(&cut, 2.0 * lat.step()),
+                    "group {k}: the map was built"
+                );
+            }
+        }
     }
 
     #[test]

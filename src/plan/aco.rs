@@ -60,6 +60,13 @@ pub fn order(pts: &[[f64; 2]], s: &AcoSettings, rng: &mut Pcg64) -> Vec<usize> {
     if n <= 3 {
         return (0..n).collect();
     }
+    if n > FULL_COLONY_UP_TO {
+        // Large sets: the candidate-list colony and search of [`order_matrix`] on the
+        // straight distances (the full colony costs `iterations x n^3`: 115 s for the
+        // straight-line fallback of a 1,000-point sortie split, issue #16).
+        let d: Vec<f64> = (0..n * n).map(|k| dist(pts[k / n], pts[k % n])).collect();
+        return order_matrix(&d, n, s, rng);
+    }
     let d: Vec<f64> = (0..n * n)
         .map(|k| dist(pts[k / n], pts[k % n]).max(1e-12))
         .collect();
@@ -476,5 +483,43 @@ pub(super) mod tests {
                 assert!(tour_length(&pts, &t) <= before + 1e-9);
             }
         }
+    }
+
+    /// Above [`FULL_COLONY_UP_TO`] points the straight-line order is the candidate-list search
+    /// of [`order_matrix`] on the straight distances (the same tour for the same seed), a
+    /// permutation from 0, and no longer than the greedy nearest-neighbour tour.
+    #[test]
+    fn large_straight_orders_take_the_candidate_list_search() {
+        use rand::Rng;
+        let mut r = rand_pcg::Pcg64::seed_from_u64(11);
+        let pts: Vec<[f64; 2]> = (0..300)
+            .map(|_| [r.random::<f64>() * 1000.0, r.random::<f64>() * 1000.0])
+            .collect();
+        let s = AcoSettings {
+            iterations: 20,
+            ..AcoSettings::default()
+        };
+        let n = pts.len();
+        let t = order(&pts, &s, &mut rand_pcg::Pcg64::seed_from_u64(3));
+        let d: Vec<f64> = (0..n * n).map(|k| dist(pts[k / n], pts[k % n])).collect();
+        let m = order_matrix(&d, n, &s, &mut rand_pcg::Pcg64::seed_from_u64(3));
+        assert_eq!(t, m);
+        assert_eq!(t[0], 0);
+        let mut seen = t.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..n).collect::<Vec<_>>());
+        let mut greedy = vec![0usize];
+        let mut used = vec![false; n];
+        used[0] = true;
+        while greedy.len() < n {
+            let last = *greedy.last().unwrap();
+            let next = (0..n)
+                .filter(|&j| !used[j])
+                .min_by(|&a, &b| dist(pts[last], pts[a]).total_cmp(&dist(pts[last], pts[b])))
+                .unwrap();
+            used[next] = true;
+            greedy.push(next);
+        }
+        assert!(tour_length(&pts, &t) <= tour_length(&pts, &greedy));
     }
 }

@@ -118,63 +118,29 @@ impl CellMaxGrid {
     /// Cells of `step` (grown by 1.5x while there would be more than `max_cells`) over
     /// `region` clipped to the terrain bounds.
     pub fn new(terrain: &dyn Terrain, region: Rect, step: f64, max_cells: usize) -> Self {
-        use rayon::prelude::*;
         let b = clip(region, terrain.bounds());
-        let mut step = step.max(1e-9);
-        let dims = |step: f64| {
-            (
-                ((b.width() / step).ceil() as usize).max(1),
-                ((b.height() / step).ceil() as usize).max(1),
-            )
-        };
-        while {
-            let (nx, ny) = dims(step);
-            nx.saturating_mul(ny) > max_cells
-        } {
-            step *= 1.5;
-        }
-        let (nx, ny) = dims(step);
-        // Grid line coordinates, the last ones clamped onto the bounds.
-        let xs: Vec<f64> = (0..=nx)
-            .map(|i| (b.x_min + i as f64 * step).min(b.x_max))
-            .collect();
-        let ys: Vec<f64> = (0..=ny)
-            .map(|j| (b.y_min + j as f64 * step).min(b.y_max))
-            .collect();
-        let nan = |h: Option<f64>| h.filter(|h| h.is_finite()).unwrap_or(f64::NAN);
-        // Horizontal edges: (ny + 1) rows of nx; vertical edges: ny rows of (nx + 1).
-        let horiz: Vec<f64> = (0..=ny)
-            .into_par_iter()
-            .flat_map_iter(|j| {
-                let (xs, y) = (&xs, ys[j]);
-                (0..nx).map(move |i| nan(terrain.max_height_on_segment([xs[i], y], [xs[i + 1], y])))
-            })
-            .collect();
-        let vert: Vec<f64> = (0..ny)
-            .into_par_iter()
-            .flat_map_iter(|j| {
-                let (xs, y0, y1) = (&xs, ys[j], ys[j + 1]);
-                (0..=nx).map(move |i| nan(terrain.max_height_on_segment([xs[i], y0], [xs[i], y1])))
-            })
-            .collect();
-        // A cell touching a void (NaN edge) is unknown: +infinity.
-        let m = |a: f64, b: f64| {
-            if a.is_nan() || b.is_nan() {
-                f64::INFINITY
-            } else {
-                a.max(b)
-            }
-        };
-        let mut v = Vec::with_capacity(nx * ny);
-        for j in 0..ny {
-            for i in 0..nx {
-                let h = m(
-                    m(horiz[j * nx + i], horiz[(j + 1) * nx + i]),
-                    m(vert[j * (nx + 1) + i], vert[j * (nx + 1) + i + 1]),
-                );
-                v.push(h);
-            }
-        }
+        let (step, nx, ny) = grown_step(b, step, max_cells);
+        let v = cell_maxima(terrain, b, step, nx, ny);
+        Self::from_values(b, step, nx, ny, v)
+    }
+
+    /// [`Self::new`] cut from `lattice` when it can be (see [`CellMaxLattice::window`]), else
+    /// built from the terrain.
+    pub fn new_from(
+        lattice: Option<&CellMaxLattice>,
+        terrain: &dyn Terrain,
+        region: Rect,
+        step: f64,
+        max_cells: usize,
+    ) -> Self {
+        lattice
+            .and_then(|l| l.window(terrain.bounds(), region, step, max_cells))
+            .unwrap_or_else(|| Self::new(terrain, region, step, max_cells))
+    }
+
+    /// The grid of the cell maxima `v` (row-major `nx x ny`, +infinity where unknown) over
+    /// `b` at `step`.
+    fn from_values(b: Rect, step: f64, nx: usize, ny: usize, v: Vec<f64>) -> Self {
         let blocks = BlockMax::new(nx, ny, |i, j| v[j * nx + i]);
         let near = neighbourhood_max(&v, nx, ny);
         CellMaxGrid {
@@ -207,6 +173,11 @@ impl CellMaxGrid {
     /// The cell step actually used.
     pub fn step(&self) -> f64 {
         self.step
+    }
+
+    /// The corner the cells are counted from (their lowest x and y).
+    pub fn origin(&self) -> [f64; 2] {
+        [self.x0, self.y0]
     }
 
     /// Number of cells along x and y.
@@ -340,6 +311,192 @@ impl CellMaxGrid {
 
 /// The maximum of each cell's 3 x 3 neighbourhood (clipped at the grid's edges) of the
 /// `nx x ny` values `v`: a row pass, then a column pass.
+/// The step [`CellMaxGrid::new`] uses over `b` (`step`, grown by 1.5x while there would be
+/// more than `max_cells` cells) and its cell counts.
+fn grown_step(b: Rect, step: f64, max_cells: usize) -> (f64, usize, usize) {
+    let mut step = step.max(1e-9);
+    let dims = |step: f64| {
+        (
+            ((b.width() / step).ceil() as usize).max(1),
+            ((b.height() / step).ceil() as usize).max(1),
+        )
+    };
+    while {
+        let (nx, ny) = dims(step);
+        nx.saturating_mul(ny) > max_cells
+    } {
+        step *= 1.5;
+    }
+    let (nx, ny) = dims(step);
+    (step, nx, ny)
+}
+
+/// The cell maxima of [`CellMaxGrid`] over a large region, computed once and cut into the
+/// grids of its sub-regions (issue #16: the sorties of a 1,000-point plan each built their
+/// own evaluator cache and safe-cell map from the terrain, about half of each sortie's planning
+/// time on N22W160, and a re-planning round builds them again).
+///
+/// A window ([`Self::window`]) is a grid of the lattice's own cells (or of `f x f` blocks of
+/// them, each holding the highest of its cells): the highest post of every DEM cell that meets
+/// its square, as [`CellMaxGrid::new`] holds, on the lattice's lines instead of lines through
+/// the sub-region's corner. It covers the sub-region (with up to a cell more on each side).
+pub struct CellMaxLattice {
+    bounds: Rect,
+    step: f64,
+    nx: usize,
+    ny: usize,
+    v: Vec<f64>,
+}
+
+impl CellMaxLattice {
+    /// The lattice of `step` over `region` clipped to the terrain; `None` when it would have
+    /// more than `max_cells` cells.
+    pub fn new(terrain: &dyn Terrain, region: Rect, step: f64, max_cells: usize) -> Option<Self> {
+        let b = clip(region, terrain.bounds());
+        let (grown, nx, ny) = grown_step(b, step, max_cells);
+        if grown > step.max(1e-9) {
+            // The cap grew the step.
+            return None;
+        }
+        Some(CellMaxLattice {
+            bounds: b,
+            step: grown,
+            nx,
+            ny,
+            v: cell_maxima(terrain, b, grown, nx, ny),
+        })
+    }
+
+    /// The lattice's cell step.
+    pub fn step(&self) -> f64 {
+        self.step
+    }
+
+    /// The corner the lattice's lines are counted from.
+    pub fn origin(&self) -> [f64; 2] {
+        [self.bounds.x_min, self.bounds.y_min]
+    }
+
+    /// The grid [`CellMaxGrid::new`]`(terrain, region, step, max_cells)` asks for, cut from
+    /// the lattice (`terrain_bounds` is that terrain's [`Terrain::bounds`]): when the step it
+    /// would use is this lattice's step or twice it, and the region clipped to the terrain lies
+    /// inside the lattice; `None` otherwise (the caller builds it from the terrain).
+    pub fn window(
+        &self,
+        terrain_bounds: Rect,
+        region: Rect,
+        step: f64,
+        max_cells: usize,
+    ) -> Option<CellMaxGrid> {
+        let b = clip(region, terrain_bounds);
+        if !(b.width() > 0.0 && b.height() > 0.0) {
+            return None;
+        }
+        let (want, _, _) = grown_step(b, step, max_cells);
+        let f = (want / self.step).round();
+        if !(0.5..2.5).contains(&f) || (want - f * self.step).abs() > 1e-9 * want {
+            return None;
+        }
+        // 1 or 2.
+        let f = f as usize;
+        let l = &self.bounds;
+        let tol = 1e-9 * self.step;
+        if b.x_min < l.x_min - tol
+            || b.y_min < l.y_min - tol
+            || b.x_max > l.x_max + tol
+            || b.y_max > l.y_max + tol
+        {
+            return None;
+        }
+        let s = self.step;
+        let lo = |v: f64, o: f64, n: usize| (((v - o) / s).floor().max(0.0) as usize).min(n - 1);
+        let hi = |v: f64, o: f64, n: usize, lo: usize| {
+            (((v - o) / s).ceil().max(0.0) as usize).clamp(lo + 1, n)
+        };
+        let (i0, j0) = (lo(b.x_min, l.x_min, self.nx), lo(b.y_min, l.y_min, self.ny));
+        let (i1, j1) = (
+            hi(b.x_max, l.x_min, self.nx, i0),
+            hi(b.y_max, l.y_min, self.ny, j0),
+        );
+        let (nx, ny) = ((i1 - i0).div_ceil(f), (j1 - j0).div_ceil(f));
+        if nx.saturating_mul(ny) > max_cells {
+            return None;
+        }
+        let mut v = Vec::with_capacity(nx * ny);
+        for cj in 0..ny {
+            let rows = j0 + cj * f..(j0 + cj * f + f).min(j1);
+            for ci in 0..nx {
+                let cols = i0 + ci * f..(i0 + ci * f + f).min(i1);
+                let mut h = f64::NEG_INFINITY;
+                for j in rows.clone() {
+                    for i in cols.clone() {
+                        h = h.max(self.v[j * self.nx + i]);
+                    }
+                }
+                v.push(h);
+            }
+        }
+        // The window's far edges: the lattice line after its last cell (the lattice's own
+        // far bound for its last, narrower, cell).
+        let w = Rect {
+            x_min: l.x_min + i0 as f64 * s,
+            y_min: l.y_min + j0 as f64 * s,
+            x_max: (l.x_min + i1 as f64 * s).min(l.x_max),
+            y_max: (l.y_min + j1 as f64 * s).min(l.y_max),
+        };
+        Some(CellMaxGrid::from_values(w, f as f64 * s, nx, ny, v))
+    }
+}
+
+/// The highest ground of each of the `nx x ny` cells of `step` over `b` (the last row and
+/// column clamped onto `b`'s far edges), from [`Terrain::max_height_on_segment`] along every
+/// cell edge once (shared edges are walked once); +infinity for a cell touching a void.
+fn cell_maxima(terrain: &dyn Terrain, b: Rect, step: f64, nx: usize, ny: usize) -> Vec<f64> {
+    use rayon::prelude::*;
+    // Grid line coordinates, the last ones clamped onto the bounds.
+    let xs: Vec<f64> = (0..=nx)
+        .map(|i| (b.x_min + i as f64 * step).min(b.x_max))
+        .collect();
+    let ys: Vec<f64> = (0..=ny)
+        .map(|j| (b.y_min + j as f64 * step).min(b.y_max))
+        .collect();
+    let nan = |h: Option<f64>| h.filter(|h| h.is_finite()).unwrap_or(f64::NAN);
+    // Horizontal edges: (ny + 1) rows of nx; vertical edges: ny rows of (nx + 1).
+    let horiz: Vec<f64> = (0..=ny)
+        .into_par_iter()
+        .flat_map_iter(|j| {
+            let (xs, y) = (&xs, ys[j]);
+            (0..nx).map(move |i| nan(terrain.max_height_on_segment([xs[i], y], [xs[i + 1], y])))
+        })
+        .collect();
+    let vert: Vec<f64> = (0..ny)
+        .into_par_iter()
+        .flat_map_iter(|j| {
+            let (xs, y0, y1) = (&xs, ys[j], ys[j + 1]);
+            (0..=nx).map(move |i| nan(terrain.max_height_on_segment([xs[i], y0], [xs[i], y1])))
+        })
+        .collect();
+    // A cell touching a void (NaN edge) is unknown: +infinity.
+    let m = |a: f64, b: f64| {
+        if a.is_nan() || b.is_nan() {
+            f64::INFINITY
+        } else {
+            a.max(b)
+        }
+    };
+    let mut v = Vec::with_capacity(nx * ny);
+    for j in 0..ny {
+        for i in 0..nx {
+            let h = m(
+                m(horiz[j * nx + i], horiz[(j + 1) * nx + i]),
+                m(vert[j * (nx + 1) + i], vert[j * (nx + 1) + i + 1]),
+            );
+            v.push(h);
+        }
+    }
+    v
+}
+
 fn neighbourhood_max(v: &[f64], nx: usize, ny: usize) -> Vec<f64> {
     let mut rows = vec![f64::NEG_INFINITY; nx * ny];
     for j in 0..ny {
@@ -651,5 +808,96 @@ mod tests {
             }
         }
         assert!(neighbours > 10_000 && tight > 1_000, "{neighbours} {tight}");
+    }
+
+    /// A lattice window is the grid built from the terrain on the same lines: cell for cell at
+    /// the lattice's step (its box starts on a lattice line), at twice the step the highest of
+    /// each 2 x 2 block, never below the grid built over the window's box at that step (whose
+    /// edges are lattice edges); it covers the region asked for, within a cell; and it is
+    /// refused when the region leaves the lattice or the grid would use another step.
+    #[test]
+    fn a_lattice_window_is_the_grid_on_the_lattice_lines() {
+        let t = BezierTerrain::preset("rural-1").unwrap();
+        let tb = t.bounds();
+        let step = 0.37;
+        let lat = CellMaxLattice::new(&t, tb, step, 4_000_000).expect("within the cap");
+        let at = |fx: f64, fy: f64| [tb.x_min + fx * tb.width(), tb.y_min + fy * tb.height()];
+        let (lo, hi) = (at(0.31, 0.27), at(0.72, 0.64));
+        let region = Rect {
+            x_min: lo[0],
+            y_min: lo[1],
+            x_max: hi[0],
+            y_max: hi[1],
+        };
+        let w = lat
+            .window(tb, region, step, 4_000_000)
+            .expect("inside the lattice");
+        assert!(w.x0 <= region.x_min && w.x0 > region.x_min - step);
+        assert!(w.y0 <= region.y_min && w.y0 > region.y_min - step);
+        assert!(w.x1 >= region.x_max && w.x1 < region.x_max + step);
+        assert!(w.y1 >= region.y_max && w.y1 < region.y_max + step);
+        let frac = |v: f64| ((v / step).round() - v / step).abs();
+        assert!(frac(w.x0 - lat.bounds.x_min) < 1e-6 && frac(w.y0 - lat.bounds.y_min) < 1e-6);
+        // (A hair inside the far lines, so that rounding cannot add a column.)
+        let boxed = Rect {
+            x_min: w.x0,
+            y_min: w.y0,
+            x_max: w.x1 - 1e-9 * step,
+            y_max: w.y1 - 1e-9 * step,
+        };
+        let direct = CellMaxGrid::new(&t, boxed, step, 4_000_000);
+        assert_eq!(direct.dims(), w.dims());
+        for (k, (a, b)) in direct.v.iter().zip(&w.v).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-9 * a.abs().max(1.0),
+                "cell {k}: {a} vs {b}"
+            );
+        }
+        assert_eq!(w.near, neighbourhood_max(&w.v, w.nx, w.ny));
+        // Twice the step: the highest of each 2 x 2 block of lattice cells.
+        let w2 = lat
+            .window(tb, region, 2.0 * step, 4_000_000)
+            .expect("twice the step");
+        assert!((w2.step() - 2.0 * step).abs() < 1e-12);
+        assert!(w2.x0 <= region.x_min && w2.x1 >= region.x_max);
+        assert!(w2.y0 <= region.y_min && w2.y1 >= region.y_max);
+        let coarse = CellMaxGrid::new(&t, boxed, 2.0 * step, 4_000_000);
+        assert_eq!(coarse.dims(), w2.dims());
+        let (nx2, ny2) = w2.dims();
+        let (mut above, mut cells) = (0, 0);
+        for j in 0..ny2 {
+            for i in 0..nx2 {
+                let mut want = f64::NEG_INFINITY;
+                for jj in 2 * j..(2 * j + 2).min(w.ny) {
+                    for ii in 2 * i..(2 * i + 2).min(w.nx) {
+                        want = want.max(w.v[jj * w.nx + ii]);
+                    }
+                }
+                let got = w2.v[j * nx2 + i];
+                assert_eq!(got.to_bits(), want.to_bits(), "coarse cell ({i}, {j})");
+                let built = coarse.v[j * nx2 + i];
+                assert!(
+                    got >= built - 1e-9,
+                    "({i}, {j}): {got} below the built {built}"
+                );
+                above += usize::from(got > built + 1e-9);
+                cells += 1;
+            }
+        }
+        // The built grid only walks a coarse square's edges; the window also holds the ground
+        // inside it (a summit between the edges), so it is sometimes higher, never lower.
+        assert!(above < cells, "{above} of {cells}");
+        // Refused: another step, a step the cap would grow, a region beyond the lattice.
+        assert!(lat.window(tb, region, 3.0 * step, 4_000_000).is_none());
+        assert!(lat.window(tb, region, 1.5 * step, 4_000_000).is_none());
+        assert!(lat.window(tb, region, step, 100).is_none());
+        let small = CellMaxLattice::new(&t, region, step, 4_000_000).expect("within the cap");
+        assert!(small.window(tb, tb, step, 4_000_000).is_none());
+        assert!(CellMaxLattice::new(&t, tb, step, 100).is_none());
+        // new_from falls back to the terrain when refused.
+        let fallback = CellMaxGrid::new_from(Some(&small), &t, tb, step, 4_000_000);
+        let own = CellMaxGrid::new(&t, tb, step, 4_000_000);
+        assert_eq!(fallback.dims(), own.dims());
+        assert!(fallback.v == own.v);
     }
 }

@@ -102,6 +102,18 @@ pub fn make_evaluator<'a>(
     s: &Settings,
     cache: bool,
 ) -> Evaluator<'a> {
+    make_evaluator_on(None, terrain, checkpoints, s, cache)
+}
+
+/// [`make_evaluator`] whose caches are cut from `lattice` where they can be (the sorties of one
+/// plan share one; [`super::cache::CellMaxLattice`]).
+pub fn make_evaluator_on<'a>(
+    lattice: Option<&'a super::cache::CellMaxLattice>,
+    terrain: &'a dyn Terrain,
+    checkpoints: &[[f64; 2]],
+    s: &Settings,
+    cache: bool,
+) -> Evaluator<'a> {
     let cell = terrain.cell_size();
     let sampling = match s.sampling {
         Sampling::HalfCell => Sampling::Spacing((cell * 0.5).max(f64::MIN_POSITIVE)),
@@ -126,7 +138,7 @@ pub fn make_evaluator<'a>(
         // a grid of per-cell maxima without the exact test.
         if cache {
             Heights::Screened(
-                CellMaxGrid::new(terrain, region, 0.5 * cell, 4_000_000),
+                CellMaxGrid::new_from(lattice, terrain, region, 0.5 * cell, 4_000_000),
                 terrain,
             )
         } else {
@@ -136,7 +148,13 @@ pub fn make_evaluator<'a>(
         if conservative {
             // Half a cell, as fine as the path samples: each piece touches at most four cache
             // cells, each holding the highest post of the DEM cells it meets.
-            Heights::CellMax(CellMaxGrid::new(terrain, region, 0.5 * cell, 4_000_000))
+            Heights::CellMax(CellMaxGrid::new_from(
+                lattice,
+                terrain,
+                region,
+                0.5 * cell,
+                4_000_000,
+            ))
         } else {
             // On the terrain's own posts when it is a grid aligned with the local axes (the
             // Bezier surfaces): the cache is the terrain. Otherwise a quarter cell:
@@ -170,6 +188,7 @@ pub fn make_evaluator<'a>(
         sampling,
         knots: improved.is_some(),
         safe: Default::default(),
+        lattice,
     }
 }
 

@@ -15,6 +15,13 @@
 //!    segments from a vertex to the farthest later vertex it sees (the same segment test), so
 //!    the distance is that of an any-angle safe polyline, not of the grid's staircase.
 //!
+//! A pair whose straight segment is safe needs no search: the segment is the shortest way there
+//! is (in the full-matrix mode, `k >= n - 1`, and in [`Geodesic::refine`]), so a search only
+//! runs for the pairs it cannot see straight, and stops once it has found those. Over open
+//! ground or sea, where nearly every pair sees straight, this is what keeps a sortie's
+//! ordering from flooding the whole map once per checkpoint (issue #16: at 1,000 points on
+//! N22W160 those searches were half the planning time).
+//!
 //! Pairs beyond a checkpoint's `k` nearest get a lower bound (the straight distance, and the
 //! search radius at which they were still not reached, divided by the 8-connected grid's worst
 //! detour factor); [`Geodesic::refine`] computes such a pair exactly on demand (the ordering
@@ -40,6 +47,11 @@ pub struct SafeMap {
     ny: usize,
     /// Blocked cells were grown ([`Self::grown`]): segments must also keep to free cells.
     grown: bool,
+    /// How far (metres) [`Self::attach`] may move a point out of a pocket onto the largest
+    /// region of free cells ([`Self::with_reach`]); 0: never.
+    reach: f64,
+    /// Cells of the largest connected region of free cells, found on first use.
+    main: std::sync::OnceLock<Vec<bool>>,
 }
 
 impl SafeMap {
@@ -53,6 +65,22 @@ impl SafeMap {
         max_cells: usize,
     ) -> Self {
         Self::from_grid(CellMaxGrid::new(terrain, domain, step, max_cells), limit)
+    }
+
+    /// [`Self::new`] with the grid cut from `lattice` where it can be
+    /// ([`CellMaxGrid::new_from`]).
+    pub fn new_from(
+        lattice: Option<&super::cache::CellMaxLattice>,
+        terrain: &dyn Terrain,
+        domain: Rect,
+        step: f64,
+        limit: f64,
+        max_cells: usize,
+    ) -> Self {
+        Self::from_grid(
+            CellMaxGrid::new_from(lattice, terrain, domain, step, max_cells),
+            limit,
+        )
     }
 
     /// The safe-cell map of an existing grid.
@@ -71,7 +99,57 @@ impl SafeMap {
             nx,
             ny,
             grown: false,
+            reach: 0.0,
+            main: std::sync::OnceLock::new(),
         }
+    }
+
+    /// The same map whose [`Self::attach`] moves a point whose cell lies in a pocket (free
+    /// cells that the search cannot leave for the largest connected region of free cells) to
+    /// the nearest cell of that region within `reach` metres of the point, when there is one.
+    /// A checkpoint only has to be passed within the camera radius: with the radius as
+    /// `reach`, one checkpoint in a hollow ringed by high ground no longer cuts the whole
+    /// set's obstacle-aware ordering (issue #16: one such checkpoint of 1,000 on N22W160 threw
+    /// the safe distances away for straight lines).
+    pub fn with_reach(mut self, reach: f64) -> Self {
+        self.reach = reach.max(0.0);
+        self
+    }
+
+    /// Whether cell `k` lies in the largest connected region of free cells (8-connected by the
+    /// search's own steps).
+    fn in_main(&self, k: usize) -> bool {
+        self.main.get_or_init(|| {
+            let n = self.free.len();
+            let mut label = vec![u32::MAX; n];
+            let (mut best, mut best_size) = (u32::MAX, 0usize);
+            let mut stack = Vec::new();
+            let mut nb = [(0usize, 0.0f64); 8];
+            let mut next = 0u32;
+            for s in 0..n {
+                if !self.free[s] || label[s] != u32::MAX {
+                    continue;
+                }
+                label[s] = next;
+                stack.push(s);
+                let mut size = 0usize;
+                while let Some(c) = stack.pop() {
+                    size += 1;
+                    let m = self.neighbours(c, &mut nb);
+                    for &(q, _) in &nb[..m] {
+                        if label[q] == u32::MAX {
+                            label[q] = next;
+                            stack.push(q);
+                        }
+                    }
+                }
+                if size > best_size {
+                    (best, best_size) = (next, size);
+                }
+                next += 1;
+            }
+            label.iter().map(|&l| l == best).collect()
+        })[k]
     }
 
     /// The same map with every cell that touches a blocked cell (3 x 3) blocked too, so that
@@ -91,6 +169,7 @@ impl SafeMap {
             }
         }
         self.grown = true;
+        self.main = std::sync::OnceLock::new();
         self
     }
 
@@ -143,8 +222,38 @@ impl SafeMap {
 
     /// The free cell a search from `p` starts at: `p`'s own cell when free, else the free cell
     /// with the nearest centre within 8 cells (a checkpoint whose own ground is safe may sit in
-    /// a cell that touches higher ground).
+    /// a cell that touches higher ground); on a map [`Self::with_reach`], a cell in a pocket is
+    /// traded for the nearest cell of the largest free region within the reach.
     pub fn attach(&self, p: [f64; 2]) -> Option<usize> {
+        let own = self.attach_own(p)?;
+        if self.reach <= 0.0 || self.in_main(own) {
+            return Some(own);
+        }
+        // In a pocket: the nearest cell of the largest region within reach, if any.
+        let (ci, cj) = self.grid.cell_of(p)?;
+        let rings = (self.reach / self.step()).ceil() as i64 + 1;
+        let mut best: Option<(f64, usize)> = None;
+        for dj in -rings..=rings {
+            for di in -rings..=rings {
+                let (a, b) = (ci as i64 + di, cj as i64 + dj);
+                if a < 0 || b < 0 || a >= self.nx as i64 || b >= self.ny as i64 {
+                    continue;
+                }
+                let k = b as usize * self.nx + a as usize;
+                if !self.free[k] || !self.in_main(k) {
+                    continue;
+                }
+                let d = dist(self.centre_of(k), p);
+                if d <= self.reach && best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, k));
+                }
+            }
+        }
+        Some(best.map_or(own, |(_, k)| k))
+    }
+
+    /// [`Self::attach`] without the move out of a pocket.
+    fn attach_own(&self, p: [f64; 2]) -> Option<usize> {
         let (ci, cj) = self.grid.cell_of(p)?;
         if self.is_free(ci, cj) {
             return Some(cj * self.nx + ci);
@@ -390,30 +499,62 @@ impl Geodesic {
             at.entry(c).or_default().push(i);
         }
         let k = k.min(n.saturating_sub(1));
+        // The full matrix: the pairs that see each other straight are exact without a search
+        // (row-major, both halves).
+        let full = k + 1 >= n;
+        let straight: Vec<bool> = if full {
+            let upper: Vec<Vec<bool>> = (0..n)
+                .into_par_iter()
+                .map(|a| {
+                    (a + 1..n)
+                        .map(|b| map.segment_safe(pts[a], pts[b]))
+                        .collect()
+                })
+                .collect();
+            let mut s = vec![false; n * n];
+            for (a, row) in upper.iter().enumerate() {
+                for (j, &ok) in row.iter().enumerate() {
+                    let b = a + 1 + j;
+                    s[a * n + b] = ok;
+                    s[b * n + a] = ok;
+                }
+            }
+            s
+        } else {
+            Vec::new()
+        };
+        let sees = |a: usize, b: usize| full && straight[a * n + b];
         type Found = (f64, Vec<(usize, Vec<[f64; 2]>)>);
         let rows: Vec<Found> = (0..n)
             .into_par_iter()
             .map_init(Scratch::default, |sc, a| {
+                let mut legs: Vec<(usize, Vec<[f64; 2]>)> = (0..n)
+                    .filter(|&b| b != a && sees(a, b))
+                    .map(|b| (b, vec![pts[a], pts[b]]))
+                    .collect();
+                // What the search must still find: k others, or (full) those not seen straight.
+                let want = if full { n - 1 - legs.len() } else { k };
+                if want == 0 {
+                    // Every pair of this row is exact: no radius is needed for a bound.
+                    return (0.0, legs);
+                }
                 let mut hits: Vec<(usize, usize)> = Vec::new();
                 let mut seen = 0usize;
                 let r = dijkstra(map, cells[a], sc, &mut |c, _, _| {
                     if let Some(list) = at.get(&c) {
                         for &b in list {
-                            if b != a {
+                            if b != a && !sees(a, b) {
                                 hits.push((b, c));
                                 seen += 1;
                             }
                         }
                     }
-                    seen >= k
+                    seen >= want
                 });
-                let legs = hits
-                    .into_iter()
-                    .map(|(b, c)| {
-                        let grid = sc.cells_to(cells[a], c);
-                        (b, leg_polyline(map, pts[a], pts[b], &grid))
-                    })
-                    .collect();
+                legs.extend(hits.into_iter().map(|(b, c)| {
+                    let grid = sc.cells_to(cells[a], c);
+                    (b, leg_polyline(map, pts[a], pts[b], &grid))
+                }));
                 (r, legs)
             })
             .collect();
@@ -525,6 +666,11 @@ impl Geodesic {
         if self.is_exact(a, b) {
             return self.dist(a, b).is_finite();
         }
+        if map.segment_safe(self.pts[a], self.pts[b]) {
+            // The straight segment is the shortest way there is.
+            self.offer(a, b, vec![self.pts[a], self.pts[b]]);
+            return true;
+        }
         let (ca, cb) = (self.cells[a], self.cells[b]);
         let mut found = false;
         dijkstra(map, ca, sc, &mut |c, _, _| {
@@ -543,6 +689,39 @@ impl Geodesic {
         let poly = leg_polyline(map, self.pts[a], self.pts[b], &grid);
         self.offer(a, b, poly);
         true
+    }
+
+    /// The checkpoints cut off from most of the others (more than half of their pairs not
+    /// joined at all) get a guess for every pair they cannot be joined by: `factor` x the
+    /// straight distance, held as exact (no search can do better on this map) with the
+    /// straight segment as its leg. Returns them, in index order. A hollow ringed by ground
+    /// above the limit at the map's resolution cuts its checkpoint off here, while the
+    /// planner's finer caches and detours may still pass it within the camera radius.
+    pub fn join_cut_off(&mut self, factor: f64) -> Vec<usize> {
+        let n = self.n;
+        let cut: Vec<usize> = (0..n)
+            .filter(|&a| {
+                let off = (0..n).filter(|&b| !self.d[a * n + b].is_finite()).count();
+                2 * off > n
+            })
+            .collect();
+        for &a in &cut {
+            for b in 0..n {
+                if b != a && !self.d[a * n + b].is_finite() {
+                    let guess = factor * dist(self.pts[a], self.pts[b]);
+                    for (x, y) in [(a, b), (b, a)] {
+                        self.d[x * n + y] = guess;
+                        self.exact[x * n + y] = true;
+                    }
+                    let key = (a.min(b) as u32, a.max(b) as u32);
+                    self.legs.insert(
+                        key,
+                        vec![self.pts[key.0 as usize], self.pts[key.1 as usize]],
+                    );
+                }
+            }
+        }
+        cut
     }
 
     /// Make every leg of the closed tour `order` exact; returns how many were refined.
@@ -603,7 +782,7 @@ pub(crate) mod tests {
     use super::*;
 
     /// Blocks of constant height on unit cells: `h[j][i]` over `[i, i+1) x [j, j+1)`.
-    struct Blocks {
+    pub(crate) struct Blocks {
         h: Vec<Vec<f64>>,
     }
     impl Terrain for Blocks {
@@ -797,6 +976,71 @@ pub(crate) mod tests {
         }
     }
 
+    /// The full matrix takes a pair that sees straight as exactly its straight distance without
+    /// a search, and that is never longer than what the search and pull find for it: the same
+    /// set with a candidate list (every pair found by search, then refined) gives the same
+    /// distances or longer ones, and the same for the pairs that do not see straight.
+    #[test]
+    fn straight_pairs_skip_the_search_and_match_it() {
+        let mut seed = 23u64;
+        let (w, hgt) = (16, 12);
+        let mut h = vec![vec![0.0; w]; hgt];
+        for row in h.iter_mut() {
+            for v in row.iter_mut() {
+                if lcg(&mut seed) < 0.15 {
+                    *v = 100.0;
+                }
+            }
+        }
+        let t = Blocks { h };
+        let map = map_of(&t);
+        let (nx, ny) = map.dims();
+        let mut pts = Vec::new();
+        while pts.len() < 12 {
+            let k = (lcg(&mut seed) * (nx * ny) as f64) as usize;
+            if map.free[k] && !pts.contains(&map.centre_of(k)) {
+                pts.push(map.centre_of(k));
+            }
+        }
+        let n = pts.len();
+        let full = Geodesic::new(&map, &pts, n - 1).expect("all attach");
+        let mut searched = Geodesic::new(&map, &pts, 2).expect("all attach");
+        let mut sc = Scratch::default();
+        let (mut straight, mut round) = (0, 0);
+        for a in 0..n {
+            for b in a + 1..n {
+                if map.segment_safe(pts[a], pts[b]) {
+                    straight += 1;
+                    assert_eq!(full.leg(a, b).expect("exact"), vec![pts[a], pts[b]]);
+                    assert!((full.dist(a, b) - dist(pts[a], pts[b])).abs() < 1e-12);
+                } else {
+                    round += 1;
+                }
+                searched.refine(&map, a, b, &mut sc);
+                let (f, s) = (full.dist(a, b), searched.dist(a, b));
+                if s.is_finite() {
+                    if map.segment_safe(pts[a], pts[b]) {
+                        assert!(
+                            f <= s + 1e-9,
+                            "{a}-{b}: straight {f} longer than searched {s}"
+                        );
+                    } else {
+                        // Both searched (ties may pull different grid paths): within the pull's
+                        // spread of each other, neither below the straight distance.
+                        assert!((f - s).abs() <= 0.08 * s, "{a}-{b}: full {f}, searched {s}");
+                        assert!(f > dist(pts[a], pts[b]), "{a}-{b}");
+                    }
+                } else {
+                    assert!(!f.is_finite(), "{a}-{b}: {f} but disconnected");
+                }
+            }
+        }
+        assert!(
+            straight > 5 && round > 5,
+            "{straight} straight, {round} round"
+        );
+    }
+
     /// A wall across the whole terrain except for a gap; checkpoints on both sides.
     fn wall() -> Blocks {
         let (w, hgt) = (40, 30);
@@ -861,5 +1105,95 @@ pub(crate) mod tests {
         let mut sc = Scratch::default();
         assert!(near.refine(&map, 0, 3, &mut sc));
         assert!((near.dist(0, 3) - full.dist(0, 3)).abs() < 1e-6);
+    }
+
+    /// 24 x 24 unit blocks with two hollows ringed by walls one block thick: free ground inside
+    /// x, y in [5, 8) and in [16, 19), the rings one block round them.
+    pub(crate) fn hollows() -> Blocks {
+        let mut h = vec![vec![0.0; 24]; 24];
+        for (lo, hi) in [(4usize, 8usize), (15, 19)] {
+            for (j, row) in h.iter_mut().enumerate() {
+                for (i, v) in row.iter_mut().enumerate() {
+                    let ring = (lo..=hi).contains(&i)
+                        && (lo..=hi).contains(&j)
+                        && (i == lo || i == hi || j == lo || j == hi);
+                    if ring {
+                        *v = 100.0;
+                    }
+                }
+            }
+        }
+        Blocks { h }
+    }
+
+    /// A point in a hollow attaches to the largest free region when it lies within the reach
+    /// of it, and stays in the hollow otherwise (or without a reach).
+    #[test]
+    fn a_point_in_a_hollow_attaches_outside_within_the_reach() {
+        let t = hollows();
+        let p = [5.4, 6.0];
+        let plain = map_of(&t);
+        let inner = plain.attach(p).expect("free");
+        assert!(!plain.in_main(inner), "the hollow is not the main region");
+        // The nearest free cell outside the ring: [3, 3.5) (the cell on the block edge at 4 is
+        // blocked, map_of), its centre 2.15 from the point along x.
+        let near = map_of(&t).with_reach(2.5);
+        let out = near.attach(p).expect("free");
+        assert!(near.in_main(out));
+        let c = near.centre_of(out);
+        assert!(dist(c, p) <= 2.5 && c[0] < 4.0, "{c:?}");
+        assert_eq!(map_of(&t).with_reach(1.0).attach(p), Some(inner));
+        // A point outside is not moved.
+        let q = [12.3, 12.2];
+        assert_eq!(near.attach(q), plain.attach(q));
+    }
+
+    /// A checkpoint cut off from the others (in a hollow, beyond any reach) gets the guess
+    /// `factor x straight` for its pairs and a straight leg, the others keep their searched
+    /// distances; two cut off of six are both found.
+    #[test]
+    fn cut_off_checkpoints_get_a_guess_and_the_others_keep_theirs() {
+        let t = hollows();
+        let map = map_of(&t);
+        let pts = [
+            [6.0, 6.0],
+            [1.2, 1.3],
+            [12.2, 2.1],
+            [22.1, 3.3],
+            [2.4, 21.7],
+            [11.6, 12.4],
+        ];
+        let mut g = Geodesic::new(&map, &pts, pts.len() - 1).expect("all attach");
+        let before: Vec<f64> = g.matrix().to_vec();
+        assert!((1..6).all(|b| !g.dist(0, b).is_finite()));
+        assert_eq!(g.join_cut_off(1.5), vec![0]);
+        let n = pts.len();
+        for a in 0..n {
+            for b in 0..n {
+                if a == b {
+                    continue;
+                }
+                if a == 0 || b == 0 {
+                    assert!((g.dist(a, b) - 1.5 * dist(pts[a], pts[b])).abs() < 1e-9);
+                    assert!(g.is_exact(a, b));
+                    assert_eq!(g.leg(a, b).expect("a leg").len(), 2);
+                } else {
+                    assert_eq!(g.dist(a, b).to_bits(), before[a * n + b].to_bits());
+                }
+            }
+        }
+        // Nothing more to join.
+        assert!(g.join_cut_off(1.5).is_empty());
+        // Both hollows: both cut off.
+        let two = [
+            [6.0, 6.0],
+            [17.0, 17.0],
+            [1.2, 1.3],
+            [12.2, 2.1],
+            [22.1, 3.3],
+            [2.4, 21.7],
+        ];
+        let mut g = Geodesic::new(&map, &two, 5).expect("all attach");
+        assert_eq!(g.join_cut_off(1.5), vec![0, 1]);
     }
 }

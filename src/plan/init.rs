@@ -259,13 +259,15 @@ pub fn initial_population(
     let mut slack: Option<Slackened> = None;
     let safe = (geodesic_ordering(s))
         .then(|| {
-            let map = super::geodesic::SafeMap::new(
+            let map = super::geodesic::SafeMap::new_from(
+                eval.lattice,
                 problem.terrain,
                 eval.bounds,
                 problem.terrain.cell_size(),
                 s.ceiling - s.clearance,
                 super::safe_tour::MAX_CELLS,
-            );
+            )
+            .with_reach(s.radius);
             let t = super::safe_tour::safe_tour_on(
                 &map,
                 &problem.checkpoints,

@@ -1034,10 +1034,25 @@ pub struct Prepared<'p> {
 impl<'p> Prepared<'p> {
     /// Validate `problem` (refusing infeasible input) and build its caches.
     pub fn new(problem: &'p Problem<'p>) -> Result<Self, PlanError> {
+        Self::new_on(None, problem)
+    }
+
+    /// [`Self::new`] with the caches cut from `lattice` where they can be (the sorties of one
+    /// plan share one; [`cache::CellMaxLattice`]).
+    pub fn new_on(
+        lattice: Option<&'p cache::CellMaxLattice>,
+        problem: &'p Problem<'p>,
+    ) -> Result<Self, PlanError> {
         validate(problem)?;
         let settings = problem.settings.clone();
         let cache = settings.improvements().is_some_and(|i| i.terrain_cache);
-        let eval = ga::make_evaluator(problem.terrain, &problem.checkpoints, &settings, cache);
+        let eval = ga::make_evaluator_on(
+            lattice,
+            problem.terrain,
+            &problem.checkpoints,
+            &settings,
+            cache,
+        );
         Ok(Prepared {
             problem,
             settings,

@@ -6,6 +6,13 @@
 //! list only had a lower bound) and the tour polished again, until it uses exact legs only.
 //! The result also carries the tour's safe polyline: the checkpoints with the corners of the
 //! string-pulled legs between them, which GA_5 takes as its baseline control points.
+//!
+//! A checkpoint in a hollow ringed by ground above the limit (at the map's resolution) first
+//! attaches to the largest free region when that lies within the camera radius
+//! ([`SafeMap::with_reach`]); one still cut off gets a guessed distance to the others
+//! ([`Geodesic::join_cut_off`]) rather than costing the whole set its safe distances, up to
+//! [`CUT_OFF_AT_MOST`] of the checkpoints (issue #16: on Kauai's land such checkpoints sent
+//! the 1,000-point sortie split back to straight lines, and its estimates were far off).
 
 use rand_pcg::Pcg64;
 
@@ -38,6 +45,17 @@ pub fn candidates_for(n: usize) -> usize {
 }
 /// Cells of the safe-cell map at most (the step grows beyond).
 pub const MAX_CELLS: usize = 1_000_000;
+/// A cut-off checkpoint's pairs ([`Geodesic::join_cut_off`]): this many times the straight
+/// distance (the sortie split's factor for a pair it does not know).
+pub const CUT_OFF_FACTOR: f64 = 1.5;
+/// The largest share of the checkpoints that may be cut off and guessed; beyond it the
+/// ordering gives up (the straight-line order instead).
+pub const CUT_OFF_AT_MOST: f64 = 0.05;
+/// How many of `n` checkpoints may be cut off and guessed: [`CUT_OFF_AT_MOST`] of them, at
+/// least one.
+pub fn cut_off_allowed(n: usize) -> usize {
+    ((CUT_OFF_AT_MOST * n as f64) as usize).max(1)
+}
 /// Refine-and-polish rounds at most.
 const ROUNDS: usize = 8;
 
@@ -120,8 +138,25 @@ pub fn safe_tour_with_distances(
         }
     }
     refined += geo.refine_tour(map, &order);
-    if !(0..n).all(|i| geo.dist(order[i], order[(i + 1) % n]).is_finite()) {
-        return None;
+    let joined = |geo: &Geodesic, order: &[usize]| {
+        (0..n).all(|i| geo.dist(order[i], order[(i + 1) % n]).is_finite())
+    };
+    if !joined(&geo, &order) {
+        // A few checkpoints cut off from the rest (issue #16: one of 1,000 on N22W160, in a
+        // hollow the planner still passes within the camera radius): their pairs get a guess
+        // ([`Geodesic::join_cut_off`]) and the others keep their safe distances; more than
+        // [`CUT_OFF_AT_MOST`] of them (or a set split in two) still gives up.
+        let cut = geo.join_cut_off(CUT_OFF_FACTOR);
+        if cut.is_empty() || cut.len() > cut_off_allowed(n) {
+            return None;
+        }
+        if settings.polish {
+            aco::polish_matrix(geo.matrix(), n, &mut order);
+        }
+        refined += geo.refine_tour(map, &order);
+        if !joined(&geo, &order) {
+            return None;
+        }
     }
     let mut corners = Vec::new();
     let mut layout = Vec::new();
@@ -371,5 +406,41 @@ pub(super) mod tests {
         let mut seen = t.order.clone();
         seen.sort_unstable();
         assert_eq!(seen, (0..pts.len()).collect::<Vec<_>>());
+    }
+
+    /// The ordering keeps its safe distances when one checkpoint of 24 lies in a hollow ringed
+    /// by high ground (its pairs guessed, [`Geodesic::join_cut_off`]), and gives up (`None`,
+    /// the straight-line order instead) when more than [`CUT_OFF_AT_MOST`] of them are cut off.
+    #[test]
+    fn one_cut_off_checkpoint_keeps_the_safe_ordering() {
+        use super::super::geodesic::tests::hollows;
+        let t = hollows();
+        let map = SafeMap::new(&t, t.bounds(), 0.5, 50.0, MAX_CELLS);
+        let mut pts = vec![[6.0, 6.0]];
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
+        while pts.len() < 24 {
+            let p = [rng.random::<f64>() * 24.0, rng.random::<f64>() * 24.0];
+            let inside = |lo: f64, hi: f64| (lo..hi).contains(&p[0]) && (lo..hi).contains(&p[1]);
+            if !inside(3.5, 9.5) && !inside(14.5, 20.5) {
+                pts.push(p);
+            }
+        }
+        let s = AcoSettings::default();
+        let (tour, geo) = safe_tour_with_distances(&map, &pts, &s, &mut rng).expect("a tour");
+        assert_eq!(tour.order.len(), 24);
+        let n = pts.len();
+        for i in 0..n {
+            let (a, b) = (tour.order[i], tour.order[(i + 1) % n]);
+            assert!(geo.dist(a, b).is_finite());
+            if a != 0 && b != 0 {
+                // A searched leg: every piece safe.
+                for w in geo.leg(a, b).expect("a leg").windows(2) {
+                    assert!(map.segment_safe(w[0], w[1]));
+                }
+            }
+        }
+        // Two of 24 cut off (more than 5%): no safe ordering.
+        pts[1] = [17.0, 17.0];
+        assert!(safe_tour_with_distances(&map, &pts, &s, &mut rng).is_none());
     }
 }

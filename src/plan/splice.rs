@@ -203,7 +203,15 @@ pub fn splice(
     let legs = legs(tour, n);
     let limit = eval.ceiling - eval.clearance;
     // The strict map: ground at most AL - Sd - MARGIN_M, obstacles grown by one cell.
-    let map = SafeMap::new(terrain, eval.bounds, cell, limit - MARGIN_M, MAX_CELLS).grown();
+    let map = SafeMap::new_from(
+        eval.lattice,
+        terrain,
+        eval.bounds,
+        cell,
+        limit - MARGIN_M,
+        MAX_CELLS,
+    )
+    .grown();
     // Where the splice puts each checkpoint's control point ([`seat`]).
     let seat: Vec<[f64; 2]> = (0..n)
         .map(|c| {

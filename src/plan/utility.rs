@@ -113,6 +113,10 @@ pub struct Evaluator<'a> {
     /// The detour repair's safe cells, built on first use and then shared by every run on
     /// this evaluator.
     pub safe: SafeCache,
+    /// Cell maxima computed once over a larger region (a sortie plan's whole area), which this
+    /// evaluator's caches and the ordering's safe-cell map are cut from where they can be
+    /// ([`super::cache::CellMaxLattice`]).
+    pub lattice: Option<&'a super::cache::CellMaxLattice>,
 }
 
 /// Per-thread scratch: the spline, its samples and pruning boxes. Reused between evaluations.
