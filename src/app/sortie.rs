@@ -68,7 +68,7 @@ use crate::plan::cache::CellMaxLattice;
 use crate::plan::geodesic::SafeMap;
 use crate::plan::safe_tour;
 use crate::plan::{self, Method, PlanResult, Problem, Settings};
-use crate::terrain::{Rect, Terrain};
+use crate::terrain::Terrain;
 
 /// Inflation of the reference distances in the split's estimate: the planned spline and the
 /// waypoint legs are longer than the safe polyline (measured on the benchmark; a sortie over
@@ -1579,22 +1579,12 @@ pub fn plan_lattice(
     homes: &[[f64; 2]],
     settings: &Settings,
 ) -> Option<CellMaxLattice> {
-    let imp = settings.improvements()?;
-    // The conservative cell-maximum cache, or the screened one of terrain with walls.
-    let cell_maxima = imp.conservative || !terrain.continuous();
-    if !imp.terrain_cache || !cell_maxima {
+    if !plan::ga::caches_cell_maxima(terrain, settings) {
         return None;
     }
     let mut all = checkpoints.to_vec();
     all.extend_from_slice(homes);
-    let d = plan::ga::domain(terrain, &all, settings);
-    let (mx, my) = (0.1 * d.width(), 0.1 * d.height());
-    let region = Rect {
-        x_min: d.x_min - mx,
-        y_min: d.y_min - my,
-        x_max: d.x_max + mx,
-        y_max: d.y_max + my,
-    };
+    let region = plan::ga::cache_region(plan::ga::domain(terrain, &all, settings));
     CellMaxLattice::new(
         terrain,
         region,

@@ -120,14 +120,7 @@ pub fn make_evaluator_on<'a>(
         other => other,
     };
     let bounds = domain(terrain, checkpoints, s);
-    // The design box plus a margin for spline overshoot (the caches' region).
-    let (mx, my) = (0.1 * bounds.width(), 0.1 * bounds.height());
-    let region = Rect {
-        x_min: bounds.x_min - mx,
-        y_min: bounds.y_min - my,
-        x_max: bounds.x_max + mx,
-        y_max: bounds.y_max + my,
-    };
+    let region = cache_region(bounds);
     let improved = s.improvements();
     let conservative = improved.is_some_and(|i| i.conservative);
     let heights = if improved.is_some() && !terrain.continuous() {
@@ -190,6 +183,26 @@ pub fn make_evaluator_on<'a>(
         safe: Default::default(),
         lattice,
     }
+}
+
+/// The region the evaluator's terrain caches cover: the design box `bounds` ([`domain`]) plus a
+/// margin of a tenth of its size on every side, for spline overshoot.
+pub fn cache_region(bounds: Rect) -> Rect {
+    let (mx, my) = (0.1 * bounds.width(), 0.1 * bounds.height());
+    Rect {
+        x_min: bounds.x_min - mx,
+        y_min: bounds.y_min - my,
+        x_max: bounds.x_max + mx,
+        y_max: bounds.y_max + my,
+    }
+}
+
+/// Whether [`make_evaluator`] with its terrain cache on holds a grid of cell maxima
+/// ([`Heights::CellMax`], or [`Heights::Screened`] on terrain with walls), the grid a
+/// [`super::cache::CellMaxLattice`] can serve.
+pub fn caches_cell_maxima(terrain: &dyn Terrain, s: &Settings) -> bool {
+    s.improvements()
+        .is_some_and(|i| i.terrain_cache && (i.conservative || !terrain.continuous()))
 }
 
 /// The design box the genes are normalised over. Paper mode: the terrain's bounding box (the

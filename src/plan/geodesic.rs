@@ -594,6 +594,12 @@ impl Geodesic {
         if self.exact[a * n + b] && self.d[a * n + b] <= len {
             return;
         }
+        self.set_leg(a, b, len, poly);
+    }
+
+    /// Hold `len` as the pair's exact distance (both ways) and `poly` (from `a` to `b`) as its leg.
+    fn set_leg(&mut self, a: usize, b: usize, len: f64, poly: Vec<[f64; 2]>) {
+        let n = self.n;
         self.d[a * n + b] = len;
         self.d[b * n + a] = len;
         self.exact[a * n + b] = true;
@@ -708,16 +714,8 @@ impl Geodesic {
         for &a in &cut {
             for b in 0..n {
                 if b != a && !self.d[a * n + b].is_finite() {
-                    let guess = factor * dist(self.pts[a], self.pts[b]);
-                    for (x, y) in [(a, b), (b, a)] {
-                        self.d[x * n + y] = guess;
-                        self.exact[x * n + y] = true;
-                    }
-                    let key = (a.min(b) as u32, a.max(b) as u32);
-                    self.legs.insert(
-                        key,
-                        vec![self.pts[key.0 as usize], self.pts[key.1 as usize]],
-                    );
+                    let (pa, pb) = (self.pts[a], self.pts[b]);
+                    self.set_leg(a, b, factor * dist(pa, pb), vec![pa, pb]);
                 }
             }
         }
@@ -826,6 +824,32 @@ pub(crate) mod tests {
         SafeMap::new(t, t.bounds(), 0.5, 50.0, 1 << 20)
     }
 
+    /// `w x hgt` unit blocks, each 100 high with probability `p` (else 0), drawn from `seed`.
+    fn random_blocks(seed: &mut u64, w: usize, hgt: usize, p: f64) -> Blocks {
+        let mut h = vec![vec![0.0; w]; hgt];
+        for row in h.iter_mut() {
+            for v in row.iter_mut() {
+                if lcg(seed) < p {
+                    *v = 100.0;
+                }
+            }
+        }
+        Blocks { h }
+    }
+
+    /// `count` distinct free cell centres of `map`, drawn from `seed`.
+    fn free_centres(map: &SafeMap, seed: &mut u64, count: usize) -> Vec<[f64; 2]> {
+        let (nx, ny) = map.dims();
+        let mut pts = Vec::new();
+        while pts.len() < count {
+            let k = (lcg(seed) * (nx * ny) as f64) as usize;
+            if map.free[k] && !pts.contains(&map.centre_of(k)) {
+                pts.push(map.centre_of(k));
+            }
+        }
+        pts
+    }
+
     /// Floyd-Warshall on the same 8-connected graph of free cells.
     fn floyd(map: &SafeMap) -> Vec<f64> {
         let (nx, ny) = map.dims();
@@ -930,26 +954,10 @@ pub(crate) mod tests {
     #[test]
     fn pulled_distances_are_safe_and_near_the_any_angle_optimum() {
         let mut seed = 17u64;
-        let (w, hgt) = (14, 10);
-        let mut h = vec![vec![0.0; w]; hgt];
-        for row in h.iter_mut() {
-            for v in row.iter_mut() {
-                if lcg(&mut seed) < 0.18 {
-                    *v = 100.0;
-                }
-            }
-        }
-        let t = Blocks { h };
+        let t = random_blocks(&mut seed, 14, 10, 0.18);
         let map = map_of(&t);
         // Checkpoints on free cell centres.
-        let mut pts = Vec::new();
-        let (nx, ny) = map.dims();
-        while pts.len() < 8 {
-            let k = (lcg(&mut seed) * (nx * ny) as f64) as usize;
-            if map.free[k] && !pts.contains(&map.centre_of(k)) {
-                pts.push(map.centre_of(k));
-            }
-        }
+        let pts = free_centres(&map, &mut seed, 8);
         let g = Geodesic::new(&map, &pts, 7).expect("all attach");
         for a in 0..pts.len() {
             for b in 0..pts.len() {
@@ -983,25 +991,9 @@ pub(crate) mod tests {
     #[test]
     fn straight_pairs_skip_the_search_and_match_it() {
         let mut seed = 23u64;
-        let (w, hgt) = (16, 12);
-        let mut h = vec![vec![0.0; w]; hgt];
-        for row in h.iter_mut() {
-            for v in row.iter_mut() {
-                if lcg(&mut seed) < 0.15 {
-                    *v = 100.0;
-                }
-            }
-        }
-        let t = Blocks { h };
+        let t = random_blocks(&mut seed, 16, 12, 0.15);
         let map = map_of(&t);
-        let (nx, ny) = map.dims();
-        let mut pts = Vec::new();
-        while pts.len() < 12 {
-            let k = (lcg(&mut seed) * (nx * ny) as f64) as usize;
-            if map.free[k] && !pts.contains(&map.centre_of(k)) {
-                pts.push(map.centre_of(k));
-            }
-        }
+        let pts = free_centres(&map, &mut seed, 12);
         let n = pts.len();
         let full = Geodesic::new(&map, &pts, n - 1).expect("all attach");
         let mut searched = Geodesic::new(&map, &pts, 2).expect("all attach");
