@@ -580,3 +580,85 @@ fn the_bundled_map_has_its_legend_beside_it_and_no_no_data_strip() {
         "{border} columns with the legend's border right of the map"
     );
 }
+
+/// Ground with a void: a plain at 100 m over a 10 km square with no data within 1.5 km of the
+/// centre.
+struct Holey;
+
+impl terraplan::terrain::Terrain for Holey {
+    fn bounds(&self) -> terraplan::terrain::Rect {
+        terraplan::terrain::Rect {
+            x_min: -5000.0,
+            x_max: 5000.0,
+            y_min: -5000.0,
+            y_max: 5000.0,
+        }
+    }
+    fn height(&self, x: f64, y: f64) -> Option<f64> {
+        let inside = x.abs() <= 5000.0 && y.abs() <= 5000.0;
+        (inside && x.hypot(y) > 1500.0).then_some(100.0 + 0.01 * x)
+    }
+    fn cell_size(&self) -> f64 {
+        30.0
+    }
+    fn height_range(&self) -> (f64, f64) {
+        (50.0, 150.0)
+    }
+}
+
+/// A map whose legend goes in the column beside it (checkpoints in every corner of the whole
+/// DEM's view) and that has void pixels: the column is wide enough for the no-data entry, the
+/// longest label (it was cut off at the image's right edge, seen on Kauai's land): the
+/// legend's box closes inside the image (a black vertical border right of the map, then white
+/// to the edge) and no text reaches the last columns.
+#[test]
+fn the_legend_column_holds_its_longest_label() {
+    use terraplan::render::map;
+    let dir = support::tempdir();
+    let p = dir.path().join("map.png");
+    let cps = [
+        [-4500.0, -4500.0],
+        [4500.0, -4500.0],
+        [4500.0, 4500.0],
+        [-4500.0, 4500.0],
+    ];
+    let legs = [cps[0], cps[1], cps[2], cps[3], cps[0]];
+    map::map_png(
+        &p,
+        &map::MapInput {
+            terrain: &Holey,
+            ceiling: 400.0,
+            clearance: 50.0,
+            radius: 200.0,
+            checkpoints: &cps,
+            spline: &[],
+            legs: &legs,
+            home: Some(cps[0]),
+            violations: &[],
+            title: "legend column".into(),
+        },
+    )
+    .unwrap();
+    let (w, h, px) = rgb_pixels(&p);
+    let (w, h) = (w as usize, h as usize);
+    let c = map::NO_DATA;
+    assert!(
+        px.contains(&[c.0, c.1, c.2]),
+        "no void pixels: the no-data entry is not in the legend"
+    );
+    assert!(w > 1200, "{w}x{h}: no legend column");
+    let dark = |x: usize| (0..h).filter(|&y| px[y * w + x] == [0, 0, 0]).count();
+    // The box's right border: the rightmost column with a long black run.
+    let right = (1040..w)
+        .rev()
+        .find(|&x| dark(x) > 60)
+        .expect("the legend's box border");
+    assert!(right + 3 < w, "the box closes at the edge ({right} of {w})");
+    for x in right + 1..w {
+        let ink = (0..h).filter(|&y| px[y * w + x] != [255, 255, 255]).count();
+        assert_eq!(
+            ink, 0,
+            "column {x} of {w}: {ink} non-white pixels right of the box"
+        );
+    }
+}

@@ -199,16 +199,18 @@ fn a_set_that_does_not_fit_is_split_into_sorties_each_within_the_limit() {
     assert!(!out.join("sortie-01").exists(), "stale sorties removed");
 }
 
-/// rmnp-40 at seed 3 with a 260-minute battery (208 usable): the first split cuts 7 sorties;
-/// after planning, one sortie comes out over and is repaired (a checkpoint moved into a planned
-/// sortie with slack) instead of being split, and the shortest sortie is dissolved into the
-/// others by their calibrated estimates: 6 sorties (main at a5e05c3 flew 7). Checked on the real
-/// output: every checkpoint once, each sortie within the endurance by `terraplan check`.
+/// rmnp-40 at seed 4 with a 260-minute battery (208 usable): the first split cuts 7 sorties;
+/// after planning, the shortest sortie is dissolved into the others by their calibrated
+/// estimates, one of the touched sorties comes out over and is repaired (a checkpoint moved
+/// into a planned sortie with slack) instead of failing the elimination: 6 sorties (main at
+/// a5e05c3 flew 7). Checked on the real output: every checkpoint once, each sortie within the
+/// endurance by `terraplan check`. (At seed 3 the same elimination's repair fails and a second
+/// elimination is kept instead: the kept repair needs its sub-seed.)
 #[test]
 fn planning_repairs_an_overrun_and_eliminates_a_sortie() {
     let dir = support::tempdir();
     let out = dir.path().join("learned");
-    let o = plan(&out, &["--endurance", "260"]);
+    let o = support::plan_rmnp_fast_seed(&out, 4, &["--endurance", "260"]);
     assert!(o.status.success(), "{}", support::stderr(&o));
     let j = read_json(&out.join("plan.json"));
     let learned = &j["split"]["calibration"]["after_planning"];
@@ -255,6 +257,63 @@ fn planning_repairs_an_overrun_and_eliminates_a_sortie() {
             "{k}: {learned}"
         );
     }
+}
+
+/// The calibrated split (cut again with the built sorties' ratio) is planned only when it is
+/// expected to save a sortie: rmnp-40 at seed 3 with 300 minutes cuts 4 sorties against the
+/// first round's 5, none of them over at the median built ratio, so it is planned and kept (4
+/// sorties); with 260 minutes it cuts 6 against 7 but 2 of them are over at that ratio, so it
+/// is not planned (planned, it comes out at 7 and is not kept, at seeds 1-5 alike), and
+/// the plan is the one the eliminations make from the first round.
+#[test]
+fn the_calibrated_split_is_planned_only_when_expected_to_save_a_sortie() {
+    let dir = support::tempdir();
+    let cal = |out: &Path| {
+        let j = read_json(&out.join("plan.json"));
+        (j["split"]["calibration"].clone(), j)
+    };
+    let kept = dir.path().join("kept");
+    let o = plan(&kept, &["--endurance", "300"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let (c, j) = cal(&kept);
+    assert_eq!(c["over_at_median"], 0, "{c}");
+    assert_eq!(c["not_planned"], false, "{c}");
+    assert_eq!(c["planned"], 4, "{c}");
+    assert_eq!(c["taken"], true, "{c}");
+    assert_eq!(j["sorties"].as_array().unwrap().len(), 4);
+    let skipped = dir.path().join("skipped");
+    let o = plan(&skipped, &["--endurance", "260"]);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    let (c, j) = cal(&skipped);
+    let tried = c["tried"].as_array().expect("a calibrated split was cut");
+    let cut = tried.last().unwrap()[1].as_u64().unwrap();
+    let first = j["split"]["first_split"].as_u64().unwrap();
+    let over = c["over_at_median"].as_u64().expect("counted");
+    assert!(cut < first, "{c}");
+    assert!(over >= first - cut, "{c}");
+    assert_eq!(c["not_planned"], true, "{c}");
+    assert!(c["planned"].is_null(), "{c}");
+    assert_eq!(c["taken"], false, "{c}");
+    let usable = j["endurance"]["usable_s"].as_f64().unwrap();
+    let sorties = j["sorties"].as_array().unwrap();
+    let mut seen = vec![0usize; 40];
+    for (k, s) in sorties.iter().enumerate() {
+        for c in s["checkpoints"].as_array().unwrap() {
+            seen[c.as_u64().unwrap() as usize] += 1;
+        }
+        let f = skipped.join(format!("sortie-{:02}/mission.plan", k + 1));
+        let t = endurance::estimate(
+            &terraplan::mission::io::read_mission(&f).unwrap(),
+            &Model::default(),
+        );
+        assert!(
+            t.total_s <= usable,
+            "sortie {}: {} > {usable}",
+            k + 1,
+            t.total_s
+        );
+    }
+    assert!(seen.iter().all(|&k| k == 1), "{seen:?}");
 }
 
 #[test]

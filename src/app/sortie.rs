@@ -38,7 +38,9 @@
 //!    is cut again with it raised by 2 and 1 times [`CALIBRATION_MARGIN`] and with it alone
 //!    (each at most [`TIGHT_ALPHA`]; else with [`TIGHT_ALPHA`]); the first of those splits with
 //!    fewer sorties than the first split and than the planned sorties is planned (step 3) and
-//!    kept when it ends with fewer sorties ([`Calibration`] in `plan.json`).
+//!    kept when it ends with fewer sorties ([`Calibration`] in `plan.json`); it is not planned
+//!    when at least as many of its sorties as it would save fit by its estimate but are over
+//!    the limits at the median built ratio (expected to save nothing).
 //! 5. **Eliminate after planning.** With each planned sortie's calibrated estimate (its flown
 //!    distance over the reference length of the order it flew), the shortest sorties are
 //!    dissolved into the others ([`eliminate_planned`]), the touched sorties planned again and
@@ -1790,6 +1792,8 @@ pub fn plan_sorties(inp: &SortieInputs, mut costs: Costs) -> Result<Sorties, App
         split: None,
         tried: Vec::new(),
         planned: None,
+        over_at_median: None,
+        not_planned: false,
         taken: false,
         note: None,
         after_planning: Learned::default(),
@@ -1845,6 +1849,31 @@ pub fn plan_sorties(inp: &SortieInputs, mut costs: Costs) -> Result<Sorties, App
                 chosen = Some((alpha2, again));
                 break;
             }
+        }
+    }
+    // Not planned when it is expected to save nothing: when at least as many of its sorties
+    // as it saves fit by the split's own estimate (its inflation) but not at the median built
+    // ratio (the typical planned sortie flies that: each such sortie is more likely than not
+    // to come out over and be repaired or re-split). Only a median above the inflation makes
+    // any: on N22W160 at 1,000 checkpoints 8-10 of 23-24 (saving 1-3; planned, they came out
+    // at 26-30 and were never kept); on N44W072 (median 0.90-0.92) and rmnp-40 at 300 minutes
+    // none, and there it is planned and saves a sortie. Nothing after it depends on an unkept
+    // round (its repairs' sub-seeds are its own), so not planning it changes no plan unless
+    // it would have been kept.
+    if let Some((alpha2, again)) = &chosen {
+        let over = again
+            .groups
+            .iter()
+            .filter(|g| {
+                let legs = group_legs(inp, &costs, g);
+                fits(limits, estimate_run(&costs, g, &legs, *alpha2))
+                    && !fits(limits, estimate_run(&costs, g, &legs, median_ratio))
+            })
+            .count();
+        calibration.over_at_median = Some(over);
+        if over >= target - again.groups.len() {
+            calibration.not_planned = true;
+            chosen = None;
         }
     }
     if let Some((alpha2, again)) = chosen {
@@ -2638,10 +2667,8 @@ pub struct Calibration {
     pub first_split_s: f64,
     /// The largest flown / reference distance ratio of the first split's built sorties.
     pub ratio: f64,
-    /// The median of those ratios (for the record: on N22W160 at 1,000 points it is 0.98-0.99,
-    /// so the split at 0.97 plans 26-30 sorties from 22-24 and is never kept; skipping it there
-    /// halved the time but its planned sorties taught the eliminations after it, and without
-    /// them 2 of 3 runs ended a sortie higher, BENCHMARKS.md).
+    /// The median of those ratios: the calibrated split is not planned when it is expected to
+    /// save nothing at this ratio ([`Calibration::not_planned`]).
     pub median_ratio: f64,
     /// The inflation of the calibrated split, when one was made (the last tried).
     pub alpha: Option<f64>,
@@ -2652,6 +2679,15 @@ pub struct Calibration {
     pub tried: Vec<(f64, usize)>,
     /// Its sortie count after planning (with re-splits), when planned.
     pub planned: Option<usize>,
+    /// How many sorties of the calibrated split that would be planned fit the limits by their
+    /// estimates at its inflation but not at the median ratio ([`Calibration::median_ratio`]):
+    /// none unless the median is above the inflation.
+    pub over_at_median: Option<usize>,
+    /// True when the calibrated split was cut but not planned: at least as many of its sorties
+    /// as it would save are over at the median ratio (`over_at_median`), so it is expected to
+    /// save nothing (on N22W160 at 1,000 checkpoints 8-10 against 1-3; planned, those splits
+    /// came out at 26-30 sorties from 22-24 and were never kept, BENCHMARKS.md).
+    pub not_planned: bool,
     /// True when its sorties were taken (fewer than the first split's).
     pub taken: bool,
     /// Why the calibrated split was not taken, when it failed.
@@ -2689,6 +2725,9 @@ fn plan_groups(
     let mut rounds_s = Vec::new();
     let mut resplits = 0;
     let mut done: Vec<Sortie> = Vec::new();
+    // The repairs' sub-seeds count this call's repairs only, so that an earlier phase (the
+    // first round's repairs before the calibrated round's) does not change them.
+    let repairs_before = learned.repairs_tried;
     for round in 0..=MAX_ROUNDS {
         let t_round = std::time::Instant::now();
         let planned: Vec<Result<Sortie, AppError>> = pending
@@ -2730,7 +2769,7 @@ fn plan_groups(
             if limits.any() {
                 let t_repair = std::time::Instant::now();
                 let tried = learned.repairs_tried;
-                let tag = REPAIR_ROUND + round0 + tried;
+                let tag = REPAIR_ROUND + round0 + (tried - repairs_before);
                 let fixed = repair(inp, costs, &done, &s, tag, learned);
                 if learned.repairs_tried > tried {
                     rounds_s.push(t_repair.elapsed().as_secs_f64());
@@ -2799,8 +2838,22 @@ pub const ELIMINATE_ROUND: usize = 2000;
 /// calibrated estimate must keep: the GA of a changed set does not fly exactly the estimate.
 pub const LEARNED_MARGIN: f64 = 0.005;
 /// Sub-seeds a repaired or eliminated sortie is planned with at most, while it comes out
-/// over the limits, for sets of up to [`EJECT_UP_TO`] checkpoints (see [`plan_all`]).
+/// over the limits (see [`plan_all`]); above [`EJECT_UP_TO`] checkpoints only while it is a
+/// near miss ([`NEAR_MISS`]). Above that size it was 1 seed until the calibrated round that
+/// is expected to save nothing stopped being planned (BENCHMARKS.md).
 pub const LEARNED_SEEDS: usize = 3;
+/// How far over the limits (a fraction of the usable endurance or distance) a re-planned
+/// sortie of a set above [`EJECT_UP_TO`] checkpoints may come out and still be planned with
+/// the next sub-seed: N22W160's misses at 1,000 points were 0.1-0.8% over, Kauai's land's
+/// 8-19%.
+pub const NEAR_MISS: f64 = 0.02;
+
+/// True when `t` is over the limits by at most [`NEAR_MISS`] of each.
+fn near_miss(limits: &Limits, t: &FlightTime) -> bool {
+    let f = 1.0 + NEAR_MISS;
+    limits.usable_s().is_none_or(|u| t.total_s <= f * u)
+        && limits.usable_m().is_none_or(|u| t.distance_m <= f * u)
+}
 /// Failed eliminations after planning at most (each costs a planning of the touched sorties).
 pub const MAX_ELIMINATION_FAILS: usize = 2;
 /// Checkpoints planned again by the eliminations after planning at most, as a multiple of the
@@ -2932,15 +2985,12 @@ fn plan_all(
             // A sortie that comes out over is planned again with the next sub-seeds (the
             // GA's spread is about the margin), the shortest kept.
             let mut best = plan_retrying(inp, g, sub_seed(inp.seed, tag, k), est)?;
-            // Above EJECT_UP_TO checkpoints one seed only: the re-planning must stay within
-            // the time budget of the large sets (a sortie there is 80-100 checkpoints).
-            let seeds = if inp.checkpoints.len() <= EJECT_UP_TO {
-                LEARNED_SEEDS
-            } else {
-                1
-            };
-            for a in 1..seeds {
-                if limits.verdict(&best.flight).fits {
+            // Above EJECT_UP_TO checkpoints only a near miss is planned again (within
+            // NEAR_MISS of the limits: another seed's spread cannot win back more, and on
+            // Kauai's land, 8-19% over, the seeds cost 16 s for nothing).
+            let large = inp.checkpoints.len() > EJECT_UP_TO;
+            for a in 1..LEARNED_SEEDS {
+                if limits.verdict(&best.flight).fits || large && !near_miss(limits, &best.flight) {
                     break;
                 }
                 let s = plan_retrying(inp, g, sub_seed(sub_seed(inp.seed, tag, k), a, 1), est)?;
@@ -3107,6 +3157,9 @@ fn eliminate_planned(
     let budget = (ELIMINATION_WORK * n as f64).ceil() as usize;
     let mut fails = 0;
     let m = Metric::new(costs, inp.checkpoints);
+    // The repairs' sub-seeds count this phase's repairs only: the planning rounds before it
+    // (a calibrated round that is not kept, say) must not change the eliminations' plans.
+    let repairs_before = learned.repairs_tried;
     'outer: while sorties.len() >= 2 {
         let known: Vec<Known> = sorties.iter().map(|s| Known::new(inp, &m, s)).collect();
         let routes: Vec<Vec<usize>> = known.iter().map(|k| k.route.clone()).collect();
@@ -3179,7 +3232,7 @@ fn eliminate_planned(
                     s.checkpoints.len(),
                     endurance::fmt_duration(s.flight.total_s)
                 ));
-                let tag = REPAIR_ROUND + ELIMINATE_ROUND + learned.repairs_tried;
+                let tag = REPAIR_ROUND + ELIMINATE_ROUND + (learned.repairs_tried - repairs_before);
                 let t1 = std::time::Instant::now();
                 let fixed = repair(inp, costs, &fitting, &s, tag, learned);
                 rounds_s.push(t1.elapsed().as_secs_f64());

@@ -121,7 +121,7 @@ macro_rules! draw_legend {
             .position($position)
             .background_style($background)
             .border_style(BLACK)
-            .label_font(("sans-serif", 13))
+            .label_font(LEGEND_FONT)
             .draw()?;
     };
 }
@@ -162,8 +162,30 @@ pub fn widen_for_legend(
 }
 
 /// Width in pixels of the legend's column beside the plot when it goes outside
-/// ([`widen_for_legend`] `None`): its box is about 270 px wide.
+/// ([`widen_for_legend`] `None`) at least: its box is about 270 px wide; wider when a label
+/// needs it ([`legend_column_px`]).
 const LEGEND_COLUMN_PX: f64 = 290.0;
+
+/// The legend entry of the void / outside-the-DEM pixels.
+const NO_DATA_LABEL: &str = "no elevation data (a void, or outside the loaded DEM)";
+
+/// The legend's label font (`draw_legend!`).
+const LEGEND_FONT: (&str, u32) = ("sans-serif", 13);
+
+/// The column width that holds the widest of `labels` in the legend's font: the text, the
+/// marker and the box's padding (measured: the marker and padding take 45 px), and never
+/// below [`LEGEND_COLUMN_PX`]. A label the font cannot measure counts 7 px a character.
+fn legend_column_px(labels: &[&str]) -> f64 {
+    let font = LEGEND_FONT.into_font();
+    let widest = labels
+        .iter()
+        .map(|l| {
+            font.box_size(l)
+                .map_or(7.0 * l.chars().count() as f64, |(w, _)| w as f64)
+        })
+        .fold(0.0, f64::max);
+    (widest + 55.0).max(LEGEND_COLUMN_PX)
+}
 
 /// Where sortie `legs`' number goes on the map: its point farthest from home `from` (the first
 /// point when there is no home), so that sorties fanning out from one home are numbered at
@@ -313,7 +335,23 @@ fn draw(
                 (x0, x1, corner) = (wx0, wx1, side);
                 plot_h = dims(x0, x1, y0, y1);
             }
-            None => column = LEGEND_COLUMN_PX,
+            None => {
+                // The widest labels known before drawing (the no-data entry appears only
+                // when the raster has such pixels; it is counted anyway).
+                let units = m.terrain.units();
+                let labels = [
+                    NO_DATA_LABEL.to_string(),
+                    format!("terrain above the flight altitude {:.0} {units}", m.ceiling),
+                    format!("checkpoint, camera radius {:.0} {units}", m.radius),
+                    format!(
+                        "sorties {}-{}: colours repeat, see the numbers",
+                        LEGEND_SORTIES + 1,
+                        sorties.len()
+                    ),
+                ];
+                let labels: Vec<&str> = labels.iter().map(String::as_str).collect();
+                column = legend_column_px(&labels)
+            }
         }
     }
     let (w, h) = ((plot_w + 140.0 + column) as u32, (plot_h + 120.0) as u32);
@@ -405,10 +443,7 @@ fn draw(
 
     // Legend entries for the terrain shading.
     if no_data {
-        legend.push((
-            "no elevation data (a void, or outside the loaded DEM)".into(),
-            Mark::Swatch(NO_DATA),
-        ));
+        legend.push((NO_DATA_LABEL.into(), Mark::Swatch(NO_DATA)));
     }
     legend.push((
         format!("terrain above the flight altitude {:.0} {units}", m.ceiling),

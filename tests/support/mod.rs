@@ -103,6 +103,12 @@ pub const FAST_PLAN: [&str; 6] = [
 /// `plan` of the bundled tile and missions/rmnp-40.csv at seed 3 with [`FAST_PLAN`] into
 /// `out`, plus `extra` flags.
 pub fn plan_rmnp_fast(out: &Path, extra: &[&str]) -> Output {
+    plan_rmnp_fast_seed(out, 3, extra)
+}
+
+/// [`plan_rmnp_fast`] at another `--seed`.
+pub fn plan_rmnp_fast_seed(out: &Path, seed: u64, extra: &[&str]) -> Output {
+    let seed = seed.to_string();
     let (tile, cps, out) = (
         bundled_tile().display().to_string(),
         root().join("missions/rmnp-40.csv").display().to_string(),
@@ -115,7 +121,7 @@ pub fn plan_rmnp_fast(out: &Path, extra: &[&str]) -> Output {
         "--checkpoints",
         &cps,
         "--seed",
-        "3",
+        &seed,
         "--out",
         &out,
     ];
