@@ -1334,7 +1334,13 @@ pub fn estimate_run(c: &Costs, seq: &[usize], legs: &[f64], alpha: f64) -> (f64,
 
 /// `t = (seconds, metres)` within the usable endurance and distance.
 pub(crate) fn fits(limits: &Limits, t: (f64, f64)) -> bool {
-    limits.usable_s().is_none_or(|u| t.0 <= u) && limits.usable_m().is_none_or(|u| t.1 <= u)
+    fits_scaled(limits, t, 1.0)
+}
+
+/// `t = (seconds, metres)` within `f` times the usable endurance and distance ([`fits`] at
+/// `f = 1`; [`fits_learned`] and [`near_miss`] below and above it).
+fn fits_scaled(limits: &Limits, t: (f64, f64), f: f64) -> bool {
+    limits.usable_s().is_none_or(|u| t.0 <= f * u) && limits.usable_m().is_none_or(|u| t.1 <= f * u)
 }
 
 /// Split the cyclic sequence `seq` (with `legs[k]` from `seq[k]` to `seq[(k + 1) % n]`; not
@@ -2684,7 +2690,7 @@ pub struct Calibration {
     /// none unless the median is above the inflation.
     pub over_at_median: Option<usize>,
     /// True when the calibrated split was cut but not planned: at least as many of its sorties
-    /// as it would save are over at the median ratio (`over_at_median`), so it is expected to
+    /// as it would save are counted in `over_at_median`, so it is expected to
     /// save nothing (on N22W160 at 1,000 checkpoints 8-10 against 1-3; planned, those splits
     /// came out at 26-30 sorties from 22-24 and were never kept, BENCHMARKS.md).
     pub not_planned: bool,
@@ -2850,10 +2856,9 @@ pub const NEAR_MISS: f64 = 0.02;
 
 /// True when `t` is over the limits by at most [`NEAR_MISS`] of each.
 fn near_miss(limits: &Limits, t: &FlightTime) -> bool {
-    let f = 1.0 + NEAR_MISS;
-    limits.usable_s().is_none_or(|u| t.total_s <= f * u)
-        && limits.usable_m().is_none_or(|u| t.distance_m <= f * u)
+    fits_scaled(limits, (t.total_s, t.distance_m), 1.0 + NEAR_MISS)
 }
+
 /// Failed eliminations after planning at most (each costs a planning of the touched sorties).
 pub const MAX_ELIMINATION_FAILS: usize = 2;
 /// Checkpoints planned again by the eliminations after planning at most, as a multiple of the
@@ -2962,8 +2967,7 @@ impl Known {
 
 /// `t` within the limits less [`LEARNED_MARGIN`].
 fn fits_learned(limits: &Limits, t: (f64, f64)) -> bool {
-    let f = 1.0 - LEARNED_MARGIN;
-    limits.usable_s().is_none_or(|u| t.0 <= f * u) && limits.usable_m().is_none_or(|u| t.1 <= f * u)
+    fits_scaled(limits, t, 1.0 - LEARNED_MARGIN)
 }
 
 /// Plan `groups` in parallel with the sub-seeds of round `tag` (a group that comes out over

@@ -328,6 +328,15 @@ fn draw(
         emptiest_corner_count(&lines, &marks, [x0, x1, y0, y1], legend_frac(plot_h));
     // Extra image width on the right for a legend outside the plot.
     let mut column = 0.0;
+    // The legend's longest labels, made here once: the column's width is measured on them.
+    let units = m.terrain.units();
+    let above_label = format!("terrain above the flight altitude {:.0} {units}", m.ceiling);
+    let radius_label = format!("checkpoint, camera radius {:.0} {units}", m.radius);
+    let repeat_label = format!(
+        "sorties {}-{}: colours repeat, see the numbers",
+        LEGEND_SORTIES + 1,
+        sorties.len()
+    );
     if hidden > 0 {
         let f = legend_frac(plot_h).0;
         match widen_for_legend([x0, x1], [b.x_min, b.x_max], f) {
@@ -338,19 +347,8 @@ fn draw(
             None => {
                 // The widest labels known before drawing (the no-data entry appears only
                 // when the raster has such pixels; it is counted anyway).
-                let units = m.terrain.units();
-                let labels = [
-                    NO_DATA_LABEL.to_string(),
-                    format!("terrain above the flight altitude {:.0} {units}", m.ceiling),
-                    format!("checkpoint, camera radius {:.0} {units}", m.radius),
-                    format!(
-                        "sorties {}-{}: colours repeat, see the numbers",
-                        LEGEND_SORTIES + 1,
-                        sorties.len()
-                    ),
-                ];
-                let labels: Vec<&str> = labels.iter().map(String::as_str).collect();
-                column = legend_column_px(&labels)
+                column =
+                    legend_column_px(&[NO_DATA_LABEL, &above_label, &radius_label, &repeat_label])
             }
         }
     }
@@ -360,7 +358,6 @@ fn draw(
     root.fill(&WHITE)?;
     // The map on the left part; the legend's column (when outside) on the right.
     let (map_part, column_part) = root.split_horizontally(w - column as u32);
-    let units = m.terrain.units();
     let mut legend: Vec<(String, Mark)> = Vec::new();
     let mut chart = ChartBuilder::on(&map_part)
         .caption(&m.title, ("sans-serif", 20))
@@ -445,10 +442,7 @@ fn draw(
     if no_data {
         legend.push((NO_DATA_LABEL.into(), Mark::Swatch(NO_DATA)));
     }
-    legend.push((
-        format!("terrain above the flight altitude {:.0} {units}", m.ceiling),
-        Mark::Swatch(RGBColor(200, 40, 30)),
-    ));
+    legend.push((above_label, Mark::Swatch(RGBColor(200, 40, 30))));
     legend.push((
         format!(
             "terrain within the clearance {:.0} {units} of it",
@@ -471,10 +465,7 @@ fn draw(
             cp_col.stroke_width(2),
         )))?;
         if k == 0 {
-            legend.push((
-                format!("checkpoint, camera radius {:.0} {units}", m.radius),
-                Mark::Ring(cp_col),
-            ));
+            legend.push((radius_label.clone(), Mark::Ring(cp_col)));
         }
         chart.draw_series(std::iter::once(Cross::new(
             (c[0], c[1]),
@@ -533,14 +524,7 @@ fn draw(
         chart.draw_series(lg.iter().map(|&p| Circle::new(p, 2, col.filled())))?;
     }
     if sorties.len() > LEGEND_SORTIES {
-        legend.push((
-            format!(
-                "sorties {}-{}: colours repeat, see the numbers",
-                LEGEND_SORTIES + 1,
-                sorties.len()
-            ),
-            Mark::Nothing,
-        ));
+        legend.push((repeat_label, Mark::Nothing));
     }
     if sorties.len() > 1 {
         let from = m.home.or_else(|| homes.homes.first().copied());
