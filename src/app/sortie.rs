@@ -1117,7 +1117,8 @@ pub fn safe_costs(
     let t0 = std::time::Instant::now();
     // One safe-cell map for the ordering and the distances from home.
     let map = safe_tour::ordering_map(terrain, domain, limit).with_reach(settings.radius);
-    let (st, geo) = safe_tour::safe_tour_with_distances(&map, checkpoints, &aco, &mut rng)?;
+    let (st, geo) =
+        safe_tour::safe_tour_with_distances(&map, checkpoints, &aco, &mut rng, Some(terrain))?;
     let ordering_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     // Leg lengths from the safe polyline.
@@ -1134,8 +1135,15 @@ pub fn safe_costs(
     }
     // A checkpoint the ordering found cut off gets the same guess from home; a home cut off
     // from more than those few gives up (the straight-line costs instead).
-    let (home_d, guessed) =
-        grid_distances_or_guess(&map, home, checkpoints, safe_tour::CUT_OFF_FACTOR)?;
+    // A checkpoint joined by a way out on a finer map is reached from home through it.
+    let targets: Vec<[f64; 2]> = (0..checkpoints.len())
+        .map(|a| geo.search_point(a))
+        .collect();
+    let (mut home_d, guessed) =
+        grid_distances_or_guess(&map, home, &targets, safe_tour::CUT_OFF_FACTOR)?;
+    for (a, d) in home_d.iter_mut().enumerate() {
+        *d += geo.escape_length(a);
+    }
     if guessed > safe_tour::cut_off_allowed(checkpoints.len()) {
         return None;
     }
@@ -3323,6 +3331,30 @@ fn plan_retrying(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result
         .unwrap_or_else(|| AppError::new(Exit::Internal, anyhow!("no attempt was made"))))
 }
 
+/// Whether some of `points` (a sortie's checkpoints and home) lie outside the largest free
+/// region of the ordering's safe-cell map over the sortie's own box (after the move within
+/// the camera radius the ordering allows, [`SafeMap::with_reach`]): their legs there would be
+/// guesses. False where the ordering is not obstacle-aware.
+fn cut_off_in_own_box(inp: &SortieInputs, points: &[[f64; 2]]) -> bool {
+    if !plan::init::geodesic_ordering(inp.settings) {
+        return false;
+    }
+    let domain = plan::ga::domain(inp.terrain, points, inp.settings);
+    let map = SafeMap::new_from(
+        inp.lattice,
+        inp.terrain,
+        domain,
+        inp.terrain.cell_size(),
+        inp.settings.ceiling - inp.settings.clearance,
+        safe_tour::MAX_CELLS,
+    )
+    .with_reach(inp.settings.radius);
+    points.iter().any(|&p| {
+        map.attach(p)
+            .is_none_or(|k| !map.in_main_at(map.centre_of(k)))
+    })
+}
+
 fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sortie, AppError> {
     let points = sortie_points(inp, g);
     let problem = Problem {
@@ -3340,23 +3372,32 @@ fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sort
     let run = |p: &Problem| {
         plan::Prepared::new_on(inp.lattice, p).and_then(|p| p.run(inp.method, seed, &mut |_| {}))
     };
-    let result = match run(&problem) {
-        // The sortie's own box (its points and a margin) can cut home off from its
-        // checkpoints where the whole set's tour goes round outside it: plan again over the
-        // whole set's area, which the split's safe distances crossed.
-        Err(plan::PlanError::Disconnected { .. }) if inp.settings.domain.is_none() => {
-            let mut all = inp.checkpoints.to_vec();
-            all.push(inp.home);
-            let mut settings = inp.settings.clone();
-            settings.domain = Some(plan::ga::domain(inp.terrain, &all, inp.settings));
-            let wide = Problem {
-                terrain: inp.terrain,
-                checkpoints: points.clone(),
-                settings,
-            };
-            run(&wide)
+    // The sortie's own box (its points and a margin) can cut home or a checkpoint off from
+    // the others where the whole set's tour goes round outside it: planned over the whole
+    // set's area, which the split's safe distances crossed.
+    let wide = || {
+        let mut all = inp.checkpoints.to_vec();
+        all.push(inp.home);
+        let mut settings = inp.settings.clone();
+        settings.domain = Some(plan::ga::domain(inp.terrain, &all, inp.settings));
+        Problem {
+            terrain: inp.terrain,
+            checkpoints: points.clone(),
+            settings,
         }
-        r => r,
+    };
+    let own_box = inp.settings.domain.is_none();
+    let result = if own_box && cut_off_in_own_box(inp, &points) {
+        // Cut off on the ordering's safe-cell map only (the reach check's finer grid joins
+        // them): the ordering would guess those legs, and the GA start from a path through
+        // the high ground (issue #16: on Kauai's land a sortie's checkpoint on the coast
+        // below cliffs its box cuts off came out 600 points unsafe, three times).
+        run(&wide())
+    } else {
+        match run(&problem) {
+            Err(plan::PlanError::Disconnected { .. }) if own_box => run(&wide()),
+            r => r,
+        }
     }
     .map_err(|e| {
         let exit = if e.is_infeasible() {

@@ -100,23 +100,24 @@ pub fn order_matrix(d: &[f64], n: usize, s: &AcoSettings, rng: &mut Pcg64) -> Ve
         .map(|&x| if x.is_finite() { x } else { big })
         .collect();
     let floored: Vec<f64> = exact.iter().map(|&x| x.max(1e-12)).collect();
+    let eps = move_eps(&exact);
     if n > FULL_COLONY_UP_TO {
         // Large sets: candidate lists, the candidate-list colony and neighbour-list moves
         // ([`super::tsp`]; issue #13.4).
         let cand = super::tsp::candidates(&exact, n, super::tsp::CANDIDATES);
         let mut best = super::tsp::colony(&floored, n, &cand, s, rng);
         if s.polish {
-            super::tsp::polish(&exact, n, &mut best, &cand);
+            super::tsp::polish(&exact, n, &mut best, &cand, eps);
             let kicks = (LARGE_KICKS_PER_POINT * n).clamp(KICKS, LARGE_KICKS);
-            super::tsp::iterated_local_search(&exact, n, &mut best, &cand, kicks, rng);
+            super::tsp::iterated_local_search(&exact, n, &mut best, &cand, kicks, rng, eps);
         }
         rotate_to_zero(&mut best);
         return best;
     }
     let mut best = colony(&floored, n, s, rng);
     if s.polish {
-        polish_d(&exact, n, &mut best);
-        iterated_local_search_d(&exact, n, &mut best, KICKS, rng);
+        polish_d(&exact, n, &mut best, eps);
+        iterated_local_search_d(&exact, n, &mut best, KICKS, rng, eps);
     }
     rotate_to_zero(&mut best);
     best
@@ -134,13 +135,28 @@ pub fn tour_length_matrix(d: &[f64], n: usize, order: &[usize]) -> f64 {
 
 /// [`polish`] on a distance matrix (row-major `n x n`).
 pub fn polish_matrix(d: &[f64], n: usize, t: &mut Vec<usize>) {
+    let eps = move_eps(d);
     if t.len() > FULL_COLONY_UP_TO {
         let cand = super::tsp::candidates(d, n, super::tsp::CANDIDATES);
-        super::tsp::polish(d, n, t, &cand);
+        super::tsp::polish(d, n, t, &cand, eps);
         rotate_to_zero(t);
     } else {
-        polish_d(d, n, t);
+        polish_d(d, n, t, eps);
     }
+}
+
+/// The least gain a local-search move on matrix `d` must make: above the rounding error of
+/// a sum of four of its entries. A fixed `1e-10` let two tours of equal length each look
+/// shorter than the other once a matrix held the prohibitive length of pairs that cannot be
+/// joined ([`order_matrix`]: `top x n`, 1e8 m and more), and the polish swapped between them
+/// for ever (issue #16, a sortie's ordering on Kauai's land).
+pub(super) fn move_eps(d: &[f64]) -> f64 {
+    let top = d
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite())
+        .fold(0.0, f64::max);
+    (16.0 * f64::EPSILON * top).max(1e-10)
 }
 
 /// The Ant System's best tour on the floored matrix `d` (eqs. 12-15).
@@ -221,7 +237,8 @@ pub fn iterated_local_search(
     if best.len() < 8 {
         return;
     }
-    iterated_local_search_d(&distances(pts), pts.len(), best, kicks, rng);
+    let d = distances(pts);
+    iterated_local_search_d(&d, pts.len(), best, kicks, rng, move_eps(&d));
 }
 
 /// [`iterated_local_search`] on the distance matrix `d` of `m` points.
@@ -231,6 +248,7 @@ fn iterated_local_search_d(
     best: &mut Vec<usize>,
     kicks: usize,
     rng: &mut Pcg64,
+    eps: f64,
 ) {
     let n = best.len();
     if n < 8 {
@@ -254,7 +272,7 @@ fn iterated_local_search_d(
         cand.extend_from_slice(&best[j..k]);
         cand.extend_from_slice(&best[i..j]);
         cand.extend_from_slice(&best[k..]);
-        polish_d(d, m, &mut cand);
+        polish_d(d, m, &mut cand, eps);
         let l = tour_len_d(d, m, &cand);
         if l < best_len - 1e-9 * best_len {
             best_len = l;
@@ -316,7 +334,8 @@ fn rotate_to_zero(t: &mut [usize]) {
 /// Improve a closed tour in place with 2-opt and Or-opt (segments of 1-3 moved, either
 /// direction) until no improving move remains. Never makes the tour longer.
 pub fn polish(pts: &[[f64; 2]], t: &mut [usize]) {
-    polish_d(&distances(pts), pts.len(), t);
+    let d = distances(pts);
+    polish_d(&d, pts.len(), t, move_eps(&d));
 }
 
 /// The exact distance matrix of `pts` (row-major, `n x n`; no floor, unlike the colony's), so
@@ -326,14 +345,14 @@ pub(super) fn distances(pts: &[[f64; 2]]) -> Vec<f64> {
     (0..n * n).map(|k| dist(pts[k / n], pts[k % n])).collect()
 }
 
-/// [`polish`] on the distance matrix `d` of `n` points.
-fn polish_d(d: &[f64], n_pts: usize, t: &mut [usize]) {
+/// [`polish`] on the distance matrix `d` of `n` points; a move must gain more than `eps`
+/// ([`move_eps`]).
+fn polish_d(d: &[f64], n_pts: usize, t: &mut [usize], eps: f64) {
     let n = t.len();
     if n < 4 {
         return;
     }
     let dd = |a: usize, b: usize| d[a * n_pts + b];
-    const EPS: f64 = 1e-10;
     loop {
         let mut improved = false;
         // 2-opt: reverse t[i+1..=j].
@@ -345,7 +364,7 @@ fn polish_d(d: &[f64], n_pts: usize, t: &mut [usize]) {
                     continue;
                 }
                 let delta = dd(a, c) + dd(b, e) - dd(a, b) - dd(c, e);
-                if delta < -EPS {
+                if delta < -eps {
                     t[i + 1..=j].reverse();
                     improved = true;
                 }
@@ -371,7 +390,7 @@ fn polish_d(d: &[f64], n_pts: usize, t: &mut [usize]) {
                     let fwd = dd(x, first) + dd(last, y) - dd(x, y);
                     let rev = dd(x, last) + dd(first, y) - dd(x, y);
                     let add = fwd.min(rev);
-                    if add - remove_gain < -EPS {
+                    if add - remove_gain < -eps {
                         move_segment(t, i, len, k, rev < fwd);
                         improved = true;
                         break 'outer;
@@ -521,5 +540,43 @@ pub(super) mod tests {
             greedy.push(next);
         }
         assert!(tour_length(&pts, &t) <= tour_length(&pts, &greedy));
+    }
+
+    /// The polish ends on a matrix that holds the prohibitive length of a pair that cannot be
+    /// joined ([`order_matrix`]'s `top x n`) beside tied lengths: eight of the 95 points of a
+    /// sortie's ordering on Kauai's land (issue #16; point 1 cut off from all, points 0 and 2
+    /// with the same row), where the fixed least gain of `1e-10` let rounding make two tours
+    /// of one length each look shorter than the other, and the polish swapped between them
+    /// for ever. With [`move_eps`] it ends (deadline 20 s).
+    #[test]
+    fn the_polish_ends_on_a_matrix_with_a_prohibitive_pair_and_ties() {
+        #[rustfmt::skip]
+        let d: Vec<f64> = vec![
+            0.0, 4564473.890104924, 2982.298787215693, 34598.5251869132, 34262.307200225085, 33641.92517852625, 33966.8792951929, 34923.47930357984,
+            4564473.890104924, 0.0, 4564473.890104924, 4564473.890104924, 4564473.890104924, 4564473.890104924, 4564473.890104924, 4564473.890104924,
+            2982.298787215693, 4564473.890104924, 0.0, 34598.5251869132, 34262.307200225085, 33641.92517852625, 33966.8792951929, 34923.47930357984,
+            34598.5251869132, 4564473.890104924, 34598.5251869132, 0.0, 372.74415642752723, 995.0975855011867, 1660.7550026574752, 2254.706438066863,
+            34262.307200225085, 4564473.890104924, 34262.307200225085, 372.74415642752723, 0.0, 660.8416794483732, 1297.4714222899509, 1962.715199840041,
+            33641.92517852625, 4564473.890104924, 33641.92517852625, 995.0975855011867, 660.8416794483732, 0.0, 1215.3288627769443, 2122.976711787457,
+            33966.8792951929, 4564473.890104924, 33966.8792951929, 1660.7550026574752, 1297.4714222899509, 1215.3288627769443, 0.0, 999.4754968651334,
+            34923.47930357984, 4564473.890104924, 34923.47930357984, 2254.706438066863, 1962.715199840041, 2122.976711787457, 999.4754968651334, 0.0,
+        ];
+        let n = 8;
+        let start = vec![7, 2, 0, 3, 4, 5, 6, 1];
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (dm, sm) = (d.clone(), start.clone());
+        std::thread::spawn(move || {
+            let mut t = sm;
+            polish_d(&dm, n, &mut t, move_eps(&dm));
+            tx.send(t).ok();
+        });
+        let t = rx
+            .recv_timeout(std::time::Duration::from_secs(20))
+            .expect("the polish ends within 20 s");
+        assert!(tour_len_d(&d, n, &t) <= tour_len_d(&d, n, &start));
+        let mut seen = t.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..n).collect::<Vec<_>>());
+        assert!(move_eps(&d) > 1e-10 && move_eps(&d) < 1e-6);
     }
 }

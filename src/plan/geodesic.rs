@@ -116,6 +116,49 @@ impl SafeMap {
         self
     }
 
+    /// Whether `p` lies in a free cell of the largest connected region of free cells.
+    pub fn in_main_at(&self, p: [f64; 2]) -> bool {
+        self.grid
+            .cell_of(p)
+            .is_some_and(|(i, j)| self.is_free(i, j) && self.in_main(j * self.nx + i))
+    }
+
+    /// The area the map's cells cover.
+    pub fn domain(&self) -> Rect {
+        let [x0, y0] = self.grid.origin();
+        let s = self.grid.step();
+        Rect {
+            x_min: x0,
+            y_min: y0,
+            x_max: x0 + self.nx as f64 * s,
+            y_max: y0 + self.ny as f64 * s,
+        }
+    }
+
+    /// The way out of a pocket on this (finer) map: from `p` to the nearest point that lies
+    /// in the largest free region of `coarse`, pulled taut over this map's free cells; `None`
+    /// when this map has no free cell near `p` or no such point is reachable on it.
+    pub fn escape_to(&self, coarse: &SafeMap, p: [f64; 2]) -> Option<Vec<[f64; 2]>> {
+        let start = self.attach_own(p)?;
+        let mut sc = Scratch::default();
+        let mut end = None;
+        dijkstra(self, start, &mut sc, &mut |k, _, _| {
+            let hit = coarse.in_main_at(self.centre_of(k));
+            if hit {
+                end = Some(k);
+            }
+            hit
+        });
+        let end = end?;
+        let grid = sc.cells_to(start, end);
+        let q = self.centre_of(end);
+        let mut poly = leg_polyline(self, p, q, &grid);
+        if poly.last() != Some(&q) {
+            poly.push(q);
+        }
+        Some(poly)
+    }
+
     /// Whether cell `k` lies in the largest connected region of free cells (8-connected by the
     /// search's own steps).
     fn in_main(&self, k: usize) -> bool {
@@ -481,6 +524,10 @@ pub struct Geodesic {
     radius: Vec<f64>,
     legs: HashMap<(u32, u32), Vec<[f64; 2]>>,
     step: f64,
+    /// For a checkpoint cut off on the map but joined by a way out on a finer map
+    /// ([`Self::join_by_escape`]): that way, from the checkpoint to the point its searches
+    /// start from, which every leg of the checkpoint begins with.
+    escape: Vec<Option<Vec<[f64; 2]>>>,
 }
 
 impl Geodesic {
@@ -567,6 +614,7 @@ impl Geodesic {
             radius: rows.iter().map(|r| r.0).collect(),
             legs: HashMap::new(),
             step: map.step(),
+            escape: vec![None; n],
         };
         for a in 0..n {
             g.d[a * n + a] = 0.0;
@@ -692,9 +740,113 @@ impl Geodesic {
             return false;
         }
         let grid = sc.cells_to(ca, cb);
-        let poly = leg_polyline(map, self.pts[a], self.pts[b], &grid);
+        let poly = self.compose(map, a, b, &grid);
         self.offer(a, b, poly);
         true
+    }
+
+    /// Length of checkpoint `a`'s way out ([`Self::join_by_escape`]; 0 without one).
+    pub fn escape_length(&self, a: usize) -> f64 {
+        self.escape[a].as_deref().map_or(0.0, polyline_length)
+    }
+
+    /// The point the searches of checkpoint `a` start from: the end of its way out
+    /// ([`Self::join_by_escape`]) or the checkpoint.
+    pub fn search_point(&self, a: usize) -> [f64; 2] {
+        self.escape[a]
+            .as_ref()
+            .and_then(|e| e.last().copied())
+            .unwrap_or(self.pts[a])
+    }
+
+    /// The leg from `a` to `b` along grid cells `grid` (from `a`'s start cell to `b`'s), with
+    /// the ways out of either end.
+    fn compose(&self, map: &SafeMap, a: usize, b: usize, grid: &[usize]) -> Vec<[f64; 2]> {
+        let mid = leg_polyline(map, self.search_point(a), self.search_point(b), grid);
+        if self.escape[a].is_none() && self.escape[b].is_none() {
+            return mid;
+        }
+        let mut out: Vec<[f64; 2]> = Vec::with_capacity(mid.len() + 8);
+        if let Some(e) = &self.escape[a] {
+            out.extend_from_slice(e);
+        }
+        out.extend(mid);
+        if let Some(e) = &self.escape[b] {
+            out.extend(e.iter().rev());
+        }
+        out.dedup();
+        out
+    }
+
+    /// Join checkpoint `a`, cut off on `map`, by `escape` (a safe way from it, found on a finer
+    /// map, to a point in the map's largest free region): its searches start from the way's
+    /// end, and its legs are the way followed by the map's leg from there; its `k` nearest
+    /// others are computed exactly, the rest get lower bounds. False (nothing changed) when
+    /// the way's end has no free cell on `map`.
+    pub fn join_by_escape(
+        &mut self,
+        map: &SafeMap,
+        a: usize,
+        escape: Vec<[f64; 2]>,
+        k: usize,
+    ) -> bool {
+        let n = self.n;
+        let Some(cell) = escape.last().and_then(|&x| map.attach(x)) else {
+            return false;
+        };
+        self.cells[a] = cell;
+        self.escape[a] = Some(escape);
+        for b in 0..n {
+            if b != a {
+                self.d[a * n + b] = f64::NAN;
+                self.d[b * n + a] = f64::NAN;
+                self.exact[a * n + b] = false;
+                self.exact[b * n + a] = false;
+                self.legs.remove(&(a.min(b) as u32, a.max(b) as u32));
+            }
+        }
+        let mut at: HashMap<usize, Vec<usize>> = HashMap::new();
+        for (i, &c) in self.cells.iter().enumerate() {
+            if i != a {
+                at.entry(c).or_default().push(i);
+            }
+        }
+        let want = k.min(n.saturating_sub(1));
+        let mut sc = Scratch::default();
+        let mut hits: Vec<(usize, usize)> = Vec::new();
+        let r = dijkstra(map, cell, &mut sc, &mut |c, _, _| {
+            if let Some(list) = at.get(&c) {
+                hits.extend(list.iter().map(|&b| (b, c)));
+            }
+            hits.len() >= want
+        });
+        // The search ran from the way's end: a bound on the rest is the way's length on top.
+        self.radius[a] = r + self.escape_length(a);
+        for (b, c) in hits {
+            let grid = sc.cells_to(cell, c);
+            let poly = self.compose(map, a, b, &grid);
+            self.offer(a, b, poly);
+        }
+        for b in 0..n {
+            if b != a && !self.exact[a * n + b] {
+                let lb = self.lower_bound(a, b);
+                self.d[a * n + b] = lb;
+                self.d[b * n + a] = lb;
+            }
+        }
+        true
+    }
+
+    /// The checkpoints cut off from most of the others on the map (more than half of their
+    /// pairs not joined at all), in index order.
+    pub fn cut_off(&self) -> Vec<usize> {
+        let n = self.n;
+        (0..n)
+            .filter(|&a| {
+                let off = (0..n).filter(|&b| !self.d[a * n + b].is_finite()).count();
+                2 * off > n
+            })
+            .collect()
     }
 
     /// The checkpoints cut off from most of the others (more than half of their pairs not
@@ -705,12 +857,7 @@ impl Geodesic {
     /// planner's finer caches and detours may still pass it within the camera radius.
     pub fn join_cut_off(&mut self, factor: f64) -> Vec<usize> {
         let n = self.n;
-        let cut: Vec<usize> = (0..n)
-            .filter(|&a| {
-                let off = (0..n).filter(|&b| !self.d[a * n + b].is_finite()).count();
-                2 * off > n
-            })
-            .collect();
+        let cut = self.cut_off();
         for &a in &cut {
             for b in 0..n {
                 if b != a && !self.d[a * n + b].is_finite() {
@@ -1187,5 +1334,83 @@ pub(crate) mod tests {
         ];
         let mut g = Geodesic::new(&map, &two, 5).expect("all attach");
         assert_eq!(g.join_cut_off(1.5), vec![0, 1]);
+    }
+
+    /// A pocket whose ring has a gap one block wide: closed on a map of unit cells (the cell
+    /// over the gap block also holds the ring block on its edge), open at half the step.
+    pub(crate) fn pocket_with_a_gap() -> Blocks {
+        let mut h = vec![vec![0.0; 16]; 16];
+        for (j, row) in h.iter_mut().enumerate() {
+            for (i, v) in row.iter_mut().enumerate() {
+                let ring = (4..=10).contains(&i)
+                    && (4..=10).contains(&j)
+                    && (i == 4 || i == 10 || j == 4 || j == 10);
+                let gap = j == 4 && i == 6;
+                if ring && !gap {
+                    *v = 100.0;
+                }
+            }
+        }
+        Blocks { h }
+    }
+
+    /// A checkpoint cut off at the map's resolution is joined by its way out on the finer
+    /// map: every one of its legs starts at it, runs over the finer map's free cells and is at
+    /// least the straight distance; the others' pairs stay as they were.
+    #[test]
+    fn a_cut_off_checkpoint_is_joined_by_its_way_out() {
+        let t = pocket_with_a_gap();
+        let coarse = SafeMap::new(&t, t.bounds(), 1.0, 50.0, 1 << 20);
+        let fine = SafeMap::new(&t, t.bounds(), 0.5, 50.0, 1 << 20);
+        let pts = [
+            [7.0, 7.5],
+            [1.3, 1.2],
+            [14.6, 2.2],
+            [2.1, 14.4],
+            [14.2, 14.7],
+        ];
+        let mut g = Geodesic::new(&coarse, &pts, pts.len() - 1).expect("all attach");
+        let before = g.matrix().to_vec();
+        assert_eq!(g.cut_off(), vec![0], "closed at unit cells");
+        let way = fine.escape_to(&coarse, pts[0]).expect("open at half cells");
+        assert!(dist(way[0], pts[0]) < 1e-12);
+        assert!(coarse.in_main_at(*way.last().expect("an end")));
+        // Out through the gap (x in [6, 7) at y = 4), not over the ring.
+        assert!(way.iter().any(|p| p[1] < 4.5), "{way:?}");
+        assert!(g.join_by_escape(&coarse, 0, way.clone(), pts.len() - 1));
+        assert!(g.cut_off().is_empty());
+        let n = pts.len();
+        for b in 1..n {
+            assert!(g.is_exact(0, b), "pair (0, {b})");
+            let leg = g.leg(0, b).expect("a leg");
+            assert!(dist(leg[0], pts[0]) < 1e-12);
+            assert!(
+                leg.windows(2).all(|w| fine.segment_safe(w[0], w[1])),
+                "{leg:?}"
+            );
+            assert!((polyline_length(&leg) - g.dist(0, b)).abs() < 1e-9);
+            assert!(g.dist(0, b) >= dist(pts[0], pts[b]) - 1e-9);
+            assert!(g.dist(0, b) >= g.escape_length(0));
+            // Both ways the same leg.
+            let back = g.leg(b, 0).expect("a leg");
+            assert!(dist(back[0], *leg.last().expect("an end")) < 1e-12);
+            for c in 1..n {
+                assert_eq!(g.dist(b, c).to_bits(), before[b * n + c].to_bits());
+            }
+        }
+        // A refined pair with an escaped end is composed the same way.
+        let mut h = Geodesic::new(&coarse, &pts, 1).expect("all attach");
+        assert!(h.join_by_escape(&coarse, 0, way, 1));
+        let mut sc = Scratch::default();
+        for b in 1..n {
+            assert!(h.refine(&coarse, b, 0, &mut sc));
+            let leg = h.leg(0, b).expect("a leg");
+            assert!(dist(leg[0], pts[0]) < 1e-12);
+            assert!(
+                leg.windows(2).all(|w| fine.segment_safe(w[0], w[1])),
+                "{leg:?}"
+            );
+            assert!((h.dist(0, b) - g.dist(0, b)).abs() < 1e-6 * g.dist(0, b));
+        }
     }
 }

@@ -273,6 +273,7 @@ pub fn initial_population(
                 &problem.checkpoints,
                 &aco_settings,
                 &mut aco_rng,
+                Some(problem.terrain),
             )?;
             if method == Method::Ga5 {
                 slack = Some(super::safe_tour::use_slack(

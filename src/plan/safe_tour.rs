@@ -72,6 +72,9 @@ pub struct SafeTour {
     pub length: f64,
     /// Legs computed exactly after the first ordering (candidate misses).
     pub refined: usize,
+    /// Checkpoints cut off from the others on the map, whose legs are guesses
+    /// ([`Geodesic::join_cut_off`]: straight, so not safe ways).
+    pub cut_off: usize,
 }
 
 /// The safe-cell map the ordering works on: over `domain` at the terrain's cell size (coarser
@@ -96,7 +99,7 @@ pub fn safe_tour(
         return None;
     }
     let map = ordering_map(terrain, domain, limit);
-    safe_tour_on(&map, checkpoints, settings, rng)
+    safe_tour_on(&map, checkpoints, settings, rng, Some(terrain))
 }
 
 /// [`safe_tour`] on a safe-cell map the caller already holds (the sortie split also needs
@@ -106,8 +109,34 @@ pub fn safe_tour_on(
     checkpoints: &[[f64; 2]],
     settings: &AcoSettings,
     rng: &mut Pcg64,
+    terrain: Option<&dyn Terrain>,
 ) -> Option<SafeTour> {
-    safe_tour_with_distances(map, checkpoints, settings, rng).map(|(t, _)| t)
+    safe_tour_with_distances(map, checkpoints, settings, rng, terrain).map(|(t, _)| t)
+}
+
+/// Half the width of the first window a cut-off checkpoint's way out is searched in, in
+/// cells of the map (doubled twice when there is none).
+pub const ESCAPE_WINDOW_CELLS: f64 = 48.0;
+
+/// A way out for `p`, cut off on `map`: searched on a map at half the cell size (a cell then
+/// touches fewer DEM posts, so a valley one cell wide at the map's resolution opens) over a
+/// window around `p`, to the nearest point of `map`'s largest free region.
+pub fn escape(map: &SafeMap, terrain: &dyn Terrain, p: [f64; 2]) -> Option<Vec<[f64; 2]>> {
+    let d = map.domain();
+    for scale in [1.0, 2.0, 4.0] {
+        let h = ESCAPE_WINDOW_CELLS * scale * map.step();
+        let window = Rect {
+            x_min: (p[0] - h).max(d.x_min),
+            y_min: (p[1] - h).max(d.y_min),
+            x_max: (p[0] + h).min(d.x_max),
+            y_max: (p[1] + h).min(d.y_max),
+        };
+        let fine = SafeMap::new(terrain, window, 0.5 * map.step(), map.limit(), MAX_CELLS);
+        if let Some(e) = fine.escape_to(map, p) {
+            return Some(e);
+        }
+    }
+    None
 }
 
 /// [`safe_tour_on`] that also returns its safe distances ([`candidates_for`] exact legs per
@@ -118,6 +147,7 @@ pub fn safe_tour_with_distances(
     checkpoints: &[[f64; 2]],
     settings: &AcoSettings,
     rng: &mut Pcg64,
+    terrain: Option<&dyn Terrain>,
 ) -> Option<(SafeTour, Geodesic)> {
     let n = checkpoints.len();
     if n < 3 {
@@ -127,6 +157,7 @@ pub fn safe_tour_with_distances(
     let mut geo = Geodesic::new(map, checkpoints, k).ok()?;
     let mut order = aco::order_matrix(geo.matrix(), n, settings, rng);
     let mut refined = 0;
+    let mut cut_off = 0;
     for _ in 0..ROUNDS {
         let r = geo.refine_tour(map, &order);
         refined += r;
@@ -142,6 +173,32 @@ pub fn safe_tour_with_distances(
         (0..n).all(|i| geo.dist(order[i], order[(i + 1) % n]).is_finite())
     };
     if !joined(&geo, &order) {
+        if let Some(t) = terrain {
+            // A checkpoint cut off at the map's resolution: a way out on a finer map joins
+            // it by real safe legs (issue #16: one checkpoint of Kauai's land in a canyon
+            // between voids, whose guessed straight legs through the ridges made the split
+            // underestimate its sortie by 43% and started the GA across high ground).
+            let mut escaped = 0;
+            for a in geo.cut_off() {
+                if let Some(e) = escape(map, t, checkpoints[a]) {
+                    escaped += usize::from(geo.join_by_escape(map, a, e, k));
+                }
+            }
+            if escaped > 0 {
+                for _ in 0..ROUNDS {
+                    if settings.polish {
+                        aco::polish_matrix(geo.matrix(), n, &mut order);
+                    }
+                    let r = geo.refine_tour(map, &order);
+                    refined += r;
+                    if r == 0 {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    if !joined(&geo, &order) {
         // A few checkpoints cut off from the rest (issue #16: one of 1,000 on N22W160, in a
         // hollow the planner still passes within the camera radius): their pairs get a guess
         // ([`Geodesic::join_cut_off`]) and the others keep their safe distances; more than
@@ -150,6 +207,7 @@ pub fn safe_tour_with_distances(
         if cut.is_empty() || cut.len() > cut_off_allowed(n) {
             return None;
         }
+        cut_off = cut.len();
         if settings.polish {
             aco::polish_matrix(geo.matrix(), n, &mut order);
         }
@@ -179,6 +237,7 @@ pub fn safe_tour_with_distances(
         corners,
         layout,
         refined,
+        cut_off,
     };
     Some((tour, geo))
 }
@@ -426,7 +485,7 @@ pub(super) mod tests {
             }
         }
         let s = AcoSettings::default();
-        let (tour, geo) = safe_tour_with_distances(&map, &pts, &s, &mut rng).expect("a tour");
+        let (tour, geo) = safe_tour_with_distances(&map, &pts, &s, &mut rng, None).expect("a tour");
         assert_eq!(tour.order.len(), 24);
         let n = pts.len();
         for i in 0..n {
@@ -441,6 +500,42 @@ pub(super) mod tests {
         }
         // Two of 24 cut off (more than 5%): no safe ordering.
         pts[1] = [17.0, 17.0];
-        assert!(safe_tour_with_distances(&map, &pts, &s, &mut rng).is_none());
+        assert!(safe_tour_with_distances(&map, &pts, &s, &mut rng, None).is_none());
+    }
+
+    /// With the terrain given, a checkpoint in a pocket whose way out is open only at half the
+    /// map's cell is joined by that way (no guess, `cut_off` 0), and every piece of the tour's
+    /// polyline is over free cells of the finer map; without it, the guess as before.
+    #[test]
+    fn a_cut_off_checkpoint_is_joined_by_a_way_out_on_a_finer_map() {
+        use super::super::geodesic::tests::pocket_with_a_gap;
+        let t = pocket_with_a_gap();
+        let map = SafeMap::new(&t, t.bounds(), 1.0, 50.0, MAX_CELLS);
+        let fine = SafeMap::new(&t, t.bounds(), 0.5, 50.0, MAX_CELLS);
+        let mut pts = vec![[7.0, 7.5]];
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        while pts.len() < 24 {
+            let p = [rng.random::<f64>() * 16.0, rng.random::<f64>() * 16.0];
+            if !((3.5..11.5).contains(&p[0]) && (3.5..11.5).contains(&p[1])) {
+                pts.push(p);
+            }
+        }
+        let s = AcoSettings::default();
+        let (guessed, _) =
+            safe_tour_with_distances(&map, &pts, &s, &mut rng, None).expect("a tour");
+        assert_eq!(guessed.cut_off, 1);
+        let (tour, geo) =
+            safe_tour_with_distances(&map, &pts, &s, &mut rng, Some(&t)).expect("a tour");
+        assert_eq!(tour.cut_off, 0);
+        assert!(geo.escape_length(0) > 0.0);
+        let n = tour.corners.len();
+        for i in 0..n {
+            let (a, b) = (tour.corners[i], tour.corners[(i + 1) % n]);
+            assert!(fine.segment_safe(a, b), "{a:?} -> {b:?}");
+        }
+        assert!(
+            (crate::plan::geodesic::closed_length(&tour.corners) - tour.length).abs()
+                < 1e-6 * tour.length
+        );
     }
 }

@@ -178,13 +178,13 @@ fn reverse(t: &mut [usize], pos: &mut [usize], i: usize, j: usize) {
 }
 
 /// Neighbour-list 2-opt and Or-opt (segments of 1-3, either direction) on the closed tour `t`
-/// by the matrix `d` of `n` points, until no move improves. Never makes the tour longer.
-pub fn polish(d: &[f64], n_pts: usize, t: &mut Vec<usize>, cand: &[Vec<usize>]) {
+/// by the matrix `d` of `n` points, until no move gains more than `eps`
+/// ([`super::aco::move_eps`]). Never makes the tour longer.
+pub fn polish(d: &[f64], n_pts: usize, t: &mut Vec<usize>, cand: &[Vec<usize>], eps: f64) {
     let n = t.len();
     if n < 8 {
         return;
     }
-    const EPS: f64 = 1e-10;
     let dd = |a: usize, b: usize| d[a * n_pts + b];
     let mut pos = vec![0usize; n_pts];
     for (p, &c) in t.iter().enumerate() {
@@ -200,23 +200,23 @@ pub fn polish(d: &[f64], n_pts: usize, t: &mut Vec<usize>, cand: &[Vec<usize>]) 
             for &c in &cand[a] {
                 let g1 = dd(a, succ) - dd(a, c);
                 let g2 = dd(pred, a) - dd(a, c);
-                if g1 <= EPS && g2 <= EPS {
+                if g1 <= eps && g2 <= eps {
                     break;
                 }
                 let j = pos[c];
-                if g1 > EPS {
+                if g1 > eps {
                     // Edges (a, succ), (c, e) -> (a, c), (succ, e).
                     let e = t[(j + 1) % n];
-                    if c != succ && e != a && g1 + dd(c, e) - dd(succ, e) > EPS {
+                    if c != succ && e != a && g1 + dd(c, e) - dd(succ, e) > eps {
                         reverse(t, &mut pos, (i + 1) % n, j);
                         improved = true;
                         break;
                     }
                 }
-                if g2 > EPS {
+                if g2 > eps {
                     // Edges (pred, a), (f, c) -> (c, a), (f, pred).
                     let f = t[(j + n - 1) % n];
-                    if c != pred && f != a && g2 + dd(f, c) - dd(f, pred) > EPS {
+                    if c != pred && f != a && g2 + dd(f, c) - dd(f, pred) > eps {
                         reverse(t, &mut pos, j, (i + n - 1) % n);
                         improved = true;
                         break;
@@ -233,7 +233,7 @@ pub fn polish(d: &[f64], n_pts: usize, t: &mut Vec<usize>, cand: &[Vec<usize>]) 
                 let prev = t[(i + n - 1) % n];
                 let next = t[(i + len) % n];
                 let gain = dd(prev, first) + dd(last, next) - dd(prev, next);
-                if gain <= EPS {
+                if gain <= eps {
                     i += 1;
                     continue;
                 }
@@ -257,7 +257,7 @@ pub fn polish(d: &[f64], n_pts: usize, t: &mut Vec<usize>, cand: &[Vec<usize>]) 
                             }
                             let y = t[q];
                             let add = dd(c, end) + dd(other, y) - dd(c, y);
-                            if add < gain - EPS {
+                            if add < gain - eps {
                                 move_segment(t, &mut pos, i, len, c, y, end == first, side == 1);
                                 done = true;
                                 break;
@@ -334,6 +334,7 @@ pub fn iterated_local_search(
     cand: &[Vec<usize>],
     kicks: usize,
     rng: &mut Pcg64,
+    eps: f64,
 ) {
     let n = best.len();
     if n < 8 {
@@ -362,7 +363,7 @@ pub fn iterated_local_search(
         cand_tour.extend_from_slice(&rot[j..k]);
         cand_tour.extend_from_slice(&rot[i..j]);
         cand_tour.extend_from_slice(&rot[k..]);
-        polish(d, n_pts, &mut cand_tour, cand);
+        polish(d, n_pts, &mut cand_tour, cand, eps);
         let l = tour_len(d, n_pts, &cand_tour);
         if l < best_len - 1e-9 * best_len {
             best_len = l;
@@ -391,7 +392,7 @@ mod tests {
                 t.swap(i, j);
             }
             let before = tour_len(&d, n, &t);
-            polish(&d, n, &mut t, &cand);
+            polish(&d, n, &mut t, &cand, super::super::aco::move_eps(&d));
             assert!(is_perm(&t, n));
             let after = tour_len(&d, n, &t);
             assert!(after <= before + 1e-9);
@@ -418,9 +419,17 @@ mod tests {
             &mut rng,
         );
         assert!(is_perm(&t, n));
-        polish(&d, n, &mut t, &cand);
+        polish(&d, n, &mut t, &cand, super::super::aco::move_eps(&d));
         let l0 = tour_len(&d, n, &t);
-        iterated_local_search(&d, n, &mut t, &cand, 200, &mut rng);
+        iterated_local_search(
+            &d,
+            n,
+            &mut t,
+            &cand,
+            200,
+            &mut rng,
+            super::super::aco::move_eps(&d),
+        );
         let l1 = tour_len(&d, n, &t);
         assert!(is_perm(&t, n));
         assert!(l1 <= l0);
