@@ -3349,10 +3349,9 @@ fn cut_off_in_own_box(inp: &SortieInputs, points: &[[f64; 2]]) -> bool {
         safe_tour::MAX_CELLS,
     )
     .with_reach(inp.settings.radius);
-    points.iter().any(|&p| {
-        map.attach(p)
-            .is_none_or(|k| !map.in_main_at(map.centre_of(k)))
-    })
+    points
+        .iter()
+        .any(|&p| map.attach(p).is_none_or(|k| !map.in_main(k)))
 }
 
 fn plan_one(inp: &SortieInputs, g: &[usize], seed: u64, est: f64) -> Result<Sortie, AppError> {

@@ -151,17 +151,14 @@ impl SafeMap {
         });
         let end = end?;
         let grid = sc.cells_to(start, end);
-        let q = self.centre_of(end);
-        let mut poly = leg_polyline(self, p, q, &grid);
-        if poly.last() != Some(&q) {
-            poly.push(q);
-        }
-        Some(poly)
+        // Ends at the cell's centre `q` (the step from the last cell's centre to itself is
+        // safe), which lies in `coarse`'s largest region.
+        Some(leg_polyline(self, p, self.centre_of(end), &grid))
     }
 
     /// Whether cell `k` lies in the largest connected region of free cells (8-connected by the
     /// search's own steps).
-    fn in_main(&self, k: usize) -> bool {
+    pub fn in_main(&self, k: usize) -> bool {
         self.main.get_or_init(|| {
             let n = self.free.len();
             let mut label = vec![u32::MAX; n];
