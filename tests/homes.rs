@@ -572,3 +572,99 @@ fn a_bad_home_is_a_clear_error_and_nothing_is_written() {
         assert!(!out.exists(), "{name}: nothing written");
     }
 }
+
+/// One tour (no limits) from a `--home` behind high ground: on Kauai (SRTM3 N22W160) a home
+/// east of Waialeale (1,569 m) and five checkpoints round Waimea Canyon at a 700 m ceiling.
+/// Every straight leg from home to the first tour crosses ground above the ceiling or a void,
+/// where the plan used to refuse ("the leg from home to the tour start runs outside the DEM or
+/// over a void"); the tour is now planned through home, so its way there is planned and checked.
+#[test]
+fn a_home_behind_high_ground_gets_its_tour_planned_through_it() {
+    let Some(tile) = support::shared_or_skip("home_behind_high_ground", "dem/N22W160.hgt") else {
+        return;
+    };
+    let dir = support::tempdir();
+    let csv = dir.path().join("canyon.csv");
+    std::fs::write(
+        &csv,
+        "lat,lon,name\n22.0653888,-159.7665046,k0073\n22.0800659,-159.6554023,k0287\n\
+         22.0779888,-159.7541125,k0419\n22.0323566,-159.6347488,k0934\n\
+         22.1804638,-159.6411421,k0133\n",
+    )
+    .unwrap();
+    let home = (22.07, -159.40);
+    let (t, c) = (tile.to_str().unwrap(), csv.to_str().unwrap());
+    let out = dir.path().join("out");
+    let home_arg = format!("{},{}", home.0, home.1);
+    let args = [
+        "plan",
+        "--dem",
+        t,
+        "--checkpoints",
+        c,
+        "--ceiling",
+        "700",
+        "--clearance",
+        "30",
+        "--radius",
+        "150",
+        "--hover-speed",
+        "15",
+        "--home",
+        &home_arg,
+        "--seed",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let o = support::run(&args);
+    assert!(o.status.success(), "{}", support::stderr(&o));
+    assert!(
+        support::stderr(&o).contains("the tour was planned through home"),
+        "{}",
+        support::stderr(&o)
+    );
+    let j = read_json(&out.join("plan.json"));
+    assert_eq!(j["through_home"], true);
+    // The order lists the five checkpoints only, each once.
+    let mut order: Vec<u64> = j["order"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    order.sort_unstable();
+    assert_eq!(order, vec![0, 1, 2, 3, 4]);
+    // The mission starts and ends at home, photographs the five checkpoints (not home), and
+    // passes the independent check with every checkpoint covered.
+    let plan = out.join("mission.plan");
+    let m = read_json(&plan);
+    let h = &m["mission"]["plannedHomePosition"];
+    let at = (h[0].as_f64().unwrap(), h[1].as_f64().unwrap());
+    assert!(metres(at, home) < 1.0, "home {at:?}");
+    let photos = m["mission"]["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|i| i["command"] == 2000 || i["command"] == 203)
+        .count();
+    assert_eq!(photos, 5, "one photo per checkpoint");
+    let check = support::run(&[
+        "check",
+        plan.to_str().unwrap(),
+        "--dem",
+        t,
+        "--clearance",
+        "30",
+        "--checkpoints",
+        c,
+        "--radius",
+        "150",
+    ]);
+    let text = support::stdout(&check);
+    assert!(check.status.success(), "{text}{}", support::stderr(&check));
+    assert!(
+        text.contains("SAFE") && text.contains("checkpoints: 5 of 5 within 150.0 m"),
+        "{text}"
+    );
+}

@@ -13,7 +13,7 @@ use crate::checkpoints::{self, Checkpoint};
 use crate::dem::{LocalDem, TileSet};
 use crate::error::{Exit, WithExit};
 use crate::geodesy::LocalFrame;
-use crate::mission::build::BuildOptions;
+use crate::mission::build::{self, BuildOptions};
 use crate::mission::endurance::{self, FlightTime, Limits, Model, Verdict};
 use crate::mission::{Mission, PlannedRoute};
 use crate::output::OutputSet;
@@ -297,6 +297,13 @@ pub fn plan_mission_with(
     }
     let result = plan::run(&problem, cfg.method, cfg.seed, observe)
         .map_err(|e| plan_failure(e, &cps, cfg))?;
+    // A --home the tour cannot be joined from by a safe straight leg (high ground, a void or
+    // the DEM's edge between): the tour is planned again through home, as a sortie's is, so
+    // the planner routes that way (home flown through, not photographed).
+    let (result, through_home) = match through_home(&ctx, &problem, &result, observe) {
+        Some(r) => (r, true),
+        None => (result, false),
+    };
     let elapsed = started.elapsed().as_secs_f64();
 
     let mut set = OutputSet::begin(&cfg.out)
@@ -315,6 +322,7 @@ pub fn plan_mission_with(
         .exit(Exit::Output)?;
     let stage_json = |set: &mut OutputSet, flight: Option<(&FlightTime, &Verdict)>| {
         let mut json = plan_json(cfg, &settings, &result, &cps, &frame, &dem, elapsed);
+        json["through_home"] = serde_json::json!(through_home);
         if let Some((t, v)) = flight {
             json["flight_time_s"] = serde_json::json!(t.total_s);
             json["flight_time"] = serde_json::json!(t);
@@ -326,11 +334,17 @@ pub fn plan_mission_with(
         set.write("plan.json", text.as_bytes()).exit(Exit::Output)
     };
 
+    let mut route_points = local.clone();
+    let mut build_opts = cfg.build.clone();
+    if through_home {
+        route_points.extend(cfg.build.home.map(|(lat, lon)| frame.to_local(lat, lon)));
+        build_opts.photo_points = Some(local.len());
+    }
     let route = PlannedRoute {
         terrain: &dem,
         frame: &frame,
         path: result.path.clone(),
-        checkpoints: local.clone(),
+        checkpoints: route_points,
         order: result.order.clone(),
         ceiling: settings.ceiling,
         clearance: settings.clearance,
@@ -373,7 +387,7 @@ pub fn plan_mission_with(
         let error = flight::settle_refusal(set, refusal, &managed);
         (None, Vec::new(), Some(error), wrote, None)
     } else {
-        match flight::build_and_check_at(&route, &cfg.build) {
+        match flight::build_and_check_at(&route, &build_opts) {
             Ok((built, report)) if report.ok() => {
                 let t = endurance::estimate(&built.mission, &model);
                 let v = limits.verdict(&t);
@@ -400,6 +414,9 @@ pub fn plan_mission_with(
                     Ok(staged) => {
                         set.publish(&managed).exit(Exit::Output)?;
                         let mut notes = staged.notes;
+                        if through_home {
+                            notes.push(through_home_note(cfg));
+                        }
                         notes.extend(kept_sortie_dirs(&cfg.out, 0));
                         (Some(staged.mission), notes, None, true, Some((t, v)))
                     }
@@ -409,7 +426,7 @@ pub fn plan_mission_with(
             // The refusal (unsafe or impossible build) with its map, as before.
             _ => {
                 stage_json(&mut set, None)?;
-                match flight::stage_mission(&route, &cfg.build, &mut set) {
+                match flight::stage_mission(&route, &build_opts, &mut set) {
                     Ok(staged) => {
                         set.publish(&managed).exit(Exit::Output)?;
                         let mut notes = staged.notes;
@@ -434,6 +451,53 @@ pub fn plan_mission_with(
         refused,
         sortie_missions: Vec::new(),
     })
+}
+
+/// The tour planned again through `--home` when the first tour cannot be joined from it by a
+/// safe straight leg ([`build::home_join`]); `None` when it can, when there is no `--home`, when
+/// the first tour is not clean (its own refusal stands), or when the tour through home is not
+/// clean either (the first tour's refusal names the leg from home). The result's `order` and
+/// `aco_order` list the checkpoints only (home, the last point, is dropped from them).
+fn through_home(
+    ctx: &Ctx,
+    problem: &Problem,
+    first: &PlanResult,
+    observe: &mut dyn FnMut(&GenerationRecord),
+) -> Option<PlanResult> {
+    let (lat, lon) = ctx.cfg.build.home?;
+    let home = ctx.frame.to_local(lat, lon);
+    let s = ctx.settings;
+    if first.utility.f4 > 0 || !first.unvisited.is_empty() {
+        return None;
+    }
+    let need = s.clearance + ctx.cfg.build.margin;
+    if build::home_join(ctx.dem, &first.path, home, s.ceiling, need).is_some() {
+        return None;
+    }
+    let n = problem.checkpoints.len();
+    let mut points = problem.checkpoints.clone();
+    points.push(home);
+    let with_home = Problem {
+        terrain: problem.terrain,
+        checkpoints: points,
+        settings: problem.settings.clone(),
+    };
+    let mut r = plan::run(&with_home, ctx.cfg.method, ctx.cfg.seed, observe).ok()?;
+    if r.utility.f4 > 0 || !r.unvisited.is_empty() {
+        return None;
+    }
+    r.order.retain(|&i| i < n);
+    r.aco_order.retain(|&i| i < n);
+    Some(r)
+}
+
+fn through_home_note(cfg: &PlanConfig) -> String {
+    let (lat, lon) = cfg.build.home.unwrap_or_default();
+    format!(
+        "note: no straight leg from --home ({lat:.6}, {lon:.6}) to the tour keeps the clearance \
+         (high ground, a void or the DEM's edge between): the tour was planned through home, so \
+         its way there is planned and checked like the rest (plan.json: through_home)"
+    )
 }
 
 /// One sentence on a flight's time and its verdict.

@@ -762,6 +762,28 @@ fn discretise(
 /// Path samples, nearest home first, tried as the tour's start ([`build`]).
 const HOME_JOIN_CANDIDATES: usize = 4096;
 
+/// The path sample nearest `home` whose straight leg from home at the flight altitude `ceiling`
+/// keeps `need` (the clearance and the build's margin) above the terrain, among the
+/// [`HOME_JOIN_CANDIDATES`] closest: where [`build`] starts the tour. `None` when none does
+/// (the leg crosses high ground, a void or the DEM's edge).
+pub fn home_join(
+    terrain: &dyn Terrain,
+    path: &[[f64; 2]],
+    home: [f64; 2],
+    ceiling: f64,
+    need: f64,
+) -> Option<usize> {
+    let mut by_distance: Vec<usize> = (0..path.len()).collect();
+    by_distance.sort_by(|&a, &b| dist(path[a], home).total_cmp(&dist(path[b], home)));
+    by_distance
+        .into_iter()
+        .take(HOME_JOIN_CANDIDATES)
+        .find(|&m| {
+            leg_clearance(terrain, home, path[m], ceiling, ceiling)
+                .is_some_and(|c| c >= need - 0.5 * TOLERANCE_M)
+        })
+}
+
 /// Turn a planned route into a flyable mission whose every leg is checked.
 pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildError> {
     validate(route, opts)?;
@@ -771,20 +793,7 @@ pub fn build(route: &PlannedRoute, opts: &BuildOptions) -> Result<Built, BuildEr
     let ceiling = route.ceiling;
     let need = sd + opts.margin;
 
-    // The path sample nearest `home` whose straight leg from home clears the terrain, among the
-    // closest ones.
-    let join = |home: [f64; 2]| -> Option<usize> {
-        let mut by_distance: Vec<usize> = (0..route.path.len()).collect();
-        by_distance
-            .sort_by(|&a, &b| dist(route.path[a], home).total_cmp(&dist(route.path[b], home)));
-        by_distance
-            .into_iter()
-            .take(HOME_JOIN_CANDIDATES)
-            .find(|&m| {
-                leg_clearance(terrain, home, route.path[m], ceiling, ceiling)
-                    .is_some_and(|c| c >= need - 0.5 * TOLERANCE_M)
-            })
-    };
+    let join = |home: [f64; 2]| home_join(terrain, &route.path, home, ceiling, need);
     // Home: --home, else the first checkpoint of the tour from which the tour can be joined
     // by a safe straight leg (the first checkpoint when none can; the checks below refuse it).
     let home_xy = match opts.home {
