@@ -310,6 +310,7 @@ pub fn refine(
             pair: Vec::new(),
             timings: Default::default(),
             refiner: None,
+            landmarks: Default::default(),
         };
         match sortie::split_min(&costs, &order, &leg, true, limits, sortie::ALPHA) {
             Some(s) => (s.groups.len(), s.estimate_s.iter().sum()),

@@ -21,9 +21,10 @@
 //!    by ruin and recreate ([`search_exact`], [`super::sortie_search`]: string removals and
 //!    greedy reinsertion with blinks, annealed, with fleet minimisation; from the one seed).
 //!    The search's routes are then flown only on safe distances: every leg they use that the
-//!    matrix did not hold (its straight line times [`UNKNOWN_FACTOR`], which underestimates a
-//!    way round a ridge) is computed on the safe-cell map ([`refine_routes`]) and the search is
-//!    run again on the corrected matrix, up to [`EXACT_ROUNDS`] times.
+//!    matrix did not hold (its straight line times [`UNKNOWN_FACTOR`], or the landmarks' lower
+//!    bound where that is longer, [`Landmarks`]: the straight line underestimates a way round a
+//!    ridge) is computed on the safe-cell map ([`refine_routes`]) and the search is run again on
+//!    the corrected matrix, up to [`EXACT_ROUNDS`] times.
 //!    `--sorties N` instead asks for exactly N runs with the smallest longest run.
 //! 3. **Plan each.** Every run is planned as its own problem (its checkpoints plus home as a
 //!    point the tour must pass) with a sub-seed of the one `--seed` ([`sub_seed`]), built and
@@ -166,6 +167,103 @@ pub struct Costs {
     /// routes use without a computed distance can be computed ([`refine_routes`]); `None` on
     /// straight lines.
     pub refiner: Option<std::sync::Arc<std::sync::Mutex<Refiner>>>,
+    /// Grid distances from a few far-apart points to every checkpoint, for a terrain-aware
+    /// estimate of a pair the metric does not know ([`Landmarks::bound`]); empty on straight
+    /// lines and in hand-built costs.
+    pub landmarks: Landmarks,
+}
+
+/// Landmarks (the ALT lower bound of A* search, Goldberg and Harrelson 2005): grid distances
+/// from [`LANDMARKS`] points spread over the set (home, then the checkpoints farthest from
+/// those chosen, by straight lines) to every checkpoint. Where the terrain forces a detour,
+/// the triangle inequality `d(a, b) >= |d(L, a) - d(L, b)|` sees it where the straight line
+/// does not (issue #16: on Kauai's land a pair across the ridges that the straight-line guess
+/// put at 12.5 km flies 49.6 km round them, and the split's search kept choosing such pairs).
+#[derive(Debug, Clone, Default)]
+pub struct Landmarks {
+    /// `rows[l][a]`: grid distance from landmark `l` to checkpoint `a` (with the offsets to the
+    /// cell centres, [`grid_distances_from`]), `+inf` where not reached or not used (a
+    /// checkpoint joined by a way out on a finer map).
+    pub rows: Vec<Vec<f64>>,
+    /// Taken off each difference before the grid's worst detour factor is divided out: the
+    /// two checkpoints' offsets from their cells and their move within the camera radius on
+    /// the ordering's map, `2 (Rc + cell)`.
+    pub slack: f64,
+}
+
+/// How many landmarks [`safe_costs`] computes (home and the farthest checkpoints): one grid
+/// search each, as the distances from home.
+pub const LANDMARKS: usize = 6;
+
+impl Landmarks {
+    /// The landmarks' lower bound on the safe distance between checkpoints `a` and `b`:
+    /// `(max_l |rows[l][a] - rows[l][b]| - slack) / OCTILE_FACTOR`, at least 0 (0 without
+    /// landmarks or where none reached both).
+    pub fn bound(&self, a: usize, b: usize) -> f64 {
+        let mut best = 0.0f64;
+        for r in &self.rows {
+            let (x, y) = (r[a], r[b]);
+            if x.is_finite() && y.is_finite() {
+                best = best.max((x - y).abs());
+            }
+        }
+        ((best - self.slack) / crate::plan::geodesic::OCTILE_FACTOR).max(0.0)
+    }
+
+    /// Landmarks on `map`: `home`, then repeatedly the checkpoint of `pts` farthest (straight)
+    /// from those chosen, `count` in all (fewer when the points run out); their grid distances
+    /// to `targets` (each checkpoint's search point), in parallel. Checkpoints marked in
+    /// `skip` get `+inf` in every row.
+    pub fn new(
+        map: &SafeMap,
+        home: [f64; 2],
+        pts: &[[f64; 2]],
+        targets: &[[f64; 2]],
+        skip: &[bool],
+        count: usize,
+        radius: f64,
+    ) -> Self {
+        use rayon::prelude::*;
+        let mut chosen = vec![home];
+        let mut near: Vec<f64> = pts.iter().map(|&p| dist(p, home)).collect();
+        while chosen.len() < count {
+            let Some((k, &d)) = near
+                .iter()
+                .enumerate()
+                .filter(|&(k, _)| !skip[k])
+                .max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(&a.0)))
+            else {
+                break;
+            };
+            if d <= 0.0 {
+                break;
+            }
+            let p = pts[k];
+            chosen.push(p);
+            for (q, d) in pts.iter().zip(near.iter_mut()) {
+                *d = d.min(dist(*q, p));
+            }
+        }
+        let rows: Vec<Vec<f64>> = chosen
+            .par_iter()
+            .filter_map(|&l| {
+                let each = grid_distances_each(map, l, targets)?;
+                Some(
+                    each.into_iter()
+                        .zip(skip)
+                        .map(|(d, &s)| match d {
+                            Some(d) if !s => d,
+                            _ => f64::INFINITY,
+                        })
+                        .collect(),
+                )
+            })
+            .collect();
+        Landmarks {
+            rows,
+            slack: 2.0 * (radius + map.step()),
+        }
+    }
 }
 
 /// See [`Costs::refiner`].
@@ -1147,6 +1245,20 @@ pub fn safe_costs(
     if guessed > safe_tour::cut_off_allowed(checkpoints.len()) {
         return None;
     }
+    // Landmarks for the pairs the metric does not know; a checkpoint joined by a way out is
+    // left out of them (its rows would be its search point's, not its own).
+    let skip: Vec<bool> = (0..checkpoints.len())
+        .map(|a| geo.escape_length(a) > 0.0)
+        .collect();
+    let landmarks = Landmarks::new(
+        &map,
+        home,
+        checkpoints,
+        &targets,
+        &skip,
+        LANDMARKS,
+        settings.radius,
+    );
     let home_distances_s = t1.elapsed().as_secs_f64();
     let t2 = std::time::Instant::now();
     // The pairwise matrix for the improvement of the split: the ordering's own safe
@@ -1180,6 +1292,7 @@ pub fn safe_costs(
             geo,
             sc: crate::plan::geodesic::Scratch::default(),
         }))),
+        landmarks,
     })
 }
 
@@ -1223,6 +1336,7 @@ pub fn straight_costs(
             straight_fallback: true,
         },
         refiner: None,
+        landmarks: Default::default(),
     }
 }
 
@@ -2017,7 +2131,8 @@ const LS_NEIGHBOURS: usize = 16;
 const LS_PASSES: usize = 60;
 
 /// The metric of the split's improvement: tour legs and the pairwise matrix where known
-/// (safe distances), straight lines times [`UNKNOWN_FACTOR`] otherwise; node `n` is home.
+/// (safe distances), otherwise straight lines times [`UNKNOWN_FACTOR`] or the landmarks' lower
+/// bound ([`Landmarks::bound`]), whichever is longer; node `n` is home.
 struct Metric<'a> {
     c: &'a Costs,
     pts: &'a [[f64; 2]],
@@ -2061,7 +2176,7 @@ impl<'a> Metric<'a> {
                 return v;
             }
         }
-        UNKNOWN_FACTOR * dist(self.pts[a], self.pts[b])
+        (UNKNOWN_FACTOR * dist(self.pts[a], self.pts[b])).max(self.c.landmarks.bound(a, b))
     }
     /// Length of the closed route home -> r -> home.
     fn route_len(&self, r: &[usize]) -> f64 {
@@ -2711,7 +2826,7 @@ pub struct Calibration {
 }
 
 /// Reference legs between consecutive checkpoints of a group `g` (tour neighbours, else the
-/// pairwise safe matrix, else straight lines times [`UNKNOWN_FACTOR`]), `legs[k]` from `g[k]`
+/// pairwise safe matrix, else the metric's estimate, [`Metric::d`]), `legs[k]` from `g[k]`
 /// to `g[(k + 1) % len]`.
 fn group_legs(inp: &SortieInputs, costs: &Costs, g: &[usize]) -> Vec<f64> {
     let m = Metric::new(costs, inp.checkpoints);
@@ -3538,6 +3653,7 @@ mod tests {
             pair: Vec::new(),
             timings: CostTimings::default(),
             refiner: None,
+            landmarks: Default::default(),
         }
     }
 
@@ -3682,6 +3798,7 @@ mod tests {
             pair: Vec::new(),
             timings: CostTimings::default(),
             refiner: None,
+            landmarks: Default::default(),
         };
         (cps, c)
     }
@@ -3926,6 +4043,7 @@ mod tests {
             pair: Vec::new(),
             timings: CostTimings::default(),
             refiner: None,
+            landmarks: Default::default(),
         };
         let u = 1_500.0 + 4_000.0 * r();
         let lim = Limits {
@@ -4136,6 +4254,7 @@ mod tests {
                 .collect(),
             timings: CostTimings::default(),
             refiner: None,
+            landmarks: Default::default(),
         };
         let lim = Limits {
             endurance_s: None,
@@ -4314,7 +4433,8 @@ mod tests {
         let straight = dist(cps[a], cps[b]);
         assert!(straight < 400.0);
         let m = Metric::new(&c, &cps);
-        assert!((m.d(a, b) - UNKNOWN_FACTOR * straight).abs() < 1e-9);
+        let guess = (UNKNOWN_FACTOR * straight).max(c.landmarks.bound(a, b));
+        assert!((m.d(a, b) - guess).abs() < 1e-9);
         drop(m);
         let known: Vec<usize> = (0..n)
             .filter(|&j| j != a && c.pair[a * n + j].is_finite())
@@ -4332,6 +4452,65 @@ mod tests {
         assert_eq!(c.pair[a * n + known[0]].to_bits(), kept.to_bits());
         // Computed once.
         assert_eq!(refine_routes(&mut c, &[vec![a, b]]), 0);
+    }
+
+    /// The landmarks' bound on the wall's two sides: never above a pair's safe distance (the
+    /// way round the wall's north end, computed by [`refine_routes`]), and above the
+    /// straight-line guess for pairs in the wall's south, where the way round is long.
+    #[test]
+    fn landmarks_bound_a_pair_round_a_wall_from_below_and_above_the_guess() {
+        let mut cps = Vec::new();
+        for k in 0..120 {
+            let x = if k % 2 == 0 {
+                400.0 - (k % 6) as f64 * 20.0
+            } else {
+                600.0 + (k % 6) as f64 * 20.0
+            };
+            cps.push([x, 50.0 + 5.0 * (k / 2) as f64]);
+        }
+        let settings = Settings::table2()
+            .with_ceiling(50.0)
+            .with_clearance(10.0)
+            .with_radius(5.0);
+        let mut c = safe_costs(
+            &Wall,
+            &cps,
+            [300.0, 20.0],
+            &settings,
+            &Model::default(),
+            0.0,
+            10.0,
+            0.0,
+            1,
+        )
+        .expect("safe costs");
+        assert_eq!(c.landmarks.rows.len(), LANDMARKS);
+        let n = cps.len();
+        // West checkpoints (even) and east ones (odd) in the wall's south, pairs not known.
+        let pairs: Vec<(usize, usize)> = (0..n)
+            .step_by(2)
+            .flat_map(|a| (1..n).step_by(2).map(move |b| (a, b)))
+            .filter(|&(a, b)| {
+                cps[a][1] < 150.0 && cps[b][1] < 150.0 && !c.pair[a * n + b].is_finite()
+            })
+            .take(12)
+            .collect();
+        assert!(pairs.len() >= 6, "{} unknown pairs", pairs.len());
+        let bounds: Vec<f64> = pairs.iter().map(|&(a, b)| c.landmarks.bound(a, b)).collect();
+        let routes: Vec<Vec<usize>> = pairs.iter().map(|&(a, b)| vec![a, b]).collect();
+        assert!(refine_routes(&mut c, &routes) >= pairs.len());
+        let mut above_guess = 0;
+        for (&(a, b), &lb) in pairs.iter().zip(&bounds) {
+            let d = c.pair[a * n + b];
+            assert!(d.is_finite());
+            assert!(lb <= d + 1e-6, "bound {lb} above the safe distance {d}");
+            if lb > UNKNOWN_FACTOR * dist(cps[a], cps[b]) {
+                above_guess += 1;
+            }
+        }
+        assert!(above_guess * 2 >= pairs.len(), "{above_guess} of {}", pairs.len());
+        // Without landmarks (hand-built costs), no bound.
+        assert!(Landmarks::default().bound(0, 1).abs() < 1e-12);
     }
 
     /// The sorties' caches are windows of the plan's lattice, not built again: a sortie's
