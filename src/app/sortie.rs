@@ -1862,7 +1862,8 @@ pub fn plan_sorties(inp: &SortieInputs, mut costs: Costs) -> Result<Sorties, App
         })?,
     };
     let mut search = SearchLog {
-        iterations: (SEARCH_PER_POINT * n).clamp(SEARCH_MIN, SEARCH_MAX),
+        iterations: (FIRST_SEARCH_FACTOR * SEARCH_PER_POINT * n)
+            .clamp(SEARCH_MIN, FIRST_SEARCH_FACTOR * SEARCH_MAX),
         ..SearchLog::default()
     };
     let first = if inp.options.force.is_none() && limits.any() {
@@ -1876,6 +1877,7 @@ pub fn plan_sorties(inp: &SortieInputs, mut costs: Costs) -> Result<Sorties, App
             ALPHA,
             inp.seed,
             0,
+            FIRST_SEARCH_FACTOR,
         );
         search.first = rep;
         s
@@ -1965,6 +1967,7 @@ pub fn plan_sorties(inp: &SortieInputs, mut costs: Costs) -> Result<Sorties, App
                 alpha2,
                 inp.seed,
                 1 + calibration.tried.len(),
+                1,
             );
             search.calibrated = rep;
             calibration.tried.push((alpha2, again.groups.len()));
@@ -2646,10 +2649,17 @@ impl RouteCosts<'_> {
     }
 }
 
-/// Ruin-and-recreate iterations of [`search_split`] per checkpoint, and their bounds.
+/// Ruin-and-recreate iterations of [`search_split`] per checkpoint, and their bounds, for the
+/// calibrated splits' searches.
 pub const SEARCH_PER_POINT: usize = 20;
 pub const SEARCH_MIN: usize = 2_000;
 pub const SEARCH_MAX: usize = 20_000;
+/// The first split's search gets this many times [`SEARCH_PER_POINT`] and [`SEARCH_MAX`] (issue
+/// #16, with the landmark estimates: at 1,000 checkpoints on N22W160's random sets, mostly sea,
+/// 24, 24, 25 sorties against 26, 25, 26 with the calibrated searches at four times too, where
+/// an independent solver, PyVRP at 20,000 iterations and 70-90 s per solve, needs 23 on the
+/// first; about 1.5 s more per search; BENCHMARKS.md).
+pub const FIRST_SEARCH_FACTOR: usize = 4;
 /// Neighbours per checkpoint the search's ruin walks and its insertions try.
 const SEARCH_NEIGHBOURS: usize = 40;
 /// The sub-seed round of [`search_split`] (with the split's inflation's round as `k`).
@@ -2738,7 +2748,9 @@ pub const EXACT_ROUNDS: usize = 3;
 /// ([`refine_routes`]) and the search run again (a quarter of the iterations) from its result on
 /// the corrected metric, until its routes use none or [`EXACT_ROUNDS`] rounds have run. The
 /// split's estimates are on the corrected metric; the input split (re-estimated) when no round
-/// finds routes that fit. `tag` separates the sub-seeds of the calls.
+/// finds routes that fit. `tag` separates the sub-seeds of the calls; `factor` multiplies the
+/// iterations ([`SEARCH_PER_POINT`], [`SEARCH_MAX`]).
+#[allow(clippy::too_many_arguments)]
 pub fn search_exact(
     c: &mut Costs,
     pts: &[[f64; 2]],
@@ -2747,9 +2759,10 @@ pub fn search_exact(
     alpha: f64,
     seed: u64,
     tag: usize,
+    factor: usize,
 ) -> (Split, Vec<super::sortie_search::SearchReport>) {
     let n = pts.len();
-    let full = (SEARCH_PER_POINT * n).clamp(SEARCH_MIN, SEARCH_MAX);
+    let full = (factor * SEARCH_PER_POINT * n).clamp(SEARCH_MIN, factor * SEARCH_MAX);
     let mut reports = Vec::new();
     let mut cur = split;
     for round in 0..=EXACT_ROUNDS {
@@ -4496,7 +4509,10 @@ mod tests {
             .take(12)
             .collect();
         assert!(pairs.len() >= 6, "{} unknown pairs", pairs.len());
-        let bounds: Vec<f64> = pairs.iter().map(|&(a, b)| c.landmarks.bound(a, b)).collect();
+        let bounds: Vec<f64> = pairs
+            .iter()
+            .map(|&(a, b)| c.landmarks.bound(a, b))
+            .collect();
         let routes: Vec<Vec<usize>> = pairs.iter().map(|&(a, b)| vec![a, b]).collect();
         assert!(refine_routes(&mut c, &routes) >= pairs.len());
         let mut above_guess = 0;
@@ -4508,7 +4524,11 @@ mod tests {
                 above_guess += 1;
             }
         }
-        assert!(above_guess * 2 >= pairs.len(), "{above_guess} of {}", pairs.len());
+        assert!(
+            above_guess * 2 >= pairs.len(),
+            "{above_guess} of {}",
+            pairs.len()
+        );
         // Without landmarks (hand-built costs), no bound.
         assert!(Landmarks::default().bound(0, 1).abs() < 1e-12);
     }
