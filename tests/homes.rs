@@ -627,14 +627,7 @@ fn a_home_behind_high_ground_gets_its_tour_planned_through_it() {
     let j = read_json(&out.join("plan.json"));
     assert_eq!(j["through_home"], true);
     // The order lists the five checkpoints only, each once.
-    let mut order: Vec<u64> = j["order"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
-    order.sort_unstable();
-    assert_eq!(order, vec![0, 1, 2, 3, 4]);
+    assert_eq!(support::sorted_order(&j), vec![0, 1, 2, 3, 4]);
     // The mission starts and ends at home, photographs the five checkpoints (not home), and
     // passes the independent check with every checkpoint covered.
     let plan = out.join("mission.plan");

@@ -1423,14 +1423,7 @@ fn bare_plan_on_the_bundled_tile_writes_a_consistent_plan() {
     assert_eq!(j["seed"], 5);
     let n = j["checkpoints"].as_array().unwrap().len();
     assert_eq!(n, 40);
-    let mut order: Vec<u64> = j["order"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
-    order.sort_unstable();
-    assert_eq!(order, (0..n as u64).collect::<Vec<_>>());
+    assert_eq!(support::sorted_order(&j), (0..n as u64).collect::<Vec<_>>());
     // The bundled tile has 0.00211 deg (about 234.6 m) by 0.00275 deg (about 233.3 m) posts.
     let cell = j["dem_cell_m"].as_f64().unwrap();
     assert!(cell > 200.0 && cell < 240.0, "cell {cell}");

@@ -12,7 +12,7 @@ use super::AppError;
 use crate::checkpoints::{self, Checkpoint};
 use crate::dem::{LocalDem, TileSet};
 use crate::error::{Exit, WithExit};
-use crate::geodesy::LocalFrame;
+use crate::geodesy::{planar_dist as dist, LocalFrame};
 use crate::mission::build::{self, BuildOptions};
 use crate::mission::endurance::{self, FlightTime, Limits, Model, Verdict};
 use crate::mission::{Mission, PlannedRoute};
@@ -472,6 +472,10 @@ fn through_home(
     }
     let need = s.clearance + ctx.cfg.build.margin;
     if build::home_join(ctx.dem, &first.path, home, s.ceiling, need).is_some() {
+        return None;
+    }
+    // Home on a checkpoint (within 1 m, as a sortie's points skip it) is visited already.
+    if problem.checkpoints.iter().any(|&c| dist(c, home) < 1.0) {
         return None;
     }
     let n = problem.checkpoints.len();

@@ -4398,12 +4398,9 @@ mod tests {
         }
     }
 
-    /// Above 100 checkpoints the safe matrix holds only each checkpoint's nearest others, so a
-    /// pair across the wall is unknown and the metric takes 1.5 x its straight line; the
-    /// refinement computes it round the wall's north end (and leaves known legs alone).
-    #[test]
-    fn refine_routes_computes_a_leg_round_a_wall() {
-        // 60 checkpoints each side of the wall, in its southern part.
+    /// 60 checkpoints each side of [`Wall`], in its southern part (west even, east odd), and
+    /// their safe costs from home at (300, 20) on the west side.
+    fn wall_costs() -> (Vec<[f64; 2]>, Costs) {
         let mut cps = Vec::new();
         for k in 0..120 {
             let x = if k % 2 == 0 {
@@ -4417,19 +4414,27 @@ mod tests {
             .with_ceiling(50.0)
             .with_clearance(10.0)
             .with_radius(5.0);
-        let model = Model::default();
-        let mut c = safe_costs(
+        let c = safe_costs(
             &Wall,
             &cps,
             [300.0, 20.0],
             &settings,
-            &model,
+            &Model::default(),
             0.0,
             10.0,
             0.0,
             1,
         )
         .expect("safe costs");
+        (cps, c)
+    }
+
+    /// Above 100 checkpoints the safe matrix holds only each checkpoint's nearest others, so a
+    /// pair across the wall is unknown and the metric takes 1.5 x its straight line; the
+    /// refinement computes it round the wall's north end (and leaves known legs alone).
+    #[test]
+    fn refine_routes_computes_a_leg_round_a_wall() {
+        let (cps, mut c) = wall_costs();
         assert!(c.refiner.is_some());
         let n = cps.len();
         // A west and an east checkpoint whose pair the matrix does not hold and that are not
@@ -4472,31 +4477,7 @@ mod tests {
     /// straight-line guess for pairs in the wall's south, where the way round is long.
     #[test]
     fn landmarks_bound_a_pair_round_a_wall_from_below_and_above_the_guess() {
-        let mut cps = Vec::new();
-        for k in 0..120 {
-            let x = if k % 2 == 0 {
-                400.0 - (k % 6) as f64 * 20.0
-            } else {
-                600.0 + (k % 6) as f64 * 20.0
-            };
-            cps.push([x, 50.0 + 5.0 * (k / 2) as f64]);
-        }
-        let settings = Settings::table2()
-            .with_ceiling(50.0)
-            .with_clearance(10.0)
-            .with_radius(5.0);
-        let mut c = safe_costs(
-            &Wall,
-            &cps,
-            [300.0, 20.0],
-            &settings,
-            &Model::default(),
-            0.0,
-            10.0,
-            0.0,
-            1,
-        )
-        .expect("safe costs");
+        let (cps, mut c) = wall_costs();
         assert_eq!(c.landmarks.rows.len(), LANDMARKS);
         let n = cps.len();
         // West checkpoints (even) and east ones (odd) in the wall's south, pairs not known.

@@ -139,3 +139,16 @@ pub fn stdout(o: &Output) -> String {
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
+
+/// The `order` array of a `plan.json`, sorted: each checkpoint's index once when the tour is
+/// whole.
+pub fn sorted_order(plan_json: &serde_json::Value) -> Vec<u64> {
+    let mut order: Vec<u64> = plan_json["order"]
+        .as_array()
+        .expect("plan.json order")
+        .iter()
+        .map(|v| v.as_u64().expect("an index"))
+        .collect();
+    order.sort_unstable();
+    order
+}
