@@ -420,7 +420,12 @@ pub fn plan_mission_with(
                         notes.extend(kept_sortie_dirs(&cfg.out, 0));
                         (Some(staged.mission), notes, None, true, Some((t, v)))
                     }
-                    Err(r) => return Err(flight::settle_refusal(set, r, &managed)),
+                    Err(r) => {
+                        return Err(said_through_home(
+                            flight::settle_refusal(set, r, &managed),
+                            through_home.then_some(cfg),
+                        ))
+                    }
                 }
             }
             // The refusal (unsafe or impossible build) with its map, as before.
@@ -433,7 +438,12 @@ pub fn plan_mission_with(
                         notes.extend(kept_sortie_dirs(&cfg.out, 0));
                         (Some(staged.mission), notes, None, true, None)
                     }
-                    Err(r) => return Err(flight::settle_refusal(set, r, &managed)),
+                    Err(r) => {
+                        return Err(said_through_home(
+                            flight::settle_refusal(set, r, &managed),
+                            through_home.then_some(cfg),
+                        ))
+                    }
                 }
             }
         }
@@ -493,6 +503,22 @@ fn through_home(
     r.order.retain(|&i| i < n);
     r.aco_order.retain(|&i| i < n);
     Some(r)
+}
+
+/// A refusal of a tour planned through home ([`through_home`]) says so, so that the user reads
+/// why the tour goes there.
+fn said_through_home(e: AppError, cfg: Option<&PlanConfig>) -> AppError {
+    match cfg {
+        Some(cfg) => {
+            let (lat, lon) = cfg.build.home.unwrap_or_default();
+            let why = format!(
+                "the tour was planned through --home ({lat:.6}, {lon:.6}), since no straight leg \
+                 from there to the first tour keeps the clearance"
+            );
+            AppError::new(e.exit, e.error.context(why))
+        }
+        None => e,
+    }
 }
 
 fn through_home_note(cfg: &PlanConfig) -> String {
