@@ -210,13 +210,14 @@ impl Landmarks {
         ((best - self.slack) / crate::plan::geodesic::OCTILE_FACTOR).max(0.0)
     }
 
-    /// Landmarks on `map`: `home`, then repeatedly the checkpoint of `pts` farthest (straight)
+    /// Landmarks on `map`: home, then repeatedly the checkpoint of `pts` farthest (straight)
     /// from those chosen, `count` in all (fewer when the points run out); their grid distances
-    /// to `targets` (each checkpoint's search point), in parallel. Checkpoints marked in
-    /// `skip` get `+inf` in every row.
+    /// to `targets` (each checkpoint's search point), in parallel, but home's, which the
+    /// caller has computed already (`(home, its grid distances to targets)`,
+    /// [`grid_distances_each`]). Checkpoints marked in `skip` get `+inf` in every row.
     pub fn new(
         map: &SafeMap,
-        home: [f64; 2],
+        (home, home_each): ([f64; 2], Vec<Option<f64>>),
         pts: &[[f64; 2]],
         targets: &[[f64; 2]],
         skip: &[bool],
@@ -244,21 +245,20 @@ impl Landmarks {
                 *d = d.min(dist(*q, p));
             }
         }
-        let rows: Vec<Vec<f64>> = chosen
+        let row = |each: Vec<Option<f64>>| -> Vec<f64> {
+            each.into_iter()
+                .zip(skip)
+                .map(|(d, &s)| match d {
+                    Some(d) if !s => d,
+                    _ => f64::INFINITY,
+                })
+                .collect()
+        };
+        let others: Vec<Vec<f64>> = chosen[1..]
             .par_iter()
-            .filter_map(|&l| {
-                let each = grid_distances_each(map, l, targets)?;
-                Some(
-                    each.into_iter()
-                        .zip(skip)
-                        .map(|(d, &s)| match d {
-                            Some(d) if !s => d,
-                            _ => f64::INFINITY,
-                        })
-                        .collect(),
-                )
-            })
+            .filter_map(|&l| grid_distances_each(map, l, targets).map(row))
             .collect();
+        let rows: Vec<Vec<f64>> = std::iter::once(row(home_each)).chain(others).collect();
         Landmarks {
             rows,
             slack: 2.0 * (radius + map.step()),
@@ -1237,8 +1237,8 @@ pub fn safe_costs(
     let targets: Vec<[f64; 2]> = (0..checkpoints.len())
         .map(|a| geo.search_point(a))
         .collect();
-    let (mut home_d, guessed) =
-        grid_distances_or_guess(&map, home, &targets, safe_tour::CUT_OFF_FACTOR)?;
+    let home_each = grid_distances_each(&map, home, &targets)?;
+    let (mut home_d, guessed) = with_guesses(&home_each, home, &targets, safe_tour::CUT_OFF_FACTOR);
     for (a, d) in home_d.iter_mut().enumerate() {
         *d += geo.escape_length(a);
     }
@@ -1252,7 +1252,7 @@ pub fn safe_costs(
         .collect();
     let landmarks = Landmarks::new(
         &map,
-        home,
+        (home, home_each),
         checkpoints,
         &targets,
         &skip,
@@ -1352,23 +1352,23 @@ pub fn grid_distances_from(map: &SafeMap, from: [f64; 2], to: &[[f64; 2]]) -> Op
     grid_distances_each(map, from, to)?.into_iter().collect()
 }
 
-/// [`grid_distances_from`] with a guess, `factor` x the straight distance, for each point that
-/// cannot be reached ([`safe_tour::CUT_OFF_FACTOR`] for the ordering's cut-off checkpoints),
-/// and how many were guessed; `None` only when `from` has no free cell nearby.
-pub fn grid_distances_or_guess(
-    map: &SafeMap,
+/// The distances `each` from `from` to `to` ([`grid_distances_each`]) with a guess, `factor` x
+/// the straight distance, for each point that cannot be reached
+/// ([`safe_tour::CUT_OFF_FACTOR`] for the ordering's cut-off checkpoints), and how many were
+/// guessed.
+fn with_guesses(
+    each: &[Option<f64>],
     from: [f64; 2],
     to: &[[f64; 2]],
     factor: f64,
-) -> Option<(Vec<f64>, usize)> {
-    let each = grid_distances_each(map, from, to)?;
+) -> (Vec<f64>, usize) {
     let guessed = each.iter().filter(|d| d.is_none()).count();
     let d = each
-        .into_iter()
+        .iter()
         .zip(to)
         .map(|(d, &p)| d.unwrap_or(factor * dist(from, p)))
         .collect();
-    Some((d, guessed))
+    (d, guessed)
 }
 
 /// The distances of [`grid_distances_from`], each `None` where that point cannot be reached;
@@ -1862,8 +1862,7 @@ pub fn plan_sorties(inp: &SortieInputs, mut costs: Costs) -> Result<Sorties, App
         })?,
     };
     let mut search = SearchLog {
-        iterations: (FIRST_SEARCH_FACTOR * SEARCH_PER_POINT * n)
-            .clamp(SEARCH_MIN, FIRST_SEARCH_FACTOR * SEARCH_MAX),
+        iterations: search_iterations(n, FIRST_SEARCH_FACTOR),
         ..SearchLog::default()
     };
     let first = if inp.options.force.is_none() && limits.any() {
@@ -2660,6 +2659,11 @@ pub const SEARCH_MAX: usize = 20_000;
 /// an independent solver, PyVRP at 20,000 iterations and 70-90 s per solve, needs 23 on the
 /// first; about 1.5 s more per search; BENCHMARKS.md).
 pub const FIRST_SEARCH_FACTOR: usize = 4;
+/// The iterations of a search's first round over `n` checkpoints at `factor` times
+/// [`SEARCH_PER_POINT`] and [`SEARCH_MAX`].
+fn search_iterations(n: usize, factor: usize) -> usize {
+    (factor * SEARCH_PER_POINT * n).clamp(SEARCH_MIN, factor * SEARCH_MAX)
+}
 /// Neighbours per checkpoint the search's ruin walks and its insertions try.
 const SEARCH_NEIGHBOURS: usize = 40;
 /// The sub-seed round of [`search_split`] (with the split's inflation's round as `k`).
@@ -2762,7 +2766,7 @@ pub fn search_exact(
     factor: usize,
 ) -> (Split, Vec<super::sortie_search::SearchReport>) {
     let n = pts.len();
-    let full = (factor * SEARCH_PER_POINT * n).clamp(SEARCH_MIN, factor * SEARCH_MAX);
+    let full = search_iterations(n, factor);
     let mut reports = Vec::new();
     let mut cur = split;
     for round in 0..=EXACT_ROUNDS {
